@@ -1,0 +1,98 @@
+"""Action selection: greedy, epsilon-greedy, and fully random episodes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from dqnlib.schedules import Schedule
+
+
+def greedy(q_values: torch.Tensor) -> np.ndarray:
+    """argmax_a q_values[i, a] per row, as int64 numpy array [n_envs]."""
+    if q_values.dim() != 2:
+        raise ValueError(
+            f"q_values must have shape [n_envs, n_actions], got {tuple(q_values.shape)}"
+        )
+    return q_values.argmax(dim=1).cpu().numpy()
+
+
+def epsilon_greedy(
+    q_values: torch.Tensor, epsilon: float | np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    """Per env: a uniform random action with probability epsilon, else the greedy one.
+
+    `epsilon` is a float or a per-env array [n_envs]. Draws one array rng.random((2, n_envs))
+    per call (explore coin, random action), so the rng advances the same way for any epsilon.
+    """
+    actions = greedy(q_values)
+    if np.ndim(epsilon) == 0:
+        if not 0.0 <= epsilon <= 1.0:
+            raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
+    elif np.min(epsilon) < 0.0 or np.max(epsilon) > 1.0:
+        raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
+    n_envs, n_actions = q_values.shape
+    coin, uniform = rng.random((2, n_envs))
+    random_actions = np.minimum((uniform * n_actions).astype(np.int64), n_actions - 1)
+    return np.where(coin < epsilon, random_actions, actions)
+
+
+@dataclass(frozen=True)
+class RandomEpisodes:
+    """Every `every`-th episode is fully random: 0-based indexes every-1, 2*every-1, ..."""
+
+    every: int
+
+    def __post_init__(self) -> None:
+        if isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 1:
+            raise ValueError(f"every must be an int >= 1, got {self.every!r}")
+
+    def is_random(self, episode_index: int) -> bool:
+        return (episode_index + 1) % self.every == 0
+
+    def mask(self, episode_indices: np.ndarray) -> np.ndarray:
+        """Vectorised is_random over per-env episode indexes -> bool array."""
+        return (np.asarray(episode_indices) + 1) % self.every == 0
+
+
+class EpsilonGreedy:
+    """epsilon-greedy with epsilon = schedule(step); owns its rng (saved in state_dict)."""
+
+    def __init__(
+        self,
+        schedule: Schedule,
+        seed: int | np.random.Generator | None = None,
+        random_episodes: RandomEpisodes | None = None,
+    ) -> None:
+        if not callable(schedule):
+            raise TypeError(f"schedule must be callable as schedule(step), got {schedule!r}")
+        self.schedule = schedule
+        self.random_episodes = random_episodes
+        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+    def epsilon(self, step: int) -> float:
+        return float(self.schedule(step))
+
+    def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None:
+        """Which envs play a fully random episode, given each env's 0-based episode index."""
+        if self.random_episodes is None:
+            return None
+        return self.random_episodes.mask(episode_indices)
+
+    def select(
+        self, q_values: torch.Tensor, step: int, random_env_mask: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Actions [n_envs]; envs where random_env_mask is True act uniformly at random."""
+        epsilon: float | np.ndarray = self.epsilon(step)
+        if random_env_mask is not None:
+            epsilon = np.where(random_env_mask, 1.0, epsilon)
+        return epsilon_greedy(q_values, epsilon, self.rng)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.rng.bit_generator.state = state["rng"]

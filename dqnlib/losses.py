@@ -1,0 +1,55 @@
+"""TD losses: (q_taken, target, weights) -> (scalar loss, detached td_error = target - q_taken).
+
+The loss is the batch mean of weights * elementwise loss (weights = importance weights, or all
+ones when None). The target is detached: gradients flow only through q_taken.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+
+def _check(q_taken: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None) -> None:
+    if q_taken.dim() != 1 or target.shape != q_taken.shape:
+        raise ValueError(
+            f"q_taken and target must both have shape [batch], "
+            f"got q_taken {tuple(q_taken.shape)} and target {tuple(target.shape)}"
+        )
+    if weights is not None and weights.shape != q_taken.shape:
+        raise ValueError(
+            f"weights must have shape {tuple(q_taken.shape)}, got {tuple(weights.shape)}"
+        )
+
+
+def _reduce(elementwise: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
+    if weights is None:
+        return elementwise.mean()
+    return (weights * elementwise).mean()
+
+
+def huber_loss(
+    q_taken: torch.Tensor,
+    target: torch.Tensor,
+    weights: torch.Tensor | None = None,
+    delta: float = 1.0,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Huber loss: 0.5 x^2 for |x| <= delta, else delta * (|x| - 0.5 delta), x = target - q."""
+    if not delta > 0:
+        raise ValueError(f"delta must be > 0, got {delta!r}")
+    _check(q_taken, target, weights)
+    target = target.detach()
+    elementwise = F.huber_loss(q_taken, target, reduction="none", delta=delta)
+    return _reduce(elementwise, weights), (target - q_taken).detach()
+
+
+def mse_loss(
+    q_taken: torch.Tensor,
+    target: torch.Tensor,
+    weights: torch.Tensor | None = None,
+    delta: float = 1.0,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Squared error x^2, x = target - q. `delta` is unused (same signature as huber_loss)."""
+    _check(q_taken, target, weights)
+    td_error = target.detach() - q_taken
+    return _reduce(td_error.square(), weights), td_error.detach()

@@ -1,0 +1,87 @@
+"""build_q_network: pick a torso and head that fit an observation space."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal
+
+import gymnasium as gym
+from torch import nn
+
+from dqnlib.networks._checks import check_positive
+from dqnlib.networks.heads import Aggregator, DuelingHead, QHead
+from dqnlib.networks.q_network import QNetwork
+from dqnlib.networks.torsos import ChannelsFirst, MLPTorso, NatureCNN, SmallCNN
+
+TorsoName = Literal["auto", "mlp", "nature", "small"]
+_TORSOS = ("auto", "mlp", "nature", "small")
+_SUPPORTED = "supported: gymnasium.spaces.Box of 1-D vectors or 3-D images (CHW or HWC)"
+
+
+def _is_channels_last(shape: tuple[int, ...]) -> bool:
+    """Channels-first only when the first dim is strictly the smallest, e.g. (4, 84, 84)."""
+    return not (shape[0] < shape[1] and shape[0] < shape[2])
+
+
+def build_q_network(
+    observation_space: gym.spaces.Space,
+    n_actions: int,
+    *,
+    hidden_sizes: Sequence[int] = (256, 256),
+    dueling: bool = False,
+    dueling_aggregator: Aggregator = "mean",
+    torso: TorsoName = "auto",
+    channels_last: bool | None = None,
+) -> QNetwork:
+    """Build a QNetwork for `observation_space` with `n_actions` outputs.
+
+    torso="auto": 1-D Box -> MLPTorso(hidden_sizes); 3-D Box with H, W >= 36 -> NatureCNN
+    (resize frames to 84x84 to match the published setup); smaller 3-D Box -> SmallCNN.
+    "mlp" flattens a Box of any shape. `channels_last=None` guesses the image layout
+    (HWC unless the first dim is strictly the smallest); HWC images are permuted to CHW.
+    """
+    if not isinstance(observation_space, gym.spaces.Box):
+        raise TypeError(
+            f"observation_space {observation_space!r} ({type(observation_space).__name__}) "
+            f"is not supported; {_SUPPORTED}"
+        )
+    check_positive("n_actions", n_actions)
+    if torso not in _TORSOS:
+        raise ValueError(f"torso must be one of {_TORSOS}, got {torso!r}")
+    shape = tuple(observation_space.shape)
+    if torso == "mlp" or (torso == "auto" and len(shape) == 1):
+        body: nn.Module = MLPTorso(math.prod(shape), hidden_sizes)
+        features = body.out_features
+    elif len(shape) == 3:
+        body, features = _build_cnn(shape, torso, channels_last)
+    else:
+        raise TypeError(
+            f"observation_space {observation_space!r} with shape {shape} is not supported "
+            f"by torso={torso!r}; {_SUPPORTED}"
+        )
+    if dueling:
+        head: nn.Module = DuelingHead(features, n_actions, aggregator=dueling_aggregator)
+    else:
+        head = QHead(features, n_actions)
+    return QNetwork(body, head)
+
+
+def _build_cnn(
+    shape: tuple[int, ...], torso: TorsoName, channels_last: bool | None
+) -> tuple[nn.Module, int]:
+    """Return a CNN torso for a 3-D image shape (permuting HWC input) and its feature size."""
+    if channels_last is None:
+        channels_last = _is_channels_last(shape)
+    if channels_last:
+        height, width, channels = shape
+    else:
+        channels, height, width = shape
+    if torso == "auto":
+        torso = "nature" if min(height, width) >= 36 else "small"
+    if torso == "nature":
+        cnn: NatureCNN | SmallCNN = NatureCNN(channels, height, width)
+    else:
+        cnn = SmallCNN(channels, height, width)
+    body = nn.Sequential(ChannelsFirst(), cnn) if channels_last else cnn
+    return body, cnn.out_features

@@ -1,0 +1,68 @@
+"""Heads: features [batch, in_features] -> Q-values [batch, n_actions]."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import torch
+from torch import nn
+
+from dqnlib.networks._checks import check_positive
+
+Aggregator = Literal["mean", "max"]
+
+
+class QHead(nn.Module):
+    """A single linear layer producing one Q-value per action."""
+
+    def __init__(self, in_features: int, n_actions: int) -> None:
+        super().__init__()
+        check_positive("in_features", in_features)
+        check_positive("n_actions", n_actions)
+        self.linear = nn.Linear(in_features, n_actions)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.linear(features)
+
+
+def _stream(in_features: int, out_features: int, hidden: int | None) -> nn.Module:
+    if hidden is None:
+        return nn.Linear(in_features, out_features)
+    return nn.Sequential(nn.Linear(in_features, hidden), nn.ReLU(), nn.Linear(hidden, out_features))
+
+
+class DuelingHead(nn.Module):
+    """Dueling head (Wang et al. 2016): Q = V + (A - mean_a A), or A - max_a A with "max".
+
+    `hidden` adds one ReLU layer of that width to each stream; None makes both streams linear.
+    """
+
+    def __init__(
+        self,
+        in_features: int,
+        n_actions: int,
+        hidden: int | None = None,
+        aggregator: Aggregator = "mean",
+    ) -> None:
+        super().__init__()
+        check_positive("in_features", in_features)
+        check_positive("n_actions", n_actions)
+        if hidden is not None:
+            check_positive("hidden", hidden)
+        if aggregator not in ("mean", "max"):
+            raise ValueError(f"aggregator must be 'mean' or 'max', got {aggregator!r}")
+        self.aggregator = aggregator
+        self.value = _stream(in_features, 1, hidden)
+        self.advantage = _stream(in_features, n_actions, hidden)
+
+    def streams(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return the raw value [B, 1] and advantage [B, n_actions] streams."""
+        return self.value(features), self.advantage(features)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        value, advantage = self.streams(features)
+        if self.aggregator == "mean":
+            baseline = advantage.mean(dim=1, keepdim=True)
+        else:
+            baseline = advantage.amax(dim=1, keepdim=True)
+        return value + (advantage - baseline)

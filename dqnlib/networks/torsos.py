@@ -1,0 +1,113 @@
+"""Feature extractors ("torsos"): observation batch -> feature vector [batch, out_features]."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+from dqnlib.networks._checks import check_positive
+
+
+class ScaleInputs(nn.Module):
+    """Cast observations to float: uint8 -> x / 255, bool and integer types -> float."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dtype == torch.uint8:
+            return x.float().div_(255.0)
+        if not x.is_floating_point():
+            return x.float()
+        return x
+
+
+class ChannelsFirst(nn.Module):
+    """Permute an image batch from [B, H, W, C] to [B, C, H, W]."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x.permute(0, 3, 1, 2)
+
+
+class MLPTorso(nn.Module):
+    """Fully connected torso; flattens all dims after the batch dim."""
+
+    def __init__(
+        self,
+        in_features: int,
+        hidden_sizes: Sequence[int] = (256, 256),
+        activation: type[nn.Module] = nn.ReLU,
+    ) -> None:
+        super().__init__()
+        check_positive("in_features", in_features)
+        hidden_sizes = tuple(hidden_sizes)
+        for size in hidden_sizes:
+            check_positive("hidden_sizes", size)
+        layers: list[nn.Module] = [ScaleInputs(), nn.Flatten()]
+        previous = in_features
+        for size in hidden_sizes:
+            layers += [nn.Linear(previous, size), activation()]
+            previous = size
+        self.layers = nn.Sequential(*layers)
+        self.out_features = previous
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.layers(obs)
+
+
+def _conv_out(size: int, kernel: int, stride: int) -> int:
+    return (size - kernel) // stride + 1
+
+
+class NatureCNN(nn.Module):
+    """The conv stack + 512-unit linear layer of Mnih et al. (2015), on CHW images.
+
+    Built for 84x84 frames; any height/width >= 36 works, but the published
+    hyperparameters assume frames resized to 84x84 (e.g. by the Atari wrappers).
+    """
+
+    def __init__(self, in_channels: int, height: int = 84, width: int = 84) -> None:
+        super().__init__()
+        check_positive("in_channels", in_channels)
+        if height < 36 or width < 36:
+            raise ValueError(f"NatureCNN needs height and width >= 36, got {height}x{width}")
+        h, w = height, width
+        for kernel, stride in ((8, 4), (4, 2), (3, 1)):
+            h, w = _conv_out(h, kernel, stride), _conv_out(w, kernel, stride)
+        self.layers = nn.Sequential(
+            ScaleInputs(),
+            nn.Conv2d(in_channels, 32, kernel_size=8, stride=4),
+            nn.ReLU(),
+            nn.Conv2d(32, 64, kernel_size=4, stride=2),
+            nn.ReLU(),
+            nn.Conv2d(64, 64, kernel_size=3, stride=1),
+            nn.ReLU(),
+            nn.Flatten(),
+            nn.Linear(64 * h * w, 512),
+            nn.ReLU(),
+        )
+        self.out_features = 512
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.layers(obs)
+
+
+class SmallCNN(nn.Module):
+    """One 3x3 conv (16 channels) + 128-unit linear layer, for tiny CHW images such as MinAtar."""
+
+    def __init__(self, in_channels: int, height: int, width: int) -> None:
+        super().__init__()
+        check_positive("in_channels", in_channels)
+        if height < 3 or width < 3:
+            raise ValueError(f"SmallCNN needs height and width >= 3, got {height}x{width}")
+        self.layers = nn.Sequential(
+            ScaleInputs(),
+            nn.Conv2d(in_channels, 16, kernel_size=3, stride=1),
+            nn.ReLU(),
+            nn.Flatten(),
+            nn.Linear(16 * (height - 2) * (width - 2), 128),
+            nn.ReLU(),
+        )
+        self.out_features = 128
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.layers(obs)

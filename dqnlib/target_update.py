@@ -1,0 +1,73 @@
+"""Target-network updates: hard copies and Polyak averaging, and "every N updates" rules."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+
+def _paired(target: nn.Module, online: nn.Module) -> tuple[list[torch.Tensor], ...]:
+    t_params, o_params = list(target.parameters()), list(online.parameters())
+    t_buffers, o_buffers = list(target.buffers()), list(online.buffers())
+    if len(t_params) != len(o_params) or len(t_buffers) != len(o_buffers):
+        raise ValueError("target and online must have the same parameters and buffers")
+    return t_params, o_params, t_buffers, o_buffers
+
+
+@torch.no_grad()
+def hard_update(target: nn.Module, online: nn.Module) -> None:
+    """Copy every parameter and buffer of `online` into `target`."""
+    t_params, o_params, t_buffers, o_buffers = _paired(target, online)
+    torch._foreach_copy_(t_params + t_buffers, o_params + o_buffers)
+
+
+@torch.no_grad()
+def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """target <- (1 - tau) * target + tau * online for parameters; buffers are copied."""
+    t_params, o_params, t_buffers, o_buffers = _paired(target, online)
+    if t_params:
+        torch._foreach_lerp_(t_params, o_params, tau)
+    if t_buffers:
+        torch._foreach_copy_(t_buffers, o_buffers)
+
+
+def _check_period(period: int) -> None:
+    if isinstance(period, bool) or not isinstance(period, int) or period < 1:
+        raise ValueError(f"period must be an int >= 1, got {period!r}")
+
+
+@dataclass(frozen=True)
+class HardUpdate:
+    """Copy online into target when num_updates % period == 0 (counted after the update)."""
+
+    period: int
+
+    def __post_init__(self) -> None:
+        _check_period(self.period)
+
+    def __call__(self, num_updates: int, online: nn.Module, target: nn.Module) -> bool:
+        if num_updates % self.period:
+            return False
+        hard_update(target, online)
+        return True
+
+
+@dataclass(frozen=True)
+class PolyakUpdate:
+    """Polyak-average online into target with rate tau when num_updates % period == 0."""
+
+    tau: float
+    period: int = 1
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau!r}")
+        _check_period(self.period)
+
+    def __call__(self, num_updates: int, online: nn.Module, target: nn.Module) -> bool:
+        if num_updates % self.period:
+            return False
+        polyak_update(target, online, self.tau)
+        return True
