@@ -1,0 +1,20 @@
+"""Gymnasium wrappers and pipeline builders for learning from pixels (MinAtar, Atari)."""
+
+from dqnlib.wrappers.atari import HUD_CROPS, Crop, make_atari_env
+from dqnlib.wrappers.crop import CropObservation
+from dqnlib.wrappers.life_loss import LifeLossInfo
+from dqnlib.wrappers.minatar import make_minatar_env
+from dqnlib.wrappers.pipeline import make_pixel_env, pixel_extra
+from dqnlib.wrappers.thesis_reward import ThesisReward
+
+__all__ = [
+    "HUD_CROPS",
+    "Crop",
+    "CropObservation",
+    "LifeLossInfo",
+    "ThesisReward",
+    "make_atari_env",
+    "make_minatar_env",
+    "make_pixel_env",
+    "pixel_extra",
+]
