@@ -1,0 +1,225 @@
+"""Build environments, replay, agent and trainer from a ``Config`` (the layer above the parts)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from dqnlib.agent import DQNAgent
+from dqnlib.callbacks import Callback, EarlyStopping, EvalCallback
+from dqnlib.config import Config, ConfigError
+from dqnlib.exploration import EpsilonGreedy, RandomEpisodes
+from dqnlib.loop import LoopSettings, Trainer
+from dqnlib.losses import huber_loss, mse_loss
+from dqnlib.networks import build_q_network
+from dqnlib.replay import (
+    Partition,
+    PartitionedReplay,
+    PrioritizedSampler,
+    ReplayBuffer,
+    UniformSampler,
+    route_flag,
+    route_terminated,
+)
+from dqnlib.run_log import RunLogger
+from dqnlib.schedules import Linear
+from dqnlib.target_update import HardUpdate, PolyakUpdate
+from dqnlib.targets import DoubleDQNTarget, DQNTarget
+
+
+class EnvError(ValueError):
+    """An environment id cannot be made, or its spaces are not supported."""
+
+
+def make_env(env_id: str, **kwargs: Any) -> gym.Env:
+    """One environment: pixel ids (MinAtar/..., ALE/...) get their standard pipeline,
+    ``dqnlib/...`` ids are this library's own, anything else goes to ``gymnasium.make``."""
+    from dqnlib.wrappers.pipeline import make_pixel_env, pixel_extra
+
+    if pixel_extra(env_id) is not None:
+        return make_pixel_env(env_id, **kwargs)
+    if env_id.startswith("dqnlib/"):
+        from dqnlib.envs import register_envs
+
+        register_envs()
+    try:
+        return gym.make(env_id, **kwargs)
+    except gym.error.Error as err:
+        raise EnvError(f"cannot make environment {env_id!r}: {err}") from None
+
+
+def make_vec_env(env_id: str, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
+    """``num_envs`` copies of ``make_env(env_id)`` in a synchronous vector env (NEXT_STEP reset)."""
+    make_env(env_id, **kwargs).close()  # fail early, with a clear message, on a bad id
+    return gym.vector.SyncVectorEnv([lambda: make_env(env_id, **kwargs)] * num_envs)
+
+
+def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> int:
+    """Return the number of actions; refuse what the DQN family cannot handle."""
+    if not isinstance(action_space, gym.spaces.Discrete):
+        raise EnvError(
+            f"action space {action_space} is not supported: the DQN family needs "
+            "gymnasium.spaces.Discrete actions (for continuous control discretise the actions)"
+        )
+    if not isinstance(observation_space, gym.spaces.Box):
+        raise EnvError(
+            f"observation space {observation_space} is not supported: use a gymnasium.spaces.Box "
+            "of vectors or images (flatten Dict/Tuple spaces with gymnasium's wrappers)"
+        )
+    return int(action_space.n)
+
+
+def build_replay(config: Config, observation_space: gym.spaces.Box, num_envs: int) -> Any:
+    """The replay the config asks for: one buffer, or the partitioned memory."""
+    rc, seed = config.replay, config.seed
+
+    def sampler(offset: int) -> UniformSampler | PrioritizedSampler:
+        if rc.sampler == "uniform":
+            return UniformSampler(seed=seed + 100 + offset)
+        beta = Linear(rc.beta_start, rc.beta_end, rc.beta_steps)
+        return PrioritizedSampler(rc.alpha, beta, rc.priority_eps, seed=seed + 100 + offset)
+
+    main = ReplayBuffer(
+        rc.capacity,
+        observation_space.shape,
+        observation_space.dtype,
+        num_envs=num_envs,
+        n_step=rc.n_step,
+        gamma=config.agent.gamma,
+        sampler=sampler(0),
+    )
+    if not rc.partitions:
+        return main
+    partitions = []
+    for i, part in enumerate(rc.partitions, start=1):
+        route: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None
+        if part.route == "terminated":
+            route = route_terminated
+        elif part.route.startswith("flag:"):
+            route = route_flag(part.route.removeprefix("flag:"))
+        partitions.append(
+            Partition(
+                part.name,
+                part.capacity,
+                part.share,
+                route=route,
+                key=part.key if part.route == "key" else None,
+                sampler=sampler(i),
+            )
+        )
+    return PartitionedReplay(main, partitions)
+
+
+def build_agent(
+    config: Config, observation_space: gym.Space, action_space: gym.Space, num_envs: int = 1
+) -> DQNAgent:
+    """A ``DQNAgent`` whose network, replay, rule, loss and exploration follow ``config``."""
+    n_actions = check_spaces(observation_space, action_space)
+    nc, ac, ec = config.network, config.agent, config.exploration
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(config.seed)
+        network = build_q_network(
+            observation_space,
+            n_actions,
+            hidden_sizes=nc.hidden_sizes,
+            dueling=nc.dueling,
+            dueling_aggregator=nc.dueling_aggregator,
+            torso=nc.torso,
+        )
+    optimizer = torch.optim.Adam(network.parameters(), lr=ac.lr, eps=ac.adam_eps)
+    if ac.target_update == "hard":
+        updater: HardUpdate | PolyakUpdate = HardUpdate(ac.target_update_period)
+    else:
+        updater = PolyakUpdate(ac.tau, ac.target_update_period)
+    random_episodes = RandomEpisodes(ec.random_episode_every) if ec.random_episode_every else None
+    exploration = EpsilonGreedy(
+        Linear(ec.eps_start, ec.eps_end, ec.eps_steps), seed=config.seed + 1,
+        random_episodes=random_episodes,
+    )  # fmt: skip
+    return DQNAgent(
+        network,
+        n_actions,
+        build_replay(config, observation_space, num_envs),
+        optimizer=optimizer,
+        target_rule=DoubleDQNTarget() if ac.target == "double" else DQNTarget(),
+        loss_fn=huber_loss if ac.loss == "huber" else mse_loss,
+        target_updater=updater,
+        exploration=exploration,
+        batch_size=config.replay.batch_size,
+        grad_clip_norm=ac.grad_clip_norm,
+        device=config.device,
+    )
+
+
+def default_callbacks(config: Config) -> list[Callback]:
+    """Evaluation and early stopping as the config asks."""
+    callbacks: list[Callback] = []
+    if config.eval.every_steps > 0:
+        callbacks.append(
+            EvalCallback(
+                lambda: make_env(config.env_id),
+                config.eval.every_steps,
+                config.eval.episodes,
+                seed=config.seed + 1_000_000,
+            )
+        )
+    es = config.early_stop
+    if es.threshold is not None:
+        if es.source == "eval" and config.eval.every_steps == 0:
+            raise ConfigError(
+                "early_stop.source is 'eval' but eval.every_steps is 0 (no evaluation)"
+            )
+        callbacks.append(EarlyStopping(es.threshold, es.times_in_a_row, es.source, es.action))
+    return callbacks
+
+
+def loop_settings(config: Config) -> LoopSettings:
+    """The loop's schedule, plus the info fields the partitions route on."""
+    flags = tuple(
+        p.route.removeprefix("flag:")
+        for p in config.replay.partitions
+        if p.route.startswith("flag:")
+    )
+    uses_keys = any(p.route == "key" for p in config.replay.partitions)
+    tc = config.train
+    return LoopSettings(
+        total_steps=tc.total_steps,
+        learning_starts=tc.learning_starts,
+        train_every=tc.train_every,
+        gradient_steps=tc.gradient_steps,
+        log_every_updates=tc.log_every_updates,
+        key_info=config.replay.key_info if uses_keys else None,
+        flag_infos=flags,
+    )
+
+
+def build_trainer(
+    config: Config,
+    run_dir: str | Path | None = None,
+    *,
+    callbacks: Sequence[Callback] = (),
+    progress: bool | None = None,
+) -> Trainer:
+    """Everything wired for ``trainer.run()``; logs go to ``run_dir`` when given."""
+    env = make_vec_env(config.env_id, config.train.num_envs)
+    agent = build_agent(
+        config, env.single_observation_space, env.single_action_space, config.train.num_envs
+    )
+    logger = None
+    if run_dir is not None:
+        logger = RunLogger(run_dir)
+        (Path(run_dir) / "config.json").write_text(config.to_json())
+    return Trainer(
+        agent,
+        env,
+        loop_settings(config),
+        callbacks=[*default_callbacks(config), *callbacks],
+        logger=logger,
+        seed=config.seed,
+        progress=progress,
+    )

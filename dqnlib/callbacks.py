@@ -1,0 +1,174 @@
+"""Callbacks: small hooks the training loop calls (evaluation, early stopping, user code)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+import gymnasium as gym
+import numpy as np
+
+from dqnlib.evaluation import evaluate
+
+if TYPE_CHECKING:
+    from dqnlib.loop import EpisodeRecord, Trainer
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """One greedy evaluation: the mean and spread of ``returns`` at env step ``step``."""
+
+    step: int
+    returns: tuple[float, ...]
+    seconds: float
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.returns))
+
+    @property
+    def std(self) -> float:
+        return float(np.std(self.returns))
+
+
+class Callback:
+    """Base class with no-op hooks; override the ones you need.
+
+    Hooks get the ``Trainer``, whose ``state`` a callback may change: ``state.stop = True``
+    ends training, ``state.learning = False`` stops gradient updates but keeps acting.
+    """
+
+    def on_training_start(self, trainer: Trainer) -> None:
+        """Called once before the first env step."""
+
+    def on_step(self, trainer: Trainer) -> None:
+        """Called after every vector-env step (``trainer.state.step`` is already advanced)."""
+
+    def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None:
+        """Called once per finished training episode."""
+
+    def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
+        """Called after each greedy evaluation."""
+
+    def on_training_end(self, trainer: Trainer) -> None:
+        """Called once when the loop ends (also when stopped early)."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """Progress to save in a checkpoint."""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` saved."""
+
+
+def crossed(previous_step: int, step: int, every: int) -> bool:
+    """True when a multiple of ``every`` lies in ``(previous_step, step]``."""
+    return every > 0 and step // every > previous_step // every
+
+
+class EvalCallback(Callback):
+    """Greedy evaluation every ``every_steps`` env steps on a separate environment."""
+
+    def __init__(
+        self,
+        make_env: Callable[[], gym.Env],
+        every_steps: int,
+        episodes: int = 10,
+        seed: int = 0,
+    ) -> None:
+        if every_steps < 1:
+            raise ValueError(f"every_steps must be >= 1, got {every_steps}")
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+        self.env = make_env()
+        self.every_steps = every_steps
+        self.episodes = episodes
+        self.seed = seed
+        self.history: list[EvalResult] = []
+        self._last_step = 0
+
+    def on_step(self, trainer: Trainer) -> None:
+        step = trainer.state.step
+        if crossed(self._last_step, step, self.every_steps):
+            self.run(trainer)
+        self._last_step = step
+
+    def run(self, trainer: Trainer) -> EvalResult:
+        """Evaluate now, log the result and tell every callback."""
+        start = time.perf_counter()
+        eval_seed = self.seed + 10_000 * len(self.history)
+        returns = evaluate(trainer.agent.predict, self.env, self.episodes, seed=eval_seed)
+        result = EvalResult(trainer.state.step, tuple(returns), time.perf_counter() - start)
+        self.history.append(result)
+        trainer.record_eval(result)
+        return result
+
+    def on_training_end(self, trainer: Trainer) -> None:
+        self.env.close()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "last_step": self._last_step,
+            "history": [[r.step, list(r.returns), r.seconds] for r in self.history],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self._last_step = int(state["last_step"])
+        self.history = [EvalResult(int(s), tuple(r), float(t)) for s, r, t in state["history"]]
+
+
+class EarlyStopping(Callback):
+    """The thesis' optimal policy extraction: act once a score is reached K times in a row.
+
+    ``source="train"`` counts training-episode returns, ``"eval"`` greedy evaluation means.
+    ``action="stop"`` ends training; ``"freeze"`` stops learning but keeps acting, so the
+    frozen policy keeps being evaluated and logged.
+    """
+
+    def __init__(
+        self,
+        threshold: float,
+        times_in_a_row: int = 5,
+        source: Literal["train", "eval"] = "train",
+        action: Literal["stop", "freeze"] = "stop",
+    ) -> None:
+        if times_in_a_row < 1:
+            raise ValueError(f"times_in_a_row must be >= 1, got {times_in_a_row}")
+        if source not in ("train", "eval"):
+            raise ValueError(f"source must be 'train' or 'eval', got {source!r}")
+        if action not in ("stop", "freeze"):
+            raise ValueError(f"action must be 'stop' or 'freeze', got {action!r}")
+        self.threshold = threshold
+        self.times_in_a_row = times_in_a_row
+        self.source = source
+        self.action = action
+        self.streak = 0
+        self.triggered_at: int | None = None
+
+    def _score(self, trainer: Trainer, score: float) -> None:
+        if self.triggered_at is not None:
+            return
+        self.streak = self.streak + 1 if score >= self.threshold else 0
+        if self.streak >= self.times_in_a_row:
+            self.triggered_at = trainer.state.step
+            if self.action == "stop":
+                trainer.state.stop = True
+            else:
+                trainer.state.learning = False
+
+    def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None:
+        if self.source == "train" and not episode.random:
+            self._score(trainer, episode.ret)
+
+    def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
+        if self.source == "eval":
+            self._score(trainer, result.mean)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"streak": self.streak, "triggered_at": self.triggered_at}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.streak = int(state["streak"])
+        self.triggered_at = state["triggered_at"]

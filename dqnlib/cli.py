@@ -1,0 +1,203 @@
+"""Command line: ``dqnlib train | eval | plot | presets`` (also ``python -m dqnlib``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from dqnlib.config import Config, ConfigError, config_from_dict, merge, parse_override
+from dqnlib.presets import available_presets, preset_overrides
+
+EXIT_USAGE = 2
+
+
+class CLIError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+def resolve_config(
+    env_id: str,
+    preset: str | None,
+    *,
+    seed: int | None = None,
+    steps: int | None = None,
+    overrides: Sequence[str] = (),
+) -> Config:
+    """Defaults, then the preset, then ``--seed/--steps``, then each ``--set key=value``."""
+    data: dict = {"env_id": env_id}
+    if preset is not None:
+        data = merge(data, preset_overrides(env_id, preset))
+    if seed is not None:
+        data["seed"] = seed
+    if steps is not None:
+        data = merge(data, {"train": {"total_steps": steps}})
+    for text in overrides:
+        data = merge(data, parse_override(text))
+    return config_from_dict(data)
+
+
+def _default_run_dir(config: Config, preset: str | None) -> Path:
+    name = config.env_id.replace("/", "_")
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{name}-{preset or 'default'}-s{config.seed}-{stamp}"
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from dqnlib.build import build_trainer
+    from dqnlib.model_io import save_model
+    from dqnlib.plotting import plot_runs
+
+    config = resolve_config(
+        args.env_id, args.preset, seed=args.seed, steps=args.steps, overrides=args.set or []
+    )
+    run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(config, args.preset)
+    trainer = build_trainer(config, run_dir, progress=False if args.no_progress else None)
+    print(f"training {config.env_id} ({args.preset or 'default'} preset, seed {config.seed}) "
+          f"for {config.train.total_steps} steps -> {run_dir}")  # fmt: skip
+    state = trainer.run()
+    save_model(
+        trainer.agent.q_network, config, run_dir / "model.pt", trainer.env.single_observation_space
+    )
+    figure = plot_runs([run_dir], run_dir / "episodes.png")
+    print(
+        f"done: {state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} "
+        f"updates in {state.train_seconds:.1f} s (+{state.eval_seconds:.1f} s evaluating)"
+    )
+    for name in ("episodes", "updates", "eval"):
+        path = run_dir / f"{name}.csv"
+        if path.exists():
+            print(f"  {name + '.csv':13s} {path}")
+    print(f"  {'config.json':13s} {run_dir / 'config.json'}")
+    print(f"  {'model.pt':13s} {run_dir / 'model.pt'}")
+    print(f"  {'plot':13s} {figure}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from dqnlib.build import make_env
+    from dqnlib.evaluation import evaluate
+    from dqnlib.model_io import load_model
+
+    run_dir = Path(args.run_dir)
+    if not run_dir.is_dir():
+        raise CLIError(f"run directory {run_dir} does not exist")
+    network, config = load_model(run_dir / "model.pt")
+    env = make_env(config.env_id)
+    policy = _greedy_policy(network)
+    returns = evaluate(policy, env, args.episodes, seed=args.seed)
+    print(
+        f"{config.env_id}: mean return {np.mean(returns):.1f} +- {np.std(returns):.1f} over "
+        f"{args.episodes} greedy episodes (min {min(returns):.1f}, max {max(returns):.1f})"
+    )
+    return 0
+
+
+def _greedy_policy(network):
+    import torch
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return network(torch.as_tensor(obs)).argmax(1).numpy()
+
+    return policy
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from dqnlib.plotting import plot_runs
+
+    for run_dir in args.run_dirs:
+        if not Path(run_dir).is_dir():
+            raise CLIError(f"run directory {run_dir} does not exist")
+    out = plot_runs(args.run_dirs, args.output, window=args.window, title=args.title)
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    if args.show:
+        print(json.dumps(resolve_config(args.env_id, args.show).to_dict(), indent=2))
+    else:
+        print("\n".join(available_presets(args.env_id)))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (its help texts are the CLI reference)."""
+    parser = argparse.ArgumentParser(
+        prog="dqnlib",
+        description="Train, evaluate and plot DQN-family agents on gymnasium environments.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    train = sub.add_parser(
+        "train",
+        help="train an agent and write CSV logs, a plot and the model to a run directory",
+        description="Train an agent. Config = defaults < preset < --seed/--steps < --set.",
+    )
+    train.add_argument("env_id", help="a registered gymnasium id, e.g. CartPole-v1")
+    train.add_argument("--preset", help="preset name; `dqnlib presets ENV_ID` lists them")
+    train.add_argument("--seed", type=int, help="seed of every random part (default 0)")
+    train.add_argument("--steps", type=int, help="total env steps (train.total_steps)")
+    train.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a config field, e.g. --set agent.lr=5e-4 --set network.dueling=true "
+        "(VALUE is read as JSON; repeatable)",
+    )
+    train.add_argument(
+        "--run-dir", help="output directory (default runs/<env>-<preset>-s<seed>-<time>)"
+    )
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.set_defaults(func=cmd_train)
+
+    ev = sub.add_parser(
+        "eval",
+        help="evaluate a trained run's greedy policy",
+        description="Run greedy episodes with RUN_DIR/model.pt and print the mean return.",
+    )
+    ev.add_argument("run_dir", help="a run directory written by `dqnlib train`")
+    ev.add_argument("--episodes", type=int, default=20, help="episodes to play (default 20)")
+    ev.add_argument("--seed", type=int, default=12345, help="seed of the first reset")
+    ev.set_defaults(func=cmd_eval)
+
+    plot = sub.add_parser(
+        "plot",
+        help="plot score per episode (several runs: mean and spread)",
+        description="Per-episode score and its moving average, with greedy evaluations marked.",
+    )
+    plot.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories")
+    plot.add_argument("-o", "--output", default="episodes.png", help="PNG file to write")
+    plot.add_argument("--window", type=int, default=20, help="moving-average window (episodes)")
+    plot.add_argument("--title", help="figure title")
+    plot.set_defaults(func=cmd_plot)
+
+    presets = sub.add_parser(
+        "presets", help="list presets for an env id", description="List or show presets."
+    )
+    presets.add_argument("env_id", nargs="?", default="CartPole-v1", help="environment id")
+    presets.add_argument("--show", metavar="PRESET", help="print the resolved config of a preset")
+    presets.set_defaults(func=cmd_presets)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; user errors print one line and return exit code 2."""
+    from dqnlib.build import EnvError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (CLIError, ConfigError, EnvError, FileNotFoundError) as err:
+        print(f"dqnlib {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

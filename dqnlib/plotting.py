@@ -1,0 +1,83 @@
+"""Figures of runs in the thesis' style: score per episode, its moving average, eval points."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+
+def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, pd.DataFrame | None]:
+    """``episodes.csv`` and, if present, ``eval.csv`` of a run directory."""
+    run_dir = Path(run_dir)
+    episodes_path = run_dir / "episodes.csv"
+    if not episodes_path.is_file():
+        raise FileNotFoundError(f"{run_dir} has no episodes.csv: is it a dqnlib run directory?")
+    episodes = pd.read_csv(episodes_path)
+    eval_path = run_dir / "eval.csv"
+    evals = pd.read_csv(eval_path) if eval_path.is_file() and eval_path.stat().st_size else None
+    return episodes, evals
+
+
+def moving_average(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over up to ``window`` values (shorter at the start)."""
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    cumsum = np.cumsum(np.insert(np.asarray(values, dtype=float), 0, 0.0))
+    idx = np.arange(1, len(values) + 1)
+    lo = np.maximum(idx - window, 0)
+    return (cumsum[idx] - cumsum[lo]) / (idx - lo)
+
+
+def plot_runs(
+    run_dirs: Sequence[str | Path],
+    out: str | Path,
+    *,
+    window: int = 20,
+    title: str | None = None,
+    ylabel: str = "episode return",
+) -> Path:
+    """Plot one run (per-episode score + moving average) or several (mean and min-max band).
+
+    Greedy evaluations are marked at the training episode during which they ran.
+    """
+    if not run_dirs:
+        raise ValueError("plot_runs needs at least one run directory")
+    runs = [load_run(d) for d in run_dirs]
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    if len(runs) == 1:
+        episodes, _ = runs[0]
+        ret = episodes["return"].to_numpy()
+        ax.plot(episodes["episode"], ret, lw=0.8, alpha=0.5, label="score per episode")
+        ax.plot(episodes["episode"], moving_average(ret, window), lw=2, label=f"mean of {window}")
+    else:
+        length = min(len(e) for e, _ in runs)
+        stacked = np.stack(
+            [moving_average(e["return"].to_numpy()[:length], window) for e, _ in runs]
+        )
+        x = np.arange(length)
+        ax.plot(x, stacked.mean(0), lw=2, label=f"mean over {len(runs)} runs (window {window})")
+        ax.fill_between(x, stacked.min(0), stacked.max(0), alpha=0.25, label="min-max across runs")
+    for i, (episodes, evals) in enumerate(runs):
+        if evals is None or evals.empty:
+            continue
+        at = np.searchsorted(episodes["step"].to_numpy(), evals["step"].to_numpy())
+        ax.scatter(at, evals["mean_return"], marker="x", s=18, color="black", zorder=3,
+                   label="greedy evaluation" if i == 0 else None)  # fmt: skip
+    ax.set_xlabel("episode")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title or ", ".join(Path(d).name for d in run_dirs)[:80])
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out

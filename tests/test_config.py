@@ -1,0 +1,92 @@
+"""Config: typed coercion, validation naming the key, presets, overrides."""
+
+import json
+
+import pytest
+
+from dqnlib.cli import resolve_config
+from dqnlib.config import Config, ConfigError, config_from_dict, parse_override
+from dqnlib.presets import available_presets, preset_overrides
+
+
+def test_defaults_validate_and_round_trip_through_json():
+    config = Config().validate()
+    again = config_from_dict(json.loads(config.to_json()))
+    assert again == config
+
+
+def test_override_parsing_reads_json_values_and_nests_keys():
+    assert parse_override("agent.lr=5e-4") == {"agent": {"lr": 5e-4}}
+    assert parse_override("network.dueling=true") == {"network": {"dueling": True}}
+    assert parse_override("env_id=Acrobot-v1") == {"env_id": "Acrobot-v1"}
+    assert parse_override("network.hidden_sizes=[64,64]") == {"network": {"hidden_sizes": [64, 64]}}
+    with pytest.raises(ConfigError, match="key=value"):
+        parse_override("agent.lr")
+
+
+def test_resolution_order_defaults_preset_flags_sets():
+    config = resolve_config(
+        "CartPole-v1", "dueling-ddqn", seed=3, steps=1234, overrides=["agent.lr=0.0005"]
+    )
+    assert config.network.dueling is True
+    assert config.agent.target == "double"
+    assert config.seed == 3 and config.train.total_steps == 1234
+    assert config.agent.lr == 0.0005
+    assert config.network.hidden_sizes == (256, 256)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("agent.lr=-1", "agent.lr must be > 0"),
+        ("agent.gamma=1.5", r"agent.gamma must be in \[0, 1\]"),
+        ("replay.capacity=0", "replay.capacity must be > 0"),
+        ("replay.batch_size=0", "replay.batch_size must be > 0"),
+        ("agent.target=triple", "agent.target must be one of"),
+        ("agent.lr=fast", "agent.lr must be a number"),
+        ("train.total_steps=1.5", "train.total_steps must be an integer"),
+        ("network.dueling=1", "network.dueling must be true or false"),
+        ("agent.lrr=0.1", "unknown config key agent.lrr"),
+        ("nonsense=1", "unknown config key nonsense"),
+    ],
+)
+def test_bad_values_name_the_key(override, message):
+    with pytest.raises(ConfigError, match=message):
+        resolve_config("CartPole-v1", None, overrides=[override])
+
+
+def test_partition_config_is_validated():
+    with pytest.raises(ConfigError, match=r"replay.partitions\[0\].route"):
+        config_from_dict({"replay": {"partitions": [{"name": "x", "route": "sometimes"}]}})
+    with pytest.raises(ConfigError, match=r"replay.partitions\[0\].key"):
+        config_from_dict({"replay": {"partitions": [{"name": "x", "route": "key"}]}})
+    with pytest.raises(ConfigError, match="uniquely named"):
+        config_from_dict({"replay": {"partitions": [{"name": "a"}, {"name": "a"}]}})
+    share = config_from_dict({"replay": {"partitions": [{"share": 8}]}}).replay.partitions[0].share
+    assert share == 8 and isinstance(share, int)
+
+
+def test_cartpole_presets_exist_with_failure_variants():
+    names = available_presets("CartPole-v1")
+    for name in (
+        "dqn",
+        "ddqn",
+        "dueling-ddqn",
+        "dqn-failure",
+        "ddqn-failure",
+        "dueling-ddqn-failure",
+    ):
+        assert name in names
+    failure = resolve_config("CartPole-v1", "ddqn-failure")
+    assert [p.route for p in failure.replay.partitions] == ["terminated"]
+    assert resolve_config("CartPole-v1", "dqn").agent.target == "dqn"
+
+
+def test_unknown_preset_lists_the_available_ones():
+    with pytest.raises(ConfigError, match=r"unknown preset 'fast'.*ddqn"):
+        preset_overrides("CartPole-v1", "fast")
+
+
+def test_generic_presets_serve_any_env():
+    config = resolve_config("Acrobot-v1", "dueling-ddqn")
+    assert config.env_id == "Acrobot-v1" and config.network.dueling
