@@ -8,9 +8,22 @@ import torch
 from torch import nn
 
 
+def _tensors(module: nn.Module) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+    """Parameters and buffers in one traversal (about half the cost of .parameters() + .buffers()).
+
+    dict.fromkeys drops tied tensors so that each is updated once.
+    """
+    params: list[torch.Tensor] = []
+    buffers: list[torch.Tensor] = []
+    for m in module.modules():
+        params += [p for p in m._parameters.values() if p is not None]
+        buffers += [b for b in m._buffers.values() if b is not None]
+    return list(dict.fromkeys(params)), list(dict.fromkeys(buffers))
+
+
 def _paired(target: nn.Module, online: nn.Module) -> tuple[list[torch.Tensor], ...]:
-    t_params, o_params = list(target.parameters()), list(online.parameters())
-    t_buffers, o_buffers = list(target.buffers()), list(online.buffers())
+    t_params, t_buffers = _tensors(target)
+    o_params, o_buffers = _tensors(online)
     if len(t_params) != len(o_params) or len(t_buffers) != len(o_buffers):
         raise ValueError("target and online must have the same parameters and buffers")
     return t_params, o_params, t_buffers, o_buffers

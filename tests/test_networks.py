@@ -1,0 +1,162 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from dqnlib.networks import (
+    DuelingHead,
+    MLPTorso,
+    NatureCNN,
+    QHead,
+    QNetwork,
+    ScaleInputs,
+    SmallCNN,
+    build_q_network,
+)
+
+
+@pytest.fixture(autouse=True)
+def _seed():
+    torch.manual_seed(0)
+
+
+def test_mlp_torso_shapes_and_flatten():
+    torso = MLPTorso(4, (32, 16))
+    assert torso.out_features == 16
+    assert torso(torch.zeros(5, 4)).shape == (5, 16)
+    assert MLPTorso(4)(torch.zeros(3, 2, 2)).shape == (3, 256)
+
+
+def test_mlp_builder_output_shape():
+    net = build_q_network(gym.spaces.Box(-1.0, 1.0, (4,), np.float32), 2)
+    assert isinstance(net, QNetwork) and isinstance(net.torso, MLPTorso)
+    assert net(torch.zeros(7, 4)).shape == (7, 2)
+    small = build_q_network(gym.spaces.Box(-1.0, 1.0, (4,)), 3, hidden_sizes=(8,))
+    assert small.torso.out_features == 8
+
+
+def test_nature_cnn_on_uint8_frames():
+    space = gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
+    net = build_q_network(space, 6)
+    assert isinstance(net.torso, NatureCNN)
+    assert net.torso.layers[-2].in_features == 64 * 7 * 7  # the published conv stack
+    obs = torch.from_numpy(np.stack([space.sample() for _ in range(2)]))
+    assert net(obs).shape == (2, 6)
+
+
+def test_small_cnn_on_bool_hwc_minatar_frames():
+    space = gym.spaces.Box(0, 1, (10, 10, 4), bool)
+    net = build_q_network(space, 5)
+    obs = torch.rand(3, 10, 10, 4) > 0.5
+    out = net(obs)
+    assert out.shape == (3, 5)
+    cnn = net.torso[1]
+    assert isinstance(cnn, SmallCNN)
+    # HWC input is permuted to CHW before the conv.
+    torch.testing.assert_close(out, net.head(cnn(obs.permute(0, 3, 1, 2).float())))
+
+
+def test_chw_layout_detected_and_override():
+    chw = build_q_network(gym.spaces.Box(0, 1, (4, 10, 10)), 3)
+    assert isinstance(chw.torso, SmallCNN)  # no permutation
+    assert chw(torch.zeros(2, 4, 10, 10)).shape == (2, 3)
+    forced = build_q_network(gym.spaces.Box(0, 1, (10, 10, 10)), 3, channels_last=False)
+    assert isinstance(forced.torso, SmallCNN)
+
+
+def test_uint8_is_scaled_to_unit_range():
+    for net, shape in [
+        (build_q_network(gym.spaces.Box(0, 255, (4, 84, 84), np.uint8), 3), (2, 4, 84, 84)),
+        (build_q_network(gym.spaces.Box(0, 255, (6,), np.uint8), 3), (2, 6)),
+    ]:
+        as_uint8 = net(torch.full(shape, 255, dtype=torch.uint8))
+        torch.testing.assert_close(as_uint8, net(torch.ones(shape)))
+        assert not torch.allclose(as_uint8, net(torch.full(shape, 255.0)))
+
+
+def test_scale_inputs_dtypes():
+    scale = ScaleInputs()
+    torch.testing.assert_close(
+        scale(torch.tensor([0, 51, 255], dtype=torch.uint8)), torch.tensor([0.0, 0.2, 1.0])
+    )
+    torch.testing.assert_close(scale(torch.tensor([True, False])), torch.tensor([1.0, 0.0]))
+    x = torch.tensor([0.5, 3.0])
+    assert scale(x) is x
+
+
+@pytest.mark.parametrize(
+    "space",
+    [
+        gym.spaces.Discrete(3),
+        gym.spaces.Dict({"a": gym.spaces.Box(0, 1, (2,))}),
+        gym.spaces.Box(0, 1, (3, 4)),
+        gym.spaces.Box(0, 1, (2, 3, 4, 5)),
+    ],
+    ids=["discrete", "dict", "box2d", "box4d"],
+)
+def test_unsupported_spaces_rejected(space):
+    with pytest.raises(TypeError, match=r"observation_space.*supported: .*1-D.*3-D"):
+        build_q_network(space, 2)
+
+
+def test_explicit_mlp_flattens_any_box():
+    net = build_q_network(gym.spaces.Box(0, 1, (3, 4)), 2, torso="mlp")
+    assert net(torch.zeros(5, 3, 4)).shape == (5, 2)
+
+
+def test_bad_builder_arguments():
+    box = gym.spaces.Box(0, 1, (4,))
+    with pytest.raises(ValueError, match="n_actions"):
+        build_q_network(box, 0)
+    with pytest.raises(ValueError, match="torso"):
+        build_q_network(box, 2, torso="resnet")
+    with pytest.raises(ValueError, match="aggregator"):
+        build_q_network(box, 2, dueling=True, dueling_aggregator="sum")
+    with pytest.raises(ValueError, match="height and width"):
+        NatureCNN(4, 20, 20)
+    with pytest.raises(ValueError, match="hidden_sizes"):
+        MLPTorso(4, (0,))
+
+
+@pytest.mark.parametrize("hidden", [None, 16])
+def test_dueling_mean_advantages_have_zero_mean(hidden):
+    head = DuelingHead(8, 4, hidden=hidden, aggregator="mean")
+    features = torch.randn(6, 8)
+    value, advantage = head.streams(features)
+    assert value.shape == (6, 1) and advantage.shape == (6, 4)
+    q = head(features)
+    centred = q - value
+    torch.testing.assert_close(centred.mean(dim=1), torch.zeros(6), atol=1e-6, rtol=0)
+    torch.testing.assert_close(centred, advantage - advantage.mean(dim=1, keepdim=True))
+    assert not torch.allclose(q, value + advantage)  # the raw sum would be wrong
+
+
+def test_dueling_max_advantages_have_zero_max():
+    head = DuelingHead(8, 4, aggregator="max")
+    features = torch.randn(6, 8)
+    value, advantage = head.streams(features)
+    centred = head(features) - value
+    torch.testing.assert_close(centred.amax(dim=1), torch.zeros(6), atol=1e-6, rtol=0)
+    torch.testing.assert_close(centred, advantage - advantage.amax(dim=1, keepdim=True))
+
+
+@pytest.mark.parametrize("aggregator", ["mean", "max"])
+def test_dueling_gradients_reach_both_streams(aggregator):
+    head = DuelingHead(8, 3, hidden=16, aggregator=aggregator)
+    head(torch.randn(4, 8))[:, 0].sum().backward()
+    for stream in (head.value, head.advantage):
+        assert stream[0].weight.grad is not None
+        assert stream[0].weight.grad.abs().sum() > 0
+
+
+def test_builder_dueling_head():
+    net = build_q_network(gym.spaces.Box(0, 1, (4,)), 3, dueling=True, dueling_aggregator="max")
+    assert isinstance(net.head, DuelingHead) and net.head.aggregator == "max"
+    assert isinstance(build_q_network(gym.spaces.Box(0, 1, (4,)), 3).head, QHead)
+
+
+def test_qnetwork_composes_any_modules():
+    net = QNetwork(nn.Flatten(), nn.Linear(6, 2))
+    x = torch.randn(3, 2, 3)
+    torch.testing.assert_close(net(x), net.head(x.flatten(1)))
