@@ -1,0 +1,60 @@
+"""Suite budgets: how many rounds and operations each comparison runs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Sizes for one suite. Counts are per timed trial; `rounds` is the number of A B A B rounds."""
+
+    rounds: int
+    replay_capacity: int
+    replay_adds: int
+    replay_samples: int
+    scaling_capacities: tuple[int, ...]
+    updates: int
+    solve_seeds: int
+    solve_steps: int
+    eval_every: int = 1_000
+    eval_episodes: int = 10
+    solve_threshold: float = 475.0
+
+
+SUITES: dict[str, Budget] = {
+    # quick: < 10 minutes on 2 cores with every peer installed.
+    "quick": Budget(
+        rounds=5,
+        replay_capacity=100_000,
+        replay_adds=20_000,
+        replay_samples=2_000,
+        scaling_capacities=(10_000, 100_000, 1_000_000),
+        updates=300,
+        solve_seeds=1,
+        solve_steps=50_000,
+    ),
+    "full": Budget(
+        rounds=9,
+        replay_capacity=100_000,
+        replay_adds=50_000,
+        replay_samples=5_000,
+        scaling_capacities=(10_000, 30_000, 100_000, 300_000, 1_000_000),
+        updates=1_000,
+        solve_seeds=5,
+        solve_steps=50_000,
+    ),
+    # smoke: only checks that the harness runs (the test suite uses it); its numbers mean nothing.
+    "smoke": Budget(
+        rounds=2,
+        replay_capacity=2_000,
+        replay_adds=300,
+        replay_samples=30,
+        scaling_capacities=(1_000, 2_000),
+        updates=5,
+        solve_seeds=1,
+        solve_steps=300,
+        eval_every=100,
+        eval_episodes=1,
+    ),
+}

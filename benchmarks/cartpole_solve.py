@@ -1,0 +1,113 @@
+"""CartPole-v1 time to solve for dqnlib presets (the agent issue's benchmark).
+
+    python -m benchmarks.cartpole_solve [--presets ddqn dqn ...] [--seeds 5] [--steps 50000]
+
+For each preset and seed: train with the preset's own config (its early stopping included),
+evaluate greedily with the shared protocol (`solve_protocol`: 10 episodes every 1,000 env steps,
+the same reset seeds as the peers), and report env steps and training seconds until the first
+mean return >= 475, plus stability. Training seconds come from the loop's own clock, which
+leaves out callback time (evaluations). Results: benchmarks/results/cartpole_solve*.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from benchmarks.budgets import SUITES, Budget
+from benchmarks.harness import Comparison, Contender, Measurement, Trial, require, run_comparison
+from benchmarks.solve_protocol import ENV_ID, UNITS, EvalRecorder, solve_metrics
+
+BEST_PRESET = "ddqn"
+"""The preset the cross-library comparison uses (the lead names the best one)."""
+
+
+def dqnlib_solve(preset: str, budget: Budget) -> Callable[[], Trial]:
+    """A contender that trains `preset` through dqnlib's trainer with an evaluation callback."""
+
+    def setup() -> Trial:
+        require("dqnlib.build")
+        from dqnlib.build import build_trainer
+        from dqnlib.callbacks import Callback
+        from dqnlib.config import config_from_dict, merge
+        from dqnlib.presets import preset_overrides
+
+        overrides = preset_overrides(ENV_ID, preset)
+
+        class Evaluate(Callback):
+            def __init__(self, recorder: EvalRecorder) -> None:
+                self.recorder = recorder
+
+            def on_step(self, trainer) -> None:
+                self.recorder.maybe_evaluate(trainer.state.step)
+
+        def trial(seed: int) -> Measurement:
+            run = {"env_id": ENV_ID, "seed": seed, "train": {"total_steps": budget.solve_steps}}
+            config = config_from_dict(merge(overrides, run))
+            holder: list = []
+            recorder = EvalRecorder(
+                lambda obs: holder[0].agent.predict(obs),
+                budget.eval_every,
+                budget.eval_episodes,
+                train_seconds=lambda: holder[0].state.train_seconds,
+            )
+            trainer = build_trainer(config, callbacks=[Evaluate(recorder)], progress=False)
+            holder.append(trainer)
+            trainer.run()
+            recorder.finish(trainer.state.step)
+            metrics = solve_metrics(recorder.curve, budget.solve_threshold)
+            return Measurement(metrics, recorder.curve)
+
+        return trial
+
+    return setup
+
+
+def preset_comparison(presets: Sequence[str], budget: Budget) -> Comparison:
+    """dqnlib presets side by side; one round per seed."""
+    return Comparison(
+        "cartpole_solve_presets",
+        f"dqnlib presets on {ENV_ID}: env steps and training seconds until the greedy eval "
+        f"({budget.eval_episodes} episodes every {budget.eval_every} steps) first reaches "
+        f"{budget.solve_threshold:g}; budget {budget.solve_steps} steps; one round per seed.",
+        UNITS,
+        [Contender(f"dqnlib:{p}", dqnlib_solve(p, budget)) for p in presets],
+        reference=f"dqnlib:{presets[0]}",
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the presets for several seeds and write CSV, markdown and plots."""
+    from dataclasses import replace
+
+    from benchmarks.machine import machine_record
+    from benchmarks.report import write_all
+
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.cartpole_solve",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--presets", nargs="+", default=None, help="default: every preset")
+    parser.add_argument("--seeds", type=int, default=5, help="seeds 0 .. N-1 (default 5)")
+    parser.add_argument("--steps", type=int, default=50_000, help="env-step budget per run")
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
+    args = parser.parse_args(argv)
+    if args.seeds < 1 or args.steps < 1:
+        parser.error("--seeds and --steps must be >= 1")
+    presets = args.presets
+    if presets is None:
+        from dqnlib.presets import available_presets
+
+        presets = available_presets(ENV_ID)
+    budget = replace(SUITES["full"], solve_seeds=args.seeds, solve_steps=args.steps)
+    machine = machine_record()
+    result = run_comparison(preset_comparison(presets, budget), rounds=args.seeds)
+    for path in write_all([result], machine, args.out, "cartpole_solve"):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

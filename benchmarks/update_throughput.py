@@ -1,0 +1,172 @@
+"""Update throughput: gradient steps/s on the CartPole 4-256-256-2 network, batch 64.
+
+Contenders: dqnlib ``DQNAgent.update()`` (samples from its replay), SB3 ``DQN.train()`` (samples
+from its replay), and the plain-torch floor (online forward, target forward, Huber loss,
+backward, Adam step on a batch already in tensors). Vanilla DQN targets everywhere, as SB3's.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+
+import numpy as np
+
+from benchmarks.budgets import Budget
+from benchmarks.harness import Comparison, Contender, Measurement, Trial, require
+from benchmarks.harness import timed_rate as _rate
+from benchmarks.replay_data import BATCH_SIZE, OBS_DIM, make_transitions
+
+HIDDEN = (256, 256)
+LEARNING_RATE = 2.3e-3  # the rl-baselines3-zoo CartPole-v1 value; it does not change the cost
+FILL = 10_000  # transitions in each replay before timing
+
+
+def _mlp():
+    import torch
+    from torch import nn
+
+    torch.manual_seed(0)
+    return nn.Sequential(
+        nn.Linear(OBS_DIM, HIDDEN[0]), nn.ReLU(),
+        nn.Linear(HIDDEN[0], HIDDEN[1]), nn.ReLU(),
+        nn.Linear(HIDDEN[1], 2),
+    )  # fmt: skip
+
+
+def torch_floor(updates: int, fused: bool) -> Callable[[], Trial]:
+    """The floor: the same computation with no replay, no bookkeeping."""
+
+    def setup() -> Trial:
+        import torch
+        import torch.nn.functional as F
+
+        online = _mlp()
+        target = copy.deepcopy(online).requires_grad_(False)
+        optimizer = torch.optim.Adam(online.parameters(), lr=LEARNING_RATE, fused=fused)
+        data = make_transitions(BATCH_SIZE)
+        obs, next_obs = torch.from_numpy(data.obs), torch.from_numpy(data.next_obs)
+        action = torch.from_numpy(data.action).unsqueeze(1)
+        reward = torch.from_numpy(data.reward)
+        discount = torch.from_numpy(0.99 * (1 - data.terminated.astype(np.float32)))
+
+        def step() -> None:
+            with torch.no_grad():
+                y = reward + discount * target(next_obs).max(dim=1).values
+            q = online(obs).gather(1, action).squeeze(1)
+            loss = F.smooth_l1_loss(q, y)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+
+        def trial(_: int) -> Measurement:
+            def body() -> None:
+                for _ in range(updates):
+                    step()
+
+            return Measurement({"updates_per_s": _rate(updates, body)})
+
+        return trial
+
+    return setup
+
+
+def sb3_train(updates: int) -> Callable[[], Trial]:
+    """SB3 ``DQN.train(gradient_steps=updates, batch_size=64)`` with net_arch [256, 256]."""
+
+    def setup() -> Trial:
+        require("stable_baselines3")
+        import gymnasium as gym
+        from stable_baselines3 import DQN
+        from stable_baselines3.common.logger import configure
+
+        model = DQN(
+            "MlpPolicy",
+            gym.make("CartPole-v1"),
+            learning_rate=LEARNING_RATE,
+            batch_size=BATCH_SIZE,
+            buffer_size=100_000,
+            learning_starts=0,
+            policy_kwargs={"net_arch": list(HIDDEN)},
+            seed=0,
+            device="cpu",
+        )
+        model.set_logger(configure(None, [""]))
+        data = make_transitions(FILL)
+        done = data.terminated.astype(np.float32)
+        for i in range(FILL):
+            model.replay_buffer.add(
+                data.obs[i : i + 1], data.next_obs[i : i + 1], data.action[i : i + 1, None],
+                data.reward[i : i + 1], done[i : i + 1], [{}],
+            )  # fmt: skip
+
+        def trial(_: int) -> Measurement:
+            return Measurement(
+                {"updates_per_s": _rate(updates, lambda: model.train(updates, BATCH_SIZE))}
+            )
+
+        return trial
+
+    return setup
+
+
+def dqnlib_update(updates: int, fused: bool) -> Callable[[], Trial]:
+    """dqnlib ``DQNAgent.update()``: sample 64 from a uniform replay, DQN target, Huber, Adam."""
+
+    def setup() -> Trial:
+        require("dqnlib.agent")
+        import gymnasium as gym
+        import torch
+
+        from benchmarks.replay_ours import fill, make_buffer
+        from dqnlib.agent import DQNAgent
+        from dqnlib.networks import build_q_network
+        from dqnlib.target_update import HardUpdate
+        from dqnlib.targets import DQNTarget
+
+        torch.manual_seed(0)
+        space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+        network = build_q_network(space, 2, hidden_sizes=HIDDEN)
+        replay = make_buffer(100_000)
+        fill(replay, make_transitions(FILL))
+        agent = DQNAgent(
+            network,
+            2,
+            replay,
+            optimizer=torch.optim.Adam(network.parameters(), lr=LEARNING_RATE, fused=fused),
+            target_rule=DQNTarget(),
+            target_updater=HardUpdate(1_000),
+            batch_size=BATCH_SIZE,
+        )
+
+        def trial(_: int) -> Measurement:
+            def body() -> None:
+                for step in range(updates):
+                    agent.update(step)
+
+            return Measurement({"updates_per_s": _rate(updates, body)})
+
+        return trial
+
+    return setup
+
+
+def comparisons(budget: Budget) -> list[Comparison]:
+    """The update-throughput comparison at the size of `budget`."""
+    n = budget.updates
+    return [
+        Comparison(
+            "update_throughput",
+            "Gradient steps/s, CartPole 4-256-256-2 MLP, batch 64, CPU. dqnlib and SB3 include "
+            "sampling from their replay; the floors start from a ready batch.",
+            {"updates_per_s": "gradient steps/s"},
+            [
+                Contender("dqnlib", dqnlib_update(n, fused=False)),
+                Contender("dqnlib-fused-adam", dqnlib_update(n, fused=True)),
+                Contender("sb3", sb3_train(n)),
+                Contender("torch-floor", torch_floor(n, fused=False)),
+                Contender("torch-floor-fused-adam", torch_floor(n, fused=True)),
+            ],
+            reference="dqnlib",
+        )
+    ]

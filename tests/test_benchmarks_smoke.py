@@ -1,0 +1,181 @@
+"""The benchmark harness runs on a tiny budget and reports what it could not run.
+
+No timing is asserted anywhere: the numbers of the smoke suite mean nothing.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import math
+
+import pytest
+
+from benchmarks.cli import main, select
+from benchmarks.harness import (
+    Comparison,
+    Contender,
+    Measurement,
+    Skip,
+    require,
+    run_comparison,
+)
+from benchmarks.solve_protocol import EvalRecorder, solve_metrics
+
+PEERS = {"sb3": "stable_baselines3", "tianshou": "tianshou", "torchrl": "torchrl"}
+
+
+def _contender(name: str, values: list[float], calls: list[str]) -> Contender:
+    def setup():
+        def trial(round_index: int) -> Measurement:
+            calls.append(name)
+            return Measurement({"rate": values[round_index]})
+
+        return trial
+
+    return Contender(name, setup)
+
+
+def test_rounds_interleave_contenders_and_ratios_are_paired():
+    calls: list[str] = []
+    comparison = Comparison(
+        "toy",
+        "",
+        {"rate": "1/s"},
+        [_contender("a", [10.0, 20.0, 30.0], calls), _contender("b", [5.0, 40.0, 10.0], calls)],
+        reference="a",
+    )
+    result = run_comparison(comparison, rounds=3, log=lambda _: None)
+    assert calls == ["a", "b", "a", "b", "a", "b"]
+    a, b = result.contenders
+    assert b.median("rate") == 10.0
+    # per-round a/b = 2, 0.5, 3 -> median 2; medians 20 / 10 = 2 as well, by coincidence of data
+    assert result.paired_ratio(b, "rate") == 2.0
+    assert result.ratio_of_medians(b, "rate") == 2.0
+    assert result.paired_ratio(a, "rate") == 1.0
+
+
+def test_skip_and_failure_are_recorded_not_raised():
+    def skipped():
+        raise Skip("not here")
+
+    def broken():
+        def trial(_: int) -> Measurement:
+            raise RuntimeError("boom")
+
+        return trial
+
+    calls: list[str] = []
+    comparison = Comparison(
+        "toy",
+        "",
+        {},
+        [
+            Contender("skipped", skipped),
+            Contender("broken", broken),
+            _contender("ok", [1.0, 2.0], calls),
+        ],
+        reference="skipped",
+    )
+    result = run_comparison(comparison, rounds=2, log=lambda _: None)
+    status = {c.name: (c.status, c.reason) for c in result.contenders}
+    assert status["skipped"] == ("skipped", "not here")
+    assert status["broken"] == ("error", "RuntimeError: boom")
+    assert status["ok"] == ("ok", "")
+    assert calls == ["ok", "ok"]
+    assert result.reference().name == "ok"  # the declared reference did not run
+
+
+def test_require_names_the_missing_module():
+    with pytest.raises(Skip, match="no_such_module_xyz not importable"):
+        require("no_such_module_xyz")
+
+
+def test_rounds_must_be_positive():
+    with pytest.raises(ValueError, match="rounds"):
+        run_comparison(Comparison("toy", "", {}, [], reference="x"), rounds=0)
+
+
+def test_solve_metrics_by_hand():
+    curve = [
+        {"env_step": 1000.0, "eval_return": 100.0, "train_s": 1.0},
+        {"env_step": 2000.0, "eval_return": 480.0, "train_s": 2.5},
+        {"env_step": 3000.0, "eval_return": 500.0, "train_s": 4.0},
+        {"env_step": 4000.0, "eval_return": 90.0, "train_s": 5.0},
+        {"env_step": 5000.0, "eval_return": 475.0, "train_s": 6.0},
+    ]
+    metrics = solve_metrics(curve, 475.0)
+    assert metrics["steps_to_solve"] == 2000.0
+    assert metrics["seconds_to_solve"] == 2.5
+    assert metrics["stability"] == pytest.approx(2 / 3)  # 500 and 475 stay, 90 falls back
+    assert metrics["final_return"] == 475.0
+    never = solve_metrics(curve[:1], 475.0)
+    assert never["steps_to_solve"] == math.inf
+    assert math.isnan(never["stability"])
+
+
+def test_eval_recorder_evaluates_once_per_crossed_multiple():
+    recorder = EvalRecorder(lambda obs: [0] * len(obs), every=100, episodes=1)
+    for step in (10, 99, 100, 150, 250, 251, 260):
+        recorder.maybe_evaluate(step)
+    recorder.finish(260)
+    recorder.finish(260)
+    assert [p["env_step"] for p in recorder.curve] == [100.0, 250.0, 260.0]
+    # always pushing left ends a CartPole-v1 episode in a few steps
+    assert all(0 < p["eval_return"] < 50 for p in recorder.curve)
+
+
+def test_unknown_only_name_is_rejected():
+    from benchmarks.budgets import SUITES
+
+    with pytest.raises(ValueError, match="unknown nope"):
+        select(SUITES["smoke"], ["nope"])
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--suite", "smoke", "--only", "nope"])
+    assert exit_info.value.code == 2
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    assert main(["run", "--suite", "smoke", "--out", str(out)]) == 0
+    with (out / "smoke_summary.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    return out, rows
+
+
+def test_smoke_suite_writes_every_result_file(smoke_run):
+    out, rows = smoke_run
+    for name in ("smoke_raw.csv", "smoke_summary.csv", "smoke.md", "smoke_machine.json"):
+        assert (out / name).is_file()
+    machine = json.loads((out / "smoke_machine.json").read_text())
+    assert machine["packages"]["torch"].startswith("2.")
+    assert machine["torch_threads"] >= 1
+    assert "OPENBLAS_NUM_THREADS" in machine["thread_environment"]
+    comparisons = {row["comparison"] for row in rows}
+    assert {"replay_add", "update_throughput", "cartpole_solve"} <= comparisons
+    markdown = (out / "smoke.md").read_text()
+    assert "## replay_add" in markdown and "## cartpole_solve" in markdown
+
+
+def test_floor_always_runs_and_its_rate_is_positive(smoke_run):
+    _, rows = smoke_run
+    floor = [r for r in rows if r["contender"] == "torch-floor"]
+    assert floor and floor[0]["status"] == "ok"
+    assert float(floor[0]["median"]) > 0
+    plot = smoke_run[0] / "smoke.png"
+    assert plot.is_file() and plot.stat().st_size > 0
+
+
+@pytest.mark.parametrize("contender", sorted(PEERS))
+def test_missing_peers_are_skipped_with_their_reason(smoke_run, contender):
+    _, rows = smoke_run
+    module = PEERS[contender]
+    mine = [r for r in rows if r["contender"] in (contender, f"{contender}-zoo")]
+    assert mine, f"no rows for {contender}"
+    if importlib.util.find_spec(module) is None:
+        assert all(r["status"] == "skipped" for r in mine)
+        assert all(f"{module} not importable" in r["reason"] for r in mine)
+    else:  # a peer that is installed either ran or failed with a recorded reason
+        assert all(r["status"] == "ok" or r["reason"] for r in mine)
