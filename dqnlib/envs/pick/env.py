@@ -1,0 +1,278 @@
+"""The picking environment: the robot, camera, object manager and task composed as a gym env."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dqnlib.envs.pick._deps import mujoco
+from dqnlib.envs.pick.camera import CameraRig, ImageSpec, make_renderer
+from dqnlib.envs.pick.controller import ArmController
+from dqnlib.envs.pick.objects import OBJECT_GEOM, ObjectManager, ObjectSpec
+from dqnlib.envs.pick.robot import FINGER_JOINTS, PAD_GEOMS, RobotSpec
+from dqnlib.envs.pick.scene import MAX_RENDER_SIZE, TABLE_GEOM, PhysicsSpec, scene_xml
+from dqnlib.envs.pick.task import PickState, PickTask, RewardTerms
+
+STAY, PLUS_X, MINUS_X, PLUS_Y, MINUS_Y, PLUS_Z, MINUS_Z, OPEN, CLOSE = range(9)
+ACTION_NAMES = ("stay", "+x", "-x", "+y", "-y", "+z", "-z", "open", "close")
+_DIRECTIONS = np.array(
+    [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]]
+    + [[0, 0, 0]] * 2,
+    dtype=float,
+)
+
+# Layout of the vector observation (float32).
+_FIELDS = (
+    ("joint_pos", 6),
+    ("joint_vel", 6),
+    ("tool", 3),
+    ("target", 3),
+    ("opening", 1),
+    ("closed_command", 1),
+    ("object_pos", 3),
+    ("object_quat", 4),
+    ("object_rel", 3),
+    ("finger_contacts", 2),
+)
+
+
+def _layout() -> dict[str, slice]:
+    out, start = {}, 0
+    for name, size in _FIELDS:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+OBS_LAYOUT: dict[str, slice] = _layout()
+OBS_SIZE = sum(size for _, size in _FIELDS)
+
+
+class PickEnv(gym.Env):
+    """Pick a box off the table with a six-joint arm and a parallel gripper.
+
+    Actions (Discrete(9)): 0 stay, 1/2 +-x, 3/4 +-y, 5/6 +-z (each moves the tool-point target by
+    ``step_size``), 7 open, 8 close. Observations: the vector in ``OBS_LAYOUT`` (joint angles and
+    velocities, tool point and its target, gripper opening and command, object pose, object
+    relative to the tool, finger-pad contacts), or with ``observation="image"`` uint8 images
+    (H, W, C) from the cameras in ``image``. ``info["start_mode"]`` names the episode's start.
+
+    Args:
+        observation: "vector" or "image".
+        render_mode: None or "rgb_array" (the scene camera at ``render_size``).
+        robot, physics, objects, image: specs of the parts (defaults when None).
+        task: the task part (reward, start modes); ``PickTask()`` when None.
+        step_size: Cartesian step of the target per move action (m).
+        max_episode_steps: episodes are truncated after this many steps.
+        workspace: ((x, y, z) low, (x, y, z) high) bounds of the tool-point target (m). The
+            default floor of z = 0 lets the pads press about 1 cm into the table (stuck).
+        render_size: (height, width) of ``render()`` frames.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
+
+    def __init__(
+        self,
+        observation: str = "vector",
+        render_mode: str | None = None,
+        *,
+        robot: RobotSpec | None = None,
+        physics: PhysicsSpec | None = None,
+        objects: ObjectSpec | None = None,
+        task: PickTask | None = None,
+        image: ImageSpec | None = None,
+        step_size: float = 0.01,
+        max_episode_steps: int = 200,
+        workspace: tuple[tuple[float, float, float], tuple[float, float, float]] = (
+            (0.25, -0.30, 0.0),
+            (0.65, 0.30, 0.40),
+        ),
+        render_size: tuple[int, int] = (240, 320),
+    ) -> None:
+        if observation not in ("vector", "image"):
+            raise ValueError(f"observation must be 'vector' or 'image', got {observation!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if not step_size > 0:
+            raise ValueError(f"step_size must be > 0, got {step_size}")
+        if max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+        max_h, max_w = MAX_RENDER_SIZE
+        if not (1 <= render_size[0] <= max_h and 1 <= render_size[1] <= max_w):
+            raise ValueError(
+                f"render_size must be within (1, 1)..{MAX_RENDER_SIZE}, got {render_size}"
+            )
+        low, high = np.asarray(workspace[0], float), np.asarray(workspace[1], float)
+        if low.shape != (3,) or high.shape != (3,) or not np.all(low < high):
+            raise ValueError(f"workspace must be ((x, y, z) low, (x, y, z) high), got {workspace}")
+        self.observation_kind = observation
+        self.render_mode = render_mode
+        self.robot_spec = robot or RobotSpec()
+        self.physics = physics or PhysicsSpec()
+        self.task = task or PickTask()
+        self.objects = ObjectManager(objects)
+        self.step_size = step_size
+        self.max_episode_steps = max_episode_steps
+        self._low, self._high = low, high
+        self._render_size = render_size
+
+        xml = scene_xml(self.robot_spec, self.physics, self.objects.body_xml())
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self.objects.bind(self.model)
+        self.controller = ArmController(self.model, self.robot_spec)
+        self._finger_qadr = [int(self.model.joint(j).qposadr[0]) for j in FINGER_JOINTS]
+        self._pads = [self.model.geom(g).id for g in PAD_GEOMS]
+        self._object_geom = self.model.geom(OBJECT_GEOM).id
+        self._table = self.model.geom(TABLE_GEOM).id
+        self._force = np.zeros(6)
+        self._obs = np.zeros(OBS_SIZE)
+
+        self.camera: CameraRig | None = None
+        self._frame_renderer = None
+        if observation == "image":
+            self.image_spec = image or ImageSpec()
+            self.camera = CameraRig(self.model, self.image_spec)
+            self.observation_space = gym.spaces.Box(0, 255, self.image_spec.shape, np.uint8)
+        else:
+            self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
+        self.action_space = gym.spaces.Discrete(len(ACTION_NAMES))
+
+        self._target = np.zeros(3)
+        self._closed = False
+        self._steps = 0
+        self._start_mode = ""
+        self._rest_height = 0.0
+        self._last: PickState | None = None
+
+    # --- episode -------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode. ``options={"start_mode": ...}`` forces a start mode."""
+        super().reset(seed=seed)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self.objects.spawn(m, d, self.np_random)
+        mode = (options or {}).get("start_mode") or self.task.sample_start_mode(self.np_random)
+        start = self.task.start_tool_position(mode, self.objects.position(d))
+        self._target = np.clip(start, self._low, self._high)
+        self.controller.reset(d, self._target)
+        d.qpos[self._finger_qadr] = self.robot_spec.finger_stroke
+        self._closed = False
+        self.controller.set_gripper(d, closed=False)
+        mujoco.mj_forward(m, d)
+        self._rest_height = float(self.objects.position(d)[2])
+        self._steps = 0
+        self._start_mode = mode
+        self._last = self._state()
+        return self._observe(), {"start_mode": mode}
+
+    def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply one discrete action for ``physics.substeps`` physics steps."""
+        n = len(ACTION_NAMES)
+        if not (isinstance(action, (int, np.integer)) and 0 <= action < n) and not (
+            isinstance(action, np.ndarray)
+            and action.shape == ()
+            and self.action_space.contains(action)
+        ):
+            raise ValueError(f"action must be an int in [0, {n}), got {action!r}")
+        a = int(action)
+        if self._last is None:
+            raise RuntimeError("call reset() before step()")
+        if a == OPEN:
+            self._closed = False
+        elif a == CLOSE:
+            self._closed = True
+        if a < OPEN:
+            moved = self._target + self.step_size * _DIRECTIONS[a]
+            self._target = np.minimum(np.maximum(moved, self._low), self._high)
+        self.controller.set_target(self.data, self._target)
+        self.controller.set_gripper(self.data, self._closed)
+        mujoco.mj_step(self.model, self.data, nstep=self.physics.substeps)
+        self._steps += 1
+        self._last = self._state()
+        terms = self.task.evaluate(self._last)
+        truncated = self._steps >= self.max_episode_steps and not terms.is_success
+        return self._observe(), terms.total, terms.is_success, truncated, self._info(terms)
+
+    def _info(self, terms: RewardTerms) -> dict[str, Any]:
+        return {
+            "start_mode": self._start_mode,
+            "is_success": terms.is_success,
+            "lifted": terms.lifted,
+            "stuck": terms.is_stuck,
+        }
+
+    # --- state and observation -----------------------------------------------------------
+    def _state(self) -> PickState:
+        d = self.data
+        pairs = d.contact.geom[: d.ncon]
+        left = right = on_table = False
+        floor_force = 0.0
+        for i, (g1, g2) in enumerate(pairs):
+            other = g2 if g1 == self._object_geom else g1 if g2 == self._object_geom else -1
+            if other == self._pads[0]:
+                left = True
+            elif other == self._pads[1]:
+                right = True
+            elif other == self._table:
+                on_table = True
+            elif self._table in (g1, g2) and other == -1:
+                mujoco.mj_contactForce(self.model, d, i, self._force)
+                floor_force = max(floor_force, abs(float(self._force[0])))
+        obj = self.objects.position(d)
+        return PickState(
+            tool=self.controller.tool_position(d).copy(),
+            target=self._target.copy(),
+            object_position=obj.copy(),
+            object_height=float(obj[2]) - self._rest_height,
+            left_contact=left,
+            right_contact=right,
+            object_on_table=on_table,
+            floor_force=floor_force,
+        )
+
+    def _observe(self) -> np.ndarray:
+        if self.camera is not None:
+            return self.camera.observe(self.data)
+        d, s, out = self.data, self._last, self._obs
+        lay = OBS_LAYOUT
+        obj = self.objects.position(d)
+        out[lay["joint_pos"]] = self.controller.joint_positions(d)
+        out[lay["joint_vel"]] = self.controller.joint_velocities(d)
+        out[lay["tool"]] = s.tool
+        out[lay["target"]] = s.target
+        out[lay["opening"]] = d.qpos[self._finger_qadr[0]] + d.qpos[self._finger_qadr[1]]
+        out[lay["closed_command"]] = float(self._closed)
+        out[lay["object_pos"]] = obj
+        out[lay["object_quat"]] = self.objects.quaternion(d)
+        out[lay["object_rel"]] = obj - s.tool
+        out[lay["finger_contacts"]] = (float(s.left_contact), float(s.right_contact))
+        return out.astype(np.float32)
+
+    @property
+    def start_mode(self) -> str:
+        """The current episode's start mode."""
+        return self._start_mode
+
+    # --- rendering -----------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        """Return an RGB frame of the scene camera when ``render_mode="rgb_array"``."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._frame_renderer is None:
+            self._frame_renderer = make_renderer(self.model, *self._render_size)
+        self._frame_renderer.update_scene(self.data, camera="scene")
+        return self._frame_renderer.render().copy()
+
+    def close(self) -> None:
+        """Free the renderers' GL contexts."""
+        if self.camera is not None:
+            self.camera.close()
+            self.camera = None
+        if self._frame_renderer is not None:
+            self._frame_renderer.close()
+            self._frame_renderer = None

@@ -1,0 +1,124 @@
+"""The object manager part: the object's MJCF, and spawning it with randomised properties."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dqnlib.envs.pick._geometry import yaw_quat
+
+OBJECT_BODY = "object"
+OBJECT_GEOM = "object"
+
+
+def _check_range(name: str, value: tuple[float, float] | None, low: float = -np.inf) -> None:
+    if value is None:
+        return
+    if len(value) != 2 or not value[0] <= value[1] or value[0] < low:
+        raise ValueError(f"{name} must be (low, high) with {low} <= low <= high, got {value}")
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """The object (a box) and the ranges it is spawned from.
+
+    Attributes:
+        half_size: nominal half edge of the cube (m); 15 mm fits the 50 mm opening at any yaw.
+        mass: nominal mass (kg).
+        friction: nominal sliding friction.
+        x_range, y_range: spawn area of the object's centre on the table (m, world frame).
+        yaw_range: spawn yaw (rad).
+        half_size_range, mass_range, friction_range: when given, each episode draws the
+            property uniformly from the range (domain randomisation); None keeps the nominal.
+    """
+
+    half_size: float = 0.015
+    mass: float = 0.1
+    friction: float = 1.0
+    x_range: tuple[float, float] = (0.36, 0.50)
+    y_range: tuple[float, float] = (-0.15, 0.15)
+    yaw_range: tuple[float, float] = (-np.pi / 4, np.pi / 4)
+    half_size_range: tuple[float, float] | None = None
+    mass_range: tuple[float, float] | None = None
+    friction_range: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("half_size", "mass", "friction"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("x_range", "y_range", "yaw_range"):
+            _check_range(name, getattr(self, name))
+        for name in ("half_size_range", "mass_range", "friction_range"):
+            _check_range(name, getattr(self, name), low=1e-6)
+
+
+class ObjectManager:
+    """Writes the object into the scene and places it at the start of each episode.
+
+    Holds no random state: every draw comes from the generator passed to ``spawn``.
+    """
+
+    def __init__(self, spec: ObjectSpec | None = None) -> None:
+        self.spec = spec or ObjectSpec()
+        self._ids: tuple[int, int, int, int] | None = None
+
+    def body_xml(self) -> str:
+        """Return the object's MJCF ``<body>`` (for ``<worldbody>``)."""
+        s = self.spec
+        return f"""
+<body name="{OBJECT_BODY}" pos="{np.mean(s.x_range)} {np.mean(s.y_range)} {s.half_size}">
+  <freejoint name="{OBJECT_BODY}"/>
+  <geom name="{OBJECT_GEOM}" type="box" size="{s.half_size} {s.half_size} {s.half_size}"
+        mass="{s.mass}" friction="{s.friction} 0.005 0.0001" condim="4"
+        contype="1" conaffinity="3" rgba="1.0 0.6 0.1 1"/>
+</body>
+"""
+
+    def bind(self, model) -> None:
+        """Look up the object's ids in a compiled model (call once after compiling)."""
+        body = model.body(OBJECT_BODY).id
+        geom = model.geom(OBJECT_GEOM).id
+        joint = model.body_jntadr[body]
+        self._ids = (body, geom, int(model.jnt_qposadr[joint]), int(model.jnt_dofadr[joint]))
+
+    def _require_ids(self) -> tuple[int, int, int, int]:
+        if self._ids is None:
+            raise RuntimeError("call bind(model) before using the object manager")
+        return self._ids
+
+    def spawn(self, model, data, rng: np.random.Generator) -> None:
+        """Draw the object's properties and pose from ``rng`` and write them into model/data.
+
+        Call ``mujoco.mj_forward`` afterwards (the environment does).
+        """
+        body, geom, qadr, vadr = self._require_ids()
+        s = self.spec
+        half = rng.uniform(*s.half_size_range) if s.half_size_range else s.half_size
+        mass = rng.uniform(*s.mass_range) if s.mass_range else s.mass
+        friction = rng.uniform(*s.friction_range) if s.friction_range else s.friction
+        x, y = rng.uniform(*s.x_range), rng.uniform(*s.y_range)
+        yaw = rng.uniform(*s.yaw_range)
+        model.geom_size[geom] = half
+        model.geom_rbound[geom] = half * np.sqrt(3.0)
+        model.geom_aabb[geom, 3:] = half
+        model.geom_friction[geom, 0] = friction
+        model.body_mass[body] = mass
+        model.body_inertia[body] = mass * (2.0 * half) ** 2 / 6.0
+        data.qpos[qadr : qadr + 3] = (x, y, half)
+        data.qpos[qadr + 3 : qadr + 7] = yaw_quat(yaw)
+        data.qvel[vadr : vadr + 6] = 0.0
+
+    def half_size(self, model) -> float:
+        """Current half edge of the object (m)."""
+        return float(model.geom_size[self._require_ids()[1], 0])
+
+    def position(self, data) -> np.ndarray:
+        """Object centre in the world frame (a view into ``data``)."""
+        qadr = self._require_ids()[2]
+        return data.qpos[qadr : qadr + 3]
+
+    def quaternion(self, data) -> np.ndarray:
+        """Object orientation (w, x, y, z) (a view into ``data``)."""
+        qadr = self._require_ids()[2]
+        return data.qpos[qadr + 3 : qadr + 7]

@@ -1,0 +1,184 @@
+"""The robot part: a six-joint arm with VS060-like proportions and a Hand-E-like gripper, in MJCF.
+
+Only primitive geoms. The arm stands at the world origin on the table (z = 0). In the zero pose
+every link points up; joints 2, 3 and 5 pitch about y, joints 1, 4 and 6 roll about the link axis.
+The gripper's two slide fingers are coupled by a joint equality and driven together through a
+fixed tendon (the sum of the two finger strokes, i.e. the opening between the pads) by one
+force-limited position servo, so closing on an object always squeezes it with a bounded force.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dqnlib.envs.pick._geometry import look_at_xyaxes
+
+ARM_JOINTS = ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
+FINGER_JOINTS = ("finger_left", "finger_right")
+PAD_GEOMS = ("pad_left", "pad_right")
+TOOL_SITE = "tool"
+GRIPPER_ACTUATOR = "gripper"
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Dimensions (m), limits and servo gains of the arm and gripper.
+
+    Attributes:
+        base_height: floor to the shoulder joint (VS060: 345 mm).
+        upper_arm: shoulder to elbow (305 mm).
+        forearm: elbow to the wrist pitch joint (300 mm).
+        wrist: wrist pitch joint to the flange (70 mm).
+        finger_stroke: travel of each finger; the opening between the pads is twice this.
+        pad_friction: sliding friction of the finger pads (they win contact priority).
+        grip_force: force limit of the gripper servo (N, on each finger).
+        finger_damping: viscous damping of each finger (N s/m); it caps the closing speed at
+            about grip_force / finger_damping (0.16 m/s), so thin pads cannot tunnel into the box.
+        arm_kp, arm_kv: position and velocity gains of the arm's joint servos.
+        gravity_compensation: cancel gravity on the arm and gripper so the servos track exactly.
+    """
+
+    base_height: float = 0.345
+    upper_arm: float = 0.305
+    forearm: float = 0.300
+    wrist: float = 0.070
+    finger_stroke: float = 0.025
+    pad_friction: float = 1.5
+    grip_force: float = 40.0
+    finger_damping: float = 250.0
+    arm_kp: float = 3000.0
+    arm_kv: float = 120.0
+    gravity_compensation: bool = True
+
+    @property
+    def max_opening(self) -> float:
+        """Largest distance between the two pads (m)."""
+        return 2.0 * self.finger_stroke
+
+    @property
+    def tool_offset(self) -> float:
+        """Distance from the flange to the tool point (the centre between the pads)."""
+        return _PALM_BOTTOM + _PAD_CENTRE
+
+
+# Gripper layout along the flange axis (m from the flange).
+_PALM_BOTTOM = 0.09
+_PAD_CENTRE = 0.038
+_PAD_HALF = (0.011, 0.002, 0.012)
+_FINGER_HALF = (0.011, 0.004, 0.025)
+
+_WRIST_CAMERA = (-0.05, 0.0, 0.06)
+
+# Stiffer than MuJoCo's default, so a 40 N squeeze sinks the pads < 1 mm into the box.
+_PAD_CONTACT = 'solref="0.01 1" solimp="0.95 0.99 0.001"'
+
+# Collision bits: robot geoms collide with the world and the object, never with each other.
+ROBOT_COLLISION = 'contype="2" conaffinity="1"'
+
+
+def arm_body_xml(spec: RobotSpec) -> str:
+    """Return the MJCF ``<body>`` tree of the arm with the gripper (for ``<worldbody>``)."""
+    grav = ' gravcomp="1"' if spec.gravity_compensation else ""
+    half_fore = spec.forearm / 2.0
+    return f"""
+<geom name="base" type="cylinder" size="0.08 0.05" pos="0 0 0.05" rgba="0.3 0.3 0.35 1"
+      {ROBOT_COLLISION}/>
+<body name="link1" pos="0 0 0.1" childclass="robot"{grav}>
+  <joint name="joint1" axis="0 0 1" range="-170 170"/>
+  <inertial pos="0 0 0.1" mass="3" diaginertia="0.03 0.03 0.02"/>
+  <geom type="cylinder" size="0.07 {(spec.base_height - 0.1) / 2:.4f}"
+        pos="0 0 {(spec.base_height - 0.1) / 2:.4f}"/>
+  <body name="link2" pos="0 0 {spec.base_height - 0.1:.4f}"{grav}>
+    <joint name="joint2" axis="0 1 0" range="-120 120"/>
+    <inertial pos="0 0 {spec.upper_arm / 2:.4f}" mass="3" diaginertia="0.03 0.03 0.005"/>
+    <geom type="capsule" fromto="0 0 0 0 0 {spec.upper_arm:.4f}" size="0.05"/>
+    <body name="link3" pos="0 0 {spec.upper_arm:.4f}"{grav}>
+      <joint name="joint3" axis="0 1 0" range="-20 160"/>
+      <inertial pos="0 0 0.07" mass="2" diaginertia="0.01 0.01 0.003"/>
+      <geom type="capsule" fromto="0 0 0 0 0 {half_fore:.4f}" size="0.045"/>
+      <body name="link4" pos="0 0 {half_fore:.4f}"{grav}>
+        <joint name="joint4" axis="0 0 1" range="-270 270"/>
+        <inertial pos="0 0 0.07" mass="1.5" diaginertia="0.006 0.006 0.002"/>
+        <geom type="capsule" fromto="0 0 0 0 0 {half_fore:.4f}" size="0.035"/>
+        <body name="link5" pos="0 0 {half_fore:.4f}"{grav}>
+          <joint name="joint5" axis="0 1 0" range="-120 120"/>
+          <inertial pos="0 0 0.03" mass="0.8" diaginertia="0.001 0.001 0.001"/>
+          <geom type="cylinder" size="0.035 {spec.wrist / 2:.4f}" pos="0 0 {spec.wrist / 2:.4f}"
+               />
+          <body name="link6" pos="0 0 {spec.wrist:.4f}"{grav}>
+            <joint name="joint6" axis="0 0 1" range="-360 360"/>
+            {_gripper_xml(spec)}
+          </body>
+        </body>
+      </body>
+    </body>
+  </body>
+</body>
+"""
+
+
+def _gripper_xml(spec: RobotSpec) -> str:
+    pad_z = _PALM_BOTTOM + _PAD_CENTRE
+    finger_z = _PALM_BOTTOM + _FINGER_HALF[2]
+    fingers = []
+    for name, sign in (("left", 1.0), ("right", -1.0)):
+        fingers.append(f"""
+<body name="finger_{name}" pos="0 0 0">
+  <joint name="finger_{name}" type="slide" axis="0 {sign:g} 0" range="0 {spec.finger_stroke}"
+         damping="{spec.finger_damping}" armature="0.01"/>
+  <inertial pos="0 {sign * 0.008:.4f} {finger_z:.4f}" mass="0.05"
+            diaginertia="1e-5 1e-5 1e-5"/>
+  <geom name="finger_{name}" type="box" size="{_FINGER_HALF[0]} {_FINGER_HALF[1]} {_FINGER_HALF[2]}"
+        pos="0 {sign * (2 * _PAD_HALF[1] + _FINGER_HALF[1]):.4f} {finger_z:.4f}"/>
+  <geom name="pad_{name}" type="box" size="{_PAD_HALF[0]} {_PAD_HALF[1]} {_PAD_HALF[2]}"
+        pos="0 {sign * _PAD_HALF[1]:.4f} {pad_z:.4f}" condim="4" priority="1" {_PAD_CONTACT}
+        friction="{spec.pad_friction} 0.01 0.0001" rgba="0.15 0.15 0.15 1" {ROBOT_COLLISION}/>
+</body>""")
+    return f"""
+<inertial pos="0 0 0.05" mass="0.9" diaginertia="0.001 0.001 0.001"/>
+<geom name="coupling" type="cylinder" size="0.035 0.005" pos="0 0 0.005"/>
+<geom name="palm" type="box" size="0.03 0.045 0.04" pos="0 0 0.05" class="gripper"/>
+<site name="{TOOL_SITE}" pos="0 0 {pad_z:.4f}" size="0.004" rgba="1 0 0 0.6"/>
+<camera name="wrist" pos="{" ".join(map(str, _WRIST_CAMERA))}"
+        xyaxes="{look_at_xyaxes(_WRIST_CAMERA, (0.0, 0.0, 0.2), up=(1.0, 0.0, 0.0))}" fovy="70"/>
+{"".join(fingers)}
+"""
+
+
+def robot_defaults_xml() -> str:
+    """Return the ``<default>`` classes the robot's geoms use."""
+    return f"""
+<default class="robot">
+  <joint armature="0.05" damping="1"/>
+  <geom rgba="0.85 0.85 0.88 1" {ROBOT_COLLISION}/>
+  <default class="gripper">
+    <geom rgba="0.25 0.25 0.3 1"/>
+  </default>
+</default>
+"""
+
+
+def robot_actuators_xml(spec: RobotSpec) -> str:
+    """Return the arm's joint servos and the gripper's opening servo (for ``<actuator>``)."""
+    arm = "\n".join(
+        f'<position name="{j}" joint="{j}" kp="{spec.arm_kp}" kv="{spec.arm_kv}"/>'
+        for j in ARM_JOINTS
+    )
+    grip_kp = 5.0 * spec.grip_force / spec.max_opening
+    return f"""
+{arm}
+<position name="{GRIPPER_ACTUATOR}" tendon="opening" kp="{grip_kp:.1f}"
+          ctrlrange="0 {spec.max_opening}" forcerange="{-spec.grip_force} {spec.grip_force}"/>
+"""
+
+
+def robot_coupling_xml() -> tuple[str, str]:
+    """Return the ``<tendon>`` and ``<equality>`` bodies that couple the two fingers."""
+    tendon = """
+<fixed name="opening">
+  <joint joint="finger_left" coef="1"/>
+  <joint joint="finger_right" coef="1"/>
+</fixed>
+"""
+    equality = '<joint joint1="finger_left" joint2="finger_right" polycoef="0 1 0 0 0"/>'
+    return tendon, equality

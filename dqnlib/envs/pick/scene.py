@@ -1,0 +1,79 @@
+"""Compose the robot, the object, the table, lights and cameras into one MJCF model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dqnlib.envs.pick._geometry import look_at_xyaxes
+from dqnlib.envs.pick.robot import (
+    RobotSpec,
+    arm_body_xml,
+    robot_actuators_xml,
+    robot_coupling_xml,
+    robot_defaults_xml,
+)
+
+TABLE_GEOM = "table"
+MAX_RENDER_SIZE = (480, 640)  # (height, width) of the offscreen buffer
+
+
+@dataclass(frozen=True)
+class PhysicsSpec:
+    """Simulation settings. The defaults hold a squeezed box steadily (see the module docs).
+
+    Attributes:
+        timestep: physics step (s).
+        substeps: physics steps per environment step (20 x 2 ms = 25 Hz control).
+        integrator: "implicit" (implicitfast went unstable squeezing heavier boxes).
+        impratio: ratio of frictional to normal constraint impedance (elliptic cones).
+    """
+
+    timestep: float = 0.002
+    substeps: int = 20
+    integrator: str = "implicit"
+    impratio: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not self.timestep > 0:
+            raise ValueError(f"timestep must be > 0, got {self.timestep}")
+        if self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {self.substeps}")
+        if self.integrator not in ("implicit", "implicitfast", "Euler", "RK4"):
+            raise ValueError(
+                f"integrator must be implicit|implicitfast|Euler|RK4, got {self.integrator}"
+            )
+
+
+SCENE_CAMERA_POS = (0.90, -0.45, 0.50)
+SCENE_CAMERA_TARGET = (0.38, 0.0, 0.13)
+
+
+def scene_xml(robot: RobotSpec, physics: PhysicsSpec, object_body_xml: str) -> str:
+    """Return the complete MJCF document."""
+    tendon, equality = robot_coupling_xml()
+    scene_axes = look_at_xyaxes(SCENE_CAMERA_POS, SCENE_CAMERA_TARGET)
+    return f"""
+<mujoco model="dqnlib_pick">
+  <compiler angle="degree" autolimits="true"/>
+  <option timestep="{physics.timestep}" integrator="{physics.integrator}" cone="elliptic"
+          impratio="{physics.impratio}"/>
+  <visual>
+    <quality shadowsize="0" offsamples="0"/>
+    <global offwidth="{MAX_RENDER_SIZE[1]}" offheight="{MAX_RENDER_SIZE[0]}"/>
+    <headlight ambient="0.4 0.4 0.4" diffuse="0.5 0.5 0.5"/>
+  </visual>
+  <default>{robot_defaults_xml()}</default>
+  <worldbody>
+    <light pos="0.4 -0.3 1.5" dir="0 0.2 -1" castshadow="false" diffuse="0.6 0.6 0.6"/>
+    <geom name="{TABLE_GEOM}" type="plane" size="3 3 0.05" rgba="0.22 0.24 0.27 1"
+          contype="1" conaffinity="2"/>
+    <camera name="scene" pos="{" ".join(map(str, SCENE_CAMERA_POS))}" xyaxes="{scene_axes}"
+            fovy="50"/>
+    {arm_body_xml(robot)}
+    {object_body_xml}
+  </worldbody>
+  <tendon>{tendon}</tendon>
+  <equality>{equality}</equality>
+  <actuator>{robot_actuators_xml(robot)}</actuator>
+</mujoco>
+"""

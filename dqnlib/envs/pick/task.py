@@ -1,0 +1,167 @@
+"""The task part: the thesis' picking reward, stuck detection, start modes and termination.
+
+Reward per step (the thesis' shaping, after its reference [13]):
+
+- not lifted: ``approach_scale * exp(-distance / approach_length)``, a small reward growing
+  exponentially as the tool point nears the object's centre;
+- lifted (both finger pads touch the object and the object does not touch the table):
+  ``lift_scale * (1 + height / target_height)``, larger and growing with the object's height;
+- success: once lifted with ``height > target_height``, ``+success_bonus`` and the episode ends;
+- stuck: ``-stuck_penalty`` added whenever the gripper presses on the table (contact normal force
+  above ``floor_force``) or the tool point is blocked more than ``block_distance`` from its target.
+
+``height`` is how far the object's centre has risen above its resting height on the table.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+START_MODES = ("far", "above", "in_grasp")
+
+
+@dataclass(frozen=True)
+class PickState:
+    """What the task needs to know after a step (all positions in the world frame, metres)."""
+
+    tool: np.ndarray
+    target: np.ndarray
+    object_position: np.ndarray
+    object_height: float
+    left_contact: bool
+    right_contact: bool
+    object_on_table: bool
+    floor_force: float
+
+
+@dataclass(frozen=True)
+class RewardTerms:
+    """One step's reward split into its terms, with the flags that chose them."""
+
+    approach: float
+    lift: float
+    success: float
+    stuck: float
+    lifted: bool
+    is_success: bool
+    is_stuck: bool
+
+    @property
+    def total(self) -> float:
+        """The step's reward."""
+        return self.approach + self.lift + self.success + self.stuck
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """Reward weights, thresholds and start modes of the picking task.
+
+    Attributes:
+        approach_scale, approach_length: approach reward ``scale * exp(-d / length)``.
+        lift_scale: lifted reward ``scale * (1 + height / target_height)``.
+        success_bonus: reward when the lifted object passes ``target_height`` (the episode ends).
+        target_height: rise of the object's centre that counts as picked (m).
+        stuck_penalty: subtracted on each step the arm is stuck.
+        floor_force: gripper-on-table normal force that counts as pressing into the floor (N).
+        block_distance: tool-to-target distance that counts as blocked (m); the tool normally
+            lags its target by about 5 mm.
+        start_weights: relative probability of each start mode (``far``: home pose;
+            ``above``: tool 10 cm above the object; ``in_grasp``: object between open fingers).
+        home: tool point of the ``far`` start (m).
+        above_height: tool height above the object's centre in the ``above`` start (m).
+    """
+
+    approach_scale: float = 1.0
+    approach_length: float = 0.05
+    lift_scale: float = 2.0
+    success_bonus: float = 1000.0
+    target_height: float = 0.10
+    stuck_penalty: float = 5.0
+    floor_force: float = 5.0
+    block_distance: float = 0.03
+    start_weights: Mapping[str, float] | None = None
+    home: tuple[float, float, float] = (0.30, 0.0, 0.30)
+    above_height: float = 0.10
+
+    def __post_init__(self) -> None:
+        for name in ("approach_length", "target_height", "floor_force", "block_distance"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("approach_scale", "lift_scale", "success_bonus", "stuck_penalty"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        weights = self.weights()
+        if any(w < 0 for w in weights.values()) or sum(weights.values()) <= 0:
+            raise ValueError(f"start_weights must be >= 0 with a positive sum, got {weights}")
+
+    def weights(self) -> dict[str, float]:
+        """Start-mode weights, every mode present (equal weights by default)."""
+        if self.start_weights is None:
+            return dict.fromkeys(START_MODES, 1.0)
+        unknown = set(self.start_weights) - set(START_MODES)
+        if unknown:
+            raise ValueError(
+                f"start_weights has unknown modes {sorted(unknown)}; use {START_MODES}"
+            )
+        return {mode: float(self.start_weights.get(mode, 0.0)) for mode in START_MODES}
+
+
+class PickTask:
+    """Evaluates the reward and picks start modes; holds no state of its own."""
+
+    def __init__(self, spec: TaskSpec | None = None) -> None:
+        self.spec = spec or TaskSpec()
+        weights = self.spec.weights()
+        total = sum(weights.values())
+        self._modes = list(weights)
+        self._probs = np.array([weights[m] / total for m in self._modes])
+
+    def sample_start_mode(self, rng: np.random.Generator) -> str:
+        """Draw a start mode by the configured weights."""
+        return self._modes[int(rng.choice(len(self._modes), p=self._probs))]
+
+    def start_tool_position(self, mode: str, object_position: np.ndarray) -> np.ndarray:
+        """Where the tool point starts in ``mode`` for an object resting at ``object_position``."""
+        if mode == "far":
+            return np.array(self.spec.home, dtype=float)
+        if mode == "above":
+            return np.asarray(object_position, float) + np.array((0.0, 0.0, self.spec.above_height))
+        if mode == "in_grasp":
+            return np.asarray(object_position, float).copy()
+        raise ValueError(f"mode must be one of {START_MODES}, got {mode!r}")
+
+    def is_lifted(self, state: PickState) -> bool:
+        """Both pads touch the object and the object is off the table."""
+        return state.left_contact and state.right_contact and not state.object_on_table
+
+    def is_stuck(self, state: PickState) -> bool:
+        """The gripper presses on the table, or the tool is blocked far from its target."""
+        blocked = math.dist(state.target, state.tool) > self.spec.block_distance
+        return state.floor_force > self.spec.floor_force or blocked
+
+    def evaluate(self, state: PickState) -> RewardTerms:
+        """Return the step's reward terms for the state after the step."""
+        s = self.spec
+        lifted = self.is_lifted(state)
+        stuck = self.is_stuck(state)
+        success = lifted and state.object_height > s.target_height
+        if lifted:
+            approach = 0.0
+            lift = s.lift_scale * (1.0 + max(state.object_height, 0.0) / s.target_height)
+        else:
+            distance = math.dist(state.object_position, state.tool)
+            approach = s.approach_scale * math.exp(-distance / s.approach_length)
+            lift = 0.0
+        return RewardTerms(
+            approach=approach,
+            lift=lift,
+            success=s.success_bonus if success else 0.0,
+            stuck=-s.stuck_penalty if stuck else 0.0,
+            lifted=lifted,
+            is_success=success,
+            is_stuck=stuck,
+        )
