@@ -1,0 +1,23 @@
+"""Experience replay: storage + sampler (+ n-step accumulator), and the partitioned memory."""
+
+from dqnlib.replay.buffer import Batch, ReplayBuffer
+from dqnlib.replay.nstep import NStepAccumulator
+from dqnlib.replay.partitioned import Partition, PartitionedReplay, route_terminated
+from dqnlib.replay.samplers import PrioritizedSampler, Sampler, UniformSampler
+from dqnlib.replay.storage import ArrayStorage, Storage
+from dqnlib.replay.sum_tree import SumTree
+
+__all__ = [
+    "ArrayStorage",
+    "Batch",
+    "NStepAccumulator",
+    "Partition",
+    "PartitionedReplay",
+    "PrioritizedSampler",
+    "ReplayBuffer",
+    "Sampler",
+    "Storage",
+    "SumTree",
+    "UniformSampler",
+    "route_terminated",
+]

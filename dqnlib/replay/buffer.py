@@ -1,0 +1,208 @@
+"""`ReplayBuffer`: input checks + n-step accumulator + storage + sampler, and its `Batch`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dqnlib.replay.nstep import NStepAccumulator
+from dqnlib.replay.samplers import Sampler, UniformSampler
+from dqnlib.replay.storage import ArrayStorage, Storage
+
+
+@dataclass(slots=True)
+class Batch:
+    """A sampled batch; every field has leading dim batch_size.
+
+    discount = gamma^m * (1 - terminated) for the m steps summed in reward; weights are the
+    importance weights (float32, ones for uniform sampling); indices go back to
+    `update_priorities`.
+    """
+
+    obs: np.ndarray
+    action: np.ndarray
+    reward: np.ndarray
+    discount: np.ndarray
+    next_obs: np.ndarray
+    weights: np.ndarray
+    indices: np.ndarray
+
+
+def check_batch_size(batch_size: int) -> None:
+    """batch_size must be an int > 0."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)):
+        raise TypeError(f"batch_size must be an int, got {batch_size!r}")
+    if batch_size <= 0:
+        raise ValueError(f"batch_size must be > 0, got {batch_size}")
+
+
+class ReplayBuffer:
+    """Experience replay for vector envs: n-step returns on add, a pluggable sampler.
+
+    `add` takes arrays with leading dim num_envs; `next_obs` must be the true next observation
+    (the final one when an episode ends). Sampling is with replacement. `seed` seeds the
+    default uniform sampler (ignored when `sampler` is given).
+    """
+
+    def __init__(
+        self,
+        capacity: int,
+        observation_shape: Sequence[int],
+        observation_dtype: np.typing.DTypeLike,
+        *,
+        num_envs: int = 1,
+        n_step: int = 1,
+        gamma: float = 0.99,
+        sampler: Sampler | None = None,
+        storage: Storage | None = None,
+        action_dtype: np.typing.DTypeLike = np.int64,
+        action_shape: Sequence[int] = (),
+        seed: int | np.random.Generator | None = None,
+    ) -> None:
+        if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)):
+            raise TypeError(f"capacity must be an int, got {capacity!r}")
+        if capacity <= 0:
+            raise ValueError(f"capacity must be > 0, got {capacity}")
+        self.capacity = int(capacity)
+        self.observation_shape = tuple(int(d) for d in observation_shape)
+        self.observation_dtype = np.dtype(observation_dtype)
+        self.action_shape = tuple(int(d) for d in action_shape)
+        self.action_dtype = np.dtype(action_dtype)
+        self.num_envs = num_envs
+        self.accumulator = NStepAccumulator(num_envs, n_step, gamma)
+        if storage is None:
+            storage = ArrayStorage(
+                self.capacity,
+                self.observation_shape,
+                self.observation_dtype,
+                action_shape=self.action_shape,
+                action_dtype=self.action_dtype,
+            )
+        elif storage.capacity != self.capacity:
+            raise ValueError(f"storage: capacity {storage.capacity} != capacity {capacity}")
+        self.storage = storage
+        self.sampler: Sampler = UniformSampler(seed) if sampler is None else sampler
+
+    def __len__(self) -> int:
+        return len(self.storage)
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        *,
+        key: np.ndarray | Sequence[Any] | None = None,
+        flags: Mapping[str, np.ndarray] | None = None,
+    ) -> None:
+        """Add one vector step; completed n-step transitions go to storage."""
+        transitions = self.accumulate(
+            obs, action, reward, next_obs, terminated, truncated, key=key, flags=flags
+        )
+        if transitions is not None:
+            self.store(transitions)
+
+    def accumulate(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        *,
+        key: np.ndarray | Sequence[Any] | None = None,
+        flags: Mapping[str, np.ndarray] | None = None,
+    ) -> dict[str, np.ndarray] | None:
+        """Check one vector step and run the n-step accumulator (nothing is stored)."""
+        e = self.num_envs
+        obs = self._check_obs("obs", obs)
+        next_obs = self._check_obs("next_obs", next_obs)
+        action = np.asarray(action)
+        if action.shape != (e, *self.action_shape):
+            raise ValueError(f"action: shape {action.shape}, expected {(e, *self.action_shape)}")
+        if not np.can_cast(action.dtype, self.action_dtype, casting="same_kind"):
+            raise ValueError(f"action: dtype {action.dtype} does not fit {self.action_dtype}")
+        reward = np.asarray(reward, dtype=np.float64)
+        if reward.shape != (e,):
+            raise ValueError(f"reward: shape {reward.shape}, expected ({e},)")
+        if not np.all(np.isfinite(reward)):
+            raise ValueError(f"reward: must be finite, got {reward}")
+        terminated = self._check_bool("terminated", terminated)
+        truncated = self._check_bool("truncated", truncated)
+        if key is not None:
+            key = np.asarray(key)
+            if key.shape != (e,):
+                raise ValueError(f"key: shape {key.shape}, expected ({e},)")
+        if flags is not None:
+            flags = {name: self._check_bool(f"flags[{name!r}]", f) for name, f in flags.items()}
+        return self.accumulator.add(
+            obs, action, reward, next_obs, terminated, truncated, key=key, flags=flags
+        )
+
+    def _check_obs(self, name: str, value: np.ndarray) -> np.ndarray:
+        value = np.asarray(value)
+        expected = (self.num_envs, *self.observation_shape)
+        if value.shape != expected:
+            raise ValueError(f"{name}: shape {value.shape}, expected {expected}")
+        if not np.can_cast(value.dtype, self.observation_dtype, casting="same_kind"):
+            raise ValueError(f"{name}: dtype {value.dtype} does not fit {self.observation_dtype}")
+        return value.astype(self.observation_dtype, copy=False)
+
+    def _check_bool(self, name: str, value: np.ndarray) -> np.ndarray:
+        value = np.asarray(value)
+        if value.shape != (self.num_envs,):
+            raise ValueError(f"{name}: shape {value.shape}, expected ({self.num_envs},)")
+        return value.astype(bool, copy=False)
+
+    def store(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Write accumulated transitions to storage, tell the sampler; return the slots."""
+        slots = self.storage.add(transitions)
+        self.sampler.on_add(slots)
+        return slots
+
+    def sample(self, batch_size: int, step: int = 0) -> Batch:
+        """Draw a batch (with replacement); `step` drives annealed samplers (PER beta)."""
+        size = len(self.storage)
+        if not (type(batch_size) is int and batch_size > 0):
+            check_batch_size(batch_size)
+        if size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        indices, weights = self.sampler.sample(size, batch_size, step)
+        data = self.storage.get(indices)
+        return Batch(
+            data["obs"],
+            data["action"],
+            data["reward"],
+            data["discount"],
+            data["next_obs"],
+            weights,
+            indices,
+        )
+
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        """Give sampled slots priority |td_error| (no-op for uniform sampling)."""
+        td_errors = np.asarray(td_errors, dtype=np.float64)
+        if np.shape(indices) != td_errors.shape:
+            raise ValueError(f"td_errors: shape {td_errors.shape} != indices {np.shape(indices)}")
+        self.sampler.update_priorities(np.asarray(indices, dtype=np.int64), np.abs(td_errors))
+
+    def state_dict(self) -> dict[str, Any]:
+        """Storage, sampler and pending n-step windows."""
+        return {
+            "storage": self.storage.state_dict(),
+            "sampler": self.sampler.state_dict(),
+            "accumulator": self.accumulator.state_dict(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore what `state_dict` returned into a buffer built with the same arguments."""
+        self.storage.load_state_dict(state["storage"])
+        self.sampler.load_state_dict(state["sampler"])
+        self.accumulator.load_state_dict(state["accumulator"])

@@ -1,0 +1,189 @@
+"""n-step returns, computed once per vector step for every env at the same time."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+#: Keys the accumulator emits besides the user's flags (flag names may not reuse them).
+TRANSITION_KEYS = (
+    "obs",
+    "action",
+    "reward",
+    "discount",
+    "next_obs",
+    "terminated",
+    "env_id",
+    "episode_start",
+    "key",
+)
+
+
+class NStepAccumulator:
+    """Per-env windows of the last `n_step` steps, turned into n-step transitions.
+
+    `add` returns the completed transitions (a dict of arrays, env-major and in time order per
+    env) or None. Each has reward = sum_k gamma^k r_k over the m <= n_step steps summed,
+    discount = gamma^m * (1 - terminated), next_obs = the observation m steps later, `key` from
+    the window's first step and each flag OR-ed over the window. A terminated or truncated env
+    flushes all its pending windows (truncated ones keep bootstrapping from the final
+    observation). The first add fixes whether `key` is given and which flags exist.
+    """
+
+    def __init__(self, num_envs: int, n_step: int, gamma: float) -> None:
+        for name, value in (("num_envs", num_envs), ("n_step", n_step)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        self.num_envs, self.n_step, self.gamma = int(num_envs), int(n_step), float(gamma)
+        # powers[j, k] = gamma^(k - j) for k >= j: row j sums a window starting at j.
+        offsets = np.arange(self.n_step)[None, :] - np.arange(self.n_step)[:, None]
+        self._powers = np.where(offsets >= 0, self.gamma ** np.maximum(offsets, 0), 0.0)
+        self._episode_start = np.ones(self.num_envs, dtype=bool)
+        self._head = np.zeros(self.num_envs, dtype=np.int64)
+        self._count = np.zeros(self.num_envs, dtype=np.int64)
+        self._pending: dict[str, np.ndarray] = {}
+        self._flags: dict[str, np.ndarray] = {}
+        self._spec: tuple[bool, tuple[str, ...]] | None = None
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        key: np.ndarray | None = None,
+        flags: Mapping[str, np.ndarray] | None = None,
+    ) -> dict[str, np.ndarray] | None:
+        """Push one vector step (leading dim num_envs); return the completed transitions."""
+        flags = {} if flags is None else dict(flags)
+        self._check_spec(key, flags)
+        terminated = np.asarray(terminated, dtype=bool)
+        done = terminated | np.asarray(truncated, dtype=bool)
+        if self.n_step == 1:
+            out = {
+                "obs": obs,
+                "action": action,
+                "reward": np.asarray(reward, dtype=np.float64),
+                "discount": self.gamma * (1.0 - terminated),
+                "next_obs": next_obs,
+                "terminated": terminated,
+                "env_id": np.arange(self.num_envs),
+                "episode_start": self._episode_start,
+            }
+            if key is not None:
+                out["key"] = np.asarray(key)
+            out.update({name: np.asarray(f, dtype=bool) for name, f in flags.items()})
+            self._episode_start = done
+            return out
+        return self._add_window(obs, action, reward, next_obs, terminated, done, key, flags)
+
+    def _add_window(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        done: np.ndarray,
+        key: np.ndarray | None,
+        flags: dict[str, np.ndarray],
+    ) -> dict[str, np.ndarray] | None:
+        n, rows = self.n_step, np.arange(self.num_envs)
+        step = {"obs": obs, "action": action, "reward": reward, "start": self._episode_start}
+        if key is not None:
+            step["key"] = np.asarray(key)
+        self._allocate(step, flags)
+        write = (self._head + self._count) % n
+        for name, value in step.items():
+            self._pending[name][rows, write] = value
+        for name, value in flags.items():
+            self._flags[name][rows, write] = value
+        self._count += 1
+        self._episode_start = done
+
+        window = np.arange(n)[None, :]
+        filled = window < self._count[:, None]
+        full = self._count == n
+        emit = filled & (done[:, None] | ((window == 0) & full[:, None]))
+        env, start = np.nonzero(emit)
+        if len(env) == 0:
+            return None
+        slots = (self._head[:, None] + window) % n  # [env, j] -> ring slot of window step j
+        rewards = np.where(filled, self._pending["reward"][rows[:, None], slots], 0.0)
+        returns = rewards @ self._powers.T  # returns[e, j] = sum_k gamma^k r[e, j + k]
+        summed = self._count[env] - start
+        src = slots[env, start]
+        out = {
+            "obs": self._pending["obs"][env, src],
+            "action": self._pending["action"][env, src],
+            "reward": returns[env, start],
+            "discount": self.gamma**summed * (1.0 - terminated[env]),
+            "next_obs": next_obs[env],
+            "terminated": terminated[env],
+            "env_id": env,
+            "episode_start": self._pending["start"][env, src],
+        }
+        if key is not None:
+            out["key"] = self._pending["key"][env, src]
+        for name, pending in self._flags.items():
+            inside = pending[rows[:, None], slots] & filled
+            suffix_or = np.logical_or.accumulate(inside[:, ::-1], axis=1)[:, ::-1]
+            out[name] = suffix_or[env, start]
+        self._head = np.where(full & ~done, (self._head + 1) % n, np.where(done, 0, self._head))
+        self._count = np.where(done, 0, np.where(full, n - 1, self._count))
+        return out
+
+    def _check_spec(self, key: np.ndarray | None, flags: dict[str, np.ndarray]) -> None:
+        spec = (key is not None, tuple(sorted(flags)))
+        clash = set(flags) & set(TRANSITION_KEYS)
+        if clash:
+            raise ValueError(f"flags: names {sorted(clash)} are reserved transition keys")
+        if self._spec is None:
+            self._spec = spec
+        elif spec[0] != self._spec[0]:
+            raise ValueError("key: give a key on every add or on none")
+        elif spec[1] != self._spec[1]:
+            raise ValueError(f"flags: expected names {list(self._spec[1])}, got {list(spec[1])}")
+
+    def _allocate(self, step: dict[str, np.ndarray], flags: dict[str, np.ndarray]) -> None:
+        shape = (self.num_envs, self.n_step)
+        for name, value in step.items():
+            value = np.asarray(value)
+            dtype = np.float64 if name == "reward" else value.dtype
+            pending = self._pending.get(name)
+            if pending is None:
+                self._pending[name] = np.zeros(shape + value.shape[1:], dtype=dtype)
+            elif name == "key" and value.dtype.itemsize > pending.dtype.itemsize:
+                self._pending[name] = pending.astype(value.dtype)  # wider strings
+        for name in flags:
+            self._flags.setdefault(name, np.zeros(shape, dtype=bool))
+
+    def state_dict(self) -> dict[str, Any]:
+        """Pending windows, episode-start marks and the key/flag spec (copies)."""
+        return {
+            "episode_start": self._episode_start.copy(),
+            "head": self._head.copy(),
+            "count": self._count.copy(),
+            "pending": {name: a.copy() for name, a in self._pending.items()},
+            "flags": {name: a.copy() for name, a in self._flags.items()},
+            "spec": None if self._spec is None else [self._spec[0], list(self._spec[1])],
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore what `state_dict` returned (for the same num_envs and n_step)."""
+        episode_start = np.asarray(state["episode_start"], dtype=bool)
+        if episode_start.shape != (self.num_envs,):
+            raise ValueError(f"state: saved for {episode_start.shape} envs, not {self.num_envs}")
+        self._episode_start = episode_start.copy()
+        self._head = np.asarray(state["head"], dtype=np.int64).copy()
+        self._count = np.asarray(state["count"], dtype=np.int64).copy()
+        self._pending = {name: np.array(a) for name, a in state["pending"].items()}
+        self._flags = {name: np.array(a, dtype=bool) for name, a in state["flags"].items()}
+        spec = state["spec"]
+        self._spec = None if spec is None else (bool(spec[0]), tuple(spec[1]))

@@ -1,0 +1,295 @@
+"""The thesis' partitioned memory: small memories for rare, interesting transitions.
+
+Each batch holds a fixed share from every partition and the rest from the main memory, so rare
+transitions (e.g. failures) are trained on every step without prioritisation's cost.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dqnlib.replay.buffer import Batch, ReplayBuffer, check_batch_size
+from dqnlib.replay.samplers import Sampler, UniformSampler
+from dqnlib.replay.storage import ArrayStorage, gather
+
+Route = Callable[[Mapping[str, np.ndarray]], np.ndarray]
+
+
+def route_terminated(transitions: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Predicate: the n-step transition reached a terminal state (the thesis' failures)."""
+    return np.asarray(transitions["terminated"], dtype=bool)
+
+
+@dataclass(frozen=True)
+class Partition:
+    """A small memory of `capacity` transitions contributing `share` items to every batch.
+
+    share: an int count, or a float fraction of batch_size (rounded down). A transition goes
+    here when `route(transitions)` (a bool array over the n-step transitions) is true for it or
+    its per-env key equals `key`. sampler: None for uniform (drawn together with the other
+    uniform parts in one vectorised draw), or any `Sampler` (e.g. prioritized).
+    """
+
+    name: str
+    capacity: int
+    share: int | float
+    route: Route | None = None
+    key: str | int | None = None
+    sampler: Sampler | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name or self.name == "main":
+            raise ValueError(f"name must be a non-empty str other than 'main', got {self.name!r}")
+        if isinstance(self.capacity, bool) or not isinstance(self.capacity, int):
+            raise TypeError(f"capacity must be an int, got {self.capacity!r}")
+        if self.capacity <= 0:
+            raise ValueError(f"capacity must be > 0, got {self.capacity}")
+        if isinstance(self.share, bool) or not isinstance(self.share, (int, float)):
+            raise TypeError(f"share must be an int count or a float fraction, got {self.share!r}")
+        if isinstance(self.share, int) and self.share < 0:
+            raise ValueError(f"share must be >= 0, got {self.share}")
+        if isinstance(self.share, float) and not 0.0 <= self.share <= 1.0:
+            raise ValueError(f"share as a fraction must be in [0, 1], got {self.share}")
+        if self.route is None and self.key is None:
+            raise ValueError(f"partition {self.name!r}: give a route predicate or a key")
+        if self.route is not None and not callable(self.route):
+            raise TypeError(f"route must be callable, got {self.route!r}")
+
+    def count(self, batch_size: int) -> int:
+        """Items this partition asks for in a batch of `batch_size`."""
+        if isinstance(self.share, int):
+            return self.share
+        return math.floor(self.share * batch_size + 1e-9)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """How a batch of one size is drawn, for the current fill levels."""
+
+    bounds: np.ndarray  # per uniform item: size of its part
+    offsets: np.ndarray  # per uniform item: block row of its part's slot 0
+    others: tuple[tuple[int, int], ...]  # (part, count) drawn by the part's own sampler
+
+
+class PartitionedReplay:
+    """Main memory plus partitions, with the `ReplayBuffer` add/sample API.
+
+    `main` (an empty `ReplayBuffer` with the default `ArrayStorage`) supplies the input checks,
+    the n-step accumulator (run once, before routing) and the main sampler; this object takes it
+    over: all parts live in one array block (one gather per field per batch) and main's storage
+    is replaced by its part of the block. Add through this object, not through main.
+    Each batch holds `share` items from each partition and the rest from main; a partition
+    holding fewer than its share gives what it has and main makes up the shortfall.
+    Batch.indices are block rows (part offset + local slot), so `update_priorities` reaches the
+    right part. Per-env keys must be `main_key` or a partition key. Importance weights are each
+    part's own (ones for uniform parts).
+    """
+
+    def __init__(
+        self,
+        main: ReplayBuffer,
+        partitions: Sequence[Partition],
+        *,
+        main_key: str | int = "main",
+        seed: int | np.random.Generator | None = None,
+    ) -> None:
+        if not isinstance(main, ReplayBuffer):
+            raise TypeError(f"main must be a ReplayBuffer, got {type(main).__name__}")
+        if len(main) != 0:
+            raise ValueError("main must be empty when partitioned")
+        if not isinstance(main.storage, ArrayStorage):
+            raise TypeError(
+                f"main: storage must be ArrayStorage, got {type(main.storage).__name__}"
+            )
+        partitions = list(partitions)
+        if not partitions or not all(isinstance(p, Partition) for p in partitions):
+            raise TypeError("partitions must be a non-empty sequence of Partition")
+        names = [p.name for p in partitions]
+        if len(set(names)) != len(names):
+            raise ValueError(f"partitions: names must be unique, got {names}")
+        keys = [p.key for p in partitions if p.key is not None]
+        if len(set(keys)) != len(keys) or main_key in keys:
+            raise ValueError(f"partitions: keys must be unique and differ from main_key, {keys}")
+        fraction = sum(p.share for p in partitions if isinstance(p.share, float))
+        if fraction > 1.0:
+            raise ValueError(f"share: fractional shares sum to {fraction} > 1")
+        self.main, self.partitions = main, partitions
+        storage = main.storage
+        self._block, storages = ArrayStorage.split(
+            [main.capacity] + [p.capacity for p in partitions],
+            storage.observation_shape,
+            storage.observation_dtype,
+            action_shape=storage.action_shape,
+            action_dtype=storage.action_dtype,
+        )
+        main.storage = storages[0]
+        self._storages = storages
+        self._offsets = np.cumsum([0] + [s.capacity for s in storages[:-1]])
+        self._ends = self._offsets + [s.capacity for s in storages]
+        main_uniform = isinstance(main.sampler, UniformSampler)
+        self._uniform = main.sampler if main_uniform else UniformSampler(seed)
+        self._own_uniform = not main_uniform
+        # samplers[g] is None where part g is drawn by the shared uniform sampler.
+        self._samplers = [None if main_uniform else main.sampler] + [p.sampler for p in partitions]
+        self._known_keys = np.array([main_key, *keys])
+        self._sizes = (0,) * len(storages)
+        self._plans: dict[int, _Plan] = {}
+
+    def __len__(self) -> int:
+        return sum(self._sizes)
+
+    def fill_levels(self) -> dict[str, int]:
+        """Transitions held by main and by each partition."""
+        return {"main": self._sizes[0]} | {
+            p.name: n for p, n in zip(self.partitions, self._sizes[1:], strict=True)
+        }
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        *,
+        key: np.ndarray | Sequence[Any] | None = None,
+        flags: Mapping[str, np.ndarray] | None = None,
+    ) -> None:
+        """Add one vector step: n-step accumulate once, then route each transition."""
+        if key is not None:
+            unknown = ~np.isin(np.asarray(key), self._known_keys)
+            if unknown.any():
+                raise ValueError(
+                    f"key: unknown partition keys {np.unique(np.asarray(key)[unknown]).tolist()},"
+                    f" known: {self._known_keys.tolist()}"
+                )
+        transitions = self.main.accumulate(
+            obs, action, reward, next_obs, terminated, truncated, key=key, flags=flags
+        )
+        if transitions is None:
+            return
+        part = self._route(transitions)
+        for g, storage in enumerate(self._storages):
+            mask = part == g
+            if not mask.any():
+                continue
+            chosen = transitions if mask.all() else {k: v[mask] for k, v in transitions.items()}
+            slots = storage.add(chosen)
+            if self._samplers[g] is not None:
+                self._samplers[g].on_add(slots)
+        sizes = tuple(len(s) for s in self._storages)
+        if sizes != self._sizes:
+            self._sizes, self._plans = sizes, {}
+
+    def _route(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
+        count = len(transitions["obs"])
+        part = np.zeros(count, dtype=np.int64)
+        for g, p in enumerate(self.partitions, start=1):
+            hit = np.zeros(count, dtype=bool)
+            if p.route is not None:
+                hit = np.asarray(p.route(transitions), dtype=bool)
+                if hit.shape != (count,):
+                    raise ValueError(
+                        f"route of {p.name!r} returned shape {hit.shape}, not ({count},)"
+                    )
+            if p.key is not None and "key" in transitions:
+                hit = hit | (transitions["key"] == p.key)
+            part[(part == 0) & hit] = g
+        return part
+
+    def _plan(self, batch_size: int) -> _Plan:
+        check_batch_size(batch_size)
+        wanted = [p.count(batch_size) for p in self.partitions]
+        if sum(wanted) > batch_size:
+            raise ValueError(f"share: partitions want {sum(wanted)} > batch_size {batch_size}")
+        if sum(self._sizes) == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        counts = [min(w, n) for w, n in zip(wanted, self._sizes[1:], strict=True)]
+        counts.insert(0, batch_size - sum(counts))
+        if counts[0] > 0 and self._sizes[0] == 0:
+            raise ValueError(f"main is empty but must supply {counts[0]} items of the batch")
+        uniform = [g for g, s in enumerate(self._samplers) if s is None]
+        sizes = np.array(self._sizes)
+        return _Plan(
+            bounds=np.repeat(sizes[uniform], [counts[g] for g in uniform]),
+            offsets=np.repeat(self._offsets[uniform], [counts[g] for g in uniform]),
+            others=tuple(
+                (g, counts[g]) for g, s in enumerate(self._samplers) if s is not None and counts[g]
+            ),
+        )
+
+    def sample(self, batch_size: int, step: int = 0) -> Batch:
+        """A batch with every partition's share (see the class docstring for shortfall)."""
+        plan = self._plans.get(batch_size)
+        if plan is None:
+            plan = self._plans[batch_size] = self._plan(batch_size)
+        indices = self._uniform.draw(plan.bounds, len(plan.bounds)) + plan.offsets
+        weights = np.ones(len(indices), dtype=np.float32)
+        if plan.others:
+            parts, part_weights = [indices], [weights]
+            for g, count in plan.others:
+                local, w = self._samplers[g].sample(self._sizes[g], count, step)
+                parts.append(local + self._offsets[g])
+                part_weights.append(w)
+            indices, weights = np.concatenate(parts), np.concatenate(part_weights)
+        data = gather(self._block, indices)
+        return Batch(
+            data["obs"],
+            data["action"],
+            data["reward"],
+            data["discount"],
+            data["next_obs"],
+            weights,
+            indices,
+        )
+
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        """Send |td_error| to the samplers of the parts the indices belong to."""
+        indices = np.asarray(indices, dtype=np.int64)
+        td_errors = np.asarray(td_errors, dtype=np.float64)
+        if indices.shape != td_errors.shape:
+            raise ValueError(f"td_errors: shape {td_errors.shape} != indices {indices.shape}")
+        if len(indices) and (indices.min() < 0 or indices.max() >= self._ends[-1]):
+            raise ValueError(f"indices must be block rows in [0, {self._ends[-1]})")
+        part = np.searchsorted(self._ends, indices, side="right")
+        for g, sampler in enumerate(self._samplers):
+            mask = part == g
+            if sampler is not None and mask.any():
+                sampler.update_priorities(indices[mask] - self._offsets[g], np.abs(td_errors[mask]))
+
+    def state_dict(self) -> dict[str, Any]:
+        """Main buffer, each partition's storage and sampler, the shared uniform sampler."""
+        return {
+            "main": self.main.state_dict(),
+            "partitions": [
+                {
+                    "storage": storage.state_dict(),
+                    "sampler": None if sampler is None else sampler.state_dict(),
+                }
+                for storage, sampler in zip(self._storages[1:], self._samplers[1:], strict=True)
+            ],
+            "uniform": self._uniform.state_dict() if self._own_uniform else None,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore what `state_dict` returned into one built with the same arguments."""
+        if len(state["partitions"]) != len(self.partitions):
+            raise ValueError(
+                f"state: {len(state['partitions'])} partitions saved, not {len(self.partitions)}"
+            )
+        self.main.load_state_dict(state["main"])
+        for storage, sampler, saved in zip(
+            self._storages[1:], self._samplers[1:], state["partitions"], strict=True
+        ):
+            storage.load_state_dict(saved["storage"])
+            if sampler is not None:
+                sampler.load_state_dict(saved["sampler"])
+        if self._own_uniform:
+            self._uniform.load_state_dict(state["uniform"])
+        self._sizes, self._plans = tuple(len(s) for s in self._storages), {}

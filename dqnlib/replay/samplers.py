@@ -1,0 +1,174 @@
+"""Which stored slots a batch uses: the `Sampler` protocol, uniform and prioritized samplers."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from dqnlib.replay.sum_tree import SumTree
+from dqnlib.schedules import Constant, Linear
+
+RandomSource = int | np.random.Generator | None
+
+#: Default PER beta: annealed from 0.4 to 1.0 over the first 100k steps (Schaul et al. 2016).
+DEFAULT_BETA = Linear(0.4, 1.0, 100_000)
+
+
+@runtime_checkable
+class Sampler(Protocol):
+    """Chooses slots of a storage and their importance weights.
+
+    `on_add(indices)`: these slots were (re)written. `sample(size, batch_size, step)`: draw
+    `batch_size` slots from [0, size) and return (int64 indices, float32 weights).
+    `update_priorities(indices, priorities)`: non-negative priorities (e.g. |td error|) for
+    sampled slots; samplers without priorities ignore it.
+    """
+
+    def on_add(self, indices: np.ndarray) -> None: ...
+
+    def sample(self, size: int, batch_size: int, step: int) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+
+
+def make_rng(seed: RandomSource) -> np.random.Generator:
+    """A Generator from a seed, None (fresh entropy) or an existing Generator (used as is)."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+        raise TypeError(f"seed must be an int, a numpy Generator or None, got {seed!r}")
+    return np.random.default_rng(seed)
+
+
+class UniformSampler:
+    """Every stored slot equally likely, with replacement; weights are all ones."""
+
+    def __init__(self, seed: RandomSource = None) -> None:
+        self._rng = make_rng(seed)
+
+    def draw(self, bounds: np.ndarray | int, size: int) -> np.ndarray:
+        """`size` integers, item i uniform in [0, bounds[i]) (bounds may be one int).
+
+        One vectorised draw: floor(u * bound) with u a float64 in [0, 1), whose bias is below
+        bound / 2**53.
+        """
+        return (self._rng.random(size) * bounds).astype(np.int64)
+
+    def on_add(self, indices: np.ndarray) -> None:
+        """Nothing to track."""
+
+    def sample(self, size: int, batch_size: int, step: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """`batch_size` slots uniform in [0, size)."""
+        return self.draw(size, batch_size), np.ones(batch_size, dtype=np.float32)
+
+    def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None:
+        """Uniform sampling has no priorities."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """The generator state."""
+        return {"rng": self._rng.bit_generator.state}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore the generator state."""
+        self._rng.bit_generator.state = state["rng"]
+
+
+class PrioritizedSampler:
+    """Proportional prioritized replay (Schaul et al. 2016).
+
+    Slot i is drawn with P(i) = p_i^alpha / sum_k p_k^alpha where p_i = priority + eps; new
+    slots get the largest p^alpha seen so far (1.0 before any update). The batch is stratified:
+    one draw from each of `batch_size` equal segments of the total. Importance weights are
+    w_i = (N * P(i))^-beta, normalised by the largest weight IN THE BATCH (so max w = 1), with
+    N = size and beta = beta(step). The sum tree grows to fit the largest slot seen.
+    """
+
+    def __init__(
+        self,
+        alpha: float = 0.6,
+        beta: float | Callable[[int], float] = DEFAULT_BETA,
+        eps: float = 1e-6,
+        seed: RandomSource = None,
+    ) -> None:
+        if not (np.isfinite(alpha) and alpha >= 0):
+            raise ValueError(f"alpha must be finite and >= 0, got {alpha!r}")
+        if not (np.isfinite(eps) and eps >= 0):
+            raise ValueError(f"eps must be finite and >= 0, got {eps!r}")
+        if isinstance(beta, (int, float)) and not isinstance(beta, bool):
+            beta = Constant(float(beta))
+        if not callable(beta):
+            raise TypeError(f"beta must be a float or a schedule step -> float, got {beta!r}")
+        self.alpha, self.eps, self.beta = float(alpha), float(eps), beta
+        self._rng = make_rng(seed)
+        self._tree = SumTree(1)
+        self._tree.max_value = 1.0
+        self._seen = 0  # 1 + largest slot added
+
+    def on_add(self, indices: np.ndarray) -> None:
+        """New or overwritten slots get the max priority seen so far."""
+        indices = np.asarray(indices, dtype=np.int64)
+        if len(indices) == 0:
+            return
+        top = int(indices.max())
+        if top >= self._tree.capacity:
+            self._grow(top + 1)
+        self._seen = max(self._seen, top + 1)
+        self._tree.update(indices, np.full(len(indices), self._tree.max_value))
+
+    def _grow(self, needed: int) -> None:
+        old = self._tree
+        self._tree = SumTree(max(needed, 2 * old.capacity))
+        self._tree.update(np.arange(old.capacity), old.get(np.arange(old.capacity)))
+        self._tree.max_value = old.max_value
+
+    def sample(self, size: int, batch_size: int, step: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Stratified proportional draw from slots [0, size); returns (indices, weights)."""
+        if size > self._seen:
+            raise ValueError(f"size {size} exceeds the {self._seen} slots added to the sampler")
+        total = self._tree.total
+        targets = (np.arange(batch_size) + self._rng.random(batch_size)) * (total / batch_size)
+        indices = self._tree.find_prefix_sum(targets)
+        beta = float(self.beta(step))
+        if not (np.isfinite(beta) and beta >= 0):
+            raise ValueError(f"beta must be finite and >= 0, got {beta!r} at step {step}")
+        probabilities = self._tree.get(indices) / total
+        weights = (size * probabilities) ** -beta
+        return indices, (weights / weights.max()).astype(np.float32)
+
+    def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None:
+        """Set p = priorities + eps for sampled slots (priorities finite and >= 0)."""
+        indices = np.asarray(indices, dtype=np.int64)
+        priorities = np.asarray(priorities, dtype=np.float64)
+        if indices.shape != priorities.shape:
+            raise ValueError(f"priorities: shape {priorities.shape} != indices {indices.shape}")
+        if len(indices) and (indices.min() < 0 or indices.max() >= self._seen):
+            raise ValueError(f"indices must be slots already added, in [0, {self._seen})")
+        if not np.all(np.isfinite(priorities)) or (len(priorities) and priorities.min() < 0):
+            raise ValueError("priorities must be finite and >= 0 (got NaN, inf or negative)")
+        self._tree.update(indices, (priorities + self.eps) ** self.alpha)
+
+    def priorities(self, indices: np.ndarray) -> np.ndarray:
+        """Stored p^alpha at `indices`."""
+        return self._tree.get(indices)
+
+    def state_dict(self) -> dict[str, Any]:
+        """Tree leaves, max priority, slot count and generator state."""
+        return {
+            "tree": self._tree.state_dict(),
+            "seen": self._seen,
+            "rng": self._rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore what `state_dict` returned."""
+        leaves = len(state["tree"]["leaves"])
+        self._tree = SumTree(leaves)
+        self._tree.load_state_dict(state["tree"])
+        self._seen = int(state["seen"])
+        self._rng.bit_generator.state = state["rng"]

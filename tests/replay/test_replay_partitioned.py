@@ -1,0 +1,219 @@
+"""Partitioned memory: exact shares, routing by predicate and key, shortfall, wrap, state."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dqnlib.replay import (
+    Partition,
+    PartitionedReplay,
+    PrioritizedSampler,
+    ReplayBuffer,
+    route_terminated,
+)
+
+
+def make(partitions, n_step=1, num_envs=1, main_capacity=50, **kwargs):
+    main = ReplayBuffer(
+        main_capacity,
+        (1,),
+        np.float32,
+        num_envs=num_envs,
+        n_step=n_step,
+        gamma=0.5,
+        seed=0,
+        **kwargs,
+    )
+    return PartitionedReplay(main, partitions, seed=0)
+
+
+def add(buf, values, term=None, key=None, num_envs=1):
+    for v in values:
+        obs = np.full((num_envs, 1), v, np.float32)
+        terminated = np.full(num_envs, bool(term and term(v)))
+        buf.add(
+            obs,
+            np.zeros(num_envs, int),
+            np.ones(num_envs),
+            obs + 0.5,
+            terminated,
+            np.zeros(num_envs, bool),
+            key=key,
+        )
+
+
+def parts_of(buf, indices):
+    return np.searchsorted(buf._ends, indices, side="right")
+
+
+def test_exact_counts_per_partition_in_every_batch():
+    big = Partition("big", 10, 3, route=lambda t: t["obs"][:, 0] >= 100)
+    odd = Partition("odd", 10, 0.25, route=lambda t: t["obs"][:, 0] % 2 == 1)
+    buf = make([big, odd])
+    add(buf, range(20))
+    add(buf, range(100, 105))
+    assert buf.fill_levels() == {"main": 10, "big": 5, "odd": 10}
+    for _ in range(20):
+        batch = buf.sample(16)
+        part = parts_of(buf, batch.indices)
+        assert np.bincount(part, minlength=3).tolist() == [9, 3, 4]
+        obs = batch.obs[:, 0]
+        assert np.all(obs[part == 1] >= 100)
+        assert np.all(obs[part == 2] % 2 == 1) and np.all(obs[part == 2] < 100)
+        assert np.all(obs[part == 0] % 2 == 0) and np.all(obs[part == 0] < 100)
+        assert np.array_equal(batch.next_obs, batch.obs + 0.5)
+
+
+def test_route_terminated_gets_n_step_transitions_accumulated_once():
+    buf = make([Partition("fail", 10, 2, route=route_terminated)], n_step=3)
+    add(buf, range(6), term=lambda v: v == 5)  # one episode of 6 steps, terminal at the end
+    assert buf.fill_levels() == {"main": 3, "fail": 3}
+    batch = buf.sample(40)
+    fail = parts_of(buf, batch.indices) == 1
+    assert fail.sum() == 2
+    assert np.all(batch.discount[fail] == 0.0)
+    assert set(batch.obs[fail, 0].tolist()) <= {3.0, 4.0, 5.0}
+    assert set(batch.reward[~fail].tolist()) == {1.75}  # 1 + 0.5 + 0.25, three steps summed
+    assert set(batch.obs[~fail, 0].tolist()) == {0.0, 1.0, 2.0}
+
+
+def test_routing_by_key_first_match_wins_and_unknown_key_raises():
+    first = Partition("first", 5, 1, route=lambda t: t["obs"][:, 0] == 0)
+    keyed = Partition("keyed", 5, 1, key="success")
+    buf = make([first, keyed], num_envs=2)
+    add(buf, [0, 1, 2], key=np.array(["main", "success"]), num_envs=2)
+    assert buf.fill_levels() == {"main": 2, "first": 2, "keyed": 2}
+    with pytest.raises(ValueError, match="key"):
+        add(buf, [3], key=np.array(["main", "sucess"]), num_envs=2)
+
+
+def test_fractional_share_rounds_down():
+    part = Partition("x", 5, 0.3, route=route_terminated)
+    assert [part.count(b) for b in (1, 3, 9, 10, 64)] == [0, 0, 2, 3, 19]
+
+
+def test_shortfall_comes_from_main():
+    buf = make([Partition("rare", 5, 4, route=lambda t: t["obs"][:, 0] == 7)])
+    add(buf, range(10))
+    batch = buf.sample(8)
+    part = parts_of(buf, batch.indices)
+    assert len(batch.indices) == 8 and part.sum() == 1
+    assert batch.obs[part == 1, 0].tolist() == [7.0]
+
+
+def test_partition_capacity_wraps_around():
+    buf = make([Partition("small", 3, 2, route=lambda t: t["obs"][:, 0] >= 10)])
+    add(buf, [1, 10, 11, 12, 13, 14])
+    assert buf.fill_levels() == {"main": 1, "small": 3}
+    seen = set()
+    for _ in range(30):
+        batch = buf.sample(4)
+        seen |= set(batch.obs[parts_of(buf, batch.indices) == 1, 0].tolist())
+    assert seen == {12.0, 13.0, 14.0}
+
+
+def test_update_priorities_reach_the_right_part():
+    per = PrioritizedSampler(alpha=1.0, beta=1.0, eps=0.0, seed=0)
+    buf = make([Partition("p", 4, 2, route=lambda t: t["obs"][:, 0] >= 10, sampler=per)])
+    add(buf, [0, 1, 10, 11])
+    offset = buf._offsets[1]
+    buf.update_priorities(np.array([0, offset, offset + 1]), np.array([5.0, 0.0, -2.0]))
+    assert per.priorities(np.arange(2)).tolist() == [0.0, 2.0]
+    batch = buf.sample(6)
+    assert np.all(batch.obs[parts_of(buf, batch.indices) == 1, 0] == 11.0)
+    with pytest.raises(ValueError, match="indices"):
+        buf.update_priorities(np.array([10_000]), np.array([1.0]))
+
+
+def test_prioritized_main_with_uniform_partition():
+    buf = make(
+        [Partition("p", 4, 1, route=lambda t: t["obs"][:, 0] >= 10)],
+        sampler=PrioritizedSampler(alpha=1.0, beta=1.0, eps=0.0, seed=0),
+    )
+    add(buf, [0, 1, 10])
+    buf.update_priorities(np.array([0, 1]), np.array([0.0, 1.0]))
+    batch = buf.sample(10)
+    part = parts_of(buf, batch.indices)
+    assert batch.obs[part == 0, 0].tolist() == [1.0] * 9 and part.sum() == 1
+
+
+def test_bad_configuration_raises_naming_the_parameter():
+    route = route_terminated
+    with pytest.raises(ValueError, match="share"):
+        make([Partition("a", 5, 0.6, route=route), Partition("b", 5, 0.5, route=route)])
+    buf = make([Partition("a", 5, 6, route=route)])
+    add(buf, [1])
+    with pytest.raises(ValueError, match="share"):
+        buf.sample(4)
+    with pytest.raises(ValueError, match="share"):
+        Partition("a", 5, 1.5, route=route)
+    with pytest.raises(ValueError, match="route"):
+        Partition("a", 5, 1)
+    with pytest.raises(ValueError, match="name"):
+        Partition("main", 5, 1, route=route)
+    with pytest.raises(ValueError, match="names"):
+        make([Partition("a", 5, 1, route=route), Partition("a", 5, 1, route=route)])
+    with pytest.raises(ValueError, match="empty"):
+        make([Partition("a", 5, 1, route=route)]).sample(2)
+    with pytest.raises(ValueError, match="main"):
+        only_partition = make([Partition("a", 5, 1, route=lambda t: np.ones(len(t["obs"]), bool))])
+        add(only_partition, [1])
+        only_partition.sample(2)
+
+
+def test_state_dict_round_trip_samples_the_same_batch():
+    def build():
+        per = PrioritizedSampler(seed=2)
+        return make(
+            [
+                Partition("fail", 5, 2, route=route_terminated, sampler=per),
+                Partition("high", 5, 0.25, route=lambda t: t["obs"][:, 0] > 8),
+            ],
+            n_step=2,
+        )
+
+    buf = build()
+    add(buf, range(12), term=lambda v: v % 4 == 3)
+    buf.update_priorities(buf._offsets[1] + np.arange(3), np.array([1.0, 2.0, 3.0]))
+    restored = build()
+    restored.load_state_dict(buf.state_dict())
+    assert restored.fill_levels() == buf.fill_levels()
+    a, b = buf.sample(8, step=4), restored.sample(8, step=4)
+    for field in ("obs", "action", "reward", "discount", "next_obs", "weights", "indices"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    capacities=st.lists(st.integers(1, 6), min_size=1, max_size=3),
+    shares=st.lists(st.one_of(st.integers(0, 5), st.floats(0.0, 0.5)), min_size=3, max_size=3),
+    steps=st.integers(1, 30),
+    batch_size=st.integers(1, 12),
+    seed=st.integers(0, 1000),
+)
+def test_counts_are_honoured_for_random_configurations(capacities, shares, steps, batch_size, seed):
+    k = len(capacities)
+    partitions = [
+        Partition(f"p{i}", c, s, route=lambda t, i=i: t["obs"][:, 0] % (k + 1) == i + 1)
+        for i, (c, s) in enumerate(zip(capacities, shares, strict=False))
+    ]
+    if sum(p.share for p in partitions if isinstance(p.share, float)) > 1:
+        return
+    buf = make(partitions, main_capacity=7)
+    values = np.random.default_rng(seed).integers(0, 10, steps)
+    add(buf, values)
+    levels = list(buf.fill_levels().values())
+    assert levels == [
+        min(c, int(np.sum(values % (k + 1) == g))) for g, c in enumerate([7, *capacities])
+    ]
+    wanted = [p.count(batch_size) for p in partitions]
+    counts = [min(w, n) for w, n in zip(wanted, levels[1:], strict=True)]
+    try:
+        batch = buf.sample(batch_size)
+    except ValueError as error:
+        assert sum(wanted) > batch_size or (levels[0] == 0 and sum(counts) < batch_size), error
+        return
+    part = np.bincount(parts_of(buf, batch.indices), minlength=k + 1)
+    assert part[1:].tolist() == counts and part.sum() == batch_size
+    assert np.all(batch.obs[:, 0] % (k + 1) == parts_of(buf, batch.indices))
