@@ -24,6 +24,8 @@ def test_zero_leaves_are_never_found():
     tree = SumTree(4)
     tree.update(np.arange(4), np.array([1.0, 0.0, 0.0, 4.0]))
     assert tree.find_prefix_sum(np.array([0.5, 1.0, 1.5, 4.99, 5.0])).tolist() == [0, 3, 3, 3, 3]
+    tree.update(np.arange(4), np.array([1.0, 4.0, 0.0, 0.0]))  # empty right half
+    assert tree.find_prefix_sum(np.array([4.999, 5.0, 6.0])).tolist() == [1, 1, 1]
 
 
 def test_duplicate_indices_last_write_wins_and_max_tracks():
