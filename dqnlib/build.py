@@ -54,9 +54,12 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
 
 
 def make_vec_env(env_id: str, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
-    """``num_envs`` copies of ``make_env(env_id)`` in a synchronous vector env (NEXT_STEP reset)."""
+    """``num_envs`` copies of ``make_env(env_id)`` in a sync vector env that never resets itself."""
     make_env(env_id, **kwargs).close()  # fail early, with a clear message, on a bad id
-    return gym.vector.SyncVectorEnv([lambda: make_env(env_id, **kwargs)] * num_envs)
+    return gym.vector.SyncVectorEnv(
+        [lambda: make_env(env_id, **kwargs)] * num_envs,
+        autoreset_mode=gym.vector.AutoresetMode.DISABLED,
+    )
 
 
 def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> int:

@@ -6,7 +6,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -35,6 +35,8 @@ class TrainState:
     """Wall-clock seconds spent evaluating."""
     next_update_step: int = 0
     """Env step at which the next update phase is due."""
+    dropped: int = 0
+    """Transitions dropped for a non-finite reward or observation."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,8 @@ class LoopSettings:
     """Info field read at each episode start as the replay's partition key (e.g. start_mode)."""
     flag_infos: tuple[str, ...] = ()
     """Info fields passed to the replay as per-step boolean flags (e.g. life_lost)."""
+    nonfinite: Literal["raise", "drop"] = "raise"
+    """A NaN/inf reward or observation: raise naming the step and field, or drop it (counted)."""
 
     def __post_init__(self) -> None:
         for name in ("total_steps", "train_every", "gradient_steps", "log_every_updates"):
@@ -71,6 +75,8 @@ class LoopSettings:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.learning_starts < 0:
             raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        if self.nonfinite not in ("raise", "drop"):
+            raise ValueError(f"nonfinite must be 'raise' or 'drop', got {self.nonfinite!r}")
 
 
 def _info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> np.ndarray:
@@ -84,12 +90,27 @@ def _info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> n
     return np.where(mask, values, fill)
 
 
+class NonFiniteError(ValueError):
+    """The environment returned a NaN or infinite reward or observation."""
+
+
+def _nonfinite_rows(reward: np.ndarray, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-env masks of non-finite rewards and non-finite observations."""
+    bad_reward = ~np.isfinite(reward)
+    if np.issubdtype(next_obs.dtype, np.floating):
+        bad_obs = ~np.isfinite(next_obs).reshape(len(next_obs), -1).all(axis=1)
+    else:
+        bad_obs = np.zeros(len(next_obs), dtype=bool)
+    return bad_reward, bad_obs
+
+
 class Trainer:
     """Runs ``agent`` on the vector env ``env`` for ``settings.total_steps`` transitions.
 
-    The vector env must use gymnasium's default ``NEXT_STEP`` autoreset: the step that ends an
-    episode returns its true final observation (stored, so a truncated episode is bootstrapped
-    from it), and the env's next step is the reset, which is not stored.
+    The vector env must not reset itself (``autoreset_mode=DISABLED``, as
+    ``dqnlib.build.make_vec_env`` makes it): the step that ends an episode returns the true
+    final observation, which is stored (a truncated episode is bootstrapped from it), then the
+    loop resets just the finished envs. ``run()`` may be called again to continue.
     """
 
     def __init__(
@@ -105,9 +126,12 @@ class Trainer:
     ) -> None:
         if not isinstance(env, gym.vector.VectorEnv):
             raise TypeError(f"env must be a gymnasium.vector.VectorEnv, got {type(env).__name__}")
-        mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
-        if mode != gym.vector.AutoresetMode.NEXT_STEP:
-            raise ValueError(f"env autoreset_mode must be NEXT_STEP, got {mode}")
+        mode = env.metadata.get("autoreset_mode")
+        if mode != gym.vector.AutoresetMode.DISABLED:
+            raise ValueError(
+                f"env autoreset_mode must be AutoresetMode.DISABLED (the loop resets finished "
+                f"envs itself), got {mode}; build it with dqnlib.build.make_vec_env"
+            )
         self.agent = agent
         self.env = env
         self.settings = settings
@@ -115,10 +139,16 @@ class Trainer:
         self.logger = logger
         self.seed = seed
         self.progress = sys.stderr.isatty() if progress is None else progress
-        self.state = TrainState(next_update_step=max(settings.learning_starts, 1))
         self.num_envs = env.num_envs
-        self._episode_index = np.arange(self.num_envs)
-        self._episodes_started = self.num_envs
+        self.state = TrainState(next_update_step=max(settings.learning_starts, 1))
+        # Per-env episode state; `obs is None` until the first reset.
+        self.obs: np.ndarray | None = None
+        self.keys: np.ndarray | None = None
+        self.pending_reset = np.zeros(self.num_envs, dtype=bool)
+        self.episode_return = np.zeros(self.num_envs)
+        self.episode_length = np.zeros(self.num_envs, dtype=np.int64)
+        self.episode_index = np.arange(self.num_envs)
+        self.episodes_started = self.num_envs
 
     # ------------------------------------------------------------------ hooks
     def record_eval(self, result: EvalResult) -> None:
@@ -140,63 +170,93 @@ class Trainer:
         for callback in self.callbacks:
             callback.on_eval(self, result)
 
-    def _random_mask(self) -> np.ndarray | None:
-        exploration = self.agent.exploration
-        return None if exploration is None else exploration.random_env_mask(self._episode_index)
-
     # ------------------------------------------------------------------- loop
     def run(self) -> TrainState:
         """Train until ``total_steps`` transitions or a callback stops the run."""
         s, state, agent = self.settings, self.state, self.agent
-        obs, info = self.env.reset(seed=self.seed)
-        keys = _info_column(info, s.key_info, self.num_envs, None) if s.key_info else None
-        ep_return = np.zeros(self.num_envs)
-        ep_length = np.zeros(self.num_envs, dtype=np.int64)
-        resetting = np.zeros(self.num_envs, dtype=bool)
-        random_mask = self._random_mask()
+        if self.obs is None:
+            self.obs, info = self.env.reset(seed=self.seed)
+            self.keys = self._keys(info, None, np.ones(self.num_envs, dtype=bool))
+        elif self.pending_reset.any():
+            self._reset_finished()
         for callback in self.callbacks:
             callback.on_training_start(self)
-        bar = tqdm(total=s.total_steps, disable=not self.progress, unit="step", smoothing=0.05)
+        bar = tqdm(total=s.total_steps, initial=state.step, disable=not self.progress, unit="step")
         clock = time.perf_counter()
         while state.step < s.total_steps and not state.stop:
-            actions = agent.act(obs, state.step, random_mask)
+            exploration = agent.exploration
+            random_mask = exploration.random_env_mask(self.episode_index) if exploration else None
+            actions = agent.act(self.obs, state.step, random_mask)
             next_obs, reward, terminated, truncated, info = self.env.step(actions)
-            valid = ~resetting
-            n_valid = int(valid.sum())
+            done = terminated | truncated
+            keep = self._check_finite(reward, next_obs)
+            if keep is not None:  # drop mode: cut those envs' episodes, store the rest
+                done = done | ~keep
+                truncated = truncated | ~keep
             flags = {name: _info_column(info, name, self.num_envs, False) for name in s.flag_infos}
             agent.replay.add(
-                obs, actions, reward, next_obs, terminated, truncated,
-                key=keys, flags=flags or None, env_mask=None if n_valid == self.num_envs else valid,
+                self.obs, actions, reward, next_obs, terminated, truncated,
+                key=self.keys, flags=flags or None, env_mask=keep,
             )  # fmt: skip
-            ep_return += np.where(valid, reward, 0.0)
-            ep_length += valid
-            done = (terminated | truncated) & valid
+            n_kept = self.num_envs if keep is None else int(keep.sum())
+            self.episode_return += np.where(keep, reward, 0.0) if keep is not None else reward
+            self.episode_length += 1 if keep is None else keep
             previous_step = state.step
-            state.step += n_valid
+            state.step += n_kept
             if done.any():
-                self._finish_episodes(done, ep_return, ep_length, keys, random_mask)
-            if resetting.any() and s.key_info:
-                fresh = _info_column(info, s.key_info, self.num_envs, None)
-                keys = np.where(resetting, fresh, keys)
-            resetting = done
+                self._finish_episodes(done, random_mask)
             if state.learning:
                 self._learn()
-            obs = next_obs
+            self.obs = next_obs
+            self.pending_reset = done
             state.train_seconds += time.perf_counter() - clock
             for callback in self.callbacks:
                 callback.on_step(self)
             clock = time.perf_counter()
-            if random_mask is not None and done.any():
-                random_mask = self._random_mask()
+            if done.any():
+                self._reset_finished()
             if self.progress and crossed(previous_step, state.step, 1000):
                 bar.update(state.step - bar.n)
                 bar.set_postfix(episodes=state.episodes, eps=f"{self._epsilon():.3f}")
+        state.train_seconds += time.perf_counter() - clock
         bar.close()
         for callback in self.callbacks:
             callback.on_training_end(self)
         if self.logger is not None:
             self.logger.flush()
         return state
+
+    def _keys(self, info: dict[str, Any], keys: np.ndarray | None, fresh: np.ndarray) -> Any:
+        name = self.settings.key_info
+        if name is None:
+            return None
+        new = _info_column(info, name, self.num_envs, None)
+        if None in new[fresh]:
+            raise ValueError(f"key_info: the env's reset info has no {name!r} field to route on")
+        return new if keys is None else np.where(fresh, new, keys)
+
+    def _reset_finished(self) -> None:
+        mask = self.pending_reset
+        obs, info = self.env.reset(options={"reset_mask": mask})
+        self.obs = obs
+        self.keys = self._keys(info, self.keys, mask)
+        self.pending_reset = np.zeros(self.num_envs, dtype=bool)
+
+    def _check_finite(self, reward: np.ndarray, next_obs: np.ndarray) -> np.ndarray | None:
+        """None when every transition is finite; else raise, or (drop mode) a keep-mask."""
+        bad_reward, bad_obs = _nonfinite_rows(reward, next_obs)
+        if not (bad_reward.any() or bad_obs.any()):
+            return None
+        env = int(np.flatnonzero(bad_reward | bad_obs)[0])
+        field_name = "reward" if bad_reward[env] else "observation"
+        if self.settings.nonfinite == "raise":
+            raise NonFiniteError(
+                f"env {env} returned a non-finite {field_name} at env step {self.state.step} "
+                f"(reward {reward[env]!r}); set train.nonfinite='drop' to skip such transitions"
+            )
+        keep = ~(bad_reward | bad_obs)
+        self.state.dropped += int((~keep).sum())
+        return keep
 
     def _epsilon(self) -> float:
         exploration = self.agent.exploration
@@ -214,46 +274,42 @@ class Trainer:
                     row.update(stats.__dict__)
                     self.logger.log("updates", row)
 
-    def _finish_episodes(
-        self,
-        done: np.ndarray,
-        ep_return: np.ndarray,
-        ep_length: np.ndarray,
-        keys: np.ndarray | None,
-        random_mask: np.ndarray | None,
-    ) -> None:
+    def _finish_episodes(self, done: np.ndarray, random_mask: np.ndarray | None) -> None:
         state = self.state
-        fill = getattr(self.agent.replay, "fill_levels", None)
-        extra = {f"fill_{k}": v for k, v in fill().items()} if fill is not None else {}
+        extra = {f"fill_{k}": v for k, v in self.agent.replay.fill_levels().items()}
         for env_index in np.flatnonzero(done):
             record = EpisodeRecord(
                 episode=state.episodes,
                 step=state.step,
-                ret=float(ep_return[env_index]),
-                length=int(ep_length[env_index]),
+                ret=float(self.episode_return[env_index]),
+                length=int(self.episode_length[env_index]),
                 epsilon=self._epsilon(),
                 random=bool(random_mask[env_index]) if random_mask is not None else False,
-                key=None if keys is None else keys[env_index],
+                key=None if self.keys is None else self.keys[env_index],
                 extra=extra,
             )
             state.episodes += 1
             if self.logger is not None:
-                row = {
-                    "episode": record.episode,
-                    "step": record.step,
-                    "return": record.ret,
-                    "length": record.length,
-                    "epsilon": record.epsilon,
-                    "random": record.random,
-                    "wall_time": state.train_seconds,
-                }
-                if record.key is not None:
-                    row["key"] = record.key
-                row.update(extra)
-                self.logger.log("episodes", row)
+                self.logger.log("episodes", self._episode_row(record))
             for callback in self.callbacks:
                 callback.on_episode_end(self, record)
-            ep_return[env_index] = 0.0
-            ep_length[env_index] = 0
-            self._episode_index[env_index] = self._episodes_started
-            self._episodes_started += 1
+            self.episode_return[env_index] = 0.0
+            self.episode_length[env_index] = 0
+            self.episode_index[env_index] = self.episodes_started
+            self.episodes_started += 1
+
+    def _episode_row(self, record: EpisodeRecord) -> dict[str, Any]:
+        row = {
+            "episode": record.episode,
+            "step": record.step,
+            "return": record.ret,
+            "length": record.length,
+            "epsilon": record.epsilon,
+            "random": record.random,
+            "wall_time": self.state.train_seconds,
+            "dropped": self.state.dropped,
+        }
+        if record.key is not None:
+            row["key"] = record.key
+        row.update(record.extra)
+        return row

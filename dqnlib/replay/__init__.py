@@ -2,7 +2,7 @@
 
 from dqnlib.replay.buffer import Batch, ReplayBuffer
 from dqnlib.replay.nstep import NStepAccumulator
-from dqnlib.replay.partitioned import Partition, PartitionedReplay, route_terminated
+from dqnlib.replay.partitioned import Partition, PartitionedReplay, route_flag, route_terminated
 from dqnlib.replay.samplers import PrioritizedSampler, Sampler, UniformSampler
 from dqnlib.replay.storage import ArrayStorage, Storage
 from dqnlib.replay.sum_tree import SumTree
@@ -19,5 +19,6 @@ __all__ = [
     "Storage",
     "SumTree",
     "UniformSampler",
+    "route_flag",
     "route_terminated",
 ]

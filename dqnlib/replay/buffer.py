@@ -89,6 +89,10 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return len(self.storage)
 
+    def fill_levels(self) -> dict[str, int]:
+        """Transitions held, by part (a plain buffer has only ``main``)."""
+        return {"main": len(self.storage)}
+
     def add(
         self,
         obs: np.ndarray,
@@ -100,11 +104,18 @@ class ReplayBuffer:
         *,
         key: np.ndarray | Sequence[Any] | None = None,
         flags: Mapping[str, np.ndarray] | None = None,
+        env_mask: np.ndarray | None = None,
     ) -> None:
-        """Add one vector step; completed n-step transitions go to storage."""
+        """Add one vector step; completed n-step transitions go to storage.
+
+        ``env_mask`` (bool per env, optional): envs where it is False contribute no transition
+        this step; their episode is cut before it (pending n-step windows are flushed as a
+        truncation, bootstrapping from ``obs``). The loop uses it to drop non-finite steps.
+        """
         transitions = self.accumulate(
-            obs, action, reward, next_obs, terminated, truncated, key=key, flags=flags
-        )
+            obs, action, reward, next_obs, terminated, truncated,
+            key=key, flags=flags, env_mask=env_mask,
+        )  # fmt: skip
         if transitions is not None:
             self.store(transitions)
 
@@ -119,11 +130,17 @@ class ReplayBuffer:
         *,
         key: np.ndarray | Sequence[Any] | None = None,
         flags: Mapping[str, np.ndarray] | None = None,
+        env_mask: np.ndarray | None = None,
     ) -> dict[str, np.ndarray] | None:
         """Check one vector step and run the n-step accumulator (nothing is stored)."""
         e = self.num_envs
         obs = self._check_obs("obs", obs)
         next_obs = self._check_obs("next_obs", next_obs)
+        if env_mask is not None:
+            env_mask = self._check_bool("env_mask", env_mask)
+            keep = env_mask.reshape((e,) + (1,) * len(self.observation_shape))
+            next_obs = np.where(keep, next_obs, obs)
+            reward = np.where(env_mask, np.asarray(reward, dtype=np.float64), 0.0)
         action = np.asarray(action)
         if action.shape != (e, *self.action_shape):
             raise ValueError(f"action: shape {action.shape}, expected {(e, *self.action_shape)}")
@@ -143,8 +160,9 @@ class ReplayBuffer:
         if flags is not None:
             flags = {name: self._check_bool(f"flags[{name!r}]", f) for name, f in flags.items()}
         return self.accumulator.add(
-            obs, action, reward, next_obs, terminated, truncated, key=key, flags=flags
-        )
+            obs, action, reward, next_obs, terminated, truncated,
+            key=key, flags=flags, env_mask=env_mask,
+        )  # fmt: skip
 
     def _check_obs(self, name: str, value: np.ndarray) -> np.ndarray:
         value = np.asarray(value)

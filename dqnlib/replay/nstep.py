@@ -59,29 +59,57 @@ class NStepAccumulator:
         truncated: np.ndarray,
         key: np.ndarray | None = None,
         flags: Mapping[str, np.ndarray] | None = None,
+        env_mask: np.ndarray | None = None,
     ) -> dict[str, np.ndarray] | None:
-        """Push one vector step (leading dim num_envs); return the completed transitions."""
+        """Push one vector step (leading dim num_envs); return the completed transitions.
+
+        Envs where ``env_mask`` is False add no step: their episode ends before it, pending
+        windows are flushed bootstrapping from ``next_obs`` (pass their current obs there).
+        """
         flags = {} if flags is None else dict(flags)
         self._check_spec(key, flags)
         terminated = np.asarray(terminated, dtype=bool)
         done = terminated | np.asarray(truncated, dtype=bool)
+        if env_mask is not None:
+            env_mask = np.asarray(env_mask, dtype=bool)
+            terminated = terminated & env_mask
+            done = done | ~env_mask
+        if self.n_step == 1 and env_mask is not None and not env_mask.all():
+            out = self._single_step(obs, action, reward, next_obs, terminated, done, key, flags)
+            return {name: value[env_mask] for name, value in out.items()}
         if self.n_step == 1:
-            out = {
-                "obs": obs,
-                "action": action,
-                "reward": np.asarray(reward, dtype=np.float64),
-                "discount": self.gamma * (1.0 - terminated),
-                "next_obs": next_obs,
-                "terminated": terminated,
-                "env_id": np.arange(self.num_envs),
-                "episode_start": self._episode_start,
-            }
-            if key is not None:
-                out["key"] = np.asarray(key)
-            out.update({name: np.asarray(f, dtype=bool) for name, f in flags.items()})
-            self._episode_start = done
-            return out
-        return self._add_window(obs, action, reward, next_obs, terminated, done, key, flags)
+            return self._single_step(obs, action, reward, next_obs, terminated, done, key, flags)
+        return self._add_window(
+            obs, action, reward, next_obs, terminated, done, key, flags, env_mask
+        )
+
+    def _single_step(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        done: np.ndarray,
+        key: np.ndarray | None,
+        flags: dict[str, np.ndarray],
+    ) -> dict[str, np.ndarray]:
+        """n_step = 1: every step is a transition; no windows are kept."""
+        out = {
+            "obs": obs,
+            "action": action,
+            "reward": np.asarray(reward, dtype=np.float64),
+            "discount": self.gamma * (1.0 - terminated),
+            "next_obs": next_obs,
+            "terminated": terminated,
+            "env_id": np.arange(self.num_envs),
+            "episode_start": self._episode_start,
+        }
+        if key is not None:
+            out["key"] = np.asarray(key)
+        out.update({name: np.asarray(f, dtype=bool) for name, f in flags.items()})
+        self._episode_start = done
+        return out
 
     def _add_window(
         self,
@@ -93,6 +121,7 @@ class NStepAccumulator:
         done: np.ndarray,
         key: np.ndarray | None,
         flags: dict[str, np.ndarray],
+        env_mask: np.ndarray | None = None,
     ) -> dict[str, np.ndarray] | None:
         n, rows = self.n_step, np.arange(self.num_envs)
         step = {"obs": obs, "action": action, "reward": reward, "start": self._episode_start}
@@ -100,11 +129,12 @@ class NStepAccumulator:
             step["key"] = np.asarray(key)
         self._allocate(step, flags)
         write = (self._head + self._count) % n
+        kept = rows if env_mask is None else rows[env_mask]  # masked envs add no step
         for name, value in step.items():
-            self._pending[name][rows, write] = value
+            self._pending[name][kept, write[kept]] = np.asarray(value)[kept]
         for name, value in flags.items():
-            self._flags[name][rows, write] = value
-        self._count += 1
+            self._flags[name][kept, write[kept]] = np.asarray(value)[kept]
+        self._count += 1 if env_mask is None else env_mask
         self._episode_start = done
 
         window = np.arange(n)[None, :]

@@ -25,6 +25,19 @@ def route_terminated(transitions: Mapping[str, np.ndarray]) -> np.ndarray:
     return np.asarray(transitions["terminated"], dtype=bool)
 
 
+def route_flag(name: str) -> Route:
+    """Predicate on a per-step flag given to ``add(flags=...)``, OR-ed over the n-step window
+    (e.g. ``route_flag("life_lost")`` for the thesis' death partition)."""
+
+    def route(transitions: Mapping[str, np.ndarray]) -> np.ndarray:
+        if name not in transitions:
+            raise ValueError(f"route_flag: no flag {name!r} was given to add(flags=...)")
+        return np.asarray(transitions[name], dtype=bool)
+
+    route.__name__ = f"route_flag_{name}"
+    return route
+
+
 @dataclass(frozen=True)
 class Partition:
     """A small memory of `capacity` transitions contributing `share` items to every batch.
@@ -160,8 +173,12 @@ class PartitionedReplay:
         *,
         key: np.ndarray | Sequence[Any] | None = None,
         flags: Mapping[str, np.ndarray] | None = None,
+        env_mask: np.ndarray | None = None,
     ) -> None:
-        """Add one vector step: n-step accumulate once, then route each transition."""
+        """Add one vector step: n-step accumulate once, then route each transition.
+
+        ``env_mask`` works as in ``ReplayBuffer.add``.
+        """
         if key is not None:
             unknown = ~np.isin(np.asarray(key), self._known_keys)
             if unknown.any():
@@ -170,8 +187,9 @@ class PartitionedReplay:
                     f" known: {self._known_keys.tolist()}"
                 )
         transitions = self.main.accumulate(
-            obs, action, reward, next_obs, terminated, truncated, key=key, flags=flags
-        )
+            obs, action, reward, next_obs, terminated, truncated,
+            key=key, flags=flags, env_mask=env_mask,
+        )  # fmt: skip
         if transitions is None:
             return
         part = self._route(transitions)

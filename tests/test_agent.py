@@ -1,0 +1,122 @@
+"""DQNAgent: composition, acting, the update step, pluggable parts, space checks."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from dqnlib.agent import DQNAgent
+from dqnlib.build import EnvError, build_agent, check_spaces
+from dqnlib.config import config_from_dict
+from dqnlib.replay import PrioritizedSampler, ReplayBuffer, UniformSampler
+from dqnlib.schedules import Constant
+from dqnlib.target_update import HardUpdate
+
+OBS = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+
+def filled_replay(sampler=None, n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    replay = ReplayBuffer(1000, (3,), np.float32, gamma=0.9, sampler=sampler or UniformSampler(0))
+    for _ in range(n):
+        obs = rng.normal(size=(1, 3)).astype(np.float32)
+        replay.add(obs, rng.integers(0, 2, 1), rng.normal(size=1), obs + 0.1,
+                   rng.random(1) < 0.1, np.zeros(1, bool))  # fmt: skip
+    return replay
+
+
+class TinyNet(nn.Module):
+    """Not a QNetwork: any module mapping obs -> [B, n_actions] must do."""
+
+    def __init__(self):
+        super().__init__()
+        self.linear = nn.Linear(3, 2)
+
+    def forward(self, x):
+        return self.linear(x)
+
+
+def test_any_module_works_and_update_changes_only_the_online_network():
+    torch.manual_seed(0)
+    agent = DQNAgent(TinyNet(), 2, filled_replay(), target_updater=HardUpdate(1000))
+    before = [p.clone() for p in agent.q_network.parameters()]
+    target_before = [p.clone() for p in agent.target_network.parameters()]
+    stats = agent.update(with_stats=True)
+    assert agent.num_updates == 1
+    assert any(not torch.equal(a, b) for a, b in zip(before, agent.q_network.parameters()))
+    assert all(torch.equal(a, b) for a, b in zip(target_before, agent.target_network.parameters()))
+    assert stats.loss > 0 and stats.q_max_abs >= stats.q_mean_abs >= 0
+    assert agent.update() is None
+
+
+def test_target_network_copied_exactly_at_the_period():
+    agent = DQNAgent(TinyNet(), 2, filled_replay(), target_updater=HardUpdate(3))
+    for expected_copy in (False, False, True):
+        agent.update()
+        same = all(
+            torch.equal(a, b)
+            for a, b in zip(agent.q_network.parameters(), agent.target_network.parameters())
+        )
+        assert same is expected_copy, agent.num_updates
+
+
+def test_custom_target_rule_is_used():
+    calls = []
+
+    class HalfRule:
+        needs_online_next = True
+
+        def __call__(self, reward, discount, q_next_target, q_next_online):
+            calls.append(q_next_online.shape)
+            return reward + 0.5 * discount * torch.minimum(q_next_target, q_next_online).max(1).values
+
+    agent = DQNAgent(TinyNet(), 2, filled_replay(), target_rule=HalfRule(), batch_size=16)
+    agent.update()
+    assert calls == [torch.Size([16, 2])]
+
+
+def test_prioritized_replay_gets_priorities_from_the_update():
+    sampler = PrioritizedSampler(alpha=1.0, beta=Constant(1.0), eps=1e-6, seed=0)
+    replay = filled_replay(sampler)
+    agent = DQNAgent(TinyNet(), 2, replay, batch_size=32)
+    first = replay.state_dict()
+    agent.update()
+    after = replay.state_dict()
+    assert not np.array_equal(_priorities(first), _priorities(after))
+
+
+def _priorities(state):
+    found = []
+
+    def walk(node):
+        if isinstance(node, dict):
+            for value in node.values():
+                walk(value)
+        elif isinstance(node, np.ndarray) and node.dtype.kind == "f":
+            found.append(node.ravel())
+
+    walk(state)
+    return np.concatenate(found)
+
+
+def test_act_and_predict_are_batched():
+    config = config_from_dict({"exploration": {"eps_start": 0.0, "eps_end": 0.0}})
+    agent = build_agent(config, OBS, gym.spaces.Discrete(4), num_envs=5)
+    obs = np.zeros((5, 3), np.float32)
+    assert agent.act(obs, step=0).shape == (5,)
+    np.testing.assert_array_equal(agent.act(obs, step=0), agent.predict(obs))
+
+
+def test_continuous_actions_are_refused_naming_the_space():
+    with pytest.raises(EnvError, match=r"action space Box.*Discrete"):
+        check_spaces(OBS, gym.spaces.Box(-1, 1, (2,)))
+    with pytest.raises(EnvError, match="observation space Dict"):
+        check_spaces(gym.spaces.Dict({"a": OBS}), gym.spaces.Discrete(2))
+
+
+def test_bad_hyperparameters_are_named():
+    with pytest.raises(ValueError, match="batch_size"):
+        DQNAgent(TinyNet(), 2, filled_replay(), batch_size=0)
+    with pytest.raises(ValueError, match="grad_clip_norm"):
+        DQNAgent(TinyNet(), 2, filled_replay(), grad_clip_norm=-1.0)
