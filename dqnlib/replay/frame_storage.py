@@ -117,13 +117,17 @@ class FrameStorage:
         env_ids = np.asarray(transitions.get("env_id", np.zeros(count, dtype=np.int64)))
         skip = max(count - self.capacity, 0)
         slots = (self._cursor + np.arange(count - skip)) % self.capacity
-        stacks = np.concatenate([obs[skip:], next_obs[skip:]], axis=1)  # [t, 2 x stack, ...]
-        prints = self._fingerprints(stacks).tolist()
-        for i, slot in enumerate(slots.tolist()):
-            recent = self._recent.setdefault(int(env_ids[skip + i]), OrderedDict())
+        if count == 0:
+            return slots
+        obs, next_obs = obs[skip:], next_obs[skip:]
+        prints = np.concatenate([self._fingerprints(obs), self._fingerprints(next_obs)], axis=1)
+        for i, (slot, env_id, row) in enumerate(
+            zip(slots.tolist(), env_ids[skip:].tolist(), prints.tolist(), strict=True)
+        ):
+            recent = self._recent.setdefault(env_id, OrderedDict())
             refs = [
                 self._reference(frame, fingerprint, recent)
-                for frame, fingerprint in zip(stacks[i], prints[i], strict=True)
+                for frame, fingerprint in zip((*obs[i], *next_obs[i]), row, strict=True)
             ]
             if slot < self._size:
                 self._release(self._refs[slot].ravel().tolist())
@@ -156,7 +160,7 @@ class FrameStorage:
         return value.astype(self.observation_dtype, copy=False)
 
     def _fingerprints(self, stacks: np.ndarray) -> np.ndarray:
-        """A 64-bit linear hash of every frame of `stacks` ([t, frames, ...] -> [t, frames])."""
+        """A 64-bit linear hash of every frame of `stacks` ([t, stack, ...] -> [t, stack])."""
         flat = stacks.reshape(*stacks.shape[:2], -1).view(np.uint8)
         padding = (-flat.shape[-1]) % 8
         if padding:
@@ -167,10 +171,9 @@ class FrameStorage:
         self, frame: np.ndarray, fingerprint: int, recent: OrderedDict[int, tuple[int, int]]
     ) -> int:
         """Pool slot holding `frame` (reused when one of the env's recent frames), refcount +1."""
-        hit = recent.get(fingerprint)
+        hit = recent.get(fingerprint)  # valid while its generation holds (not freed since)
         if (
             hit is not None
-            and self._refcount[hit[0]] > 0
             and self._generation[hit[0]] == hit[1]
             and self._frames[hit[0]].tobytes() == frame.tobytes()
         ):
@@ -194,13 +197,13 @@ class FrameStorage:
                 self._grow(len(self._frames) + len(self._frames) // 2 + 1)
             slot = self._high_water
             self._high_water += 1
-        self._generation[slot] += 1
         return slot
 
     def _release(self, refs: list[int]) -> None:
         for slot in refs:
             self._refcount[slot] -= 1
             if self._refcount[slot] == 0:
+                self._generation[slot] += 1
                 self._free[self._num_free] = slot
                 self._num_free += 1
 
