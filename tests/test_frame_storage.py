@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from typing import Any
 
 import gymnasium as gym
@@ -15,6 +16,7 @@ from dqnlib.replay.frame_storage import FrameStorage
 from dqnlib.schedules import Constant
 
 STACK = 4
+HAS_ATARI = all(importlib.util.find_spec(m) is not None for m in ("ale_py", "cv2"))
 
 
 class RandomFrames(gym.Env):
@@ -131,9 +133,12 @@ def test_is_a_storage() -> None:
     assert isinstance(FrameStorage(4, (STACK, 2, 2)), Storage)
 
 
-@pytest.mark.parametrize("n_step", [1, 3, 6])
-def test_stacks_equal_frame_stack_output_across_episodes_and_wrap_around(n_step: int) -> None:
-    frames, arrays = pair(capacity=37, n_step=n_step)
+@pytest.mark.parametrize(("n_step", "capacity"), [(1, 37), (3, 37), (6, 37), (3, 3)])
+def test_stacks_equal_frame_stack_output_across_episodes_and_wrap_around(
+    n_step: int, capacity: int
+) -> None:
+    # capacity 3: frames leave the pool while still in an env's match window (black ones recur)
+    frames, arrays = pair(capacity=capacity, n_step=n_step)
     for chunk in range(6):  # 6 x 50 vector steps = 600 transitions through 37 slots
         collect([frames, arrays], 50, seed=chunk)
         assert_same_contents(frames, arrays)
@@ -225,6 +230,32 @@ def test_bytes_per_transition_84x84_within_1_1_frames() -> None:
     # measured ~7,150 B (1.01 frames); array storage keeps 2 x 4 frames = 56,448 B
     assert per_transition <= 1.1 * frame, per_transition
     assert_pool_invariants(storage)
+
+
+@pytest.mark.skipif(not HAS_ATARI, reason="needs the atari extra (ale-py, opencv)")
+def test_beamrider_frames_through_the_pipeline() -> None:
+    from dqnlib.wrappers import make_pixel_env
+
+    envs = [make_pixel_env("ALE/BeamRider-v5") for _ in range(2)]
+    obs = np.stack([env.reset(seed=i)[0] for i, env in enumerate(envs)])
+    frames, arrays = pair(capacity=500, n_step=3, frame_shape=(84, 84))
+    rng = np.random.default_rng(0)
+    for _ in range(350):  # 700 transitions wrap the 500-slot ring
+        action = rng.integers(9, size=2)
+        results = [env.step(int(a)) for env, a in zip(envs, action, strict=True)]
+        next_obs, reward, terminated, truncated = (
+            np.array([r[i] for r in results]) for i in range(4)
+        )
+        flags = {"life_lost": np.array([r[4]["life_lost"] for r in results])}
+        for buffer in (frames, arrays):
+            buffer.add(obs, action, reward, next_obs, terminated, truncated, flags=flags)
+        obs = next_obs.copy()
+        for e, env in enumerate(envs):
+            if terminated[e] or truncated[e]:
+                obs[e] = env.reset()[0]
+    assert_same_contents(frames, arrays)
+    # measured 0.89 frames per transition on BeamRider (identical frames are kept once too)
+    assert frames.storage.nbytes() / len(frames) <= 1.1 * 7_056
 
 
 def test_pool_grows_when_full() -> None:
