@@ -33,7 +33,8 @@ class FrameStorage:
     frame per transition plus one per episode); the pool grows by half when full (a copy).
     window: how many recent distinct frames of each env are searched for a match; it must
     cover the frames an env writes between a frame's first use and its last reuse (about
-    stack + n_step). Memory is touched only as the pool fills (`np.zeros` pages).
+    stack + n_step); too small a window costs memory, never exactness. Memory is touched only
+    as the pool fills (`np.zeros` pages); `nbytes()` measures it.
     """
 
     def __init__(
