@@ -19,18 +19,21 @@ MAX_RENDER_SIZE = (480, 640)  # (height, width) of the offscreen buffer
 
 @dataclass(frozen=True)
 class PhysicsSpec:
-    """Simulation settings. The defaults hold a squeezed box steadily (see the module docs).
+    """Simulation settings; the defaults hold a squeezed box steadily.
 
     Attributes:
         timestep: physics step (s).
         substeps: physics steps per environment step (20 x 2 ms = 25 Hz control).
-        integrator: "implicit" (implicitfast went unstable squeezing heavier boxes).
+        integrator: "implicitfast" (default: about 25% faster than "implicit" here, and as
+            stable with this gripper, whose fingers are damped and whose servo has no kv:
+            scripted picks of 0.1-2 kg boxes and 16k random steps squeezing 0.5-2 kg boxes
+            ran without a bad-acceleration warning under both). "Euler" and "RK4" diverge.
         impratio: ratio of frictional to normal constraint impedance (elliptic cones).
     """
 
     timestep: float = 0.002
     substeps: int = 20
-    integrator: str = "implicit"
+    integrator: str = "implicitfast"
     impratio: float = 10.0
 
     def __post_init__(self) -> None:
