@@ -14,6 +14,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
 
+SLOW_TRIAL_S = 10.0  # trials longer than this are logged one by one
+
 
 class Skip(Exception):  # noqa: N818 (a skip is not an error)
     """Raised by a contender's setup when it cannot run here; the message is the reason."""
@@ -136,6 +138,7 @@ def run_comparison(
             trial = trials.get(result.name)
             if trial is None:
                 continue
+            trial_start = time.perf_counter()
             try:
                 measurement = trial(round_index)
             except Exception as exc:
@@ -147,6 +150,9 @@ def run_comparison(
                 result.values.setdefault(metric, []).append(float(value))
             for row in measurement.series:
                 result.series.append({"round": round_index, **row})
+            seconds = time.perf_counter() - trial_start
+            if seconds > SLOW_TRIAL_S:
+                log(f"    {result.name} done in {seconds:.0f} s")
         shown = ", ".join(
             f"{r.name}={_first_value(r, round_index)}" for r in results if r.name in trials
         )
