@@ -37,15 +37,20 @@ def run(suite: str, only: Sequence[str] | None, out: Path, threads: int | None) 
     from benchmarks.machine import machine_record
     from benchmarks.report import write_all
 
+    budget = SUITES[suite]
+    chosen = select(budget, only)
+    previous_threads = torch.get_num_threads()
     if threads is not None:
         torch.set_num_threads(threads)
-    budget = SUITES[suite]
-    machine = {**machine_record(), "suite": suite, "only": list(only or [])}
-    results = []
-    for group, comparison in select(budget, only):
-        rounds = budget.solve_seeds if group == "solve" else budget.rounds
-        print(f"{comparison.name}: {len(comparison.contenders)} contenders, {rounds} rounds")
-        results.append(run_comparison(comparison, rounds))
+    try:
+        machine = {**machine_record(), "suite": suite, "only": list(only or [])}
+        results = []
+        for group, comparison in chosen:
+            rounds = budget.solve_seeds if group == "solve" else budget.rounds
+            print(f"{comparison.name}: {len(comparison.contenders)} contenders, {rounds} rounds")
+            results.append(run_comparison(comparison, rounds))
+    finally:
+        torch.set_num_threads(previous_threads)
     tag = suite if not only else f"{suite}-{'-'.join(only)}"
     return write_all(results, machine, out, tag)
 

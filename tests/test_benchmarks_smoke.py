@@ -138,8 +138,12 @@ def test_unknown_only_name_is_rejected():
 
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
+    import torch
+
     out = tmp_path_factory.mktemp("bench")
-    assert main(["run", "--suite", "smoke", "--out", str(out)]) == 0
+    threads = torch.get_num_threads()
+    assert main(["run", "--suite", "smoke", "--threads", "1", "--out", str(out)]) == 0
+    assert torch.get_num_threads() == threads  # the run's thread setting does not leak
     with (out / "smoke_summary.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     return out, rows
@@ -151,7 +155,7 @@ def test_smoke_suite_writes_every_result_file(smoke_run):
         assert (out / name).is_file()
     machine = json.loads((out / "smoke_machine.json").read_text())
     assert machine["packages"]["torch"].startswith("2.")
-    assert machine["torch_threads"] >= 1
+    assert machine["torch_threads"] == 1
     assert "OPENBLAS_NUM_THREADS" in machine["thread_environment"]
     comparisons = {row["comparison"] for row in rows}
     assert {"replay_add", "update_throughput", "cartpole_solve"} <= comparisons
