@@ -115,7 +115,7 @@ def build_replay(config: Config, observation_space: gym.spaces.Box, num_envs: in
                 sampler=sampler(i),
             )
         )
-    return PartitionedReplay(main, partitions)
+    return PartitionedReplay(main, partitions, main_key=rc.main_key)
 
 
 def build_agent(
@@ -208,7 +208,12 @@ def build_trainer(
     callbacks: Sequence[Callback] = (),
     progress: bool | None = None,
 ) -> Trainer:
-    """Everything wired for ``trainer.run()``; logs go to ``run_dir`` when given."""
+    """Everything wired for ``trainer.run()``; logs go to ``run_dir`` when given.
+
+    Sets torch's thread count for the process when ``config.torch_threads`` is not null.
+    """
+    if config.torch_threads is not None:
+        torch.set_num_threads(config.torch_threads)
     env = make_vec_env(config.env_id, config.train.num_envs)
     agent = build_agent(
         config, env.single_observation_space, env.single_action_space, config.train.num_envs

@@ -99,6 +99,8 @@ class ReplayConfig:
     """Small partitions, each with its share of every batch (the thesis' partitioned memory)."""
     key_info: str = "start_mode"
     """Info field read at each episode start as the partition key of ``route=key`` partitions."""
+    main_key: str = "main"
+    """The key whose transitions go to the main memory (e.g. the ``far`` start mode)."""
 
     def validate(self, prefix: str = "replay") -> None:
         _check(self.capacity > 0, f"{prefix}.capacity", "> 0", self.capacity)
@@ -245,6 +247,9 @@ class Config:
     """Seed of every random part (envs, networks, replay, exploration)."""
     device: str = "cpu"
     """Torch device."""
+    torch_threads: int | None = 1
+    """Torch intra-op threads, set for the whole process by ``build_trainer`` (1 is fastest
+    for small networks on a CPU: more threads spin on tiny ops); null keeps torch's default."""
     network: NetworkConfig = field(default_factory=NetworkConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
@@ -256,6 +261,8 @@ class Config:
     def validate(self) -> Config:
         """Check every field; raise ``ConfigError`` naming the first bad one."""
         _check(bool(self.env_id), "env_id", "a non-empty environment id", self.env_id)
+        threads = self.torch_threads
+        _check(threads is None or threads >= 1, "torch_threads", ">= 1 or null", threads)
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if dataclasses.is_dataclass(value):

@@ -51,6 +51,7 @@ class EpisodeRecord:
     random: bool
     key: Any = None
     extra: dict[str, Any] = field(default_factory=dict)
+    score: float | None = None
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,9 @@ class LoopSettings:
     """Info field read at each episode start as the replay's partition key (e.g. start_mode)."""
     flag_infos: tuple[str, ...] = ()
     """Info fields passed to the replay as per-step boolean flags (e.g. life_lost)."""
+    score_info: str | None = "raw_reward"
+    """Info field summed per episode as its ``score`` when the env reports it (e.g. the raw game
+    score under the thesis' +1/-1 reward); episodes without it log no score."""
     nonfinite: Literal["raise", "drop"] = "raise"
     """A NaN/inf reward or observation: raise naming the step and field, or drop it (counted)."""
 
@@ -147,6 +151,8 @@ class Trainer:
         self.pending_reset = np.zeros(self.num_envs, dtype=bool)
         self.episode_return = np.zeros(self.num_envs)
         self.episode_length = np.zeros(self.num_envs, dtype=np.int64)
+        self.episode_score = np.zeros(self.num_envs)
+        self.has_score = False
         self.episode_index = np.arange(self.num_envs)
         self.episodes_started = self.num_envs
 
@@ -201,6 +207,9 @@ class Trainer:
             n_kept = self.num_envs if keep is None else int(keep.sum())
             self.episode_return += np.where(keep, reward, 0.0) if keep is not None else reward
             self.episode_length += 1 if keep is None else keep
+            if s.score_info is not None and s.score_info in info:
+                self.has_score = True
+                self.episode_score += _info_column(info, s.score_info, self.num_envs, 0.0)
             previous_step = state.step
             state.step += n_kept
             if done.any():
@@ -287,6 +296,7 @@ class Trainer:
                 random=bool(random_mask[env_index]) if random_mask is not None else False,
                 key=None if self.keys is None else self.keys[env_index],
                 extra=extra,
+                score=float(self.episode_score[env_index]) if self.has_score else None,
             )
             state.episodes += 1
             if self.logger is not None:
@@ -295,6 +305,7 @@ class Trainer:
                 callback.on_episode_end(self, record)
             self.episode_return[env_index] = 0.0
             self.episode_length[env_index] = 0
+            self.episode_score[env_index] = 0.0
             self.episode_index[env_index] = self.episodes_started
             self.episodes_started += 1
 
@@ -311,5 +322,7 @@ class Trainer:
         }
         if record.key is not None:
             row["key"] = record.key
+        if record.score is not None:
+            row["score"] = record.score
         row.update(record.extra)
         return row
