@@ -15,7 +15,7 @@ import numpy as np
 
 from dqnlib.replay.buffer import Batch, ReplayBuffer, check_batch_size
 from dqnlib.replay.samplers import Sampler, UniformSampler
-from dqnlib.replay.storage import ArrayStorage, gather
+from dqnlib.replay.storage import BATCH_FIELDS, ArrayStorage, Storage, gather
 
 Route = Callable[[Mapping[str, np.ndarray]], np.ndarray]
 
@@ -45,7 +45,9 @@ class Partition:
     share: an int count, or a float fraction of batch_size (rounded down). A transition goes
     here when `route(transitions)` (a bool array over the n-step transitions) is true for it or
     its per-env key equals `key`. sampler: None for uniform (drawn together with the other
-    uniform parts in one vectorised draw), or any `Sampler` (e.g. prioritized).
+    uniform parts in one vectorised draw), or any `Sampler` (e.g. prioritized). storage: an
+    empty `Storage` of `capacity` (e.g. a `FrameStorage`), or None for an `ArrayStorage` like
+    main's (required when main's storage is not an `ArrayStorage`).
     """
 
     name: str
@@ -54,6 +56,7 @@ class Partition:
     route: Route | None = None
     key: str | int | None = None
     sampler: Sampler | None = None
+    storage: Storage | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or self.name == "main":
@@ -72,6 +75,13 @@ class Partition:
             raise ValueError(f"partition {self.name!r}: give a route predicate or a key")
         if self.route is not None and not callable(self.route):
             raise TypeError(f"route must be callable, got {self.route!r}")
+        if self.storage is not None:
+            if not isinstance(self.storage, Storage):
+                raise TypeError(f"storage must be a Storage, got {type(self.storage).__name__}")
+            if self.storage.capacity != self.capacity:
+                raise ValueError(
+                    f"storage: capacity {self.storage.capacity} != capacity {self.capacity}"
+                )
 
     def count(self, batch_size: int) -> int:
         """Items this partition asks for in a batch of `batch_size`."""
@@ -87,20 +97,25 @@ class _Plan:
     bounds: np.ndarray  # per uniform item: size of its part
     offsets: np.ndarray  # per uniform item: block row of its part's slot 0
     others: tuple[tuple[int, int], ...]  # (part, count) drawn by the part's own sampler
+    segments: tuple[tuple[int, int], ...]  # (part, count) in batch order, counts > 0
 
 
 class PartitionedReplay:
     """Main memory plus partitions, with the `ReplayBuffer` add/sample API.
 
-    `main` (an empty `ReplayBuffer` with the default `ArrayStorage`) supplies the input checks,
-    the n-step accumulator (run once, before routing) and the main sampler; this object takes it
-    over: all parts live in one array block (one gather per field per batch) and main's storage
-    is replaced by its part of the block. Add through this object, not through main.
+    `main` (an empty `ReplayBuffer`) supplies the input checks, the n-step accumulator (run
+    once, before routing) and the main sampler; this object takes it over: add through it, not
+    through main. Storage: when main's storage is an `ArrayStorage` and no partition brings its
+    own, all parts live in one array block (one gather per field per batch) and main's storage
+    is replaced by its part of the block; otherwise every part keeps its own storage (main's,
+    and each `Partition.storage`, e.g. `FrameStorage`s for stacked frames) and a batch costs
+    one `get` per part it draws from.
     Each batch holds `share` items from each partition and the rest from main; a partition
     holding fewer than its share gives what it has and main makes up the shortfall.
-    Batch.indices are block rows (part offset + local slot), so `update_priorities` reaches the
-    right part. Per-env keys must be `main_key` or a partition key. Importance weights are each
-    part's own (ones for uniform parts).
+    Batch.indices are global rows (part offset + local slot, offsets the running sum of the
+    capacities), so `update_priorities` reaches the right part. Per-env keys must be
+    `main_key` or a partition key. Importance weights are each part's own (ones for uniform
+    parts).
     """
 
     def __init__(
@@ -115,10 +130,6 @@ class PartitionedReplay:
             raise TypeError(f"main must be a ReplayBuffer, got {type(main).__name__}")
         if len(main) != 0:
             raise ValueError("main must be empty when partitioned")
-        if not isinstance(main.storage, ArrayStorage):
-            raise TypeError(
-                f"main: storage must be ArrayStorage, got {type(main.storage).__name__}"
-            )
         partitions = list(partitions)
         if not partitions or not all(isinstance(p, Partition) for p in partitions):
             raise TypeError("partitions must be a non-empty sequence of Partition")
@@ -132,15 +143,7 @@ class PartitionedReplay:
         if fraction > 1.0:
             raise ValueError(f"share: fractional shares sum to {fraction} > 1")
         self.main, self.partitions = main, partitions
-        storage = main.storage
-        self._block, storages = ArrayStorage.split(
-            [main.capacity] + [p.capacity for p in partitions],
-            storage.observation_shape,
-            storage.observation_dtype,
-            action_shape=storage.action_shape,
-            action_dtype=storage.action_dtype,
-        )
-        main.storage = storages[0]
+        self._block, storages = _part_storages(main, partitions)
         self._storages = storages
         self._offsets = np.cumsum([0] + [s.capacity for s in storages[:-1]])
         self._ends = self._offsets + [s.capacity for s in storages]
@@ -233,13 +236,15 @@ class PartitionedReplay:
         if counts[0] > 0 and self._sizes[0] == 0:
             raise ValueError(f"main is empty but must supply {counts[0]} items of the batch")
         uniform = [g for g, s in enumerate(self._samplers) if s is None]
+        others = tuple(
+            (g, counts[g]) for g, s in enumerate(self._samplers) if s is not None and counts[g]
+        )
         sizes = np.array(self._sizes)
         return _Plan(
             bounds=np.repeat(sizes[uniform], [counts[g] for g in uniform]),
             offsets=np.repeat(self._offsets[uniform], [counts[g] for g in uniform]),
-            others=tuple(
-                (g, counts[g]) for g, s in enumerate(self._samplers) if s is not None and counts[g]
-            ),
+            others=others,
+            segments=tuple((g, counts[g]) for g in uniform if counts[g]) + others,
         )
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
@@ -256,7 +261,11 @@ class PartitionedReplay:
                 parts.append(local + self._offsets[g])
                 part_weights.append(w)
             indices, weights = np.concatenate(parts), np.concatenate(part_weights)
-        data = gather(self._block, indices)
+        data = (
+            self._get(indices, plan.segments)
+            if self._block is None
+            else gather(self._block, indices)
+        )
         return Batch(
             data["obs"],
             data["action"],
@@ -266,6 +275,17 @@ class PartitionedReplay:
             weights,
             indices,
         )
+
+    def _get(self, indices: np.ndarray, segments: tuple[tuple[int, int], ...]) -> dict:
+        """Batch fields from each part's own storage; `segments` say which rows are whose."""
+        pieces, start = [], 0
+        for g, count in segments:
+            local = indices[start : start + count] - self._offsets[g]
+            pieces.append(self._storages[g].get(local))
+            start += count
+        if len(pieces) == 1:
+            return pieces[0]
+        return {name: np.concatenate([p[name] for p in pieces]) for name in BATCH_FIELDS}
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
         """Send |td_error| to the samplers of the parts the indices belong to."""
@@ -311,3 +331,42 @@ class PartitionedReplay:
         if self._own_uniform:
             self._uniform.load_state_dict(state["uniform"])
         self._sizes, self._plans = tuple(len(s) for s in self._storages), {}
+
+
+def _part_storages(
+    main: ReplayBuffer, partitions: Sequence[Partition]
+) -> tuple[dict[str, np.ndarray] | None, list[Storage]]:
+    """The storage of every part (main first), and their shared array block if they have one."""
+    first = main.storage
+    if isinstance(first, ArrayStorage) and all(p.storage is None for p in partitions):
+        block, storages = ArrayStorage.split(
+            [main.capacity] + [p.capacity for p in partitions],
+            first.observation_shape,
+            first.observation_dtype,
+            action_shape=first.action_shape,
+            action_dtype=first.action_dtype,
+        )
+        main.storage = storages[0]
+        return block, list(storages)
+    storages: list[Storage] = [first]
+    for p in partitions:
+        storage = p.storage
+        if storage is None:
+            if not isinstance(first, ArrayStorage):
+                raise TypeError(
+                    f"partition {p.name!r}: give it a storage (main's storage is a "
+                    f"{type(first).__name__}, not an ArrayStorage to copy)"
+                )
+            storage = ArrayStorage(
+                p.capacity,
+                first.observation_shape,
+                first.observation_dtype,
+                action_shape=first.action_shape,
+                action_dtype=first.action_dtype,
+            )
+        elif len(storage) != 0:
+            raise ValueError(f"partition {p.name!r}: storage must be empty")
+        elif any(storage is s for s in storages):
+            raise ValueError(f"partition {p.name!r}: storage is already used by another part")
+        storages.append(storage)
+    return None, storages
