@@ -78,8 +78,25 @@ def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> int:
 
 
 def build_replay(config: Config, observation_space: gym.spaces.Box, num_envs: int) -> Any:
-    """The replay the config asks for: one buffer, or the partitioned memory."""
+    """The replay the config asks for: one buffer, or the partitioned memory.
+
+    Stacked-frame observations get a ``FrameStorage`` in every part (``replay.frame_storage``).
+    """
+    from dqnlib.replay.frame_storage import FrameStorage
+
     rc, seed = config.replay, config.seed
+    shape, dtype = tuple(observation_space.shape), np.dtype(observation_space.dtype)
+    frames = rc.frame_storage
+    if frames is None:
+        frames = dtype == np.uint8 and len(shape) >= 3 and shape[0] < min(shape[1:3])
+    elif frames and len(shape) < 2:
+        raise ConfigError(
+            f"replay.frame_storage is true but observations of shape {shape} are not "
+            "stacks of frames (stack, *frame_shape)"
+        )
+
+    def storage(capacity: int) -> FrameStorage | None:
+        return FrameStorage(capacity, shape, dtype) if frames else None
 
     def sampler(offset: int) -> UniformSampler | PrioritizedSampler:
         if rc.sampler == "uniform":
@@ -89,12 +106,13 @@ def build_replay(config: Config, observation_space: gym.spaces.Box, num_envs: in
 
     main = ReplayBuffer(
         rc.capacity,
-        observation_space.shape,
-        observation_space.dtype,
+        shape,
+        dtype,
         num_envs=num_envs,
         n_step=rc.n_step,
         gamma=config.agent.gamma,
         sampler=sampler(0),
+        storage=storage(rc.capacity),
     )
     if not rc.partitions:
         return main
@@ -113,6 +131,7 @@ def build_replay(config: Config, observation_space: gym.spaces.Box, num_envs: in
                 route=route,
                 key=part.key if part.route == "key" else None,
                 sampler=sampler(i),
+                storage=storage(part.capacity),
             )
         )
     return PartitionedReplay(main, partitions, main_key=rc.main_key)

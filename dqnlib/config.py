@@ -101,6 +101,10 @@ class ReplayConfig:
     """Info field read at each episode start as the partition key of ``route=key`` partitions."""
     main_key: str = "main"
     """The key whose transitions go to the main memory (e.g. the ``far`` start mode)."""
+    frame_storage: bool | None = None
+    """Keep each frame of stacked-frame observations once (``FrameStorage``, ~1 frame per
+    transition instead of 2 x stack); null: on for uint8 observations whose first axis is a
+    frame stack (strictly the smallest, e.g. (4, 84, 84)), off otherwise."""
 
     def validate(self, prefix: str = "replay") -> None:
         _check(self.capacity > 0, f"{prefix}.capacity", "> 0", self.capacity)
