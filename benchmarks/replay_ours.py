@@ -58,9 +58,25 @@ def make_partitioned(capacity: int, parts: int, seed: int = 0) -> Any:
 
 
 def fill(memory: Any, data: Transitions, keys: int = 0) -> None:
-    """Add every transition, one step per call (untimed preparation)."""
+    """Add every transition, one step per call (untimed preparation; routes partition keys)."""
     for args, kwargs in _steps(data, keys):
         memory.add(*args, **kwargs)
+
+
+def fill_bulk(buffer: Any, data: Transitions, gamma: float = 0.99, chunk: int = 8192) -> None:
+    """Write 1-step transitions straight to a ReplayBuffer with `store` (fast, untimed)."""
+    discount = (gamma * (1.0 - data.terminated)).astype(np.float32)
+    for start in range(0, len(data), chunk):
+        part = slice(start, start + chunk)
+        buffer.store(
+            {
+                "obs": data.obs[part],
+                "action": data.action[part],
+                "reward": data.reward[part],
+                "discount": discount[part],
+                "next_obs": data.next_obs[part],
+            }
+        )
 
 
 def spread_priorities(buffer: Any, seed: int = 2) -> None:
@@ -100,7 +116,7 @@ def ours_sample(
 
     def setup() -> Trial:
         buffer = make_buffer(capacity, prioritized)
-        fill(buffer, data)
+        fill_bulk(buffer, data)
         if prioritized:
             spread_priorities(buffer)
         errors = td_errors(samples)

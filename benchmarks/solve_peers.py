@@ -70,7 +70,7 @@ def sb3_solve(budget: Budget) -> Callable[[], Trial]:
                 budget.eval_episodes,
             )
             model.learn(budget.solve_steps, callback=Evaluate(recorder))
-            recorder.finish(model.num_timesteps)
+            recorder.finish(min(model.num_timesteps, budget.solve_steps))  # SB3 overshoots
             metrics = solve_metrics(recorder.curve, budget.solve_threshold)
             return Measurement(metrics, recorder.curve)
 

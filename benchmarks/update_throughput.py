@@ -118,7 +118,7 @@ def dqnlib_update(updates: int, fused: bool) -> Callable[[], Trial]:
         import gymnasium as gym
         import torch
 
-        from benchmarks.replay_ours import fill, make_buffer
+        from benchmarks.replay_ours import fill_bulk, make_buffer
         from dqnlib.agent import DQNAgent
         from dqnlib.networks import build_q_network
         from dqnlib.target_update import HardUpdate
@@ -128,7 +128,7 @@ def dqnlib_update(updates: int, fused: bool) -> Callable[[], Trial]:
         space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
         network = build_q_network(space, 2, hidden_sizes=HIDDEN)
         replay = make_buffer(100_000)
-        fill(replay, make_transitions(FILL))
+        fill_bulk(replay, make_transitions(FILL))
         agent = DQNAgent(
             network,
             2,

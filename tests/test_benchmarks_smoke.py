@@ -183,3 +183,24 @@ def test_missing_peers_are_skipped_with_their_reason(smoke_run, contender):
         assert all(f"{module} not importable" in r["reason"] for r in mine)
     else:  # a peer that is installed either ran or failed with a recorded reason
         assert all(r["status"] == "ok" or r["reason"] for r in mine)
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("dqnlib.replay") is None, reason="dqnlib.replay not written yet"
+)
+def test_bulk_fill_stores_what_step_by_step_adds_store():
+    import numpy as np
+
+    from benchmarks.replay_data import make_transitions
+    from benchmarks.replay_ours import fill, fill_bulk, make_buffer
+
+    data = make_transitions(300, seed=3)
+    bulk, steps = make_buffer(300), make_buffer(300)
+    fill_bulk(bulk, data, chunk=128)
+    fill(steps, data)
+    a, b = bulk.sample(64), steps.sample(64)  # same sampler seed -> same indices
+    for name in ("indices", "obs", "action", "reward", "discount", "next_obs"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    # capacity == len(data), so slot i holds transition i: discount is gamma * (1 - terminated)
+    expected = np.float32(0.99) * (1 - data.terminated[a.indices])
+    np.testing.assert_allclose(a.discount, expected, rtol=1e-6)

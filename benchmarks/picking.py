@@ -1,0 +1,233 @@
+"""Picking benchmark: greedy success per start mode against env steps, and the env's speed.
+
+Trains Dueling DDQN with one memory partition per start mode (the preset
+``dueling-ddqn-startmodes`` of ``dqnlib/Pick-v0``) on the vector observation, and every
+``--eval-every`` env steps plays ``--eval-episodes`` greedy episodes from each start mode.
+
+    python -m benchmarks.picking --steps 1000000 --seeds 0 1 2          # the full protocol
+    python -m benchmarks.picking --steps 200000 --seeds 0 --tag quick   # what fits a laptop
+    python -m benchmarks.picking --speed                                # env steps/s only
+
+Writes ``benchmarks/results/picking_<tag>.csv`` (one row per seed, step and start mode),
+``picking_<tag>.png`` (success against env steps, mean and range over seeds),
+``picking_<tag>.json`` (settings, machine, wall times) and, with ``--speed``,
+``picking_speed.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dqnlib.build import build_agent, loop_settings, make_vec_env
+from dqnlib.callbacks import Callback, crossed
+from dqnlib.config import Config, config_from_dict, merge, parse_override
+from dqnlib.envs import PICK_ID
+from dqnlib.loop import Trainer
+from dqnlib.presets import preset_overrides
+
+RESULTS = Path(__file__).resolve().parent / "results"
+FIELDS = ("seed", "step", "start_mode", "success", "mean_return", "episodes", "train_seconds")
+
+
+def _pick():
+    from dqnlib.envs import pick  # imports MuJoCo
+
+    return pick
+
+
+@dataclass
+class SuccessPerStartMode(Callback):
+    """Greedy success rate of the agent from each start mode, every ``every`` env steps."""
+
+    env_kwargs: dict[str, Any]
+    every: int
+    episodes: int
+    seed: int
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    _last_step: int = 0
+
+    def __post_init__(self) -> None:
+        self.env = _pick().PickEnv(**self.env_kwargs)
+
+    def on_step(self, trainer: Trainer) -> None:
+        step = trainer.state.step
+        if crossed(self._last_step, step, self.every):
+            self.measure(trainer)
+        self._last_step = step
+
+    def on_training_end(self, trainer: Trainer) -> None:
+        if not self.rows or self.rows[-1]["step"] != trainer.state.step:
+            self.measure(trainer)
+
+    def measure(self, trainer: Trainer) -> None:
+        """Play the greedy episodes now and append one row per start mode."""
+        start = time.perf_counter()
+        for mode_index, mode in enumerate(_pick().START_MODES):
+            wins, returns = 0, []
+            for episode in range(self.episodes):
+                seed = 1_000_000 + 10_000 * mode_index + episode  # same starts at every eval
+                obs, _ = self.env.reset(seed=seed, options={"start_mode": mode})
+                total, done, info = 0.0, False, {}
+                while not done:
+                    action = int(trainer.agent.predict(obs[None])[0])
+                    obs, reward, terminated, truncated, info = self.env.step(action)
+                    total += float(reward)
+                    done = terminated or truncated
+                wins += bool(info["is_success"])
+                returns.append(total)
+            self.rows.append(
+                {
+                    "seed": self.seed,
+                    "step": trainer.state.step,
+                    "start_mode": mode,
+                    "success": wins / self.episodes,
+                    "mean_return": float(np.mean(returns)),
+                    "episodes": self.episodes,
+                    "train_seconds": round(trainer.state.train_seconds, 1),
+                }
+            )
+        trainer.state.eval_seconds += time.perf_counter() - start
+        line = ", ".join(f"{r['start_mode']} {r['success']:.0%}" for r in self.rows[-3:])
+        print(f"seed {self.seed} step {trainer.state.step}: {line}", flush=True)
+
+
+def make_config(preset: str, steps: int, seed: int, overrides: list[str]) -> Config:
+    """The preset's config for ``seed`` and ``steps``, with ``key=value`` overrides applied."""
+    data: dict[str, Any] = merge(preset_overrides(PICK_ID, preset), {"env_id": PICK_ID})
+    data = merge(data, {"seed": seed, "train": {"total_steps": steps}, "eval": {"every_steps": 0}})
+    for text in overrides:
+        data = merge(data, parse_override(text))
+    return config_from_dict(data)
+
+
+def train_seed(
+    config: Config, env_kwargs: dict[str, Any], eval_every: int, eval_episodes: int
+) -> tuple[list[dict[str, Any]], float]:
+    """Train one seed; return the evaluation rows and the wall time (s)."""
+    torch.set_num_threads(config.torch_threads or torch.get_num_threads())
+    env = make_vec_env(PICK_ID, config.train.num_envs, **env_kwargs)
+    agent = build_agent(
+        config, env.single_observation_space, env.single_action_space, config.train.num_envs
+    )
+    evaluator = SuccessPerStartMode(env_kwargs, eval_every, eval_episodes, config.seed)
+    trainer = Trainer(
+        agent, env, loop_settings(config), callbacks=[evaluator], seed=config.seed, progress=False
+    )
+    start = time.perf_counter()
+    trainer.run()
+    env.close()
+    return evaluator.rows, time.perf_counter() - start
+
+
+def env_kwargs_from(task: list[str]) -> dict[str, Any]:
+    """``PickEnv`` keyword arguments for ``TaskSpec`` overrides such as ``reward_scale=0.01``."""
+    if not task:
+        return {}
+    pick = _pick()
+    spec = {k: v for text in task for k, v in parse_override(text).items()}
+    return {"task": pick.PickTask(pick.TaskSpec(**spec))}
+
+
+def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    """Success rate per start mode against env steps: mean over seeds, shaded min..max."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for mode in dict.fromkeys(r["start_mode"] for r in rows):
+        steps = sorted({r["step"] for r in rows if r["start_mode"] == mode})
+        values = [[r["success"] for r in rows if r["start_mode"] == mode and r["step"] == s]
+                  for s in steps]  # fmt: skip
+        mean = [np.mean(v) for v in values]
+        (line,) = ax.plot(steps, mean, marker="o", ms=3, label=mode)
+        lo, hi = [min(v) for v in values], [max(v) for v in values]
+        ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
+    ax.axhline(0.9, color="grey", lw=0.8, ls="--")
+    ax.axhline(0.5, color="grey", lw=0.8, ls=":")
+    ax.set(xlabel="env steps", ylabel="greedy success rate", ylim=(-0.02, 1.02), title=title)
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def measure_speed(steps: int) -> dict[str, float]:
+    """Env steps per CPU second: vector observation, 84x84 images from each camera setup."""
+    pick = _pick()
+    from dqnlib.envs.pick.evaluate import steps_per_second
+
+    out = {"vector": steps_per_second(pick.PickEnv(), steps)}
+    for cameras in (("scene",), ("scene", "wrist")):
+        env = pick.PickEnv(observation="image", image=pick.ImageSpec(cameras=cameras))
+        out["image_" + "+".join(cameras)] = steps_per_second(env, max(steps // 5, 1))
+        env.close()
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=1_000_000, help="env steps per seed")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--preset", default="dueling-ddqn-startmodes")
+    parser.add_argument("--set", nargs="*", default=[], help="config overrides key=value")
+    parser.add_argument("--task", nargs="*", default=[], help="TaskSpec overrides key=value")
+    parser.add_argument("--eval-every", type=int, default=25_000, help="env steps")
+    parser.add_argument("--eval-episodes", type=int, default=50, help="per start mode")
+    parser.add_argument("--tag", default="vector", help="name of the result files")
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--speed", action="store_true", help="measure env steps/s and exit")
+    parser.add_argument("--speed-steps", type=int, default=5000)
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        from benchmarks.machine import machine_record
+    except ImportError:  # run outside the repository root
+        machine_record = dict
+    if args.speed:
+        torch.set_num_threads(1)
+        speeds = measure_speed(args.speed_steps)
+        for name, rate in speeds.items():
+            print(f"{name:20s} {rate:7.0f} env steps/s (one core, random actions)")
+        record = {"steps_per_second": speeds, "machine": machine_record()}
+        (args.out / "picking_speed.json").write_text(json.dumps(record, indent=2))
+        return
+
+    env_kwargs = env_kwargs_from(args.task)
+    csv_path = args.out / f"picking_{args.tag}.csv"
+    all_rows: list[dict[str, Any]] = []
+    wall: dict[int, float] = {}
+    configs = {}
+    for seed in args.seeds:
+        config = make_config(args.preset, args.steps, seed, args.set)
+        configs[seed] = config.to_dict()
+        rows, wall[seed] = train_seed(config, env_kwargs, args.eval_every, args.eval_episodes)
+        all_rows.extend(rows)
+        with csv_path.open("w", newline="") as handle:  # rewritten after every seed
+            writer = csv.DictWriter(handle, FIELDS)
+            writer.writeheader()
+            writer.writerows(all_rows)
+        print(f"seed {seed}: {wall[seed]:.0f} s wall", flush=True)
+    plot(all_rows, args.out / f"picking_{args.tag}.png", f"{PICK_ID}, {args.preset}")
+    record = {
+        "argv": vars(args) | {"out": str(args.out)},
+        "wall_seconds": wall,
+        "config_seed0": configs[args.seeds[0]],
+        "machine": machine_record(),
+    }
+    (args.out / f"picking_{args.tag}.json").write_text(json.dumps(record, indent=2, default=str))
+
+
+if __name__ == "__main__":
+    main()
