@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -11,8 +12,10 @@ import numpy as np
 import torch
 
 from dqnlib.agent import DQNAgent
-from dqnlib.callbacks import Callback, EarlyStopping, EvalCallback
-from dqnlib.config import Config, ConfigError
+from dqnlib.callbacks import Callback, CheckpointCallback, EarlyStopping, EvalCallback
+from dqnlib.checkpoint import CheckpointError, CheckpointManager
+from dqnlib.config import Config, ConfigError, config_from_dict
+from dqnlib.divergence import DivergenceGuard
 from dqnlib.exploration import EpsilonGreedy, RandomEpisodes
 from dqnlib.loop import LoopSettings, Trainer
 from dqnlib.losses import huber_loss, mse_loss
@@ -179,8 +182,21 @@ def build_agent(
 
 
 def default_callbacks(config: Config) -> list[Callback]:
-    """Evaluation and early stopping as the config asks."""
+    """Divergence guard, evaluation and early stopping as the config asks."""
     callbacks: list[Callback] = []
+    dc = config.divergence
+    if dc.action != "off":
+        callbacks.append(
+            DivergenceGuard(
+                config.agent.gamma,
+                action=dc.action,
+                margin=dc.margin,
+                reward_bound=dc.reward_bound,
+                patience=dc.patience,
+                lr_factor=dc.lr_factor,
+                max_rollbacks=dc.max_rollbacks,
+            )
+        )
     if config.eval.every_steps > 0:
         callbacks.append(
             EvalCallback(
@@ -217,7 +233,38 @@ def loop_settings(config: Config) -> LoopSettings:
         log_every_updates=tc.log_every_updates,
         key_info=config.replay.key_info if uses_keys else None,
         flag_infos=flags,
+        nonfinite=tc.nonfinite,
     )
+
+
+class RunDirError(ValueError):
+    """A run directory is missing, already used, or holds no usable checkpoint."""
+
+
+def _network_meta(trainer: Trainer) -> dict[str, Any]:
+    space = trainer.env.single_observation_space
+    return {
+        "env_id": trainer.env.spec.id if trainer.env.spec else None,
+        "observation_shape": list(space.shape),
+        "observation_dtype": str(space.dtype),
+        "n_actions": trainer.agent.n_actions,
+        "parameters": {k: list(v.shape) for k, v in trainer.agent.q_network.state_dict().items()},
+    }
+
+
+def check_compatible(saved: dict[str, Any], trainer: Trainer, source: str) -> None:
+    """Raise ``RunDirError`` naming the first difference between a checkpoint and ``trainer``."""
+    current = _network_meta(trainer)
+    for key in ("observation_shape", "observation_dtype", "n_actions"):
+        if saved[key] != current[key]:
+            raise RunDirError(f"{source}: {key} is {saved[key]} there but {current[key]} here")
+    ours, theirs = current["parameters"], saved["parameters"]
+    for name in sorted(set(ours) | set(theirs)):
+        if ours.get(name) != theirs.get(name):
+            raise RunDirError(
+                f"{source}: network parameter {name} has shape {theirs.get(name)} there "
+                f"but {ours.get(name)} here (a different network architecture)"
+            )
 
 
 def build_trainer(
@@ -226,22 +273,33 @@ def build_trainer(
     *,
     callbacks: Sequence[Callback] = (),
     progress: bool | None = None,
+    resuming: bool = False,
 ) -> Trainer:
-    """Everything wired for ``trainer.run()``; logs go to ``run_dir`` when given.
+    """Everything wired for ``trainer.run()``; logs and checkpoints go to ``run_dir``.
 
-    Sets torch's thread count for the process when ``config.torch_threads`` is not null.
+    A ``run_dir`` that already holds a run is refused unless ``resuming`` (nothing saved is
+    overwritten). Sets torch's thread count for the process when ``config.torch_threads``
+    is not null.
     """
     if config.torch_threads is not None:
         torch.set_num_threads(config.torch_threads)
+    run_path = None if run_dir is None else Path(run_dir)
+    if run_path is not None and not resuming and (run_path / "config.json").exists():
+        raise RunDirError(
+            f"run directory {run_path} already holds a run: resume it with "
+            f"`dqnlib train --resume {run_path}` or choose another --run-dir"
+        )
     env = make_vec_env(config.env_id, config.train.num_envs)
     agent = build_agent(
         config, env.single_observation_space, env.single_action_space, config.train.num_envs
     )
+    extra: list[Callback] = []
     logger = None
-    if run_dir is not None:
-        logger = RunLogger(run_dir)
-        (Path(run_dir) / "config.json").write_text(config.to_json())
-    return Trainer(
+    if run_path is not None:
+        logger = RunLogger(run_path)
+        if not resuming:
+            (run_path / "config.json").write_text(config.to_json())
+    trainer = Trainer(
         agent,
         env,
         loop_settings(config),
@@ -250,3 +308,54 @@ def build_trainer(
         seed=config.seed,
         progress=progress,
     )
+    if run_path is not None and config.checkpoint.every_steps > 0:
+        manager = CheckpointManager(run_path / "checkpoints", config.checkpoint.keep)
+        extra.append(
+            CheckpointCallback(
+                manager,
+                config.checkpoint.every_steps,
+                extra=lambda: {"meta": _network_meta(trainer)},
+            )
+        )
+    trainer.callbacks.extend(extra)
+    return trainer
+
+
+def load_config(run_dir: str | Path) -> Config:
+    """The resolved config a run directory was trained with."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise RunDirError(f"{run_dir} is not a dqnlib run directory (no config.json)")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise RunDirError(f"{path} is unreadable: {err}") from None
+    return config_from_dict(data)
+
+
+def resume_trainer(
+    run_dir: str | Path,
+    *,
+    total_steps: int | None = None,
+    callbacks: Sequence[Callback] = (),
+    progress: bool | None = None,
+) -> tuple[Trainer, int]:
+    """Rebuild a run from ``run_dir/config.json`` and load its newest intact checkpoint.
+
+    Returns the trainer and the checkpoint's env step. ``total_steps`` extends (or shortens)
+    the run. A corrupt newest checkpoint is reported (a warning naming it) and the one before
+    it is used; CSV logs are cut back to the checkpoint, so no row is duplicated or lost.
+    """
+    config = load_config(run_dir)
+    if total_steps is not None:
+        config.train.total_steps = total_steps
+        config.validate()
+    trainer = build_trainer(config, run_dir, callbacks=callbacks, progress=progress, resuming=True)
+    manager = CheckpointManager(Path(run_dir) / "checkpoints", config.checkpoint.keep)
+    try:
+        state, step = manager.load_latest()
+    except CheckpointError as err:
+        raise RunDirError(str(err)) from None
+    check_compatible(state["extra"]["meta"], trainer, f"checkpoint of {run_dir}")
+    trainer.load_state_dict(state)
+    return trainer, step

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import gymnasium as gym
 import numpy as np
 
+from dqnlib.checkpoint import CheckpointManager
 from dqnlib.evaluation import evaluate
 
 if TYPE_CHECKING:
@@ -172,3 +173,58 @@ class EarlyStopping(Callback):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.streak = int(state["streak"])
         self.triggered_at = state["triggered_at"]
+
+
+class CheckpointCallback(Callback):
+    """Saves ``trainer.state_dict()`` every ``every_steps`` env steps and at the end.
+
+    With one env a due checkpoint waits for the end of the running episode (at most
+    ``every_steps`` more steps), so that resuming reproduces the uninterrupted run exactly.
+    """
+
+    def __init__(
+        self,
+        manager: CheckpointManager,
+        every_steps: int,
+        extra: Callable[[], dict[str, Any]] | None = None,
+    ) -> None:
+        if every_steps < 1:
+            raise ValueError(f"every_steps must be >= 1, got {every_steps}")
+        self.manager = manager
+        self.every_steps = every_steps
+        self.extra = extra
+        self.due_since: int | None = None
+        self._last_step = 0
+        self.saved_steps: list[int] = []
+
+    def on_step(self, trainer: Trainer) -> None:
+        step = trainer.state.step
+        if self.due_since is None and crossed(self._last_step, step, self.every_steps):
+            self.due_since = step
+        self._last_step = step
+        if self.due_since is None:
+            return
+        at_boundary = bool(trainer.pending_reset.all())
+        if at_boundary or step - self.due_since >= self.every_steps:
+            self.save(trainer)
+
+    def on_training_end(self, trainer: Trainer) -> None:
+        if not self.saved_steps or self.saved_steps[-1] != trainer.state.step:
+            self.save(trainer)
+
+    def save(self, trainer: Trainer) -> None:
+        """Write a checkpoint now (the callback's own state included)."""
+        self.due_since = None
+        self.saved_steps.append(trainer.state.step)
+        state = trainer.state_dict()
+        if self.extra is not None:
+            state["extra"] = self.extra()
+        self.manager.save(state, trainer.state.step)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"last_step": self._last_step, "saved_steps": list(self.saved_steps)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self._last_step = int(state["last_step"])
+        self.saved_steps = [int(s) for s in state["saved_steps"]]
+        self.due_since = None

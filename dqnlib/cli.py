@@ -15,6 +15,7 @@ from dqnlib.config import Config, ConfigError, config_from_dict, merge, parse_ov
 from dqnlib.presets import available_presets, preset_overrides
 
 EXIT_USAGE = 2
+EXIT_DIVERGED = 3
 
 
 class CLIError(Exception):
@@ -49,34 +50,51 @@ def _default_run_dir(config: Config, preset: str | None) -> Path:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from dqnlib.build import build_trainer
+    from dqnlib.build import build_trainer, load_config, resume_trainer
     from dqnlib.model_io import save_model
     from dqnlib.plotting import plot_runs
 
-    config = resolve_config(
-        args.env_id, args.preset, seed=args.seed, steps=args.steps, overrides=args.set or []
-    )
-    run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(config, args.preset)
-    trainer = build_trainer(config, run_dir, progress=False if args.no_progress else None)
-    print(f"training {config.env_id} ({args.preset or 'default'} preset, seed {config.seed}) "
-          f"for {config.train.total_steps} steps -> {run_dir}")  # fmt: skip
+    progress = False if args.no_progress else None
+    if args.resume:
+        if args.env_id or args.preset or args.seed is not None or args.set or args.run_dir:
+            raise CLIError("--resume uses the run's own config: give only --resume and --steps")
+        run_dir = Path(args.resume)
+        trainer, step = resume_trainer(run_dir, total_steps=args.steps, progress=progress)
+        config = load_config(run_dir)
+        print(f"resuming {run_dir} from its checkpoint at env step {step}")
+    else:
+        if not args.env_id:
+            raise CLIError("give an environment id (e.g. CartPole-v1) or --resume RUN_DIR")
+        config = resolve_config(
+            args.env_id, args.preset, seed=args.seed, steps=args.steps, overrides=args.set or []
+        )
+        run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(config, args.preset)
+        trainer = build_trainer(config, run_dir, progress=progress)
+        print(
+            f"training {config.env_id} ({args.preset or 'default'} preset, seed {config.seed}) "
+            f"for {config.train.total_steps} steps -> {run_dir}"
+        )
     state = trainer.run()
-    save_model(
-        trainer.agent.q_network, config, run_dir / "model.pt", trainer.env.single_observation_space
-    )
+    space = trainer.env.single_observation_space
+    save_model(trainer.agent.q_network, config, run_dir / "model.pt", space)
     figure = plot_runs([run_dir], run_dir / "episodes.png")
     print(
         f"done: {state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} "
         f"updates in {state.train_seconds:.1f} s (+{state.eval_seconds:.1f} s evaluating)"
     )
-    for name in ("episodes", "updates", "eval"):
+    if state.stop_reason:
+        print(f"stopped early: {state.stop_reason}")
+    for name in ("episodes", "updates", "eval", "events"):
         path = run_dir / f"{name}.csv"
         if path.exists():
             print(f"  {name + '.csv':13s} {path}")
     print(f"  {'config.json':13s} {run_dir / 'config.json'}")
     print(f"  {'model.pt':13s} {run_dir / 'model.pt'}")
     print(f"  {'plot':13s} {figure}")
-    return 0
+    if (run_dir / "checkpoints").is_dir():
+        print(f"  {'checkpoints':13s} {run_dir / 'checkpoints'}")
+    diverged = state.stop_reason is not None and state.stop_reason.startswith("divergence")
+    return EXIT_DIVERGED if diverged else 0
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -140,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="train an agent and write CSV logs, a plot and the model to a run directory",
         description="Train an agent. Config = defaults < preset < --seed/--steps < --set.",
     )
-    train.add_argument("env_id", help="a registered gymnasium id, e.g. CartPole-v1")
+    train.add_argument("env_id", nargs="?", help="a registered gymnasium id, e.g. CartPole-v1")
     train.add_argument("--preset", help="preset name; `dqnlib presets ENV_ID` lists them")
     train.add_argument("--seed", type=int, help="seed of every random part (default 0)")
     train.add_argument("--steps", type=int, help="total env steps (train.total_steps)")
@@ -155,6 +173,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--run-dir", help="output directory (default runs/<env>-<preset>-s<seed>-<time>)"
     )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue RUN_DIR from its newest intact checkpoint (with --steps: a new total)",
+    )
     train.set_defaults(func=cmd_train)
 
     ev = sub.add_parser(
@@ -189,12 +212,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; user errors print one line and return exit code 2."""
-    from dqnlib.build import EnvError
+    from dqnlib.build import EnvError, RunDirError
+    from dqnlib.loop import NonFiniteError
 
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except (CLIError, ConfigError, EnvError, FileNotFoundError) as err:
+    except (CLIError, ConfigError, EnvError, RunDirError, NonFiniteError, FileNotFoundError) as err:
         print(f"dqnlib {args.command}: error: {err}", file=sys.stderr)
         return EXIT_USAGE
 

@@ -195,7 +195,10 @@ class TrainConfig:
     gradient_steps: int = 1
     """Gradient steps per update phase."""
     log_every_updates: int = 100
-    """Write a row to updates.csv every this many gradient steps."""
+    """Write a row to updates.csv (and check for divergence) every this many gradient steps."""
+    nonfinite: Literal["raise", "drop"] = "raise"
+    """A NaN/inf reward or observation from the env: stop with an error naming the env step
+    and field, or drop the transition (counted in episodes.csv's ``dropped``)."""
 
     def validate(self, prefix: str = "train") -> None:
         for name in (
@@ -242,6 +245,46 @@ class EarlyStopConfig:
 
 
 @dataclass
+class CheckpointConfig:
+    """Periodic checkpoints in ``<run_dir>/checkpoints`` (see ``dqnlib train --resume``)."""
+
+    every_steps: int = 10_000
+    """Env steps between checkpoints; 0 disables them."""
+    keep: int = 3
+    """How many of the newest checkpoints are kept."""
+
+    def validate(self, prefix: str = "checkpoint") -> None:
+        _check(self.every_steps >= 0, f"{prefix}.every_steps", ">= 0", self.every_steps)
+        _check(self.keep >= 1, f"{prefix}.keep", ">= 1", self.keep)
+
+
+@dataclass
+class DivergenceConfig:
+    """The divergence guard: non-finite values, or |Q| beyond margin * r_max / (1 - gamma)."""
+
+    action: Literal["off", "stop", "rollback"] = "stop"
+    """What to do on divergence: nothing, stop the run, or roll back and lower the rate."""
+    margin: float = 2.0
+    """|Q| bound = margin * r_max / (1 - gamma)."""
+    reward_bound: float | None = None
+    """r_max; null: the largest |reward| seen so far."""
+    patience: int = 3
+    """Consecutive logged updates over the bound that count as divergence."""
+    lr_factor: float = 0.5
+    """On rollback the learning rate is multiplied by this."""
+    max_rollbacks: int = 5
+    """After this many rollbacks the run stops."""
+
+    def validate(self, prefix: str = "divergence") -> None:
+        _check(self.margin >= 1, f"{prefix}.margin", ">= 1", self.margin)
+        rb = self.reward_bound
+        _check(rb is None or rb > 0, f"{prefix}.reward_bound", "> 0 or null", rb)
+        _check(self.patience >= 1, f"{prefix}.patience", ">= 1", self.patience)
+        _check(0 < self.lr_factor < 1, f"{prefix}.lr_factor", "in (0, 1)", self.lr_factor)
+        _check(self.max_rollbacks >= 0, f"{prefix}.max_rollbacks", ">= 0", self.max_rollbacks)
+
+
+@dataclass
 class Config:
     """Everything a training run needs; saved as ``config.json`` in the run directory."""
 
@@ -261,6 +304,8 @@ class Config:
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    divergence: DivergenceConfig = field(default_factory=DivergenceConfig)
 
     def validate(self) -> Config:
         """Check every field; raise ``ConfigError`` naming the first bad one."""

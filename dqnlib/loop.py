@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from collections.abc import Sequence
@@ -12,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-from dqnlib.agent import DQNAgent
+from dqnlib.agent import DQNAgent, UpdateStats
 from dqnlib.callbacks import Callback, EvalResult, crossed
 from dqnlib.run_log import RunLogger
 
@@ -37,6 +38,10 @@ class TrainState:
     """Env step at which the next update phase is due."""
     dropped: int = 0
     """Transitions dropped for a non-finite reward or observation."""
+    max_abs_reward: float = 0.0
+    """Largest |reward| seen so far (the divergence guard's reward scale)."""
+    stop_reason: str | None = None
+    """Why a callback stopped the run early (e.g. divergence), if it says."""
 
 
 @dataclass(frozen=True)
@@ -155,6 +160,8 @@ class Trainer:
         self.has_score = False
         self.episode_index = np.arange(self.num_envs)
         self.episodes_started = self.num_envs
+        self.last_stats: UpdateStats | None = None
+        """Stats of the latest logged update (every ``log_every_updates``), for callbacks."""
 
     # ------------------------------------------------------------------ hooks
     def record_eval(self, result: EvalResult) -> None:
@@ -204,6 +211,7 @@ class Trainer:
                 self.obs, actions, reward, next_obs, terminated, truncated,
                 key=self.keys, flags=flags or None, env_mask=keep,
             )  # fmt: skip
+            state.max_abs_reward = max(state.max_abs_reward, float(np.abs(reward).max()))
             n_kept = self.num_envs if keep is None else int(keep.sum())
             self.episode_return += np.where(keep, reward, 0.0) if keep is not None else reward
             self.episode_length += 1 if keep is None else keep
@@ -277,11 +285,13 @@ class Trainer:
             state.next_update_step += s.train_every
             for _ in range(s.gradient_steps):
                 log_now = (agent.num_updates + 1) % s.log_every_updates == 0
-                stats = agent.update(state.step, with_stats=log_now and self.logger is not None)
-                if stats is not None and self.logger is not None:
-                    row = {"update": agent.num_updates, "step": state.step}
-                    row.update(stats.__dict__)
-                    self.logger.log("updates", row)
+                stats = agent.update(state.step, with_stats=log_now)
+                if stats is not None:
+                    self.last_stats = stats
+                    if self.logger is not None:
+                        row = {"update": agent.num_updates, "step": state.step}
+                        row.update(stats.__dict__)
+                        self.logger.log("updates", row)
 
     def _finish_episodes(self, done: np.ndarray, random_mask: np.ndarray | None) -> None:
         state = self.state
@@ -326,3 +336,79 @@ class Trainer:
             row["score"] = record.score
         row.update(record.extra)
         return row
+
+    # ------------------------------------------------------------------ state
+    def _env_rngs(self) -> list[np.random.Generator] | None:
+        envs = getattr(self.env, "envs", None)  # SyncVectorEnv exposes its sub-envs
+        return None if envs is None else [e.unwrapped.np_random for e in envs]
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue: agent (networks, optimizer, replay, exploration),
+        counters, per-env episode state, the envs' random states, callbacks and log positions."""
+        if self.logger is not None:
+            self.logger.flush()
+        rngs = self._env_rngs()
+        return {
+            "agent": self.agent.state_dict(),
+            "state": dataclasses.asdict(self.state),
+            "obs": self.obs,
+            "keys": self.keys,
+            "pending_reset": self.pending_reset,
+            "episode_return": self.episode_return,
+            "episode_length": self.episode_length,
+            "episode_score": self.episode_score,
+            "has_score": self.has_score,
+            "episode_index": self.episode_index,
+            "episodes_started": self.episodes_started,
+            "env_rngs": None if rngs is None else [r.bit_generator.state for r in rngs],
+            "callbacks": [callback.state_dict() for callback in self.callbacks],
+            "logger": None if self.logger is None else self.logger.state_dict(),
+        }
+
+    def load_state_dict(self, saved: dict[str, Any]) -> None:
+        """Restore ``state_dict()``; the next ``run()`` continues the run.
+
+        Envs whose episode was finished at save time continue exactly (their random state is
+        restored before their reset). An env caught mid-episode cannot be restored (the
+        simulator state is not saved): its episode is cut as a truncation and it starts anew.
+        """
+        if len(saved["callbacks"]) != len(self.callbacks):
+            raise ValueError(
+                f"checkpoint has {len(saved['callbacks'])} callback states, "
+                f"this trainer has {len(self.callbacks)} callbacks"
+            )
+        self.agent.load_state_dict(saved["agent"])
+        self.state = TrainState(**saved["state"])
+        self.obs = saved["obs"]
+        self.keys = saved["keys"]
+        self.episode_return = saved["episode_return"]
+        self.episode_length = saved["episode_length"]
+        self.episode_score = saved["episode_score"]
+        self.has_score = bool(saved["has_score"])
+        self.episode_index = saved["episode_index"]
+        self.episodes_started = int(saved["episodes_started"])
+        for callback, state in zip(self.callbacks, saved["callbacks"], strict=True):
+            callback.load_state_dict(state)
+        if self.logger is not None and saved["logger"] is not None:
+            self.logger.load_state_dict(saved["logger"])
+        rngs = self._env_rngs()
+        if rngs is not None and saved["env_rngs"] is not None:
+            for rng, state in zip(rngs, saved["env_rngs"], strict=True):
+                rng.bit_generator.state = state
+        pending = np.asarray(saved["pending_reset"], dtype=bool)
+        if not pending.all():
+            self._cut_episodes(~pending)
+        self.pending_reset = np.ones(self.num_envs, dtype=bool)
+
+    def _cut_episodes(self, mask: np.ndarray) -> None:
+        """End the episodes of ``mask``'s envs here as truncations (flushes n-step windows)."""
+        zeros = np.zeros(self.num_envs)
+        flags = {name: np.zeros(self.num_envs, bool) for name in self.settings.flag_infos}
+        action = np.zeros(self.num_envs, dtype=np.int64)
+        self.agent.replay.add(
+            self.obs, action, zeros, self.obs, zeros.astype(bool), zeros.astype(bool),
+            key=self.keys, flags=flags or None, env_mask=np.zeros(self.num_envs, dtype=bool),
+        )  # fmt: skip
+        self.episode_return[mask] = 0.0
+        self.episode_length[mask] = 0
+        self.episode_score[mask] = 0.0

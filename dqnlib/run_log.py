@@ -1,4 +1,4 @@
-"""CSV logs of a run, written with pandas: episodes.csv, updates.csv, eval.csv."""
+"""CSV logs of a run, written with pandas: episodes.csv, updates.csv, eval.csv, events.csv."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import Any
 
 import pandas as pd
 
-LOG_FILES = ("episodes", "updates", "eval")
+LOG_FILES = ("episodes", "updates", "eval", "events")
 
 
 class RunLogger:
@@ -23,12 +23,13 @@ class RunLogger:
         self.flush_every = flush_every
         self._pending: dict[str, list[dict[str, Any]]] = {name: [] for name in LOG_FILES}
         self.rows_written: dict[str, int] = dict.fromkeys(LOG_FILES, 0)
+        self._columns: dict[str, list[str]] = {}
 
     def path(self, table: str) -> Path:
         return self.run_dir / f"{table}.csv"
 
     def log(self, table: str, row: dict[str, Any]) -> None:
-        """Queue one row for ``table`` (one of episodes, updates, eval)."""
+        """Queue one row for ``table`` (one of episodes, updates, eval, events)."""
         pending = self._pending[table]
         pending.append(row)
         if len(pending) >= self.flush_every:
@@ -41,6 +42,12 @@ class RunLogger:
         path = self.path(table)
         frame = pd.DataFrame(rows)
         header = self.rows_written[table] == 0 or not path.exists()
+        if header:
+            self._columns[table] = list(frame.columns)
+        elif table not in self._columns:
+            self._columns[table] = list(pd.read_csv(path, nrows=0).columns)
+        # Later chunks keep the first chunk's columns, so appended rows stay aligned.
+        frame = frame.reindex(columns=self._columns[table])
         frame.to_csv(path, mode="a", header=header, index=False)
         self.rows_written[table] += len(rows)
         rows.clear()
@@ -56,7 +63,9 @@ class RunLogger:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Cut each CSV back to the rows a checkpoint knew of, so no row is duplicated."""
-        self.rows_written = {k: int(v) for k, v in state["rows_written"].items()}
+        self.rows_written = dict.fromkeys(LOG_FILES, 0)
+        self.rows_written.update({k: int(v) for k, v in state["rows_written"].items()})
+        self._columns = {}
         for table, rows in self.rows_written.items():
             path = self.path(table)
             if rows == 0:

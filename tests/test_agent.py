@@ -26,6 +26,10 @@ def filled_replay(sampler=None, n=200, seed=0):
     return replay
 
 
+def same(params_a, params_b):
+    return all(torch.equal(a, b) for a, b in zip(list(params_a), list(params_b), strict=True))
+
+
 class TinyNet(nn.Module):
     """Not a QNetwork: any module mapping obs -> [B, n_actions] must do."""
 
@@ -44,8 +48,13 @@ def test_any_module_works_and_update_changes_only_the_online_network():
     target_before = [p.clone() for p in agent.target_network.parameters()]
     stats = agent.update(with_stats=True)
     assert agent.num_updates == 1
-    assert any(not torch.equal(a, b) for a, b in zip(before, agent.q_network.parameters()))
-    assert all(torch.equal(a, b) for a, b in zip(target_before, agent.target_network.parameters()))
+    assert any(
+        not torch.equal(a, b) for a, b in zip(before, agent.q_network.parameters(), strict=True)
+    )
+    assert all(
+        torch.equal(a, b)
+        for a, b in zip(target_before, agent.target_network.parameters(), strict=True)
+    )
     assert stats.loss > 0 and stats.q_max_abs >= stats.q_mean_abs >= 0
     assert agent.update() is None
 
@@ -56,7 +65,9 @@ def test_target_network_copied_exactly_at_the_period():
         agent.update()
         same = all(
             torch.equal(a, b)
-            for a, b in zip(agent.q_network.parameters(), agent.target_network.parameters())
+            for a, b in zip(
+                agent.q_network.parameters(), agent.target_network.parameters(), strict=True
+            )
         )
         assert same is expected_copy, agent.num_updates
 
@@ -69,7 +80,9 @@ def test_custom_target_rule_is_used():
 
         def __call__(self, reward, discount, q_next_target, q_next_online):
             calls.append(q_next_online.shape)
-            return reward + 0.5 * discount * torch.minimum(q_next_target, q_next_online).max(1).values
+            return (
+                reward + 0.5 * discount * torch.minimum(q_next_target, q_next_online).max(1).values
+            )
 
     agent = DQNAgent(TinyNet(), 2, filled_replay(), target_rule=HalfRule(), batch_size=16)
     agent.update()

@@ -26,7 +26,14 @@ def test_train_eval_plot_end_to_end(tmp_path):
         "--set", "network.hidden_sizes=[32]", "--set", "eval.every_steps=500",
         "--set", "eval.episodes=2", "--run-dir", str(run_dir), "--no-progress",
     ).stdout  # fmt: skip
-    for name in ("episodes.csv", "updates.csv", "eval.csv", "config.json", "model.pt", "episodes.png"):
+    for name in (
+        "episodes.csv",
+        "updates.csv",
+        "eval.csv",
+        "config.json",
+        "model.pt",
+        "episodes.png",
+    ):
         assert (run_dir / name).is_file(), name
         assert str(run_dir / name) in out
     config = json.loads((run_dir / "config.json").read_text())

@@ -26,7 +26,9 @@ def tiny_config(**train):
     ("train_every", "gradient_steps", "expected"),
     [(1, 1, 201), (4, 2, 102), (50, 3, 15)],
 )
-def test_updates_start_at_learning_starts_and_follow_the_period(train_every, gradient_steps, expected):
+def test_updates_start_at_learning_starts_and_follow_the_period(
+    train_every, gradient_steps, expected
+):
     # Update phases at env steps 100, 100 + k, 100 + 2k, ... <= 300.
     config = tiny_config(train_every=train_every, gradient_steps=gradient_steps)
     trainer = build_trainer(config, progress=False)
@@ -53,7 +55,9 @@ class Recorder(Callback):
 
 
 def test_truncated_episodes_are_bootstrapped_from_their_final_observation():
-    gym.register("ShortCartPole-v0", "gymnasium.envs.classic_control:CartPoleEnv", max_episode_steps=5)
+    gym.register(
+        "ShortCartPole-v0", "gymnasium.envs.classic_control:CartPoleEnv", max_episode_steps=5
+    )
     config = tiny_config(total_steps=20, learning_starts=1000)
     config.env_id = "ShortCartPole-v0"
     config.replay.n_step = 1

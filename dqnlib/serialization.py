@@ -1,0 +1,70 @@
+"""Safe files for state dicts: only tensors and plain data, loaded with ``weights_only=True``.
+
+State dicts in dqnlib hold numpy arrays and numpy random states. ``torch.load`` with
+``weights_only=True`` refuses numpy objects (and anything else that would need arbitrary
+unpickling), so arrays are stored as tensors tagged with their dtype and come back as arrays.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+_ARRAY = "__ndarray__"
+_TEXT = "__ndarray_text__"
+
+
+def to_safe(obj: Any) -> Any:
+    """Convert numpy arrays and scalars inside ``obj`` to tensors or plain values."""
+    if isinstance(obj, np.ndarray):
+        if obj.dtype.kind in "biuf":
+            return {_ARRAY: torch.from_numpy(np.ascontiguousarray(obj)), "dtype": obj.dtype.str}
+        if obj.dtype.kind in "USO":
+            return {_TEXT: obj.tolist(), "dtype": obj.dtype.str, "shape": list(obj.shape)}
+        raise TypeError(f"cannot save an array of dtype {obj.dtype}")
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, dict):
+        return {key: to_safe(value) for key, value in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_safe(value) for value in obj]
+    if obj is None or isinstance(obj, (bool, int, float, str, torch.Tensor)):
+        return obj
+    raise TypeError(f"cannot save an object of type {type(obj).__name__}: {obj!r}")
+
+
+def from_safe(obj: Any) -> Any:
+    """Invert ``to_safe``: tagged tensors become numpy arrays again."""
+    if isinstance(obj, dict):
+        if _ARRAY in obj:
+            return obj[_ARRAY].numpy().astype(np.dtype(obj["dtype"]), copy=False)
+        if _TEXT in obj:
+            dtype = np.dtype(obj["dtype"])
+            return np.array(obj[_TEXT], dtype=dtype).reshape(obj["shape"])
+        return {key: from_safe(value) for key, value in obj.items()}
+    if isinstance(obj, list):
+        return [from_safe(value) for value in obj]
+    return obj
+
+
+def dumps(obj: Any) -> bytes:
+    """Serialise ``obj`` (after ``to_safe``) to bytes with ``torch.save``."""
+    buffer = io.BytesIO()
+    torch.save(to_safe(obj), buffer)
+    return buffer.getvalue()
+
+
+def loads(data: bytes, source: str | Path = "<bytes>") -> Any:
+    """Load bytes written by ``dumps``; anything that needs arbitrary unpickling is refused."""
+    try:
+        payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises many kinds of errors for a bad file
+        raise ValueError(
+            f"{source}: refused to load (not a dqnlib state file, corrupt, or holding objects "
+            f"that would need unpickling): {str(err).splitlines()[0]}"
+        ) from None
+    return from_safe(payload)

@@ -1,0 +1,60 @@
+"""Crash survival: training killed with SIGKILL at random moments resumes and finishes."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+
+from dqnlib.checkpoint import CheckpointManager
+
+KILLS = 4
+TOTAL = 4000
+
+
+def start(args):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen(
+        [sys.executable, "-m", "dqnlib", "train", *args, "--no-progress"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env,
+    )  # fmt: skip
+
+
+def test_sigkill_at_random_moments_then_resume_finishes_with_every_episode_once(tmp_path):
+    run_dir = tmp_path / "run"
+    manager = CheckpointManager(run_dir / "checkpoints")
+    rng = np.random.default_rng(0)
+    first = [
+        "CartPole-v1", "--preset", "dqn", "--seed", "5", "--steps", str(TOTAL),
+        "--run-dir", str(run_dir),
+        "--set", "network.hidden_sizes=[32]", "--set", "checkpoint.every_steps=250",
+        "--set", "eval.every_steps=0", "--set", "early_stop.threshold=null",
+    ]  # fmt: skip
+    proc = start(first)
+    outcomes = []
+    for _ in range(KILLS):
+        deadline = time.monotonic() + 120
+        while not manager.steps() and time.monotonic() < deadline:  # let a checkpoint exist
+            time.sleep(0.05)
+        time.sleep(rng.uniform(0.2, 1.5))
+        if proc.poll() is not None:
+            break
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        outcomes.append(manager.steps()[-1])
+        proc = start(["--resume", str(run_dir)])
+    assert proc.wait(timeout=300) == 0, proc.stderr.read().decode()
+    assert len(outcomes) >= 2, "the run finished before it could be killed twice"
+    # Every checkpoint on disk is whole: its manifest's checksum matches.
+    for step in manager.steps():
+        manager.load(step)
+    assert not list((run_dir / "checkpoints").glob(".*tmp*"))
+    episodes = pd.read_csv(run_dir / "episodes.csv")
+    assert list(episodes["episode"]) == list(range(len(episodes)))
+    assert episodes["step"].is_monotonic_increasing and episodes["step"].iloc[-1] <= TOTAL
+    assert manager.steps()[-1] == TOTAL
+    assert json.loads((run_dir / "config.json").read_text())["seed"] == 5
