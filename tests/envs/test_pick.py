@@ -135,6 +135,7 @@ def test_numpy_integer_actions_are_accepted(env):
         (lambda: TaskSpec(start_weights={"far": 1, "nowhere": 1}), "start_weights"),
         (lambda: TaskSpec(start_weights={"far": 0}), "start_weights"),
         (lambda: TaskSpec(target_height=0), "target_height"),
+        (lambda: TaskSpec(reward_scale=0), "reward_scale"),
         (lambda: ImageSpec(cameras=("top",)), "cameras"),
         (lambda: ImageSpec(crop=(0, 0, 100, 100)), "crop"),
     ],
@@ -192,6 +193,21 @@ def test_stuck_penalty_for_floor_pressing_and_for_a_blocked_tool():
     assert not task.evaluate(_state(floor_force=4.0)).is_stuck  # a light touch is fine
     blocked = task.evaluate(_state(target=np.array([0.4, 0.0, 0.06])))  # 4 cm behind
     assert blocked.is_stuck
+
+
+def test_reward_scale_multiplies_every_term_and_keeps_the_flags():
+    states = [
+        _state(),  # approach only
+        _state(floor_force=20.0),  # approach and stuck
+        _state(left_contact=True, right_contact=True, object_on_table=False, object_height=0.12),
+    ]
+    plain, scaled = PickTask(), PickTask(TaskSpec(reward_scale=0.01))
+    for state in states:
+        a, b = plain.evaluate(state), scaled.evaluate(state)
+        for name in ("approach", "lift", "success", "stuck", "total"):
+            assert getattr(b, name) == pytest.approx(0.01 * getattr(a, name))
+        assert (a.lifted, a.is_success, a.is_stuck) == (b.lifted, b.is_success, b.is_stuck)
+    assert scaled.evaluate(states[2]).success == pytest.approx(10.0)
 
 
 # --- start modes ---------------------------------------------------------------------------

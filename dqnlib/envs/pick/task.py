@@ -73,6 +73,8 @@ class TaskSpec:
             ``above``: tool 10 cm above the object; ``in_grasp``: object between open fingers).
         home: tool point of the ``far`` start (m).
         above_height: tool height above the object's centre in the ``above`` start (m).
+        reward_scale: every term is multiplied by this (e.g. 0.01 brings the +1000 bonus near
+            the Huber loss' unit scale without changing which policy is best).
     """
 
     approach_scale: float = 1.0
@@ -86,9 +88,16 @@ class TaskSpec:
     start_weights: Mapping[str, float] | None = None
     home: tuple[float, float, float] = (0.30, 0.0, 0.30)
     above_height: float = 0.10
+    reward_scale: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("approach_length", "target_height", "floor_force", "block_distance"):
+        for name in (
+            "approach_length",
+            "target_height",
+            "floor_force",
+            "block_distance",
+            "reward_scale",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         for name in ("approach_scale", "lift_scale", "success_bonus", "stuck_penalty"):
@@ -156,11 +165,12 @@ class PickTask:
             distance = math.dist(state.object_position, state.tool)
             approach = s.approach_scale * math.exp(-distance / s.approach_length)
             lift = 0.0
+        k = s.reward_scale
         return RewardTerms(
-            approach=approach,
-            lift=lift,
-            success=s.success_bonus if success else 0.0,
-            stuck=-s.stuck_penalty if stuck else 0.0,
+            approach=k * approach,
+            lift=k * lift,
+            success=k * s.success_bonus if success else 0.0,
+            stuck=-k * s.stuck_penalty if stuck else 0.0,
             lifted=lifted,
             is_success=success,
             is_stuck=stuck,
