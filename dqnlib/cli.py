@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from dqnlib.config import Config, ConfigError, config_from_dict, merge, parse_override
-from dqnlib.presets import available_presets, preset_overrides
+from dqnlib.presets import available_presets, default_preset, preset_overrides
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
@@ -30,8 +30,10 @@ def resolve_config(
     steps: int | None = None,
     overrides: Sequence[str] = (),
 ) -> Config:
-    """Defaults, then the preset, then ``--seed/--steps``, then each ``--set key=value``."""
+    """Defaults, then the preset (or the env's default preset), then ``--seed/--steps``, then
+    each ``--set key=value``."""
     data: dict = {"env_id": env_id}
+    preset = preset if preset is not None else default_preset(env_id)
     if preset is not None:
         data = merge(data, preset_overrides(env_id, preset))
     if seed is not None:

@@ -19,6 +19,14 @@ def _load(name: str) -> dict[str, Any] | None:
     return {k: v for k, v in data.items() if not k.startswith("_")}
 
 
+def default_preset(env_id: str) -> str | None:
+    """The preset an env's file names as ``_default`` (used when no preset is given)."""
+    path = resources.files(__name__) / f"{env_id.replace('/', '_')}.json"
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text()).get("_default")
+
+
 def available_presets(env_id: str) -> list[str]:
     """Preset names usable with ``env_id``: its own file's presets plus the generic ones."""
     own = _load(env_id) or {}

@@ -1,0 +1,35 @@
+"""Learning on small budgets with fixed seeds: CartPole is solved; runs are deterministic."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dqnlib.build import build_trainer, make_env
+from dqnlib.cli import resolve_config
+from dqnlib.evaluation import evaluate
+
+
+@pytest.mark.slow
+def test_default_cartpole_preset_solves_within_50k_steps():
+    # The default preset (dueling-ddqn) with its early stop switched to "stop": training ends at
+    # the first greedy evaluation >= 475, which must come within 50,000 env steps.
+    config = resolve_config("CartPole-v1", None, seed=0, overrides=["early_stop.action=stop"])
+    assert config.train.total_steps == 50_000
+    trainer = build_trainer(config, progress=False)
+    state = trainer.run()
+    assert state.step < 50_000, "the preset never reached a greedy evaluation of 475"
+    returns = evaluate(trainer.agent.predict, make_env("CartPole-v1"), 20, seed=2024)
+    assert np.mean(returns) >= 475, returns
+
+
+def test_same_seed_and_config_give_identical_episode_logs(tmp_path):
+    config = resolve_config(
+        "CartPole-v1", "ddqn-failure", seed=11, steps=2500,
+        overrides=["eval.every_steps=1000", "eval.episodes=2", "replay.sampler=prioritized"],
+    )  # fmt: skip
+    frames = []
+    for name in ("a", "b"):
+        build_trainer(config, tmp_path / name, progress=False).run()
+        frames.append(pd.read_csv(tmp_path / name / "episodes.csv").drop(columns="wall_time"))
+    pd.testing.assert_frame_equal(frames[0], frames[1])
+    assert len(frames[0]) > 20
