@@ -40,7 +40,7 @@ agent = DQNAgent(
         n_step=3,
         gamma=0.99,
         sampler=UniformSampler(seed=args.seed),
-    ),  # fmt: skip
+    ),
     target_rule=DoubleDQNTarget(),  # r + discount * Q_target(s', argmax_a Q_online(s', a))
     target_updater=HardUpdate(200),
     exploration=EpsilonGreedy(Linear(1.0, 0.02, 5_000), seed=args.seed),
