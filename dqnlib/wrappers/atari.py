@@ -1,4 +1,12 @@
-"""The Atari (ALE) pipeline: grayscale, crop the HUD, resize, frame skip and stack."""
+r"""The Atari (ALE) pipeline: grayscale, crop the HUD, resize, frame skip and stack.
+
+Training BeamRider for real (the thesis' game; preset ``dqnlib/presets/ALE_BeamRider-v5.json``:
+Nature CNN, death partition, 500k-transition frame replay of ~3.6 GB)::
+
+    pip install 'dqnlib[atari]'
+    dqnlib train ALE/BeamRider-v5 --preset dueling-ddqn-death --steps 10000000 \
+        --run-dir runs/beamrider --set device=cuda   # leave out device=cuda on a CPU
+"""
 
 from __future__ import annotations
 
