@@ -1,0 +1,1 @@
+"""The thesis' CartPole experiments, one command each (see docs/experiments.md)."""
