@@ -52,6 +52,8 @@ class SuccessPerStartMode(Callback):
     every: int
     episodes: int
     seed: int
+    export_path: Path | None = None
+    """Where the network is written as TorchScript after every measurement (None: nowhere)."""
     rows: list[dict[str, Any]] = field(default_factory=list)
     _last_step: int = 0
 
@@ -95,6 +97,16 @@ class SuccessPerStartMode(Callback):
                     "train_seconds": round(trainer.state.train_seconds, 1),
                 }
             )
+        if self.export_path is not None:
+            from dqnlib.export import export_torchscript
+
+            example = np.stack([self.env.reset(seed=s)[0] for s in range(8)])
+            meta = {
+                "env_id": PICK_ID,
+                "step": trainer.state.step,
+                "env_kwargs": str(self.env_kwargs),
+            }
+            export_torchscript(trainer.agent.q_network, example, self.export_path, metadata=meta)
         trainer.state.eval_seconds += time.perf_counter() - start
         line = ", ".join(f"{r['start_mode']} {r['success']:.0%}" for r in self.rows[-3:])
         print(f"seed {self.seed} step {trainer.state.step}: {line}", flush=True)
@@ -110,7 +122,11 @@ def make_config(preset: str, steps: int, seed: int, overrides: list[str]) -> Con
 
 
 def train_seed(
-    config: Config, env_kwargs: dict[str, Any], eval_every: int, eval_episodes: int
+    config: Config,
+    env_kwargs: dict[str, Any],
+    eval_every: int,
+    eval_episodes: int,
+    export_path: Path | None = None,
 ) -> tuple[list[dict[str, Any]], float]:
     """Train one seed; return the evaluation rows and the wall time (s)."""
     torch.set_num_threads(config.torch_threads or torch.get_num_threads())
@@ -118,7 +134,7 @@ def train_seed(
     agent = build_agent(
         config, env.single_observation_space, env.single_action_space, config.train.num_envs
     )
-    evaluator = SuccessPerStartMode(env_kwargs, eval_every, eval_episodes, config.seed)
+    evaluator = SuccessPerStartMode(env_kwargs, eval_every, eval_episodes, config.seed, export_path)
     trainer = Trainer(
         agent, env, loop_settings(config), callbacks=[evaluator], seed=config.seed, progress=False
     )
@@ -187,6 +203,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--eval-episodes", type=int, default=50, help="per start mode")
     parser.add_argument("--tag", default="vector", help="name of the result files")
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument(
+        "--export-dir", type=Path, default=None, help="write each seed's network here (TorchScript)"
+    )
     parser.add_argument("--speed", action="store_true", help="measure env steps/s and exit")
     parser.add_argument("--speed-steps", type=int, default=5000)
     args = parser.parse_args(argv)
@@ -212,7 +231,13 @@ def main(argv: list[str] | None = None) -> None:
     for seed in args.seeds:
         config = make_config(args.preset, args.steps, seed, args.set)
         configs[seed] = config.to_dict()
-        rows, wall[seed] = train_seed(config, env_kwargs, args.eval_every, args.eval_episodes)
+        export = None
+        if args.export_dir is not None:
+            args.export_dir.mkdir(parents=True, exist_ok=True)
+            export = args.export_dir / f"picking_{args.tag}_seed{seed}.pt"
+        rows, wall[seed] = train_seed(
+            config, env_kwargs, args.eval_every, args.eval_episodes, export
+        )
         all_rows.extend(rows)
         with csv_path.open("w", newline="") as handle:  # rewritten after every seed
             writer = csv.DictWriter(handle, FIELDS)
@@ -221,7 +246,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"seed {seed}: {wall[seed]:.0f} s wall", flush=True)
     plot(all_rows, args.out / f"picking_{args.tag}.png", f"{PICK_ID}, {args.preset}")
     record = {
-        "argv": vars(args) | {"out": str(args.out)},
+        "argv": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
         "wall_seconds": wall,
         "config_seed0": configs[args.seeds[0]],
         "machine": machine_record(),
