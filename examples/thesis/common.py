@@ -173,13 +173,13 @@ def condition_table(summary: pd.DataFrame) -> pd.DataFrame:
         {
             "seeds": grouped.size(),
             "solved": grouped["solved"].sum(),
-            "median_solve_step": grouped["solve_step"].median(),
-            "median_solve_episode": grouped["solve_episode"].median(),
-            "max_score_fraction_after_solve": grouped["max_score_fraction_after_solve"].mean(),
-            "mean_length_after_solve": grouped["mean_length_after_solve"].mean(),
-            "mean_length_last_20": grouped["mean_length_last_20"].mean(),
-            "us_per_step": grouped["us_per_step"].mean(),
-            "us_per_step_sd": grouped["us_per_step"].std(),
+            "median steps to solve": grouped["solve_step"].median(),
+            "median episodes to solve": grouped["solve_episode"].median(),
+            "share of 500s after solving": grouped["max_score_fraction_after_solve"].mean(),
+            "mean length after solving": grouped["mean_length_after_solve"].mean(),
+            "mean of the last 20": grouped["mean_length_last_20"].mean(),
+            "us per env step": grouped["us_per_step"].mean(),
+            "us per env step sd": grouped["us_per_step"].std(),
         }
     )
     return table.reset_index()
@@ -251,11 +251,19 @@ def _trailing_nanmean(values: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
-def parse_args(description: str, argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """``--seeds N`` (seeds 0..N-1) and ``--steps`` (env steps per run)."""
-    parser = argparse.ArgumentParser(description=description)
+def parse_args(
+    description: str, argv: Sequence[str] | None = None, *, report_only: bool = False
+) -> argparse.Namespace:
+    """``--seeds N`` (seeds 0..N-1), ``--steps`` (env steps per run), ``--report-only``."""
+    parser = argparse.ArgumentParser(
+        description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--seeds", type=int, default=10, help="number of seeds (0..N-1)")
     parser.add_argument("--steps", type=int, default=STEPS, help="env steps per run")
+    if report_only:
+        parser.add_argument(
+            "--report-only", action="store_true", help="rewrite outputs from finished runs"
+        )
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.steps < 1:
         parser.error("--seeds and --steps must be >= 1")

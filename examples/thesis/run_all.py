@@ -4,6 +4,7 @@ After every run all figures and tables are rewritten from the finished runs, so 
 command at any point leaves consistent (if smaller) results.
 
 python -m examples.thesis.run_all --seeds 10
+python -m examples.thesis.run_all --seeds 10 --report-only   # rewrite outputs, train nothing
 """
 
 from examples.thesis import (
@@ -36,8 +37,12 @@ PRIORITY = (
 
 
 def main() -> None:
-    args = parse_args(__doc__)
+    args = parse_args(__doc__, report_only=True)
     seeds = range(args.seeds)
+    if args.report_only:
+        for experiment in EXPERIMENTS:
+            report(experiment, seeds, args.steps)
+        return
     for seed in seeds:
         for condition in PRIORITY:
             run_one(condition, seed, args.steps)

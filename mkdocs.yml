@@ -1,0 +1,79 @@
+site_name: dqnlib
+site_description: The DQN family in PyTorch, built from small composable parts.
+repo_url: https://github.com/dqnlib/dqnlib
+docs_dir: docs
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+  palette:
+    scheme: default
+    primary: indigo
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Concepts: concepts.md
+  - Research recipes: recipes.md
+  - Experiments: experiments.md
+  - Benchmarks: benchmarks.md
+  - Picking environment: picking.md
+  - CLI reference: cli.md
+  - API reference:
+      - Agent, loop and callbacks: api/agent.md
+      - Networks: api/networks.md
+      - Targets, losses and target updates: api/targets.md
+      - Replay: api/replay.md
+      - Exploration and schedules: api/exploration.md
+      - Configuration and building: api/config.md
+      - Plotting and logs: api/plotting.md
+
+hooks:
+  - docs/hooks.py
+
+exclude_docs: |
+  hooks.py
+  gen_cli.py
+  recipes/*.py
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.highlight
+  - pymdownx.inlinehilite
+  - pymdownx.snippets:
+      base_path: [docs/recipes, .]
+      check_paths: true
+  - pymdownx.superfences:
+      custom_fences:
+        - name: mermaid
+          class: mermaid
+          format: !!python/name:pymdownx.superfences.fence_code_format
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            members_order: source
+            merge_init_into_class: true
+            show_signature_annotations: true
+            separate_signature: true
+            filters: ["!^_"]
+            heading_level: 2
