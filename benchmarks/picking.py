@@ -145,7 +145,7 @@ def train_seed(
 
 
 def env_kwargs_from(task: list[str]) -> dict[str, Any]:
-    """``PickEnv`` keyword arguments for ``TaskSpec`` overrides such as ``reward_scale=0.01``."""
+    """``PickEnv``'s ``task`` argument for ``TaskSpec`` overrides such as ``reward_scale=0.01``."""
     if not task:
         return {}
     pick = _pick()
@@ -199,6 +199,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--preset", default="dueling-ddqn-startmodes")
     parser.add_argument("--set", nargs="*", default=[], help="config overrides key=value")
     parser.add_argument("--task", nargs="*", default=[], help="TaskSpec overrides key=value")
+    parser.add_argument("--episode-steps", type=int, default=200, help="PickEnv max_episode_steps")
     parser.add_argument("--eval-every", type=int, default=25_000, help="env steps")
     parser.add_argument("--eval-episodes", type=int, default=50, help="per start mode")
     parser.add_argument("--tag", default="vector", help="name of the result files")
@@ -223,7 +224,7 @@ def main(argv: list[str] | None = None) -> None:
         (args.out / "picking_speed.json").write_text(json.dumps(record, indent=2))
         return
 
-    env_kwargs = env_kwargs_from(args.task)
+    env_kwargs = env_kwargs_from(args.task) | {"max_episode_steps": args.episode_steps}
     csv_path = args.out / f"picking_{args.tag}.csv"
     all_rows: list[dict[str, Any]] = []
     wall: dict[int, float] = {}
