@@ -73,7 +73,7 @@ def test_benchmark_writes_success_per_start_mode_csv_plot_and_model(tmp_path):
     assert meta["step"] == 200 and meta["n_actions"] == 9
 
 
-def test_dueling_ddqn_example_runs_and_exports(tmp_path):
+def test_dueling_ddqn_example_exports_a_network_the_exported_example_plays(tmp_path):
     out = tmp_path / "q.pt"
     result = subprocess.run(
         [sys.executable, "examples/pick_dueling_ddqn.py", "--steps", "150",
@@ -87,3 +87,11 @@ def test_dueling_ddqn_example_runs_and_exports(tmp_path):
     module, _ = load_torchscript(out)
     obs = np.stack([PickEnv().reset(seed=s)[0] for s in range(3)])
     assert module(torch.as_tensor(obs)).shape == (3, 9)
+    played = subprocess.run(
+        [sys.executable, "examples/pick_exported.py", "--model", str(out), "--episodes", "1"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert played.returncode == 0, played.stderr
+    assert [
+        line.rsplit(":", 1)[1].strip() in ("0/1", "1/1") for line in played.stdout.splitlines()
+    ] == [True] * 3

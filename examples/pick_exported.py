@@ -1,0 +1,60 @@
+"""Run an exported (TorchScript) Q-network in the picking env, greedily, and save a GIF.
+
+    python examples/pick_exported.py --model pick_q.pt --episodes 20 --gif docs/img/pick_trained.gif
+
+The network is loaded with ``torch.jit.load`` alone: no dqnlib class is needed to act, which is
+how a trained policy leaves the training code (e.g. for a robot's controller). Files come from
+``dqnlib.export.export_torchscript``, ``examples/pick_dueling_ddqn.py --export`` or
+``benchmarks/picking.py --export-dir``. Needs the ``mujoco`` extra.
+"""
+
+import argparse
+from dataclasses import dataclass
+
+import torch
+
+from dqnlib.envs.pick import START_MODES, PickEnv
+
+
+@dataclass
+class Args:
+    model: str = "pick_q.pt"  # TorchScript file of the Q-network
+    episodes: int = 20  # greedy episodes per start mode
+    seed: int = 0  # seed of the first episode
+    gif: str = ""  # save the first successful episode of each start mode here, if given
+
+
+def parse_args() -> Args:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for name, default in vars(Args()).items():
+        parser.add_argument(f"--{name}", type=type(default), default=default)
+    return Args(**vars(parser.parse_args()))
+
+
+args = parse_args()
+torch.set_num_threads(1)
+q_net = torch.jit.load(args.model).eval()
+env = PickEnv(render_mode="rgb_array" if args.gif else None, render_size=(180, 240))
+frames = []
+for i, mode in enumerate(START_MODES):
+    wins, shown = 0, False
+    for episode in range(args.episodes):
+        obs, _ = env.reset(seed=args.seed + 1000 * i + episode, options={"start_mode": mode})
+        episode_frames, done = [], False
+        while not done:
+            if args.gif and not shown:
+                episode_frames.append(env.render())
+            with torch.no_grad():
+                action = int(q_net(torch.as_tensor(obs[None])).argmax(1)[0])
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        wins += info["is_success"]
+        if info["is_success"] and not shown:
+            frames += episode_frames
+            shown = True
+    print(f"greedy success from {mode}: {wins}/{args.episodes}")
+if args.gif and frames:
+    from dqnlib.video import save_episode_video
+
+    path = save_episode_video(frames, args.gif, fps=env.metadata["render_fps"])
+    print("wrote", path)
