@@ -182,12 +182,15 @@ def plot(results: Sequence[ComparisonResult], path: Path) -> bool:
     fig, axes = plt.subplots(rows, columns, figsize=(5 * columns, 3.6 * rows), squeeze=False)
     for axis, (result, metric) in zip(axes.flat, panels, strict=False):
         ran = [c for c in result.contenders if metric in c.values]
-        medians = [c.median(metric) for c in ran]
-        medians = [m if math.isfinite(m) else 0.0 for m in medians]  # never solved: no bar
+        raw_medians = [c.median(metric) for c in ran]
+        medians = [m if math.isfinite(m) else 0.0 for m in raw_medians]
         finite = [[v for v in c.values[metric] if math.isfinite(v)] for c in ran]
         low = [max(m - min(f), 0.0) if f else 0.0 for m, f in zip(medians, finite, strict=True)]
         high = [max(max(f) - m, 0.0) if f else 0.0 for m, f in zip(medians, finite, strict=True)]
         axis.bar(range(len(ran)), medians, yerr=[low, high], capsize=3, color="tab:blue")
+        for x, m in enumerate(raw_medians):
+            if not math.isfinite(m):  # e.g. never solved: no bar, say why
+                axis.annotate("never" if m > 0 else "n/a", (x, 0), ha="center", va="bottom")
         axis.set_xticks(range(len(ran)), [c.name for c in ran], rotation=30, ha="right")
         unit = result.comparison.units.get(metric, "")
         axis.set_title(f"{result.comparison.name}\n{metric}", fontsize=9)
