@@ -156,7 +156,9 @@ def build_agent(
             dueling_aggregator=nc.dueling_aggregator,
             torso=nc.torso,
         )
-    optimizer = torch.optim.Adam(network.parameters(), lr=ac.lr, eps=ac.adam_eps)
+    optimizer = torch.optim.Adam(
+        network.parameters(), lr=ac.lr, eps=ac.adam_eps, fused=ac.fused_adam or None
+    )
     if ac.target_update == "hard":
         updater: HardUpdate | PolyakUpdate = HardUpdate(ac.target_update_period)
     else:

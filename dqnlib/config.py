@@ -156,6 +156,8 @@ class AgentConfig:
     """Adam learning rate."""
     adam_eps: float = 1e-8
     """Adam epsilon."""
+    fused_adam: bool = True
+    """Use torch's fused Adam kernel (one kernel for all parameters; faster on CPU and GPU)."""
     grad_clip_norm: float | None = 10.0
     """Clip the gradient norm to this value; None: no clipping."""
     target_update: Literal["hard", "polyak"] = "hard"
