@@ -44,15 +44,11 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
     ``dqnlib/...`` ids are this library's own, anything else goes to ``gymnasium.make``."""
     from dqnlib.wrappers.pipeline import make_pixel_env, pixel_extra
 
-    if pixel_extra(env_id) is not None:
-        return make_pixel_env(env_id, **kwargs)
-    if env_id.startswith("dqnlib/"):
-        from dqnlib.envs import register_envs
-
-        register_envs()
     try:
+        if pixel_extra(env_id) is not None:
+            return make_pixel_env(env_id, **kwargs)
         return gym.make(env_id, **kwargs)
-    except gym.error.Error as err:
+    except (gym.error.Error, ImportError) as err:  # ImportError: an optional extra is missing
         raise EnvError(f"cannot make environment {env_id!r}: {err}") from None
 
 

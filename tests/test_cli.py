@@ -78,3 +78,14 @@ def test_help_describes_every_command():
     result = run_cli("train", "--help")
     for flag in ("--preset", "--seed", "--steps", "--set", "--run-dir"):
         assert flag in result.stdout
+
+
+def test_an_image_env_without_its_extra_names_the_extra(capsys):
+    try:
+        import ale_py  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip("ale-py is installed here")
+    assert main(["train", "ALE/BeamRider-v5", "--steps", "10"]) == 2
+    assert "install the 'atari' extra" in capsys.readouterr().err
