@@ -33,6 +33,7 @@ OUT = ROOT / "docs" / "experiments"
 MAX_SCORE = 500
 SOLVE_STREAK = 5
 STEPS = 30_000
+RAW_SEEDS = 3
 
 #: Every experiment uses the shipped CartPole ``ddqn``/``dqn`` presets (256x256 MLP, 3-step
 #: returns, one gradient step per env step, epsilon 1 -> 0.02 over 5,000 steps) with two
@@ -206,7 +207,8 @@ def plot_conditions(
 
     Each seed's curve is first smoothed by a trailing mean of ``window`` learning episodes;
     fully random episodes are left out of the curves. Runs of a fixed step budget end after
-    different numbers of episodes: curves stop at the last episode every seed reached. One
+    different numbers of episodes: curves stop at the last episode every seed reached. With at
+    most ``RAW_SEEDS`` seeds each seed's unsmoothed episodes are drawn too (thin lines). One
     panel per condition when ``panels``, else all conditions on one axis.
     """
     names = list(dict.fromkeys(per_episode["condition"]))
@@ -214,18 +216,22 @@ def plot_conditions(
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.8 * n + 0.6), sharex=True, squeeze=False)
     for i, name in enumerate(names):
         ax = axes[i if panels else 0, 0]
-        curves = []
+        curves, raws = [], []
         for _, run in per_episode[per_episode["condition"] == name].groupby("seed"):
             length = run["length"].to_numpy(dtype=float)
             length[run["random"].to_numpy(dtype=bool)] = np.nan
+            raws.append(length)
             curves.append(_trailing_nanmean(length, window))
         stacked = np.stack([c[: min(len(c) for c in curves)] for c in curves])
         x = np.arange(stacked.shape[1])
         color = f"C{i}"
         ax.fill_between(x, np.nanmin(stacked, 0), np.nanmax(stacked, 0), color=color, alpha=0.12)
         ax.fill_between(x, *np.nanpercentile(stacked, [25, 75], axis=0), color=color, alpha=0.3)
-        ax.plot(x, np.nanmean(stacked, 0), color=color, lw=1.8,
-                label=f"{name} (mean of {len(curves)} seeds)")  # fmt: skip
+        if len(raws) <= RAW_SEEDS:
+            for raw in raws:
+                ax.plot(raw, color=color, lw=0.6, alpha=0.35)
+        seeds = f"{len(curves)} seed" + ("s" if len(curves) > 1 else "")
+        ax.plot(x, np.nanmean(stacked, 0), color=color, lw=1.8, label=f"{name} (mean of {seeds})")
         ax.set_ylim(0, MAX_SCORE + 20)
         ax.set_ylabel("steps before losing")
         ax.grid(alpha=0.3)
