@@ -94,10 +94,7 @@ def test_atari_without_its_extra_is_a_one_line_cli_error(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.setitem(sys.modules, "ale_py", None)  # makes `import ale_py` fail
-    try:
-        code = main(["train", "ALE/BeamRider-v5", "--preset", "dueling-ddqn-death"])
-    except ImportError as error:  # make_env lets the wrappers' ImportError through
-        pytest.xfail(f"make_env must turn this into an EnvError (the lead's): {error}")
+    code = main(["train", "ALE/BeamRider-v5", "--preset", "dueling-ddqn-death"])
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1 and "dqnlib[atari]" in err
