@@ -6,10 +6,10 @@ or `dueling-ddqn-death`, plus the `--set` overrides given to both), records the 
 with a greedy evaluation on the raw-score env. Curves are the mean score of the episodes
 that ended in each window of `--window` env steps, averaged over seeds.
 
-Full protocol (about 3 h at 300 steps/s per process, 2 processes):
+Full protocol, the preset's own settings (one update per step; about 4 h on 2 idle cores):
     python -m benchmarks.minatar --steps 500000 --seeds 3 --jobs 2
 Reduced run used in the first report (see benchmarks/results/minatar.md):
-    python -m benchmarks.minatar --steps 60000 --seeds 3 --jobs 2 --tag reduced --fast
+    nice -n 10 python -m benchmarks.minatar --steps 30000 --seeds 3 --jobs 2 --fast --tag reduced
 Writes benchmarks/results/minatar[_TAG]_episodes.csv (every episode), _curve.csv (window
 means per variant and seed, and their seed mean), _summary.csv and a plot _curve.png.
 """
