@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any, Protocol, runtime_checkable
 
@@ -137,9 +138,10 @@ class PrioritizedSampler:
         beta = float(self.beta(step))
         if not (np.isfinite(beta) and beta >= 0):
             raise ValueError(f"beta must be finite and >= 0, got {beta!r} at step {step}")
-        probabilities = self._tree.get(indices) / total
-        weights = (size * probabilities) ** -beta
-        return indices, (weights / weights.max()).astype(np.float32)
+        # (N P_i)^-beta / max_j (N P_j)^-beta = (p_min / p_i)^beta: N and the total cancel.
+        p = self._tree.get(indices)
+        weights = np.divide(p.min(), p) ** beta
+        return indices, weights.astype(np.float32)
 
     def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None:
         """Set p = priorities + eps for sampled slots (priorities finite and >= 0)."""
@@ -147,11 +149,15 @@ class PrioritizedSampler:
         priorities = np.asarray(priorities, dtype=np.float64)
         if indices.shape != priorities.shape:
             raise ValueError(f"priorities: shape {priorities.shape} != indices {indices.shape}")
-        if len(indices) and (indices.min() < 0 or indices.max() >= self._seen):
+        if len(indices) == 0:
+            return
+        if indices.min() < 0 or indices.max() >= self._seen:
             raise ValueError(f"indices must be slots already added, in [0, {self._seen})")
-        if not np.all(np.isfinite(priorities)) or (len(priorities) and priorities.min() < 0):
+        low, high = float(priorities.min()), float(priorities.max())  # both propagate NaN
+        if not (low >= 0.0 and math.isfinite(high)):
             raise ValueError("priorities must be finite and >= 0 (got NaN, inf or negative)")
-        self._tree.update(indices, (priorities + self.eps) ** self.alpha)
+        values = (priorities.reshape(-1) + self.eps) ** self.alpha
+        self._tree.assign(indices.reshape(-1), values, float(values.max()))
 
     def priorities(self, indices: np.ndarray) -> np.ndarray:
         """Stored p^alpha at `indices`."""

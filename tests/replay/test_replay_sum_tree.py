@@ -8,20 +8,37 @@ from hypothesis import strategies as st
 from dqnlib.replay import SumTree
 
 
-def test_hand_drawn_four_leaf_tree():
-    tree = SumTree(4)
+def test_hand_drawn_binary_four_leaf_tree():
+    tree = SumTree(4, arity=2)
     tree.update(np.arange(4), np.array([1.0, 2.0, 3.0, 4.0]))
     #        10
     #     3      7
     #   1   2  3   4
     assert tree.total == 10.0
-    assert tree._nodes[1:4].tolist() == [10.0, 3.0, 7.0]
+    assert tree._values[1].ravel().tolist() == [3.0, 7.0]
     queries = np.array([0.0, 0.99, 1.0, 2.99, 3.0, 5.99, 6.0, 9.99, 10.0, 12.0, -1.0])
     assert tree.find_prefix_sum(queries).tolist() == [0, 0, 1, 1, 2, 2, 3, 3, 3, 3, 0]
 
 
-def test_zero_leaves_are_never_found():
-    tree = SumTree(4)
+def test_hand_drawn_four_ary_tree_with_padding():
+    tree = SumTree(10, arity=4)  # leaves padded to 12 (3 blocks), then 3 parents padded to 4
+    tree.update(np.arange(10), np.arange(1.0, 11.0))
+    #                       55
+    #      10          26           19          0
+    #   1 2 3 4     5 6 7 8     9 10 0 0
+    assert tree._values[1].ravel().tolist() == [10.0, 26.0, 19.0, 0.0]
+    assert tree.total == 55.0
+    queries = np.array([0.0, 9.99, 10.0, 14.99, 15.0, 35.99, 36.0, 44.99, 45.0, 54.99, 55.0, 99.0])
+    assert tree.find_prefix_sum(queries).tolist() == [0, 3, 4, 4, 5, 7, 8, 8, 9, 9, 9, 9]
+    tree.update(np.array([9, 5]), np.array([0.0, 0.5]))  # parents are recomputed
+    assert tree._values[1].ravel().tolist() == [10.0, 20.5, 9.0, 0.0]
+    assert tree.total == 39.5
+    assert tree.find_prefix_sum(np.array([15.0, 15.49, 15.5, 39.5])).tolist() == [5, 5, 6, 8]
+
+
+@pytest.mark.parametrize("arity", [2, 3, 32])
+def test_zero_leaves_are_never_found(arity):
+    tree = SumTree(4, arity=arity)
     tree.update(np.arange(4), np.array([1.0, 0.0, 0.0, 4.0]))
     assert tree.find_prefix_sum(np.array([0.5, 1.0, 1.5, 4.99, 5.0])).tolist() == [0, 3, 3, 3, 3]
     tree.update(np.arange(4), np.array([1.0, 4.0, 0.0, 0.0]))  # empty right half
@@ -29,7 +46,7 @@ def test_zero_leaves_are_never_found():
 
 
 def test_duplicate_indices_last_write_wins_and_max_tracks():
-    tree = SumTree(3)  # padded to 4 leaves
+    tree = SumTree(3)  # padded to one block of `arity` leaves
     tree.update(np.array([0, 1, 2]), np.array([1.0, 2.0, 4.0]))
     tree.update(np.array([2, 0, 2]), np.array([5.0, 0.5, 7.0]))
     assert tree.get(np.arange(3)).tolist() == [0.5, 2.0, 7.0]
@@ -42,11 +59,16 @@ def test_duplicate_indices_last_write_wins_and_max_tracks():
 def test_bad_inputs_name_the_parameter():
     with pytest.raises(ValueError, match="capacity"):
         SumTree(0)
+    with pytest.raises(ValueError, match="arity"):
+        SumTree(4, arity=1)
+    with pytest.raises(TypeError, match="capacity"):
+        SumTree(4.0)
     tree = SumTree(4)
     with pytest.raises(ValueError, match="values"):
         tree.update(np.array([0]), np.array([-1.0]))
-    with pytest.raises(ValueError, match="values"):
-        tree.update(np.array([0]), np.array([np.nan]))
+    for bad in (np.nan, np.inf, -np.inf):
+        with pytest.raises(ValueError, match="values"):
+            tree.update(np.array([0, 1]), np.array([1.0, bad]))
     with pytest.raises(ValueError, match="indices"):
         tree.update(np.array([4]), np.array([1.0]))
     with pytest.raises(ValueError, match="total"):
@@ -62,9 +84,10 @@ def test_bad_inputs_name_the_parameter():
         max_size=6,
     ),
     seed=st.integers(0, 2**16),
+    arity=st.sampled_from([2, 3, 4, 32]),
 )
-def test_matches_naive_reference(capacity, updates, seed):
-    tree, reference = SumTree(capacity), np.zeros(capacity)
+def test_matches_naive_reference(capacity, updates, seed, arity):
+    tree, reference = SumTree(capacity, arity=arity), np.zeros(capacity)
     for batch in updates:
         indices = np.array([i % capacity for i, _ in batch])
         values = np.array([float(v) for _, v in batch])  # integers: sums are exact
@@ -84,9 +107,10 @@ def test_matches_naive_reference(capacity, updates, seed):
 
 
 def test_state_dict_round_trip_rebuilds_internal_nodes():
-    tree = SumTree(5)
+    tree = SumTree(5, arity=2)
     tree.update(np.arange(5), np.array([1.0, 2.0, 3.0, 4.0, 5.0]))
-    restored = SumTree(5)
+    assert tree.state_dict()["leaves"].tolist() == [1.0, 2.0, 3.0, 4.0, 5.0]
+    restored = SumTree(5, arity=3)  # the state is the leaves: any arity restores it
     restored.load_state_dict(tree.state_dict())
     assert restored.total == 15.0
     assert restored.max_value == 5.0
