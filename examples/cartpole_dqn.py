@@ -40,6 +40,7 @@ def parse_args() -> Args:
 
 
 args = parse_args()
+torch.set_num_threads(1)  # small networks run fastest on one thread
 rng = np.random.default_rng(args.seed)
 torch.manual_seed(args.seed)
 env = gym.make("CartPole-v1")
