@@ -34,12 +34,12 @@ class Args:
     lr: float = 5e-4  # Adam learning rate
     gamma: float = 0.99  # discount
     n_step: int = 3  # n of the n-step return
-    reward_scale: float = 1.0  # multiplies every reward term (the +1000 bonus included)
-    hidden: int = 256  # width of the two hidden layers
-    batch_size: int = 128  # transitions per gradient step, a third from each start mode
+    reward_scale: float = 0.01  # multiplies every reward term: the +1000 bonus becomes +10
+    hidden: int = 128  # width of the two hidden layers
+    batch_size: int = 64  # transitions per gradient step, a third from each start mode
     capacity: int = 100_000  # transitions per start mode's memory
     learning_starts: int = 2_000  # env steps before the first update
-    train_every: int = 2  # env steps between gradient steps
+    train_every: int = 4  # env steps between gradient steps
     target_period: int = 1_000  # gradient steps between target-network copies
     eps_steps: int = 50_000  # env steps of the linear epsilon decay from 1.0 ...
     eps_end: float = 0.05  # ... to this floor

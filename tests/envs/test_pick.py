@@ -32,6 +32,8 @@ from dqnlib.envs.pick.controller import TOOL_DOWN
 from dqnlib.envs.pick.env import CLOSE, MINUS_Z, PLUS_X, STAY
 from dqnlib.envs.pick.evaluate import scripted_success
 
+THESIS = TaskSpec(reward_scale=1.0)  # the thesis' magnitudes: +1000 bonus, approach <= 1
+
 
 @pytest.fixture(scope="module")
 def env():
@@ -152,7 +154,7 @@ def test_unknown_start_mode_option_raises(env):
 
 # --- reward terms (hand-computed) ----------------------------------------------------------
 def test_approach_reward_grows_exponentially_as_the_tool_nears_the_object():
-    task = PickTask()
+    task = PickTask(THESIS)
     near = task.evaluate(_state(object_position=np.array([0.4, 0.0, 0.05])))  # 5 cm away
     far = task.evaluate(_state(object_position=np.array([0.4, 0.0, 0.0])))  # 10 cm away
     assert near.approach == pytest.approx(math.exp(-1.0))
@@ -162,7 +164,7 @@ def test_approach_reward_grows_exponentially_as_the_tool_nears_the_object():
 
 
 def test_lift_reward_needs_both_fingers_and_the_object_off_the_table():
-    task = PickTask()
+    task = PickTask(THESIS)
     lifted = dict(left_contact=True, right_contact=True, object_on_table=False, object_height=0.05)
     terms = task.evaluate(_state(**lifted))
     assert terms.lifted and terms.approach == 0.0
@@ -173,7 +175,7 @@ def test_lift_reward_needs_both_fingers_and_the_object_off_the_table():
 
 
 def test_success_bonus_above_the_target_height_only_when_lifted():
-    task = PickTask()
+    task = PickTask(THESIS)
     lifted = dict(left_contact=True, right_contact=True, object_on_table=False)
     win = task.evaluate(_state(object_height=0.12, **lifted))
     assert win.is_success
@@ -184,7 +186,7 @@ def test_success_bonus_above_the_target_height_only_when_lifted():
 
 
 def test_stuck_penalty_for_floor_pressing_and_for_a_blocked_tool():
-    task = PickTask()
+    task = PickTask(THESIS)
     free = task.evaluate(_state(target=np.array([0.4, 0.0, 0.09])))  # normal 1 cm lag
     assert not free.is_stuck and free.stuck == 0.0
     pressing = task.evaluate(_state(floor_force=20.0))
@@ -201,7 +203,7 @@ def test_reward_scale_multiplies_every_term_and_keeps_the_flags():
         _state(floor_force=20.0),  # approach and stuck
         _state(left_contact=True, right_contact=True, object_on_table=False, object_height=0.12),
     ]
-    plain, scaled = PickTask(), PickTask(TaskSpec(reward_scale=0.01))
+    plain, scaled = PickTask(THESIS), PickTask()  # the default scale is 0.01
     for state in states:
         a, b = plain.evaluate(state), scaled.evaluate(state)
         for name in ("approach", "lift", "success", "stuck", "total"):
@@ -293,7 +295,7 @@ def test_scripted_picker_lifts_the_object_from_every_start_mode():
 
 
 def test_successful_episode_ends_with_the_bonus_and_lift_rewards_before_it():
-    e = PickEnv()
+    e = PickEnv(task=PickTask(THESIS))
     policy = ScriptedPicker()
     obs, _ = e.reset(seed=4, options={"start_mode": "in_grasp"})
     lifted_rewards = []

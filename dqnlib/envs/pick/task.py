@@ -11,6 +11,7 @@ Reward per step (the thesis' shaping, after its reference [13]):
   above ``floor_force``) or the tool point is blocked more than ``block_distance`` from its target.
 
 ``height`` is how far the object's centre has risen above its resting height on the table.
+Every term is multiplied by ``reward_scale`` (0.01 by default: the +1000 bonus becomes +10).
 """
 
 from __future__ import annotations
@@ -73,8 +74,11 @@ class TaskSpec:
             ``above``: tool 10 cm above the object; ``in_grasp``: object between open fingers).
         home: tool point of the ``far`` start (m).
         above_height: tool height above the object's centre in the ``above`` start (m).
-        reward_scale: every term is multiplied by this (e.g. 0.01 brings the +1000 bonus near
-            the Huber loss' unit scale without changing which policy is best).
+        reward_scale: every term is multiplied by this. The default 0.01 turns the thesis'
+            +1000 bonus into +10 (and the approach reward into at most 0.01 per step) without
+            changing which policy is best: Dueling DDQN with the Huber loss learned the above
+            and in-grasp starts within 75k steps at 0.01 and not at all at 1.0
+            (benchmarks/picking.py). Set 1.0 for the thesis' raw magnitudes.
     """
 
     approach_scale: float = 1.0
@@ -88,7 +92,7 @@ class TaskSpec:
     start_weights: Mapping[str, float] | None = None
     home: tuple[float, float, float] = (0.30, 0.0, 0.30)
     above_height: float = 0.10
-    reward_scale: float = 1.0
+    reward_scale: float = 0.01
 
     def __post_init__(self) -> None:
         for name in (
