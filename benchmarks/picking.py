@@ -4,7 +4,7 @@ Trains Dueling DDQN with one memory partition per start mode (the preset
 ``dueling-ddqn-startmodes`` of ``dqnlib/Pick-v0``) on the vector observation, and every
 ``--eval-every`` env steps plays ``--eval-episodes`` greedy episodes from each start mode.
 
-    python -m benchmarks.picking --steps 1000000 --seeds 0 1 2          # the full protocol
+    python -m benchmarks.picking --steps 1000000 --seeds 0 1 2 --jobs 2  # the full protocol
     python -m benchmarks.picking --steps 200000 --seeds 0 --tag quick   # what fits a laptop
     python -m benchmarks.picking --speed                                # env steps/s only
 
@@ -19,7 +19,9 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,6 +56,8 @@ class SuccessPerStartMode(Callback):
     seed: int
     export_path: Path | None = None
     """Where the network is written as TorchScript after every measurement (None: nowhere)."""
+    csv_path: Path | None = None
+    """CSV the rows are appended to as they are measured (None: kept in ``rows`` only)."""
     rows: list[dict[str, Any]] = field(default_factory=list)
     _last_step: int = 0
 
@@ -97,6 +101,13 @@ class SuccessPerStartMode(Callback):
                     "train_seconds": round(trainer.state.train_seconds, 1),
                 }
             )
+        if self.csv_path is not None:
+            new = not self.csv_path.exists()
+            with self.csv_path.open("a", newline="") as handle:
+                writer = csv.DictWriter(handle, FIELDS)
+                if new:
+                    writer.writeheader()
+                writer.writerows(self.rows[-3:])
         if self.export_path is not None:
             from dqnlib.export import export_torchscript
 
@@ -127,6 +138,7 @@ def train_seed(
     eval_every: int,
     eval_episodes: int,
     export_path: Path | None = None,
+    csv_path: Path | None = None,
 ) -> tuple[list[dict[str, Any]], float]:
     """Train one seed; return the evaluation rows and the wall time (s)."""
     torch.set_num_threads(config.torch_threads or torch.get_num_threads())
@@ -134,7 +146,9 @@ def train_seed(
     agent = build_agent(
         config, env.single_observation_space, env.single_action_space, config.train.num_envs
     )
-    evaluator = SuccessPerStartMode(env_kwargs, eval_every, eval_episodes, config.seed, export_path)
+    evaluator = SuccessPerStartMode(
+        env_kwargs, eval_every, eval_episodes, config.seed, export_path, csv_path
+    )
     trainer = Trainer(
         agent, env, loop_settings(config), callbacks=[evaluator], seed=config.seed, progress=False
     )
@@ -142,6 +156,10 @@ def train_seed(
     trainer.run()
     env.close()
     return evaluator.rows, time.perf_counter() - start
+
+
+def _train_job(job: tuple) -> tuple[list[dict[str, Any]], float]:
+    return train_seed(*job)
 
 
 def env_kwargs_from(task: list[str]) -> dict[str, Any]:
@@ -202,6 +220,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episode-steps", type=int, default=200, help="PickEnv max_episode_steps")
     parser.add_argument("--eval-every", type=int, default=25_000, help="env steps")
     parser.add_argument("--eval-episodes", type=int, default=50, help="per start mode")
+    parser.add_argument("--jobs", type=int, default=1, help="seeds trained in parallel")
     parser.add_argument("--tag", default="vector", help="name of the result files")
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument(
@@ -226,30 +245,37 @@ def main(argv: list[str] | None = None) -> None:
 
     env_kwargs = env_kwargs_from(args.task) | {"max_episode_steps": args.episode_steps}
     csv_path = args.out / f"picking_{args.tag}.csv"
-    all_rows: list[dict[str, Any]] = []
-    wall: dict[int, float] = {}
-    configs = {}
-    for seed in args.seeds:
-        config = make_config(args.preset, args.steps, seed, args.set)
-        configs[seed] = config.to_dict()
+    configs = {seed: make_config(args.preset, args.steps, seed, args.set) for seed in args.seeds}
+    jobs = []
+    for seed, config in configs.items():
         export = None
         if args.export_dir is not None:
             args.export_dir.mkdir(parents=True, exist_ok=True)
             export = args.export_dir / f"picking_{args.tag}_seed{seed}.pt"
-        rows, wall[seed] = train_seed(
-            config, env_kwargs, args.eval_every, args.eval_episodes, export
-        )
-        all_rows.extend(rows)
-        with csv_path.open("w", newline="") as handle:  # rewritten after every seed
-            writer = csv.DictWriter(handle, FIELDS)
-            writer.writeheader()
-            writer.writerows(all_rows)
-        print(f"seed {seed}: {wall[seed]:.0f} s wall", flush=True)
+        partial = args.out / f"picking_{args.tag}.seed{seed}.partial.csv"  # appended as measured
+        partial.unlink(missing_ok=True)
+        jobs.append((config, env_kwargs, args.eval_every, args.eval_episodes, export, partial))
+    if args.jobs > 1:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(min(args.jobs, len(jobs)), mp_context=context) as pool:
+            results = list(pool.map(_train_job, jobs))
+    else:
+        results = [_train_job(job) for job in jobs]
+    all_rows = [row for rows, _ in results for row in rows]
+    wall = {seed: seconds for seed, (_, seconds) in zip(configs, results, strict=True)}
+    with csv_path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, FIELDS)
+        writer.writeheader()
+        writer.writerows(all_rows)
+    for job in jobs:
+        job[-1].unlink(missing_ok=True)
+    for seed, seconds in wall.items():
+        print(f"seed {seed}: {seconds:.0f} s wall", flush=True)
     plot(all_rows, args.out / f"picking_{args.tag}.png", f"{PICK_ID}, {args.preset}")
     record = {
         "argv": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
         "wall_seconds": wall,
-        "config_seed0": configs[args.seeds[0]],
+        "config_first_seed": configs[args.seeds[0]].to_dict(),
         "machine": machine_record(),
     }
     (args.out / f"picking_{args.tag}.json").write_text(json.dumps(record, indent=2, default=str))

@@ -68,7 +68,7 @@ def test_benchmark_writes_success_per_start_mode_csv_plot_and_model(tmp_path):
     assert all(r["success"] in ("0.0", "1.0") for r in rows)
     assert (tmp_path / "picking_t.png").stat().st_size > 5_000
     record = json.loads((tmp_path / "picking_t.json").read_text())
-    assert record["config_seed0"]["replay"]["main_key"] == "far"
+    assert record["config_first_seed"]["replay"]["main_key"] == "far"
     _, meta = load_torchscript(tmp_path / "picking_t_seed0.pt")
     assert meta["step"] == 200 and meta["n_actions"] == 9
 
