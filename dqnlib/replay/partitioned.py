@@ -44,8 +44,10 @@ class Partition:
 
     share: an int count, or a float fraction of batch_size (rounded down). A transition goes
     here when `route(transitions)` (a bool array over the n-step transitions) is true for it or
-    its per-env key equals `key`. sampler: None for uniform (drawn together with the other
-    uniform parts in one vectorised draw), or any `Sampler` (e.g. prioritized). storage: an
+    its per-env key equals `key`. sampler: None or a plain `UniformSampler` for uniform (drawn
+    together with the other uniform parts in one vectorised draw from the memory's shared
+    generator, so a `UniformSampler`'s own generator is not used), or any other `Sampler`
+    (e.g. prioritized). storage: an
     empty `Storage` of `capacity` (e.g. a `FrameStorage`), or None for an `ArrayStorage` like
     main's (required when main's storage is not an `ArrayStorage`).
     """
@@ -92,9 +94,9 @@ class Partition:
 
 @dataclass(frozen=True)
 class _Plan:
-    """How a batch of one size is drawn, for the current fill levels."""
+    """How a batch of one size is drawn; valid while no part's count in it changes."""
 
-    bounds: np.ndarray  # per uniform item: size of its part
+    parts: np.ndarray  # per uniform item: its part (its bound is that part's current size)
     offsets: np.ndarray  # per uniform item: block row of its part's slot 0
     others: tuple[tuple[int, int], ...]  # (part, count) drawn by the part's own sampler
     segments: tuple[tuple[int, int], ...]  # (part, count) in batch order, counts > 0
@@ -151,10 +153,16 @@ class PartitionedReplay:
         self._uniform = main.sampler if main_uniform else UniformSampler(seed)
         self._own_uniform = not main_uniform
         # samplers[g] is None where part g is drawn by the shared uniform sampler.
-        self._samplers = [None if main_uniform else main.sampler] + [p.sampler for p in partitions]
+        self._samplers = [None if main_uniform else main.sampler] + [
+            None if type(p.sampler) is UniformSampler else p.sampler for p in partitions
+        ]
         self._known_keys = np.array([main_key, *keys])
         self._sizes = (0,) * len(storages)
+        self._size_array = np.zeros(len(storages), dtype=np.int64)  # the bounds of uniform draws
         self._plans: dict[int, _Plan] = {}
+        # The most items any cached plan asks of each partition: a plan stays valid while
+        # every partition holds at least that many (its counts are then min(wanted, size)).
+        self._asked = [0] * len(partitions)
 
     def __len__(self) -> int:
         return sum(self._sizes)
@@ -206,7 +214,15 @@ class PartitionedReplay:
                 self._samplers[g].on_add(slots)
         sizes = tuple(len(s) for s in self._storages)
         if sizes != self._sizes:
-            self._sizes, self._plans = sizes, {}
+            self._set_sizes(sizes)
+
+    def _set_sizes(self, sizes: tuple[int, ...]) -> None:
+        """New fill levels; drop the cached plans only where a part's count in them changes."""
+        old, self._sizes = self._sizes, sizes
+        self._size_array[:] = sizes
+        if old[0] == 0 or any(n < a for n, a in zip(old[1:], self._asked, strict=True)):
+            self._plans = {}
+            self._asked = [0] * len(self.partitions)
 
     def _route(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
         count = len(transitions["obs"])
@@ -231,6 +247,7 @@ class PartitionedReplay:
             raise ValueError(f"share: partitions want {sum(wanted)} > batch_size {batch_size}")
         if sum(self._sizes) == 0:
             raise ValueError("cannot sample from an empty replay buffer")
+        self._asked = [max(a, w) for a, w in zip(self._asked, wanted, strict=True)]
         counts = [min(w, n) for w, n in zip(wanted, self._sizes[1:], strict=True)]
         counts.insert(0, batch_size - sum(counts))
         if counts[0] > 0 and self._sizes[0] == 0:
@@ -239,9 +256,8 @@ class PartitionedReplay:
         others = tuple(
             (g, counts[g]) for g, s in enumerate(self._samplers) if s is not None and counts[g]
         )
-        sizes = np.array(self._sizes)
         return _Plan(
-            bounds=np.repeat(sizes[uniform], [counts[g] for g in uniform]),
+            parts=np.repeat(np.array(uniform, dtype=np.int64), [counts[g] for g in uniform]),
             offsets=np.repeat(self._offsets[uniform], [counts[g] for g in uniform]),
             others=others,
             segments=tuple((g, counts[g]) for g in uniform if counts[g]) + others,
@@ -252,7 +268,8 @@ class PartitionedReplay:
         plan = self._plans.get(batch_size)
         if plan is None:
             plan = self._plans[batch_size] = self._plan(batch_size)
-        indices = self._uniform.draw(plan.bounds, len(plan.bounds)) + plan.offsets
+        bounds = self._size_array.take(plan.parts)
+        indices = self._uniform.draw(bounds, len(bounds)) + plan.offsets
         weights = np.ones(len(indices), dtype=np.float32)
         if plan.others:
             parts, part_weights = [indices], [weights]
@@ -330,7 +347,8 @@ class PartitionedReplay:
                 sampler.load_state_dict(saved["sampler"])
         if self._own_uniform:
             self._uniform.load_state_dict(state["uniform"])
-        self._sizes, self._plans = tuple(len(s) for s in self._storages), {}
+        self._sizes, self._plans = (0,) * len(self._storages), {}  # forces new plans
+        self._set_sizes(tuple(len(s) for s in self._storages))
 
 
 def _part_storages(

@@ -10,6 +10,7 @@ from dqnlib.replay import (
     PartitionedReplay,
     PrioritizedSampler,
     ReplayBuffer,
+    UniformSampler,
     route_terminated,
 )
 
@@ -63,6 +64,46 @@ def test_exact_counts_per_partition_in_every_batch():
         assert np.all(obs[part == 2] % 2 == 1) and np.all(obs[part == 2] < 100)
         assert np.all(obs[part == 0] % 2 == 0) and np.all(obs[part == 0] < 100)
         assert np.array_equal(batch.next_obs, batch.obs + 0.5)
+
+
+def test_counts_and_bounds_follow_fill_levels_while_sampling_between_adds():
+    rare = Partition("rare", 10, 4, route=lambda t: t["obs"][:, 0] >= 100)
+    buf = make([rare], main_capacity=8)
+    add(buf, range(3))
+    for step in range(12):  # the partition fills one transition at a time, then wraps
+        add(buf, [100 + step])
+        for batch_size in (6, 16):
+            batch = buf.sample(batch_size)
+            part = parts_of(buf, batch.indices)
+            held = min(step + 1, 10)
+            assert int((part == 1).sum()) == min(4, held)
+            local = batch.indices[part == 1] - buf._offsets[1]
+            assert np.all(local < held)  # never a slot not yet written
+            assert set(batch.obs[part == 0, 0].tolist()) <= {0.0, 1.0, 2.0}
+    add(buf, range(3, 20))  # main grows past its old size and wraps: bounds follow it
+    seen = {v for _ in range(30) for v in buf.sample(16).obs[:, 0].tolist() if v < 100}
+    assert seen == set(range(12, 20))
+
+
+def test_plain_uniform_partition_samplers_share_one_draw():
+    def build(sampler):
+        parts = [Partition(f"p{k}", 10, 0.25, key=f"p{k}", sampler=sampler(k)) for k in (1, 2, 3)]
+        buf = make(parts)
+        for k, key in enumerate(["main", "p1", "p2", "p3"]):
+            add(buf, range(10 * k, 10 * k + 10), key=np.array([key]))
+        return buf
+
+    given_samplers, defaults = build(lambda k: UniformSampler(seed=k)), build(lambda k: None)
+    for _ in range(5):
+        a, b = given_samplers.sample(16), defaults.sample(16)
+        assert np.array_equal(a.indices, b.indices)  # one draw from the memory's generator
+        assert np.bincount(parts_of(given_samplers, a.indices), minlength=4).tolist() == [
+            4,
+            4,
+            4,
+            4,
+        ]
+        assert np.all(a.weights == 1.0)
 
 
 def test_route_terminated_gets_n_step_transitions_accumulated_once():
