@@ -19,7 +19,10 @@ class ImageSpec:
     """How image observations are made.
 
     Attributes:
-        cameras: which cameras to stack along the channel axis ("scene", "wrist").
+        cameras: which cameras to stack along the channel axis ("scene", "wrist"). The default,
+            the wrist camera alone, shows the box large from every start and renders at about
+            twice the speed of both cameras (each camera costs one offscreen render, 2-3 ms on
+            a software GL); the scene camera shows the whole arm but the box as a few pixels.
         height, width: size of the observation.
         grayscale: one channel per camera when True, RGB (three) when False.
         render_height, render_width: size rendered before cropping and resizing
@@ -27,7 +30,7 @@ class ImageSpec:
         crop: (top, left, height, width) in rendered pixels, or None for the whole image.
     """
 
-    cameras: tuple[str, ...] = ("scene", "wrist")
+    cameras: tuple[str, ...] = ("wrist",)
     height: int = 84
     width: int = 84
     grayscale: bool = True
