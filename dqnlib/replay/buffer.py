@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -72,6 +73,7 @@ class ReplayBuffer:
         self.action_shape = tuple(int(d) for d in action_shape)
         self.action_dtype = np.dtype(action_dtype)
         self.num_envs = num_envs
+        self._obs_batch_shape = (num_envs, *self.observation_shape)
         self.accumulator = NStepAccumulator(num_envs, n_step, gamma)
         if storage is None:
             storage = ArrayStorage(
@@ -144,12 +146,17 @@ class ReplayBuffer:
         action = np.asarray(action)
         if action.shape != (e, *self.action_shape):
             raise ValueError(f"action: shape {action.shape}, expected {(e, *self.action_shape)}")
-        if not np.can_cast(action.dtype, self.action_dtype, casting="same_kind"):
+        if action.dtype != self.action_dtype and not np.can_cast(
+            action.dtype, self.action_dtype, casting="same_kind"
+        ):
             raise ValueError(f"action: dtype {action.dtype} does not fit {self.action_dtype}")
         reward = np.asarray(reward, dtype=np.float64)
         if reward.shape != (e,):
             raise ValueError(f"reward: shape {reward.shape}, expected ({e},)")
-        if not np.all(np.isfinite(reward)):
+        # One reduction: a finite sum means finite rewards (a non-finite one may be overflow).
+        if not math.isfinite(reward[0] if e == 1 else np.add.reduce(reward)) and not np.all(
+            np.isfinite(reward)
+        ):
             raise ValueError(f"reward: must be finite, got {reward}")
         terminated = self._check_bool("terminated", terminated)
         truncated = self._check_bool("truncated", truncated)
@@ -157,7 +164,7 @@ class ReplayBuffer:
             key = np.asarray(key)
             if key.shape != (e,):
                 raise ValueError(f"key: shape {key.shape}, expected ({e},)")
-        if flags is not None:
+        if flags:
             flags = {name: self._check_bool(f"flags[{name!r}]", f) for name, f in flags.items()}
         return self.accumulator.add(
             obs, action, reward, next_obs, terminated, truncated,
@@ -166,18 +173,19 @@ class ReplayBuffer:
 
     def _check_obs(self, name: str, value: np.ndarray) -> np.ndarray:
         value = np.asarray(value)
-        expected = (self.num_envs, *self.observation_shape)
-        if value.shape != expected:
-            raise ValueError(f"{name}: shape {value.shape}, expected {expected}")
+        if value.shape != self._obs_batch_shape:
+            raise ValueError(f"{name}: shape {value.shape}, expected {self._obs_batch_shape}")
+        if value.dtype == self.observation_dtype:
+            return value
         if not np.can_cast(value.dtype, self.observation_dtype, casting="same_kind"):
             raise ValueError(f"{name}: dtype {value.dtype} does not fit {self.observation_dtype}")
-        return value.astype(self.observation_dtype, copy=False)
+        return value.astype(self.observation_dtype)
 
     def _check_bool(self, name: str, value: np.ndarray) -> np.ndarray:
         value = np.asarray(value)
         if value.shape != (self.num_envs,):
             raise ValueError(f"{name}: shape {value.shape}, expected ({self.num_envs},)")
-        return value.astype(bool, copy=False)
+        return value if value.dtype == bool else value.astype(bool)
 
     def store(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
         """Write accumulated transitions to storage, tell the sampler; return the slots."""

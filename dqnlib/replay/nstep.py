@@ -43,6 +43,8 @@ class NStepAccumulator:
         offsets = np.arange(self.n_step)[None, :] - np.arange(self.n_step)[:, None]
         self._powers = np.where(offsets >= 0, self.gamma ** np.maximum(offsets, 0), 0.0)
         self._episode_start = np.ones(self.num_envs, dtype=bool)
+        self._env_ids = np.arange(self.num_envs)
+        self._env_ids.flags.writeable = False
         self._head = np.zeros(self.num_envs, dtype=np.int64)
         self._count = np.zeros(self.num_envs, dtype=np.int64)
         self._pending: dict[str, np.ndarray] = {}
@@ -66,8 +68,9 @@ class NStepAccumulator:
         Envs where ``env_mask`` is False add no step: their episode ends before it, pending
         windows are flushed bootstrapping from ``next_obs`` (pass their current obs there).
         """
-        flags = {} if flags is None else dict(flags)
-        self._check_spec(key, flags)
+        flags = dict(flags) if flags else {}
+        if flags or self._spec != (key is not None, ()):  # the common case needs no check
+            self._check_spec(key, flags)
         terminated = np.asarray(terminated, dtype=bool)
         done = terminated | np.asarray(truncated, dtype=bool)
         if env_mask is not None:
@@ -99,10 +102,10 @@ class NStepAccumulator:
             "obs": obs,
             "action": action,
             "reward": np.asarray(reward, dtype=np.float64),
-            "discount": self.gamma * (1.0 - terminated),
+            "discount": np.where(terminated, 0.0, self.gamma),
             "next_obs": next_obs,
             "terminated": terminated,
-            "env_id": np.arange(self.num_envs),
+            "env_id": self._env_ids,
             "episode_start": self._episode_start,
         }
         if key is not None:

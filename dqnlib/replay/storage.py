@@ -151,15 +151,27 @@ class ArrayStorage:
 
         When given more than `capacity` transitions, only the last `capacity` are stored.
         """
-        count = len(transitions["obs"])
-        if any(len(transitions[name]) != count for name in BATCH_FIELDS):
+        t, count = transitions, len(transitions["obs"])
+        if not (
+            len(t["action"])
+            == len(t["reward"])
+            == len(t["discount"])
+            == len(t["next_obs"])
+            == count
+        ):
             raise ValueError(f"transitions: all of {BATCH_FIELDS} need the same length")
         skip = max(count - self.capacity, 0)
-        slots = (self._cursor + np.arange(count - skip)) % self.capacity
+        stored, start = count - skip, self._cursor
+        if start + stored <= self.capacity:  # no wrap: slice writes, the cheap case
+            slots = np.arange(start, start + stored)
+            rows: slice | np.ndarray = slice(start, start + stored)
+        else:
+            slots = rows = (start + np.arange(stored)) % self.capacity
+        arrays = self._arrays
         for name in BATCH_FIELDS:
-            self._arrays[name][slots] = transitions[name][skip:]
-        self._cursor = (self._cursor + count - skip) % self.capacity
-        self._size = min(self._size + count - skip, self.capacity)
+            arrays[name][rows] = transitions[name][skip:] if skip else transitions[name]
+        self._cursor = (start + stored) % self.capacity
+        self._size = min(self._size + stored, self.capacity)
         return slots
 
     def get(self, indices: np.ndarray) -> dict[str, np.ndarray]:

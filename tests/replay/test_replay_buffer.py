@@ -155,3 +155,17 @@ def test_state_dict_round_trip_samples_the_same_batch(prioritized):
     a, b = buf.sample(16, step=3), restored.sample(16, step=3)
     for field in ("obs", "action", "reward", "discount", "next_obs", "weights", "indices"):
         assert np.array_equal(getattr(a, field), getattr(b, field)), field
+
+
+@pytest.mark.filterwarnings("ignore:overflow")
+@pytest.mark.parametrize("num_envs", [1, 2])
+def test_reward_check_catches_non_finite_but_not_a_sum_overflow(num_envs):
+    buf = ReplayBuffer(5, (1,), np.float32, num_envs=num_envs)
+    obs, no = np.zeros((num_envs, 1), np.float32), np.zeros(num_envs, bool)
+    for bad in (np.nan, np.inf, -np.inf):
+        reward = np.full(num_envs, bad)
+        with pytest.raises(ValueError, match="reward"):
+            buf.add(obs, np.zeros(num_envs, int), reward, obs, no, no)
+    assert len(buf) == 0
+    buf.add(obs, np.zeros(num_envs, int), np.full(num_envs, 1e308), obs, no, no)  # sum overflows
+    assert len(buf) == num_envs
