@@ -18,12 +18,12 @@ class SumTree:
     Level 0 holds the leaves, padded with zeros to whole blocks of `arity`; entry j of level
     l + 1 is the sum of block j of level l, padded the same way, up to a single top block.
     Each level also keeps, per block, the running sums of its entries (a sequential cumsum
-    after a leading 0) followed by the largest float below the block's sum. A query then takes per
-    level one `[batch, arity + 1]` gather, one comparison and one argmax, and an update
-    recomputes the running sums of the touched blocks; with ceil(log_arity(capacity)) levels
-    a batch costs a few dozen numpy calls. Parents are recomputed from their children, never
-    adjusted by deltas, so they do not drift. `max_value` is the largest value ever written
-    (it never decreases), the priority Schaul et al. give new items.
+    after a leading 0) followed by the largest float below the block's sum. A query then
+    takes per level one `[batch, arity + 2]` gather, one comparison and one argmax, and an
+    update recomputes the running sums of the touched blocks; with ceil(log_arity(capacity))
+    levels a batch costs a few dozen numpy calls. Parents are recomputed from their children,
+    never adjusted by deltas, so they do not drift. `max_value` is the largest value ever
+    written (it never decreases), the priority Schaul et al. give new items.
     """
 
     def __init__(self, capacity: int, arity: int = DEFAULT_ARITY) -> None:
