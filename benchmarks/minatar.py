@@ -149,7 +149,7 @@ def write(results: list[dict[str, Any]], args: argparse.Namespace) -> Path:
         ax.fill_between(ends, np.nanmin(values, axis=0), np.nanmax(values, axis=0), alpha=0.2)
     ax.set_xlabel("env steps")
     ax.set_ylabel(f"mean game score per episode (window {args.window})")
-    ax.set_title(f"{ENV_ID}: Dueling DDQN, with and without the death partition")
+    ax.set_title(f"{ENV_ID}: Dueling DDQN with and without the death partition", fontsize=10)
     ax.legend()
     fig.tight_layout()
     plot = Path(f"{prefix}_curve.png")
