@@ -79,7 +79,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     state = trainer.run()
     space = trainer.env.single_observation_space
     save_model(trainer.agent.q_network, config, run_dir / "model.pt", space)
-    figure = plot_runs([run_dir], run_dir / "episodes.png")
+    figure = plot_runs([run_dir], run_dir / "episodes.png") if state.episodes else None
     print(
         f"done: {state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} "
         f"updates in {state.train_seconds:.1f} s (+{state.eval_seconds:.1f} s evaluating)"
@@ -92,7 +92,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             print(f"  {name + '.csv':13s} {path}")
     print(f"  {'config.json':13s} {run_dir / 'config.json'}")
     print(f"  {'model.pt':13s} {run_dir / 'model.pt'}")
-    print(f"  {'plot':13s} {figure}")
+    print(f"  {'plot':13s} {figure or 'none (no episode finished)'}")
     if (run_dir / "checkpoints").is_dir():
         print(f"  {'checkpoints':13s} {run_dir / 'checkpoints'}")
     diverged = state.stop_reason is not None and state.stop_reason.startswith("divergence")

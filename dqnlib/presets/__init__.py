@@ -11,20 +11,26 @@ from dqnlib.config import ConfigError, merge
 GENERIC = "generic"
 
 
-def _load(name: str) -> dict[str, Any] | None:
+def _read(name: str) -> dict[str, Any] | None:
     path = resources.files(__name__) / f"{name.replace('/', '_')}.json"
-    if not path.is_file():
-        return None
-    data = json.loads(path.read_text())
-    return {k: v for k, v in data.items() if not k.startswith("_")}
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _env_file(env_id: str) -> dict[str, Any]:
+    """The env's own preset file, else its namespace's (``MinAtar/Asterix-v1`` -> MinAtar)."""
+    namespace = env_id.rpartition("/")[0]
+    found = _read(env_id) or (_read(namespace) if namespace else None)
+    return found or {}
+
+
+def _load(name: str) -> dict[str, Any] | None:
+    data = _read(name) if name == GENERIC else _env_file(name)
+    return None if data is None else {k: v for k, v in data.items() if not k.startswith("_")}
 
 
 def default_preset(env_id: str) -> str | None:
     """The preset an env's file names as ``_default`` (used when no preset is given)."""
-    path = resources.files(__name__) / f"{env_id.replace('/', '_')}.json"
-    if not path.is_file():
-        return None
-    return json.loads(path.read_text()).get("_default")
+    return _env_file(env_id).get("_default")
 
 
 def available_presets(env_id: str) -> list[str]:
