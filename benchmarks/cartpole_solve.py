@@ -19,7 +19,7 @@ from benchmarks.budgets import SUITES, Budget
 from benchmarks.harness import Comparison, Contender, Measurement, Trial, require, run_comparison
 from benchmarks.solve_protocol import ENV_ID, UNITS, EvalRecorder, solve_metrics
 
-BEST_PRESET = "ddqn"
+BEST_PRESET = "dueling-ddqn"
 """The preset the cross-library comparison uses (the lead names the best one)."""
 
 
