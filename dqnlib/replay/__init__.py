@@ -1,6 +1,7 @@
 """Experience replay: storage + sampler (+ n-step accumulator), and the partitioned memory."""
 
 from dqnlib.replay.buffer import Batch, ReplayBuffer
+from dqnlib.replay.frame_storage import FrameStorage
 from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.replay.partitioned import Partition, PartitionedReplay, route_flag, route_terminated
 from dqnlib.replay.samplers import PrioritizedSampler, Sampler, UniformSampler
@@ -10,6 +11,7 @@ from dqnlib.replay.sum_tree import SumTree
 __all__ = [
     "ArrayStorage",
     "Batch",
+    "FrameStorage",
     "NStepAccumulator",
     "Partition",
     "PartitionedReplay",
