@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import multiprocessing
 import time
@@ -158,6 +159,15 @@ def train_seed(
     return evaluator.rows, time.perf_counter() - start
 
 
+def describe(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """JSON-able ``PickEnv`` keyword arguments (a ``PickTask`` as its spec's fields)."""
+    pick = _pick()
+    return {
+        k: dataclasses.asdict(v.spec) if isinstance(v, pick.PickTask) else v
+        for k, v in env_kwargs.items()
+    }
+
+
 def _train_job(job: tuple) -> tuple[list[dict[str, Any]], float]:
     return train_seed(*job)
 
@@ -276,6 +286,7 @@ def main(argv: list[str] | None = None) -> None:
         "argv": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
         "wall_seconds": wall,
         "config_first_seed": configs[args.seeds[0]].to_dict(),
+        "env": describe(env_kwargs),
         "machine": machine_record(),
     }
     (args.out / f"picking_{args.tag}.json").write_text(json.dumps(record, indent=2, default=str))
