@@ -212,7 +212,7 @@ def measure_speed(steps: int) -> dict[str, float]:
     from dqnlib.envs.pick.evaluate import steps_per_second
 
     out = {"vector": steps_per_second(pick.PickEnv(), steps)}
-    for cameras in (("scene",), ("scene", "wrist")):
+    for cameras in (("wrist",), ("scene",), ("scene", "wrist")):  # the default first
         env = pick.PickEnv(observation="image", image=pick.ImageSpec(cameras=cameras))
         out["image_" + "+".join(cameras)] = steps_per_second(env, max(steps // 5, 1))
         env.close()
