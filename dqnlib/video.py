@@ -19,7 +19,7 @@ def save_episode_video(
     suffix = path.suffix.lower()
     if suffix not in (".gif", ".mp4"):
         raise ValueError(f"path must end in .gif or .mp4, got {str(path)!r}")
-    if not frames:
+    if len(frames) == 0:
         raise ValueError("frames must not be empty")
     if not fps > 0:
         raise ValueError(f"fps must be > 0, got {fps}")
