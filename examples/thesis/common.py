@@ -72,6 +72,24 @@ def run_dir_of(condition: Condition, seed: int, steps: int) -> tuple[Path, Confi
     return RUNS / f"{condition.preset}-s{seed}-{digest}", config
 
 
+def identity(condition: Condition, seed: int, steps: int) -> dict:
+    """What a run was asked to be, saved in its ``done.json`` (the library's defaults may
+    change later, and with them the config hash, but not this)."""
+    return {"preset": condition.preset, "overrides": list(condition.overrides),
+            "seed": seed, "total_steps": steps}  # fmt: skip
+
+
+def find_run(condition: Condition, seed: int, steps: int) -> Path | None:
+    """The newest finished run of this condition and seed, whatever library version ran it."""
+    wanted = identity(condition, seed, steps)
+    found = [
+        done.parent
+        for done in RUNS.glob("*/done.json")
+        if {k: v for k, v in json.loads(done.read_text()).items() if k in wanted} == wanted
+    ]
+    return max(found, key=lambda d: (d / "done.json").stat().st_mtime, default=None)
+
+
 def run_one(condition: Condition, seed: int, steps: int) -> Path:
     """Train one seed of one condition for ``steps`` env steps (or reuse its finished run)."""
     run_dir, config = run_dir_of(condition, seed, steps)
@@ -83,6 +101,7 @@ def run_one(condition: Condition, seed: int, steps: int) -> Path:
     trainer = build_trainer(config, run_dir, progress=False)
     state = trainer.run()
     summary = {
+        **identity(condition, seed, steps),
         "episodes": state.episodes,
         "steps": state.step,
         "updates": trainer.agent.num_updates,
@@ -143,8 +162,8 @@ def report(experiment: Experiment, seeds: Sequence[int], steps: int) -> pd.DataF
     frames, rows = [], []
     for condition in experiment.conditions:
         for seed in seeds:
-            run_dir, _ = run_dir_of(condition, seed, steps)
-            if not (run_dir / "done.json").is_file():
+            run_dir = find_run(condition, seed, steps)
+            if run_dir is None:
                 continue
             episodes_df = pd.read_csv(run_dir / "episodes.csv")
             done = json.loads((run_dir / "done.json").read_text())
@@ -153,7 +172,8 @@ def report(experiment: Experiment, seeds: Sequence[int], steps: int) -> pd.DataF
                     condition=condition.name, seed=seed
                 )
             )
-            rows.append({"condition": condition.name, "seed": seed,
+            lr = json.loads((run_dir / "config.json").read_text())["agent"]["lr"]
+            rows.append({"condition": condition.name, "seed": seed, "lr": lr, "run": run_dir.name,
                          **summarise_run(episodes_df, done)})  # fmt: skip
     if not frames:
         return None
@@ -179,8 +199,8 @@ def condition_table(summary: pd.DataFrame) -> pd.DataFrame:
             "share of 500s after solving": grouped["max_score_fraction_after_solve"].mean(),
             "mean length after solving": grouped["mean_length_after_solve"].mean(),
             "mean of the last 20": grouped["mean_length_last_20"].mean(),
-            "us per env step": grouped["us_per_step"].mean(),
-            "us per env step sd": grouped["us_per_step"].std(),
+            "wall us per env step (shared machine)": grouped["us_per_step"].mean(),
+            "its sd": grouped["us_per_step"].std(),
         }
     )
     return table.reset_index()
