@@ -1,6 +1,5 @@
 site_name: dqnlib
 site_description: The DQN family in PyTorch, built from small composable parts.
-repo_url: https://github.com/dqnlib/dqnlib
 docs_dir: docs
 strict: true
 
