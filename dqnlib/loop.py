@@ -211,9 +211,10 @@ class Trainer:
                 self.obs, actions, reward, next_obs, terminated, truncated,
                 key=self.keys, flags=flags or None, env_mask=keep,
             )  # fmt: skip
-            state.max_abs_reward = max(state.max_abs_reward, float(np.abs(reward).max()))
+            kept_reward = reward if keep is None else np.where(keep, reward, 0.0)
+            state.max_abs_reward = max(state.max_abs_reward, float(np.abs(kept_reward).max()))
             n_kept = self.num_envs if keep is None else int(keep.sum())
-            self.episode_return += np.where(keep, reward, 0.0) if keep is not None else reward
+            self.episode_return += kept_reward
             self.episode_length += 1 if keep is None else keep
             if s.score_info is not None and s.score_info in info:
                 self.has_score = True
