@@ -67,7 +67,9 @@ class DQNAgent:
         self.target_network = copy.deepcopy(self.q_network).requires_grad_(False)
         self.n_actions = n_actions
         self.replay = replay
-        self.optimizer = optimizer or torch.optim.Adam(self.q_network.parameters(), lr=1e-3)
+        self.optimizer = optimizer or torch.optim.Adam(
+            self.q_network.parameters(), lr=1e-3, fused=self.device.type in ("cpu", "cuda") or None
+        )
         self.target_rule = target_rule or DoubleDQNTarget()
         self.loss_fn = loss_fn
         self.target_updater = target_updater or HardUpdate(500)
