@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from dqnlib.build import build_agent, loop_settings, make_vec_env
+from dqnlib.build import apply_cpu_settings, build_agent, loop_settings, make_vec_env
 from dqnlib.callbacks import Callback, crossed
 from dqnlib.config import Config, config_from_dict, merge, parse_override
 from dqnlib.envs import PICK_ID
@@ -142,7 +142,7 @@ def train_seed(
     csv_path: Path | None = None,
 ) -> tuple[list[dict[str, Any]], float]:
     """Train one seed; return the evaluation rows and the wall time (s)."""
-    torch.set_num_threads(config.torch_threads or torch.get_num_threads())
+    apply_cpu_settings(config)
     env = make_vec_env(PICK_ID, config.train.num_envs, **env_kwargs)
     agent = build_agent(
         config, env.single_observation_space, env.single_action_space, config.train.num_envs

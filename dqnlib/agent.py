@@ -21,6 +21,21 @@ LossFn = Callable[..., tuple[torch.Tensor, torch.Tensor]]
 TargetUpdater = Callable[[int, nn.Module, nn.Module], bool]
 
 
+def clip_grad_norm(parameters: list[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """Scale the gradients in place so that their global L2 norm is at most ``max_norm``.
+
+    The same rule as ``torch.nn.utils.clip_grad_norm_`` (coefficient max_norm / (norm + 1e-6),
+    capped at 1) in four foreach ops without its per-device grouping: about half its cost on
+    a small network, where clipping is a tenth of an update. Returns the norm before clipping.
+    """
+    grads = [p.grad for p in parameters if p.grad is not None]
+    if not grads:
+        return torch.zeros(())
+    norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
+    torch._foreach_mul_(grads, (max_norm / (norm + 1e-6)).clamp_(max=1.0))
+    return norm
+
+
 @dataclass(frozen=True)
 class UpdateStats:
     """What one gradient step measured (read only at the logging interval)."""
@@ -76,6 +91,7 @@ class DQNAgent:
         self.exploration = exploration
         self.batch_size = batch_size
         self.grad_clip_norm = grad_clip_norm
+        self._trained_parameters = [p for p in self.q_network.parameters() if p.requires_grad]
         self.num_updates = 0
 
     # ----------------------------------------------------------------- acting
@@ -125,7 +141,7 @@ class DQNAgent:
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if self.grad_clip_norm is not None:
-            nn.utils.clip_grad_norm_(self.q_network.parameters(), self.grad_clip_norm)
+            clip_grad_norm(self._trained_parameters, self.grad_clip_norm)
         self.optimizer.step()
         self.replay.update_priorities(batch.indices, td_error.abs().cpu().numpy())
         self.num_updates += 1

@@ -265,6 +265,18 @@ def check_compatible(saved: dict[str, Any], trainer: Trainer, source: str) -> No
             )
 
 
+def apply_cpu_settings(config: Config) -> None:
+    """Set torch's thread count and denormal flushing for this process, as ``config`` says.
+
+    Process-wide by nature (they are thread flags of the CPU and of torch's pool), so they are
+    applied where a process starts training, never inside the agent or replay.
+    """
+    if config.torch_threads is not None:
+        torch.set_num_threads(config.torch_threads)
+    if config.flush_denormal:
+        torch.set_flush_denormal(True)
+
+
 def build_trainer(
     config: Config,
     run_dir: str | Path | None = None,
@@ -276,11 +288,10 @@ def build_trainer(
     """Everything wired for ``trainer.run()``; logs and checkpoints go to ``run_dir``.
 
     A ``run_dir`` that already holds a run is refused unless ``resuming`` (nothing saved is
-    overwritten). Sets torch's thread count for the process when ``config.torch_threads``
-    is not null.
+    overwritten). Applies the process-wide CPU settings: ``config.torch_threads`` (when not
+    null) and ``config.flush_denormal`` (when true).
     """
-    if config.torch_threads is not None:
-        torch.set_num_threads(config.torch_threads)
+    apply_cpu_settings(config)
     run_path = None if run_dir is None else Path(run_dir)
     if run_path is not None and not resuming and (run_path / "config.json").exists():
         raise RunDirError(

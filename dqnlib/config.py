@@ -299,6 +299,11 @@ class Config:
     torch_threads: int | None = 1
     """Torch intra-op threads, set for the whole process by ``build_trainer`` (1 is fastest
     for small networks on a CPU: more threads spin on tiny ops); null keeps torch's default."""
+    flush_denormal: bool = True
+    """Flush denormal floats to zero on the CPU, set for the whole process by ``build_trainer``.
+    Adam's second-moment estimates of tiny gradients fall into the denormal range, where CPU
+    arithmetic is many times slower: on a 2-core Xeon it tripled the cost of an Adam step of
+    the CartPole network. False leaves the process as it is."""
     network: NetworkConfig = field(default_factory=NetworkConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)

@@ -26,6 +26,7 @@ parser.add_argument("--seed", type=int, default=0, help="seed of every random pa
 args = parser.parse_args()
 
 torch.set_num_threads(1)  # small networks run fastest on one thread
+torch.set_flush_denormal(True)  # Adam state of tiny gradients goes denormal: slow on a CPU
 torch.manual_seed(args.seed)
 env = make_vec_env("CartPole-v1", num_envs=1)
 obs_space, n_actions = env.single_observation_space, int(env.single_action_space.n)

@@ -41,6 +41,7 @@ def parse_args() -> Args:
 
 args = parse_args()
 torch.set_num_threads(1)  # small networks run fastest on one thread
+torch.set_flush_denormal(True)  # Adam state of tiny gradients goes denormal: slow on a CPU
 rng = np.random.default_rng(args.seed)
 torch.manual_seed(args.seed)
 env = gym.make("CartPole-v1")

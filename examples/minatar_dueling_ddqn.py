@@ -49,6 +49,7 @@ def parse_args() -> Args:
 
 args = parse_args()
 torch.set_num_threads(1)  # small networks: one thread is fastest
+torch.set_flush_denormal(True)  # Adam state of tiny gradients goes denormal: slow on a CPU
 rng = np.random.default_rng(args.seed)
 torch.manual_seed(args.seed)
 env = make_minatar_env(args.env_id)  # 10x10xC bool frames, info["life_lost"], +1/-1 reward

@@ -57,6 +57,7 @@ def parse_args() -> Args:
 
 args = parse_args()
 torch.set_num_threads(1)  # fastest for a small network on a CPU
+torch.set_flush_denormal(True)  # Adam state of tiny gradients goes denormal: slow on a CPU
 torch.manual_seed(args.seed)
 rng = np.random.default_rng(args.seed)
 env = PickEnv(task=PickTask(TaskSpec(reward_scale=args.reward_scale)))

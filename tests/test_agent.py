@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from dqnlib.agent import DQNAgent
+from dqnlib.agent import DQNAgent, clip_grad_norm
 from dqnlib.build import EnvError, build_agent, check_spaces
 from dqnlib.config import config_from_dict
 from dqnlib.replay import PrioritizedSampler, ReplayBuffer, UniformSampler
@@ -133,3 +133,36 @@ def test_bad_hyperparameters_are_named():
         DQNAgent(TinyNet(), 2, filled_replay(), batch_size=0)
     with pytest.raises(ValueError, match="grad_clip_norm"):
         DQNAgent(TinyNet(), 2, filled_replay(), grad_clip_norm=-1.0)
+
+
+@pytest.mark.parametrize("max_norm", [0.5, 1e6])
+def test_clip_grad_norm_matches_torch_above_and_below_the_limit(max_norm):
+    torch.manual_seed(0)
+    ours, theirs = nn.Linear(5, 3), nn.Linear(5, 3)
+    theirs.load_state_dict(ours.state_dict())
+    x = torch.randn(7, 5)
+    for net in (ours, theirs):
+        net(x).square().sum().backward()
+    norm = clip_grad_norm(list(ours.parameters()), max_norm)
+    expected = nn.utils.clip_grad_norm_(theirs.parameters(), max_norm)
+    assert torch.allclose(norm, expected)
+    for a, b in zip(ours.parameters(), theirs.parameters(), strict=True):
+        assert torch.allclose(a.grad, b.grad)
+    total = torch.linalg.vector_norm(torch.cat([p.grad.flatten() for p in ours.parameters()]))
+    assert torch.isclose(total, torch.clamp(norm, max=max_norm), rtol=1e-5)
+
+
+def test_flush_denormal_setting_is_applied_by_the_trainer_builder():
+    from dqnlib.build import apply_cpu_settings
+
+    def denormal() -> float:  # 1e-30 * 1e-10 is below float32's smallest normal (1.2e-38)
+        return (torch.tensor([1e-30]) * 1e-10).item()
+
+    try:
+        apply_cpu_settings(config_from_dict({"flush_denormal": True, "torch_threads": None}))
+        assert denormal() == 0.0
+        torch.set_flush_denormal(False)
+        apply_cpu_settings(config_from_dict({"flush_denormal": False, "torch_threads": None}))
+        assert denormal() > 0.0
+    finally:
+        torch.set_flush_denormal(False)
