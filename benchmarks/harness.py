@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import statistics
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -138,6 +139,7 @@ def run_comparison(
             trial = trials.get(result.name)
             if trial is None:
                 continue
+            reset_process_state()
             trial_start = time.perf_counter()
             try:
                 measurement = trial(round_index)
@@ -158,6 +160,17 @@ def run_comparison(
         )
         log(f"  round {round_index + 1}/{rounds}: {shown}")
     return ComparisonResult(comparison, results, time.perf_counter() - start)
+
+
+def reset_process_state() -> None:
+    """Give the next trial a fresh process's CPU float mode: denormals kept, not flushed.
+
+    One contender's process-wide setting must not leak into the next one's trial; a contender
+    that flushes denormals (dqnlib's ``build_trainer`` does by default) sets it itself.
+    """
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_flush_denormal(False)
 
 
 def _first_value(result: ContenderResult, round_index: int) -> str:

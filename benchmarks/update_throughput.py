@@ -3,6 +3,10 @@
 Contenders: dqnlib ``DQNAgent.update()`` (samples from its replay), SB3 ``DQN.train()`` (samples
 from its replay), and the plain-torch floor (online forward, target forward, Huber loss,
 backward, Adam step on a batch already in tensors). Vanilla DQN targets everywhere, as SB3's.
+
+Each runs as its users get it by default (dqnlib: fused Adam, denormals flushed, as
+``build_trainer`` sets; SB3: torch's Adam, denormals kept) and, to separate the library from
+the CPU setting, also with the other denormal mode.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from benchmarks.replay_data import BATCH_SIZE, OBS_DIM, make_transitions
 HIDDEN = (256, 256)
 LEARNING_RATE = 2.3e-3  # the rl-baselines3-zoo CartPole-v1 value; it does not change the cost
 FILL = 10_000  # transitions in each replay before timing
+MAX_GRAD_NORM = 10.0  # SB3 DQN's default max_grad_norm, applied by every contender
 
 
 def _mlp():
@@ -34,7 +39,22 @@ def _mlp():
     )  # fmt: skip
 
 
-def torch_floor(updates: int, fused: bool) -> Callable[[], Trial]:
+def _flushing(flush: bool, trial: Trial) -> Trial:
+    """`trial` run with denormals flushed to zero (or kept), restoring the mode after."""
+
+    def run(round_index: int) -> Measurement:
+        import torch
+
+        torch.set_flush_denormal(flush)
+        try:
+            return trial(round_index)
+        finally:
+            torch.set_flush_denormal(False)
+
+    return run
+
+
+def torch_floor(updates: int, fused: bool, flush: bool) -> Callable[[], Trial]:
     """The floor: the same computation with no replay, no bookkeeping."""
 
     def setup() -> Trial:
@@ -57,6 +77,7 @@ def torch_floor(updates: int, fused: bool) -> Callable[[], Trial]:
             loss = F.smooth_l1_loss(q, y)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            torch.nn.utils.clip_grad_norm_(online.parameters(), MAX_GRAD_NORM)
             optimizer.step()
 
         def trial(_: int) -> Measurement:
@@ -66,12 +87,12 @@ def torch_floor(updates: int, fused: bool) -> Callable[[], Trial]:
 
             return Measurement({"updates_per_s": _rate(updates, body)})
 
-        return trial
+        return _flushing(flush, trial)
 
     return setup
 
 
-def sb3_train(updates: int) -> Callable[[], Trial]:
+def sb3_train(updates: int, flush: bool) -> Callable[[], Trial]:
     """SB3 ``DQN.train(gradient_steps=updates, batch_size=64)`` with net_arch [256, 256]."""
 
     def setup() -> Trial:
@@ -105,12 +126,12 @@ def sb3_train(updates: int) -> Callable[[], Trial]:
                 {"updates_per_s": _rate(updates, lambda: model.train(updates, BATCH_SIZE))}
             )
 
-        return trial
+        return _flushing(flush, trial)
 
     return setup
 
 
-def dqnlib_update(updates: int, fused: bool) -> Callable[[], Trial]:
+def dqnlib_update(updates: int, flush: bool) -> Callable[[], Trial]:
     """dqnlib ``DQNAgent.update()``: sample 64 from a uniform replay, DQN target, Huber, Adam."""
 
     def setup() -> Trial:
@@ -133,10 +154,11 @@ def dqnlib_update(updates: int, fused: bool) -> Callable[[], Trial]:
             network,
             2,
             replay,
-            optimizer=torch.optim.Adam(network.parameters(), lr=LEARNING_RATE, fused=fused),
+            optimizer=torch.optim.Adam(network.parameters(), lr=LEARNING_RATE, fused=True),
             target_rule=DQNTarget(),
             target_updater=HardUpdate(1_000),
             batch_size=BATCH_SIZE,
+            grad_clip_norm=MAX_GRAD_NORM,
         )
 
         def trial(_: int) -> Measurement:
@@ -146,7 +168,7 @@ def dqnlib_update(updates: int, fused: bool) -> Callable[[], Trial]:
 
             return Measurement({"updates_per_s": _rate(updates, body)})
 
-        return trial
+        return _flushing(flush, trial)
 
     return setup
 
@@ -158,14 +180,18 @@ def comparisons(budget: Budget) -> list[Comparison]:
         Comparison(
             "update_throughput",
             "Gradient steps/s, CartPole 4-256-256-2 MLP, batch 64, CPU. dqnlib and SB3 include "
-            "sampling from their replay; the floors start from a ready batch.",
+            "sampling from their replay; the floors start from a ready batch. `dqnlib` and `sb3` "
+            "run as their users get them (dqnlib: fused Adam, denormals flushed; SB3: torch's "
+            "Adam, denormals kept); the `-flush`/`-no-flush` rows swap only the denormal mode.",
             {"updates_per_s": "gradient steps/s"},
             [
-                Contender("dqnlib", dqnlib_update(n, fused=False)),
-                Contender("dqnlib-fused-adam", dqnlib_update(n, fused=True)),
-                Contender("sb3", sb3_train(n)),
-                Contender("torch-floor", torch_floor(n, fused=False)),
-                Contender("torch-floor-fused-adam", torch_floor(n, fused=True)),
+                Contender("dqnlib", dqnlib_update(n, flush=True)),
+                Contender("dqnlib-no-flush", dqnlib_update(n, flush=False)),
+                Contender("sb3", sb3_train(n, flush=False)),
+                Contender("sb3-flush", sb3_train(n, flush=True)),
+                Contender("torch-floor-fused-adam-flush", torch_floor(n, fused=True, flush=True)),
+                Contender("torch-floor-fused-adam", torch_floor(n, fused=True, flush=False)),
+                Contender("torch-floor", torch_floor(n, fused=False, flush=False)),
             ],
             reference="dqnlib",
         )

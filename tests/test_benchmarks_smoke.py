@@ -56,6 +56,33 @@ def test_rounds_interleave_contenders_and_ratios_are_paired():
     assert result.paired_ratio(a, "rate") == 1.0
 
 
+def test_a_contenders_denormal_flushing_does_not_leak_into_the_next_trial():
+    import torch
+
+    def flushing():
+        def trial(_: int) -> Measurement:
+            torch.set_flush_denormal(True)
+            return Measurement({"flushed": float((torch.tensor([1e-30]) * 1e-10).item() == 0)})
+
+        return trial
+
+    def observing():
+        def trial(_: int) -> Measurement:
+            return Measurement({"flushed": float((torch.tensor([1e-30]) * 1e-10).item() == 0)})
+
+        return trial
+
+    comparison = Comparison(
+        "toy", "", {"flushed": ""}, [Contender("a", flushing), Contender("b", observing)], "a"
+    )
+    try:
+        result = run_comparison(comparison, rounds=2, log=lambda _: None)
+    finally:
+        torch.set_flush_denormal(False)
+    assert result.contenders[0].values["flushed"] == [1.0, 1.0]
+    assert result.contenders[1].values["flushed"] == [0.0, 0.0]
+
+
 def test_skip_and_failure_are_recorded_not_raised():
     def skipped():
         raise Skip("not here")
