@@ -50,6 +50,9 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
         return gym.make(env_id, **kwargs)
     except (gym.error.Error, ImportError) as err:  # ImportError: an optional extra is missing
         raise EnvError(f"cannot make environment {env_id!r}: {err}") from None
+    except TypeError as err:  # a keyword the environment does not take
+        message = f"cannot make environment {env_id!r} with env_kwargs {kwargs}: {err}"
+        raise EnvError(message) from None
 
 
 def make_vec_env(env_id: str, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
@@ -198,7 +201,7 @@ def default_callbacks(config: Config) -> list[Callback]:
     if config.eval.every_steps > 0:
         callbacks.append(
             EvalCallback(
-                lambda: make_env(config.env_id),
+                lambda: make_env(config.env_id, **config.env_kwargs),
                 config.eval.every_steps,
                 config.eval.episodes,
                 seed=config.seed + 1_000_000,
@@ -298,7 +301,7 @@ def build_trainer(
             f"run directory {run_path} already holds a run: resume it with "
             f"`dqnlib train --resume {run_path}` or choose another --run-dir"
         )
-    env = make_vec_env(config.env_id, config.train.num_envs)
+    env = make_vec_env(config.env_id, config.train.num_envs, **config.env_kwargs)
     agent = build_agent(
         config, env.single_observation_space, env.single_action_space, config.train.num_envs
     )

@@ -108,7 +108,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if not run_dir.is_dir():
         raise CLIError(f"run directory {run_dir} does not exist")
     network, config = load_model(run_dir / "model.pt")
-    env = make_env(config.env_id)
+    env = make_env(config.env_id, **config.env_kwargs)
     policy = _greedy_policy(network)
     returns = evaluate(policy, env, args.episodes, seed=args.seed)
     print(

@@ -292,6 +292,9 @@ class Config:
 
     env_id: str = "CartPole-v1"
     """A registered gymnasium environment id."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments for every env made from ``env_id`` (training and evaluation), e.g.
+    ``{"reward_scale": 0.01}`` for ``dqnlib/Pick-v0`` or ``{"max_episode_steps": 300}``."""
     seed: int = 0
     """Seed of every random part (envs, networks, replay, exploration)."""
     device: str = "cpu"
@@ -361,6 +364,10 @@ def _coerce(value: Any, hint: Any, key: str) -> Any:
         else:
             items = [_coerce(v, item, f"{key}[{i}]") for i, v in enumerate(value)]
         return tuple(items) if origin is tuple else items
+    if origin is dict:
+        if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+            raise ConfigError(f"{key} must be a mapping with string keys, got {value!r}")
+        return dict(value)
     if dataclasses.is_dataclass(hint):
         return _from_dict(hint, value, key)
     if hint is bool:

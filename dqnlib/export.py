@@ -134,7 +134,7 @@ def export_onnx(
     """
     if not onnx_available():
         raise ModuleNotFoundError(
-            "ONNX export needs the onnx package: pip install onnx", name="onnx"
+            "ONNX export needs the onnx package: pip install dqnlib[export]", name="onnx"
         )
     import onnx
 
@@ -173,7 +173,7 @@ def run_onnx(path: str | Path, obs: np.ndarray) -> np.ndarray:
         import onnxruntime
     except ModuleNotFoundError as err:
         raise ModuleNotFoundError(
-            "running ONNX files needs onnxruntime: pip install onnxruntime", name="onnxruntime"
+            "running ONNX files needs onnxruntime: pip install dqnlib[export]", name="onnxruntime"
         ) from err
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     return session.run(["q_values"], {"obs": np.asarray(obs)})[0]

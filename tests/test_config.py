@@ -90,3 +90,29 @@ def test_unknown_preset_lists_the_available_ones():
 def test_generic_presets_serve_any_env():
     config = resolve_config("Acrobot-v1", "dueling-ddqn")
     assert config.env_id == "Acrobot-v1" and config.network.dueling
+
+
+def test_env_kwargs_reach_the_training_and_evaluation_envs():
+    from dqnlib.build import build_trainer
+
+    config = resolve_config(
+        "CartPole-v1", "dqn", seed=0, steps=300,
+        overrides=["env_kwargs.max_episode_steps=20", "eval.every_steps=100", "eval.episodes=2",
+                   "early_stop.threshold=null", "train.learning_starts=1000"],
+    )  # fmt: skip
+    assert config.env_kwargs == {"max_episode_steps": 20}
+    trainer = build_trainer(config, progress=False)
+    trainer.run()
+    assert trainer.env.envs[0].spec.max_episode_steps == 20
+    evals = [c for c in trainer.callbacks if type(c).__name__ == "EvalCallback"]
+    assert evals and evals[0].history
+    assert all(max(r.returns) <= 20 for r in evals[0].history)  # CartPole: return = length
+
+
+def test_env_kwargs_the_env_does_not_take_are_named():
+    from dqnlib.build import EnvError, make_env
+
+    with pytest.raises(EnvError, match=r"env_kwargs.*no_such_option"):
+        make_env("CartPole-v1", no_such_option=1)
+    with pytest.raises(ConfigError, match="env_kwargs must be a mapping"):
+        config_from_dict({"env_kwargs": [1, 2]})

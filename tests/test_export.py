@@ -147,5 +147,5 @@ def test_onnx_round_trip_gives_the_same_actions(tmp_path, space):
 
 def test_onnx_without_the_package_says_how_to_install(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "onnx", None)  # import onnx now raises
-    with pytest.raises(ModuleNotFoundError, match="pip install onnx"):
+    with pytest.raises(ModuleNotFoundError, match=r"pip install dqnlib\[export\]"):
         export_onnx(_network(VECTOR), np.zeros((2, 32), np.float32), tmp_path / "q.onnx")

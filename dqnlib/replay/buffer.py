@@ -11,7 +11,10 @@ import numpy as np
 
 from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.replay.samplers import Sampler, UniformSampler
-from dqnlib.replay.storage import ArrayStorage, Storage
+from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
+
+_ONE = (1,)
+_BOOL = np.dtype(bool)
 
 
 @dataclass(slots=True)
@@ -87,6 +90,13 @@ class ReplayBuffer:
             raise ValueError(f"storage: capacity {storage.capacity} != capacity {capacity}")
         self.storage = storage
         self.sampler: Sampler = UniformSampler(seed) if sampler is None else sampler
+        self._one_shape = (1, *self.action_shape)
+        # What the single-add path found for the storage and sampler it last saw (both may be
+        # replaced after construction, e.g. by PartitionedReplay): recomputed when they change.
+        self._one_storage: Storage | None = None
+        self._one_sampler: Sampler | None = None
+        self._write_one: Any = None  # the storage's add_one, or None
+        self._tell_sampler = True  # False for a plain UniformSampler (it ignores on_add)
 
     def __len__(self) -> int:
         return len(self.storage)
@@ -114,12 +124,74 @@ class ReplayBuffer:
         this step; their episode is cut before it (pending n-step windows are flushed as a
         truncation, bootstrapping from ``obs``). The loop uses it to drop non-finite steps.
         """
+        if (
+            self.accumulator.plain_single
+            and key is None
+            and not flags
+            and env_mask is None
+            and self._add_one(obs, action, reward, next_obs, terminated, truncated)
+        ):
+            return
         transitions = self.accumulate(
             obs, action, reward, next_obs, terminated, truncated,
             key=key, flags=flags, env_mask=env_mask,
         )  # fmt: skip
         if transitions is not None:
             self.store(transitions)
+
+    def _add_one(
+        self,
+        obs: Any,
+        action: Any,
+        reward: Any,
+        next_obs: Any,
+        terminated: Any,
+        truncated: Any,
+    ) -> bool:
+        """Store one plain 1-step transition of one env straight into a `SingleAddStorage`.
+
+        Returns False, having done nothing, unless every input is a numpy array of exactly the
+        expected shape and dtype (obs and next_obs of observation_dtype, action of
+        action_dtype, bool terminated and truncated) with a finite float reward; the general
+        path then converts, or raises its errors.
+        """
+        storage, sampler = self.storage, self.sampler
+        if storage is not self._one_storage or sampler is not self._one_sampler:
+            self._bind_one(storage, sampler)
+        write = self._write_one
+        try:
+            shape, dtype = self._obs_batch_shape, self.observation_dtype
+            if not (
+                write is not None
+                and obs.shape == shape
+                and next_obs.shape == shape
+                and obs.dtype is dtype
+                and next_obs.dtype is dtype
+                and action.shape == self._one_shape
+                and action.dtype is self.action_dtype
+                and reward.shape == _ONE
+                and terminated.shape == _ONE
+                and truncated.shape == _ONE
+                and terminated.dtype is _BOOL
+                and truncated.dtype is _BOOL
+            ):
+                return False
+        except AttributeError:  # not arrays: the general path converts them
+            return False
+        r = reward.item()
+        if type(r) is not float or not math.isfinite(r):
+            return False
+        ended = terminated.item()
+        slot = write(obs[0], action[0], r, 0.0 if ended else self.accumulator.gamma, next_obs[0])
+        self.accumulator.end_step(ended or truncated.item())
+        if self._tell_sampler:
+            sampler.on_add(np.array([slot], dtype=np.int64))
+        return True
+
+    def _bind_one(self, storage: Storage, sampler: Sampler) -> None:
+        self._one_storage, self._one_sampler = storage, sampler
+        self._write_one = storage.add_one if isinstance(storage, SingleAddStorage) else None
+        self._tell_sampler = type(sampler) is not UniformSampler
 
     def accumulate(
         self,

@@ -50,6 +50,13 @@ class NStepAccumulator:
         self._pending: dict[str, np.ndarray] = {}
         self._flags: dict[str, np.ndarray] = {}
         self._spec: tuple[bool, tuple[str, ...]] | None = None
+        #: True once a single-env, 1-step accumulator has fixed "no key, no flags": a step is
+        #: then just itself, and a caller that stores it directly reports it with `end_step`.
+        self.plain_single = False
+
+    def end_step(self, done: bool) -> None:
+        """Record a plain single-env step stored without `add` (only when `plain_single`)."""
+        self._episode_start[0] = done
 
     def add(
         self,
@@ -179,6 +186,7 @@ class NStepAccumulator:
             raise ValueError(f"flags: names {sorted(clash)} are reserved transition keys")
         if self._spec is None:
             self._spec = spec
+            self._update_plain()
         elif spec[0] != self._spec[0]:
             raise ValueError("key: give a key on every add or on none")
         elif spec[1] != self._spec[1]:
@@ -220,3 +228,8 @@ class NStepAccumulator:
         self._flags = {name: np.array(a, dtype=bool) for name, a in state["flags"].items()}
         spec = state["spec"]
         self._spec = None if spec is None else (bool(spec[0]), tuple(spec[1]))
+        self._update_plain()
+
+    def _update_plain(self) -> None:
+        single = self.num_envs == 1 and self.n_step == 1
+        self.plain_single = single and self._spec == (False, ())

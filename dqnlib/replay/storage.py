@@ -44,6 +44,27 @@ class Storage(Protocol):
     def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
 
 
+@runtime_checkable
+class SingleAddStorage(Storage, Protocol):
+    """A `Storage` that can also write one transition without building a dict of arrays.
+
+    `add_one(obs, action, reward, discount, next_obs)` stores one 1-step transition (obs and
+    next_obs of the observation shape, action of the action shape or a scalar, reward and
+    discount floats) at the next slot, exactly as `add` would store it, and returns that slot.
+    `ReplayBuffer` uses it for single-env, 1-step adds when the storage has it; storages
+    without it get the general `add`.
+    """
+
+    def add_one(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray | int,
+        reward: float,
+        discount: float,
+        next_obs: np.ndarray,
+    ) -> int: ...
+
+
 def allocate_arrays(
     capacity: int,
     observation_shape: Sequence[int],
@@ -104,6 +125,10 @@ class ArrayStorage:
         elif any(len(arrays[name]) != self.capacity for name in BATCH_FIELDS):
             raise ValueError("arrays must all have length capacity")
         self._arrays = dict(arrays)
+        # The same arrays by field, for add_one (load_state_dict writes in place: they stay).
+        self._obs, self._action, self._reward, self._discount, self._next_obs = (
+            self._arrays[name] for name in BATCH_FIELDS
+        )
         self._cursor = 0
         self._size = 0
 
@@ -173,6 +198,26 @@ class ArrayStorage:
         self._cursor = (start + stored) % self.capacity
         self._size = min(self._size + stored, self.capacity)
         return slots
+
+    def add_one(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray | int,
+        reward: float,
+        discount: float,
+        next_obs: np.ndarray,
+    ) -> int:
+        """Write one transition at the cursor (see `SingleAddStorage`); return its slot."""
+        slot = self._cursor
+        self._obs[slot] = obs
+        self._action[slot] = action
+        self._reward[slot] = reward
+        self._discount[slot] = discount
+        self._next_obs[slot] = next_obs
+        self._cursor = slot + 1 if slot + 1 < self.capacity else 0
+        if self._size < self.capacity:
+            self._size += 1
+        return slot
 
     def get(self, indices: np.ndarray) -> dict[str, np.ndarray]:
         """The batch fields at `indices` (copies)."""
