@@ -169,3 +169,114 @@ def test_reward_check_catches_non_finite_but_not_a_sum_overflow(num_envs):
     assert len(buf) == 0
     buf.add(obs, np.zeros(num_envs, int), np.full(num_envs, 1e308), obs, no, no)  # sum overflows
     assert len(buf) == num_envs
+
+
+class DictOnlyStorage:
+    """A custom `Storage` without `add_one`: the buffer must use its general `add`."""
+
+    def __init__(self, capacity, shape):
+        self.inner = ArrayStorage(capacity, shape, np.float32)
+        self.capacity, self.added = capacity, []
+
+    def __len__(self):
+        return len(self.inner)
+
+    def add(self, transitions):
+        self.added.append(sorted(transitions))
+        return self.inner.add(transitions)
+
+    def get(self, indices):
+        return self.inner.get(indices)
+
+    def state_dict(self):
+        return self.inner.state_dict()
+
+    def load_state_dict(self, state):
+        self.inner.load_state_dict(state)
+
+
+def single_steps(count, seed=0):
+    """Single-env steps with terminals and truncations (numpy inputs of the exact dtypes)."""
+    rng = np.random.default_rng(seed)
+    for t in range(count):
+        obs = rng.normal(size=(1, 2)).astype(np.float32)
+        yield (obs, np.array([t % 3]), rng.normal(size=1), obs + 1,
+               np.array([t % 5 == 4]), np.array([t % 7 == 6]))  # fmt: skip
+
+
+@pytest.mark.parametrize("prioritized", [False, True])
+def test_single_add_fast_path_stores_what_the_general_path_stores(prioritized):
+    def make(storage=None):
+        sampler = PrioritizedSampler(seed=0) if prioritized else None
+        return ReplayBuffer(6, (2,), np.float32, gamma=0.9, sampler=sampler, storage=storage)
+
+    fast, general = make(), make(DictOnlyStorage(6, (2,)))
+    for step in single_steps(15):  # wraps around the capacity twice
+        fast.add(*step)
+        general.add(*step)
+    assert len(general.storage.added) == 15  # every add went through the dict path
+    assert general.storage.added[0][:3] == ["action", "discount", "env_id"]
+    a, b = fast.state_dict(), general.state_dict()
+    for name in ("cursor", "size", "obs", "action", "reward", "discount", "next_obs"):
+        assert np.array_equal(a["storage"][name], b["storage"][name]), name
+    g = np.float32(0.9)  # slots 0..5 hold steps 12, 13, 14, 9, 10, 11; 9 and 14 are terminal
+    assert a["storage"]["discount"].tolist() == [g, g, 0.0, 0.0, g, g]
+    for name in ("episode_start", "head", "count"):
+        assert np.array_equal(a["accumulator"][name], b["accumulator"][name]), name
+    if prioritized:
+        assert a["sampler"]["seen"] == b["sampler"]["seen"] == 6
+        assert np.array_equal(a["sampler"]["tree"]["leaves"], b["sampler"]["tree"]["leaves"])
+
+
+def test_single_add_tracks_episode_starts_across_both_paths():
+    buf = ReplayBuffer(10, (1,), np.float32)
+    general_add, starts = buf.storage.add, []
+
+    def spy(transitions):  # only the general path calls storage.add
+        starts.append(bool(transitions["episode_start"][0]))
+        return general_add(transitions)
+
+    buf.storage.add = spy
+    obs, no, yes = np.zeros((1, 1), np.float32), np.array([False]), np.array([True])
+    for fast_done, general_reward in ((yes, [1.0]), (no, [1.0]), (no, [1]), (yes, [1])):
+        buf.add(obs, np.array([0]), np.array([1.0]), obs, no, fast_done)  # fast: no spy call
+        buf.add(obs, np.array([0]), general_reward, obs, no, no)  # a list: the general path
+    # The first add fixes the spec (general path, first of its episode); 3 adds went fast.
+    assert starts == [True, True, False, False, True]
+    assert len(buf) == 8 and buf.accumulator.state_dict()["episode_start"].tolist() == [False]
+
+
+def test_single_add_converts_or_rejects_like_the_general_path():
+    buf = ReplayBuffer(5, (2,), np.uint8)
+    no = np.array([False])
+    good = dict(obs=np.zeros((1, 2), np.uint8), action=np.array([1]), reward=np.array([0.5]),
+                next_obs=np.ones((1, 2), np.uint8), terminated=no, truncated=no)  # fmt: skip
+    bad_cases = {
+        "obs": np.zeros((1, 3), np.uint8),
+        "next_obs": np.zeros((1, 2), np.float32),
+        "action": np.zeros((1, 1), np.int64),
+        "reward": np.array([np.nan]),
+        "terminated": np.zeros(2, bool),
+        "truncated": np.zeros((1, 1), bool),
+    }
+    for field, value in bad_cases.items():
+        with pytest.raises(ValueError, match=field):
+            buf.add(**(good | {field: value}))
+    assert len(buf) == 0
+    buf.add(**good)  # the fast path
+    converted = {"obs": np.array([[3, 4]], np.uint16), "action": np.array([2], np.int32),
+                 "reward": [2], "terminated": np.array([1]), "truncated": [False]}  # fmt: skip
+    buf.add(**(good | converted))  # the general path converts
+    data = buf.storage.get(np.arange(2))
+    assert data["obs"].tolist() == [[0, 0], [3, 4]] and data["obs"].dtype == np.uint8
+    assert data["action"].tolist() == [1, 2] and data["reward"].tolist() == [0.5, 2.0]
+    assert data["discount"].tolist() == [np.float32(0.99), 0.0]
+
+
+def test_single_add_follows_a_replaced_storage():
+    buf = ReplayBuffer(4, (1,), np.float32)
+    add(buf, 1)
+    buf.storage = ArrayStorage(4, (1,), np.float32)
+    add(buf, 2)
+    add(buf, 3)
+    assert buf.storage.get(np.arange(2))["obs"][:, 0].tolist() == [2.0, 3.0]
