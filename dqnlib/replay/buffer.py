@@ -286,10 +286,10 @@ class ReplayBuffer:
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
         """Give sampled slots priority |td_error| (no-op for uniform sampling)."""
-        td_errors = np.asarray(td_errors, dtype=np.float64)
-        if np.shape(indices) != td_errors.shape:
-            raise ValueError(f"td_errors: shape {td_errors.shape} != indices {np.shape(indices)}")
-        self.sampler.update_priorities(np.asarray(indices, dtype=np.int64), np.abs(td_errors))
+        indices, td_errors = np.asarray(indices, dtype=np.int64), np.asarray(td_errors)
+        if indices.shape != td_errors.shape:
+            raise ValueError(f"td_errors: shape {td_errors.shape} != indices {indices.shape}")
+        self.sampler.update_priorities(indices, np.abs(td_errors, dtype=np.float64))
 
     def state_dict(self) -> dict[str, Any]:
         """Storage, sampler and pending n-step windows."""

@@ -110,6 +110,7 @@ class PrioritizedSampler:
         self._tree = SumTree(1)
         self._tree.max_value = 1.0
         self._seen = 0  # 1 + largest slot added
+        self._starts = np.zeros(0)
 
     def on_add(self, indices: np.ndarray) -> None:
         """New or overwritten slots get the max priority seen so far."""
@@ -132,16 +133,26 @@ class PrioritizedSampler:
         """Stratified proportional draw from slots [0, size); returns (indices, weights)."""
         if size > self._seen:
             raise ValueError(f"size {size} exceeds the {self._seen} slots added to the sampler")
-        total = self._tree.total
-        targets = (np.arange(batch_size) + self._rng.random(batch_size)) * (total / batch_size)
-        indices = self._tree.find_prefix_sum(targets)
         beta = float(self.beta(step))
-        if not (np.isfinite(beta) and beta >= 0):
+        if not (math.isfinite(beta) and beta >= 0):
             raise ValueError(f"beta must be finite and >= 0, got {beta!r} at step {step}")
+        tree = self._tree
+        total = tree.total
+        if not total > 0.0:
+            raise ValueError("cannot sample: every priority is 0 (give eps > 0)")
+        targets = self._rng.random(batch_size)
+        targets += self._strata(batch_size)
+        targets *= total / batch_size
+        indices, p = tree.find(targets)
         # (N P_i)^-beta / max_j (N P_j)^-beta = (p_min / p_i)^beta: N and the total cancel.
-        p = self._tree.get(indices)
-        weights = np.divide(p.min(), p) ** beta
-        return indices, weights.astype(np.float32)
+        weights = np.divide(np.minimum.reduce(p), p, out=p)
+        return indices, np.power(weights, beta, out=weights).astype(np.float32)
+
+    def _strata(self, batch_size: int) -> np.ndarray:
+        """0, 1, ..., batch_size - 1 as floats (kept for the last batch size asked)."""
+        if len(self._starts) != batch_size:
+            self._starts = np.arange(batch_size, dtype=np.float64)
+        return self._starts
 
     def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None:
         """Set p = priorities + eps for sampled slots (priorities finite and >= 0)."""
@@ -149,15 +160,21 @@ class PrioritizedSampler:
         priorities = np.asarray(priorities, dtype=np.float64)
         if indices.shape != priorities.shape:
             raise ValueError(f"priorities: shape {priorities.shape} != indices {indices.shape}")
+        if indices.ndim != 1:
+            indices, priorities = indices.reshape(-1), priorities.reshape(-1)
         if len(indices) == 0:
             return
-        if indices.min() < 0 or indices.max() >= self._seen:
+        # As unsigned, a negative index is huge: one reduction checks both ends.
+        if np.maximum.reduce(indices.view(np.uint64)) >= self._seen:
             raise ValueError(f"indices must be slots already added, in [0, {self._seen})")
-        low, high = float(priorities.min()), float(priorities.max())  # both propagate NaN
-        if not (low >= 0.0 and math.isfinite(high)):
-            raise ValueError("priorities must be finite and >= 0 (got NaN, inf or negative)")
-        values = (priorities.reshape(-1) + self.eps) ** self.alpha
-        self._tree.assign(indices.reshape(-1), values, float(values.max()))
+        if not np.minimum.reduce(priorities) >= 0.0:  # NaN fails too
+            raise ValueError("priorities must be finite and >= 0 (got NaN or negative)")
+        values = np.add(priorities, self.eps)
+        np.power(values, self.alpha, out=values)
+        top = float(np.maximum.reduce(values))  # inf where a priority is inf, unless alpha = 0
+        if not math.isfinite(top) or (self.alpha == 0.0 and np.isinf(priorities).any()):
+            raise ValueError("priorities must be finite and >= 0 (got inf)")
+        self._tree.assign(indices, values, top)
 
     def priorities(self, indices: np.ndarray) -> np.ndarray:
         """Stored p^alpha at `indices`."""

@@ -8,49 +8,56 @@ from typing import Any
 
 import numpy as np
 
-#: Default branching factor: 100k leaves take 3 levels, 1M take 4 (few numpy calls a batch).
-DEFAULT_ARITY = 64
+#: Default branching factor: 100k leaves are 3,125 blocks under a top of 3,136 entries (one
+#: level to descend), 1M leaves take two; a query's running sums stay short rows.
+DEFAULT_ARITY = 32
+
+#: A level of at most this many entries is the top: it keeps a prefix sum over all its entries.
+TOP_SIZE = 4096
 
 
 class SumTree:
     """A k-ary sum tree stored level by level; every operation is vectorised over a batch.
 
     Level 0 holds the leaves, padded with zeros to whole blocks of `arity`; entry j of level
-    l + 1 is the sum of block j of level l, padded the same way, up to a single top block.
-    Each level also keeps, per block, the running sums of its entries (a sequential cumsum
-    after a leading 0) followed by the largest float below the block's sum. A query then
-    takes per level one `[batch, arity + 2]` gather, one comparison and one argmax, and an
-    update recomputes the running sums of the touched blocks; with ceil(log_arity(capacity))
-    levels a batch costs a few dozen numpy calls. Parents are recomputed from their children,
-    never adjusted by deltas, so they do not drift. `max_value` is the largest value ever
-    written (it never decreases), the priority Schaul et al. give new items.
+    l + 1 is the sum of block j of level l, padded the same way, until a level has at most
+    `top_size` entries (or is one block). That top level also keeps the running sums over all
+    its entries (recomputed lazily, at the first query after an update), so a query starts
+    with one `searchsorted` for the whole batch; it then descends one level at a time: a
+    `[batch, arity]` gather, its running sums along each row, one comparison and one argmax.
+    An update recomputes the sums of the touched blocks. Parents are recomputed from their
+    children, never adjusted by deltas, so they do not drift. `max_value` is the largest value
+    ever written (it never decreases), the priority Schaul et al. give new items.
     """
 
-    def __init__(self, capacity: int, arity: int = DEFAULT_ARITY) -> None:
-        for name, value, low in (("capacity", capacity, 1), ("arity", arity, 2)):
+    def __init__(self, capacity: int, arity: int = DEFAULT_ARITY, top_size: int = TOP_SIZE) -> None:
+        checks = (("capacity", capacity, 1), ("arity", arity, 2), ("top_size", top_size, 1))
+        for name, value, low in checks:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise TypeError(f"{name} must be an int, got {value!r}")
             if value < low:
                 raise ValueError(f"{name} must be >= {low}, got {value}")
         self.capacity, self.arity = int(capacity), int(arity)
-        blocks, n = [], self.capacity
-        while True:
-            blocks.append(-(-n // self.arity))
-            if blocks[-1] == 1:
-                break
-            n = blocks[-1]
-        k = self.arity
-        # values[l]: level l as [blocks, arity]; running[l][b] = [0, cumsum(values[l][b]),
-        # below], below being the largest float under block b's sum (the clamp of a descent).
-        self._values = [np.zeros((b, k)) for b in blocks]
-        self._running = [np.zeros((b, k + 2)) for b in blocks]
+        k, n = self.arity, self.capacity
+        # values[l]: level l as [blocks, arity]; the top is the first level of one block or
+        # of at most top_size entries.
+        self._values = [np.zeros((-(-n // k), k))]
+        while len(self._values[-1]) > 1 and self._values[-1].size > top_size:
+            self._values.append(np.zeros((-(-len(self._values[-1]) // k), k)))
         self._leaves = self._values[0].reshape(-1)
+        self._top = self._values[-1].reshape(-1)
+        self._prefix = np.zeros(self._top.size + 1)  # [0, running sums of the top level]
+        self._inclusive = self._prefix[1:]
+        self._stale = False  # the top's running sums wait for the next query
+        self._below_total = -math.inf  # the largest float under the total (the query clamp)
         self.max_value = 0.0
 
     @property
     def total(self) -> float:
         """Sum of all leaves."""
-        return float(self._running[-1][0, -2])
+        if self._stale:
+            self._refresh_top()
+        return float(self._prefix[-1])
 
     def get(self, indices: np.ndarray) -> np.ndarray:
         """Leaf values at `indices`."""
@@ -76,31 +83,25 @@ class SumTree:
 
         indices: int64 in [0, capacity); values: float64, finite, >= 0, whose max is `top`.
         """
-        if len(indices) > 1:  # keep only the last write of each index
-            order = np.argsort(indices, kind="stable")
-            ordered = indices.take(order)
-            last = np.empty(len(ordered), dtype=bool)
-            np.not_equal(ordered[1:], ordered[:-1], out=last[:-1])
-            last[-1] = True
-            indices, values = ordered[last], values.take(order[last])
+        if len(indices) > 1:
+            indices, values = _last_writes(indices, values)
         self._leaves[indices] = values
         if top > self.max_value:
             self.max_value = top
-        nodes = indices
-        for level in range(len(self._values)):
-            nodes = nodes // self.arity
-            self._refresh(level, None if len(self._values[level]) <= len(nodes) else nodes)
+        k, nodes = self.arity, indices
+        for level in range(len(self._values) - 1):
+            nodes = nodes // k
+            below, above = self._values[level], self._values[level + 1].reshape(-1)
+            if len(nodes) >= len(below):  # cheaper to redo the whole level
+                np.add.reduce(below, axis=1, out=above[: len(below)])
+            else:
+                above[nodes] = np.add.reduce(below.take(nodes, axis=0), axis=1)
+        self._stale = True
 
-    def _refresh(self, level: int, blocks: np.ndarray | None) -> None:
-        """Recompute the running sums of `blocks` of `level` (None: all) and their parents."""
-        values = self._values[level] if blocks is None else self._values[level].take(blocks, 0)
-        running = values.cumsum(axis=1)
-        sums = running[:, -1]
-        where = slice(len(sums)) if blocks is None else blocks
-        self._running[level][where, 1:-1] = running
-        self._running[level][where, -1] = np.nextafter(sums, -np.inf)
-        if level + 1 < len(self._values):
-            self._values[level + 1].reshape(-1)[where] = sums
+    def _refresh_top(self) -> None:
+        np.cumsum(self._top, out=self._inclusive)
+        self._below_total = math.nextafter(float(self._prefix[-1]), -math.inf)
+        self._stale = False
 
     def find_prefix_sum(self, values: np.ndarray) -> np.ndarray:
         """For each v, the leaf i with cumsum[i-1] <= v < cumsum[i] (v clipped to [0, total]).
@@ -111,16 +112,33 @@ class SumTree:
         """
         if self.total <= 0.0:
             raise ValueError("find_prefix_sum needs total > 0")
-        remaining = np.maximum(np.asarray(values, dtype=np.float64).reshape(-1), 0.0)
-        nodes = np.zeros(len(remaining), dtype=np.int64)
-        flat = np.arange(len(remaining)) * (self.arity + 2)
-        for running in reversed(self._running):
-            rows = running.take(nodes, axis=0)  # [batch, arity + 2]: 0, running sums, below
-            target = np.minimum(remaining, rows[:, -1])
-            child = (rows[:, 1:-1] > target[:, None]).argmax(axis=1)  # first sum above target
-            remaining = target - rows.reshape(-1).take(flat + child)  # >= 0: exact prefix
-            nodes = nodes * self.arity + child
-        return nodes.reshape(np.shape(values))
+        targets = np.maximum(np.asarray(values, dtype=np.float64).reshape(-1), 0.0)
+        return self.find(targets)[0].reshape(np.shape(values))
+
+    def find(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`find_prefix_sum` for 1-d float64 targets >= 0 (overwritten) while total > 0.
+
+        Returns the leaves found and their values.
+        """
+        if self._stale:
+            self._refresh_top()
+        np.minimum(targets, self._below_total, out=targets)
+        nodes = self._inclusive.searchsorted(targets, side="right")
+        remaining = np.subtract(targets, self._prefix.take(nodes), out=targets)  # >= 0
+        k, last = self.arity, len(self._values) - 2
+        flat = np.arange(len(targets)) * k if last > 0 else None
+        for level in range(last, -1, -1):
+            rows = self._values[level].take(nodes, axis=0)  # [batch, arity]
+            running = rows.cumsum(axis=1)
+            # Below the block's sum (as summed here), so the first sum above it is a non-zero
+            # child even where rounding put the target at or past the end of the block.
+            np.minimum(remaining, np.nextafter(running[:, -1], -np.inf), out=remaining)
+            child = (running > remaining[:, None]).argmax(axis=1)
+            if level:
+                at = flat + child
+                remaining -= running.reshape(-1).take(at) - rows.reshape(-1).take(at)
+            nodes = nodes * k + child
+        return nodes, self._leaves.take(nodes)
 
     def state_dict(self) -> dict[str, Any]:
         """Leaf values (`capacity` of them, whatever the arity) and max_value."""
@@ -132,6 +150,30 @@ class SumTree:
         if leaves.shape != (self.capacity,):
             raise ValueError(f"state: {leaves.shape} leaves, expected ({self.capacity},)")
         self._leaves[: self.capacity] = leaves
-        for level in range(len(self._values)):
-            self._refresh(level, None)
+        for level in range(len(self._values) - 1):
+            below = self._values[level]
+            np.add.reduce(below, axis=1, out=self._values[level + 1].reshape(-1)[: len(below)])
+        self._stale = True
         self.max_value = float(state["max_value"])
+
+
+def _last_writes(indices: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Drop all but the last write of each index (fancy assignment does not promise an order).
+
+    Increasing indices (what stratified sampling returns) need one comparison, and nothing
+    more when they are distinct.
+    """
+    steps = indices[1:] - indices[:-1]
+    low = np.minimum.reduce(steps)
+    if low > 0:
+        return indices, values
+    if low == 0:  # sorted, with repeats next to each other
+        last = np.empty(len(indices), dtype=bool)
+        np.not_equal(steps, 0, out=last[:-1])
+    else:
+        order = np.argsort(indices, kind="stable")
+        indices, values = indices.take(order), values.take(order)
+        last = np.empty(len(indices), dtype=bool)
+        np.not_equal(indices[1:], indices[:-1], out=last[:-1])
+    last[-1] = True
+    return indices[last], values[last]

@@ -117,3 +117,25 @@ def test_state_dict_round_trip_draws_the_same(make):
     restored.load_state_dict(state)
     got = restored.sample(3, 8, 5)
     assert np.array_equal(got[0], expected[0]) and np.array_equal(got[1], expected[1])
+
+
+def test_prioritized_update_checks_and_sample_with_all_zero_priorities():
+    sampler = prioritized([1.0, 2.0, 3.0], alpha=0.0, beta=1.0)  # alpha 0: every p^alpha is 1
+    for bad in ([np.inf, 1.0, 1.0], [1.0, -0.5, 1.0]):
+        with pytest.raises(ValueError, match="priorities"):
+            sampler.update_priorities(np.arange(3), np.array(bad))
+    with pytest.raises(ValueError, match="indices"):
+        sampler.update_priorities(np.array([-1]), np.array([1.0]))
+    sampler.update_priorities(np.array([[0, 2]]), np.array([[5.0, 7.0]]))  # any shape
+    assert sampler.priorities(np.arange(3)).tolist() == [1.0, 1.0, 1.0]
+    zero = prioritized([0.0, 0.0], alpha=1.0, beta=1.0)
+    with pytest.raises(ValueError, match="priority"):
+        zero.sample(2, 4, 0)
+
+
+def test_prioritized_weights_are_computed_in_float64():
+    sampler = prioritized([1e-50, 2e-50], alpha=1.0, beta=1.0)  # zero as float32
+    indices, weights = sampler.sample(2, 64, 0)
+    assert set(indices.tolist()) == {0, 1} and weights.dtype == np.float32
+    assert weights[indices == 0].tolist() == [1.0] * int((indices == 0).sum())
+    assert weights[indices == 1].tolist() == [0.5] * int((indices == 1).sum())

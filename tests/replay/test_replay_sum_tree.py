@@ -9,7 +9,7 @@ from dqnlib.replay import SumTree
 
 
 def test_hand_drawn_binary_four_leaf_tree():
-    tree = SumTree(4, arity=2)
+    tree = SumTree(4, arity=2, top_size=2)  # descend to the single top block
     tree.update(np.arange(4), np.array([1.0, 2.0, 3.0, 4.0]))
     #        10
     #     3      7
@@ -21,7 +21,7 @@ def test_hand_drawn_binary_four_leaf_tree():
 
 
 def test_hand_drawn_four_ary_tree_with_padding():
-    tree = SumTree(10, arity=4)  # leaves padded to 12 (3 blocks), then 3 parents padded to 4
+    tree = SumTree(10, arity=4, top_size=4)  # leaves padded to 12 (3 blocks), 3 parents to 4
     tree.update(np.arange(10), np.arange(1.0, 11.0))
     #                       55
     #      10          26           19          0
@@ -36,9 +36,10 @@ def test_hand_drawn_four_ary_tree_with_padding():
     assert tree.find_prefix_sum(np.array([15.0, 15.49, 15.5, 39.5])).tolist() == [5, 5, 6, 8]
 
 
+@pytest.mark.parametrize("top_size", [1, 4096])  # a descent through blocks, or the top alone
 @pytest.mark.parametrize("arity", [2, 3, 32])
-def test_zero_leaves_are_never_found(arity):
-    tree = SumTree(4, arity=arity)
+def test_zero_leaves_are_never_found(arity, top_size):
+    tree = SumTree(4, arity=arity, top_size=top_size)
     tree.update(np.arange(4), np.array([1.0, 0.0, 0.0, 4.0]))
     assert tree.find_prefix_sum(np.array([0.5, 1.0, 1.5, 4.99, 5.0])).tolist() == [0, 3, 3, 3, 3]
     tree.update(np.arange(4), np.array([1.0, 4.0, 0.0, 0.0]))  # empty right half
@@ -61,6 +62,8 @@ def test_bad_inputs_name_the_parameter():
         SumTree(0)
     with pytest.raises(ValueError, match="arity"):
         SumTree(4, arity=1)
+    with pytest.raises(ValueError, match="top_size"):
+        SumTree(4, top_size=0)
     with pytest.raises(TypeError, match="capacity"):
         SumTree(4.0)
     tree = SumTree(4)
@@ -85,9 +88,10 @@ def test_bad_inputs_name_the_parameter():
     ),
     seed=st.integers(0, 2**16),
     arity=st.sampled_from([2, 3, 4, 32]),
+    top_size=st.sampled_from([1, 5, 4096]),
 )
-def test_matches_naive_reference(capacity, updates, seed, arity):
-    tree, reference = SumTree(capacity, arity=arity), np.zeros(capacity)
+def test_matches_naive_reference(capacity, updates, seed, arity, top_size):
+    tree, reference = SumTree(capacity, arity, top_size), np.zeros(capacity)
     for batch in updates:
         indices = np.array([i % capacity for i, _ in batch])
         values = np.array([float(v) for _, v in batch])  # integers: sums are exact
@@ -106,11 +110,35 @@ def test_matches_naive_reference(capacity, updates, seed, arity):
         assert np.all(reference[tree.find_prefix_sum(queries)] > 0)
 
 
+def test_levels_stop_at_the_first_small_enough_level():
+    sizes = [[v.size for v in SumTree(c, 4, top)._values] for c, top in ((3, 1), (40, 16), (40, 1))]
+    assert sizes == [[4], [40, 12], [40, 12, 4]]
+
+
+@pytest.mark.parametrize("top_size", [1, 4096])
+def test_unsorted_repeats_and_queries_after_several_updates(top_size):
+    tree = SumTree(300, arity=4, top_size=top_size)
+    reference = np.zeros(300)
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # sorted, sorted with repeats, unsorted with repeats
+        indices = rng.integers(0, 300, 16)
+        for order in (np.sort(indices), indices):
+            values = rng.integers(0, 5, 16).astype(float)
+            tree.update(order, values)
+            for i, v in zip(order, values, strict=True):
+                reference[i] = v
+    assert np.array_equal(tree.get(np.arange(300)), reference)
+    assert tree.total == reference.sum()
+    cumsum = np.cumsum(reference)
+    queries = np.concatenate([cumsum[cumsum < cumsum[-1]], rng.random(100) * cumsum[-1]])
+    assert np.array_equal(tree.find_prefix_sum(queries), np.searchsorted(cumsum, queries, "right"))
+
+
 def test_state_dict_round_trip_rebuilds_internal_nodes():
-    tree = SumTree(5, arity=2)
+    tree = SumTree(5, arity=2, top_size=1)
     tree.update(np.arange(5), np.array([1.0, 2.0, 3.0, 4.0, 5.0]))
     assert tree.state_dict()["leaves"].tolist() == [1.0, 2.0, 3.0, 4.0, 5.0]
-    restored = SumTree(5, arity=3)  # the state is the leaves: any arity restores it
+    restored = SumTree(5, arity=3)  # the state is the leaves: any layout restores it
     restored.load_state_dict(tree.state_dict())
     assert restored.total == 15.0
     assert restored.max_value == 5.0
