@@ -113,7 +113,11 @@ class PartitionedReplay:
     and each `Partition.storage`, e.g. `FrameStorage`s for stacked frames) and a batch costs
     one `get` per part it draws from.
     Each batch holds `share` items from each partition and the rest from main; a partition
-    holding fewer than its share gives what it has and main makes up the shortfall.
+    holding fewer than its share gives what it has and main makes up the shortfall. While
+    main is still empty, its part of the batch is drawn from the partitions that hold data,
+    split in proportion to how many transitions each holds (largest remainders, ties to the
+    earlier partition), as if drawn uniformly from their union; only a memory that is empty
+    everywhere cannot be sampled.
     Batch.indices are global rows (part offset + local slot, offsets the running sum of the
     capacities), so `update_priorities` reaches the right part. Per-env keys must be
     `main_key` or a partition key. Importance weights are each part's own (ones for uniform
@@ -217,7 +221,8 @@ class PartitionedReplay:
             self._set_sizes(sizes)
 
     def _set_sizes(self, sizes: tuple[int, ...]) -> None:
-        """New fill levels; drop the cached plans only where a part's count in them changes."""
+        """New fill levels; drop the cached plans only where a part's count in them changes
+        (while main was empty, every count depends on every fill level)."""
         old, self._sizes = self._sizes, sizes
         self._size_array[:] = sizes
         if old[0] == 0 or any(n < a for n, a in zip(old[1:], self._asked, strict=True)):
@@ -250,8 +255,9 @@ class PartitionedReplay:
         self._asked = [max(a, w) for a, w in zip(self._asked, wanted, strict=True)]
         counts = [min(w, n) for w, n in zip(wanted, self._sizes[1:], strict=True)]
         counts.insert(0, batch_size - sum(counts))
-        if counts[0] > 0 and self._sizes[0] == 0:
-            raise ValueError(f"main is empty but must supply {counts[0]} items of the batch")
+        if self._sizes[0] == 0:  # main's items come from the partitions that hold data
+            extra = _apportion(counts[0], self._sizes[1:])
+            counts = [0] + [c + e for c, e in zip(counts[1:], extra, strict=True)]
         uniform = [g for g, s in enumerate(self._samplers) if s is None]
         others = tuple(
             (g, counts[g]) for g, s in enumerate(self._samplers) if s is not None and counts[g]
@@ -264,7 +270,7 @@ class PartitionedReplay:
         )
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
-        """A batch with every partition's share (see the class docstring for shortfall)."""
+        """A batch with every partition's share (see the class docstring for shortfalls)."""
         plan = self._plans.get(batch_size)
         if plan is None:
             plan = self._plans[batch_size] = self._plan(batch_size)
@@ -349,6 +355,18 @@ class PartitionedReplay:
             self._uniform.load_state_dict(state["uniform"])
         self._sizes, self._plans = (0,) * len(self._storages), {}  # forces new plans
         self._set_sizes(tuple(len(s) for s in self._storages))
+
+
+def _apportion(count: int, sizes: Sequence[int]) -> list[int]:
+    """`count` split in proportion to `sizes` (sum > 0): floors, then one more to the largest
+    remainders (ties to the earlier part)."""
+    total = sum(sizes)
+    shares = [count * n // total for n in sizes]
+    left = count - sum(shares)
+    by_remainder = sorted(range(len(sizes)), key=lambda g: -(count * sizes[g] % total))
+    for g in by_remainder[:left]:
+        shares[g] += 1
+    return shares
 
 
 def _part_storages(

@@ -197,10 +197,6 @@ def test_bad_configuration_raises_naming_the_parameter():
         make([Partition("a", 5, 1, route=route), Partition("a", 5, 1, route=route)])
     with pytest.raises(ValueError, match="empty"):
         make([Partition("a", 5, 1, route=route)]).sample(2)
-    with pytest.raises(ValueError, match="main"):
-        only_partition = make([Partition("a", 5, 1, route=lambda t: np.ones(len(t["obs"]), bool))])
-        add(only_partition, [1])
-        only_partition.sample(2)
 
 
 def test_state_dict_round_trip_samples_the_same_batch():
@@ -250,11 +246,62 @@ def test_counts_are_honoured_for_random_configurations(capacities, shares, steps
     ]
     wanted = [p.count(batch_size) for p in partitions]
     counts = [min(w, n) for w, n in zip(wanted, levels[1:], strict=True)]
+    if levels[0] == 0:  # main's items split over the partitions by fill level
+        counts = list(np.add(counts, largest_remainders(batch_size - sum(counts), levels[1:])))
     try:
         batch = buf.sample(batch_size)
     except ValueError as error:
-        assert sum(wanted) > batch_size or (levels[0] == 0 and sum(counts) < batch_size), error
+        assert sum(wanted) > batch_size, error
         return
     part = np.bincount(parts_of(buf, batch.indices), minlength=k + 1)
     assert part[1:].tolist() == counts and part.sum() == batch_size
     assert np.all(batch.obs[:, 0] % (k + 1) == parts_of(buf, batch.indices))
+
+
+def largest_remainders(count, sizes):
+    """`count` split by `sizes`: floors, then +1 for the largest remainders (earlier first)."""
+    sizes = np.asarray(sizes)
+    exact = count * sizes
+    shares = exact // sizes.sum()
+    order = np.argsort(-(exact % sizes.sum()), kind="stable")
+    shares[order[: count - shares.sum()]] += 1
+    return shares
+
+
+def test_empty_main_is_covered_by_the_partitions_holding_data():
+    low = Partition("low", 10, 2, route=lambda t: t["obs"][:, 0] < 10)
+    high = Partition("high", 10, 0.25, route=lambda t: t["obs"][:, 0] >= 100)
+    buf = make([low, high])
+    add(buf, [1, 2, 3, 100])
+    assert buf.fill_levels() == {"main": 0, "low": 3, "high": 1}
+    # Shares: low 2, high 2 of 8 -> low 2, high 1 (all it has); main's 5 split 3:1 by fill
+    # level = 3.75 : 1.25 -> floors 3 and 1, the larger remainder (0.75) gets the last one.
+    for _ in range(5):
+        part = parts_of(buf, buf.sample(8).indices)
+        assert np.bincount(part, minlength=3).tolist() == [0, 6, 2]
+    add(buf, [101])  # high holds 2: main's 4 split 3:2 = 2.4 : 1.6 -> 2 and 1, then high +1
+    part = parts_of(buf, buf.sample(8).indices)
+    assert np.bincount(part, minlength=3).tolist() == [0, 4, 4]
+    add(buf, [50])  # main holds data now: it takes its own items again
+    batch = buf.sample(8)
+    part = parts_of(buf, batch.indices)
+    assert np.bincount(part, minlength=3).tolist() == [4, 2, 2]
+    assert set(batch.obs[part == 0, 0].tolist()) == {50.0}
+
+
+def test_empty_main_with_one_partition_and_a_prioritized_one():
+    everything = Partition("all", 5, 1, route=lambda t: np.ones(len(t["obs"]), bool))
+    buf = make([everything])
+    add(buf, [1])
+    batch = buf.sample(3)
+    assert parts_of(buf, batch.indices).tolist() == [1, 1, 1]
+    assert batch.obs[:, 0].tolist() == [1.0, 1.0, 1.0]
+    per = PrioritizedSampler(alpha=1.0, beta=1.0, eps=0.0, seed=0)
+    fail = Partition("fail", 5, 1, route=route_terminated, sampler=per)
+    other = Partition("other", 5, 0, route=lambda t: t["obs"][:, 0] > 5)
+    buf = make([fail, other])
+    add(buf, [1, 2], term=lambda v: True)  # fail holds 2
+    add(buf, [7])  # other holds 1 (share 0)
+    # fail 1 + main's 5 split 2:1 -> 3.33 : 1.67 -> floors 3, 1; the last to other (0.67).
+    part = parts_of(buf, buf.sample(6).indices)
+    assert np.bincount(part, minlength=3).tolist() == [0, 4, 2]
