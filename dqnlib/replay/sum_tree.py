@@ -99,7 +99,7 @@ class SumTree:
         self._stale = True
 
     def _refresh_top(self) -> None:
-        np.cumsum(self._top, out=self._inclusive)
+        np.add.accumulate(self._top, out=self._inclusive)  # cumsum without its wrapper
         self._below_total = math.nextafter(float(self._prefix[-1]), -math.inf)
         self._stale = False
 
@@ -129,7 +129,7 @@ class SumTree:
         flat = np.arange(len(targets)) * k if last > 0 else None
         for level in range(last, -1, -1):
             rows = self._values[level].take(nodes, axis=0)  # [batch, arity]
-            running = rows.cumsum(axis=1)
+            running = np.add.accumulate(rows, axis=1)
             # Below the block's sum (as summed here), so the first sum above it is a non-zero
             # child even where rounding put the target at or past the end of the block.
             np.minimum(remaining, np.nextafter(running[:, -1], -np.inf), out=remaining)
