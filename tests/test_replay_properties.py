@@ -81,7 +81,9 @@ def test_partitioned_prioritized_counts_and_errors(
     levels = replay.fill_levels()
     assert levels["main"] <= main_capacity and levels["failure"] <= capacity
     from_failure = min(share, levels["failure"])
-    if share > batch_size or (levels["main"] == 0 and from_failure < batch_size):
+    if levels["main"] == 0:  # the failure memory covers main's share while main is empty
+        from_failure = batch_size
+    if share > batch_size:
         with pytest.raises(ValueError):
             replay.sample(batch_size)
         return

@@ -5,7 +5,7 @@ from dqnlib.replay.frame_storage import FrameStorage
 from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.replay.partitioned import Partition, PartitionedReplay, route_flag, route_terminated
 from dqnlib.replay.samplers import PrioritizedSampler, Sampler, UniformSampler
-from dqnlib.replay.storage import ArrayStorage, Storage
+from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
 from dqnlib.replay.sum_tree import SumTree
 
 __all__ = [
@@ -18,6 +18,7 @@ __all__ = [
     "PrioritizedSampler",
     "ReplayBuffer",
     "Sampler",
+    "SingleAddStorage",
     "Storage",
     "SumTree",
     "UniformSampler",
