@@ -125,7 +125,8 @@ class DQNAgent:
         )
 
     def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:
-        """One gradient step on a sampled batch; updates priorities and the target network.
+        """One gradient step on a sampled batch; updates priorities (when the replay's
+        ``uses_priorities`` is not False) and the target network.
 
         Returns ``UpdateStats`` when ``with_stats`` (costs a few host syncs), else ``None``.
         """
@@ -143,7 +144,8 @@ class DQNAgent:
         if self.grad_clip_norm is not None:
             clip_grad_norm(self._trained_parameters, self.grad_clip_norm)
         self.optimizer.step()
-        self.replay.update_priorities(batch.indices, td_error.abs().cpu().numpy())
+        if getattr(self.replay, "uses_priorities", True):
+            self.replay.update_priorities(batch.indices, td_error.abs().cpu().numpy())
         self.num_updates += 1
         self.target_updater(self.num_updates, self.q_network, self.target_network)
         if not with_stats:

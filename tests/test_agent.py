@@ -166,3 +166,24 @@ def test_flush_denormal_setting_is_applied_by_the_trainer_builder():
         assert denormal() > 0.0
     finally:
         torch.set_flush_denormal(False)
+
+
+def test_update_skips_priorities_only_for_replays_that_say_they_do_not_use_them():
+    class Counting:
+        def __init__(self, replay, uses):
+            self.replay, self.uses_priorities, self.calls = replay, uses, 0
+
+        def sample(self, batch_size, step=0):
+            return self.replay.sample(batch_size, step)
+
+        def update_priorities(self, indices, td_errors):
+            self.calls += 1
+
+    for uses, calls in ((False, 0), (True, 3)):
+        replay = Counting(filled_replay(), uses)
+        agent = DQNAgent(TinyNet(), 2, replay, batch_size=8)
+        for _ in range(3):
+            agent.update()
+        assert replay.calls == calls
+    assert filled_replay().uses_priorities is False
+    assert filled_replay(PrioritizedSampler(seed=0)).uses_priorities is True

@@ -101,6 +101,12 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return len(self.storage)
 
+    @property
+    def uses_priorities(self) -> bool:
+        """Whether ``update_priorities`` changes anything: False for a plain uniform sampler,
+        so a learner may skip computing priorities for it."""
+        return type(self.sampler) is not UniformSampler
+
     def fill_levels(self) -> dict[str, int]:
         """Transitions held, by part (a plain buffer has only ``main``)."""
         return {"main": len(self.storage)}

@@ -171,6 +171,12 @@ class PartitionedReplay:
     def __len__(self) -> int:
         return sum(self._sizes)
 
+    @property
+    def uses_priorities(self) -> bool:
+        """Whether ``update_priorities`` changes anything: False when every part samples
+        uniformly, so a learner may skip computing priorities."""
+        return any(sampler is not None for sampler in self._samplers)
+
     def fill_levels(self) -> dict[str, int]:
         """Transitions held by main and by each partition."""
         return {"main": self._sizes[0]} | {

@@ -305,3 +305,14 @@ def test_empty_main_with_one_partition_and_a_prioritized_one():
     # fail 1 + main's 5 split 2:1 -> 3.33 : 1.67 -> floors 3, 1; the last to other (0.67).
     part = parts_of(buf, buf.sample(6).indices)
     assert np.bincount(part, minlength=3).tolist() == [0, 4, 2]
+
+
+def test_uses_priorities_is_true_when_any_part_is_prioritized():
+    uniform = make([Partition("p", 5, 2, route=route_terminated)])
+    assert uniform.uses_priorities is False
+    in_partition = make(
+        [Partition("p", 5, 2, route=route_terminated, sampler=PrioritizedSampler(seed=1))]
+    )
+    assert in_partition.uses_priorities is True
+    in_main = make([Partition("p", 5, 2, route=route_terminated)], sampler=PrioritizedSampler())
+    assert in_main.uses_priorities is True
