@@ -113,7 +113,7 @@ class DQNAgent:
         return greedy(self._q_values(obs))
 
     # --------------------------------------------------------------- learning
-    def _tensors(self, batch: Batch) -> tuple[torch.Tensor, ...]:
+    def _tensors(self, batch: Batch, weighted: bool) -> tuple[torch.Tensor | None, ...]:
         dev = self.device
         return (
             torch.as_tensor(batch.obs, device=dev),
@@ -121,7 +121,7 @@ class DQNAgent:
             torch.as_tensor(batch.reward, device=dev),
             torch.as_tensor(batch.discount, device=dev),
             torch.as_tensor(batch.next_obs, device=dev),
-            torch.as_tensor(batch.weights, device=dev),
+            torch.as_tensor(batch.weights, device=dev) if weighted else None,
         )
 
     def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:
@@ -131,7 +131,10 @@ class DQNAgent:
         Returns ``UpdateStats`` when ``with_stats`` (costs a few host syncs), else ``None``.
         """
         batch = self.replay.sample(self.batch_size, step)
-        obs, action, reward, discount, next_obs, weights = self._tensors(batch)
+        # A replay that ignores priorities samples uniformly: its weights are all ones, so the
+        # loss gets None (the same mean, without a multiply and its backward node).
+        prioritized = getattr(self.replay, "uses_priorities", True)
+        obs, action, reward, discount, next_obs, weights = self._tensors(batch, prioritized)
         with torch.no_grad():
             q_next_target = self.target_network(next_obs)
             q_next_online = self.q_network(next_obs) if self.target_rule.needs_online_next else None
@@ -144,7 +147,7 @@ class DQNAgent:
         if self.grad_clip_norm is not None:
             clip_grad_norm(self._trained_parameters, self.grad_clip_norm)
         self.optimizer.step()
-        if getattr(self.replay, "uses_priorities", True):
+        if prioritized:
             self.replay.update_priorities(batch.indices, td_error.abs().cpu().numpy())
         self.num_updates += 1
         self.target_updater(self.num_updates, self.q_network, self.target_network)

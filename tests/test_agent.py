@@ -9,6 +9,7 @@ from torch import nn
 from dqnlib.agent import DQNAgent, clip_grad_norm
 from dqnlib.build import EnvError, build_agent, check_spaces
 from dqnlib.config import config_from_dict
+from dqnlib.losses import huber_loss
 from dqnlib.replay import PrioritizedSampler, ReplayBuffer, UniformSampler
 from dqnlib.schedules import Constant
 from dqnlib.target_update import HardUpdate
@@ -187,3 +188,16 @@ def test_update_skips_priorities_only_for_replays_that_say_they_do_not_use_them(
         assert replay.calls == calls
     assert filled_replay().uses_priorities is False
     assert filled_replay(PrioritizedSampler(seed=0)).uses_priorities is True
+
+
+def test_the_loss_gets_importance_weights_only_from_prioritized_replays():
+    seen = []
+
+    def spy(q_taken, target, weights=None):
+        seen.append(weights)
+        return huber_loss(q_taken, target, weights)
+
+    for sampler in (UniformSampler(0), PrioritizedSampler(beta=Constant(1.0), seed=0)):
+        DQNAgent(TinyNet(), 2, filled_replay(sampler), loss_fn=spy, batch_size=8).update()
+    assert seen[0] is None
+    assert isinstance(seen[1], torch.Tensor) and seen[1].shape == (8,) and seen[1].max() == 1.0
