@@ -75,6 +75,7 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=300, help="updates timed per round")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    torch.set_flush_denormal(True)  # what build_trainer does for the learning runs
     torch.manual_seed(0)
     agents = build_filled_agents(random_transitions(FILL))
     rows = []
