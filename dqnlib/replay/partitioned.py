@@ -153,7 +153,7 @@ class PartitionedReplay:
         self._storages = storages
         self._offsets = np.cumsum([0] + [s.capacity for s in storages[:-1]])
         self._ends = self._offsets + [s.capacity for s in storages]
-        main_uniform = isinstance(main.sampler, UniformSampler)
+        main_uniform = type(main.sampler) is UniformSampler  # a subclass keeps its own draw
         self._uniform = main.sampler if main_uniform else UniformSampler(seed)
         self._own_uniform = not main_uniform
         # samplers[g] is None where part g is drawn by the shared uniform sampler.

@@ -316,3 +316,17 @@ def test_uses_priorities_is_true_when_any_part_is_prioritized():
     assert in_partition.uses_priorities is True
     in_main = make([Partition("p", 5, 2, route=route_terminated)], sampler=PrioritizedSampler())
     assert in_main.uses_priorities is True
+
+
+def test_a_uniform_sampler_subclass_in_main_keeps_its_own_draw():
+    class Counting(UniformSampler):
+        calls = 0
+
+        def sample(self, size, batch_size, step=0):
+            Counting.calls += 1
+            return super().sample(size, batch_size, step)
+
+    buf = make([Partition("p", 5, 2, route=route_terminated)], sampler=Counting(0))
+    add(buf, range(10))
+    buf.sample(4)
+    assert Counting.calls == 1
