@@ -12,14 +12,17 @@ Reduced run used in the first report (see benchmarks/results/minatar.md):
     nice -n 10 python -m benchmarks.minatar --steps 30000 --seeds 3 --jobs 2 --fast --tag reduced
 Writes benchmarks/results/minatar[_TAG]_episodes.csv (every episode), _curve.csv (window
 means per variant and seed, and their seed mean), _summary.csv and a plot _curve.png.
+Each finished run is also kept as minatar[_TAG]_runs/VARIANT_seedN.json the moment it ends;
+rerunning the same command skips the runs found there, so a long study survives a stop.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -157,6 +160,33 @@ def write(results: list[dict[str, Any]], args: argparse.Namespace) -> Path:
     return plot
 
 
+def jobs_of(args: argparse.Namespace) -> list[tuple[str, int]]:
+    """Every (variant, seed) pair of the study, seeds outermost."""
+    return [(v, s) for s in range(args.seeds) for v in VARIANTS]
+
+
+def save_run(runs: Path, result: dict[str, Any], steps: int, overrides: tuple[str, ...]) -> None:
+    """Keep one finished run, with the settings it ran under."""
+    path = runs / f"{result['variant']}_seed{result['seed']}.json"
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"steps": steps, "overrides": list(overrides), **result}))
+    tmp.replace(path)
+
+
+def load_run(
+    runs: Path, variant: str, seed: int, steps: int, overrides: tuple[str, ...]
+) -> dict[str, Any] | None:
+    """A kept run with exactly these settings, or None."""
+    path = runs / f"{variant}_seed{seed}.json"
+    if not path.exists():
+        return None
+    data = json.loads(path.read_text())
+    if data.pop("steps") != steps or data.pop("overrides") != list(overrides):
+        return None
+    data["episodes"] = [tuple(row) for row in data["episodes"]]
+    return data
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=500_000, help="env steps per run")
@@ -170,9 +200,18 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     args.window = args.window or max(args.steps // 20, 1)
     overrides = (*(FAST if args.fast else ()), *args.set)
-    jobs = [(v, s, args.steps, overrides) for s in range(args.seeds) for v in VARIANTS]
-    with ProcessPoolExecutor(args.jobs) as pool:
-        results = list(pool.map(run_one, *zip(*jobs, strict=True)))
+    runs = RESULTS / (f"minatar_{args.tag}_runs" if args.tag else "minatar_runs")
+    runs.mkdir(parents=True, exist_ok=True)
+    kept = [load_run(runs, v, s, args.steps, overrides) for v, s in jobs_of(args)]
+    todo = [job for job, r in zip(jobs_of(args), kept, strict=True) if r is None]
+    results = [r for r in kept if r is not None]
+    with ProcessPoolExecutor(max(1, min(args.jobs, len(todo) or 1))) as pool:
+        futures = [pool.submit(run_one, v, s, args.steps, overrides) for v, s in todo]
+        for future in as_completed(futures):
+            result = future.result()
+            save_run(runs, result, args.steps, overrides)
+            results.append(result)
+    results.sort(key=lambda r: (r["seed"], list(VARIANTS).index(r["variant"])))
     for r in results:
         print(f"{r['variant']:20s} seed {r['seed']}: greedy {r['greedy_mean']:.1f}, "
               f"{len(r['episodes'])} episodes, {r['steps_per_second']:.0f} steps/s")  # fmt: skip
