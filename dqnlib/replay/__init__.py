@@ -6,7 +6,7 @@ from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.replay.partitioned import Partition, PartitionedReplay, route_flag, route_terminated
 from dqnlib.replay.samplers import PrioritizedSampler, Sampler, UniformSampler
 from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
-from dqnlib.replay.sum_tree import SumTree
+from dqnlib.replay.sum_tree import SumTree, sum_tree_backend
 
 __all__ = [
     "ArrayStorage",
@@ -24,4 +24,5 @@ __all__ = [
     "UniformSampler",
     "route_flag",
     "route_terminated",
+    "sum_tree_backend",
 ]

@@ -8,7 +8,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from dqnlib.replay.sum_tree import SumTree
+from dqnlib.replay.sum_tree import sum_tree_backend
 from dqnlib.schedules import Constant, Linear
 
 RandomSource = int | np.random.Generator | None
@@ -88,6 +88,9 @@ class PrioritizedSampler:
     one draw from each of `batch_size` equal segments of the total. Importance weights are
     w_i = (N * P(i))^-beta, normalised by the largest weight IN THE BATCH (so max w = 1), with
     N = size and beta = beta(step). The sum tree grows to fit the largest slot seen.
+    `backend` picks the tree (`sum_tree_backend`): "auto" compiles it with numba when the
+    `fast` extra is installed. Both trees save the same state; their sums round differently,
+    so a draw that lands within rounding of a boundary can pick the neighbouring slot.
     """
 
     def __init__(
@@ -96,6 +99,7 @@ class PrioritizedSampler:
         beta: float | Callable[[int], float] = DEFAULT_BETA,
         eps: float = 1e-6,
         seed: RandomSource = None,
+        backend: str = "auto",
     ) -> None:
         if not (np.isfinite(alpha) and alpha >= 0):
             raise ValueError(f"alpha must be finite and >= 0, got {alpha!r}")
@@ -107,7 +111,8 @@ class PrioritizedSampler:
             raise TypeError(f"beta must be a float or a schedule step -> float, got {beta!r}")
         self.alpha, self.eps, self.beta = float(alpha), float(eps), beta
         self._rng = make_rng(seed)
-        self._tree = SumTree(1)
+        self._tree_class = sum_tree_backend(backend)
+        self._tree = self._tree_class(1)
         self._tree.max_value = 1.0
         self._seen = 0  # 1 + largest slot added
         self._starts = np.zeros(0)
@@ -125,7 +130,7 @@ class PrioritizedSampler:
 
     def _grow(self, needed: int) -> None:
         old = self._tree
-        self._tree = SumTree(max(needed, 2 * old.capacity))
+        self._tree = self._tree_class(max(needed, 2 * old.capacity))
         self._tree.update(np.arange(old.capacity), old.get(np.arange(old.capacity)))
         self._tree.max_value = old.max_value
 
@@ -191,7 +196,7 @@ class PrioritizedSampler:
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore what `state_dict` returned."""
         leaves = len(state["tree"]["leaves"])
-        self._tree = SumTree(leaves)
+        self._tree = self._tree_class(leaves)
         self._tree.load_state_dict(state["tree"])
         self._seen = int(state["seen"])
         self._rng.bit_generator.state = state["rng"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -31,12 +32,9 @@ class SumTree:
     """
 
     def __init__(self, capacity: int, arity: int = DEFAULT_ARITY, top_size: int = TOP_SIZE) -> None:
-        checks = (("capacity", capacity, 1), ("arity", arity, 2), ("top_size", top_size, 1))
-        for name, value, low in checks:
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise TypeError(f"{name} must be an int, got {value!r}")
-            if value < low:
-                raise ValueError(f"{name} must be >= {low}, got {value}")
+        for name, value, low in (("arity", arity, 2), ("top_size", top_size, 1)):
+            _check_int(name, value, low)
+        check_capacity(capacity)
         self.capacity, self.arity = int(capacity), int(arity)
         k, n = self.arity, self.capacity
         # values[l]: level l as [blocks, arity]; the top is the first level of one block or
@@ -44,6 +42,10 @@ class SumTree:
         self._values = [np.zeros((-(-n // k), k))]
         while len(self._values[-1]) > 1 and self._values[-1].size > top_size:
             self._values.append(np.zeros((-(-len(self._values[-1]) // k), k)))
+        # Running sums along a block are one matmul with this upper-triangular matrix of ones:
+        # BLAS does a [batch, arity] block in a third of `np.add.accumulate(axis=1)`'s time.
+        self._triangle = np.triu(np.ones((k, k)))
+        self._ones = np.ones(k)
         self._leaves = self._values[0].reshape(-1)
         self._top = self._values[-1].reshape(-1)
         self._prefix = np.zeros(self._top.size + 1)  # [0, running sums of the top level]
@@ -65,18 +67,9 @@ class SumTree:
 
     def update(self, indices: np.ndarray, values: np.ndarray) -> None:
         """Set leaves; with repeated indices the last write wins. Parents are recomputed."""
-        indices = np.asarray(indices, dtype=np.int64).reshape(-1)
-        values = np.asarray(values, dtype=np.float64).reshape(-1)
-        if indices.shape != values.shape:
-            raise ValueError(f"values: shape {values.shape} != indices shape {indices.shape}")
-        if len(indices) == 0:
-            return
-        if indices.min() < 0 or indices.max() >= self.capacity:
-            raise ValueError(f"indices must be in [0, {self.capacity})")
-        top, low = float(values.max()), float(values.min())  # both propagate NaN
-        if not (low >= 0.0 and math.isfinite(top)):
-            raise ValueError("values must be finite and >= 0")
-        self.assign(indices, values, top)
+        indices, values, top = checked_update(indices, values, self.capacity)
+        if len(indices):
+            self.assign(indices, values, top)
 
     def assign(self, indices: np.ndarray, values: np.ndarray, top: float) -> None:
         """`update` without its checks, for callers that checked already.
@@ -95,11 +88,16 @@ class SumTree:
             if len(nodes) >= len(below):  # cheaper to redo the whole level
                 np.add.reduce(below, axis=1, out=above[: len(below)])
             else:
-                above[nodes] = np.add.reduce(below.take(nodes, axis=0), axis=1)
+                above[nodes] = below.take(nodes, axis=0) @ self._ones
         self._stale = True
 
     def _refresh_top(self) -> None:
-        np.add.accumulate(self._top, out=self._inclusive)  # cumsum without its wrapper
+        # Running sums within each block of the top, then each block's offset: the sum of the
+        # blocks before it. Both steps are monotone in float, so zero entries repeat a sum.
+        inclusive = self._inclusive.reshape(self._values[-1].shape)
+        np.matmul(self._values[-1], self._triangle, out=inclusive)
+        if len(inclusive) > 1:
+            inclusive[1:] += np.add.accumulate(inclusive[:-1, -1])[:, None]
         self._below_total = math.nextafter(float(self._prefix[-1]), -math.inf)
         self._stale = False
 
@@ -129,7 +127,7 @@ class SumTree:
         flat = np.arange(len(targets)) * k if last > 0 else None
         for level in range(last, -1, -1):
             rows = self._values[level].take(nodes, axis=0)  # [batch, arity]
-            running = np.add.accumulate(rows, axis=1)
+            running = rows @ self._triangle  # running sums along each row
             # Below the block's sum (as summed here), so the first sum above it is a non-zero
             # child even where rounding put the target at or past the end of the block.
             np.minimum(remaining, np.nextafter(running[:, -1], -np.inf), out=remaining)
@@ -155,6 +153,56 @@ class SumTree:
             np.add.reduce(below, axis=1, out=self._values[level + 1].reshape(-1)[: len(below)])
         self._stale = True
         self.max_value = float(state["max_value"])
+
+
+def _check_int(name: str, value: int, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an int, got {value!r}")
+    if value < low:
+        raise ValueError(f"{name} must be >= {low}, got {value}")
+
+
+def check_capacity(capacity: int) -> None:
+    """A tree's capacity must be an int >= 1."""
+    _check_int("capacity", capacity, 1)
+
+
+def checked_update(
+    indices: np.ndarray, values: np.ndarray, capacity: int
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """`update`'s arguments as flat int64 / float64 arrays, checked, and the largest value.
+
+    Raises ValueError when the shapes differ, an index is outside [0, capacity), or a value
+    is negative or not finite.
+    """
+    indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+    values = np.asarray(values, dtype=np.float64).reshape(-1)
+    if indices.shape != values.shape:
+        raise ValueError(f"values: shape {values.shape} != indices shape {indices.shape}")
+    if len(indices) == 0:
+        return indices, values, 0.0
+    if indices.min() < 0 or indices.max() >= capacity:
+        raise ValueError(f"indices must be in [0, {capacity})")
+    top, low = float(values.max()), float(values.min())  # both propagate NaN
+    if not (low >= 0.0 and math.isfinite(top)):
+        raise ValueError("values must be finite and >= 0")
+    return indices, values, top
+
+
+def sum_tree_backend(backend: str = "auto") -> type:
+    """The sum tree class for `backend`: "numpy" (`SumTree`), "numba" (`CompiledSumTree`,
+    needs the `fast` extra) or "auto" (numba when it is installed, else numpy)."""
+    if backend == "numpy":
+        return SumTree
+    if backend not in ("auto", "numba"):
+        raise ValueError(f"sum tree backend must be 'auto', 'numpy' or 'numba', got {backend!r}")
+    if importlib.util.find_spec("numba") is None:
+        if backend == "numba":
+            raise ImportError("the numba sum tree needs numba: pip install 'dqnlib[fast]'")
+        return SumTree
+    from dqnlib.replay.compiled_sum_tree import CompiledSumTree
+
+    return CompiledSumTree
 
 
 def _last_writes(indices: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
