@@ -28,11 +28,16 @@ def _steps(data: Transitions, keys: int = 0) -> list[tuple[tuple, dict]]:
     ]  # fmt: skip
 
 
-def make_buffer(capacity: int, prioritized: bool = False, seed: int = 0) -> Any:
-    """A dqnlib ReplayBuffer for obs dim 4 with a uniform or prioritized sampler."""
+def make_buffer(
+    capacity: int, prioritized: bool = False, seed: int = 0, backend: str = "auto"
+) -> Any:
+    """A dqnlib ReplayBuffer for obs dim 4 with a uniform or prioritized sampler.
+
+    `backend` is the prioritized sampler's sum tree ("auto": numba when installed).
+    """
     replay = _replay()
     if prioritized:
-        sampler = replay.PrioritizedSampler(alpha=0.6, beta=0.4, seed=seed)
+        sampler = replay.PrioritizedSampler(alpha=0.6, beta=0.4, seed=seed, backend=backend)
     else:
         sampler = replay.UniformSampler(seed=seed)
     return replay.ReplayBuffer(capacity, (OBS_DIM,), np.float32, sampler=sampler)
@@ -110,12 +115,16 @@ def ours_add(capacity: int, data: Transitions) -> Callable[[], Trial]:
 
 
 def ours_sample(
-    capacity: int, data: Transitions, samples: int, prioritized: bool = False
+    capacity: int,
+    data: Transitions,
+    samples: int,
+    prioritized: bool = False,
+    backend: str = "auto",
 ) -> Callable[[], Trial]:
     """sample(64); prioritized also calls update_priorities(batch.indices, |td|)."""
 
     def setup() -> Trial:
-        buffer = make_buffer(capacity, prioritized)
+        buffer = make_buffer(capacity, prioritized, backend=backend)
         fill_bulk(buffer, data)
         if prioritized:
             spread_priorities(buffer)

@@ -68,6 +68,10 @@ def comparisons(budget: Budget) -> list[Comparison]:
             BATCHES,
             [
                 Contender("dqnlib", ours.ours_sample(capacity, full, n, prioritized=True)),
+                Contender(
+                    "dqnlib-numpy-tree",
+                    ours.ours_sample(capacity, full, n, prioritized=True, backend="numpy"),
+                ),
                 Contender("tianshou", peers.tianshou_sample(capacity, full, n, True)),
                 Contender("torchrl", peers.torchrl_sample(capacity, full, n, True)),
             ],
