@@ -102,11 +102,19 @@ class DQNAgent:
     def act(
         self, obs: np.ndarray, step: int, random_env_mask: np.ndarray | None = None
     ) -> np.ndarray:
-        """Actions for a batch of observations ``[num_envs, ...]``, with exploration."""
-        q_values = self._q_values(obs)
+        """Actions for a batch of observations ``[num_envs, ...]``, with exploration.
+
+        With `EpsilonGreedy` the network runs only when some env acts greedily; any other
+        exploration object gets the Q-values as a tensor.
+        """
         if self.exploration is None:
-            return greedy(q_values)
-        return self.exploration.select(q_values, step, random_env_mask)
+            return greedy(self._q_values(obs))
+        if type(self.exploration).select is EpsilonGreedy.select:
+            shape = (len(obs), self.n_actions)
+            return self.exploration.select(
+                lambda: self._q_values(obs), step, random_env_mask, shape
+            )
+        return self.exploration.select(self._q_values(obs), step, random_env_mask)
 
     def predict(self, obs: np.ndarray) -> np.ndarray:
         """Greedy actions for a batch of observations (for evaluation and deployment)."""

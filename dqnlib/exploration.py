@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,23 +22,40 @@ def greedy(q_values: torch.Tensor) -> np.ndarray:
 
 
 def epsilon_greedy(
-    q_values: torch.Tensor, epsilon: float | np.ndarray, rng: np.random.Generator
+    q_values: torch.Tensor | Callable[[], torch.Tensor],
+    epsilon: float | np.ndarray,
+    rng: np.random.Generator,
+    shape: tuple[int, int] | None = None,
 ) -> np.ndarray:
     """Per env: a uniform random action with probability epsilon, else the greedy one.
 
     `epsilon` is a float or a per-env array [n_envs]. Draws one array rng.random((2, n_envs))
     per call (explore coin, random action), so the rng advances the same way for any epsilon.
+    `q_values` may also be a function returning them, with `shape` = (n_envs, n_actions): it is
+    called only when some env acts greedily, so an all-random step skips the network. The
+    actions and the draws are the same either way.
     """
-    actions = greedy(q_values)
     if np.ndim(epsilon) == 0:
         if not 0.0 <= epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
     elif np.min(epsilon) < 0.0 or np.max(epsilon) > 1.0:
         raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
-    n_envs, n_actions = q_values.shape
+    if callable(q_values):
+        if shape is None:
+            raise ValueError(
+                "epsilon_greedy: give shape=(n_envs, n_actions) with a q_values function"
+            )
+        n_envs, n_actions = shape
+    elif q_values.dim() == 2:
+        n_envs, n_actions = q_values.shape
+    else:
+        return greedy(q_values)  # raises: the shape is wrong
     coin, uniform = rng.random((2, n_envs))
     random_actions = np.minimum((uniform * n_actions).astype(np.int64), n_actions - 1)
-    return np.where(coin < epsilon, random_actions, actions)
+    explore = coin < epsilon
+    if explore.all():
+        return random_actions
+    return np.where(explore, random_actions, greedy(q_values() if callable(q_values) else q_values))
 
 
 @dataclass(frozen=True)
@@ -83,13 +101,21 @@ class EpsilonGreedy:
         return self.random_episodes.mask(episode_indices)
 
     def select(
-        self, q_values: torch.Tensor, step: int, random_env_mask: np.ndarray | None = None
+        self,
+        q_values: torch.Tensor | Callable[[], torch.Tensor],
+        step: int,
+        random_env_mask: np.ndarray | None = None,
+        shape: tuple[int, int] | None = None,
     ) -> np.ndarray:
-        """Actions [n_envs]; envs where random_env_mask is True act uniformly at random."""
+        """Actions [n_envs]; envs where random_env_mask is True act uniformly at random.
+
+        `q_values` may be a function with `shape` = (n_envs, n_actions), called only when
+        some env acts greedily (see `epsilon_greedy`).
+        """
         epsilon: float | np.ndarray = self.epsilon(step)
         if random_env_mask is not None:
             epsilon = np.where(random_env_mask, 1.0, epsilon)
-        return epsilon_greedy(q_values, epsilon, self.rng)
+        return epsilon_greedy(q_values, epsilon, self.rng, shape)
 
     def state_dict(self) -> dict[str, Any]:
         return {"rng": self.rng.bit_generator.state}

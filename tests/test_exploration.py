@@ -126,3 +126,44 @@ def test_generator_accepted_as_seed():
     assert explorer.rng is rng
     with pytest.raises(TypeError, match="schedule"):
         EpsilonGreedy(0.1)
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.3, 1.0, np.array([1.0, 0.0, 1.0])])
+def test_lazy_q_values_give_the_same_actions_and_draws(eps):
+    q = random_q(3, 4)
+    calls = []
+
+    def q_fn():
+        calls.append(1)
+        return q
+
+    eager_rng, lazy_rng = np.random.default_rng(5), np.random.default_rng(5)
+    for _ in range(50):
+        eager = epsilon_greedy(q, eps, eager_rng)
+        lazy = epsilon_greedy(q_fn, eps, lazy_rng, shape=(3, 4))
+        np.testing.assert_array_equal(eager, lazy)
+    assert eager_rng.random() == lazy_rng.random()
+    if np.all(np.asarray(eps) == 1.0):
+        assert not calls  # every env explored every step: the network never ran
+    elif np.all(np.asarray(eps) == 0.0):
+        assert len(calls) == 50
+    with pytest.raises(ValueError, match="shape"):
+        epsilon_greedy(q_fn, 0.5, lazy_rng)
+    with pytest.raises(ValueError, match="n_envs, n_actions"):
+        epsilon_greedy(torch.zeros(3), 1.0, lazy_rng)  # a wrong shape still fails when random
+
+
+def test_agent_skips_the_network_on_all_random_steps():
+    from dqnlib.agent import DQNAgent
+    from dqnlib.schedules import Constant
+
+    net = torch.nn.Linear(4, 2)  # any module stands in for a Q-network
+    forwards = []
+    net.register_forward_hook(lambda *a: forwards.append(1))
+    obs = np.zeros((2, 4), dtype=np.float32)
+    agent = DQNAgent(net, 2, replay=None, exploration=EpsilonGreedy(Constant(1.0), seed=0))
+    agent.act(obs, 0)
+    assert forwards == []
+    agent.exploration = EpsilonGreedy(Constant(0.0), seed=0)
+    np.testing.assert_array_equal(agent.act(obs, 0), agent.predict(obs))
+    assert len(forwards) == 2
