@@ -231,3 +231,49 @@ def test_bulk_fill_stores_what_step_by_step_adds_store():
     # capacity == len(data), so slot i holds transition i: discount is gamma * (1 - terminated)
     expected = np.float32(0.99) * (1 - data.terminated[a.indices])
     np.testing.assert_allclose(a.discount, expected, rtol=1e-6)
+
+
+def test_device_update_runs_on_cpu_and_records_the_device(tmp_path):
+    from benchmarks import device_update
+
+    assert (
+        device_update.main(
+            [
+                "--device",
+                "cpu",
+                "--updates",
+                "2",
+                "--rounds",
+                "1",
+                "--threads",
+                "1",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
+    machine = json.loads((tmp_path / "device_update-cpu_machine.json").read_text())
+    assert machine["device"] == "cpu"
+    with open(tmp_path / "device_update-cpu_summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    ran = {(r["comparison"], r["contender"]) for r in rows if r["median"] not in ("", "nan")}
+    for kind in ("mlp", "cnn"):  # ours and the floor always run; SB3 only where installed
+        assert {
+            (f"device_update_{kind}", "dqnlib"),
+            (f"device_update_{kind}", "torch-floor"),
+        } <= ran
+    assert all(float(r["median"]) > 0 for r in rows if r["median"] not in ("", "nan"))
+
+
+def test_minatar_study_keeps_finished_runs_and_reuses_only_matching_ones(tmp_path):
+    from benchmarks import minatar
+
+    result = {"variant": "dueling-ddqn", "seed": 1, "episodes": [(10, 2.0, 1.0)],
+              "greedy_mean": 3.5, "seconds": 1.0, "steps_per_second": 10.0}  # fmt: skip
+    minatar.save_run(tmp_path, result, 500, ("agent.lr=0.001",))
+    kept = minatar.load_run(tmp_path, "dueling-ddqn", 1, 500, ("agent.lr=0.001",))
+    assert kept == result
+    assert minatar.load_run(tmp_path, "dueling-ddqn", 1, 600, ("agent.lr=0.001",)) is None
+    assert minatar.load_run(tmp_path, "dueling-ddqn", 1, 500, ()) is None
+    assert minatar.load_run(tmp_path, "dueling-ddqn-death", 1, 500, ("agent.lr=0.001",)) is None
