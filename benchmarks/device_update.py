@@ -26,9 +26,9 @@ import numpy as np
 from benchmarks.harness import Comparison, Contender, Measurement, Trial, require, run_comparison
 from benchmarks.harness import timed_rate as _rate
 from benchmarks.replay_data import Transitions, make_transitions
+from benchmarks.update_throughput import MAX_GRAD_NORM, floor_step
 
 LEARNING_RATE = 2.5e-4
-MAX_GRAD_NORM = 10.0
 FRAMES = (4, 84, 84)
 FILL = {"mlp": 10_000, "cnn": 2_000}  # transitions in each replay before timing
 BATCH = {"mlp": 64, "cnn": 32}
@@ -94,7 +94,6 @@ def floor(kind: str, device: str, updates: int) -> Callable[[], Trial]:
 
     def setup() -> Trial:
         import torch
-        import torch.nn.functional as F
 
         online = _floor_network(kind).to(device)
         target = copy.deepcopy(online).requires_grad_(False)
@@ -108,16 +107,7 @@ def floor(kind: str, device: str, updates: int) -> Callable[[], Trial]:
             0.99 * (1 - data.terminated[:n].astype(np.float32)), device=device
         )
 
-        def step() -> None:
-            with torch.no_grad():
-                y = reward + discount * target(next_obs).max(dim=1).values
-            q = online(obs).gather(1, action).squeeze(1)
-            loss = F.smooth_l1_loss(q, y)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(online.parameters(), MAX_GRAD_NORM)
-            optimizer.step()
-
+        step = floor_step(online, target, optimizer, (obs, action, reward, discount, next_obs))
         return lambda _: _timed(updates, step, device)
 
     return setup

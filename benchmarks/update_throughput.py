@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -54,12 +55,32 @@ def _flushing(flush: bool, trial: Trial) -> Trial:
     return run
 
 
+def floor_step(online: Any, target: Any, optimizer: Any, batch: tuple) -> Callable[[], None]:
+    """One plain-torch DQN update on a ready batch (obs, action [B, 1], reward, discount,
+    next_obs): target forward, online forward, Huber loss, backward, clip at 10, Adam."""
+    import torch
+    import torch.nn.functional as F
+
+    obs, action, reward, discount, next_obs = batch
+
+    def step() -> None:
+        with torch.no_grad():
+            y = reward + discount * target(next_obs).max(dim=1).values
+        q = online(obs).gather(1, action).squeeze(1)
+        loss = F.smooth_l1_loss(q, y)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(online.parameters(), MAX_GRAD_NORM)
+        optimizer.step()
+
+    return step
+
+
 def torch_floor(updates: int, fused: bool, flush: bool) -> Callable[[], Trial]:
     """The floor: the same computation with no replay, no bookkeeping."""
 
     def setup() -> Trial:
         import torch
-        import torch.nn.functional as F
 
         online = _mlp()
         target = copy.deepcopy(online).requires_grad_(False)
@@ -70,15 +91,7 @@ def torch_floor(updates: int, fused: bool, flush: bool) -> Callable[[], Trial]:
         reward = torch.from_numpy(data.reward)
         discount = torch.from_numpy(0.99 * (1 - data.terminated.astype(np.float32)))
 
-        def step() -> None:
-            with torch.no_grad():
-                y = reward + discount * target(next_obs).max(dim=1).values
-            q = online(obs).gather(1, action).squeeze(1)
-            loss = F.smooth_l1_loss(q, y)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(online.parameters(), MAX_GRAD_NORM)
-            optimizer.step()
+        step = floor_step(online, target, optimizer, (obs, action, reward, discount, next_obs))
 
         def trial(_: int) -> Measurement:
             def body() -> None:

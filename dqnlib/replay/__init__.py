@@ -6,7 +6,7 @@ from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.replay.partitioned import Partition, PartitionedReplay, route_flag, route_terminated
 from dqnlib.replay.samplers import PrioritizedSampler, Sampler, UniformSampler
 from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
-from dqnlib.replay.sum_tree import SumTree, sum_tree_backend
+from dqnlib.replay.sum_tree import SumTree, SumTreeBase, sum_tree_backend
 
 __all__ = [
     "ArrayStorage",
@@ -21,6 +21,7 @@ __all__ = [
     "SingleAddStorage",
     "Storage",
     "SumTree",
+    "SumTreeBase",
     "UniformSampler",
     "route_flag",
     "route_terminated",

@@ -7,13 +7,10 @@ update here is one call of a compiled loop.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
-
 import numba
 import numpy as np
 
-from dqnlib.replay.sum_tree import check_capacity, checked_update
+from dqnlib.replay.sum_tree import SumTreeBase, check_capacity
 
 
 @numba.njit(cache=True, nogil=True)
@@ -57,7 +54,7 @@ def _find(
         leaves[j] -= first_leaf
 
 
-class CompiledSumTree:
+class CompiledSumTree(SumTreeBase):
     """A binary sum tree in one array (root at 1, leaf i at `first_leaf + i`), numba loops.
 
     `find` descends left while the target is below the left child's sum and never enters an
@@ -78,28 +75,11 @@ class CompiledSumTree:
         """Sum of all leaves."""
         return float(self._nodes[1])
 
-    def get(self, indices: np.ndarray) -> np.ndarray:
-        """Leaf values at `indices`."""
-        return self._leaves.take(np.asarray(indices, dtype=np.int64))
-
-    def update(self, indices: np.ndarray, values: np.ndarray) -> None:
-        """Set leaves; with repeated indices the last write wins. Parents are recomputed."""
-        indices, values, top = checked_update(indices, values, self.capacity)
-        if len(indices):
-            self.assign(indices, values, top)
-
     def assign(self, indices: np.ndarray, values: np.ndarray, top: float) -> None:
         """`update` without its checks: int64 indices in range, finite float64 values >= 0."""
         _assign(self._nodes, self._first_leaf, indices, values)
         if top > self.max_value:
             self.max_value = top
-
-    def find_prefix_sum(self, values: np.ndarray) -> np.ndarray:
-        """For each v, the leaf i with cumsum[i-1] <= v < cumsum[i] (v clipped to [0, total])."""
-        if self.total <= 0.0:
-            raise ValueError("find_prefix_sum needs total > 0")
-        targets = np.asarray(values, dtype=np.float64).reshape(-1)
-        return self.find(targets)[0].reshape(np.shape(values))
 
     def find(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`find_prefix_sum` for 1-d float64 targets while total > 0; (leaves, their values)."""
@@ -107,20 +87,9 @@ class CompiledSumTree:
         _find(self._nodes, self._first_leaf, targets, leaves, found)
         return leaves, found
 
-    def state_dict(self) -> dict[str, Any]:
-        """Leaf values and max_value (the format `SumTree` uses)."""
-        return {"leaves": self._leaves.copy(), "max_value": self.max_value}
-
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore leaves and rebuild every internal node."""
-        leaves = np.asarray(state["leaves"], dtype=np.float64)
-        if leaves.shape != (self.capacity,):
-            raise ValueError(f"state: {leaves.shape} leaves, expected ({self.capacity},)")
-        self._nodes[:] = 0.0
-        self._leaves[:] = leaves
+    def _rebuild(self) -> None:
         level = self._first_leaf
         while level > 1:  # each level from the one below: parent = left + right
             pairs = self._nodes[level : 2 * level].reshape(-1, 2)
             np.add(pairs[:, 0], pairs[:, 1], out=self._nodes[level // 2 : level])
             level //= 2
-        self.max_value = float(state["max_value"])

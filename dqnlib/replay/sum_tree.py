@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any
 
@@ -17,7 +18,73 @@ DEFAULT_ARITY = 32
 TOP_SIZE = 4096
 
 
-class SumTree:
+class SumTreeBase(ABC):
+    """What every sum tree shares: checked updates, leaf reads, prefix queries, the state format.
+
+    A tree keeps `capacity`, `max_value` (the largest value ever written) and `_leaves` (a
+    view of its leaf values, at least `capacity` long), and implements `total`, `assign`,
+    `find` and `_rebuild` (every internal node from the leaves). The state is the leaves and
+    `max_value` only, so any tree restores what any other saved.
+    """
+
+    capacity: int
+    max_value: float
+    _leaves: np.ndarray
+
+    @property
+    @abstractmethod
+    def total(self) -> float:
+        """Sum of all leaves."""
+
+    @abstractmethod
+    def assign(self, indices: np.ndarray, values: np.ndarray, top: float) -> None:
+        """`update` without its checks: int64 indices in range, finite float64 values >= 0
+        whose max is `top`."""
+
+    @abstractmethod
+    def find(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`find_prefix_sum` for 1-d float64 targets >= 0 (may be overwritten) while
+        total > 0; returns the leaves found and their values."""
+
+    @abstractmethod
+    def _rebuild(self) -> None:
+        """Recompute every internal node from the leaves."""
+
+    def get(self, indices: np.ndarray) -> np.ndarray:
+        """Leaf values at `indices`."""
+        return self._leaves.take(np.asarray(indices, dtype=np.int64))
+
+    def update(self, indices: np.ndarray, values: np.ndarray) -> None:
+        """Set leaves; with repeated indices the last write wins. Parents are recomputed."""
+        indices, values, top = checked_update(indices, values, self.capacity)
+        if len(indices):
+            self.assign(indices, values, top)
+
+    def find_prefix_sum(self, values: np.ndarray) -> np.ndarray:
+        """For each v, the leaf i with cumsum[i-1] <= v < cumsum[i] (v clipped to [0, total]).
+
+        Never returns a zero-valued leaf while total > 0.
+        """
+        if self.total <= 0.0:
+            raise ValueError("find_prefix_sum needs total > 0")
+        targets = np.maximum(np.asarray(values, dtype=np.float64).reshape(-1), 0.0)
+        return self.find(targets)[0].reshape(np.shape(values))
+
+    def state_dict(self) -> dict[str, Any]:
+        """Leaf values (`capacity` of them, whatever the layout) and max_value."""
+        return {"leaves": self._leaves[: self.capacity].copy(), "max_value": self.max_value}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore leaves and rebuild every internal node."""
+        leaves = np.asarray(state["leaves"], dtype=np.float64)
+        if leaves.shape != (self.capacity,):
+            raise ValueError(f"state: {leaves.shape} leaves, expected ({self.capacity},)")
+        self._leaves[: self.capacity] = leaves
+        self._rebuild()
+        self.max_value = float(state["max_value"])
+
+
+class SumTree(SumTreeBase):
     """A k-ary sum tree stored level by level; every operation is vectorised over a batch.
 
     Level 0 holds the leaves, padded with zeros to whole blocks of `arity`; entry j of level
@@ -61,16 +128,6 @@ class SumTree:
             self._refresh_top()
         return float(self._prefix[-1])
 
-    def get(self, indices: np.ndarray) -> np.ndarray:
-        """Leaf values at `indices`."""
-        return self._leaves.take(np.asarray(indices, dtype=np.int64))
-
-    def update(self, indices: np.ndarray, values: np.ndarray) -> None:
-        """Set leaves; with repeated indices the last write wins. Parents are recomputed."""
-        indices, values, top = checked_update(indices, values, self.capacity)
-        if len(indices):
-            self.assign(indices, values, top)
-
     def assign(self, indices: np.ndarray, values: np.ndarray, top: float) -> None:
         """`update` without its checks, for callers that checked already.
 
@@ -101,18 +158,6 @@ class SumTree:
         self._below_total = math.nextafter(float(self._prefix[-1]), -math.inf)
         self._stale = False
 
-    def find_prefix_sum(self, values: np.ndarray) -> np.ndarray:
-        """For each v, the leaf i with cumsum[i-1] <= v < cumsum[i] (v clipped to [0, total]).
-
-        Never returns a zero-valued leaf while total > 0: where v reaches a block's sum (v at
-        the total, or float rounding near a boundary) the descent takes the block's last
-        non-zero child rather than step into an empty one.
-        """
-        if self.total <= 0.0:
-            raise ValueError("find_prefix_sum needs total > 0")
-        targets = np.maximum(np.asarray(values, dtype=np.float64).reshape(-1), 0.0)
-        return self.find(targets)[0].reshape(np.shape(values))
-
     def find(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`find_prefix_sum` for 1-d float64 targets >= 0 (overwritten) while total > 0.
 
@@ -138,21 +183,11 @@ class SumTree:
             nodes = nodes * k + child
         return nodes, self._leaves.take(nodes)
 
-    def state_dict(self) -> dict[str, Any]:
-        """Leaf values (`capacity` of them, whatever the arity) and max_value."""
-        return {"leaves": self._leaves[: self.capacity].copy(), "max_value": self.max_value}
-
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore leaves and rebuild every internal node."""
-        leaves = np.asarray(state["leaves"], dtype=np.float64)
-        if leaves.shape != (self.capacity,):
-            raise ValueError(f"state: {leaves.shape} leaves, expected ({self.capacity},)")
-        self._leaves[: self.capacity] = leaves
+    def _rebuild(self) -> None:
         for level in range(len(self._values) - 1):
             below = self._values[level]
             np.add.reduce(below, axis=1, out=self._values[level + 1].reshape(-1)[: len(below)])
         self._stale = True
-        self.max_value = float(state["max_value"])
 
 
 def _check_int(name: str, value: int, low: int) -> None:
