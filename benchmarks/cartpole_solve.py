@@ -21,6 +21,8 @@ from benchmarks.solve_protocol import ENV_ID, UNITS, EvalRecorder, solve_metrics
 
 BEST_PRESET = "dueling-ddqn"
 """The preset the cross-library comparison uses (the lead names the best one)."""
+SMALL_PRESET = "dueling-ddqn-small"
+"""Its 128x128 variant, beside it in the cross-library comparison: fewer FLOPs per update."""
 
 
 def dqnlib_solve(preset: str, budget: Budget) -> Callable[[], Trial]:

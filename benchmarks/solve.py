@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 from benchmarks.budgets import Budget
-from benchmarks.cartpole_solve import BEST_PRESET, dqnlib_solve
+from benchmarks.cartpole_solve import BEST_PRESET, SMALL_PRESET, dqnlib_solve
 from benchmarks.harness import Comparison, Contender
 from benchmarks.solve_peers import sb3_solve, tianshou_solve
 from benchmarks.solve_protocol import ENV_ID, UNITS
 
 
 def comparisons(budget: Budget) -> list[Comparison]:
-    """dqnlib's best preset vs SB3 (zoo hyperparameters) vs Tianshou (its CartPole example)."""
+    """dqnlib's best preset and its small-network variant vs SB3 (zoo hyperparameters) vs
+    Tianshou (its CartPole example)."""
     return [
         Comparison(
             "cartpole_solve",
@@ -21,6 +22,7 @@ def comparisons(budget: Budget) -> list[Comparison]:
             UNITS,
             [
                 Contender(f"dqnlib:{BEST_PRESET}", dqnlib_solve(BEST_PRESET, budget)),
+                Contender(f"dqnlib:{SMALL_PRESET}", dqnlib_solve(SMALL_PRESET, budget)),
                 Contender("sb3-zoo", sb3_solve(budget)),
                 Contender("tianshou", tianshou_solve(budget)),
             ],

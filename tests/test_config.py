@@ -75,8 +75,10 @@ def test_cartpole_presets_exist_with_failure_variants():
         "dqn-failure",
         "ddqn-failure",
         "dueling-ddqn-failure",
+        "dueling-ddqn-small",
     ):
         assert name in names
+    assert resolve_config("CartPole-v1", "dueling-ddqn-small").network.hidden_sizes == (128, 128)
     failure = resolve_config("CartPole-v1", "ddqn-failure")
     assert [p.route for p in failure.replay.partitions] == ["terminated"]
     assert resolve_config("CartPole-v1", "dqn").agent.target == "dqn"
