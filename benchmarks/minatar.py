@@ -8,8 +8,10 @@ that ended in each window of `--window` env steps, averaged over seeds.
 
 Full protocol, the preset's own settings (one update per step; about 4 h on 2 idle cores):
     python -m benchmarks.minatar --steps 500000 --seeds 3 --jobs 2
-Reduced run used in the first report (see benchmarks/results/minatar.md):
-    nice -n 10 python -m benchmarks.minatar --steps 30000 --seeds 3 --jobs 2 --fast --tag reduced
+The budgets reported in benchmarks/results/minatar.md (the `--fast` settings; 150k steps take
+about 65 min on 2 cores):
+    python -m benchmarks.minatar --steps 150000 --seeds 3 --jobs 2 --fast --tag 150k
+    python -m benchmarks.minatar --steps 75000 --seeds 3 --jobs 2 --fast --tag 75k
 Writes benchmarks/results/minatar[_TAG]_episodes.csv (every episode), _curve.csv (window
 means per variant and seed, and their seed mean), _summary.csv and a plot _curve.png.
 Each finished run is also kept as minatar[_TAG]_runs/VARIANT_seedN.json the moment it ends;
