@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -44,15 +45,22 @@ def run(suite: str, only: Sequence[str] | None, out: Path, threads: int | None) 
         torch.set_num_threads(threads)
     try:
         machine = {**machine_record(), "suite": suite, "only": list(only or [])}
-        results = []
+        tag = suite if not only else f"{suite}-{'-'.join(only)}"
+        partial = out / f"{tag}.partial"  # the rounds done so far, in case the run is stopped
+        results: list = []
         for group, comparison in chosen:
             rounds = budget.solve_seeds if group == "solve" else budget.rounds
             print(f"{comparison.name}: {len(comparison.contenders)} contenders, {rounds} rounds")
-            results.append(run_comparison(comparison, rounds))
+
+            def keep(so_far, done=tuple(results)) -> None:
+                write_all([*done, so_far], machine, partial, tag, plots=False)
+
+            results.append(run_comparison(comparison, rounds, on_round=keep))
     finally:
         torch.set_num_threads(previous_threads)
-    tag = suite if not only else f"{suite}-{'-'.join(only)}"
-    return write_all(results, machine, out, tag)
+    written = write_all(results, machine, out, tag)
+    shutil.rmtree(partial, ignore_errors=True)
+    return written
 
 
 def main(argv: Sequence[str] | None = None) -> int:

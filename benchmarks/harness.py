@@ -113,9 +113,15 @@ class ComparisonResult:
 
 
 def run_comparison(
-    comparison: Comparison, rounds: int, log: Callable[[str], None] = print
+    comparison: Comparison,
+    rounds: int,
+    log: Callable[[str], None] = print,
+    on_round: Callable[[ComparisonResult], None] | None = None,
 ) -> ComparisonResult:
-    """Set up every contender, then run `rounds` rounds of A B C, A B C, ..."""
+    """Set up every contender, then run `rounds` rounds of A B C, A B C, ...
+
+    `on_round` gets the result so far after every round (to keep partial files).
+    """
     if rounds < 1:
         raise ValueError(f"rounds must be >= 1, got {rounds}")
     start = time.perf_counter()
@@ -159,6 +165,8 @@ def run_comparison(
             f"{r.name}={_first_value(r, round_index)}" for r in results if r.name in trials
         )
         log(f"  round {round_index + 1}/{rounds}: {shown}")
+        if on_round is not None:
+            on_round(ComparisonResult(comparison, results, time.perf_counter() - start))
     return ComparisonResult(comparison, results, time.perf_counter() - start)
 
 

@@ -243,9 +243,14 @@ def plot_curves(results: Sequence[ComparisonResult], path: Path) -> bool:
 
 
 def write_all(
-    results: Sequence[ComparisonResult], machine: dict[str, object], out_dir: Path, tag: str
+    results: Sequence[ComparisonResult],
+    machine: dict[str, object],
+    out_dir: Path,
+    tag: str,
+    plots: bool = True,
 ) -> list[Path]:
-    """Write every result file for one run under `out_dir` with names starting `tag`."""
+    """Write every result file for one run under `out_dir` with names starting `tag`
+    (`plots=False`: the CSV, markdown and machine files only)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = summary_rows(results)
     written = [out_dir / f"{tag}_raw.csv", out_dir / f"{tag}_summary.csv", out_dir / f"{tag}.md"]
@@ -255,11 +260,10 @@ def write_all(
     machine_path = out_dir / f"{tag}_machine.json"
     machine_path.write_text(json.dumps(machine, indent=2) + "\n", encoding="utf-8")
     written.append(machine_path)
-    for path, writer in (
-        (out_dir / f"{tag}_series.csv", write_series_csv),
-        (out_dir / f"{tag}.png", plot),
-        (out_dir / f"{tag}_curves.png", plot_curves),
-    ):
+    writers = [(out_dir / f"{tag}_series.csv", write_series_csv)]
+    if plots:
+        writers += [(out_dir / f"{tag}.png", plot), (out_dir / f"{tag}_curves.png", plot_curves)]
+    for path, writer in writers:
         if writer(results, path):
             written.append(path)
     return written

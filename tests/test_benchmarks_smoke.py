@@ -56,6 +56,19 @@ def test_rounds_interleave_contenders_and_ratios_are_paired():
     assert result.paired_ratio(a, "rate") == 1.0
 
 
+def test_on_round_sees_each_finished_round_for_partial_files():
+    seen: list[list[int]] = []
+    comparison = Comparison(
+        "toy", "", {"rate": "1/s"},
+        [_contender("a", [1.0, 2.0, 3.0], []), _contender("b", [4.0, 5.0, 6.0], [])], "a",
+    )  # fmt: skip
+    run_comparison(
+        comparison, rounds=3, log=lambda _: None,
+        on_round=lambda so_far: seen.append([len(r.values["rate"]) for r in so_far.contenders]),
+    )  # fmt: skip
+    assert seen == [[1, 1], [2, 2], [3, 3]]
+
+
 def test_a_contenders_denormal_flushing_does_not_leak_into_the_next_trial():
     import torch
 
@@ -188,6 +201,7 @@ def test_smoke_suite_writes_every_result_file(smoke_run):
     assert {"replay_add", "update_throughput", "cartpole_solve"} <= comparisons
     markdown = (out / "smoke.md").read_text()
     assert "## replay_add" in markdown and "## cartpole_solve" in markdown
+    assert not (out / "smoke.partial").exists()  # the per-round files go once the run ends
 
 
 def test_floor_always_runs_and_its_rate_is_positive(smoke_run):
