@@ -10,8 +10,15 @@ from benchmarks.solve_protocol import ENV_ID, UNITS
 
 
 def comparisons(budget: Budget) -> list[Comparison]:
-    """dqnlib's best preset and its small-network variant vs SB3 (zoo hyperparameters) vs
-    Tianshou (its CartPole example)."""
+    """dqnlib's best preset (and, with several seeds, its small-network variant) vs SB3 (zoo
+    hyperparameters) vs Tianshou (its CartPole example)."""
+    # The small preset only where several seeds make its median mean something: the quick
+    # suite's one seed must stay inside its 10 minutes.
+    small = (
+        [Contender(f"dqnlib:{SMALL_PRESET}", dqnlib_solve(SMALL_PRESET, budget))]
+        if budget.solve_seeds > 1
+        else []
+    )
     return [
         Comparison(
             "cartpole_solve",
@@ -22,7 +29,7 @@ def comparisons(budget: Budget) -> list[Comparison]:
             UNITS,
             [
                 Contender(f"dqnlib:{BEST_PRESET}", dqnlib_solve(BEST_PRESET, budget)),
-                Contender(f"dqnlib:{SMALL_PRESET}", dqnlib_solve(SMALL_PRESET, budget)),
+                *small,
                 Contender("sb3-zoo", sb3_solve(budget)),
                 Contender("tianshou", tianshou_solve(budget)),
             ],
