@@ -26,7 +26,7 @@ import numpy as np
 from benchmarks.harness import Comparison, Contender, Measurement, Trial, require, run_comparison
 from benchmarks.harness import timed_rate as _rate
 from benchmarks.replay_data import Transitions, make_transitions
-from benchmarks.update_throughput import MAX_GRAD_NORM, floor_step
+from benchmarks.update_throughput import MAX_GRAD_NORM, _mlp, floor_step
 
 LEARNING_RATE = 2.5e-4
 FRAMES = (4, 84, 84)
@@ -53,21 +53,28 @@ def _data(kind: str) -> Transitions:
     return make_transitions(FILL[kind]) if kind == "mlp" else make_frames(FILL[kind])
 
 
+def _space(kind: str):
+    """The observation space: CartPole's 4 floats, or 4x84x84 uint8 frames."""
+    import gymnasium as gym
+
+    if kind == "mlp":
+        return gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
+    return gym.spaces.Box(0, 255, FRAMES, np.uint8)
+
+
 def _floor_network(kind: str):
-    """The plain-torch network: the MLP, or the Nature CNN with its /255 scaling."""
+    """The plain-torch network: the CartPole MLP, or the Nature CNN with its /255 scaling."""
     import torch
     from torch import nn
 
-    torch.manual_seed(0)
     if kind == "mlp":
-        return nn.Sequential(
-            nn.Linear(4, 256), nn.ReLU(), nn.Linear(256, 256), nn.ReLU(), nn.Linear(256, 2)
-        )
+        return _mlp()
 
     class Scale(nn.Module):
         def forward(self, x: torch.Tensor) -> torch.Tensor:
             return x.float() / 255.0
 
+    torch.manual_seed(0)
     return nn.Sequential(
         Scale(),
         nn.Conv2d(4, 32, 8, stride=4), nn.ReLU(),
@@ -77,16 +84,24 @@ def _floor_network(kind: str):
     )  # fmt: skip
 
 
-def _timed(updates: int, step: Callable[[], None], device: str) -> Measurement:
+def _timed(updates: int, run: Callable[[], None], device: str) -> Measurement:
+    """Rate of `run`, which performs `updates` updates, waiting for a CUDA device to finish."""
     import torch
 
     def body() -> None:
-        for _ in range(updates):
-            step()
+        run()
         if device.startswith("cuda"):
             torch.cuda.synchronize()
 
     return Measurement({"updates_per_s": _rate(updates, body)})
+
+
+def _repeat(step: Callable[[], None], times: int) -> Callable[[], None]:
+    def run() -> None:
+        for _ in range(times):
+            step()
+
+    return run
 
 
 def floor(kind: str, device: str, updates: int) -> Callable[[], Trial]:
@@ -108,7 +123,7 @@ def floor(kind: str, device: str, updates: int) -> Callable[[], Trial]:
         )
 
         step = floor_step(online, target, optimizer, (obs, action, reward, discount, next_obs))
-        return lambda _: _timed(updates, step, device)
+        return lambda _: _timed(updates, _repeat(step, updates), device)
 
     return setup
 
@@ -125,13 +140,7 @@ def sb3(kind: str, device: str, updates: int) -> Callable[[], Trial]:
         data = _data(kind)
 
         class Spaces(gym.Env):  # SB3 reads only the spaces; train() never steps it
-            observation_space = gym.spaces.Box(
-                *(
-                    (-np.inf, np.inf, (4,), np.float32)
-                    if kind == "mlp"
-                    else (0, 255, FRAMES, np.uint8)
-                )
-            )
+            observation_space = _space(kind)
             action_space = gym.spaces.Discrete(ACTIONS[kind])
 
         policy = ("MlpPolicy", {"net_arch": [256, 256]}) if kind == "mlp" else ("CnnPolicy", {})
@@ -147,19 +156,9 @@ def sb3(kind: str, device: str, updates: int) -> Callable[[], Trial]:
                 data.obs[i : i + 1], data.next_obs[i : i + 1], data.action[i : i + 1, None],
                 data.reward[i : i + 1], done[i : i + 1], [{}],
             )  # fmt: skip
-        return lambda _: Measurement(
-            {"updates_per_s": _rate(updates, lambda: _sync_train(model, updates, kind, device))}
-        )
+        return lambda _: _timed(updates, lambda: model.train(updates, BATCH[kind]), device)
 
     return setup
-
-
-def _sync_train(model, updates: int, kind: str, device: str) -> None:
-    import torch
-
-    model.train(updates, BATCH[kind])
-    if device.startswith("cuda"):
-        torch.cuda.synchronize()
 
 
 def dqnlib(kind: str, device: str, updates: int) -> Callable[[], Trial]:
@@ -167,7 +166,6 @@ def dqnlib(kind: str, device: str, updates: int) -> Callable[[], Trial]:
 
     def setup() -> Trial:
         require("dqnlib.agent")
-        import gymnasium as gym
         import torch
 
         from benchmarks.replay_ours import fill_bulk
@@ -179,11 +177,10 @@ def dqnlib(kind: str, device: str, updates: int) -> Callable[[], Trial]:
 
         torch.manual_seed(0)
         data = _data(kind)
+        space = _space(kind)
         if kind == "mlp":
-            space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
             network = build_q_network(space, ACTIONS[kind], hidden_sizes=(256, 256))
         else:
-            space = gym.spaces.Box(0, 255, FRAMES, np.uint8)
             network = build_q_network(space, ACTIONS[kind], torso="nature")
         replay = ReplayBuffer(FILL[kind], space.shape, space.dtype, sampler=UniformSampler(seed=0))
         fill_bulk(replay, data)
@@ -193,8 +190,7 @@ def dqnlib(kind: str, device: str, updates: int) -> Callable[[], Trial]:
             target_rule=DQNTarget(), target_updater=HardUpdate(1_000),
             batch_size=BATCH[kind], grad_clip_norm=MAX_GRAD_NORM, device=device,
         )  # fmt: skip
-        counter = iter(range(10**12))
-        return lambda _: _timed(updates, lambda: agent.update(next(counter)), device)
+        return lambda _: _timed(updates, _repeat(agent.update, updates), device)
 
     return setup
 

@@ -12,12 +12,16 @@ import torch
 from dqnlib.schedules import Schedule
 
 
-def greedy(q_values: torch.Tensor) -> np.ndarray:
-    """argmax_a q_values[i, a] per row, as int64 numpy array [n_envs]."""
+def _check_q_shape(q_values: torch.Tensor) -> None:
     if q_values.dim() != 2:
         raise ValueError(
             f"q_values must have shape [n_envs, n_actions], got {tuple(q_values.shape)}"
         )
+
+
+def greedy(q_values: torch.Tensor) -> np.ndarray:
+    """argmax_a q_values[i, a] per row, as int64 numpy array [n_envs]."""
+    _check_q_shape(q_values)
     return q_values.argmax(dim=1).cpu().numpy()
 
 
@@ -46,10 +50,9 @@ def epsilon_greedy(
                 "epsilon_greedy: give shape=(n_envs, n_actions) with a q_values function"
             )
         n_envs, n_actions = shape
-    elif q_values.dim() == 2:
-        n_envs, n_actions = q_values.shape
     else:
-        return greedy(q_values)  # raises: the shape is wrong
+        _check_q_shape(q_values)
+        n_envs, n_actions = q_values.shape
     coin, uniform = rng.random((2, n_envs))
     random_actions = np.minimum((uniform * n_actions).astype(np.int64), n_actions - 1)
     explore = coin < epsilon

@@ -55,10 +55,23 @@ class SumTreeBase(ABC):
         return self._leaves.take(np.asarray(indices, dtype=np.int64))
 
     def update(self, indices: np.ndarray, values: np.ndarray) -> None:
-        """Set leaves; with repeated indices the last write wins. Parents are recomputed."""
-        indices, values, top = checked_update(indices, values, self.capacity)
-        if len(indices):
-            self.assign(indices, values, top)
+        """Set leaves; with repeated indices the last write wins. Parents are recomputed.
+
+        Raises ValueError when the shapes differ, an index is outside [0, capacity), or a
+        value is negative or not finite.
+        """
+        indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+        values = np.asarray(values, dtype=np.float64).reshape(-1)
+        if indices.shape != values.shape:
+            raise ValueError(f"values: shape {values.shape} != indices shape {indices.shape}")
+        if len(indices) == 0:
+            return
+        if indices.min() < 0 or indices.max() >= self.capacity:
+            raise ValueError(f"indices must be in [0, {self.capacity})")
+        top, low = float(values.max()), float(values.min())  # both propagate NaN
+        if not (low >= 0.0 and math.isfinite(top)):
+            raise ValueError("values must be finite and >= 0")
+        self.assign(indices, values, top)
 
     def find_prefix_sum(self, values: np.ndarray) -> np.ndarray:
         """For each v, the leaf i with cumsum[i-1] <= v < cumsum[i] (v clipped to [0, total]).
@@ -200,28 +213,6 @@ def _check_int(name: str, value: int, low: int) -> None:
 def check_capacity(capacity: int) -> None:
     """A tree's capacity must be an int >= 1."""
     _check_int("capacity", capacity, 1)
-
-
-def checked_update(
-    indices: np.ndarray, values: np.ndarray, capacity: int
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """`update`'s arguments as flat int64 / float64 arrays, checked, and the largest value.
-
-    Raises ValueError when the shapes differ, an index is outside [0, capacity), or a value
-    is negative or not finite.
-    """
-    indices = np.asarray(indices, dtype=np.int64).reshape(-1)
-    values = np.asarray(values, dtype=np.float64).reshape(-1)
-    if indices.shape != values.shape:
-        raise ValueError(f"values: shape {values.shape} != indices shape {indices.shape}")
-    if len(indices) == 0:
-        return indices, values, 0.0
-    if indices.min() < 0 or indices.max() >= capacity:
-        raise ValueError(f"indices must be in [0, {capacity})")
-    top, low = float(values.max()), float(values.min())  # both propagate NaN
-    if not (low >= 0.0 and math.isfinite(top)):
-        raise ValueError("values must be finite and >= 0")
-    return indices, values, top
 
 
 def sum_tree_backend(backend: str = "auto") -> type:
