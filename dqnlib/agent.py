@@ -25,14 +25,20 @@ def clip_grad_norm(parameters: list[torch.Tensor], max_norm: float) -> torch.Ten
     """Scale the gradients in place so that their global L2 norm is at most ``max_norm``.
 
     The same rule as ``torch.nn.utils.clip_grad_norm_`` (coefficient max_norm / (norm + 1e-6),
-    capped at 1) in four foreach ops without its per-device grouping: about half its cost on
-    a small network, where clipping is a tenth of an update. Returns the norm before clipping.
+    capped at 1) in a few foreach ops without its per-device grouping: about half its cost on
+    a small network, where clipping is a tenth of an update. On the CPU, where reading the
+    coefficient costs no device sync, gradients already within the bound are left untouched
+    (scaling them by the capped coefficient 1.0 would not change them). Returns the norm
+    before clipping.
     """
     grads = [p.grad for p in parameters if p.grad is not None]
     if not grads:
         return torch.zeros(())
     norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
-    torch._foreach_mul_(grads, (max_norm / (norm + 1e-6)).clamp_(max=1.0))
+    coefficient = max_norm / (norm + 1e-6)
+    if norm.device.type == "cpu" and coefficient.item() >= 1.0:
+        return norm
+    torch._foreach_mul_(grads, coefficient.clamp_(max=1.0))
     return norm
 
 

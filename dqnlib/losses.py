@@ -22,12 +22,6 @@ def _check(q_taken: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | 
         )
 
 
-def _reduce(elementwise: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
-    if weights is None:
-        return elementwise.mean()
-    return (weights * elementwise).mean()
-
-
 def huber_loss(
     q_taken: torch.Tensor,
     target: torch.Tensor,
@@ -39,8 +33,11 @@ def huber_loss(
         raise ValueError(f"delta must be > 0, got {delta!r}")
     _check(q_taken, target, weights)
     target = target.detach()
+    td_error = target - q_taken.detach()
+    if weights is None:  # torch's own mean: one op and one backward node fewer
+        return F.huber_loss(q_taken, target, delta=delta), td_error
     elementwise = F.huber_loss(q_taken, target, reduction="none", delta=delta)
-    return _reduce(elementwise, weights), (target - q_taken).detach()
+    return (weights * elementwise).mean(), td_error
 
 
 def mse_loss(
@@ -51,5 +48,8 @@ def mse_loss(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Squared error x^2, x = target - q. `delta` is unused (same signature as huber_loss)."""
     _check(q_taken, target, weights)
-    td_error = target.detach() - q_taken
-    return _reduce(td_error.square(), weights), td_error.detach()
+    target = target.detach()
+    td_error = target - q_taken.detach()
+    if weights is None:
+        return F.mse_loss(q_taken, target), td_error
+    return (weights * (target - q_taken).square()).mean(), td_error

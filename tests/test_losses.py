@@ -49,6 +49,19 @@ def test_gradient_flows_to_q_only_and_td_error_is_detached(loss_fn):
         torch.testing.assert_close(q.grad, torch.tensor([-0.5, 0.5]))
 
 
+@pytest.mark.parametrize("loss_fn", [huber_loss, mse_loss])
+def test_no_weights_is_the_same_loss_and_gradient_as_unit_weights(loss_fn):
+    target = torch.tensor([0.3, -2.0, 3.0, 1.0])
+    results = []
+    for weights in (None, torch.ones(4)):
+        q = torch.tensor([0.0, 1.0, -1.0, 1.0], requires_grad=True)
+        loss, td_error = loss_fn(q, target, weights)
+        loss.backward()
+        results.append((loss.detach(), td_error, q.grad))
+    for unweighted, weighted in zip(*results, strict=True):
+        torch.testing.assert_close(unweighted, weighted)
+
+
 def test_bad_shapes_and_delta_rejected():
     q = torch.zeros(4)
     with pytest.raises(ValueError, match="target"):

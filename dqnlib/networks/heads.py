@@ -34,7 +34,10 @@ def _stream(in_features: int, out_features: int, hidden: int | None) -> nn.Modul
 class DuelingHead(nn.Module):
     """Dueling head (Wang et al. 2016): Q = V + (A - mean_a A), or A - max_a A with "max".
 
-    `hidden` adds one ReLU layer of that width to each stream; None makes both streams linear.
+    `hidden` adds one ReLU layer of that width to each stream (modules `value` and
+    `advantage`). With None both streams are linear and share one layer, `linear`, whose output
+    is [V, A_1 .. A_n]; the mean aggregation of that output is a fixed matrix, so the head costs
+    one layer and one matmul.
     """
 
     def __init__(
@@ -52,14 +55,26 @@ class DuelingHead(nn.Module):
         if aggregator not in ("mean", "max"):
             raise ValueError(f"aggregator must be 'mean' or 'max', got {aggregator!r}")
         self.aggregator = aggregator
-        self.value = _stream(in_features, 1, hidden)
-        self.advantage = _stream(in_features, n_actions, hidden)
+        self.hidden = hidden
+        if hidden is None:
+            self.linear = nn.Linear(in_features, 1 + n_actions)
+        else:
+            self.value = _stream(in_features, 1, hidden)
+            self.advantage = _stream(in_features, n_actions, hidden)
+        # [V, A] @ combine = V + A - mean A: row 0 adds V to every action, rows 1.. centre A.
+        combine = torch.cat([torch.ones(1, n_actions), torch.eye(n_actions) - 1.0 / n_actions])
+        self.register_buffer("combine", combine, persistent=False)
 
     def streams(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Return the raw value [B, 1] and advantage [B, n_actions] streams."""
+        if self.hidden is None:
+            out = self.linear(features)
+            return out[:, :1], out[:, 1:]
         return self.value(features), self.advantage(features)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        if self.aggregator == "mean" and self.hidden is None:
+            return self.linear(features) @ self.combine
         value, advantage = self.streams(features)
         if self.aggregator == "mean":
             baseline = advantage.mean(dim=1, keepdim=True)

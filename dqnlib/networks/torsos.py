@@ -10,15 +10,20 @@ from torch import nn
 from dqnlib.networks._checks import check_positive
 
 
-class ScaleInputs(nn.Module):
+def scale_inputs(x: torch.Tensor) -> torch.Tensor:
     """Cast observations to float: uint8 -> x / 255, bool and integer types -> float."""
+    if x.dtype == torch.uint8:
+        return x.float().div_(255.0)
+    if not x.is_floating_point():
+        return x.float()
+    return x
+
+
+class ScaleInputs(nn.Module):
+    """`scale_inputs` as a module, the first layer of the CNN torsos."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if x.dtype == torch.uint8:
-            return x.float().div_(255.0)
-        if not x.is_floating_point():
-            return x.float()
-        return x
+        return scale_inputs(x)
 
 
 class ChannelsFirst(nn.Module):
@@ -29,7 +34,12 @@ class ChannelsFirst(nn.Module):
 
 
 class MLPTorso(nn.Module):
-    """Fully connected torso; flattens all dims after the batch dim."""
+    """Fully connected torso: `scale_inputs`, all dims after the batch dim flattened, then
+    `layers` (Linear + activation per hidden size).
+
+    The forward walks `layers` itself, without a module call for the container, the cast or
+    the flatten: on a small network each module call is a few percent of an update.
+    """
 
     def __init__(
         self,
@@ -42,7 +52,7 @@ class MLPTorso(nn.Module):
         hidden_sizes = tuple(hidden_sizes)
         for size in hidden_sizes:
             check_positive("hidden_sizes", size)
-        layers: list[nn.Module] = [ScaleInputs(), nn.Flatten()]
+        layers: list[nn.Module] = []
         previous = in_features
         for size in hidden_sizes:
             layers += [nn.Linear(previous, size), activation()]
@@ -51,7 +61,10 @@ class MLPTorso(nn.Module):
         self.out_features = previous
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.layers(obs)
+        x = scale_inputs(obs if obs.dim() == 2 else obs.flatten(1))
+        for layer in self.layers:
+            x = layer(x)
+        return x
 
 
 def _conv_out(size: int, kernel: int, stride: int) -> int:

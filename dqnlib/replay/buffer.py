@@ -154,7 +154,8 @@ class ReplayBuffer:
         terminated: Any,
         truncated: Any,
     ) -> bool:
-        """Store one plain 1-step transition of one env straight into a `SingleAddStorage`.
+        """Push one plain step of one env through `NStepAccumulator.add_plain` and write what it
+        completes straight into a `SingleAddStorage`.
 
         Returns False, having done nothing, unless every input is a numpy array of exactly the
         expected shape and dtype (obs and next_obs of observation_dtype, action of
@@ -187,11 +188,12 @@ class ReplayBuffer:
         r = reward.item()
         if type(r) is not float or not math.isfinite(r):
             return False
-        ended = terminated.item()
-        slot = write(obs[0], action[0], r, 0.0 if ended else self.accumulator.gamma, next_obs[0])
-        self.accumulator.end_step(ended or truncated.item())
-        if self._tell_sampler:
-            sampler.on_add(np.array([slot], dtype=np.int64))
+        transitions = self.accumulator.add_plain(
+            obs[0], action[0], r, next_obs[0], terminated.item(), truncated.item()
+        )
+        slots = [write(*transition) for transition in transitions]
+        if slots and self._tell_sampler:
+            sampler.on_add(np.array(slots, dtype=np.int64))
         return True
 
     def _bind_one(self, storage: Storage, sampler: Sampler) -> None:

@@ -50,13 +50,61 @@ class NStepAccumulator:
         self._pending: dict[str, np.ndarray] = {}
         self._flags: dict[str, np.ndarray] = {}
         self._spec: tuple[bool, tuple[str, ...]] | None = None
-        #: True once a single-env, 1-step accumulator has fixed "no key, no flags": a step is
-        #: then just itself, and a caller that stores it directly reports it with `end_step`.
+        self._gamma_powers = self._powers[0].tolist()  # gamma^k as floats, for `add_plain`
+        #: True once a single-env accumulator has fixed "no key, no flags": a caller may then
+        #: push its steps with `add_plain`, which skips the checks and the array work of `add`.
         self.plain_single = False
 
-    def end_step(self, done: bool) -> None:
-        """Record a plain single-env step stored without `add` (only when `plain_single`)."""
+    def add_plain(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+    ) -> list[tuple[np.ndarray, np.ndarray, float, float, np.ndarray]]:
+        """Push one step of the single env (only when `plain_single`; rows, not batches).
+
+        Returns the completed transitions, oldest first, as (obs, action, reward, discount,
+        next_obs): what `add` would return for the same step. obs and action may be views of
+        the pending windows, valid until the next push.
+        """
+        done = terminated or truncated
+        n, gamma = self.n_step, self.gamma
+        if n == 1:
+            self._episode_start[0] = done
+            return [(obs, action, reward, 0.0 if terminated else gamma, next_obs)]
+        pending = self._pending
+        if not pending:
+            self._allocate({"obs": obs[None], "action": np.asarray(action)[None],
+                            "reward": np.zeros(1), "start": self._episode_start}, {})  # fmt: skip
+        head, count = int(self._head[0]), int(self._count[0])
+        write = (head + count) % n
+        pending["obs"][0, write] = obs
+        pending["action"][0, write] = action
+        pending["reward"][0, write] = reward
+        pending["start"][0, write] = self._episode_start[0]
+        count += 1
         self._episode_start[0] = done
+        starts = range(count) if done else (0,) if count == n else ()
+        out = []
+        if starts:
+            rewards = [float(pending["reward"][0, (head + k) % n]) for k in range(count)]
+            powers = self._gamma_powers
+            alive = 0.0 if terminated else 1.0
+            for start in starts:
+                summed = sum(powers[k] * rewards[start + k] for k in range(count - start))
+                src = (head + start) % n
+                discount = gamma ** (count - start) * alive
+                out.append((pending["obs"][0, src], pending["action"][0, src], summed, discount,
+                            next_obs))  # fmt: skip
+        if done:
+            head, count = 0, 0
+        elif count == n:
+            head, count = (head + 1) % n, n - 1
+        self._head[0], self._count[0] = head, count
+        return out
 
     def add(
         self,
@@ -231,5 +279,4 @@ class NStepAccumulator:
         self._update_plain()
 
     def _update_plain(self) -> None:
-        single = self.num_envs == 1 and self.n_step == 1
-        self.plain_single = single and self._spec == (False, ())
+        self.plain_single = self.num_envs == 1 and self._spec == (False, ())

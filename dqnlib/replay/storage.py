@@ -48,11 +48,11 @@ class Storage(Protocol):
 class SingleAddStorage(Storage, Protocol):
     """A `Storage` that can also write one transition without building a dict of arrays.
 
-    `add_one(obs, action, reward, discount, next_obs)` stores one 1-step transition (obs and
-    next_obs of the observation shape, action of the action shape or a scalar, reward and
-    discount floats) at the next slot, exactly as `add` would store it, and returns that slot.
-    `ReplayBuffer` uses it for single-env, 1-step adds when the storage has it; storages
-    without it get the general `add`.
+    `add_one(obs, action, reward, discount, next_obs)` stores one transition (obs and next_obs
+    of the observation shape, action of the action shape or a scalar, reward and discount
+    floats, already summed over its n steps) at the next slot, exactly as `add` would store it,
+    and returns that slot. `ReplayBuffer` uses it for plain single-env adds when the storage
+    has it; storages without it get the general `add`.
     """
 
     def add_one(

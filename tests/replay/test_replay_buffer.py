@@ -204,28 +204,57 @@ def single_steps(count, seed=0):
                np.array([t % 5 == 4]), np.array([t % 7 == 6]))  # fmt: skip
 
 
+@pytest.mark.parametrize("n_step", [1, 3])
 @pytest.mark.parametrize("prioritized", [False, True])
-def test_single_add_fast_path_stores_what_the_general_path_stores(prioritized):
+def test_single_add_fast_path_stores_what_the_general_path_stores(prioritized, n_step):
     def make(storage=None):
         sampler = PrioritizedSampler(seed=0) if prioritized else None
-        return ReplayBuffer(6, (2,), np.float32, gamma=0.9, sampler=sampler, storage=storage)
+        return ReplayBuffer(
+            6, (2,), np.float32, gamma=0.9, n_step=n_step, sampler=sampler, storage=storage
+        )
 
     fast, general = make(), make(DictOnlyStorage(6, (2,)))
-    for step in single_steps(15):  # wraps around the capacity twice
-        fast.add(*step)
+    for i, step in enumerate(single_steps(15)):  # wraps around the capacity twice
+        obs, action, reward, next_obs, terminated, truncated = step
+        # Every third add to `fast` takes the general path too (a list reward), mid-window.
+        fast.add(obs, action, reward.tolist() if i % 3 == 2 else reward, next_obs,
+                 terminated, truncated)  # fmt: skip
         general.add(*step)
-    assert len(general.storage.added) == 15  # every add went through the dict path
+    # Every add that completed transitions went through the dict path. With n_step=3 the
+    # episodes 0-4, 5-6, 7-9, 10-13 and 14 complete some on 3 + 1 + 1 + 2 + 1 adds.
+    assert len(general.storage.added) == (15 if n_step == 1 else 8)
     assert general.storage.added[0][:3] == ["action", "discount", "env_id"]
     a, b = fast.state_dict(), general.state_dict()
-    for name in ("cursor", "size", "obs", "action", "reward", "discount", "next_obs"):
+    for name in ("cursor", "size", "obs", "action", "discount", "next_obs"):
         assert np.array_equal(a["storage"][name], b["storage"][name]), name
-    g = np.float32(0.9)  # slots 0..5 hold steps 12, 13, 14, 9, 10, 11; 9 and 14 are terminal
-    assert a["storage"]["discount"].tolist() == [g, g, 0.0, 0.0, g, g]
+    # The n-step sums add in another order: equal to float32 rounding.
+    np.testing.assert_allclose(a["storage"]["reward"], b["storage"]["reward"], rtol=1e-6)
+    if n_step == 1:
+        g = np.float32(0.9)  # slots 0..5 hold steps 12, 13, 14, 9, 10, 11; 9, 14 terminal
+        assert a["storage"]["discount"].tolist() == [g, g, 0.0, 0.0, g, g]
     for name in ("episode_start", "head", "count"):
         assert np.array_equal(a["accumulator"][name], b["accumulator"][name]), name
+    for name, pending in b["accumulator"]["pending"].items():
+        assert np.array_equal(a["accumulator"]["pending"][name], pending), name
     if prioritized:
         assert a["sampler"]["seen"] == b["sampler"]["seen"] == 6
         assert np.array_equal(a["sampler"]["tree"]["leaves"], b["sampler"]["tree"]["leaves"])
+
+
+def test_single_add_fast_path_n_step_returns_by_hand():
+    buf = ReplayBuffer(10, (1,), np.float32, n_step=2, gamma=0.5)
+    no, yes = np.array([False]), np.array([True])
+    steps = [(1.0, no, no), (2.0, no, no), (4.0, no, no), (8.0, yes, no), (16.0, no, no),
+             (32.0, no, yes)]  # fmt: skip
+    for t, (reward, term, trunc) in enumerate(steps):
+        obs = np.array([[float(t)]], np.float32)
+        buf.add(obs, np.array([t]), np.array([reward]), obs + 100, term, trunc)
+    data = buf.storage.get(np.arange(len(buf)))
+    # Windows of 2: (0,1) (1,2) (2,3 terminal) (3 terminal) | (4,5 truncated) (5 truncated).
+    assert data["obs"][:, 0].tolist() == [0, 1, 2, 3, 4, 5]
+    assert data["reward"].tolist() == [1 + 0.5 * 2, 2 + 0.5 * 4, 4 + 0.5 * 8, 8, 16 + 16, 32]
+    assert data["discount"].tolist() == [0.25, 0.25, 0.0, 0.0, 0.25, 0.5]
+    assert data["next_obs"][:, 0].tolist() == [101, 102, 103, 103, 105, 105]
 
 
 def test_single_add_tracks_episode_starts_across_both_paths():
