@@ -19,10 +19,12 @@ from benchmarks.budgets import SUITES, Budget
 from benchmarks.harness import Comparison, Contender, Measurement, Trial, require, run_comparison
 from benchmarks.solve_protocol import ENV_ID, UNITS, EvalRecorder, solve_metrics
 
-BEST_PRESET = "dueling-ddqn"
-"""The preset the cross-library comparison uses (the lead names the best one)."""
-SMALL_PRESET = "dueling-ddqn-small"
-"""Its 128x128 variant, beside it in the cross-library comparison: fewer FLOPs per update."""
+BEST_PRESET = "dueling-ddqn-fast"
+"""The preset the cross-library comparison is judged on: the lowest median seconds to solve
+on the held-out seeds 10-19 (`dueling-ddqn` 11.7 s, `-small` 9.3 s, `-fast` 5.2 s), chosen
+before it ran on the comparison's seeds 0-4."""
+DEFAULT_PRESET = "dueling-ddqn"
+"""CartPole's default preset (the thesis experiments'), beside it in the comparison."""
 
 
 def dqnlib_solve(preset: str, budget: Budget) -> Callable[[], Trial]:

@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 from benchmarks.budgets import Budget
-from benchmarks.cartpole_solve import BEST_PRESET, SMALL_PRESET, dqnlib_solve
+from benchmarks.cartpole_solve import BEST_PRESET, DEFAULT_PRESET, dqnlib_solve
 from benchmarks.harness import Comparison, Contender
 from benchmarks.solve_peers import sb3_solve, tianshou_solve
 from benchmarks.solve_protocol import ENV_ID, UNITS
 
 
 def comparisons(budget: Budget) -> list[Comparison]:
-    """dqnlib's best preset (and, with several seeds, its small-network variant) vs SB3 (zoo
+    """dqnlib's best preset (and, with several seeds, the default preset) vs SB3 (zoo
     hyperparameters) vs Tianshou (its CartPole example)."""
-    # The small preset only where several seeds make its median mean something: the quick
+    # The default preset only where several seeds make its median mean something: the quick
     # suite's one seed must stay inside its 10 minutes.
-    small = (
-        [Contender(f"dqnlib:{SMALL_PRESET}", dqnlib_solve(SMALL_PRESET, budget))]
+    default = (
+        [Contender(f"dqnlib:{DEFAULT_PRESET}", dqnlib_solve(DEFAULT_PRESET, budget))]
         if budget.solve_seeds > 1
         else []
     )
@@ -29,7 +29,7 @@ def comparisons(budget: Budget) -> list[Comparison]:
             UNITS,
             [
                 Contender(f"dqnlib:{BEST_PRESET}", dqnlib_solve(BEST_PRESET, budget)),
-                *small,
+                *default,
                 Contender("sb3-zoo", sb3_solve(budget)),
                 Contender("tianshou", tianshou_solve(budget)),
             ],

@@ -76,9 +76,13 @@ def test_cartpole_presets_exist_with_failure_variants():
         "ddqn-failure",
         "dueling-ddqn-failure",
         "dueling-ddqn-small",
+        "dueling-ddqn-fast",
     ):
         assert name in names
     assert resolve_config("CartPole-v1", "dueling-ddqn-small").network.hidden_sizes == (128, 128)
+    fast = resolve_config("CartPole-v1", "dueling-ddqn-fast")
+    assert fast.network.hidden_sizes == (128, 128) and fast.network.dueling
+    assert (fast.train.train_every, fast.train.gradient_steps) == (8, 8)  # one update per step
     failure = resolve_config("CartPole-v1", "ddqn-failure")
     assert [p.route for p in failure.replay.partitions] == ["terminated"]
     assert resolve_config("CartPole-v1", "dqn").agent.target == "dqn"
