@@ -1,6 +1,7 @@
 """CartPole-v1 time to solve for dqnlib presets (the agent issue's benchmark).
 
-    python -m benchmarks.cartpole_solve [--presets ddqn dqn ...] [--seeds 5] [--steps 50000]
+    python -m benchmarks.cartpole_solve [--presets ddqn dqn ...] [--seeds 5] [--first-seed 0]
+                                        [--steps 50000]
 
 For each preset and seed: train with the preset's own config (its early stopping included),
 evaluate greedily with the shared protocol (`solve_protocol`: 10 episodes every 1,000 env steps,
@@ -22,13 +23,14 @@ from benchmarks.solve_protocol import ENV_ID, UNITS, EvalRecorder, solve_metrics
 BEST_PRESET = "dueling-ddqn-fast"
 """The preset the cross-library comparison is judged on: the lowest median seconds to solve
 on the held-out seeds 10-19 (`dueling-ddqn` 11.7 s, `-small` 9.3 s, `-fast` 5.2 s), chosen
-before it ran on the comparison's seeds 0-4."""
+before it ran on the comparison's seeds 0-4 (where it took 13.5 s and the default 9.8 s)."""
 DEFAULT_PRESET = "dueling-ddqn"
 """CartPole's default preset (the thesis experiments'), beside it in the comparison."""
 
 
-def dqnlib_solve(preset: str, budget: Budget) -> Callable[[], Trial]:
-    """A contender that trains `preset` through dqnlib's trainer with an evaluation callback."""
+def dqnlib_solve(preset: str, budget: Budget, first_seed: int = 0) -> Callable[[], Trial]:
+    """A contender that trains `preset` through dqnlib's trainer with an evaluation callback;
+    round r uses seed first_seed + r."""
 
     def setup() -> Trial:
         require("dqnlib.build")
@@ -46,8 +48,12 @@ def dqnlib_solve(preset: str, budget: Budget) -> Callable[[], Trial]:
             def on_step(self, trainer) -> None:
                 self.recorder.maybe_evaluate(trainer.state.step)
 
-        def trial(seed: int) -> Measurement:
-            run = {"env_id": ENV_ID, "seed": seed, "train": {"total_steps": budget.solve_steps}}
+        def trial(round_index: int) -> Measurement:
+            run = {
+                "env_id": ENV_ID,
+                "seed": first_seed + round_index,
+                "train": {"total_steps": budget.solve_steps},
+            }
             config = config_from_dict(merge(overrides, run))
             holder: list = []
             recorder = EvalRecorder(
@@ -68,15 +74,16 @@ def dqnlib_solve(preset: str, budget: Budget) -> Callable[[], Trial]:
     return setup
 
 
-def preset_comparison(presets: Sequence[str], budget: Budget) -> Comparison:
-    """dqnlib presets side by side; one round per seed."""
+def preset_comparison(presets: Sequence[str], budget: Budget, first_seed: int = 0) -> Comparison:
+    """dqnlib presets side by side; one round per seed (first_seed, first_seed + 1, ...)."""
     return Comparison(
         "cartpole_solve_presets",
         f"dqnlib presets on {ENV_ID}: env steps and training seconds until the greedy eval "
         f"({budget.eval_episodes} episodes every {budget.eval_every} steps) first reaches "
-        f"{budget.solve_threshold:g}; budget {budget.solve_steps} steps; one round per seed.",
+        f"{budget.solve_threshold:g}; budget {budget.solve_steps} steps; one round per seed, "
+        f"from seed {first_seed}.",
         UNITS,
-        [Contender(f"dqnlib:{p}", dqnlib_solve(p, budget)) for p in presets],
+        [Contender(f"dqnlib:{p}", dqnlib_solve(p, budget, first_seed)) for p in presets],
         reference=f"dqnlib:{presets[0]}",
     )
 
@@ -94,12 +101,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--presets", nargs="+", default=None, help="default: every preset")
-    parser.add_argument("--seeds", type=int, default=5, help="seeds 0 .. N-1 (default 5)")
+    parser.add_argument("--seeds", type=int, default=5, help="how many seeds (default 5)")
+    parser.add_argument(
+        "--first-seed", type=int, default=0, help="seeds first .. first + N-1 (default 0)"
+    )
     parser.add_argument("--steps", type=int, default=50_000, help="env-step budget per run")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.steps < 1:
-        parser.error("--seeds and --steps must be >= 1")
+    if args.seeds < 1 or args.steps < 1 or args.first_seed < 0:
+        parser.error("--seeds and --steps must be >= 1, --first-seed >= 0")
     presets = args.presets
     if presets is None:
         from dqnlib.presets import available_presets
@@ -107,7 +117,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         presets = available_presets(ENV_ID)
     budget = replace(SUITES["full"], solve_seeds=args.seeds, solve_steps=args.steps)
     machine = machine_record()
-    result = run_comparison(preset_comparison(presets, budget), rounds=args.seeds)
+    comparison = preset_comparison(presets, budget, args.first_seed)
+    result = run_comparison(comparison, rounds=args.seeds)
     for path in write_all([result], machine, args.out, "cartpole_solve"):
         print(path)
     return 0

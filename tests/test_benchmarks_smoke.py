@@ -291,3 +291,22 @@ def test_minatar_study_keeps_finished_runs_and_reuses_only_matching_ones(tmp_pat
     assert minatar.load_run(tmp_path, "dueling-ddqn", 1, 600, ("agent.lr=0.001",)) is None
     assert minatar.load_run(tmp_path, "dueling-ddqn", 1, 500, ()) is None
     assert minatar.load_run(tmp_path, "dueling-ddqn-death", 1, 500, ("agent.lr=0.001",)) is None
+
+
+def test_preset_trials_start_at_first_seed(monkeypatch):
+    """Round r of a comparison from --first-seed F trains seed F + r (held-out seeds)."""
+    import dqnlib.build
+    from benchmarks.budgets import SUITES
+    from benchmarks.cartpole_solve import dqnlib_solve
+
+    seeds, build = [], dqnlib.build.build_trainer
+
+    def recording(config, *args, **kwargs):
+        seeds.append(config.seed)
+        return build(config, *args, **kwargs)
+
+    monkeypatch.setattr(dqnlib.build, "build_trainer", recording)
+    trial = dqnlib_solve("dueling-ddqn", SUITES["smoke"], first_seed=3)()
+    for round_index in (0, 2):
+        trial(round_index)
+    assert seeds == [3, 5]
