@@ -75,10 +75,7 @@ class NStepAccumulator:
         if n == 1:
             self._episode_start[0] = done
             return [(obs, action, reward, 0.0 if terminated else gamma, next_obs)]
-        pending = self._pending
-        if not pending:
-            self._allocate({"obs": obs[None], "action": np.asarray(action)[None],
-                            "reward": np.zeros(1), "start": self._episode_start}, {})  # fmt: skip
+        pending = self._pending  # allocated by the general `add` that fixed the spec
         head, count = int(self._head[0]), int(self._count[0])
         write = (head + count) % n
         pending["obs"][0, write] = obs
