@@ -21,9 +21,10 @@ from benchmarks.harness import Comparison, Contender, Measurement, Trial, requir
 from benchmarks.solve_protocol import ENV_ID, UNITS, EvalRecorder, solve_metrics
 
 BEST_PRESET = "dueling-ddqn-fast"
-"""The preset the cross-library comparison is judged on: the lowest median seconds to solve
-on the held-out seeds 10-19 (`dueling-ddqn` 11.7 s, `-small` 9.3 s, `-fast` 5.2 s), chosen
-before it ran on the comparison's seeds 0-4 (where it took 13.5 s and the default 9.8 s)."""
+"""The preset the cross-library comparison is judged on, chosen on the held-out seeds 10-19
+before it ran on the comparison's seeds 0-4: median 5,000 steps to solve there against the
+default's 7,000, at about 30 % less CPU per step (results/cartpole_solve_seeds10-19.md). On
+seeds 0-4 it needed 10,000 and the default 5,000 (results/full-cartpole_solve.md)."""
 DEFAULT_PRESET = "dueling-ddqn"
 """CartPole's default preset (the thesis experiments'), beside it in the comparison."""
 
