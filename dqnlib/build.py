@@ -154,6 +154,7 @@ def build_agent(
             dueling=nc.dueling,
             dueling_aggregator=nc.dueling_aggregator,
             torso=nc.torso,
+            input_scale=nc.input_scale,
         )
     optimizer = torch.optim.Adam(
         network.parameters(), lr=ac.lr, eps=ac.adam_eps, fused=ac.fused_adam or None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import json
 import types
 import typing
@@ -31,6 +32,10 @@ class NetworkConfig:
     """How the dueling head centres the advantages."""
     torso: Literal["auto", "mlp", "nature", "small"] = "auto"
     """Torso kind; ``auto`` picks an MLP for vectors and a CNN for images."""
+    input_scale: tuple[float, ...] | Literal["bounds"] | None = None
+    """MLP torso: multiply the observation features by these fixed factors (one per feature,
+    or one for all) before the first layer; ``bounds``: 1 / max(|low|, |high|) of each
+    feature with finite bounds in the observation space (1 for the others); null: unscaled."""
 
     def validate(self, prefix: str = "network") -> None:
         _check(
@@ -38,6 +43,15 @@ class NetworkConfig:
             f"{prefix}.hidden_sizes",
             "a non-empty list of positive ints",
             self.hidden_sizes,
+        )
+        scale = self.input_scale
+        _check(
+            scale is None
+            or scale == "bounds"
+            or (len(scale) > 0 and all(math.isfinite(v) and v > 0 for v in scale)),
+            f"{prefix}.input_scale",
+            "null, 'bounds' or a non-empty list of finite numbers > 0",
+            scale,
         )
 
 

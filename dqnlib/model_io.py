@@ -66,6 +66,9 @@ def load_model(path: str | Path) -> tuple[nn.Module, Config]:
         dueling=nc.dueling,
         dueling_aggregator=nc.dueling_aggregator,
         torso=nc.torso,
+        # The factors are a buffer in the state dict; any scale builds the buffer to load into
+        # (the saved space's bounds are not kept, so "bounds" cannot be recomputed here).
+        input_scale=None if nc.input_scale is None else 1.0,
     )
     network.load_state_dict(state_dict)
     return network.eval(), config

@@ -77,6 +77,7 @@ def test_cartpole_presets_exist_with_failure_variants():
         "dueling-ddqn-failure",
         "dueling-ddqn-small",
         "dueling-ddqn-fast",
+        "dueling-ddqn-scaled",
     ):
         assert name in names
     assert resolve_config("CartPole-v1", "dueling-ddqn-small").network.hidden_sizes == (128, 128)
@@ -86,6 +87,19 @@ def test_cartpole_presets_exist_with_failure_variants():
     failure = resolve_config("CartPole-v1", "ddqn-failure")
     assert [p.route for p in failure.replay.partitions] == ["terminated"]
     assert resolve_config("CartPole-v1", "dqn").agent.target == "dqn"
+
+
+def test_input_scale_takes_factors_or_bounds():
+    scale = config_from_dict({"network": {"input_scale": [2, 2, 10, 2]}}).network.input_scale
+    assert scale == (2.0, 2.0, 10.0, 2.0)
+    assert config_from_dict({"network": {"input_scale": "bounds"}}).network.input_scale == "bounds"
+    assert config_from_dict({}).network.input_scale is None
+    for bad in ([0, 1], [], [float("inf")], [-2.0]):
+        with pytest.raises(ConfigError, match="network.input_scale"):
+            config_from_dict({"network": {"input_scale": bad}})
+    scaled = resolve_config("CartPole-v1", "dueling-ddqn-scaled")
+    assert scaled.network.input_scale == "bounds" and scaled.network.hidden_sizes == (128, 128)
+    assert (scaled.train.train_every, scaled.train.gradient_steps) == (8, 8)
 
 
 def test_unknown_preset_lists_the_available_ones():

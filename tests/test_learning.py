@@ -22,6 +22,26 @@ def test_default_cartpole_preset_solves_within_50k_steps():
     assert np.mean(returns) >= 475, returns
 
 
+def test_scaled_inputs_solve_cartpole_where_the_same_preset_unscaled_has_not():
+    # dueling-ddqn-scaled is dueling-ddqn-fast with input_scale="bounds" (pole angle x 2.39,
+    # cart position x 0.21). Seed 0: the first greedy evaluation (1,000 steps) already reaches
+    # 475; the unscaled preset first gets there at 7,000.
+    steps = {}
+    for scale in ("bounds", "null"):
+        config = resolve_config(
+            "CartPole-v1",
+            "dueling-ddqn-scaled",
+            seed=0,
+            overrides=["early_stop.action=stop", "train.total_steps=3000", f"network.input_scale={scale}"],
+        )
+        trainer = build_trainer(config, progress=False)
+        steps[scale] = trainer.run().step
+        if scale == "bounds":
+            returns = evaluate(trainer.agent.predict, make_env("CartPole-v1"), 20, seed=2024)
+            assert np.mean(returns) >= 475, returns
+    assert steps["bounds"] <= 2000 and steps["null"] == 3000, steps
+
+
 def test_same_seed_and_config_give_identical_episode_logs(tmp_path):
     config = resolve_config(
         "CartPole-v1", "ddqn-failure", seed=11, steps=2500,

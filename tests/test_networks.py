@@ -12,6 +12,7 @@ from dqnlib.networks import (
     QNetwork,
     ScaleInputs,
     SmallCNN,
+    bounds_input_scale,
     build_q_network,
 )
 
@@ -26,6 +27,66 @@ def test_mlp_torso_shapes_and_flatten():
     assert torso.out_features == 16
     assert torso(torch.zeros(5, 4)).shape == (5, 16)
     assert MLPTorso(4)(torch.zeros(3, 2, 2)).shape == (3, 256)
+
+
+def test_input_scale_multiplies_each_feature_before_the_first_layer():
+    factors = torch.tensor([2.0, 0.5, 10.0])
+    scaled = MLPTorso(3, (8,), input_scale=[2.0, 0.5, 10.0])
+    plain = MLPTorso(3, (8,))
+    assert "input_scale" not in plain.state_dict()
+    assert torch.equal(scaled.state_dict()["input_scale"], factors)  # saved with the weights
+    plain.load_state_dict({k: v for k, v in scaled.state_dict().items() if k != "input_scale"})
+    x = torch.randn(5, 3)
+    torch.testing.assert_close(scaled(x), plain(x * factors))
+    assert torch.equal(MLPTorso(3, (8,), input_scale=4.0).input_scale, torch.full((3,), 4.0))
+
+
+@pytest.mark.parametrize(
+    "scale, match",
+    [([1.0, 2.0], "2 factors; the observation has 3"), ([1.0, 0.0, 1.0], "> 0"),
+     ([1.0, float("nan"), 1.0], "> 0"), (-1.0, "> 0")],
+)  # fmt: skip
+def test_bad_input_scale_is_refused(scale, match):
+    with pytest.raises(ValueError, match=match):
+        MLPTorso(3, (8,), input_scale=scale)
+
+
+def test_bounds_input_scale_maps_finite_bounds_into_unit_range():
+    cartpole = gym.make("CartPole-v1").observation_space  # high: 4.8, inf, 0.41887903, inf
+    np.testing.assert_allclose(
+        bounds_input_scale(cartpole), [1 / 4.8, 1.0, 1 / 0.41887903, 1.0], rtol=1e-6
+    )
+    # Asymmetric bounds use the larger magnitude; infinite and zero bounds keep factor 1.
+    space = gym.spaces.Box(np.array([-1.2, -0.07, -np.inf, 0.0]), np.array([0.6, 0.07, 1.0, 0.0]))
+    np.testing.assert_allclose(bounds_input_scale(space), [1 / 1.2, 1 / 0.07, 1.0, 1.0])
+    with pytest.raises(ValueError, match="needs finite bounds"):
+        bounds_input_scale(gym.spaces.Box(-np.inf, np.inf, (3,)))
+
+
+def test_builder_input_scale_bounds_script_and_refusals():
+    space = gym.make("CartPole-v1").observation_space
+    net = build_q_network(space, 2, dueling=True, input_scale="bounds")
+    expected = torch.tensor(bounds_input_scale(space), dtype=torch.float32)
+    assert torch.equal(net.torso.input_scale, expected)
+    x = torch.randn(6, 4)
+    torch.testing.assert_close(torch.jit.script(net)(x), net(x))
+    with pytest.raises(ValueError, match="input_scale applies to the MLP torso"):
+        build_q_network(gym.spaces.Box(0, 255, (4, 84, 84), np.uint8), 2, input_scale=[1.0])
+    with pytest.raises(ValueError, match="factors or 'bounds'"):
+        build_q_network(space, 2, input_scale="bound")
+
+
+def test_saved_model_keeps_its_input_scale(tmp_path):
+    from dqnlib.config import config_from_dict
+    from dqnlib.model_io import load_model, save_model
+
+    space = gym.make("CartPole-v1").observation_space
+    config = config_from_dict({"network": {"dueling": True, "input_scale": "bounds"}})
+    net = build_q_network(space, 2, dueling=True, input_scale="bounds")
+    loaded, _ = load_model(save_model(net, config, tmp_path / "model.pt", space))
+    assert torch.equal(loaded.torso.input_scale, net.torso.input_scale)
+    x = torch.randn(5, 4)
+    torch.testing.assert_close(loaded(x), net(x))
 
 
 def test_mlp_builder_output_shape():

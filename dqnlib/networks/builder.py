@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from typing import Literal
 
 import gymnasium as gym
+import numpy as np
 from torch import nn
 
 from dqnlib.networks._checks import check_positive
@@ -24,6 +25,25 @@ def _is_channels_last(shape: tuple[int, ...]) -> bool:
     return not (shape[0] < shape[1] and shape[0] < shape[2])
 
 
+def bounds_input_scale(observation_space: gym.spaces.Box) -> list[float]:
+    """Per-feature factors that map each finitely bounded feature into [-1, 1]:
+    1 / max(|low|, |high|); features with an infinite (or zero) bound keep factor 1.
+
+    CartPole-v1: position bound 4.8 -> 0.208, pole angle 0.419 rad -> 2.39, the two
+    velocities (unbounded) 1.0.
+    """
+    low = np.asarray(observation_space.low, dtype=np.float64).reshape(-1)
+    high = np.asarray(observation_space.high, dtype=np.float64).reshape(-1)
+    magnitude = np.maximum(np.abs(low), np.abs(high))
+    bounded = np.isfinite(low) & np.isfinite(high) & (magnitude > 0)
+    if not bounded.any():
+        raise ValueError(
+            f"input_scale='bounds' needs finite bounds, but no feature of {observation_space!r} "
+            "has them; give the factors as a list instead"
+        )
+    return np.where(bounded, 1.0 / np.where(bounded, magnitude, 1.0), 1.0).tolist()
+
+
 def build_q_network(
     observation_space: gym.spaces.Space,
     n_actions: int,
@@ -33,6 +53,7 @@ def build_q_network(
     dueling_aggregator: Aggregator = "mean",
     torso: TorsoName = "auto",
     channels_last: bool | None = None,
+    input_scale: float | Sequence[float] | Literal["bounds"] | None = None,
 ) -> QNetwork:
     """Build a QNetwork for `observation_space` with `n_actions` outputs.
 
@@ -40,6 +61,8 @@ def build_q_network(
     (resize frames to 84x84 to match the published setup); smaller 3-D Box -> SmallCNN.
     "mlp" flattens a Box of any shape. `channels_last=None` guesses the image layout
     (HWC unless the first dim is strictly the smallest); HWC images are permuted to CHW.
+    `input_scale` (MLP torso only): fixed factors the observation features are multiplied by,
+    or "bounds" for `bounds_input_scale(observation_space)`.
     """
     if not isinstance(observation_space, gym.spaces.Box):
         raise TypeError(
@@ -51,8 +74,17 @@ def build_q_network(
         raise ValueError(f"torso must be one of {_TORSOS}, got {torso!r}")
     shape = tuple(observation_space.shape)
     if torso == "mlp" or (torso == "auto" and len(shape) == 1):
-        body: nn.Module = MLPTorso(math.prod(shape), hidden_sizes)
+        if isinstance(input_scale, str):
+            if input_scale != "bounds":
+                raise ValueError(f"input_scale must be factors or 'bounds', got {input_scale!r}")
+            input_scale = bounds_input_scale(observation_space)
+        body: nn.Module = MLPTorso(math.prod(shape), hidden_sizes, input_scale=input_scale)
         features = body.out_features
+    elif input_scale is not None:
+        raise ValueError(
+            f"input_scale applies to the MLP torso (vector observations); observation shape "
+            f"{shape} gets a CNN torso, which scales uint8 pixels by 1/255 itself"
+        )
     elif len(shape) == 3:
         body, features = _build_cnn(shape, torso, channels_last)
     else:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -33,9 +34,29 @@ class ChannelsFirst(nn.Module):
         return x.permute(0, 3, 1, 2)
 
 
+def _input_scale_tensor(input_scale: float | Sequence[float], in_features: int) -> torch.Tensor:
+    """`input_scale` as a float32 vector of `in_features` factors, each finite and > 0."""
+    values = [input_scale] if isinstance(input_scale, (int, float)) else list(input_scale)
+    if len(values) == 1:
+        values = values * in_features
+    if len(values) != in_features:
+        raise ValueError(
+            f"input_scale has {len(values)} factors; the observation has {in_features} features "
+            "(give one factor per feature, or one for all)"
+        )
+    if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in values):
+        raise ValueError(f"input_scale factors must be finite numbers > 0, got {values!r}")
+    return torch.tensor(values, dtype=torch.float32)
+
+
 class MLPTorso(nn.Module):
-    """Fully connected torso: `scale_inputs`, all dims after the batch dim flattened, then
-    `layers` (Linear + activation per hidden size).
+    """Fully connected torso: `scale_inputs`, all dims after the batch dim flattened, an
+    optional fixed per-feature `input_scale`, then `layers` (Linear + activation per hidden
+    size).
+
+    `input_scale` multiplies each observation feature by a constant (a buffer, saved with the
+    weights): a fixed input normalisation, for vector observations whose features differ in
+    scale by orders of magnitude (CartPole's pole angle against its velocities).
 
     The forward walks `layers` itself, without a module call for the container, the cast or
     the flatten: on a small network each module call is a few percent of an update.
@@ -46,12 +67,15 @@ class MLPTorso(nn.Module):
         in_features: int,
         hidden_sizes: Sequence[int] = (256, 256),
         activation: type[nn.Module] = nn.ReLU,
+        input_scale: float | Sequence[float] | None = None,
     ) -> None:
         super().__init__()
         check_positive("in_features", in_features)
         hidden_sizes = tuple(hidden_sizes)
         for size in hidden_sizes:
             check_positive("hidden_sizes", size)
+        scale = None if input_scale is None else _input_scale_tensor(input_scale, in_features)
+        self.register_buffer("input_scale", scale)
         layers: list[nn.Module] = []
         previous = in_features
         for size in hidden_sizes:
@@ -62,6 +86,8 @@ class MLPTorso(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = scale_inputs(obs if obs.dim() == 2 else obs.flatten(1))
+        if self.input_scale is not None:
+            x = x * self.input_scale
         for layer in self.layers:
             x = layer(x)
         return x
