@@ -293,20 +293,45 @@ def test_minatar_study_keeps_finished_runs_and_reuses_only_matching_ones(tmp_pat
     assert minatar.load_run(tmp_path, "dueling-ddqn-death", 1, 500, ("agent.lr=0.001",)) is None
 
 
-def test_preset_trials_start_at_first_seed(monkeypatch):
-    """Round r of a comparison from --first-seed F trains seed F + r (held-out seeds)."""
-    import dqnlib.build
+def test_stop_at_solve_ends_a_run_at_its_first_solve():
+    """With a threshold every policy reaches, the first evaluation solves: stop_at_solve ends
+    the run there (one point, no stability), the default runs the whole budget."""
+    from dataclasses import replace
+
     from benchmarks.budgets import SUITES
     from benchmarks.cartpole_solve import dqnlib_solve
 
-    seeds, build = [], dqnlib.build.build_trainer
+    budget = replace(SUITES["smoke"], solve_threshold=1.0)
+    stopped = dqnlib_solve("dueling-ddqn", budget, stop_at_solve=True)()(0)
+    assert [p["env_step"] for p in stopped.series] == [budget.eval_every]
+    assert stopped.metrics["steps_to_solve"] == budget.eval_every
+    assert math.isnan(stopped.metrics["stability"])
+    full = dqnlib_solve("dueling-ddqn", budget)()(0)
+    assert full.series[-1]["env_step"] == budget.solve_steps
+    assert full.metrics["stability"] == 1.0
+
+
+def test_preset_trials_start_at_first_seed_with_the_overrides(monkeypatch):
+    """Round r of a comparison from --first-seed F trains seed F + r (held-out seeds), with
+    each --set override applied over the preset."""
+    import dqnlib.build
+    from benchmarks.budgets import SUITES
+    from benchmarks.cartpole_solve import dqnlib_solve, preset_comparison
+
+    seen, build = [], dqnlib.build.build_trainer
 
     def recording(config, *args, **kwargs):
-        seeds.append(config.seed)
+        seen.append((config.seed, config.replay.n_step, config.network.hidden_sizes))
         return build(config, *args, **kwargs)
 
     monkeypatch.setattr(dqnlib.build, "build_trainer", recording)
-    trial = dqnlib_solve("dueling-ddqn", SUITES["smoke"], first_seed=3)()
+    trial = dqnlib_solve(
+        "dueling-ddqn", SUITES["smoke"], first_seed=3, overrides=["replay.n_step=5"]
+    )()
     for round_index in (0, 2):
         trial(round_index)
-    assert seeds == [3, 5]
+    assert seen == [(3, 5, (256, 256)), (5, 5, (256, 256))]  # the preset's own n_step is 3
+    names = [
+        c.name for c in preset_comparison(["ddqn"], SUITES["smoke"], overrides=["a.b=1"]).contenders
+    ]
+    assert names == ["dqnlib:ddqn a.b=1"]

@@ -95,7 +95,7 @@ def test_input_scale_takes_factors_or_bounds():
     assert config_from_dict({"network": {"input_scale": "bounds"}}).network.input_scale == "bounds"
     assert config_from_dict({}).network.input_scale is None
     for bad in ([0, 1], [], [float("inf")], [-2.0]):
-        with pytest.raises(ConfigError, match="network.input_scale"):
+        with pytest.raises(ConfigError, match=r"network\.input_scale"):
             config_from_dict({"network": {"input_scale": bad}})
     scaled = resolve_config("CartPole-v1", "dueling-ddqn-scaled")
     assert scaled.network.input_scale == "bounds" and scaled.network.hidden_sizes == (128, 128)

@@ -32,7 +32,11 @@ def test_scaled_inputs_solve_cartpole_where_the_same_preset_unscaled_has_not():
             "CartPole-v1",
             "dueling-ddqn-scaled",
             seed=0,
-            overrides=["early_stop.action=stop", "train.total_steps=3000", f"network.input_scale={scale}"],
+            overrides=[
+                "early_stop.action=stop",
+                "train.total_steps=3000",
+                f"network.input_scale={scale}",
+            ],
         )
         trainer = build_trainer(config, progress=False)
         steps[scale] = trainer.run().step
