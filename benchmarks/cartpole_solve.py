@@ -28,8 +28,9 @@ BEST_PRESET = "dueling-ddqn-scaled"
 """The preset the cross-library comparison is judged on, chosen on the held-out seeds 10-29
 before it ran on the comparison's seeds 0-4: `dueling-ddqn-fast` with its inputs scaled by
 the observation bounds (`network.input_scale="bounds"`), median 1,000 steps to the first
-greedy evaluation >= 475 there, against 5,000 for `dueling-ddqn-fast` (steps per seed in
-docs/benchmarks.md)."""
+greedy evaluation >= 475 there, against 5,000 for `dueling-ddqn-fast`
+(results/cartpole_solve_seeds10-29.md, run with --stop-at-solve; the other changes tried are
+in docs/benchmarks.md)."""
 DEFAULT_PRESET = "dueling-ddqn"
 """CartPole's default preset (the thesis experiments'), beside it in the comparison."""
 

@@ -59,6 +59,9 @@ def test_bounds_input_scale_maps_finite_bounds_into_unit_range():
     # Asymmetric bounds use the larger magnitude; infinite and zero bounds keep factor 1.
     space = gym.spaces.Box(np.array([-1.2, -0.07, -np.inf, 0.0]), np.array([0.6, 0.07, 1.0, 0.0]))
     np.testing.assert_allclose(bounds_input_scale(space), [1 / 1.2, 1 / 0.07, 1.0, 1.0])
+    # uint8 features reach the layers already divided by 255 (scale_inputs): [0, 1], factor 1.
+    pixels = gym.spaces.Box(0, np.array([255, 51], dtype=np.uint8), (2,), np.uint8)
+    np.testing.assert_allclose(bounds_input_scale(pixels), [1.0, 5.0])
     with pytest.raises(ValueError, match="needs finite bounds"):
         bounds_input_scale(gym.spaces.Box(-np.inf, np.inf, (3,)))
 

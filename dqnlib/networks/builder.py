@@ -30,10 +30,13 @@ def bounds_input_scale(observation_space: gym.spaces.Box) -> list[float]:
     1 / max(|low|, |high|); features with an infinite (or zero) bound keep factor 1.
 
     CartPole-v1: position bound 4.8 -> 0.208, pole angle 0.419 rad -> 2.39, the two
-    velocities (unbounded) 1.0.
+    velocities (unbounded) 1.0. The bounds are those of the values the torso sees: uint8
+    observations, which `scale_inputs` has already divided by 255, have theirs divided too.
     """
     low = np.asarray(observation_space.low, dtype=np.float64).reshape(-1)
     high = np.asarray(observation_space.high, dtype=np.float64).reshape(-1)
+    if observation_space.dtype == np.uint8:
+        low, high = low / 255.0, high / 255.0
     magnitude = np.maximum(np.abs(low), np.abs(high))
     bounded = np.isfinite(low) & np.isfinite(high) & (magnitude > 0)
     if not bounded.any():
