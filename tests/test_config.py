@@ -97,6 +97,8 @@ def test_input_scale_takes_factors_or_bounds():
     for bad in ([0, 1], [], [float("inf")], [-2.0]):
         with pytest.raises(ConfigError, match=r"network\.input_scale"):
             config_from_dict({"network": {"input_scale": bad}})
+    with pytest.raises(ConfigError, match=r"must be a list, got 'bound'; or .*one of \['bounds'\]"):
+        config_from_dict({"network": {"input_scale": "bound"}})
     scaled = resolve_config("CartPole-v1", "dueling-ddqn-scaled")
     assert scaled.network.input_scale == "bounds" and scaled.network.hidden_sizes == (128, 128)
     assert (scaled.train.train_every, scaled.train.gradient_steps) == (8, 8)

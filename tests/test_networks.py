@@ -39,12 +39,14 @@ def test_input_scale_multiplies_each_feature_before_the_first_layer():
     x = torch.randn(5, 3)
     torch.testing.assert_close(scaled(x), plain(x * factors))
     assert torch.equal(MLPTorso(3, (8,), input_scale=4.0).input_scale, torch.full((3,), 4.0))
+    from_numpy = MLPTorso(3, (8,), input_scale=np.array([2.0, 0.5, 10.0], np.float32))
+    assert torch.equal(from_numpy.input_scale, factors)
 
 
 @pytest.mark.parametrize(
     "scale, match",
     [([1.0, 2.0], "2 factors; the observation has 3"), ([1.0, 0.0, 1.0], "> 0"),
-     ([1.0, float("nan"), 1.0], "> 0"), (-1.0, "> 0")],
+     ([1.0, float("nan"), 1.0], "> 0"), (-1.0, "> 0"), ([True, 1.0, 1.0], "> 0")],
 )  # fmt: skip
 def test_bad_input_scale_is_refused(scale, match):
     with pytest.raises(ValueError, match=match):

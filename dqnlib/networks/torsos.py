@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 
 import torch
@@ -36,7 +37,7 @@ class ChannelsFirst(nn.Module):
 
 def _input_scale_tensor(input_scale: float | Sequence[float], in_features: int) -> torch.Tensor:
     """`input_scale` as a float32 vector of `in_features` factors, each finite and > 0."""
-    values = [input_scale] if isinstance(input_scale, (int, float)) else list(input_scale)
+    values = [input_scale] if isinstance(input_scale, numbers.Real) else list(input_scale)
     if len(values) == 1:
         values = values * in_features
     if len(values) != in_features:
@@ -44,9 +45,10 @@ def _input_scale_tensor(input_scale: float | Sequence[float], in_features: int) 
             f"input_scale has {len(values)} factors; the observation has {in_features} features "
             "(give one factor per feature, or one for all)"
         )
-    if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in values):
+    real = all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in values)
+    if not (real and all(math.isfinite(v) and v > 0 for v in values)):
         raise ValueError(f"input_scale factors must be finite numbers > 0, got {values!r}")
-    return torch.tensor(values, dtype=torch.float32)
+    return torch.tensor([float(v) for v in values], dtype=torch.float32)
 
 
 class MLPTorso(nn.Module):
