@@ -24,8 +24,8 @@ def test_default_cartpole_preset_solves_within_50k_steps():
 
 def test_scaled_inputs_solve_cartpole_where_the_same_preset_unscaled_has_not():
     # dueling-ddqn-scaled is dueling-ddqn-fast with input_scale="bounds" (pole angle x 2.39,
-    # cart position x 0.21). Seed 0: the first greedy evaluation (1,000 steps) already reaches
-    # 475; the unscaled preset first gets there at 7,000.
+    # cart position x 0.21). Seed 0: the preset's own first evaluation (1,000 steps) already
+    # reaches 475 and stops the run; unscaled, its evaluations stay below 475 past 12,000.
     steps = {}
     for scale in ("bounds", "null"):
         config = resolve_config(

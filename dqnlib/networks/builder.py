@@ -44,7 +44,9 @@ def bounds_input_scale(observation_space: gym.spaces.Box) -> list[float]:
             f"input_scale='bounds' needs finite bounds, but no feature of {observation_space!r} "
             "has them; give the factors as a list instead"
         )
-    return np.where(bounded, 1.0 / np.where(bounded, magnitude, 1.0), 1.0).tolist()
+    factors = np.ones_like(magnitude)
+    factors[bounded] = 1.0 / magnitude[bounded]
+    return factors.tolist()
 
 
 def build_q_network(
