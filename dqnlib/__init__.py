@@ -4,9 +4,18 @@ Importing dqnlib registers its environments with gymnasium (``dqnlib/Pick-v0``,
 ``dqnlib/PickImage-v0``) without importing MuJoCo.
 """
 
-from dqnlib.agent import DQNAgent, UpdateStats
+from dqnlib import parts as _parts  # registers the library's own parts by name
+from dqnlib.agent import DQNAgent, LearnResult, UpdateStats
+from dqnlib.collector import Collector, EpisodeRecord
 from dqnlib.envs import register_envs
-from dqnlib.exploration import EpsilonGreedy, RandomEpisodes, epsilon_greedy, greedy
+from dqnlib.exploration import (
+    EpsilonGreedy,
+    Exploration,
+    QValues,
+    RandomEpisodes,
+    epsilon_greedy,
+    greedy,
+)
 from dqnlib.losses import huber_loss, mse_loss
 from dqnlib.networks import DuelingHead, QHead, QNetwork, build_q_network
 from dqnlib.replay import (
@@ -14,19 +23,38 @@ from dqnlib.replay import (
     Partition,
     PartitionedReplay,
     PrioritizedSampler,
+    Replay,
     ReplayBuffer,
     UniformSampler,
 )
+from dqnlib.presets import resolve_config
+from dqnlib.registry import register
 from dqnlib.schedules import Constant, Exponential, Linear, Piecewise
 from dqnlib.target_update import HardUpdate, PolyakUpdate
 from dqnlib.targets import DoubleDQNTarget, DQNTarget, double_dqn_target, dqn_target
+from dqnlib.update_rule import RuleOutput, TDRule, TensorBatch, UpdateRule
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
+
+del _parts
 
 register_envs()
 
+
 __all__ = [
     "Batch",
+    "Collector",
+    "EpisodeRecord",
+    "Exploration",
+    "LearnResult",
+    "QValues",
+    "Replay",
+    "RuleOutput",
+    "TDRule",
+    "TensorBatch",
+    "UpdateRule",
+    "register",
+    "resolve_config",
     "Constant",
     "DQNAgent",
     "DQNTarget",

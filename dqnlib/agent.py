@@ -1,9 +1,9 @@
-"""The DQN-family agent: one class composed from a Q-network, a target rule, a loss and a replay."""
+"""The DQN-family agent: acts with a Q-network and learns from batches through an update rule."""
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -11,14 +11,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from dqnlib.exploration import EpsilonGreedy, greedy
-from dqnlib.losses import huber_loss
-from dqnlib.replay import Batch
-from dqnlib.target_update import HardUpdate
-from dqnlib.targets import DoubleDQNTarget, TargetRule
-
-LossFn = Callable[..., tuple[torch.Tensor, torch.Tensor]]
-TargetUpdater = Callable[[int, nn.Module, nn.Module], bool]
+from dqnlib.exploration import Exploration, QValues, greedy
+from dqnlib.losses import LossFn
+from dqnlib.replay import Batch, Replay
+from dqnlib.target_update import HardUpdate, TargetUpdater
+from dqnlib.targets import TargetRule
+from dqnlib.update_rule import TDRule, TensorBatch, UpdateRule
 
 
 def clip_grad_norm(parameters: list[torch.Tensor], max_norm: float) -> torch.Tensor:
@@ -44,38 +42,60 @@ def clip_grad_norm(parameters: list[torch.Tensor], max_norm: float) -> torch.Ten
 
 @dataclass(frozen=True)
 class UpdateStats:
-    """What one gradient step measured (read only at the logging interval)."""
+    """What one logged gradient step measured: the loss, the learning rate and the rule's
+    own stats (``values``; the TD rule gives q_mean_abs, q_max_abs, td_error_mean_abs), each
+    also readable as an attribute."""
 
     loss: float
-    q_mean_abs: float
-    q_max_abs: float
-    td_error_mean_abs: float
     learning_rate: float
+    values: Mapping[str, float]
+
+    def __getattr__(self, name: str) -> float:
+        try:
+            return self.values[name]
+        except KeyError:
+            raise AttributeError(f"UpdateStats has no {name!r}") from None
+
+    def row(self) -> dict[str, float]:
+        """One flat row for updates.csv."""
+        return {"loss": self.loss, **self.values, "learning_rate": self.learning_rate}
+
+
+@dataclass(frozen=True)
+class LearnResult:
+    """``learn``'s output: per-row priorities (absolute value = new priority) and stats."""
+
+    priorities: torch.Tensor | None
+    stats: UpdateStats | None
 
 
 class DQNAgent:
-    """DQN, Double DQN and Dueling variants as configurations of one agent.
+    """An agent composed of a Q-network, an update rule, a target updater and an exploration.
 
-    The variant is chosen by the parts passed in: ``target_rule`` (``DQNTarget`` or
-    ``DoubleDQNTarget`` or any object with the same call), the network (a dueling head or not) and
-    the replay (uniform, prioritized, partitioned). ``q_network`` may be any ``nn.Module`` that
-    maps a batch of observations to ``[batch, n_actions]``.
+    ``q_network`` may be any ``nn.Module``; its output shape is the rule's business (the TD
+    rule expects ``[batch, n_actions]``; acting takes the argmax of ``q_values``). The update
+    rule defaults to ``TDRule(target_rule, loss_fn)`` (Double DQN with the Huber loss).
+    ``replay`` is only needed by ``update()`` (sample + learn + priorities); ``learn(batch)``
+    takes batches from anywhere. ``learns=False`` makes an actor: no optimizer, target or
+    rule; it acts, saves and loads its network.
     """
 
     def __init__(
         self,
         q_network: nn.Module,
         n_actions: int,
-        replay: Any,
+        replay: Replay | None = None,
         *,
         optimizer: torch.optim.Optimizer | None = None,
+        update_rule: UpdateRule | None = None,
         target_rule: TargetRule | None = None,
-        loss_fn: LossFn = huber_loss,
+        loss_fn: LossFn | None = None,
         target_updater: TargetUpdater | None = None,
-        exploration: EpsilonGreedy | None = None,
+        exploration: Exploration | None = None,
         batch_size: int = 64,
         grad_clip_norm: float | None = None,
         device: str | torch.device = "cpu",
+        learns: bool = True,
     ) -> None:
         if n_actions < 1:
             raise ValueError(f"n_actions must be >= 1, got {n_actions}")
@@ -83,117 +103,188 @@ class DQNAgent:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if grad_clip_norm is not None and not grad_clip_norm > 0:
             raise ValueError(f"grad_clip_norm must be > 0 or None, got {grad_clip_norm}")
+        if update_rule is not None and (target_rule is not None or loss_fn is not None):
+            raise ValueError("give update_rule, or target_rule/loss_fn for a TDRule, not both")
         self.device = torch.device(device)
         self.q_network = q_network.to(self.device)
-        self.target_network = copy.deepcopy(self.q_network).requires_grad_(False)
         self.n_actions = n_actions
         self.replay = replay
-        self.optimizer = optimizer or torch.optim.Adam(
-            self.q_network.parameters(), lr=1e-3, fused=self.device.type in ("cpu", "cuda") or None
-        )
-        self.target_rule = target_rule or DoubleDQNTarget()
-        self.loss_fn = loss_fn
-        self.target_updater = target_updater or HardUpdate(500)
         self.exploration = exploration
         self.batch_size = batch_size
         self.grad_clip_norm = grad_clip_norm
-        self._trained_parameters = [p for p in self.q_network.parameters() if p.requires_grad]
+        self.learns = learns
         self.num_updates = 0
+        self.update_rule: UpdateRule | None = None
+        self.target_network: nn.Module | None = None
+        self.optimizer: torch.optim.Optimizer | None = None
+        if not learns:
+            return
+        kwargs = {} if loss_fn is None else {"loss": loss_fn}
+        self.update_rule = update_rule or TDRule(target_rule, **kwargs)
+        if self.update_rule.uses_target:
+            self.target_network = copy.deepcopy(self.q_network).requires_grad_(False)
+        self.optimizer = optimizer or torch.optim.Adam(
+            self.q_network.parameters(), lr=1e-3, fused=self.device.type in ("cpu", "cuda") or None
+        )
+        self.target_updater = target_updater or HardUpdate(500)
+        self._trained_parameters = [p for p in self.q_network.parameters() if p.requires_grad]
+        _check_optimizer(self.optimizer, self._trained_parameters)
 
     # ----------------------------------------------------------------- acting
-    def _q_values(self, obs: np.ndarray) -> torch.Tensor:
+    def _q_values(self, obs: np.ndarray, training: bool) -> torch.Tensor:
+        if self.q_network.training != training:
+            self.q_network.train(training)
         with torch.no_grad():
             return self.q_network(torch.as_tensor(obs, device=self.device))
 
     def act(
         self, obs: np.ndarray, step: int, random_env_mask: np.ndarray | None = None
     ) -> np.ndarray:
-        """Actions for a batch of observations ``[num_envs, ...]``, with exploration.
-
-        With `EpsilonGreedy` the network runs only when some env acts greedily; any other
-        exploration object gets the Q-values as a tensor.
-        """
+        """Actions for a batch of observations ``[num_envs, ...]``, with exploration (the
+        network in train mode, as while collecting)."""
         if self.exploration is None:
-            return greedy(self._q_values(obs))
-        if type(self.exploration).select is EpsilonGreedy.select:
-            shape = (len(obs), self.n_actions)
-            return self.exploration.select(
-                lambda: self._q_values(obs), step, random_env_mask, shape
-            )
-        return self.exploration.select(self._q_values(obs), step, random_env_mask)
+            return greedy(self._q_values(obs, training=True))
+        q_values = QValues(lambda: self._q_values(obs, training=True), len(obs), self.n_actions)
+        return self.exploration.select(q_values, step, random_env_mask)
 
     def predict(self, obs: np.ndarray) -> np.ndarray:
-        """Greedy actions for a batch of observations (for evaluation and deployment)."""
-        return greedy(self._q_values(obs))
+        """Greedy actions for a batch of observations, the network in eval mode (no dropout,
+        mean weights of noisy layers): for evaluation and deployment."""
+        return greedy(self._q_values(obs, training=False))
+
+    def epsilon(self, step: int) -> float:
+        """The exploration's epsilon at ``step`` (0 without exploration)."""
+        return 0.0 if self.exploration is None else float(self.exploration.epsilon(step))
+
+    def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None:
+        """Which envs play a fully random episode (None: none)."""
+        if self.exploration is None:
+            return None
+        return self.exploration.random_env_mask(episode_indices)
 
     # --------------------------------------------------------------- learning
-    def _tensors(self, batch: Batch, weighted: bool) -> tuple[torch.Tensor | None, ...]:
+    def tensors(self, batch: Batch, weighted: bool = True) -> TensorBatch:
+        """A replay ``Batch`` on the learner's device (weights dropped unless ``weighted``)."""
         dev = self.device
-        return (
+        return TensorBatch(
             torch.as_tensor(batch.obs, device=dev),
             torch.as_tensor(batch.action, device=dev),
             torch.as_tensor(batch.reward, device=dev),
             torch.as_tensor(batch.discount, device=dev),
             torch.as_tensor(batch.next_obs, device=dev),
             torch.as_tensor(batch.weights, device=dev) if weighted else None,
+            batch.indices,
+            batch.partition,
+            _optional(batch.action_mask, dev),
+            _optional(batch.next_action_mask, dev),
         )
 
-    def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:
-        """One gradient step on a sampled batch; updates priorities (when the replay's
-        ``uses_priorities`` is not False) and the target network.
-
-        Returns ``UpdateStats`` when ``with_stats`` (costs a few host syncs), else ``None``.
-        """
-        batch = self.replay.sample(self.batch_size, step)
-        # A replay that ignores priorities samples uniformly: its weights are all ones, so the
-        # loss gets None (the same mean, without a multiply and its backward node).
-        prioritized = getattr(self.replay, "uses_priorities", True)
-        obs, action, reward, discount, next_obs, weights = self._tensors(batch, prioritized)
-        with torch.no_grad():
-            q_next_target = self.target_network(next_obs)
-            q_next_online = self.q_network(next_obs) if self.target_rule.needs_online_next else None
-            target = self.target_rule(reward, discount, q_next_target, q_next_online)
-        q_all = self.q_network(obs)
-        q_taken = q_all.gather(1, action.long().unsqueeze(1)).squeeze(1)
-        loss, td_error = self.loss_fn(q_taken, target, weights)
+    def learn(self, batch: Batch | TensorBatch, with_stats: bool = False) -> LearnResult:
+        """One gradient step on ``batch``: the rule's loss, the optimizer step (with gradient
+        clipping), the target update. Stats are read on the host only ``with_stats``."""
+        if not self.learns:
+            raise RuntimeError("this agent is an actor (learns=False): it has no optimizer")
+        if isinstance(batch, Batch):
+            batch = self.tensors(batch)
+        if not self.q_network.training:
+            self.q_network.train()
+        output = self.update_rule(self.q_network, self.target_network, batch, with_stats)
         self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        output.loss.backward()
         if self.grad_clip_norm is not None:
             clip_grad_norm(self._trained_parameters, self.grad_clip_norm)
         self.optimizer.step()
-        if prioritized:
-            self.replay.update_priorities(batch.indices, td_error.abs().cpu().numpy())
         self.num_updates += 1
-        self.target_updater(self.num_updates, self.q_network, self.target_network)
+        if self.target_network is not None:
+            self.target_updater(self.num_updates, self.target_network, self.q_network)
         if not with_stats:
-            return None
-        q_abs = q_all.detach().abs()
-        return UpdateStats(
-            loss=float(loss.item()),
-            q_mean_abs=float(q_abs.mean().item()),
-            q_max_abs=float(q_abs.max().item()),
-            td_error_mean_abs=float(td_error.abs().mean().item()),
-            learning_rate=float(self.optimizer.param_groups[0]["lr"]),
-        )
+            return LearnResult(output.priorities, None)
+        names = list(output.stats)
+        values = torch.stack([output.loss.detach(), *output.stats.values()]).tolist()
+        stats = UpdateStats(values[0], self.learning_rate, dict(zip(names, values[1:], strict=True)))
+        return LearnResult(output.priorities, stats)
+
+    def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:
+        """Sample a batch from ``replay``, ``learn`` from it, send the new priorities back
+        (when ``replay.uses_priorities``). Returns ``UpdateStats`` when ``with_stats``."""
+        if self.replay is None:
+            raise RuntimeError("update() samples from a replay: give one, or call learn(batch)")
+        batch = self.replay.sample(self.batch_size, step)
+        prioritized = self.replay.uses_priorities
+        result = self.learn(self.tensors(batch, weighted=prioritized), with_stats)
+        if prioritized and result.priorities is not None:
+            self.replay.update_priorities(batch.indices, result.priorities.cpu().numpy())
+        return result.stats
+
+    def priorities(self, batch: Batch) -> np.ndarray:
+        """Priorities of ``batch``'s rows without learning (an actor's own transitions)."""
+        if self.update_rule is None:
+            raise RuntimeError("this agent is an actor (learns=False): it has no update rule")
+        tensors = self.tensors(batch, weighted=False)
+        priorities = self.update_rule.priorities(self.q_network, self.target_network, tensors)
+        return priorities.abs().cpu().numpy()
+
+    # ------------------------------------------------------- steering (guard)
+    @property
+    def learning_rate(self) -> float:
+        """The first parameter group's learning rate."""
+        return float(self.optimizer.param_groups[0]["lr"]) if self.optimizer else 0.0
+
+    def set_learning_rate(self, rate: float) -> None:
+        """Set every parameter group's learning rate."""
+        for group in self.optimizer.param_groups:
+            group["lr"] = rate
+
+    def snapshot(self) -> dict[str, Any]:
+        """A deep copy of what learning changes (networks, optimizer, update count)."""
+        return copy.deepcopy(self._learning_state())
+
+    def restore(self, snapshot: Mapping[str, Any]) -> None:
+        """Go back to a ``snapshot()``."""
+        self.q_network.load_state_dict(snapshot["q_network"])
+        if self.target_network is not None:
+            self.target_network.load_state_dict(snapshot["target_network"])
+        if self.optimizer is not None:
+            self.optimizer.load_state_dict(snapshot["optimizer"])
+
+    def _learning_state(self) -> dict[str, Any]:
+        return {
+            "q_network": self.q_network.state_dict(),
+            "target_network": (
+                None if self.target_network is None else self.target_network.state_dict()
+            ),
+            "optimizer": None if self.optimizer is None else self.optimizer.state_dict(),
+            "num_updates": self.num_updates,
+        }
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
-        """Networks, optimizer, counters, exploration and replay state."""
+        """Networks, optimizer, counters, exploration and torch's random state (the replay is
+        saved by its owner: ``Trainer.state_dict``)."""
         return {
-            "q_network": self.q_network.state_dict(),
-            "target_network": self.target_network.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "num_updates": self.num_updates,
+            **self._learning_state(),
             "exploration": self.exploration.state_dict() if self.exploration else None,
-            "replay": self.replay.state_dict(),
+            "torch_rng": torch.get_rng_state(),
         }
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore what ``state_dict`` saved."""
-        self.q_network.load_state_dict(state["q_network"])
-        self.target_network.load_state_dict(state["target_network"])
-        self.optimizer.load_state_dict(state["optimizer"])
+        self.restore(state)
         self.num_updates = int(state["num_updates"])
         if self.exploration is not None and state.get("exploration") is not None:
             self.exploration.load_state_dict(state["exploration"])
-        self.replay.load_state_dict(state["replay"])
+        torch.set_rng_state(state["torch_rng"])
+
+
+def _optional(value: np.ndarray | None, device: torch.device) -> torch.Tensor | None:
+    return None if value is None else torch.as_tensor(value, device=device)
+
+
+def _check_optimizer(optimizer: torch.optim.Optimizer, trained: list[torch.Tensor]) -> None:
+    """The optimizer must step the network's own parameters (not those of one it replaced)."""
+    stepped = {id(p) for group in optimizer.param_groups for p in group["params"]}
+    if trained and not any(id(p) in stepped for p in trained):
+        raise ValueError(
+            "the optimizer does not hold any parameter of q_network: build the optimizer "
+            "after the network (build_trainer(config, network=...) does)"
+        )

@@ -1,8 +1,17 @@
-"""Build environments, replay, agent and trainer from a ``Config`` (the layer above the parts)."""
+"""Build replay, agent and trainer from a ``Config``: every part by name or as an object.
+
+A part given to ``build_agent`` / ``build_trainer`` as an object (or a factory) reaches the
+same place as one named in the config; the optimizer is built after the network. The returned
+trainer's ``config`` records what was used: registered names with their args, and parts given
+only as objects by their import path (``config.objects``), which the config cannot rebuild.
+"""
 
 from __future__ import annotations
 
-import json
+import copy
+import dataclasses
+import math
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -10,84 +19,134 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from torch import nn
 
+from dqnlib import registry
 from dqnlib.agent import DQNAgent
-from dqnlib.callbacks import Callback, CheckpointCallback, EarlyStopping, EvalCallback
-from dqnlib.checkpoint import CheckpointError, CheckpointManager
-from dqnlib.config import Config, ConfigError, config_from_dict
+from dqnlib.callbacks import Callback, EarlyStopping, EvalCallback
+from dqnlib.collector import Collector
+from dqnlib.config import Config, ConfigError, NetworkConfig
 from dqnlib.divergence import DivergenceGuard
-from dqnlib.exploration import EpsilonGreedy, RandomEpisodes
-from dqnlib.loop import LoopSettings, Trainer
-from dqnlib.losses import huber_loss, mse_loss
+from dqnlib.envs.make import EnvError, check_spaces, make_env, make_vec_env
+from dqnlib.exploration import Exploration
+from dqnlib.loop import Trainer
 from dqnlib.networks import build_q_network
-from dqnlib.replay import (
-    Partition,
-    PartitionedReplay,
-    PrioritizedSampler,
-    ReplayBuffer,
-    UniformSampler,
-    route_flag,
-    route_terminated,
-)
-from dqnlib.run_log import RunLogger
-from dqnlib.schedules import Linear
+from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
+from dqnlib.settings import PartSpec
 from dqnlib.target_update import HardUpdate, PolyakUpdate
-from dqnlib.targets import DoubleDQNTarget, DQNTarget
+from dqnlib.update_rule import UpdateRule
+
+__all__ = [
+    "EnvError",
+    "build_agent",
+    "build_network",
+    "build_replay",
+    "build_trainer",
+    "check_spaces",
+    "default_callbacks",
+    "make_env",
+    "make_vec_env",
+]
+
+OBJECT = "object:"
+"""Prefix of a part name recording an object passed in Python (never registered)."""
 
 
-class EnvError(ValueError):
-    """An environment id cannot be made, or its spaces are not supported."""
+def _record(config: Config, kind: str, part: Any) -> PartSpec:
+    """The config's record of an injected part: its registered name when it is a registered
+    factory, else ``object:<import path>`` (also listed in ``config.objects``)."""
+    for name in registry.names(kind):
+        if registry.lookup(kind, name) is part:
+            return PartSpec(name)
+    path = registry.origin(part)
+    config.objects[kind] = path
+    return PartSpec(OBJECT + path)
 
 
-def make_env(env_id: str, **kwargs: Any) -> gym.Env:
-    """One environment: pixel ids (MinAtar/..., ALE/...) get their standard pipeline,
-    ``dqnlib/...`` ids are this library's own, anything else goes to ``gymnasium.make``."""
-    from dqnlib.wrappers.pipeline import make_pixel_env, pixel_extra
-
+def _named(kind: str, spec: PartSpec, key: str, **context: Any) -> Any:
+    if spec.name.startswith(OBJECT):
+        raise ConfigError(
+            f"{key} was a Python object ({spec.name.removeprefix(OBJECT)}) passed to "
+            "build_trainer: a config cannot rebuild it; register a factory with "
+            f"dqnlib.register({kind!r}, NAME, factory) and name it in the config"
+        )
     try:
-        if pixel_extra(env_id) is not None:
-            return make_pixel_env(env_id, **kwargs)
-        return gym.make(env_id, **kwargs)
-    except (gym.error.Error, ImportError) as err:  # ImportError: an optional extra is missing
-        raise EnvError(f"cannot make environment {env_id!r}: {err}") from None
-    except TypeError as err:  # a keyword the environment does not take
-        message = f"cannot make environment {env_id!r} with env_kwargs {kwargs}: {err}"
-        raise EnvError(message) from None
+        return registry.build(kind, spec.name, spec.args, **context)
+    except registry.RegistryError as err:
+        raise ConfigError(f"{key}: {err}") from None
 
 
-def make_vec_env(env_id: str, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
-    """``num_envs`` copies of ``make_env(env_id)`` in a sync vector env that never resets itself."""
-    make_env(env_id, **kwargs).close()  # fail early, with a clear message, on a bad id
-    return gym.vector.SyncVectorEnv(
-        [lambda: make_env(env_id, **kwargs)] * num_envs,
-        autoreset_mode=gym.vector.AutoresetMode.DISABLED,
-    )
+def build_network(
+    config: Config, observation_space: gym.Space, n_actions: int, network: Any = None
+) -> nn.Module:
+    """The Q-network: ``network`` (a module, or a factory ``(observation_space, n_actions)``),
+    else the config's (built-in settings or a registered factory), seeded by ``config.seed``."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(config.seed)
+        if isinstance(network, nn.Module):
+            config.network = _record(config, "network", network)
+            return network
+        if network is not None:
+            config.network = _record(config, "network", network)
+            return network(observation_space, n_actions)
+        nc = config.network
+        if isinstance(nc, NetworkConfig):
+            return build_q_network(observation_space, n_actions, **dataclasses.asdict(nc))
+        return _named("network", nc, "network", observation_space=observation_space,
+                      n_actions=n_actions)  # fmt: skip
 
 
-def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> int:
-    """Return the number of actions; refuse what the DQN family cannot handle."""
-    if not isinstance(action_space, gym.spaces.Discrete):
-        raise EnvError(
-            f"action space {action_space} is not supported: the DQN family needs "
-            "gymnasium.spaces.Discrete actions (for continuous control discretise the actions)"
-        )
-    if not isinstance(observation_space, gym.spaces.Box):
-        raise EnvError(
-            f"observation space {observation_space} is not supported: use a gymnasium.spaces.Box "
-            "of vectors or images (flatten Dict/Tuple spaces with gymnasium's wrappers)"
-        )
-    return int(action_space.n)
+def _sampler_factory(config: Config, sampler: Any) -> Callable[[int], Sampler]:
+    """One sampler per part, seeded per part: from the object/factory given, or the config."""
+    if sampler is None:
+        spec = config.replay.sampler
+        return lambda seed: _named("sampler", spec, "replay.sampler", seed=seed)
+    config.replay.sampler = _record(config, "sampler", sampler)
+    if callable(sampler) and not isinstance(sampler, Sampler):
+        return lambda seed: sampler(seed=seed)
+    if config.replay.partitions:
+        raise ConfigError("a sampler object serves one part: give a factory (seed -> sampler)")
+    return lambda seed: sampler
 
 
-def build_replay(config: Config, observation_space: gym.spaces.Box, num_envs: int) -> Any:
+def _route(config: Config, index: int, routes: dict[str, Any]) -> tuple[Any, Any]:
+    """(route predicate, key) of partition ``index``."""
+    part = config.replay.partitions[index]
+    if part.name in routes:
+        part.route = _record(config, "route", routes[part.name])
+        return routes[part.name], None
+    if part.route.name == "key":
+        return None, part.key
+    route = _named("route", part.route, f"replay.partitions[{index}].route")
+    return route, part.key
+
+
+def flag_infos(config: Config) -> list[str]:
+    """Info fields the collector passes as per-step flags: those the ``flag`` routes read and
+    ``replay.flag_infos``."""
+    names = [p.route.args.get("name") for p in config.replay.partitions if p.route.name == "flag"]
+    return list(dict.fromkeys([*(n for n in names if n), *config.replay.flag_infos]))
+
+
+def build_replay(
+    config: Config,
+    observation_space: gym.spaces.Box,
+    num_envs: int,
+    *,
+    sampler: Any = None,
+    routes: dict[str, Any] | None = None,
+) -> Replay:
     """The replay the config asks for: one buffer, or the partitioned memory.
 
+    ``sampler``: a sampler object (one part) or a factory ``(seed=...) -> Sampler``;
+    ``routes``: partition name -> route predicate, overriding the config's routes.
     Stacked-frame observations get a ``FrameStorage`` in every part (``replay.frame_storage``).
     """
     from dqnlib.replay.frame_storage import FrameStorage
 
     rc, seed = config.replay, config.seed
     shape, dtype = tuple(observation_space.shape), np.dtype(observation_space.dtype)
+    _check_replay_size(config, shape, dtype)
     frames = rc.frame_storage
     if frames is None:
         frames = dtype == np.uint8 and len(shape) >= 3 and shape[0] < min(shape[1:3])
@@ -100,105 +159,113 @@ def build_replay(config: Config, observation_space: gym.spaces.Box, num_envs: in
     def storage(capacity: int) -> FrameStorage | None:
         return FrameStorage(capacity, shape, dtype) if frames else None
 
-    def sampler(offset: int) -> UniformSampler | PrioritizedSampler:
-        if rc.sampler == "uniform":
-            return UniformSampler(seed=seed + 100 + offset)
-        beta = Linear(rc.beta_start, rc.beta_end, rc.beta_steps)
-        return PrioritizedSampler(rc.alpha, beta, rc.priority_eps, seed=seed + 100 + offset)
-
+    make_sampler = _sampler_factory(config, sampler)
     main = ReplayBuffer(
-        rc.capacity,
-        shape,
-        dtype,
-        num_envs=num_envs,
-        n_step=rc.n_step,
-        gamma=config.agent.gamma,
-        sampler=sampler(0),
-        storage=storage(rc.capacity),
-    )
+        rc.capacity, shape, dtype, num_envs=num_envs, n_step=rc.n_step, gamma=config.agent.gamma,
+        sampler=make_sampler(seed + 100), storage=storage(rc.capacity),
+    )  # fmt: skip
     if not rc.partitions:
         return main
     partitions = []
-    for i, part in enumerate(rc.partitions, start=1):
-        route: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None
-        if part.route == "terminated":
-            route = route_terminated
-        elif part.route.startswith("flag:"):
-            route = route_flag(part.route.removeprefix("flag:"))
+    for i, part in enumerate(rc.partitions):
+        route, key = _route(config, i, routes or {})
         partitions.append(
-            Partition(
-                part.name,
-                part.capacity,
-                part.share,
-                route=route,
-                key=part.key if part.route == "key" else None,
-                sampler=sampler(i),
-                storage=storage(part.capacity),
-            )
-        )
+            Partition(part.name, part.capacity, part.share, route=route, key=key,
+                      sampler=make_sampler(seed + 101 + i), storage=storage(part.capacity))
+        )  # fmt: skip
     return PartitionedReplay(main, partitions, main_key=rc.main_key)
 
 
-def build_agent(
-    config: Config, observation_space: gym.Space, action_space: gym.Space, num_envs: int = 1
-) -> DQNAgent:
-    """A ``DQNAgent`` whose network, replay, rule, loss and exploration follow ``config``."""
-    n_actions = check_spaces(observation_space, action_space)
-    nc, ac, ec = config.network, config.agent, config.exploration
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(config.seed)
-        network = build_q_network(
-            observation_space,
-            n_actions,
-            hidden_sizes=nc.hidden_sizes,
-            dueling=nc.dueling,
-            dueling_aggregator=nc.dueling_aggregator,
-            torso=nc.torso,
-            input_scale=nc.input_scale,
+def _check_replay_size(config: Config, shape: tuple[int, ...], dtype: np.dtype) -> None:
+    """Refuse a replay whose observation arrays alone would not fit in this machine's memory."""
+    rc = config.replay
+    capacity = rc.capacity + sum(p.capacity for p in rc.partitions)
+    needed = 2 * capacity * math.prod(shape) * dtype.itemsize
+    try:
+        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return
+    if needed > available:
+        raise ConfigError(
+            f"replay.capacity: {capacity:,} transitions of {shape} {dtype} need about "
+            f"{needed / 2**30:,.1f} GiB, more than this machine's {available / 2**30:,.1f} GiB"
         )
+
+
+def build_exploration(config: Config, n_actions: int, exploration: Any = None) -> Exploration:
+    """The exploration: ``exploration`` (an object, or a factory ``(seed, n_actions)``), else
+    the config's built-in epsilon-greedy or registered exploration."""
+    seed = config.seed + 1
+    if exploration is not None:
+        config.exploration = _record(config, "exploration", exploration)
+        if isinstance(exploration, Exploration):
+            return exploration
+        return exploration(seed=seed, n_actions=n_actions)
+    ec = config.exploration
+    if isinstance(ec, PartSpec):
+        return _named("exploration", ec, "exploration", seed=seed, n_actions=n_actions)
+    return registry.build("exploration", "epsilon_greedy", dataclasses.asdict(ec), seed=seed,
+                          n_actions=n_actions)  # fmt: skip
+
+
+def build_update_rule(config: Config, update_rule: Any = None) -> UpdateRule:
+    """The update rule: ``update_rule`` (an object, or a factory ``()``), else the config's."""
+    if update_rule is None:
+        return _named("rule", config.agent.rule, "agent.rule")
+    config.agent.rule = _record(config, "rule", update_rule)
+    return update_rule if isinstance(update_rule, UpdateRule) else update_rule()
+
+
+def build_agent(
+    config: Config,
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    num_envs: int = 1,
+    *,
+    network: Any = None,
+    update_rule: Any = None,
+    replay: Replay | None = None,
+    sampler: Any = None,
+    routes: dict[str, Any] | None = None,
+    exploration: Any = None,
+    learns: bool = True,
+) -> DQNAgent:
+    """A ``DQNAgent`` whose parts follow ``config`` unless given here (objects or factories).
+
+    ``learns=False`` builds an actor: network and exploration only (no replay, optimizer,
+    target network or rule). ``config`` is updated to record what was used.
+    """
+    n_actions = check_spaces(observation_space, action_space)
+    ac = config.agent
+    q_network = build_network(config, observation_space, n_actions, network)
+    explorer = build_exploration(config, n_actions, exploration)
+    if not learns:
+        return DQNAgent(q_network, n_actions, exploration=explorer, device=config.device,
+                        learns=False)  # fmt: skip
+    if replay is None:
+        replay = build_replay(config, observation_space, num_envs, sampler=sampler, routes=routes)
+    else:
+        config.objects["replay"] = registry.origin(replay)
+    rule = build_update_rule(config, update_rule)
     optimizer = torch.optim.Adam(
-        network.parameters(), lr=ac.lr, eps=ac.adam_eps, fused=ac.fused_adam or None
+        q_network.parameters(), lr=ac.lr, eps=ac.adam_eps, fused=ac.fused_adam or None
     )
     if ac.target_update == "hard":
         updater: HardUpdate | PolyakUpdate = HardUpdate(ac.target_update_period)
     else:
         updater = PolyakUpdate(ac.tau, ac.target_update_period)
-    random_episodes = RandomEpisodes(ec.random_episode_every) if ec.random_episode_every else None
-    exploration = EpsilonGreedy(
-        Linear(ec.eps_start, ec.eps_end, ec.eps_steps), seed=config.seed + 1,
-        random_episodes=random_episodes,
-    )  # fmt: skip
     return DQNAgent(
-        network,
-        n_actions,
-        build_replay(config, observation_space, num_envs),
-        optimizer=optimizer,
-        target_rule=DoubleDQNTarget() if ac.target == "double" else DQNTarget(),
-        loss_fn=huber_loss if ac.loss == "huber" else mse_loss,
-        target_updater=updater,
-        exploration=exploration,
-        batch_size=config.replay.batch_size,
-        grad_clip_norm=ac.grad_clip_norm,
-        device=config.device,
-    )
+        q_network, n_actions, replay, optimizer=optimizer, update_rule=rule,
+        target_updater=updater, exploration=explorer, batch_size=config.replay.batch_size,
+        grad_clip_norm=ac.grad_clip_norm, device=config.device,
+    )  # fmt: skip
 
 
 def default_callbacks(config: Config) -> list[Callback]:
-    """Divergence guard, evaluation and early stopping as the config asks."""
+    """Divergence guard, evaluation, early stopping and registered callbacks as configured."""
     callbacks: list[Callback] = []
-    dc = config.divergence
-    if dc.action != "off":
-        callbacks.append(
-            DivergenceGuard(
-                config.agent.gamma,
-                action=dc.action,
-                margin=dc.margin,
-                reward_bound=dc.reward_bound,
-                patience=dc.patience,
-                lr_factor=dc.lr_factor,
-                max_rollbacks=dc.max_rollbacks,
-            )
-        )
+    if config.divergence.action != "off":
+        callbacks.append(DivergenceGuard(config.agent.gamma, config.divergence))
     if config.eval.every_steps > 0:
         callbacks.append(
             EvalCallback(
@@ -215,58 +282,19 @@ def default_callbacks(config: Config) -> list[Callback]:
                 "early_stop.source is 'eval' but eval.every_steps is 0 (no evaluation)"
             )
         callbacks.append(EarlyStopping(es.threshold, es.times_in_a_row, es.source, es.action))
+    for i, spec in enumerate(config.callbacks):
+        callbacks.append(_named("callback", spec, f"callbacks[{i}]"))
     return callbacks
 
 
-def loop_settings(config: Config) -> LoopSettings:
-    """The loop's schedule, plus the info fields the partitions route on."""
-    flags = tuple(
-        p.route.removeprefix("flag:")
-        for p in config.replay.partitions
-        if p.route.startswith("flag:")
-    )
-    uses_keys = any(p.route == "key" for p in config.replay.partitions)
-    tc = config.train
-    return LoopSettings(
-        total_steps=tc.total_steps,
-        learning_starts=tc.learning_starts,
-        train_every=tc.train_every,
-        gradient_steps=tc.gradient_steps,
-        log_every_updates=tc.log_every_updates,
-        key_info=config.replay.key_info if uses_keys else None,
-        flag_infos=flags,
-        nonfinite=tc.nonfinite,
-    )
-
-
-class RunDirError(ValueError):
-    """A run directory is missing, already used, or holds no usable checkpoint."""
-
-
-def _network_meta(trainer: Trainer) -> dict[str, Any]:
-    space = trainer.env.single_observation_space
-    return {
-        "env_id": trainer.env.spec.id if trainer.env.spec else None,
-        "observation_shape": list(space.shape),
-        "observation_dtype": str(space.dtype),
-        "n_actions": trainer.agent.n_actions,
-        "parameters": {k: list(v.shape) for k, v in trainer.agent.q_network.state_dict().items()},
-    }
-
-
-def check_compatible(saved: dict[str, Any], trainer: Trainer, source: str) -> None:
-    """Raise ``RunDirError`` naming the first difference between a checkpoint and ``trainer``."""
-    current = _network_meta(trainer)
-    for key in ("observation_shape", "observation_dtype", "n_actions"):
-        if saved[key] != current[key]:
-            raise RunDirError(f"{source}: {key} is {saved[key]} there but {current[key]} here")
-    ours, theirs = current["parameters"], saved["parameters"]
-    for name in sorted(set(ours) | set(theirs)):
-        if ours.get(name) != theirs.get(name):
-            raise RunDirError(
-                f"{source}: network parameter {name} has shape {theirs.get(name)} there "
-                f"but {ours.get(name)} here (a different network architecture)"
-            )
+def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink: Any) -> Collector:
+    """A collector of ``env`` into ``sink`` with the config's n-step, keys, flags and checks."""
+    uses_keys = any(p.route.name == "key" for p in config.replay.partitions)
+    return Collector(
+        env, agent, sink, n_step=config.replay.n_step, gamma=config.agent.gamma,
+        key_info=config.replay.key_info if uses_keys else None, flag_infos=flag_infos(config),
+        nonfinite=config.train.nonfinite, seed=config.seed,
+    )  # fmt: skip
 
 
 def apply_cpu_settings(config: Config) -> None:
@@ -285,90 +313,46 @@ def build_trainer(
     config: Config,
     run_dir: str | Path | None = None,
     *,
+    network: Any = None,
+    update_rule: Any = None,
+    replay: Replay | None = None,
+    sampler: Any = None,
+    routes: dict[str, Any] | None = None,
+    exploration: Any = None,
     callbacks: Sequence[Callback] = (),
     progress: bool | None = None,
     resuming: bool = False,
 ) -> Trainer:
     """Everything wired for ``trainer.run()``; logs and checkpoints go to ``run_dir``.
 
-    A ``run_dir`` that already holds a run is refused unless ``resuming`` (nothing saved is
-    overwritten). Applies the process-wide CPU settings: ``config.torch_threads`` (when not
-    null) and ``config.flush_denormal`` (when true).
+    Parts given here (objects or factories, see ``build_agent``) replace the config's; the
+    trainer's ``config`` (a copy, written to ``run_dir/config.json``) records what was used.
+    A ``run_dir`` that already holds a run is refused unless ``resuming``. Applies the
+    process-wide CPU settings ``config.torch_threads`` and ``config.flush_denormal``.
     """
+    from dqnlib.run_dir import attach_run_dir
+
+    config = copy.deepcopy(config)
     apply_cpu_settings(config)
-    run_path = None if run_dir is None else Path(run_dir)
-    if run_path is not None and not resuming and (run_path / "config.json").exists():
-        raise RunDirError(
-            f"run directory {run_path} already holds a run: resume it with "
-            f"`dqnlib train --resume {run_path}` or choose another --run-dir"
-        )
+    if config.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"device is {config.device!r} but CUDA is not available here")
     env = make_vec_env(config.env_id, config.train.num_envs, **config.env_kwargs)
     agent = build_agent(
-        config, env.single_observation_space, env.single_action_space, config.train.num_envs
-    )
-    extra: list[Callback] = []
-    logger = None
-    if run_path is not None:
-        logger = RunLogger(run_path)
-        if not resuming:
-            (run_path / "config.json").write_text(config.to_json())
+        config, env.single_observation_space, env.single_action_space, config.train.num_envs,
+        network=network, update_rule=update_rule, replay=replay, sampler=sampler, routes=routes,
+        exploration=exploration,
+    )  # fmt: skip
+    extra = list(callbacks)
+    if extra:
+        config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
     trainer = Trainer(
         agent,
-        env,
-        loop_settings(config),
-        callbacks=[*default_callbacks(config), *callbacks],
-        logger=logger,
-        seed=config.seed,
+        build_collector(config, env, agent, agent.replay),
+        config.train,
+        callbacks=[*default_callbacks(config), *extra],
         progress=progress,
     )
-    if run_path is not None and config.checkpoint.every_steps > 0:
-        manager = CheckpointManager(run_path / "checkpoints", config.checkpoint.keep)
-        extra.append(
-            CheckpointCallback(
-                manager,
-                config.checkpoint.every_steps,
-                extra=lambda: {"meta": _network_meta(trainer)},
-            )
-        )
-    trainer.callbacks.extend(extra)
+    trainer.config = config
+    if run_dir is not None:
+        attach_run_dir(trainer, config, Path(run_dir), resuming=resuming)
     return trainer
-
-
-def load_config(run_dir: str | Path) -> Config:
-    """The resolved config a run directory was trained with."""
-    path = Path(run_dir) / "config.json"
-    if not path.is_file():
-        raise RunDirError(f"{run_dir} is not a dqnlib run directory (no config.json)")
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        raise RunDirError(f"{path} is unreadable: {err}") from None
-    return config_from_dict(data)
-
-
-def resume_trainer(
-    run_dir: str | Path,
-    *,
-    total_steps: int | None = None,
-    callbacks: Sequence[Callback] = (),
-    progress: bool | None = None,
-) -> tuple[Trainer, int]:
-    """Rebuild a run from ``run_dir/config.json`` and load its newest intact checkpoint.
-
-    Returns the trainer and the checkpoint's env step. ``total_steps`` extends (or shortens)
-    the run. A corrupt newest checkpoint is reported (a warning naming it) and the one before
-    it is used; CSV logs are cut back to the checkpoint, so no row is duplicated or lost.
-    """
-    config = load_config(run_dir)
-    if total_steps is not None:
-        config.train.total_steps = total_steps
-        config.validate()
-    trainer = build_trainer(config, run_dir, callbacks=callbacks, progress=progress, resuming=True)
-    manager = CheckpointManager(Path(run_dir) / "checkpoints", config.checkpoint.keep)
-    try:
-        state, step = manager.load_latest()
-    except CheckpointError as err:
-        raise RunDirError(str(err)) from None
-    check_compatible(state["extra"]["meta"], trainer, f"checkpoint of {run_dir}")
-    trainer.load_state_dict(state)
-    return trainer, step

@@ -14,7 +14,8 @@ from dqnlib.checkpoint import CheckpointManager
 from dqnlib.evaluation import evaluate
 
 if TYPE_CHECKING:
-    from dqnlib.loop import EpisodeRecord, Trainer
+    from dqnlib.collector import EpisodeRecord
+    from dqnlib.loop import Trainer
 
 
 @dataclass(frozen=True)
@@ -161,7 +162,7 @@ class EarlyStopping(Callback):
 
     def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None:
         if self.source == "train" and not episode.random:
-            self._score(trainer, episode.ret)
+            self._score(trainer, episode.episode_return)
 
     def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
         if self.source == "eval":
@@ -204,7 +205,7 @@ class CheckpointCallback(Callback):
         self._last_step = step
         if self.due_since is None:
             return
-        at_boundary = bool(trainer.pending_reset.all())
+        at_boundary = trainer.collector.at_episode_boundary
         if at_boundary or step - self.due_since >= self.every_steps:
             self.save(trainer)
 

@@ -1,9 +1,12 @@
-"""Command line: ``dqnlib train | eval | plot | presets`` (also ``python -m dqnlib``)."""
+"""Command line: ``dqnlib train | eval | plot | presets | unlock`` (also ``python -m dqnlib``)."""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -11,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dqnlib.config import Config, ConfigError, config_from_dict, merge, parse_override
-from dqnlib.presets import available_presets, default_preset, preset_overrides
+from dqnlib.config import Config
+from dqnlib.presets import available_presets, resolve_config
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
@@ -22,60 +25,108 @@ class CLIError(Exception):
     """A user error: printed as one line, exit code 2."""
 
 
-def resolve_config(
-    env_id: str,
-    preset: str | None,
-    *,
-    seed: int | None = None,
-    steps: int | None = None,
-    overrides: Sequence[str] = (),
-) -> Config:
-    """Defaults, then the preset (or the env's default preset), then ``--seed/--steps``, then
-    each ``--set key=value``."""
-    data: dict = {"env_id": env_id}
-    preset = preset if preset is not None else default_preset(env_id)
-    if preset is not None:
-        data = merge(data, preset_overrides(env_id, preset))
-    if seed is not None:
-        data["seed"] = seed
-    if steps is not None:
-        data = merge(data, {"train": {"total_steps": steps}})
-    for text in overrides:
-        data = merge(data, parse_override(text))
-    return config_from_dict(data)
+def import_modules(names: Sequence[str]) -> list[str]:
+    """Import each ``--import`` module (a dotted name, found from the working directory too,
+    or a ``.py`` file) so that its envs and parts register; returns the names as given."""
+    for name in names:
+        try:
+            if name.endswith(".py"):
+                spec = importlib.util.spec_from_file_location(Path(name).stem, name)
+                if spec is None or spec.loader is None or not Path(name).is_file():
+                    raise ImportError(f"no such file {name}")
+                module = importlib.util.module_from_spec(spec)
+                sys.modules[spec.name] = module
+                spec.loader.exec_module(module)
+            else:
+                sys.path.insert(0, os.getcwd())
+                try:
+                    importlib.import_module(name)
+                finally:
+                    sys.path.remove(os.getcwd())
+        except ImportError as err:
+            raise CLIError(f"--import {name}: {err}") from None
+    return list(names)
+
+
+def require_imports(config: Config, given: Sequence[str], what: str) -> None:
+    """A run that used ``--import`` modules needs them again; none is imported for it."""
+    missing = [name for name in config.imports if name not in given]
+    if missing:
+        flags = " ".join(f"--import {name}" for name in missing)
+        raise CLIError(f"{what} was trained with modules that are not imported now: add {flags}")
 
 
 def _default_run_dir(config: Config, preset: str | None) -> Path:
     name = config.env_id.replace("/", "_")
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    return Path("runs") / f"{name}-{preset or 'default'}-s{config.seed}-{stamp}"
+    label = Path(preset).stem if preset and preset.endswith(".json") else preset or "default"
+    return Path("runs") / f"{name}-{label}-s{config.seed}-{stamp}"
+
+
+def _new_config(args: argparse.Namespace, imports: list[str]) -> Config:
+    if args.config:
+        if args.env_id or args.preset:
+            raise CLIError("--config runs a saved config: give no env id or --preset with it")
+        from dqnlib.run_dir import RunDirError, load_config
+
+        path = Path(args.config)
+        try:
+            config = load_config(path.parent) if path.name == "config.json" else None
+        except RunDirError as err:
+            raise CLIError(str(err)) from None
+        if config is None:
+            raise CLIError(f"--config {path}: give the config.json of a run")
+        if config.objects:
+            parts = ", ".join(f"{k} ({v})" for k, v in config.objects.items())
+            raise CLIError(f"{path} cannot be rerun: it used parts given as Python objects: {parts}")
+        require_imports(config, imports, str(path))
+        data = config.to_dict()
+        if args.seed is not None:
+            data["seed"] = args.seed
+        from dqnlib.config import config_from_dict, merge, parse_override
+
+        if args.steps is not None:
+            data = merge(data, {"train": {"total_steps": args.steps}})
+        for text in args.set or []:
+            data = merge(data, parse_override(text))
+        return config_from_dict(data)
+    if not args.env_id:
+        raise CLIError("give an environment id (e.g. CartPole-v1), --config FILE or --resume DIR")
+    config = resolve_config(
+        args.env_id, args.preset, seed=args.seed, steps=args.steps, overrides=args.set or []
+    )
+    config.imports = imports
+    return config
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from dqnlib.build import build_trainer, load_config, resume_trainer
+    from dqnlib.build import build_trainer
     from dqnlib.model_io import save_model
     from dqnlib.plotting import plot_runs
+    from dqnlib.run_dir import resume_trainer
 
     progress = False if args.no_progress else None
+    imports = import_modules(args.imports or [])
     if args.resume:
-        if args.env_id or args.preset or args.seed is not None or args.set or args.run_dir:
+        if args.env_id or args.preset or args.config or args.seed is not None or args.set:
             raise CLIError("--resume uses the run's own config: give only --resume and --steps")
+        if args.run_dir:
+            raise CLIError("--resume continues RUN_DIR itself: give no --run-dir")
         run_dir = Path(args.resume)
+        from dqnlib.run_dir import load_config
+
+        require_imports(load_config(run_dir), imports, str(run_dir))
         trainer, step = resume_trainer(run_dir, total_steps=args.steps, progress=progress)
-        config = load_config(run_dir)
         print(f"resuming {run_dir} from its checkpoint at env step {step}")
     else:
-        if not args.env_id:
-            raise CLIError("give an environment id (e.g. CartPole-v1) or --resume RUN_DIR")
-        config = resolve_config(
-            args.env_id, args.preset, seed=args.seed, steps=args.steps, overrides=args.set or []
-        )
+        config = _new_config(args, imports)
         run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(config, args.preset)
         trainer = build_trainer(config, run_dir, progress=progress)
         print(
             f"training {config.env_id} ({args.preset or 'default'} preset, seed {config.seed}) "
             f"for {config.train.total_steps} steps -> {run_dir}"
         )
+    config = trainer.config
     state = trainer.run()
     space = trainer.env.single_observation_space
     save_model(trainer.agent.q_network, config, run_dir / "model.pt", space)
@@ -102,15 +153,16 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     from dqnlib.build import make_env
     from dqnlib.evaluation import evaluate
-    from dqnlib.model_io import load_model
+    from dqnlib.model_io import load_model, read_record
 
+    imports = import_modules(args.imports or [])
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
         raise CLIError(f"run directory {run_dir} does not exist")
+    require_imports(read_record(run_dir / "model.pt"), imports, str(run_dir / "model.pt"))
     network, config = load_model(run_dir / "model.pt")
     env = make_env(config.env_id, **config.env_kwargs)
-    policy = _greedy_policy(network)
-    returns = evaluate(policy, env, args.episodes, seed=args.seed)
+    returns = evaluate(_greedy_policy(network), env, args.episodes, seed=args.seed)
     print(
         f"{config.env_id}: mean return {np.mean(returns):.1f} +- {np.std(returns):.1f} over "
         f"{args.episodes} greedy episodes (min {min(returns):.1f}, max {max(returns):.1f})"
@@ -147,6 +199,24 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _add_imports(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        metavar="MODULE",
+        help="import MODULE (a dotted name, looked up from the working directory too, or a "
+        ".py file) first, so that the envs and parts it registers can be named; repeatable",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (its help texts are the CLI reference)."""
     parser = argparse.ArgumentParser(
@@ -161,7 +231,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train an agent. Config = defaults < preset < --seed/--steps < --set.",
     )
     train.add_argument("env_id", nargs="?", help="a registered gymnasium id, e.g. CartPole-v1")
-    train.add_argument("--preset", help="preset name; `dqnlib presets ENV_ID` lists them")
+    train.add_argument(
+        "--preset", help="preset name (`dqnlib presets ENV_ID` lists them) or a .json file"
+    )
+    train.add_argument("--config", help="rerun a saved RUN_DIR/config.json (with --set changes)")
     train.add_argument("--seed", type=int, help="seed of every random part (default 0)")
     train.add_argument("--steps", type=int, help="total env steps (train.total_steps)")
     train.add_argument(
@@ -169,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="KEY=VALUE",
         help="override a config field, e.g. --set agent.lr=5e-4 --set network.dueling=true "
-        "(VALUE is read as JSON; repeatable)",
+        "--set agent.rule.args.target=dqn (VALUE is read as JSON; repeatable)",
     )
     train.add_argument(
         "--run-dir", help="output directory (default runs/<env>-<preset>-s<seed>-<time>)"
@@ -180,6 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="RUN_DIR",
         help="continue RUN_DIR from its newest intact checkpoint (with --steps: a new total)",
     )
+    _add_imports(train)
     train.set_defaults(func=cmd_train)
 
     ev = sub.add_parser(
@@ -188,8 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run greedy episodes with RUN_DIR/model.pt and print the mean return.",
     )
     ev.add_argument("run_dir", help="a run directory written by `dqnlib train`")
-    ev.add_argument("--episodes", type=int, default=20, help="episodes to play (default 20)")
+    ev.add_argument("--episodes", type=_positive, default=20, help="episodes to play (default 20)")
     ev.add_argument("--seed", type=int, default=12345, help="seed of the first reset")
+    _add_imports(ev)
     ev.set_defaults(func=cmd_eval)
 
     plot = sub.add_parser(
@@ -199,7 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories")
     plot.add_argument("-o", "--output", default="episodes.png", help="PNG file to write")
-    plot.add_argument("--window", type=int, default=20, help="moving-average window (episodes)")
+    plot.add_argument(
+        "--window", type=_positive, default=20, help="moving-average window (episodes)"
+    )
     plot.add_argument("--title", help="figure title")
     plot.set_defaults(func=cmd_plot)
 
@@ -213,15 +290,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; user errors print one line and return exit code 2."""
-    from dqnlib.build import EnvError, RunDirError
-    from dqnlib.loop import NonFiniteError
-
+    """Entry point; user errors print one line and return exit code 2 (``DQNLIB_DEBUG=1``
+    shows the traceback instead)."""
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except (CLIError, ConfigError, EnvError, RunDirError, NonFiniteError, FileNotFoundError) as err:
-        print(f"dqnlib {args.command}: error: {err}", file=sys.stderr)
+    except (CLIError, ValueError, OSError) as err:
+        if os.environ.get("DQNLIB_DEBUG"):
+            raise
+        message = " ".join(str(err).split()) or type(err).__name__
+        print(f"dqnlib {args.command}: error: {message}", file=sys.stderr)
         return EXIT_USAGE
 
 

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import copy
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 import torch
 
 from dqnlib.callbacks import Callback
+from dqnlib.settings import check
 
 if TYPE_CHECKING:
     from dqnlib.loop import Trainer
@@ -26,6 +27,36 @@ def _parameters_finite(module: torch.nn.Module) -> bool:
     return bool(torch.isfinite(torch.stack(norms)).all())
 
 
+@dataclass
+class DivergenceConfig:
+    """The divergence guard: non-finite values, or |Q| beyond margin * r_max / (1 - gamma)."""
+
+    action: Literal["off", "stop", "rollback"] = "stop"
+    """What to do on divergence: nothing, stop the run, or roll back and lower the rate."""
+    margin: float = 2.0
+    """|Q| bound = margin * r_max / (1 - gamma)."""
+    reward_bound: float | None = None
+    """r_max; null: the largest |reward| seen so far."""
+    patience: int = 3
+    """Consecutive logged updates over the bound that count as divergence."""
+    lr_factor: float = 0.5
+    """On rollback the learning rate is multiplied by this."""
+    max_rollbacks: int = 5
+    """After this many rollbacks the run stops."""
+
+    def validate(self, prefix: str = "divergence") -> None:
+        check(self.action in ("off", "stop", "rollback"), f"{prefix}.action",
+              "'off', 'stop' or 'rollback'", self.action)  # fmt: skip
+        check(math.isfinite(self.margin) and self.margin >= 1, f"{prefix}.margin", ">= 1",
+              self.margin)  # fmt: skip
+        rb = self.reward_bound
+        check(rb is None or (math.isfinite(rb) and rb > 0), f"{prefix}.reward_bound",
+              "> 0 or null", rb)  # fmt: skip
+        check(self.patience >= 1, f"{prefix}.patience", ">= 1", self.patience)
+        check(0 < self.lr_factor < 1, f"{prefix}.lr_factor", "in (0, 1)", self.lr_factor)
+        check(self.max_rollbacks >= 0, f"{prefix}.max_rollbacks", ">= 0", self.max_rollbacks)
+
+
 class DivergenceGuard(Callback):
     """Checks each logged update (every ``log_every_updates``) for divergence.
 
@@ -37,34 +68,19 @@ class DivergenceGuard(Callback):
     rate by ``lr_factor`` and continues (at most ``max_rollbacks`` times, then stops).
     """
 
-    def __init__(
-        self,
-        gamma: float,
-        *,
-        action: Literal["stop", "rollback"] = "stop",
-        margin: float = 2.0,
-        reward_bound: float | None = None,
-        patience: int = 3,
-        lr_factor: float = 0.5,
-        max_rollbacks: int = 5,
-    ) -> None:
-        if action not in ("stop", "rollback"):
-            raise ValueError(f"action must be 'stop' or 'rollback', got {action!r}")
-        if not margin >= 1.0:
-            raise ValueError(f"margin must be >= 1, got {margin}")
-        if patience < 1:
-            raise ValueError(f"patience must be >= 1, got {patience}")
-        if not 0.0 < lr_factor < 1.0:
-            raise ValueError(f"lr_factor must be in (0, 1), got {lr_factor}")
-        if reward_bound is not None and not reward_bound > 0:
-            raise ValueError(f"reward_bound must be > 0 or None, got {reward_bound}")
+    def __init__(self, gamma: float, settings: DivergenceConfig | None = None) -> None:
+        settings = DivergenceConfig() if settings is None else settings
+        settings.validate()
+        if settings.action == "off":
+            raise ValueError("divergence action 'off' means no guard: do not add one")
         self.gamma = gamma
-        self.action = action
-        self.margin = margin
-        self.reward_bound = reward_bound
-        self.patience = patience
-        self.lr_factor = lr_factor
-        self.max_rollbacks = max_rollbacks
+        self.settings = settings
+        self.action = settings.action
+        self.margin = settings.margin
+        self.reward_bound = settings.reward_bound
+        self.patience = settings.patience
+        self.lr_factor = settings.lr_factor
+        self.max_rollbacks = settings.max_rollbacks
         self.over_bound = 0
         self.rollbacks = 0
         self.events: list[dict[str, Any]] = []
@@ -77,14 +93,7 @@ class DivergenceGuard(Callback):
         return q_bound(r_max, self.gamma, self.margin) if r_max > 0 else math.inf
 
     def _snapshot(self, trainer: Trainer) -> None:
-        agent = trainer.agent
-        self._good = copy.deepcopy(
-            {
-                "q_network": agent.q_network.state_dict(),
-                "target_network": agent.target_network.state_dict(),
-                "optimizer": agent.optimizer.state_dict(),
-            }
-        )
+        self._good = trainer.agent.snapshot()
 
     def on_training_start(self, trainer: Trainer) -> None:
         if self._good is None:
@@ -115,22 +124,18 @@ class DivergenceGuard(Callback):
         event = {"step": state.step, "update": agent.num_updates, "why": why}
         can_roll_back = self._good is not None and self.rollbacks < self.max_rollbacks
         if self.action == "rollback" and can_roll_back:
-            rates = [group["lr"] * self.lr_factor for group in agent.optimizer.param_groups]
-            agent.q_network.load_state_dict(self._good["q_network"])
-            agent.target_network.load_state_dict(self._good["target_network"])
-            agent.optimizer.load_state_dict(self._good["optimizer"])
-            for group, rate in zip(agent.optimizer.param_groups, rates, strict=True):
-                group["lr"] = rate
+            rate = agent.learning_rate * self.lr_factor
+            agent.restore(self._good)
+            agent.set_learning_rate(rate)
             self.rollbacks += 1
             self.over_bound = 0
-            event["action"] = f"rolled back, lr -> {agent.optimizer.param_groups[0]['lr']:.3g}"
+            event["action"] = f"rolled back, lr -> {agent.learning_rate:.3g}"
         else:
             event["action"] = "stopped"
             state.stop = True
             state.stop_reason = f"divergence at env step {state.step}: {why}"
         self.events.append(event)
-        if trainer.logger is not None:
-            trainer.logger.log("events", {"kind": "divergence", **event})
+        trainer.record_event("divergence", **{k: v for k, v in event.items() if k != "step"})
 
     def state_dict(self) -> dict[str, Any]:
         return {"over_bound": self.over_bound, "rollbacks": self.rollbacks}

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -61,6 +61,54 @@ def epsilon_greedy(
     return np.where(explore, random_actions, greedy(q_values() if callable(q_values) else q_values))
 
 
+class QValues:
+    """Q-values of a batch of observations, computed only when first asked for.
+
+    ``shape`` is known up front, so an exploration that acts at random everywhere never runs
+    the network. ``QValues.of(tensor)`` wraps values already computed.
+    """
+
+    def __init__(self, compute: Callable[[], torch.Tensor], n_envs: int, n_actions: int) -> None:
+        self._compute = compute
+        self._values: torch.Tensor | None = None
+        self.shape = (n_envs, n_actions)
+
+    @classmethod
+    def of(cls, values: torch.Tensor) -> QValues:
+        """Wrap a computed ``[n_envs, n_actions]`` tensor."""
+        _check_q_shape(values)
+        handle = cls(lambda: values, *values.shape)
+        handle._values = values
+        return handle
+
+    def __call__(self) -> torch.Tensor:
+        if self._values is None:
+            self._values = self._compute()
+        return self._values
+
+
+@runtime_checkable
+class Exploration(Protocol):
+    """How an agent turns Q-values into actions while collecting.
+
+    ``select`` returns int64 actions [n_envs]; envs where ``random_env_mask`` is True play a
+    fully random episode. ``epsilon(step)`` is logged with each episode (0 for explorations
+    without one). Random state goes in ``state_dict``.
+    """
+
+    def select(
+        self, q_values: QValues, step: int, random_env_mask: np.ndarray | None = None
+    ) -> np.ndarray: ...
+
+    def epsilon(self, step: int) -> float: ...
+
+    def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+
+
 @dataclass(frozen=True)
 class RandomEpisodes:
     """Every `every`-th episode is fully random: 0-based indexes every-1, 2*every-1, ..."""
@@ -104,24 +152,19 @@ class EpsilonGreedy:
         return self.random_episodes.mask(episode_indices)
 
     def select(
-        self,
-        q_values: torch.Tensor | Callable[[], torch.Tensor],
-        step: int,
-        random_env_mask: np.ndarray | None = None,
-        shape: tuple[int, int] | None = None,
+        self, q_values: QValues, step: int, random_env_mask: np.ndarray | None = None
     ) -> np.ndarray:
         """Actions [n_envs]; envs where random_env_mask is True act uniformly at random.
 
-        `q_values` may be a function with `shape` = (n_envs, n_actions), called only when
-        some env acts greedily (see `epsilon_greedy`).
+        The network behind ``q_values`` runs only when some env acts greedily.
         """
         epsilon: float | np.ndarray = self.epsilon(step)
         if random_env_mask is not None:
             epsilon = np.where(random_env_mask, 1.0, epsilon)
-        return epsilon_greedy(q_values, epsilon, self.rng, shape)
+        return epsilon_greedy(q_values, epsilon, self.rng, q_values.shape)
 
     def state_dict(self) -> dict[str, Any]:
         return {"rng": self.rng.bit_generator.state}
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.rng.bit_generator.state = state["rng"]

@@ -6,8 +6,13 @@ ones when None). The target is detached: gradients flow only through q_taken.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 import torch.nn.functional as F
+
+LossFn = Callable[..., tuple[torch.Tensor, torch.Tensor]]
+"""A TD loss: ``(q_taken, target, weights) -> (scalar loss, detached td_error)``."""
 
 
 def _check(q_taken: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None) -> None:

@@ -1,25 +1,43 @@
-"""Save and load a trained Q-network with its config, safely (tensors + JSON, never pickles)."""
+"""Save and load a trained Q-network with its config, safely (tensors + JSON, never pickles).
+
+model.pt records how the network was made: the built-in network's settings, or the registered
+factory's name and args (``config.network``). ``load_model`` rebuilds it from that record, on
+torch's meta device first, so that a file whose weights disagree with its record is refused
+before anything is allocated. A registered name resolves only against modules already
+imported: nothing is imported because the file says so.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
 
-from dqnlib.config import Config, config_from_dict
-from dqnlib.networks import build_q_network
+from dqnlib.config import Config, ConfigError, NetworkConfig, config_from_dict
+
+#: The largest network ``load_model`` builds (parameters); a record asking for more is refused.
+MAX_PARAMETERS = 500_000_000
+
+
+class ModelFileError(ValueError):
+    """A model file is missing, corrupt, or cannot be rebuilt here; the message says why."""
 
 
 def save_model(
     network: nn.Module, config: Config, path: str | Path, observation_space: gym.spaces.Box
 ) -> Path:
     """Write the network weights, the config and the observation space needed to rebuild it."""
+    from dqnlib import __version__
+
     path = Path(path)
     meta = {
+        "dqnlib": __version__,
         "config": config.to_dict(),
         "observation_shape": list(observation_space.shape),
         "observation_dtype": str(observation_space.dtype),
@@ -30,45 +48,100 @@ def save_model(
 
 
 def _n_actions(network: nn.Module, observation_space: gym.spaces.Box) -> int:
+    was_training = network.training
+    network.eval()
     with torch.no_grad():
         sample = torch.as_tensor(observation_space.sample()[None])
-        return int(network(sample).shape[-1])
+        n = int(network(sample).shape[-1])
+    network.train(was_training)
+    return n
 
 
-def load_model(path: str | Path) -> tuple[nn.Module, Config]:
-    """Rebuild the network saved by ``save_model`` and return it with its config.
-
-    Uses ``torch.load(weights_only=True)``: a file holding anything but tensors and plain data
-    is refused, and nothing in it is executed.
-    """
-    path = Path(path)
+def _read(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
         meta = json.loads(payload["meta"])
         state_dict = payload["state_dict"]
-    except Exception as err:
-        raise ValueError(f"{path} is not a dqnlib model file or is corrupt: {err}") from None
-    config = config_from_dict(meta["config"])
+        if not isinstance(meta, dict) or not isinstance(state_dict, dict):
+            raise TypeError("its metadata or weights are not mappings")
+    except Exception as err:  # torch raises many kinds for a bad file
+        reason = str(err).splitlines()[0] if str(err).strip() else type(err).__name__
+        if "weights_only" in reason or "Unsupported global" in reason:
+            reason = "it holds Python objects, which dqnlib never unpickles"
+        raise ModelFileError(f"{path} is not a dqnlib model file or is corrupt: {reason}") from None
+    return meta, state_dict
+
+
+def _space(meta: dict[str, Any]) -> gym.spaces.Box:
     dtype = np.dtype(meta["observation_dtype"])
-    space = gym.spaces.Box(
+    return gym.spaces.Box(
         low=0 if dtype == np.uint8 else -np.inf,
         high=255 if dtype == np.uint8 else np.inf,
         shape=tuple(meta["observation_shape"]),
         dtype=dtype,
     )
+
+
+def _build(config: Config, space: gym.spaces.Box, n_actions: int) -> nn.Module:
+    from dqnlib.build import build_network
+
     nc = config.network
-    network = build_q_network(
-        space,
-        meta["n_actions"],
-        hidden_sizes=nc.hidden_sizes,
-        dueling=nc.dueling,
-        dueling_aggregator=nc.dueling_aggregator,
-        torso=nc.torso,
+    if isinstance(nc, NetworkConfig) and nc.input_scale is not None:
         # The factors are a buffer in the state dict; any scale builds the buffer to load into
         # (the saved space's bounds are not kept, so "bounds" cannot be recomputed here).
-        input_scale=None if nc.input_scale is None else 1.0,
-    )
+        config.network = NetworkConfig(**{**nc.__dict__, "input_scale": 1.0})
+    try:
+        return build_network(config, space, n_actions)
+    finally:
+        config.network = nc
+
+
+def read_record(path: str | Path) -> Config:
+    """The config a model file records, without building its network."""
+    path = Path(path)
+    meta, _ = _read(path)
+    try:
+        return config_from_dict(meta["config"])
+    except (ConfigError, KeyError, TypeError) as err:
+        raise ModelFileError(f"{path}: its record cannot be read: {err}") from None
+
+
+def load_model(path: str | Path) -> tuple[nn.Module, Config]:
+    """Rebuild the network saved by ``save_model`` and return it (in eval mode) with its config.
+
+    Uses ``torch.load(weights_only=True)``: a file holding anything but tensors and plain data
+    is refused, and nothing in it is executed. Files written by dqnlib 0.1.0 load too.
+    """
+    path = Path(path)
+    meta, state_dict = _read(path)
+    try:
+        config = config_from_dict(meta["config"])
+        space, n_actions = _space(meta), int(meta["n_actions"])
+    except (ConfigError, KeyError, TypeError, ValueError) as err:
+        raise ModelFileError(f"{path}: its record cannot be read: {err}") from None
+    try:
+        with torch.device("meta"):
+            shell = _build(config, space, n_actions)
+    except ConfigError as err:
+        raise ModelFileError(f"{path}: cannot rebuild its network: {err}") from None
+    _check_shapes(path, shell, state_dict)
+    network = _build(config, space, n_actions)
     network.load_state_dict(state_dict)
     return network.eval(), config
+
+
+def _check_shapes(path: Path, shell: nn.Module, state_dict: dict[str, torch.Tensor]) -> None:
+    """The file's tensors must be exactly those of the network its record describes."""
+    expected = {k: tuple(v.shape) for k, v in shell.state_dict().items()}
+    size = sum(math.prod(shape) for shape in expected.values())
+    if size > MAX_PARAMETERS:
+        raise ModelFileError(f"{path}: its record describes a network of {size:,} values")
+    found = {k: tuple(v.shape) for k, v in state_dict.items() if isinstance(v, torch.Tensor)}
+    for name in sorted(set(expected) | set(found)):
+        if expected.get(name) != found.get(name):
+            raise ModelFileError(
+                f"{path}: tensor {name} has shape {found.get(name)} in the file but "
+                f"{expected.get(name)} in the network its record describes"
+            )

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
 from torch import nn
+
+TargetUpdater = Callable[[int, nn.Module, nn.Module], bool]
+"""``updater(num_updates, target, online) -> bool``: update ``target`` from ``online`` when
+due (counted after the update); returns whether it did."""
 
 
 def _tensors(module: nn.Module) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
@@ -25,7 +30,14 @@ def _paired(target: nn.Module, online: nn.Module) -> tuple[list[torch.Tensor], .
     t_params, t_buffers = _tensors(target)
     o_params, o_buffers = _tensors(online)
     if len(t_params) != len(o_params) or len(t_buffers) != len(o_buffers):
-        raise ValueError("target and online must have the same parameters and buffers")
+        raise ValueError(
+            "target and online must have the same parameters and buffers: a replaced network "
+            "needs a new agent (build_trainer(config, network=...) builds it with its optimizer)"
+        )
+    # The target network is frozen; a trainable target with a frozen online means the two
+    # were passed the wrong way round, which would overwrite the online network.
+    if t_params and t_params[0].requires_grad and not o_params[0].requires_grad:
+        raise ValueError("target and online look swapped: the order is (target, online)")
     return t_params, o_params, t_buffers, o_buffers
 
 
@@ -53,14 +65,17 @@ def _check_period(period: int) -> None:
 
 @dataclass(frozen=True)
 class HardUpdate:
-    """Copy online into target when num_updates % period == 0 (counted after the update)."""
+    """Copy online into target when num_updates % period == 0 (counted after the update).
+
+    Called as ``updater(num_updates, target, online)``, the order of ``hard_update``.
+    """
 
     period: int
 
     def __post_init__(self) -> None:
         _check_period(self.period)
 
-    def __call__(self, num_updates: int, online: nn.Module, target: nn.Module) -> bool:
+    def __call__(self, num_updates: int, target: nn.Module, online: nn.Module) -> bool:
         if num_updates % self.period:
             return False
         hard_update(target, online)
@@ -69,7 +84,10 @@ class HardUpdate:
 
 @dataclass(frozen=True)
 class PolyakUpdate:
-    """Polyak-average online into target with rate tau when num_updates % period == 0."""
+    """Polyak-average online into target with rate tau when num_updates % period == 0.
+
+    Called as ``updater(num_updates, target, online)``, the order of ``polyak_update``.
+    """
 
     tau: float
     period: int = 1
@@ -79,7 +97,7 @@ class PolyakUpdate:
             raise ValueError(f"tau must be in (0, 1], got {self.tau!r}")
         _check_period(self.period)
 
-    def __call__(self, num_updates: int, online: nn.Module, target: nn.Module) -> bool:
+    def __call__(self, num_updates: int, target: nn.Module, online: nn.Module) -> bool:
         if num_updates % self.period:
             return False
         polyak_update(target, online, self.tau)

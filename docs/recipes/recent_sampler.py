@@ -11,6 +11,9 @@ from dqnlib.replay import ReplayBuffer, Sampler
 class RecentSampler:
     """Uniform over the last `window` slots the storage wrote (a sliding-window replay)."""
 
+    uses_priorities = False  # update_priorities changes nothing: learners skip computing them
+    uniform = False  # it must hear about every add (on_add), and draws with its own generator
+
     def __init__(self, window: int, seed: int | None = None) -> None:
         if window < 1:
             raise ValueError(f"window must be >= 1, got {window}")

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
-from dqnlib.config import ConfigError, merge
+from dqnlib.config import Config, ConfigError, config_from_dict, merge, parse_override
 
 GENERIC = "generic"
 
@@ -52,3 +54,40 @@ def preset_overrides(env_id: str, preset: str) -> dict[str, Any]:
         )
     out = merge(generic.get(preset, {}), own.get("base", {}))
     return merge(out, own.get(preset, {}))
+
+
+def preset_file(path: str | Path) -> dict[str, Any]:
+    """A preset from a JSON file: one partial config (keys starting with ``_`` are notes)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise ConfigError(f"preset file {path} is unreadable: {err}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"preset file {path} must hold a JSON object (a partial config)")
+    return {k: v for k, v in data.items() if not k.startswith("_")}
+
+
+def resolve_config(
+    env_id: str,
+    preset: str | None,
+    *,
+    seed: int | None = None,
+    steps: int | None = None,
+    overrides: Sequence[str] = (),
+) -> Config:
+    """Defaults, then the preset (a name, a ``.json`` file, or the env's default preset),
+    then ``seed`` and ``steps``, then each ``key=value`` override."""
+    data: dict[str, Any] = {"env_id": env_id}
+    preset = preset if preset is not None else default_preset(env_id)
+    if preset is not None and preset.endswith(".json"):
+        data = merge(data, preset_file(preset))
+    elif preset is not None:
+        data = merge(data, preset_overrides(env_id, preset))
+    if seed is not None:
+        data["seed"] = seed
+    if steps is not None:
+        data = merge(data, {"train": {"total_steps": steps}})
+    for text in overrides:
+        data = merge(data, parse_override(text))
+    return config_from_dict(data)

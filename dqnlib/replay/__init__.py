@@ -1,9 +1,12 @@
-"""Experience replay: storage + sampler (+ n-step accumulator), and the partitioned memory."""
+"""Experience replay: storage + sampler, the n-step accumulator, and the partitioned memory."""
 
-from dqnlib.replay.buffer import Batch, ReplayBuffer
+from dqnlib.replay.batch import Batch
+from dqnlib.replay.buffer import ReplayBuffer
 from dqnlib.replay.frame_storage import FrameStorage
 from dqnlib.replay.nstep import NStepAccumulator
-from dqnlib.replay.partitioned import Partition, PartitionedReplay, route_flag, route_terminated
+from dqnlib.replay.partition import Partition, Route, route_flag, route_terminated
+from dqnlib.replay.partitioned import PartitionedReplay
+from dqnlib.replay.protocol import Replay, TransitionSink
 from dqnlib.replay.samplers import PrioritizedSampler, Sampler, UniformSampler
 from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
 from dqnlib.replay.sum_tree import SumTree, SumTreeBase, sum_tree_backend
@@ -16,12 +19,15 @@ __all__ = [
     "Partition",
     "PartitionedReplay",
     "PrioritizedSampler",
+    "Replay",
     "ReplayBuffer",
+    "Route",
     "Sampler",
     "SingleAddStorage",
     "Storage",
     "SumTree",
     "SumTreeBase",
+    "TransitionSink",
     "UniformSampler",
     "route_flag",
     "route_terminated",

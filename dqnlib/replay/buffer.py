@@ -1,54 +1,27 @@
-"""`ReplayBuffer`: input checks + n-step accumulator + storage + sampler, and its `Batch`."""
+"""`ReplayBuffer`: storage + sampler, with input checks and an n-step accumulator for `add`."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from dqnlib.replay.nstep import NStepAccumulator
+from dqnlib.replay.batch import Batch, check_batch_size
+from dqnlib.replay.nstep import NStepAccumulator, plain_rows
 from dqnlib.replay.samplers import Sampler, UniformSampler
 from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
 
-_ONE = (1,)
-_BOOL = np.dtype(bool)
-
-
-@dataclass(slots=True)
-class Batch:
-    """A sampled batch; every field has leading dim batch_size.
-
-    discount = gamma^m * (1 - terminated) for the m steps summed in reward; weights are the
-    importance weights (float32, ones for uniform sampling); indices go back to
-    `update_priorities`.
-    """
-
-    obs: np.ndarray
-    action: np.ndarray
-    reward: np.ndarray
-    discount: np.ndarray
-    next_obs: np.ndarray
-    weights: np.ndarray
-    indices: np.ndarray
-
-
-def check_batch_size(batch_size: int) -> None:
-    """batch_size must be an int > 0."""
-    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)):
-        raise TypeError(f"batch_size must be an int, got {batch_size!r}")
-    if batch_size <= 0:
-        raise ValueError(f"batch_size must be > 0, got {batch_size}")
-
-
 class ReplayBuffer:
-    """Experience replay for vector envs: n-step returns on add, a pluggable sampler.
+    """Experience replay for vector envs: a storage and a pluggable sampler.
 
-    `add` takes arrays with leading dim num_envs; `next_obs` must be the true next observation
-    (the final one when an episode ends). Sampling is with replacement. `seed` seeds the
-    default uniform sampler (ignored when `sampler` is given).
+    Two ways in: `extend(transitions)` (and `add_row`) store transitions already turned into
+    n-step ones, as a `Collector` hands them out; `add(...)` takes raw vector steps and runs
+    the buffer's own n-step accumulator (`n_step`, `gamma`) first, for standalone use. `add`
+    takes arrays with leading dim num_envs; `next_obs` must be the true next observation (the
+    final one when an episode ends). Sampling is with replacement. `seed` seeds the default
+    uniform sampler (ignored when `sampler` is given).
     """
 
     def __init__(
@@ -91,21 +64,16 @@ class ReplayBuffer:
         self.storage = storage
         self.sampler: Sampler = UniformSampler(seed) if sampler is None else sampler
         self._one_shape = (1, *self.action_shape)
-        # What the single-add path found for the storage and sampler it last saw (both may be
-        # replaced after construction, e.g. by PartitionedReplay): recomputed when they change.
-        self._one_storage: Storage | None = None
-        self._one_sampler: Sampler | None = None
-        self._write_one: Any = None  # the storage's add_one, or None
-        self._tell_sampler = True  # False for a plain UniformSampler (it ignores on_add)
+        self.accepts_rows = isinstance(storage, SingleAddStorage)
 
     def __len__(self) -> int:
         return len(self.storage)
 
     @property
     def uses_priorities(self) -> bool:
-        """Whether ``update_priorities`` changes anything: False for a plain uniform sampler,
-        so a learner may skip computing priorities for it."""
-        return type(self.sampler) is not UniformSampler
+        """Whether ``update_priorities`` changes anything (the sampler's declaration), so a
+        learner may skip computing priorities."""
+        return self.sampler.uses_priorities
 
     def fill_levels(self) -> dict[str, int]:
         """Transitions held, by part (a plain buffer has only ``main``)."""
@@ -130,14 +98,16 @@ class ReplayBuffer:
         this step; their episode is cut before it (pending n-step windows are flushed as a
         truncation, bootstrapping from ``obs``). The loop uses it to drop non-finite steps.
         """
-        if (
-            self.accumulator.plain_single
-            and key is None
-            and not flags
-            and env_mask is None
-            and self._add_one(obs, action, reward, next_obs, terminated, truncated)
-        ):
-            return
+        if self.accepts_rows and key is None and not flags and env_mask is None:
+            step = (obs, action, reward, next_obs, terminated, truncated)
+            rows = plain_rows(
+                self.accumulator, step, self._obs_batch_shape, self.observation_dtype,
+                self._one_shape, self.action_dtype,
+            )  # fmt: skip
+            if rows is not None:
+                for row in rows:
+                    self.add_row(*row)
+                return
         transitions = self.accumulate(
             obs, action, reward, next_obs, terminated, truncated,
             key=key, flags=flags, env_mask=env_mask,
@@ -145,61 +115,23 @@ class ReplayBuffer:
         if transitions is not None:
             self.store(transitions)
 
-    def _add_one(
+    def add_row(
         self,
-        obs: Any,
-        action: Any,
-        reward: Any,
-        next_obs: Any,
-        terminated: Any,
-        truncated: Any,
-    ) -> bool:
-        """Push one plain step of one env through `NStepAccumulator.add_plain` and write what it
-        completes straight into a `SingleAddStorage`.
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        discount: float,
+        next_obs: np.ndarray,
+    ) -> None:
+        """Store one completed transition (only when ``accepts_rows``: the storage writes
+        single rows)."""
+        slot = self.storage.add_one(obs, action, reward, discount, next_obs)
+        if not self.sampler.uniform:
+            self.sampler.on_add(np.array([slot], dtype=np.int64))
 
-        Returns False, having done nothing, unless every input is a numpy array of exactly the
-        expected shape and dtype (obs and next_obs of observation_dtype, action of
-        action_dtype, bool terminated and truncated) with a finite float reward; the general
-        path then converts, or raises its errors.
-        """
-        storage, sampler = self.storage, self.sampler
-        if storage is not self._one_storage or sampler is not self._one_sampler:
-            self._bind_one(storage, sampler)
-        write = self._write_one
-        try:
-            shape, dtype = self._obs_batch_shape, self.observation_dtype
-            if not (
-                write is not None
-                and obs.shape == shape
-                and next_obs.shape == shape
-                and obs.dtype is dtype
-                and next_obs.dtype is dtype
-                and action.shape == self._one_shape
-                and action.dtype is self.action_dtype
-                and reward.shape == _ONE
-                and terminated.shape == _ONE
-                and truncated.shape == _ONE
-                and terminated.dtype is _BOOL
-                and truncated.dtype is _BOOL
-            ):
-                return False
-        except AttributeError:  # not arrays: the general path converts them
-            return False
-        r = reward.item()
-        if type(r) is not float or not math.isfinite(r):
-            return False
-        transitions = self.accumulator.add_plain(
-            obs[0], action[0], r, next_obs[0], terminated.item(), truncated.item()
-        )
-        slots = [write(*transition) for transition in transitions]
-        if slots and self._tell_sampler:
-            sampler.on_add(np.array(slots, dtype=np.int64))
-        return True
-
-    def _bind_one(self, storage: Storage, sampler: Sampler) -> None:
-        self._one_storage, self._one_sampler = storage, sampler
-        self._write_one = storage.add_one if isinstance(storage, SingleAddStorage) else None
-        self._tell_sampler = type(sampler) is not UniformSampler
+    def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
+        """Store completed transitions (the dict an n-step accumulator emits)."""
+        self.store(transitions)
 
     def accumulate(
         self,
@@ -312,3 +244,4 @@ class ReplayBuffer:
         self.storage.load_state_dict(state["storage"])
         self.sampler.load_state_dict(state["sampler"])
         self.accumulator.load_state_dict(state["accumulator"])
+

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+
+_ONE = (1,)
+_BOOL = np.dtype(bool)
 
 #: Keys the accumulator emits besides the user's flags (flag names may not reuse them).
 TRANSITION_KEYS = (
@@ -63,7 +67,7 @@ class NStepAccumulator:
         next_obs: np.ndarray,
         terminated: bool,
         truncated: bool,
-    ) -> list[tuple[np.ndarray, np.ndarray, float, float, np.ndarray]]:
+    ) -> list[Row]:
         """Push one step of the single env (only when `plain_single`; rows, not batches).
 
         Returns the completed transitions, oldest first, as (obs, action, reward, discount,
@@ -277,3 +281,51 @@ class NStepAccumulator:
 
     def _update_plain(self) -> None:
         self.plain_single = self.num_envs == 1 and self._spec == (False, ())
+
+
+Row = tuple[np.ndarray, np.ndarray, float, float, np.ndarray]
+"""One completed transition: (obs, action, reward, discount, next_obs)."""
+
+
+def plain_rows(
+    accumulator: NStepAccumulator,
+    step: tuple[Any, Any, Any, Any, Any, Any],
+    obs_batch_shape: tuple[int, ...],
+    obs_dtype: np.dtype,
+    action_batch_shape: tuple[int, ...],
+    action_dtype: np.dtype,
+) -> list[Row] | None:
+    """Push one single-env vector step ``(obs, action, reward, next_obs, terminated,
+    truncated)`` through ``accumulator.add_plain`` and return the completed rows.
+
+    Returns None, having done nothing, unless the accumulator is ``plain_single`` and every
+    input is a numpy array of exactly the expected shape and dtype (obs and next_obs of
+    ``obs_dtype``, action of ``action_dtype``, bool terminated and truncated) with a finite
+    float reward: the general ``add`` then converts, or raises its errors.
+    """
+    obs, action, reward, next_obs, terminated, truncated = step
+    if not accumulator.plain_single:
+        return None
+    try:
+        if not (
+            obs.shape == obs_batch_shape
+            and next_obs.shape == obs_batch_shape
+            and obs.dtype is obs_dtype
+            and next_obs.dtype is obs_dtype
+            and action.shape == action_batch_shape
+            and action.dtype is action_dtype
+            and reward.shape == _ONE
+            and terminated.shape == _ONE
+            and truncated.shape == _ONE
+            and terminated.dtype is _BOOL
+            and truncated.dtype is _BOOL
+        ):
+            return None
+    except AttributeError:  # not arrays: the general path converts them
+        return None
+    r = reward.item()
+    if type(r) is not float or not math.isfinite(r):
+        return None
+    return accumulator.add_plain(
+        obs[0], action[0], r, next_obs[0], terminated.item(), truncated.item()
+    )

@@ -6,91 +6,17 @@ transitions (e.g. failures) are trained on every step without prioritisation's c
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from dqnlib.replay.buffer import Batch, ReplayBuffer, check_batch_size
-from dqnlib.replay.samplers import Sampler, UniformSampler
+from dqnlib.replay.batch import Batch, check_batch_size
+from dqnlib.replay.buffer import ReplayBuffer
+from dqnlib.replay.partition import Partition
+from dqnlib.replay.samplers import UniformSampler
 from dqnlib.replay.storage import BATCH_FIELDS, ArrayStorage, Storage, gather
-
-Route = Callable[[Mapping[str, np.ndarray]], np.ndarray]
-
-
-def route_terminated(transitions: Mapping[str, np.ndarray]) -> np.ndarray:
-    """Predicate: the n-step transition reached a terminal state (the thesis' failures)."""
-    return np.asarray(transitions["terminated"], dtype=bool)
-
-
-def route_flag(name: str) -> Route:
-    """Predicate on a per-step flag given to ``add(flags=...)``, OR-ed over the n-step window
-    (e.g. ``route_flag("life_lost")`` for the thesis' death partition)."""
-
-    def route(transitions: Mapping[str, np.ndarray]) -> np.ndarray:
-        if name not in transitions:
-            raise ValueError(f"route_flag: no flag {name!r} was given to add(flags=...)")
-        return np.asarray(transitions[name], dtype=bool)
-
-    route.__name__ = f"route_flag_{name}"
-    return route
-
-
-@dataclass(frozen=True)
-class Partition:
-    """A small memory of `capacity` transitions contributing `share` items to every batch.
-
-    share: an int count, or a float fraction of batch_size (rounded down). A transition goes
-    here when `route(transitions)` (a bool array over the n-step transitions) is true for it or
-    its per-env key equals `key`. sampler: None or a plain `UniformSampler` for uniform (drawn
-    together with the other uniform parts in one vectorised draw from the memory's shared
-    generator, so a `UniformSampler`'s own generator is not used), or any other `Sampler`
-    (e.g. prioritized). storage: an
-    empty `Storage` of `capacity` (e.g. a `FrameStorage`), or None for an `ArrayStorage` like
-    main's (required when main's storage is not an `ArrayStorage`).
-    """
-
-    name: str
-    capacity: int
-    share: int | float
-    route: Route | None = None
-    key: str | int | None = None
-    sampler: Sampler | None = None
-    storage: Storage | None = None
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name or self.name == "main":
-            raise ValueError(f"name must be a non-empty str other than 'main', got {self.name!r}")
-        if isinstance(self.capacity, bool) or not isinstance(self.capacity, int):
-            raise TypeError(f"capacity must be an int, got {self.capacity!r}")
-        if self.capacity <= 0:
-            raise ValueError(f"capacity must be > 0, got {self.capacity}")
-        if isinstance(self.share, bool) or not isinstance(self.share, (int, float)):
-            raise TypeError(f"share must be an int count or a float fraction, got {self.share!r}")
-        if isinstance(self.share, int) and self.share < 0:
-            raise ValueError(f"share must be >= 0, got {self.share}")
-        if isinstance(self.share, float) and not 0.0 <= self.share <= 1.0:
-            raise ValueError(f"share as a fraction must be in [0, 1], got {self.share}")
-        if self.route is None and self.key is None:
-            raise ValueError(f"partition {self.name!r}: give a route predicate or a key")
-        if self.route is not None and not callable(self.route):
-            raise TypeError(f"route must be callable, got {self.route!r}")
-        if self.storage is not None:
-            if not isinstance(self.storage, Storage):
-                raise TypeError(f"storage must be a Storage, got {type(self.storage).__name__}")
-            if self.storage.capacity != self.capacity:
-                raise ValueError(
-                    f"storage: capacity {self.storage.capacity} != capacity {self.capacity}"
-                )
-
-    def count(self, batch_size: int) -> int:
-        """Items this partition asks for in a batch of `batch_size`."""
-        if isinstance(self.share, int):
-            return self.share
-        return math.floor(self.share * batch_size + 1e-9)
-
 
 @dataclass(frozen=True)
 class _Plan:
@@ -153,12 +79,13 @@ class PartitionedReplay:
         self._storages = storages
         self._offsets = np.cumsum([0] + [s.capacity for s in storages[:-1]])
         self._ends = self._offsets + [s.capacity for s in storages]
-        main_uniform = type(main.sampler) is UniformSampler  # a subclass keeps its own draw
+        main_uniform = main.sampler.uniform and isinstance(main.sampler, UniformSampler)
         self._uniform = main.sampler if main_uniform else UniformSampler(seed)
         self._own_uniform = not main_uniform
-        # samplers[g] is None where part g is drawn by the shared uniform sampler.
-        self._samplers = [None if main_uniform else main.sampler] + [
-            None if type(p.sampler) is UniformSampler else p.sampler for p in partitions
+        # samplers[g] is None where part g is drawn by the shared uniform sampler (samplers
+        # that declare `uniform`, and partitions without a sampler).
+        self._samplers = [None if main.sampler.uniform else main.sampler] + [
+            None if p.sampler is None or p.sampler.uniform else p.sampler for p in partitions
         ]
         self._known_keys = np.array([main_key, *keys])
         self._sizes = (0,) * len(storages)
@@ -167,6 +94,8 @@ class PartitionedReplay:
         # The most items any cached plan asks of each partition: a plan stays valid while
         # every partition holds at least that many (its counts are then min(wanted, size)).
         self._asked = [0] * len(partitions)
+
+    accepts_rows = False  # every transition is routed: `extend` only
 
     def __len__(self) -> int:
         return sum(self._sizes)
@@ -201,18 +130,18 @@ class PartitionedReplay:
         ``env_mask`` works as in ``ReplayBuffer.add``.
         """
         if key is not None:
-            unknown = ~np.isin(np.asarray(key), self._known_keys)
-            if unknown.any():
-                raise ValueError(
-                    f"key: unknown partition keys {np.unique(np.asarray(key)[unknown]).tolist()},"
-                    f" known: {self._known_keys.tolist()}"
-                )
+            self._check_keys(key)
         transitions = self.main.accumulate(
             obs, action, reward, next_obs, terminated, truncated,
             key=key, flags=flags, env_mask=env_mask,
         )  # fmt: skip
-        if transitions is None:
-            return
+        if transitions is not None:
+            self.extend(transitions)
+
+    def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
+        """Route completed (n-step) transitions to their parts and store them."""
+        if "key" in transitions:
+            self._check_keys(transitions["key"])
         part = self._route(transitions)
         for g, storage in enumerate(self._storages):
             mask = part == g
@@ -225,6 +154,14 @@ class PartitionedReplay:
         sizes = tuple(len(s) for s in self._storages)
         if sizes != self._sizes:
             self._set_sizes(sizes)
+
+    def _check_keys(self, key: Any) -> None:
+        unknown = ~np.isin(np.asarray(key), self._known_keys)
+        if unknown.any():
+            raise ValueError(
+                f"key: unknown partition keys {np.unique(np.asarray(key)[unknown]).tolist()},"
+                f" known: {self._known_keys.tolist()}"
+            )
 
     def _set_sizes(self, sizes: tuple[int, ...]) -> None:
         """New fill levels; drop the cached plans only where a part's count in them changes
@@ -303,6 +240,7 @@ class PartitionedReplay:
             data["next_obs"],
             weights,
             indices,
+            np.searchsorted(self._ends, indices, side="right"),
         )
 
     def _get(self, indices: np.ndarray, segments: tuple[tuple[int, int], ...]) -> dict:

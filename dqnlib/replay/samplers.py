@@ -25,7 +25,15 @@ class Sampler(Protocol):
     `batch_size` slots from [0, size) and return (int64 indices, float32 weights).
     `update_priorities(indices, priorities)`: non-negative priorities (e.g. |td error|) for
     sampled slots; samplers without priorities ignore it.
+
+    Declared capabilities: `uses_priorities` (False: `update_priorities` changes nothing, so
+    learners skip computing priorities); `uniform` (True: every stored slot is equally likely
+    and `on_add` is ignored, so a replay may skip telling it about adds and a
+    `PartitionedReplay` may draw its part in one shared vectorised draw instead of calling it).
     """
+
+    uses_priorities: bool
+    uniform: bool
 
     def on_add(self, indices: np.ndarray) -> None: ...
 
@@ -49,6 +57,9 @@ def make_rng(seed: RandomSource) -> np.random.Generator:
 
 class UniformSampler:
     """Every stored slot equally likely, with replacement; weights are all ones."""
+
+    uses_priorities = False
+    uniform = True
 
     def __init__(self, seed: RandomSource = None) -> None:
         self._rng = make_rng(seed)
@@ -92,6 +103,9 @@ class PrioritizedSampler:
     `fast` extra is installed. Both trees save the same state; their sums round differently,
     so a draw that lands within rounding of a boundary can pick the neighbouring slot.
     """
+
+    uses_priorities = True
+    uniform = False
 
     def __init__(
         self,

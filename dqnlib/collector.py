@@ -1,0 +1,348 @@
+"""Collection apart from learning: a `Collector` steps a vector env with an actor and hands
+completed n-step transitions to a sink (a replay, or anything that takes them)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+from dqnlib.replay.nstep import NStepAccumulator, plain_rows
+from dqnlib.replay.protocol import TransitionSink
+
+
+class Actor(Protocol):
+    """What a collector needs from an agent: actions and the exploration's bookkeeping."""
+
+    def act(
+        self, obs: np.ndarray, step: int, random_env_mask: np.ndarray | None = None
+    ) -> np.ndarray: ...
+
+    def epsilon(self, step: int) -> float: ...
+
+    def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None: ...
+
+
+class NonFiniteError(ValueError):
+    """The environment returned a NaN or infinite reward or observation."""
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """A finished training episode; ``row()`` is its line in episodes.csv (same names)."""
+
+    episode: int
+    step: int
+    episode_return: float
+    length: int
+    epsilon: float
+    random: bool
+    key: Any = None
+    score: float | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def row(self) -> dict[str, Any]:
+        """The CSV row: every field, ``key`` and ``score`` only when set, ``extra`` flattened."""
+        row = {
+            "episode": self.episode,
+            "step": self.step,
+            "episode_return": self.episode_return,
+            "length": self.length,
+            "epsilon": self.epsilon,
+            "random": self.random,
+        }
+        if self.key is not None:
+            row["key"] = self.key
+        if self.score is not None:
+            row["score"] = self.score
+        row.update(self.extra)
+        return row
+
+
+@dataclass
+class StepOutcome:
+    """What one ``Collector.step`` did: env steps kept, episodes finished, rewards kept."""
+
+    kept: int
+    episodes: list[EpisodeRecord]
+    max_abs_reward: float
+    done: np.ndarray
+
+
+def info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> np.ndarray:
+    """One per-env field of a vector env's info dict, ``fill`` where the env did not report it."""
+    if name not in info:
+        return np.full(num_envs, fill)
+    values = np.asarray(info[name])
+    mask = info.get(f"_{name}")
+    if mask is None:
+        return values
+    return np.where(mask, values, fill)
+
+
+def nonfinite_rows(reward: np.ndarray, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-env masks of non-finite rewards and non-finite observations."""
+    bad_reward = ~np.isfinite(reward)
+    if np.issubdtype(next_obs.dtype, np.floating):
+        bad_obs = ~np.isfinite(next_obs).reshape(len(next_obs), -1).all(axis=1)
+    else:
+        bad_obs = np.zeros(len(next_obs), dtype=bool)
+    return bad_reward, bad_obs
+
+
+class Collector:
+    """Steps ``env`` (a vector env that never resets itself) with ``actor`` into ``sink``.
+
+    Owns the episode bookkeeping (returns, lengths, scores, indices for random episodes), the
+    partition key read from each reset's info (``key_info``), per-step flags read from the
+    step info (``flag_infos``), the non-finite checks (``nonfinite``: raise naming the env
+    step and field, or drop the transition and cut the episode) and the n-step accumulator:
+    the sink receives completed n-step transitions (``extend``, or ``add_row`` when it
+    declares ``accepts_rows``). Picklable when the env, actor and sink are, so it can run in
+    another process.
+    """
+
+    def __init__(
+        self,
+        env: gym.vector.VectorEnv,
+        actor: Actor,
+        sink: TransitionSink,
+        *,
+        n_step: int = 1,
+        gamma: float = 0.99,
+        key_info: str | None = None,
+        flag_infos: Sequence[str] = (),
+        score_info: str | None = "raw_reward",
+        nonfinite: Literal["raise", "drop"] = "raise",
+        seed: int | None = 0,
+    ) -> None:
+        if not isinstance(env, gym.vector.VectorEnv):
+            raise TypeError(f"env must be a gymnasium.vector.VectorEnv, got {type(env).__name__}")
+        mode = env.metadata.get("autoreset_mode")
+        if mode != gym.vector.AutoresetMode.DISABLED:
+            raise ValueError(
+                f"env autoreset_mode must be AutoresetMode.DISABLED (the collector resets "
+                f"finished envs itself), got {mode}; build it with dqnlib.envs.make_vec_env"
+            )
+        if nonfinite not in ("raise", "drop"):
+            raise ValueError(f"nonfinite must be 'raise' or 'drop', got {nonfinite!r}")
+        self.env, self.actor, self.sink = env, actor, sink
+        self.num_envs = n = env.num_envs
+        self.accumulator = NStepAccumulator(n, n_step, gamma)
+        self.key_info, self.flag_infos = key_info, tuple(flag_infos)
+        self.score_info, self.nonfinite, self.seed = score_info, nonfinite, seed
+        space = env.single_observation_space
+        self._obs_shape, self._obs_dtype = (n, *space.shape), np.dtype(space.dtype)
+        self._action_shape = (n, *env.single_action_space.shape)
+        self._action_dtype = np.dtype(env.single_action_space.dtype)
+        self.step_count = 0
+        self.episodes = 0
+        self.dropped = 0
+        self.obs: np.ndarray | None = None  # None until the first reset
+        self.keys: np.ndarray | None = None
+        self.pending_reset = np.zeros(n, dtype=bool)
+        self.episode_return = np.zeros(n)
+        self.episode_length = np.zeros(n, dtype=np.int64)
+        self.episode_score = np.zeros(n)
+        self.has_score = False
+        self.episode_index = np.arange(n)
+        self.episodes_started = n
+
+    @property
+    def at_episode_boundary(self) -> bool:
+        """Every env's episode just ended (what an exact checkpoint waits for)."""
+        return bool(self.pending_reset.all())
+
+    def start(self) -> None:
+        """Reset the envs on first use; reset the ones that finished before a save."""
+        if self.obs is None:
+            self.obs, info = self.env.reset(seed=self.seed)
+            self.keys = self._keys(info, np.ones(self.num_envs, dtype=bool))
+        elif self.pending_reset.any():
+            self.reset_finished()
+
+    def step(self, episode_extra: Callable[[], dict[str, Any]] | None = None) -> StepOutcome:
+        """One vector step: act, step the env, hand out transitions, close episodes.
+
+        ``episode_extra()`` (called only when an episode ends) is added to each finished
+        episode's record (the trainer adds the replay's fill levels).
+        Finished envs are reset by ``reset_finished`` (the trainer calls it after its
+        callbacks have seen the step).
+        """
+        random_mask = self.actor.random_env_mask(self.episode_index)
+        actions = self.actor.act(self.obs, self.step_count, random_mask)
+        next_obs, reward, terminated, truncated, info = self.env.step(actions)
+        done = terminated | truncated
+        keep = self._check_finite(reward, next_obs)
+        if keep is not None:  # drop mode: cut those envs' episodes, store the rest
+            done, truncated = done | ~keep, truncated | ~keep
+        step = (self.obs, actions, reward, next_obs, terminated, truncated)
+        self._hand_out(step, info, keep)
+        kept_reward = reward if keep is None else np.where(keep, reward, 0.0)
+        kept = self.num_envs if keep is None else int(keep.sum())
+        self.episode_return += kept_reward
+        self.episode_length += 1 if keep is None else keep
+        if self.score_info is not None and self.score_info in info:
+            self.has_score = True
+            self.episode_score += info_column(info, self.score_info, self.num_envs, 0.0)
+        self.step_count += kept
+        records = []
+        if done.any():
+            records = self._finish(done, random_mask, episode_extra() if episode_extra else {})
+        self.obs, self.pending_reset = next_obs, done
+        return StepOutcome(kept, records, float(np.abs(kept_reward).max()), done)
+
+    def _hand_out(self, step: tuple[Any, ...], info: dict[str, Any], keep: Any) -> None:
+        sink = self.sink
+        if sink.accepts_rows and self.key_info is None and not self.flag_infos and keep is None:
+            rows = plain_rows(
+                self.accumulator, step, self._obs_shape, self._obs_dtype,
+                self._action_shape, self._action_dtype,
+            )  # fmt: skip
+            if rows is not None:
+                for row in rows:
+                    sink.add_row(*row)
+                return
+        flags = {name: info_column(info, name, self.num_envs, False) for name in self.flag_infos}
+        obs, actions, reward, next_obs, terminated, truncated = step
+        if keep is not None:
+            shape = (self.num_envs,) + (1,) * (next_obs.ndim - 1)
+            next_obs = np.where(keep.reshape(shape), next_obs, obs)
+            reward = np.where(keep, reward, 0.0)
+        transitions = self.accumulator.add(
+            obs, actions, np.asarray(reward, dtype=np.float64), next_obs,
+            np.asarray(terminated, dtype=bool), np.asarray(truncated, dtype=bool),
+            key=self.keys, flags=flags or None, env_mask=keep,
+        )  # fmt: skip
+        if transitions is not None:
+            sink.extend(transitions)
+
+    def reset_finished(self) -> None:
+        """Reset the envs whose episode ended on the last step."""
+        mask = self.pending_reset
+        obs, info = self.env.reset(options={"reset_mask": mask})
+        self.obs = obs
+        self.keys = self._keys(info, mask)
+        self.pending_reset = np.zeros(self.num_envs, dtype=bool)
+
+    def _keys(self, info: dict[str, Any], fresh: np.ndarray) -> np.ndarray | None:
+        name = self.key_info
+        if name is None:
+            return None
+        new = info_column(info, name, self.num_envs, None)
+        if None in new[fresh]:
+            raise ValueError(f"key_info: the env's reset info has no {name!r} field to route on")
+        return new if self.keys is None else np.where(fresh, new, self.keys)
+
+    def _check_finite(self, reward: np.ndarray, next_obs: np.ndarray) -> np.ndarray | None:
+        """None when every transition is finite; else raise, or (drop mode) a keep-mask."""
+        bad_reward, bad_obs = nonfinite_rows(reward, next_obs)
+        if not (bad_reward.any() or bad_obs.any()):
+            return None
+        env = int(np.flatnonzero(bad_reward | bad_obs)[0])
+        field_name = "reward" if bad_reward[env] else "observation"
+        if self.nonfinite == "raise":
+            raise NonFiniteError(
+                f"env {env} returned a non-finite {field_name} at env step {self.step_count} "
+                f"(reward {reward[env]!r}); set train.nonfinite='drop' to skip such transitions"
+            )
+        keep = ~(bad_reward | bad_obs)
+        self.dropped += int((~keep).sum())
+        return keep
+
+    def _finish(
+        self, done: np.ndarray, random_mask: np.ndarray | None, extra: dict[str, Any]
+    ) -> list[EpisodeRecord]:
+        records = []
+        epsilon = self.actor.epsilon(self.step_count)
+        for env_index in np.flatnonzero(done):
+            records.append(
+                EpisodeRecord(
+                    episode=self.episodes,
+                    step=self.step_count,
+                    episode_return=float(self.episode_return[env_index]),
+                    length=int(self.episode_length[env_index]),
+                    epsilon=epsilon,
+                    random=bool(random_mask[env_index]) if random_mask is not None else False,
+                    key=None if self.keys is None else self.keys[env_index],
+                    score=float(self.episode_score[env_index]) if self.has_score else None,
+                    extra=extra,
+                )
+            )
+            self.episodes += 1
+            self.episode_return[env_index] = 0.0
+            self.episode_length[env_index] = 0
+            self.episode_score[env_index] = 0.0
+            self.episode_index[env_index] = self.episodes_started
+            self.episodes_started += 1
+        return records
+
+    # ------------------------------------------------------------------ state
+    def _env_rngs(self) -> list[np.random.Generator] | None:
+        envs = getattr(self.env, "envs", None)  # SyncVectorEnv exposes its sub-envs
+        return None if envs is None else [e.unwrapped.np_random for e in envs]
+
+    def state_dict(self) -> dict[str, Any]:
+        """Counters, per-env episode state, the accumulator's windows, the envs' random state."""
+        rngs = self._env_rngs()
+        return {
+            "step_count": self.step_count,
+            "episodes": self.episodes,
+            "dropped": self.dropped,
+            "obs": self.obs,
+            "keys": self.keys,
+            "pending_reset": self.pending_reset,
+            "episode_return": self.episode_return,
+            "episode_length": self.episode_length,
+            "episode_score": self.episode_score,
+            "has_score": self.has_score,
+            "episode_index": self.episode_index,
+            "episodes_started": self.episodes_started,
+            "accumulator": self.accumulator.state_dict(),
+            "env_rngs": None if rngs is None else [r.bit_generator.state for r in rngs],
+        }
+
+    def load_state_dict(self, saved: dict[str, Any]) -> None:
+        """Restore ``state_dict()``; envs are reset on the next ``start()``.
+
+        Envs whose episode was finished at save time continue exactly (their random state is
+        restored before their reset). An env caught mid-episode cannot be restored (the
+        simulator state is not saved): its episode is cut as a truncation and it starts anew.
+        """
+        self.step_count, self.episodes = int(saved["step_count"]), int(saved["episodes"])
+        self.dropped = int(saved["dropped"])
+        self.obs, self.keys = saved["obs"], saved["keys"]
+        self.episode_return = saved["episode_return"]
+        self.episode_length = saved["episode_length"]
+        self.episode_score = saved["episode_score"]
+        self.has_score = bool(saved["has_score"])
+        self.episode_index = saved["episode_index"]
+        self.episodes_started = int(saved["episodes_started"])
+        self.accumulator.load_state_dict(saved["accumulator"])
+        rngs = self._env_rngs()
+        if rngs is not None and saved["env_rngs"] is not None:
+            for rng, state in zip(rngs, saved["env_rngs"], strict=True):
+                rng.bit_generator.state = state
+        pending = np.asarray(saved["pending_reset"], dtype=bool)
+        if not pending.all():
+            self._cut_episodes(~pending)
+        self.pending_reset = np.ones(self.num_envs, dtype=bool)
+
+    def _cut_episodes(self, mask: np.ndarray) -> None:
+        """End the episodes of ``mask``'s envs here as truncations (flushes n-step windows)."""
+        n = self.num_envs
+        flags = {name: np.zeros(n, bool) for name in self.flag_infos}
+        action = np.zeros(self._action_shape, dtype=self._action_dtype)
+        none = np.zeros(n, dtype=bool)
+        transitions = self.accumulator.add(
+            self.obs, action, np.zeros(n), self.obs, none, none,
+            key=self.keys, flags=flags or None, env_mask=none,
+        )  # fmt: skip
+        if transitions is not None:
+            self.sink.extend(transitions)
+        self.episode_return[mask] = 0.0
+        self.episode_length[mask] = 0
+        self.episode_score[mask] = 0.0

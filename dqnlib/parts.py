@@ -1,0 +1,75 @@
+"""The library's own parts, registered by name (what a config's names resolve to)."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import gymnasium as gym
+
+from dqnlib.exploration import EpsilonGreedy, RandomEpisodes
+from dqnlib.losses import LossFn, huber_loss, mse_loss
+from dqnlib.networks import build_q_network
+from dqnlib.registry import build, register
+from dqnlib.replay import PrioritizedSampler, UniformSampler, route_flag, route_terminated
+from dqnlib.schedules import Linear
+from dqnlib.targets import DoubleDQNTarget, DQNTarget
+from dqnlib.update_rule import TDRule
+
+
+def _loss(fn: LossFn, **args: Any) -> LossFn:
+    return functools.partial(fn, **args) if args else fn
+
+
+def td_rule(target: str = "double", loss: str = "huber") -> TDRule:
+    """The TD rule with a registered target rule and loss (each a name)."""
+    return TDRule(build("target", target, {}), build("loss", loss, {}))
+
+
+def prioritized(
+    seed: int,
+    alpha: float = 0.6,
+    beta_start: float = 0.4,
+    beta_end: float = 1.0,
+    beta_steps: int = 100_000,
+    eps: float = 1e-6,
+) -> PrioritizedSampler:
+    """Proportional PER with beta annealed linearly from ``beta_start`` to ``beta_end``."""
+    for name, value in (("beta_start", beta_start), ("beta_end", beta_end)):
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+    if beta_steps < 1:
+        raise ValueError(f"beta_steps must be >= 1, got {beta_steps!r}")
+    return PrioritizedSampler(alpha, Linear(beta_start, beta_end, beta_steps), eps, seed=seed)
+
+
+def epsilon_greedy(
+    seed: int,
+    n_actions: int,
+    eps_start: float = 1.0,
+    eps_end: float = 0.05,
+    eps_steps: int = 10_000,
+    random_episode_every: int | None = None,
+) -> EpsilonGreedy:
+    """epsilon-greedy with a linear decay and optional fully random episodes."""
+    del n_actions  # epsilon-greedy learns the count from the Q-values
+    episodes = RandomEpisodes(random_episode_every) if random_episode_every else None
+    return EpsilonGreedy(Linear(eps_start, eps_end, eps_steps), seed=seed, random_episodes=episodes)
+
+
+def q_network(observation_space: gym.Space, n_actions: int, **args: Any) -> Any:
+    """The built-in torso + head network (``build_q_network``'s keywords as args)."""
+    return build_q_network(observation_space, n_actions, **args)
+
+
+register("network", "q_network", q_network)
+register("rule", "td", td_rule)
+register("target", "dqn", DQNTarget)
+register("target", "double", DoubleDQNTarget)
+register("loss", "huber", functools.partial(_loss, huber_loss))
+register("loss", "mse", functools.partial(_loss, mse_loss))
+register("sampler", "uniform", UniformSampler)
+register("sampler", "prioritized", prioritized)
+register("route", "terminated", lambda: route_terminated)
+register("route", "flag", route_flag)
+register("exploration", "epsilon_greedy", epsilon_greedy)

@@ -1,0 +1,98 @@
+"""Parts by name: ``dqnlib.register(kind, name, factory)`` lets a config and the CLI name them.
+
+A factory is called with the builder's context for its kind (below) and the ``args`` of the
+config's ``{"name": ..., "args": {...}}``:
+
+- ``network``: ``factory(observation_space, n_actions, **args) -> nn.Module``
+- ``rule``: ``factory(**args) -> UpdateRule``
+- ``target``, ``loss``: ``factory(**args)`` -> a target rule / a TD loss function
+- ``sampler``: ``factory(seed=..., **args) -> Sampler``
+- ``route``: ``factory(**args) -> predicate(transitions) -> bool array``
+- ``exploration``: ``factory(seed=..., n_actions=..., **args) -> Exploration``
+- ``callback``: ``factory(**args) -> Callback``
+
+Names resolve only against modules already imported: nothing is imported because a config or
+a model file names it (``dqnlib train --import MODULE`` imports a user's module).
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+from typing import Any
+
+KINDS = ("network", "rule", "target", "loss", "sampler", "route", "exploration", "callback")
+
+_PARTS: dict[str, dict[str, Callable[..., Any]]] = {kind: {} for kind in KINDS}
+
+
+class RegistryError(ValueError):
+    """An unknown kind, an unknown name, or a name registered twice."""
+
+
+def _check_kind(kind: str) -> None:
+    if kind not in _PARTS:
+        raise RegistryError(f"unknown part kind {kind!r} (kinds: {', '.join(KINDS)})")
+
+
+def register(
+    kind: str, name: str, factory: Callable[..., Any] | None = None, *, replace: bool = False
+) -> Any:
+    """Register ``factory`` as ``name`` of ``kind``; without ``factory``, a decorator.
+
+    Registering a taken name raises unless ``replace`` (the same factory again is a no-op).
+    """
+    _check_kind(kind)
+    if not isinstance(name, str) or not name or ":" in name:
+        raise RegistryError(f"a part name must be a non-empty string without ':', got {name!r}")
+
+    def add(fn: Callable[..., Any]) -> Callable[..., Any]:
+        if not callable(fn):
+            raise RegistryError(f"the factory of {kind} {name!r} must be callable, got {fn!r}")
+        known = _PARTS[kind].get(name)
+        if known is not None and known is not fn and not replace:
+            raise RegistryError(
+                f"{kind} {name!r} is already registered (by {origin(known)}); "
+                "pass replace=True to override it"
+            )
+        _PARTS[kind][name] = fn
+        return fn
+
+    return add if factory is None else add(factory)
+
+
+def lookup(kind: str, name: str) -> Callable[..., Any]:
+    """The factory registered as ``name``; an error naming the registered ones otherwise."""
+    _check_kind(kind)
+    factory = _PARTS[kind].get(name)
+    if factory is None:
+        raise RegistryError(
+            f"unknown {kind} {name!r} (registered: {', '.join(sorted(_PARTS[kind])) or 'none'}); "
+            "a part of your own must be registered by a module passed with --import"
+        )
+    return factory
+
+
+def names(kind: str) -> list[str]:
+    """Registered names of ``kind``, sorted."""
+    _check_kind(kind)
+    return sorted(_PARTS[kind])
+
+
+def origin(obj: Any) -> str:
+    """``module.qualname`` of a class or function (of an instance: of its class)."""
+    target = obj if isinstance(obj, type) or inspect.isroutine(obj) else type(obj)
+    return f"{target.__module__}.{target.__qualname__}"
+
+
+def build(kind: str, name: str, args: dict[str, Any], **context: Any) -> Any:
+    """Call the factory of ``name`` with ``context`` and ``args``; a bad argument becomes an
+    error naming the part (TypeError from a wrong keyword, ValueError from a bad value)."""
+    factory = lookup(kind, name)
+    clash = set(args) & set(context)
+    if clash:
+        raise RegistryError(f"{kind} {name!r}: args may not set {sorted(clash)} (given by dqnlib)")
+    try:
+        return factory(**context, **args)
+    except (TypeError, ValueError) as err:
+        raise RegistryError(f"{kind} {name!r} with args {args}: {err}") from None

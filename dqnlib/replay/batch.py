@@ -1,0 +1,39 @@
+"""`Batch`: what a replay's `sample` returns (numpy arrays, leading dim batch_size)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(slots=True)
+class Batch:
+    """A sampled batch; every field has leading dim batch_size.
+
+    discount = gamma^m * (1 - terminated) for the m steps summed in reward; weights are the
+    importance weights (float32, ones for uniform sampling); indices go back to
+    `update_priorities`. partition: the part each row came from (0 = main, i = the i-th
+    partition of a `PartitionedReplay`), None for a replay of one part. action_mask and
+    next_action_mask ([batch, n_actions] bool, True = allowed) are None unless the replay
+    stores masks.
+    """
+
+    obs: np.ndarray
+    action: np.ndarray
+    reward: np.ndarray
+    discount: np.ndarray
+    next_obs: np.ndarray
+    weights: np.ndarray
+    indices: np.ndarray
+    partition: np.ndarray | None = None
+    action_mask: np.ndarray | None = None
+    next_action_mask: np.ndarray | None = None
+
+
+def check_batch_size(batch_size: int) -> None:
+    """batch_size must be an int > 0."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)):
+        raise TypeError(f"batch_size must be an int, got {batch_size!r}")
+    if batch_size <= 0:
+        raise ValueError(f"batch_size must be > 0, got {batch_size}")

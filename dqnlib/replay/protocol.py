@@ -1,0 +1,48 @@
+"""The `Replay` protocol: what the trainer, the agent and a collector need from a replay."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from dqnlib.replay.batch import Batch
+
+
+@runtime_checkable
+class TransitionSink(Protocol):
+    """Where a collector puts completed (already n-step) transitions.
+
+    `extend(transitions)` takes the dict the n-step accumulator emits (obs, action, reward,
+    discount, next_obs, terminated, env_id, episode_start, and optional key and flags).
+    `accepts_rows` declares `add_row(obs, action, reward, discount, next_obs)`, a faster
+    path for one plain transition (no key, no flags) that a single-env collector uses.
+    """
+
+    accepts_rows: bool
+
+    def extend(self, transitions: Mapping[str, np.ndarray]) -> None: ...
+
+
+@runtime_checkable
+class Replay(TransitionSink, Protocol):
+    """A replay memory: a `TransitionSink` that samples batches.
+
+    `uses_priorities` declares whether `update_priorities` changes anything (a learner skips
+    computing priorities when it is False); `fill_levels()` reports transitions held by part.
+    """
+
+    uses_priorities: bool
+
+    def __len__(self) -> int: ...
+
+    def sample(self, batch_size: int, step: int = 0) -> Batch: ...
+
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None: ...
+
+    def fill_levels(self) -> dict[str, int]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...

@@ -1,0 +1,41 @@
+"""What every config section shares: the error type, the check helper and named parts."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration value or key is invalid; the message names the key."""
+
+
+def check(ok: bool, key: str, allowed: str, value: Any) -> None:
+    """Raise ``ConfigError("KEY must be ALLOWED, got VALUE")`` unless ``ok``."""
+    if not ok:
+        raise ConfigError(f"{key} must be {allowed}, got {value!r}")
+
+
+def finite(value: float) -> bool:
+    """``value`` is a finite number (NaN and infinities are refused everywhere in a config)."""
+    return math.isfinite(value)
+
+
+@dataclass
+class PartSpec:
+    """A part chosen by registered name, with the arguments its factory takes.
+
+    In a config it is ``{"name": ..., "args": {...}}``, or a bare string without arguments;
+    ``--set SECTION.FIELD.args.KEY=VALUE`` reaches one argument.
+    """
+
+    name: str
+    args: dict[str, Any] = field(default_factory=dict)
+
+    def validate(self, prefix: str) -> None:
+        check(bool(self.name), f"{prefix}.name", "a registered name", self.name)
+
+    def to_json(self) -> str | dict[str, Any]:
+        """The bare name when there are no arguments, else the full mapping."""
+        return {"name": self.name, "args": dict(self.args)} if self.args else self.name

@@ -1,0 +1,158 @@
+"""The update-rule seam: a rule sees the networks and the whole batch and returns a loss.
+
+The agent keeps what every rule shares (optimizer step, clipping, target sync, counters); a rule
+decides what the loss is. ``TDRule`` is the DQN / Double DQN rule built from the pure target and
+loss functions of ``dqnlib.targets`` and ``dqnlib.losses``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+import torch
+from torch import nn
+
+from dqnlib.losses import LossFn, huber_loss
+from dqnlib.targets import DoubleDQNTarget, TargetRule
+
+
+@dataclass(slots=True)
+class TensorBatch:
+    """A batch as tensors on the learner's device; every tensor has leading dim batch.
+
+    ``discount`` is gamma^m * (1 - terminated); ``weights`` are importance weights or None
+    when every row weighs the same (uniform sampling). ``indices`` and ``partition`` stay on
+    the host (replay slots and the part each row came from, 0 = main). ``action_mask`` and
+    ``next_action_mask`` ([batch, n_actions] bool, True = allowed) are optional fields a rule
+    should honour when present.
+    """
+
+    obs: torch.Tensor
+    action: torch.Tensor
+    reward: torch.Tensor
+    discount: torch.Tensor
+    next_obs: torch.Tensor
+    weights: torch.Tensor | None = None
+    indices: np.ndarray | None = None
+    partition: np.ndarray | None = None
+    action_mask: torch.Tensor | None = None
+    next_action_mask: torch.Tensor | None = None
+    extras: dict[str, torch.Tensor] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.reward)
+
+
+class RuleOutput(NamedTuple):
+    """What one rule call returns.
+
+    ``loss``: the scalar to minimise. ``priorities``: per-row tensor whose absolute value
+    becomes each row's new replay priority (e.g. the TD error), or None. ``stats``: detached
+    scalar tensors (only when asked for; read on the host at the logging interval).
+    """
+
+    loss: torch.Tensor
+    priorities: torch.Tensor | None
+    stats: Mapping[str, torch.Tensor]
+
+
+@runtime_checkable
+class UpdateRule(Protocol):
+    """``rule(online, target, batch, with_stats) -> RuleOutput``.
+
+    ``uses_target``: whether the agent keeps a target network (False: ``target`` is None, as
+    in PQN). ``priorities(online, target, batch)``: per-row priorities without gradients, for
+    an actor that prioritises its own transitions (Ape-X). A rule with random parts draws from
+    torch's generator, which the agent saves in its checkpoints.
+    """
+
+    uses_target: bool
+
+    def __call__(
+        self,
+        online: nn.Module,
+        target: nn.Module | None,
+        batch: TensorBatch,
+        with_stats: bool = False,
+    ) -> RuleOutput: ...
+
+    def priorities(
+        self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
+    ) -> torch.Tensor: ...
+
+
+def masked(q_values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """``q_values`` with disallowed actions (mask False) at -inf; unchanged when mask is None."""
+    if mask is None:
+        return q_values
+    return q_values.masked_fill(~mask, float("-inf"))
+
+
+def taken(q_values: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """Q of the taken action per row: ``q_values[i, action[i]]``, shape [batch]."""
+    return q_values.gather(1, action.long().unsqueeze(1)).squeeze(1)
+
+
+class TDRule:
+    """One-step (or n-step) TD learning: ``loss(Q(s, a), target(r, discount, Q'(s')))``.
+
+    ``target`` is a ``TargetRule`` (``DQNTarget``, ``DoubleDQNTarget``, or any object with the
+    same call) and ``loss`` a TD loss ``(q_taken, target, weights) -> (loss, td_error)``.
+    Disallowed next actions (``batch.next_action_mask``) are never bootstrapped from.
+    """
+
+    uses_target = True
+
+    def __init__(self, target: TargetRule | None = None, loss: LossFn = huber_loss) -> None:
+        self.target = target or DoubleDQNTarget()
+        self.loss = loss
+        if not callable(self.target) or not callable(self.loss):
+            raise TypeError("target and loss must be callable")
+
+    def bootstrap(self, online: nn.Module, target: nn.Module, batch: TensorBatch) -> torch.Tensor:
+        """The detached TD target of every row."""
+        with torch.no_grad():
+            mask = batch.next_action_mask
+            q_next_target = masked(target(batch.next_obs), mask)
+            q_next_online = None
+            if self.target.needs_online_next:
+                q_next_online = masked(online(batch.next_obs), mask)
+            return self.target(batch.reward, batch.discount, q_next_target, q_next_online)
+
+    def __call__(
+        self,
+        online: nn.Module,
+        target: nn.Module | None,
+        batch: TensorBatch,
+        with_stats: bool = False,
+    ) -> RuleOutput:
+        if target is None:
+            raise ValueError("TDRule needs a target network (uses_target is True)")
+        y = self.bootstrap(online, target, batch)
+        q_all = online(batch.obs)
+        loss, td_error = self.loss(taken(q_all, batch.action), y, batch.weights)
+        if not with_stats:
+            return RuleOutput(loss, td_error, {})
+        q_abs = q_all.detach().abs()
+        stats = {
+            "q_mean_abs": q_abs.mean(),
+            "q_max_abs": q_abs.max(),
+            "td_error_mean_abs": td_error.abs().mean(),
+        }
+        return RuleOutput(loss, td_error, stats)
+
+    def priorities(
+        self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
+    ) -> torch.Tensor:
+        if target is None:
+            raise ValueError("TDRule needs a target network (uses_target is True)")
+        with torch.no_grad():
+            y = self.bootstrap(online, target, batch)
+            return (y - taken(online(batch.obs), batch.action)).abs()
+
+    def __repr__(self) -> str:
+        return f"TDRule(target={self.target!r}, loss={getattr(self.loss, '__name__', self.loss)})"
+
