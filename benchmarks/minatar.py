@@ -51,7 +51,7 @@ def run_one(variant: str, seed: int, steps: int, overrides: tuple[str, ...]) -> 
 
     from dqnlib.build import build_trainer
     from dqnlib.callbacks import Callback
-    from dqnlib.cli import resolve_config
+    from dqnlib.presets import resolve_config
     from dqnlib.evaluation import evaluate
     from dqnlib.wrappers import make_minatar_env
 
@@ -60,7 +60,7 @@ def run_one(variant: str, seed: int, steps: int, overrides: tuple[str, ...]) -> 
             self.rows: list[tuple[int, float, float]] = []
 
         def on_episode_end(self, trainer: Any, episode: Any) -> None:
-            self.rows.append((episode.step, float(episode.score), float(episode.ret)))
+            self.rows.append((episode.step, float(episode.score), float(episode.episode_return)))
 
     torch.set_num_threads(1)
     config = resolve_config(

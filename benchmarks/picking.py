@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from dqnlib.build import apply_cpu_settings, build_agent, loop_settings, make_vec_env
+from dqnlib.build import apply_cpu_settings, build_agent, build_collector, make_vec_env
 from dqnlib.callbacks import Callback, crossed
 from dqnlib.config import Config, config_from_dict, merge, parse_override
 from dqnlib.envs import PICK_ID
@@ -150,9 +150,8 @@ def train_seed(
     evaluator = SuccessPerStartMode(
         env_kwargs, eval_every, eval_episodes, config.seed, export_path, csv_path
     )
-    trainer = Trainer(
-        agent, env, loop_settings(config), callbacks=[evaluator], seed=config.seed, progress=False
-    )
+    collector = build_collector(config, env, agent, agent.replay)
+    trainer = Trainer(agent, collector, config.train, callbacks=[evaluator], progress=False)
     start = time.perf_counter()
     trainer.run()
     env.close()

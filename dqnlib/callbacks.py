@@ -217,6 +217,8 @@ class CheckpointCallback(Callback):
         """Write a checkpoint now (the callback's own state included)."""
         self.due_since = None
         self.saved_steps.append(trainer.state.step)
+        if trainer.logger is not None:  # the rows the checkpoint counts are on the disk first
+            trainer.logger.fsync()
         state = trainer.state_dict()
         if self.extra is not None:
             state["extra"] = self.extra()

@@ -10,6 +10,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from dqnlib.faults import fault
 from dqnlib.serialization import dumps, loads
 
 FORMAT_VERSION = 1
@@ -20,7 +21,8 @@ class CheckpointError(RuntimeError):
     """A checkpoint could not be written or no valid checkpoint could be read."""
 
 
-def _fsync_dir(directory: Path) -> None:
+def fsync_dir(directory: Path) -> None:
+    """Force a directory's entries (a rename, a new or deleted file) onto the disk."""
     fd = os.open(directory, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -38,10 +40,64 @@ def atomic_write(path: Path, data: bytes) -> None:
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
-        _fsync_dir(path.parent)
+        fsync_dir(path.parent)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _step_of(path: Path) -> int | None:
+    """The step in a checkpoint file's name; None unless the name is the one ``save`` gives."""
+    digits = path.stem.removeprefix(_PREFIX)
+    if path.stem == digits or not (digits.isascii() and digits.isdigit()):
+        return None
+    step = int(digits)
+    return step if f"{step:012d}" == digits else None
+
+
+def _orphan_temporary(path: Path) -> bool:
+    """Whether ``atomic_write``'s temporary ``path`` is this process's or a dead process's;
+    another live process's file is never touched."""
+    pid = path.name.rpartition(".tmp-")[2]
+    if not pid.isascii() or not pid.isdigit():
+        return False
+    if int(pid) == os.getpid():
+        return True
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False
+
+
+def _read_manifest(path: Path) -> dict[str, Any]:
+    """A checkpoint's manifest, checked for the keys ``load`` needs."""
+    try:
+        text = path.read_bytes()
+    except OSError as err:
+        raise CheckpointError(f"checkpoint manifest {path} is unreadable: {err}") from None
+    if not text:
+        raise CheckpointError(f"checkpoint manifest {path} is empty (0 bytes)")
+    try:
+        manifest = json.loads(text)
+    except ValueError as err:
+        raise CheckpointError(f"checkpoint manifest {path} is not JSON: {err}") from None
+    if not isinstance(manifest, dict):
+        raise CheckpointError(f"checkpoint manifest {path} is not a JSON object")
+    for key, kind in (("step", int), ("bytes", int), ("sha256", str)):
+        value = manifest.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise CheckpointError(f"checkpoint manifest {path} has no valid {key!r}: {value!r}")
+    return manifest
+
+
+def _payload_step(state: Any) -> int | None:
+    """The step a trainer's state dict records (``state["state"]["step"]``), if it has one."""
+    inner = state.get("state") if isinstance(state, dict) else None
+    step = inner.get("step") if isinstance(inner, dict) else None
+    return step if isinstance(step, int) and not isinstance(step, bool) else None
 
 
 class CheckpointManager:
@@ -49,7 +105,9 @@ class CheckpointManager:
 
     Each checkpoint is ``ckpt-<step>.pt`` (tensors and plain data only) beside
     ``ckpt-<step>.json``, a manifest holding the payload's SHA-256, size and step. The manifest
-    is written last, so a checkpoint without one is incomplete and ignored.
+    is written last, so a checkpoint without one is incomplete and ignored. A checkpoint whose
+    name, manifest and payload disagree on the step (a renamed file) is refused. Pruning keeps
+    the last ``keep`` checkpoints and every step in ``protected`` (see ``keep_step``).
     """
 
     def __init__(self, directory: str | Path, keep: int = 3) -> None:
@@ -57,6 +115,7 @@ class CheckpointManager:
             raise ValueError(f"keep must be >= 1, got {keep}")
         self.directory = Path(directory)
         self.keep = keep
+        self.protected: set[int] = set()
 
     def _payload_path(self, step: int) -> Path:
         return self.directory / f"{_PREFIX}{step:012d}.pt"
@@ -65,13 +124,14 @@ class CheckpointManager:
         """Steps of the checkpoints that have a manifest, oldest first."""
         if not self.directory.is_dir():
             return []
-        found = []
-        for manifest in self.directory.glob(f"{_PREFIX}*.json"):
-            try:
-                found.append(int(manifest.stem.removeprefix(_PREFIX)))
-            except ValueError:
-                continue
-        return sorted(found)
+        found = (_step_of(manifest) for manifest in self.directory.glob(f"{_PREFIX}*.json"))
+        return sorted(step for step in found if step is not None)
+
+    def keep_step(self, step: int) -> None:
+        """Protect the checkpoint at ``step`` from pruning (the last healthy one, say)."""
+        if step not in self.steps():
+            raise ValueError(f"no checkpoint at step {step} in {self.directory} to keep")
+        self.protected.add(step)
 
     def save(self, state: dict[str, Any], step: int) -> Path:
         """Write a checkpoint of ``state`` at ``step``; on failure the older ones stay intact."""
@@ -97,29 +157,57 @@ class CheckpointManager:
         return payload_path
 
     def _prune(self) -> None:
-        for step in self.steps()[: -self.keep]:
+        """Delete all but the newest ``keep`` unprotected checkpoints (manifest first: a crash
+        in between leaves an ignored payload), payloads without a manifest older than the
+        newest checkpoint, and the temporary files of this process or of dead ones."""
+        steps = self.steps()
+        unprotected = [step for step in steps if step not in self.protected]
+        for step in unprotected[: -self.keep]:
             path = self._payload_path(step)
             path.with_suffix(".json").unlink(missing_ok=True)
+            fault("checkpoint.prune")
             path.unlink(missing_ok=True)
-        for stale in self.directory.glob(f".{_PREFIX}*.tmp-*"):
-            stale.unlink(missing_ok=True)
+        for payload in self.directory.glob(f"{_PREFIX}*.pt"):
+            step = _step_of(payload)
+            orphan = step is not None and not payload.with_suffix(".json").exists()
+            if orphan and step < steps[-1]:
+                payload.unlink(missing_ok=True)
+        for temporary in self.directory.glob(f".{_PREFIX}*.tmp-*"):
+            if _orphan_temporary(temporary):
+                temporary.unlink(missing_ok=True)
 
     def load(self, step: int) -> dict[str, Any]:
         """Read and verify the checkpoint at ``step``; raise ``CheckpointError`` naming it."""
         path = self._payload_path(step)
+        manifest = _read_manifest(path.with_suffix(".json"))
+        if manifest["step"] != step:
+            raise CheckpointError(
+                f"checkpoint {path} is step {manifest['step']} by its manifest but {step} by "
+                f"its name (a renamed file?)"
+            )
         try:
-            manifest = json.loads(path.with_suffix(".json").read_text())
             data = path.read_bytes()
-        except (OSError, ValueError) as err:
+        except OSError as err:
             raise CheckpointError(f"checkpoint {path} is unreadable: {err}") from None
-        if len(data) != manifest.get("bytes") or (
-            hashlib.sha256(data).hexdigest() != manifest.get("sha256")
-        ):
+        if not data:
+            raise CheckpointError(f"checkpoint {path} is empty (0 bytes)")
+        if len(data) != manifest["bytes"]:
+            raise CheckpointError(
+                f"checkpoint {path} is corrupt or truncated ({len(data)} bytes, its manifest "
+                f"says {manifest['bytes']})"
+            )
+        if hashlib.sha256(data).hexdigest() != manifest["sha256"]:
             raise CheckpointError(f"checkpoint {path} is corrupt or truncated (checksum mismatch)")
         try:
-            return loads(data, source=path)
+            state = loads(data, source=path)
         except ValueError as err:
             raise CheckpointError(str(err)) from None
+        own = _payload_step(state)
+        if own is not None and own != step:
+            raise CheckpointError(
+                f"checkpoint {path} holds the state of step {own}, not {step} (a renamed file?)"
+            )
+        return state
 
     def load_latest(self) -> tuple[dict[str, Any], int]:
         """The newest intact checkpoint and its step; a bad newer one is reported and skipped."""

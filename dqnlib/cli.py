@@ -11,11 +11,15 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from dqnlib.config import Config
 from dqnlib.presets import available_presets, resolve_config
+
+if TYPE_CHECKING:
+    from dqnlib.loop import Trainer
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
@@ -101,11 +105,11 @@ def _new_config(args: argparse.Namespace, imports: list[str]) -> Config:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from dqnlib.build import build_trainer
-    from dqnlib.model_io import save_model
-    from dqnlib.plotting import plot_runs
-    from dqnlib.run_dir import resume_trainer
+    from dqnlib.run_dir import load_config, resume_trainer
+    from dqnlib.run_lock import RunLock
 
     progress = False if args.no_progress else None
+
     imports = import_modules(args.imports or [])
     if args.resume:
         if args.env_id or args.preset or args.config or args.seed is not None or args.set:
@@ -113,23 +117,34 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.run_dir:
             raise CLIError("--resume continues RUN_DIR itself: give no --run-dir")
         run_dir = Path(args.resume)
-        from dqnlib.run_dir import load_config
-
         require_imports(load_config(run_dir), imports, str(run_dir))
-        trainer, step = resume_trainer(run_dir, total_steps=args.steps, progress=progress)
-        print(f"resuming {run_dir} from its checkpoint at env step {step}")
     else:
         config = _new_config(args, imports)
         run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(config, args.preset)
-        trainer = build_trainer(config, run_dir, progress=progress)
-        print(
-            f"training {config.env_id} ({args.preset or 'default'} preset, seed {config.seed}) "
-            f"for {config.train.total_steps} steps -> {run_dir}"
-        )
+        if run_dir.exists() and not run_dir.is_dir():
+            raise CLIError(f"--run-dir {run_dir} is a file, not a directory")
+    with RunLock(run_dir, command=" ".join(sys.argv)):
+        if args.resume:
+            trainer, step = resume_trainer(run_dir, total_steps=args.steps, progress=progress)
+            print(f"resuming {run_dir} from its checkpoint at env step {step}")
+        else:
+            trainer = build_trainer(config, run_dir, progress=progress)
+            print(
+                f"training {config.env_id} ({args.preset or 'default'} preset, seed "
+                f"{config.seed}) for {config.train.total_steps} steps -> {run_dir}"
+            )
+        return _train(trainer, run_dir)
+
+
+def _train(trainer: Trainer, run_dir: Path) -> int:
+    from dqnlib.model_io import save_model
+    from dqnlib.plotting import plot_runs
+
     config = trainer.config
     state = trainer.run()
     space = trainer.env.single_observation_space
-    save_model(trainer.agent.q_network, config, run_dir / "model.pt", space)
+    save_model(trainer.agent.q_network, config, run_dir / "model.pt", space,
+               record={"healthy_update": _restored_update(trainer)})  # fmt: skip
     figure = plot_runs([run_dir], run_dir / "episodes.png") if state.episodes else None
     print(
         f"done: {state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} "
@@ -148,6 +163,25 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"  {'checkpoints':13s} {run_dir / 'checkpoints'}")
     diverged = state.stop_reason is not None and state.stop_reason.startswith("divergence")
     return EXIT_DIVERGED if diverged else 0
+
+
+def _restored_update(trainer: Trainer) -> int | None:
+    """The update whose networks a divergence stop restored (None: the run's last ones)."""
+    from dqnlib.divergence import DivergenceGuard
+
+    for callback in trainer.callbacks:
+        if isinstance(callback, DivergenceGuard) and callback.restored_update is not None:
+            return callback.restored_update
+    return None
+
+
+def cmd_unlock(args: argparse.Namespace) -> int:
+    from dqnlib.run_lock import break_lock
+
+    holder = break_lock(args.run_dir, force=args.force)
+    print(f"removed the lock of {args.run_dir}" + (f" (held by {holder})" if holder else "")
+          if holder is not None else f"{args.run_dir} has no lock")  # fmt: skip
+    return 0
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -286,16 +320,28 @@ def build_parser() -> argparse.ArgumentParser:
     presets.add_argument("env_id", nargs="?", default="CartPole-v1", help="environment id")
     presets.add_argument("--show", metavar="PRESET", help="print the resolved config of a preset")
     presets.set_defaults(func=cmd_presets)
+
+    unlock = sub.add_parser(
+        "unlock",
+        help="remove a run directory's lock left by a process that cannot release it",
+        description="Remove RUN_DIR/.lock. Refused while a live process holds it, unless --force "
+        "(for a lock on a network filesystem whose holder is gone).",
+    )
+    unlock.add_argument("run_dir", help="the run directory")
+    unlock.add_argument("--force", action="store_true", help="remove it even while held")
+    unlock.set_defaults(func=cmd_unlock)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; user errors print one line and return exit code 2 (``DQNLIB_DEBUG=1``
     shows the traceback instead)."""
+    from dqnlib.checkpoint import CheckpointError
+
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except (CLIError, ValueError, OSError) as err:
+    except (CLIError, ValueError, OSError, CheckpointError) as err:
         if os.environ.get("DQNLIB_DEBUG"):
             raise
         message = " ".join(str(err).split()) or type(err).__name__

@@ -86,6 +86,8 @@ class DivergenceGuard(Callback):
         self.events: list[dict[str, Any]] = []
         self._checked: object = None
         self._good: dict[str, Any] | None = None
+        self.restored_update: int | None = None
+        """On a stop: the update whose healthy networks were restored."""
 
     def bound(self, trainer: Trainer) -> float:
         """The |Q| bound now (infinite until a non-zero reward has been seen)."""
@@ -131,9 +133,16 @@ class DivergenceGuard(Callback):
             self.over_bound = 0
             event["action"] = f"rolled back, lr -> {agent.learning_rate:.3g}"
         else:
-            event["action"] = "stopped"
+            if self._good is not None:  # keep the healthy weights, not the diverged ones
+                agent.restore(self._good)
+                self.restored_update = int(self._good["num_updates"])
+            event["action"] = f"stopped; networks of update {self.restored_update} restored"
             state.stop = True
-            state.stop_reason = f"divergence at env step {state.step}: {why}"
+            state.stop_reason = (
+                f"divergence at env step {state.step}: {why}; model.pt and the last checkpoint "
+                f"hold the healthy networks of update {self.restored_update}; to continue, "
+                "lower agent.lr in config.json and run --resume"
+            )
         self.events.append(event)
         trainer.record_event("divergence", **{k: v for k, v in event.items() if k != "step"})
 

@@ -243,6 +243,8 @@ class Trainer:
         self.agent.load_state_dict(saved["agent"])
         self.replay.load_state_dict(saved["replay"])
         self.state = TrainState(**saved["state"])
+        if (self.state.stop_reason or "").startswith("divergence"):  # continue from healthy
+            self.state.stop, self.state.stop_reason = False, None
         for callback, state in zip(self.callbacks, saved["callbacks"], strict=True):
             callback.load_state_dict(state)
         if self.logger is not None and saved["logger"] is not None:

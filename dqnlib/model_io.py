@@ -30,9 +30,19 @@ class ModelFileError(ValueError):
 
 
 def save_model(
-    network: nn.Module, config: Config, path: str | Path, observation_space: gym.spaces.Box
+    network: nn.Module,
+    config: Config,
+    path: str | Path,
+    observation_space: gym.spaces.Box,
+    record: dict[str, Any] | None = None,
 ) -> Path:
-    """Write the network weights, the config and the observation space needed to rebuild it."""
+    """Write the network weights, the config and the observation space needed to rebuild it
+    (plus ``record``: notes about the weights, e.g. the update a divergence stop restored).
+    The file is written atomically: a crash leaves the old one or the whole new one."""
+    import io
+
+    from dqnlib.checkpoint import atomic_write
+
     from dqnlib import __version__
 
     path = Path(path)
@@ -42,8 +52,11 @@ def save_model(
         "observation_shape": list(observation_space.shape),
         "observation_dtype": str(observation_space.dtype),
         "n_actions": int(_n_actions(network, observation_space)),
+        **(record or {}),
     }
-    torch.save({"state_dict": network.state_dict(), "meta": json.dumps(meta)}, path)
+    buffer = io.BytesIO()
+    torch.save({"state_dict": network.state_dict(), "meta": json.dumps(meta)}, buffer)
+    atomic_write(path, buffer.getvalue())
     return path
 
 

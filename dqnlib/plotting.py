@@ -14,12 +14,22 @@ import pandas as pd
 
 
 def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, pd.DataFrame | None]:
-    """``episodes.csv`` and, if present, ``eval.csv`` of a run directory."""
+    """``episodes.csv`` and, if present, ``eval.csv`` of a run directory.
+
+    The return column is ``episode_return``; a run of dqnlib 0.1.0 named it ``return``, which
+    is read under the new name.
+    """
     run_dir = Path(run_dir)
     episodes_path = run_dir / "episodes.csv"
     if not episodes_path.is_file():
         raise FileNotFoundError(f"{run_dir} has no episodes.csv: is it a dqnlib run directory?")
-    episodes = pd.read_csv(episodes_path)
+    try:
+        episodes = pd.read_csv(episodes_path)
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"{episodes_path} is empty") from None
+    episodes = episodes.rename(columns={"return": "episode_return"})
+    if "episode_return" not in episodes.columns:
+        raise ValueError(f"{episodes_path} has no episode_return column")
     eval_path = run_dir / "eval.csv"
     evals = pd.read_csv(eval_path) if eval_path.is_file() and eval_path.stat().st_size else None
     return episodes, evals
@@ -45,21 +55,27 @@ def plot_runs(
 ) -> Path:
     """Plot one run (per-episode score + moving average) or several (mean and min-max band).
 
-    Greedy evaluations are marked at the training episode during which they ran.
+    Greedy evaluations are marked at the training episode during which they ran. Returns the
+    path written: ``out`` with ``.png`` appended when it has no suffix.
     """
     if not run_dirs:
         raise ValueError("plot_runs needs at least one run directory")
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    out = Path(out)
+    if not out.suffix:
+        out = out.with_name(f"{out.name}.png")
     runs = [load_run(d) for d in run_dirs]
     fig, ax = plt.subplots(figsize=(8, 4.5))
     if len(runs) == 1:
         episodes, _ = runs[0]
-        ret = episodes["return"].to_numpy()
+        ret = episodes["episode_return"].to_numpy()
         ax.plot(episodes["episode"], ret, lw=0.8, alpha=0.5, label="score per episode")
         ax.plot(episodes["episode"], moving_average(ret, window), lw=2, label=f"mean of {window}")
     else:
         length = min(len(e) for e, _ in runs)
         stacked = np.stack(
-            [moving_average(e["return"].to_numpy()[:length], window) for e, _ in runs]
+            [moving_average(e["episode_return"].to_numpy()[:length], window) for e, _ in runs]
         )
         x = np.arange(length)
         ax.plot(x, stacked.mean(0), lw=2, label=f"mean over {len(runs)} runs (window {window})")
@@ -75,9 +91,10 @@ def plot_runs(
     ax.set_title(title or ", ".join(Path(d).name for d in run_dirs)[:80])
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+    try:
+        fig.savefig(out, dpi=120)
+    finally:
+        plt.close(fig)
     return out

@@ -11,7 +11,7 @@ from dqnlib.callbacks import Callback, CheckpointCallback
 from dqnlib.checkpoint import CheckpointError, CheckpointManager, atomic_write
 from dqnlib.config import Config, config_from_dict
 from dqnlib.loop import Trainer
-from dqnlib.run_log import RunLogger
+from dqnlib.run_log import RunLogger, check_fresh
 
 
 class RunDirError(ValueError):
@@ -57,6 +57,8 @@ def attach_run_dir(trainer: Trainer, config: Config, run_dir: Path, *, resuming:
             f"run directory {run_dir} already holds a run: resume it with "
             f"`dqnlib train --resume {run_dir}` or choose another --run-dir"
         )
+    if not resuming:
+        check_fresh(run_dir)
     trainer.logger = RunLogger(run_dir)
     if not resuming:
         (run_dir / "config.json").write_text(config.to_json())
@@ -66,7 +68,7 @@ def attach_run_dir(trainer: Trainer, config: Config, run_dir: Path, *, resuming:
             CheckpointCallback(
                 manager,
                 config.checkpoint.every_steps,
-                extra=lambda: {"meta": network_meta(trainer)},
+                extra=lambda: {"meta": network_meta(trainer), "config_lr": config.agent.lr},
             )
         )
 
@@ -115,6 +117,10 @@ def resume_trainer(
         trainer.load_state_dict(state)
     except ValueError as err:
         raise RunDirError(f"checkpoint of {run_dir}: {err}") from None
+    saved_lr = state["extra"].get("config_lr")
+    if saved_lr is not None and saved_lr != config.agent.lr:  # changed in config.json
+        trainer.agent.set_learning_rate(config.agent.lr)
+        trainer.record_event("resume", change=f"agent.lr {saved_lr} -> {config.agent.lr}")
     if total_steps is not None:  # a later plain --resume keeps the new total
         atomic_write(Path(run_dir) / "config.json", trainer.config.to_json().encode())
     return trainer, step
