@@ -51,8 +51,8 @@ def run_one(variant: str, seed: int, steps: int, overrides: tuple[str, ...]) -> 
 
     from dqnlib.build import build_trainer
     from dqnlib.callbacks import Callback
-    from dqnlib.presets import resolve_config
     from dqnlib.evaluation import evaluate
+    from dqnlib.presets import resolve_config
     from dqnlib.wrappers import make_minatar_env
 
     class Episodes(Callback):

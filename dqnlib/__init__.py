@@ -18,6 +18,8 @@ from dqnlib.exploration import (
 )
 from dqnlib.losses import huber_loss, mse_loss
 from dqnlib.networks import DuelingHead, QHead, QNetwork, build_q_network
+from dqnlib.presets import resolve_config
+from dqnlib.registry import register
 from dqnlib.replay import (
     Batch,
     Partition,
@@ -27,8 +29,6 @@ from dqnlib.replay import (
     ReplayBuffer,
     UniformSampler,
 )
-from dqnlib.presets import resolve_config
-from dqnlib.registry import register
 from dqnlib.schedules import Constant, Exponential, Linear, Piecewise
 from dqnlib.target_update import HardUpdate, PolyakUpdate
 from dqnlib.targets import DoubleDQNTarget, DQNTarget, double_dqn_target, dqn_target
@@ -44,25 +44,17 @@ register_envs()
 __all__ = [
     "Batch",
     "Collector",
-    "EpisodeRecord",
-    "Exploration",
-    "LearnResult",
-    "QValues",
-    "Replay",
-    "RuleOutput",
-    "TDRule",
-    "TensorBatch",
-    "UpdateRule",
-    "register",
-    "resolve_config",
     "Constant",
     "DQNAgent",
     "DQNTarget",
     "DoubleDQNTarget",
     "DuelingHead",
+    "EpisodeRecord",
     "EpsilonGreedy",
+    "Exploration",
     "Exponential",
     "HardUpdate",
+    "LearnResult",
     "Linear",
     "Partition",
     "PartitionedReplay",
@@ -71,9 +63,15 @@ __all__ = [
     "PrioritizedSampler",
     "QHead",
     "QNetwork",
+    "QValues",
     "RandomEpisodes",
+    "Replay",
     "ReplayBuffer",
+    "RuleOutput",
+    "TDRule",
+    "TensorBatch",
     "UniformSampler",
+    "UpdateRule",
     "UpdateStats",
     "build_q_network",
     "double_dqn_target",
@@ -82,5 +80,7 @@ __all__ = [
     "greedy",
     "huber_loss",
     "mse_loss",
+    "register",
     "register_envs",
+    "resolve_config",
 ]

@@ -201,7 +201,8 @@ class DQNAgent:
             return LearnResult(output.priorities, None)
         names = list(output.stats)
         values = torch.stack([output.loss.detach(), *output.stats.values()]).tolist()
-        stats = UpdateStats(values[0], self.learning_rate, dict(zip(names, values[1:], strict=True)))
+        rule_stats = dict(zip(names, values[1:], strict=True))
+        stats = UpdateStats(values[0], self.learning_rate, rule_stats)
         return LearnResult(output.priorities, stats)
 
     def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:

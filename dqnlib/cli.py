@@ -82,7 +82,7 @@ def _new_config(args: argparse.Namespace, imports: list[str]) -> Config:
             raise CLIError(f"--config {path}: give the config.json of a run")
         if config.objects:
             parts = ", ".join(f"{k} ({v})" for k, v in config.objects.items())
-            raise CLIError(f"{path} cannot be rerun: it used parts given as Python objects: {parts}")
+            raise CLIError(f"{path} cannot be rerun: it used parts given as objects: {parts}")
         require_imports(config, imports, str(path))
         data = config.to_dict()
         if args.seed is not None:

@@ -28,7 +28,7 @@ def _part_spec(value: Any, key: str) -> PartSpec:
         if not isinstance(args, dict) or not all(isinstance(k, str) for k in args):
             raise ConfigError(f"{key}.args must be a mapping with string keys, got {args!r}")
         return PartSpec(name, dict(args))
-    raise ConfigError(f"{key} must be a name or {{\"name\": ..., \"args\": {{...}}}}, got {value!r}")
+    raise ConfigError(f'{key} must be a name or {{"name": ..., "args": {{...}}}}, got {value!r}')
 
 
 def coerce(value: Any, hint: Any, key: str) -> Any:
@@ -134,9 +134,11 @@ def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
             current = {"name": current, "args": {}}
         if isinstance(value, dict) and isinstance(current, dict):
             named_other = _is_spec(value) and value.get("name") != current.get("name")
-            out[key] = value if named_other or (
-                _is_spec(value) and not _is_spec(current)
-            ) else merge(current, value)
+            out[key] = (
+                value
+                if named_other or (_is_spec(value) and not _is_spec(current))
+                else merge(current, value)
+            )
         else:
             out[key] = value
     return out

@@ -60,7 +60,8 @@ class DivergenceConfig:
 class DivergenceGuard(Callback):
     """Checks each logged update (every ``log_every_updates``) for divergence.
 
-    Diverged: a non-finite loss or parameter, or ``max |Q|`` above
+    Diverged: a non-finite loss or parameter, or ``max |Q|`` (the rule's ``q_max_abs`` stat,
+    when it reports one) above
     ``q_bound(r_max, gamma, margin)`` for ``patience`` checks in a row, where ``r_max`` is
     ``reward_bound`` or else the largest |reward| seen so far. Then ``action="stop"`` ends the
     run with ``state.stop_reason`` saying why; ``"rollback"`` restores the networks and the
@@ -110,12 +111,16 @@ class DivergenceGuard(Callback):
         if not math.isfinite(stats.loss) or not _parameters_finite(agent.q_network):
             self._diverged(trainer, f"non-finite loss ({stats.loss}) or parameters")
             return
+        q_max_abs = stats.values.get("q_max_abs")
+        if q_max_abs is None:  # the rule reports no |Q|: only finiteness is checked
+            self._snapshot(trainer)
+            return
         bound = self.bound(trainer)
-        self.over_bound = self.over_bound + 1 if stats.q_max_abs > bound else 0
+        self.over_bound = self.over_bound + 1 if q_max_abs > bound else 0
         if self.over_bound >= self.patience:
             self._diverged(
                 trainer,
-                f"max |Q| {stats.q_max_abs:.4g} above the bound {bound:.4g} "
+                f"max |Q| {q_max_abs:.4g} above the bound {bound:.4g} "
                 f"(= {self.margin} * r_max / (1 - gamma)) for {self.patience} checks in a row",
             )
         elif self.over_bound == 0:

@@ -175,7 +175,8 @@ class Trainer:
                 collector.reset_finished()
             if self.progress and crossed(previous_step, state.step, 1000):
                 bar.update(state.step - bar.n)
-                bar.set_postfix(episodes=state.episodes, eps=f"{self.agent.epsilon(state.step):.3f}")
+                epsilon = self.agent.epsilon(state.step)
+                bar.set_postfix(episodes=state.episodes, eps=f"{epsilon:.3f}")
         state.train_seconds += time.perf_counter() - clock
         bar.close()
         for callback in self.callbacks:

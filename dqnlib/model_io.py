@@ -41,9 +41,8 @@ def save_model(
     The file is written atomically: a crash leaves the old one or the whole new one."""
     import io
 
-    from dqnlib.checkpoint import atomic_write
-
     from dqnlib import __version__
+    from dqnlib.checkpoint import atomic_write
 
     path = Path(path)
     meta = {

@@ -154,5 +154,4 @@ class TDRule:
             return (y - taken(online(batch.obs), batch.action)).abs()
 
     def __repr__(self) -> str:
-        return f"TDRule(target={self.target!r}, loss={getattr(self.loss, '__name__', self.loss)})"
-
+        return f"TDRule(target={self.target!r}, loss={self.loss!r})"

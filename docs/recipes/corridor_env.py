@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from dqnlib.build import build_trainer
-from dqnlib.cli import resolve_config
+from dqnlib.presets import resolve_config
 
 
 class Corridor(gym.Env):

@@ -1,18 +1,21 @@
 """A custom network: any nn.Module mapping observations to [batch, n_actions] Q-values.
 
-Here a LayerNorm torso with the library's dueling head, wired into an agent and a trainer by
-hand (no config): the replay, exploration and loop are the library's parts.
+Here a LayerNorm torso with the library's dueling head. Registered as a network factory, it is
+named in the config, so the run records it and ``load_model`` (and ``dqnlib eval``) rebuild
+it from model.pt; passed as an object to ``build_trainer`` it trains the same way.
 """
 
-import gymnasium as gym
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import torch
 from torch import nn
 
-from dqnlib import DQNAgent, DuelingHead, EpsilonGreedy, Linear, QNetwork, ReplayBuffer
-from dqnlib.build import make_vec_env
-from dqnlib.evaluation import evaluate
-from dqnlib.loop import LoopSettings, Trainer
+import dqnlib
+from dqnlib import DuelingHead, QNetwork
+from dqnlib.build import build_trainer
+from dqnlib.model_io import load_model, save_model
 
 
 class LayerNormTorso(nn.Module):
@@ -30,24 +33,34 @@ class LayerNormTorso(nn.Module):
         return self.layers(obs.float())
 
 
-torch.set_num_threads(1)  # small networks run fastest on one thread
-torch.manual_seed(0)
-env = make_vec_env("CartPole-v1", num_envs=2)  # the loop needs a vector env without autoreset
-obs_dim, n_actions = env.single_observation_space.shape[0], int(env.single_action_space.n)
-network = QNetwork(LayerNormTorso(obs_dim), DuelingHead(64, n_actions))
+def layernorm_network(observation_space, n_actions: int, hidden: int = 64) -> nn.Module:
+    """A network factory: (observation space, action count, **args) -> module."""
+    torso = LayerNormTorso(observation_space.shape[0], hidden)
+    return QNetwork(torso, DuelingHead(hidden, n_actions))
 
-agent = DQNAgent(
-    network,
-    n_actions,
-    ReplayBuffer(10_000, (obs_dim,), np.float32, num_envs=2, n_step=3, seed=0),
-    optimizer=torch.optim.Adam(network.parameters(), lr=1e-3),
-    exploration=EpsilonGreedy(Linear(1.0, 0.05, 1_000), seed=1),
-    batch_size=32,
-)
-trainer = Trainer(agent, env, LoopSettings(total_steps=1_000, learning_starts=500), seed=0)
+
+dqnlib.register("network", "layernorm", layernorm_network, replace=True)
+
+config = dqnlib.resolve_config(
+    "CartPole-v1", "ddqn", seed=0, steps=1_500,
+    overrides=['network={"name": "layernorm", "args": {"hidden": 32}}', "eval.every_steps=0",
+               "early_stop.threshold=null"],
+)  # fmt: skip
+trainer = build_trainer(config, progress=False)
+network = trainer.agent.q_network
+before = [p.detach().clone() for p in network.parameters()]
 state = trainer.run()
-print(f"{state.step} steps, {state.episodes} episodes, {agent.num_updates} updates")
-assert agent.num_updates == 1_000 - 500 + 1  # one update per env step once learning starts
+changed = [not torch.equal(a, b) for a, b in zip(before, network.parameters(), strict=True)]
+assert all(changed), "every parameter of the custom network trains"
+print(f"{state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} updates")
 
-returns = evaluate(agent.predict, gym.make("CartPole-v1"), episodes=3, seed=0)
-print("greedy returns after 1,000 steps:", returns)
+with tempfile.TemporaryDirectory() as tmp:  # model.pt rebuilds it from the registered name
+    space = trainer.env.single_observation_space
+    path = save_model(network, trainer.config, Path(tmp) / "model.pt", space)
+    loaded, recorded = load_model(path)
+obs = np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32)
+with torch.no_grad():
+    network.eval()
+    assert torch.equal(loaded(torch.as_tensor(obs)), network(torch.as_tensor(obs)))
+assert recorded.network.name == "layernorm" and recorded.network.args == {"hidden": 32}
+print("model.pt reloads the layernorm network:", loaded.torso.__class__.__name__)

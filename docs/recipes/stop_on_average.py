@@ -9,7 +9,7 @@ from collections import deque
 
 from dqnlib.build import build_trainer
 from dqnlib.callbacks import Callback
-from dqnlib.cli import resolve_config
+from dqnlib.presets import resolve_config
 
 
 class StopOnMovingAverage(Callback):
@@ -25,7 +25,7 @@ class StopOnMovingAverage(Callback):
     def on_episode_end(self, trainer, episode) -> None:
         if episode.random:  # fully random episodes say nothing about the policy
             return
-        self.returns.append(episode.ret)
+        self.returns.append(episode.episode_return)
         full = len(self.returns) == self.returns.maxlen
         if full and sum(self.returns) / len(self.returns) >= self.threshold:
             self.stopped_at = trainer.state.step

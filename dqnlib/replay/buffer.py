@@ -13,6 +13,7 @@ from dqnlib.replay.nstep import NStepAccumulator, plain_rows
 from dqnlib.replay.samplers import Sampler, UniformSampler
 from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
 
+
 class ReplayBuffer:
     """Experience replay for vector envs: a storage and a pluggable sampler.
 
@@ -244,4 +245,3 @@ class ReplayBuffer:
         self.storage.load_state_dict(state["storage"])
         self.sampler.load_state_dict(state["sampler"])
         self.accumulator.load_state_dict(state["accumulator"])
-

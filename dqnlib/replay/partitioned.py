@@ -18,6 +18,7 @@ from dqnlib.replay.partition import Partition
 from dqnlib.replay.samplers import UniformSampler
 from dqnlib.replay.storage import BATCH_FIELDS, ArrayStorage, Storage, gather
 
+
 @dataclass(frozen=True)
 class _Plan:
     """How a batch of one size is drawn; valid while no part's count in it changes."""

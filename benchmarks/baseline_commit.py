@@ -1,0 +1,332 @@
+"""The working tree against an old commit of dqnlib, paired in one run of the harness.
+
+    python -m benchmarks.baseline_commit [--commit 36f4641] [--rounds 9] [--updates 500]
+                                         [--fill 10000] [--steps 3000] [--learning-starts 500]
+                                         [--set KEY=VALUE ...] [--set-current KEY=VALUE ...]
+
+Two versions of a package named dqnlib cannot be imported in one process, so each contender
+runs in a persistent child process (`version_worker.py`, started before the rounds, untimed;
+the same one serves its contender in both comparisons) whose ``PYTHONPATH`` is its tree: the
+working tree for ``dqnlib``, a copy of the commit's ``dqnlib/`` (``git archive``, into a
+temporary directory removed afterwards) for ``dqnlib@COMMIT``. Each trial sends one request
+over the pipe and reads back the measurement the child timed, so rounds stay interleaved
+(A B C, A B C, ...). Torch threads are 1 in every child, as the configs set.
+
+- ``baseline_update_throughput``: ``trainer.agent.update()`` calls/s on the CartPole MLP
+  (4-256-256-2, DQN target, batch 64, fused Adam at lr 2.3e-3, clip 10, hard target sync every
+  1,000, uniform replay of 100k filled with ``--fill`` CartPole transitions), the setup of
+  `update_throughput` built through the config, beside that comparison's
+  ``torch-floor-fused-adam-flush`` floor (its own child, the working tree's code).
+- ``baseline_cartpole_env_steps``: env steps/s of ``trainer.run()`` with learning, preset
+  ``dueling-ddqn``, ``--steps`` steps with ``--learning-starts``, evaluation, early stopping and
+  checkpoints off; round r trains seed r in both versions.
+
+Ratios use ``dqnlib`` (the working tree) as the reference. Results:
+benchmarks/results/baseline_commit-COMMIT*.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tarfile
+import tempfile
+from collections.abc import Callable, Sequence
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+from benchmarks.harness import (
+    Comparison,
+    ComparisonResult,
+    Contender,
+    Measurement,
+    Skip,
+    Trial,
+    run_comparison,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+WORKER = Path(__file__).resolve().with_name("version_worker.py")
+DEFAULT_COMMIT = "36f4641"
+FLOOR = "torch-floor-fused-adam-flush"
+UPDATE_PRESET, TRAIN_PRESET = "dqn", "dueling-ddqn"
+QUIET = ("eval.every_steps=0", "early_stop.threshold=null", "checkpoint.every_steps=0")
+
+
+def git(repo: Path, *args: str) -> bytes:
+    """Output of ``git -C repo ARGS``; `Skip` when git is missing or the command fails."""
+    try:
+        done = subprocess.run(["git", "-C", str(repo), *args], capture_output=True, check=False)
+    except OSError as exc:
+        raise Skip(f"git not available: {exc}") from exc
+    if done.returncode != 0:
+        message = done.stderr.decode(errors="replace").strip().splitlines()
+        raise Skip(f"git {' '.join(args)}: {message[-1] if message else done.returncode}")
+    return done.stdout
+
+
+def resolve_commit(commit: str, repo: Path = REPO) -> str:
+    """The full hash of `commit` in `repo`; `Skip` when git or the commit is unavailable."""
+    return git(repo, "rev-parse", "--verify", "--quiet", f"{commit}^{{commit}}").decode().strip()
+
+
+def export_tree(sha: str, dest: Path, repo: Path = REPO) -> Path:
+    """Write the commit's ``dqnlib/`` under `dest` (``git archive``); returns `dest`."""
+    archive = git(repo, "archive", "--format=tar", sha, "dqnlib")
+    with tarfile.open(fileobj=BytesIO(archive)) as tar:
+        if hasattr(tarfile, "data_filter"):
+            tar.extractall(dest, filter="data")
+        else:  # pragma: no cover (Python before 3.11.4)
+            tar.extractall(dest)
+    return dest
+
+
+class VersionWorker:
+    """A child process serving `version_worker.py` requests for the dqnlib under `root`."""
+
+    def __init__(self, root: Path, threads: int, cwd: Path) -> None:
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), *_pythonpath()])}
+        self.root = root
+        self.process = subprocess.Popen(
+            [sys.executable, str(WORKER), "--root", str(root), "--threads", str(threads)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, cwd=cwd, text=True,
+        )  # fmt: skip
+        self.info: dict[str, Any] = {}
+
+    def request(self, op: str, **fields: Any) -> dict[str, Any]:
+        """Send one request, wait for its reply; `RuntimeError` when the child reports one."""
+        assert self.process.stdin is not None and self.process.stdout is not None
+        if self.process.poll() is None:
+            self.process.stdin.write(json.dumps({"op": op, **fields}) + "\n")
+            self.process.stdin.flush()
+        line = self.process.stdout.readline()
+        if not line:
+            raise RuntimeError(f"worker for {self.root} exited (code {self.process.wait()})")
+        reply = json.loads(line)
+        if not reply.pop("ok"):
+            raise RuntimeError(reply["error"])
+        return reply
+
+    def close(self) -> None:
+        """Ask the child to quit; kill it if it does not within 10 s."""
+        try:
+            if self.process.poll() is None and self.process.stdin is not None:
+                self.process.stdin.write('{"op": "quit"}\n')
+                self.process.stdin.close()
+            self.process.wait(timeout=10)
+        except (OSError, subprocess.TimeoutExpired):
+            self.process.kill()
+            self.process.wait()
+
+
+def _pythonpath() -> list[str]:
+    return [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+
+
+class Pool:
+    """One worker per contender name for the whole run (both comparisons), closed together.
+
+    Between comparisons `reset` makes each worker drop what the last one built (the agent,
+    the floor), so a worker serves its contender's trials in each comparison in turn.
+    """
+
+    def __init__(self, threads: int, cwd: Path) -> None:
+        self.threads, self.cwd = threads, cwd
+        self.workers: dict[str, VersionWorker] = {}
+
+    def spawn(self, roots: dict[str, Path]) -> None:
+        """Start a child per contender name now, so they import in parallel (setup is untimed
+        and ends before the first round, so nothing timed overlaps it)."""
+        for name, root in roots.items():
+            if name not in self.workers:
+                self.workers[name] = VersionWorker(root, self.threads, self.cwd)
+
+    def start(self, name: str, root: Path, dqnlib: bool = True) -> VersionWorker:
+        """The worker of contender `name` on `root`, started if needed; a new one must answer
+        ``hello`` (with `dqnlib`, after checking that it imports dqnlib from `root`)."""
+        worker = self.workers.get(name)
+        if worker is not None and worker.root != root:
+            raise ValueError(f"contender {name} on {root}, its worker on {worker.root}")
+        if worker is None:
+            worker = self.workers[name] = VersionWorker(root, self.threads, self.cwd)
+        if not worker.info:
+            worker.info = worker.request("hello", dqnlib=dqnlib)
+        return worker
+
+    def reset(self) -> None:
+        """Have every answering worker drop its agent and floor (between comparisons)."""
+        for worker in self.workers.values():
+            if worker.info and worker.process.poll() is None:
+                worker.request("reset")
+
+    def close(self) -> None:
+        """Close every worker started so far."""
+        for worker in self.workers.values():
+            worker.close()
+        self.workers.clear()
+
+
+def remote(
+    pool: Pool,
+    name: str,
+    root: Path,
+    prepare: dict[str, Any] | None,
+    trial: dict[str, Any],
+    dqnlib: bool = True,
+) -> Callable[[], Trial]:
+    """Contender `name`'s setup: start a worker on `root` and send it `prepare` (untimed); each
+    trial sends `trial` (with ``seed=ROUND`` appended to its overrides when it has any) and
+    returns the reply's numbers as metrics."""
+
+    def setup() -> Trial:
+        worker = pool.start(name, root, dqnlib)
+        if prepare is not None:
+            worker.request(**prepare)
+
+        def run(round_index: int) -> Measurement:
+            request = dict(trial)
+            if "overrides" in request:
+                request["overrides"] = [*request["overrides"], f"seed={round_index}"]
+            reply = worker.request(**request)
+            return Measurement({k: float(v) for k, v in reply.items() if k != "steps"})
+
+        return run
+
+    return setup
+
+
+def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Comparison]:
+    """The update and env-steps comparisons; `trees` maps contender name -> its tree."""
+    fill = args.fill
+    update_set = [
+        "seed=0", "agent.lr=0.0023", "agent.target_update_period=1000",
+        "replay.capacity=100000", "replay.n_step=1",
+        f"train.total_steps={fill}", f"train.learning_starts={fill + 1}", *QUIET,
+    ]  # fmt: skip
+    train_set = [f"train.total_steps={args.steps}", f"train.learning_starts={args.learning_starts}"]
+    train_set += QUIET
+
+    def extra(name: str) -> list[str]:
+        return [*args.set, *(args.set_current if name == "dqnlib" else [])]
+
+    update: list[Contender] = []
+    train: list[Contender] = []
+    for name, tree in trees.items():
+        prepare: dict[str, Any] = {"op": "prepare_update", "preset": UPDATE_PRESET}
+        prepare["overrides"] = [*update_set, *extra(name)]
+        trial = {"op": "update", "updates": args.updates}
+        update.append(Contender(name, remote(pool, name, tree, prepare, trial)))
+        run_request: dict[str, Any] = {"op": "train", "preset": TRAIN_PRESET, "steps": args.steps}
+        run_request["overrides"] = [*train_set, *extra(name)]
+        train.append(Contender(name, remote(pool, name, tree, None, run_request)))
+    floor_prepare = {"op": "prepare_floor", "updates": args.updates}
+    floor = remote(pool, FLOOR, REPO, floor_prepare, {"op": "floor"}, dqnlib=False)
+    update.append(Contender(FLOOR, floor))
+    return [
+        Comparison(
+            "baseline_update_throughput",
+            f"`agent.update()` calls/s, CartPole 4-256-256-2 MLP, batch 64, {args.updates} per "
+            f"trial, replay filled with {fill} CartPole steps; each contender in its own process "
+            f"(torch threads {args.threads}); `{FLOOR}` is update_throughput's fused-Adam floor.",
+            {"updates_per_s": "gradient steps/s"},
+            update,
+            reference="dqnlib",
+        ),
+        Comparison(
+            "baseline_cartpole_env_steps",
+            f"CartPole-v1 env steps/s of `trainer.run()` with learning: preset {TRAIN_PRESET}, "
+            f"{args.steps} steps, learning from step {args.learning_starts}, eval, early stop "
+            "and checkpoints off; round r trains seed r in every contender.",
+            {"env_steps_per_s": "env steps/s"},
+            train,
+            reference="dqnlib",
+        ),
+    ]
+
+
+def run(args: Any) -> list[Path]:
+    """Resolve the commit, run both comparisons and write the result files."""
+    from benchmarks.machine import machine_record
+    from benchmarks.report import write_all
+
+    sha = resolve_commit(args.commit)
+    current_root = Path(args.current_root).resolve()
+    scratch = Path(tempfile.mkdtemp(prefix="dqnlib-baseline-"))
+    trees = {"dqnlib": current_root, f"dqnlib@{sha[:7]}": scratch / "tree"}
+    machine = machine_record()
+    machine.update(torch_threads=args.threads, baseline_commit=sha)
+    machine["working_tree"] = _describe(current_root)
+    results: list[ComparisonResult] = []
+    try:
+        export_tree(sha, scratch / "tree")
+        pool = Pool(args.threads, scratch)
+        pool.spawn({**trees, FLOOR: REPO})
+        try:
+            for comparison in comparisons(pool, trees, args):
+                count = len(comparison.contenders)
+                print(f"{comparison.name}: {count} contenders, {args.rounds} rounds")
+                results.append(run_comparison(comparison, args.rounds))
+                pool.reset()
+        finally:
+            files = {n: w.info.get("dqnlib_file") for n, w in pool.workers.items()}
+            machine["worker_dqnlib"] = files
+            pool.close()
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    tag = args.tag or f"baseline_commit-{sha[:7]}"
+    return write_all(results, machine, Path(args.out), tag, plots=not args.no_plots)
+
+
+def _describe(root: Path) -> dict[str, object]:
+    """HEAD of the tree at `root` and whether it has uncommitted changes (None without git)."""
+    try:
+        head = git(root, "rev-parse", "HEAD").decode().strip()
+        dirty = bool(git(root, "status", "--porcelain", "--untracked-files=no").strip())
+    except Skip:
+        return {"head": None, "dirty": None}
+    return {"head": head, "dirty": dirty}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse the command line and run; exit code 2 on bad arguments, 3 when git cannot help."""
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.baseline_commit",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--commit", default=DEFAULT_COMMIT, help="the baseline commit")
+    parser.add_argument("--rounds", type=int, default=9)
+    parser.add_argument("--updates", type=int, default=500, help="updates per timed trial")
+    parser.add_argument("--fill", type=int, default=10_000, help="replay fill (env steps)")
+    parser.add_argument("--steps", type=int, default=3_000, help="env steps per timed run")
+    parser.add_argument("--learning-starts", type=int, default=500)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads in each child")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="config override for every dqnlib contender")  # fmt: skip
+    parser.add_argument("--set-current", action="append", default=[], metavar="KEY=VALUE",
+                        help="override for the working tree only (a renamed key)")  # fmt: skip
+    parser.add_argument("--current-root", default=str(REPO), help="the tree measured as dqnlib")
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    parser.add_argument("--tag", default=None, help="file name prefix (default from the commit)")
+    parser.add_argument("--no-plots", action="store_true", help="CSV, markdown and machine only")
+    args = parser.parse_args(argv)
+    sizes = (args.rounds, args.updates, args.fill, args.steps, args.threads)
+    if min(sizes) < 1 or not 0 <= args.learning_starts < args.steps:
+        parser.error("sizes must be >= 1 and 0 <= --learning-starts < --steps")
+    try:
+        paths = run(args)
+    except Skip as exc:
+        print(f"cannot run: {exc}", file=sys.stderr)
+        return 3
+    for path in paths:
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
