@@ -32,6 +32,7 @@ from dqnlib.exploration import Exploration
 from dqnlib.loop import Trainer
 from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
+from dqnlib.run_files import attach_run_dir
 from dqnlib.settings import PartSpec
 from dqnlib.target_update import HardUpdate, PolyakUpdate
 from dqnlib.update_rule import UpdateRule
@@ -330,8 +331,6 @@ def build_trainer(
     A ``run_dir`` that already holds a run is refused unless ``resuming``. Applies the
     process-wide CPU settings ``config.torch_threads`` and ``config.flush_denormal``.
     """
-    from dqnlib.run_dir import attach_run_dir
-
     config = copy.deepcopy(config)
     apply_cpu_settings(config)
     if config.device.startswith("cuda") and not torch.cuda.is_available():

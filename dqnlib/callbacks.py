@@ -197,6 +197,7 @@ class CheckpointCallback(Callback):
         self.due_since: int | None = None
         self._last_step = 0
         self.saved_steps: list[int] = []
+        self.saved_at_boundary = False
 
     def on_step(self, trainer: Trainer) -> None:
         step = trainer.state.step
@@ -210,13 +211,28 @@ class CheckpointCallback(Callback):
             self.save(trainer)
 
     def on_training_end(self, trainer: Trainer) -> None:
-        if not self.saved_steps or self.saved_steps[-1] != trainer.state.step:
-            self.save(trainer)
+        """Save the end of the run, unless one env is caught mid-episode after a checkpoint at
+        an episode boundary: that one is kept as the newest, so a ``--resume`` that extends
+        the run replays the steps since it and continues exactly as an uninterrupted run of
+        the new total would (a mid-episode checkpoint would cut the running episode). A run
+        stopped by a callback (e.g. divergence) always saves its end."""
+        if self.saved_steps and self.saved_steps[-1] == trainer.state.step:
+            return
+        collector = trainer.collector
+        if (
+            collector.num_envs == 1
+            and self.saved_at_boundary
+            and not collector.at_episode_boundary
+            and trainer.state.stop_reason is None
+        ):
+            return
+        self.save(trainer)
 
     def save(self, trainer: Trainer) -> None:
         """Write a checkpoint now (the callback's own state included)."""
         self.due_since = None
         self.saved_steps.append(trainer.state.step)
+        self.saved_at_boundary = trainer.collector.at_episode_boundary
         if trainer.logger is not None:  # the rows the checkpoint counts are on the disk first
             trainer.logger.fsync()
         state = trainer.state_dict()
@@ -225,9 +241,14 @@ class CheckpointCallback(Callback):
         self.manager.save(state, trainer.state.step)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"last_step": self._last_step, "saved_steps": list(self.saved_steps)}
+        return {
+            "last_step": self._last_step,
+            "saved_steps": list(self.saved_steps),
+            "saved_at_boundary": self.saved_at_boundary,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self._last_step = int(state["last_step"])
         self.saved_steps = [int(s) for s in state["saved_steps"]]
+        self.saved_at_boundary = bool(state["saved_at_boundary"])
         self.due_since = None

@@ -18,6 +18,10 @@ from dqnlib.divergence import DivergenceConfig
 from dqnlib.loop import TrainConfig
 from dqnlib.settings import ConfigError, PartSpec, check
 
+MAX_SEED = 2**31 - 1
+"""The largest seed: seeds derived from it (+ 1,000,000 for evaluation, + 10,000 per evaluation
+round, + 100 per replay part) must fit the 32-bit seeds some environments take."""
+
 __all__ = [
     "AgentConfig",
     "CheckpointConfig",
@@ -135,6 +139,8 @@ class ReplayConfig:
         check(self.batch_size > 0, f"{prefix}.batch_size", "> 0", self.batch_size)
         check(self.n_step >= 1, f"{prefix}.n_step", ">= 1", self.n_step)
         self.sampler.validate(f"{prefix}.sampler")
+        check(self.batch_size <= self.capacity, f"{prefix}.batch_size",
+              f"<= {prefix}.capacity ({self.capacity})", self.batch_size)  # fmt: skip
         names = [p.name for p in self.partitions]
         check(len(set(names)) == len(names), f"{prefix}.partitions", "uniquely named", names)
         for i, part in enumerate(self.partitions):
@@ -295,6 +301,8 @@ class Config:
     def validate(self) -> Config:
         """Check every field; raise ``ConfigError`` naming the first bad one."""
         check(bool(self.env_id), "env_id", "a non-empty environment id", self.env_id)
+        allowed = f"in [0, {MAX_SEED}] (the seeds derived from it, e.g. + 1,000,000 for evaluation)"
+        check(0 <= self.seed <= MAX_SEED, "seed", allowed, self.seed)
         threads = self.torch_threads
         check(threads is None or threads >= 1, "torch_threads", ">= 1 or null", threads)
         for f in dataclasses.fields(self):

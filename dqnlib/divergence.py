@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
+import numpy as np
 import torch
 
 from dqnlib.callbacks import Callback
@@ -27,6 +29,41 @@ def _parameters_finite(module: torch.nn.Module) -> bool:
     return bool(torch.isfinite(torch.stack(norms)).all())
 
 
+class RewardScale:
+    """A robust scale of the rewards: the ``quantile`` of the non-zero per-step largest
+    |reward| over the last ``window`` such steps, so one absurd reward cannot switch the
+    guard off. A reward above ``outlier_factor`` times the scale is an outlier."""
+
+    def __init__(self, window: int = 10_000, quantile: float = 0.99, outlier_factor: float = 100.0):
+        self.values = np.zeros(window)
+        self.count = 0
+        self.quantile, self.outlier_factor = quantile, outlier_factor
+        self.current = 0.0
+
+    def add(self, value: float) -> bool:
+        """Record one step's largest |reward|; True when it is an outlier (with >= 100 seen)."""
+        if value <= 0.0:
+            return False
+        outlier = self.count >= 100 and value > self.outlier_factor * self.current > 0.0
+        self.values[self.count % len(self.values)] = value
+        self.count += 1
+        if self.count <= 100 or self.count % 1_000 == 0:
+            self.current = self.scale()
+        return outlier
+
+    def scale(self) -> float:
+        """The scale now (0 before any non-zero reward)."""
+        n = min(self.count, len(self.values))
+        return float(np.quantile(self.values[:n], self.quantile)) if n else 0.0
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"values": self.values.copy(), "count": self.count, "current": self.current}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.values = np.asarray(state["values"], dtype=np.float64).copy()
+        self.count, self.current = int(state["count"]), float(state["current"])
+
+
 @dataclass
 class DivergenceConfig:
     """The divergence guard: non-finite values, or |Q| beyond margin * r_max / (1 - gamma)."""
@@ -36,7 +73,9 @@ class DivergenceConfig:
     margin: float = 2.0
     """|Q| bound = margin * r_max / (1 - gamma)."""
     reward_bound: float | None = None
-    """r_max; null: the largest |reward| seen so far."""
+    """r_max; null: a robust scale of the rewards seen (the 0.99 quantile of the non-zero
+    per-step largest |reward| over the last 10,000 such steps; outliers 100x above it are
+    reported in events.csv)."""
     patience: int = 3
     """Consecutive logged updates over the bound that count as divergence."""
     lr_factor: float = 0.5
@@ -89,10 +128,17 @@ class DivergenceGuard(Callback):
         self._good: dict[str, Any] | None = None
         self.restored_update: int | None = None
         """On a stop: the update whose healthy networks were restored."""
+        self.rewards = RewardScale()
+        if gamma >= 1.0:
+            warnings.warn(
+                "agent.gamma is 1.0: returns have no bound r_max / (1 - gamma), so the "
+                "divergence guard checks only for non-finite values",
+                stacklevel=2,
+            )
 
     def bound(self, trainer: Trainer) -> float:
         """The |Q| bound now (infinite until a non-zero reward has been seen)."""
-        r_max = self.reward_bound or trainer.state.max_abs_reward
+        r_max = self.reward_bound or self.rewards.scale()
         return q_bound(r_max, self.gamma, self.margin) if r_max > 0 else math.inf
 
     def _snapshot(self, trainer: Trainer) -> None:
@@ -103,6 +149,9 @@ class DivergenceGuard(Callback):
             self._snapshot(trainer)
 
     def on_step(self, trainer: Trainer) -> None:
+        reward = trainer.last_max_abs_reward
+        if self.rewards.add(reward):
+            trainer.record_event("outlier_reward", reward=reward, scale=self.rewards.current)
         stats = trainer.last_stats
         if stats is None or stats is self._checked:
             return
@@ -152,8 +201,13 @@ class DivergenceGuard(Callback):
         trainer.record_event("divergence", **{k: v for k, v in event.items() if k != "step"})
 
     def state_dict(self) -> dict[str, Any]:
-        return {"over_bound": self.over_bound, "rollbacks": self.rollbacks}
+        return {
+            "over_bound": self.over_bound,
+            "rollbacks": self.rollbacks,
+            "rewards": self.rewards.state_dict(),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.over_bound = int(state["over_bound"])
         self.rollbacks = int(state["rollbacks"])
+        self.rewards.load_state_dict(state["rewards"])

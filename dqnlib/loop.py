@@ -115,6 +115,8 @@ class Trainer:
         self.state = TrainState(next_update_step=max(settings.learning_starts, 1))
         self.last_stats: UpdateStats | None = None
         """Stats of the latest logged update (every ``log_every_updates``), for callbacks."""
+        self.last_max_abs_reward = 0.0
+        """The largest |reward| of the latest vector step (kept transitions only)."""
         self.config: Any = None
         """The resolved ``Config`` when built by ``dqnlib.build.build_trainer`` (else None)."""
 
@@ -163,6 +165,7 @@ class Trainer:
             state.step = collector.step_count
             state.dropped = collector.dropped
             state.max_abs_reward = max(state.max_abs_reward, outcome.max_abs_reward)
+            self.last_max_abs_reward = outcome.max_abs_reward
             for record in outcome.episodes:
                 self._episode_end(record)
             if state.learning:

@@ -63,8 +63,12 @@ def loads(data: bytes, source: str | Path = "<bytes>") -> Any:
     try:
         payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many kinds of errors for a bad file
+        lines = str(err).strip().splitlines()
+        reason = lines[0] if lines else type(err).__name__
+        if "weights_only" in str(err) or "Weights only" in reason:
+            reason = "it holds Python objects, which dqnlib never unpickles"
         raise ValueError(
             f"{source}: refused to load (not a dqnlib state file, corrupt, or holding objects "
-            f"that would need unpickling): {str(err).splitlines()[0]}"
+            f"that would need unpickling): {reason}"
         ) from None
     return from_safe(payload)

@@ -1,0 +1,72 @@
+"""The files around a run: its directory's logger, config.json and checkpoints, and the
+record a checkpoint keeps of the network it belongs to."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from dqnlib.callbacks import CheckpointCallback
+from dqnlib.checkpoint import CheckpointManager
+from dqnlib.config import Config
+from dqnlib.loop import Trainer
+from dqnlib.run_log import RunLogger, check_fresh
+
+
+class RunDirError(ValueError):
+    """A run directory is missing, already used, or holds no usable checkpoint."""
+
+
+def network_meta(trainer: Trainer) -> dict[str, Any]:
+    """What a checkpoint must agree on with the trainer that loads it."""
+    space = trainer.env.single_observation_space
+    return {
+        "env_id": trainer.env.spec.id if trainer.env.spec else None,
+        "observation_shape": list(space.shape),
+        "observation_dtype": str(space.dtype),
+        "n_actions": trainer.agent.n_actions,
+        "parameters": {k: list(v.shape) for k, v in trainer.agent.q_network.state_dict().items()},
+    }
+
+
+def check_compatible(saved: dict[str, Any], trainer: Trainer, source: str) -> None:
+    """Raise ``RunDirError`` naming the first difference between a checkpoint and ``trainer``."""
+    current = network_meta(trainer)
+    for key in ("observation_shape", "observation_dtype", "n_actions"):
+        if saved[key] != current[key]:
+            raise RunDirError(f"{source}: {key} is {saved[key]} there but {current[key]} here")
+    ours, theirs = current["parameters"], saved["parameters"]
+    for name in sorted(set(ours) | set(theirs)):
+        if ours.get(name) != theirs.get(name):
+            raise RunDirError(
+                f"{source}: network parameter {name} has shape {theirs.get(name)} there "
+                f"but {ours.get(name)} here (a different network architecture)"
+            )
+
+
+def attach_run_dir(trainer: Trainer, config: Config, run_dir: Path, *, resuming: bool) -> None:
+    """Give ``trainer`` its logger and checkpoints in ``run_dir`` and write config.json.
+
+    A directory that already holds a run is refused unless ``resuming``.
+    """
+    if run_dir.exists() and not run_dir.is_dir():
+        raise RunDirError(f"--run-dir {run_dir} is a file, not a directory")
+    if not resuming and (run_dir / "config.json").exists():
+        raise RunDirError(
+            f"run directory {run_dir} already holds a run: resume it with "
+            f"`dqnlib train --resume {run_dir}` or choose another --run-dir"
+        )
+    if not resuming:
+        check_fresh(run_dir)
+    trainer.logger = RunLogger(run_dir)
+    if not resuming:
+        (run_dir / "config.json").write_text(config.to_json())
+    if config.checkpoint.every_steps > 0:
+        manager = CheckpointManager(run_dir / "checkpoints", config.checkpoint.keep)
+        trainer.callbacks.append(
+            CheckpointCallback(
+                manager,
+                config.checkpoint.every_steps,
+                extra=lambda: {"meta": network_meta(trainer), "config": trainer.config.to_dict()},
+            )
+        )
