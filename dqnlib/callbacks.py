@@ -12,6 +12,7 @@ import numpy as np
 
 from dqnlib.checkpoint import CheckpointManager
 from dqnlib.evaluation import evaluate
+from dqnlib.settings import check
 
 if TYPE_CHECKING:
     from dqnlib.collector import EpisodeRecord
@@ -121,6 +122,27 @@ class EvalCallback(Callback):
         self.history = [EvalResult(int(s), tuple(r), float(t)) for s, r, t in state["history"]]
 
 
+@dataclass
+class EarlyStopConfig:
+    """The thesis' optimal policy extraction: stop once a score is reached K times in a row."""
+
+    threshold: float | None = None
+    """Score to reach; None disables early stopping."""
+    times_in_a_row: int = 5
+    """How many consecutive scores >= threshold trigger it."""
+    source: Literal["train", "eval"] = "train"
+    """Count training episode returns or greedy evaluation means."""
+    action: Literal["stop", "freeze"] = "stop"
+    """``stop`` ends training; ``freeze`` stops learning but keeps acting (and evaluating)."""
+
+    def validate(self, prefix: str = "early_stop") -> None:
+        check(self.times_in_a_row >= 1, f"{prefix}.times_in_a_row", ">= 1", self.times_in_a_row)
+        check(self.source in ("train", "eval"), f"{prefix}.source", "'train' or 'eval'",
+              self.source)  # fmt: skip
+        check(self.action in ("stop", "freeze"), f"{prefix}.action", "'stop' or 'freeze'",
+              self.action)  # fmt: skip
+
+
 class EarlyStopping(Callback):
     """The thesis' optimal policy extraction: act once a score is reached K times in a row.
 
@@ -136,12 +158,7 @@ class EarlyStopping(Callback):
         source: Literal["train", "eval"] = "train",
         action: Literal["stop", "freeze"] = "stop",
     ) -> None:
-        if times_in_a_row < 1:
-            raise ValueError(f"times_in_a_row must be >= 1, got {times_in_a_row}")
-        if source not in ("train", "eval"):
-            raise ValueError(f"source must be 'train' or 'eval', got {source!r}")
-        if action not in ("stop", "freeze"):
-            raise ValueError(f"action must be 'stop' or 'freeze', got {action!r}")
+        EarlyStopConfig(threshold, times_in_a_row, source, action).validate("early stopping")
         self.threshold = threshold
         self.times_in_a_row = times_in_a_row
         self.source = source

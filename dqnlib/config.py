@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from dqnlib.callbacks import EarlyStopConfig
 from dqnlib.config_parse import from_dict, merge, migrate, parse_override
 from dqnlib.divergence import DivergenceConfig
 from dqnlib.loop import TrainConfig
@@ -223,23 +224,6 @@ class EvalConfig:
     def validate(self, prefix: str = "eval") -> None:
         check(self.every_steps >= 0, f"{prefix}.every_steps", ">= 0", self.every_steps)
         check(self.episodes >= 1, f"{prefix}.episodes", ">= 1", self.episodes)
-
-
-@dataclass
-class EarlyStopConfig:
-    """The thesis' optimal policy extraction: stop once a score is reached K times in a row."""
-
-    threshold: float | None = None
-    """Score to reach; None disables early stopping."""
-    times_in_a_row: int = 5
-    """How many consecutive scores >= threshold trigger it."""
-    source: Literal["train", "eval"] = "train"
-    """Count training episode returns or greedy evaluation means."""
-    action: Literal["stop", "freeze"] = "stop"
-    """``stop`` ends training; ``freeze`` stops learning but keeps acting (and evaluating)."""
-
-    def validate(self, prefix: str = "early_stop") -> None:
-        check(self.times_in_a_row >= 1, f"{prefix}.times_in_a_row", ">= 1", self.times_in_a_row)
 
 
 @dataclass

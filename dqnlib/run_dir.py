@@ -10,9 +10,10 @@ from typing import Any
 from dqnlib.build import build_trainer
 from dqnlib.callbacks import Callback
 from dqnlib.checkpoint import CheckpointError, CheckpointManager, atomic_write
-from dqnlib.config import Config, config_from_dict
+from dqnlib.config import Config, ConfigError, config_from_dict
 from dqnlib.loop import Trainer
 from dqnlib.run_files import RunDirError, check_compatible
+from dqnlib.settings import read_json_object
 
 __all__ = ["RunDirError", "check_compatible", "load_config", "resume_trainer"]
 
@@ -23,11 +24,9 @@ def load_config(run_dir: str | Path) -> Config:
     if not path.is_file():
         raise RunDirError(f"{run_dir} is not a dqnlib run directory (no config.json)")
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        raise RunDirError(f"{path} is unreadable: {err}") from None
-    if not isinstance(data, dict):
-        raise RunDirError(f"{path} must hold a JSON object, got {type(data).__name__}")
+        data = read_json_object(path, "config")
+    except ConfigError as err:
+        raise RunDirError(str(err)) from None
     return config_from_dict(data)
 
 

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 
@@ -39,3 +41,15 @@ class PartSpec:
     def to_json(self) -> str | dict[str, Any]:
         """The bare name when there are no arguments, else the full mapping."""
         return {"name": self.name, "args": dict(self.args)} if self.args else self.name
+
+
+def read_json_object(path: Path, what: str) -> dict[str, Any]:
+    """The JSON object in ``path``; ``ConfigError`` naming ``what`` when it is unreadable,
+    not JSON, or not an object."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise ConfigError(f"{what} {path} is unreadable: {err}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{what} {path} must hold a JSON object, got {type(data).__name__}")
+    return data

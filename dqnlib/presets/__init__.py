@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from dqnlib.config import Config, ConfigError, config_from_dict, merge, parse_override
+from dqnlib.settings import read_json_object
 
 GENERIC = "generic"
 
@@ -58,13 +59,7 @@ def preset_overrides(env_id: str, preset: str) -> dict[str, Any]:
 
 def preset_file(path: str | Path) -> dict[str, Any]:
     """A preset from a JSON file: one partial config (keys starting with ``_`` are notes)."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        raise ConfigError(f"preset file {path} is unreadable: {err}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"preset file {path} must hold a JSON object (a partial config)")
+    data = read_json_object(Path(path), "preset file")
     return {k: v for k, v in data.items() if not k.startswith("_")}
 
 

@@ -27,28 +27,43 @@ class _Plan:
     offsets: np.ndarray  # per uniform item: block row of its part's slot 0
     others: tuple[tuple[int, int], ...]  # (part, count) drawn by the part's own sampler
     segments: tuple[tuple[int, int], ...]  # (part, count) in batch order, counts > 0
+    partition: np.ndarray  # per batch row: its part (copied into every Batch)
 
 
 class PartitionedReplay:
     """Main memory plus partitions, with the `ReplayBuffer` add/sample API.
 
-    `main` (an empty `ReplayBuffer`) supplies the input checks, the n-step accumulator (run
-    once, before routing) and the main sampler; this object takes it over: add through it, not
-    through main. Storage: when main's storage is an `ArrayStorage` and no partition brings its
-    own, all parts live in one array block (one gather per field per batch) and main's storage
-    is replaced by its part of the block; otherwise every part keeps its own storage (main's,
-    and each `Partition.storage`, e.g. `FrameStorage`s for stacked frames) and a batch costs
-    one `get` per part it draws from.
+    `main` (an empty `ReplayBuffer`) is read, never changed: it gives main's settings
+    (capacity, observation and action shape and dtype, num_envs, n_step, gamma) and main's
+    sampler, which this memory then drives (`on_add`, draws, priorities, its state). This
+    object composes its own parts:
+
+    - Input stage: `add` checks a vector step as `ReplayBuffer.add` does and runs its own
+      n-step accumulator with main's settings, once, before routing (main's accumulator is
+      not used). `extend` takes transitions already n-step (from a `Collector`).
+    - Storages, main's first: when main's storage is an `ArrayStorage` and no partition
+      brings its own, all parts live in one new array block (one gather per field per batch)
+      of `main.capacity + sum(partition capacities)` rows; main's own storage is then left
+      unused and empty (`len(main)` stays 0), and its arrays, zeros never written, hold no
+      resident memory (they are only reserved address space), so the memory used is the
+      block's written rows. Otherwise every part keeps a storage of its own: main's storage
+      (which then holds main's part, so `len(main)` counts it) and each `Partition.storage`
+      (e.g. `FrameStorage`s for stacked frames), or a new `ArrayStorage` like main's for a
+      partition without one; a batch then costs one `get` per part it draws from.
+    - Samplers: main's sampler and each partition's; those that declare `uniform` (and
+      partitions without a sampler) are drawn together in one vectorised draw, from main's
+      sampler when it is a `UniformSampler`, else from a generator seeded by `seed`.
+
     Each batch holds `share` items from each partition and the rest from main; a partition
     holding fewer than its share gives what it has and main makes up the shortfall. While
     main is still empty, its part of the batch is drawn from the partitions that hold data,
     split in proportion to how many transitions each holds (largest remainders, ties to the
     earlier partition), as if drawn uniformly from their union; only a memory that is empty
-    everywhere cannot be sampled.
-    Batch.indices are global rows (part offset + local slot, offsets the running sum of the
-    capacities), so `update_priorities` reaches the right part. Per-env keys must be
-    `main_key` or a partition key. Importance weights are each part's own (ones for uniform
-    parts).
+    everywhere cannot be sampled. `Batch.partition` says each row's part (0 = main, i = the
+    i-th partition). Batch.indices are global rows (part offset + local slot, offsets the
+    running sum of the capacities), so `update_priorities` reaches the right part. Per-env
+    keys must be `main_key` or a partition key. Importance weights are each part's own (ones
+    for uniform parts).
     """
 
     def __init__(
@@ -76,7 +91,14 @@ class PartitionedReplay:
         if fraction > 1.0:
             raise ValueError(f"share: fractional shares sum to {fraction} > 1")
         self.main, self.partitions = main, partitions
-        self._block, storages = _part_storages(main, partitions)
+        # The input stage: a one-slot buffer with main's settings that never stores; only its
+        # `accumulate` (main's input checks, a fresh n-step accumulator) is used.
+        self._inlet = ReplayBuffer(
+            1, main.observation_shape, main.observation_dtype, num_envs=main.num_envs,
+            n_step=main.accumulator.n_step, gamma=main.accumulator.gamma,
+            action_shape=main.action_shape, action_dtype=main.action_dtype, seed=0,
+        )  # fmt: skip
+        self._block, storages = _compose_storages(main, partitions)
         self._storages = storages
         self._offsets = np.cumsum([0] + [s.capacity for s in storages[:-1]])
         self._ends = self._offsets + [s.capacity for s in storages]
@@ -132,7 +154,7 @@ class PartitionedReplay:
         """
         if key is not None:
             self._check_keys(key)
-        transitions = self.main.accumulate(
+        transitions = self._inlet.accumulate(
             obs, action, reward, next_obs, terminated, truncated,
             key=key, flags=flags, env_mask=env_mask,
         )  # fmt: skip
@@ -206,11 +228,15 @@ class PartitionedReplay:
         others = tuple(
             (g, counts[g]) for g, s in enumerate(self._samplers) if s is not None and counts[g]
         )
+        segments = tuple((g, counts[g]) for g in uniform if counts[g]) + others
         return _Plan(
             parts=np.repeat(np.array(uniform, dtype=np.int64), [counts[g] for g in uniform]),
             offsets=np.repeat(self._offsets[uniform], [counts[g] for g in uniform]),
             others=others,
-            segments=tuple((g, counts[g]) for g in uniform if counts[g]) + others,
+            segments=segments,
+            partition=np.repeat([g for g, _ in segments], [c for _, c in segments]).astype(
+                np.int64
+            ),
         )
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
@@ -241,7 +267,7 @@ class PartitionedReplay:
             data["next_obs"],
             weights,
             indices,
-            np.searchsorted(self._ends, indices, side="right"),
+            plan.partition.copy(),  # a copy: a caller may keep or change a batch's arrays
         )
 
     def _get(self, indices: np.ndarray, segments: tuple[tuple[int, int], ...]) -> dict:
@@ -270,9 +296,15 @@ class PartitionedReplay:
                 sampler.update_priorities(indices[mask] - self._offsets[g], np.abs(td_errors[mask]))
 
     def state_dict(self) -> dict[str, Any]:
-        """Main buffer, each partition's storage and sampler, the shared uniform sampler."""
+        """Main's part (storage, sampler, the input stage's pending n-step windows, under
+        "main" in a `ReplayBuffer.state_dict` layout), each partition's storage and sampler,
+        the shared uniform sampler when it is this memory's own."""
         return {
-            "main": self.main.state_dict(),
+            "main": {
+                "storage": self._storages[0].state_dict(),
+                "sampler": self.main.sampler.state_dict(),
+                "accumulator": self._inlet.accumulator.state_dict(),
+            },
             "partitions": [
                 {
                     "storage": storage.state_dict(),
@@ -289,7 +321,10 @@ class PartitionedReplay:
             raise ValueError(
                 f"state: {len(state['partitions'])} partitions saved, not {len(self.partitions)}"
             )
-        self.main.load_state_dict(state["main"])
+        main = state["main"]
+        self._storages[0].load_state_dict(main["storage"])
+        self.main.sampler.load_state_dict(main["sampler"])
+        self._inlet.accumulator.load_state_dict(main["accumulator"])
         for storage, sampler, saved in zip(
             self._storages[1:], self._samplers[1:], state["partitions"], strict=True
         ):
@@ -314,20 +349,25 @@ def _apportion(count: int, sizes: Sequence[int]) -> list[int]:
     return shares
 
 
-def _part_storages(
+def _compose_storages(
     main: ReplayBuffer, partitions: Sequence[Partition]
 ) -> tuple[dict[str, np.ndarray] | None, list[Storage]]:
-    """The storage of every part (main first), and their shared array block if they have one."""
+    """The storage of every part (main first), and their shared array block if they have one.
+
+    `main` is only read: with an `ArrayStorage` in main and no partition storage, a new block
+    holds every part (main's storage stays unused); otherwise main's storage is main's part.
+    """
+    settings = {
+        "observation_shape": main.observation_shape,
+        "observation_dtype": main.observation_dtype,
+        "action_shape": main.action_shape,
+        "action_dtype": main.action_dtype,
+    }
     first = main.storage
     if isinstance(first, ArrayStorage) and all(p.storage is None for p in partitions):
         block, storages = ArrayStorage.split(
-            [main.capacity] + [p.capacity for p in partitions],
-            first.observation_shape,
-            first.observation_dtype,
-            action_shape=first.action_shape,
-            action_dtype=first.action_dtype,
+            [main.capacity] + [p.capacity for p in partitions], **settings
         )
-        main.storage = storages[0]
         return block, list(storages)
     storages: list[Storage] = [first]
     for p in partitions:
@@ -338,13 +378,7 @@ def _part_storages(
                     f"partition {p.name!r}: give it a storage (main's storage is a "
                     f"{type(first).__name__}, not an ArrayStorage to copy)"
                 )
-            storage = ArrayStorage(
-                p.capacity,
-                first.observation_shape,
-                first.observation_dtype,
-                action_shape=first.action_shape,
-                action_dtype=first.action_dtype,
-            )
+            storage = ArrayStorage(p.capacity, **settings)
         elif len(storage) != 0:
             raise ValueError(f"partition {p.name!r}: storage must be empty")
         elif any(storage is s for s in storages):
