@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
@@ -36,8 +36,30 @@ class EvalResult:
         return float(np.std(self.returns))
 
 
+@runtime_checkable
+class TrainerCallback(Protocol):
+    """What the trainer calls on a callback: the five hooks and the state round trip.
+
+    Any object with these methods works; subclass ``Callback`` to get no-op defaults.
+    """
+
+    def on_training_start(self, trainer: Trainer) -> None: ...
+
+    def on_step(self, trainer: Trainer) -> None: ...
+
+    def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None: ...
+
+    def on_eval(self, trainer: Trainer, result: EvalResult) -> None: ...
+
+    def on_training_end(self, trainer: Trainer) -> None: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+
 class Callback:
-    """Base class with no-op hooks; override the ones you need.
+    """The ``TrainerCallback`` protocol with no-op hooks; override the ones you need.
 
     Hooks get the ``Trainer``, whose ``state`` a callback may change: ``state.stop = True``
     ends training, ``state.learning = False`` stops gradient updates but keeps acting.

@@ -13,7 +13,7 @@ import gymnasium as gym
 from tqdm import tqdm
 
 from dqnlib.agent import DQNAgent, UpdateStats
-from dqnlib.callbacks import Callback, EvalResult, crossed
+from dqnlib.callbacks import EvalResult, TrainerCallback, crossed
 from dqnlib.collector import Collector, EpisodeRecord
 from dqnlib.replay import Replay
 from dqnlib.run_log import RunLogger
@@ -97,7 +97,7 @@ class Trainer:
         settings: TrainConfig,
         *,
         replay: Replay | None = None,
-        callbacks: Sequence[Callback] = (),
+        callbacks: Sequence[TrainerCallback] = (),
         logger: RunLogger | None = None,
         progress: bool | None = None,
     ) -> None:
@@ -110,6 +110,12 @@ class Trainer:
             raise ValueError("the trainer needs a replay: give one to the agent or the trainer")
         self.settings = settings
         self.callbacks = list(callbacks)
+        for callback in self.callbacks:
+            if not isinstance(callback, TrainerCallback):
+                raise TypeError(
+                    f"callback {callback!r} lacks the TrainerCallback hooks: subclass "
+                    "dqnlib.callbacks.Callback"
+                )
         self.logger = logger
         self.progress = sys.stderr.isatty() if progress is None else progress
         self.state = TrainState(next_update_step=max(settings.learning_starts, 1))
