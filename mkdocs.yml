@@ -22,14 +22,21 @@ nav:
   - Benchmarks: benchmarks.md
   - Picking environment: picking.md
   - CLI reference: cli.md
+  - From 0.1.0 to 0.2.0: migration.md
   - API reference:
-      - Agent, loop and callbacks: api/agent.md
-      - Networks: api/networks.md
+      - Protocols: api/protocols.md
+      - Agent: api/agent.md
+      - Update rules: api/update_rule.md
       - Targets, losses and target updates: api/targets.md
+      - Collector: api/collector.md
+      - Trainer and callbacks: api/trainer.md
+      - Networks: api/networks.md
       - Replay: api/replay.md
       - Exploration and schedules: api/exploration.md
-      - Configuration and building: api/config.md
-      - Plotting and logs: api/plotting.md
+      - Registry and named parts: api/registry.md
+      - Configuration: api/config.md
+      - Building and run directories: api/build.md
+      - Plotting, logs and saved models: api/plotting.md
 
 hooks:
   - docs/hooks.py
