@@ -100,7 +100,7 @@ class Collector:
     partition key read from each reset's info (``key_info``), per-step flags read from the
     step info (``flag_infos``), the non-finite checks (``nonfinite``: raise naming the env
     step and field, or drop the transition and cut the episode) and the n-step accumulator:
-    the sink receives completed n-step transitions (``extend``, or ``add_row`` when it
+    the sink receives completed n-step transitions (``extend``, or ``add_rows`` when it
     declares ``accepts_rows``). Picklable when the env, actor and sink are, so it can run in
     another process.
     """
@@ -203,8 +203,8 @@ class Collector:
                 self._action_shape, self._action_dtype,
             )  # fmt: skip
             if rows is not None:
-                for row in rows:
-                    sink.add_row(*row)
+                if rows:
+                    sink.add_rows(rows)
                 return
         flags = {name: info_column(info, name, self.num_envs, False) for name in self.flag_infos}
         obs, actions, reward, next_obs, terminated, truncated = step

@@ -134,9 +134,18 @@ def test_a_module_named_in_a_run_directory_is_never_imported(tmp_path, script):
     marker = tmp_path / "imported.txt"
     (tmp_path / "evil_mod.py").write_text(f"open({str(marker)!r}, 'w').write('ran')\n")
     _run_dir_with_env_id(tmp_path, "evil_mod:CartPole-v1")
-    for command in (["eval", "run"], ["train", "--resume", "run"]):
+    # eval makes the env from model.pt's id; --resume first finds config.json's id changed
+    # since the checkpoint. Either way the run stops with one line and nothing is imported.
+    for command, why in ((["eval", "run"], "names a module to import"),
+                         (["train", "--resume", "run"], "changed env_id")):  # fmt: skip
         result = dqnlib_cli(tmp_path, *command, script=script)
         assert result.returncode == 2, result.stdout + result.stderr
-        assert "names a module to import" in result.stderr and "Traceback" not in result.stderr
+        assert why in result.stderr and "Traceback" not in result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1
         assert not marker.exists()
+    config = tmp_path / "run" / "config.json"  # a new run from that config: refused too
+    result = dqnlib_cli(tmp_path, "train", "--config", str(config), "--run-dir", "again",
+                        script=script)  # fmt: skip
+    assert result.returncode == 2 and "names a module to import" in result.stderr
+    assert not marker.exists()
     assert Path(tmp_path / "run" / "model.pt").exists()  # nothing saved was removed

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from dqnlib.replay.batch import Batch, check_batch_size
-from dqnlib.replay.nstep import NStepAccumulator, plain_rows
+from dqnlib.replay.nstep import NStepAccumulator, Row, plain_rows
 from dqnlib.replay.samplers import Sampler, UniformSampler
 from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
 
@@ -17,7 +17,7 @@ from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
 class ReplayBuffer:
     """Experience replay for vector envs: a storage and a pluggable sampler.
 
-    Two ways in: `extend(transitions)` (and `add_row`) store transitions already turned into
+    Two ways in: `extend(transitions)` (and `add_rows`) store transitions already turned into
     n-step ones, as a `Collector` hands them out; `add(...)` takes raw vector steps and runs
     the buffer's own n-step accumulator (`n_step`, `gamma`) first, for standalone use. `add`
     takes arrays with leading dim num_envs; `next_obs` must be the true next observation (the
@@ -106,8 +106,7 @@ class ReplayBuffer:
                 self._one_shape, self.action_dtype,
             )  # fmt: skip
             if rows is not None:
-                for row in rows:
-                    self.add_row(*row)
+                self.add_rows(rows)
                 return
         transitions = self.accumulate(
             obs, action, reward, next_obs, terminated, truncated,
@@ -116,19 +115,14 @@ class ReplayBuffer:
         if transitions is not None:
             self.store(transitions)
 
-    def add_row(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: float,
-        discount: float,
-        next_obs: np.ndarray,
-    ) -> None:
-        """Store one completed transition (only when ``accepts_rows``: the storage writes
-        single rows)."""
-        slot = self.storage.add_one(obs, action, reward, discount, next_obs)
-        if not self.sampler.uniform:
-            self.sampler.on_add(np.array([slot], dtype=np.int64))
+    def add_rows(self, rows: Sequence[Row]) -> None:
+        """Store completed transitions given as rows ``(obs, action, reward, discount,
+        next_obs)`` (only when ``accepts_rows``: the storage writes single rows); the sampler
+        hears of them in one call, as it would of one ``extend``."""
+        write = self.storage.add_one
+        slots = [write(*row) for row in rows]
+        if slots and not self.sampler.uniform:
+            self.sampler.on_add(np.array(slots, dtype=np.int64))
 
     def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
         """Store completed transitions (the dict an n-step accumulator emits)."""

@@ -33,34 +33,34 @@ class _Plan:
 class PartitionedReplay:
     """Main memory plus partitions, with the `ReplayBuffer` add/sample API.
 
-    `main` (an empty `ReplayBuffer`) is read, never changed: it gives main's settings
-    (capacity, observation and action shape and dtype, num_envs, n_step, gamma) and main's
-    sampler, which this memory then drives (`on_add`, draws, priorities, its state). This
-    object composes its own parts:
+    `main` (an empty `ReplayBuffer`) is only read, none of its attributes is reassigned: it
+    gives main's settings (capacity, observation and action shape and dtype, num_envs,
+    n_step, gamma) and main's sampler, which this memory drives (adds, draws, priorities,
+    state). Add through this memory, not through main. It composes its own parts:
 
-    - Input stage: `add` checks a vector step as `ReplayBuffer.add` does and runs its own
-      n-step accumulator with main's settings, once, before routing (main's accumulator is
-      not used). `extend` takes transitions already n-step (from a `Collector`).
-    - Storages, main's first: when main's storage is an `ArrayStorage` and no partition
-      brings its own, all parts live in one new array block (one gather per field per batch)
-      of `main.capacity + sum(partition capacities)` rows; main's own storage is then left
-      unused and empty (`len(main)` stays 0), and its arrays, zeros never written, hold no
-      resident memory (they are only reserved address space), so the memory used is the
-      block's written rows. Otherwise every part keeps a storage of its own: main's storage
-      (which then holds main's part, so `len(main)` counts it) and each `Partition.storage`
-      (e.g. `FrameStorage`s for stacked frames), or a new `ArrayStorage` like main's for a
-      partition without one; a batch then costs one `get` per part it draws from.
-    - Samplers: main's sampler and each partition's; those that declare `uniform` (and
-      partitions without a sampler) are drawn together in one vectorised draw, from main's
-      sampler when it is a `UniformSampler`, else from a generator seeded by `seed`.
+    - Input: `add` checks a vector step as `ReplayBuffer.add` does and runs its own n-step
+      accumulator (main's settings; main's accumulator is not used) once, before routing.
+      `extend` takes transitions already n-step (a `Collector` hands them out).
+    - Storages, main's first. When main's storage is an `ArrayStorage` and no partition
+      brings one, every part is a view of one new array block of `main.capacity + sum of
+      the partition capacities` rows (one gather per field per batch); main's storage stays
+      unused and empty (`len(main) == 0`). Its zeroed arrays are never written, so they take
+      address space but no resident memory (np.zeros pages are committed when first
+      written): the memory used is the block's written rows. Otherwise every part has its
+      own storage: main's storage object (which then holds main's part) and each
+      `Partition.storage` (e.g. `FrameStorage`s for stacked frames), or a new `ArrayStorage`
+      like main's for a partition without one; a batch then costs one `get` per part.
+    - Samplers: main's and each partition's. Those that declare `uniform` (and partitions
+      without one) are drawn together in one vectorised draw, from main's sampler when it is
+      a `UniformSampler`, else from a generator seeded by `seed`.
 
     Each batch holds `share` items from each partition and the rest from main; a partition
     holding fewer than its share gives what it has and main makes up the shortfall. While
     main is still empty, its part of the batch is drawn from the partitions that hold data,
     split in proportion to how many transitions each holds (largest remainders, ties to the
     earlier partition), as if drawn uniformly from their union; only a memory that is empty
-    everywhere cannot be sampled. `Batch.partition` says each row's part (0 = main, i = the
-    i-th partition). Batch.indices are global rows (part offset + local slot, offsets the
+    everywhere cannot be sampled. `Batch.partition` gives each row's part (0 = main, i = the
+    i-th partition); Batch.indices are global rows (part offset + local slot, offsets the
     running sum of the capacities), so `update_priorities` reaches the right part. Per-env
     keys must be `main_key` or a partition key. Importance weights are each part's own (ones
     for uniform parts).
@@ -162,21 +162,30 @@ class PartitionedReplay:
             self.extend(transitions)
 
     def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
-        """Route completed (n-step) transitions to their parts and store them."""
-        if "key" in transitions:
-            self._check_keys(transitions["key"])
-        part = self._route(transitions)
-        for g, storage in enumerate(self._storages):
-            mask = part == g
-            if not mask.any():
-                continue
-            chosen = transitions if mask.all() else {k: v[mask] for k, v in transitions.items()}
-            slots = storage.add(chosen)
-            if self._samplers[g] is not None:
-                self._samplers[g].on_add(slots)
+        """Route completed (n-step) transitions, e.g. a `Collector`'s, to their parts and
+        store them (each part's sampler is told which slots were written)."""
+        keys = transitions.get("key")
+        if keys is not None:
+            self._check_keys(keys)
+        part = self._route(transitions, keys)
+        if len(part) == 1:  # one transition (a single-env step): no masks to take
+            self._store(int(part[0]), transitions)
+        else:
+            for g, n in enumerate(np.bincount(part, minlength=len(self._storages)).tolist()):
+                if n == len(part) > 0:
+                    self._store(g, transitions)
+                elif n:
+                    mask = part == g
+                    self._store(g, {k: v[mask] for k, v in transitions.items()})
         sizes = tuple(len(s) for s in self._storages)
         if sizes != self._sizes:
             self._set_sizes(sizes)
+
+    def _store(self, g: int, transitions: Mapping[str, np.ndarray]) -> None:
+        slots = self._storages[g].add(transitions)
+        sampler = self._samplers[g]
+        if sampler is not None:
+            sampler.on_add(slots)
 
     def _check_keys(self, key: Any) -> None:
         unknown = ~np.isin(np.asarray(key), self._known_keys)
@@ -195,20 +204,25 @@ class PartitionedReplay:
             self._plans = {}
             self._asked = [0] * len(self.partitions)
 
-    def _route(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
+    def _route(self, transitions: Mapping[str, np.ndarray], keys: np.ndarray | None) -> np.ndarray:
+        """Each transition's part: the first partition whose route or key takes it, else 0."""
         count = len(transitions["obs"])
-        part = np.zeros(count, dtype=np.int64)
-        for g, p in enumerate(self.partitions, start=1):
-            hit = np.zeros(count, dtype=bool)
+        hits = []
+        for p in self.partitions:  # every route sees the transitions, in partition order
+            hit = None
             if p.route is not None:
                 hit = np.asarray(p.route(transitions), dtype=bool)
                 if hit.shape != (count,):
                     raise ValueError(
                         f"route of {p.name!r} returned shape {hit.shape}, not ({count},)"
                     )
-            if p.key is not None and "key" in transitions:
-                hit = hit | (transitions["key"] == p.key)
-            part[(part == 0) & hit] = g
+            if p.key is not None and keys is not None:
+                hit = keys == p.key if hit is None else hit | (keys == p.key)
+            hits.append(hit)
+        part = np.zeros(count, dtype=np.int64)
+        for g in range(len(hits), 0, -1):  # written last to first: the first match wins
+            if hits[g - 1] is not None:
+                part[hits[g - 1]] = g
         return part
 
     def _plan(self, batch_size: int) -> _Plan:
@@ -254,21 +268,14 @@ class PartitionedReplay:
                 parts.append(local + self._offsets[g])
                 part_weights.append(w)
             indices, weights = np.concatenate(parts), np.concatenate(part_weights)
-        data = (
-            self._get(indices, plan.segments)
-            if self._block is None
-            else gather(self._block, indices)
-        )
+        if self._block is None:
+            data = self._get(indices, plan.segments)
+        else:
+            data = gather(self._block, indices)  # one gather per field, every part at once
         return Batch(
-            data["obs"],
-            data["action"],
-            data["reward"],
-            data["discount"],
-            data["next_obs"],
-            weights,
-            indices,
-            plan.partition.copy(),  # a copy: a caller may keep or change a batch's arrays
-        )
+            data["obs"], data["action"], data["reward"], data["discount"], data["next_obs"],
+            weights, indices, plan.partition.copy(),  # a copy: a caller may change a batch
+        )  # fmt: skip
 
     def _get(self, indices: np.ndarray, segments: tuple[tuple[int, int], ...]) -> dict:
         """Batch fields from each part's own storage; `segments` say which rows are whose."""

@@ -16,8 +16,9 @@ class TransitionSink(Protocol):
 
     `extend(transitions)` takes the dict the n-step accumulator emits (obs, action, reward,
     discount, next_obs, terminated, env_id, episode_start, and optional key and flags).
-    `accepts_rows` declares `add_row(obs, action, reward, discount, next_obs)`, a faster
-    path for one plain transition (no key, no flags) that a single-env collector uses.
+    `accepts_rows` declares `add_rows(rows)`, a faster path for plain transitions (no key,
+    no flags; each row `(obs, action, reward, discount, next_obs)`) that a single-env
+    collector uses.
     """
 
     accepts_rows: bool

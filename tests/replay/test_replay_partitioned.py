@@ -5,7 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import dqnlib.replay.partitioned as partitioned_module
 from dqnlib.replay import (
+    FrameStorage,
     Partition,
     PartitionedReplay,
     PrioritizedSampler,
@@ -320,6 +322,9 @@ def test_uses_priorities_is_true_when_any_part_is_prioritized():
 
 def test_a_uniform_sampler_subclass_in_main_keeps_its_own_draw():
     class Counting(UniformSampler):
+        # A sampler that draws its own way declares so: `uniform` (inherited True) lets the
+        # partitioned memory draw its part in the shared vectorised draw instead of calling it.
+        uniform = False
         calls = 0
 
         def sample(self, size, batch_size, step=0):
@@ -330,3 +335,65 @@ def test_a_uniform_sampler_subclass_in_main_keeps_its_own_draw():
     add(buf, range(10))
     buf.sample(4)
     assert Counting.calls == 1
+
+
+def composed(main):
+    """`main` split by terminal and by obs >= 100; adds 0..9, 10 (terminal), 100, 101."""
+    big = lambda t: t["obs"].reshape(len(t["obs"]), -1)[:, 0] >= 100  # noqa: E731
+    frames = isinstance(main.storage, FrameStorage)
+    parts = [
+        Partition(name, 6, share, route=route,
+                  storage=FrameStorage(6, main.observation_shape) if frames else None)
+        for name, share, route in [("fail", 2, route_terminated), ("big", 0.25, big)]
+    ]  # fmt: skip
+    buf = PartitionedReplay(main, parts, seed=0)
+    for v in [*range(10), 10, 100, 101]:
+        obs = np.full((1, *main.observation_shape), v, main.observation_dtype)
+        buf.add(obs, np.zeros(1, int), np.ones(1), obs, np.array([v == 10]), np.zeros(1, bool))
+    return buf
+
+
+@pytest.mark.parametrize("frames", [False, True])
+def test_main_is_read_never_changed(frames):
+    shape = (2, 2, 3) if frames else (1,)
+    main = ReplayBuffer(20, shape, np.uint8, n_step=2, gamma=0.5, seed=0,
+                        storage=FrameStorage(20, shape) if frames else None)  # fmt: skip
+    storage, sampler = main.storage, main.sampler
+    buf = composed(main)
+    assert main.storage is storage and main.sampler is sampler
+    assert main.accumulator.state_dict()["pending"] == {}  # the memory runs its own n-step
+    assert buf.fill_levels() == {"main": 9, "fail": 2, "big": 1}
+    assert len(main) == (9 if frames else 0)  # own storages use main's; the block does not
+    batch = buf.sample(8)
+    assert np.bincount(batch.partition, minlength=3).tolist() == [5, 2, 1]
+    assert np.array_equal(batch.partition, parts_of(buf, batch.indices))
+    assert np.all(batch.obs.reshape(8, -1).max(1)[batch.partition == 2] == 100)
+    assert np.all(batch.discount[batch.partition == 1] == 0.0)
+    batch.partition[:] = 7  # a batch's arrays are its own
+    assert np.array_equal(buf.sample(8).partition, parts_of(buf, batch.indices))
+
+
+def test_the_block_serves_a_batch_with_one_gather_and_no_part_reads(monkeypatch):
+    buf = composed(ReplayBuffer(20, (1,), np.float32, n_step=2, gamma=0.5, seed=0))
+    assert all(np.shares_memory(s._arrays["obs"], buf._block["obs"]) for s in buf._storages)
+    assert not np.shares_memory(buf.main.storage._arrays["obs"], buf._block["obs"])
+    calls, take = [], partitioned_module.gather
+    monkeypatch.setattr(partitioned_module, "gather", lambda b, i: calls.append(i) or take(b, i))
+    for s in buf._storages:
+        monkeypatch.setattr(s, "get", lambda i: pytest.fail("a part read on its own"))
+    batch = buf.sample(8)
+    assert len(calls) == 1 and calls[0] is batch.indices
+    assert batch.obs[batch.partition == 2, 0].tolist() == [100.0]
+
+
+def test_state_keeps_the_buffer_layout_and_pending_windows():
+    build = lambda: ReplayBuffer(20, (1,), np.float32, n_step=2, gamma=0.5, seed=0)  # noqa: E731
+    buf, restored = composed(build()), composed(build())
+    state = buf.state_dict()
+    assert set(state["main"]) == set(build().state_dict())  # the layout written before loads
+    restored.load_state_dict(state)
+    for b in (buf, restored):  # the pending window (value 101) completes identically
+        add(b, [5.0])
+    assert restored.fill_levels() == buf.fill_levels() == {"main": 9, "fail": 2, "big": 2}
+    a, b = buf.sample(8), restored.sample(8)
+    assert np.array_equal(a.indices, b.indices) and np.array_equal(a.obs, b.obs)
