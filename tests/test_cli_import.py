@@ -112,9 +112,11 @@ def test_user_env_sampler_and_route_by_name_then_eval_and_resume(user_dir):
 
 def _run_dir_with_env_id(tmp_path, env_id):
     run = tmp_path / "run"
-    train = dqnlib_cli(tmp_path, "train", "CartPole-v1", "--steps", "300", "--run-dir", "run",
-                       "--no-progress", "--set", "checkpoint.every_steps=100",
-                       "--set", "eval.every_steps=0", "--set", "early_stop.threshold=null")  # fmt: skip
+    train = dqnlib_cli(
+        tmp_path, "train", "CartPole-v1", "--steps", "300", "--run-dir", "run", "--no-progress",
+        "--set", "checkpoint.every_steps=100", "--set", "eval.every_steps=0",
+        "--set", "early_stop.threshold=null",
+    )  # fmt: skip
     assert train.returncode == 0, train.stderr
     config = json.loads((run / "config.json").read_text())
     config["env_id"] = env_id

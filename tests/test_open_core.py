@@ -57,7 +57,7 @@ def test_injected_network_is_the_one_that_trains_and_is_recorded():
 
 def test_a_config_naming_an_object_cannot_be_rebuilt():
     trainer = build_trainer(quick_config(), network=nn.Linear(4, 2), progress=False)
-    with pytest.raises(ConfigError, match="Python object .* cannot rebuild it"):
+    with pytest.raises(ConfigError, match=r"Python object .* cannot rebuild it"):
         build_trainer(trainer.config, progress=False)
 
 
