@@ -21,7 +21,7 @@ class Args:
     model: str = "pick_q.pt"  # TorchScript file of the Q-network
     episodes: int = 20  # greedy episodes per start mode
     seed: int = 0  # seed of the first episode
-    gif: str = ""  # save the first successful episode of each start mode here, if given
+    gif: str = ""  # save one episode per start mode here (its first success, else its best)
 
 
 def parse_args() -> Args:
@@ -37,23 +37,37 @@ q_net = torch.jit.load(args.model).eval()
 env = PickEnv(render_mode="rgb_array" if args.gif else None, render_size=(180, 240))
 frames = []
 for i, mode in enumerate(START_MODES):
-    wins, shown = 0, False
+    wins, shown = 0, None  # shown: (success, return, seed, frames) of the episode for the GIF
     for episode in range(args.episodes):
-        obs, _ = env.reset(seed=args.seed + 1000 * i + episode, options={"start_mode": mode})
-        episode_frames, done = [], False
+        seed = args.seed + 1000 * i + episode
+        obs, _ = env.reset(seed=seed, options={"start_mode": mode})
+        record = bool(args.gif) and not (shown and shown[0])
+        episode_frames, done, ret = [], False, 0.0
         while not done:
-            if args.gif and not shown:
+            if record:
                 episode_frames.append(env.render())
             with torch.no_grad():
                 action = int(q_net(torch.as_tensor(obs[None])).argmax(1)[0])
-            obs, _, terminated, truncated, info = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(action)
+            ret += reward
             done = terminated or truncated
         wins += info["is_success"]
-        if info["is_success"] and not shown:
-            frames += episode_frames
-            shown = True
+        if record and (shown is None or info["is_success"] or ret > shown[1]):
+            shown = (bool(info["is_success"]), ret, seed, episode_frames)
     print(f"greedy success from {mode}: {wins}/{args.episodes}")
-if args.gif and frames:
+    if shown is not None:
+        success, ret, seed, episode_frames = shown
+        if success:
+            print(f"  GIF: first successful episode from {mode} (seed {seed})")
+        else:
+            print(
+                f"  GIF: no episode from {mode} succeeded; showing its best, "
+                f"seed {seed} (return {ret:.2f}), which fails"
+            )
+        frames += episode_frames
+if args.gif and not frames:
+    print("no episode was run: no GIF written")
+elif args.gif:
     from dqnlib.video import save_episode_video
 
     path = save_episode_video(frames, args.gif, fps=env.metadata["render_fps"])

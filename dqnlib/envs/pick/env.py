@@ -49,6 +49,10 @@ def _layout() -> dict[str, slice]:
 OBS_LAYOUT: dict[str, slice] = _layout()
 OBS_SIZE = sum(size for _, size in _FIELDS)
 
+# Gap kept between the fingertips and the table (z = 0) at the start of an episode (m): an
+# in-grasp start at the centre of a cube smaller than 28 mm would otherwise begin pressing.
+START_TABLE_CLEARANCE = 0.002
+
 
 class PickEnv(gym.Env):
     """Pick a box off the table with a six-joint arm and a parallel gripper.
@@ -158,6 +162,8 @@ class PickEnv(gym.Env):
         self.objects.spawn(m, d, self.np_random)
         mode = (options or {}).get("start_mode") or self.task.sample_start_mode(self.np_random)
         start = self.task.start_tool_position(mode, self.objects.position(d))
+        lowest = self.robot_spec.fingertip_offset + START_TABLE_CLEARANCE
+        start[2] = max(start[2], lowest)  # the fingertips start clear of the table
         self._target = np.clip(start, self._low, self._high)
         self.controller.reset(d, self._target)
         d.qpos[self._finger_qadr] = self.robot_spec.finger_stroke

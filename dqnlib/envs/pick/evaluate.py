@@ -19,7 +19,7 @@ from dqnlib.envs.pick.task import START_MODES
 def scripted_success(episodes: int, seed: int = 0, env: PickEnv | None = None) -> dict[str, float]:
     """Fraction of ``episodes`` randomised episodes per start mode the scripted picker wins."""
     env = env or PickEnv()
-    policy = ScriptedPicker(step_size=env.step_size, max_opening=env.robot_spec.max_opening)
+    policy = ScriptedPicker.for_env(env)
     rates = {}
     for i, mode in enumerate(START_MODES):
         wins = 0

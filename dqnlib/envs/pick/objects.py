@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick._geometry import yaw_quat
 
 OBJECT_BODY = "object"
@@ -62,6 +63,8 @@ class ObjectManager:
     def __init__(self, spec: ObjectSpec | None = None) -> None:
         self.spec = spec or ObjectSpec()
         self._ids: tuple[int, int, int, int] | None = None
+        self._bvh = slice(0, 0)
+        self._scratch = None
 
     def body_xml(self) -> str:
         """Return the object's MJCF ``<body>`` (for ``<worldbody>``)."""
@@ -81,6 +84,10 @@ class ObjectManager:
         geom = model.geom(OBJECT_GEOM).id
         joint = model.body_jntadr[body]
         self._ids = (body, geom, int(model.jnt_qposadr[joint]), int(model.jnt_dofadr[joint]))
+        start, count = int(model.body_bvhadr[body]), int(model.body_bvhnum[body])
+        self._bvh = slice(start, start + count) if start >= 0 else slice(0, 0)
+        # mj_setConst runs kinematics at qpos0 in the mjData it is given: keep that off the sim.
+        self._scratch = mujoco.MjData(model)
 
     def _require_ids(self) -> tuple[int, int, int, int]:
         if self._ids is None:
@@ -90,7 +97,16 @@ class ObjectManager:
     def spawn(self, model, data, rng: np.random.Generator) -> None:
         """Draw the object's properties and pose from ``rng`` and write them into model/data.
 
-        Call ``mujoco.mj_forward`` afterwards (the environment does).
+        Changing a compiled model's geometry or inertia needs more than the raw fields: the box's
+        bounding sphere (``geom_rbound``, broad phase) and boxes (``geom_aabb`` and the body's
+        ``bvh_aabb``, mid phase) follow its size, and ``mujoco.mj_setConst`` recomputes what
+        the compiler derived from the masses: ``body_subtreemass``, ``body_invweight0`` and
+        ``dof_invweight0`` (constraint impedance scaling), ``dof_M0``, ``actuator_acc0``.
+        Without it a 1.5 kg box kept the 0.1 kg box's subtree mass, so MuJoCo put its centre of
+        mass (the origin of the free body's com-based spatial quantities) at 15 times its real
+        position, some 6 m away, and the simulation blew up ("Nan, Inf or huge value in QACC",
+        then MuJoCo's automatic reset). The contact margins and gaps are 0, so nothing else
+        depends on the size. Call ``mujoco.mj_forward`` afterwards (the environment does).
         """
         body, geom, qadr, vadr = self._require_ids()
         s = self.spec
@@ -101,10 +117,12 @@ class ObjectManager:
         yaw = rng.uniform(*s.yaw_range)
         model.geom_size[geom] = half
         model.geom_rbound[geom] = half * np.sqrt(3.0)
-        model.geom_aabb[geom, 3:] = half
+        model.geom_aabb[geom] = (0.0, 0.0, 0.0, half, half, half)
+        model.bvh_aabb[self._bvh] = (0.0, 0.0, 0.0, half, half, half)  # the box's own node
         model.geom_friction[geom, 0] = friction
         model.body_mass[body] = mass
         model.body_inertia[body] = mass * (2.0 * half) ** 2 / 6.0
+        mujoco.mj_setConst(model, self._scratch)
         data.qpos[qadr : qadr + 3] = (x, y, half)
         data.qpos[qadr + 3 : qadr + 7] = yaw_quat(yaw)
         data.qvel[vadr : vadr + 6] = 0.0

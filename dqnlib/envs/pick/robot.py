@@ -60,6 +60,15 @@ class RobotSpec:
         """Distance from the flange to the tool point (the centre between the pads)."""
         return _PALM_BOTTOM + _PAD_CENTRE
 
+    @property
+    def fingertip_offset(self) -> float:
+        """How far the fingertips (the pads' and fingers' lower ends) hang below the tool point.
+
+        The tool point is the centre between the pads, so the lowest part of the gripper is
+        12 mm below it: a tool point lower than this above the table presses the fingers into it.
+        """
+        return max(_PAD_HALF[2], 2.0 * _FINGER_HALF[2] - _PAD_CENTRE)
+
 
 # Gripper layout along the flange axis (m from the flange).
 _PALM_BOTTOM = 0.09

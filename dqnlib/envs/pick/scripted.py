@@ -21,24 +21,58 @@ from dqnlib.envs.pick.env import (
 class ScriptedPicker:
     """Maps a vector observation of ``PickEnv`` to an action; stateless, so it works from any start.
 
-    Align the target over the object (rising first when low and off to the side), descend to the
-    object's centre height with the gripper open, close, wait for both pads to touch, lift.
+    Align the target over the object (rising first when low and off to the side), descend with
+    the gripper open towards the object's centre height, but no lower than keeps the fingertips
+    ``table_clearance`` above the table, close, wait for both pads to touch, lift.
+
+    The target moves on a ``step_size`` grid that need not pass through the object's centre (from
+    the far start's home height it reaches 0.02 or 0.01 m, not a 30 mm cube's centre at 0.015 m),
+    and the fingertips hang ``fingertip_offset`` below the tool point: a target at 0.01 m would
+    press them 2 mm into the table (a real press, 6-24 N, rightly penalised as stuck).
 
     Args:
         step_size: the environment's target step (m).
         max_opening: the gripper's full opening (m).
         clearance: height above the object's centre below which it does not move sideways
             far from the object (m).
+        fingertip_offset: depth of the fingertips below the tool point (m),
+            ``RobotSpec.fingertip_offset``.
+        table_height: height of the table's surface (m).
+        table_clearance: smallest gap kept between the fingertips and the table (m).
     """
 
     def __init__(
-        self, step_size: float = 0.01, max_opening: float = 0.05, clearance: float = 0.05
+        self,
+        step_size: float = 0.01,
+        max_opening: float = 0.05,
+        clearance: float = 0.05,
+        *,
+        fingertip_offset: float = 0.012,
+        table_height: float = 0.0,
+        table_clearance: float = 0.002,
     ) -> None:
         if not step_size > 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
+        if not fingertip_offset >= 0:
+            raise ValueError(f"fingertip_offset must be >= 0, got {fingertip_offset}")
+        if not table_clearance >= 0:
+            raise ValueError(f"table_clearance must be >= 0, got {table_clearance}")
         self.step_size = step_size
         self.max_opening = max_opening
         self.clearance = clearance
+        self.fingertip_offset = fingertip_offset
+        self.table_height = table_height
+        self.table_clearance = table_clearance
+
+    @classmethod
+    def for_env(cls, env) -> ScriptedPicker:
+        """A picker matched to a ``PickEnv``'s step, gripper and fingertips."""
+        spec = env.robot_spec
+        return cls(
+            step_size=env.step_size,
+            max_opening=spec.max_opening,
+            fingertip_offset=spec.fingertip_offset,
+        )
 
     def __call__(self, observation: np.ndarray) -> int:
         """Return the action for one observation."""
@@ -63,6 +97,7 @@ class ScriptedPicker:
             if abs(dx) >= abs(dy):
                 return PLUS_X if dx > 0 else MINUS_X
             return PLUS_Y if dy > 0 else MINUS_Y
-        if target[2] > obj[2] + half:
+        lowest = self.table_height + self.table_clearance + self.fingertip_offset
+        if target[2] > obj[2] + half and target[2] - self.step_size >= lowest - 1e-9:
             return MINUS_Z
         return CLOSE
