@@ -104,12 +104,11 @@ def _new_config(args: argparse.Namespace, imports: list[str]) -> Config:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from dqnlib.build import build_trainer
-    from dqnlib.run_dir import load_config, resume_trainer
+    from dqnlib.run_dir import load_config
     from dqnlib.run_lock import RunLock
 
     progress = False if args.no_progress else None
-
+    config = None
     imports = import_modules(args.imports or [])
     if args.resume:
         if args.env_id or args.preset or args.config or args.seed is not None or args.set:
@@ -123,17 +122,32 @@ def cmd_train(args: argparse.Namespace) -> int:
         run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(config, args.preset)
         if run_dir.exists() and not run_dir.is_dir():
             raise CLIError(f"--run-dir {run_dir} is a file, not a directory")
-    with RunLock(run_dir, command=" ".join(sys.argv)):
-        if args.resume:
-            trainer, step = resume_trainer(run_dir, total_steps=args.steps, progress=progress)
-            print(f"resuming {run_dir} from its checkpoint at env step {step}")
-        else:
-            trainer = build_trainer(config, run_dir, progress=progress)
-            print(
-                f"training {config.env_id} ({args.preset or 'default'} preset, seed "
-                f"{config.seed}) for {config.train.total_steps} steps -> {run_dir}"
-            )
-        return _train(trainer, run_dir)
+    created = not run_dir.exists()
+    try:
+        with RunLock(run_dir, command=" ".join(sys.argv)):
+            return _start(args, run_dir, config, progress)
+    finally:
+        if created and run_dir.is_dir() and not any(run_dir.iterdir()):
+            run_dir.rmdir()  # a start that failed leaves no empty directory behind
+
+
+def _start(
+    args: argparse.Namespace, run_dir: Path, config: Config | None, progress: bool | None
+) -> int:
+    """Resume ``run_dir`` (``config`` None) or start ``config`` in it, then train."""
+    from dqnlib.build import build_trainer
+    from dqnlib.run_dir import resume_trainer
+
+    if config is None:
+        trainer, step = resume_trainer(run_dir, total_steps=args.steps, progress=progress)
+        print(f"resuming {run_dir} from its checkpoint at env step {step}")
+    else:
+        trainer = build_trainer(config, run_dir, progress=progress)
+        print(
+            f"training {config.env_id} ({args.preset or 'default'} preset, seed "
+            f"{config.seed}) for {config.train.total_steps} steps -> {run_dir}"
+        )
+    return _train(trainer, run_dir)
 
 
 def _train(trainer: Trainer, run_dir: Path) -> int:

@@ -188,7 +188,9 @@ class DivergenceGuard(Callback):
             event["action"] = f"rolled back, lr -> {agent.learning_rate:.3g}"
         else:
             if self._good is not None:  # keep the healthy weights, not the diverged ones
+                rate = agent.learning_rate  # as lowered by any rollbacks
                 agent.restore(self._good)
+                agent.set_learning_rate(rate)
                 self.restored_update = int(self._good["num_updates"])
             event["action"] = f"stopped; networks of update {self.restored_update} restored"
             state.stop = True

@@ -12,8 +12,9 @@ import torch
 from dqnlib.agent import DQNAgent
 from dqnlib.build import make_vec_env
 from dqnlib.callbacks import EvalCallback
+from dqnlib.collector import Collector
 from dqnlib.exploration import EpsilonGreedy
-from dqnlib.loop import LoopSettings, Trainer
+from dqnlib.loop import TrainConfig, Trainer
 from dqnlib.networks import build_q_network
 from dqnlib.replay import ReplayBuffer, UniformSampler
 from dqnlib.schedules import Linear
@@ -34,22 +35,17 @@ obs_space, n_actions = env.single_observation_space, int(env.single_action_space
 agent = DQNAgent(
     build_q_network(obs_space, n_actions, hidden_sizes=(256, 256)),
     n_actions,
-    ReplayBuffer(
-        50_000,
-        obs_space.shape,
-        obs_space.dtype,
-        n_step=3,
-        gamma=0.99,
-        sampler=UniformSampler(seed=args.seed),
-    ),
+    ReplayBuffer(50_000, obs_space.shape, obs_space.dtype, sampler=UniformSampler(seed=args.seed)),
     target_rule=DoubleDQNTarget(),  # r + discount * Q_target(s', argmax_a Q_online(s', a))
     target_updater=HardUpdate(200),
     exploration=EpsilonGreedy(Linear(1.0, 0.02, 5_000), seed=args.seed),
     grad_clip_norm=10.0,
 )
+# The collector steps the env with the agent and hands the replay 3-step transitions.
+collector = Collector(env, agent, agent.replay, n_step=3, gamma=0.99, seed=args.seed)
 evaluation = EvalCallback(lambda: gym.make("CartPole-v1"), every_steps=5_000, episodes=10)
-trainer = Trainer(agent, env, LoopSettings(total_steps=args.steps, learning_starts=500),
-                  callbacks=[evaluation], seed=args.seed)  # fmt: skip
+trainer = Trainer(agent, collector, TrainConfig(total_steps=args.steps, learning_starts=500),
+                  callbacks=[evaluation])  # fmt: skip
 state = trainer.run()
 
 for result in evaluation.history:

@@ -85,7 +85,7 @@ for step in range(args.steps):
         loss.backward()
         optimizer.step()
         updates += 1
-        update_target(updates, q_net, target_net)
+        update_target(updates, target_net, q_net)
 
     if (step + 1) % 5_000 == 0:
         print(f"step {step + 1}: mean return of the last 10 episodes {np.mean(returns[-10:]):.1f}")

@@ -12,8 +12,9 @@ import torch
 from dqnlib.agent import DQNAgent
 from dqnlib.build import make_vec_env
 from dqnlib.callbacks import EvalCallback
+from dqnlib.collector import Collector
 from dqnlib.exploration import EpsilonGreedy
-from dqnlib.loop import LoopSettings, Trainer
+from dqnlib.loop import TrainConfig, Trainer
 from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, ReplayBuffer, route_terminated
 from dqnlib.schedules import Linear
@@ -32,7 +33,7 @@ obs_space, n_actions = env.single_observation_space, int(env.single_action_space
 
 # One big memory for ordinary transitions, one small one for failures (the pole fell or the
 # cart left the track: `terminated`); 8 of every 64 sampled transitions are failures.
-main = ReplayBuffer(50_000, obs_space.shape, obs_space.dtype, n_step=3, gamma=0.99, seed=args.seed)
+main = ReplayBuffer(50_000, obs_space.shape, obs_space.dtype, seed=args.seed)
 failures = Partition("failure", capacity=5_000, share=8, route=route_terminated)
 replay = PartitionedReplay(main, [failures], seed=args.seed)
 
@@ -43,9 +44,12 @@ agent = DQNAgent(
     target_rule=DoubleDQNTarget(),
     exploration=EpsilonGreedy(Linear(1.0, 0.02, 5_000), seed=args.seed),
 )
+# The collector steps the env with the agent and hands the replay 3-step transitions,
+# which the partitioned memory routes.
+collector = Collector(env, agent, replay, n_step=3, gamma=0.99, seed=args.seed)
 evaluation = EvalCallback(lambda: gym.make("CartPole-v1"), every_steps=5_000, episodes=10)
-trainer = Trainer(agent, env, LoopSettings(total_steps=args.steps, learning_starts=500),
-                  callbacks=[evaluation], seed=args.seed)  # fmt: skip
+trainer = Trainer(agent, collector, TrainConfig(total_steps=args.steps, learning_starts=500),
+                  callbacks=[evaluation])  # fmt: skip
 trainer.run()
 
 for result in evaluation.history:

@@ -96,7 +96,7 @@ for step in range(args.steps):
         torch.nn.utils.clip_grad_norm_(q_net.parameters(), 10.0)
         optimizer.step()
         updates += 1
-        update_target(updates, q_net, target_net)
+        update_target(updates, target_net, q_net)
 
     if (step + 1) % 10_000 == 0:
         print(f"step {step + 1}: mean score of the last 20 episodes {np.mean(scores[-20:]):.1f}"

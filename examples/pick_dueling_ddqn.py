@@ -107,7 +107,7 @@ for step in range(args.steps):
         torch.nn.utils.clip_grad_norm_(q_net.parameters(), 10.0)
         optimizer.step()
         updates += 1
-        update_target(updates, q_net, target_net)
+        update_target(updates, target_net, q_net)
 
     if (step + 1) % 10_000 == 0:
         rates = ", ".join(f"{m} {np.mean(v or [0]):.0%}" for m, v in recent.items())

@@ -3,6 +3,9 @@
 import json
 import os
 import pickle
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -122,3 +125,118 @@ def test_failed_write_leaves_previous_checkpoint_intact_and_is_reported(tmp_path
 def test_no_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(CheckpointError, match=r"no checkpoint in"):
         CheckpointManager(tmp_path / "missing").load_latest()
+
+
+def _trainer_like(step):
+    return {"state": {"step": step}, "w": np.full(2, step)}
+
+
+def _rename(directory, old, new):
+    for suffix in (".pt", ".json"):
+        (directory / f"ckpt-{old:012d}{suffix}").rename(directory / f"ckpt-{new:012d}{suffix}")
+
+
+def test_a_checkpoint_renamed_to_a_higher_step_is_skipped_with_a_warning(tmp_path):
+    manager = CheckpointManager(tmp_path, keep=5)
+    for step in (100, 500):
+        manager.save(_trainer_like(step), step)
+    _rename(tmp_path, 500, 900)
+    with pytest.warns(UserWarning, match=r"ckpt-000000000900.pt is step 500 by its manifest"):
+        state, step = manager.load_latest()
+    assert step == 100 and state["state"]["step"] == 100
+    manifest = tmp_path / "ckpt-000000000900.json"
+    manifest.write_text(json.dumps({**json.loads(manifest.read_text()), "step": 900}))
+    with pytest.raises(CheckpointError, match=r"900.pt holds the state of step 500, not 900"):
+        manager.load(900)
+    (tmp_path / "ckpt-9999.json").write_text(manifest.read_text())  # not a name save gives
+    assert manager.steps() == [100, 900]
+
+
+def test_pruning_never_deletes_a_live_processs_temporary_files(tmp_path):
+    manager = CheckpointManager(tmp_path, keep=1)
+    writer = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"],
+                              stdin=subprocess.PIPE)  # fmt: skip
+    exited = subprocess.Popen([sys.executable, "-c", "pass"])
+    exited.wait()  # its pid is free now
+    live = tmp_path / f".ckpt-000000000002.pt.tmp-{writer.pid}"
+    orphans = [
+        tmp_path / f".ckpt-000000000002.pt.tmp-{os.getpid()}",
+        tmp_path / f".ckpt-000000000002.json.tmp-{exited.pid}",
+    ]
+    try:
+        for path in (live, *orphans):
+            path.write_bytes(b"partial")
+        manager.save({"x": 1}, 1)
+        assert live.exists()
+        assert not any(path.exists() for path in orphans)
+    finally:
+        writer.communicate(b"")
+
+
+def test_a_protected_step_survives_pruning(tmp_path):
+    manager = CheckpointManager(tmp_path, keep=1)
+    manager.save(_trainer_like(1), 1)
+    manager.keep_step(1)
+    for step in (2, 3):
+        manager.save(_trainer_like(step), step)
+    assert manager.steps() == [1, 3]
+    assert manager.load(1)["state"]["step"] == 1
+    with pytest.raises(ValueError, match="no checkpoint at step 7"):
+        manager.keep_step(7)
+
+
+PRUNE = """
+import sys
+from dqnlib.checkpoint import CheckpointManager
+manager = CheckpointManager(sys.argv[1], keep=1)
+manager.save({"state": {"step": 1}}, 1)
+manager.save({"state": {"step": 2}}, 2)
+"""
+
+
+def test_a_kill_inside_pruning_leaves_the_newest_checkpoint_and_is_cleaned_later(tmp_path):
+    env = {**os.environ, "DQNLIB_FAULT": "checkpoint.prune"}
+    child = subprocess.run([sys.executable, "-c", PRUNE, str(tmp_path)], env=env)
+    assert child.returncode == -signal.SIGKILL
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["ckpt-000000000001.pt", "ckpt-000000000002.json", "ckpt-000000000002.pt"]
+    manager = CheckpointManager(tmp_path, keep=1)
+    assert manager.load_latest()[1] == 2
+    manager.save({"state": {"step": 3}}, 3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "ckpt-000000000003.json",
+        "ckpt-000000000003.pt",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("manifest", "reason"),
+    [
+        (b"", r"manifest .*ckpt-000000000002.json is empty \(0 bytes\)"),
+        (b"\x00garbage", r"manifest .* is not JSON: \w"),
+        (b"[1, 2]", r"manifest .* is not a JSON object"),
+        (b'{"step": 2, "bytes": "7", "sha256": "0"}', r"manifest .* has no valid 'bytes': '7'"),
+    ],
+)
+def test_a_bad_manifest_gives_a_reason_and_the_previous_checkpoint_is_used(
+    tmp_path, manifest, reason
+):
+    manager = CheckpointManager(tmp_path)
+    manager.save({"state": {"step": 1}}, 1)
+    manager.save({"state": {"step": 2}}, 2)
+    (tmp_path / "ckpt-000000000002.json").write_bytes(manifest)
+    with pytest.raises(CheckpointError, match=reason):
+        manager.load(2)
+    with pytest.warns(UserWarning, match=reason):
+        assert manager.load_latest()[1] == 1
+
+
+def test_a_zero_byte_payload_gives_a_reason(tmp_path):
+    manager = CheckpointManager(tmp_path)
+    manager.save({"x": 1}, 1)
+    (tmp_path / "ckpt-000000000001.pt").write_bytes(b"")
+    with pytest.raises(CheckpointError, match=r"ckpt-000000000001.pt is empty \(0 bytes\)"):
+        manager.load(1)
+    _plant(manager, 2, b"")  # a manifest that agrees with the empty file
+    with pytest.raises(CheckpointError, match=r"ckpt-000000000002.pt is empty \(0 bytes\)"):
+        manager.load(2)

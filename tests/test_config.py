@@ -2,11 +2,12 @@
 
 import json
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
-from dqnlib.cli import resolve_config
 from dqnlib.config import Config, ConfigError, config_from_dict, parse_override
-from dqnlib.presets import available_presets, preset_overrides
+from dqnlib.presets import available_presets, preset_overrides, resolve_config
 
 
 def test_defaults_validate_and_round_trip_through_json():
@@ -29,7 +30,7 @@ def test_resolution_order_defaults_preset_flags_sets():
         "CartPole-v1", "dueling-ddqn", seed=3, steps=1234, overrides=["agent.lr=0.0005"]
     )
     assert config.network.dueling is True
-    assert config.agent.target == "double"
+    assert config.agent.rule.name == "td" and config.agent.rule.args["target"] == "double"
     assert config.seed == 3 and config.train.total_steps == 1234
     assert config.agent.lr == 0.0005
     assert config.network.hidden_sizes == (256, 256)
@@ -42,7 +43,6 @@ def test_resolution_order_defaults_preset_flags_sets():
         ("agent.gamma=1.5", r"agent.gamma must be in \[0, 1\]"),
         ("replay.capacity=0", "replay.capacity must be > 0"),
         ("replay.batch_size=0", "replay.batch_size must be > 0"),
-        ("agent.target=triple", "agent.target must be one of"),
         ("agent.lr=fast", "agent.lr must be a number"),
         ("train.total_steps=1.5", "train.total_steps must be an integer"),
         ("network.dueling=1", "network.dueling must be true or false"),
@@ -55,9 +55,22 @@ def test_bad_values_name_the_key(override, message):
         resolve_config("CartPole-v1", None, overrides=[override])
 
 
+def test_unknown_part_names_are_refused_naming_the_key():
+    # Names are registered parts: they resolve when the parts are built (a user's module,
+    # passed with --import, may register them), with the key and the registered names.
+    from dqnlib.build import build_agent, build_replay
+
+    obs = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    for override in ("agent.target=triple", "agent.rule.args.target=triple"):  # 0.1.0, 0.2 keys
+        config = resolve_config("CartPole-v1", None, overrides=[override])
+        with pytest.raises(ConfigError, match=r"agent\.rule.*unknown target 'triple'.*double"):
+            build_agent(config, obs, gym.spaces.Discrete(2))
+    config = config_from_dict({"replay": {"partitions": [{"name": "x", "route": "sometimes"}]}})
+    with pytest.raises(ConfigError, match=r"replay.partitions\[0\].route.*'sometimes'"):
+        build_replay(config, obs, 1)
+
+
 def test_partition_config_is_validated():
-    with pytest.raises(ConfigError, match=r"replay.partitions\[0\].route"):
-        config_from_dict({"replay": {"partitions": [{"name": "x", "route": "sometimes"}]}})
     with pytest.raises(ConfigError, match=r"replay.partitions\[0\].key"):
         config_from_dict({"replay": {"partitions": [{"name": "x", "route": "key"}]}})
     with pytest.raises(ConfigError, match="uniquely named"):
@@ -85,8 +98,8 @@ def test_cartpole_presets_exist_with_failure_variants():
     assert fast.network.hidden_sizes == (128, 128) and fast.network.dueling
     assert (fast.train.train_every, fast.train.gradient_steps) == (8, 8)  # one update per step
     failure = resolve_config("CartPole-v1", "ddqn-failure")
-    assert [p.route for p in failure.replay.partitions] == ["terminated"]
-    assert resolve_config("CartPole-v1", "dqn").agent.target == "dqn"
+    assert [p.route.name for p in failure.replay.partitions] == ["terminated"]
+    assert resolve_config("CartPole-v1", "dqn").agent.rule.args["target"] == "dqn"
 
 
 def test_input_scale_takes_factors_or_bounds():

@@ -56,5 +56,10 @@ def test_sigkill_at_random_moments_then_resume_finishes_with_every_episode_once(
     episodes = pd.read_csv(run_dir / "episodes.csv")
     assert list(episodes["episode"]) == list(range(len(episodes)))
     assert episodes["step"].is_monotonic_increasing and episodes["step"].iloc[-1] <= TOTAL
-    assert manager.steps()[-1] == TOTAL
+    # The newest checkpoint holds the end of the run, or (the one env caught mid-episode at
+    # the end) the last one taken at an episode boundary, which a resume replays from.
+    newest = manager.steps()[-1]
+    assert newest == TOTAL or (
+        newest < TOTAL and manager.load(newest)["collector"]["pending_reset"].all()
+    )
     assert json.loads((run_dir / "config.json").read_text())["seed"] == 5

@@ -1,14 +1,16 @@
 """The divergence guard, and non-finite environment output caught at the source."""
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
 
 from dqnlib.build import build_trainer
-from dqnlib.cli import resolve_config
+from dqnlib.collector import NonFiniteError
 from dqnlib.divergence import DivergenceGuard, q_bound
-from dqnlib.loop import NonFiniteError
+from dqnlib.presets import resolve_config
 
 
 def diverging(action, tmp_path=None):
@@ -46,7 +48,8 @@ def test_a_diverging_config_is_stopped_with_a_clear_reason(tmp_path):
     assert state.stop_reason.startswith("divergence at env step")
     assert "above the bound" in state.stop_reason or "non-finite" in state.stop_reason
     events = pd.read_csv(tmp_path / "events.csv")
-    assert list(events["action"]) == ["stopped"]
+    assert len(events) == 1
+    assert re.fullmatch(r"stopped; networks of update \d+ restored", events["action"][0])
 
 
 def test_rollback_lowers_the_learning_rate_and_continues(tmp_path):

@@ -5,8 +5,8 @@ import pandas as pd
 import pytest
 
 from dqnlib.build import build_trainer, make_env
-from dqnlib.cli import resolve_config
 from dqnlib.evaluation import evaluate
+from dqnlib.presets import resolve_config
 
 
 @pytest.mark.slow

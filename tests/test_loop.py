@@ -81,8 +81,9 @@ def test_vector_envs_log_every_episode_once(tmp_path):
     episodes = pd.read_csv(tmp_path / "episodes.csv")
     assert list(episodes["episode"]) == list(range(len(episodes)))
     assert episodes["step"].is_monotonic_increasing
-    assert set(episodes.columns) >= {"episode", "step", "return", "length", "epsilon", "wall_time"}
-    assert (episodes["return"] == episodes["length"]).all()  # CartPole: +1 per step
+    columns = {"episode", "step", "episode_return", "length", "epsilon", "wall_time"}
+    assert set(episodes.columns) >= columns
+    assert (episodes["episode_return"] == episodes["length"]).all()  # CartPole: +1 per step
     updates = pd.read_csv(tmp_path / "updates.csv")
     assert set(updates.columns) >= {"loss", "q_mean_abs", "q_max_abs", "td_error_mean_abs"}
     assert (tmp_path / "config.json").is_file()
@@ -120,7 +121,7 @@ def test_a_streak_is_broken_by_a_low_score():
     stopper = EarlyStopping(threshold=30, times_in_a_row=50, source="train", action="stop")
     recorder = Recorder()
     build_trainer(config, callbacks=[stopper, recorder], progress=False).run()
-    returns = [e.ret for e in recorder.episodes]
+    returns = [e.episode_return for e in recorder.episodes]
     streak = 0
     for r in returns:
         streak = streak + 1 if r >= 30 else 0

@@ -19,8 +19,8 @@ import pytest
 import torch
 
 from dqnlib.build import build_trainer
-from dqnlib.cli import resolve_config
 from dqnlib.evaluation import evaluate
+from dqnlib.presets import resolve_config
 
 ENV_ID = "MinAtar/SpaceInvaders-v1"
 STEPS = 30_000

@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from dqnlib.build import build_replay, build_trainer
-from dqnlib.cli import main, resolve_config
+from dqnlib.cli import main
 from dqnlib.config import ConfigError, config_from_dict
+from dqnlib.presets import resolve_config
 from dqnlib.replay import ArrayStorage, PartitionedReplay
 from dqnlib.replay.frame_storage import FrameStorage
 

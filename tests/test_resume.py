@@ -7,9 +7,12 @@ import pandas as pd
 import pytest
 import torch
 
-from dqnlib.build import RunDirError, build_trainer, resume_trainer
+from dqnlib.build import build_trainer
 from dqnlib.checkpoint import CheckpointManager
-from dqnlib.cli import main, resolve_config
+from dqnlib.cli import main
+from dqnlib.config import config_from_dict
+from dqnlib.presets import resolve_config
+from dqnlib.run_dir import RunDirError, check_compatible, resume_trainer
 
 
 def config(steps=2400):
@@ -32,6 +35,16 @@ def config(steps=2400):
     )
 
 
+def newest_is_the_end_or_a_boundary(run_dir, total):
+    """The newest checkpoint holds the end of the run, or (one env caught mid-episode at the
+    end) the last checkpoint taken at an episode boundary, which a resume replays from."""
+    manager = CheckpointManager(run_dir / "checkpoints")
+    newest = manager.steps()[-1]
+    if newest == total:
+        return True
+    return newest < total and bool(manager.load(newest)["collector"]["pending_reset"].all())
+
+
 def comparable(run_dir, table):
     frame = pd.read_csv(run_dir / f"{table}.csv")
     return frame.drop(columns=[c for c in ("wall_time", "train_seconds") if c in frame])
@@ -43,7 +56,9 @@ def test_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path):
     trainer.run()
     final = {k: v.clone() for k, v in trainer.agent.q_network.state_dict().items()}
     steps = CheckpointManager(full / "checkpoints").steps()
-    assert len(steps) >= 3 and steps[-1] == 2400
+    assert len(steps) >= 3 and newest_is_the_end_or_a_boundary(full, 2400)
+    if not trainer.collector.at_episode_boundary:  # CartPole's last episode runs past 2400
+        assert steps[-1] < 2400
     # Keep only the first checkpoint (taken at an episode boundary after step 700).
     part = tmp_path / "part"
     shutil.copytree(full, part)
@@ -70,7 +85,8 @@ def test_cli_resume_extends_a_finished_run(tmp_path):
     episodes = pd.read_csv(run_dir / "episodes.csv")
     assert len(episodes) > episodes_before
     assert list(episodes["episode"]) == list(range(len(episodes)))
-    assert CheckpointManager(run_dir / "checkpoints").steps()[-1] == 1500
+    assert newest_is_the_end_or_a_boundary(run_dir, 1500)
+    assert CheckpointManager(run_dir / "checkpoints").steps()[-1] > 900
 
 
 def test_training_into_a_used_run_dir_is_refused(tmp_path):
@@ -87,9 +103,16 @@ def test_resuming_into_a_different_network_names_the_mismatch(tmp_path):
     saved["network"]["hidden_sizes"] = [16]
     (run_dir / "config.json").write_text(json.dumps(saved))
     with pytest.raises(
-        RunDirError, match=r"parameter head.linear.weight has shape \[2, 32\] there but \[2, 16\]"
+        RunDirError, match=r"config.json changed network.hidden_sizes from \[32\] to \[16\]"
     ):
         resume_trainer(run_dir, progress=False)
+    # A checkpoint loaded into a different network names the first parameter that differs.
+    state, _ = CheckpointManager(run_dir / "checkpoints").load_latest()
+    other = build_trainer(config_from_dict(saved), progress=False)
+    with pytest.raises(
+        RunDirError, match=r"parameter head.linear.weight has shape \[2, 32\] there but \[2, 16\]"
+    ):
+        check_compatible(state["extra"]["meta"], other, "checkpoint")
 
 
 def test_resume_errors_are_one_line(tmp_path, capsys):

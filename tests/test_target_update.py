@@ -58,7 +58,7 @@ def run_rule(rule, n: int) -> list[int]:
         with torch.no_grad():
             online[0].weight.add_(0.01)
         snapshot = target[0].weight.detach().clone()
-        did = rule(num_updates, online, target)
+        did = rule(num_updates, target, online)
         changed = not torch.equal(snapshot, target[0].weight)
         assert did == changed
         if did:
@@ -78,7 +78,7 @@ def test_polyak_update_fires_exactly_every_period():
 
 def test_hard_update_rule_leaves_target_equal_to_online():
     online, target = make_net(0), make_net(1)
-    assert HardUpdate(2)(2, online, target)
+    assert HardUpdate(2)(2, target, online)
     assert states_equal(online, target)
 
 

@@ -56,7 +56,11 @@ def make_rng(seed: RandomSource) -> np.random.Generator:
 
 
 class UniformSampler:
-    """Every stored slot equally likely, with replacement; weights are all ones."""
+    """Every stored slot equally likely, with replacement; weights are all ones.
+
+    It declares ``uniform``: a ``PartitionedReplay`` draws its part in one shared draw and
+    never calls its ``sample``. A subclass that samples otherwise must set ``uniform = False``.
+    """
 
     uses_priorities = False
     uniform = True

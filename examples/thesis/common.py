@@ -24,8 +24,8 @@ import numpy as np
 import pandas as pd
 
 from dqnlib.build import build_trainer
-from dqnlib.cli import resolve_config
 from dqnlib.config import Config
+from dqnlib.presets import resolve_config
 
 ROOT = Path(__file__).resolve().parents[2]
 RUNS = ROOT / "runs" / "thesis"

@@ -21,7 +21,7 @@ import pandas as pd
 import torch
 
 from dqnlib.build import build_agent
-from dqnlib.cli import resolve_config
+from dqnlib.presets import resolve_config
 from examples.thesis.common import COMMON, OUT, STEPS
 from examples.thesis.partitioned_memory import EXPERIMENT
 

@@ -2,6 +2,7 @@
 benchmark and the Dueling DDQN example run end to end on a tiny budget (no learning asserted)."""
 
 import csv
+import dataclasses
 import json
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import torch
 pytest.importorskip("dqnlib.envs.pick")
 
 from benchmarks import picking
-from dqnlib.build import build_agent, loop_settings
+from dqnlib.build import build_agent, build_collector
 from dqnlib.callbacks import Callback
 from dqnlib.envs.pick import START_MODES, PickEnv
 from dqnlib.export import load_torchscript
@@ -38,7 +39,8 @@ def test_startmodes_preset_fills_one_memory_per_start_mode():
     )
     agent = build_agent(config, env.single_observation_space, env.single_action_space)
     episodes = _Episodes()
-    trainer = Trainer(agent, env, loop_settings(config), callbacks=[episodes], seed=3)
+    collector = build_collector(dataclasses.replace(config, seed=3), env, agent, agent.replay)
+    trainer = Trainer(agent, collector, config.train, callbacks=[episodes])
     trainer.run()
     env.close()
     fill = agent.replay.fill_levels()
@@ -46,8 +48,8 @@ def test_startmodes_preset_fills_one_memory_per_start_mode():
     finished = {m: sum(r.length for r in episodes.records if r.key == m) for m in START_MODES}
     assert all(finished[m] > 0 for m in START_MODES)  # every start mode was drawn
     # A finished episode is flushed whole; the running one holds back n_step - 1 transitions.
-    running = int(trainer.episode_length[0]) - (config.replay.n_step - 1)
-    current = trainer.keys[0]
+    running = int(trainer.collector.episode_length[0]) - (config.replay.n_step - 1)
+    current = trainer.collector.keys[0]
     for mode, part in (("far", "main"), ("above", "above"), ("in_grasp", "in_grasp")):
         assert fill[part] == finished[mode] + (max(running, 0) if mode == current else 0)
 
