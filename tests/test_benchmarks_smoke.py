@@ -335,3 +335,49 @@ def test_preset_trials_start_at_first_seed_with_the_overrides(monkeypatch):
         c.name for c in preset_comparison(["ddqn"], SUITES["smoke"], overrides=["a.b=1"]).contenders
     ]
     assert names == ["dqnlib:ddqn a.b=1"]
+
+
+def test_baseline_commit_pairs_the_working_tree_with_a_commit_in_child_processes(tmp_path):
+    """The old-commit comparison on tiny budgets, HEAD as the baseline: every contender runs in
+    its own child process and writes its rows (the numbers mean nothing)."""
+    from benchmarks import baseline_commit
+
+    try:
+        sha = baseline_commit.resolve_commit("HEAD")
+    except Skip as exc:
+        pytest.skip(f"no baseline commit: {exc}")
+    sizes = ["--rounds", "1", "--updates", "3", "--fill", "150", "--steps", "120"]
+    argv = ["--commit", "HEAD", *sizes, "--learning-starts", "100", "--no-plots"]
+    argv += ["--out", str(tmp_path)]
+    assert baseline_commit.main(argv) == 0
+    tag = f"baseline_commit-{sha[:7]}"
+    with (tmp_path / f"{tag}_summary.csv").open() as handle:
+        rows = {(r["comparison"], r["contender"]): r for r in csv.DictReader(handle)}
+    old = f"dqnlib@{sha[:7]}"
+    expected = [
+        ("baseline_update_throughput", "dqnlib"),
+        ("baseline_update_throughput", old),
+        ("baseline_update_throughput", baseline_commit.FLOOR),
+        ("baseline_cartpole_env_steps", "dqnlib"),
+        ("baseline_cartpole_env_steps", old),
+    ]
+    for key in expected:
+        assert rows[key]["status"] == "ok", (key, rows[key]["reason"])
+        assert float(rows[key]["median"]) > 0
+    machine = json.loads((tmp_path / f"{tag}_machine.json").read_text())
+    assert machine["baseline_commit"] == sha
+    files = machine["worker_dqnlib"]  # each child imported its own tree's dqnlib
+    assert files[old] != files["dqnlib"] and "dqnlib-baseline-" in files[old]
+
+
+def test_version_worker_refuses_a_dqnlib_from_another_tree(tmp_path):
+    """A worker whose root holds no dqnlib imports the installed one and says so, rather than
+    measuring the wrong version."""
+    from benchmarks.baseline_commit import Pool
+
+    pool = Pool(threads=1, cwd=tmp_path)
+    try:
+        with pytest.raises(RuntimeError, match="not from"):
+            pool.start("elsewhere", tmp_path)
+    finally:
+        pool.close()
