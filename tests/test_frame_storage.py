@@ -2,144 +2,28 @@
 
 from __future__ import annotations
 
-import importlib.util
-from collections.abc import Iterator
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from frame_helpers import (
+    HAS_ATARI,
+    STACK,
+    assert_pool_invariants,
+    assert_same_contents,
+    collect,
+    pair,
+)
 from gymnasium import spaces
 from gymnasium.wrappers import FrameStackObservation
 
 from dqnlib.replay import (
     ArrayStorage,
-    Partition,
-    PartitionedReplay,
-    PrioritizedSampler,
     ReplayBuffer,
     Storage,
-    route_terminated,
 )
 from dqnlib.replay.frame_storage import FrameStorage
-from dqnlib.schedules import Constant
-
-STACK = 4
-HAS_ATARI = all(importlib.util.find_spec(m) is not None for m in ("ale_py", "cv2"))
-
-
-class RandomFrames(gym.Env):
-    """Random uint8 frames, episodes of random length ending by termination or truncation.
-
-    With `black_every`, every such frame is all black, so identical frames also occur.
-    """
-
-    def __init__(
-        self, frame_shape: tuple[int, ...], max_length: int, seed: int, black_every: int = 0
-    ) -> None:
-        self.black_every = black_every
-        self.observation_space = spaces.Box(0, 255, frame_shape, np.uint8)
-        self.action_space = spaces.Discrete(3)
-        self.rng = np.random.default_rng(seed)
-        self.max_length = max_length
-        self.t = self.length = 0
-
-    def _frame(self) -> np.ndarray:
-        if self.black_every and self.t % self.black_every == self.black_every - 1:
-            return np.zeros(self.observation_space.shape, np.uint8)
-        return self.rng.integers(0, 256, self.observation_space.shape, dtype=np.uint8)
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self.t, self.length = 0, int(self.rng.integers(1, self.max_length + 1))
-        return self._frame(), {}
-
-    def step(self, action: int):
-        self.t += 1
-        done = self.t >= self.length
-        terminated = done and bool(self.rng.integers(2))
-        return self._frame(), float(self.rng.normal()), terminated, done and not terminated, {}
-
-
-def vector_steps(
-    steps: int,
-    *,
-    num_envs: int = 2,
-    frame_shape: tuple[int, ...] = (3, 4),
-    max_length: int = 12,
-    seed: int = 0,
-    black_every: int = 5,
-) -> Iterator[tuple[np.ndarray, ...]]:
-    """Step `num_envs` frame-stacked envs; yield (obs, action, reward, next_obs, terminated,
-    truncated, draws) per vector step (draws: uniform numbers for choosing subsets)."""
-    envs = [
-        FrameStackObservation(RandomFrames(frame_shape, max_length, seed + e, black_every), STACK)
-        for e in range(num_envs)
-    ]
-    obs = np.stack([env.reset(seed=seed + e)[0] for e, env in enumerate(envs)])
-    rng = np.random.default_rng(seed)
-    for _ in range(steps):
-        action = rng.integers(3, size=num_envs)
-        results = [env.step(int(a)) for env, a in zip(envs, action, strict=True)]
-        next_obs = np.stack([r[0] for r in results])
-        reward = np.array([r[1] for r in results])
-        terminated = np.array([r[2] for r in results])
-        truncated = np.array([r[3] for r in results])
-        yield obs, action, reward, next_obs, terminated, truncated, rng.random(num_envs * 16)
-        obs = next_obs.copy()
-        for e, env in enumerate(envs):
-            if terminated[e] or truncated[e]:
-                obs[e] = env.reset()[0]
-
-
-def collect(buffers: list[Any], steps: int, *, keep: float = 1.0, **kw: Any) -> None:
-    """Add every vector step of `vector_steps(steps, **kw)` to each buffer.
-
-    `keep` < 1 stores only a random subset of the transitions (as a partition sees them).
-    """
-    for *step, draws in vector_steps(steps, **kw):
-        for buffer in buffers:
-            transitions = buffer.accumulate(*step)
-            if transitions is not None:
-                mask = draws[: len(transitions["obs"])] < keep
-                buffer.store({k: v[mask] for k, v in transitions.items()})
-
-
-def pair(capacity: int, n_step: int, frame_shape: tuple[int, ...] = (3, 4), **kw: Any):
-    """A ReplayBuffer on FrameStorage and one on ArrayStorage with the same arguments."""
-    shape = (STACK, *frame_shape)
-    frames = ReplayBuffer(
-        capacity, shape, np.uint8, num_envs=2, n_step=n_step, gamma=0.9,
-        storage=FrameStorage(capacity, shape, **kw), **_samplers(0),
-    )  # fmt: skip
-    arrays = ReplayBuffer(
-        capacity, shape, np.uint8, num_envs=2, n_step=n_step, gamma=0.9, **_samplers(0)
-    )
-    return frames, arrays
-
-
-def _samplers(seed: int) -> dict[str, Any]:
-    return {"sampler": PrioritizedSampler(alpha=0.6, beta=Constant(0.5), seed=seed)}
-
-
-def assert_same_contents(frames: ReplayBuffer, arrays: ReplayBuffer) -> None:
-    assert len(frames) == len(arrays)
-    slots = np.arange(len(arrays))
-    got, want = frames.storage.get(slots), arrays.storage.get(slots)
-    for name in ("obs", "action", "reward", "discount", "next_obs"):
-        np.testing.assert_array_equal(got[name], want[name], err_msg=name)
-    assert got["obs"].dtype == np.uint8 and got["next_obs"].dtype == np.uint8
-
-
-def assert_pool_invariants(storage: FrameStorage) -> None:
-    """Refcounts count the references of stored transitions; no frame is held for nothing."""
-    refs = storage._refs[: len(storage)].ravel()
-    counts = np.bincount(refs, minlength=storage._high_water)
-    np.testing.assert_array_equal(storage._refcount[: storage._high_water], counts)
-    assert storage.frames_in_use == np.count_nonzero(counts)
-
-
-# --- exactness ------------------------------------------------------------------------------
 
 
 def test_is_a_storage() -> None:
@@ -223,107 +107,6 @@ def test_more_transitions_than_capacity_in_one_add_keeps_the_last() -> None:
     np.testing.assert_array_equal(storage.get(slots)["obs"], obs[2:])
     np.testing.assert_array_equal(storage.get(slots)["action"], [2, 3, 4])
     assert_pool_invariants(storage)
-
-
-# --- partitioned memory ---------------------------------------------------------------------
-
-FIELDS = ("obs", "action", "reward", "discount", "next_obs", "weights", "indices")
-
-
-def partitioned(main_storage: str, part_storage: str, prioritized: str) -> PartitionedReplay:
-    """Main + a death partition (terminated) + a big-reward partition, on the storages asked
-    for ("frames" or "arrays"); `prioritized` names the part drawn by priority."""
-    shape = (STACK, 3, 4)
-
-    def storage(kind: str, capacity: int) -> FrameStorage | None:
-        return FrameStorage(capacity, shape) if kind == "frames" else None
-
-    def sampler(part: str) -> PrioritizedSampler | None:
-        if part != prioritized:
-            return None
-        return PrioritizedSampler(alpha=0.6, beta=Constant(0.5), seed=4)
-
-    main = ReplayBuffer(
-        40, shape, np.uint8, num_envs=2, n_step=3, gamma=0.9, seed=3,
-        storage=storage(main_storage, 40), sampler=sampler("main"),
-    )  # fmt: skip
-    parts = [
-        Partition("death", 8, 3, route=route_terminated, sampler=sampler("death"),
-                  storage=storage(part_storage, 8)),
-        Partition("big", 6, 0.25, route=lambda t: t["reward"] > 1.0,
-                  storage=storage(part_storage, 6)),
-    ]  # fmt: skip
-    return PartitionedReplay(main, parts, seed=5)
-
-
-@pytest.mark.parametrize("prioritized", ["death", "main"])
-@pytest.mark.parametrize("kinds", [("frames", "frames"), ("arrays", "frames")])
-def test_partitioned_on_frame_storage_samples_what_the_array_block_samples(
-    kinds: tuple[str, str], prioritized: str
-) -> None:
-    frames = partitioned(*kinds, prioritized)
-    arrays = partitioned("arrays", "arrays", prioritized)
-    assert frames._block is None and arrays._block is not None  # own storages vs one block
-    for *step, _ in vector_steps(150, seed=7):
-        frames.add(*step)
-        arrays.add(*step)
-    levels = frames.fill_levels()
-    assert levels == arrays.fill_levels() and levels["death"] == 8 and levels["big"] == 6
-    rng = np.random.default_rng(1)
-    for step in range(6):
-        a, b = frames.sample(16, step), arrays.sample(16, step)
-        for name in FIELDS:
-            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-        part = np.searchsorted(frames._ends, a.indices, side="right")
-        assert np.bincount(part, minlength=3).tolist() == [9, 3, 4]
-        assert np.all(a.discount[part == 1] == 0.0)  # deaths: terminated, no bootstrap
-        assert np.all(a.reward[part == 2] > 1.0)
-        assert a.obs.dtype == np.uint8 and a.obs.shape == (16, STACK, 3, 4)
-        td = rng.normal(size=16)
-        frames.update_priorities(a.indices, td)
-        arrays.update_priorities(b.indices, td)
-    for storage in frames._storages[1 if kinds[0] == "arrays" else 0 :]:
-        assert_pool_invariants(storage)
-
-
-def test_partitioned_frame_storage_state_round_trip() -> None:
-    buffer = partitioned("frames", "frames", "death")
-    for *step, _ in vector_steps(80, seed=2):
-        buffer.add(*step)
-    restored = partitioned("frames", "frames", "death")
-    restored.load_state_dict(buffer.state_dict())
-    a, b = buffer.sample(16, 3), restored.sample(16, 3)
-    for name in FIELDS:
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-
-
-def test_partition_storage_errors_name_the_storage() -> None:
-    shape = (STACK, 3, 4)
-
-    def main() -> ReplayBuffer:
-        return ReplayBuffer(10, shape, np.uint8, storage=FrameStorage(10, shape))
-
-    with pytest.raises(TypeError, match="give it a storage"):
-        PartitionedReplay(main(), [Partition("death", 4, 1, route=route_terminated)])
-    with pytest.raises(ValueError, match="storage: capacity 5 != capacity 4"):
-        Partition("death", 4, 1, route=route_terminated, storage=FrameStorage(5, shape))
-    with pytest.raises(TypeError, match="storage must be a Storage"):
-        Partition("death", 4, 1, route=route_terminated, storage=np.zeros(4))  # type: ignore[arg-type]
-    shared = FrameStorage(4, shape)
-    with pytest.raises(ValueError, match="already used"):
-        PartitionedReplay(
-            main(),
-            [Partition(name, 4, 1, route=route_terminated, storage=shared) for name in "ab"],
-        )
-    full = FrameStorage(4, shape)
-    obs = np.zeros((1, *shape), np.uint8)
-    full.add({"obs": obs, "next_obs": obs, "action": np.zeros(1, np.int64),
-              "reward": np.zeros(1), "discount": np.ones(1)})  # fmt: skip
-    with pytest.raises(ValueError, match="storage must be empty"):
-        PartitionedReplay(main(), [Partition("a", 4, 1, route=route_terminated, storage=full)])
-
-
-# --- memory ---------------------------------------------------------------------------------
 
 
 def test_bytes_per_transition_84x84_within_1_1_frames() -> None:
