@@ -237,6 +237,7 @@ class CheckpointCallback(Callback):
         self._last_step = 0
         self.saved_steps: list[int] = []
         self.saved_at_boundary = False
+        self.boundary_step: int | None = None
 
     def on_step(self, trainer: Trainer) -> None:
         step = trainer.state.step
@@ -270,24 +271,32 @@ class CheckpointCallback(Callback):
     def save(self, trainer: Trainer) -> None:
         """Write a checkpoint now (the callback's own state included)."""
         self.due_since = None
-        self.saved_steps.append(trainer.state.step)
+        step = trainer.state.step
+        self.saved_steps.append(step)
         self.saved_at_boundary = trainer.collector.at_episode_boundary
+        if self.saved_at_boundary and trainer.collector.num_envs == 1:
+            self.boundary_step = step  # the checkpoint an exact resume starts from
         if trainer.logger is not None:  # the rows the checkpoint counts are on the disk first
             trainer.logger.fsync()
         state = trainer.state_dict()
         if self.extra is not None:
             state["extra"] = self.extra()
-        self.manager.save(state, trainer.state.step)
+        # Pruning never takes the newest boundary checkpoint (one env: resume starts there).
+        self.manager.protected = set() if self.boundary_step is None else {self.boundary_step}
+        self.manager.save(state, step, boundary=self.saved_at_boundary)
 
     def state_dict(self) -> dict[str, Any]:
         return {
             "last_step": self._last_step,
             "saved_steps": list(self.saved_steps),
             "saved_at_boundary": self.saved_at_boundary,
+            "boundary_step": self.boundary_step,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self._last_step = int(state["last_step"])
         self.saved_steps = [int(s) for s in state["saved_steps"]]
         self.saved_at_boundary = bool(state["saved_at_boundary"])
+        self.boundary_step = state["boundary_step"]
+        self.manager.protected = set() if self.boundary_step is None else {self.boundary_step}
         self.due_since = None

@@ -133,8 +133,11 @@ class CheckpointManager:
             raise ValueError(f"no checkpoint at step {step} in {self.directory} to keep")
         self.protected.add(step)
 
-    def save(self, state: dict[str, Any], step: int) -> Path:
-        """Write a checkpoint of ``state`` at ``step``; on failure the older ones stay intact."""
+    def save(self, state: dict[str, Any], step: int, *, boundary: bool = True) -> Path:
+        """Write a checkpoint of ``state`` at ``step``; on failure the older ones stay intact.
+
+        ``boundary``: whether every env had just finished its episode (recorded in the
+        manifest; ``load_latest(prefer_boundary=True)`` prefers such checkpoints)."""
         payload_path = self._payload_path(step)
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
@@ -146,6 +149,7 @@ class CheckpointManager:
                 "bytes": len(data),
                 "sha256": hashlib.sha256(data).hexdigest(),
                 "written": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "boundary": bool(boundary),
             }
             atomic_write(payload_path.with_suffix(".json"), json.dumps(manifest).encode())
         except OSError as err:
@@ -209,14 +213,32 @@ class CheckpointManager:
             )
         return state
 
-    def load_latest(self) -> tuple[dict[str, Any], int]:
-        """The newest intact checkpoint and its step; a bad newer one is reported and skipped."""
-        steps = self.steps()
+    def _at_boundary(self, step: int) -> bool:
+        try:
+            return bool(_read_manifest(self._payload_path(step).with_suffix(".json")).get(
+                "boundary", True))  # fmt: skip
+        except CheckpointError:
+            return False
+
+    def load_latest(self, prefer_boundary: bool = False) -> tuple[dict[str, Any], int]:
+        """The newest intact checkpoint and its step; bad newer ones are skipped and named in
+        one warning (or, when none is intact, in the error). ``prefer_boundary``: take the
+        newest intact checkpoint taken at an episode boundary before any newer one taken
+        mid-episode (with one env, resuming from it is exact: the steps since are replayed)."""
+        steps = list(reversed(self.steps()))
         if not steps:
             raise CheckpointError(f"no checkpoint in {self.directory}")
-        for step in reversed(steps):
+        if prefer_boundary:
+            steps.sort(key=lambda step: not self._at_boundary(step))  # stable: newest first
+        refused = []
+        for step in steps:
             try:
-                return self.load(step), step
+                state = self.load(step)
             except CheckpointError as err:
-                warnings.warn(f"{err}; trying the one before it", stacklevel=2)
-        raise CheckpointError(f"no intact checkpoint in {self.directory}")
+                refused.append(str(err))
+                continue
+            if refused:
+                warnings.warn(f"skipped {len(refused)} checkpoint(s): {'; '.join(refused)}",
+                              stacklevel=2)  # fmt: skip
+            return state, step
+        raise CheckpointError(f"no intact checkpoint in {self.directory}: {'; '.join(refused)}")

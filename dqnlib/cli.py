@@ -9,6 +9,7 @@ import json
 import os
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -247,6 +248,13 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (exit code 2), like every other."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _positive(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -267,11 +275,13 @@ def _add_imports(parser: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (its help texts are the CLI reference)."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="dqnlib",
         description="Train, evaluate and plot DQN-family agents on gymnasium environments.",
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=_Parser
+    )
 
     train = sub.add_parser(
         "train",
@@ -353,14 +363,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     from dqnlib.checkpoint import CheckpointError
 
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except (CLIError, ValueError, OSError, CheckpointError) as err:
-        if os.environ.get("DQNLIB_DEBUG"):
-            raise
-        message = " ".join(str(err).split()) or type(err).__name__
-        print(f"dqnlib {args.command}: error: {message}", file=sys.stderr)
-        return EXIT_USAGE
+
+    def one_line(message: Warning | str, *_: object, **__: object) -> None:
+        print(f"dqnlib {args.command}: warning: {' '.join(str(message).split())}",
+              file=sys.stderr)  # fmt: skip
+
+    with warnings.catch_warnings():  # warnings as one line each, for this call only
+        warnings.showwarning = one_line
+        try:
+            return int(args.func(args))
+        except (CLIError, ValueError, OSError, CheckpointError) as err:
+            if os.environ.get("DQNLIB_DEBUG"):
+                raise
+            message = " ".join(str(err).split()) or type(err).__name__
+            print(f"dqnlib {args.command}: error: {message}", file=sys.stderr)
+            return EXIT_USAGE
 
 
 if __name__ == "__main__":

@@ -81,7 +81,7 @@ def resume_trainer(
         config.validate()
     manager = CheckpointManager(Path(run_dir) / "checkpoints", config.checkpoint.keep)
     try:
-        state, step = manager.load_latest()
+        state, step = manager.load_latest(prefer_boundary=config.train.num_envs == 1)
     except CheckpointError as err:
         raise RunDirError(str(err)) from None
     saved_config = state.get("extra", {}).get("config")
