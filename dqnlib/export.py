@@ -99,7 +99,12 @@ def export_torchscript(
 
 
 def load_torchscript(path: str | Path) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
-    """Load a file written by ``export_torchscript``: the module (eval mode) and its metadata."""
+    """Load a file written by ``export_torchscript``: the module (eval mode) and its metadata.
+
+    Unsafe for files from elsewhere: PyTorch treats TorchScript archives as untrusted code
+    (loading one can run what it holds). Load only files you exported yourself; for a model
+    from anyone else use the ONNX export (``export_onnx``), which an ONNX runtime runs as data.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no TorchScript file at {path}")
