@@ -13,6 +13,7 @@ from torch import nn
 
 from dqnlib.exploration import Exploration, QValues, greedy
 from dqnlib.losses import LossFn
+from dqnlib.networks.noisy import noisy_layers
 from dqnlib.replay import Batch, Replay
 from dqnlib.target_update import HardUpdate, TargetUpdater
 from dqnlib.targets import TargetRule
@@ -78,6 +79,10 @@ class DQNAgent:
     ``replay`` is only needed by ``update()`` (sample + learn + priorities); ``learn(batch)``
     takes batches from anywhere. ``learns=False`` makes an actor: no optimizer, target or
     rule; it acts, saves and loads its network.
+
+    Noisy layers (``dqnlib.networks.noisy_layers``: any module with ``resample_noise``) get a
+    new sample before every acting step in train mode (one sample shared by all the envs of
+    that step) and before every update, the target network's independently of the online's.
     """
 
     def __init__(
@@ -107,6 +112,8 @@ class DQNAgent:
             raise ValueError("give update_rule, or target_rule/loss_fn for a TDRule, not both")
         self.device = torch.device(device)
         self.q_network = q_network.to(self.device)
+        self._noisy = noisy_layers(self.q_network)
+        self._noisy_target: list[nn.Module] = []
         self.n_actions = n_actions
         self.replay = replay
         self.exploration = exploration
@@ -122,7 +129,8 @@ class DQNAgent:
         kwargs = {} if loss_fn is None else {"loss": loss_fn}
         self.update_rule = update_rule or TDRule(target_rule, **kwargs)
         if self.update_rule.uses_target:
-            self.target_network = copy.deepcopy(self.q_network).requires_grad_(False)
+            self.target_network = copy.deepcopy(self.q_network).requires_grad_(False).train()
+            self._noisy_target = noisy_layers(self.target_network)
         self.optimizer = optimizer or torch.optim.Adam(
             self.q_network.parameters(), lr=1e-3, fused=self.device.type in ("cpu", "cuda") or None
         )
@@ -134,6 +142,8 @@ class DQNAgent:
     def _q_values(self, obs: np.ndarray, training: bool) -> torch.Tensor:
         if self.q_network.training != training:
             self.q_network.train(training)
+        if training:
+            _resample(self._noisy)
         with torch.no_grad():
             return self.q_network(torch.as_tensor(obs, device=self.device))
 
@@ -188,6 +198,8 @@ class DQNAgent:
             batch = self.tensors(batch)
         if not self.q_network.training:
             self.q_network.train()
+        _resample(self._noisy)
+        _resample(self._noisy_target)
         output = self.update_rule(self.q_network, self.target_network, batch, with_stats)
         self.optimizer.zero_grad(set_to_none=True)
         output.loss.backward()
@@ -275,6 +287,11 @@ class DQNAgent:
         if self.exploration is not None and state.get("exploration") is not None:
             self.exploration.load_state_dict(state["exploration"])
         torch.set_rng_state(state["torch_rng"])
+
+
+def _resample(layers: list[nn.Module]) -> None:
+    for layer in layers:
+        layer.resample_noise()
 
 
 def _optional(value: np.ndarray | None, device: torch.device) -> torch.Tensor | None:

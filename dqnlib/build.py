@@ -29,6 +29,7 @@ from dqnlib.config import Config, ConfigError, NetworkConfig
 from dqnlib.divergence import DivergenceGuard
 from dqnlib.envs.make import EnvError, check_spaces, make_env, make_vec_env
 from dqnlib.exploration import Exploration
+from dqnlib.learners import Learner
 from dqnlib.loop import Trainer
 from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
@@ -40,6 +41,7 @@ from dqnlib.update_rule import UpdateRule
 __all__ = [
     "EnvError",
     "build_agent",
+    "build_learner",
     "build_network",
     "build_replay",
     "build_trainer",
@@ -217,6 +219,14 @@ def build_update_rule(config: Config, update_rule: Any = None) -> UpdateRule:
     return update_rule if isinstance(update_rule, UpdateRule) else update_rule()
 
 
+def build_learner(config: Config, learner: Any = None) -> Learner:
+    """The learner: ``learner`` (an object, or a factory ``()``), else the config's."""
+    if learner is None:
+        return _named("learner", config.learner, "learner")
+    config.learner = _record(config, "learner", learner)
+    return learner if isinstance(learner, Learner) else learner()
+
+
 def build_agent(
     config: Config,
     observation_space: gym.Space,
@@ -230,11 +240,14 @@ def build_agent(
     routes: dict[str, Any] | None = None,
     exploration: Any = None,
     learns: bool = True,
+    learner: Learner | None = None,
 ) -> DQNAgent:
     """A ``DQNAgent`` whose parts follow ``config`` unless given here (objects or factories).
 
     ``learns=False`` builds an actor: network and exploration only (no replay, optimizer,
-    target network or rule). ``config`` is updated to record what was used.
+    target network or rule). The replay is ``replay``, else the one ``learner`` asks for
+    (``replay_for``: PQN's rollout), else the config's. ``config`` is updated to record what
+    was used.
     """
     n_actions = check_spaces(observation_space, action_space)
     ac = config.agent
@@ -243,10 +256,12 @@ def build_agent(
     if not learns:
         return DQNAgent(q_network, n_actions, exploration=explorer, device=config.device,
                         learns=False)  # fmt: skip
+    if replay is not None:
+        config.objects["replay"] = registry.origin(replay)
+    elif learner is not None:
+        replay = learner.replay_for(observation_space, action_space, num_envs, config.seed + 100)
     if replay is None:
         replay = build_replay(config, observation_space, num_envs, sampler=sampler, routes=routes)
-    else:
-        config.objects["replay"] = registry.origin(replay)
     rule = build_update_rule(config, update_rule)
     optimizer = torch.optim.Adam(
         q_network.parameters(), lr=ac.lr, eps=ac.adam_eps, fused=ac.fused_adam or None
@@ -320,6 +335,7 @@ def build_trainer(
     sampler: Any = None,
     routes: dict[str, Any] | None = None,
     exploration: Any = None,
+    learner: Any = None,
     callbacks: Sequence[Callback] = (),
     progress: bool | None = None,
     resuming: bool = False,
@@ -336,10 +352,11 @@ def build_trainer(
     if config.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"device is {config.device!r} but CUDA is not available here")
     env = make_vec_env(config.env_id, config.train.num_envs, **config.env_kwargs)
+    chosen_learner = build_learner(config, learner)
     agent = build_agent(
         config, env.single_observation_space, env.single_action_space, config.train.num_envs,
         network=network, update_rule=update_rule, replay=replay, sampler=sampler, routes=routes,
-        exploration=exploration,
+        exploration=exploration, learner=chosen_learner,
     )  # fmt: skip
     extra = list(callbacks)
     if extra:
@@ -350,6 +367,7 @@ def build_trainer(
         config.train,
         callbacks=[*default_callbacks(config), *extra],
         progress=progress,
+        learner=chosen_learner,
     )
     trainer.config = config
     if run_dir is not None:

@@ -19,6 +19,8 @@ from dqnlib.divergence import DivergenceConfig
 from dqnlib.loop import TrainConfig
 from dqnlib.settings import ConfigError, PartSpec, check
 
+_DISTRIBUTIONAL_RULES = ("categorical", "quantile", "implicit_quantile")
+
 MAX_SEED = 2**31 - 1
 """The largest seed: seeds derived from it (+ 1,000,000 for evaluation, + 10,000 per evaluation
 round, + 100 per replay part) must fit the 32-bit seeds some environments take."""
@@ -59,8 +61,36 @@ class NetworkConfig:
     """MLP torso: multiply the observation features by these fixed factors (one per feature,
     or one for all) before the first layer; ``bounds``: 1 / max(|low|, |high|) of each
     feature with finite bounds in the observation space (1 for the others); null: unscaled."""
+    head: Literal["q", "categorical", "quantile", "implicit_quantile"] = "q"
+    """``q``: one value per action; ``categorical`` (C51: args ``atoms`` 51, ``v_min`` -10,
+    ``v_max`` 10), ``quantile`` (QR-DQN: ``quantiles`` 200) or ``implicit_quantile`` (IQN:
+    ``embedding`` 64, ``acting_samples`` 32) give a distribution per action, learned by the
+    rule of the same name; their forward is the expected Q. ``dueling`` applies to each."""
+    head_args: dict[str, Any] = field(default_factory=dict)
+    """The head's arguments (see ``head``)."""
+    noisy: bool = False
+    """NoisyNets: the head's layers are factorised Gaussian noisy layers (set the
+    exploration's epsilon to 0 to explore by the noise alone)."""
+    noisy_sigma0: float = 0.5
+    """The noisy layers' initial noise scale sigma0 (the paper's 0.5)."""
+    layer_norm: bool = False
+    """LayerNorm before each activation of the torso (PQN's networks)."""
 
     def validate(self, prefix: str = "network") -> None:
+        from dqnlib.networks import DISTRIBUTIONAL_HEADS
+
+        heads = ("q", *DISTRIBUTIONAL_HEADS)
+        check(self.head in heads, f"{prefix}.head", f"one of {heads}", self.head)
+        if self.head == "q":
+            check(not self.head_args, f"{prefix}.head_args", "empty for head 'q'", self.head_args)
+        else:
+            try:  # the head checks its own arguments
+                DISTRIBUTIONAL_HEADS[self.head](1, 1, **self.head_args)
+            except (TypeError, ValueError) as err:
+                raise ConfigError(f"{prefix}.head_args: {err}") from None
+        sigma = self.noisy_sigma0
+        check(math.isfinite(sigma) and sigma >= 0, f"{prefix}.noisy_sigma0", "a finite number >= 0",
+              sigma)  # fmt: skip
         check(
             len(self.hidden_sizes) > 0 and all(h > 0 for h in self.hidden_sizes),
             f"{prefix}.hidden_sizes",
@@ -273,6 +303,11 @@ class Config:
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     divergence: DivergenceConfig = field(default_factory=DivergenceConfig)
+    learner: PartSpec = field(default_factory=lambda: PartSpec("replay"))
+    """How collected steps become updates: ``replay`` (updates from the replay on ``train``'s
+    schedule), or ``rollout`` (PQN: args ``length`` 32 steps per env, ``epochs`` 2,
+    ``minibatches`` 4, ``lam`` 0.65 for Q(lambda) returns; with ``agent.rule``
+    ``lambda_return``, no replay memory and no target network)."""
     callbacks: list[PartSpec] = field(default_factory=list)
     """Extra callbacks by registered name (``dqnlib.register("callback", ...)``)."""
     imports: list[str] = field(default_factory=list)
@@ -295,7 +330,33 @@ class Config:
                 value.validate(f.name)
         for i, spec in enumerate(self.callbacks):
             spec.validate(f"callbacks[{i}]")
+        self.learner.validate("learner")
+        self._check_pairings()
         return self
+
+    def _check_pairings(self) -> None:
+        """The built-in parts that only work together: distributional rules and heads, PQN's
+        rule and learner (parts of your own are checked when they run)."""
+        rule, head = self.agent.rule.name, getattr(self.network, "head", None)
+        if rule in _DISTRIBUTIONAL_RULES and head is not None and head != rule:
+            raise ConfigError(
+                f"agent.rule {rule!r} learns a distribution: it needs network.head {rule!r}, "
+                f"got {head!r}"
+            )
+        rollout, regression = self.learner.name == "rollout", rule == "lambda_return"
+        if rollout != regression and self.learner.name in ("replay", "rollout"):
+            raise ConfigError(
+                "learner 'rollout' and agent.rule 'lambda_return' go together (PQN), got "
+                f"learner {self.learner.name!r} with agent.rule {rule!r}"
+            )
+        if rollout:
+            rc = self.replay
+            check(rc.n_step == 1, "replay.n_step", "1 with learner 'rollout' (Q(lambda) returns "
+                  "span the rollout)", rc.n_step)  # fmt: skip
+            check(not rc.partitions, "replay.partitions", "empty with learner 'rollout' (no "
+                  "replay memory)", [p.name for p in rc.partitions])  # fmt: skip
+            check(rc.sampler.name == "uniform", "replay.sampler", "'uniform' with learner "
+                  "'rollout' (each epoch uses every step once)", rc.sampler.name)  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (JSON-able)."""

@@ -15,6 +15,7 @@ from tqdm import tqdm
 from dqnlib.agent import DQNAgent, UpdateStats
 from dqnlib.callbacks import EvalResult, TrainerCallback, crossed
 from dqnlib.collector import Collector, EpisodeRecord
+from dqnlib.learners import Learner, ReplayLearner
 from dqnlib.replay import Replay
 from dqnlib.run_log import RunLogger
 from dqnlib.settings import check
@@ -26,7 +27,8 @@ STATE_VERSION = "0.2.0"
 @dataclass
 class TrainConfig:
     """The training loop's schedule: after ``learning_starts`` env steps, ``gradient_steps``
-    updates every ``train_every`` env steps."""
+    updates every ``train_every`` env steps (the replay learner's schedule; a rollout learner
+    follows its own)."""
 
     total_steps: int = 50_000
     """Env steps to train for (summed over parallel envs)."""
@@ -87,7 +89,9 @@ class Trainer:
     """Runs ``collector`` into ``replay`` and ``agent.learn`` on its batches for
     ``settings.total_steps`` env steps; ``run()`` may be called again to continue.
 
-    ``replay`` defaults to ``agent.replay`` (which ``agent.update()`` samples from).
+    ``replay`` defaults to ``agent.replay`` (which ``agent.update()`` samples from);
+    ``learner`` (default ``ReplayLearner``: updates on ``settings``' schedule) decides when and
+    how the collected transitions become gradient steps.
     """
 
     def __init__(
@@ -100,6 +104,7 @@ class Trainer:
         callbacks: Sequence[TrainerCallback] = (),
         logger: RunLogger | None = None,
         progress: bool | None = None,
+        learner: Learner | None = None,
     ) -> None:
         if not isinstance(collector, Collector):
             raise TypeError(f"collector must be a Collector, got {type(collector).__name__}")
@@ -109,6 +114,9 @@ class Trainer:
         if self.replay is None:
             raise ValueError("the trainer needs a replay: give one to the agent or the trainer")
         self.settings = settings
+        self.learner = ReplayLearner() if learner is None else learner
+        if not isinstance(self.learner, Learner):
+            raise TypeError(f"learner {self.learner!r} lacks learn(trainer) and replay_for(...)")
         self.callbacks = list(callbacks)
         for callback in self.callbacks:
             if not isinstance(callback, TrainerCallback):
@@ -151,6 +159,16 @@ class Trainer:
         for callback in self.callbacks:
             callback.on_eval(self, result)
 
+    def record_update(self, stats: UpdateStats | None) -> None:
+        """Keep a logged update's stats (``last_stats``) and write its updates.csv row; None
+        (an update that was not logged) does nothing."""
+        if stats is None:
+            return
+        self.last_stats = stats
+        if self.logger is not None:
+            row = {"update": self.agent.num_updates, "step": self.state.step, **stats.row()}
+            self.logger.log("updates", row)
+
     def record_event(self, kind: str, **fields: Any) -> None:
         """Write one row to events.csv (divergence, outlier rewards, resumes...)."""
         if self.logger is not None:
@@ -175,7 +193,7 @@ class Trainer:
             for record in outcome.episodes:
                 self._episode_end(record)
             if state.learning:
-                self._learn()
+                self.learner.learn(self)
             state.train_seconds += time.perf_counter() - clock
             for callback in self.callbacks:
                 callback.on_step(self)
@@ -196,19 +214,6 @@ class Trainer:
 
     def _fill_levels(self) -> dict[str, int]:
         return {f"fill_{k}": v for k, v in self.replay.fill_levels().items()}
-
-    def _learn(self) -> None:
-        s, state, agent = self.settings, self.state, self.agent
-        while state.step >= state.next_update_step:
-            state.next_update_step += s.train_every
-            for _ in range(s.gradient_steps):
-                log_now = (agent.num_updates + 1) % s.log_every_updates == 0
-                stats = agent.update(state.step, with_stats=log_now)
-                if stats is not None:
-                    self.last_stats = stats
-                    if self.logger is not None:
-                        row = {"update": agent.num_updates, "step": state.step, **stats.row()}
-                        self.logger.log("updates", row)
 
     def _episode_end(self, record: EpisodeRecord) -> None:
         self.state.episodes += 1

@@ -8,10 +8,19 @@ from typing import Any
 import gymnasium as gym
 
 from dqnlib.exploration import EpsilonGreedy, RandomEpisodes
+from dqnlib.learners import ReplayLearner
 from dqnlib.losses import LossFn, huber_loss, mse_loss
 from dqnlib.networks import build_q_network
 from dqnlib.registry import build, register
 from dqnlib.replay import PrioritizedSampler, UniformSampler, route_flag, route_terminated
+from dqnlib.rollout import RolloutLearner
+from dqnlib.rules import (
+    CategoricalRule,
+    ImplicitQuantileRule,
+    LambdaReturnRule,
+    MunchausenRule,
+    QuantileRule,
+)
 from dqnlib.schedules import Linear
 from dqnlib.targets import DoubleDQNTarget, DQNTarget
 from dqnlib.update_rule import TDRule
@@ -24,6 +33,19 @@ def _loss(fn: LossFn, **args: Any) -> LossFn:
 def td_rule(target: str = "double", loss: str = "huber") -> TDRule:
     """The TD rule with a registered target rule and loss (each a name)."""
     return TDRule(build("target", target, {}), build("loss", loss, {}))
+
+
+def munchausen_rule(
+    alpha: float = 0.9, temperature: float = 0.03, l0: float = -1.0, loss: str = "huber"
+) -> MunchausenRule:
+    """M-DQN with its constants and a registered TD loss."""
+    return MunchausenRule({"alpha": alpha, "temperature": temperature, "l0": l0},
+                          build("loss", loss, {}))  # fmt: skip
+
+
+def lambda_return_rule(loss: str = "mse") -> LambdaReturnRule:
+    """PQN's regression onto Q(lambda) returns with a registered loss."""
+    return LambdaReturnRule(build("loss", loss, {}))
 
 
 def prioritized(
@@ -64,6 +86,13 @@ def q_network(observation_space: gym.Space, n_actions: int, **args: Any) -> Any:
 
 register("network", "q_network", q_network)
 register("rule", "td", td_rule)
+register("rule", "categorical", CategoricalRule)
+register("rule", "quantile", QuantileRule)
+register("rule", "implicit_quantile", ImplicitQuantileRule)
+register("rule", "munchausen", munchausen_rule)
+register("rule", "lambda_return", lambda_return_rule)
+register("learner", "replay", ReplayLearner)
+register("learner", "rollout", RolloutLearner)
 register("target", "dqn", DQNTarget)
 register("target", "double", DoubleDQNTarget)
 register("loss", "huber", functools.partial(_loss, huber_loss))

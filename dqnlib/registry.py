@@ -21,7 +21,17 @@ import inspect
 from collections.abc import Callable
 from typing import Any
 
-KINDS = ("network", "rule", "target", "loss", "sampler", "route", "exploration", "callback")
+KINDS = (
+    "network",
+    "rule",
+    "target",
+    "loss",
+    "sampler",
+    "route",
+    "exploration",
+    "callback",
+    "learner",
+)
 
 _PARTS: dict[str, dict[str, Callable[..., Any]]] = {kind: {} for kind in KINDS}
 

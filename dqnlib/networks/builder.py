@@ -2,21 +2,31 @@
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
-from typing import Literal
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
 from torch import nn
 
 from dqnlib.networks._checks import check_positive
+from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
 from dqnlib.networks.heads import Aggregator, DuelingHead, QHead
+from dqnlib.networks.noisy import NoisyLinear
 from dqnlib.networks.q_network import QNetwork
 from dqnlib.networks.torsos import ChannelsFirst, MLPTorso, NatureCNN, SmallCNN
 
 TorsoName = Literal["auto", "mlp", "nature", "small"]
 _TORSOS = ("auto", "mlp", "nature", "small")
+HeadName = Literal["q", "categorical", "quantile", "implicit_quantile"]
+DISTRIBUTIONAL_HEADS = {
+    "categorical": CategoricalHead,
+    "quantile": QuantileHead,
+    "implicit_quantile": ImplicitQuantileHead,
+}
+"""The distributional heads by name; their keyword arguments come in ``head_args``."""
 _SUPPORTED = "supported: gymnasium.spaces.Box of 1-D vectors or 3-D images (CHW or HWC)"
 
 
@@ -59,6 +69,11 @@ def build_q_network(
     torso: TorsoName = "auto",
     channels_last: bool | None = None,
     input_scale: float | Sequence[float] | Literal["bounds"] | None = None,
+    head: HeadName = "q",
+    head_args: Mapping[str, Any] | None = None,
+    noisy: bool = False,
+    noisy_sigma0: float = 0.5,
+    layer_norm: bool = False,
 ) -> QNetwork:
     """Build a QNetwork for `observation_space` with `n_actions` outputs.
 
@@ -68,6 +83,11 @@ def build_q_network(
     (HWC unless the first dim is strictly the smallest); HWC images are permuted to CHW.
     `input_scale` (MLP torso only): fixed factors the observation features are multiplied by,
     or "bounds" for `bounds_input_scale(observation_space)`.
+    `head`: "q" (one value per action), or a distributional head of `DISTRIBUTIONAL_HEADS`
+    ("categorical" args atoms/v_min/v_max, "quantile" args quantiles, "implicit_quantile"
+    args embedding/acting_samples, given in `head_args`); `dueling` applies to every head.
+    `noisy`: the head's layers are `NoisyLinear(sigma0=noisy_sigma0)`. `layer_norm`: the
+    torso's layers are normalised before each activation (PQN).
     """
     if not isinstance(observation_space, gym.spaces.Box):
         raise TypeError(
@@ -77,13 +97,19 @@ def build_q_network(
     check_positive("n_actions", n_actions)
     if torso not in _TORSOS:
         raise ValueError(f"torso must be one of {_TORSOS}, got {torso!r}")
+    if head != "q" and head not in DISTRIBUTIONAL_HEADS:
+        raise ValueError(f"head must be 'q' or one of {sorted(DISTRIBUTIONAL_HEADS)}, got {head!r}")
+    if head == "q" and head_args:
+        raise ValueError(f"head 'q' takes no head_args, got {dict(head_args)!r}")
     shape = tuple(observation_space.shape)
     if torso == "mlp" or (torso == "auto" and len(shape) == 1):
         if isinstance(input_scale, str):
             if input_scale != "bounds":
                 raise ValueError(f"input_scale must be factors or 'bounds', got {input_scale!r}")
             input_scale = bounds_input_scale(observation_space)
-        body: nn.Module = MLPTorso(math.prod(shape), hidden_sizes, input_scale=input_scale)
+        body: nn.Module = MLPTorso(
+            math.prod(shape), hidden_sizes, input_scale=input_scale, layer_norm=layer_norm
+        )
         features = body.out_features
     elif input_scale is not None:
         raise ValueError(
@@ -91,21 +117,26 @@ def build_q_network(
             f"{shape} gets a CNN torso, which scales uint8 pixels by 1/255 itself"
         )
     elif len(shape) == 3:
-        body, features = _build_cnn(shape, torso, channels_last)
+        body, features = _build_cnn(shape, torso, channels_last, layer_norm)
     else:
         raise TypeError(
             f"observation_space {observation_space!r} with shape {shape} is not supported "
             f"by torso={torso!r}; {_SUPPORTED}"
         )
-    if dueling:
-        head: nn.Module = DuelingHead(features, n_actions, aggregator=dueling_aggregator)
+    linear = functools.partial(NoisyLinear, sigma0=noisy_sigma0) if noisy else nn.Linear
+    if head != "q":
+        cls = DISTRIBUTIONAL_HEADS[head]
+        out: nn.Module = cls(features, n_actions, dueling=dueling, aggregator=dueling_aggregator,
+                             linear=linear, **dict(head_args or {}))  # fmt: skip
+    elif dueling:
+        out = DuelingHead(features, n_actions, aggregator=dueling_aggregator, linear=linear)
     else:
-        head = QHead(features, n_actions)
-    return QNetwork(body, head)
+        out = QHead(features, n_actions, linear=linear)
+    return QNetwork(body, out)
 
 
 def _build_cnn(
-    shape: tuple[int, ...], torso: TorsoName, channels_last: bool | None
+    shape: tuple[int, ...], torso: TorsoName, channels_last: bool | None, layer_norm: bool
 ) -> tuple[nn.Module, int]:
     """Return a CNN torso for a 3-D image shape (permuting HWC input) and its feature size."""
     if channels_last is None:
@@ -117,8 +148,8 @@ def _build_cnn(
     if torso == "auto":
         torso = "nature" if min(height, width) >= 36 else "small"
     if torso == "nature":
-        cnn: NatureCNN | SmallCNN = NatureCNN(channels, height, width)
+        cnn: NatureCNN | SmallCNN = NatureCNN(channels, height, width, layer_norm)
     else:
-        cnn = SmallCNN(channels, height, width)
+        cnn = SmallCNN(channels, height, width, layer_norm)
     body = nn.Sequential(ChannelsFirst(), cnn) if channels_last else cnn
     return body, cnn.out_features

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Literal
 
 import torch
@@ -10,25 +11,30 @@ from torch import nn
 from dqnlib.networks._checks import check_positive
 
 Aggregator = Literal["mean", "max"]
+LinearFactory = Callable[[int, int], nn.Module]
+"""``(in_features, out_features) -> module``: ``nn.Linear`` or a noisy layer."""
 
 
 class QHead(nn.Module):
-    """A single linear layer producing one Q-value per action."""
+    """A single linear layer (``linear``: ``nn.Linear`` or a noisy layer) producing one
+    Q-value per action."""
 
-    def __init__(self, in_features: int, n_actions: int) -> None:
+    def __init__(self, in_features: int, n_actions: int, linear: LinearFactory = nn.Linear) -> None:
         super().__init__()
         check_positive("in_features", in_features)
         check_positive("n_actions", n_actions)
-        self.linear = nn.Linear(in_features, n_actions)
+        self.linear = linear(in_features, n_actions)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         return self.linear(features)
 
 
-def _stream(in_features: int, out_features: int, hidden: int | None) -> nn.Module:
+def _stream(
+    in_features: int, out_features: int, hidden: int | None, linear: LinearFactory
+) -> nn.Module:
     if hidden is None:
-        return nn.Linear(in_features, out_features)
-    return nn.Sequential(nn.Linear(in_features, hidden), nn.ReLU(), nn.Linear(hidden, out_features))
+        return linear(in_features, out_features)
+    return nn.Sequential(linear(in_features, hidden), nn.ReLU(), linear(hidden, out_features))
 
 
 class DuelingHead(nn.Module):
@@ -37,7 +43,7 @@ class DuelingHead(nn.Module):
     `hidden` adds one ReLU layer of that width to each stream (modules `value` and
     `advantage`). With None both streams are linear and share one layer, `linear`, whose output
     is [V, A_1 .. A_n]; the mean aggregation of that output is a fixed matrix, so the head costs
-    one layer and one matmul.
+    one layer and one matmul. ``linear`` builds each layer (``nn.Linear`` or a noisy layer).
     """
 
     def __init__(
@@ -46,6 +52,7 @@ class DuelingHead(nn.Module):
         n_actions: int,
         hidden: int | None = None,
         aggregator: Aggregator = "mean",
+        linear: LinearFactory = nn.Linear,
     ) -> None:
         super().__init__()
         check_positive("in_features", in_features)
@@ -57,10 +64,10 @@ class DuelingHead(nn.Module):
         self.aggregator = aggregator
         self.hidden = hidden
         if hidden is None:
-            self.linear = nn.Linear(in_features, 1 + n_actions)
+            self.linear = linear(in_features, 1 + n_actions)
         else:
-            self.value = _stream(in_features, 1, hidden)
-            self.advantage = _stream(in_features, n_actions, hidden)
+            self.value = _stream(in_features, 1, hidden, linear)
+            self.advantage = _stream(in_features, n_actions, hidden, linear)
         # [V, A] @ combine = V + A - mean A: row 0 adds V to every action, rows 1.. centre A.
         combine = torch.cat([torch.ones(1, n_actions), torch.eye(n_actions) - 1.0 / n_actions])
         self.register_buffer("combine", combine, persistent=False)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import torch
 from torch import nn
 
@@ -10,7 +12,11 @@ class QNetwork(nn.Module):
     """Compose a torso and a head: forward(obs) = head(torso(obs)) -> [batch, n_actions].
 
     The agent only relies on the nn.Module call; any module with that mapping can replace it.
+    With a distributional head, ``distribution(obs, *args)`` is the head's distribution of
+    the torso's features and ``support`` the categorical head's atoms.
     """
+
+    __jit_unused_properties__: ClassVar[list[str]] = ["support"]  # TorchScript: not compiled
 
     def __init__(self, torso: nn.Module, head: nn.Module) -> None:
         super().__init__()
@@ -19,3 +25,12 @@ class QNetwork(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.head(self.torso(obs))
+
+    def distribution(self, obs: torch.Tensor, *args: torch.Tensor) -> torch.Tensor:
+        """The head's distribution (``[batch, n_actions, n_atoms]``) of ``obs``'s features."""
+        return self.head.distribution(self.torso(obs), *args)
+
+    @property
+    def support(self) -> torch.Tensor:
+        """The categorical head's atoms."""
+        return self.head.support

@@ -54,7 +54,7 @@ def _input_scale_tensor(input_scale: float | Sequence[float], in_features: int) 
 class MLPTorso(nn.Module):
     """Fully connected torso: `scale_inputs`, all dims after the batch dim flattened, an
     optional fixed per-feature `input_scale`, then `layers` (Linear + activation per hidden
-    size).
+    size; with `layer_norm`, Linear + LayerNorm + activation, as PQN's networks).
 
     `input_scale` multiplies each observation feature by a constant (a buffer, saved with the
     weights): a fixed input normalisation, for vector observations whose features differ in
@@ -70,6 +70,7 @@ class MLPTorso(nn.Module):
         hidden_sizes: Sequence[int] = (256, 256),
         activation: type[nn.Module] = nn.ReLU,
         input_scale: float | Sequence[float] | None = None,
+        layer_norm: bool = False,
     ) -> None:
         super().__init__()
         check_positive("in_features", in_features)
@@ -81,7 +82,8 @@ class MLPTorso(nn.Module):
         layers: list[nn.Module] = []
         previous = in_features
         for size in hidden_sizes:
-            layers += [nn.Linear(previous, size), activation()]
+            norm = [nn.LayerNorm(size)] if layer_norm else []
+            layers += [nn.Linear(previous, size), *norm, activation()]
             previous = size
         self.layers = nn.Sequential(*layers)
         self.out_features = previous
@@ -99,14 +101,28 @@ def _conv_out(size: int, kernel: int, stride: int) -> int:
     return (size - kernel) // stride + 1
 
 
+def _conv(channels: int, out: int, kernel: int, stride: int, norm: bool) -> list[nn.Module]:
+    """Conv + ReLU; with ``norm``, a layer norm over each output map (GroupNorm of one group)."""
+    layers: list[nn.Module] = [nn.Conv2d(channels, out, kernel_size=kernel, stride=stride)]
+    return [*layers, nn.GroupNorm(1, out), nn.ReLU()] if norm else [*layers, nn.ReLU()]
+
+
+def _dense(in_features: int, out: int, norm: bool) -> list[nn.Module]:
+    """Linear + ReLU; with ``norm``, LayerNorm between them."""
+    return [nn.Linear(in_features, out), *([nn.LayerNorm(out)] if norm else []), nn.ReLU()]
+
+
 class NatureCNN(nn.Module):
-    """The conv stack + 512-unit linear layer of Mnih et al. (2015), on CHW images.
+    """The conv stack + 512-unit linear layer of Mnih et al. (2015), on CHW images
+    (``layer_norm``: each layer normalised before its ReLU, as PQN's networks).
 
     Built for 84x84 frames; any height/width >= 36 works, but the published
     hyperparameters assume frames resized to 84x84 (e.g. by the Atari wrappers).
     """
 
-    def __init__(self, in_channels: int, height: int = 84, width: int = 84) -> None:
+    def __init__(
+        self, in_channels: int, height: int = 84, width: int = 84, layer_norm: bool = False
+    ) -> None:
         super().__init__()
         check_positive("in_channels", in_channels)
         if height < 36 or width < 36:
@@ -116,15 +132,11 @@ class NatureCNN(nn.Module):
             h, w = _conv_out(h, kernel, stride), _conv_out(w, kernel, stride)
         self.layers = nn.Sequential(
             ScaleInputs(),
-            nn.Conv2d(in_channels, 32, kernel_size=8, stride=4),
-            nn.ReLU(),
-            nn.Conv2d(32, 64, kernel_size=4, stride=2),
-            nn.ReLU(),
-            nn.Conv2d(64, 64, kernel_size=3, stride=1),
-            nn.ReLU(),
+            *_conv(in_channels, 32, 8, 4, layer_norm),
+            *_conv(32, 64, 4, 2, layer_norm),
+            *_conv(64, 64, 3, 1, layer_norm),
             nn.Flatten(),
-            nn.Linear(64 * h * w, 512),
-            nn.ReLU(),
+            *_dense(64 * h * w, 512, layer_norm),
         )
         self.out_features = 512
 
@@ -133,20 +145,19 @@ class NatureCNN(nn.Module):
 
 
 class SmallCNN(nn.Module):
-    """One 3x3 conv (16 channels) + 128-unit linear layer, for tiny CHW images such as MinAtar."""
+    """One 3x3 conv (16 channels) + 128-unit linear layer, for tiny CHW images such as MinAtar
+    (``layer_norm``: each layer normalised before its ReLU)."""
 
-    def __init__(self, in_channels: int, height: int, width: int) -> None:
+    def __init__(self, in_channels: int, height: int, width: int, layer_norm: bool = False) -> None:
         super().__init__()
         check_positive("in_channels", in_channels)
         if height < 3 or width < 3:
             raise ValueError(f"SmallCNN needs height and width >= 3, got {height}x{width}")
         self.layers = nn.Sequential(
             ScaleInputs(),
-            nn.Conv2d(in_channels, 16, kernel_size=3, stride=1),
-            nn.ReLU(),
+            *_conv(in_channels, 16, 3, 1, layer_norm),
             nn.Flatten(),
-            nn.Linear(16 * (height - 2) * (width - 2), 128),
-            nn.ReLU(),
+            *_dense(16 * (height - 2) * (width - 2), 128, layer_norm),
         )
         self.out_features = 128
 

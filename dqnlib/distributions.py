@@ -1,0 +1,71 @@
+"""Distributional targets and losses as pure tensor functions (C51, QR-DQN, IQN).
+
+Distributions are atoms last: ``[batch, n_atoms]`` for one action per row. ``discount`` is
+gamma^n * (1 - terminated) per row, as replay stores it. Call the targets under
+``torch.no_grad()``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def categorical_projection(
+    support: torch.Tensor, probs: torch.Tensor, reward: torch.Tensor, discount: torch.Tensor
+) -> torch.Tensor:
+    """C51's projection (Bellemare et al. 2017) of the distribution of ``r + discount * z``
+    onto ``support`` (evenly spaced atoms z_j): ``[batch, n_atoms]``.
+
+    Each shifted atom, clipped to [v_min, v_max], splits its mass between the two atoms
+    around it in proportion to closeness: m_j = sum_i p_i * max(0, 1 - |Tz_i - z_j| / dz).
+    A terminal row (discount 0) puts all mass at the atoms around r.
+    """
+    if probs.dim() != 2 or probs.shape[1] != support.shape[0]:
+        raise ValueError(
+            f"probs must be [batch, {support.shape[0]}] (one row per transition over the "
+            f"support), got {list(probs.shape)}"
+        )
+    v_min, v_max = support[0], support[-1]
+    spacing = (v_max - v_min) / (support.shape[0] - 1)
+    shifted = (reward[:, None] + discount[:, None] * support[None, :]).clamp(v_min, v_max)
+    closeness = 1.0 - (shifted[:, :, None] - support[None, None, :]).abs() / spacing
+    return (probs[:, :, None] * closeness.clamp(min=0.0)).sum(1)
+
+
+def quantile_huber_loss(
+    predicted: torch.Tensor,
+    target: torch.Tensor,
+    fractions: torch.Tensor,
+    kappa: float = 1.0,
+) -> torch.Tensor:
+    """Per-row quantile Huber loss (Dabney et al. 2018): ``[batch]``.
+
+    ``predicted`` [B, N] are values at ``fractions`` tau [B, N] (or [N]); ``target`` [B, M]
+    are target samples (detached here). With u_ij = target_j - predicted_i:
+    rho(u) = |tau_i - 1{u < 0}| * L(u), L the Huber loss with threshold kappa divided by
+    kappa (kappa = 0: L(u) = |u|, plain quantile regression). Summed over i, averaged over j.
+    """
+    if not kappa >= 0:
+        raise ValueError(f"kappa must be >= 0, got {kappa!r}")
+    if predicted.dim() != 2 or target.dim() != 2 or target.shape[0] != predicted.shape[0]:
+        raise ValueError(
+            f"predicted and target must be [batch, N] and [batch, M], got "
+            f"{list(predicted.shape)} and {list(target.shape)}"
+        )
+    u = target.detach()[:, None, :] - predicted[:, :, None]  # [B, N, M]
+    if kappa == 0:
+        elementwise = u.abs()
+    else:
+        abs_u = u.abs()
+        elementwise = torch.where(abs_u <= kappa, 0.5 * u.square(), kappa * (abs_u - 0.5 * kappa))
+        elementwise = elementwise / kappa
+    tau = fractions if fractions.dim() == 2 else fractions.expand_as(predicted)
+    weight = (tau[:, :, None] - (u.detach() < 0).to(u.dtype)).abs()
+    return (weight * elementwise).mean(2).sum(1)
+
+
+def quantile_target(
+    reward: torch.Tensor, discount: torch.Tensor, next_values: torch.Tensor
+) -> torch.Tensor:
+    """The target samples ``r + discount * theta_j(s', a*)``: ``[batch, M]``."""
+    return reward[:, None] + discount[:, None] * next_values

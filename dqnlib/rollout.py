@@ -1,0 +1,209 @@
+"""PQN's loop shape (Gallici et al. 2024): a rollout of every env, Q(lambda) returns, then
+epochs of minibatch updates over it; no replay memory and no target network.
+
+``RolloutBuffer`` is the sink the collector fills (the last ``length`` steps of each env, in
+order); ``RolloutLearner`` is the trainer's learner for it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from dqnlib.replay import Batch
+from dqnlib.returns import q_lambda_returns
+from dqnlib.rules.lambda_return import RETURNS
+from dqnlib.update_rule import TensorBatch, masked
+
+if TYPE_CHECKING:
+    from dqnlib.loop import Trainer
+
+_FIELDS = ("obs", "action", "reward", "discount", "next_obs", "episode_start")
+
+
+class RolloutBuffer:
+    """The latest ``length`` transitions of each of ``num_envs`` envs, kept in time order.
+
+    ``ready`` once every env holds ``length``; an env that runs ahead (others lost a
+    transition to ``train.nonfinite='drop'``) keeps up to ``length`` more, which move to the
+    front at ``clear()``. Implements the ``Replay`` protocol so the trainer can fill,
+    checkpoint and report it; ``sample`` draws uniformly from what it holds.
+    """
+
+    accepts_rows = False
+    uses_priorities = False
+
+    def __init__(
+        self,
+        length: int,
+        num_envs: int,
+        observation_shape: tuple[int, ...],
+        observation_dtype: Any,
+        action_shape: tuple[int, ...] = (),
+        action_dtype: Any = np.int64,
+        seed: int | None = 0,
+    ) -> None:
+        if isinstance(length, bool) or not isinstance(length, int) or length < 1:
+            raise ValueError(f"length must be an int >= 1, got {length!r}")
+        self.length, self.num_envs = length, num_envs
+        rows = 2 * length
+        shape = (rows, num_envs)
+        self.arrays = {
+            "obs": np.zeros((*shape, *observation_shape), dtype=observation_dtype),
+            "action": np.zeros((*shape, *action_shape), dtype=action_dtype),
+            "reward": np.zeros(shape, dtype=np.float32),
+            "discount": np.zeros(shape, dtype=np.float32),
+            "next_obs": np.zeros((*shape, *observation_shape), dtype=observation_dtype),
+            "episode_start": np.zeros(shape, dtype=bool),
+        }
+        self.filled = np.zeros(num_envs, dtype=np.int64)
+        self.rng = np.random.default_rng(seed)
+
+    def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
+        """Append completed one-step transitions (each row to its env's next slot)."""
+        envs = np.asarray(transitions["env_id"])
+        if len(np.unique(envs)) != len(envs):
+            raise ValueError("a rollout takes one transition per env per step (n_step must be 1)")
+        slots = self.filled[envs]
+        if (slots >= len(self.arrays["reward"])).any():
+            raise RuntimeError(
+                "the rollout buffer overflowed: its learner must consume each full rollout"
+            )
+        for name in _FIELDS:
+            self.arrays[name][slots, envs] = transitions[name]
+        self.filled[envs] += 1
+
+    @property
+    def ready(self) -> bool:
+        """Every env holds a full rollout of ``length`` steps."""
+        return bool((self.filled >= self.length).all())
+
+    def rollout(self) -> dict[str, np.ndarray]:
+        """The first ``length`` steps of every env, time first (``[T, N, ...]``), with
+        ``continues``: 1 where the env's episode goes on into the next step of the rollout."""
+        out = {name: value[: self.length] for name, value in self.arrays.items()}
+        following_start = self.arrays["episode_start"][1 : self.length + 1].copy()
+        following_start[-1] = True  # the rollout's last step bootstraps
+        out["continues"] = (~following_start).astype(np.float32)
+        return out
+
+    def clear(self) -> None:
+        """Drop the consumed rollout; steps an env ran ahead move to the front."""
+        extra = self.filled - self.length
+        for value in self.arrays.values():
+            value[: self.length] = value[self.length :]
+        self.filled = np.maximum(extra, 0)
+
+    def __len__(self) -> int:
+        return int(np.minimum(self.filled, self.length).sum())
+
+    def sample(self, batch_size: int, step: int = 0) -> Batch:
+        """``batch_size`` stored transitions drawn uniformly (with replacement)."""
+        held = np.flatnonzero(np.arange(len(self.arrays["reward"]))[:, None] < self.filled)
+        if not len(held):
+            raise ValueError("the rollout buffer is empty")
+        t, e = np.divmod(held[self.rng.integers(len(held), size=batch_size)], self.num_envs)
+        a = self.arrays
+        weights = np.ones(batch_size, np.float32)
+        return Batch(a["obs"][t, e], a["action"][t, e], a["reward"][t, e], a["discount"][t, e],
+                     a["next_obs"][t, e], weights, t * self.num_envs + e)  # fmt: skip
+
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        """Nothing: a rollout is not prioritised."""
+
+    def fill_levels(self) -> dict[str, int]:
+        return {"rollout": len(self)}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "arrays": {k: v.copy() for k, v in self.arrays.items()},
+            "filled": self.filled.copy(),
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        for name, value in state["arrays"].items():
+            if value.shape != self.arrays[name].shape:
+                raise ValueError(
+                    f"rollout buffer {name} has shape {value.shape} in the checkpoint but "
+                    f"{self.arrays[name].shape} here (a different rollout length or env count)"
+                )
+            self.arrays[name][...] = value
+        self.filled = np.asarray(state["filled"], dtype=np.int64).copy()
+        self.rng.bit_generator.state = state["rng"]
+
+
+class RolloutLearner:
+    """PQN: when every env has run ``length`` steps, compute the Q(lambda) returns of the
+    rollout with the current network (``lam``), then ``epochs`` passes of ``minibatches``
+    shuffled minibatches through ``agent.learn`` (the rule regresses onto the returns:
+    ``LambdaReturnRule``), then start the next rollout.
+
+    Gradient steps per rollout: ``epochs * minibatches``; each minibatch holds
+    ``length * num_envs / minibatches`` rows. Shuffles draw from torch's generator (saved in
+    the agent's checkpoints). Updates are logged every ``train.log_every_updates``.
+    """
+
+    def __init__(self, length: int = 32, epochs: int = 2, minibatches: int = 4,
+                 lam: float = 0.65) -> None:  # fmt: skip
+        for name, value in (("length", length), ("epochs", epochs), ("minibatches", minibatches)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if not 0.0 <= lam <= 1.0:
+            raise ValueError(f"lam must be in [0, 1], got {lam!r}")
+        self.length, self.epochs, self.minibatches, self.lam = length, epochs, minibatches, lam
+
+    def replay_for(
+        self, observation_space: gym.Space, action_space: gym.Space, num_envs: int, seed: int
+    ) -> RolloutBuffer:
+        if self.length * num_envs < self.minibatches:
+            raise ValueError(
+                f"a rollout of {self.length} steps x {num_envs} envs cannot fill "
+                f"{self.minibatches} minibatches"
+            )
+        return RolloutBuffer(
+            self.length, num_envs, tuple(observation_space.shape), observation_space.dtype,
+            tuple(action_space.shape), action_space.dtype, seed=seed,
+        )  # fmt: skip
+
+    def returns(self, network: torch.nn.Module, data: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Q(lambda) returns ``[T, N]`` of a rollout (tensors ``[T, N, ...]``), no gradient."""
+        with torch.no_grad():
+            steps, envs = data["reward"].shape
+            next_obs = data["next_obs"].flatten(0, 1)
+            q_next = masked(network(next_obs), data.get("next_action_mask"))
+            next_value = q_next.amax(1).view(steps, envs)
+            return q_lambda_returns(data["reward"], data["discount"], next_value,
+                                    data["continues"], self.lam)  # fmt: skip
+
+    def learn(self, trainer: Trainer) -> None:
+        buffer, agent = trainer.replay, trainer.agent
+        if not isinstance(buffer, RolloutBuffer):
+            raise TypeError("RolloutLearner needs the trainer's replay to be its RolloutBuffer")
+        if not buffer.ready:
+            return
+        device = agent.device
+        data = {k: torch.as_tensor(v, device=device) for k, v in buffer.rollout().items()}
+        agent.q_network.train()
+        returns = self.returns(agent.q_network, data).flatten()
+        flat = {k: data[k].flatten(0, 1) for k in ("obs", "action", "reward", "discount",
+                                                  "next_obs")}  # fmt: skip
+        rows = len(returns)
+        every = trainer.settings.log_every_updates
+        for _ in range(self.epochs):
+            order = torch.randperm(rows, device=device)
+            for part in order.tensor_split(self.minibatches):
+                batch = TensorBatch(flat["obs"][part], flat["action"][part], flat["reward"][part],
+                                    flat["discount"][part], flat["next_obs"][part],
+                                    extras={RETURNS: returns[part]})  # fmt: skip
+                log_now = (agent.num_updates + 1) % every == 0
+                trainer.record_update(agent.learn(batch, with_stats=log_now).stats)
+        buffer.clear()
+
+    def __repr__(self) -> str:
+        return (f"RolloutLearner(length={self.length}, epochs={self.epochs}, "
+                f"minibatches={self.minibatches}, lam={self.lam})")  # fmt: skip

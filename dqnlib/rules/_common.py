@@ -1,0 +1,36 @@
+"""What the rules of this package share: row selection, weighting, stats, network checks."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import nn
+
+
+def rows(distribution: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """``distribution[i, action[i]]``: [B, A, N] -> [B, N]."""
+    index = action.long().view(-1, 1, 1).expand(-1, 1, distribution.shape[-1])
+    return distribution.gather(1, index).squeeze(1)
+
+
+def weighted_mean(per_row: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
+    """The batch mean of ``weights * per_row`` (plain mean without weights)."""
+    return per_row.mean() if weights is None else (weights * per_row).mean()
+
+
+def q_stats(q_all: torch.Tensor, per_row: torch.Tensor, name: str) -> dict[str, torch.Tensor]:
+    """|Q| stats of the expected Q-values (what the divergence guard reads) and the loss's mean."""
+    q_abs = q_all.detach().abs()
+    return {"q_mean_abs": q_abs.mean(), "q_max_abs": q_abs.max(), name: per_row.detach().mean()}
+
+
+def distribution_of(network: nn.Module, rule: str, head: str) -> Callable[..., torch.Tensor]:
+    """``network.distribution``, or a TypeError naming the head the rule needs."""
+    try:
+        return network.distribution
+    except AttributeError:
+        raise TypeError(
+            f"the {rule} rule needs a network with a distribution (network.head {head!r}, or "
+            f"a module with a `distribution` method); {type(network).__name__} has none"
+        ) from None

@@ -1,0 +1,59 @@
+"""PQN's update rule: regress Q(s, a) onto returns computed before the epochs."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from dqnlib.losses import LossFn, mse_loss
+from dqnlib.update_rule import RuleOutput, TensorBatch, taken
+
+RETURNS = "returns"
+"""The ``TensorBatch.extras`` key holding each row's return (``RolloutLearner`` fills it)."""
+
+
+class LambdaReturnRule:
+    """``loss(Q(s, a), G)`` with G the row's precomputed return (``batch.extras['returns']``,
+    e.g. Q(lambda) returns of a rollout). No target network (``uses_target`` False): the
+    returns were bootstrapped from the online network when the rollout ended (PQN, Gallici
+    et al. 2024). ``loss`` defaults to the squared error, as PQN's."""
+
+    uses_target = False
+
+    def __init__(self, loss: LossFn = mse_loss) -> None:
+        self.loss = loss
+
+    @staticmethod
+    def returns(batch: TensorBatch) -> torch.Tensor:
+        """The batch's returns, or a ValueError saying where they come from."""
+        if RETURNS not in batch.extras:
+            raise ValueError(
+                "LambdaReturnRule learns from batch.extras['returns'] (a RolloutLearner fills "
+                "it); this batch has none: use it with learner 'rollout'"
+            )
+        return batch.extras[RETURNS]
+
+    def __call__(
+        self,
+        online: nn.Module,
+        target: nn.Module | None,
+        batch: TensorBatch,
+        with_stats: bool = False,
+    ) -> RuleOutput:
+        q_all = online(batch.obs)
+        loss, error = self.loss(taken(q_all, batch.action), self.returns(batch), batch.weights)
+        if not with_stats:
+            return RuleOutput(loss, error, {})
+        q_abs = q_all.detach().abs()
+        stats = {"q_mean_abs": q_abs.mean(), "q_max_abs": q_abs.max(),
+                 "td_error_mean_abs": error.abs().mean()}  # fmt: skip
+        return RuleOutput(loss, error, stats)
+
+    def priorities(
+        self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
+    ) -> torch.Tensor:
+        with torch.no_grad():
+            return self.returns(batch) - taken(online(batch.obs), batch.action)
+
+    def __repr__(self) -> str:
+        return f"LambdaReturnRule(loss={self.loss!r})"

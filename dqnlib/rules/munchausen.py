@@ -1,0 +1,76 @@
+"""M-DQN's update rule (Vieillard et al. 2020)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+from torch import nn
+
+from dqnlib.losses import LossFn, huber_loss
+from dqnlib.munchausen import Munchausen
+from dqnlib.update_rule import RuleOutput, TensorBatch, taken
+
+
+class MunchausenRule:
+    """Munchausen-DQN: ``loss(Q(s, a), y)`` with the target (target network q', pi =
+    softmax(q' / temperature))
+
+        y = r + alpha * clip(temperature * log pi(a|s), l0, 0)
+            + discount * sum_a' pi(a'|s') (q'(s', a') - temperature * log pi(a'|s')).
+
+    ``munchausen`` holds alpha, temperature and l0 (a ``Munchausen`` or a mapping of its
+    fields; the paper's 0.9, 0.03, -1 by default); ``loss`` a TD loss. No argmax is taken,
+    so there is no Double variant. Priorities are the TD error.
+    """
+
+    uses_target = True
+
+    def __init__(
+        self,
+        munchausen: Munchausen | Mapping[str, Any] | None = None,
+        loss: LossFn = huber_loss,
+    ) -> None:
+        if isinstance(munchausen, Mapping):
+            munchausen = Munchausen(**munchausen)
+        self.munchausen = munchausen or Munchausen()
+        self.loss = loss
+
+    def target(self, target: nn.Module, batch: TensorBatch) -> torch.Tensor:
+        """The M-DQN target of every row (no gradient)."""
+        with torch.no_grad():
+            return self.munchausen.target(
+                batch.reward, batch.discount, batch.action, target(batch.obs),
+                target(batch.next_obs), batch.next_action_mask, batch.action_mask,
+            )  # fmt: skip
+
+    def __call__(
+        self,
+        online: nn.Module,
+        target: nn.Module | None,
+        batch: TensorBatch,
+        with_stats: bool = False,
+    ) -> RuleOutput:
+        if target is None:
+            raise ValueError("MunchausenRule needs a target network (uses_target is True)")
+        q_all = online(batch.obs)
+        loss, td_error = self.loss(taken(q_all, batch.action), self.target(target, batch),
+                                   batch.weights)  # fmt: skip
+        if not with_stats:
+            return RuleOutput(loss, td_error, {})
+        q_abs = q_all.detach().abs()
+        stats = {"q_mean_abs": q_abs.mean(), "q_max_abs": q_abs.max(),
+                 "td_error_mean_abs": td_error.abs().mean()}  # fmt: skip
+        return RuleOutput(loss, td_error, stats)
+
+    def priorities(
+        self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
+    ) -> torch.Tensor:
+        if target is None:
+            raise ValueError("MunchausenRule needs a target network (uses_target is True)")
+        with torch.no_grad():
+            return self.target(target, batch) - taken(online(batch.obs), batch.action)
+
+    def __repr__(self) -> str:
+        return f"MunchausenRule(munchausen={self.munchausen!r}, loss={self.loss!r})"
