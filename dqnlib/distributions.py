@@ -8,6 +8,7 @@ gamma^n * (1 - terminated) per row, as replay stores it. Call the targets under
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 
 
 def categorical_projection(
@@ -52,15 +53,17 @@ def quantile_huber_loss(
             f"predicted and target must be [batch, N] and [batch, M], got "
             f"{list(predicted.shape)} and {list(target.shape)}"
         )
-    u = target.detach()[:, None, :] - predicted[:, :, None]  # [B, N, M]
+    target = target.detach()
+    pred, wanted = torch.broadcast_tensors(predicted[:, :, None], target[:, None, :])  # [B, N, M]
+    tau = (fractions if fractions.dim() == 2 else fractions.expand_as(predicted))[:, :, None]
+    with torch.no_grad():  # |tau - 1{u < 0}|, with 1 / kappa folded in
+        weight = torch.where(wanted < pred, 1.0 - tau, tau)
+        if kappa > 0:
+            weight = weight / kappa
     if kappa == 0:
-        elementwise = u.abs()
-    else:
-        abs_u = u.abs()
-        elementwise = torch.where(abs_u <= kappa, 0.5 * u.square(), kappa * (abs_u - 0.5 * kappa))
-        elementwise = elementwise / kappa
-    tau = fractions if fractions.dim() == 2 else fractions.expand_as(predicted)
-    weight = (tau[:, :, None] - (u.detach() < 0).to(u.dtype)).abs()
+        elementwise = (wanted - pred).abs()
+    else:  # torch's fused Huber: one kernel forward and backward
+        elementwise = F.huber_loss(pred, wanted, reduction="none", delta=kappa)
     return (weight * elementwise).mean(2).sum(1)
 
 

@@ -30,8 +30,10 @@ class RolloutBuffer:
 
     ``ready`` once every env holds ``length``; an env that runs ahead (others lost a
     transition to ``train.nonfinite='drop'``) keeps up to ``length`` more, which move to the
-    front at ``clear()``. Implements the ``Replay`` protocol so the trainer can fill,
-    checkpoint and report it; ``sample`` draws uniformly from what it holds.
+    front at ``clear()``. When nobody consumes the rollouts (learning frozen), an env whose
+    ``2 * length`` slots are full drops its oldest ``length``. Implements the ``Replay``
+    protocol so the trainer can fill, checkpoint and report it; ``sample`` draws uniformly
+    from what it holds.
     """
 
     accepts_rows = False
@@ -68,11 +70,12 @@ class RolloutBuffer:
         envs = np.asarray(transitions["env_id"])
         if len(np.unique(envs)) != len(envs):
             raise ValueError("a rollout takes one transition per env per step (n_step must be 1)")
+        full = envs[self.filled[envs] >= len(self.arrays["reward"])]
+        if len(full):  # nobody consumed (learning frozen): those envs drop their oldest steps
+            for value in self.arrays.values():
+                value[: self.length, full] = value[self.length :, full]
+            self.filled[full] -= self.length
         slots = self.filled[envs]
-        if (slots >= len(self.arrays["reward"])).any():
-            raise RuntimeError(
-                "the rollout buffer overflowed: its learner must consume each full rollout"
-            )
         for name in _FIELDS:
             self.arrays[name][slots, envs] = transitions[name]
         self.filled[envs] += 1

@@ -1,4 +1,5 @@
-"""A custom update rule: Munchausen-DQN (Vieillard et al. 2020), registered by name.
+"""A custom update rule: Munchausen-DQN (Vieillard et al. 2020), written from scratch and
+registered by name (dqnlib ships it as ``agent.rule=munchausen``; this shows the seam).
 
 The rule sees the whole batch and both networks, so it can evaluate the target network at the
 current observation s and use the policy's log-probabilities there: no change to the agent.
@@ -46,7 +47,7 @@ class MunchausenRule:
             return self.target(target, batch) - taken(online(batch.obs), batch.action)
 
 
-dqnlib.register("rule", "munchausen", MunchausenRule, replace=True)
+dqnlib.register("rule", "munchausen_recipe", MunchausenRule, replace=True)
 
 # Hand-checked target: one transition, two actions, the target net a fixed table.
 table = nn.Linear(2, 2, bias=False)
@@ -67,12 +68,15 @@ assert torch.allclose(rule.target(table, batch), torch.tensor([expected]))
 # Train it by name, with an argument set the way --set does (agent.rule.args.alpha=0.8).
 config = dqnlib.resolve_config(
     "CartPole-v1", "dueling-ddqn", seed=0, steps=1_500,
-    overrides=["agent.rule=munchausen", "agent.rule.args.alpha=0.8", "eval.every_steps=0",
+    overrides=["agent.rule=munchausen_recipe", "agent.rule.args.alpha=0.8", "eval.every_steps=0",
                "early_stop.threshold=null"],
 )  # fmt: skip
 trainer = build_trainer(config, progress=False)
 assert isinstance(trainer.agent.update_rule, MunchausenRule)
 assert trainer.agent.update_rule.alpha == 0.8
 trainer.run()
-assert trainer.config.to_dict()["agent"]["rule"] == {"name": "munchausen", "args": {"alpha": 0.8}}
+assert trainer.config.to_dict()["agent"]["rule"] == {
+    "name": "munchausen_recipe",
+    "args": {"alpha": 0.8},
+}
 print(f"M-DQN: {trainer.agent.num_updates} updates; target by hand {expected:.4f}")

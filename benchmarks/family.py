@@ -1,0 +1,238 @@
+"""The modern DQN family side by side (issue 17), run in resumable chunks.
+
+    python -m benchmarks.family run --env CartPole-v1 [--algorithms dqn c51 ...] [--seeds 5]
+                                    [--max-minutes 30]
+    python -m benchmarks.family report
+
+Every (env, algorithm, seed) run appends one row to results/family_raw.csv when it finishes;
+``run`` skips the rows already there, so a chunk cut short (``--max-minutes``: no new run
+starts after that, or a killed process) loses at most the run in progress. ``report``
+writes results/family.md from the rows.
+
+Protocol, per env:
+- CartPole-v1: 20,000 env steps; a greedy evaluation of 10 episodes every 1,000 steps (its
+  own env, reset seeds 1,000,000 + episode); solved at the first mean >= 475, after which
+  the preset's early stop freezes learning (the thesis' rule) and the later evaluations give
+  the stability (share still >= 475). Training seconds exclude evaluation.
+- Acrobot-v1: 100,000 env steps; the greedy return of 10 episodes at the end (and every
+  10,000 steps for the curve).
+Each algorithm is the env's preset of that name (``dqnlib.presets``); DQN and Double DQN run
+on the same network and schedule as the others (the ``-scaled`` settings on CartPole).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RESULTS = Path(__file__).parent / "results"
+RAW = "family_raw.csv"
+EVAL_SEED = 1_000_000
+SAME_NETWORK = {
+    "CartPole-v1": ["network.hidden_sizes=[128,128]", "network.input_scale=bounds",
+                    "network.dueling=true", "train.train_every=8", "train.gradient_steps=8"],
+}  # fmt: skip
+PROTOCOL = {
+    "CartPole-v1": {"steps": 20_000, "eval_every": 1_000, "episodes": 10, "threshold": 475.0},
+    "Acrobot-v1": {"steps": 100_000, "eval_every": 10_000, "episodes": 10, "threshold": None},
+}
+ALGORITHMS = ("dqn", "ddqn", "c51", "qr-dqn", "iqn", "m-dqn", "m-iqn", "rainbow", "pqn")
+FIELDS = (
+    "env_id", "algorithm", "seed", "steps_to_solve", "seconds_to_solve", "stability",
+    "final_return", "train_seconds", "wall_seconds", "updates", "env_steps", "curve",
+)  # fmt: skip
+
+
+def algorithm_config(env_id: str, algorithm: str, seed: int, steps: int) -> Any:
+    """The preset ``algorithm`` of ``env_id`` with the shared network for DQN and Double."""
+    from dqnlib.presets import resolve_config
+
+    overrides = list(SAME_NETWORK.get(env_id, [])) if algorithm in ("dqn", "ddqn") else []
+    overrides += ["eval.every_steps=0", "early_stop.threshold=null", "checkpoint.every_steps=0"]
+    return resolve_config(env_id, algorithm, seed=seed, steps=steps, overrides=overrides)
+
+
+def run_one(env_id: str, algorithm: str, seed: int) -> dict[str, Any]:
+    """Train one seed of one algorithm under the env's protocol; the result row."""
+    import gymnasium as gym
+
+    from dqnlib.build import build_trainer
+    from dqnlib.callbacks import Callback
+    from dqnlib.evaluation import evaluate
+
+    protocol = PROTOCOL[env_id]
+    config = algorithm_config(env_id, algorithm, seed, protocol["steps"])
+    threshold = protocol["threshold"]
+    eval_env = gym.make(env_id)
+    curve: list[tuple[int, float, float]] = []
+
+    class Evaluate(Callback):
+        next_step = protocol["eval_every"]
+
+        def on_step(self, trainer) -> None:
+            if trainer.state.step < self.next_step:
+                return
+            while self.next_step <= trainer.state.step:
+                self.next_step += protocol["eval_every"]
+            start = time.perf_counter()
+            returns = evaluate(trainer.agent.predict, eval_env, protocol["episodes"], EVAL_SEED)
+            trainer.state.eval_seconds += time.perf_counter() - start
+            curve.append((trainer.state.step, float(np.mean(returns)), trainer.state.train_seconds))
+            if threshold is not None and np.mean(returns) >= threshold:
+                trainer.state.learning = False  # the thesis' freeze once solved
+
+    wall = time.perf_counter()
+    trainer = build_trainer(config, callbacks=[Evaluate()], progress=False)
+    trainer.run()
+    wall = time.perf_counter() - wall
+    first = next((i for i, (_, mean, _) in enumerate(curve) if threshold and mean >= threshold),
+                 None)  # fmt: skip
+    later = curve[first + 1 :] if first is not None else []
+    return {
+        "env_id": env_id,
+        "algorithm": algorithm,
+        "seed": seed,
+        "steps_to_solve": curve[first][0] if first is not None else "",
+        "seconds_to_solve": round(curve[first][2], 2) if first is not None else "",
+        "stability": _share(later, threshold),
+        "final_return": curve[-1][1] if curve else "",
+        "train_seconds": round(trainer.state.train_seconds, 2),
+        "wall_seconds": round(wall, 2),
+        "updates": trainer.agent.num_updates,
+        "env_steps": trainer.state.step,
+        "curve": json.dumps([[s, round(m, 2)] for s, m, _ in curve]),
+    }
+
+
+def _share(later: list[tuple[int, float, float]], threshold: float | None) -> float | str:
+    """The share of ``later`` evaluations at or above ``threshold`` ("" when none)."""
+    if not later or threshold is None:
+        return ""
+    return round(sum(mean >= threshold for _, mean, _ in later) / len(later), 3)
+
+
+def done_runs(path: Path) -> set[tuple[str, str, int]]:
+    """(env, algorithm, seed) of the rows already written."""
+    if not path.exists():
+        return set()
+    with path.open(newline="") as handle:
+        return {(r["env_id"], r["algorithm"], int(r["seed"])) for r in csv.DictReader(handle)}
+
+
+def append_row(path: Path, row: dict[str, Any]) -> None:
+    """Append one finished run (the header first in a new file), flushed to disk."""
+    new = not path.exists()
+    with path.open("a", newline="") as handle:
+        writer = csv.DictWriter(handle, FIELDS)
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+
+
+def run(env_id: str, algorithms: Sequence[str], seeds: int, max_minutes: float, out: Path) -> int:
+    """Run what is missing, seed by seed across algorithms; stop starting runs after
+    ``max_minutes``. Returns how many runs are still missing."""
+    import torch
+
+    torch.set_num_threads(1)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / RAW
+    deadline = time.monotonic() + 60 * max_minutes
+    todo = [(a, s) for s in range(seeds) for a in algorithms
+            if (env_id, a, s) not in done_runs(path)]  # fmt: skip
+    for index, (algorithm, seed) in enumerate(todo):
+        if time.monotonic() > deadline:
+            print(f"time is up: {len(todo) - index} runs left for the next chunk")
+            return len(todo) - index
+        row = run_one(env_id, algorithm, seed)
+        append_row(path, row)
+        print(json.dumps({k: v for k, v in row.items() if k != "curve"}), flush=True)
+    return 0
+
+
+def _median(values: list[float]) -> str:
+    return f"{np.median(values):,.0f}" if values else "-"
+
+
+def report(out: Path) -> Path:
+    """results/family.md: per env and algorithm, medians and spreads over the seeds run."""
+    import pandas as pd
+
+    frame = pd.read_csv(out / RAW)
+    lines = ["# The modern DQN family (benchmarks/family.py)", "",
+             "Rows: one per seed run; `python -m benchmarks.family report` rewrites this page.",
+             ""]  # fmt: skip
+    for env_id, rows in frame.groupby("env_id", sort=False):
+        lines += [f"## {env_id}", ""]
+        solve = PROTOCOL[env_id]["threshold"] is not None
+        if solve:
+            lines += [
+                "| algorithm | seeds | solved | median steps to 475 (min-max) | median train s to "
+                "solve | stability after solving | train s / 20k steps |",
+                "|---|---|---|---|---|---|---|",
+            ]
+        else:
+            lines += ["| algorithm | seeds | mean final return (std) | min-max | train s |",
+                      "|---|---|---|---|---|"]  # fmt: skip
+        for algorithm in ALGORITHMS:
+            runs = rows[rows.algorithm == algorithm]
+            if runs.empty:
+                continue
+            if solve:
+                solved = runs.steps_to_solve.dropna()
+                spread = f"{solved.min():,.0f}-{solved.max():,.0f}" if len(solved) else "-"
+                lines.append(
+                    f"| {algorithm} | {len(runs)} | {len(solved)}/{len(runs)} | "
+                    f"{_median(list(solved))} ({spread}) | "
+                    f"{_median(list(runs.seconds_to_solve.dropna()))} | "
+                    f"{runs.stability.dropna().mean():.2f} | {runs.train_seconds.median():.0f} |"
+                )
+            else:
+                final = runs.final_return
+                lines.append(
+                    f"| {algorithm} | {len(runs)} | {final.mean():.1f} ({final.std():.1f}) | "
+                    f"{final.min():.0f}-{final.max():.0f} | {runs.train_seconds.median():.0f} |"
+                )
+        lines.append("")
+    page = out / "family.md"
+    page.write_text("\n".join(lines))
+    return page
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.family",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    go = commands.add_parser("run", help="run the missing (env, algorithm, seed) rows")
+    go.add_argument("--env", choices=sorted(PROTOCOL), default="CartPole-v1")
+    go.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=list(ALGORITHMS))
+    go.add_argument("--seeds", type=int, default=5, help="seeds 0 .. N-1 (default 5)")
+    go.add_argument(
+        "--max-minutes",
+        type=float,
+        default=float("inf"),
+        help="start no new run after this many minutes (a resumable chunk)",
+    )
+    go.add_argument("--out", type=Path, default=RESULTS)
+    show = commands.add_parser("report", help="write results/family.md from the rows")
+    show.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        run(args.env, args.algorithms, args.seeds, args.max_minutes, args.out)
+        return 0
+    print(report(args.out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,60 @@
+"""The modern family resumes exactly: noise, sampled fractions and rollouts are checkpointed."""
+
+import shutil
+
+import pandas as pd
+import pytest
+import torch
+
+from dqnlib.build import build_trainer
+from dqnlib.checkpoint import CheckpointManager
+from dqnlib.presets import resolve_config
+from dqnlib.run_dir import resume_trainer
+
+SMALL = [
+    "network.hidden_sizes=[32]",
+    "eval.every_steps=600",
+    "eval.episodes=2",
+    "early_stop.threshold=null",
+    "checkpoint.every_steps=700",
+    "checkpoint.keep=5",
+    "train.learning_starts=200",
+    "train.log_every_updates=50",
+]
+FAMILIES = {
+    "rainbow": ["network.head_args.atoms=11", "network.head_args.v_min=0",
+                "network.head_args.v_max=100"],  # noisy + C51 + dueling + PER + 3-step
+    "m-iqn": ["agent.rule.args.n=8", "agent.rule.args.n_target=8",
+              "network.head_args.acting_samples=4"],  # sampled fractions in every forward
+    "pqn": ["train.num_envs=1", "learner.args.length=50"],  # a rollout caught mid-way
+}  # fmt: skip
+
+
+def comparable(run_dir, table):
+    frame = pd.read_csv(run_dir / f"{table}.csv")
+    return frame.drop(columns=[c for c in ("wall_time", "train_seconds") if c in frame])
+
+
+@pytest.mark.parametrize("preset", list(FAMILIES))
+def test_a_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path, preset):
+    config = resolve_config("CartPole-v1", preset, seed=4, steps=2100,
+                            overrides=[*SMALL, *FAMILIES[preset]])  # fmt: skip
+    full = tmp_path / "full"
+    trainer = build_trainer(config, full, progress=False)
+    trainer.run()
+    final = {k: v.clone() for k, v in trainer.agent.q_network.state_dict().items()}
+    part = tmp_path / "part"
+    shutil.copytree(full, part)
+    manager = CheckpointManager(part / "checkpoints")
+    first, *later = manager.steps()
+    assert 700 <= first < 1400 and later
+    for step in later:
+        (part / "checkpoints" / f"ckpt-{step:012d}.pt").unlink()
+        (part / "checkpoints" / f"ckpt-{step:012d}.json").unlink()
+    resumed, at = resume_trainer(part, progress=False)
+    assert at == first
+    resumed.run()
+    for name, value in resumed.agent.q_network.state_dict().items():
+        assert torch.equal(value, final[name]), name
+    for table in ("episodes", "eval", "updates"):
+        pd.testing.assert_frame_equal(comparable(part, table), comparable(full, table))
