@@ -17,6 +17,13 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
+  - The modern DQN family:
+      - Overview: family/index.md
+      - C51, QR-DQN, IQN: family/distributional.md
+      - NoisyNets: family/noisy.md
+      - Munchausen: family/munchausen.md
+      - Rainbow: family/rainbow.md
+      - PQN: family/pqn.md
   - Research recipes: recipes.md
   - Experiments: experiments.md
   - Benchmarks: benchmarks.md

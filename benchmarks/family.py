@@ -43,6 +43,12 @@ PROTOCOL = {
     "CartPole-v1": {"steps": 20_000, "eval_every": 1_000, "episodes": 10, "threshold": 475.0},
     "Acrobot-v1": {"steps": 100_000, "eval_every": 10_000, "episodes": 10, "threshold": None},
 }
+PROTOCOL_TEXT = {
+    "CartPole-v1": "20,000 env steps per seed; greedy evaluation of 10 episodes every 1,000 "
+    "steps; learning freezes at the first mean >= 475 (stability: share of the later "
+    "evaluations still >= 475). Training seconds exclude evaluation.",
+    "Acrobot-v1": "100,000 env steps per seed; the greedy return of 10 episodes at the end.",
+}
 ALGORITHMS = ("dqn", "ddqn", "c51", "qr-dqn", "iqn", "m-dqn", "m-iqn", "rainbow", "pqn")
 FIELDS = (
     "env_id", "algorithm", "seed", "steps_to_solve", "seconds_to_solve", "stability",
@@ -170,7 +176,14 @@ def report(out: Path) -> Path:
              "Rows: one per seed run; `python -m benchmarks.family report` rewrites this page.",
              ""]  # fmt: skip
     for env_id, rows in frame.groupby("env_id", sort=False):
-        lines += [f"## {env_id}", ""]
+        section = env_id.split("-")[0].split("/")[-1].lower()  # a snippet name: docs/family/
+        lines += [
+            f"## {env_id}",
+            "",
+            PROTOCOL_TEXT[env_id],
+            "",
+            f"<!-- --8<-- [start:{section}] -->",
+        ]
         solve = PROTOCOL[env_id]["threshold"] is not None
         if solve:
             lines += [
@@ -200,7 +213,7 @@ def report(out: Path) -> Path:
                     f"| {algorithm} | {len(runs)} | {final.mean():.1f} ({final.std():.1f}) | "
                     f"{final.min():.0f}-{final.max():.0f} | {runs.train_seconds.median():.0f} |"
                 )
-        lines.append("")
+        lines += [f"<!-- --8<-- [end:{section}] -->", ""]
     page = out / "family.md"
     page.write_text("\n".join(lines))
     return page

@@ -49,8 +49,8 @@ class Munchausen:
         """pi(a'|s') and the entropy term ``temperature * log pi(a'|s')`` (0 where masked)."""
         log_pi = self.log_policy(q_target_next, mask)
         allowed = torch.isfinite(log_pi)
-        entropy = torch.where(allowed, self.temperature * log_pi, torch.zeros_like(log_pi))
-        return log_pi.exp(), entropy
+        zero = torch.zeros_like(log_pi)
+        return log_pi.exp(), torch.where(allowed, self.temperature * log_pi, zero)
 
     def target(
         self,

@@ -86,9 +86,9 @@ class RolloutBuffer:
         return bool((self.filled >= self.length).all())
 
     def rollout(self) -> dict[str, np.ndarray]:
-        """The first ``length`` steps of every env, time first (``[T, N, ...]``), with
+        """A copy of the first ``length`` steps of every env, time first (``[T, N, ...]``), with
         ``continues``: 1 where the env's episode goes on into the next step of the rollout."""
-        out = {name: value[: self.length] for name, value in self.arrays.items()}
+        out = {name: value[: self.length].copy() for name, value in self.arrays.items()}
         following_start = self.arrays["episode_start"][1 : self.length + 1].copy()
         following_start[-1] = True  # the rollout's last step bootstraps
         out["continues"] = (~following_start).astype(np.float32)

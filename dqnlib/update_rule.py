@@ -85,9 +85,14 @@ class UpdateRule(Protocol):
 
 
 def masked(q_values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-    """``q_values`` with disallowed actions (mask False) at -inf; unchanged when mask is None."""
+    """``q_values`` with disallowed actions (mask False) at -inf; unchanged when mask is None.
+
+    A row with no allowed action (a state where the episode ends) is left as it is, so that
+    its bootstrap stays finite (its discount is 0 when the transition is terminal).
+    """
     if mask is None:
         return q_values
+    mask = mask | ~mask.any(dim=1, keepdim=True)
     return q_values.masked_fill(~mask, float("-inf"))
 
 

@@ -98,28 +98,23 @@ PROJ_A1 = [0.05, 0.55, 0.4]
 THIRD = [1 / 3, 1 / 3, 1 / 3]
 CAT_TARGET = TableCategorical([[THIRD, THIRD], [[0.2, 0.3, 0.5], [0.1, 0.1, 0.8]]])
 # Online at s (state 0): a0 uniform (E 1), a1 [0.5, 0.25, 0.25] (E 0.75).
-CAT_ONLINE = TableCategorical(
-    [[THIRD, [0.5, 0.25, 0.25]], [[0.1, 0.1, 0.8], [0.8, 0.1, 0.1]]]
+CAT_ONLINE = TableCategorical([[THIRD, [0.5, 0.25, 0.25]], [[0.1, 0.1, 0.8], [0.8, 0.1, 0.1]]])
+
+
+@pytest.mark.parametrize(
+    ("double", "next_mask", "expected"),
+    [
+        (True, None, PROJ_A0),  # a* = online argmax 0, not the target's a1
+        (False, None, PROJ_A1),  # a* = target argmax 1
+        (True, [[False, True]], PROJ_A1),  # a0 disallowed at s': a* = 1
+    ],
 )
-
-
-def test_categorical_double_uses_online_argmax():
-    """double: a* = online argmax 0, projected [0.1, 0.65, 0.25]; not the target's a1."""
-    got = CategoricalRule(double=True).target(CAT_ONLINE, CAT_TARGET, batch(0, 0.5, 0.5))
-    torch.testing.assert_close(got, torch.tensor([PROJ_A0]))
-
-
-def test_categorical_plain_uses_target_argmax():
-    """double False: a* = target argmax 1 -> [0.05, 0.55, 0.4]."""
-    got = CategoricalRule(double=False).target(CAT_ONLINE, CAT_TARGET, batch(0, 0.5, 0.5))
-    torch.testing.assert_close(got, torch.tensor([PROJ_A1]))
-
-
-def test_categorical_next_action_mask_excludes_argmax():
-    """With a0 disallowed at s', double picks a1 -> [0.05, 0.55, 0.4]."""
-    b = batch(0, 0.5, 0.5, next_action_mask=torch.tensor([[False, True]]))
-    got = CategoricalRule(double=True).target(CAT_ONLINE, CAT_TARGET, b)
-    torch.testing.assert_close(got, torch.tensor([PROJ_A1]))
+def test_categorical_target_picks_next_action(double, next_mask, expected):
+    """The projected target of a*, chosen by the online net (double) or the target net."""
+    mask = None if next_mask is None else torch.tensor(next_mask)
+    b = batch(0, 0.5, 0.5, next_action_mask=mask)
+    got = CategoricalRule(double=double).target(CAT_ONLINE, CAT_TARGET, b)
+    torch.testing.assert_close(got, torch.tensor([expected]))
 
 
 def test_categorical_loss_kl_and_stats_by_hand():
@@ -189,12 +184,9 @@ def test_quantile_loss_by_hand():
     assert out.stats["q_max_abs"].item() == pytest.approx(4.0)
     out = QuantileRule(kappa=0.0)(Q_ONLINE, Q_TARGET, batch(0, 1.0, 0.5))
     assert out.loss.item() == pytest.approx(0.75)
-
-
-def test_quantile_rule_terminal_row():
-    """d 0: targets [r, r] = [1, 1]; pred [0, 3]: kappa 0 -> 0.25*1 + 0.25*2 = 0.75."""
-    out = QuantileRule(kappa=0.0)(Q_ONLINE, Q_TARGET, batch(0, 1.0, 0.0))
-    assert out.loss.item() == pytest.approx(0.75)
+    # Terminal (d 0): targets [1, 1]; kappa 1: i0 u=1 -> 0.25*0.5; i1 u=-2 -> 0.25*1.5; 0.5.
+    out = QuantileRule(kappa=1.0)(Q_ONLINE, Q_TARGET, batch(0, 1.0, 0.0))
+    assert out.loss.item() == pytest.approx(0.5)
 
 
 # --------------------------------------------------------------------- implicit

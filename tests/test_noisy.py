@@ -20,7 +20,8 @@ def noise_of(layers):
 
 
 def same_noise(a, b):
-    return all(torch.equal(x[0], y[0]) and torch.equal(x[1], y[1]) for x, y in zip(a, b))
+    pairs = zip(a, b, strict=True)
+    return all(torch.equal(x[0], y[0]) and torch.equal(x[1], y[1]) for x, y in pairs)
 
 
 def f(x):
@@ -182,8 +183,9 @@ def test_learn_resamples_online_and_target_independently():
     online, target = noisy_layers(agent.q_network), noisy_layers(agent.target_network)
     assert same_noise(noise_of(online), noise_of(target))  # the target starts as a copy
     before_online, before_target = noise_of(online), noise_of(target)
-    batch = TensorBatch(torch.as_tensor(OBS), torch.tensor([0, 1, 0]), torch.tensor([1.0, 0.0, 1.0]),
-                        torch.tensor([0.9, 0.9, 0.0]), torch.as_tensor(OBS[::-1].copy()))  # fmt: skip
+    obs, next_obs = torch.as_tensor(OBS), torch.as_tensor(OBS[::-1].copy())
+    reward, discount = torch.tensor([1.0, 0.0, 1.0]), torch.tensor([0.9, 0.9, 0.0])
+    batch = TensorBatch(obs, torch.tensor([0, 1, 0]), reward, discount, next_obs)
     agent.learn(batch)
     assert not same_noise(before_online, noise_of(online))
     assert not same_noise(before_target, noise_of(target))

@@ -69,7 +69,7 @@ columns = st.lists(st.tuples(st.floats(-5, 5), st.floats(0, 1), st.floats(-5, 5)
 
 
 def unpack(rows):
-    r, d, v, c = (torch.tensor(x, dtype=torch.float32)[:, None] for x in zip(*rows))
+    r, d, v, c = (torch.tensor(x, dtype=torch.float32)[:, None] for x in zip(*rows, strict=True))
     return r, d, v, c
 
 
@@ -151,15 +151,19 @@ def test_clear_moves_steps_run_ahead_to_the_front():
     assert buf.arrays["obs"][0, 1, 0] == 5.0
 
 
-def test_extend_rejects_duplicates_and_overflow():
-    """One row per env per step; at most 2 * length rows per env."""
+def test_extend_rejects_duplicates_and_drops_oldest_when_full():
+    """One row per env per step. An env at 2 * length = 6 rows (nobody consumed) drops its
+    oldest 3 steps before the 7th: env 0 then holds steps 3, 4, 5, 6; env 1 is untouched."""
     buf = RolloutBuffer(3, 2, (1,), np.float32)
     with pytest.raises(ValueError, match="one transition per env"):
         buf.extend(step([0, 0], 0.0, [True, False]))
-    for i in range(6):
+    buf.extend(step([1], 9.0, [True]))
+    for i in range(7):
         buf.extend(step([0], float(i), [i == 0]))
-    with pytest.raises(RuntimeError, match="overflowed"):
-        buf.extend(step([0], 6.0, [False]))
+    np.testing.assert_array_equal(buf.filled, [4, 1])
+    np.testing.assert_array_equal(buf.arrays["obs"][:4, 0, 0], [3.0, 4.0, 5.0, 6.0])
+    assert buf.arrays["obs"][0, 1, 0] == 9.0
+    np.testing.assert_array_equal(buf.rollout()["obs"][:, 0, 0], [3.0, 4.0, 5.0])
 
 
 def test_state_dict_round_trip():

@@ -87,7 +87,8 @@ class ImplicitQuantileRule:
     ``munchausen`` (a ``Munchausen`` or its fields as a mapping) makes it M-IQN (Vieillard
     et al. 2020): the log-policy bonus on the reward, and the soft next value over every
     action's target samples instead of a*'s. Fractions come from torch's generator (saved in
-    the agent's checkpoints).
+    the agent's checkpoints). The |Q| stats (what the divergence guard reads) are the mean
+    over the ``n`` sampled training fractions: an estimate of the expected Q.
     """
 
     uses_target = True
