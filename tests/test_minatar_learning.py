@@ -38,9 +38,12 @@ FAST = [
     "eval.every_steps=0",
 ]
 
-pytestmark = pytest.mark.skipif(
-    importlib.util.find_spec("minatar") is None, reason="needs the minatar extra"
-)
+pytestmark = [
+    pytest.mark.long,  # about 3.5 minutes: the slow tier (pytest -m "soak or long")
+    pytest.mark.skipif(
+        importlib.util.find_spec("minatar") is None, reason="needs the minatar extra"
+    ),
+]
 
 
 def test_dueling_ddqn_with_death_partition_beats_random_on_space_invaders() -> None:

@@ -164,7 +164,7 @@ class ImplicitQuantileHead(nn.Module):
         self.register_buffer("eval_fractions", midpoint_fractions(acting_samples))
 
     def distribution(self, features: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
-        if taus.dim() != 2 or taus.shape[0] != features.shape[0]:
+        if not torch.jit.is_tracing() and (taus.dim() != 2 or taus.shape[0] != features.shape[0]):
             raise ValueError(
                 f"taus must be [batch, N] with batch {features.shape[0]}, got {list(taus.shape)}"
             )

@@ -1,8 +1,8 @@
 """Soak tier (issue 16): training killed over and over, then resumed, ends exactly where an
 uninterrupted run ends.
 
-Not part of the default run (``-m 'not soak'`` in pyproject's addopts); run it with
-``python -m pytest -q -m soak tests/soak`` (``.ci/run`` does, after the README's command).
+Not part of the default run (``-m 'not soak and not long'`` in pyproject's addopts); run it
+with ``python -m pytest -q -m "soak or long"`` (``.ci/run`` does, after the README's command).
 It takes several minutes on 2 cores.
 
 Two kinds of cycles on a one-env CartPole run with a checkpoint every 150 steps, each on two
