@@ -101,6 +101,17 @@ def taken(q_values: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     return q_values.gather(1, action.long().unsqueeze(1)).squeeze(1)
 
 
+def td_stats(q_all: torch.Tensor, td_error: torch.Tensor) -> dict[str, torch.Tensor]:
+    """A TD rule's stats: mean and max |Q| of the online Q-values (the divergence guard reads
+    ``q_max_abs``) and the mean |TD error|, detached."""
+    q_abs = q_all.detach().abs()
+    return {
+        "q_mean_abs": q_abs.mean(),
+        "q_max_abs": q_abs.max(),
+        "td_error_mean_abs": td_error.detach().abs().mean(),
+    }
+
+
 class TDRule:
     """One-step (or n-step) TD learning: ``loss(Q(s, a), target(r, discount, Q'(s')))``.
 
@@ -139,15 +150,7 @@ class TDRule:
         y = self.bootstrap(online, target, batch)
         q_all = online(batch.obs)
         loss, td_error = self.loss(taken(q_all, batch.action), y, batch.weights)
-        if not with_stats:
-            return RuleOutput(loss, td_error, {})
-        q_abs = q_all.detach().abs()
-        stats = {
-            "q_mean_abs": q_abs.mean(),
-            "q_max_abs": q_abs.max(),
-            "td_error_mean_abs": td_error.abs().mean(),
-        }
-        return RuleOutput(loss, td_error, stats)
+        return RuleOutput(loss, td_error, td_stats(q_all, td_error) if with_stats else {})
 
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch

@@ -1,15 +1,10 @@
 """The modern family resumes exactly: noise, sampled fractions and rollouts are checkpointed."""
 
-import shutil
-
-import pandas as pd
 import pytest
-import torch
+from resume_helpers import assert_resume_reproduces, keep_only_the_first_checkpoint
 
 from dqnlib.build import build_trainer
-from dqnlib.checkpoint import CheckpointManager
 from dqnlib.presets import resolve_config
-from dqnlib.run_dir import resume_trainer
 
 SMALL = [
     "network.hidden_sizes=[32]",
@@ -30,12 +25,11 @@ FAMILIES = {
 }  # fmt: skip
 
 
-def comparable(run_dir, table):
-    frame = pd.read_csv(run_dir / f"{table}.csv")
-    return frame.drop(columns=[c for c in ("wall_time", "train_seconds") if c in frame])
-
-
-@pytest.mark.parametrize("preset", list(FAMILIES))
+@pytest.mark.parametrize(
+    "preset",
+    [pytest.param(p, marks=[pytest.mark.long] if p == "m-iqn" else []) for p in FAMILIES],
+    ids=list(FAMILIES),
+)
 def test_a_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path, preset):
     config = resolve_config("CartPole-v1", preset, seed=4, steps=2100,
                             overrides=[*SMALL, *FAMILIES[preset]])  # fmt: skip
@@ -44,17 +38,6 @@ def test_a_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path, preset
     trainer.run()
     final = {k: v.clone() for k, v in trainer.agent.q_network.state_dict().items()}
     part = tmp_path / "part"
-    shutil.copytree(full, part)
-    manager = CheckpointManager(part / "checkpoints")
-    first, *later = manager.steps()
-    assert 700 <= first < 1400 and later
-    for step in later:
-        (part / "checkpoints" / f"ckpt-{step:012d}.pt").unlink()
-        (part / "checkpoints" / f"ckpt-{step:012d}.json").unlink()
-    resumed, at = resume_trainer(part, progress=False)
-    assert at == first
-    resumed.run()
-    for name, value in resumed.agent.q_network.state_dict().items():
-        assert torch.equal(value, final[name]), name
-    for table in ("episodes", "eval", "updates"):
-        pd.testing.assert_frame_equal(comparable(part, table), comparable(full, table))
+    first = keep_only_the_first_checkpoint(full, part)
+    assert 700 <= first < 1400
+    assert_resume_reproduces(full, part, final, first)

@@ -1,11 +1,10 @@
 """Resume: exact continuation from an episode-boundary checkpoint, CLI --resume, mismatches."""
 
 import json
-import shutil
 
 import pandas as pd
 import pytest
-import torch
+from resume_helpers import assert_resume_reproduces, keep_only_the_first_checkpoint
 
 from dqnlib.build import build_trainer
 from dqnlib.checkpoint import CheckpointManager
@@ -45,11 +44,6 @@ def newest_is_the_end_or_a_boundary(run_dir, total):
     return newest < total and bool(manager.load(newest)["collector"]["pending_reset"].all())
 
 
-def comparable(run_dir, table):
-    frame = pd.read_csv(run_dir / f"{table}.csv")
-    return frame.drop(columns=[c for c in ("wall_time", "train_seconds") if c in frame])
-
-
 def test_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path):
     full = tmp_path / "full"
     trainer = build_trainer(config(), full, progress=False)
@@ -61,20 +55,9 @@ def test_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path):
         assert steps[-1] < 2400
     # Keep only the first checkpoint (taken at an episode boundary after step 700).
     part = tmp_path / "part"
-    shutil.copytree(full, part)
-    manager = CheckpointManager(part / "checkpoints")
-    first = manager.steps()[0]
+    first = keep_only_the_first_checkpoint(full, part)
     assert 700 <= first < 1400
-    for step in manager.steps()[1:]:
-        (part / "checkpoints" / f"ckpt-{step:012d}.pt").unlink()
-        (part / "checkpoints" / f"ckpt-{step:012d}.json").unlink()
-    resumed, at = resume_trainer(part, progress=False)
-    assert at == first
-    resumed.run()
-    for name, value in resumed.agent.q_network.state_dict().items():
-        assert torch.equal(value, final[name]), name
-    for table in ("episodes", "eval", "updates"):
-        pd.testing.assert_frame_equal(comparable(part, table), comparable(full, table))
+    assert_resume_reproduces(full, part, final, first)
 
 
 def test_cli_resume_extends_a_finished_run(tmp_path):

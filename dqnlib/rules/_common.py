@@ -7,6 +7,8 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
+from dqnlib.update_rule import RuleOutput, TensorBatch
+
 
 def rows(distribution: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     """``distribution[i, action[i]]``: [B, A, N] -> [B, N]."""
@@ -19,10 +21,23 @@ def weighted_mean(per_row: torch.Tensor, weights: torch.Tensor | None) -> torch.
     return per_row.mean() if weights is None else (weights * per_row).mean()
 
 
-def q_stats(q_all: torch.Tensor, per_row: torch.Tensor, name: str) -> dict[str, torch.Tensor]:
-    """|Q| stats of the expected Q-values (what the divergence guard reads) and the loss's mean."""
+def per_row_output(
+    per_row: torch.Tensor,
+    priorities: torch.Tensor,
+    q_all: torch.Tensor,
+    batch: TensorBatch,
+    with_stats: bool,
+    name: str,
+) -> RuleOutput:
+    """The ``RuleOutput`` of a rule with a loss per row: the (importance-weighted) batch mean,
+    detached priorities, and with ``with_stats`` the |Q| stats of the expected Q-values
+    ``q_all`` (what the divergence guard reads) and the loss's mean under ``name``."""
+    loss = weighted_mean(per_row, batch.weights)
+    if not with_stats:
+        return RuleOutput(loss, priorities.detach(), {})
     q_abs = q_all.detach().abs()
-    return {"q_mean_abs": q_abs.mean(), "q_max_abs": q_abs.max(), name: per_row.detach().mean()}
+    stats = {"q_mean_abs": q_abs.mean(), "q_max_abs": q_abs.max(), name: per_row.detach().mean()}
+    return RuleOutput(loss, priorities.detach(), stats)
 
 
 def distribution_of(network: nn.Module, rule: str, head: str) -> Callable[..., torch.Tensor]:

@@ -6,7 +6,7 @@ import torch
 from torch import nn
 
 from dqnlib.distributions import categorical_projection
-from dqnlib.rules._common import distribution_of, q_stats, rows, weighted_mean
+from dqnlib.rules._common import distribution_of, per_row_output, rows
 from dqnlib.update_rule import RuleOutput, TensorBatch, masked
 
 
@@ -56,11 +56,8 @@ class CategoricalRule:
         with_stats: bool = False,
     ) -> RuleOutput:
         cross_entropy, kl, logits = self._losses(online, target, batch)
-        loss = weighted_mean(cross_entropy, batch.weights)
-        if not with_stats:
-            return RuleOutput(loss, kl, {})
-        q_all = (logits.detach().softmax(-1) * online.support).sum(-1)
-        return RuleOutput(loss, kl, q_stats(q_all, cross_entropy, "cross_entropy"))
+        q_all = (logits.detach().softmax(-1) * online.support).sum(-1) if with_stats else logits
+        return per_row_output(cross_entropy, kl, q_all, batch, with_stats, "cross_entropy")
 
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch

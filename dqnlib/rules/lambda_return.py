@@ -6,7 +6,7 @@ import torch
 from torch import nn
 
 from dqnlib.losses import LossFn, mse_loss
-from dqnlib.update_rule import RuleOutput, TensorBatch, taken
+from dqnlib.update_rule import RuleOutput, TensorBatch, taken, td_stats
 
 RETURNS = "returns"
 """The ``TensorBatch.extras`` key holding each row's return (``RolloutLearner`` fills it)."""
@@ -42,12 +42,7 @@ class LambdaReturnRule:
     ) -> RuleOutput:
         q_all = online(batch.obs)
         loss, error = self.loss(taken(q_all, batch.action), self.returns(batch), batch.weights)
-        if not with_stats:
-            return RuleOutput(loss, error, {})
-        q_abs = q_all.detach().abs()
-        stats = {"q_mean_abs": q_abs.mean(), "q_max_abs": q_abs.max(),
-                 "td_error_mean_abs": error.abs().mean()}  # fmt: skip
-        return RuleOutput(loss, error, stats)
+        return RuleOutput(loss, error, td_stats(q_all, error) if with_stats else {})
 
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch

@@ -10,7 +10,7 @@ from torch import nn
 
 from dqnlib.losses import LossFn, huber_loss
 from dqnlib.munchausen import Munchausen
-from dqnlib.update_rule import RuleOutput, TensorBatch, taken
+from dqnlib.update_rule import RuleOutput, TensorBatch, taken, td_stats
 
 
 class MunchausenRule:
@@ -55,14 +55,9 @@ class MunchausenRule:
         if target is None:
             raise ValueError("MunchausenRule needs a target network (uses_target is True)")
         q_all = online(batch.obs)
-        loss, td_error = self.loss(taken(q_all, batch.action), self.target(target, batch),
-                                   batch.weights)  # fmt: skip
-        if not with_stats:
-            return RuleOutput(loss, td_error, {})
-        q_abs = q_all.detach().abs()
-        stats = {"q_mean_abs": q_abs.mean(), "q_max_abs": q_abs.max(),
-                 "td_error_mean_abs": td_error.abs().mean()}  # fmt: skip
-        return RuleOutput(loss, td_error, stats)
+        y = self.target(target, batch)
+        loss, td_error = self.loss(taken(q_all, batch.action), y, batch.weights)
+        return RuleOutput(loss, td_error, td_stats(q_all, td_error) if with_stats else {})
 
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch

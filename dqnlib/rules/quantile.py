@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import torch
@@ -11,7 +11,7 @@ from torch import nn
 from dqnlib.distributions import quantile_huber_loss, quantile_target
 from dqnlib.munchausen import Munchausen
 from dqnlib.networks.distributional import midpoint_fractions
-from dqnlib.rules._common import distribution_of, q_stats, rows, weighted_mean
+from dqnlib.rules._common import distribution_of, per_row_output, rows
 from dqnlib.update_rule import RuleOutput, TensorBatch, masked
 
 
@@ -21,7 +21,31 @@ def _check_kappa(kappa: float) -> float:
     return float(kappa)
 
 
-class QuantileRule:
+class _QuantileLearning:
+    """The quantile rules' shared call: the per-row quantile Huber loss of ``_losses`` is the
+    loss (importance-weighted) and the priority."""
+
+    uses_target = True
+    _losses: Callable[..., tuple[torch.Tensor, torch.Tensor]]  # (per-row loss, [B, A, N])
+
+    def __call__(
+        self,
+        online: nn.Module,
+        target: nn.Module | None,
+        batch: TensorBatch,
+        with_stats: bool = False,
+    ) -> RuleOutput:
+        per_row, values = self._losses(online, target, batch)
+        return per_row_output(per_row, per_row, values.mean(-1), batch, with_stats, "quantile_loss")
+
+    def priorities(
+        self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
+    ) -> torch.Tensor:
+        with torch.no_grad():
+            return self._losses(online, target, batch)[0]
+
+
+class QuantileRule(_QuantileLearning):
     """QR-DQN (Dabney et al. 2018a): the quantile Huber loss between the online quantiles of
     ``(s, a)`` at the midpoints ``(2i + 1) / 2N`` and the targets ``r + discount * theta_j``
     of the target network's quantiles of ``(s', a*)``.
@@ -30,8 +54,6 @@ class QuantileRule:
     ``kappa``: the Huber threshold (0: plain quantile regression). ``double``: a* is the
     online argmax, else the target's. Priorities are the per-row loss.
     """
-
-    uses_target = True
 
     def __init__(self, kappa: float = 1.0, double: bool = True) -> None:
         self.kappa, self.double = _check_kappa(kappa), bool(double)
@@ -55,29 +77,11 @@ class QuantileRule:
         per_row = quantile_huber_loss(rows(values, batch.action), wanted, fractions, self.kappa)
         return per_row, values
 
-    def __call__(
-        self,
-        online: nn.Module,
-        target: nn.Module | None,
-        batch: TensorBatch,
-        with_stats: bool = False,
-    ) -> RuleOutput:
-        per_row, values = self._losses(online, target, batch)
-        loss = weighted_mean(per_row, batch.weights)
-        stats = q_stats(values.detach().mean(-1), per_row, "quantile_loss") if with_stats else {}
-        return RuleOutput(loss, per_row.detach(), stats)
-
-    def priorities(
-        self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
-    ) -> torch.Tensor:
-        with torch.no_grad():
-            return self._losses(online, target, batch)[0]
-
     def __repr__(self) -> str:
         return f"QuantileRule(kappa={self.kappa}, double={self.double})"
 
 
-class ImplicitQuantileRule:
+class ImplicitQuantileRule(_QuantileLearning):
     """IQN (Dabney et al. 2018b): ``n`` online fractions and ``n_target`` target fractions
     drawn uniformly per row, the quantile Huber loss between them.
 
@@ -90,8 +94,6 @@ class ImplicitQuantileRule:
     the agent's checkpoints). The |Q| stats (what the divergence guard reads) are the mean
     over the ``n`` sampled training fractions: an estimate of the expected Q.
     """
-
-    uses_target = True
 
     def __init__(
         self,
@@ -144,24 +146,6 @@ class ImplicitQuantileRule:
         values = distribution(batch.obs, taus)  # [B, A, N]
         per_row = quantile_huber_loss(rows(values, batch.action), wanted, taus, self.kappa)
         return per_row, values
-
-    def __call__(
-        self,
-        online: nn.Module,
-        target: nn.Module | None,
-        batch: TensorBatch,
-        with_stats: bool = False,
-    ) -> RuleOutput:
-        per_row, values = self._losses(online, target, batch)
-        loss = weighted_mean(per_row, batch.weights)
-        stats = q_stats(values.detach().mean(-1), per_row, "quantile_loss") if with_stats else {}
-        return RuleOutput(loss, per_row.detach(), stats)
-
-    def priorities(
-        self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
-    ) -> torch.Tensor:
-        with torch.no_grad():
-            return self._losses(online, target, batch)[0]
 
     def __repr__(self) -> str:
         return (

@@ -1,0 +1,38 @@
+"""Shared by the resume tests: cut a finished run back to its first checkpoint, resume it,
+and compare with the uninterrupted run."""
+
+import shutil
+
+import pandas as pd
+import torch
+
+from dqnlib.checkpoint import CheckpointManager
+from dqnlib.run_dir import resume_trainer
+
+
+def comparable(run_dir, table):
+    frame = pd.read_csv(run_dir / f"{table}.csv")
+    return frame.drop(columns=[c for c in ("wall_time", "train_seconds") if c in frame])
+
+
+def keep_only_the_first_checkpoint(full, part):
+    """Copy run ``full`` to ``part`` with every checkpoint but the first removed; its step."""
+    shutil.copytree(full, part)
+    manager = CheckpointManager(part / "checkpoints")
+    first, *later = manager.steps()
+    for step in later:
+        (part / "checkpoints" / f"ckpt-{step:012d}.pt").unlink()
+        (part / "checkpoints" / f"ckpt-{step:012d}.json").unlink()
+    return first
+
+
+def assert_resume_reproduces(full, part, final_weights, first):
+    """Resume ``part`` (from checkpoint ``first``) to the end: the same weights, bit for bit,
+    and the same episodes, evaluations and updates as ``full``."""
+    resumed, at = resume_trainer(part, progress=False)
+    assert at == first
+    resumed.run()
+    for name, value in resumed.agent.q_network.state_dict().items():
+        assert torch.equal(value, final_weights[name]), name
+    for table in ("episodes", "eval", "updates"):
+        pd.testing.assert_frame_equal(comparable(part, table), comparable(full, table))
