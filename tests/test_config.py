@@ -151,3 +151,17 @@ def test_env_kwargs_the_env_does_not_take_are_named():
         make_env("CartPole-v1", no_such_option=1)
     with pytest.raises(ConfigError, match="env_kwargs must be a mapping"):
         config_from_dict({"env_kwargs": [1, 2]})
+
+
+ENV_IDS = ["CartPole-v1", "Acrobot-v1", "MinAtar/Breakout-v1", "MinAtar/SpaceInvaders-v1",
+           "ALE/BeamRider-v5", "dqnlib/Pick-v0", "Pendulum-v1"]  # fmt: skip
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_every_preset_of_every_preset_file_is_a_valid_config(env_id):
+    """A generic preset merged under an env's base must still validate (e.g. PQN with an
+    env whose base uses n-step returns needs its own entry)."""
+    names = available_presets(env_id)
+    assert {"c51", "qr-dqn", "iqn", "m-dqn", "m-iqn", "rainbow", "pqn"} <= set(names)
+    for name in names:
+        resolve_config(env_id, name)

@@ -190,3 +190,20 @@ def test_learn_resamples_online_and_target_independently():
     assert not same_noise(before_online, noise_of(online))
     assert not same_noise(before_target, noise_of(target))
     assert not same_noise(noise_of(online), noise_of(target))
+
+
+def test_with_epsilon_zero_the_noise_alone_varies_the_actions():
+    """The same observation, 200 acting steps, epsilon 0: a noisy network picks more than one
+    action (exploration), the same network without noise always the same one."""
+    from dqnlib.exploration import EpsilonGreedy
+    from dqnlib.schedules import Linear
+
+    obs = np.zeros((1, 4), dtype=np.float32)
+    picked = {}
+    for noisy in (True, False):
+        torch.manual_seed(3)
+        net = build_q_network(gym.spaces.Box(-1, 1, (4,)), 2, noisy=noisy, hidden_sizes=(8,))
+        greedy = EpsilonGreedy(Linear(0.0, 0.0, 1), seed=0)
+        agent = DQNAgent(net, 2, exploration=greedy)
+        picked[noisy] = {int(agent.act(obs, step)[0]) for step in range(200)}
+    assert picked[True] == {0, 1} and len(picked[False]) == 1
