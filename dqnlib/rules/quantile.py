@@ -90,9 +90,10 @@ class ImplicitQuantileRule(_QuantileLearning):
     'implicit_quantile'``). ``double``: a* is the online argmax, else the target's.
     ``munchausen`` (a ``Munchausen`` or its fields as a mapping) makes it M-IQN (Vieillard
     et al. 2020): the log-policy bonus on the reward, and the soft next value over every
-    action's target samples instead of a*'s. Fractions come from torch's generator (saved in
-    the agent's checkpoints). The |Q| stats (what the divergence guard reads) are the mean
-    over the ``n`` sampled training fractions: an estimate of the expected Q.
+    action's target samples instead of a*'s (``double`` then plays no part). Fractions come
+    from torch's generator (saved in the agent's checkpoints). The |Q| stats (what the
+    divergence guard reads) are the mean over the ``n`` sampled training fractions: an
+    estimate of the expected Q.
     """
 
     def __init__(
@@ -118,11 +119,10 @@ class ImplicitQuantileRule(_QuantileLearning):
             distribution = distribution_of(target, "implicit_quantile", "implicit_quantile")
             taus = torch.rand(len(batch), self.n_target, device=batch.reward.device)
             values = distribution(batch.next_obs, taus)  # [B, A, N']
-            mask = batch.next_action_mask
             if self.munchausen is not None:
                 return self._munchausen_target(target, batch, values)
             selector = online(batch.next_obs) if self.double else values.mean(-1)
-            best = masked(selector, mask).argmax(1)
+            best = masked(selector, batch.next_action_mask).argmax(1)
             return quantile_target(batch.reward, batch.discount, rows(values, best))
 
     def _munchausen_target(
