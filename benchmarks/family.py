@@ -18,6 +18,10 @@ Protocol, per env:
   10,000 steps for the curve).
 Each algorithm is the env's preset of that name (``dqnlib.presets``); DQN and Double DQN run
 on the same network and schedule as the others (the ``-scaled`` settings on CartPole).
+``sb3-contrib-qr-dqn`` is SB3-contrib's QR-DQN with the RL zoo's tuned hyperparameters for the
+env and its budget (CartPole: 50,000 steps), under the same evaluation (it has no freeze
+rule: a CartPole run stops at its first solve, so it has no stability figure); it runs where
+``sb3_contrib`` imports (the bench extra, in the peers' venv: benchmarks/README.md).
 """
 
 from __future__ import annotations
@@ -42,14 +46,35 @@ SAME_NETWORK = {
 PROTOCOL = {
     "CartPole-v1": {"steps": 20_000, "eval_every": 1_000, "episodes": 10, "threshold": 475.0},
     "Acrobot-v1": {"steps": 100_000, "eval_every": 10_000, "episodes": 10, "threshold": None},
-}
+    "MinAtar/SpaceInvaders-v1": {"steps": 100_000, "eval_every": 25_000, "episodes": 10,
+                                 "threshold": None},
+    "MinAtar/Breakout-v1": {"steps": 100_000, "eval_every": 25_000, "episodes": 10,
+                            "threshold": None},
+}  # fmt: skip
 PROTOCOL_TEXT = {
     "CartPole-v1": "20,000 env steps per seed; greedy evaluation of 10 episodes every 1,000 "
     "steps; learning freezes at the first mean >= 475 (stability: share of the later "
     "evaluations still >= 475). Training seconds exclude evaluation.",
     "Acrobot-v1": "100,000 env steps per seed; the greedy return of 10 episodes at the end.",
+    "MinAtar/SpaceInvaders-v1": "100,000 env steps per seed (about 1 % of the budget of "
+    "Obando-Ceron and Castro 2021); the greedy return of 10 episodes at the end.",
+    "MinAtar/Breakout-v1": "100,000 env steps per seed; the greedy return of 10 episodes at "
+    "the end.",
 }
-ALGORITHMS = ("dqn", "ddqn", "c51", "qr-dqn", "iqn", "m-dqn", "m-iqn", "rainbow", "pqn")
+SB3_QRDQN = "sb3-contrib-qr-dqn"
+ALGORITHMS = ("dqn", "ddqn", "c51", "qr-dqn", "iqn", "m-dqn", "m-iqn", "rainbow", "pqn", SB3_QRDQN)
+ZOO_QRDQN = {  # rl-baselines3-zoo hyperparams/qrdqn.yml ("Tuned"); gradient_steps -1 = train_freq
+    "CartPole-v1": {"n_timesteps": 50_000, "learning_rate": 2.3e-3, "batch_size": 64,
+                    "buffer_size": 100_000,
+                    "learning_starts": 1000, "gamma": 0.99, "target_update_interval": 10,
+                    "train_freq": 256, "gradient_steps": 128, "exploration_fraction": 0.16,
+                    "exploration_final_eps": 0.04, "net_arch": [256, 256], "n_quantiles": 10},
+    "Acrobot-v1": {"n_timesteps": 100_000, "learning_rate": 6.3e-4, "batch_size": 128,
+                   "buffer_size": 50_000,
+                   "learning_starts": 0, "gamma": 0.99, "target_update_interval": 250,
+                   "train_freq": 4, "gradient_steps": -1, "exploration_fraction": 0.12,
+                   "exploration_final_eps": 0.1, "net_arch": [256, 256], "n_quantiles": 25},
+}  # fmt: skip
 FIELDS = (
     "env_id", "algorithm", "seed", "steps_to_solve", "seconds_to_solve", "stability",
     "final_return", "train_seconds", "wall_seconds", "updates", "env_steps", "curve",
@@ -65,55 +90,122 @@ def algorithm_config(env_id: str, algorithm: str, seed: int, steps: int) -> Any:
     return resolve_config(env_id, algorithm, seed=seed, steps=steps, overrides=overrides)
 
 
+class Curve:
+    """The env's evaluation protocol for one run: when an evaluation is due, its greedy
+    returns (``act``: observation batch -> actions), the time it took, and the run's metrics."""
+
+    def __init__(self, env_id: str) -> None:
+        import gymnasium as gym
+
+        self.protocol = PROTOCOL[env_id]
+        self.threshold = self.protocol["threshold"]
+        self.env = gym.make(env_id)
+        self.points: list[tuple[int, float, float]] = []  # (env step, mean return, train s)
+        self.next_step = self.protocol["eval_every"]
+        self.eval_seconds = 0.0
+
+    def due(self, step: int) -> bool:
+        if step < self.next_step:
+            return False
+        while self.next_step <= step:
+            self.next_step += self.protocol["eval_every"]
+        return True
+
+    def evaluate(self, step: int, act: Any, train_seconds: float) -> float:
+        """Run the greedy evaluation now; its mean return (its time is not training time)."""
+        from dqnlib.evaluation import evaluate
+
+        start = time.perf_counter()
+        mean = float(np.mean(evaluate(act, self.env, self.protocol["episodes"], EVAL_SEED)))
+        self.eval_seconds += time.perf_counter() - start
+        self.points.append((step, mean, train_seconds))
+        return mean
+
+    def solved(self, mean: float) -> bool:
+        return self.threshold is not None and mean >= self.threshold
+
+    def metrics(self) -> dict[str, Any]:
+        points = self.points
+        first = next((i for i, (_, m, _) in enumerate(points) if self.solved(m)), None)
+        later = points[first + 1 :] if first is not None else []
+        return {
+            "steps_to_solve": points[first][0] if first is not None else "",
+            "seconds_to_solve": round(points[first][2], 2) if first is not None else "",
+            "stability": _share(later, self.threshold),
+            "final_return": points[-1][1] if points else "",
+            "curve": json.dumps([[step, round(mean, 2)] for step, mean, _ in points]),
+        }
+
+
 def run_one(env_id: str, algorithm: str, seed: int) -> dict[str, Any]:
     """Train one seed of one algorithm under the env's protocol; the result row."""
-    import gymnasium as gym
-
+    if algorithm == SB3_QRDQN:
+        return run_sb3_qrdqn(env_id, seed)
     from dqnlib.build import build_trainer
     from dqnlib.callbacks import Callback
-    from dqnlib.evaluation import evaluate
 
-    protocol = PROTOCOL[env_id]
-    config = algorithm_config(env_id, algorithm, seed, protocol["steps"])
-    threshold = protocol["threshold"]
-    eval_env = gym.make(env_id)
-    curve: list[tuple[int, float, float]] = []
+    config = algorithm_config(env_id, algorithm, seed, PROTOCOL[env_id]["steps"])
+    curve = Curve(env_id)
 
     class Evaluate(Callback):
-        next_step = protocol["eval_every"]
-
         def on_step(self, trainer) -> None:
-            if trainer.state.step < self.next_step:
+            state = trainer.state
+            if not curve.due(state.step):
                 return
-            while self.next_step <= trainer.state.step:
-                self.next_step += protocol["eval_every"]
-            start = time.perf_counter()
-            returns = evaluate(trainer.agent.predict, eval_env, protocol["episodes"], EVAL_SEED)
-            trainer.state.eval_seconds += time.perf_counter() - start
-            curve.append((trainer.state.step, float(np.mean(returns)), trainer.state.train_seconds))
-            if threshold is not None and np.mean(returns) >= threshold:
-                trainer.state.learning = False  # the thesis' freeze once solved
+            before = curve.eval_seconds
+            mean = curve.evaluate(state.step, trainer.agent.predict, state.train_seconds)
+            state.eval_seconds += curve.eval_seconds - before
+            if curve.solved(mean):
+                state.learning = False  # the thesis' freeze once solved
 
     wall = time.perf_counter()
     trainer = build_trainer(config, callbacks=[Evaluate()], progress=False)
     trainer.run()
-    wall = time.perf_counter() - wall
-    first = next((i for i, (_, mean, _) in enumerate(curve) if threshold and mean >= threshold),
-                 None)  # fmt: skip
-    later = curve[first + 1 :] if first is not None else []
     return {
         "env_id": env_id,
         "algorithm": algorithm,
         "seed": seed,
-        "steps_to_solve": curve[first][0] if first is not None else "",
-        "seconds_to_solve": round(curve[first][2], 2) if first is not None else "",
-        "stability": _share(later, threshold),
-        "final_return": curve[-1][1] if curve else "",
+        **curve.metrics(),
         "train_seconds": round(trainer.state.train_seconds, 2),
-        "wall_seconds": round(wall, 2),
+        "wall_seconds": round(time.perf_counter() - wall, 2),
         "updates": trainer.agent.num_updates,
         "env_steps": trainer.state.step,
-        "curve": json.dumps([[s, round(m, 2)] for s, m, _ in curve]),
+    }
+
+
+def run_sb3_qrdqn(env_id: str, seed: int) -> dict[str, Any]:
+    """SB3-contrib's QR-DQN with the RL zoo's hyperparameters for ``env_id`` under the same
+    protocol; it has no freeze rule, so a CartPole run stops at its first solve."""
+    from sb3_contrib import QRDQN
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    curve = Curve(env_id)
+    start = time.perf_counter()
+
+    def train_seconds() -> float:
+        return time.perf_counter() - start - curve.eval_seconds
+
+    class Evaluate(BaseCallback):
+        def _on_step(self) -> bool:
+            if not curve.due(self.num_timesteps):
+                return True
+            act = lambda obs: self.model.predict(obs, deterministic=True)[0]  # noqa: E731
+            return not curve.solved(curve.evaluate(self.num_timesteps, act, train_seconds()))
+
+    hyper = dict(ZOO_QRDQN[env_id])
+    steps = hyper.pop("n_timesteps")  # the zoo's budget (CartPole: 50k, beyond our 20k)
+    net = {"net_arch": hyper.pop("net_arch"), "n_quantiles": hyper.pop("n_quantiles")}
+    model = QRDQN("MlpPolicy", env_id, seed=seed, policy_kwargs=net, device="cpu", **hyper)
+    model.learn(steps, callback=Evaluate())
+    return {
+        "env_id": env_id,
+        "algorithm": SB3_QRDQN,
+        "seed": seed,
+        **curve.metrics(),
+        "train_seconds": round(train_seconds(), 2),
+        "wall_seconds": round(time.perf_counter() - start, 2),
+        "updates": int(model._n_updates),
+        "env_steps": int(model.num_timesteps),
     }
 
 
@@ -163,6 +255,10 @@ def run(env_id: str, algorithms: Sequence[str], seeds: int, max_minutes: float, 
     return 0
 
 
+def _mean(values: Any) -> str:
+    return f"{values.mean():.2f}" if len(values) else "-"
+
+
 def _median(values: list[float]) -> str:
     return f"{np.median(values):,.0f}" if values else "-"
 
@@ -176,7 +272,7 @@ def report(out: Path) -> Path:
              "Rows: one per seed run; `python -m benchmarks.family report` rewrites this page.",
              ""]  # fmt: skip
     for env_id, rows in frame.groupby("env_id", sort=False):
-        section = env_id.split("-")[0].split("/")[-1].lower()  # a snippet name: docs/family/
+        section = env_id.split("-")[0].replace("/", "_").lower()  # a snippet name: docs/family/
         lines += [
             f"## {env_id}",
             "",
@@ -188,12 +284,14 @@ def report(out: Path) -> Path:
         if solve:
             lines += [
                 "| algorithm | seeds | solved | median steps to 475 (min-max) | median train s to "
-                "solve | stability after solving | train s / 20k steps |",
+                "solve | env steps/s while learning | stability after solving |",
                 "|---|---|---|---|---|---|---|",
             ]
         else:
-            lines += ["| algorithm | seeds | mean final return (std) | min-max | train s |",
-                      "|---|---|---|---|---|"]  # fmt: skip
+            lines += [
+                "| algorithm | seeds | mean final return (std) | min-max | env steps/s |",
+                "|---|---|---|---|---|",
+            ]
         for algorithm in ALGORITHMS:
             runs = rows[rows.algorithm == algorithm]
             if runs.empty:
@@ -205,13 +303,15 @@ def report(out: Path) -> Path:
                     f"| {algorithm} | {len(runs)} | {len(solved)}/{len(runs)} | "
                     f"{_median(list(solved))} ({spread}) | "
                     f"{_median(list(runs.seconds_to_solve.dropna()))} | "
-                    f"{runs.stability.dropna().mean():.2f} | {runs.train_seconds.median():.0f} |"
+                    f"{_median(list(runs.steps_to_solve / runs.seconds_to_solve))} | "
+                    f"{_mean(runs.stability.dropna())} |"
                 )
             else:
                 final = runs.final_return
                 lines.append(
                     f"| {algorithm} | {len(runs)} | {final.mean():.1f} ({final.std():.1f}) | "
-                    f"{final.min():.0f}-{final.max():.0f} | {runs.train_seconds.median():.0f} |"
+                    f"{final.min():.0f}-{final.max():.0f} | "
+                    f"{_median(list(runs.env_steps / runs.train_seconds))} |"
                 )
         lines += [f"<!-- --8<-- [end:{section}] -->", ""]
     page = out / "family.md"
