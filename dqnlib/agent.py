@@ -142,7 +142,7 @@ class DQNAgent:
     def _q_values(self, obs: np.ndarray, training: bool) -> torch.Tensor:
         if self.q_network.training != training:
             self.q_network.train(training)
-        if training:
+        if training and self._noisy:
             _resample(self._noisy)
         with torch.no_grad():
             return self.q_network(torch.as_tensor(obs, device=self.device))
@@ -198,8 +198,9 @@ class DQNAgent:
             batch = self.tensors(batch)
         if not self.q_network.training:
             self.q_network.train()
-        _resample(self._noisy)
-        _resample(self._noisy_target)
+        if self._noisy or self._noisy_target:
+            _resample(self._noisy)
+            _resample(self._noisy_target)
         output = self.update_rule(self.q_network, self.target_network, batch, with_stats)
         self.optimizer.zero_grad(set_to_none=True)
         output.loss.backward()
