@@ -29,8 +29,7 @@ from dqnlib.config import Config, ConfigError, NetworkConfig
 from dqnlib.divergence import DivergenceGuard
 from dqnlib.envs.make import EnvError, check_spaces, make_env, make_vec_env
 from dqnlib.exploration import Exploration
-from dqnlib.learners import Learner
-from dqnlib.loop import Trainer
+from dqnlib.loop import Learner, Trainer
 from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
 from dqnlib.run_files import attach_run_dir

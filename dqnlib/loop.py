@@ -1,4 +1,10 @@
-"""The training loop: a collector feeds a replay, an agent learns from it, callbacks watch."""
+"""The training loop: a collector feeds a replay, a learner turns what was collected into the
+agent's gradient steps, callbacks watch.
+
+The trainer calls ``learner.learn(trainer)`` after every collector step while learning is on.
+``ReplayLearner`` is DQN's shape (updates from a replay on a fixed schedule);
+``dqnlib.rollout.RolloutLearner`` is PQN's (epochs over each finished rollout).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +13,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import gymnasium as gym
 from tqdm import tqdm
@@ -15,7 +21,6 @@ from tqdm import tqdm
 from dqnlib.agent import DQNAgent, UpdateStats
 from dqnlib.callbacks import EvalResult, TrainerCallback, crossed
 from dqnlib.collector import Collector, EpisodeRecord
-from dqnlib.learners import Learner, ReplayLearner
 from dqnlib.replay import Replay
 from dqnlib.run_log import RunLogger
 from dqnlib.settings import check
@@ -83,6 +88,45 @@ class TrainState:
     """Largest |reward| seen so far (the divergence guard's reward scale)."""
     stop_reason: str | None = None
     """Why a callback stopped the run early (e.g. divergence), if it says."""
+
+
+# ---------------------------------------------------------------- learners
+@runtime_checkable
+class Learner(Protocol):
+    """``learn(trainer)``: take the gradient steps due after the latest collector step.
+
+    ``replay_for(observation_space, action_space, num_envs, seed)``: the sink the learner
+    needs the collector to fill (None: the config's replay). A learner keeps no state of its
+    own: what must survive a checkpoint lives in the trainer's replay and counters.
+    """
+
+    def learn(self, trainer: Trainer) -> None: ...
+
+    def replay_for(
+        self, observation_space: gym.Space, action_space: gym.Space, num_envs: int, seed: int
+    ) -> Replay | None: ...
+
+
+class ReplayLearner:
+    """After ``learning_starts`` env steps, ``gradient_steps`` updates (``agent.update``:
+    sample, learn, priorities) every ``train_every`` env steps (``TrainConfig``); every
+    ``log_every_updates``-th update is logged."""
+
+    def learn(self, trainer: Trainer) -> None:
+        s, state, agent = trainer.settings, trainer.state, trainer.agent
+        while state.step >= state.next_update_step:
+            state.next_update_step += s.train_every
+            for _ in range(s.gradient_steps):
+                log_now = (agent.num_updates + 1) % s.log_every_updates == 0
+                trainer.record_update(agent.update(state.step, with_stats=log_now))
+
+    def replay_for(
+        self, observation_space: Any, action_space: Any, num_envs: int, seed: int
+    ) -> None:
+        return None
+
+    def __repr__(self) -> str:
+        return "ReplayLearner()"
 
 
 class Trainer:

@@ -8,7 +8,7 @@ from typing import Any
 import gymnasium as gym
 
 from dqnlib.exploration import EpsilonGreedy, RandomEpisodes
-from dqnlib.learners import ReplayLearner
+from dqnlib.loop import ReplayLearner
 from dqnlib.losses import LossFn, huber_loss, mse_loss
 from dqnlib.networks import build_q_network
 from dqnlib.registry import build, register

@@ -8,19 +8,17 @@ order); ``RolloutLearner`` is the trainer's learner for it.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 
+from dqnlib.loop import Trainer
 from dqnlib.replay import Batch
 from dqnlib.returns import q_lambda_returns
 from dqnlib.rules.lambda_return import RETURNS
 from dqnlib.update_rule import TensorBatch, masked
-
-if TYPE_CHECKING:
-    from dqnlib.loop import Trainer
 
 _FIELDS = ("obs", "action", "reward", "discount", "next_obs", "episode_start")
 
