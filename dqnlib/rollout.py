@@ -146,7 +146,8 @@ class RolloutLearner:
 
     Gradient steps per rollout: ``epochs * minibatches``; each minibatch holds
     ``length * num_envs / minibatches`` rows. Shuffles draw from torch's generator (saved in
-    the agent's checkpoints). Updates are logged every ``train.log_every_updates``.
+    the agent's checkpoints). Updates are logged every ``train.log_every_updates``;
+    ``train.learning_starts``, ``train_every`` and ``gradient_steps`` play no part.
     """
 
     def __init__(self, length: int = 32, epochs: int = 2, minibatches: int = 4,
