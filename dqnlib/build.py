@@ -50,6 +50,10 @@ __all__ = [
     "make_vec_env",
 ]
 
+TORCH_SEED_OFFSET = 3
+"""torch's global generator is seeded with ``config.seed + 3`` when an agent is built (the
+network's initialisation uses ``config.seed`` itself, the exploration ``+ 1``)."""
+
 OBJECT = "object:"
 """Prefix of a part name recording an object passed in Python (never registered)."""
 
@@ -246,11 +250,14 @@ def build_agent(
     ``learns=False`` builds an actor: network and exploration only (no replay, optimizer,
     target network or rule). The replay is ``replay``, else the one ``learner`` asks for
     (``replay_for``: PQN's rollout), else the config's. ``config`` is updated to record what
-    was used.
+    was used. Seeds torch's global generator with ``config.seed + TORCH_SEED_OFFSET``: what
+    draws from it while training (noisy layers, IQN's fractions, PQN's minibatch shuffles)
+    then follows the seed in any process, and the agent's checkpoints save it.
     """
     n_actions = check_spaces(observation_space, action_space)
     ac = config.agent
     q_network = build_network(config, observation_space, n_actions, network)
+    torch.manual_seed(config.seed + TORCH_SEED_OFFSET)  # noise, fractions, rollout shuffles
     explorer = build_exploration(config, n_actions, exploration)
     if not learns:
         return DQNAgent(q_network, n_actions, exploration=explorer, device=config.device,

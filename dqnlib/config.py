@@ -280,7 +280,8 @@ class Config:
     """Keyword arguments for every env made from ``env_id`` (training and evaluation), e.g.
     ``{"reward_scale": 0.01}`` for ``dqnlib/Pick-v0`` or ``{"max_episode_steps": 300}``."""
     seed: int = 0
-    """Seed of every random part (envs, networks, replay, exploration)."""
+    """Seed of every random part (envs, networks, replay, exploration, and torch's generator,
+    which noisy layers, IQN's fractions and PQN's shuffles draw from)."""
     device: str = "cpu"
     """Torch device."""
     torch_threads: int | None = 1

@@ -41,3 +41,20 @@ def test_a_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path, preset
     first = keep_only_the_first_checkpoint(full, part)
     assert 700 <= first < 1400
     assert_resume_reproduces(full, part, final, first)
+
+
+def test_the_same_seed_gives_the_same_noisy_run_whatever_ran_before():
+    """torch's generator (noise, fractions, shuffles) follows config.seed, not what the
+    process drew before building the trainer."""
+    import torch
+
+    config = resolve_config("CartPole-v1", "rainbow", seed=5, steps=400,
+                            overrides=[*SMALL, *FAMILIES["rainbow"]])  # fmt: skip
+    weights = []
+    for noise_before in (0, 1000):
+        torch.rand(noise_before)  # another test, another library: the global stream moves on
+        trainer = build_trainer(config, progress=False)
+        trainer.run()
+        weights.append(trainer.agent.q_network.state_dict())
+    for name, value in weights[0].items():
+        assert torch.equal(value, weights[1][name]), name
