@@ -17,10 +17,10 @@ BUDGETS = {  # preset -> env steps allowed (seed 0 needed, in benchmarks/results
     "c51": 5_000,  # 2,000
     "qr-dqn": 5_000,  # 2,000
     "m-dqn": 3_000,  # 1,000
-    "pqn": 4_000,  # 1,000
-    "iqn": 12_000,  # 7,000 (an IQN update costs about three DQN ones)
+    "pqn": 4_000,  # 3,000
+    "iqn": 5_000,  # 1,000 (an IQN update costs about three DQN ones)
     "m-iqn": 4_000,  # 1,000
-    "rainbow": 15_000,  # 9,000
+    "rainbow": 15_000,  # 7,000
 }
 TIER = {"iqn": [LONG], "m-iqn": [LONG], "rainbow": [LONG]}
 NOISY = ["network.noisy=true", "exploration.eps_start=0", "exploration.eps_end=0"]
@@ -55,7 +55,7 @@ def test_the_preset_reaches_a_greedy_475(preset):
 
 @LONG
 def test_noisy_nets_alone_explore_enough_to_learn():
-    """Epsilon 0 from the first step: every exploratory action comes from the noise (seed 0
-    needed 10,000 steps; Rainbow, with PER and C51 beside the noise, 9,000)."""
+    """Epsilon 0 from the first step: every exploratory action comes from the noise (on the
+    `-scaled` network alone, without Rainbow's PER, C51 and n-step)."""
     steps, means = solve("dueling-ddqn-scaled", 15_000, NOISY)
     assert means and means[-1] >= 475, f"evaluations {means} within {steps} steps"
