@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 import json
 import time
 from collections.abc import Sequence
@@ -328,7 +329,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     go = commands.add_parser("run", help="run the missing (env, algorithm, seed) rows")
     go.add_argument("--env", choices=sorted(PROTOCOL), default="CartPole-v1")
-    go.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=list(ALGORITHMS))
+    go.add_argument(
+        "--algorithms",
+        nargs="+",
+        choices=ALGORITHMS,
+        default=[a for a in ALGORITHMS if a != SB3_QRDQN],
+        help=f"default: every dqnlib preset ({SB3_QRDQN} runs only when named)",
+    )
     go.add_argument("--seeds", type=int, default=5, help="seeds 0 .. N-1 (default 5)")
     go.add_argument(
         "--max-minutes",
@@ -341,6 +348,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     show.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     if args.command == "run":
+        if SB3_QRDQN in args.algorithms and importlib.util.find_spec("sb3_contrib") is None:
+            parser.error(f"{SB3_QRDQN} needs sb3-contrib (the bench extra, in the peers' venv)")
         run(args.env, args.algorithms, args.seeds, args.max_minutes, args.out)
         return 0
     print(report(args.out))
