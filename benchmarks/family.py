@@ -304,7 +304,7 @@ def report(out: Path) -> Path:
                     f"| {algorithm} | {len(runs)} | {len(solved)}/{len(runs)} | "
                     f"{_median(list(solved))} ({spread}) | "
                     f"{_median(list(runs.seconds_to_solve.dropna()))} | "
-                    f"{_median(list(runs.steps_to_solve / runs.seconds_to_solve))} | "
+                    f"{_median(list((runs.steps_to_solve / runs.seconds_to_solve).dropna()))} | "
                     f"{_mean(runs.stability.dropna())} |"
                 )
             else:
