@@ -184,7 +184,7 @@ def migrate(data: dict[str, Any]) -> dict[str, Any]:
         sampler = replay.get("sampler")
         if sampler is None:
             raise ConfigError(
-                f"replay.{next(iter(moved and set(_PER_KEYS) & set(data['replay'])))} is an "
+                f"replay.{next(k for k in data['replay'] if k in _PER_KEYS)} is an "
                 "argument of the prioritized sampler: set replay.sampler to "
                 '{"name": "prioritized", "args": {...}}'
             )

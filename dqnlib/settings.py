@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,11 +16,6 @@ def check(ok: bool, key: str, allowed: str, value: Any) -> None:
     """Raise ``ConfigError("KEY must be ALLOWED, got VALUE")`` unless ``ok``."""
     if not ok:
         raise ConfigError(f"{key} must be {allowed}, got {value!r}")
-
-
-def finite(value: float) -> bool:
-    """``value`` is a finite number (NaN and infinities are refused everywhere in a config)."""
-    return math.isfinite(value)
 
 
 @dataclass

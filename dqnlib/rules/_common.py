@@ -24,16 +24,16 @@ def weighted_mean(per_row: torch.Tensor, weights: torch.Tensor | None) -> torch.
 def per_row_output(
     per_row: torch.Tensor,
     priorities: torch.Tensor,
-    q_all: torch.Tensor,
     batch: TensorBatch,
-    with_stats: bool,
+    q_all: torch.Tensor | None,
     name: str,
 ) -> RuleOutput:
     """The ``RuleOutput`` of a rule with a loss per row: the (importance-weighted) batch mean,
-    detached priorities, and with ``with_stats`` the |Q| stats of the expected Q-values
-    ``q_all`` (what the divergence guard reads) and the loss's mean under ``name``."""
+    detached priorities, and when ``q_all`` (the expected Q-values, given only when stats are
+    asked for) is given, its |Q| stats (what the divergence guard reads) and the loss's mean
+    under ``name``."""
     loss = weighted_mean(per_row, batch.weights)
-    if not with_stats:
+    if q_all is None:
         return RuleOutput(loss, priorities.detach(), {})
     q_abs = q_all.detach().abs()
     stats = {"q_mean_abs": q_abs.mean(), "q_max_abs": q_abs.max(), name: per_row.detach().mean()}

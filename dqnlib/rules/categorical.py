@@ -56,8 +56,8 @@ class CategoricalRule:
         with_stats: bool = False,
     ) -> RuleOutput:
         cross_entropy, kl, logits = self._losses(online, target, batch)
-        q_all = (logits.detach().softmax(-1) * online.support).sum(-1) if with_stats else logits
-        return per_row_output(cross_entropy, kl, q_all, batch, with_stats, "cross_entropy")
+        q_all = (logits.detach().softmax(-1) * online.support).sum(-1) if with_stats else None
+        return per_row_output(cross_entropy, kl, batch, q_all, "cross_entropy")
 
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch

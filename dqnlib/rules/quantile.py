@@ -36,7 +36,8 @@ class _QuantileLearning:
         with_stats: bool = False,
     ) -> RuleOutput:
         per_row, values = self._losses(online, target, batch)
-        return per_row_output(per_row, per_row, values.mean(-1), batch, with_stats, "quantile_loss")
+        q_all = values.detach().mean(-1) if with_stats else None
+        return per_row_output(per_row, per_row, batch, q_all, "quantile_loss")
 
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
