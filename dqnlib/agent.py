@@ -11,10 +11,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from dqnlib.exploration import Exploration, QValues, greedy
+from dqnlib.exploration import Exploration, QValues, masked_greedy
 from dqnlib.losses import LossFn
 from dqnlib.networks.noisy import noisy_layers
 from dqnlib.replay import Batch, Replay
+from dqnlib.spaces import MASK_KEY, as_tensors, mask_of
 from dqnlib.target_update import HardUpdate, TargetUpdater
 from dqnlib.targets import TargetRule
 from dqnlib.update_rule import TDRule, TensorBatch, UpdateRule
@@ -139,28 +140,33 @@ class DQNAgent:
         _check_optimizer(self.optimizer, self._trained_parameters)
 
     # ----------------------------------------------------------------- acting
-    def _q_values(self, obs: np.ndarray, training: bool) -> torch.Tensor:
+    def _q_values(self, obs: Any, training: bool) -> torch.Tensor:
         if self.q_network.training != training:
             self.q_network.train(training)
         if training and self._noisy:
             _resample(self._noisy)
         with torch.no_grad():
-            return self.q_network(torch.as_tensor(obs, device=self.device))
+            return self.q_network(as_tensors(obs, self.device))
 
-    def act(
-        self, obs: np.ndarray, step: int, random_env_mask: np.ndarray | None = None
-    ) -> np.ndarray:
+    def act(self, obs: Any, step: int, random_env_mask: np.ndarray | None = None) -> np.ndarray:
         """Actions for a batch of observations ``[num_envs, ...]``, with exploration (the
-        network in train mode, as while collecting)."""
+        network in train mode, as while collecting). An ``action_mask`` entry of the
+        observations (``dqnlib.spaces``) limits every choice to the allowed actions."""
+        mask = mask_of(obs)
         if self.exploration is None:
-            return greedy(self._q_values(obs, training=True))
-        q_values = QValues(lambda: self._q_values(obs, training=True), len(obs), self.n_actions)
+            return masked_greedy(self._q_values(obs, training=True), mask)
+        n_envs = len(next(iter(obs.values()))) if isinstance(obs, Mapping) else len(obs)
+        q_values = QValues(
+            lambda: self._q_values(obs, training=True), n_envs, self.n_actions, mask=mask
+        )
         return self.exploration.select(q_values, step, random_env_mask)
 
-    def predict(self, obs: np.ndarray) -> np.ndarray:
+    def predict(self, obs: Any) -> np.ndarray:
         """Greedy actions for a batch of observations, the network in eval mode (no dropout,
-        mean weights of noisy layers): for evaluation and deployment."""
-        return greedy(self._q_values(obs, training=False))
+        mean weights of noisy layers): for evaluation and deployment. Observations are an
+        array, a structured array of a Dict/Tuple space (``ObservationLayout.encode``) or a
+        dict of per-entry arrays; an ``action_mask`` entry limits the choice."""
+        return masked_greedy(self._q_values(obs, training=False), mask_of(obs))
 
     def epsilon(self, step: int) -> float:
         """The exploration's epsilon at ``step`` (0 without exploration)."""
@@ -176,17 +182,22 @@ class DQNAgent:
     def tensors(self, batch: Batch, weighted: bool = True) -> TensorBatch:
         """A replay ``Batch`` on the learner's device (weights dropped unless ``weighted``)."""
         dev = self.device
+        obs, next_obs = as_tensors(batch.obs, dev), as_tensors(batch.next_obs, dev)
+        action_mask = _optional(batch.action_mask, dev)
+        next_action_mask = _optional(batch.next_action_mask, dev)
+        if isinstance(obs, dict) and MASK_KEY in obs:  # the mask is an observation entry
+            action_mask, next_action_mask = obs[MASK_KEY].bool(), next_obs[MASK_KEY].bool()
         return TensorBatch(
-            torch.as_tensor(batch.obs, device=dev),
+            obs,
             torch.as_tensor(batch.action, device=dev),
             torch.as_tensor(batch.reward, device=dev),
             torch.as_tensor(batch.discount, device=dev),
-            torch.as_tensor(batch.next_obs, device=dev),
+            next_obs,
             torch.as_tensor(batch.weights, device=dev) if weighted else None,
             batch.indices,
             batch.partition,
-            _optional(batch.action_mask, dev),
-            _optional(batch.next_action_mask, dev),
+            action_mask,
+            next_action_mask,
         )
 
     def learn(self, batch: Batch | TensorBatch, with_stats: bool = False) -> LearnResult:

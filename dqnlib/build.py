@@ -34,6 +34,7 @@ from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
 from dqnlib.run_files import attach_run_dir
 from dqnlib.settings import PartSpec
+from dqnlib.spaces import observation_layout
 from dqnlib.target_update import HardUpdate, PolyakUpdate
 from dqnlib.update_rule import UpdateRule
 
@@ -151,14 +152,15 @@ def build_replay(
     from dqnlib.replay.frame_storage import FrameStorage
 
     rc, seed = config.replay, config.seed
-    shape, dtype = tuple(observation_space.shape), np.dtype(observation_space.dtype)
+    layout = observation_layout(observation_space)
+    shape, dtype = layout.shape, layout.dtype
     _check_replay_size(config, shape, dtype)
     frames = rc.frame_storage
     if frames is None:
         frames = dtype == np.uint8 and len(shape) >= 3 and shape[0] < min(shape[1:3])
-    elif frames and len(shape) < 2:
+    elif frames and (len(shape) < 2 or layout.structured):
         raise ConfigError(
-            f"replay.frame_storage is true but observations of shape {shape} are not "
+            f"replay.frame_storage is true but observations of {observation_space} are not "
             "stacks of frames (stack, *frame_shape)"
         )
 
@@ -357,7 +359,8 @@ def build_trainer(
     apply_cpu_settings(config)
     if config.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"device is {config.device!r} but CUDA is not available here")
-    env = make_vec_env(config.env_id, config.train.num_envs, **config.env_kwargs)
+    env = make_vec_env(config.env_id, config.train.num_envs, vector=config.train.vector,
+                       imports=config.imports, **config.env_kwargs)  # fmt: skip
     chosen_learner = build_learner(config, learner)
     agent = build_agent(
         config, env.single_observation_space, env.single_action_space, config.train.num_envs,

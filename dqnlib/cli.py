@@ -201,7 +201,7 @@ def cmd_unlock(args: argparse.Namespace) -> int:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from dqnlib.build import make_env
-    from dqnlib.evaluation import evaluate
+    from dqnlib.evaluation import evaluate, greedy_policy
     from dqnlib.model_io import load_model, read_record
 
     imports = import_modules(args.imports or [])
@@ -211,22 +211,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
     require_imports(read_record(run_dir / "model.pt"), imports, str(run_dir / "model.pt"))
     network, config = load_model(run_dir / "model.pt")
     env = make_env(config.env_id, **config.env_kwargs)
-    returns = evaluate(_greedy_policy(network), env, args.episodes, seed=args.seed)
+    returns = evaluate(greedy_policy(network), env, args.episodes, seed=args.seed)
     print(
         f"{config.env_id}: mean return {np.mean(returns):.1f} +- {np.std(returns):.1f} over "
         f"{args.episodes} greedy episodes (min {min(returns):.1f}, max {max(returns):.1f})"
     )
     return 0
-
-
-def _greedy_policy(network):
-    import torch
-
-    def policy(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            return network(torch.as_tensor(obs)).argmax(1).numpy()
-
-    return policy
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

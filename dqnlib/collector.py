@@ -12,6 +12,7 @@ import numpy as np
 
 from dqnlib.replay.nstep import NStepAccumulator, plain_rows
 from dqnlib.replay.protocol import TransitionSink
+from dqnlib.spaces import ObservationLayout, observation_layout
 
 
 class Actor(Protocol):
@@ -83,9 +84,14 @@ def info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> np
     return np.where(mask, values, fill)
 
 
-def nonfinite_rows(reward: np.ndarray, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-env masks of non-finite rewards and non-finite observations."""
+def nonfinite_rows(
+    reward: np.ndarray, next_obs: np.ndarray, layout: ObservationLayout | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-env masks of non-finite rewards and non-finite observations (every floating entry
+    of a structured observation is checked: give its ``layout``)."""
     bad_reward = ~np.isfinite(reward)
+    if layout is not None and layout.structured:
+        return bad_reward, layout.nonfinite(next_obs)
     if np.issubdtype(next_obs.dtype, np.floating):
         bad_obs = ~np.isfinite(next_obs).reshape(len(next_obs), -1).all(axis=1)
     else:
@@ -134,10 +140,13 @@ class Collector:
         self.accumulator = NStepAccumulator(n, n_step, gamma)
         self.key_info, self.flag_infos = key_info, tuple(flag_infos)
         self.score_info, self.nonfinite, self.seed = score_info, nonfinite, seed
-        space = env.single_observation_space
-        self._obs_shape, self._obs_dtype = (n, *space.shape), np.dtype(space.dtype)
-        self._action_shape = (n, *env.single_action_space.shape)
-        self._action_dtype = np.dtype(env.single_action_space.dtype)
+        self.layout = observation_layout(env.single_observation_space)
+        self._obs_shape, self._obs_dtype = (n, *self.layout.shape), self.layout.dtype
+        action_space = env.single_action_space
+        self._action_shape = (n, *action_space.shape)
+        self._action_dtype = np.dtype(action_space.dtype)
+        # The actor picks actions 0..n-1; a Discrete(start=s) env takes s..s+n-1.
+        self._action_start = int(getattr(action_space, "start", 0) or 0)
         self.step_count = 0
         self.episodes = 0
         self.dropped = 0
@@ -159,7 +168,8 @@ class Collector:
     def start(self) -> None:
         """Reset the envs on first use; reset the ones that finished before a save."""
         if self.obs is None:
-            self.obs, info = self.env.reset(seed=self.seed)
+            obs, info = self.env.reset(seed=self.seed)
+            self.obs = self.layout.encode(obs)
             self.keys = self._keys(info, np.ones(self.num_envs, dtype=bool))
         elif self.pending_reset.any():
             self.reset_finished()
@@ -174,7 +184,9 @@ class Collector:
         """
         random_mask = self.actor.random_env_mask(self.episode_index)
         actions = self.actor.act(self.obs, self.step_count, random_mask)
-        next_obs, reward, terminated, truncated, info = self.env.step(actions)
+        env_actions = actions + self._action_start if self._action_start else actions
+        next_obs, reward, terminated, truncated, info = self.env.step(env_actions)
+        next_obs = self.layout.encode(next_obs)
         done = terminated | truncated
         keep = self._check_finite(reward, next_obs)
         if keep is not None:  # drop mode: cut those envs' episodes, store the rest
@@ -224,7 +236,7 @@ class Collector:
         """Reset the envs whose episode ended on the last step."""
         mask = self.pending_reset
         obs, info = self.env.reset(options={"reset_mask": mask})
-        self.obs = obs
+        self.obs = self.layout.encode(obs)
         self.keys = self._keys(info, mask)
         self.pending_reset = np.zeros(self.num_envs, dtype=bool)
 
@@ -239,7 +251,7 @@ class Collector:
 
     def _check_finite(self, reward: np.ndarray, next_obs: np.ndarray) -> np.ndarray | None:
         """None when every transition is finite; else raise, or (drop mode) a keep-mask."""
-        bad_reward, bad_obs = nonfinite_rows(reward, next_obs)
+        bad_reward, bad_obs = nonfinite_rows(reward, next_obs, self.layout)
         if not (bad_reward.any() or bad_obs.any()):
             return None
         env = int(np.flatnonzero(bad_reward | bad_obs)[0])
@@ -282,8 +294,12 @@ class Collector:
 
     # ------------------------------------------------------------------ state
     def _env_rngs(self) -> list[np.random.Generator] | None:
-        envs = getattr(self.env, "envs", None)  # SyncVectorEnv exposes its sub-envs
-        return None if envs is None else [e.unwrapped.np_random for e in envs]
+        """The envs' generators (copies from async workers), or None if the env hides them."""
+        try:
+            rngs = list(self.env.get_attr("np_random"))
+        except (AttributeError, NotImplementedError):
+            return None
+        return rngs if all(isinstance(r, np.random.Generator) for r in rngs) else None
 
     def state_dict(self) -> dict[str, Any]:
         """Counters, per-env episode state, the accumulator's windows, the envs' random state."""
@@ -326,6 +342,7 @@ class Collector:
         if rngs is not None and saved["env_rngs"] is not None:
             for rng, state in zip(rngs, saved["env_rngs"], strict=True):
                 rng.bit_generator.state = state
+            self.env.set_attr("np_random", rngs)  # async workers hold their own copies
         pending = np.asarray(saved["pending_reset"], dtype=bool)
         if not pending.all():
             self._cut_episodes(~pending)

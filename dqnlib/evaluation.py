@@ -6,24 +6,44 @@ from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
+import torch
+
+from dqnlib.spaces import as_tensors, mask_of, observation_layout
 
 Policy = Callable[[np.ndarray], np.ndarray]
+
+
+def greedy_policy(network: torch.nn.Module) -> Policy:
+    """The greedy policy of a Q-network (put in eval mode), honouring ``action_mask`` entries."""
+    from dqnlib.exploration import masked_greedy
+
+    network.eval()
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return masked_greedy(network(as_tensors(obs)), mask_of(obs))
+
+    return policy
 
 
 def evaluate(policy: Policy, env: gym.Env, episodes: int, seed: int | None = None) -> list[float]:
     """Undiscounted returns of ``episodes`` episodes of ``policy`` (a batch -> actions function).
 
     The first reset takes ``seed`` and later resets continue its random stream, so the same seed
-    gives the same start states.
+    gives the same start states. Observations reach the policy encoded as in training
+    (``ObservationLayout.encode``, a batch of one); the policy's action indices 0..n-1 are
+    shifted to a ``Discrete(start=s)`` action space's values.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    layout = observation_layout(env.observation_space)
+    start = int(getattr(env.action_space, "start", 0) or 0)
     returns = []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed if i == 0 else None)
         total, done = 0.0, False
         while not done:
-            action = policy(np.asarray(obs)[None])[0]
+            action = policy(layout.encode_one(obs))[0] + start
             obs, reward, terminated, truncated, _ = env.step(action)
             total += float(reward)
             done = terminated or truncated

@@ -25,11 +25,35 @@ def greedy(q_values: torch.Tensor) -> np.ndarray:
     return q_values.argmax(dim=1).cpu().numpy()
 
 
+def random_actions(
+    uniform: np.ndarray, n_actions: int, mask: np.ndarray | None = None
+) -> np.ndarray:
+    """Uniform random actions from uniform draws in [0, 1) (one per env): among all
+    ``n_actions``, or among each row's allowed actions of ``mask`` ([n_envs, n_actions] bool;
+    a row with none allowed draws among all)."""
+    if mask is None:
+        return np.minimum((uniform * n_actions).astype(np.int64), n_actions - 1)
+    mask = mask | ~mask.any(axis=1, keepdims=True)
+    allowed = mask.sum(axis=1)
+    pick = np.minimum((uniform * allowed).astype(np.int64), allowed - 1)
+    return (np.cumsum(mask, axis=1) > pick[:, None]).argmax(axis=1)
+
+
+def masked_greedy(q_values: torch.Tensor, mask: np.ndarray | None) -> np.ndarray:
+    """``greedy`` among each row's allowed actions (a row with none allowed: among all)."""
+    if mask is None:
+        return greedy(q_values)
+    allowed = torch.as_tensor(mask, device=q_values.device)
+    allowed = allowed | ~allowed.any(dim=1, keepdim=True)
+    return greedy(q_values.masked_fill(~allowed, float("-inf")))
+
+
 def epsilon_greedy(
     q_values: torch.Tensor | Callable[[], torch.Tensor],
     epsilon: float | np.ndarray,
     rng: np.random.Generator,
     shape: tuple[int, int] | None = None,
+    mask: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per env: a uniform random action with probability epsilon, else the greedy one.
 
@@ -37,7 +61,8 @@ def epsilon_greedy(
     per call (explore coin, random action), so the rng advances the same way for any epsilon.
     `q_values` may also be a function returning them, with `shape` = (n_envs, n_actions): it is
     called only when some env acts greedily, so an all-random step skips the network. The
-    actions and the draws are the same either way.
+    actions and the draws are the same either way. `mask` ([n_envs, n_actions] bool, True =
+    allowed): random and greedy actions are both among the allowed ones.
     """
     if np.ndim(epsilon) == 0:
         if not 0.0 <= epsilon <= 1.0:
@@ -54,30 +79,40 @@ def epsilon_greedy(
         _check_q_shape(q_values)
         n_envs, n_actions = q_values.shape
     coin, uniform = rng.random((2, n_envs))
-    random_actions = np.minimum((uniform * n_actions).astype(np.int64), n_actions - 1)
+    randoms = random_actions(uniform, n_actions, mask)
     explore = coin < epsilon
     if explore.all():
-        return random_actions
-    return np.where(explore, random_actions, greedy(q_values() if callable(q_values) else q_values))
+        return randoms
+    values = q_values() if callable(q_values) else q_values
+    return np.where(explore, randoms, masked_greedy(values, mask))
 
 
 class QValues:
     """Q-values of a batch of observations, computed only when first asked for.
 
     ``shape`` is known up front, so an exploration that acts at random everywhere never runs
-    the network. ``QValues.of(tensor)`` wraps values already computed.
+    the network. ``QValues.of(tensor)`` wraps values already computed. ``mask`` (None, or
+    [n_envs, n_actions] bool, True = allowed) is the observations' legal actions: an
+    exploration picks among them (``epsilon_greedy(..., mask=q_values.mask)``).
     """
 
-    def __init__(self, compute: Callable[[], torch.Tensor], n_envs: int, n_actions: int) -> None:
+    def __init__(
+        self,
+        compute: Callable[[], torch.Tensor],
+        n_envs: int,
+        n_actions: int,
+        mask: np.ndarray | None = None,
+    ) -> None:
         self._compute = compute
         self._values: torch.Tensor | None = None
         self.shape = (n_envs, n_actions)
+        self.mask = mask
 
     @classmethod
-    def of(cls, values: torch.Tensor) -> QValues:
+    def of(cls, values: torch.Tensor, mask: np.ndarray | None = None) -> QValues:
         """Wrap a computed ``[n_envs, n_actions]`` tensor."""
         _check_q_shape(values)
-        handle = cls(lambda: values, *values.shape)
+        handle = cls(lambda: values, *values.shape, mask=mask)
         handle._values = values
         return handle
 
@@ -161,7 +196,8 @@ class EpsilonGreedy:
         epsilon: float | np.ndarray = self.epsilon(step)
         if random_env_mask is not None:
             epsilon = np.where(random_env_mask, 1.0, epsilon)
-        return epsilon_greedy(q_values, epsilon, self.rng, q_values.shape)
+        mask = getattr(q_values, "mask", None)
+        return epsilon_greedy(q_values, epsilon, self.rng, q_values.shape, mask)
 
     def state_dict(self) -> dict[str, Any]:
         return {"rng": self.rng.bit_generator.state}

@@ -20,6 +20,14 @@ import torch
 from torch import nn
 
 from dqnlib.config import Config, ConfigError, NetworkConfig, config_from_dict
+from dqnlib.spaces import (
+    ObservationLayout,
+    SpaceError,
+    as_tensors,
+    observation_layout,
+    space_from_record,
+    space_record,
+)
 
 #: The largest network ``load_model`` builds (parameters); a record asking for more is refused.
 MAX_PARAMETERS = 500_000_000
@@ -33,37 +41,43 @@ def save_model(
     network: nn.Module,
     config: Config,
     path: str | Path,
-    observation_space: gym.spaces.Box,
+    observation_space: gym.Space,
     record: dict[str, Any] | None = None,
 ) -> Path:
     """Write the network weights, the config and the observation space needed to rebuild it
     (plus ``record``: notes about the weights, e.g. the update a divergence stop restored).
-    The file is written atomically: a crash leaves the old one or the whole new one."""
+    ``observation_cast`` records the entries whose dtype is cast on the way in (float64
+    -> float32). The file is written atomically: a crash leaves the old one or the whole
+    new one."""
     import io
 
     from dqnlib import __version__
     from dqnlib.checkpoint import atomic_write
 
     path = Path(path)
+    layout = observation_layout(observation_space)
     meta = {
         "dqnlib": __version__,
         "config": config.to_dict(),
-        "observation_shape": list(observation_space.shape),
-        "observation_dtype": str(observation_space.dtype),
-        "n_actions": int(_n_actions(network, observation_space)),
+        "observation_space": space_record(observation_space),
+        "observation_cast": layout.cast,
+        "n_actions": int(_n_actions(network, layout)),
         **(record or {}),
     }
+    if isinstance(observation_space, gym.spaces.Box):  # what 0.1.0 readers look for
+        meta["observation_shape"] = list(observation_space.shape)
+        meta["observation_dtype"] = str(observation_space.dtype)
     buffer = io.BytesIO()
     torch.save({"state_dict": network.state_dict(), "meta": json.dumps(meta)}, buffer)
     atomic_write(path, buffer.getvalue())
     return path
 
 
-def _n_actions(network: nn.Module, observation_space: gym.spaces.Box) -> int:
+def _n_actions(network: nn.Module, layout: ObservationLayout) -> int:
     was_training = network.training
     network.eval()
     with torch.no_grad():
-        sample = torch.as_tensor(observation_space.sample()[None])
+        sample = as_tensors(layout.encode_one(layout.space.sample()))
         n = int(network(sample).shape[-1])
     network.train(was_training)
     return n
@@ -86,8 +100,10 @@ def _read(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
     return meta, state_dict
 
 
-def _space(meta: dict[str, Any]) -> gym.spaces.Box:
-    dtype = np.dtype(meta["observation_dtype"])
+def _space(meta: dict[str, Any]) -> gym.Space:
+    if "observation_space" in meta:
+        return space_from_record(meta["observation_space"])
+    dtype = np.dtype(meta["observation_dtype"])  # a file of dqnlib 0.1.0 / 0.2.0
     return gym.spaces.Box(
         low=0 if dtype == np.uint8 else -np.inf,
         high=255 if dtype == np.uint8 else np.inf,
@@ -96,7 +112,7 @@ def _space(meta: dict[str, Any]) -> gym.spaces.Box:
     )
 
 
-def _build(config: Config, space: gym.spaces.Box, n_actions: int) -> nn.Module:
+def _build(config: Config, space: gym.Space, n_actions: int) -> nn.Module:
     from dqnlib.build import build_network
 
     nc = config.network
@@ -131,7 +147,7 @@ def load_model(path: str | Path) -> tuple[nn.Module, Config]:
     try:
         config = config_from_dict(meta["config"])
         space, n_actions = _space(meta), int(meta["n_actions"])
-    except (ConfigError, KeyError, TypeError, ValueError) as err:
+    except (ConfigError, KeyError, TypeError, ValueError, SpaceError) as err:
         raise ModelFileError(f"{path}: its record cannot be read: {err}") from None
     try:
         with torch.device("meta"):

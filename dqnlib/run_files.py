@@ -11,6 +11,7 @@ from dqnlib.checkpoint import CheckpointManager
 from dqnlib.config import Config
 from dqnlib.loop import Trainer
 from dqnlib.run_log import RunLogger, check_fresh
+from dqnlib.spaces import observation_layout
 
 
 class RunDirError(ValueError):
@@ -19,11 +20,11 @@ class RunDirError(ValueError):
 
 def network_meta(trainer: Trainer) -> dict[str, Any]:
     """What a checkpoint must agree on with the trainer that loads it."""
-    space = trainer.env.single_observation_space
+    layout = observation_layout(trainer.env.single_observation_space)
     return {
         "env_id": trainer.env.spec.id if trainer.env.spec else None,
-        "observation_shape": list(space.shape),
-        "observation_dtype": str(space.dtype),
+        "observation_shape": list(layout.shape),
+        "observation_dtype": str(layout.dtype),
         "n_actions": trainer.agent.n_actions,
         "parameters": {k: list(v.shape) for k, v in trainer.agent.q_network.state_dict().items()},
     }

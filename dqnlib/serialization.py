@@ -16,6 +16,29 @@ import torch
 
 _ARRAY = "__ndarray__"
 _TEXT = "__ndarray_text__"
+_STRUCT = "__ndarray_fields__"
+
+
+def _dtype_record(dtype: np.dtype) -> dict[str, Any]:
+    """A structured dtype as plain data: names, (base dtype, shape) per field, offsets, size."""
+    fields = [dtype.fields[name] for name in dtype.names]
+    return {
+        "names": list(dtype.names),
+        "formats": [[f[0].base.str, list(f[0].shape)] for f in fields],
+        "offsets": [int(f[1]) for f in fields],
+        "itemsize": int(dtype.itemsize),
+    }
+
+
+def _dtype_from_record(record: dict[str, Any]) -> np.dtype:
+    formats = [np.dtype((np.dtype(base), tuple(shape))) for base, shape in record["formats"]]
+    for fmt in formats:
+        if fmt.base.kind not in "biuf":
+            raise ValueError(f"a saved structured array has a field of dtype {fmt.base}")
+    return np.dtype(
+        {"names": record["names"], "formats": formats, "offsets": record["offsets"],
+         "itemsize": record["itemsize"]}
+    )  # fmt: skip
 
 
 def to_safe(obj: Any) -> Any:
@@ -25,6 +48,9 @@ def to_safe(obj: Any) -> Any:
             return {_ARRAY: torch.from_numpy(np.ascontiguousarray(obj)), "dtype": obj.dtype.str}
         if obj.dtype.kind in "USO":
             return {_TEXT: obj.tolist(), "dtype": obj.dtype.str, "shape": list(obj.shape)}
+        if obj.dtype.names is not None:  # a structured array (Dict/Tuple observations)
+            fields = {name: to_safe(np.ascontiguousarray(obj[name])) for name in obj.dtype.names}
+            return {_STRUCT: fields, "dtype": _dtype_record(obj.dtype), "shape": list(obj.shape)}
         raise TypeError(f"cannot save an array of dtype {obj.dtype}")
     if isinstance(obj, np.generic):
         return obj.item()
@@ -42,6 +68,11 @@ def from_safe(obj: Any) -> Any:
     if isinstance(obj, dict):
         if _ARRAY in obj:
             return obj[_ARRAY].numpy().astype(np.dtype(obj["dtype"]), copy=False)
+        if _STRUCT in obj:
+            out = np.zeros(tuple(obj["shape"]), dtype=_dtype_from_record(obj["dtype"]))
+            for name, value in obj[_STRUCT].items():
+                out[name] = from_safe(value)
+            return out
         if _TEXT in obj:
             dtype = np.dtype(obj["dtype"])
             return np.array(obj[_TEXT], dtype=dtype).reshape(obj["shape"])

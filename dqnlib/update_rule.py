@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from dqnlib.losses import LossFn, huber_loss
+from dqnlib.spaces import Observation
 from dqnlib.targets import DoubleDQNTarget, TargetRule
 
 
@@ -27,14 +28,16 @@ class TensorBatch:
     when every row weighs the same (uniform sampling). ``indices`` and ``partition`` stay on
     the host (replay slots and the part each row came from, 0 = main). ``action_mask`` and
     ``next_action_mask`` ([batch, n_actions] bool, True = allowed) are optional fields a rule
-    should honour when present.
+    should honour when present. ``obs``/``next_obs`` are one tensor, or a dict of tensors by
+    entry name for Dict/Tuple observation spaces (``dqnlib.spaces``): rules pass them to the
+    networks as they are.
     """
 
-    obs: torch.Tensor
+    obs: Observation
     action: torch.Tensor
     reward: torch.Tensor
     discount: torch.Tensor
-    next_obs: torch.Tensor
+    next_obs: Observation
     weights: torch.Tensor | None = None
     indices: np.ndarray | None = None
     partition: np.ndarray | None = None

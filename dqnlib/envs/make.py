@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
+import functools
+import importlib
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
+
+from dqnlib.spaces import MASK_KEY, SpaceError, observation_layout
 
 
 class EnvError(ValueError):
     """An environment id cannot be made, or its spaces are not supported."""
 
 
-def make_env(env_id: str, **kwargs: Any) -> gym.Env:
-    """One environment: pixel ids (MinAtar/..., ALE/...) get their standard pipeline,
-    ``dqnlib/...`` ids are this library's own, anything else goes to ``gymnasium.make``."""
+VECTOR_BACKENDS = ("sync", "async")
+"""How ``make_vec_env`` runs its envs: in this process, or one worker process each."""
+
+
+def _make_one(env_id: str, **kwargs: Any) -> gym.Env:
     from dqnlib.wrappers.pipeline import make_pixel_env, pixel_extra
 
     if ":" in env_id:
@@ -33,12 +40,66 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
         raise EnvError(message) from None
 
 
-def make_vec_env(env_id: str, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
-    """``num_envs`` copies of ``make_env(env_id)`` in a sync vector env that never resets itself."""
-    make_env(env_id, **kwargs).close()  # fail early, with a clear message, on a bad id
+def _probe(env_id: str, **kwargs: Any) -> bool:
+    """Make a throwaway copy and say whether it reports info masks (Discrete actions only:
+    ``check_spaces`` refuses the others)."""
+    from dqnlib.wrappers.action_mask import reports_info_mask
+
+    env = _make_one(env_id, **kwargs)
+    try:
+        return isinstance(env.action_space, gym.spaces.Discrete) and reports_info_mask(env)
+    finally:
+        env.close()
+
+
+def make_env(env_id: str, *, info_mask: bool | None = None, **kwargs: Any) -> gym.Env:
+    """One environment: pixel ids (MinAtar/..., ALE/...) get their standard pipeline,
+    ``dqnlib/...`` ids are this library's own, anything else goes to ``gymnasium.make``.
+
+    An env that reports ``info["action_mask"]`` gets ``InfoActionMask`` (the mask becomes an
+    observation entry): ``info_mask=None`` finds out on a throwaway copy, True/False says so.
+    """
+    from dqnlib.wrappers.action_mask import InfoActionMask
+
+    if info_mask is None:
+        info_mask = _probe(env_id, **kwargs)
+    env = _make_one(env_id, **kwargs)
+    return InfoActionMask(env) if info_mask else env
+
+
+def _worker_env(imports: Sequence[str], env_id: str, info_mask: bool, **kwargs: Any) -> gym.Env:
+    """An async worker's env: the modules the run was told to ``--import`` (they register its
+    env ids) are imported in the worker too, since a spawned process starts bare."""
+    for name in imports:
+        importlib.import_module(name)
+    return make_env(env_id, info_mask=info_mask, **kwargs)
+
+
+def make_vec_env(
+    env_id: str,
+    num_envs: int,
+    *,
+    vector: str = "sync",
+    imports: Sequence[str] = (),
+    **kwargs: Any,
+) -> gym.vector.VectorEnv:
+    """``num_envs`` copies of ``make_env(env_id)`` in a vector env that never resets itself:
+    ``vector="sync"`` steps them in this process (``SyncVectorEnv``), ``"async"`` in one
+    worker process each (``AsyncVectorEnv``, workers started with ``spawn``: a forked
+    process cannot use its parent's rendering context, and spawn is the same on every OS;
+    each worker imports ``imports`` first, the modules given with ``--import``)."""
+    if vector not in VECTOR_BACKENDS:
+        raise EnvError(f"vector must be one of {VECTOR_BACKENDS}, got {vector!r}")
+    info_mask = _probe(env_id, **kwargs)  # fails early, with a clear message, on a bad id
+    if vector == "async":
+        factory = functools.partial(_worker_env, tuple(imports), env_id, info_mask, **kwargs)
+        return gym.vector.AsyncVectorEnv(
+            [factory] * num_envs, autoreset_mode=gym.vector.AutoresetMode.DISABLED,
+            context="spawn",
+        )  # fmt: skip
+    factory = functools.partial(make_env, env_id, info_mask=info_mask, **kwargs)
     return gym.vector.SyncVectorEnv(
-        [lambda: make_env(env_id, **kwargs)] * num_envs,
-        autoreset_mode=gym.vector.AutoresetMode.DISABLED,
+        [factory] * num_envs, autoreset_mode=gym.vector.AutoresetMode.DISABLED
     )
 
 
@@ -49,9 +110,16 @@ def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> int:
             f"action space {action_space} is not supported: the DQN family needs "
             "gymnasium.spaces.Discrete actions (for continuous control discretise the actions)"
         )
-    if not isinstance(observation_space, gym.spaces.Box):
-        raise EnvError(
-            f"observation space {observation_space} is not supported: use a gymnasium.spaces.Box "
-            "of vectors or images (flatten Dict/Tuple spaces with gymnasium's wrappers)"
-        )
-    return int(action_space.n)
+    n_actions = int(action_space.n)
+    try:
+        layout = observation_layout(observation_space)
+    except SpaceError as err:
+        raise EnvError(str(err)) from None
+    if layout.has_mask:
+        shape = dict(layout.entries)[MASK_KEY].shape
+        if tuple(shape) != (n_actions,):
+            raise EnvError(
+                f"observation entry {MASK_KEY!r} has shape {tuple(shape)}; the action space "
+                f"has {n_actions} actions"
+            )
+    return n_actions

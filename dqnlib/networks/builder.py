@@ -12,11 +12,13 @@ import numpy as np
 from torch import nn
 
 from dqnlib.networks._checks import check_positive
+from dqnlib.networks.encoders import FlatFloat, MultiInputTorso, OneHot
 from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
 from dqnlib.networks.heads import Aggregator, DuelingHead, QHead
 from dqnlib.networks.noisy import NoisyLinear
 from dqnlib.networks.q_network import QNetwork
 from dqnlib.networks.torsos import ChannelsFirst, MLPTorso, NatureCNN, SmallCNN
+from dqnlib.spaces import SpaceError, observation_layout
 
 TorsoName = Literal["auto", "mlp", "nature", "small"]
 _TORSOS = ("auto", "mlp", "nature", "small")
@@ -27,7 +29,10 @@ DISTRIBUTIONAL_HEADS = {
     "implicit_quantile": ImplicitQuantileHead,
 }
 """The distributional heads by name; their keyword arguments come in ``head_args``."""
-_SUPPORTED = "supported: gymnasium.spaces.Box of 1-D vectors or 3-D images (CHW or HWC)"
+_SUPPORTED = (
+    "supported: Box (vectors, 3-D images CHW or HWC), Discrete, MultiDiscrete, MultiBinary and "
+    "Dict/Tuple of them"
+)
 
 
 def _is_channels_last(shape: tuple[int, ...]) -> bool:
@@ -77,6 +82,9 @@ def build_q_network(
 ) -> QNetwork:
     """Build a QNetwork for `observation_space` with `n_actions` outputs.
 
+    Observation spaces (see `dqnlib.spaces`): Box, Discrete and MultiDiscrete (one-hot codes
+    into an MLP), MultiBinary (bits into an MLP), Dict/Tuple of them (`MultiInputTorso`: a CNN
+    per image entry, one MLP over the other entries' codes, features concatenated).
     torso="auto": 1-D Box -> MLPTorso(hidden_sizes); 3-D Box with H, W >= 36 -> NatureCNN
     (resize frames to 84x84 to match the published setup); smaller 3-D Box -> SmallCNN.
     "mlp" flattens a Box of any shape. `channels_last=None` guesses the image layout
@@ -89,11 +97,10 @@ def build_q_network(
     `noisy`: the head's layers are `NoisyLinear(sigma0=noisy_sigma0)`. `layer_norm`: the
     torso's layers are normalised before each activation (PQN).
     """
-    if not isinstance(observation_space, gym.spaces.Box):
-        raise TypeError(
-            f"observation_space {observation_space!r} ({type(observation_space).__name__}) "
-            f"is not supported; {_SUPPORTED}"
-        )
+    try:
+        layout = observation_layout(observation_space)
+    except SpaceError as err:
+        raise TypeError(f"{err}; {_SUPPORTED}") from None
     check_positive("n_actions", n_actions)
     if torso not in _TORSOS:
         raise ValueError(f"torso must be one of {_TORSOS}, got {torso!r}")
@@ -101,28 +108,27 @@ def build_q_network(
         raise ValueError(f"head must be 'q' or one of {sorted(DISTRIBUTIONAL_HEADS)}, got {head!r}")
     if head == "q" and head_args:
         raise ValueError(f"head 'q' takes no head_args, got {dict(head_args)!r}")
-    shape = tuple(observation_space.shape)
-    if torso == "mlp" or (torso == "auto" and len(shape) == 1):
-        if isinstance(input_scale, str):
-            if input_scale != "bounds":
-                raise ValueError(f"input_scale must be factors or 'bounds', got {input_scale!r}")
-            input_scale = bounds_input_scale(observation_space)
-        body: nn.Module = MLPTorso(
-            math.prod(shape), hidden_sizes, input_scale=input_scale, layer_norm=layer_norm
-        )
-        features = body.out_features
-    elif input_scale is not None:
-        raise ValueError(
-            f"input_scale applies to the MLP torso (vector observations); observation shape "
-            f"{shape} gets a CNN torso, which scales uint8 pixels by 1/255 itself"
-        )
-    elif len(shape) == 3:
-        body, features = _build_cnn(shape, torso, channels_last, layer_norm)
+    if layout.structured:
+        if input_scale is not None:
+            raise ValueError(
+                "input_scale applies to a single vector observation, not to a Dict/Tuple space "
+                "(scale the entries in the env, or give a network of your own)"
+            )
+        body, features = _build_multi_input(layout.entries, hidden_sizes, torso, channels_last,
+                                            layer_norm)  # fmt: skip
+    elif not isinstance(observation_space, gym.spaces.Box):
+        if torso not in ("auto", "mlp") or input_scale is not None:
+            raise ValueError(
+                f"observation space {observation_space} is encoded for an MLP torso: torso must "
+                f"be 'auto' or 'mlp' and input_scale unset, got torso={torso!r}, "
+                f"input_scale={input_scale!r}"
+            )
+        encoder = _vector_encoder(observation_space)
+        mlp = MLPTorso(encoder.out_features, hidden_sizes, layer_norm=layer_norm)
+        body, features = nn.Sequential(encoder, mlp), mlp.out_features
     else:
-        raise TypeError(
-            f"observation_space {observation_space!r} with shape {shape} is not supported "
-            f"by torso={torso!r}; {_SUPPORTED}"
-        )
+        body, features = _build_box(observation_space, hidden_sizes, torso, channels_last,
+                                    input_scale, layer_norm)  # fmt: skip
     linear = functools.partial(NoisyLinear, sigma0=noisy_sigma0) if noisy else nn.Linear
     if head != "q":
         cls = DISTRIBUTIONAL_HEADS[head]
@@ -133,6 +139,81 @@ def build_q_network(
     else:
         out = QHead(features, n_actions, linear=linear)
     return QNetwork(body, out)
+
+
+def _build_box(
+    space: gym.spaces.Box,
+    hidden_sizes: Sequence[int],
+    torso: TorsoName,
+    channels_last: bool | None,
+    input_scale: float | Sequence[float] | Literal["bounds"] | None,
+    layer_norm: bool,
+) -> tuple[nn.Module, int]:
+    """The torso of a single Box observation and its feature size."""
+    shape = tuple(space.shape)
+    if torso == "mlp" or (torso == "auto" and len(shape) == 1):
+        if isinstance(input_scale, str):
+            if input_scale != "bounds":
+                raise ValueError(f"input_scale must be factors or 'bounds', got {input_scale!r}")
+            input_scale = bounds_input_scale(space)
+        body = MLPTorso(
+            math.prod(shape), hidden_sizes, input_scale=input_scale, layer_norm=layer_norm
+        )
+        return body, body.out_features
+    if input_scale is not None:
+        raise ValueError(
+            f"input_scale applies to the MLP torso (vector observations); observation shape "
+            f"{shape} gets a CNN torso, which scales uint8 pixels by 1/255 itself"
+        )
+    if len(shape) == 3:
+        return _build_cnn(shape, torso, channels_last, layer_norm)
+    raise TypeError(
+        f"observation_space {space!r} with shape {shape} is not supported by torso={torso!r}; "
+        f"{_SUPPORTED}"
+    )
+
+
+def _vector_encoder(space: gym.Space) -> nn.Module:
+    """One-hot codes for Discrete/MultiDiscrete, float features for Box/MultiBinary."""
+    if isinstance(space, gym.spaces.Discrete):
+        return OneHot([int(space.n)], [int(space.start)])
+    if isinstance(space, gym.spaces.MultiDiscrete):
+        return OneHot(space.nvec.reshape(-1).tolist(), space.start.reshape(-1).tolist())
+    return FlatFloat(math.prod(space.shape))
+
+
+def _is_image(space: gym.Space) -> bool:
+    return isinstance(space, gym.spaces.Box) and len(space.shape) == 3
+
+
+def _build_multi_input(
+    entries: Sequence[tuple[str, gym.Space]],
+    hidden_sizes: Sequence[int],
+    torso: TorsoName,
+    channels_last: bool | None,
+    layer_norm: bool,
+) -> tuple[nn.Module, int]:
+    """A ``MultiInputTorso``: a CNN per 3-D Box entry, one MLP over the others' codes."""
+    if torso != "auto":
+        raise ValueError(
+            f"a Dict/Tuple observation picks a torso per entry: torso must be 'auto', got {torso!r}"
+        )
+    images = [(name, space) for name, space in entries if _is_image(space)]
+    vectors = [(name, space) for name, space in entries if not _is_image(space)]
+    encoders = [_vector_encoder(space) for _, space in vectors]
+    mlp = None
+    features = 0
+    if vectors:
+        mlp = MLPTorso(sum(e.out_features for e in encoders), hidden_sizes, layer_norm=layer_norm)
+        features += mlp.out_features
+    cnns = []
+    for _, space in images:
+        cnn, size = _build_cnn(tuple(space.shape), "auto", channels_last, layer_norm)
+        cnns.append(cnn)
+        features += size
+    body = MultiInputTorso([n for n, _ in vectors], encoders, mlp, [n for n, _ in images], cnns,
+                           features)  # fmt: skip
+    return body, features
 
 
 def _build_cnn(

@@ -13,12 +13,13 @@ from dqnlib.networks._checks import check_positive
 
 
 def scale_inputs(x: torch.Tensor) -> torch.Tensor:
-    """Cast observations to float: uint8 -> x / 255, bool and integer types -> float."""
+    """Cast observations to float32: uint8 -> x / 255, other types (bool, integers, float64)
+    -> float32."""
+    if x.dtype == torch.float32:
+        return x
     if x.dtype == torch.uint8:
         return x.float().div_(255.0)
-    if not x.is_floating_point():
-        return x.float()
-    return x
+    return x.float()
 
 
 class ScaleInputs(nn.Module):

@@ -1,5 +1,7 @@
-"""Gymnasium wrappers and pipeline builders for learning from pixels (MinAtar, Atari)."""
+"""Gymnasium wrappers: pipeline builders for learning from pixels (MinAtar, Atari), action
+masks from info."""
 
+from dqnlib.wrappers.action_mask import InfoActionMask, reports_info_mask
 from dqnlib.wrappers.atari import HUD_CROPS, Crop, make_atari_env
 from dqnlib.wrappers.crop import CropObservation
 from dqnlib.wrappers.life_loss import LifeLossInfo
@@ -11,10 +13,12 @@ __all__ = [
     "HUD_CROPS",
     "Crop",
     "CropObservation",
+    "InfoActionMask",
     "LifeLossInfo",
     "ThesisReward",
     "make_atari_env",
     "make_minatar_env",
     "make_pixel_env",
     "pixel_extra",
+    "reports_info_mask",
 ]
