@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
-import importlib.util
 import json
 import os
 import sys
@@ -18,6 +16,7 @@ import numpy as np
 
 from dqnlib.config import Config
 from dqnlib.presets import available_presets, resolve_config
+from dqnlib.user_modules import import_user_module
 
 if TYPE_CHECKING:
     from dqnlib.loop import Trainer
@@ -35,19 +34,7 @@ def import_modules(names: Sequence[str]) -> list[str]:
     or a ``.py`` file) so that its envs and parts register; returns the names as given."""
     for name in names:
         try:
-            if name.endswith(".py"):
-                spec = importlib.util.spec_from_file_location(Path(name).stem, name)
-                if spec is None or spec.loader is None or not Path(name).is_file():
-                    raise ImportError(f"no such file {name}")
-                module = importlib.util.module_from_spec(spec)
-                sys.modules[spec.name] = module
-                spec.loader.exec_module(module)
-            else:
-                sys.path.insert(0, os.getcwd())
-                try:
-                    importlib.import_module(name)
-                finally:
-                    sys.path.remove(os.getcwd())
+            import_user_module(name)
         except ImportError as err:
             raise CLIError(f"--import {name}: {err}") from None
     return list(names)

@@ -3,8 +3,11 @@
 TorchScript files load in any PyTorch (Python or C++ ``torch::jit::load``) without dqnlib;
 ONNX files run in any ONNX runtime (needs the ``onnx`` package to write). Both map a batch of
 observations ``[batch, *observation_shape]`` to Q-values ``[batch, n_actions]``; the greedy
-action is their argmax. Every export is loaded back and checked against the network before the
-function returns.
+action is their argmax. Observations of a Dict/Tuple space (a structured array or a dict of
+arrays, ``dqnlib.spaces``) become one input per entry, in the order the metadata's
+``observation_entries`` lists (ONNX input names: the entry names); with an ``action_mask``
+entry the exported Q-values of disallowed actions are -inf, so the argmax is a legal action.
+Every export is loaded back and checked against the network before the function returns.
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from dqnlib.spaces import MASK_KEY, as_tensors
+
 META_FILE = "dqnlib.json"
 
 
@@ -32,33 +37,74 @@ def _torchscript() -> Iterator[None]:
         yield
 
 
-def _example_tensor(example_obs: np.ndarray | torch.Tensor) -> torch.Tensor:
-    obs = torch.as_tensor(np.asarray(example_obs))
-    if obs.ndim < 2:
+class ByEntry(nn.Module):
+    """A network of Dict observations called with one tensor per entry (in ``names`` order),
+    Q-values of actions its ``action_mask`` entry disallows set to -inf (a row allowing none
+    is left as it is): what the exported files hold."""
+
+    def __init__(self, network: nn.Module, names: list[str]) -> None:
+        super().__init__()
+        self.network, self.names = network, list(names)
+        self.mask_index = self.names.index(MASK_KEY) if MASK_KEY in self.names else -1
+
+    def forward(self, *entries: torch.Tensor) -> torch.Tensor:
+        q_values = self.network(dict(zip(self.names, entries, strict=True)))
+        if self.mask_index < 0:
+            return q_values
+        allowed = entries[self.mask_index] != 0
+        allowed = allowed | ~allowed.any(dim=1, keepdim=True)
+        return q_values.masked_fill(~allowed, float("-inf"))
+
+
+def _prepare(
+    network: nn.Module, example_obs: Any
+) -> tuple[nn.Module, tuple[torch.Tensor, ...], list[str] | None]:
+    """The module to export, its example inputs, and the entry names (None: one tensor)."""
+    obs = as_tensors(example_obs)
+    if isinstance(obs, dict):
+        names = list(obs)
+        return ByEntry(network, names).eval(), tuple(obs[n] for n in names), names
+    if obs.ndim < 1:
         raise ValueError(
             f"example_obs must be a batch [batch, *observation_shape], got shape {tuple(obs.shape)}"
         )
-    return obs
+    return network, (obs,), None
 
 
-def _metadata(network: nn.Module, obs: torch.Tensor, extra: dict[str, Any] | None) -> dict:
+def _metadata(
+    module: nn.Module, inputs: tuple[torch.Tensor, ...], names: list[str] | None,
+    extra: dict[str, Any] | None,
+) -> dict:  # fmt: skip
     with torch.no_grad():
-        q_values = network(obs)
-    if q_values.ndim != 2 or q_values.shape[0] != obs.shape[0]:
+        q_values = module(*inputs)
+    batch = inputs[0].shape[0]
+    if q_values.ndim != 2 or q_values.shape[0] != batch:
         raise ValueError(
             f"network must map [batch, ...] to [batch, n_actions], got {tuple(q_values.shape)}"
         )
-    return {
-        "observation_shape": list(obs.shape[1:]),
-        "observation_dtype": str(obs.dtype).removeprefix("torch."),
-        "n_actions": int(q_values.shape[1]),
-        **(extra or {}),
-    }
+    if names is None:
+        described: dict[str, Any] = {
+            "observation_shape": list(inputs[0].shape[1:]),
+            "observation_dtype": _dtype_name(inputs[0]),
+        }
+    else:
+        described = {
+            "observation_entries": [
+                {"name": n, "shape": list(x.shape[1:]), "dtype": _dtype_name(x)}
+                for n, x in zip(names, inputs, strict=True)
+            ],
+            "masked": MASK_KEY in names,
+        }
+    return {**described, "n_actions": int(q_values.shape[1]), **(extra or {})}
+
+
+def _dtype_name(x: torch.Tensor) -> str:
+    return str(x.dtype).removeprefix("torch.")
 
 
 def _check_same(reference: np.ndarray, exported: np.ndarray, what: str) -> None:
     if reference.shape != exported.shape or not np.allclose(
-        reference, exported, rtol=1e-4, atol=1e-5
+        reference, exported, rtol=1e-4, atol=1e-5, equal_nan=True
     ):
         raise RuntimeError(f"{what} gives other Q-values than the network; export is wrong")
     if not np.array_equal(reference.argmax(axis=1), exported.argmax(axis=1)):
@@ -85,16 +131,20 @@ def export_torchscript(
     """
     if method not in ("trace", "script"):
         raise ValueError(f"method must be 'trace' or 'script', got {method!r}")
-    obs = _example_tensor(example_obs)
-    network = network.eval()
-    meta = _metadata(network, obs, metadata)
+    module, inputs, names = _prepare(network.eval(), example_obs)
+    if names is not None and method == "script":
+        raise ValueError(
+            "method='script' takes a single observation tensor; a Dict/Tuple observation's "
+            "network is exported with method='trace' (one input per entry)"
+        )
+    meta = _metadata(module, inputs, names, metadata)
     path = Path(path)
     with _torchscript(), torch.no_grad():
-        module = torch.jit.trace(network, obs) if method == "trace" else torch.jit.script(network)
-        torch.jit.save(module, str(path), _extra_files={META_FILE: json.dumps(meta)})
+        traced = torch.jit.trace(module, inputs) if method == "trace" else torch.jit.script(module)
+        torch.jit.save(traced, str(path), _extra_files={META_FILE: json.dumps(meta)})
     loaded, _ = load_torchscript(path)
     with torch.no_grad():
-        _check_same(network(obs).numpy(), loaded(obs).numpy(), f"TorchScript {path}")
+        _check_same(module(*inputs).numpy(), loaded(*inputs).numpy(), f"TorchScript {path}")
     return path
 
 
@@ -131,7 +181,8 @@ def export_onnx(
     *,
     metadata: dict[str, Any] | None = None,
 ) -> Path:
-    """Write ``network`` as ONNX (input ``obs``, output ``q_values``, any batch size).
+    """Write ``network`` as ONNX (input ``obs``, or one input per entry named by the entry, for
+    Dict/Tuple observations; output ``q_values``; any batch size).
 
     The file is checked with ``onnx.checker``, and, when ``onnxruntime`` is installed, run on
     ``example_obs`` and compared with the network. ``metadata`` goes into the model's
@@ -143,19 +194,19 @@ def export_onnx(
         )
     import onnx
 
-    obs = _example_tensor(example_obs)
-    network = network.eval()
-    meta = _metadata(network, obs, metadata)
+    module, inputs, names = _prepare(network.eval(), example_obs)
+    meta = _metadata(module, inputs, names, metadata)
+    input_names = ["obs"] if names is None else names
     path = Path(path)
     with warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore", DeprecationWarning)  # the TorchScript-based exporter
         torch.onnx.export(
-            network,
-            (obs,),
+            module,
+            inputs,
             str(path),
-            input_names=["obs"],
+            input_names=input_names,
             output_names=["q_values"],
-            dynamic_axes={"obs": {0: "batch"}, "q_values": {0: "batch"}},
+            dynamic_axes={**{n: {0: "batch"} for n in input_names}, "q_values": {0: "batch"}},
             dynamo=False,
         )
     model = onnx.load(str(path))
@@ -163,17 +214,21 @@ def export_onnx(
     entry.key, entry.value = "dqnlib", json.dumps(meta)
     onnx.checker.check_model(model)
     onnx.save(model, str(path))
+    feed: Any = inputs[0].numpy()
+    if names is not None:
+        feed = {n: x.numpy() for n, x in zip(names, inputs, strict=True)}
     try:
-        q_values = run_onnx(path, obs.numpy())
+        q_values = run_onnx(path, feed)
     except ModuleNotFoundError:
         return path  # no runtime to check with; the checker passed
     with torch.no_grad():
-        _check_same(network(obs).numpy(), q_values, f"ONNX {path}")
+        _check_same(module(*inputs).numpy(), q_values, f"ONNX {path}")
     return path
 
 
-def run_onnx(path: str | Path, obs: np.ndarray) -> np.ndarray:
-    """Q-values of an exported ONNX network for a batch ``obs`` (needs ``onnxruntime``)."""
+def run_onnx(path: str | Path, obs: Any) -> np.ndarray:
+    """Q-values of an exported ONNX network for a batch ``obs`` (an array; for Dict/Tuple
+    observations a structured array or a dict of arrays by entry name; needs ``onnxruntime``)."""
     try:
         import onnxruntime
     except ModuleNotFoundError as err:
@@ -181,4 +236,7 @@ def run_onnx(path: str | Path, obs: np.ndarray) -> np.ndarray:
             "running ONNX files needs onnxruntime: pip install dqnlib[export]", name="onnxruntime"
         ) from err
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    return session.run(["q_values"], {"obs": np.asarray(obs)})[0]
+    if isinstance(obs, np.ndarray) and obs.dtype.names is not None:
+        obs = {name: np.ascontiguousarray(obs[name]) for name in obs.dtype.names}
+    feed = {n: np.asarray(v) for n, v in obs.items()} if isinstance(obs, dict) else {"obs": obs}
+    return session.run(["q_values"], feed)[0]

@@ -7,7 +7,7 @@ order); ``RolloutLearner`` is the trainer's learner for it.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -18,6 +18,7 @@ from dqnlib.loop import Trainer
 from dqnlib.replay import Batch
 from dqnlib.returns import q_lambda_returns
 from dqnlib.rules.lambda_return import RETURNS
+from dqnlib.spaces import MASK_KEY, Observation, as_tensors, observation_layout
 from dqnlib.update_rule import TensorBatch, masked
 
 _FIELDS = ("obs", "action", "reward", "discount", "next_obs", "episode_start")
@@ -167,17 +168,22 @@ class RolloutLearner:
                 f"a rollout of {self.length} steps x {num_envs} envs cannot fill "
                 f"{self.minibatches} minibatches"
             )
+        layout = observation_layout(observation_space)
         return RolloutBuffer(
-            self.length, num_envs, tuple(observation_space.shape), observation_space.dtype,
+            self.length, num_envs, layout.shape, layout.dtype,
             tuple(action_space.shape), action_space.dtype, seed=seed,
         )  # fmt: skip
 
     def returns(self, network: torch.nn.Module, data: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Q(lambda) returns ``[T, N]`` of a rollout (tensors ``[T, N, ...]``), no gradient."""
+        """Q(lambda) returns ``[T, N]`` of a rollout (tensors ``[T, N, ...]``; ``next_obs`` may
+        be a dict of them, whose ``action_mask`` entry limits the bootstrap), no gradient."""
         with torch.no_grad():
             steps, envs = data["reward"].shape
-            next_obs = data["next_obs"].flatten(0, 1)
-            q_next = masked(network(next_obs), data.get("next_action_mask"))
+            next_obs = _map(data["next_obs"], lambda x: x.flatten(0, 1))
+            mask = data.get("next_action_mask")
+            if isinstance(next_obs, dict) and MASK_KEY in next_obs:
+                mask = next_obs[MASK_KEY].bool()
+            q_next = masked(network(next_obs), mask)
             next_value = q_next.amax(1).view(steps, envs)
             return q_lambda_returns(data["reward"], data["discount"], next_value,
                                     data["continues"], self.lam)  # fmt: skip
@@ -189,18 +195,19 @@ class RolloutLearner:
         if not buffer.ready:
             return
         device = agent.device
-        data = {k: torch.as_tensor(v, device=device) for k, v in buffer.rollout().items()}
+        data = {k: as_tensors(v, device) for k, v in buffer.rollout().items()}
         agent.q_network.train()
         returns = self.returns(agent.q_network, data).flatten()
-        flat = {k: data[k].flatten(0, 1) for k in ("obs", "action", "reward", "discount",
-                                                  "next_obs")}  # fmt: skip
+        flat = {k: _map(data[k], lambda x: x.flatten(0, 1))
+                for k in ("obs", "action", "reward", "discount", "next_obs")}  # fmt: skip
         rows = len(returns)
         every = trainer.settings.log_every_updates
         for _ in range(self.epochs):
             order = torch.randperm(rows, device=device)
             for part in order.tensor_split(self.minibatches):
-                batch = TensorBatch(flat["obs"][part], flat["action"][part], flat["reward"][part],
-                                    flat["discount"][part], flat["next_obs"][part],
+                rows_of = {k: _map(v, lambda x, p=part: x[p]) for k, v in flat.items()}
+                batch = TensorBatch(rows_of["obs"], rows_of["action"], rows_of["reward"],
+                                    rows_of["discount"], rows_of["next_obs"],
                                     extras={RETURNS: returns[part]})  # fmt: skip
                 log_now = (agent.num_updates + 1) % every == 0
                 trainer.record_update(agent.learn(batch, with_stats=log_now).stats)
@@ -209,3 +216,8 @@ class RolloutLearner:
     def __repr__(self) -> str:
         return (f"RolloutLearner(length={self.length}, epochs={self.epochs}, "
                 f"minibatches={self.minibatches}, lam={self.lam})")  # fmt: skip
+
+
+def _map(value: Observation, fn: Callable[[torch.Tensor], torch.Tensor]) -> Observation:
+    """``fn`` on a tensor, or on each tensor of a dict of them (Dict observations)."""
+    return {k: fn(v) for k, v in value.items()} if isinstance(value, dict) else fn(value)

@@ -149,7 +149,7 @@ class ObservationLayout:
     def nonfinite(self, batch: np.ndarray) -> np.ndarray:
         """Per row: whether any floating entry holds a NaN or an infinity."""
         bad = np.zeros(len(batch), dtype=bool)
-        for name, array in self.fields(batch):
+        for _, array in self.fields(batch):
             if array.dtype.kind == "f":
                 bad |= ~np.isfinite(array).reshape(len(array), -1).all(axis=1)
         return bad
@@ -183,9 +183,7 @@ def observation_layout(space: gym.Space) -> ObservationLayout:
 
 
 def _check_mask_space(space: gym.Space) -> None:
-    if not (
-        isinstance(space, (gym.spaces.MultiBinary, gym.spaces.Box)) and len(space.shape) == 1
-    ):
+    if not (isinstance(space, (gym.spaces.MultiBinary, gym.spaces.Box)) and len(space.shape) == 1):
         raise SpaceError(
             f"observation entry {MASK_KEY!r} must be a MultiBinary(n_actions) or a 1-D Box of "
             f"0/1 values, got {space}"

@@ -1,6 +1,5 @@
 """Shared helpers of the frame-storage tests: random frame envs, paired buffers, checks."""
 
-
 from __future__ import annotations
 
 import importlib.util

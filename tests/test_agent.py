@@ -125,8 +125,12 @@ def test_act_and_predict_are_batched():
 def test_continuous_actions_are_refused_naming_the_space():
     with pytest.raises(EnvError, match=r"action space Box.*Discrete"):
         check_spaces(OBS, gym.spaces.Box(-1, 1, (2,)))
-    with pytest.raises(EnvError, match="observation space Dict"):
-        check_spaces(gym.spaces.Dict({"a": OBS}), gym.spaces.Discrete(2))
+    with pytest.raises(EnvError, match="observation space Text"):
+        check_spaces(gym.spaces.Dict({"a": OBS, "b": gym.spaces.Text(4)}), gym.spaces.Discrete(2))
+    assert check_spaces(gym.spaces.Dict({"a": OBS}), gym.spaces.Discrete(2, start=5)) == 2
+    mask = gym.spaces.MultiBinary(3)
+    with pytest.raises(EnvError, match=r"'action_mask' has shape \(3,\); .* 2 actions"):
+        check_spaces(gym.spaces.Dict({"a": OBS, "action_mask": mask}), gym.spaces.Discrete(2))
 
 
 def test_bad_hyperparameters_are_named():

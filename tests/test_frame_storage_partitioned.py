@@ -1,6 +1,5 @@
 """FrameStorage parts in the partitioned memory: the same batches as the array block."""
 
-
 from __future__ import annotations
 
 import numpy as np

@@ -152,17 +152,19 @@ def test_scale_inputs_dtypes():
 
 
 @pytest.mark.parametrize(
-    "space",
+    ("space", "named"),
     [
-        gym.spaces.Discrete(3),
-        gym.spaces.Dict({"a": gym.spaces.Box(0, 1, (2,))}),
-        gym.spaces.Box(0, 1, (3, 4)),
-        gym.spaces.Box(0, 1, (2, 3, 4, 5)),
+        (gym.spaces.Text(5), "Text"),
+        (gym.spaces.Graph(gym.spaces.Box(0, 1, (2,)), None), "Graph"),
+        (gym.spaces.Sequence(gym.spaces.Discrete(2)), "Sequence"),
+        (gym.spaces.Dict({"a": gym.spaces.Text(3)}), "Text"),
+        (gym.spaces.Box(0, 1, (3, 4)), "shape"),
+        (gym.spaces.Box(0, 1, (2, 3, 4, 5)), "shape"),
     ],
-    ids=["discrete", "dict", "box2d", "box4d"],
+    ids=["text", "graph", "sequence", "dict-of-text", "box2d", "box4d"],
 )
-def test_unsupported_spaces_rejected(space):
-    with pytest.raises(TypeError, match=r"observation_space.*supported: .*1-D.*3-D"):
+def test_unsupported_spaces_rejected_by_name(space, named):
+    with pytest.raises(TypeError, match=rf"{named}.*supported: Box .*Dict/Tuple"):
         build_q_network(space, 2)
 
 

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import functools
-import importlib
 from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 
 from dqnlib.spaces import MASK_KEY, SpaceError, observation_layout
+from dqnlib.user_modules import import_user_module
 
 
 class EnvError(ValueError):
@@ -71,7 +71,7 @@ def _worker_env(imports: Sequence[str], env_id: str, info_mask: bool, **kwargs: 
     """An async worker's env: the modules the run was told to ``--import`` (they register its
     env ids) are imported in the worker too, since a spawned process starts bare."""
     for name in imports:
-        importlib.import_module(name)
+        import_user_module(name)
     return make_env(env_id, info_mask=info_mask, **kwargs)
 
 
