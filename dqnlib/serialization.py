@@ -27,6 +27,7 @@ def _dtype_record(dtype: np.dtype) -> dict[str, Any]:
         "formats": [[f[0].base.str, list(f[0].shape)] for f in fields],
         "offsets": [int(f[1]) for f in fields],
         "itemsize": int(dtype.itemsize),
+        "aligned": bool(dtype.isalignedstruct),
     }
 
 
@@ -35,10 +36,9 @@ def _dtype_from_record(record: dict[str, Any]) -> np.dtype:
     for fmt in formats:
         if fmt.base.kind not in "biuf":
             raise ValueError(f"a saved structured array has a field of dtype {fmt.base}")
-    return np.dtype(
-        {"names": record["names"], "formats": formats, "offsets": record["offsets"],
-         "itemsize": record["itemsize"]}
-    )  # fmt: skip
+    layout = {"names": record["names"], "formats": formats, "offsets": record["offsets"],
+              "itemsize": record["itemsize"]}  # fmt: skip
+    return np.dtype(layout, align=bool(record.get("aligned", False)))
 
 
 def to_safe(obj: Any) -> Any:

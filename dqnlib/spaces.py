@@ -132,7 +132,7 @@ class ObservationLayout:
         if not self.structured:
             return np.asarray(batch, dtype=self.dtype)
         values = dict(_leaf_values(batch, self.space))
-        out = np.empty(len(next(iter(values.values()))), dtype=self.dtype)
+        out = np.zeros(len(next(iter(values.values()))), dtype=self.dtype)  # padding: zeros
         for name in self.dtype.names:
             out[name] = values[name]
         return out
@@ -141,7 +141,7 @@ class ObservationLayout:
         """One observation (as ``env.step`` returns it) -> a batch of one, as ``encode``."""
         if not self.structured:
             return np.asarray(obs, dtype=self.dtype)[None]
-        out = np.empty(1, dtype=self.dtype)
+        out = np.zeros(1, dtype=self.dtype)
         for name, value in _leaf_values(obs, self.space):
             out[name][0] = value
         return out

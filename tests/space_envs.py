@@ -78,10 +78,11 @@ class MaskedTrap(gym.Env):
     Action 0 pays 0.1, action 1 pays 1.0 but is allowed only on even steps, action 2 pays 5.0
     and is never allowed: taking a disallowed action raises. An agent that ignores the mask
     would learn to want action 2 (and crash); the masked optimum alternates 1 and 0 (returns
-    of 5 x 1.0 + 5 x 0.1 = 5.5 over the 10 steps)."""
+    of 5 x 1.0 + 5 x 0.1 = 5.5 over the 10 steps). ``report_mask=False``: the same rules,
+    but the env does not say which actions are allowed."""
 
-    def __init__(self, length: int = 10) -> None:
-        self.length = length
+    def __init__(self, length: int = 10, report_mask: bool = True) -> None:
+        self.length, self.report_mask = length, report_mask
         self.observation_space = gym.spaces.Box(0.0, 1.0, (2,), dtype=np.float32)
         self.action_space = gym.spaces.Discrete(3)
 
@@ -94,14 +95,17 @@ class MaskedTrap(gym.Env):
     def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         self.t = 0
-        return self._obs(), {"action_mask": self._mask()}
+        return self._obs(), self._info()
+
+    def _info(self) -> dict:
+        return {"action_mask": self._mask()} if self.report_mask else {}
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         if not self._mask()[action]:
             raise ValueError(f"MaskedTrap: action {action} is not allowed at step {self.t}")
         reward = (0.1, 1.0, 5.0)[int(action)]
         self.t += 1
-        return self._obs(), reward, False, self.t >= self.length, {"action_mask": self._mask()}
+        return self._obs(), reward, False, self.t >= self.length, self._info()
 
 
 class MultiSpaces(gym.Env):
@@ -149,3 +153,12 @@ for _name, _cls in {
 }.items():
     if f"dqnlib-test/{_name}-v0" not in gym.registry:
         gym.register(f"dqnlib-test/{_name}-v0", entry_point=_cls)
+
+
+def flat_dict_target() -> gym.Env:
+    """``DictTarget`` through gymnasium's ``FlattenObservation``: a float64 Box of 1 + 5."""
+    return gym.wrappers.FlattenObservation(DictTarget())
+
+
+if "dqnlib-test/FlatDictTarget-v0" not in gym.registry:
+    gym.register("dqnlib-test/FlatDictTarget-v0", entry_point=flat_dict_target)

@@ -93,10 +93,17 @@ def make_vec_env(
     info_mask = _probe(env_id, **kwargs)  # fails early, with a clear message, on a bad id
     if vector == "async":
         factory = functools.partial(_worker_env, tuple(imports), env_id, info_mask, **kwargs)
-        return gym.vector.AsyncVectorEnv(
-            [factory] * num_envs, autoreset_mode=gym.vector.AutoresetMode.DISABLED,
-            context="spawn",
-        )  # fmt: skip
+        try:
+            return gym.vector.AsyncVectorEnv(
+                [factory] * num_envs, autoreset_mode=gym.vector.AutoresetMode.DISABLED,
+                context="spawn",
+            )  # fmt: skip
+        except (ConnectionError, EOFError) as err:
+            raise EnvError(
+                f"an async worker could not make {env_id!r} ({err}; its own error is printed "
+                "above): a spawned worker imports only the modules named in --import "
+                "(config.imports), so register the env in one of those"
+            ) from None
     factory = functools.partial(make_env, env_id, info_mask=info_mask, **kwargs)
     return gym.vector.SyncVectorEnv(
         [factory] * num_envs, autoreset_mode=gym.vector.AutoresetMode.DISABLED
