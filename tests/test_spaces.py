@@ -1,15 +1,14 @@
 """Every observation space a user brings: layouts, encoders, replay dtypes, masks, files."""
 
-import warnings
-
 import gymnasium as gym
 import numpy as np
 import pytest
-import space_envs  # noqa: F401  (registers the dqnlib-test/... envs)
+import space_envs  # registers the dqnlib-test/... envs
 import torch
 from resume_helpers import assert_resume_reproduces, keep_only_the_first_checkpoint
 
 from dqnlib.build import build_trainer
+from dqnlib.config import ConfigError
 from dqnlib.envs.make import EnvError, make_env, make_vec_env
 from dqnlib.evaluation import evaluate
 from dqnlib.exploration import epsilon_greedy, masked_greedy, random_actions
@@ -189,8 +188,13 @@ def test_masked_env_learns_its_masked_optimum_and_unmasked_it_would_crash():
     trainer.run()
     env = make_env("dqnlib-test/MaskedTrap-v0")
     assert evaluate(trainer.agent.predict, env, 3, seed=5) == pytest.approx([5.5] * 3)
-    unmasked = resolve_config("dqnlib-test/MaskedTrap-v0", None, seed=0, steps=3000,
-                              overrides=[*QUICK, 'env_kwargs={"report_mask": false}'])
+    unmasked = resolve_config(
+        "dqnlib-test/MaskedTrap-v0",
+        None,
+        seed=0,
+        steps=3000,
+        overrides=[*QUICK, 'env_kwargs={"report_mask": false}'],
+    )
     with pytest.raises(ValueError, match="action 2 is not allowed"):
         build_trainer(unmasked, progress=False).run()
 
@@ -211,7 +215,8 @@ def test_a_dict_env_trains_stores_entry_dtypes_saves_loads_and_exports(tmp_path)
     obs = batch_of(space, 8)
     trainer.agent.q_network.eval()
     with torch.no_grad():
-        torch.testing.assert_close(network(as_tensors(obs)), trainer.agent.q_network(as_tensors(obs)))
+        expected = trainer.agent.q_network(as_tensors(obs))
+        torch.testing.assert_close(network(as_tensors(obs)), expected)
     if onnx_available():
         from dqnlib.export import run_onnx
 
@@ -227,8 +232,9 @@ def test_model_file_records_the_space_and_the_cast(tmp_path):
 
     space = gym.spaces.Box(-1, 1, (3,), np.float64)
     net = build_q_network(space, 2, hidden_sizes=(8,))
-    config = resolve_config("CartPole-v1", None,
-                            overrides=["network.hidden_sizes=[8]", "network.dueling=false"])
+    config = resolve_config(
+        "CartPole-v1", None, overrides=["network.hidden_sizes=[8]", "network.dueling=false"]
+    )
     path = save_model(net, config, tmp_path / "model.pt", space)
     meta = json.loads(torch.load(path, weights_only=True)["meta"])
     assert meta["observation_cast"] == {"": "float64 -> float32"}
@@ -305,7 +311,5 @@ def test_async_workers_give_the_sync_run_exactly(tmp_path):
 def test_a_bad_vector_backend_is_refused():
     with pytest.raises(EnvError, match="vector must be one of"):
         make_vec_env("CartPole-v1", 2, vector="threads")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        with pytest.raises(Exception, match="train.vector"):
-            resolve_config("CartPole-v1", None, overrides=['train.vector="threads"'])
+    with pytest.raises(ConfigError, match=r"train\.vector"):
+        resolve_config("CartPole-v1", None, overrides=['train.vector="threads"'])
