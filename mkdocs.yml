@@ -17,6 +17,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
+  - Observation spaces and masks: spaces.md
   - The modern DQN family:
       - Overview: family/index.md
       - C51, QR-DQN, IQN: family/distributional.md
@@ -38,6 +39,7 @@ nav:
       - Collector: api/collector.md
       - Trainer and callbacks: api/trainer.md
       - Networks: api/networks.md
+      - Observation spaces: api/spaces.md
       - Replay: api/replay.md
       - Exploration and schedules: api/exploration.md
       - Registry and named parts: api/registry.md

@@ -13,8 +13,8 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 RECIPES = sorted((DOCS / "recipes").glob("*.py"))
 
 
-def test_every_recipe_is_on_the_recipes_page_or_its_familys():
-    pages = [DOCS / "recipes.md", *sorted((DOCS / "family").glob("*.md"))]
+def test_every_recipe_is_on_the_recipes_page_or_its_topics():
+    pages = [DOCS / "recipes.md", DOCS / "spaces.md", *sorted((DOCS / "family").glob("*.md"))]
     included = {n for p in pages for n in re.findall(r'--8<-- "([\w.]+\.py)"', p.read_text())}
     assert included == {path.name for path in RECIPES}
 

@@ -245,10 +245,13 @@ def test_model_file_records_the_space_and_the_cast(tmp_path):
     torch.testing.assert_close(loaded(x.double()), net(x))  # float64 input is cast too
 
 
-def test_a_dict_run_resumes_bitwise(tmp_path):
+@pytest.mark.parametrize("vector", ["sync", "async"])
+def test_a_dict_run_resumes_bitwise(tmp_path, vector):
     config = resolve_config("dqnlib-test/MultiSpaces-v0", None, seed=3, steps=1200,
                             overrides=[*QUICK, "checkpoint.every_steps=400", "checkpoint.keep=5",
-                                       "eval.every_steps=400", "eval.episodes=2"])  # fmt: skip
+                                       "eval.every_steps=400", "eval.episodes=2",
+                                       f'train.vector="{vector}"'])  # fmt: skip
+    config.imports = ["space_envs"]
     full = tmp_path / "full"
     trainer = build_trainer(config, full, progress=False)
     trainer.run()
