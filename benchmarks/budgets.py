@@ -20,6 +20,9 @@ class Budget:
     eval_every: int = 1_000
     eval_episodes: int = 10
     solve_threshold: float = 475.0
+    collect_steps: int = 20_000
+    vector_envs: tuple[int, ...] = (8, 32)
+    pick_envs: int = 2
 
 
 SUITES: dict[str, Budget] = {
@@ -56,5 +59,8 @@ SUITES: dict[str, Budget] = {
         solve_steps=300,
         eval_every=100,
         eval_episodes=1,
+        collect_steps=200,
+        vector_envs=(2,),
+        pick_envs=0,
     ),
 }

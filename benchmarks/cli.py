@@ -7,7 +7,7 @@ import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from benchmarks import replay_throughput, solve, update_throughput
+from benchmarks import replay_throughput, solve, update_throughput, vector_envs
 from benchmarks.budgets import SUITES, Budget
 from benchmarks.harness import Comparison, run_comparison
 
@@ -16,6 +16,7 @@ GROUPS: dict[str, Callable[[Budget], list[Comparison]]] = {
     "replay": replay_throughput.comparisons,
     "update": update_throughput.comparisons,
     "solve": solve.comparisons,
+    "vector": vector_envs.comparisons,
 }
 
 
@@ -73,7 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--only",
         nargs="+",
         metavar="NAME",
-        help="comparison names or groups (replay, update, solve)",
+        help="comparison names or groups (replay, update, solve, vector)",
     )
     run_parser.add_argument("--out", type=Path, default=RESULTS, help="results folder")
     run_parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")

@@ -147,25 +147,34 @@ def build_replay(
 
     ``sampler``: a sampler object (one part) or a factory ``(seed=...) -> Sampler``;
     ``routes``: partition name -> route predicate, overriding the config's routes.
-    Stacked-frame observations get a ``FrameStorage`` in every part (``replay.frame_storage``).
+    Stacked-frame observations get a ``FrameStorage`` in every part, and Dict observations
+    with one frame-stack entry an ``EntryFrameStorage`` (``replay.frame_storage``).
     """
+    from dqnlib.replay.entry_frames import EntryFrameStorage, frame_stack_entry
     from dqnlib.replay.frame_storage import FrameStorage
 
     rc, seed = config.replay, config.seed
     layout = observation_layout(observation_space)
     shape, dtype = layout.shape, layout.dtype
     _check_replay_size(config, shape, dtype)
-    frames = rc.frame_storage
-    if frames is None:
-        frames = dtype == np.uint8 and len(shape) >= 3 and shape[0] < min(shape[1:3])
-    elif frames and (len(shape) < 2 or layout.structured):
+    entry = frame_stack_entry(dtype)
+    if layout.structured:
+        stacks = entry is not None
+    else:
+        stacks = dtype == np.uint8 and len(shape) >= 3 and shape[0] < min(shape[1:3])
+    frames = stacks if rc.frame_storage is None else rc.frame_storage
+    if frames and not (stacks or (len(shape) >= 2 and not layout.structured)):
         raise ConfigError(
             f"replay.frame_storage is true but observations of {observation_space} are not "
-            "stacks of frames (stack, *frame_shape)"
+            "stacks of frames (stack, *frame_shape), nor a Dict with one such entry"
         )
 
-    def storage(capacity: int) -> FrameStorage | None:
-        return FrameStorage(capacity, shape, dtype) if frames else None
+    def storage(capacity: int) -> FrameStorage | EntryFrameStorage | None:
+        if not frames:
+            return None
+        if layout.structured:
+            return EntryFrameStorage(capacity, dtype, entry)
+        return FrameStorage(capacity, shape, dtype)
 
     make_sampler = _sampler_factory(config, sampler)
     main = ReplayBuffer(

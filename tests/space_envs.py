@@ -162,3 +162,38 @@ def flat_dict_target() -> gym.Env:
 
 if "dqnlib-test/FlatDictTarget-v0" not in gym.registry:
     gym.register("dqnlib-test/FlatDictTarget-v0", entry_point=flat_dict_target)
+
+
+class StackedDict(gym.Env):
+    """A ``Dict`` of a frame stack (``frames``: the last 4 uint8 8x8 frames, newest last, as
+    ``FrameStackObservation`` gives them; the first stack of an episode repeats its first
+    frame) and a float ``clock``. Random frames and rewards, episodes of 5 to 12 steps."""
+
+    def __init__(self) -> None:
+        self.observation_space = gym.spaces.Dict(
+            {
+                "frames": gym.spaces.Box(0, 255, (4, 8, 8), dtype=np.uint8),
+                "clock": gym.spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
+            }
+        )
+        self.action_space = gym.spaces.Discrete(2)
+
+    def _obs(self) -> dict[str, Any]:
+        return {"frames": np.stack(self.stack), "clock": np.array([self.t / 12], np.float32)}
+
+    def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        first = self.np_random.integers(0, 256, (8, 8), dtype=np.uint8)
+        self.stack, self.t = [first] * 4, 0
+        self.length = int(self.np_random.integers(5, 13))
+        return self._obs(), {}
+
+    def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
+        self.t += 1
+        self.stack = [*self.stack[1:], self.np_random.integers(0, 256, (8, 8), dtype=np.uint8)]
+        done = self.t >= self.length
+        return self._obs(), float(self.np_random.normal()), done and action == 0, done, {}
+
+
+if "dqnlib-test/StackedDict-v0" not in gym.registry:
+    gym.register("dqnlib-test/StackedDict-v0", entry_point=StackedDict)

@@ -316,3 +316,58 @@ def test_a_bad_vector_backend_is_refused():
         make_vec_env("CartPole-v1", 2, vector="threads")
     with pytest.raises(ConfigError, match=r"train\.vector"):
         resolve_config("CartPole-v1", None, overrides=['train.vector="threads"'])
+
+
+# ------------------------------------------------------------------- frames in an entry
+def test_a_frame_stack_entry_keeps_each_frame_once_and_comes_back_exactly():
+    """Two replays fed the same 3-step transitions of StackedDict: the one with the frame
+    stack entry in a FrameStorage returns the same bytes as plain arrays, in a third of the
+    memory (each 64-byte frame once instead of about 2 x 4 times)."""
+    from dqnlib.replay import ArrayStorage, EntryFrameStorage, ReplayBuffer, UniformSampler
+
+    env = make_vec_env("dqnlib-test/StackedDict-v0", 2)
+    layout = observation_layout(env.single_observation_space)
+    capacity = 400
+
+    def replay(storage):
+        return ReplayBuffer(capacity, (), layout.dtype, num_envs=2, n_step=3, gamma=0.9,
+                            sampler=UniformSampler(seed=0), storage=storage)  # fmt: skip
+
+    frames = replay(EntryFrameStorage(capacity, layout.dtype, "frames"))
+    arrays = replay(ArrayStorage(capacity, (), layout.dtype))
+    obs = layout.encode(env.reset(seed=0)[0])
+    rng = np.random.default_rng(0)
+    for _ in range(600):  # wraps the 400 slots
+        action = rng.integers(2, size=2)
+        nxt, reward, terminated, truncated, _ = env.step(action)
+        nxt = layout.encode(nxt)
+        for part in (frames, arrays):
+            part.add(obs, action, reward, nxt, terminated, truncated)
+        done = terminated | truncated
+        obs = layout.encode(env.reset(options={"reset_mask": done})[0]) if done.any() else nxt
+    a, b = frames.sample(128), arrays.sample(128)
+    for field in ("obs", "next_obs", "action", "reward", "discount"):
+        assert getattr(a, field).tobytes() == getattr(b, field).tobytes(), field
+    assert frames.storage.nbytes() < 0.4 * capacity * 2 * layout.dtype.itemsize  # 0.31 here
+    state = loads(dumps(frames.state_dict()))
+    again = replay(EntryFrameStorage(capacity, layout.dtype, "frames"))
+    again.load_state_dict(state)
+    assert again.sample(16).obs.tobytes() == replay_sample(frames, 16).obs.tobytes()
+
+
+def replay_sample(replay, n):
+    """A sample from a copy of ``replay``'s sampler state, leaving ``replay`` as it was."""
+    state = replay.state_dict()
+    batch = replay.sample(n)
+    replay.load_state_dict(state)
+    return batch
+
+
+def test_a_dict_run_picks_the_entry_frame_storage_by_itself():
+    from dqnlib.replay import EntryFrameStorage
+
+    config = resolve_config("dqnlib-test/StackedDict-v0", None, steps=300, overrides=QUICK)
+    trainer = build_trainer(config, progress=False)
+    assert isinstance(trainer.replay.storage, EntryFrameStorage)
+    trainer.run()
+    assert trainer.replay.sample(8).obs["frames"].shape == (8, 4, 8, 8)

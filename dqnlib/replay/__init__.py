@@ -2,6 +2,7 @@
 
 from dqnlib.replay.batch import Batch
 from dqnlib.replay.buffer import ReplayBuffer
+from dqnlib.replay.entry_frames import EntryFrameStorage
 from dqnlib.replay.frame_storage import FrameStorage
 from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.replay.partition import Partition, Route, route_flag, route_terminated
@@ -14,6 +15,7 @@ from dqnlib.replay.sum_tree import SumTree, SumTreeBase, sum_tree_backend
 __all__ = [
     "ArrayStorage",
     "Batch",
+    "EntryFrameStorage",
     "FrameStorage",
     "NStepAccumulator",
     "Partition",

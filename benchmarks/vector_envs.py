@@ -1,0 +1,87 @@
+"""Collection throughput by vector backend: env steps/s of dqnlib's collector with the envs
+in the training process (``train.vector="sync"``) or one worker process each (``"async"``).
+
+The collector runs as in training (n-step 1, a replay as its sink, finished envs reset
+after every step) with an agent that acts at random (epsilon 1: the network never runs), so
+the figure is the env plus the collector, not the learner. Async workers are started before
+timing (their start, a second or more each, is paid once per run).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from benchmarks.budgets import Budget
+from benchmarks.harness import Comparison, Contender, Measurement, Trial, require
+
+
+def _collector(env_id: str, num_envs: int, vector: str, env_kwargs: dict[str, Any]) -> Any:
+    from dqnlib.build import build_agent, build_collector
+    from dqnlib.envs.make import make_vec_env
+    from dqnlib.presets import resolve_config
+
+    overrides = ["exploration.eps_start=1.0", "exploration.eps_end=1.0", "replay.n_step=1",
+                 "replay.partitions=[]", "replay.capacity=100000"]  # fmt: skip
+    config = resolve_config(env_id, None, overrides=overrides)
+    env = make_vec_env(env_id, num_envs, vector=vector, **env_kwargs)
+    agent = build_agent(config, env.single_observation_space, env.single_action_space, num_envs)
+    collector = build_collector(config, env, agent, agent.replay)
+    collector.start()
+    return collector
+
+
+def collect(env_id: str, num_envs: int, vector: str, steps: int, **env_kwargs: Any) -> Any:
+    """A trial: ``steps`` env steps (summed over envs) through the collector; steps/s."""
+
+    def setup() -> Trial:
+        if env_id.startswith("dqnlib/"):
+            require("mujoco")
+        collector = _collector(env_id, num_envs, vector, env_kwargs)
+
+        def trial(_: int) -> Measurement:
+            import time
+
+            start, done = time.perf_counter(), 0
+            while done < steps:
+                outcome = collector.step()
+                done += outcome.kept
+                if outcome.done.any():
+                    collector.reset_finished()
+            return Measurement({"env_steps_per_s": done / (time.perf_counter() - start)})
+
+        return trial
+
+    return setup
+
+
+def comparisons(budget: Budget) -> list[Comparison]:
+    """Sync against async on CartPole-v1 (``budget.vector_envs`` envs) and the picking arm."""
+    steps = budget.collect_steps
+    units = {"env_steps_per_s": "env steps/s"}
+    out = []
+    for n in budget.vector_envs:
+        out.append(
+            Comparison(
+                f"collect_cartpole_x{n}",
+                f"Env steps/s of the collector, CartPole-v1 x {n} envs, random actions.",
+                units,
+                [Contender(v, collect("CartPole-v1", n, v, steps)) for v in ("sync", "async")],
+                reference="sync",
+            )
+        )
+    if budget.pick_envs:
+        n = budget.pick_envs
+        out.append(
+            Comparison(
+                f"collect_pick_x{n}",
+                f"Env steps/s of the collector, the picking arm (dqnlib/Pick-v0, vector "
+                f"observation) x {n} envs, random actions.",
+                units,
+                [
+                    Contender(v, collect("dqnlib/Pick-v0", n, v, steps // 10))
+                    for v in ("sync", "async")
+                ],
+                reference="sync",
+            )
+        )
+    return out
