@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -75,7 +75,11 @@ class DQNAgent:
     """An agent composed of a Q-network, an update rule, a target updater and an exploration.
 
     ``q_network`` may be any ``nn.Module``; its output shape is the rule's business (the TD
-    rule expects ``[batch, n_actions]``; acting takes the argmax of ``q_values``). The update
+    rule expects ``[batch, n_actions]``; acting takes the argmax of ``q_values``).
+    ``n_actions`` a sequence (MultiDiscrete actions, one count per dimension): the network
+    gives ``[batch, branches, max count]`` (``BranchingHead``), acting takes the argmax per
+    branch, and epsilon-greedy makes whole actions random, each branch's sub-action uniform
+    over its real ones. The update
     rule defaults to ``TDRule(target_rule, loss_fn)`` (Double DQN with the Huber loss).
     ``replay`` is only needed by ``update()`` (sample + learn + priorities); ``learn(batch)``
     takes batches from anywhere. ``learns=False`` makes an actor: no optimizer, target or
@@ -89,7 +93,7 @@ class DQNAgent:
     def __init__(
         self,
         q_network: nn.Module,
-        n_actions: int,
+        n_actions: int | Sequence[int],
         replay: Replay | None = None,
         *,
         optimizer: torch.optim.Optimizer | None = None,
@@ -103,8 +107,9 @@ class DQNAgent:
         device: str | torch.device = "cpu",
         learns: bool = True,
     ) -> None:
-        if n_actions < 1:
-            raise ValueError(f"n_actions must be >= 1, got {n_actions}")
+        counts = [n_actions] if isinstance(n_actions, (int, np.integer)) else list(n_actions)
+        if not counts or min(counts) < 1:
+            raise ValueError(f"n_actions must be >= 1 (per branch), got {n_actions}")
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if grad_clip_norm is not None and not grad_clip_norm > 0:
@@ -115,7 +120,14 @@ class DQNAgent:
         self.q_network = q_network.to(self.device)
         self._noisy = noisy_layers(self.q_network)
         self._noisy_target: list[nn.Module] = []
-        self.n_actions = n_actions
+        self.n_actions: int | tuple[int, ...] = (
+            int(n_actions) if isinstance(n_actions, (int, np.integer)) else tuple(counts)
+        )
+        # MultiDiscrete actions: which sub-actions of each branch exist ([branches, width]).
+        self._branch_actions = None
+        if isinstance(self.n_actions, tuple):
+            width = max(counts)
+            self._branch_actions = np.arange(width) < np.array(counts)[:, None]
         self.replay = replay
         self.exploration = exploration
         self.batch_size = batch_size
@@ -156,9 +168,13 @@ class DQNAgent:
         if self.exploration is None:
             return masked_greedy(self._q_values(obs, training=True), mask)
         n_envs = len(next(iter(obs.values()))) if isinstance(obs, Mapping) else len(obs)
-        q_values = QValues(
-            lambda: self._q_values(obs, training=True), n_envs, self.n_actions, mask=mask
-        )
+        compute = lambda: self._q_values(obs, training=True)  # noqa: E731
+        if self._branch_actions is not None:
+            branches, width = self._branch_actions.shape
+            real = np.broadcast_to(self._branch_actions, (n_envs, branches, width))
+            q_values = QValues(compute, n_envs, width, mask=real, branches=branches)
+        else:
+            q_values = QValues(compute, n_envs, self.n_actions, mask=mask)
         return self.exploration.select(q_values, step, random_env_mask)
 
     def predict(self, obs: Any) -> np.ndarray:

@@ -29,14 +29,14 @@ from dqnlib.config import Config, ConfigError, NetworkConfig
 from dqnlib.divergence import DivergenceGuard
 from dqnlib.envs.make import EnvError, check_spaces, make_env, make_vec_env
 from dqnlib.exploration import Exploration
-from dqnlib.loop import Learner, Trainer
+from dqnlib.loop import Learner, ReplayLearner, Trainer
 from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
 from dqnlib.run_files import attach_run_dir
 from dqnlib.settings import PartSpec
 from dqnlib.spaces import observation_layout
 from dqnlib.target_update import HardUpdate, PolyakUpdate
-from dqnlib.update_rule import UpdateRule
+from dqnlib.update_rule import TDRule, UpdateRule
 
 __all__ = [
     "EnvError",
@@ -84,7 +84,10 @@ def _named(kind: str, spec: PartSpec, key: str, **context: Any) -> Any:
 
 
 def build_network(
-    config: Config, observation_space: gym.Space, n_actions: int, network: Any = None
+    config: Config,
+    observation_space: gym.Space,
+    n_actions: int | tuple[int, ...],
+    network: Any = None,
 ) -> nn.Module:
     """The Q-network: ``network`` (a module, or a factory ``(observation_space, n_actions)``),
     else the config's (built-in settings or a registered factory), seeded by ``config.seed``."""
@@ -137,16 +140,18 @@ def flag_infos(config: Config) -> list[str]:
 
 def build_replay(
     config: Config,
-    observation_space: gym.spaces.Box,
+    observation_space: gym.Space,
     num_envs: int,
     *,
     sampler: Any = None,
     routes: dict[str, Any] | None = None,
+    action_shape: tuple[int, ...] = (),
 ) -> Replay:
     """The replay the config asks for: one buffer, or the partitioned memory.
 
     ``sampler``: a sampler object (one part) or a factory ``(seed=...) -> Sampler``;
-    ``routes``: partition name -> route predicate, overriding the config's routes.
+    ``routes``: partition name -> route predicate, overriding the config's routes;
+    ``action_shape``: one action's shape (``(D,)`` for MultiDiscrete actions).
     Stacked-frame observations get a ``FrameStorage`` in every part, and Dict observations
     with one frame-stack entry an ``EntryFrameStorage`` (``replay.frame_storage``).
     """
@@ -173,13 +178,13 @@ def build_replay(
         if not frames:
             return None
         if layout.structured:
-            return EntryFrameStorage(capacity, dtype, entry)
-        return FrameStorage(capacity, shape, dtype)
+            return EntryFrameStorage(capacity, dtype, entry, action_shape=action_shape)
+        return FrameStorage(capacity, shape, dtype, action_shape=action_shape)
 
     make_sampler = _sampler_factory(config, sampler)
     main = ReplayBuffer(
         rc.capacity, shape, dtype, num_envs=num_envs, n_step=rc.n_step, gamma=config.agent.gamma,
-        sampler=make_sampler(seed + 100), storage=storage(rc.capacity),
+        sampler=make_sampler(seed + 100), storage=storage(rc.capacity), action_shape=action_shape,
     )  # fmt: skip
     if not rc.partitions:
         return main
@@ -209,7 +214,9 @@ def _check_replay_size(config: Config, shape: tuple[int, ...], dtype: np.dtype) 
         )
 
 
-def build_exploration(config: Config, n_actions: int, exploration: Any = None) -> Exploration:
+def build_exploration(
+    config: Config, n_actions: int | tuple[int, ...], exploration: Any = None
+) -> Exploration:
     """The exploration: ``exploration`` (an object, or a factory ``(seed, n_actions)``), else
     the config's built-in epsilon-greedy or registered exploration."""
     seed = config.seed + 1
@@ -278,8 +285,11 @@ def build_agent(
     elif learner is not None:
         replay = learner.replay_for(observation_space, action_space, num_envs, config.seed + 100)
     if replay is None:
-        replay = build_replay(config, observation_space, num_envs, sampler=sampler, routes=routes)
+        replay = build_replay(config, observation_space, num_envs, sampler=sampler, routes=routes,
+                              action_shape=tuple(action_space.shape))  # fmt: skip
     rule = build_update_rule(config, update_rule)
+    if isinstance(n_actions, tuple):
+        _check_branching(config, rule, learner)
     optimizer = torch.optim.Adam(
         q_network.parameters(), lr=ac.lr, eps=ac.adam_eps, fused=ac.fused_adam or None
     )
@@ -292,6 +302,20 @@ def build_agent(
         target_updater=updater, exploration=explorer, batch_size=config.replay.batch_size,
         grad_clip_norm=ac.grad_clip_norm, device=config.device,
     )  # fmt: skip
+
+
+def _check_branching(config: Config, rule: Any, learner: Learner | None) -> None:
+    """MultiDiscrete actions: the TD rule (branch-mean targets) with replay learning."""
+    if not isinstance(rule, TDRule):
+        raise ConfigError(
+            f"agent.rule {config.agent.rule.name!r} has no branching form: MultiDiscrete "
+            "actions take the 'td' rule (per-branch Double or DQN targets, averaged)"
+        )
+    if learner is not None and not isinstance(learner, ReplayLearner):
+        raise ConfigError(
+            f"learner {config.learner.name!r} has no branching form: MultiDiscrete actions "
+            "learn from replay"
+        )
 
 
 def default_callbacks(config: Config) -> list[Callback]:

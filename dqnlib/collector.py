@@ -73,6 +73,15 @@ class StepOutcome:
     done: np.ndarray
 
 
+def action_offset(action_space: gym.Space) -> int | np.ndarray | None:
+    """What to add to the agent's action indices for ``action_space`` (its ``start``), or
+    None when nothing (start 0)."""
+    start = getattr(action_space, "start", None)
+    if start is None or not np.any(start):
+        return None
+    return int(start) if np.ndim(start) == 0 else np.asarray(start)
+
+
 def info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> np.ndarray:
     """One per-env field of a vector env's info dict, ``fill`` where the env did not report it."""
     if name not in info:
@@ -145,8 +154,9 @@ class Collector:
         action_space = env.single_action_space
         self._action_shape = (n, *action_space.shape)
         self._action_dtype = np.dtype(action_space.dtype)
-        # The actor picks actions 0..n-1; a Discrete(start=s) env takes s..s+n-1.
-        self._action_start = int(getattr(action_space, "start", 0) or 0)
+        # The actor picks actions 0..n-1; a Discrete(start=s) env takes s..s+n-1 (and a
+        # MultiDiscrete one its per-dimension starts).
+        self._action_start = action_offset(action_space)
         self.step_count = 0
         self.episodes = 0
         self.dropped = 0
@@ -184,7 +194,7 @@ class Collector:
         """
         random_mask = self.actor.random_env_mask(self.episode_index)
         actions = self.actor.act(self.obs, self.step_count, random_mask)
-        env_actions = actions + self._action_start if self._action_start else actions
+        env_actions = actions if self._action_start is None else actions + self._action_start
         next_obs, reward, terminated, truncated, info = self.env.step(env_actions)
         next_obs = self.layout.encode(next_obs)
         done = terminated | truncated

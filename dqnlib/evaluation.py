@@ -32,12 +32,15 @@ def evaluate(policy: Policy, env: gym.Env, episodes: int, seed: int | None = Non
     The first reset takes ``seed`` and later resets continue its random stream, so the same seed
     gives the same start states. Observations reach the policy encoded as in training
     (``ObservationLayout.encode``, a batch of one); the policy's action indices 0..n-1 are
-    shifted to a ``Discrete(start=s)`` action space's values.
+    shifted to a ``Discrete(start=s)`` (or ``MultiDiscrete``) action space's values.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    from dqnlib.collector import action_offset
+
     layout = observation_layout(env.observation_space)
-    start = int(getattr(env.action_space, "start", 0) or 0)
+    start = action_offset(env.action_space)
+    start = 0 if start is None else start
     returns = []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed if i == 0 else None)

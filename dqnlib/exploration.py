@@ -13,30 +13,32 @@ from dqnlib.schedules import Schedule
 
 
 def _check_q_shape(q_values: torch.Tensor) -> None:
-    if q_values.dim() != 2:
+    if q_values.dim() not in (2, 3):
         raise ValueError(
-            f"q_values must have shape [n_envs, n_actions], got {tuple(q_values.shape)}"
+            "q_values must have shape [n_envs, n_actions] (or [n_envs, branches, n_actions] "
+            f"for MultiDiscrete actions), got {tuple(q_values.shape)}"
         )
 
 
 def greedy(q_values: torch.Tensor) -> np.ndarray:
-    """argmax_a q_values[i, a] per row, as int64 numpy array [n_envs]."""
+    """argmax over the last dim, as an int64 numpy array: [n_envs], or [n_envs, branches]
+    for branching Q-values ``[n_envs, branches, n_actions]``."""
     _check_q_shape(q_values)
-    return q_values.argmax(dim=1).cpu().numpy()
+    return q_values.argmax(dim=-1).cpu().numpy()
 
 
 def random_actions(
     uniform: np.ndarray, n_actions: int, mask: np.ndarray | None = None
 ) -> np.ndarray:
-    """Uniform random actions from uniform draws in [0, 1) (one per env): among all
-    ``n_actions``, or among each row's allowed actions of ``mask`` ([n_envs, n_actions] bool;
-    a row with none allowed draws among all)."""
+    """Uniform random actions from uniform draws in [0, 1) (one per env, or per env and
+    branch): among all ``n_actions``, or among the allowed actions of ``mask`` (the draws'
+    shape + [n_actions] bool; a row with none allowed draws among all)."""
     if mask is None:
         return np.minimum((uniform * n_actions).astype(np.int64), n_actions - 1)
-    mask = mask | ~mask.any(axis=1, keepdims=True)
-    allowed = mask.sum(axis=1)
+    mask = mask | ~mask.any(axis=-1, keepdims=True)
+    allowed = mask.sum(axis=-1)
     pick = np.minimum((uniform * allowed).astype(np.int64), allowed - 1)
-    return (np.cumsum(mask, axis=1) > pick[:, None]).argmax(axis=1)
+    return (np.cumsum(mask, axis=-1) > pick[..., None]).argmax(axis=-1)
 
 
 def masked_greedy(q_values: torch.Tensor, mask: np.ndarray | None) -> np.ndarray:
@@ -44,7 +46,7 @@ def masked_greedy(q_values: torch.Tensor, mask: np.ndarray | None) -> np.ndarray
     if mask is None:
         return greedy(q_values)
     allowed = torch.as_tensor(mask, device=q_values.device)
-    allowed = allowed | ~allowed.any(dim=1, keepdim=True)
+    allowed = allowed | ~allowed.any(dim=-1, keepdim=True)
     return greedy(q_values.masked_fill(~allowed, float("-inf")))
 
 
@@ -63,6 +65,11 @@ def epsilon_greedy(
     called only when some env acts greedily, so an all-random step skips the network. The
     actions and the draws are the same either way. `mask` ([n_envs, n_actions] bool, True =
     allowed): random and greedy actions are both among the allowed ones.
+
+    Branching Q-values (`shape` = (n_envs, branches, n_actions), MultiDiscrete actions): one
+    coin per env (the whole action is random or greedy), then one draw per env and branch
+    (rng.random(n_envs), then rng.random((n_envs, branches))); `mask` is then [n_envs,
+    branches, n_actions] (a branch's real sub-actions).
     """
     if np.ndim(epsilon) == 0:
         if not 0.0 <= epsilon <= 1.0:
@@ -74,13 +81,17 @@ def epsilon_greedy(
             raise ValueError(
                 "epsilon_greedy: give shape=(n_envs, n_actions) with a q_values function"
             )
-        n_envs, n_actions = shape
     else:
         _check_q_shape(q_values)
-        n_envs, n_actions = q_values.shape
-    coin, uniform = rng.random((2, n_envs))
+        shape = tuple(q_values.shape)
+    n_envs, n_actions = shape[0], shape[-1]
+    if len(shape) == 3:
+        coin, uniform = rng.random(n_envs), rng.random(shape[:2])
+        explore = (coin < epsilon)[:, None]
+    else:
+        coin, uniform = rng.random((2, n_envs))
+        explore = coin < epsilon
     randoms = random_actions(uniform, n_actions, mask)
-    explore = coin < epsilon
     if explore.all():
         return randoms
     values = q_values() if callable(q_values) else q_values
@@ -90,7 +101,8 @@ def epsilon_greedy(
 class QValues:
     """Q-values of a batch of observations, computed only when first asked for.
 
-    ``shape`` is known up front, so an exploration that acts at random everywhere never runs
+    ``shape`` is known up front ((n_envs, n_actions), or (n_envs, branches, n_actions) for
+    MultiDiscrete actions), so an exploration that acts at random everywhere never runs
     the network. ``QValues.of(tensor)`` wraps values already computed. ``mask`` (None, or
     [n_envs, n_actions] bool, True = allowed) is the observations' legal actions: an
     exploration picks among them (``epsilon_greedy(..., mask=q_values.mask)``).
@@ -102,17 +114,19 @@ class QValues:
         n_envs: int,
         n_actions: int,
         mask: np.ndarray | None = None,
+        branches: int | None = None,
     ) -> None:
         self._compute = compute
         self._values: torch.Tensor | None = None
-        self.shape = (n_envs, n_actions)
+        self.shape = (n_envs, n_actions) if branches is None else (n_envs, branches, n_actions)
         self.mask = mask
 
     @classmethod
     def of(cls, values: torch.Tensor, mask: np.ndarray | None = None) -> QValues:
         """Wrap a computed ``[n_envs, n_actions]`` tensor."""
         _check_q_shape(values)
-        handle = cls(lambda: values, *values.shape, mask=mask)
+        branches = values.shape[1] if values.dim() == 3 else None
+        handle = cls(lambda: values, values.shape[0], values.shape[-1], mask, branches)
         handle._values = values
         return handle
 

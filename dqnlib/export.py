@@ -78,9 +78,10 @@ def _metadata(
     with torch.no_grad():
         q_values = module(*inputs)
     batch = inputs[0].shape[0]
-    if q_values.ndim != 2 or q_values.shape[0] != batch:
+    if q_values.ndim not in (2, 3) or q_values.shape[0] != batch:
         raise ValueError(
-            f"network must map [batch, ...] to [batch, n_actions], got {tuple(q_values.shape)}"
+            "network must map [batch, ...] to [batch, n_actions] (or [batch, branches, "
+            f"n_actions]), got {tuple(q_values.shape)}"
         )
     if names is None:
         described: dict[str, Any] = {
@@ -95,7 +96,9 @@ def _metadata(
             ],
             "masked": MASK_KEY in names,
         }
-    return {**described, "n_actions": int(q_values.shape[1]), **(extra or {})}
+    if q_values.ndim == 3:  # branching: the real (finite) sub-actions per branch
+        described["action_branches"] = torch.isfinite(q_values[0]).sum(dim=-1).tolist()
+    return {**described, "n_actions": int(q_values.shape[-1]), **(extra or {})}
 
 
 def _dtype_name(x: torch.Tensor) -> str:
@@ -107,7 +110,7 @@ def _check_same(reference: np.ndarray, exported: np.ndarray, what: str) -> None:
         reference, exported, rtol=1e-4, atol=1e-5, equal_nan=True
     ):
         raise RuntimeError(f"{what} gives other Q-values than the network; export is wrong")
-    if not np.array_equal(reference.argmax(axis=1), exported.argmax(axis=1)):
+    if not np.array_equal(reference.argmax(axis=-1), exported.argmax(axis=-1)):
         raise RuntimeError(f"{what} gives other greedy actions than the network")
 
 

@@ -61,7 +61,7 @@ def save_model(
         "config": config.to_dict(),
         "observation_space": space_record(observation_space),
         "observation_cast": layout.cast,
-        "n_actions": int(_n_actions(network, layout)),
+        "n_actions": _n_actions(network, layout),
         **(record or {}),
     }
     if isinstance(observation_space, gym.spaces.Box):  # what 0.1.0 readers look for
@@ -73,14 +73,17 @@ def save_model(
     return path
 
 
-def _n_actions(network: nn.Module, layout: ObservationLayout) -> int:
+def _n_actions(network: nn.Module, layout: ObservationLayout) -> int | list[int]:
+    """The network's action count, or per-branch counts (its real, finite outputs per
+    branch) for branching Q-values ``[batch, D, N]``."""
     was_training = network.training
     network.eval()
     with torch.no_grad():
-        sample = as_tensors(layout.encode_one(layout.space.sample()))
-        n = int(network(sample).shape[-1])
+        q_values = network(as_tensors(layout.encode_one(layout.space.sample())))
     network.train(was_training)
-    return n
+    if q_values.dim() == 3:
+        return torch.isfinite(q_values[0]).sum(dim=-1).tolist()
+    return int(q_values.shape[-1])
 
 
 def _read(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
@@ -146,7 +149,7 @@ def load_model(path: str | Path) -> tuple[nn.Module, Config]:
     meta, state_dict = _read(path)
     try:
         config = config_from_dict(meta["config"])
-        space, n_actions = _space(meta), int(meta["n_actions"])
+        space, n_actions = _space(meta), _read_n_actions(meta["n_actions"])
     except (ConfigError, KeyError, TypeError, ValueError, SpaceError) as err:
         raise ModelFileError(f"{path}: its record cannot be read: {err}") from None
     try:
@@ -158,6 +161,12 @@ def load_model(path: str | Path) -> tuple[nn.Module, Config]:
     network = _build(config, space, n_actions)
     network.load_state_dict(state_dict)
     return network.eval(), config
+
+
+def _read_n_actions(value: Any) -> int | tuple[int, ...]:
+    if isinstance(value, list):
+        return tuple(int(n) for n in value)
+    return int(value)
 
 
 def _check_shapes(path: Path, shell: nn.Module, state_dict: dict[str, torch.Tensor]) -> None:

@@ -25,9 +25,13 @@ def network_meta(trainer: Trainer) -> dict[str, Any]:
         "env_id": trainer.env.spec.id if trainer.env.spec else None,
         "observation_shape": list(layout.shape),
         "observation_dtype": str(layout.dtype),
-        "n_actions": trainer.agent.n_actions,
+        "n_actions": _plain(trainer.agent.n_actions),
         "parameters": {k: list(v.shape) for k, v in trainer.agent.q_network.state_dict().items()},
     }
+
+
+def _plain(n_actions: int | tuple[int, ...]) -> int | list[int]:
+    return list(n_actions) if isinstance(n_actions, tuple) else n_actions
 
 
 def check_compatible(saved: dict[str, Any], trainer: Trainer, source: str) -> None:

@@ -121,6 +121,11 @@ class TDRule:
     ``target`` is a ``TargetRule`` (``DQNTarget``, ``DoubleDQNTarget``, or any object with the
     same call) and ``loss`` a TD loss ``(q_taken, target, weights) -> (loss, td_error)``.
     Disallowed next actions (``batch.next_action_mask``) are never bootstrapped from.
+
+    Branching Q-values ``[batch, D, N]`` (MultiDiscrete actions, Tavakoli et al. 2018): the
+    target rule runs per branch and the target is their mean, y = r + discount * (1/D)
+    sum_d Q'_d(s', a'_d) (a'_d chosen by the rule: the online argmax for Double); the loss is
+    the mean over branches of loss(Q_d(s, a_d), y), the priority the mean |TD error|.
     """
 
     uses_target = True
@@ -139,7 +144,21 @@ class TDRule:
             q_next_online = None
             if self.target.needs_online_next:
                 q_next_online = masked(online(batch.next_obs), mask)
+            if q_next_target.dim() == 3:
+                return self._branch_mean_target(batch, q_next_target, q_next_online)
             return self.target(batch.reward, batch.discount, q_next_target, q_next_online)
+
+    def _branch_mean_target(
+        self, batch: TensorBatch, q_next_target: torch.Tensor, q_next_online: torch.Tensor | None
+    ) -> torch.Tensor:
+        rows, branches, width = q_next_target.shape
+        y = self.target(
+            batch.reward.repeat_interleave(branches),
+            batch.discount.repeat_interleave(branches),
+            q_next_target.reshape(rows * branches, width),
+            None if q_next_online is None else q_next_online.reshape(rows * branches, width),
+        )
+        return y.view(rows, branches).mean(dim=1)
 
     def __call__(
         self,
@@ -152,8 +171,23 @@ class TDRule:
             raise ValueError("TDRule needs a target network (uses_target is True)")
         y = self.bootstrap(online, target, batch)
         q_all = online(batch.obs)
+        if q_all.dim() == 3:
+            return self._branch_loss(q_all, y, batch, with_stats)
         loss, td_error = self.loss(taken(q_all, batch.action), y, batch.weights)
         return RuleOutput(loss, td_error, td_stats(q_all, td_error) if with_stats else {})
+
+    def _branch_loss(
+        self, q_all: torch.Tensor, y: torch.Tensor, batch: TensorBatch, with_stats: bool
+    ) -> RuleOutput:
+        rows, branches, _ = q_all.shape
+        q_taken = q_all.gather(2, batch.action.long().unsqueeze(2)).reshape(rows * branches)
+        weights = None if batch.weights is None else batch.weights.repeat_interleave(branches)
+        loss, td_error = self.loss(q_taken, y.repeat_interleave(branches), weights)
+        td_error = td_error.view(rows, branches).abs().mean(dim=1)
+        if not with_stats:
+            return RuleOutput(loss, td_error, {})
+        real = q_all[torch.isfinite(q_all)]  # without the padding of short branches
+        return RuleOutput(loss, td_error, td_stats(real, td_error))
 
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
@@ -162,7 +196,11 @@ class TDRule:
             raise ValueError("TDRule needs a target network (uses_target is True)")
         with torch.no_grad():
             y = self.bootstrap(online, target, batch)
-            return (y - taken(online(batch.obs), batch.action)).abs()
+            q_all = online(batch.obs)
+            if q_all.dim() == 3:
+                q_taken = q_all.gather(2, batch.action.long().unsqueeze(2)).squeeze(2)
+                return (y.unsqueeze(1) - q_taken).abs().mean(dim=1)
+            return (y - taken(q_all, batch.action)).abs()
 
     def __repr__(self) -> str:
         return f"TDRule(target={self.target!r}, loss={self.loss!r})"

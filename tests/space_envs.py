@@ -197,3 +197,33 @@ class StackedDict(gym.Env):
 
 if "dqnlib-test/StackedDict-v0" not in gym.registry:
     gym.register("dqnlib-test/StackedDict-v0", entry_point=StackedDict)
+
+
+class Dials(gym.Env):
+    """``MultiDiscrete([3, 4], start=[-1, 0])`` actions: set two dials to the targets the
+    observation shows (``Box``: target 1 in {-1, 0, 1} and target 2 / 3 in {0, .., 1}, drawn
+    at reset). Each step pays 0.5 per dial on target; episodes of 4 steps, optimum 4.0. The
+    env raises on a value outside either dial's range."""
+
+    def __init__(self) -> None:
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self.action_space = gym.spaces.MultiDiscrete([3, 4], start=[-1, 0])
+
+    def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.targets = (int(self.np_random.integers(-1, 2)), int(self.np_random.integers(4)))
+        self.t = 0
+        return np.array([self.targets[0], self.targets[1] / 3], np.float32), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        first, second = (int(a) for a in action)
+        if first not in (-1, 0, 1) or second not in range(4):
+            raise ValueError(f"Dials: action {action!r} is outside the dials' ranges")
+        self.t += 1
+        reward = 0.5 * (first == self.targets[0]) + 0.5 * (second == self.targets[1])
+        obs = np.array([self.targets[0], self.targets[1] / 3], np.float32)
+        return obs, reward, False, self.t >= 4, {}
+
+
+if "dqnlib-test/Dials-v0" not in gym.registry:
+    gym.register("dqnlib-test/Dials-v0", entry_point=Dials)

@@ -110,18 +110,33 @@ def make_vec_env(
     )
 
 
-def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> int:
-    """Return the number of actions; refuse what the DQN family cannot handle."""
-    if not isinstance(action_space, gym.spaces.Discrete):
-        raise EnvError(
-            f"action space {action_space} is not supported: the DQN family needs "
-            "gymnasium.spaces.Discrete actions (for continuous control discretise the actions)"
-        )
-    n_actions = int(action_space.n)
+def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> int | tuple[int, ...]:
+    """Return the number of actions (a tuple, one count per dimension, for ``MultiDiscrete``
+    actions: action branching); refuse what the DQN family cannot handle."""
     try:
         layout = observation_layout(observation_space)
     except SpaceError as err:
         raise EnvError(str(err)) from None
+    if isinstance(action_space, gym.spaces.MultiDiscrete):
+        if action_space.nvec.ndim != 1:
+            raise EnvError(
+                f"action space {action_space}: MultiDiscrete actions need a 1-D nvec (one "
+                "branch per dimension)"
+            )
+        if layout.has_mask:
+            raise EnvError(
+                f"observation entry {MASK_KEY!r}: action masks apply to Discrete actions, not "
+                f"to the branches of {action_space}"
+            )
+        return tuple(int(n) for n in action_space.nvec)
+    if not isinstance(action_space, gym.spaces.Discrete):
+        raise EnvError(
+            f"action space {action_space} is not supported: the DQN family needs "
+            "gymnasium.spaces.Discrete or MultiDiscrete actions (for continuous control "
+            "discretise the actions: gymnasium.wrappers.DiscretizeAction(env, bins, "
+            "multidiscrete=True) gives one branch per dimension)"
+        )
+    n_actions = int(action_space.n)
     if layout.has_mask:
         shape = dict(layout.entries)[MASK_KEY].shape
         if tuple(shape) != (n_actions,):

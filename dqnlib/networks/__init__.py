@@ -1,5 +1,6 @@
 """Q-networks: torsos (feature extractors), heads, QNetwork and build_q_network."""
 
+from dqnlib.networks.branching import BranchingHead
 from dqnlib.networks.builder import DISTRIBUTIONAL_HEADS, bounds_input_scale, build_q_network
 from dqnlib.networks.distributional import (
     ActionOutputs,
@@ -17,6 +18,7 @@ from dqnlib.networks.torsos import ChannelsFirst, MLPTorso, NatureCNN, ScaleInpu
 __all__ = [
     "DISTRIBUTIONAL_HEADS",
     "ActionOutputs",
+    "BranchingHead",
     "CategoricalHead",
     "ChannelsFirst",
     "DuelingHead",

@@ -13,6 +13,7 @@ from torch import nn
 
 from dqnlib.networks._checks import check_positive
 from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
+from dqnlib.networks.branching import BranchingHead
 from dqnlib.networks.encoders import FlatFloat, MultiInputTorso, OneHot
 from dqnlib.networks.heads import Aggregator, DuelingHead, QHead
 from dqnlib.networks.noisy import NoisyLinear
@@ -66,7 +67,7 @@ def bounds_input_scale(observation_space: gym.spaces.Box) -> list[float]:
 
 def build_q_network(
     observation_space: gym.spaces.Space,
-    n_actions: int,
+    n_actions: int | Sequence[int],
     *,
     hidden_sizes: Sequence[int] = (256, 256),
     dueling: bool = False,
@@ -94,6 +95,9 @@ def build_q_network(
     `head`: "q" (one value per action), or a distributional head of `DISTRIBUTIONAL_HEADS`
     ("categorical" args atoms/v_min/v_max, "quantile" args quantiles, "implicit_quantile"
     args embedding/acting_samples, given in `head_args`); `dueling` applies to every head.
+    `n_actions` a sequence (``MultiDiscrete`` actions, one count per dimension): a
+    `BranchingHead` (one advantage stream per dimension, a shared value with `dueling`;
+    Q-values ``[batch, D, max(n_actions)]``), head "q" only.
     `noisy`: the head's layers are `NoisyLinear(sigma0=noisy_sigma0)`. `layer_norm`: the
     torso's layers are normalised before each activation (PQN).
     """
@@ -101,7 +105,14 @@ def build_q_network(
         layout = observation_layout(observation_space)
     except SpaceError as err:
         raise TypeError(f"{err}; {_SUPPORTED}") from None
-    check_positive("n_actions", n_actions)
+    branches = None if isinstance(n_actions, (int, np.integer)) else [int(n) for n in n_actions]
+    for count in branches or [n_actions]:
+        check_positive("n_actions", count)
+    if branches is not None and head != "q":
+        raise ValueError(
+            f"head {head!r} has no branching form: MultiDiscrete actions (n_actions "
+            f"{branches}) take head 'q' (a BranchingHead)"
+        )
     if torso not in _TORSOS:
         raise ValueError(f"torso must be one of {_TORSOS}, got {torso!r}")
     if head != "q" and head not in DISTRIBUTIONAL_HEADS:
@@ -130,9 +141,12 @@ def build_q_network(
         body, features = _build_box(observation_space, hidden_sizes, torso, channels_last,
                                     input_scale, layer_norm)  # fmt: skip
     linear = functools.partial(NoisyLinear, sigma0=noisy_sigma0) if noisy else nn.Linear
-    if head != "q":
+    if branches is not None:
+        out: nn.Module = BranchingHead(features, branches, dueling=dueling,
+                                       aggregator=dueling_aggregator, linear=linear)  # fmt: skip
+    elif head != "q":
         cls = DISTRIBUTIONAL_HEADS[head]
-        out: nn.Module = cls(features, n_actions, dueling=dueling, aggregator=dueling_aggregator,
+        out = cls(features, n_actions, dueling=dueling, aggregator=dueling_aggregator,
                              linear=linear, **dict(head_args or {}))  # fmt: skip
     elif dueling:
         out = DuelingHead(features, n_actions, aggregator=dueling_aggregator, linear=linear)
