@@ -3,7 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-import space_envs  # registers dqnlib-test/Dials-v0
+import space_envs  # noqa: F401  (registers dqnlib-test/Dials-v0)
 import torch
 from torch import nn
 
@@ -14,9 +14,9 @@ from dqnlib.evaluation import evaluate
 from dqnlib.exploration import epsilon_greedy, greedy
 from dqnlib.export import export_torchscript, load_torchscript
 from dqnlib.model_io import load_model, save_model
-from dqnlib.networks import BranchingHead, build_q_network
+from dqnlib.networks import BranchingHead
 from dqnlib.presets import resolve_config
-from dqnlib.targets import DQNTarget, DoubleDQNTarget
+from dqnlib.targets import DoubleDQNTarget, DQNTarget
 from dqnlib.update_rule import TDRule, TensorBatch
 
 DIALS = "dqnlib-test/Dials-v0"
@@ -86,9 +86,9 @@ def test_padded_branches_are_never_chosen_nor_drawn():
     assert actions.shape == (4000, 2)
     assert set(actions[:, 0]) == {0, 1, 2} and set(actions[:, 1]) == {0, 1}
     assert abs((actions[:, 1] == 1).mean() - 0.5) < 0.03
-    assert epsilon_greedy(q[:3], 0.0, np.random.default_rng(0), mask=real[:3]).tolist() == [
-        [2, 0]
-    ] * 3
+    assert (
+        epsilon_greedy(q[:3], 0.0, np.random.default_rng(0), mask=real[:3]).tolist() == [[2, 0]] * 3
+    )
 
 
 def test_multidiscrete_spaces_are_checked():

@@ -12,8 +12,8 @@ import numpy as np
 from torch import nn
 
 from dqnlib.networks._checks import check_positive
-from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
 from dqnlib.networks.branching import BranchingHead
+from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
 from dqnlib.networks.encoders import FlatFloat, MultiInputTorso, OneHot
 from dqnlib.networks.heads import Aggregator, DuelingHead, QHead
 from dqnlib.networks.noisy import NoisyLinear
