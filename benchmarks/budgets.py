@@ -22,6 +22,7 @@ class Budget:
     solve_threshold: float = 475.0
     collect_steps: int = 20_000
     vector_envs: tuple[int, ...] = (8, 32)
+    atari_envs: int = 8
     pick_envs: int = 2
 
 
@@ -61,6 +62,7 @@ SUITES: dict[str, Budget] = {
         eval_episodes=1,
         collect_steps=200,
         vector_envs=(2,),
+        atari_envs=0,
         pick_envs=0,
     ),
 }

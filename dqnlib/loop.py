@@ -39,10 +39,11 @@ class TrainConfig:
     """Env steps to train for (summed over parallel envs)."""
     num_envs: int = 1
     """Parallel environments (gymnasium.vector)."""
-    vector: Literal["sync", "async"] = "sync"
+    vector: Literal["sync", "async", "envpool"] = "sync"
     """How the ``num_envs`` envs run: ``sync`` steps them in the training process
     (``SyncVectorEnv``), ``async`` one worker process each (``AsyncVectorEnv``, started with
-    spawn): for slow envs such as MuJoCo's, on more than one core."""
+    spawn): for slow envs such as MuJoCo's, on more than one core; ``envpool`` in EnvPool's
+    C++ thread pool (the ``envpool`` extra; its own ids, e.g. ``Pong-v5``; no exact resume)."""
     learning_starts: int = 1_000
     """Env steps of pure collection before the first update."""
     train_every: int = 1
@@ -66,8 +67,8 @@ class TrainConfig:
         check(self.learning_starts >= 0, f"{prefix}.learning_starts", ">= 0", self.learning_starts)
         check(self.nonfinite in ("raise", "drop"), f"{prefix}.nonfinite", "'raise' or 'drop'",
               self.nonfinite)  # fmt: skip
-        check(self.vector in ("sync", "async"), f"{prefix}.vector", "'sync' or 'async'",
-              self.vector)  # fmt: skip
+        check(self.vector in ("sync", "async", "envpool"), f"{prefix}.vector",
+              "'sync', 'async' or 'envpool'", self.vector)  # fmt: skip
 
 
 @dataclass

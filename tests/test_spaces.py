@@ -371,3 +371,44 @@ def test_a_dict_run_picks_the_entry_frame_storage_by_itself():
     assert isinstance(trainer.replay.storage, EntryFrameStorage)
     trainer.run()
     assert trainer.replay.sample(8).obs["frames"].shape == (8, 4, 8, 8)
+
+
+# ------------------------------------------------------------------------------ envpool
+def test_envpool_steps_like_a_vector_env_that_never_resets_itself():
+    """EnvPool's CartPole behind the collector's contract: a finished env is reset only when
+    asked (reset_mask), so every step after it continues from the reset observation; a run
+    trains through it, and the seed decides the episodes."""
+    pytest.importorskip("envpool")
+    env = make_vec_env("CartPole-v1", 3, vector="envpool")
+    assert env.metadata["autoreset_mode"] == gym.vector.AutoresetMode.DISABLED
+    obs, _ = env.reset(seed=5)
+    lengths, steps, resets = np.zeros(3, int), 0, 0
+    fresh = np.zeros(3, bool)
+    while steps < 200:
+        before = obs
+        obs, reward, terminated, truncated, _ = env.step(np.ones(3, int))  # always push right
+        # A step right after a reset is a real step: the cart gains about 0.195 m/s (force
+        # 10 N x 0.02 s / 1.1 kg, less the pole's share), not a second reset's new state.
+        np.testing.assert_allclose(obs[fresh, 1] - before[fresh, 1], 0.195, atol=0.03)
+        lengths += 1
+        steps += 1
+        done = terminated | truncated
+        fresh = np.zeros(3, bool)
+        if done.any():
+            assert (lengths[done] < 30).all()  # pushing right ends an episode fast
+            reset, _ = env.reset(options={"reset_mask": done})
+            np.testing.assert_array_equal(reset[~done], obs[~done])  # the others untouched
+            obs = reset
+            assert np.abs(obs[done]).max() <= 0.05  # CartPole's start states
+            lengths[done], fresh, resets = 0, done, resets + int(done.sum())
+    assert resets > 10
+    again = make_vec_env("CartPole-v1", 3, vector="envpool")
+    np.testing.assert_array_equal(again.reset(seed=5)[0], make_vec_env(
+        "CartPole-v1", 3, vector="envpool").reset(seed=5)[0])  # fmt: skip
+    config = resolve_config("CartPole-v1", None, steps=600,
+                            overrides=[*QUICK, 'train.vector="envpool"', "train.num_envs=2"])
+    trainer = build_trainer(config, progress=False)
+    trainer.run()
+    assert trainer.state.step >= 600 and trainer.state.episodes > 0
+    with pytest.raises(EnvError, match="EnvPool has no env 'dqnlib-test/DictTarget-v0'"):
+        make_vec_env("dqnlib-test/DictTarget-v0", 2, vector="envpool")

@@ -16,8 +16,9 @@ class EnvError(ValueError):
     """An environment id cannot be made, or its spaces are not supported."""
 
 
-VECTOR_BACKENDS = ("sync", "async")
-"""How ``make_vec_env`` runs its envs: in this process, or one worker process each."""
+VECTOR_BACKENDS = ("sync", "async", "envpool")
+"""How ``make_vec_env`` runs its envs: in this process, one worker process each, or in
+EnvPool's C++ thread pool (the ``envpool`` extra, for the ids it knows)."""
 
 
 def _make_one(env_id: str, **kwargs: Any) -> gym.Env:
@@ -87,9 +88,13 @@ def make_vec_env(
     ``vector="sync"`` steps them in this process (``SyncVectorEnv``), ``"async"`` in one
     worker process each (``AsyncVectorEnv``, workers started with ``spawn``: a forked
     process cannot use its parent's rendering context, and spawn is the same on every OS;
-    each worker imports ``imports`` first, the modules given with ``--import``)."""
+    each worker imports ``imports`` first, the modules given with ``--import``), and
+    ``"envpool"`` in EnvPool's thread pool (``EnvPoolVectorEnv``: its own ids only, e.g.
+    ``Pong-v5`` with EnvPool's Atari preprocessing; no exact resume)."""
     if vector not in VECTOR_BACKENDS:
         raise EnvError(f"vector must be one of {VECTOR_BACKENDS}, got {vector!r}")
+    if vector == "envpool":
+        return _envpool(env_id, num_envs, **kwargs)
     info_mask = _probe(env_id, **kwargs)  # fails early, with a clear message, on a bad id
     if vector == "async":
         factory = functools.partial(_worker_env, tuple(imports), env_id, info_mask, **kwargs)
@@ -108,6 +113,21 @@ def make_vec_env(
     return gym.vector.SyncVectorEnv(
         [factory] * num_envs, autoreset_mode=gym.vector.AutoresetMode.DISABLED
     )
+
+
+def _envpool(env_id: str, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
+    try:
+        from dqnlib.envs.envpool_env import EnvPoolVectorEnv, envpool_ids
+
+        known = envpool_ids()
+    except ImportError:
+        raise EnvError(
+            "train.vector='envpool' needs EnvPool: pip install dqnlib[envpool]"
+        ) from None
+    if env_id not in known:
+        raise EnvError(f"EnvPool has no env {env_id!r} (it has {len(known)}, e.g. CartPole-v1, "
+                       "Acrobot-v1, Pong-v5)")  # fmt: skip
+    return EnvPoolVectorEnv(env_id, num_envs, **kwargs)
 
 
 def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> int | tuple[int, ...]:
