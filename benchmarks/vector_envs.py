@@ -71,8 +71,10 @@ def comparisons(budget: Budget) -> list[Comparison]:
                 f"collect_cartpole_x{n}",
                 f"Env steps/s of the collector, CartPole-v1 x {n} envs, random actions.",
                 units,
-                [Contender(v, collect("CartPole-v1", n, v, steps))
-                 for v in ("sync", "async", "envpool")],  # fmt: skip
+                [
+                    Contender(v, collect("CartPole-v1", n, v, steps))
+                    for v in ("sync", "async", "envpool")
+                ],
                 reference="sync",
             )
         )

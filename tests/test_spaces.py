@@ -386,7 +386,7 @@ def test_envpool_steps_like_a_vector_env_that_never_resets_itself():
     fresh = np.zeros(3, bool)
     while steps < 200:
         before = obs
-        obs, reward, terminated, truncated, _ = env.step(np.ones(3, int))  # always push right
+        obs, _, terminated, truncated, _ = env.step(np.ones(3, int))  # always push right
         # A step right after a reset is a real step: the cart gains about 0.195 m/s (force
         # 10 N x 0.02 s / 1.1 kg, less the pole's share), not a second reset's new state.
         np.testing.assert_allclose(obs[fresh, 1] - before[fresh, 1], 0.195, atol=0.03)
@@ -405,8 +405,12 @@ def test_envpool_steps_like_a_vector_env_that_never_resets_itself():
     again = make_vec_env("CartPole-v1", 3, vector="envpool")
     np.testing.assert_array_equal(again.reset(seed=5)[0], make_vec_env(
         "CartPole-v1", 3, vector="envpool").reset(seed=5)[0])  # fmt: skip
-    config = resolve_config("CartPole-v1", None, steps=600,
-                            overrides=[*QUICK, 'train.vector="envpool"', "train.num_envs=2"])
+    config = resolve_config(
+        "CartPole-v1",
+        None,
+        steps=600,
+        overrides=[*QUICK, 'train.vector="envpool"', "train.num_envs=2"],
+    )
     trainer = build_trainer(config, progress=False)
     trainer.run()
     assert trainer.state.step >= 600 and trainer.state.episodes > 0
