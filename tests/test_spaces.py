@@ -199,6 +199,19 @@ def test_masked_env_learns_its_masked_optimum_and_unmasked_it_would_crash():
         build_trainer(unmasked, progress=False).run()
 
 
+@pytest.mark.parametrize("preset", ["c51", "qr-dqn", "m-dqn", "pqn"])
+def test_the_family_acts_and_bootstraps_within_the_mask(preset):
+    """MaskedTrap raises on a disallowed action: each family member's exploration (and
+    PQN's rollouts) stays within the mask, and its targets see the next state's mask."""
+    config = resolve_config("dqnlib-test/MaskedTrap-v0", preset, seed=1, steps=800,
+                            overrides=[*QUICK, "train.num_envs=2"])  # fmt: skip
+    trainer = build_trainer(config, progress=False)
+    trainer.run()
+    assert trainer.agent.num_updates > 0
+    obs = trainer.collector.obs
+    assert (trainer.agent.predict(obs)[obs["action_mask"][:, 1] == 0] != 1).all()
+
+
 # ------------------------------------------------------------------- training and files
 def test_a_dict_env_trains_stores_entry_dtypes_saves_loads_and_exports(tmp_path):
     config = resolve_config("dqnlib-test/MultiSpaces-v0", None, steps=600,
