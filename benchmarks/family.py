@@ -309,9 +309,10 @@ def report(out: Path) -> Path:
                 )
             else:
                 final = runs.final_return
+                std = f"{final.std():.1f}" if len(final) > 1 else "one seed"
                 lines.append(
-                    f"| {algorithm} | {len(runs)} | {final.mean():.1f} ({final.std():.1f}) | "
-                    f"{final.min():.0f}-{final.max():.0f} | "
+                    f"| {algorithm} | {len(runs)} | {final.mean():.1f} ({std}) | "
+                    f"{final.min():.1f} to {final.max():.1f} | "
                     f"{_median(list(runs.env_steps / runs.train_seconds))} |"
                 )
         lines += [f"<!-- --8<-- [end:{section}] -->", ""]

@@ -75,8 +75,14 @@ def _metadata(
     module: nn.Module, inputs: tuple[torch.Tensor, ...], names: list[str] | None,
     extra: dict[str, Any] | None,
 ) -> dict:  # fmt: skip
-    with torch.no_grad():
-        q_values = module(*inputs)
+    try:
+        with torch.no_grad():
+            q_values = module(*inputs)
+    except (RuntimeError, IndexError, ValueError, TypeError) as err:
+        raise ValueError(
+            f"example_obs must be a batch [batch, *observation_shape] the network takes; "
+            f"the network refused {[tuple(x.shape) for x in inputs]}: {err}"
+        ) from None
     batch = inputs[0].shape[0]
     if q_values.ndim not in (2, 3) or q_values.shape[0] != batch:
         raise ValueError(

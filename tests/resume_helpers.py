@@ -36,3 +36,19 @@ def assert_resume_reproduces(full, part, final_weights, first):
         assert torch.equal(value, final_weights[name]), name
     for table in ("episodes", "eval", "updates"):
         pd.testing.assert_frame_equal(comparable(part, table), comparable(full, table))
+
+
+def assert_resumes_bitwise(config, tmp_path):
+    """Train ``config`` in ``tmp_path/full``, resume a copy cut back to its first checkpoint
+    in ``tmp_path/part`` and check it ends the same, bit for bit; return that checkpoint's
+    step."""
+    from dqnlib.build import build_trainer
+
+    full = tmp_path / "full"
+    trainer = build_trainer(config, full, progress=False)
+    trainer.run()
+    final = {k: v.clone() for k, v in trainer.agent.q_network.state_dict().items()}
+    part = tmp_path / "part"
+    first = keep_only_the_first_checkpoint(full, part)
+    assert_resume_reproduces(full, part, final, first)
+    return first

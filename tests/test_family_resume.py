@@ -1,7 +1,7 @@
 """The modern family resumes exactly: noise, sampled fractions and rollouts are checkpointed."""
 
 import pytest
-from resume_helpers import assert_resume_reproduces, keep_only_the_first_checkpoint
+from resume_helpers import assert_resumes_bitwise
 
 from dqnlib.build import build_trainer
 from dqnlib.presets import resolve_config
@@ -33,14 +33,7 @@ FAMILIES = {
 def test_a_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path, preset):
     config = resolve_config("CartPole-v1", preset, seed=4, steps=2100,
                             overrides=[*SMALL, *FAMILIES[preset]])  # fmt: skip
-    full = tmp_path / "full"
-    trainer = build_trainer(config, full, progress=False)
-    trainer.run()
-    final = {k: v.clone() for k, v in trainer.agent.q_network.state_dict().items()}
-    part = tmp_path / "part"
-    first = keep_only_the_first_checkpoint(full, part)
-    assert 700 <= first < 1400
-    assert_resume_reproduces(full, part, final, first)
+    assert 700 <= assert_resumes_bitwise(config, tmp_path) < 1400
 
 
 def test_the_same_seed_gives_the_same_noisy_run_whatever_ran_before():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import space_envs  # registers the dqnlib-test/... envs
 import torch
-from resume_helpers import assert_resume_reproduces, keep_only_the_first_checkpoint
+from resume_helpers import assert_resumes_bitwise
 
 from dqnlib.build import build_trainer
 from dqnlib.config import ConfigError
@@ -265,13 +265,7 @@ def test_a_dict_run_resumes_bitwise(tmp_path, vector):
                                        "eval.every_steps=400", "eval.episodes=2",
                                        f'train.vector="{vector}"'])  # fmt: skip
     config.imports = ["space_envs"]
-    full = tmp_path / "full"
-    trainer = build_trainer(config, full, progress=False)
-    trainer.run()
-    final = {k: v.clone() for k, v in trainer.agent.q_network.state_dict().items()}
-    part = tmp_path / "part"
-    first = keep_only_the_first_checkpoint(full, part)
-    assert_resume_reproduces(full, part, final, first)
+    assert assert_resumes_bitwise(config, tmp_path) == 400
 
 
 # ------------------------------------------------------------------------------ learning
