@@ -318,6 +318,19 @@ def test_async_workers_give_the_sync_run_exactly(tmp_path):
     runs["async"].env.close()
 
 
+def test_the_camera_arm_renders_in_spawned_workers():
+    """A forked worker cannot use its parent's rendering context; spawned ones render."""
+    pytest.importorskip("mujoco")
+    from dqnlib.envs import PICK_ID
+
+    env = make_vec_env(PICK_ID, 2, vector="async", observation="image")
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(np.zeros(2, int))
+    assert obs.shape == (2, 84, 84, 1) and obs.dtype == np.uint8 and obs.std() > 0
+    env.close()
+
+
 def test_a_bad_vector_backend_is_refused():
     with pytest.raises(EnvError, match="vector must be one of"):
         make_vec_env("CartPole-v1", 2, vector="threads")
