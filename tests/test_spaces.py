@@ -320,10 +320,13 @@ def test_async_workers_give_the_sync_run_exactly(tmp_path):
 
 def test_the_camera_arm_renders_in_spawned_workers():
     """A forked worker cannot use its parent's rendering context; spawned ones render."""
-    pytest.importorskip("mujoco")
+    pytest.importorskip("dqnlib.envs.pick")  # sets MUJOCO_GL=egl (headless) before MuJoCo loads
     from dqnlib.envs import PICK_ID
 
-    env = make_vec_env(PICK_ID, 2, vector="async", observation="image")
+    try:
+        env = make_vec_env(PICK_ID, 2, vector="async", observation="image")
+    except RuntimeError as err:  # the parent's own probe cannot render: no GL here at all
+        pytest.skip(f"no working GL backend for offscreen rendering: {err}")
     obs, _ = env.reset(seed=0)
     for _ in range(5):
         obs, *_ = env.step(np.zeros(2, int))
