@@ -116,8 +116,10 @@ class Collector:
     step info (``flag_infos``), the non-finite checks (``nonfinite``: raise naming the env
     step and field, or drop the transition and cut the episode) and the n-step accumulator:
     the sink receives completed n-step transitions (``extend``, or ``add_rows`` when it
-    declares ``accepts_rows``). Picklable when the env, actor and sink are, so it can run in
-    another process.
+    declares ``accepts_rows``). Observations are encoded as ``dqnlib.spaces`` lays them out
+    (float boxes as float32, Dict/Tuple spaces as structured arrays) before the actor or the
+    sink sees them; actions are shifted by the action space's ``start``. Picklable when the
+    env, actor and sink are, so it can run in another process.
     """
 
     def __init__(
