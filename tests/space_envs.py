@@ -227,3 +227,21 @@ class Dials(gym.Env):
 
 if "dqnlib-test/Dials-v0" not in gym.registry:
     gym.register("dqnlib-test/Dials-v0", entry_point=Dials)
+
+
+class TextObservation(gym.Env):
+    """A ``Text`` observation, which no network encodes: the library must refuse it."""
+
+    observation_space = gym.spaces.Text(8)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[str, dict]:
+        super().reset(seed=seed)
+        return "hello", {}
+
+    def step(self, action: int) -> tuple[str, float, bool, bool, dict]:
+        return "hello", 0.0, True, False, {}
+
+
+if "dqnlib-test/TextObservation-v0" not in gym.registry:
+    gym.register("dqnlib-test/TextObservation-v0", entry_point=TextObservation)

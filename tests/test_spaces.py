@@ -439,3 +439,21 @@ def test_envpool_steps_like_a_vector_env_that_never_resets_itself():
     assert trainer.state.step >= 600 and trainer.state.episodes > 0
     with pytest.raises(EnvError, match="EnvPool has no env 'dqnlib-test/DictTarget-v0'"):
         make_vec_env("dqnlib-test/DictTarget-v0", 2, vector="envpool")
+
+
+def test_the_cli_refuses_a_text_observation_in_one_line_and_writes_nothing(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    run_dir = tmp_path / "run"
+    result = subprocess.run(
+        [sys.executable, "-m", "dqnlib", "train", "dqnlib-test/TextObservation-v0", "--import",
+         "tests.space_envs", "--steps", "100", "--run-dir", str(run_dir), "--no-progress"],
+        cwd=root, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "observation space Text" in lines[0] and "Traceback" not in lines[0]
+    assert not run_dir.exists()
