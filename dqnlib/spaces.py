@@ -193,6 +193,8 @@ def _check_mask_space(space: gym.Space) -> None:
 def as_tensors(obs: Any, device: torch.device | str = "cpu") -> Observation:
     """An encoded batch (array or structured array), or a dict of per-entry arrays -> what the
     network takes: one tensor, or a dict of tensors by entry name."""
+    if type(obs) is np.ndarray and obs.dtype.names is None:  # the common case, first
+        return torch.as_tensor(obs, device=device)
     if isinstance(obs, Mapping):
         return {str(k): torch.as_tensor(np.asarray(v), device=device) for k, v in obs.items()}
     if isinstance(obs, np.ndarray) and obs.dtype.names is not None:
