@@ -155,7 +155,7 @@ def build_replay(
     Stacked-frame observations get a ``FrameStorage`` in every part, and Dict observations
     with one frame-stack entry an ``EntryFrameStorage`` (``replay.frame_storage``).
     """
-    from dqnlib.replay.entry_frames import EntryFrameStorage, frame_stack_entry
+    from dqnlib.replay.entry_frames import EntryFrameStorage, frame_stack_entry, is_frame_stack
     from dqnlib.replay.frame_storage import FrameStorage
 
     rc, seed = config.replay, config.seed
@@ -163,10 +163,7 @@ def build_replay(
     shape, dtype = layout.shape, layout.dtype
     _check_replay_size(config, shape, dtype)
     entry = frame_stack_entry(dtype)
-    if layout.structured:
-        stacks = entry is not None
-    else:
-        stacks = dtype == np.uint8 and len(shape) >= 3 and shape[0] < min(shape[1:3])
+    stacks = entry is not None if layout.structured else is_frame_stack(shape, dtype)
     frames = stacks if rc.frame_storage is None else rc.frame_storage
     if frames and not (stacks or (len(shape) >= 2 and not layout.structured)):
         raise ConfigError(

@@ -12,7 +12,7 @@ import numpy as np
 
 from dqnlib.replay.nstep import NStepAccumulator, plain_rows
 from dqnlib.replay.protocol import TransitionSink
-from dqnlib.spaces import ObservationLayout, observation_layout
+from dqnlib.spaces import ObservationLayout, action_offset, observation_layout
 
 
 class Actor(Protocol):
@@ -71,15 +71,6 @@ class StepOutcome:
     episodes: list[EpisodeRecord]
     max_abs_reward: float
     done: np.ndarray
-
-
-def action_offset(action_space: gym.Space) -> int | np.ndarray | None:
-    """What to add to the agent's action indices for ``action_space`` (its ``start``), or
-    None when nothing (start 0)."""
-    start = getattr(action_space, "start", None)
-    if start is None or not np.any(start):
-        return None
-    return int(start) if np.ndim(start) == 0 else np.asarray(start)
 
 
 def info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> np.ndarray:

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from dqnlib.spaces import as_tensors, mask_of, observation_layout
+from dqnlib.spaces import action_offset, as_tensors, mask_of, observation_layout
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -36,8 +36,6 @@ def evaluate(policy: Policy, env: gym.Env, episodes: int, seed: int | None = Non
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    from dqnlib.collector import action_offset
-
     layout = observation_layout(env.observation_space)
     start = action_offset(env.action_space)
     start = 0 if start is None else start

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from dqnlib.networks.branching import branch_counts
 from dqnlib.spaces import MASK_KEY, as_tensors
 
 META_FILE = "dqnlib.json"
@@ -103,7 +104,7 @@ def _metadata(
             "masked": MASK_KEY in names,
         }
     if q_values.ndim == 3:  # branching: the real (finite) sub-actions per branch
-        described["action_branches"] = torch.isfinite(q_values[0]).sum(dim=-1).tolist()
+        described["action_branches"] = branch_counts(q_values)
     return {**described, "n_actions": int(q_values.shape[-1]), **(extra or {})}
 
 

@@ -20,6 +20,7 @@ import torch
 from torch import nn
 
 from dqnlib.config import Config, ConfigError, NetworkConfig, config_from_dict
+from dqnlib.networks.branching import branch_counts
 from dqnlib.spaces import (
     ObservationLayout,
     SpaceError,
@@ -82,7 +83,7 @@ def _n_actions(network: nn.Module, layout: ObservationLayout) -> int | list[int]
         q_values = network(as_tensors(layout.encode_one(layout.space.sample())))
     network.train(was_training)
     if q_values.dim() == 3:
-        return torch.isfinite(q_values[0]).sum(dim=-1).tolist()
+        return branch_counts(q_values)
     return int(q_values.shape[-1])
 
 

@@ -214,11 +214,13 @@ def mask_of(obs: Any) -> np.ndarray | None:
     return None
 
 
-def batch_size_of(obs: Observation) -> int:
-    """The batch dim of what a network takes."""
-    if isinstance(obs, dict):
-        return int(next(iter(obs.values())).shape[0])
-    return int(obs.shape[0])
+def action_offset(action_space: gym.Space) -> int | np.ndarray | None:
+    """What to add to the agent's action indices 0..n-1 for ``action_space`` (its
+    ``start``: an int for Discrete, an array for MultiDiscrete), or None when it is 0."""
+    start = getattr(action_space, "start", None)
+    if start is None or not np.any(start):
+        return None
+    return int(start) if np.ndim(start) == 0 else np.asarray(start)
 
 
 def space_record(space: gym.Space) -> dict[str, Any]:

@@ -100,8 +100,9 @@ def masked(q_values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
 
 
 def taken(q_values: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-    """Q of the taken action per row: ``q_values[i, action[i]]``, shape [batch]."""
-    return q_values.gather(1, action.long().unsqueeze(1)).squeeze(1)
+    """Q of the taken action per row: ``q_values[i, action[i]]``, shape [batch]; for
+    branching Q-values ``[batch, D, N]`` and actions ``[batch, D]``, per branch ``[batch, D]``."""
+    return q_values.gather(-1, action.long().unsqueeze(-1)).squeeze(-1)
 
 
 def td_stats(q_all: torch.Tensor, td_error: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -180,7 +181,7 @@ class TDRule:
         self, q_all: torch.Tensor, y: torch.Tensor, batch: TensorBatch, with_stats: bool
     ) -> RuleOutput:
         rows, branches, _ = q_all.shape
-        q_taken = q_all.gather(2, batch.action.long().unsqueeze(2)).reshape(rows * branches)
+        q_taken = taken(q_all, batch.action).reshape(rows * branches)
         weights = None if batch.weights is None else batch.weights.repeat_interleave(branches)
         loss, td_error = self.loss(q_taken, y.repeat_interleave(branches), weights)
         td_error = td_error.view(rows, branches).abs().mean(dim=1)
@@ -196,11 +197,10 @@ class TDRule:
             raise ValueError("TDRule needs a target network (uses_target is True)")
         with torch.no_grad():
             y = self.bootstrap(online, target, batch)
-            q_all = online(batch.obs)
-            if q_all.dim() == 3:
-                q_taken = q_all.gather(2, batch.action.long().unsqueeze(2)).squeeze(2)
+            q_taken = taken(online(batch.obs), batch.action)
+            if q_taken.dim() == 2:  # branching: the mean over branches
                 return (y.unsqueeze(1) - q_taken).abs().mean(dim=1)
-            return (y - taken(q_all, batch.action)).abs()
+            return (y - q_taken).abs()
 
     def __repr__(self) -> str:
         return f"TDRule(target={self.target!r}, loss={self.loss!r})"

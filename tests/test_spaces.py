@@ -208,8 +208,11 @@ def test_the_family_acts_and_bootstraps_within_the_mask(preset):
     trainer = build_trainer(config, progress=False)
     trainer.run()
     assert trainer.agent.num_updates > 0
-    obs = trainer.collector.obs
-    assert (trainer.agent.predict(obs)[obs["action_mask"][:, 1] == 0] != 1).all()
+    layout = observation_layout(trainer.env.single_observation_space)
+    masks = np.array([[1, 0, 0], [1, 1, 0]], np.int8)  # odd steps: only 0; even: 0 or 1
+    obs = layout.encode({"action_mask": masks, "observation": np.array([[0.1, 1], [0.2, 0]])})
+    greedy_actions = trainer.agent.predict(obs)
+    assert greedy_actions[0] == 0 and greedy_actions[1] in (0, 1)
 
 
 # ------------------------------------------------------------------- training and files

@@ -30,10 +30,7 @@ class EnvPoolVectorEnv(gym.vector.VectorEnv):
     """
 
     def __init__(self, task_id: str, num_envs: int, seed: int = 0, **kwargs: Any) -> None:
-        import envpool
-
         self.task_id, self.num_envs, self._kwargs = task_id, int(num_envs), dict(kwargs)
-        self._make = envpool.make
         self._seed = int(seed)
         self._pool = self._new_pool(self._seed)
         self.single_observation_space = self._pool.observation_space
@@ -46,8 +43,10 @@ class EnvPoolVectorEnv(gym.vector.VectorEnv):
         self._obs: np.ndarray | None = None
 
     def _new_pool(self, seed: int) -> Any:
-        return self._make(self.task_id, env_type="gymnasium", num_envs=self.num_envs, seed=seed,
-                          **self._kwargs)  # fmt: skip
+        import envpool
+
+        return envpool.make(self.task_id, env_type="gymnasium", num_envs=self.num_envs,
+                            seed=seed, **self._kwargs)  # fmt: skip
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -59,22 +58,23 @@ class EnvPoolVectorEnv(gym.vector.VectorEnv):
             if not len(ids):
                 raise ValueError("reset_mask must contain at least one True value")
             obs, _ = self._pool.reset(ids)
+            self._obs = self._obs.copy()  # the array handed out last stays as it was
             self._obs[ids] = obs
-            return self._obs.copy(), {}
+            return self._obs, {}
         if seed is not None and int(seed) != self._seed:
             self._pool.close()
             self._seed = int(seed)
             self._pool = self._new_pool(self._seed)
         obs, _ = self._pool.reset()
-        self._obs = np.array(obs)
-        return self._obs.copy(), {}
+        self._obs = np.array(obs)  # EnvPool may reuse its output buffer
+        return self._obs, {}
 
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         obs, reward, terminated, truncated, _ = self._pool.step(np.asarray(actions))
-        self._obs = np.array(obs)
-        return self._obs.copy(), reward, terminated, truncated, {}
+        self._obs = np.array(obs)  # EnvPool may reuse its output buffer
+        return self._obs, reward, terminated, truncated, {}
 
     def close_extras(self, **kwargs: Any) -> None:
         self._pool.close()

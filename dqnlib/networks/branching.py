@@ -11,6 +11,12 @@ from dqnlib.networks._checks import check_positive
 from dqnlib.networks.heads import Aggregator, LinearFactory
 
 
+def branch_counts(q_values: torch.Tensor) -> list[int]:
+    """The real sub-actions per branch of branching Q-values ``[batch, D, N]``: the finite
+    entries of the first row (short branches are padded with -inf)."""
+    return torch.isfinite(q_values[0]).sum(dim=-1).tolist()
+
+
 class BranchingHead(nn.Module):
     """Features ``[batch, in_features]`` -> Q-values ``[batch, D, N]``: one branch per action
     dimension d with ``branches[d]`` sub-actions, N = max(branches).

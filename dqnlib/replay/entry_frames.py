@@ -12,17 +12,19 @@ from dqnlib.replay.frame_storage import FrameStorage
 from dqnlib.replay.storage import ArrayStorage
 
 
+def is_frame_stack(shape: tuple[int, ...], dtype: np.dtype) -> bool:
+    """Whether observations of ``shape`` and ``dtype`` are a stack of uint8 frames,
+    ``(stack, H, W)`` or ``(stack, H, W, C)`` with the stack first and smallest (as
+    ``FrameStackObservation`` gives them)."""
+    return dtype == np.uint8 and len(shape) >= 3 and shape[0] < min(shape[1:3])
+
+
 def frame_stack_entry(dtype: np.dtype) -> str | None:
-    """The entry of a structured observation dtype that is a stack of uint8 frames
-    ``(stack, H, W)`` or ``(stack, H, W, C)`` with the stack first and smallest, when exactly
-    one is; else None."""
+    """The entry of a structured observation dtype that is a frame stack (``is_frame_stack``),
+    when exactly one is; else None."""
     if dtype.names is None:
         return None
-    found = [
-        name for name in dtype.names
-        if dtype[name].base == np.uint8 and len(shape := dtype[name].shape) >= 3
-        and shape[0] < min(shape[1:3])
-    ]  # fmt: skip
+    found = [n for n in dtype.names if is_frame_stack(dtype[n].shape, dtype[n].base)]
     return found[0] if len(found) == 1 else None
 
 
