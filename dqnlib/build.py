@@ -27,7 +27,7 @@ from dqnlib.callbacks import Callback, EarlyStopping, EvalCallback
 from dqnlib.collector import Collector
 from dqnlib.config import Config, ConfigError, NetworkConfig
 from dqnlib.divergence import DivergenceGuard
-from dqnlib.envs.make import EnvError, check_spaces, make_env, make_vec_env
+from dqnlib.envs.make import EnvError, check_spaces, default_vector, make_env, make_vec_env
 from dqnlib.exploration import Exploration
 from dqnlib.loop import Learner, ReplayLearner, Trainer
 from dqnlib.networks import build_q_network
@@ -389,6 +389,8 @@ def build_trainer(
     apply_cpu_settings(config)
     if config.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"device is {config.device!r} but CUDA is not available here")
+    if config.train.vector == "auto":  # the record names the backend that ran
+        config.train.vector = default_vector(config.env_id, config.train.num_envs)
     env = make_vec_env(config.env_id, config.train.num_envs, vector=config.train.vector,
                        imports=config.imports, **config.env_kwargs)  # fmt: skip
     chosen_learner = build_learner(config, learner)

@@ -39,11 +39,14 @@ class TrainConfig:
     """Env steps to train for (summed over parallel envs)."""
     num_envs: int = 1
     """Parallel environments (gymnasium.vector)."""
-    vector: Literal["sync", "async", "envpool"] = "sync"
+    vector: Literal["auto", "sync", "async", "envpool"] = "auto"
     """How the ``num_envs`` envs run: ``sync`` steps them in the training process
     (``SyncVectorEnv``), ``async`` one worker process each (``AsyncVectorEnv``, started with
     spawn): for slow envs such as MuJoCo's, on more than one core; ``envpool`` in EnvPool's
-    C++ thread pool (the ``envpool`` extra; its own ids, e.g. ``Pong-v5``; no exact resume)."""
+    C++ thread pool (the ``envpool`` extra; its own ids, e.g. ``Pong-v5``; no exact resume);
+    ``auto`` the faster of sync and async in the vector benchmark for the env
+    (``dqnlib.envs.make.default_vector``: async for Atari from 8 envs, else sync), written
+    to config.json as the backend it chose."""
     learning_starts: int = 1_000
     """Env steps of pure collection before the first update."""
     train_every: int = 1
@@ -67,8 +70,8 @@ class TrainConfig:
         check(self.learning_starts >= 0, f"{prefix}.learning_starts", ">= 0", self.learning_starts)
         check(self.nonfinite in ("raise", "drop"), f"{prefix}.nonfinite", "'raise' or 'drop'",
               self.nonfinite)  # fmt: skip
-        check(self.vector in ("sync", "async", "envpool"), f"{prefix}.vector",
-              "'sync', 'async' or 'envpool'", self.vector)  # fmt: skip
+        check(self.vector in ("auto", "sync", "async", "envpool"), f"{prefix}.vector",
+              "'auto', 'sync', 'async' or 'envpool'", self.vector)  # fmt: skip
 
 
 @dataclass

@@ -1,5 +1,7 @@
 """Every observation space a user brings: layouts, encoders, replay dtypes, masks, files."""
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,10 +11,11 @@ from resume_helpers import assert_resumes_bitwise
 
 from dqnlib.build import build_trainer
 from dqnlib.config import ConfigError
-from dqnlib.envs.make import EnvError, make_env, make_vec_env
+from dqnlib.envs.make import EnvError, default_vector, make_env, make_vec_env
 from dqnlib.evaluation import evaluate
 from dqnlib.exploration import epsilon_greedy, masked_greedy, random_actions
 from dqnlib.export import export_onnx, export_torchscript, load_torchscript, onnx_available
+from dqnlib.loop import TrainConfig
 from dqnlib.model_io import load_model, save_model
 from dqnlib.networks import build_q_network
 from dqnlib.networks.encoders import OneHot
@@ -321,6 +324,20 @@ def test_async_workers_give_the_sync_run_exactly(tmp_path):
     runs["async"].env.close()
 
 
+def test_auto_picks_the_backend_the_vector_benchmark_found_faster(tmp_path):
+    assert default_vector("CartPole-v1", 32) == "sync"  # async 4-9x slower
+    assert default_vector("dqnlib/Pick-v0", 8) == "sync"  # as fast or faster on 2 cores
+    assert default_vector("ALE/Pong-v5", 8) == "async"  # 1.13x
+    assert default_vector("ALE/Pong-v5", 4) == "sync"
+    assert TrainConfig().vector == "auto"
+    config = resolve_config("CartPole-v1", None, seed=0, steps=10, overrides=["train.num_envs=2"])
+    trainer = build_trainer(config, tmp_path / "run", progress=False)
+    assert isinstance(trainer.env, gym.vector.SyncVectorEnv)
+    recorded = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert recorded["train"]["vector"] == "sync"  # the record names what ran, not "auto"
+    trainer.env.close()
+
+
 def test_the_camera_arm_renders_in_spawned_workers():
     """A forked worker cannot use its parent's rendering context; spawned ones render."""
     pytest.importorskip("dqnlib.envs.pick")  # sets MUJOCO_GL=egl (headless) before MuJoCo loads
@@ -338,7 +355,7 @@ def test_the_camera_arm_renders_in_spawned_workers():
 
 
 def test_a_bad_vector_backend_is_refused():
-    with pytest.raises(EnvError, match="vector must be one of"):
+    with pytest.raises(EnvError, match="vector must be 'auto' or one of"):
         make_vec_env("CartPole-v1", 2, vector="threads")
     with pytest.raises(ConfigError, match=r"train\.vector"):
         resolve_config("CartPole-v1", None, overrides=['train.vector="threads"'])

@@ -20,6 +20,22 @@ VECTOR_BACKENDS = ("sync", "async", "envpool")
 """How ``make_vec_env`` runs its envs: in this process, one worker process each, or in
 EnvPool's C++ thread pool (the ``envpool`` extra, for the ids it knows)."""
 
+ASYNC_ATARI_FROM = 8
+"""``auto`` runs ALE ids in worker processes from this many envs on (the vector benchmark:
+Pong x 8 async 1.13x sync on 2 cores; at x 2 and x 4 the two were within noise)."""
+
+
+def default_vector(env_id: str, num_envs: int) -> str:
+    """The backend ``vector="auto"`` picks: the faster of ``sync`` and ``async`` in the vector
+    benchmark (``benchmarks/results/quick-vector.md``). ``async`` for Atari (``ALE/...``)
+    with ``ASYNC_ATARI_FROM`` envs or more; ``sync`` everywhere else (CartPole: async 4-9x
+    slower, a pipe round trip per env step; the picking arm x 2-8 on 2 cores: sync as fast
+    or faster). ``envpool`` is never picked: its ids and preprocessing are its own and its
+    runs do not resume exactly."""
+    if env_id.startswith("ALE/") and num_envs >= ASYNC_ATARI_FROM:
+        return "async"
+    return "sync"
+
 
 def _make_one(env_id: str, **kwargs: Any) -> gym.Env:
     from dqnlib.wrappers.pipeline import make_pixel_env, pixel_extra
@@ -90,9 +106,12 @@ def make_vec_env(
     process cannot use its parent's rendering context, and spawn is the same on every OS;
     each worker imports ``imports`` first, the modules given with ``--import``), and
     ``"envpool"`` in EnvPool's thread pool (``EnvPoolVectorEnv``: its own ids only, e.g.
-    ``Pong-v5`` with EnvPool's Atari preprocessing; no exact resume)."""
+    ``Pong-v5`` with EnvPool's Atari preprocessing; no exact resume); ``"auto"``: the one
+    ``default_vector`` picks for the env."""
+    if vector == "auto":
+        vector = default_vector(env_id, num_envs)
     if vector not in VECTOR_BACKENDS:
-        raise EnvError(f"vector must be one of {VECTOR_BACKENDS}, got {vector!r}")
+        raise EnvError(f"vector must be 'auto' or one of {VECTOR_BACKENDS}, got {vector!r}")
     if vector == "envpool":
         return _envpool(env_id, num_envs, **kwargs)
     info_mask = _probe(env_id, **kwargs)  # fails early, with a clear message, on a bad id
@@ -107,7 +126,9 @@ def make_vec_env(
             raise EnvError(
                 f"an async worker could not make {env_id!r} ({err}; its own error is printed "
                 "above): a spawned worker imports only the modules named in --import "
-                "(config.imports), so register the env in one of those"
+                "(config.imports), so register the env in one of those, and it runs the main "
+                "script again, so a script must start training under "
+                "'if __name__ == \"__main__\":'"
             ) from None
     factory = functools.partial(make_env, env_id, info_mask=info_mask, **kwargs)
     return gym.vector.SyncVectorEnv(
