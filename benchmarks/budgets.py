@@ -24,6 +24,7 @@ class Budget:
     vector_envs: tuple[int, ...] = (8, 32)
     atari_envs: int = 8
     pick_envs: int = 2
+    acting_calls: int = 5_000
 
 
 SUITES: dict[str, Budget] = {
@@ -64,5 +65,6 @@ SUITES: dict[str, Budget] = {
         vector_envs=(2,),
         atari_envs=0,
         pick_envs=0,
+        acting_calls=50,
     ),
 }

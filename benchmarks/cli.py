@@ -7,7 +7,7 @@ import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from benchmarks import replay_throughput, solve, update_throughput, vector_envs
+from benchmarks import acting, replay_throughput, solve, update_throughput, vector_envs
 from benchmarks.budgets import SUITES, Budget
 from benchmarks.harness import Comparison, run_comparison
 
@@ -17,6 +17,7 @@ GROUPS: dict[str, Callable[[Budget], list[Comparison]]] = {
     "update": update_throughput.comparisons,
     "solve": solve.comparisons,
     "vector": vector_envs.comparisons,
+    "acting": acting.comparisons,
 }
 
 
@@ -74,7 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--only",
         nargs="+",
         metavar="NAME",
-        help="comparison names or groups (replay, update, solve, vector)",
+        help="comparison names or groups (replay, update, solve, vector, acting)",
     )
     run_parser.add_argument("--out", type=Path, default=RESULTS, help="results folder")
     run_parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")

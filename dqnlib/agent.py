@@ -14,6 +14,7 @@ from torch import nn
 from dqnlib.exploration import Exploration, QValues, masked_greedy
 from dqnlib.losses import LossFn
 from dqnlib.networks.noisy import noisy_layers
+from dqnlib.networks.numpy_forward import ActingForward
 from dqnlib.replay import Batch, Replay
 from dqnlib.spaces import MASK_KEY, as_tensors, mask_of
 from dqnlib.target_update import HardUpdate, TargetUpdater
@@ -85,6 +86,11 @@ class DQNAgent:
     takes batches from anywhere. ``learns=False`` makes an actor: no optimizer, target or
     rule; it acts, saves and loads its network.
 
+    Acting and ``predict`` compute small MLP Q-networks on the CPU in numpy, on views of the
+    live parameters (``dqnlib.networks.numpy_forward``: a few times faster than a torch forward
+    at a few envs, the same actions), and every other network through torch;
+    ``numpy_acting=False`` keeps them all on torch.
+
     Noisy layers (``dqnlib.networks.noisy_layers``: any module with ``resample_noise``) get a
     new sample before every acting step in train mode (one sample shared by all the envs of
     that step) and before every update, the target network's independently of the online's.
@@ -106,6 +112,7 @@ class DQNAgent:
         grad_clip_norm: float | None = None,
         device: str | torch.device = "cpu",
         learns: bool = True,
+        numpy_acting: bool = True,
     ) -> None:
         counts = [n_actions] if isinstance(n_actions, (int, np.integer)) else list(n_actions)
         if not counts or min(counts) < 1:
@@ -118,6 +125,7 @@ class DQNAgent:
             raise ValueError("give update_rule, or target_rule/loss_fn for a TDRule, not both")
         self.device = torch.device(device)
         self.q_network = q_network.to(self.device)
+        self._forward = ActingForward(self.device, numpy=numpy_acting)
         self._noisy = noisy_layers(self.q_network)
         self._noisy_target: list[nn.Module] = []
         self.n_actions: int | tuple[int, ...] = (
@@ -157,8 +165,7 @@ class DQNAgent:
             self.q_network.train(training)
         if training and self._noisy:
             _resample(self._noisy)
-        with torch.no_grad():
-            return self.q_network(as_tensors(obs, self.device))
+        return self._forward(self.q_network, obs)
 
     def act(self, obs: Any, step: int, random_env_mask: np.ndarray | None = None) -> np.ndarray:
         """Actions for a batch of observations ``[num_envs, ...]``, with exploration (the
@@ -176,6 +183,15 @@ class DQNAgent:
         else:
             q_values = QValues(compute, n_envs, self.n_actions, mask=mask)
         return self.exploration.select(q_values, step, random_env_mask)
+
+    @property
+    def numpy_acting(self) -> bool:
+        """Whether acting and ``predict`` may compute the network in numpy (see the class)."""
+        return self._forward.numpy
+
+    @numpy_acting.setter
+    def numpy_acting(self, value: bool) -> None:
+        self._forward.numpy = bool(value) and self.device.type == "cpu"
 
     def predict(self, obs: Any) -> np.ndarray:
         """Greedy actions for a batch of observations, the network in eval mode (no dropout,

@@ -8,20 +8,22 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from dqnlib.spaces import action_offset, as_tensors, mask_of, observation_layout
+from dqnlib.networks.numpy_forward import ActingForward
+from dqnlib.spaces import action_offset, mask_of, observation_layout
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
 def greedy_policy(network: torch.nn.Module) -> Policy:
-    """The greedy policy of a Q-network (put in eval mode), honouring ``action_mask`` entries."""
+    """The greedy policy of a Q-network (put in eval mode), honouring ``action_mask`` entries;
+    small MLPs run in numpy (``dqnlib.networks.numpy_forward``), as the agent acts."""
     from dqnlib.exploration import masked_greedy
 
     network.eval()
+    forward = ActingForward(next(network.parameters()).device)
 
     def policy(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            return masked_greedy(network(as_tensors(obs)), mask_of(obs))
+        return masked_greedy(forward(network, obs), mask_of(obs))
 
     return policy
 

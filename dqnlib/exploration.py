@@ -24,6 +24,8 @@ def greedy(q_values: torch.Tensor) -> np.ndarray:
     """argmax over the last dim, as an int64 numpy array: [n_envs], or [n_envs, branches]
     for branching Q-values ``[n_envs, branches, n_actions]``."""
     _check_q_shape(q_values)
+    if q_values.is_cpu and q_values.dtype != torch.bfloat16:  # numpy's argmax: less overhead
+        return q_values.detach().numpy().argmax(axis=-1)
     return q_values.argmax(dim=-1).cpu().numpy()
 
 
@@ -45,6 +47,11 @@ def masked_greedy(q_values: torch.Tensor, mask: np.ndarray | None) -> np.ndarray
     """``greedy`` among each row's allowed actions (a row with none allowed: among all)."""
     if mask is None:
         return greedy(q_values)
+    if q_values.is_cpu and q_values.dtype != torch.bfloat16:
+        _check_q_shape(q_values)
+        mask = np.asarray(mask, dtype=bool)
+        allowed = mask | ~mask.any(axis=-1, keepdims=True)
+        return np.where(allowed, q_values.detach().numpy(), -np.inf).argmax(axis=-1)
     allowed = torch.as_tensor(mask, device=q_values.device)
     allowed = allowed | ~allowed.any(dim=-1, keepdim=True)
     return greedy(q_values.masked_fill(~allowed, float("-inf")))
@@ -71,7 +78,7 @@ def epsilon_greedy(
     (rng.random(n_envs), then rng.random((n_envs, branches))); `mask` is then [n_envs,
     branches, n_actions] (a branch's real sub-actions).
     """
-    if np.ndim(epsilon) == 0:
+    if isinstance(epsilon, (float, int)) or np.ndim(epsilon) == 0:
         if not 0.0 <= epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
     elif np.min(epsilon) < 0.0 or np.max(epsilon) > 1.0:
@@ -91,6 +98,8 @@ def epsilon_greedy(
     else:
         coin, uniform = rng.random((2, n_envs))
         explore = coin < epsilon
+    if not explore.any():  # each numpy call on a few envs costs microseconds: skip the unused
+        return masked_greedy(q_values() if callable(q_values) else q_values, mask)
     randoms = random_actions(uniform, n_actions, mask)
     if explore.all():
         return randoms

@@ -1,0 +1,310 @@
+"""A fast acting path: the Q-values of small MLP Q-networks computed with numpy on the CPU.
+
+A torch forward of a small MLP at batch 1 is mostly per-op dispatch (about 100 us for the
+CartPole 4-256-256-2 network on this project's machine); the same arithmetic in numpy costs
+a fraction of that. ``NumpyForward.of(network)`` returns a numpy evaluator for the networks it
+knows and None for every other (CNNs, noisy layers, IQN, dict observations, custom modules,
+GPU or non-float32 parameters, modules with hooks), which then stay on torch.
+
+The arrays it multiplies are views of the live parameters (``tensor.detach().numpy()`` shares
+memory), so optimizer steps and ``load_state_dict``, which write in place, are seen without a
+copy or a sync. A parameter replaced by a new tensor (``network.to(...)``, assignment) moves
+its data pointer: ``NumpyForward.current()`` notices (it reads the first weight's pointer:
+``_apply`` converts every tensor at once), and the caller builds a new one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from dqnlib.networks.distributional import ActionOutputs, CategoricalHead, QuantileHead
+from dqnlib.networks.heads import DuelingHead, QHead
+from dqnlib.networks.q_network import QNetwork
+from dqnlib.networks.torsos import MLPTorso
+from dqnlib.spaces import as_tensors
+
+Op = Callable[[np.ndarray], np.ndarray]
+
+
+def _view(tensor: torch.Tensor) -> np.ndarray:
+    return tensor.detach().numpy()
+
+
+def _linear(layer: nn.Module, tensors: list[torch.Tensor]) -> Op:
+    if type(layer) is not nn.Linear:
+        raise _UnsupportedError(layer)
+    tensors.append(layer.weight)
+    weight_t = _view(layer.weight).T
+    if layer.bias is None:
+        return lambda x: x @ weight_t
+    tensors.append(layer.bias)
+    bias = _view(layer.bias)
+
+    def linear(x: np.ndarray) -> np.ndarray:
+        out = x @ weight_t
+        out += bias
+        return out
+
+    return linear
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+def _activation(layer: nn.Module) -> Op:
+    kind = type(layer)
+    if kind is nn.ReLU:
+        return lambda x: np.maximum(x, 0.0, out=x)
+    if kind is nn.Tanh:
+        return lambda x: np.tanh(x, out=x)
+    if kind is nn.Sigmoid:
+        return _sigmoid
+    if kind is nn.SiLU:
+        return lambda x: x * _sigmoid(x)
+    if kind is nn.LeakyReLU:
+        slope = np.float32(layer.negative_slope)
+        return lambda x: np.where(x > 0, x, x * slope)
+    if kind is nn.ELU:
+        alpha = np.float32(layer.alpha)
+        return lambda x: np.where(x > 0, x, alpha * np.expm1(np.minimum(x, 0.0)))
+    raise _UnsupportedError(layer)
+
+
+def _layer_norm(layer: nn.LayerNorm, tensors: list[torch.Tensor]) -> Op:
+    if len(layer.normalized_shape) != 1:
+        raise _UnsupportedError(layer)
+    eps = np.float32(layer.eps)
+    scale = shift = None
+    if layer.weight is not None:
+        tensors.append(layer.weight)
+        scale = _view(layer.weight)
+    if layer.bias is not None:
+        tensors.append(layer.bias)
+        shift = _view(layer.bias)
+
+    def norm(x: np.ndarray) -> np.ndarray:
+        centred = x - x.mean(axis=-1, keepdims=True)
+        out = centred / np.sqrt((centred * centred).mean(axis=-1, keepdims=True) + eps)
+        if scale is not None:
+            out *= scale
+        if shift is not None:
+            out += shift
+        return out
+
+    return norm
+
+
+def _layer(layer: nn.Module, tensors: list[torch.Tensor]) -> Op:
+    if type(layer) is nn.Linear:
+        return _linear(layer, tensors)
+    if type(layer) is nn.LayerNorm:
+        return _layer_norm(layer, tensors)
+    return _activation(layer)
+
+
+def _chain(ops: list[Op]) -> Op:
+    def run(x: np.ndarray) -> np.ndarray:
+        for op in ops:
+            x = op(x)
+        return x
+
+    return run
+
+
+def _stream(module: nn.Module, tensors: list[torch.Tensor]) -> Op:
+    if type(module) is nn.Sequential:
+        return _chain([_layer(layer, tensors) for layer in module])
+    return _linear(module, tensors)
+
+
+def _torso(torso: MLPTorso, tensors: list[torch.Tensor]) -> Op:
+    ops = [_layer(layer, tensors) for layer in torso.layers]
+    scale = None
+    if torso.input_scale is not None:
+        tensors.append(torso.input_scale)
+        scale = _view(torso.input_scale)
+
+    def run(obs: np.ndarray) -> np.ndarray:
+        x = obs.reshape(len(obs), -1)
+        if x.dtype == np.uint8:
+            x = x.astype(np.float32) / np.float32(255.0)
+        elif x.dtype != np.float32:
+            x = x.astype(np.float32)
+        if scale is not None:
+            x = x * scale
+        for op in ops:
+            x = op(x)
+        return x
+
+    return run
+
+
+def _baseline(advantage: np.ndarray, aggregator: str, axis: int) -> np.ndarray:
+    if aggregator == "mean":
+        return advantage.mean(axis=axis, keepdims=True)
+    return advantage.max(axis=axis, keepdims=True)
+
+
+def _dueling(head: DuelingHead, tensors: list[torch.Tensor]) -> Op:
+    aggregator = head.aggregator
+    if head.hidden is None:
+        linear = _linear(head.linear, tensors)
+        if aggregator == "mean":
+            combine = _view(head.combine)
+            return lambda x: linear(x) @ combine
+
+        def shared(x: np.ndarray) -> np.ndarray:
+            out = linear(x)
+            value, advantage = out[:, :1], out[:, 1:]
+            return value + (advantage - _baseline(advantage, aggregator, 1))
+
+        return shared
+    value_stream = _stream(head.value, tensors)
+    advantage_stream = _stream(head.advantage, tensors)
+
+    def streams(x: np.ndarray) -> np.ndarray:
+        value, advantage = value_stream(x), advantage_stream(x)
+        return value + (advantage - _baseline(advantage, aggregator, 1))
+
+    return streams
+
+
+def _outputs(outputs: ActionOutputs, tensors: list[torch.Tensor]) -> Op:
+    linear = _linear(outputs.linear, tensors)
+    rows = outputs.n_actions + outputs.dueling
+    dueling, aggregator = outputs.dueling, outputs.aggregator
+
+    def run(x: np.ndarray) -> np.ndarray:
+        out = linear(x).reshape(len(x), rows, outputs.n_outputs)
+        if not dueling:
+            return out
+        value, advantage = out[:, :1], out[:, 1:]
+        return value + advantage - _baseline(advantage, aggregator, -2)
+
+    return run
+
+
+def _categorical(head: CategoricalHead, tensors: list[torch.Tensor]) -> Op:
+    logits_of = _outputs(head.outputs, tensors)
+    tensors.append(head.support)
+    support = _view(head.support)
+
+    def run(x: np.ndarray) -> np.ndarray:
+        logits = logits_of(x)
+        weights = np.exp(logits - logits.max(axis=-1, keepdims=True))
+        return (weights * support).sum(-1) / weights.sum(-1)
+
+    return run
+
+
+def _head(head: nn.Module, tensors: list[torch.Tensor]) -> Op:
+    kind = type(head)
+    if kind is QHead:
+        return _linear(head.linear, tensors)
+    if kind is DuelingHead:
+        return _dueling(head, tensors)
+    if kind is CategoricalHead:
+        return _categorical(head, tensors)
+    if kind is QuantileHead:
+        values = _outputs(head.outputs, tensors)
+        return lambda x: values(x).mean(-1)
+    raise _UnsupportedError(head)
+
+
+class _UnsupportedError(Exception):
+    """A module the numpy forward has no rule for."""
+
+
+def _has_hooks(network: nn.Module) -> bool:
+    hooks = torch.nn.modules.module
+    if hooks._global_forward_hooks or hooks._global_forward_pre_hooks:
+        return True
+    return any(m._forward_hooks or m._forward_pre_hooks for m in network.modules())
+
+
+class NumpyForward:
+    """``network(obs)`` in numpy for a ``QNetwork`` of an ``MLPTorso`` (``nn.Linear`` layers,
+    ReLU/Tanh/Sigmoid/SiLU/LeakyReLU/ELU activations, optional LayerNorm) and a ``QHead``,
+    ``DuelingHead``, ``CategoricalHead`` or ``QuantileHead`` (expected Q-values, as their
+    ``forward``), with float32 parameters on the CPU. Call it with an observation array
+    ``[batch, ...]``; it returns float32 Q-values ``[batch, n_actions]``."""
+
+    def __init__(self, network: QNetwork) -> None:
+        tensors: list[torch.Tensor] = []
+        torso, head = _torso(network.torso, tensors), _head(network.head, tensors)
+        self.network = network
+        self._first = tensors[0]
+        self._pointer = self._first.data_ptr()
+        self._run = lambda obs: head(torso(obs))
+
+    @classmethod
+    def of(cls, network: nn.Module) -> NumpyForward | None:
+        """The numpy evaluator of ``network``, or None where it has no rule for a part."""
+        if type(network) is not QNetwork or type(network.torso) is not MLPTorso:
+            return None
+        tensors = [*network.parameters(), *network.buffers()]
+        if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in tensors):
+            return None
+        if _has_hooks(network):
+            return None
+        try:
+            return cls(network)
+        except _UnsupportedError:
+            return None
+
+    def current(self) -> bool:
+        """Whether the views still look at the network's parameters: False once its tensors
+        were converted or moved (``.to()``, ``.double()``), which replaces them all."""
+        return self._first.data_ptr() == self._pointer
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self._run(obs)
+
+
+NUMPY_MAX_BATCH = 64
+"""The largest batch ``ActingForward`` computes in numpy: on the CartPole 4-256-256-2 network
+numpy was faster than torch up to 64 rows (3-4x at 1 row, 1.2-1.6x at 8 to 64) and even
+at 128 (``benchmarks/acting.py``)."""
+
+
+class ActingForward:
+    """``network(obs)`` without gradients, for acting and evaluation: in numpy
+    (``NumpyForward``) where it has a rule for the network and ``obs`` is a plain array of at
+    most ``NUMPY_MAX_BATCH`` rows, through torch on ``device`` otherwise (``numpy=False``:
+    always). Returns a tensor either way (numpy's result shares its memory)."""
+
+    def __init__(self, device: torch.device | str = "cpu", numpy: bool = True) -> None:
+        self.device = torch.device(device)
+        self.numpy = numpy and self.device.type == "cpu"
+        self._fast: NumpyForward | None = None
+        self._unsupported: nn.Module | None = None
+
+    def _numpy_forward(self, network: nn.Module) -> NumpyForward | None:
+        fast = self._fast
+        if fast is not None and fast.network is network and fast.current():
+            return fast
+        if network is self._unsupported:
+            return None
+        self._fast = NumpyForward.of(network)
+        self._unsupported = network if self._fast is None else None
+        return self._fast
+
+    def __call__(self, network: nn.Module, obs: Any) -> torch.Tensor:
+        if (
+            self.numpy
+            and type(obs) is np.ndarray
+            and obs.dtype.names is None
+            and obs.ndim >= 2
+            and len(obs) <= NUMPY_MAX_BATCH
+        ):
+            fast = self._numpy_forward(network)
+            if fast is not None:
+                return torch.from_numpy(fast(obs))
+        with torch.no_grad():
+            return network(as_tensors(obs, self.device))
