@@ -327,6 +327,7 @@ def default_callbacks(config: Config) -> list[Callback]:
                 config.eval.every_steps,
                 config.eval.episodes,
                 seed=config.seed + 1_000_000,
+                frozen_backoff=config.eval.frozen_backoff,
             )
         )
     es = config.early_stop

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -94,7 +95,15 @@ def crossed(previous_step: int, step: int, every: int) -> bool:
 
 
 class EvalCallback(Callback):
-    """Greedy evaluation every ``every_steps`` env steps on a separate environment."""
+    """Greedy evaluation every ``every_steps`` env steps on a separate environment.
+
+    While learning is frozen (``trainer.state.learning`` False: the policy cannot change),
+    each interval is ``frozen_backoff`` times the one before (1.0: every ``every_steps`` all
+    along), so a frozen policy is still checked on new episodes without spending most of the
+    run on it; the interval returns to ``every_steps`` if learning resumes. Evaluations fall
+    on multiples of ``every_steps``. Each evaluation plays new episodes (seed + 10,000 x its
+    index).
+    """
 
     def __init__(
         self,
@@ -102,23 +111,41 @@ class EvalCallback(Callback):
         every_steps: int,
         episodes: int = 10,
         seed: int = 0,
+        frozen_backoff: float = 1.0,
     ) -> None:
         if every_steps < 1:
             raise ValueError(f"every_steps must be >= 1, got {every_steps}")
         if episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {episodes}")
+        if not frozen_backoff >= 1.0:
+            raise ValueError(f"frozen_backoff must be >= 1, got {frozen_backoff}")
         self.env = make_env()
         self.every_steps = every_steps
         self.episodes = episodes
         self.seed = seed
+        self.frozen_backoff = frozen_backoff
         self.history: list[EvalResult] = []
         self._last_step = 0
+        self._interval = float(every_steps)
+        self._next_due: int | None = None  # None: the next multiple of every_steps
 
     def on_step(self, trainer: Trainer) -> None:
         step = trainer.state.step
-        if crossed(self._last_step, step, self.every_steps):
-            self.run(trainer)
+        due = (
+            crossed(self._last_step, step, self.every_steps)
+            if self._next_due is None
+            else step >= self._next_due
+        )
         self._last_step = step
+        if not due:
+            return
+        self.run(trainer)
+        if trainer.state.learning:
+            self._interval, self._next_due = float(self.every_steps), None
+            return
+        self._interval *= self.frozen_backoff
+        wait = math.ceil(self._interval / self.every_steps) * self.every_steps
+        self._next_due = (step // self.every_steps) * self.every_steps + wait
 
     def run(self, trainer: Trainer) -> EvalResult:
         """Evaluate now, log the result and tell every callback."""
@@ -137,11 +164,16 @@ class EvalCallback(Callback):
         return {
             "last_step": self._last_step,
             "history": [[r.step, list(r.returns), r.seconds] for r in self.history],
+            "interval": self._interval,
+            "next_due": self._next_due,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self._last_step = int(state["last_step"])
         self.history = [EvalResult(int(s), tuple(r), float(t)) for s, r, t in state["history"]]
+        self._interval = float(state.get("interval", self.every_steps))  # 0.2.0: no back-off
+        next_due = state.get("next_due")
+        self._next_due = None if next_due is None else int(next_due)
 
 
 @dataclass
@@ -198,6 +230,19 @@ class EarlyStopping(Callback):
                 trainer.state.stop = True
             else:
                 trainer.state.learning = False
+            trainer.record_event("early_stop", action=self.action, score=score,
+                                 threshold=self.threshold)  # fmt: skip
+
+    def summary(self) -> str | None:
+        """One line for the end of a run: when the threshold was reached and what followed."""
+        if self.triggered_at is None:
+            return None
+        what = "training stopped" if self.action == "stop" else "learning frozen from there"
+        times = "" if self.times_in_a_row == 1 else f" {self.times_in_a_row} times in a row"
+        return (
+            f"solved at env step {self.triggered_at} ({self.source} score >= {self.threshold:g}"
+            f"{times}): {what}"
+        )
 
     def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None:
         if self.source == "train" and not episode.random:

@@ -139,6 +139,7 @@ def _start(
 
 
 def _train(trainer: Trainer, run_dir: Path) -> int:
+    from dqnlib.callbacks import EarlyStopping
     from dqnlib.model_io import save_model
     from dqnlib.plotting import plot_runs
 
@@ -152,6 +153,10 @@ def _train(trainer: Trainer, run_dir: Path) -> int:
         f"done: {state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} "
         f"updates in {state.train_seconds:.1f} s (+{state.eval_seconds:.1f} s evaluating)"
     )
+    for callback in trainer.callbacks:
+        line = callback.summary() if isinstance(callback, EarlyStopping) else None
+        if line:
+            print(line)
     if state.stop_reason:
         print(f"stopped early: {state.stop_reason}")
     for name in ("episodes", "updates", "eval", "events"):

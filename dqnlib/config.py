@@ -250,10 +250,16 @@ class EvalConfig:
     """Env steps between evaluations; 0 disables evaluation."""
     episodes: int = 10
     """Episodes per evaluation."""
+    frozen_backoff: float = 2.0
+    """While learning is frozen (``early_stop.action="freeze"``), each interval between
+    evaluations is this many times the one before: the policy cannot change, so it is
+    checked on new episodes less and less often (1.0: every ``every_steps`` all along)."""
 
     def validate(self, prefix: str = "eval") -> None:
         check(self.every_steps >= 0, f"{prefix}.every_steps", ">= 0", self.every_steps)
         check(self.episodes >= 1, f"{prefix}.episodes", ">= 1", self.episodes)
+        check(self.frozen_backoff >= 1, f"{prefix}.frozen_backoff", ">= 1",
+              self.frozen_backoff)  # fmt: skip
 
 
 @dataclass
