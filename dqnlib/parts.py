@@ -30,9 +30,10 @@ def _loss(fn: LossFn, **args: Any) -> LossFn:
     return functools.partial(fn, **args) if args else fn
 
 
-def td_rule(target: str = "double", loss: str = "huber") -> TDRule:
-    """The TD rule with a registered target rule and loss (each a name)."""
-    return TDRule(build("target", target, {}), build("loss", loss, {}))
+def td_rule(target: str = "double", loss: str = "huber", fuse_online: bool = False) -> TDRule:
+    """The TD rule with a registered target rule and loss (each a name); ``fuse_online``: one
+    online forward over obs and next_obs together (``TDRule``)."""
+    return TDRule(build("target", target, {}), build("loss", loss, {}), fuse_online)
 
 
 def munchausen_rule(

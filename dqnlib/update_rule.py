@@ -127,24 +127,47 @@ class TDRule:
     target rule runs per branch and the target is their mean, y = r + discount * (1/D)
     sum_d Q'_d(s', a'_d) (a'_d chosen by the rule: the online argmax for Double); the loss is
     the mean over branches of loss(Q_d(s, a_d), y), the priority the mean |TD error|.
+
+    ``fuse_online``: a rule that needs the online network on ``next_obs`` too (Double DQN)
+    runs it once on ``obs`` and ``next_obs`` stacked, instead of twice; the loss and the
+    gradients equal the unfused ones within float rounding. One call fewer, but the backward
+    pass then runs over both halves: measured slower on the CartPole 4-256-256 network (the
+    matmuls dominate) and 3 % faster on a 4-64-64 one, so it is off by default. A network
+    whose output depends on the whole batch (BatchNorm) sees both halves together.
     """
 
     uses_target = True
 
-    def __init__(self, target: TargetRule | None = None, loss: LossFn = huber_loss) -> None:
+    def __init__(
+        self,
+        target: TargetRule | None = None,
+        loss: LossFn = huber_loss,
+        fuse_online: bool = False,
+    ) -> None:
         self.target = target or DoubleDQNTarget()
         self.loss = loss
+        self.fuse_online = bool(fuse_online)
         if not callable(self.target) or not callable(self.loss):
             raise TypeError("target and loss must be callable")
 
-    def bootstrap(self, online: nn.Module, target: nn.Module, batch: TensorBatch) -> torch.Tensor:
-        """The detached TD target of every row."""
+    def bootstrap(
+        self,
+        online: nn.Module,
+        target: nn.Module,
+        batch: TensorBatch,
+        q_next_online: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The detached TD target of every row (``q_next_online``: the online network's
+        Q-values of ``next_obs`` when the caller has them already)."""
         with torch.no_grad():
             mask = batch.next_action_mask
             q_next_target = masked(target(batch.next_obs), mask)
-            q_next_online = None
             if self.target.needs_online_next:
-                q_next_online = masked(online(batch.next_obs), mask)
+                if q_next_online is None:
+                    q_next_online = online(batch.next_obs)
+                q_next_online = masked(q_next_online, mask)
+            else:
+                q_next_online = None
             if q_next_target.dim() == 3:
                 return self._branch_mean_target(batch, q_next_target, q_next_online)
             return self.target(batch.reward, batch.discount, q_next_target, q_next_online)
@@ -170,8 +193,14 @@ class TDRule:
     ) -> RuleOutput:
         if target is None:
             raise ValueError("TDRule needs a target network (uses_target is True)")
-        y = self.bootstrap(online, target, batch)
-        q_all = online(batch.obs)
+        if self.fuse_online and self.target.needs_online_next:
+            rows = len(batch)
+            both = online(_stacked(batch.obs, batch.next_obs))
+            q_all = both[:rows]
+            y = self.bootstrap(online, target, batch, both[rows:].detach())
+        else:
+            y = self.bootstrap(online, target, batch)
+            q_all = online(batch.obs)
         if q_all.dim() == 3:
             return self._branch_loss(q_all, y, batch, with_stats)
         loss, td_error = self.loss(taken(q_all, batch.action), y, batch.weights)
@@ -203,4 +232,12 @@ class TDRule:
             return (y - q_taken).abs()
 
     def __repr__(self) -> str:
-        return f"TDRule(target={self.target!r}, loss={self.loss!r})"
+        fused = ", fuse_online=True" if self.fuse_online else ""
+        return f"TDRule(target={self.target!r}, loss={self.loss!r}{fused})"
+
+
+def _stacked(obs: Observation, next_obs: Observation) -> Observation:
+    """``obs`` then ``next_obs`` along the batch dim (entry by entry for dict observations)."""
+    if isinstance(obs, Mapping):
+        return {name: torch.cat([obs[name], next_obs[name]]) for name in obs}
+    return torch.cat([obs, next_obs])
