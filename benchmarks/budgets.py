@@ -25,6 +25,7 @@ class Budget:
     atari_envs: int = 8
     pick_envs: int = 2
     acting_calls: int = 5_000
+    compile_update: bool = True  # the torch.compile floor (tens of seconds to compile)
 
 
 SUITES: dict[str, Budget] = {
@@ -66,5 +67,6 @@ SUITES: dict[str, Budget] = {
         atari_envs=0,
         pick_envs=0,
         acting_calls=50,
+        compile_update=False,
     ),
 }

@@ -55,19 +55,27 @@ def _flushing(flush: bool, trial: Trial) -> Trial:
     return run
 
 
-def floor_step(online: Any, target: Any, optimizer: Any, batch: tuple) -> Callable[[], None]:
+def floor_step(
+    online: Any, target: Any, optimizer: Any, batch: tuple, compiled: bool = False
+) -> Callable[[], None]:
     """One plain-torch DQN update on a ready batch (obs, action [B, 1], reward, discount,
-    next_obs): target forward, online forward, Huber loss, backward, clip at 10, Adam."""
+    next_obs): target forward, online forward, Huber loss, backward, clip at 10, Adam
+    (``compiled``: the loss through ``torch.compile``)."""
     import torch
     import torch.nn.functional as F
 
     obs, action, reward, discount, next_obs = batch
 
-    def step() -> None:
+    def td_loss() -> Any:
         with torch.no_grad():
             y = reward + discount * target(next_obs).max(dim=1).values
         q = online(obs).gather(1, action).squeeze(1)
-        loss = F.smooth_l1_loss(q, y)
+        return F.smooth_l1_loss(q, y)
+
+    loss_of = torch.compile(td_loss) if compiled else td_loss
+
+    def step() -> None:
+        loss = loss_of()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(online.parameters(), MAX_GRAD_NORM)
@@ -76,12 +84,17 @@ def floor_step(online: Any, target: Any, optimizer: Any, batch: tuple) -> Callab
     return step
 
 
-def torch_floor(updates: int, fused: bool, flush: bool) -> Callable[[], Trial]:
-    """The floor: the same computation with no replay, no bookkeeping."""
+def torch_floor(
+    updates: int, fused: bool, flush: bool, compiled: bool = False
+) -> Callable[[], Trial]:
+    """The floor: the same computation with no replay, no bookkeeping. ``compiled``: the
+    loss (both forwards, the Huber loss, and through AOTAutograd its backward) under
+    ``torch.compile`` (inductor, default mode), compiled in the untimed setup."""
 
     def setup() -> Trial:
         import torch
 
+        torch.set_flush_denormal(flush)  # the compile's warm-up steps run in the trial's mode
         online = _mlp()
         target = copy.deepcopy(online).requires_grad_(False)
         optimizer = torch.optim.Adam(online.parameters(), lr=LEARNING_RATE, fused=fused)
@@ -91,7 +104,12 @@ def torch_floor(updates: int, fused: bool, flush: bool) -> Callable[[], Trial]:
         reward = torch.from_numpy(data.reward)
         discount = torch.from_numpy(0.99 * (1 - data.terminated.astype(np.float32)))
 
-        step = floor_step(online, target, optimizer, (obs, action, reward, discount, next_obs))
+        batch = (obs, action, reward, discount, next_obs)
+        step = floor_step(online, target, optimizer, batch, compiled)
+        if compiled:
+            for _ in range(3):
+                step()  # compiles (tens of seconds on 2 cores), untimed
+        torch.set_flush_denormal(False)
 
         def trial(_: int) -> Measurement:
             def body() -> None:
@@ -144,8 +162,15 @@ def sb3_train(updates: int, flush: bool) -> Callable[[], Trial]:
     return setup
 
 
-def dqnlib_update(updates: int, flush: bool) -> Callable[[], Trial]:
-    """dqnlib ``DQNAgent.update()``: sample 64 from a uniform replay, DQN target, Huber, Adam."""
+def dqnlib_update(
+    updates: int,
+    flush: bool,
+    double: bool = False,
+    fuse_online: bool = False,
+    hidden: tuple[int, ...] = HIDDEN,
+) -> Callable[[], Trial]:
+    """dqnlib ``DQNAgent.update()``: sample 64 from a uniform replay, DQN target (``double``:
+    Double DQN's, ``fuse_online``: its two online forwards as one), Huber, Adam."""
 
     def setup() -> Trial:
         require("dqnlib.agent")
@@ -156,11 +181,13 @@ def dqnlib_update(updates: int, flush: bool) -> Callable[[], Trial]:
         from dqnlib.agent import DQNAgent
         from dqnlib.networks import build_q_network
         from dqnlib.target_update import HardUpdate
-        from dqnlib.targets import DQNTarget
+        from dqnlib.targets import DoubleDQNTarget, DQNTarget
+        from dqnlib.update_rule import TDRule
 
         torch.manual_seed(0)
         space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
-        network = build_q_network(space, 2, hidden_sizes=HIDDEN)
+        network = build_q_network(space, 2, hidden_sizes=hidden)
+        rule = TDRule(DoubleDQNTarget() if double else DQNTarget(), fuse_online=fuse_online)
         replay = make_buffer(100_000)
         fill_bulk(replay, make_transitions(FILL))
         agent = DQNAgent(
@@ -168,7 +195,7 @@ def dqnlib_update(updates: int, flush: bool) -> Callable[[], Trial]:
             2,
             replay,
             optimizer=torch.optim.Adam(network.parameters(), lr=LEARNING_RATE, fused=True),
-            target_rule=DQNTarget(),
+            update_rule=rule,
             target_updater=HardUpdate(1_000),
             batch_size=BATCH_SIZE,
             grad_clip_norm=MAX_GRAD_NORM,
@@ -205,7 +232,26 @@ def comparisons(budget: Budget) -> list[Comparison]:
                 Contender("torch-floor-fused-adam-flush", torch_floor(n, fused=True, flush=True)),
                 Contender("torch-floor-fused-adam", torch_floor(n, fused=True, flush=False)),
                 Contender("torch-floor", torch_floor(n, fused=False, flush=False)),
+                *(
+                    [Contender("torch-floor-compiled", torch_floor(n, True, True, compiled=True))]
+                    if budget.compile_update
+                    else []
+                ),
             ],
             reference="dqnlib",
-        )
+        ),
+        Comparison(
+            "double_update",
+            "Gradient steps/s of dqnlib's Double DQN update (the default rule), its two online "
+            "forwards (obs, next_obs) run as two calls or fused into one (`TDRule(fuse_online="
+            "True)`), on the CartPole 4-256-256-2 MLP and a 4-64-64-2 one; batch 64, as above.",
+            {"updates_per_s": "gradient steps/s"},
+            [
+                Contender("double-256", dqnlib_update(n, True, double=True)),
+                Contender("double-fused-256", dqnlib_update(n, True, True, fuse_online=True)),
+                Contender("double-64", dqnlib_update(n, True, True, hidden=(64, 64))),
+                Contender("double-fused-64", dqnlib_update(n, True, True, True, hidden=(64, 64))),
+            ],
+            reference="double-256",
+        ),
     ]

@@ -16,7 +16,7 @@ from dqnlib.losses import LossFn
 from dqnlib.networks.noisy import noisy_layers
 from dqnlib.networks.numpy_forward import ActingForward
 from dqnlib.replay import Batch, Replay
-from dqnlib.spaces import MASK_KEY, as_tensors, mask_of
+from dqnlib.spaces import MASK_KEY, as_tensors, mask_of, to_tensor
 from dqnlib.target_update import HardUpdate, TargetUpdater
 from dqnlib.targets import TargetRule
 from dqnlib.update_rule import TDRule, TensorBatch, UpdateRule
@@ -221,11 +221,11 @@ class DQNAgent:
             action_mask, next_action_mask = obs[MASK_KEY].bool(), next_obs[MASK_KEY].bool()
         return TensorBatch(
             obs,
-            torch.as_tensor(batch.action, device=dev),
-            torch.as_tensor(batch.reward, device=dev),
-            torch.as_tensor(batch.discount, device=dev),
+            to_tensor(batch.action, dev),
+            to_tensor(batch.reward, dev),
+            to_tensor(batch.discount, dev),
             next_obs,
-            torch.as_tensor(batch.weights, device=dev) if weighted else None,
+            to_tensor(batch.weights, dev) if weighted else None,
             batch.indices,
             batch.partition,
             action_mask,
@@ -339,7 +339,7 @@ def _resample(layers: list[nn.Module]) -> None:
 
 
 def _optional(value: np.ndarray | None, device: torch.device) -> torch.Tensor | None:
-    return None if value is None else torch.as_tensor(value, device=device)
+    return None if value is None else to_tensor(value, device)
 
 
 def _check_optimizer(optimizer: torch.optim.Optimizer, trained: list[torch.Tensor]) -> None:

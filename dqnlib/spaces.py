@@ -190,11 +190,22 @@ def _check_mask_space(space: gym.Space) -> None:
         )
 
 
+def to_tensor(array: Any, device: torch.device | str = "cpu") -> torch.Tensor:
+    """``torch.as_tensor(array, device=device)``; a numpy array bound for the CPU goes through
+    ``torch.from_numpy`` (the same shared memory, a quarter of the call's cost)."""
+    if type(array) is np.ndarray and (device == "cpu" or getattr(device, "type", None) == "cpu"):
+        try:
+            return torch.from_numpy(array)
+        except (TypeError, ValueError):  # a dtype or layout from_numpy refuses
+            pass
+    return torch.as_tensor(array, device=device)
+
+
 def as_tensors(obs: Any, device: torch.device | str = "cpu") -> Observation:
     """An encoded batch (array or structured array), or a dict of per-entry arrays -> what the
     network takes: one tensor, or a dict of tensors by entry name."""
     if type(obs) is np.ndarray and obs.dtype.names is None:  # the common case, first
-        return torch.as_tensor(obs, device=device)
+        return to_tensor(obs, device)
     if isinstance(obs, Mapping):
         return {str(k): torch.as_tensor(np.asarray(v), device=device) for k, v in obs.items()}
     if isinstance(obs, np.ndarray) and obs.dtype.names is not None:
