@@ -2,6 +2,7 @@
 
     python -m benchmarks.baseline_commit [--commit 36f4641] [--rounds 9] [--updates 500]
                                          [--fill 10000] [--steps 3000] [--learning-starts 500]
+                                         [--train-presets dueling-ddqn ...]
                                          [--set KEY=VALUE ...] [--set-current KEY=VALUE ...]
 
 Two versions of a package named dqnlib cannot be imported in one process, so each contender
@@ -17,9 +18,10 @@ over the pipe and reads back the measurement the child timed, so rounds stay int
   1,000, uniform replay of 100k filled with ``--fill`` CartPole transitions), the setup of
   `update_throughput` built through the config, beside that comparison's
   ``torch-floor-fused-adam-flush`` floor (its own child, the working tree's code).
-- ``baseline_cartpole_env_steps``: env steps/s of ``trainer.run()`` with learning, preset
-  ``dueling-ddqn``, ``--steps`` steps with ``--learning-starts``, evaluation, early stopping and
-  checkpoints off; round r trains seed r in both versions.
+- ``baseline_cartpole_env_steps`` (``_PRESET`` for each further ``--train-presets``): env
+  steps/s of ``trainer.run()`` with learning, preset ``dueling-ddqn`` (or the one named),
+  ``--steps`` steps with ``--learning-starts``, evaluation, early stopping and checkpoints
+  off; round r trains seed r in both versions.
 
 Ratios use ``dqnlib`` (the working tree) as the reference. Results:
 benchmarks/results/baseline_commit-COMMIT*.
@@ -215,18 +217,31 @@ def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Compariso
         return [*args.set, *(args.set_current if name == "dqnlib" else [])]
 
     update: list[Contender] = []
-    train: list[Contender] = []
+    train: dict[str, list[Contender]] = {preset: [] for preset in args.train_presets}
     for name, tree in trees.items():
         prepare: dict[str, Any] = {"op": "prepare_update", "preset": UPDATE_PRESET}
         prepare["overrides"] = [*update_set, *extra(name)]
         trial = {"op": "update", "updates": args.updates}
         update.append(Contender(name, remote(pool, name, tree, prepare, trial)))
-        run_request: dict[str, Any] = {"op": "train", "preset": TRAIN_PRESET, "steps": args.steps}
-        run_request["overrides"] = [*train_set, *extra(name)]
-        train.append(Contender(name, remote(pool, name, tree, None, run_request)))
+        for preset, contenders in train.items():
+            run_request: dict[str, Any] = {"op": "train", "preset": preset, "steps": args.steps}
+            run_request["overrides"] = [*train_set, *extra(name)]
+            contenders.append(Contender(name, remote(pool, name, tree, None, run_request)))
     floor_prepare = {"op": "prepare_floor", "updates": args.updates}
     floor = remote(pool, FLOOR, REPO, floor_prepare, {"op": "floor"}, dqnlib=False)
     update.append(Contender(FLOOR, floor))
+    trains = [
+        Comparison(
+            "baseline_cartpole_env_steps" + ("" if i == 0 else f"_{preset}"),
+            f"CartPole-v1 env steps/s of `trainer.run()` with learning: preset {preset}, "
+            f"{args.steps} steps, learning from step {args.learning_starts}, eval, early stop "
+            "and checkpoints off; round r trains seed r in every contender.",
+            {"env_steps_per_s": "env steps/s"},
+            contenders,
+            reference="dqnlib",
+        )
+        for i, (preset, contenders) in enumerate(train.items())
+    ]
     return [
         Comparison(
             "baseline_update_throughput",
@@ -237,15 +252,7 @@ def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Compariso
             update,
             reference="dqnlib",
         ),
-        Comparison(
-            "baseline_cartpole_env_steps",
-            f"CartPole-v1 env steps/s of `trainer.run()` with learning: preset {TRAIN_PRESET}, "
-            f"{args.steps} steps, learning from step {args.learning_starts}, eval, early stop "
-            "and checkpoints off; round r trains seed r in every contender.",
-            {"env_steps_per_s": "env steps/s"},
-            train,
-            reference="dqnlib",
-        ),
+        *trains,
     ]
 
 
@@ -305,6 +312,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--fill", type=int, default=10_000, help="replay fill (env steps)")
     parser.add_argument("--steps", type=int, default=3_000, help="env steps per timed run")
     parser.add_argument("--learning-starts", type=int, default=500)
+    parser.add_argument(
+        "--train-presets",
+        nargs="+",
+        default=[TRAIN_PRESET],
+        metavar="PRESET",
+        help="CartPole presets timed with learning, one comparison each",
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch threads in each child")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="config override for every dqnlib contender")  # fmt: skip
