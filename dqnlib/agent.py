@@ -245,7 +245,7 @@ class DQNAgent:
             _resample(self._noisy)
             _resample(self._noisy_target)
         output = self.update_rule(self.q_network, self.target_network, batch, with_stats)
-        self.optimizer.zero_grad(set_to_none=True)
+        _zero_grad(self.optimizer)
         output.loss.backward()
         if self.grad_clip_norm is not None:
             clip_grad_norm(self._trained_parameters, self.grad_clip_norm)
@@ -331,6 +331,19 @@ class DQNAgent:
         if self.exploration is not None and state.get("exploration") is not None:
             self.exploration.load_state_dict(state["exploration"])
         torch.set_rng_state(state["torch_rng"])
+
+
+def _zero_grad(optimizer: torch.optim.Optimizer) -> None:
+    """``optimizer.zero_grad(set_to_none=True)``: what torch's does (every optimized
+    parameter's grad set to None) without its profiler scope and foreach bookkeeping, a
+    percent or two of a small network's update; an optimizer class with a ``zero_grad`` of
+    its own gets its own call."""
+    if type(optimizer).zero_grad is not torch.optim.Optimizer.zero_grad:
+        optimizer.zero_grad(set_to_none=True)
+        return
+    for group in optimizer.param_groups:
+        for parameter in group["params"]:
+            parameter.grad = None
 
 
 def _resample(layers: list[nn.Module]) -> None:

@@ -205,3 +205,39 @@ def test_the_loss_gets_importance_weights_only_from_prioritized_replays():
         DQNAgent(TinyNet(), 2, filled_replay(sampler), loss_fn=spy, batch_size=8).update()
     assert seen[0] is None
     assert isinstance(seen[1], torch.Tensor) and seen[1].shape == (8,) and seen[1].max() == 1.0
+
+
+def test_each_update_starts_from_fresh_gradients_for_every_optimized_parameter():
+    """Gradients do not pile up across updates, for the network's parameters and for any
+    other tensor the optimizer steps (a learnable temperature a research rule adds)."""
+    torch.manual_seed(0)
+    network = TinyNet()
+    extra = nn.Parameter(torch.zeros(()))
+    optimizer = torch.optim.SGD([*network.parameters(), extra], lr=0.0)  # lr 0: grads only
+    replay = filled_replay()
+    agent = DQNAgent(network, 2, replay, optimizer=optimizer)
+    batch = agent.tensors(replay.sample(32, 0), weighted=False)
+    agent.learn(batch)
+    first = [p.grad.clone() for p in network.parameters()]
+    extra.grad = torch.ones(())  # as if left over from a rule's last step
+    agent.learn(batch)
+    for grad, again in zip(first, network.parameters(), strict=True):
+        assert grad.abs().sum() > 0
+        torch.testing.assert_close(again.grad, grad)  # the same, not twice
+    assert extra.grad is None
+
+
+class CountingSGD(torch.optim.SGD):
+    calls = 0
+
+    def zero_grad(self, set_to_none=True):
+        CountingSGD.calls += 1
+        super().zero_grad(set_to_none)
+
+
+def test_an_optimizer_with_its_own_zero_grad_gets_it_called():
+    network = TinyNet()
+    agent = DQNAgent(network, 2, filled_replay(), optimizer=CountingSGD(network.parameters(), 0.1))
+    agent.update(0)
+    agent.update(1)
+    assert CountingSGD.calls == 2
