@@ -56,10 +56,10 @@ def acting(num_envs: int, numpy_acting: bool, calls: int, greedy: bool) -> Any:
 
 
 def comparisons(budget: Budget) -> list[Comparison]:
-    """numpy against torch acting, at 1 env and 8."""
+    """numpy against torch acting, at 1, 8 and 64 envs (64: ``NUMPY_MAX_BATCH``)."""
     calls = budget.acting_calls
     out = []
-    for n in (1, 8):
+    for n in (1, 8, 64):
         out.append(
             Comparison(
                 f"acting_x{n}",

@@ -269,8 +269,9 @@ class NumpyForward:
 
 NUMPY_MAX_BATCH = 64
 """The largest batch ``ActingForward`` computes in numpy: on the CartPole 4-256-256-2 network
-numpy was faster than torch up to 64 rows (3-4x at 1 row, 1.2-1.6x at 8 to 64) and even
-at 128 (``benchmarks/acting.py``)."""
+numpy was faster than torch at 1, 8 and 64 rows (``python -m benchmarks run --only acting``),
+and about as fast at 128 in a direct timing loop, where OpenBLAS's small-matrix path stops
+paying."""
 
 
 class ActingForward:
