@@ -4,7 +4,9 @@
 
 ``act`` runs epsilon-greedy at epsilon 0.05 (the CartPole presets' floor), so most steps
 compute the network; ``predict`` is the greedy call evaluation makes. Observations are
-random CartPole-sized float32 rows; torch threads 1. 1e6 / rate is the cost in us per call.
+random CartPole-sized float32 rows; the CPU settings are the config's, as ``build_trainer``
+applies them (one torch thread, one BLAS thread for numpy). 1e6 / rate is the cost in us per
+call.
 """
 
 from __future__ import annotations
@@ -20,14 +22,13 @@ from benchmarks.harness import timed_rate as _rate
 
 def _agent(num_envs: int, numpy_acting: bool) -> Any:
     import gymnasium as gym
-    import torch
 
-    from dqnlib.build import build_agent
+    from dqnlib.build import apply_cpu_settings, build_agent
     from dqnlib.presets import resolve_config
 
-    torch.set_num_threads(1)
     overrides = ["exploration.eps_start=0.05", "exploration.eps_end=0.05"]
     config = resolve_config("CartPole-v1", "dueling-ddqn", seed=0, overrides=overrides)
+    apply_cpu_settings(config)  # as build_trainer: 1 torch thread, 1 BLAS thread, no denormals
     space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
     agent = build_agent(config, space, gym.spaces.Discrete(2), num_envs)
     agent.numpy_acting = numpy_acting

@@ -19,6 +19,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 from torch import nn
 
 from dqnlib import registry
@@ -353,13 +354,15 @@ def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink:
 
 
 def apply_cpu_settings(config: Config) -> None:
-    """Set torch's thread count and denormal flushing for this process, as ``config`` says.
+    """Set torch's and numpy's BLAS thread counts and denormal flushing for this process, as
+    ``config`` says.
 
-    Process-wide by nature (they are thread flags of the CPU and of torch's pool), so they are
-    applied where a process starts training, never inside the agent or replay.
+    Process-wide by nature (they are thread flags of the CPU and of the libraries' pools), so
+    they are applied where a process starts training, never inside the agent or replay.
     """
     if config.torch_threads is not None:
         torch.set_num_threads(config.torch_threads)
+        threadpool_limits(config.torch_threads, user_api="blas")
     if config.flush_denormal:
         torch.set_flush_denormal(True)
 

@@ -292,7 +292,9 @@ class Config:
     """Torch device."""
     torch_threads: int | None = 1
     """Torch intra-op threads, set for the whole process by ``build_trainer`` (1 is fastest
-    for small networks on a CPU: more threads spin on tiny ops); null keeps torch's default."""
+    for small networks on a CPU: more threads spin on tiny ops), and as many for numpy's BLAS
+    (the numpy acting path's matmuls: with a second thread of its own, OpenBLAS ran an
+    8-env act 2-3x slower beside another busy core); null keeps both libraries' defaults."""
     flush_denormal: bool = True
     """Flush denormal floats to zero on the CPU, set for the whole process by ``build_trainer``.
     Adam's second-moment estimates of tiny gradients fall into the denormal range, where CPU

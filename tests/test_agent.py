@@ -173,6 +173,28 @@ def test_flush_denormal_setting_is_applied_by_the_trainer_builder():
         torch.set_flush_denormal(False)
 
 
+def test_the_thread_setting_limits_torch_and_numpys_blas_alike():
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from dqnlib.build import apply_cpu_settings
+
+    def blas_threads() -> set[int]:
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    torch_before = torch.get_num_threads()
+    with threadpool_limits(user_api="blas"):  # restores numpy's BLAS threads on exit
+        threadpool_limits(2, user_api="blas")
+        try:
+            apply_cpu_settings(config_from_dict({"torch_threads": 1}))
+            assert torch.get_num_threads() == 1 and blas_threads() == {1}
+            threadpool_limits(2, user_api="blas")
+            unchanged = blas_threads()  # {2}, or what this machine's BLAS allows
+            apply_cpu_settings(config_from_dict({"torch_threads": None}))  # null: left alone
+            assert blas_threads() == unchanged
+        finally:
+            torch.set_num_threads(torch_before)
+
+
 def test_update_skips_priorities_only_for_replays_that_say_they_do_not_use_them():
     class Counting:
         def __init__(self, replay, uses):
