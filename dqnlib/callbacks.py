@@ -143,7 +143,7 @@ class EvalCallback(Callback):
         if trainer.state.learning:
             self._interval, self._next_due = float(self.every_steps), None
             return
-        self._interval *= self.frozen_backoff
+        self._interval = min(self._interval * self.frozen_backoff, 2.0**53)  # stays finite
         wait = math.ceil(self._interval / self.every_steps) * self.every_steps
         self._next_due = (step // self.every_steps) * self.every_steps + wait
 

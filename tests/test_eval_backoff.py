@@ -43,6 +43,11 @@ def test_intervals_stay_on_multiples_of_every_steps_with_vector_envs(tmp_path):
     assert steps == [102, 300, 600, 1002, 1602]
 
 
+def test_a_huge_backoff_means_one_evaluation_after_the_freeze(tmp_path):
+    steps, _ = _eval_steps(tmp_path, "eval.frozen_backoff=1e308")
+    assert steps == [100]  # the next interval is beyond any run, and no overflow
+
+
 def test_backoff_below_one_is_refused():
     with pytest.raises(ConfigError, match=r"eval\.frozen_backoff"):
         resolve_config("CartPole-v1", None, overrides=["eval.frozen_backoff=0.5"])
