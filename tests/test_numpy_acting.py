@@ -112,6 +112,26 @@ def test_the_views_follow_optimizer_steps_and_load_state_dict():
     assert not fast.current()
 
 
+def test_a_replaced_head_layer_or_parameter_makes_the_views_stale():
+    torch.manual_seed(0)
+    for change in (
+        lambda net: setattr(net, "head", QHead(16, 2)),
+        lambda net: setattr(net.head, "linear", nn.Linear(16, 2)),
+        lambda net: setattr(net.torso.layers[0], "bias", nn.Parameter(torch.zeros(16))),
+        lambda net: net.torso.layers.append(nn.Tanh()),
+    ):
+        network = build_q_network(BOX, 2, hidden_sizes=(16,))
+        forward = ActingForward()
+        obs = np.ones((3, 4), np.float32)
+        forward(network, obs)
+        assert forward._fast.current()
+        change(network)
+        assert not forward._fast.current()
+        with torch.no_grad():
+            expected = network(torch.from_numpy(obs))
+        torch.testing.assert_close(forward(network, obs), expected)  # rebuilt: the new network
+
+
 def test_acting_forward_takes_numpy_only_where_it_applies():
     torch.manual_seed(0)
     network = build_q_network(BOX, 2, hidden_sizes=(16,))

@@ -9,8 +9,8 @@ GPU or non-float32 parameters, modules with hooks), which then stay on torch.
 The arrays it multiplies are views of the live parameters (``tensor.detach().numpy()`` shares
 memory), so optimizer steps and ``load_state_dict``, which write in place, are seen without a
 copy or a sync. A parameter replaced by a new tensor (``network.to(...)``, assignment) moves
-its data pointer: ``NumpyForward.current()`` notices (it reads the first weight's pointer:
-``_apply`` converts every tensor at once), and the caller builds a new one.
+its data pointer, and a submodule or parameter replaced by assignment changes the module's
+entries: ``NumpyForward.current()`` notices both, and the caller builds a new one.
 """
 
 from __future__ import annotations
@@ -241,6 +241,14 @@ class NumpyForward:
         self.network = network
         self._first = tensors[0]
         self._pointer = self._first.data_ptr()
+        self._entries = [
+            (entries, key, value)
+            for module in network.modules()
+            for entries in (module._modules, module._parameters, module._buffers)
+            for key, value in entries.items()
+        ]
+        self._sequences = [(m._modules, len(m._modules)) for m in network.modules()
+                           if type(m) is nn.Sequential]  # fmt: skip
         self._run = lambda obs: head(torso(obs))
 
     @classmethod
@@ -259,9 +267,14 @@ class NumpyForward:
             return None
 
     def current(self) -> bool:
-        """Whether the views still look at the network's parameters: False once its tensors
-        were converted or moved (``.to()``, ``.double()``), which replaces them all."""
-        return self._first.data_ptr() == self._pointer
+        """Whether the views still compute the network: False once its tensors were converted
+        or moved (``.to()``, ``.double()``: the first weight's pointer changes) or a
+        submodule, parameter or buffer was replaced or a layer added (about 3 us here)."""
+        return (
+            self._first.data_ptr() == self._pointer
+            and all(entries.get(key) is value for entries, key, value in self._entries)
+            and all(len(layers) == n for layers, n in self._sequences)
+        )
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self._run(obs)
