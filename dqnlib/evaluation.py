@@ -20,7 +20,8 @@ def greedy_policy(network: torch.nn.Module) -> Policy:
     from dqnlib.exploration import masked_greedy
 
     network.eval()
-    forward = ActingForward(next(network.parameters()).device)
+    tensor = next(iter([*network.parameters(), *network.buffers()]), None)
+    forward = ActingForward("cpu" if tensor is None else tensor.device)
 
     def policy(obs: np.ndarray) -> np.ndarray:
         return masked_greedy(forward(network, obs), mask_of(obs))

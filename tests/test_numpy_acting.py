@@ -203,3 +203,15 @@ def test_the_evaluation_policy_uses_numpy_and_picks_the_torch_argmax():
     with torch.no_grad():
         expected = network(torch.from_numpy(obs)).argmax(1).numpy()
     np.testing.assert_array_equal(policy(obs), expected)
+
+
+class SignTable(nn.Module):
+    """No parameters at all: action 0 for a positive first feature, else 1."""
+
+    def forward(self, x):
+        return torch.stack([x[:, 0], -x[:, 0]], 1)
+
+
+def test_the_evaluation_policy_takes_a_network_without_parameters():
+    policy = greedy_policy(SignTable())
+    np.testing.assert_array_equal(policy(np.array([[1.0], [-1.0]], np.float32)), [0, 1])
