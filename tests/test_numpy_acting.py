@@ -112,13 +112,14 @@ def test_the_views_follow_optimizer_steps_and_load_state_dict():
     assert not fast.current()
 
 
-def test_a_replaced_head_layer_or_parameter_makes_the_views_stale():
+def test_a_replaced_part_or_a_new_hook_makes_the_views_stale():
     torch.manual_seed(0)
     for change in (
         lambda net: setattr(net, "head", QHead(16, 2)),
         lambda net: setattr(net.head, "linear", nn.Linear(16, 2)),
         lambda net: setattr(net.torso.layers[0], "bias", nn.Parameter(torch.zeros(16))),
         lambda net: net.torso.layers.append(nn.Tanh()),
+        lambda net: net.head.register_forward_hook(lambda module, args, out: out * 2),
     ):
         network = build_q_network(BOX, 2, hidden_sizes=(16,))
         forward = ActingForward()

@@ -247,8 +247,17 @@ class NumpyForward:
             for entries in (module._modules, module._parameters, module._buffers)
             for key, value in entries.items()
         ]
-        self._sequences = [(m._modules, len(m._modules)) for m in network.modules()
-                           if type(m) is nn.Sequential]  # fmt: skip
+        # What must keep its size: the layer lists walked, and every hook registry (a hook
+        # registered later must run, so torch must run the network).
+        module_hooks = [(d, 0) for m in network.modules()
+                        for d in (m._forward_hooks, m._forward_pre_hooks)]  # fmt: skip
+        global_hooks = [(torch.nn.modules.module._global_forward_hooks, 0),
+                        (torch.nn.modules.module._global_forward_pre_hooks, 0)]  # fmt: skip
+        self._sizes = [
+            *[(m._modules, len(m._modules)) for m in network.modules() if type(m) is nn.Sequential],
+            *module_hooks,
+            *global_hooks,
+        ]
         self._run = lambda obs: head(torso(obs))
 
     @classmethod
@@ -269,11 +278,12 @@ class NumpyForward:
     def current(self) -> bool:
         """Whether the views still compute the network: False once its tensors were converted
         or moved (``.to()``, ``.double()``: the first weight's pointer changes) or a
-        submodule, parameter or buffer was replaced or a layer added (about 3 us here)."""
+        submodule, parameter or buffer was replaced, a layer added or a forward hook
+        registered (about 4 us here)."""
         return (
             self._first.data_ptr() == self._pointer
             and all(entries.get(key) is value for entries, key, value in self._entries)
-            and all(len(layers) == n for layers, n in self._sequences)
+            and all(len(registry) == size for registry, size in self._sizes)
         )
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
