@@ -35,14 +35,12 @@ def _view(tensor: torch.Tensor) -> np.ndarray:
     return tensor.detach().numpy()
 
 
-def _linear(layer: nn.Module, tensors: list[torch.Tensor]) -> Op:
+def _linear(layer: nn.Module) -> Op:
     if type(layer) is not nn.Linear:
         raise _UnsupportedError(layer)
-    tensors.append(layer.weight)
     weight_t = _view(layer.weight).T
     if layer.bias is None:
         return lambda x: x @ weight_t
-    tensors.append(layer.bias)
     bias = _view(layer.bias)
 
     def linear(x: np.ndarray) -> np.ndarray:
@@ -76,16 +74,14 @@ def _activation(layer: nn.Module) -> Op:
     raise _UnsupportedError(layer)
 
 
-def _layer_norm(layer: nn.LayerNorm, tensors: list[torch.Tensor]) -> Op:
+def _layer_norm(layer: nn.LayerNorm) -> Op:
     if len(layer.normalized_shape) != 1:
         raise _UnsupportedError(layer)
     eps = np.float32(layer.eps)
     scale = shift = None
     if layer.weight is not None:
-        tensors.append(layer.weight)
         scale = _view(layer.weight)
     if layer.bias is not None:
-        tensors.append(layer.bias)
         shift = _view(layer.bias)
 
     def norm(x: np.ndarray) -> np.ndarray:
@@ -100,11 +96,11 @@ def _layer_norm(layer: nn.LayerNorm, tensors: list[torch.Tensor]) -> Op:
     return norm
 
 
-def _layer(layer: nn.Module, tensors: list[torch.Tensor]) -> Op:
+def _layer(layer: nn.Module) -> Op:
     if type(layer) is nn.Linear:
-        return _linear(layer, tensors)
+        return _linear(layer)
     if type(layer) is nn.LayerNorm:
-        return _layer_norm(layer, tensors)
+        return _layer_norm(layer)
     return _activation(layer)
 
 
@@ -117,17 +113,16 @@ def _chain(ops: list[Op]) -> Op:
     return run
 
 
-def _stream(module: nn.Module, tensors: list[torch.Tensor]) -> Op:
+def _stream(module: nn.Module) -> Op:
     if type(module) is nn.Sequential:
-        return _chain([_layer(layer, tensors) for layer in module])
-    return _linear(module, tensors)
+        return _chain([_layer(layer) for layer in module])
+    return _linear(module)
 
 
-def _torso(torso: MLPTorso, tensors: list[torch.Tensor]) -> Op:
-    ops = [_layer(layer, tensors) for layer in torso.layers]
+def _torso(torso: MLPTorso) -> Op:
+    ops = [_layer(layer) for layer in torso.layers]
     scale = None
     if torso.input_scale is not None:
-        tensors.append(torso.input_scale)
         scale = _view(torso.input_scale)
 
     def run(obs: np.ndarray) -> np.ndarray:
@@ -151,10 +146,10 @@ def _baseline(advantage: np.ndarray, aggregator: str, axis: int) -> np.ndarray:
     return advantage.max(axis=axis, keepdims=True)
 
 
-def _dueling(head: DuelingHead, tensors: list[torch.Tensor]) -> Op:
+def _dueling(head: DuelingHead) -> Op:
     aggregator = head.aggregator
     if head.hidden is None:
-        linear = _linear(head.linear, tensors)
+        linear = _linear(head.linear)
         if aggregator == "mean":
             combine = _view(head.combine)
             return lambda x: linear(x) @ combine
@@ -165,8 +160,8 @@ def _dueling(head: DuelingHead, tensors: list[torch.Tensor]) -> Op:
             return value + (advantage - _baseline(advantage, aggregator, 1))
 
         return shared
-    value_stream = _stream(head.value, tensors)
-    advantage_stream = _stream(head.advantage, tensors)
+    value_stream = _stream(head.value)
+    advantage_stream = _stream(head.advantage)
 
     def streams(x: np.ndarray) -> np.ndarray:
         value, advantage = value_stream(x), advantage_stream(x)
@@ -175,8 +170,8 @@ def _dueling(head: DuelingHead, tensors: list[torch.Tensor]) -> Op:
     return streams
 
 
-def _outputs(outputs: ActionOutputs, tensors: list[torch.Tensor]) -> Op:
-    linear = _linear(outputs.linear, tensors)
+def _outputs(outputs: ActionOutputs) -> Op:
+    linear = _linear(outputs.linear)
     rows = outputs.n_actions + outputs.dueling
     dueling, aggregator = outputs.dueling, outputs.aggregator
 
@@ -190,9 +185,8 @@ def _outputs(outputs: ActionOutputs, tensors: list[torch.Tensor]) -> Op:
     return run
 
 
-def _categorical(head: CategoricalHead, tensors: list[torch.Tensor]) -> Op:
-    logits_of = _outputs(head.outputs, tensors)
-    tensors.append(head.support)
+def _categorical(head: CategoricalHead) -> Op:
+    logits_of = _outputs(head.outputs)
     support = _view(head.support)
 
     def run(x: np.ndarray) -> np.ndarray:
@@ -203,16 +197,16 @@ def _categorical(head: CategoricalHead, tensors: list[torch.Tensor]) -> Op:
     return run
 
 
-def _head(head: nn.Module, tensors: list[torch.Tensor]) -> Op:
+def _head(head: nn.Module) -> Op:
     kind = type(head)
     if kind is QHead:
-        return _linear(head.linear, tensors)
+        return _linear(head.linear)
     if kind is DuelingHead:
-        return _dueling(head, tensors)
+        return _dueling(head)
     if kind is CategoricalHead:
-        return _categorical(head, tensors)
+        return _categorical(head)
     if kind is QuantileHead:
-        values = _outputs(head.outputs, tensors)
+        values = _outputs(head.outputs)
         return lambda x: values(x).mean(-1)
     raise _UnsupportedError(head)
 
@@ -236,10 +230,9 @@ class NumpyForward:
     ``[batch, ...]``; it returns float32 Q-values ``[batch, n_actions]``."""
 
     def __init__(self, network: QNetwork) -> None:
-        tensors: list[torch.Tensor] = []
-        torso, head = _torso(network.torso, tensors), _head(network.head, tensors)
+        torso, head = _torso(network.torso), _head(network.head)
         self.network = network
-        self._first = tensors[0]
+        self._first = next(network.parameters())
         self._pointer = self._first.data_ptr()
         self._entries = [
             (entries, key, value)
@@ -279,7 +272,7 @@ class NumpyForward:
         """Whether the views still compute the network: False once its tensors were converted
         or moved (``.to()``, ``.double()``: the first weight's pointer changes) or a
         submodule, parameter or buffer was replaced, a layer added or a forward hook
-        registered (about 4 us here)."""
+        registered (4.5 us on the CartPole dueling network here)."""
         return (
             self._first.data_ptr() == self._pointer
             and all(entries.get(key) is value for entries, key, value in self._entries)
