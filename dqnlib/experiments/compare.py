@@ -1,0 +1,319 @@
+"""Comparing the conditions of experiments: curves by env step with bands over seeds, and a
+table of final return, area under the evaluation curve and steps to a threshold, each as IQM
+and mean with stratified-bootstrap 95% confidence intervals (``dqnlib compare``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from dqnlib.experiments import stats
+from dqnlib.experiments.runner import is_finished, load_experiment, run_dir_of
+from dqnlib.experiments.spec import ExperimentError
+from dqnlib.plotting import load_run, moving_average
+from dqnlib.run_dir import load_config
+
+Axis = Literal["step", "episode"]
+
+
+@dataclass
+class RunData:
+    """The logs of one finished run."""
+
+    env_id: str
+    condition: str
+    seed: int
+    budget: int
+    episodes: pd.DataFrame
+    evals: pd.DataFrame | None
+
+    def curve(self, kind: str, axis: Axis, window: int) -> tuple[np.ndarray, np.ndarray]:
+        """(x, y) of the training curve (trailing mean of ``window`` episodes) or of the
+        greedy evaluations, against env step or episode index."""
+        steps = self.episodes["step"].to_numpy()
+        if kind == "train":
+            y = moving_average(self.episodes["episode_return"].to_numpy(), window)
+            x = steps if axis == "step" else np.arange(len(y))
+            return x.astype(float), y
+        assert self.evals is not None
+        at = self.evals["step"].to_numpy()
+        x = at if axis == "step" else np.searchsorted(steps, at)
+        return x.astype(float), self.evals["mean_return"].to_numpy(dtype=float)
+
+    def final_return(self, window: int) -> float:
+        """The last evaluation's mean return (no evaluations: the last ``window`` episodes')."""
+        if self.evals is not None:
+            return float(self.evals["mean_return"].iloc[-1])
+        return float(self.episodes["episode_return"].iloc[-window:].mean())
+
+
+@dataclass
+class Comparison:
+    """What ``compare`` found and wrote."""
+
+    table: pd.DataFrame
+    curves: pd.DataFrame
+    files: list[Path] = field(default_factory=list)
+    left_out: list[str] = field(default_factory=list)
+    """Runs not finished yet, not compared."""
+
+
+def collect(exp_dirs: Sequence[str | Path]) -> tuple[list[RunData], list[str]]:
+    """The finished runs of every experiment directory, and the keys of unfinished ones.
+
+    A condition name used by two experiments is labelled ``EXPERIMENT/CONDITION``.
+    """
+    specs = [(Path(d), load_experiment(d)) for d in exp_dirs]
+    seen: dict[str, int] = {}
+    for _, spec in specs:
+        for condition in spec.conditions:
+            seen[condition.name] = seen.get(condition.name, 0) + 1
+    runs, left_out = [], []
+    for exp_dir, spec in specs:
+        for run in spec.runs():
+            run_dir = run_dir_of(exp_dir, run)
+            name = run.condition.name
+            label = f"{spec.name}/{name}" if seen[name] > 1 else name
+            if not is_finished(run_dir):
+                left_out.append(f"{exp_dir}/{run.key}")
+                continue
+            episodes, evals = load_run(run_dir)
+            if episodes.empty:
+                left_out.append(f"{exp_dir}/{run.key} (no episode finished)")
+                continue
+            budget = load_config(run_dir).train.total_steps
+            evals = evals if evals is not None and not evals.empty else None
+            runs.append(RunData(run.env_id, label, run.seed, budget, episodes, evals))
+    return runs, left_out
+
+
+def default_threshold(env_id: str) -> float | None:
+    """The env's registered ``reward_threshold`` (CartPole-v1: 475), if it has one."""
+    import gymnasium as gym
+
+    try:
+        return gym.spec(env_id).reward_threshold
+    except gym.error.Error:
+        return None
+
+
+def _per_run_scores(run: RunData, threshold: float | None, window: int) -> dict[str, float]:
+    kind = "eval" if run.evals is not None else "train"
+    x, y = run.curve(kind, "step", window)
+    scores = {"final return": run.final_return(window), "area": stats.normalised_area(x, y)}
+    if threshold is not None:
+        step, reached = stats.steps_to_threshold(x, y, threshold, run.budget)
+        scores["steps to threshold"], scores["reached"] = step, float(reached)
+    return scores
+
+
+def summary_table(
+    runs: Sequence[RunData],
+    *,
+    threshold: float | None = None,
+    window: int = 20,
+    reps: int = 2000,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """One row per (env, condition): IQM and mean of each score with 95% stratified-bootstrap
+    CIs over seeds. A run that never reaches ``threshold`` counts at its budget (censored)."""
+    rows = []
+    envs = list(dict.fromkeys(r.env_id for r in runs))
+    for env_id in envs:
+        limit = threshold if threshold is not None else default_threshold(env_id)
+        for condition in dict.fromkeys(r.condition for r in runs if r.env_id == env_id):
+            group = [r for r in runs if r.env_id == env_id and r.condition == condition]
+            scores = pd.DataFrame([_per_run_scores(r, limit, window) for r in group])
+            row: dict[str, object] = {
+                "env": env_id,
+                "condition": condition,
+                "runs": len(group),
+                "evaluated": group[0].evals is not None,
+            }
+            for name in ("final return", "area", "steps to threshold"):
+                if name not in scores:
+                    continue
+                values = [scores[name].to_numpy(dtype=float)]
+                for statistic in ("iqm", "mean"):
+                    point, low, high = stats.interval_estimate(
+                        values, stats.STATISTICS[statistic], reps=reps, seed=seed
+                    )
+                    row[f"{name} {statistic}"] = point
+                    row[f"{name} {statistic} ci"] = f"[{low:.4g}, {high:.4g}]"
+            if "reached" in scores:
+                row["threshold"] = limit
+                row["reached threshold"] = f"{int(scores['reached'].sum())}/{len(group)}"
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def curve_table(
+    runs: Sequence[RunData],
+    *,
+    axis: Axis = "step",
+    band: str = "iqr",
+    window: int = 20,
+    points: int = 100,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """Long table of the curves on a common grid: env, condition, curve (train or eval), x,
+    centre, low, high, runs (how many runs have a value there: interpolation never
+    extrapolates past a run's first or last point)."""
+    frames = []
+    for env_id in dict.fromkeys(r.env_id for r in runs):
+        in_env = [r for r in runs if r.env_id == env_id]
+        end = max(r.budget if axis == "step" else len(r.episodes) for r in in_env)
+        grid = np.linspace(0, end, points + 1)
+        for condition in dict.fromkeys(r.condition for r in in_env):
+            group = [r for r in in_env if r.condition == condition]
+            for kind in ("train", "eval"):
+                if kind == "eval" and any(r.evals is None for r in group):
+                    continue
+                curves = np.stack(
+                    [stats.to_grid(*r.curve(kind, axis, window), grid) for r in group]
+                )
+                centre, low, high = stats.band(curves, band, seed=seed)
+                frames.append(
+                    pd.DataFrame(
+                        {
+                            "env": env_id,
+                            "condition": condition,
+                            "curve": kind,
+                            "x": grid,
+                            "centre": centre,
+                            "low": low,
+                            "high": high,
+                            "runs": np.isfinite(curves).sum(0),
+                        }
+                    )
+                )
+    return pd.concat(frames, ignore_index=True)
+
+
+def plot_curves(curves: pd.DataFrame, out: Path, *, axis: Axis, band: str, window: int) -> Path:
+    """One row per env; training episodes on the left, greedy evaluations on the right.
+    A curve is drawn where every run of its condition has a value (the same runs all along)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    envs = list(dict.fromkeys(curves["env"]))
+    fig, axes = plt.subplots(len(envs), 2, figsize=(11, 3.6 * len(envs)), squeeze=False)
+    names = list(dict.fromkeys(curves["condition"]))
+    bands = {"iqr": "25-75 %", "minmax": "min-max", "ci": "95% bootstrap CI of the mean"}
+    for row, env_id in enumerate(envs):
+        for col, kind in enumerate(("train", "eval")):
+            ax = axes[row, col]
+            part = curves[(curves["env"] == env_id) & (curves["curve"] == kind)]
+            for name, line in part.groupby("condition", sort=False):
+                full = line[line["runs"] == line["runs"].max()]
+                color = f"C{names.index(name) % 10}"
+                ax.plot(
+                    full["x"],
+                    full["centre"],
+                    color=color,
+                    lw=1.8,
+                    label=f"{name} ({int(line['runs'].max())} runs)",
+                )
+                ax.fill_between(full["x"], full["low"], full["high"], color=color, alpha=0.2)
+            what = (
+                f"training episodes (trailing mean of {window})"
+                if kind == "train"
+                else ("greedy evaluations")
+            )
+            ax.set_title(f"{env_id}: {what}", fontsize=10)
+            ax.set_xlabel("env step" if axis == "step" else "training episode")
+            ax.set_ylabel("return")
+            ax.grid(alpha=0.3)
+            if not part.empty:
+                ax.legend(fontsize=8, loc="best")
+            else:
+                ax.text(0.5, 0.5, "no evaluations logged", ha="center", transform=ax.transAxes)
+    centre = "median" if band == "iqr" else "mean"
+    fig.suptitle(f"line: {centre} over seeds; band: {bands[band]}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_profiles(runs: Sequence[RunData], out: Path, *, window: int, seed: int = 0) -> Path:
+    """Performance profiles of the final return: the fraction of runs scoring above tau, with
+    a 95% stratified-bootstrap band, one panel per env."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    envs = list(dict.fromkeys(r.env_id for r in runs))
+    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 3.8), squeeze=False)
+    names = list(dict.fromkeys(r.condition for r in runs))
+    for col, env_id in enumerate(envs):
+        ax = axes[0, col]
+        finals = {
+            name: np.array(
+                [r.final_return(window) for r in runs if r.env_id == env_id and r.condition == name]
+            )
+            for name in names
+        }
+        finals = {k: v for k, v in finals.items() if len(v)}
+        every = np.concatenate(list(finals.values()))
+        taus = np.linspace(every.min(), every.max(), 101) if np.ptp(every) else every[:1]
+        for name, values in finals.items():
+            profile, low, high = stats.performance_profile_ci([values], taus, seed=seed)
+            color = f"C{names.index(name) % 10}"
+            ax.plot(taus, profile, color=color, lw=1.8, label=f"{name} ({len(values)} runs)")
+            ax.fill_between(taus, low, high, color=color, alpha=0.2)
+        ax.set_title(f"{env_id}: performance profile", fontsize=10)
+        ax.set_xlabel("final return tau")
+        ax.set_ylabel("fraction of runs > tau")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def compare(
+    exp_dirs: Sequence[str | Path],
+    *,
+    out: str | Path | None = None,
+    axis: Axis = "step",
+    band: str = "iqr",
+    threshold: float | None = None,
+    window: int = 20,
+    points: int = 100,
+    reps: int = 2000,
+    seed: int = 0,
+) -> Comparison:
+    """Compare every condition of ``exp_dirs`` (finished runs only) and write
+    ``compare_table.csv``, ``compare_curves.csv``, ``compare_curves.png`` and
+    ``compare_profile.png`` to ``out`` (default: the first experiment directory)."""
+    if not exp_dirs:
+        raise ExperimentError("compare needs at least one experiment directory")
+    if axis not in ("step", "episode"):
+        raise ExperimentError(f"axis must be 'step' or 'episode', got {axis!r}")
+    if band not in ("iqr", "minmax", "ci"):
+        raise ExperimentError(f"band must be one of iqr, minmax, ci, got {band!r}")
+    runs, left_out = collect(exp_dirs)
+    if not runs:
+        raise ExperimentError(f"no finished run in {', '.join(map(str, exp_dirs))} to compare")
+    table = summary_table(runs, threshold=threshold, window=window, reps=reps, seed=seed)
+    curves = curve_table(runs, axis=axis, band=band, window=window, points=points, seed=seed)
+    out = Path(out) if out is not None else Path(exp_dirs[0])
+    out.mkdir(parents=True, exist_ok=True)
+    files = [out / "compare_table.csv", out / "compare_curves.csv"]
+    table.to_csv(files[0], index=False, float_format="%.6g")
+    curves.to_csv(files[1], index=False, float_format="%.6g")
+    files.append(
+        plot_curves(curves, out / "compare_curves.png", axis=axis, band=band, window=window)
+    )
+    files.append(plot_profiles(runs, out / "compare_profile.png", window=window, seed=seed))
+    return Comparison(table, curves, files, left_out)
