@@ -21,6 +21,13 @@ from dqnlib.run_dir import load_config
 Axis = Literal["step", "episode"]
 
 
+def _last_per_x(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The last point of each x (episodes of several envs can end on one step; several
+    evaluations can fall in one episode), so that x strictly increases."""
+    last = len(x) - 1 - np.unique(x[::-1], return_index=True)[1]
+    return x[last].astype(float), y[last].astype(float)
+
+
 @dataclass
 class RunData:
     """The logs of one finished run."""
@@ -38,12 +45,11 @@ class RunData:
         steps = self.episodes["step"].to_numpy()
         if kind == "train":
             y = moving_average(self.episodes["episode_return"].to_numpy(), window)
-            x = steps if axis == "step" else np.arange(len(y))
-            return x.astype(float), y
+            return _last_per_x(steps if axis == "step" else np.arange(len(y)), y)
         assert self.evals is not None
         at = self.evals["step"].to_numpy()
         x = at if axis == "step" else np.searchsorted(steps, at)
-        return x.astype(float), self.evals["mean_return"].to_numpy(dtype=float)
+        return _last_per_x(x, self.evals["mean_return"].to_numpy(dtype=float))
 
     def final_return(self, window: int) -> float:
         """The last evaluation's mean return (no evaluations: the last ``window`` episodes')."""
