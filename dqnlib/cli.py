@@ -286,6 +286,36 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    try:
+        import optuna  # noqa: F401
+    except ImportError:
+        raise CLIError("dqnlib tune needs Optuna: pip install 'dqnlib[experiments]'") from None
+    from dqnlib.experiments.space import default_space, read_space
+    from dqnlib.experiments.tune import TuneSettings, tune
+
+    imports = import_modules(args.imports or [])
+    preset = args.preset
+    if preset and preset.endswith(".json"):
+        preset = str(Path(preset).resolve())
+    space = read_space(args.space) if args.space else default_space(args.steps)
+    first = args.first_seed
+    settings = TuneSettings(
+        env_id=args.env_id, steps=args.steps, space=space, preset=preset,
+        seeds=tuple(range(first, first + args.seeds_per_trial)), overrides=tuple(args.set or ()),
+        objective=args.objective, pruner=args.pruner, pruner_startup=args.pruner_startup,
+        pruner_warmup=args.pruner_warmup, sampler_seed=args.sampler_seed, imports=tuple(imports),
+    )  # fmt: skip
+    out = Path(args.out or Path("studies") / f"{args.env_id.replace('/', '_')}-{args.steps}")
+    try:
+        tune(settings, out, args.trials, jobs=args.jobs, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"interrupted: the same command resumes the study from its storage -> {out}",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    return 0
+
+
 def pd_options() -> object:
     """pandas printing wide tables on one line per row."""
     import pandas as pd
@@ -442,6 +472,40 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--reps", type=_positive, default=2000, help="bootstrap replicates")
     comp.add_argument("--out", help="directory for the outputs (default: the first EXP_DIR)")
     comp.set_defaults(func=cmd_compare)
+
+    tun = sub.add_parser(
+        "tune",
+        help="search hyperparameters with Optuna (TPE, pruning); export the best as a preset",
+        description="Tune ENV with Optuna: each trial trains the preset with sampled values for "
+        "--steps env steps and is scored on its evaluation curve; pruned on it as it goes. "
+        "Rerun the command to resume (the storage is in the study directory). Needs "
+        "dqnlib[experiments].",
+    )
+    tun.add_argument("env_id", help="a registered gymnasium id")
+    tun.add_argument("--trials", type=_positive, required=True, help="trials in the study")
+    tun.add_argument("--steps", type=_positive, required=True, help="env steps per trial")
+    tun.add_argument("--space", help="search space file (.json/.toml; default: lr, gamma, "
+                     "target period, batch, n-step, network size, exploration, train_every)")
+    tun.add_argument("--preset", help="the preset the trials start from (name or .json)")
+    tun.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="fixed override of every trial (repeatable)")
+    tun.add_argument("--jobs", type=_positive, default=1, help="trials at a time (processes)")
+    tun.add_argument("--seeds-per-trial", type=_positive, default=1,
+                     help="seeds each trial trains (score: their mean; pruning: the first's)")
+    tun.add_argument("--first-seed", type=int, default=0, help="the first seed of each trial")
+    tun.add_argument("--objective", choices=("area", "final"), default="area",
+                     help="area: the evaluation curve's mean level (default); final: the last "
+                     "evaluation")
+    tun.add_argument("--pruner", choices=("median", "halving", "none"), default="median")
+    tun.add_argument("--pruner-startup", type=int, default=2,
+                     help="trials finished before pruning starts (default 2)")
+    tun.add_argument("--pruner-warmup", type=float, default=0.25,
+                     help="share of the budget before a trial can be pruned (default 0.25)")
+    tun.add_argument("--sampler-seed", type=int, default=0, help="TPE's seed")
+    tun.add_argument("--out", help="study directory (default studies/ENV-STEPS)")
+    tun.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_imports(tun)
+    tun.set_defaults(func=cmd_tune)
 
     presets = sub.add_parser(
         "presets", help="list presets for an env id", description="List or show presets."

@@ -1,0 +1,243 @@
+"""Experiments: experiment files, the resumable parallel runner and ``dqnlib compare``."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dqnlib.cli import main
+from dqnlib.config import Config
+from dqnlib.experiments import ExperimentError, load_spec, spec_from_dict
+from dqnlib.experiments.compare import compare
+from dqnlib.experiments.runner import prepare, run_dir_of
+
+TINY = [
+    "network.hidden_sizes=[32]",
+    "train.learning_starts=100",
+    "eval.every_steps=500",
+    "eval.episodes=2",
+    "checkpoint.every_steps=250",
+    "early_stop.threshold=null",
+]
+
+
+def _write_toml(path: Path, steps: int, seeds: int = 2) -> Path:
+    overrides = ", ".join(json.dumps(o) for o in TINY)
+    path.write_text(
+        f'name = "tiny"\nenv = "CartPole-v1"\nseeds = {seeds}\nsteps = {steps}\n'
+        f"set = [{overrides}]\n\n"
+        '[[conditions]]\nname = "dqn"\npreset = "dqn"\n\n'
+        '[[conditions]]\nname = "ddqn"\npreset = "ddqn"\nset = ["network.dueling=true"]\n'
+    )
+    return path
+
+
+def test_an_experiment_file_names_every_run(tmp_path):
+    spec = load_spec(_write_toml(tmp_path / "e.toml", 900, seeds=3))
+    runs = spec.runs()
+    assert [(r.condition.name, r.seed) for r in runs[:3]] == [("dqn", 0), ("ddqn", 0), ("dqn", 1)]
+    assert len(runs) == 6 and runs[1].key == "CartPole-v1/ddqn/seed-0"
+    config = runs[1].config()
+    assert config.network.dueling and config.network.hidden_sizes == (32,)
+    assert config.train.total_steps == 900 and config.seed == 0
+    # the same spec through JSON, and the CLI arguments that train one run
+    assert spec_from_dict(spec.to_dict()) == spec
+    assert runs[1].train_args()[:2] == ["CartPole-v1", "--seed"]
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"name": "x", "env": "CartPole-v1", "sed": 3}, "unknown keys ['sed']"),
+        ({"name": "x", "env": "CartPole-v1", "envs": ["CartPole-v1"]}, "one of env"),
+        ({"name": "a/b", "env": "CartPole-v1"}, "name must be"),
+        ({"name": "x", "env": "CartPole-v1", "seeds": [1, 1]}, "distinct ints"),
+        ({"name": "x", "env": "CartPole-v1", "seeds": 0}, "seeds must be >= 1"),
+        ({"name": "x", "env": "CartPole-v1", "steps": 0}, "steps must be an int >= 1"),
+        (
+            {"name": "x", "env": "CartPole-v1", "conditions": [{"name": "a"}, {"name": "a"}]},
+            "distinct",
+        ),
+        (
+            {"name": "x", "env": "CartPole-v1", "conditions": [{"name": "a", "preset": "p.json"}]},
+            "no preset file",
+        ),
+    ],
+)
+def test_a_bad_experiment_file_is_named_in_one_line(data, message):
+    with pytest.raises(ExperimentError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        spec_from_dict(data)
+
+
+def test_a_bad_override_fails_before_any_run_with_its_condition_named(tmp_path, capsys):
+    spec = {
+        "name": "x",
+        "env": "CartPole-v1",
+        "conditions": [{"name": "fine"}, {"name": "broken", "set": ["agent.lr=-1"]}],
+    }
+    (tmp_path / "x.json").write_text(json.dumps(spec))
+    assert main(["experiment", str(tmp_path / "x.json"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "condition 'broken'" in err and "agent.lr" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "out" / "runs").exists()
+
+
+def test_a_preset_file_is_found_beside_the_experiment_file(tmp_path):
+    (tmp_path / "mine.json").write_text(json.dumps({"agent": {"lr": 0.00123}}))
+    data = {"name": "x", "env": "CartPole-v1", "conditions": [{"name": "m", "preset": "mine.json"}]}
+    (tmp_path / "x.json").write_text(json.dumps(data))
+    spec = load_spec(tmp_path / "x.json")
+    assert spec.conditions[0].preset == str((tmp_path / "mine.json").resolve())
+    assert spec.runs()[0].config().agent.lr == 0.00123
+
+
+def test_an_experiment_directory_grows_but_never_changes_a_run(tmp_path):
+    spec = load_spec(_write_toml(tmp_path / "e.toml", 900))
+    prepare(spec, tmp_path / "exp")
+    more = spec_from_dict({**spec.to_dict(), "seeds": [0, 1, 2]})
+    assert prepare(more, tmp_path / "exp").seeds == (0, 1, 2)
+    changed = spec.to_dict()
+    changed["conditions"][0]["set"] = ["agent.lr=0.01"]
+    with pytest.raises(ExperimentError, match="condition 'dqn' is defined differently"):
+        prepare(spec_from_dict(changed), tmp_path / "exp")
+    with pytest.raises(ExperimentError, match="steps"):
+        prepare(spec_from_dict({**spec.to_dict(), "steps": 901}), tmp_path / "exp")
+
+
+def _wait_for(condition, timeout: float, process: subprocess.Popen) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert process.poll() is None, process.communicate()[0]
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.1)
+
+
+@pytest.mark.slow
+def test_two_jobs_run_an_experiment_that_is_interrupted_and_resumed(tmp_path):
+    """2 conditions x 2 seeds with --jobs 2; Ctrl-C once a run finished and a later one has
+    a checkpoint; the same command then trains only what is left, resuming from checkpoints,
+    and compare reads the whole experiment."""
+    file = _write_toml(tmp_path / "e.toml", 1500)
+    exp = tmp_path / "exp"
+    command = [
+        sys.executable,
+        "-m",
+        "dqnlib",
+        "experiment",
+        str(file),
+        "--jobs",
+        "2",
+        "--out",
+        str(exp),
+    ]
+    spec = load_spec(file)
+    dirs = [run_dir_of(exp, run) for run in spec.runs()]
+    first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    _wait_for(lambda: any((d / "done.json").is_file() for d in dirs), 120, first)
+    _wait_for(
+        lambda: any(
+            list((d / "checkpoints").glob("*.pt")) and not (d / "done.json").is_file() for d in dirs
+        ),
+        120,
+        first,
+    )
+    first.send_signal(signal.SIGINT)
+    out, _ = first.communicate(timeout=60)
+    assert first.returncode == 130, out
+    assert "interrupted: the same command carries on" in out
+    finished = {d: (d / "done.json").read_bytes() for d in dirs if (d / "done.json").is_file()}
+    broken = [d for d in dirs if d not in finished and list((d / "checkpoints").glob("*.pt"))]
+    assert finished and broken and len(finished) < 4
+    second = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0, second.stdout + second.stderr
+    assert f"{len(finished)} finished earlier" in second.stdout
+    for d in broken:
+        assert f"start {d.relative_to(exp / 'runs')} (resuming)" in second.stdout
+    for d, done in finished.items():  # not trained again
+        assert (d / "done.json").read_bytes() == done
+    for d in dirs:
+        episodes = pd.read_csv(d / "episodes.csv")
+        assert episodes["episode"].tolist() == list(range(len(episodes)))  # no row twice
+        assert episodes["step"].iloc[-1] <= 1500 and (d / "model.pt").is_file()
+    result = compare([exp])
+    assert result.table["condition"].tolist() == ["dqn", "ddqn"]
+    assert (result.table["runs"] == 2).all() and not result.left_out
+    assert all(p.is_file() for p in result.files)
+
+
+def _fake_run(
+    exp: Path,
+    run,
+    returns_at: list[tuple[int, float]],
+    episodes: list[tuple[int, float]],
+    budget: int,
+) -> None:
+    run_dir = run_dir_of(exp, run)
+    run_dir.mkdir(parents=True)
+    config = Config()
+    config.train.total_steps = budget
+    (run_dir / "config.json").write_text(config.to_json())
+    pd.DataFrame(
+        {
+            "episode": range(len(episodes)),
+            "step": [s for s, _ in episodes],
+            "episode_return": [r for _, r in episodes],
+        }
+    ).to_csv(run_dir / "episodes.csv", index=False)
+    pd.DataFrame(
+        {"step": [s for s, _ in returns_at], "mean_return": [r for _, r in returns_at]}
+    ).to_csv(run_dir / "eval.csv", index=False)
+    (run_dir / "done.json").write_text("{}")
+
+
+def test_compare_computes_the_table_and_the_grid_by_hand(tmp_path):
+    """Four seeds with final returns 100, 200, 300, 400: IQM = mean of the middle two = 250;
+    steps to 250: 200, 200, censored at the budget 400 (twice) -> IQM (200 + 400) / 2 = 300."""
+    spec = spec_from_dict({"name": "h", "env": "CartPole-v1", "seeds": 4, "steps": 400})
+    exp = tmp_path / "exp"
+    prepare(spec, exp)
+    finals = [300.0, 100.0, 400.0, 200.0]
+    for run, final in zip(spec.runs(), finals, strict=True):
+        early = 300.0 if final >= 300 else 0.0
+        _fake_run(
+            exp,
+            run,
+            [(100, 0.0), (200, early), (400, final)],
+            [(50, 10.0), (150, 20.0), (400, 30.0)],
+            budget=400,
+        )
+    result = compare([exp], threshold=250, points=4, window=1, reps=500)
+    row = result.table.iloc[0]
+    assert row["final return iqm"] == 250.0 and row["final return mean"] == 250.0
+    assert row["steps to threshold iqm"] == 300.0 and row["reached threshold"] == "2/4"
+    # area of the seed ending at 400 with early 300: (0+300)/2*100 + (300+400)/2*200 = 85000 / 300
+    assert row["area iqm"] == pytest.approx(
+        np.mean(
+            sorted(
+                [
+                    ((0 + e) / 2 * 100 + (e + f) / 2 * 200) / 300
+                    for f, e in [(300, 300), (100, 0), (400, 300), (200, 0)]
+                ]
+            )[1:3]
+        )
+    )
+    evals = result.curves[result.curves["curve"] == "eval"]
+    assert evals["x"].tolist() == [0, 100, 200, 300, 400]
+    assert np.isnan(evals["centre"].iloc[0]) and evals["runs"].tolist() == [0, 4, 4, 4, 4]
+    # at step 300 each seed is halfway between its 200 and 400 values; the median of those
+    halfway = sorted((e + f) / 2 for f, e in [(300, 300), (100, 0), (400, 300), (200, 0)])
+    assert evals["centre"].iloc[3] == pytest.approx(np.median(halfway))
+    assert (tmp_path / "exp" / "compare_table.csv").is_file()
+
+
+def test_compare_refuses_a_directory_that_is_no_experiment(tmp_path, capsys):
+    assert main(["compare", str(tmp_path)]) == 2
+    assert "is not an experiment directory" in capsys.readouterr().err
