@@ -147,7 +147,7 @@ def test_a_bad_space_is_named(space, message):
 
 
 def test_tuning_needs_evaluations_within_the_budget():
-    with pytest.raises(ExperimentError, match="eval.every_steps"):
+    with pytest.raises(ExperimentError, match=r"eval\.every_steps"):
         _settings(steps=200).validate()
 
 
