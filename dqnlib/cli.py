@@ -224,11 +224,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_spec(spec: ExperimentSpec, exp_dir: Path, jobs: int) -> int:
+def _run_spec(spec: ExperimentSpec, exp_dir: Path, jobs: int, only: Sequence[str] = ()) -> int:
     from dqnlib.experiments import run_experiment
 
     try:
-        results = run_experiment(spec, exp_dir, jobs=jobs)
+        results = run_experiment(spec, exp_dir, jobs=jobs, only=only)
     except KeyboardInterrupt:
         print(f"interrupted: the same command carries on (finished runs are kept, the others "
               f"resume from their checkpoints) -> {exp_dir}", file=sys.stderr)  # fmt: skip
@@ -261,7 +261,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     spec = load_spec(args.file)
     import_modules(spec.imports)
-    return _run_spec(spec, Path(args.out or Path("experiments") / spec.name), args.jobs)
+    only = [name for text in args.only or [] for name in text.split(",") if name]
+    return _run_spec(spec, Path(args.out or Path("experiments") / spec.name), args.jobs, only)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -450,6 +451,12 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("file", help="the experiment file (.toml or .json)")
     experiment.add_argument("--jobs", type=_positive, default=1, help="runs at a time")
     experiment.add_argument("--out", help="experiment directory (default experiments/NAME)")
+    experiment.add_argument(
+        "--only",
+        action="append",
+        metavar="CONDITION[,CONDITION]",
+        help="train only the runs of these conditions (repeatable)",
+    )
     experiment.set_defaults(func=cmd_experiment)
 
     comp = sub.add_parser(
@@ -484,23 +491,45 @@ def build_parser() -> argparse.ArgumentParser:
     tun.add_argument("env_id", help="a registered gymnasium id")
     tun.add_argument("--trials", type=_positive, required=True, help="trials in the study")
     tun.add_argument("--steps", type=_positive, required=True, help="env steps per trial")
-    tun.add_argument("--space", help="search space file (.json/.toml; default: lr, gamma, "
-                     "target period, batch, n-step, network size, exploration, train_every)")
+    tun.add_argument(
+        "--space",
+        help="search space file (.json/.toml; default: lr, gamma, "
+        "target period, batch, n-step, network size, exploration, train_every)",
+    )
     tun.add_argument("--preset", help="the preset the trials start from (name or .json)")
-    tun.add_argument("--set", action="append", metavar="KEY=VALUE",
-                     help="fixed override of every trial (repeatable)")
+    tun.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="fixed override of every trial (repeatable)",
+    )
     tun.add_argument("--jobs", type=_positive, default=1, help="trials at a time (processes)")
-    tun.add_argument("--seeds-per-trial", type=_positive, default=1,
-                     help="seeds each trial trains (score: their mean; pruning: the first's)")
+    tun.add_argument(
+        "--seeds-per-trial",
+        type=_positive,
+        default=1,
+        help="seeds each trial trains (score: their mean; pruning: the first's)",
+    )
     tun.add_argument("--first-seed", type=int, default=0, help="the first seed of each trial")
-    tun.add_argument("--objective", choices=("area", "final"), default="area",
-                     help="area: the evaluation curve's mean level (default); final: the last "
-                     "evaluation")
+    tun.add_argument(
+        "--objective",
+        choices=("area", "final"),
+        default="area",
+        help="area: the evaluation curve's mean level (default); final: the last evaluation",
+    )
     tun.add_argument("--pruner", choices=("median", "halving", "none"), default="median")
-    tun.add_argument("--pruner-startup", type=int, default=2,
-                     help="trials finished before pruning starts (default 2)")
-    tun.add_argument("--pruner-warmup", type=float, default=0.25,
-                     help="share of the budget before a trial can be pruned (default 0.25)")
+    tun.add_argument(
+        "--pruner-startup",
+        type=int,
+        default=2,
+        help="trials finished before pruning starts (default 2)",
+    )
+    tun.add_argument(
+        "--pruner-warmup",
+        type=float,
+        default=0.25,
+        help="share of the budget before a trial can be pruned (default 0.25)",
+    )
     tun.add_argument("--sampler-seed", type=int, default=0, help="TPE's seed")
     tun.add_argument("--out", help="study directory (default studies/ENV-STEPS)")
     tun.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -18,7 +18,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Literal
@@ -187,10 +187,12 @@ def run_experiment(
     exp_dir: str | Path,
     *,
     jobs: int = 1,
+    only: Sequence[str] = (),
     echo: Callable[[str], None] = print,
     python: str = sys.executable,
 ) -> list[RunResult]:
-    """Train every run of ``spec`` in ``exp_dir`` not yet finished, ``jobs`` at a time.
+    """Train every run of ``spec`` in ``exp_dir`` not yet finished, ``jobs`` at a time
+    (``only``: just the runs of these conditions).
 
     Returns one ``RunResult`` per run, in the spec's order. Prints a line as each run starts
     and ends. On ``KeyboardInterrupt`` the running trainings are stopped (their checkpoints
@@ -201,7 +203,11 @@ def run_experiment(
     exp_dir = Path(exp_dir)
     with RunLock(exp_dir, command=" ".join(sys.argv)):
         spec = prepare(spec, exp_dir)
-        runs = spec.runs()
+        unknown = sorted(set(only) - {c.name for c in spec.conditions})
+        if unknown:
+            names = ", ".join(c.name for c in spec.conditions)
+            raise ExperimentError(f"no condition {unknown} in the experiment; it has: {names}")
+        runs = [r for r in spec.runs() if not only or r.condition.name in only]
         results: dict[str, RunResult] = {}
         pending = []
         for run in runs:
