@@ -250,7 +250,7 @@ def _launch(run: RunSpec, exp_dir: Path, python: str, echo: Callable[[str], None
     log = exp_dir / "logs" / f"{run.key.replace('/', '__')}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     handle = open(log, "ab")  # noqa: SIM115 (closed when the job ends)
-    handle.write(f"$ {' '.join(command)}\n".encode())
+    handle.write(f"$ {shlex.join(command)}\n".encode())
     handle.flush()
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     process = subprocess.Popen(

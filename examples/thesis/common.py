@@ -1,18 +1,13 @@
-"""Shared machinery of the thesis experiments: run conditions over seeds, summarise, plot.
+"""The thesis experiments' own measures: solving (5 x 500 in a row), what follows it, and
+the figures in the thesis' style, read from the experiment directory of
+``examples/thesis/thesis.toml`` (trained by ``dqnlib experiment``).
 
-Each condition is a preset plus ``--set``-style overrides, trained for a fixed number of env
-steps. A run's directory lives under ``runs/thesis/`` named by a hash of everything that
-defines it and is reused when complete, so a command can be rerun with more seeds and only the
-new seeds train (and two experiments that share a condition share its runs). The combined
-per-episode CSV, a per-run summary CSV and the figure go to ``docs/experiments/``.
+The per-episode CSV, a per-run summary CSV, the table and the figure of each figure go to
+``docs/experiments/``; ``examples/thesis/report.py`` writes them.
 """
 
 from __future__ import annotations
 
-import argparse
-import hashlib
-import json
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,93 +18,45 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from dqnlib.build import build_trainer
-from dqnlib.config import Config
-from dqnlib.presets import resolve_config
-
 ROOT = Path(__file__).resolve().parents[2]
-RUNS = ROOT / "runs" / "thesis"
 OUT = ROOT / "docs" / "experiments"
+EXPERIMENT_FILE = Path(__file__).resolve().parent / "thesis.toml"
 MAX_SCORE = 500
 SOLVE_STREAK = 5
 STEPS = 30_000
 RAW_SEEDS = 3
 
-#: Every experiment uses the shipped CartPole ``ddqn``/``dqn`` presets (256x256 MLP, 3-step
-#: returns, one gradient step per env step, epsilon 1 -> 0.02 over 5,000 steps) with two
-#: changes: no greedy evaluation and no early stopping, as the thesis plots training episodes.
+#: The overrides every thesis run shares (also in thesis.toml): no greedy evaluation and no
+#: early stopping, as the thesis plots training episodes.
 COMMON = ("eval.every_steps=0", "early_stop.threshold=null")
 
 
 @dataclass(frozen=True)
-class Condition:
-    """One curve of a figure: a name, a preset and the overrides that define it."""
-
-    name: str
-    preset: str
-    overrides: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """A figure: its file stem, title and conditions."""
+class Figure:
+    """One figure: its file stem, title, and the experiment's conditions it shows (each with
+    the label its curve and table row get)."""
 
     name: str
     title: str
-    conditions: tuple[Condition, ...]
+    conditions: tuple[tuple[str, str], ...]
 
 
-def run_dir_of(condition: Condition, seed: int, steps: int) -> tuple[Path, Config]:
-    """The run directory (named by a hash of the resolved config) and the config."""
-    config = resolve_config(
-        "CartPole-v1",
-        condition.preset,
-        seed=seed,
-        steps=steps,
-        overrides=[*COMMON, *condition.overrides],
-    )
-    digest = hashlib.sha1(config.to_json().encode()).hexdigest()[:12]
-    return RUNS / f"{condition.preset}-s{seed}-{digest}", config
-
-
-def identity(condition: Condition, seed: int, steps: int) -> dict:
-    """What a run was asked to be, saved in its ``done.json`` (the library's defaults may
-    change later, and with them the config hash, but not this)."""
-    return {"preset": condition.preset, "overrides": list(condition.overrides),
-            "seed": seed, "total_steps": steps}  # fmt: skip
-
-
-def find_run(condition: Condition, seed: int, steps: int) -> Path | None:
-    """The newest finished run of this condition and seed, whatever library version ran it."""
-    wanted = identity(condition, seed, steps)
-    found = [
-        done.parent
-        for done in RUNS.glob("*/done.json")
-        if {k: v for k, v in json.loads(done.read_text()).items() if k in wanted} == wanted
-    ]
-    return max(found, key=lambda d: (d / "done.json").stat().st_mtime, default=None)
-
-
-def run_one(condition: Condition, seed: int, steps: int) -> Path:
-    """Train one seed of one condition for ``steps`` env steps (or reuse its finished run)."""
-    run_dir, config = run_dir_of(condition, seed, steps)
-    done = run_dir / "done.json"
-    if done.is_file():
-        return run_dir
-    for stale in run_dir.glob("*.csv"):
-        stale.unlink()
-    trainer = build_trainer(config, run_dir, progress=False)
-    state = trainer.run()
-    summary = {
-        **identity(condition, seed, steps),
-        "episodes": state.episodes,
-        "steps": state.step,
-        "updates": trainer.agent.num_updates,
-        "train_seconds": state.train_seconds,
-    }
-    done.write_text(json.dumps(summary))
-    print(f"{condition.name}, seed {seed} ({run_dir.name}): {summary}", flush=True)
-    return run_dir
+FIGURES = (
+    Figure("fig2_no_stopping", "Double DQN on CartPole-v1, learning never stops (thesis Fig. 2)",
+           (("uniform", "DDQN, never stops learning"),)),
+    Figure("fig3_4_early_stopping",
+           "Learning frozen once 500 is reached 5 times in a row (thesis Figs. 3, 4)",
+           (("dqn-frozen", "DQN, frozen after 5 x 500"),
+            ("ddqn-frozen", "DDQN, frozen after 5 x 500"))),
+    Figure("fig5_exploration", "Exploring after the optimum is found (thesis Fig. 5)",
+           (("uniform", "DDQN, never stops learning"),
+            ("random-every-25", "DDQN + a random episode every 25"),
+            ("eps-floor-0.1", "DDQN + epsilon floor 0.1"))),
+    Figure("partitioned_memory", "Replay memories compared on CartPole-v1 (Double DQN)",
+           (("uniform", "uniform"), ("prioritized", "prioritized"),
+            ("failure-partition", "failure partition"),
+            ("failure-partition-per", "failure partition + prioritized"))),
+)  # fmt: skip
 
 
 def solve_index(lengths: np.ndarray, learning: np.ndarray) -> int | None:
@@ -125,8 +72,9 @@ def solve_index(lengths: np.ndarray, learning: np.ndarray) -> int | None:
     return None
 
 
-def summarise_run(episodes: pd.DataFrame, done: dict) -> dict:
-    """Steps to solve, stability after solving and cost of one run."""
+def summarise_run(episodes: pd.DataFrame, cost: dict) -> dict:
+    """Steps to solve, stability after solving and cost of one run (``cost``: its env
+    ``steps`` and ``train_seconds``)."""
     lengths = episodes["length"].to_numpy()
     learning = ~episodes["random"].to_numpy(dtype=bool)
     solved = solve_index(lengths, learning)
@@ -142,49 +90,10 @@ def summarise_run(episodes: pd.DataFrame, done: dict) -> dict:
         "mean_length_after_solve": np.mean(tail) if has_tail else np.nan,
         "min_length_after_solve": np.min(tail) if has_tail else np.nan,
         "mean_length_last_20": float(np.mean(lengths[learning][-20:])),
-        "steps": done["steps"],
-        "updates": done["updates"],
-        "train_seconds": done["train_seconds"],
-        "us_per_step": 1e6 * done["train_seconds"] / done["steps"],
+        "steps": cost["steps"],
+        "train_seconds": cost["train_seconds"],
+        "us_per_step": 1e6 * cost["train_seconds"] / cost["steps"],
     }
-
-
-def run_experiment(experiment: Experiment, seeds: Sequence[int], steps: int) -> None:
-    """Train every condition over every seed (finished runs are reused), then report."""
-    for condition in experiment.conditions:
-        for seed in seeds:
-            run_one(condition, seed, steps)
-    report(experiment, seeds, steps)
-
-
-def report(experiment: Experiment, seeds: Sequence[int], steps: int) -> pd.DataFrame | None:
-    """Write the CSVs, the table and the figure from the finished runs among ``seeds``."""
-    frames, rows = [], []
-    for condition in experiment.conditions:
-        for seed in seeds:
-            run_dir = find_run(condition, seed, steps)
-            if run_dir is None:
-                continue
-            episodes_df = pd.read_csv(run_dir / "episodes.csv")
-            done = json.loads((run_dir / "done.json").read_text())
-            frames.append(
-                episodes_df[["episode", "step", "length", "random", "epsilon", "wall_time"]].assign(
-                    condition=condition.name, seed=seed
-                )
-            )
-            lr = json.loads((run_dir / "config.json").read_text())["agent"]["lr"]
-            rows.append({"condition": condition.name, "seed": seed, "lr": lr, "run": run_dir.name,
-                         **summarise_run(episodes_df, done)})  # fmt: skip
-    if not frames:
-        return None
-    per_episode = pd.concat(frames, ignore_index=True)
-    per_episode = per_episode[["condition", "seed", *per_episode.columns[:-2]]]
-    OUT.mkdir(parents=True, exist_ok=True)
-    per_episode.to_csv(OUT / f"{experiment.name}_episodes.csv", index=False)
-    summary = pd.DataFrame(rows)
-    summary.to_csv(OUT / f"{experiment.name}_runs.csv", index=False, float_format="%.4g")
-    plot_conditions(per_episode, OUT / f"{experiment.name}.png", title=experiment.title)
-    return write_table(experiment.name, summary)
 
 
 def condition_table(summary: pd.DataFrame) -> pd.DataFrame:
@@ -204,15 +113,6 @@ def condition_table(summary: pd.DataFrame) -> pd.DataFrame:
         }
     )
     return table.reset_index()
-
-
-def write_table(name: str, summary: pd.DataFrame) -> pd.DataFrame:
-    """Write ``<name>_summary.csv`` and print it."""
-    table = condition_table(summary)
-    table.to_csv(OUT / f"{name}_summary.csv", index=False, float_format="%.4g")
-    print(name)
-    print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"), flush=True)
-    return table
 
 
 def plot_conditions(
@@ -275,22 +175,3 @@ def _trailing_nanmean(values: np.ndarray, window: int) -> np.ndarray:
         if np.isfinite(chunk).any():
             out[i] = np.nanmean(chunk)
     return out
-
-
-def parse_args(
-    description: str, argv: Sequence[str] | None = None, *, report_only: bool = False
-) -> argparse.Namespace:
-    """``--seeds N`` (seeds 0..N-1), ``--steps`` (env steps per run), ``--report-only``."""
-    parser = argparse.ArgumentParser(
-        description=description, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--seeds", type=int, default=10, help="number of seeds (0..N-1)")
-    parser.add_argument("--steps", type=int, default=STEPS, help="env steps per run")
-    if report_only:
-        parser.add_argument(
-            "--report-only", action="store_true", help="rewrite outputs from finished runs"
-        )
-    args = parser.parse_args(argv)
-    if args.seeds < 1 or args.steps < 1:
-        parser.error("--seeds and --steps must be >= 1")
-    return args
