@@ -26,6 +26,7 @@ nav:
       - Rainbow: family/rainbow.md
       - PQN: family/pqn.md
   - Research recipes: recipes.md
+  - Seeds, comparisons and tuning: experimenting.md
   - Experiments: experiments.md
   - Benchmarks: benchmarks.md
   - Picking environment: picking.md
@@ -46,6 +47,7 @@ nav:
       - Configuration: api/config.md
       - Building and run directories: api/build.md
       - Plotting, logs and saved models: api/plotting.md
+      - Experiments and tuning: api/experiments.md
 
 hooks:
   - docs/hooks.py
