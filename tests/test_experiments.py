@@ -90,6 +90,14 @@ def test_a_bad_override_fails_before_any_run_with_its_condition_named(tmp_path, 
     assert not (tmp_path / "out" / "runs").exists()
 
 
+def test_an_unknown_env_fails_before_any_directory_is_made(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["seeds", "Nope-v0", "--seeds", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot make environment 'Nope-v0'" in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
 def test_a_preset_file_is_found_beside_the_experiment_file(tmp_path):
     (tmp_path / "mine.json").write_text(json.dumps({"agent": {"lr": 0.00123}}))
     data = {"name": "x", "env": "CartPole-v1", "conditions": [{"name": "m", "preset": "mine.json"}]}

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import shutil
 import signal
 import subprocess
@@ -84,9 +85,10 @@ def load_experiment(exp_dir: str | Path) -> ExperimentSpec:
     return spec_from_dict(read_json_object(path, "experiment"), source=str(path))
 
 
-def prepare(spec: ExperimentSpec, exp_dir: str | Path) -> ExperimentSpec:
+def prepare(spec: ExperimentSpec, exp_dir: str | Path, *, validate: bool = True) -> ExperimentSpec:
     """Write (or extend) the experiment directory's spec; returns the spec that now holds."""
-    spec.validate()
+    if validate:
+        spec.validate()
     exp_dir = Path(exp_dir)
     if (exp_dir / SPEC_FILE).is_file():
         spec = _merge(load_experiment(exp_dir), spec)
@@ -201,8 +203,9 @@ def run_experiment(
     if jobs < 1:
         raise ExperimentError(f"jobs must be >= 1, got {jobs}")
     exp_dir = Path(exp_dir)
+    spec.validate()  # before the lock makes the directory: a bad spec leaves nothing behind
     with RunLock(exp_dir, command=" ".join(sys.argv)):
-        spec = prepare(spec, exp_dir)
+        spec = prepare(spec, exp_dir, validate=False)
         unknown = sorted(set(only) - {c.name for c in spec.conditions})
         if unknown:
             names = ", ".join(c.name for c in spec.conditions)

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from dqnlib.config import MAX_SEED, Config, ConfigError
+from dqnlib.envs.make import EnvError, make_env
 from dqnlib.presets import resolve_config
 from dqnlib.settings import read_json_object
 
@@ -149,13 +150,18 @@ class ExperimentSpec:
         }
 
     def validate(self) -> None:
-        """Resolve every (env, condition) once, so a bad override fails before any run."""
+        """Resolve every (env, condition) once and make each env once, so that a bad
+        override or env id fails before any run starts."""
+        made: set[str] = set()
         for run in self.runs()[: len(self.envs) * len(self.conditions)]:
+            where = f"experiment {self.name!r}, condition {run.condition.name!r} on {run.env_id}"
             try:
-                run.config()
-            except ConfigError as err:
-                where = f"condition {run.condition.name!r} on {run.env_id}"
-                raise ExperimentError(f"experiment {self.name!r}, {where}: {err}") from None
+                config = run.config()
+                if run.env_id not in made:
+                    make_env(run.env_id, info_mask=False, **config.env_kwargs).close()
+                    made.add(run.env_id)
+            except (ConfigError, EnvError) as err:
+                raise ExperimentError(f"{where}: {err}") from None
 
 
 def _strings(value: Any, what: str) -> tuple[str, ...]:

@@ -27,6 +27,7 @@ from dqnlib.build import build_trainer
 from dqnlib.callbacks import Callback, EvalCallback, EvalResult
 from dqnlib.checkpoint import atomic_write
 from dqnlib.config import ConfigError, merge, parse_override
+from dqnlib.envs.make import EnvError, make_env
 from dqnlib.experiments import stats
 from dqnlib.experiments.space import Param, space_from_dict
 from dqnlib.experiments.spec import ExperimentError
@@ -79,6 +80,10 @@ class TuneSettings:
             raise ExperimentError("give at least one seed per trial")
         params = space_from_dict(self.space)
         config = self.config(0, {})
+        try:
+            make_env(self.env_id, info_mask=False, **config.env_kwargs).close()
+        except EnvError as err:
+            raise ExperimentError(str(err)) from None
         if config.eval.every_steps == 0 or config.eval.every_steps > self.steps:
             raise ExperimentError(
                 f"tuning scores the evaluation curve, but eval.every_steps is "
