@@ -412,7 +412,9 @@ def build_parser() -> argparse.ArgumentParser:
     plot = sub.add_parser(
         "plot",
         help="plot score per episode (several runs: mean and spread)",
-        description="Per-episode score and its moving average, with greedy evaluations marked.",
+        description="Per-episode score and its moving average, with greedy evaluations marked. "
+        "Several runs: their mean and min-max band by episode, cut to the shortest run; to "
+        "compare seeds and conditions by env step with confidence intervals, use dqnlib compare.",
     )
     plot.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories")
     plot.add_argument("-o", "--output", default="episodes.png", help="PNG file to write")

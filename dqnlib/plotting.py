@@ -55,8 +55,10 @@ def plot_runs(
 ) -> Path:
     """Plot one run (per-episode score + moving average) or several (mean and min-max band).
 
-    Greedy evaluations are marked at the training episode during which they ran. Returns the
-    path written: ``out`` with ``.png`` appended when it has no suffix.
+    Greedy evaluations are marked at the training episode during which they ran. Several runs
+    are cut to the shortest one's episode count (evaluations past it are not drawn); for
+    seeds and conditions compared by env step, see ``dqnlib.experiments.compare``. Returns
+    the path written: ``out`` with ``.png`` appended when it has no suffix.
     """
     if not run_dirs:
         raise ValueError("plot_runs needs at least one run directory")
@@ -80,12 +82,17 @@ def plot_runs(
         x = np.arange(length)
         ax.plot(x, stacked.mean(0), lw=2, label=f"mean over {len(runs)} runs (window {window})")
         ax.fill_between(x, stacked.min(0), stacked.max(0), alpha=0.25, label="min-max across runs")
-    for i, (episodes, evals) in enumerate(runs):
+    shown = len(runs[0][0]) if len(runs) == 1 else length
+    labelled = False
+    for episodes, evals in runs:
         if evals is None or evals.empty:
             continue
         at = np.searchsorted(episodes["step"].to_numpy(), evals["step"].to_numpy())
-        ax.scatter(at, evals["mean_return"], marker="x", s=18, color="black", zorder=3,
-                   label="greedy evaluation" if i == 0 else None)  # fmt: skip
+        inside = at < shown  # the several-run curve stops at the shortest run's episodes
+        ax.scatter(at[inside], evals["mean_return"].to_numpy()[inside], marker="x", s=18,
+                   color="black", zorder=3,
+                   label=None if labelled else "greedy evaluation (each run's)")  # fmt: skip
+        labelled = True
     ax.set_xlabel("episode")
     ax.set_ylabel(ylabel)
     ax.set_title(title or ", ".join(Path(d).name for d in run_dirs)[:80])
