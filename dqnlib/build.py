@@ -260,13 +260,16 @@ def build_agent(
     exploration: Any = None,
     learns: bool = True,
     learner: Learner | None = None,
+    needs_replay: bool = True,
 ) -> DQNAgent:
     """A ``DQNAgent`` whose parts follow ``config`` unless given here (objects or factories).
 
     ``learns=False`` builds an actor: network and exploration only (no replay, optimizer,
     target network or rule). The replay is ``replay``, else the one ``learner`` asks for
     (``replay_for``: PQN's rollout), else the config's. ``config`` is updated to record what
-    was used. Seeds torch's global generator with ``config.seed + TORCH_SEED_OFFSET``: what
+    was used. ``needs_replay=False``: a learner fed batches from elsewhere (``learn(batch)``,
+    the replay shards of ``dqnlib.distributed``) gets no replay. Seeds torch's global
+    generator with ``config.seed + TORCH_SEED_OFFSET``: what
     draws from it while training (noisy layers, IQN's fractions, PQN's minibatch shuffles)
     then follows the seed in any process, and the agent's checkpoints save it.
     """
@@ -282,7 +285,7 @@ def build_agent(
         config.objects["replay"] = registry.origin(replay)
     elif learner is not None:
         replay = learner.replay_for(observation_space, action_space, num_envs, config.seed + 100)
-    if replay is None:
+    if replay is None and needs_replay:
         replay = build_replay(config, observation_space, num_envs, sampler=sampler, routes=routes,
                               action_shape=tuple(action_space.shape))  # fmt: skip
     rule = build_update_rule(config, update_rule)

@@ -128,6 +128,15 @@ class ReplayBuffer:
         """Store completed transitions (the dict an n-step accumulator emits)."""
         self.store(transitions)
 
+    def extend_indexed(
+        self, transitions: Mapping[str, np.ndarray], parts: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Store transitions; returns their slots for ``update_priorities`` (``parts``, as a
+        partitioned memory takes them, must be all 0 here: one part)."""
+        if parts is not None and np.any(np.asarray(parts) != 0):
+            raise ValueError("parts: a replay of one part takes only part 0")
+        return self.store(transitions)
+
     def accumulate(
         self,
         obs: np.ndarray,

@@ -164,28 +164,49 @@ class PartitionedReplay:
     def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
         """Route completed (n-step) transitions, e.g. a `Collector`'s, to their parts and
         store them (each part's sampler is told which slots were written)."""
+        self.extend_indexed(transitions)
+
+    def route(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Each transition's part (0 = main, i = the i-th partition): the first partition
+        whose route or key takes it. What ``extend`` does before storing, on its own, so that
+        transitions can be tagged where they are made (a distributed actor)."""
         keys = transitions.get("key")
         if keys is not None:
             self._check_keys(keys)
-        part = self._route(transitions, keys)
+        return self._route(transitions, keys)
+
+    def extend_indexed(
+        self, transitions: Mapping[str, np.ndarray], parts: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Store transitions in their parts (``parts`` as ``route`` gives them, else routed
+        here); returns each one's global row, in input order, for ``update_priorities``."""
+        part = self.route(transitions) if parts is None else np.asarray(parts, dtype=np.int64)
+        if part.shape != (len(transitions["obs"]),):
+            raise ValueError(f"parts: shape {part.shape}, expected ({len(transitions['obs'])},)")
+        if len(part) and (part.min() < 0 or part.max() >= len(self._storages)):
+            raise ValueError(f"parts must be in [0, {len(self._storages)}), got {part}")
+        rows = np.empty(len(part), dtype=np.int64)
         if len(part) == 1:  # one transition (a single-env step): no masks to take
-            self._store(int(part[0]), transitions)
+            rows[:] = self._store(int(part[0]), transitions)
         else:
             for g, n in enumerate(np.bincount(part, minlength=len(self._storages)).tolist()):
                 if n == len(part) > 0:
-                    self._store(g, transitions)
+                    rows[:] = self._store(g, transitions)
                 elif n:
                     mask = part == g
-                    self._store(g, {k: v[mask] for k, v in transitions.items()})
+                    rows[mask] = self._store(g, {k: v[mask] for k, v in transitions.items()})
         sizes = tuple(len(s) for s in self._storages)
         if sizes != self._sizes:
             self._set_sizes(sizes)
+        return rows
 
-    def _store(self, g: int, transitions: Mapping[str, np.ndarray]) -> None:
+    def _store(self, g: int, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Write to part ``g``; its sampler hears of the slots; returns their global rows."""
         slots = self._storages[g].add(transitions)
         sampler = self._samplers[g]
         if sampler is not None:
             sampler.on_add(slots)
+        return slots + self._offsets[g]
 
     def _check_keys(self, key: Any) -> None:
         unknown = ~np.isin(np.asarray(key), self._known_keys)

@@ -1,0 +1,159 @@
+"""An Ape-X actor: the library's collector over its own vector env, acting with a fixed
+epsilon and the learner's latest weights, sending blocks of n-step transitions with
+priorities computed from its own copy of the networks (worker-side prioritization)."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from typing import Any
+
+import numpy as np
+import torch
+
+from dqnlib.build import build_agent, build_collector, build_replay, build_update_rule
+from dqnlib.config import Config, ExplorationConfig
+from dqnlib.distributed.blocks import Block, BlockSink
+from dqnlib.envs.make import make_vec_env
+from dqnlib.replay.batch import Batch
+from dqnlib.replay.partitioned import PartitionedReplay
+
+#: Env seeds of actor i start at ``config.seed + ACTOR_SEED_STRIDE * (i + 1)``.
+ACTOR_SEED_STRIDE = 7_919
+
+
+def actor_config(config: Config, actor: int, epsilon: float) -> Config:
+    """The config an actor acts with: its own seed, and a constant ``epsilon`` (a registered
+    exploration part is kept as it is, e.g. NoisyNets with epsilon 0)."""
+    config = copy.deepcopy(config)
+    config.seed = config.seed + ACTOR_SEED_STRIDE * (actor + 1)
+    if isinstance(config.exploration, ExplorationConfig):
+        config.exploration = dataclasses.replace(
+            config.exploration, eps_start=epsilon, eps_end=epsilon, eps_steps=1
+        )
+    return config
+
+
+def partition_router(config: Config, observation_space: Any) -> PartitionedReplay | None:
+    """A partitioned memory of one slot per part, used only for its ``route``: the same
+    routes as the shards' memory, run where the transitions are made."""
+    if not config.replay.partitions:
+        return None
+    tiny = copy.deepcopy(config)
+    tiny.replay.capacity, tiny.replay.frame_storage = 1, False
+    for part in tiny.replay.partitions:
+        part.capacity = 1
+    router = build_replay(tiny, observation_space, 1)
+    assert isinstance(router, PartitionedReplay)
+    return router
+
+
+class ApeXActor:
+    """Actor ``actor`` of a distributed run: steps ``num_envs`` envs with epsilon
+    ``epsilon``; ``collect()`` returns the next ``Block`` of at least ``block_size``
+    transitions. ``env_offset`` shifts the transitions' ``env_id`` so that every (actor, env)
+    is its own stream in a shard (the frame-deduplicating storage needs that)."""
+
+    def __init__(
+        self,
+        config: Config,
+        actor: int,
+        epsilon: float,
+        *,
+        num_envs: int = 1,
+        block_size: int = 50,
+        env_offset: int = 0,
+        prioritized: bool = False,
+    ) -> None:
+        self.actor, self.epsilon, self.block_size = actor, epsilon, block_size
+        self.env_offset, self.prioritized = env_offset, prioritized
+        self.config = actor_config(config, actor, epsilon)
+        self.env = make_vec_env(
+            self.config.env_id,
+            num_envs,
+            vector="sync",
+            imports=self.config.imports,
+            **self.config.env_kwargs,
+        )
+        space, actions = self.env.single_observation_space, self.env.single_action_space
+        self.agent = build_agent(self.config, space, actions, num_envs, learns=False)
+        self.rule = build_update_rule(copy.deepcopy(self.config)) if prioritized else None
+        self.target = copy.deepcopy(self.agent.q_network).requires_grad_(False)
+        self.router = partition_router(self.config, space)
+        self.sink = BlockSink()
+        self.collector = build_collector(self.config, self.env, self.agent, self.sink)
+        self.weights_version = 0
+        self._episodes: list[dict[str, Any]] = []
+
+    @property
+    def at_episode_boundary(self) -> bool:
+        """Whether every env's episode ended on the last step: a state saved then resumes
+        exactly (finished envs are reset at the start of the next ``collect``)."""
+        return self.collector.at_episode_boundary
+
+    def set_weights(self, weights: dict[str, Any], version: int) -> None:
+        """Act (and prioritize) with the learner's networks of update ``version``."""
+        self.agent.q_network.load_state_dict(weights["q_network"])
+        self.target.load_state_dict(weights.get("target_network") or weights["q_network"])
+        self.weights_version = version
+
+    def collect(self) -> Block:
+        """Step until ``block_size`` transitions are complete; the block of them."""
+        start = self.collector.step_count
+        while self.sink.count < self.block_size:
+            self.collector.start()  # first use, or reset the envs the last step finished
+            outcome = self.collector.step()
+            for record in outcome.episodes:
+                self._episodes.append(
+                    {**record.row(), "actor": self.actor, "weights_version": self.weights_version}
+                )
+        transitions = self.sink.take()
+        if "env_id" in transitions and self.env_offset:
+            transitions["env_id"] = transitions["env_id"] + self.env_offset
+        episodes, self._episodes = self._episodes, []
+        return Block(
+            self.actor,
+            transitions,
+            self.collector.step_count - start,
+            priorities=self.priorities(transitions) if self.prioritized else None,
+            parts=None if self.router is None else self.router.route(transitions),
+            episodes=episodes,
+            weights_version=self.weights_version,
+        )
+
+    def priorities(self, transitions: dict[str, np.ndarray]) -> np.ndarray:
+        """|TD error| of each transition under the actor's copy of the networks."""
+        assert self.rule is not None
+        count = len(transitions["obs"])
+        batch = Batch(
+            transitions["obs"],
+            transitions["action"],
+            transitions["reward"],
+            transitions["discount"],
+            transitions["next_obs"],
+            np.ones(count, dtype=np.float32),
+            np.arange(count),
+        )
+        with torch.no_grad():
+            tensors = self.agent.tensors(batch, weighted=False)
+            values = self.rule.priorities(self.agent.q_network, self.target, tensors)
+        return values.abs().cpu().numpy().astype(np.float64)
+
+    def state_dict(self) -> dict[str, Any]:
+        """The collector (envs' random state, pending n-step windows, episode counters), the
+        exploration's generator and the weight version."""
+        exploration = self.agent.exploration
+        return {
+            "collector": self.collector.state_dict(),
+            "exploration": exploration.state_dict() if exploration else None,
+            "weights_version": self.weights_version,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.collector.load_state_dict(state["collector"])
+        if self.agent.exploration is not None and state["exploration"] is not None:
+            self.agent.exploration.load_state_dict(state["exploration"])
+        self.weights_version = int(state["weights_version"])
+
+    def close(self) -> None:
+        self.env.close()

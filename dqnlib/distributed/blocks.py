@@ -1,0 +1,57 @@
+"""What actors send to replay shards: blocks of n-step transitions with their priorities."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class Block:
+    """Transitions of one actor (as the n-step accumulator emits them: ``obs``, ``action``,
+    ``reward``, ``discount``, ``next_obs``, ...), with per-row initial ``priorities`` (None:
+    the shard's sampler gives its own), per-row ``parts`` (the partition each row was routed
+    to on the actor; None: one part), the env steps they took, the episodes that ended, and
+    the weight version the actor acted with."""
+
+    actor: int
+    transitions: dict[str, np.ndarray]
+    env_steps: int
+    priorities: np.ndarray | None = None
+    parts: np.ndarray | None = None
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+    weights_version: int = 0
+
+    def __len__(self) -> int:
+        return len(self.transitions["obs"]) if self.transitions else 0
+
+
+class BlockSink:
+    """A collector's sink that keeps the completed transitions until ``take``."""
+
+    accepts_rows = False
+
+    def __init__(self) -> None:
+        self._pieces: list[dict[str, np.ndarray]] = []
+        self.count = 0
+
+    def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
+        self._pieces.append({k: np.array(v) for k, v in transitions.items()})  # own copies
+        self.count += len(transitions["obs"])
+
+    def take(self) -> dict[str, np.ndarray]:
+        """Everything gathered since the last ``take``, as one dict of arrays (empty: {})."""
+        pieces, self._pieces, self.count = self._pieces, [], 0
+        return concat(pieces)
+
+
+def concat(pieces: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """One dict of arrays from several with the same keys."""
+    if not pieces:
+        return {}
+    if len(pieces) == 1:
+        return dict(pieces[0])
+    return {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}

@@ -1,0 +1,101 @@
+"""The learner of a distributed run: the library's agent, fed batches drawn from the replay
+shards in proportion to their size, sending each shard its new priorities."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from dqnlib.agent import DQNAgent, UpdateStats
+from dqnlib.distributed.shard import ReplayShard
+from dqnlib.replay.batch import Batch
+
+
+def merge_batches(batches: Sequence[Batch]) -> Batch:
+    """One batch from several (rows in order; optional fields kept only if all have them)."""
+    if len(batches) == 1:
+        return batches[0]
+
+    def join(name: str) -> np.ndarray | None:
+        values = [getattr(b, name) for b in batches]
+        return None if any(v is None for v in values) else np.concatenate(values)
+
+    fields = (
+        "obs",
+        "action",
+        "reward",
+        "discount",
+        "next_obs",
+        "weights",
+        "indices",
+        "partition",
+        "action_mask",
+        "next_action_mask",
+    )
+    return Batch(*(join(name) for name in fields))
+
+
+class ShardedLearner:
+    """``update()``: draw ``batch_size`` rows across ``shards`` (a multinomial split with
+    each shard's share of the transitions, from a seeded generator), learn, and route the
+    priorities back to the shard and slot of each row.
+
+    Importance weights of prioritized shards are each shard's own (normalised by its own
+    largest weight), as a partitioned memory's parts are.
+    """
+
+    def __init__(
+        self, agent: DQNAgent, shards: Sequence[ReplayShard], batch_size: int, seed: int = 0
+    ) -> None:
+        if not agent.learns:
+            raise ValueError("the learner's agent must learn (learns=True)")
+        if not shards:
+            raise ValueError("give at least one replay shard")
+        self.agent, self.shards, self.batch_size = agent, list(shards), batch_size
+        self.rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        """Transitions held by all shards."""
+        return sum(len(s) for s in self.shards)
+
+    def split(self) -> np.ndarray:
+        """Rows of the next batch per shard."""
+        sizes = np.array([len(s) for s in self.shards], dtype=np.float64)
+        if sizes.sum() == 0:
+            raise ValueError("cannot sample: every replay shard is empty")
+        return self.rng.multinomial(self.batch_size, sizes / sizes.sum())
+
+    def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:
+        """One gradient step on a batch drawn across the shards."""
+        counts = self.split()
+        drawn = [(i, self.shards[i].sample(int(c), step)) for i, c in enumerate(counts) if c]
+        batch = merge_batches([b for _, b in drawn])
+        prioritized = any(self.shards[i].uses_priorities for i, _ in drawn)
+        result = self.agent.learn(self.agent.tensors(batch, weighted=prioritized), with_stats)
+        if prioritized and result.priorities is not None:
+            priorities = result.priorities.detach().cpu().numpy()
+            start = 0
+            for i, part in drawn:
+                end = start + len(part.indices)
+                if self.shards[i].uses_priorities:
+                    self.shards[i].update_priorities(part.indices, priorities[start:end])
+                start = end
+        return result.stats
+
+    def weights(self) -> dict[str, Any]:
+        """Copies of the networks for the actors (online and target)."""
+        target = self.agent.target_network
+        return {
+            "q_network": copy.deepcopy(self.agent.q_network.state_dict()),
+            "target_network": None if target is None else copy.deepcopy(target.state_dict()),
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"agent": self.agent.state_dict(), "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.agent.load_state_dict(state["agent"])
+        self.rng.bit_generator.state = state["rng"]

@@ -1,0 +1,72 @@
+"""Settings of a distributed (Ape-X style) run and the per-actor exploration rule."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from dqnlib.settings import check
+
+
+def actor_epsilons(actors: int, base: float = 0.4, alpha: float = 7.0) -> list[float]:
+    """Actor i of N explores with ``base ** (1 + alpha * i / (N - 1))`` (Horgan et al. 2018);
+    a single actor with ``base``."""
+    if actors < 1:
+        raise ValueError(f"actors must be >= 1, got {actors}")
+    if actors == 1:
+        return [base]
+    return [base ** (1 + alpha * i / (actors - 1)) for i in range(actors)]
+
+
+@dataclass
+class DistributedConfig:
+    """Actors, replay shards and a learner (``dqnlib.distributed``)."""
+
+    actors: int = 2
+    """Actor processes, each stepping its own vector env."""
+    envs_per_actor: int = 1
+    """Envs in each actor's vector env."""
+    shards: int = 1
+    """Replay shards; actor i sends to shard ``i % shards``."""
+    send_block: int = 50
+    """Transitions an actor gathers before it sends them (with their priorities)."""
+    weight_sync_period: int = 100
+    """Learner updates between two weight publications to the actors."""
+    replay_ratio: float | None = None
+    """Learner updates per env step; None: ``train.gradient_steps / train.train_every``."""
+    max_lead: int | None = None
+    """Env steps the actors may run ahead of the replay ratio (and the learner behind it)
+    before the other side waits; None: ``2 * actors * send_block``."""
+    epsilon_base: float = 0.4
+    """Actor i of N explores with ``epsilon_base ** (1 + epsilon_alpha * i / (N - 1))``."""
+    epsilon_alpha: float = 7.0
+    """See ``epsilon_base``."""
+
+    def validate(self, prefix: str = "distributed") -> None:
+        for name in ("actors", "envs_per_actor", "shards", "send_block", "weight_sync_period"):
+            value = getattr(self, name)
+            check(type(value) is int and value >= 1, f"{prefix}.{name}", "an int >= 1", value)
+        ratio = self.replay_ratio
+        check(
+            ratio is None or (math.isfinite(ratio) and ratio > 0),
+            f"{prefix}.replay_ratio",
+            "a finite number > 0 or null",
+            ratio,
+        )
+        lead = self.max_lead
+        check(
+            lead is None or (type(lead) is int and lead >= 1),
+            f"{prefix}.max_lead",
+            "an int >= 1 or null",
+            lead,
+        )
+        check(0 < self.epsilon_base <= 1, f"{prefix}.epsilon_base", "in (0, 1]", self.epsilon_base)
+        check(self.epsilon_alpha >= 0, f"{prefix}.epsilon_alpha", ">= 0", self.epsilon_alpha)
+
+    def epsilons(self) -> list[float]:
+        """Each actor's epsilon."""
+        return actor_epsilons(self.actors, self.epsilon_base, self.epsilon_alpha)
+
+    def lead(self) -> int:
+        """The backpressure slack in env steps."""
+        return self.max_lead if self.max_lead is not None else 2 * self.actors * self.send_block

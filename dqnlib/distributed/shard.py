@@ -1,0 +1,62 @@
+"""A replay shard: one of the library's replays (uniform, prioritized or the partitioned
+memory) that takes blocks of transitions already routed and prioritized by an actor."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from dqnlib.distributed.blocks import Block
+from dqnlib.replay.batch import Batch
+from dqnlib.replay.protocol import Replay
+
+
+class ReplayShard:
+    """Holds ``replay``; ``add`` stores a block (in the parts its rows were routed to, with
+    their initial priorities when the replay prioritizes)."""
+
+    def __init__(self, replay: Replay) -> None:
+        if not hasattr(replay, "extend_indexed"):
+            raise TypeError(f"a shard needs a replay with extend_indexed, got {type(replay)}")
+        self.replay = replay
+        self.blocks = 0
+        self.transitions = 0
+
+    def __len__(self) -> int:
+        return len(self.replay)
+
+    @property
+    def uses_priorities(self) -> bool:
+        return bool(self.replay.uses_priorities)
+
+    def add(self, block: Block) -> np.ndarray:
+        """Store ``block``; returns the rows it went to."""
+        if not len(block):
+            return np.empty(0, dtype=np.int64)
+        rows = self.replay.extend_indexed(block.transitions, block.parts)
+        if block.priorities is not None and self.uses_priorities:
+            self.replay.update_priorities(rows, block.priorities)
+        self.blocks += 1
+        self.transitions += len(block)
+        return rows
+
+    def sample(self, batch_size: int, step: int = 0) -> Batch:
+        return self.replay.sample(batch_size, step)
+
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        self.replay.update_priorities(indices, td_errors)
+
+    def fill_levels(self) -> dict[str, int]:
+        return self.replay.fill_levels()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "replay": self.replay.state_dict(),
+            "blocks": self.blocks,
+            "transitions": self.transitions,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.replay.load_state_dict(state["replay"])
+        self.blocks, self.transitions = int(state["blocks"]), int(state["transitions"])
