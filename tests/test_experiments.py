@@ -249,3 +249,73 @@ def test_compare_computes_the_table_and_the_grid_by_hand(tmp_path):
 def test_compare_refuses_a_directory_that_is_no_experiment(tmp_path, capsys):
     assert main(["compare", str(tmp_path)]) == 2
     assert "is not an experiment directory" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_users_env_and_part_are_run_compared_and_tuned_by_name(tmp_path):
+    """An experiment file that imports the user's module: its env and sampler by name in
+    every run process, then compare; and a tuning study on the same parts."""
+    from tests.test_cli_import import USER_MODULE
+
+    (tmp_path / "chainmod.py").write_text(USER_MODULE)
+    spec = {
+        "name": "chain",
+        "env": "Chain-v0",
+        "seeds": 2,
+        "steps": 300,
+        "imports": ["chainmod"],
+        "set": [
+            "train.learning_starts=50",
+            "eval.every_steps=100",
+            "eval.episodes=2",
+            "network.hidden_sizes=[16]",
+        ],
+        "conditions": [{"name": "uniform"}, {"name": "recent", "set": ['replay.sampler="recent"']}],
+    }
+    (tmp_path / "chain.json").write_text(json.dumps(spec))
+
+    def cli(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "dqnlib", *args],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+
+    ran = cli("experiment", "chain.json", "--jobs", "2")
+    assert ran.returncode == 0, ran.stdout + ran.stderr
+    record = json.loads(
+        (tmp_path / "experiments/chain/runs/Chain-v0/recent/seed-1/config.json").read_text()
+    )
+    assert record["replay"]["sampler"]["name"] == "recent" and record["imports"] == ["chainmod"]
+    compared = cli("compare", "experiments/chain")
+    assert compared.returncode == 0, compared.stderr
+    table = pd.read_csv(tmp_path / "experiments/chain/compare_table.csv")
+    assert table["condition"].tolist() == ["uniform", "recent"] and (table["runs"] == 2).all()
+    pytest.importorskip("optuna")
+    space = {"replay.sampler.args.window": {"type": "int", "low": 20, "high": 80}}
+    (tmp_path / "space.json").write_text(json.dumps(space))
+    tuned = cli(
+        "tune",
+        "Chain-v0",
+        "--import",
+        "chainmod",
+        "--trials",
+        "2",
+        "--steps",
+        "300",
+        "--space",
+        "space.json",
+        "--set",
+        'replay.sampler="recent"',
+        "--set",
+        "eval.every_steps=100",
+        "--set",
+        "train.learning_starts=50",
+        "--no-progress",
+    )
+    assert tuned.returncode == 0, tuned.stdout + tuned.stderr
+    preset = json.loads((tmp_path / "studies/Chain-v0-300/best_preset.json").read_text())
+    assert preset["replay"]["sampler"]["name"] == "recent"
+    assert 20 <= preset["replay"]["sampler"]["args"]["window"] <= 80

@@ -34,6 +34,7 @@ from dqnlib.experiments.spec import ExperimentError
 from dqnlib.presets import default_preset, preset_file, preset_overrides, resolve_config
 from dqnlib.run_lock import RunLock
 from dqnlib.settings import read_json_object
+from dqnlib.user_modules import import_user_module
 
 if TYPE_CHECKING:
     import optuna
@@ -277,6 +278,8 @@ def work(
     from dqnlib.settings import ConfigError as SettingsError
 
     settings = TuneSettings.from_dict(read_json_object(study_dir / "study.json", "study"))
+    for module in settings.imports:  # a worker process registers the user's parts again
+        import_user_module(module)
     params = settings.validate()
     study = open_study(study_dir, settings, jobs, worker)
     while _counted(study) < trials:
