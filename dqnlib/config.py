@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 from dqnlib.callbacks import EarlyStopConfig
 from dqnlib.config_parse import from_dict, merge, migrate, parse_override
+from dqnlib.distributed.settings import DistributedConfig
 from dqnlib.divergence import DivergenceConfig
 from dqnlib.loop import TrainConfig
 from dqnlib.settings import ConfigError, PartSpec, check
@@ -312,6 +313,8 @@ class Config:
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     divergence: DivergenceConfig = field(default_factory=DivergenceConfig)
+    distributed: DistributedConfig = field(default_factory=DistributedConfig)
+    """Ape-X style actors, replay shards and a learner (``actors`` 0: one process)."""
     learner: PartSpec = field(default_factory=lambda: PartSpec("replay"))
     """How collected steps become updates: ``replay`` (updates from the replay on ``train``'s
     schedule), or ``rollout`` (PQN: args ``length`` 32 steps per env, ``epochs`` 2,

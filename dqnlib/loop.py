@@ -139,7 +139,62 @@ class ReplayLearner:
         return "ReplayLearner()"
 
 
-class Trainer:
+class TrainerRecords:
+    """What every trainer writes to its run's logs and tells its callbacks: evaluations,
+    logged updates, events and finished episodes (``Trainer`` and the distributed trainer
+    share it). Needs ``state``, ``logger``, ``callbacks`` and ``agent``."""
+
+    state: TrainState
+    logger: RunLogger | None
+    callbacks: list[TrainerCallback]
+    agent: DQNAgent
+    last_stats: UpdateStats | None = None
+
+    def record_eval(self, result: EvalResult) -> None:
+        """Log an evaluation and pass it to every callback (the event ``EvalCallback`` sends)."""
+        self.state.eval_seconds += result.seconds
+        if self.logger is not None:
+            self.logger.log(
+                "eval",
+                {
+                    "step": result.step,
+                    "mean_return": result.mean,
+                    "std_return": result.std,
+                    "min_return": min(result.returns),
+                    "max_return": max(result.returns),
+                    "episodes": len(result.returns),
+                    "train_seconds": self.state.train_seconds,
+                },
+            )
+        for callback in self.callbacks:
+            callback.on_eval(self, result)
+
+    def record_update(self, stats: UpdateStats | None) -> None:
+        """Keep a logged update's stats (``last_stats``) and write its updates.csv row; None
+        (an update that was not logged) does nothing."""
+        if stats is None:
+            return
+        self.last_stats = stats
+        if self.logger is not None:
+            row = {"update": self.agent.num_updates, "step": self.state.step, **stats.row()}
+            self.logger.log("updates", row)
+
+    def record_event(self, kind: str, **fields: Any) -> None:
+        """Write one row to events.csv (divergence, outlier rewards, resumes...)."""
+        if self.logger is not None:
+            self.logger.log("events", {"kind": kind, "step": self.state.step, **fields})
+
+    def _episode_end(self, record: EpisodeRecord) -> None:
+        self.state.episodes += 1
+        if self.logger is not None:
+            row = record.row()
+            row.update(wall_time=self.state.train_seconds, dropped=self.state.dropped)
+            self.logger.log("episodes", row)
+        for callback in self.callbacks:
+            callback.on_episode_end(self, record)
+
+
+class Trainer(TrainerRecords):
     """Runs ``collector`` into ``replay`` and ``agent.learn`` on its batches for
     ``settings.total_steps`` env steps; ``run()`` may be called again to continue.
 
@@ -193,41 +248,6 @@ class Trainer:
         """The collector's vector env."""
         return self.collector.env
 
-    # ------------------------------------------------------------------ hooks
-    def record_eval(self, result: EvalResult) -> None:
-        """Log an evaluation and pass it to every callback (the event ``EvalCallback`` sends)."""
-        self.state.eval_seconds += result.seconds
-        if self.logger is not None:
-            self.logger.log(
-                "eval",
-                {
-                    "step": result.step,
-                    "mean_return": result.mean,
-                    "std_return": result.std,
-                    "min_return": min(result.returns),
-                    "max_return": max(result.returns),
-                    "episodes": len(result.returns),
-                    "train_seconds": self.state.train_seconds,
-                },
-            )
-        for callback in self.callbacks:
-            callback.on_eval(self, result)
-
-    def record_update(self, stats: UpdateStats | None) -> None:
-        """Keep a logged update's stats (``last_stats``) and write its updates.csv row; None
-        (an update that was not logged) does nothing."""
-        if stats is None:
-            return
-        self.last_stats = stats
-        if self.logger is not None:
-            row = {"update": self.agent.num_updates, "step": self.state.step, **stats.row()}
-            self.logger.log("updates", row)
-
-    def record_event(self, kind: str, **fields: Any) -> None:
-        """Write one row to events.csv (divergence, outlier rewards, resumes...)."""
-        if self.logger is not None:
-            self.logger.log("events", {"kind": kind, "step": self.state.step, **fields})
-
     # ------------------------------------------------------------------- loop
     def run(self) -> TrainState:
         """Train until ``total_steps`` transitions or a callback stops the run."""
@@ -268,15 +288,6 @@ class Trainer:
 
     def _fill_levels(self) -> dict[str, int]:
         return {f"fill_{k}": v for k, v in self.replay.fill_levels().items()}
-
-    def _episode_end(self, record: EpisodeRecord) -> None:
-        self.state.episodes += 1
-        if self.logger is not None:
-            row = record.row()
-            row.update(wall_time=self.state.train_seconds, dropped=self.state.dropped)
-            self.logger.log("episodes", row)
-        for callback in self.callbacks:
-            callback.on_episode_end(self, record)
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:

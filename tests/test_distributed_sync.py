@@ -193,3 +193,65 @@ def test_two_actors_and_a_shard_learn_cartpole_on_the_sync_backend():
     run.run(20_000)
     returns = evaluate(run.learner.agent.predict, make_env("CartPole-v1"), 10, seed=123)
     assert np.mean(returns) >= 475, returns
+
+
+def _cli(*args: str) -> int:
+    from dqnlib.cli import main
+
+    return main([*args])
+
+
+DISTRIBUTED = ["--set", "distributed.actors=2", "--set", "distributed.send_block=25",
+               "--set", "eval.every_steps=500", "--set", "eval.episodes=2",
+               "--set", "checkpoint.every_steps=500", "--no-progress"]  # fmt: skip
+
+
+def test_dqnlib_train_runs_a_distributed_run_and_resumes_it(tmp_path):
+    import json
+
+    import pandas as pd
+
+    run_dir = tmp_path / "run"
+    assert _cli("train", "CartPole-v1", "--preset", "ddqn", "--steps", "1000",
+                "--run-dir", str(run_dir), *DISTRIBUTED) == 0  # fmt: skip
+    record = json.loads((run_dir / "config.json").read_text())
+    assert record["distributed"]["actors"] == 2 and record["distributed"]["backend"] == "sync"
+    episodes = pd.read_csv(run_dir / "episodes.csv")
+    assert set(episodes["actor"]) == {0, 1} and (run_dir / "model.pt").is_file()
+    assert len(pd.read_csv(run_dir / "eval.csv")) >= 2
+    assert _cli("train", "--resume", str(run_dir), "--steps", "1600", "--no-progress") == 0
+    episodes = pd.read_csv(run_dir / "episodes.csv")
+    assert episodes["episode"].tolist() == list(range(len(episodes)))  # no row lost or twice
+    assert episodes["step"].iloc[-1] >= 1600 and episodes["step"].is_monotonic_increasing
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--set", "train.num_envs=2"], "distributed.envs_per_actor"),
+        (["--set", 'distributed.backend="ray"'], "Ray is not built yet"),
+        (["--set", "distributed.actors=-1"], "distributed.actors"),
+    ],
+)
+def test_a_distributed_run_refuses_what_it_cannot_do_in_one_line(tmp_path, capsys, extra,
+                                                                message):  # fmt: skip
+    code = _cli("train", "CartPole-v1", "--steps", "100", "--run-dir", str(tmp_path / "r"),
+                *DISTRIBUTED, *extra)  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and message in err and len(err.splitlines()) == 1
+
+
+def test_freezing_stops_the_learner_while_the_actors_keep_playing():
+    from dqnlib.build import build_trainer
+
+    config = _config("distributed.actors=2", "distributed.send_block=20",
+                     "early_stop.threshold=15", "early_stop.source=\"train\"",
+                     "early_stop.action=\"freeze\"", "eval.every_steps=0",
+                     "train.total_steps=1200")  # fmt: skip
+    trainer = build_trainer(config)
+    state = trainer.run()
+    assert not state.learning and state.step >= 1200
+    frozen_at = trainer.agent.num_updates
+    trainer.settings.total_steps = 1600
+    trainer.run()
+    assert trainer.agent.num_updates == frozen_at and trainer.state.step >= 1600

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from dqnlib.build import build_agent, build_collector, build_replay, build_update_rule
+from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config, ExplorationConfig
 from dqnlib.distributed.blocks import Block, BlockSink
 from dqnlib.envs.make import make_vec_env
@@ -83,7 +84,8 @@ class ApeXActor:
         self.sink = BlockSink()
         self.collector = build_collector(self.config, self.env, self.agent, self.sink)
         self.weights_version = 0
-        self._episodes: list[dict[str, Any]] = []
+        self._episodes: list[EpisodeRecord] = []
+        self._max_abs_reward = 0.0
 
     @property
     def at_episode_boundary(self) -> bool:
@@ -103,14 +105,16 @@ class ApeXActor:
         while self.sink.count < self.block_size:
             self.collector.start()  # first use, or reset the envs the last step finished
             outcome = self.collector.step()
+            self._max_abs_reward = max(self._max_abs_reward, outcome.max_abs_reward)
             for record in outcome.episodes:
-                self._episodes.append(
-                    {**record.row(), "actor": self.actor, "weights_version": self.weights_version}
-                )
+                version = self.weights_version
+                extra = {**record.extra, "actor": self.actor, "weights_version": version}
+                self._episodes.append(dataclasses.replace(record, extra=extra))
         transitions = self.sink.take()
         if "env_id" in transitions and self.env_offset:
             transitions["env_id"] = transitions["env_id"] + self.env_offset
         episodes, self._episodes = self._episodes, []
+        reward, self._max_abs_reward = self._max_abs_reward, 0.0
         return Block(
             self.actor,
             transitions,
@@ -119,6 +123,7 @@ class ApeXActor:
             parts=None if self.router is None else self.router.route(transitions),
             episodes=episodes,
             weights_version=self.weights_version,
+            max_abs_reward=reward,
         )
 
     def priorities(self, transitions: dict[str, np.ndarray]) -> np.ndarray:

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
+
+from dqnlib.collector import EpisodeRecord
 
 
 @dataclass
@@ -22,8 +23,10 @@ class Block:
     env_steps: int
     priorities: np.ndarray | None = None
     parts: np.ndarray | None = None
-    episodes: list[dict[str, Any]] = field(default_factory=list)
+    episodes: list[EpisodeRecord] = field(default_factory=list)
     weights_version: int = 0
+    max_abs_reward: float = 0.0
+    """The largest |reward| of the block's env steps (the divergence guard's scale)."""
 
     def __len__(self) -> int:
         return len(self.transitions["obs"]) if self.transitions else 0

@@ -22,8 +22,11 @@ def actor_epsilons(actors: int, base: float = 0.4, alpha: float = 7.0) -> list[f
 class DistributedConfig:
     """Actors, replay shards and a learner (``dqnlib.distributed``)."""
 
-    actors: int = 2
-    """Actor processes, each stepping its own vector env."""
+    actors: int = 0
+    """Actors, each stepping its own vector env; 0: a single-process run (no actors)."""
+    backend: str = "sync"
+    """``sync``: actors, shards and learner in this process, stepped in turn (exact, for
+    tests and debugging; a Ray backend is to come)."""
     envs_per_actor: int = 1
     """Envs in each actor's vector env."""
     shards: int = 1
@@ -43,7 +46,11 @@ class DistributedConfig:
     """See ``epsilon_base``."""
 
     def validate(self, prefix: str = "distributed") -> None:
-        for name in ("actors", "envs_per_actor", "shards", "send_block", "weight_sync_period"):
+        check(type(self.actors) is int and self.actors >= 0, f"{prefix}.actors",
+              "an int >= 0 (0: a single-process run)", self.actors)  # fmt: skip
+        check(self.backend == "sync", f"{prefix}.backend", "'sync' (Ray is not built yet)",
+              self.backend)  # fmt: skip
+        for name in ("envs_per_actor", "shards", "send_block", "weight_sync_period"):
             value = getattr(self, name)
             check(type(value) is int and value >= 1, f"{prefix}.{name}", "an int >= 1", value)
         ratio = self.replay_ratio

@@ -5,11 +5,13 @@ process, stepped in a fixed order, so that their logic is tested fast and determ
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from dqnlib.agent import UpdateStats
 from dqnlib.build import apply_cpu_settings, build_agent, build_replay
+from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config
 from dqnlib.distributed.actor import ApeXActor
 from dqnlib.distributed.learner import ShardedLearner
@@ -33,6 +35,9 @@ class Progress:
     """Per block received: learner updates since the weights its actor acted with."""
     episodes: int = 0
 
+    def state_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
 
 def replay_ratio(config: Config, settings: DistributedConfig) -> float:
     """Updates per env step: the setting, else the single-process trainer's."""
@@ -53,12 +58,13 @@ class SyncRun:
         learner: ShardedLearner,
         rate: RateControl,
         weight_sync_period: int,
-        *,
-        on_episode: Callable[[dict[str, Any]], None] | None = None,
     ) -> None:
         self.actors, self.shards, self.learner, self.rate = actors, shards, learner, rate
         self.weight_sync_period = weight_sync_period
-        self.on_episode = on_episode
+        self.learning = True
+        """False: the learner does not update (a frozen policy keeps acting)."""
+        self.max_abs_reward = 0.0
+        """The largest |reward| of the latest round."""
         self.progress = Progress(blocks=[0] * len(actors), actor_steps=[0] * len(actors))
         self.publish()
 
@@ -72,12 +78,17 @@ class SyncRun:
         for actor in self.actors:
             actor.set_weights(weights, version)
 
-    def step(self) -> None:
-        """One round of collecting and learning."""
+    def step(self, log_every: int = 0) -> tuple[list[EpisodeRecord], list[UpdateStats]]:
+        """One round of collecting and learning (no updates while ``learning`` is False):
+        the episodes that ended, and the stats of every ``log_every``-th update (0: none)."""
         p = self.progress
+        before = (p.env_steps, p.updates)
+        episodes: list[EpisodeRecord] = []
+        stats: list[UpdateStats] = []
+        self.max_abs_reward = 0.0
         for actor in self.actors:
-            if not self.rate.actors_may_send(p.env_steps, p.updates):
-                break
+            if self.learning and not self.rate.actors_may_send(p.env_steps, p.updates):
+                break  # a frozen learner holds nobody back: the actors keep playing
             block = actor.collect()
             self.shard_of(actor.actor).add(block)
             p.env_steps += block.env_steps
@@ -85,14 +96,26 @@ class SyncRun:
             p.blocks[actor.actor] += 1
             p.weight_lag.append(p.updates - block.weights_version)
             p.episodes += len(block.episodes)
-            for episode in block.episodes:
-                if self.on_episode is not None:
-                    self.on_episode(episode)
-        while len(self.learner) and self.rate.learner_may_update(p.env_steps, p.updates):
-            self.learner.update(p.env_steps)
+            episodes += block.episodes
+            self.max_abs_reward = max(self.max_abs_reward, block.max_abs_reward)
+        while (
+            self.learning
+            and len(self.learner)
+            and self.rate.learner_may_update(p.env_steps, p.updates)
+        ):
+            logged = log_every > 0 and (p.updates + 1) % log_every == 0
+            result = self.learner.update(p.env_steps, with_stats=logged)
+            if result is not None:
+                stats.append(result)
             p.updates += 1
             if p.updates % self.weight_sync_period == 0:
                 self.publish()
+        if (p.env_steps, p.updates) == before:  # neither side may move: a rate-control bug
+            raise RuntimeError(
+                f"the distributed run is stalled at {p.env_steps} env steps and {p.updates} "
+                f"updates: the rate control lets neither the actors nor the learner go on"
+            )
+        return episodes, stats
 
     def run(self, total_steps: int) -> Progress:
         """Rounds until the actors have taken ``total_steps`` env steps."""
@@ -105,14 +128,13 @@ class SyncRun:
             actor.close()
 
 
-def build_sync_run(
-    config: Config,
-    settings: DistributedConfig,
-    *,
-    on_episode: Callable[[dict[str, Any]], None] | None = None,
-) -> SyncRun:
-    """Actors, shards and the learner of ``config`` as ``settings`` lays them out."""
+def build_sync_run(config: Config, settings: DistributedConfig | None = None) -> SyncRun:
+    """Actors, shards and the learner of ``config`` as ``settings`` (default: the config's
+    ``distributed`` section) lays them out."""
+    settings = config.distributed if settings is None else settings
     settings.validate()
+    if settings.actors < 1:
+        raise ValueError("a distributed run needs distributed.actors >= 1")
     config = copy.deepcopy(config)
     apply_cpu_settings(config)
     probe = make_env(config.env_id, **config.env_kwargs)
@@ -146,6 +168,4 @@ def build_sync_run(
     rate = RateControl(
         replay_ratio(config, settings), config.train.learning_starts, settings.lead()
     )
-    return SyncRun(
-        actors, shards, learner, rate, settings.weight_sync_period, on_episode=on_episode
-    )
+    return SyncRun(actors, shards, learner, rate, settings.weight_sync_period)
