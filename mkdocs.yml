@@ -27,6 +27,7 @@ nav:
       - PQN: family/pqn.md
   - Research recipes: recipes.md
   - Seeds, comparisons and tuning: experimenting.md
+  - Distributed training: distributed.md
   - Experiments: experiments.md
   - Benchmarks: benchmarks.md
   - Picking environment: picking.md
@@ -48,6 +49,7 @@ nav:
       - Building and run directories: api/build.md
       - Plotting, logs and saved models: api/plotting.md
       - Experiments and tuning: api/experiments.md
+      - Distributed training: api/distributed.md
 
 hooks:
   - docs/hooks.py
