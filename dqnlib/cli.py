@@ -266,14 +266,14 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from dqnlib.experiments.compare import compare
+    from dqnlib.experiments.compare import compare, format_number
 
     result = compare(args.exp_dirs, out=args.out, axis=args.by, band=args.band,
                      threshold=args.threshold, window=args.window, reps=args.reps)  # fmt: skip
     shown = [c for c in result.table.columns if not c.endswith(" ci") and c != "evaluated"]
     table = result.table[shown].copy()
     for column in [c for c in result.table.columns if c.endswith(" ci")]:
-        table[column.removesuffix(" ci")] = [f"{v:.4g} {ci}" for v, ci in
+        table[column.removesuffix(" ci")] = [f"{format_number(v)} {ci}" for v, ci in
                                              zip(result.table[column.removesuffix(" ci")],
                                                  result.table[column], strict=True)]  # fmt: skip
     with pd_options():

@@ -98,6 +98,11 @@ def collect(exp_dirs: Sequence[str | Path]) -> tuple[list[RunData], list[str]]:
     return runs, left_out
 
 
+def format_number(value: float) -> str:
+    """4 significant digits, without an exponent for step counts."""
+    return f"{value:.0f}" if abs(value) >= 10_000 else f"{value:.4g}"
+
+
 def default_threshold(env_id: str) -> float | None:
     """The env's registered ``reward_threshold`` (CartPole-v1: 475), if it has one."""
     import gymnasium as gym
@@ -150,7 +155,7 @@ def summary_table(
                         values, stats.STATISTICS[statistic], reps=reps, seed=seed
                     )
                     row[f"{name} {statistic}"] = point
-                    row[f"{name} {statistic} ci"] = f"[{low:.4g}, {high:.4g}]"
+                    row[f"{name} {statistic} ci"] = f"[{format_number(low)}, {format_number(high)}]"
             if "reached" in scores:
                 row["threshold"] = limit
                 row["reached threshold"] = f"{int(scores['reached'].sum())}/{len(group)}"

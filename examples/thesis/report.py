@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from dqnlib.experiments.compare import collect, summary_table
+from dqnlib.experiments.compare import collect, format_number, summary_table
 from dqnlib.experiments.runner import is_finished, load_experiment, run_dir_of
 from examples.thesis.common import (
     FIGURES,
@@ -91,7 +91,7 @@ def iqm_table(exp_dir: Path, figure: Figure) -> pd.DataFrame:
         for statistic in ("iqm", "mean"):
             column = f"{name} {statistic}"
             pairs = zip(table[column], table[f"{column} ci"], strict=True)
-            table[column] = [f"{v:.4g} {ci}" for v, ci in pairs]
+            table[column] = [f"{format_number(v)} {ci}" for v, ci in pairs]
             keep.append(f"{name} {statistic}")
     table["reached 475"] = table["reached threshold"]
     return table[[*keep, "reached 475"]]
