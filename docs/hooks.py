@@ -60,10 +60,15 @@ def experiment_table(name: str) -> str:
 
 
 def _short(cell: str) -> str:
+    """A number to 3 significant digits, counts of 1,000 and more in full (13,150 env steps,
+    not 1.31e+04); anything else as it is."""
+    if cell in ("True", "False"):
+        return cell
     try:
-        return f"{float(cell):.3g}" if cell not in ("True", "False") else cell
+        value = float(cell)
     except ValueError:
         return cell
+    return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.3g}"
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:

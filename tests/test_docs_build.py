@@ -37,3 +37,14 @@ def test_mkdocs_build_strict(tmp_path):
     assert "PartitionedReplay" in replay and "update_priorities" in replay  # mkdocstrings ran
     concepts = (site / "concepts" / "index.html").read_text()
     assert 'class="mermaid"' in concepts
+
+
+def test_result_tables_show_counts_in_full_and_fractions_short():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("hooks", ROOT / "docs" / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    assert hooks._short("1.315e+04") == "13,150" and hooks._short("5308") == "5,308"
+    assert hooks._short("0.6517") == "0.652" and hooks._short("101.5") == "102"
+    assert hooks._short("True") == "True" and hooks._short("[1, 2]") == "[1, 2]"
