@@ -155,10 +155,12 @@ class ApeXActor:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore ``state_dict()`` (an env caught mid-episode starts anew)."""
         self.collector.load_state_dict(state["collector"])
         if self.agent.exploration is not None and state["exploration"] is not None:
             self.agent.exploration.load_state_dict(state["exploration"])
         self.weights_version = int(state["weights_version"])
 
     def close(self) -> None:
+        """Close the actor's envs."""
         self.env.close()

@@ -42,6 +42,7 @@ class BlockSink:
         self.count = 0
 
     def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
+        """Keep completed transitions (copies) until ``take``."""
         self._pieces.append({k: np.array(v) for k, v in transitions.items()})  # own copies
         self.count += len(transitions["obs"])
 

@@ -94,8 +94,10 @@ class ShardedLearner:
         }
 
     def state_dict(self) -> dict[str, Any]:
+        """The agent's state and the split's generator."""
         return {"agent": self.agent.state_dict(), "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore ``state_dict()``."""
         self.agent.load_state_dict(state["agent"])
         self.rng.bit_generator.state = state["rng"]

@@ -31,9 +31,11 @@ class RateControl:
         return self.ratio * max(0, env_steps - self.learning_starts)
 
     def learner_may_update(self, env_steps: int, updates: int) -> bool:
+        """Whether the learner is behind the ratio (and past ``learning_starts``)."""
         return env_steps >= self.learning_starts and updates < self.target_updates(env_steps)
 
     def actors_may_send(self, env_steps: int, updates: int) -> bool:
+        """Whether the actors are less than ``lead`` env steps ahead of the learner."""
         if env_steps < self.learning_starts:
             return True
         consumed = self.learning_starts + updates / self.ratio  # env steps the updates cover

@@ -46,6 +46,7 @@ class DistributedConfig:
     """See ``epsilon_base``."""
 
     def validate(self, prefix: str = "distributed") -> None:
+        """Check every field; ``ConfigError`` names the first bad one."""
         check(type(self.actors) is int and self.actors >= 0, f"{prefix}.actors",
               "an int >= 0 (0: a single-process run)", self.actors)  # fmt: skip
         check(self.backend == "sync", f"{prefix}.backend", "'sync' (Ray is not built yet)",

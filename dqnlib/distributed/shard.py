@@ -28,6 +28,7 @@ class ReplayShard:
 
     @property
     def uses_priorities(self) -> bool:
+        """Whether the shard's replay prioritizes."""
         return bool(self.replay.uses_priorities)
 
     def add(self, block: Block) -> np.ndarray:
@@ -42,15 +43,19 @@ class ReplayShard:
         return rows
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
+        """A batch from the replay (``indices`` are its rows)."""
         return self.replay.sample(batch_size, step)
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        """New priorities |td_errors| for rows ``indices`` of this shard."""
         self.replay.update_priorities(indices, td_errors)
 
     def fill_levels(self) -> dict[str, int]:
+        """Transitions held per part."""
         return self.replay.fill_levels()
 
     def state_dict(self) -> dict[str, Any]:
+        """The replay and the counters."""
         return {
             "replay": self.replay.state_dict(),
             "blocks": self.blocks,
@@ -58,5 +63,6 @@ class ReplayShard:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore ``state_dict()``."""
         self.replay.load_state_dict(state["replay"])
         self.blocks, self.transitions = int(state["blocks"]), int(state["transitions"])

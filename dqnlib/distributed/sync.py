@@ -36,6 +36,7 @@ class Progress:
     episodes: int = 0
 
     def state_dict(self) -> dict[str, Any]:
+        """The counters as plain values."""
         return dataclasses.asdict(self)
 
 
@@ -124,6 +125,7 @@ class SyncRun:
         return self.progress
 
     def close(self) -> None:
+        """Close every actor's envs."""
         for actor in self.actors:
             actor.close()
 

@@ -26,6 +26,7 @@ class ActorsView:
 
     @property
     def num_envs(self) -> int:
+        """Envs over all actors."""
         return sum(actor.env.num_envs for actor in self.run.actors)
 
     @property
@@ -35,6 +36,7 @@ class ActorsView:
 
     @property
     def env(self) -> gym.vector.VectorEnv:
+        """The first actor's vector env."""
         return self.run.actors[0].env
 
 

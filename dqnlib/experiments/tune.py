@@ -111,11 +111,13 @@ class TuneSettings:
         )
 
     def to_dict(self) -> dict[str, Any]:
+        """The settings as JSON values (``study.json``)."""
         data = asdict(self)
         return json.loads(json.dumps(data))  # tuples as lists, as read back
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TuneSettings:
+        """Settings from ``to_dict()``'s form."""
         data = dict(data)
         for key in ("seeds", "overrides", "imports"):
             data[key] = tuple(data.get(key, ()))
@@ -135,6 +137,7 @@ class TrialReporter(Callback):
         self.pruned_at: int | None = None
 
     def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
+        """Report the evaluation's mean; stop the run when the pruner says so."""
         if not self.report:
             return
         self.trial.report(result.mean, result.step)
