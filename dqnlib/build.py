@@ -370,39 +370,6 @@ def apply_cpu_settings(config: Config) -> None:
         torch.set_flush_denormal(True)
 
 
-def _distributed_trainer(
-    config: Config,
-    run_dir: str | Path | None,
-    given: dict[str, Any],
-    callbacks: Sequence[Callback],
-    resuming: bool,
-) -> Any:
-    """The trainer of ``config.distributed``: parts by name only (each actor and shard
-    builds its own from the config), the replay learner, one env per ``envs_per_actor``."""
-    from dqnlib.distributed.trainer import build_distributed_trainer
-
-    objects = sorted(name for name, part in given.items() if part is not None)
-    if objects:
-        raise ConfigError(
-            f"a distributed run builds its parts from the config in every actor and shard: "
-            f"give {', '.join(objects)} by registered name, not as objects"
-        )
-    if config.learner.name != "replay" or config.train.num_envs != 1:
-        raise ConfigError(
-            "a distributed run learns from replay (learner 'replay') with train.num_envs 1: "
-            "set the envs of each actor with distributed.envs_per_actor"
-        )
-    config.train.vector = "sync"  # each actor's envs
-    extra = list(callbacks)
-    if extra:
-        config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
-    trainer = build_distributed_trainer(config, [*default_callbacks(config), *extra])
-    trainer.config = config
-    if run_dir is not None:
-        attach_run_dir(trainer, config, Path(run_dir), resuming=resuming)
-    return trainer
-
-
 def build_trainer(
     config: Config,
     run_dir: str | Path | None = None,
@@ -430,10 +397,15 @@ def build_trainer(
     if config.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"device is {config.device!r} but CUDA is not available here")
     if config.distributed.actors > 0:
+        from dqnlib.distributed.trainer import build_distributed_trainer
+
         given = {"network": network, "update_rule": update_rule, "replay": replay,
                  "sampler": sampler, "routes": routes, "exploration": exploration,
                  "learner": learner}  # fmt: skip
-        return _distributed_trainer(config, run_dir, given, callbacks, resuming)
+        trainer = build_distributed_trainer(config, callbacks, given)
+        if run_dir is not None:
+            attach_run_dir(trainer, trainer.config, Path(run_dir), resuming=resuming)
+        return trainer
     if config.train.vector == "auto":  # the record names the backend that ran
         config.train.vector = default_vector(config.env_id, config.train.num_envs)
     env = make_vec_env(config.env_id, config.train.num_envs, vector=config.train.vector,

@@ -165,7 +165,8 @@ def test_a_sync_run_keeps_the_ratio_and_publishes_weights_every_period():
     assert abs(progress.updates - expected) <= 1
     assert published == list(range(25, progress.updates + 1, 25))
     assert all(a.weights_version == published[-1] for a in run.actors)
-    assert max(progress.weight_lag) < 25 + 0.5 * 2 * 20 + 1
+    assert progress.weight_lag_max < 25 + 0.5 * 2 * 20 + 1
+    assert 0 < progress.weight_lag_sum <= progress.weight_lag_max * sum(progress.blocks)
     assert sum(progress.actor_steps) == progress.env_steps and min(progress.blocks) > 0
 
 

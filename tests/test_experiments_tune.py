@@ -13,7 +13,8 @@ optuna = pytest.importorskip("optuna")
 from dqnlib.cli import main  # noqa: E402
 from dqnlib.experiments.space import default_space, space_from_dict  # noqa: E402
 from dqnlib.experiments.spec import ExperimentError  # noqa: E402
-from dqnlib.experiments.tune import TuneSettings, open_study, tune  # noqa: E402
+from dqnlib.experiments.study import open_study  # noqa: E402
+from dqnlib.experiments.tune import TuneSettings, tune  # noqa: E402
 from dqnlib.presets import resolve_config  # noqa: E402
 from dqnlib.run_dir import load_config  # noqa: E402
 

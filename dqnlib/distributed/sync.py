@@ -31,8 +31,10 @@ class Progress:
     """Blocks sent, per actor."""
     actor_steps: list[int] = field(default_factory=list)
     """Env steps, per actor."""
-    weight_lag: list[int] = field(default_factory=list)
-    """Per block received: learner updates since the weights its actor acted with."""
+    weight_lag_max: int = 0
+    """The most learner updates any block's weights were behind when it arrived."""
+    weight_lag_sum: int = 0
+    """Their sum over all blocks (mean lag: this / ``sum(blocks)``)."""
     episodes: int = 0
 
     def state_dict(self) -> dict[str, Any]:
@@ -95,7 +97,8 @@ class SyncRun:
             p.env_steps += block.env_steps
             p.actor_steps[actor.actor] += block.env_steps
             p.blocks[actor.actor] += 1
-            p.weight_lag.append(p.updates - block.weights_version)
+            lag = p.updates - block.weights_version
+            p.weight_lag_max, p.weight_lag_sum = max(p.weight_lag_max, lag), p.weight_lag_sum + lag
             p.episodes += len(block.episodes)
             episodes += block.episodes
             self.max_abs_reward = max(self.max_abs_reward, block.max_abs_reward)

@@ -4,6 +4,7 @@ single-process run, over actors, shards and a learner."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from collections.abc import Sequence
@@ -11,8 +12,9 @@ from typing import Any
 
 import gymnasium as gym
 
+from dqnlib import registry
 from dqnlib.callbacks import Callback, TrainerCallback
-from dqnlib.config import Config
+from dqnlib.config import Config, ConfigError
 from dqnlib.distributed.sync import SyncRun, build_sync_run
 from dqnlib.loop import STATE_VERSION, TrainConfig, TrainerRecords, TrainState
 from dqnlib.run_log import RunLogger
@@ -72,11 +74,6 @@ class DistributedTrainer(TrainerRecords):
     def env(self) -> gym.vector.VectorEnv:
         """The first actor's vector env (its spaces are every actor's)."""
         return self.collector.env
-
-    @property
-    def replay(self) -> Any:
-        """The first shard's replay."""
-        return self.run_parts.shards[0].replay
 
     def run(self) -> TrainState:
         """Train until ``total_steps`` env steps or a callback stops the run."""
@@ -153,8 +150,33 @@ class DistributedTrainer(TrainerRecords):
             self.logger.load_state_dict(saved["logger"])
 
 
-def build_distributed_trainer(config: Config, callbacks: Sequence[Callback]) -> DistributedTrainer:
-    """Actors, shards and learner of ``config.distributed`` under a trainer with
-    ``callbacks``."""
-    run = build_sync_run(config)
-    return DistributedTrainer(run, config.train, callbacks=callbacks)
+def build_distributed_trainer(
+    config: Config, callbacks: Sequence[Callback] = (), given: dict[str, Any] | None = None
+) -> DistributedTrainer:
+    """The trainer of ``config.distributed`` (``config`` is copied and records what ran),
+    with the config's callbacks and ``callbacks``. Parts come by name only (each actor and
+    shard builds its own from the config): ``given`` parts that are not None are refused, as
+    are a learner other than ``replay`` and ``train.num_envs`` > 1."""
+    from dqnlib.build import default_callbacks
+
+    objects = sorted(name for name, part in (given or {}).items() if part is not None)
+    if objects:
+        raise ConfigError(
+            f"a distributed run builds its parts from the config in every actor and shard: "
+            f"give {', '.join(objects)} by registered name, not as objects"
+        )
+    if config.learner.name != "replay" or config.train.num_envs != 1:
+        raise ConfigError(
+            "a distributed run learns from replay (learner 'replay') with train.num_envs 1: "
+            "set the envs of each actor with distributed.envs_per_actor"
+        )
+    config = copy.deepcopy(config)
+    config.train.vector = "sync"  # each actor's envs
+    extra = list(callbacks)
+    if extra:
+        config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
+    trainer = DistributedTrainer(
+        build_sync_run(config), config.train, callbacks=[*default_callbacks(config), *extra]
+    )
+    trainer.config = config
+    return trainer

@@ -26,12 +26,14 @@ import numpy as np
 from dqnlib.build import build_trainer
 from dqnlib.callbacks import Callback, EvalCallback, EvalResult
 from dqnlib.checkpoint import atomic_write
-from dqnlib.config import ConfigError, merge, parse_override
+from dqnlib.config import ConfigError
 from dqnlib.envs.make import EnvError, make_env
 from dqnlib.experiments import stats
 from dqnlib.experiments.space import Param, space_from_dict
 from dqnlib.experiments.spec import ExperimentError
-from dqnlib.presets import default_preset, preset_file, preset_overrides, resolve_config
+from dqnlib.experiments.study import counted, open_study, requeue_interrupted
+from dqnlib.experiments.tune_report import describe, report
+from dqnlib.presets import resolve_config
 from dqnlib.run_lock import RunLock
 from dqnlib.settings import read_json_object
 from dqnlib.user_modules import import_user_module
@@ -181,99 +183,6 @@ def run_trial(
     return float(np.mean(values))
 
 
-def make_pruner(settings: TuneSettings) -> optuna.pruners.BasePruner:
-    """The pruner the settings name, with their startup and warm-up."""
-    import optuna
-
-    warmup = int(settings.pruner_warmup * settings.steps)
-    if settings.pruner == "median":
-        return optuna.pruners.MedianPruner(
-            n_startup_trials=settings.pruner_startup, n_warmup_steps=warmup
-        )
-    if settings.pruner == "halving":
-        every = resolve_config(settings.env_id, settings.preset, overrides=settings.overrides)
-        resource = max(warmup, every.eval.every_steps)
-        return optuna.pruners.SuccessiveHalvingPruner(min_resource=resource, reduction_factor=3)
-    return optuna.pruners.NopPruner()
-
-
-def _storage(study_dir: Path, jobs: int) -> Any:
-    """The study's storage: the one it already has, else SQLite (one job) or the journal
-    file (several jobs)."""
-    import optuna
-
-    journal, sqlite = study_dir / "journal.log", study_dir / "study.db"
-    if sqlite.exists() and not journal.exists():
-        if jobs > 1:
-            raise ExperimentError(
-                f"{sqlite} is an SQLite study, which Optuna advises against for several "
-                f"processes: continue it with --jobs 1, or start a new study directory"
-            )
-        return optuna.storages.RDBStorage(f"sqlite:///{sqlite}")
-    if journal.exists() or jobs > 1:
-        backend = optuna.storages.journal.JournalFileBackend(str(journal))
-        return optuna.storages.JournalStorage(backend)
-    return optuna.storages.RDBStorage(f"sqlite:///{sqlite}")
-
-
-def open_study(study_dir: Path, settings: TuneSettings, jobs: int, worker: int = 0) -> optuna.Study:
-    """The study in ``study_dir`` (created if new), with a TPE sampler seeded per worker."""
-    import optuna
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    storage = _storage(study_dir, jobs)
-
-    def create(sampler: optuna.samplers.BaseSampler | None) -> optuna.Study:
-        return optuna.create_study(
-            study_name="dqnlib",
-            storage=storage,
-            sampler=sampler,
-            pruner=make_pruner(settings),
-            direction="maximize",
-            load_if_exists=True,
-        )
-
-    # a resumed study must not replay the samples of its first call: the seed moves on with
-    # the trials already in it (and differs per worker)
-    known = len(create(optuna.samplers.RandomSampler(0)).get_trials(deepcopy=False))
-    seed = settings.sampler_seed + 1_000_003 * worker + known
-    return create(optuna.samplers.TPESampler(seed=seed))
-
-
-def _counted(study: optuna.Study) -> int:
-    """Trials that count towards ``--trials``: finished (complete, pruned or failed), and
-    running ones; a trial interrupted by a stop is retried, not counted."""
-    from optuna.trial import TrialState
-
-    return sum(
-        t.state != TrialState.WAITING and not t.user_attrs.get("interrupted")
-        for t in study.get_trials(deepcopy=False)
-    )
-
-
-def requeue_interrupted(study: optuna.Study) -> int:
-    """Trials left RUNNING by a stopped study: marked failed (``interrupted``) and their
-    parameters queued again. Returns how many."""
-    from optuna.trial import TrialState
-
-    stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-    for trial in stale:
-        study._storage.set_trial_user_attr(trial._trial_id, "interrupted", True)
-        study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
-        study.enqueue_trial(trial.params, user_attrs={"retry_of": trial.number})
-    return len(stale)
-
-
-def _describe(trial: optuna.trial.FrozenTrial) -> str:
-    state = trial.state.name.lower()
-    steps = trial.intermediate_values
-    if trial.state.name == "PRUNED" and steps:
-        last = max(steps)
-        return f"trial {trial.number}: pruned at env step {last} (evaluation {steps[last]:.2f})"
-    value = "" if trial.value is None else f", value {trial.value:.2f}"
-    return f"trial {trial.number}: {state}{value}"
-
-
 def work(
     study_dir: Path, trials: int, jobs: int, worker: int = 0, echo: Callable[[str], None] = print
 ) -> None:
@@ -285,12 +194,12 @@ def work(
         import_user_module(module)
     params = settings.validate()
     study = open_study(study_dir, settings, jobs, worker)
-    while _counted(study) < trials:
+    while counted(study) < trials:
         study.optimize(
             lambda trial: run_trial(trial, settings, params, study_dir),
             n_trials=1,
             catch=(SettingsError, ExperimentError, ValueError),
-            callbacks=[lambda _, trial: echo(_describe(trial))],
+            callbacks=[lambda _, trial: echo(describe(trial))],
         )
 
 
@@ -337,7 +246,7 @@ def tune(
         _start_settings(study_dir, settings)
         study = open_study(study_dir, settings, jobs)
         retried = requeue_interrupted(study)
-        done = _counted(study)
+        done = counted(study)
         echo(
             f"study {study_dir}: {done} trials done"
             + (f", {retried} interrupted trial(s) queued again" if retried else "")
@@ -348,7 +257,8 @@ def tune(
         else:
             _in_workers(study_dir, trials, jobs, echo, progress, study)
         study = open_study(study_dir, settings, jobs)
-        return _report(study, settings, study_dir, echo)
+        best, files = report(study, settings, study_dir, echo)
+        return TuneResult(study, best, files)
 
 
 def _in_process(
@@ -420,7 +330,7 @@ def _in_workers(
                     if trial.number not in shown:
                         shown.add(trial.number)
                         bar.update(1)
-                        bar.write(_describe(trial)) if progress else echo(_describe(trial))
+                        bar.write(describe(trial)) if progress else echo(describe(trial))
                 if all(p.poll() is not None for p, _ in procs):
                     break
                 time.sleep(0.5)
@@ -433,92 +343,6 @@ def _in_workers(
     failed = [w for w, (p, _) in enumerate(procs) if p.returncode != 0]
     if failed:
         raise ExperimentError(f"tuning worker(s) {failed} failed: see {study_dir / 'logs'}")
-
-
-def best_preset(study: optuna.Study, settings: TuneSettings) -> dict[str, Any]:
-    """The best trial as a preset file: the base preset, the shared overrides, the sampled
-    values and the budget, with a ``_source`` note saying where it came from."""
-    best = study.best_trial
-    params = {p.key: p for p in space_from_dict(settings.space)}
-    if settings.preset is not None and settings.preset.endswith(".json"):
-        data = preset_file(settings.preset)
-    else:
-        name = settings.preset or default_preset(settings.env_id)
-        data = preset_overrides(settings.env_id, name) if name else {}
-    sampled = [f"{k}={json.dumps(params[k].decode(v))}" for k, v in best.params.items()]
-    for text in (*settings.overrides, *sampled):
-        data = merge(data, parse_override(text))
-    data = merge(data, {"train": {"total_steps": settings.steps}})
-    source = {
-        "tuned_by": "dqnlib tune",
-        "env_id": settings.env_id,
-        "base_preset": settings.preset,
-        "trial": best.number,
-        "value": best.value,
-        "objective": settings.objective,
-        "seeds": list(settings.seeds),
-        "trials_in_study": len(study.trials),
-        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
-    return {"_source": source, **data}
-
-
-def _report(
-    study: optuna.Study, settings: TuneSettings, study_dir: Path, echo: Callable[[str], None]
-) -> TuneResult:
-    from optuna.trial import TrialState
-
-    files = [study_dir / "trials.csv"]
-    frame = study.trials_dataframe()
-    frame.to_csv(files[0], index=False)
-    complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    counts = {s: sum(t.state == s for t in study.trials) for s in TrialState}
-    echo(
-        f"{counts[TrialState.COMPLETE]} complete, {counts[TrialState.PRUNED]} pruned, "
-        f"{counts[TrialState.FAIL]} failed trials"
-    )
-    if not complete:
-        return TuneResult(study, None, files)
-    params = {p.key: p for p in space_from_dict(settings.space)}
-    for trial in sorted(complete, key=lambda t: -(t.value or 0))[:5]:
-        shown = ", ".join(f"{k}={_short(params[k].decode(v))}" for k, v in trial.params.items())
-        echo(f"  {_describe(trial)}: {shown}")
-    path = study_dir / "best_preset.json"
-    atomic_write(path, (json.dumps(best_preset(study, settings), indent=2) + "\n").encode())
-    files.append(path)
-    if len(complete) >= 2:
-        files.append(plot_importance(study, study_dir / "importance.png"))
-    else:
-        echo("  no importance plot: it needs 2 complete trials")
-    echo(
-        f"best: trial {study.best_trial.number} ({study.best_value:.2f}) -> {path}\n"
-        f"  train it: dqnlib train {settings.env_id} --preset {path}"
-    )
-    return TuneResult(study, path, files)
-
-
-def _short(value: Any) -> str:
-    return f"{value:.4g}" if isinstance(value, float) else json.dumps(value)
-
-
-def plot_importance(study: optuna.Study, out: Path) -> Path:
-    """Optuna's parameter importances (PED-ANOVA) as a bar chart."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import optuna
-
-    importances = optuna.importance.get_param_importances(study)
-    fig, ax = plt.subplots(figsize=(7, 0.4 * len(importances) + 1.2))
-    names = list(importances)[::-1]
-    ax.barh(names, [importances[n] for n in names], color="C0")
-    ax.set_xlabel("importance (Optuna, PED-ANOVA; sums to 1)")
-    ax.set_title(f"{len(study.trials)} trials")
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
 
 
 if __name__ == "__main__":  # a worker of ``tune(..., jobs=N)``
