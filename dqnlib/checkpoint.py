@@ -32,7 +32,9 @@ def fsync_dir(directory: Path) -> None:
 
 def atomic_write(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that ``path`` is either the old file or the whole new one:
-    a temporary file in the same directory, fsync, rename, fsync of the directory."""
+    a temporary file in the same directory, fsync, rename, fsync of the directory. The
+    temporaries a killed writer left for ``path`` go first."""
+    remove_orphan_temporaries(path.parent, f".{path.name}.tmp-*")
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         with open(tmp, "wb") as handle:
@@ -70,6 +72,14 @@ def _orphan_temporary(path: Path) -> bool:
     except PermissionError:
         return False
     return False
+
+
+def remove_orphan_temporaries(directory: Path, pattern: str = ".*.tmp-*") -> None:
+    """Delete the temporaries of ``atomic_write`` in ``directory`` that no live process owns
+    (a writer killed between writing and renaming leaves one)."""
+    for temporary in Path(directory).glob(pattern):
+        if _orphan_temporary(temporary):
+            temporary.unlink(missing_ok=True)
 
 
 def _read_manifest(path: Path) -> dict[str, Any]:
@@ -176,9 +186,7 @@ class CheckpointManager:
             orphan = step is not None and not payload.with_suffix(".json").exists()
             if orphan and step < steps[-1]:
                 payload.unlink(missing_ok=True)
-        for temporary in self.directory.glob(f".{_PREFIX}*.tmp-*"):
-            if _orphan_temporary(temporary):
-                temporary.unlink(missing_ok=True)
+        remove_orphan_temporaries(self.directory, f".{_PREFIX}*.tmp-*")
 
     def load(self, step: int) -> dict[str, Any]:
         """Read and verify the checkpoint at ``step``; raise ``CheckpointError`` naming it."""

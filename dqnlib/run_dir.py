@@ -9,7 +9,12 @@ from typing import Any
 
 from dqnlib.build import build_trainer
 from dqnlib.callbacks import Callback
-from dqnlib.checkpoint import CheckpointError, CheckpointManager, atomic_write
+from dqnlib.checkpoint import (
+    CheckpointError,
+    CheckpointManager,
+    atomic_write,
+    remove_orphan_temporaries,
+)
 from dqnlib.config import Config, ConfigError, config_from_dict
 from dqnlib.loop import Trainer
 from dqnlib.run_files import RunDirError, check_compatible
@@ -73,9 +78,11 @@ def resume_trainer(
 
     Returns the trainer and the checkpoint's env step. ``total_steps`` extends (or shortens)
     the run. A corrupt newest checkpoint is reported (a warning naming it) and the one before
-    it is used; CSV logs are cut back to the checkpoint, so no row is duplicated or lost.
+    it is used; CSV logs are cut back to the checkpoint, so no row is duplicated or lost; temporary files a killed run left
+    are removed.
     """
     config = load_config(run_dir)
+    remove_orphan_temporaries(Path(run_dir))  # a killed run's half-written model.pt or config
     if total_steps is not None:
         config.train.total_steps = total_steps
         config.validate()

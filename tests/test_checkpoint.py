@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from dqnlib.checkpoint import CheckpointError, CheckpointManager
+from dqnlib.checkpoint import CheckpointError, CheckpointManager, atomic_write
 from dqnlib.serialization import dumps, from_safe, loads, to_safe
 
 
@@ -171,6 +171,18 @@ def test_pruning_never_deletes_a_live_processs_temporary_files(tmp_path):
         assert not any(path.exists() for path in orphans)
     finally:
         writer.communicate(b"")
+
+
+def test_atomic_write_removes_the_temporary_a_killed_writer_left_for_the_same_file(tmp_path):
+    exited = subprocess.Popen([sys.executable, "-c", "pass"])
+    exited.wait()
+    orphan = tmp_path / f".model.pt.tmp-{exited.pid}"
+    other = tmp_path / f".config.json.tmp-{exited.pid}"  # another file's: not this write's job
+    orphan.write_bytes(b"half")
+    other.write_bytes(b"half")
+    atomic_write(tmp_path / "model.pt", b"whole")
+    assert (tmp_path / "model.pt").read_bytes() == b"whole"
+    assert not orphan.exists() and other.exists()
 
 
 def test_a_protected_step_survives_pruning(tmp_path):

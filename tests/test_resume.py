@@ -1,6 +1,8 @@
 """Resume: exact continuation from an episode-boundary checkpoint, CLI --resume, mismatches."""
 
 import json
+import subprocess
+import sys
 
 import pandas as pd
 import pytest
@@ -70,6 +72,18 @@ def test_cli_resume_extends_a_finished_run(tmp_path):
     assert list(episodes["episode"]) == list(range(len(episodes)))
     assert newest_is_the_end_or_a_boundary(run_dir, 1500)
     assert CheckpointManager(run_dir / "checkpoints").steps()[-1] > 900
+
+
+def test_resume_removes_the_temporary_files_a_killed_run_left(tmp_path):
+    run_dir = tmp_path / "run"
+    build_trainer(config(steps=900), run_dir, progress=False).run()
+    exited = subprocess.Popen([sys.executable, "-c", "pass"])
+    exited.wait()  # a dead writer's pid
+    left = [run_dir / f".model.pt.tmp-{exited.pid}", run_dir / f".config.json.tmp-{exited.pid}"]
+    for path in left:
+        path.write_bytes(b"half written")
+    resume_trainer(run_dir, progress=False)
+    assert not any(path.exists() for path in left)
 
 
 def test_training_into_a_used_run_dir_is_refused(tmp_path):
