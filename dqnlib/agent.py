@@ -31,6 +31,14 @@ def clip_grad_norm(parameters: list[torch.Tensor], max_norm: float) -> torch.Ten
     coefficient costs no device sync, gradients already within the bound are left untouched
     (scaling them by the capped coefficient 1.0 would not change them). Returns the norm
     before clipping.
+
+    Args:
+        parameters: The tensors whose ``.grad`` to clip (those without a gradient are skipped).
+        max_norm: The largest global L2 norm allowed.
+
+    Returns:
+        The global L2 norm of the gradients before clipping (a 0-dim tensor; zero without
+            gradients).
     """
     grads = [p.grad for p in parameters if p.grad is not None]
     if not grads:
@@ -47,7 +55,14 @@ def clip_grad_norm(parameters: list[torch.Tensor], max_norm: float) -> torch.Ten
 class UpdateStats:
     """What one logged gradient step measured: the loss, the learning rate and the rule's
     own stats (``values``; the TD rule gives q_mean_abs, q_max_abs, td_error_mean_abs), each
-    also readable as an attribute."""
+    also readable as an attribute.
+
+    Args:
+        loss: The step's loss.
+        learning_rate: The optimizer's learning rate at the step.
+        values: The rule's own stats by name (the TD rule: q_mean_abs, q_max_abs,
+            td_error_mean_abs).
+    """
 
     loss: float
     learning_rate: float
@@ -66,7 +81,13 @@ class UpdateStats:
 
 @dataclass(frozen=True)
 class LearnResult:
-    """``learn``'s output: per-row priorities (absolute value = new priority) and stats."""
+    """``learn``'s output: per-row priorities (absolute value = new priority) and stats.
+
+    Args:
+        priorities: Per-row tensor ``[batch]`` whose absolute value is each row's new priority, or
+            None when the rule gives none.
+        stats: The step's stats, or None unless asked for (``with_stats``).
+    """
 
     priorities: torch.Tensor | None
     stats: UpdateStats | None
@@ -94,6 +115,35 @@ class DQNAgent:
     Noisy layers (``dqnlib.networks.noisy_layers``: any module with ``resample_noise``) get a
     new sample before every acting step in train mode (one sample shared by all the envs of
     that step) and before every update, the target network's independently of the online's.
+
+    Args:
+        q_network: The online Q-network (any ``nn.Module``), moved to ``device``; its target network
+            is a deep copy.
+        n_actions: The number of actions (a Discrete space), or one count per dimension
+            (MultiDiscrete).
+        replay: Where ``update()`` samples from; None for an agent that only ``learn``s from given
+            batches or only acts.
+        optimizer: The optimizer of ``q_network``'s parameters; None: Adam with lr 1e-3 and torch's
+            default eps (1e-8), fused on CPU and CUDA (``build_agent`` passes one with the config's
+            ``agent.lr``/``agent.adam_eps``).
+        update_rule: The learning math; None: ``TDRule(target_rule, loss_fn)``.
+        target_rule: The TD target of the default rule; None: ``DoubleDQNTarget()``. Not with
+            ``update_rule``.
+        loss_fn: The TD loss of the default rule; None: ``huber_loss``. Not with ``update_rule``.
+        target_updater: When and how the target network follows the online one, called after each
+            update; None: ``HardUpdate(500)`` (a copy every 500 updates).
+        exploration: How ``act`` picks actions from the Q-values (e.g. ``EpsilonGreedy``); None:
+            greedy.
+        batch_size: Rows per batch that ``update()`` samples.
+        grad_clip_norm: The global L2 norm gradients are clipped to; None: no clipping.
+        device: Where the networks live and learn.
+        learns: False makes an actor: no optimizer, update rule or target network.
+        numpy_acting: Whether acting and ``predict`` may compute small MLPs in numpy (CPU only).
+
+    Raises:
+        ValueError: If ``n_actions``, ``batch_size`` or ``grad_clip_norm`` is out of range, if
+            ``update_rule`` is given with ``target_rule`` or ``loss_fn``, or if ``optimizer`` holds
+            none of ``q_network``'s parameters.
     """
 
     def __init__(
@@ -170,7 +220,18 @@ class DQNAgent:
     def act(self, obs: Any, step: int, random_env_mask: np.ndarray | None = None) -> np.ndarray:
         """Actions for a batch of observations ``[num_envs, ...]``, with exploration (the
         network in train mode, as while collecting). An ``action_mask`` entry of the
-        observations (``dqnlib.spaces``) limits every choice to the allowed actions."""
+        observations (``dqnlib.spaces``) limits every choice to the allowed actions.
+
+        Args:
+            obs: A batch of observations ``[num_envs, ...]``: an array, a structured array or a dict
+                of per-entry arrays.
+            step: The env step, for the exploration's schedule.
+            random_env_mask: ``[num_envs]`` bool, True for the envs that play a fully random
+                episode; None: none.
+
+        Returns:
+            int64 actions, ``[num_envs]`` (``[num_envs, branches]`` for MultiDiscrete actions).
+        """
         mask = mask_of(obs)
         if self.exploration is None:
             return masked_greedy(self._q_values(obs, training=True), mask)
@@ -197,22 +258,54 @@ class DQNAgent:
         """Greedy actions for a batch of observations, the network in eval mode (no dropout,
         mean weights of noisy layers): for evaluation and deployment. Observations are an
         array, a structured array of a Dict/Tuple space (``ObservationLayout.encode``) or a
-        dict of per-entry arrays; an ``action_mask`` entry limits the choice."""
+        dict of per-entry arrays; an ``action_mask`` entry limits the choice.
+
+        Args:
+            obs: A batch of observations ``[batch, ...]``.
+
+        Returns:
+            int64 greedy actions, ``[batch]`` (``[batch, branches]`` for MultiDiscrete actions).
+        """
         return masked_greedy(self._q_values(obs, training=False), mask_of(obs))
 
     def epsilon(self, step: int) -> float:
-        """The exploration's epsilon at ``step`` (0 without exploration)."""
+        """The exploration's epsilon at ``step`` (0 without exploration).
+
+        Args:
+            step: The env step.
+
+        Returns:
+            The epsilon at ``step``.
+        """
         return 0.0 if self.exploration is None else float(self.exploration.epsilon(step))
 
     def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None:
-        """Which envs play a fully random episode (None: none)."""
+        """Which envs play a fully random episode (None: none).
+
+        Args:
+            episode_indices: Each env's 0-based episode index, ``[num_envs]``.
+
+        Returns:
+            ``[num_envs]`` bool, or None when no env plays a random episode (no exploration, or one
+                without random episodes).
+        """
         if self.exploration is None:
             return None
         return self.exploration.random_env_mask(episode_indices)
 
     # --------------------------------------------------------------- learning
     def tensors(self, batch: Batch, weighted: bool = True) -> TensorBatch:
-        """A replay ``Batch`` on the learner's device (weights dropped unless ``weighted``)."""
+        """A replay ``Batch`` on the learner's device (weights dropped unless ``weighted``).
+
+        Args:
+            batch: The batch a replay sampled.
+            weighted: Whether to keep the importance weights (False: ``weights`` is None, every row
+                weighs the same).
+
+        Returns:
+            The batch's arrays as tensors on ``device`` (an ``action_mask`` observation entry
+                becomes ``action_mask``/``next_action_mask``).
+        """
         dev = self.device
         obs, next_obs = as_tensors(batch.obs, dev), as_tensors(batch.next_obs, dev)
         action_mask = _optional(batch.action_mask, dev)
@@ -234,7 +327,19 @@ class DQNAgent:
 
     def learn(self, batch: Batch | TensorBatch, with_stats: bool = False) -> LearnResult:
         """One gradient step on ``batch``: the rule's loss, the optimizer step (with gradient
-        clipping), the target update. Stats are read on the host only ``with_stats``."""
+        clipping), the target update. Stats are read on the host only ``with_stats``.
+
+        Args:
+            batch: A replay batch (converted with ``tensors``) or a ``TensorBatch`` already on
+                ``device``.
+            with_stats: Whether to read the loss and the rule's stats on the host (one sync).
+
+        Returns:
+            The rule's priorities, and the stats when ``with_stats``.
+
+        Raises:
+            RuntimeError: If the agent is an actor (``learns=False``).
+        """
         if not self.learns:
             raise RuntimeError("this agent is an actor (learns=False): it has no optimizer")
         if isinstance(batch, Batch):
@@ -263,7 +368,19 @@ class DQNAgent:
 
     def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:
         """Sample a batch from ``replay``, ``learn`` from it, send the new priorities back
-        (when ``replay.uses_priorities``). Returns ``UpdateStats`` when ``with_stats``."""
+        (when ``replay.uses_priorities``). Returns ``UpdateStats`` when ``with_stats``.
+
+        Args:
+            step: The env step, passed to the replay's ``sample`` (a prioritized sampler's beta
+                schedule).
+            with_stats: Whether to return the step's stats.
+
+        Returns:
+            The step's stats when ``with_stats``, else None.
+
+        Raises:
+            RuntimeError: If the agent has no replay, or is an actor (``learns=False``).
+        """
         if self.replay is None:
             raise RuntimeError("update() samples from a replay: give one, or call learn(batch)")
         batch = self.replay.sample(self.batch_size, step)
@@ -274,7 +391,17 @@ class DQNAgent:
         return result.stats
 
     def priorities(self, batch: Batch) -> np.ndarray:
-        """Priorities of ``batch``'s rows without learning (an actor's own transitions)."""
+        """Priorities of ``batch``'s rows without learning (an actor's own transitions).
+
+        Args:
+            batch: The rows to score (importance weights ignored).
+
+        Returns:
+            ``[batch]`` float array of non-negative priorities (the TD rule: |TD error|).
+
+        Raises:
+            RuntimeError: If the agent is an actor (``learns=False``).
+        """
         if self.update_rule is None:
             raise RuntimeError("this agent is an actor (learns=False): it has no update rule")
         tensors = self.tensors(batch, weighted=False)
@@ -288,7 +415,11 @@ class DQNAgent:
         return float(self.optimizer.param_groups[0]["lr"]) if self.optimizer else 0.0
 
     def set_learning_rate(self, rate: float) -> None:
-        """Set every parameter group's learning rate."""
+        """Set every parameter group's learning rate.
+
+        Args:
+            rate: The new learning rate.
+        """
         for group in self.optimizer.param_groups:
             group["lr"] = rate
 
@@ -297,7 +428,11 @@ class DQNAgent:
         return copy.deepcopy(self._learning_state())
 
     def restore(self, snapshot: Mapping[str, Any]) -> None:
-        """Go back to a ``snapshot()``."""
+        """Go back to a ``snapshot()``.
+
+        Args:
+            snapshot: What ``snapshot()`` returned (its ``num_updates`` is not restored).
+        """
         self.q_network.load_state_dict(snapshot["q_network"])
         if self.target_network is not None:
             self.target_network.load_state_dict(snapshot["target_network"])
@@ -325,7 +460,11 @@ class DQNAgent:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore what ``state_dict`` saved."""
+        """Restore what ``state_dict`` saved.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self.restore(state)
         self.num_updates = int(state["num_updates"])
         if self.exploration is not None and state.get("exploration") is not None:

@@ -16,7 +16,14 @@ Policy = Callable[[np.ndarray], np.ndarray]
 
 def greedy_policy(network: torch.nn.Module) -> Policy:
     """The greedy policy of a Q-network (put in eval mode), honouring ``action_mask`` entries;
-    small MLPs run in numpy (``dqnlib.networks.numpy_forward``), as the agent acts."""
+    small MLPs run in numpy (``dqnlib.networks.numpy_forward``), as the agent acts.
+
+    Args:
+        network: The Q-network; put in eval mode, it computes on the device of its parameters.
+
+    Returns:
+        A function from a batch of encoded observations to int64 greedy actions.
+    """
     from dqnlib.exploration import masked_greedy
 
     network.eval()
@@ -36,6 +43,19 @@ def evaluate(policy: Policy, env: gym.Env, episodes: int, seed: int | None = Non
     gives the same start states. Observations reach the policy encoded as in training
     (``ObservationLayout.encode``, a batch of one); the policy's action indices 0..n-1 are
     shifted to a ``Discrete(start=s)`` (or ``MultiDiscrete``) action space's values.
+
+    Args:
+        policy: A function from a batch of observations to actions (e.g.
+            ``greedy_policy(network)``).
+        env: A single (non-vector) gymnasium environment.
+        episodes: How many episodes to play.
+        seed: The seed of the first reset; None: unseeded.
+
+    Returns:
+        Each episode's undiscounted return, in order.
+
+    Raises:
+        ValueError: If ``episodes`` < 1.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
