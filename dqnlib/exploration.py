@@ -22,7 +22,17 @@ def _check_q_shape(q_values: torch.Tensor) -> None:
 
 def greedy(q_values: torch.Tensor) -> np.ndarray:
     """argmax over the last dim, as an int64 numpy array: [n_envs], or [n_envs, branches]
-    for branching Q-values ``[n_envs, branches, n_actions]``."""
+    for branching Q-values ``[n_envs, branches, n_actions]``.
+
+    Args:
+        q_values: Q-values ``[n_envs, n_actions]`` or ``[n_envs, branches, n_actions]``.
+
+    Returns:
+        The argmax actions.
+
+    Raises:
+        ValueError: If ``q_values`` is not 2- or 3-dimensional.
+    """
     _check_q_shape(q_values)
     if q_values.is_cpu and q_values.dtype != torch.bfloat16:  # numpy's argmax: less overhead
         return q_values.detach().numpy().argmax(axis=-1)
@@ -34,7 +44,16 @@ def random_actions(
 ) -> np.ndarray:
     """Uniform random actions from uniform draws in [0, 1) (one per env, or per env and
     branch): among all ``n_actions``, or among the allowed actions of ``mask`` (the draws'
-    shape + [n_actions] bool; a row with none allowed draws among all)."""
+    shape + [n_actions] bool; a row with none allowed draws among all).
+
+    Args:
+        uniform: Draws in [0, 1), one per action to pick (``[n_envs]`` or ``[n_envs, branches]``).
+        n_actions: The number of actions (per branch).
+        mask: ``uniform``'s shape + ``[n_actions]`` bool, True = allowed; None: all allowed.
+
+    Returns:
+        int64 actions, ``uniform``'s shape.
+    """
     if mask is None:
         return np.minimum((uniform * n_actions).astype(np.int64), n_actions - 1)
     mask = mask | ~mask.any(axis=-1, keepdims=True)
@@ -44,7 +63,15 @@ def random_actions(
 
 
 def masked_greedy(q_values: torch.Tensor, mask: np.ndarray | None) -> np.ndarray:
-    """``greedy`` among each row's allowed actions (a row with none allowed: among all)."""
+    """``greedy`` among each row's allowed actions (a row with none allowed: among all).
+
+    Args:
+        q_values: Q-values ``[n_envs, n_actions]`` or ``[n_envs, branches, n_actions]``.
+        mask: Same shape bool, True = allowed; None: all allowed.
+
+    Returns:
+        The argmax actions among the allowed ones, int64 numpy array.
+    """
     if mask is None:
         return greedy(q_values)
     if q_values.is_cpu and q_values.dtype != torch.bfloat16:
@@ -77,6 +104,21 @@ def epsilon_greedy(
     coin per env (the whole action is random or greedy), then one draw per env and branch
     (rng.random(n_envs), then rng.random((n_envs, branches))); `mask` is then [n_envs,
     branches, n_actions] (a branch's real sub-actions).
+
+    Args:
+        q_values: Q-values ``[n_envs, n_actions]`` (or branching), or a function returning them.
+        epsilon: The probability of a random action, in [0, 1]: one float or one per env
+            ``[n_envs]``.
+        rng: The generator the explore coins and random actions are drawn from.
+        shape: The Q-values' shape; needed only when ``q_values`` is a function.
+        mask: Allowed actions, bool of the Q-values' shape (True = allowed); None: all allowed.
+
+    Returns:
+        int64 actions, ``[n_envs]`` (``[n_envs, branches]`` for branching Q-values).
+
+    Raises:
+        ValueError: If ``epsilon`` is outside [0, 1], ``shape`` is missing for a function, or
+            ``q_values`` has the wrong shape.
     """
     if isinstance(epsilon, (float, int)) or np.ndim(epsilon) == 0:
         if not 0.0 <= epsilon <= 1.0:
@@ -115,6 +157,13 @@ class QValues:
     the network. ``QValues.of(tensor)`` wraps values already computed. ``mask`` (None, or
     [n_envs, n_actions] bool, True = allowed) is the observations' legal actions: an
     exploration picks among them (``epsilon_greedy(..., mask=q_values.mask)``).
+
+    Args:
+        compute: A function returning the Q-values tensor (called at most once).
+        n_envs: The batch size.
+        n_actions: Actions (per branch).
+        mask: ``[n_envs, n_actions]`` bool of allowed actions; None: all allowed.
+        branches: The number of branches for MultiDiscrete actions; None: a single Discrete action.
     """
 
     def __init__(
@@ -132,7 +181,16 @@ class QValues:
 
     @classmethod
     def of(cls, values: torch.Tensor, mask: np.ndarray | None = None) -> QValues:
-        """Wrap a computed ``[n_envs, n_actions]`` tensor."""
+        """Wrap a computed ``[n_envs, n_actions]`` tensor.
+
+        Args:
+            values: The computed Q-values, ``[n_envs, n_actions]`` or ``[n_envs, branches,
+                n_actions]``.
+            mask: Allowed actions, as for the class; None: all allowed.
+
+        Returns:
+            A ``QValues`` holding ``values``.
+        """
         _check_q_shape(values)
         branches = values.shape[1] if values.dim() == 3 else None
         handle = cls(lambda: values, values.shape[0], values.shape[-1], mask, branches)
@@ -156,20 +214,65 @@ class Exploration(Protocol):
 
     def select(
         self, q_values: QValues, step: int, random_env_mask: np.ndarray | None = None
-    ) -> np.ndarray: ...
+    ) -> np.ndarray:
+        """Actions for a batch of envs from their (lazily computed) Q-values.
 
-    def epsilon(self, step: int) -> float: ...
+        Args:
+            q_values: The Q-values, computed when first called (its ``shape`` and ``mask`` are known
+                up front).
+            step: The env step (for schedules).
+            random_env_mask: ``[n_envs]`` bool, True for envs acting fully at random; None: none.
 
-    def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None: ...
+        Returns:
+            int64 actions ``[n_envs]`` (``[n_envs, branches]`` for MultiDiscrete actions).
+        """
+        ...
 
-    def state_dict(self) -> dict[str, Any]: ...
+    def epsilon(self, step: int) -> float:
+        """The exploration rate at ``step``, for the episode logs.
 
-    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+        Args:
+            step: The env step.
+
+        Returns:
+            Epsilon (0 for an exploration without one).
+        """
+        ...
+
+    def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None:
+        """Which envs play a fully random episode.
+
+        Args:
+            episode_indices: Each env's 0-based episode index, ``[n_envs]``.
+
+        Returns:
+            ``[n_envs]`` bool, or None when none does.
+        """
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """The random state, for checkpoints."""
+        ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore what ``state_dict`` saved.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
+        ...
 
 
 @dataclass(frozen=True)
 class RandomEpisodes:
-    """Every `every`-th episode is fully random: 0-based indexes every-1, 2*every-1, ..."""
+    """Every `every`-th episode is fully random: 0-based indexes every-1, 2*every-1, ...
+
+    Args:
+        every: The period in episodes (an int >= 1; 1 makes every episode random).
+
+    Raises:
+        ValueError: If ``every`` is not an int >= 1.
+    """
 
     every: int
 
@@ -178,15 +281,36 @@ class RandomEpisodes:
             raise ValueError(f"every must be an int >= 1, got {self.every!r}")
 
     def is_random(self, episode_index: int) -> bool:
+        """Whether the episode with 0-based index ``episode_index`` is fully random.
+
+        Args:
+            episode_index: The episode's 0-based index.
+        """
         return (episode_index + 1) % self.every == 0
 
     def mask(self, episode_indices: np.ndarray) -> np.ndarray:
-        """Vectorised is_random over per-env episode indexes -> bool array."""
+        """Vectorised is_random over per-env episode indexes -> bool array.
+
+        Args:
+            episode_indices: Each env's 0-based episode index.
+
+        Returns:
+            A bool array, True where the episode is random.
+        """
         return (np.asarray(episode_indices) + 1) % self.every == 0
 
 
 class EpsilonGreedy:
-    """epsilon-greedy with epsilon = schedule(step); owns its rng (saved in state_dict)."""
+    """epsilon-greedy with epsilon = schedule(step); owns its rng (saved in state_dict).
+
+    Args:
+        schedule: Epsilon as a function of the env step (a ``Schedule``).
+        seed: A seed or a generator for the rng; None: fresh entropy.
+        random_episodes: Which episodes are fully random; None: none.
+
+    Raises:
+        TypeError: If ``schedule`` is not callable.
+    """
 
     def __init__(
         self,
@@ -201,10 +325,22 @@ class EpsilonGreedy:
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
     def epsilon(self, step: int) -> float:
+        """``schedule(step)``.
+
+        Args:
+            step: The env step.
+        """
         return float(self.schedule(step))
 
     def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None:
-        """Which envs play a fully random episode, given each env's 0-based episode index."""
+        """Which envs play a fully random episode, given each env's 0-based episode index.
+
+        Args:
+            episode_indices: Each env's 0-based episode index, ``[n_envs]``.
+
+        Returns:
+            ``[n_envs]`` bool, or None without ``random_episodes``.
+        """
         if self.random_episodes is None:
             return None
         return self.random_episodes.mask(episode_indices)
@@ -215,6 +351,11 @@ class EpsilonGreedy:
         """Actions [n_envs]; envs where random_env_mask is True act uniformly at random.
 
         The network behind ``q_values`` runs only when some env acts greedily.
+
+        Args:
+            q_values: The Q-values (``QValues``; its ``mask`` limits the choice).
+            step: The env step, for the schedule.
+            random_env_mask: ``[n_envs]`` bool, True for envs acting fully at random; None: none.
         """
         epsilon: float | np.ndarray = self.epsilon(step)
         if random_env_mask is not None:
@@ -223,7 +364,13 @@ class EpsilonGreedy:
         return epsilon_greedy(q_values, epsilon, self.rng, q_values.shape, mask)
 
     def state_dict(self) -> dict[str, Any]:
+        """The rng's state."""
         return {"rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore the rng's state.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self.rng.bit_generator.state = state["rng"]

@@ -33,7 +33,21 @@ def huber_loss(
     weights: torch.Tensor | None = None,
     delta: float = 1.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Huber loss: 0.5 x^2 for |x| <= delta, else delta * (|x| - 0.5 delta), x = target - q."""
+    """Huber loss: 0.5 x^2 for |x| <= delta, else delta * (|x| - 0.5 delta), x = target - q.
+
+    Args:
+        q_taken: The online Q-values of the taken actions, ``[batch]``.
+        target: The TD targets, ``[batch]`` (detached here).
+        weights: Importance weights ``[batch]``; None: all ones.
+        delta: Where the loss turns from quadratic to linear (> 0).
+
+    Returns:
+        The weighted batch-mean loss (a scalar) and the detached TD error target - q_taken,
+            ``[batch]``.
+
+    Raises:
+        ValueError: If ``delta`` <= 0 or the shapes do not match.
+    """
     if not delta > 0:
         raise ValueError(f"delta must be > 0, got {delta!r}")
     _check(q_taken, target, weights)
@@ -51,7 +65,21 @@ def mse_loss(
     weights: torch.Tensor | None = None,
     delta: float = 1.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Squared error x^2, x = target - q. `delta` is unused (same signature as huber_loss)."""
+    """Squared error x^2, x = target - q. `delta` is unused (same signature as huber_loss).
+
+    Args:
+        q_taken: The online Q-values of the taken actions, ``[batch]``.
+        target: The TD targets, ``[batch]`` (detached here).
+        weights: Importance weights ``[batch]``; None: all ones.
+        delta: Unused.
+
+    Returns:
+        The weighted batch-mean loss (a scalar) and the detached TD error target - q_taken,
+            ``[batch]``.
+
+    Raises:
+        ValueError: If the shapes do not match.
+    """
     _check(q_taken, target, weights)
     target = target.detach()
     td_error = target - q_taken.detach()

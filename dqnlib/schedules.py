@@ -27,7 +27,14 @@ def _finite(name: str, value: float) -> None:
 
 @dataclass(frozen=True)
 class Constant:
-    """Always `value`."""
+    """Always `value`.
+
+    Args:
+        value: The value (finite).
+
+    Raises:
+        ValueError: If ``value`` is not a finite number.
+    """
 
     value: float
 
@@ -38,12 +45,23 @@ class Constant:
         return float(self.value)
 
     def to_dict(self) -> dict[str, Any]:
+        """The dict ``schedule_from_dict`` rebuilds it from."""
         return {"type": "constant", "value": self.value}
 
 
 @dataclass(frozen=True)
 class Linear:
-    """`start` until step `begin`, then linear to `end` at step begin + duration, then `end`."""
+    """`start` until step `begin`, then linear to `end` at step begin + duration, then `end`.
+
+    Args:
+        start: The value until step ``begin``.
+        end: The value from step ``begin + duration`` on.
+        duration: Steps of the linear part (an int > 0).
+        begin: The step the decay starts at (an int >= 0); default 0.
+
+    Raises:
+        ValueError: If a value is not finite, or ``duration``/``begin`` is out of range.
+    """
 
     start: float
     end: float
@@ -65,6 +83,7 @@ class Linear:
         return float(self.start + fraction * (self.end - self.start))
 
     def to_dict(self) -> dict[str, Any]:
+        """The dict ``schedule_from_dict`` rebuilds it from."""
         return {
             "type": "linear",
             "start": self.start,
@@ -76,7 +95,16 @@ class Linear:
 
 @dataclass(frozen=True)
 class Exponential:
-    """max(end, start * decay**step): geometric decay from `start` down to the floor `end`."""
+    """max(end, start * decay**step): geometric decay from `start` down to the floor `end`.
+
+    Args:
+        start: The value at step 0.
+        end: The floor (<= ``start``).
+        decay: The factor per step, in (0, 1].
+
+    Raises:
+        ValueError: If a value is not finite, ``decay`` is outside (0, 1] or ``end`` > ``start``.
+    """
 
     start: float
     end: float
@@ -95,13 +123,22 @@ class Exponential:
         return float(max(self.end, self.start * self.decay ** max(step, 0)))
 
     def to_dict(self) -> dict[str, Any]:
+        """The dict ``schedule_from_dict`` rebuilds it from."""
         return {"type": "exponential", "start": self.start, "end": self.end, "decay": self.decay}
 
 
 @dataclass(frozen=True)
 class Piecewise:
     """Linear interpolation through (step, value) points; constant before the first and after
-    the last point. Steps must be strictly increasing."""
+    the last point. Steps must be strictly increasing.
+
+    Args:
+        points: ``(step, value)`` pairs (int steps, finite values), by strictly increasing step; at
+            least one.
+
+    Raises:
+        ValueError: If ``points`` is empty, unsorted or holds a non-int step or non-finite value.
+    """
 
     points: Sequence[tuple[int, float]]
 
@@ -129,12 +166,22 @@ class Piecewise:
         return float(v0 + (step - s0) / (s1 - s0) * (v1 - v0))
 
     def to_dict(self) -> dict[str, Any]:
+        """The dict ``schedule_from_dict`` rebuilds it from."""
         return {"type": "piecewise", "points": [[step, value] for step, value in self.points]}
 
 
 @dataclass(frozen=True)
 class Floor:
-    """max(floor, schedule(step))."""
+    """max(floor, schedule(step)).
+
+    Args:
+        schedule: The schedule floored.
+        floor: The smallest value returned.
+
+    Raises:
+        TypeError: If ``schedule`` is not callable.
+        ValueError: If ``floor`` is not finite.
+    """
 
     schedule: Schedule
     floor: float
@@ -148,6 +195,7 @@ class Floor:
         return float(max(self.floor, self.schedule(step)))
 
     def to_dict(self) -> dict[str, Any]:
+        """The dict ``schedule_from_dict`` rebuilds it from (the inner schedule's nested)."""
         inner = getattr(self.schedule, "to_dict", None)
         if inner is None:
             raise TypeError(f"schedule {self.schedule!r} has no to_dict()")
@@ -164,7 +212,18 @@ _TYPES: dict[str, type] = {
 
 
 def schedule_from_dict(d: Mapping[str, Any]) -> Schedule:
-    """Build a schedule from a dict such as {"type": "linear", "start": 1.0, "end": 0.05, ...}."""
+    """Build a schedule from a dict such as {"type": "linear", "start": 1.0, "end": 0.05, ...}.
+
+    Args:
+        d: A mapping with ``type`` (constant, linear, exponential, piecewise or floor) and the
+            type's fields (a floor's ``schedule`` a nested dict).
+
+    Returns:
+        The schedule.
+
+    Raises:
+        ValueError: If ``type`` is missing or unknown, a key is unknown, or a field is invalid.
+    """
     if not isinstance(d, Mapping) or "type" not in d:
         raise ValueError(f"schedule dict must be a mapping with a 'type' key, got {d!r}")
     kind = d["type"]

@@ -43,14 +43,31 @@ def _paired(target: nn.Module, online: nn.Module) -> tuple[list[torch.Tensor], .
 
 @torch.no_grad()
 def hard_update(target: nn.Module, online: nn.Module) -> None:
-    """Copy every parameter and buffer of `online` into `target`."""
+    """Copy every parameter and buffer of `online` into `target`.
+
+    Args:
+        target: The network written to.
+        online: The network copied.
+
+    Raises:
+        ValueError: If the two differ in parameters or buffers, or look swapped.
+    """
     t_params, o_params, t_buffers, o_buffers = _paired(target, online)
     torch._foreach_copy_(t_params + t_buffers, o_params + o_buffers)
 
 
 @torch.no_grad()
 def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
-    """target <- (1 - tau) * target + tau * online for parameters; buffers are copied."""
+    """target <- (1 - tau) * target + tau * online for parameters; buffers are copied.
+
+    Args:
+        target: The network written to.
+        online: The network averaged in.
+        tau: The rate, in (0, 1] (1 copies).
+
+    Raises:
+        ValueError: If the two differ in parameters or buffers, or look swapped.
+    """
     t_params, o_params, t_buffers, o_buffers = _paired(target, online)
     if t_params:
         torch._foreach_lerp_(t_params, o_params, tau)
@@ -68,6 +85,12 @@ class HardUpdate:
     """Copy online into target when num_updates % period == 0 (counted after the update).
 
     Called as ``updater(num_updates, target, online)``, the order of ``hard_update``.
+
+    Args:
+        period: Updates between copies (an int >= 1).
+
+    Raises:
+        ValueError: If ``period`` is not an int >= 1.
     """
 
     period: int
@@ -87,6 +110,13 @@ class PolyakUpdate:
     """Polyak-average online into target with rate tau when num_updates % period == 0.
 
     Called as ``updater(num_updates, target, online)``, the order of ``polyak_update``.
+
+    Args:
+        tau: The averaging rate, in (0, 1].
+        period: Updates between averagings (an int >= 1); default every update.
+
+    Raises:
+        ValueError: If ``tau`` or ``period`` is out of range.
     """
 
     tau: float

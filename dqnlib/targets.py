@@ -27,7 +27,20 @@ def _check(reward: torch.Tensor, discount: torch.Tensor, q_next: torch.Tensor, n
 def dqn_target(
     reward: torch.Tensor, discount: torch.Tensor, q_next_target: torch.Tensor
 ) -> torch.Tensor:
-    """Return reward + discount * max_a q_next_target[:, a], shape [batch]."""
+    """Return reward + discount * max_a q_next_target[:, a], shape [batch].
+
+    Args:
+        reward: Rewards ``[batch]``.
+        discount: gamma^n * (1 - terminated), ``[batch]``.
+        q_next_target: The target network's Q-values of the next observations, ``[batch,
+            n_actions]``.
+
+    Returns:
+        The targets, ``[batch]``.
+
+    Raises:
+        ValueError: If the shapes do not match.
+    """
     _check(reward, discount, q_next_target, "q_next_target")
     return reward + discount * q_next_target.amax(dim=1)
 
@@ -38,7 +51,21 @@ def double_dqn_target(
     q_next_target: torch.Tensor,
     q_next_online: torch.Tensor,
 ) -> torch.Tensor:
-    """Return reward + discount * q_next_target[:, argmax_a q_next_online] (van Hasselt 2016)."""
+    """Return reward + discount * q_next_target[:, argmax_a q_next_online] (van Hasselt 2016).
+
+    Args:
+        reward: Rewards ``[batch]``.
+        discount: gamma^n * (1 - terminated), ``[batch]``.
+        q_next_target: The target network's Q-values of the next observations, ``[batch,
+            n_actions]``.
+        q_next_online: The online network's Q-values of the same, same shape (they pick the action).
+
+    Returns:
+        The targets, ``[batch]``.
+
+    Raises:
+        ValueError: If the shapes do not match.
+    """
     _check(reward, discount, q_next_target, "q_next_target")
     if q_next_online.shape != q_next_target.shape:
         raise ValueError(
@@ -108,7 +135,12 @@ class DoubleDQNTarget:
 
 @dataclass(frozen=True)
 class FunctionTarget:
-    """Adapt a plain function fn(reward, discount, q_next_target, q_next_online) to TargetRule."""
+    """Adapt a plain function fn(reward, discount, q_next_target, q_next_online) to TargetRule.
+
+    Args:
+        fn: The function ``fn(reward, discount, q_next_target, q_next_online) -> targets [batch]``.
+        needs_online_next: Whether ``fn`` needs ``q_next_online`` (False: it gets None).
+    """
 
     fn: Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None], torch.Tensor]
     needs_online_next: bool = False

@@ -31,6 +31,22 @@ class TensorBatch:
     should honour when present. ``obs``/``next_obs`` are one tensor, or a dict of tensors by
     entry name for Dict/Tuple observation spaces (``dqnlib.spaces``): rules pass them to the
     networks as they are.
+
+    Args:
+        obs: Observations ``[batch, ...]``: a tensor, or a dict of tensors by entry name.
+        action: Actions taken, ``[batch]`` (``[batch, branches]`` for MultiDiscrete actions).
+        reward: The n-step discounted reward sums, ``[batch]``.
+        discount: gamma^m * (1 - terminated), ``[batch]``.
+        next_obs: The observations m steps later, shaped as ``obs``.
+        weights: Importance weights ``[batch]``; None: every row weighs the same.
+        indices: The rows' replay slots (host array), for ``update_priorities``; None when not from
+            a replay.
+        partition: The part each row came from (host array, 0 = main); None for a replay of one
+            part.
+        action_mask: ``[batch, n_actions]`` bool, True = allowed in ``obs``; None: all allowed.
+        next_action_mask: The same for ``next_obs``; None: all allowed.
+        extras: Further per-row tensors by name for rules that need them (the rollout learner's
+            ``returns``); default empty.
     """
 
     obs: Observation
@@ -55,6 +71,12 @@ class RuleOutput(NamedTuple):
     ``loss``: the scalar to minimise. ``priorities``: per-row tensor whose absolute value
     becomes each row's new replay priority (e.g. the TD error), or None. ``stats``: detached
     scalar tensors (only when asked for; read on the host at the logging interval).
+
+    Attributes:
+        loss: The scalar loss to minimise.
+        priorities: ``[batch]`` tensor whose absolute value becomes each row's new priority, or
+            None.
+        stats: Detached scalar tensors by name (empty unless asked for with ``with_stats``).
     """
 
     loss: torch.Tensor
@@ -84,7 +106,19 @@ class UpdateRule(Protocol):
 
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
-    ) -> torch.Tensor: ...
+    ) -> torch.Tensor:
+        """Per-row priorities of ``batch`` without gradients (an actor's own transitions).
+
+        Args:
+            online: The online network.
+            target: The target network, or None for a rule with ``uses_target = False``.
+            batch: The rows to score.
+
+        Returns:
+            ``[batch]`` tensor of priorities (its absolute value is used), computed without
+                gradients.
+        """
+        ...
 
 
 def masked(q_values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
@@ -92,6 +126,13 @@ def masked(q_values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
 
     A row with no allowed action (a state where the episode ends) is left as it is, so that
     its bootstrap stays finite (its discount is 0 when the transition is terminal).
+
+    Args:
+        q_values: Q-values ``[batch, n_actions]``.
+        mask: ``[batch, n_actions]`` bool, True = allowed; None: all allowed.
+
+    Returns:
+        The masked Q-values, same shape.
     """
     if mask is None:
         return q_values
@@ -101,13 +142,29 @@ def masked(q_values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
 
 def taken(q_values: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     """Q of the taken action per row: ``q_values[i, action[i]]``, shape [batch]; for
-    branching Q-values ``[batch, D, N]`` and actions ``[batch, D]``, per branch ``[batch, D]``."""
+    branching Q-values ``[batch, D, N]`` and actions ``[batch, D]``, per branch ``[batch, D]``.
+
+    Args:
+        q_values: Q-values ``[batch, n_actions]`` (or ``[batch, D, N]``).
+        action: Action indices ``[batch]`` (or ``[batch, D]``).
+
+    Returns:
+        The Q-values of the taken actions, ``[batch]`` (or ``[batch, D]``).
+    """
     return q_values.gather(-1, action.long().unsqueeze(-1)).squeeze(-1)
 
 
 def td_stats(q_all: torch.Tensor, td_error: torch.Tensor) -> dict[str, torch.Tensor]:
     """A TD rule's stats: mean and max |Q| of the online Q-values (the divergence guard reads
-    ``q_max_abs``) and the mean |TD error|, detached."""
+    ``q_max_abs``) and the mean |TD error|, detached.
+
+    Args:
+        q_all: The online Q-values of the batch, any shape.
+        td_error: The per-row TD errors.
+
+    Returns:
+        Detached 0-dim tensors ``q_mean_abs``, ``q_max_abs`` and ``td_error_mean_abs``.
+    """
     q_abs = q_all.detach().abs()
     return {
         "q_mean_abs": q_abs.mean(),
@@ -134,6 +191,16 @@ class TDRule:
     pass then runs over both halves: measured slower on the CartPole 4-256-256 network (the
     matmuls dominate) and 3 % faster on a 4-64-64 one, so it is off by default. A network
     whose output depends on the whole batch (BatchNorm) sees both halves together.
+
+    Args:
+        target: The target rule; None: ``DoubleDQNTarget()``.
+        loss: The TD loss ``(q_taken, target, weights) -> (loss, td_error)``; default ``huber_loss``
+            (delta 1).
+        fuse_online: Whether to run the online network once on ``obs`` and ``next_obs`` stacked
+            (only for a target rule with ``needs_online_next``).
+
+    Raises:
+        TypeError: If ``target`` or ``loss`` is not callable.
     """
 
     uses_target = True
@@ -158,7 +225,18 @@ class TDRule:
         q_next_online: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """The detached TD target of every row (``q_next_online``: the online network's
-        Q-values of ``next_obs`` when the caller has them already)."""
+        Q-values of ``next_obs`` when the caller has them already).
+
+        Args:
+            online: The online network (run on ``next_obs`` only when the target rule needs it).
+            target: The target network.
+            batch: The batch.
+            q_next_online: The online network's Q-values of ``next_obs``, if already computed; None:
+                computed here when needed.
+
+        Returns:
+            The TD targets, ``[batch]`` (for branching Q-values, the mean over branches).
+        """
         with torch.no_grad():
             mask = batch.next_action_mask
             q_next_target = masked(target(batch.next_obs), mask)
@@ -222,6 +300,19 @@ class TDRule:
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
     ) -> torch.Tensor:
+        """Per-row |TD error| of ``batch``, without gradients (branching: the mean over branches).
+
+        Args:
+            online: The online network.
+            target: The target network.
+            batch: The rows to score.
+
+        Returns:
+            ``[batch]`` tensor of |TD errors|.
+
+        Raises:
+            ValueError: If ``target`` is None.
+        """
         if target is None:
             raise ValueError("TDRule needs a target network (uses_target is True)")
         with torch.no_grad():

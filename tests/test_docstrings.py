@@ -7,7 +7,8 @@ them), for a class its own (not inherited) public methods and nested classes. Ea
 takes parameters (besides ``self``/``cls``; ``*args``/``**kwargs`` are skipped) needs a
 Google-style ``Args:`` section, parsed with griffe, naming each parameter and nothing that is
 not one. A class may document its ``__init__``'s parameters in its own docstring or in
-``__init__``'s (the site merges the two, ``merge_init_into_class``).
+``__init__``'s (the site merges the two, ``merge_init_into_class``); a NamedTuple documents
+its fields as ``Attributes:`` (griffe checks no ``Args:`` of one).
 """
 
 from __future__ import annotations
@@ -165,8 +166,17 @@ def _docstrings(obj) -> list[str]:
     return [inspect.cleandoc(doc) for doc in docs if doc]
 
 
-def documented_args(text: str) -> list[str] | None:
-    """The names an ``Args:`` section of a Google-style docstring lists (``None``: no section)."""
+def _is_named_tuple(obj) -> bool:
+    return inspect.isclass(obj) and issubclass(obj, tuple) and hasattr(obj, "_fields")
+
+
+def documented_args(text: str, kinds=("parameters",)) -> list[str] | None:
+    """The names an ``Args:`` section of a Google-style docstring lists (``None``: no section).
+
+    ``kinds`` names the griffe section kinds read (``attributes`` too for a NamedTuple: griffe
+    gives its generated constructor no parameters to check an ``Args:`` section against, so
+    a strict site build would fail on one; its fields are documented as ``Attributes:``).
+    """
     logger = logging.getLogger("griffe")
     level = logger.level
     logger.setLevel(logging.CRITICAL)  # no parent to check names against: not griffe's job here
@@ -176,7 +186,7 @@ def documented_args(text: str) -> list[str] | None:
         logger.setLevel(level)
     names = None
     for section in sections:
-        if section.kind is griffe.DocstringSectionKind.parameters:
+        if section.kind.value in kinds:
             names = (names or []) + [p.name.lstrip("*") for p in section.value]
     return names
 
@@ -189,8 +199,9 @@ def undocumented(objects: dict[str, object]) -> list[str]:
         if not wanted:
             continue
         listed = None
+        kinds = ("parameters", "attributes") if _is_named_tuple(obj) else ("parameters",)
         for doc in _docstrings(obj):
-            names = documented_args(doc)
+            names = documented_args(doc, kinds)
             if names is not None:
                 listed = (listed or []) + names
         if listed is None:
