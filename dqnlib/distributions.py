@@ -20,6 +20,18 @@ def categorical_projection(
     Each shifted atom, clipped to [v_min, v_max], splits its mass between the two atoms
     around it in proportion to closeness: m_j = sum_i p_i * max(0, 1 - |Tz_i - z_j| / dz).
     A terminal row (discount 0) puts all mass at the atoms around r.
+
+    Args:
+        support: The atoms z, ``[n_atoms]``, evenly spaced and increasing.
+        probs: The next-state probabilities over ``support``, ``[batch, n_atoms]``.
+        reward: Rewards ``[batch]``.
+        discount: gamma^n * (1 - terminated), ``[batch]``.
+
+    Returns:
+        The projected probabilities, ``[batch, n_atoms]``.
+
+    Raises:
+        ValueError: If ``probs`` is not ``[batch, n_atoms]``.
     """
     if probs.dim() != 2 or probs.shape[1] != support.shape[0]:
         raise ValueError(
@@ -45,6 +57,18 @@ def quantile_huber_loss(
     are target samples (detached here). With u_ij = target_j - predicted_i:
     rho(u) = |tau_i - 1{u < 0}| * L(u), L the Huber loss with threshold kappa divided by
     kappa (kappa = 0: L(u) = |u|, plain quantile regression). Summed over i, averaged over j.
+
+    Args:
+        predicted: The predicted values at ``fractions``, ``[B, N]``.
+        target: The target samples, ``[B, M]`` (detached here).
+        fractions: The fractions tau of ``predicted``, ``[B, N]`` or ``[N]``.
+        kappa: The Huber threshold (>= 0; 0: plain quantile regression).
+
+    Returns:
+        The per-row loss, ``[B]``.
+
+    Raises:
+        ValueError: If ``kappa`` < 0 or the shapes do not match.
     """
     if not kappa >= 0:
         raise ValueError(f"kappa must be >= 0, got {kappa!r}")
@@ -70,5 +94,14 @@ def quantile_huber_loss(
 def quantile_target(
     reward: torch.Tensor, discount: torch.Tensor, next_values: torch.Tensor
 ) -> torch.Tensor:
-    """The target samples ``r + discount * theta_j(s', a*)``: ``[batch, M]``."""
+    """The target samples ``r + discount * theta_j(s', a*)``: ``[batch, M]``.
+
+    Args:
+        reward: Rewards ``[batch]``.
+        discount: gamma^n * (1 - terminated), ``[batch]``.
+        next_values: The quantiles of ``(s', a*)``, ``[batch, M]``.
+
+    Returns:
+        The target samples, ``[batch, M]``.
+    """
     return reward[:, None] + discount[:, None] * next_values

@@ -19,6 +19,20 @@ def q_lambda_returns(
     t + 1 of the rollout (0 at a truncation, an episode's end, and the rollout's last step,
     where the return bootstraps from v_t alone). lambda = 0 gives one-step targets;
     lambda = 1 discounted rewards to the episode's end (or to the bootstrap at a cut).
+
+    Args:
+        reward: Rewards r_t, ``[T, N]``.
+        discount: d_t = gamma * (1 - terminated_t), ``[T, N]``.
+        next_value: v_t = max_a Q(s_{t+1}, a), ``[T, N]``.
+        continues: c_t, 1 while the episode goes on into step t + 1 of the rollout, else 0, ``[T,
+            N]``.
+        lam: lambda, in [0, 1].
+
+    Returns:
+        The returns G_t, ``[T, N]``.
+
+    Raises:
+        ValueError: If ``lam`` is outside [0, 1] or the shapes differ or are not 2-D.
     """
     if not 0.0 <= lam <= 1.0:
         raise ValueError(f"lam must be in [0, 1], got {lam!r}")

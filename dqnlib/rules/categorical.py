@@ -19,6 +19,10 @@ class CategoricalRule:
     (``network.head 'categorical'``); ``forward`` its expected Q. ``double``: a* is the online
     network's argmax (Double DQN), else the target's. Priorities are the per-row KL divergence
     (Hessel et al. 2018, Rainbow). Disallowed next actions are never chosen as a*.
+
+    Args:
+        double: Whether the online network picks a* (Double DQN); False: the target network's
+            expected Q does.
     """
 
     uses_target = True
@@ -27,7 +31,19 @@ class CategoricalRule:
         self.double = bool(double)
 
     def target(self, online: nn.Module, target: nn.Module, batch: TensorBatch) -> torch.Tensor:
-        """The projected target distribution of every row, ``[B, atoms]`` (no gradient)."""
+        """The projected target distribution of every row, ``[B, atoms]`` (no gradient).
+
+        Args:
+            online: The online network (picks a* when ``double``).
+            target: The target network, with ``distribution`` (logits) and ``support``.
+            batch: The batch.
+
+        Returns:
+            The target probabilities on the target network's support, ``[B, atoms]``.
+
+        Raises:
+            TypeError: If a network has no ``distribution``.
+        """
         with torch.no_grad():
             support = target.support
             probs = distribution_of(target, "categorical", "categorical")(batch.next_obs)
@@ -62,6 +78,20 @@ class CategoricalRule:
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
     ) -> torch.Tensor:
+        """The per-row KL divergence of the online distribution from the projected target,
+        without gradients.
+
+        Args:
+            online: The online network.
+            target: The target network.
+            batch: The rows to score.
+
+        Returns:
+            ``[B]`` tensor of KL divergences.
+
+        Raises:
+            ValueError: If ``target`` is None.
+        """
         with torch.no_grad():
             return self._losses(online, target, batch)[1]
 

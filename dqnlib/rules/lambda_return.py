@@ -16,7 +16,12 @@ class LambdaReturnRule:
     """``loss(Q(s, a), G)`` with G the row's precomputed return (``batch.extras['returns']``,
     e.g. Q(lambda) returns of a rollout). No target network (``uses_target`` False): the
     returns were bootstrapped from the online network when the rollout ended (PQN, Gallici
-    et al. 2024). ``loss`` defaults to the squared error, as PQN's."""
+    et al. 2024). ``loss`` defaults to the squared error, as PQN's.
+
+    Args:
+        loss: The loss ``(q_taken, returns, weights) -> (loss, error)``; default ``mse_loss``
+            (PQN's).
+    """
 
     uses_target = False
 
@@ -25,7 +30,17 @@ class LambdaReturnRule:
 
     @staticmethod
     def returns(batch: TensorBatch) -> torch.Tensor:
-        """The batch's returns, or a ValueError saying where they come from."""
+        """The batch's returns, or a ValueError saying where they come from.
+
+        Args:
+            batch: The batch, with ``extras['returns']``.
+
+        Returns:
+            The returns, ``[batch]``.
+
+        Raises:
+            ValueError: If the batch has no returns.
+        """
         if RETURNS not in batch.extras:
             raise ValueError(
                 "LambdaReturnRule learns from batch.extras['returns'] (a RolloutLearner fills "
@@ -47,6 +62,19 @@ class LambdaReturnRule:
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
     ) -> torch.Tensor:
+        """The per-row error (return - Q(s, a)) without gradients.
+
+        Args:
+            online: The online network.
+            target: Unused (the rule has no target network).
+            batch: The rows, with ``extras['returns']``.
+
+        Returns:
+            ``[batch]`` tensor of errors (their absolute value is the priority).
+
+        Raises:
+            ValueError: If the batch has no returns.
+        """
         with torch.no_grad():
             return self.returns(batch) - taken(online(batch.obs), batch.action)
 

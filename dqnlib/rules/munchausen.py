@@ -23,6 +23,12 @@ class MunchausenRule:
     ``munchausen`` holds alpha, temperature and l0 (a ``Munchausen`` or a mapping of its
     fields; the paper's 0.9, 0.03, -1 by default); ``loss`` a TD loss. No argmax is taken,
     so there is no Double variant. Priorities are the TD error.
+
+    Args:
+        munchausen: alpha, temperature and l0 (a ``Munchausen`` or a mapping of its fields); None:
+            ``Munchausen()`` (0.9, 0.03, -1).
+        loss: The TD loss ``(q_taken, target, weights) -> (loss, td_error)``; default
+            ``huber_loss``.
     """
 
     uses_target = True
@@ -38,7 +44,15 @@ class MunchausenRule:
         self.loss = loss
 
     def target(self, target: nn.Module, batch: TensorBatch) -> torch.Tensor:
-        """The M-DQN target of every row (no gradient)."""
+        """The M-DQN target of every row (no gradient).
+
+        Args:
+            target: The target network (run on ``obs`` and ``next_obs``).
+            batch: The batch (its action masks honoured).
+
+        Returns:
+            The targets, ``[batch]``.
+        """
         with torch.no_grad():
             return self.munchausen.target(
                 batch.reward, batch.discount, batch.action, target(batch.obs),
@@ -62,6 +76,19 @@ class MunchausenRule:
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
     ) -> torch.Tensor:
+        """The per-row TD error (target - Q(s, a)) without gradients.
+
+        Args:
+            online: The online network.
+            target: The target network.
+            batch: The rows to score.
+
+        Returns:
+            ``[batch]`` tensor of TD errors (their absolute value is the priority).
+
+        Raises:
+            ValueError: If ``target`` is None.
+        """
         if target is None:
             raise ValueError("MunchausenRule needs a target network (uses_target is True)")
         with torch.no_grad():

@@ -54,13 +54,33 @@ class QuantileRule(_QuantileLearning):
     The network gives ``distribution(obs)`` ``[B, A, N]`` (``network.head 'quantile'``).
     ``kappa``: the Huber threshold (0: plain quantile regression). ``double``: a* is the
     online argmax, else the target's. Priorities are the per-row loss.
+
+    Args:
+        kappa: The Huber threshold of the quantile loss (>= 0; 0: plain quantile regression).
+        double: Whether the online network picks a* (Double DQN); False: the target's mean quantile
+            does.
+
+    Raises:
+        ValueError: If ``kappa`` < 0.
     """
 
     def __init__(self, kappa: float = 1.0, double: bool = True) -> None:
         self.kappa, self.double = _check_kappa(kappa), bool(double)
 
     def target(self, online: nn.Module, target: nn.Module, batch: TensorBatch) -> torch.Tensor:
-        """Target samples of every row, ``[B, N]`` (no gradient)."""
+        """Target samples of every row, ``[B, N]`` (no gradient).
+
+        Args:
+            online: The online network (picks a* when ``double``).
+            target: The target network, with ``distribution(obs)`` ``[B, A, N]``.
+            batch: The batch.
+
+        Returns:
+            The target samples, ``[B, N]``.
+
+        Raises:
+            TypeError: If the target network has no ``distribution``.
+        """
         with torch.no_grad():
             values = distribution_of(target, "quantile", "quantile")(batch.next_obs)
             selector = online(batch.next_obs) if self.double else values.mean(-1)
@@ -95,6 +115,18 @@ class ImplicitQuantileRule(_QuantileLearning):
     from torch's generator (saved in the agent's checkpoints). The |Q| stats (what the
     divergence guard reads) are the mean over the ``n`` sampled training fractions: an
     estimate of the expected Q.
+
+    Args:
+        n: Online fractions sampled per row (an int >= 1).
+        n_target: Target fractions sampled per row (an int >= 1).
+        kappa: The Huber threshold of the quantile loss (>= 0; 0: plain quantile regression).
+        double: Whether the online network picks a* (Double DQN); False: the target's mean sample
+            does. Ignored with ``munchausen``.
+        munchausen: M-IQN's constants (a ``Munchausen`` or a mapping of its fields); None: plain
+            IQN.
+
+    Raises:
+        ValueError: If ``n`` or ``n_target`` is not an int >= 1, or ``kappa`` < 0.
     """
 
     def __init__(
@@ -115,7 +147,19 @@ class ImplicitQuantileRule(_QuantileLearning):
         self.munchausen = munchausen
 
     def target(self, online: nn.Module, target: nn.Module, batch: TensorBatch) -> torch.Tensor:
-        """Target samples of every row, ``[B, n_target]`` (no gradient)."""
+        """Target samples of every row, ``[B, n_target]`` (no gradient).
+
+        Args:
+            online: The online network (picks a* when ``double`` and not ``munchausen``).
+            target: The target network, with ``distribution(obs, taus)``.
+            batch: The batch.
+
+        Returns:
+            The target samples, ``[B, n_target]``.
+
+        Raises:
+            TypeError: If the target network has no ``distribution``.
+        """
         with torch.no_grad():
             distribution = distribution_of(target, "implicit_quantile", "implicit_quantile")
             taus = torch.rand(len(batch), self.n_target, device=batch.reward.device)
