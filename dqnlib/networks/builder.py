@@ -48,6 +48,15 @@ def bounds_input_scale(observation_space: gym.spaces.Box) -> list[float]:
     CartPole-v1: position bound 4.8 -> 0.208, pole angle 0.419 rad -> 2.39, the two
     velocities (unbounded) 1.0. The bounds are those of the values the torso sees: uint8
     observations, which `scale_inputs` has already divided by 255, have theirs divided too.
+
+    Args:
+        observation_space: A Box space.
+
+    Returns:
+        One factor per (flattened) feature.
+
+    Raises:
+        ValueError: If no feature has finite, non-zero bounds.
     """
     low = np.asarray(observation_space.low, dtype=np.float64).reshape(-1)
     high = np.asarray(observation_space.high, dtype=np.float64).reshape(-1)
@@ -100,6 +109,32 @@ def build_q_network(
     Q-values ``[batch, D, max(n_actions)]``), head "q" only.
     `noisy`: the head's layers are `NoisyLinear(sigma0=noisy_sigma0)`. `layer_norm`: the
     torso's layers are normalised before each activation (PQN).
+
+    Args:
+        observation_space: The env's observation space.
+        n_actions: The number of actions (a Discrete action space), or one count per dimension
+            (MultiDiscrete: a ``BranchingHead``).
+        hidden_sizes: The MLP's hidden layer widths; default two of 256.
+        dueling: Whether the head is dueling.
+        dueling_aggregator: The dueling baseline, "mean" or "max".
+        torso: "auto" (by the observation's shape), "mlp", "nature" or "small".
+        channels_last: Whether images are HWC; None: guessed from the shape.
+        input_scale: Fixed factors for the MLP's features (one, or one per feature) or "bounds";
+            None: no scaling.
+        head: "q", "categorical", "quantile" or "implicit_quantile".
+        head_args: Keyword arguments of a distributional head (None: its defaults); none for "q".
+        noisy: Whether the head's layers are ``NoisyLinear``.
+        noisy_sigma0: The noisy layers' initial noise scale.
+        layer_norm: Whether the torso's layers are normalised before each activation.
+
+    Returns:
+        The ``QNetwork``.
+
+    Raises:
+        TypeError: If the observation space is not supported.
+        ValueError: If the options do not fit together or the space (unknown torso or head,
+            head_args for "q", a distributional head with MultiDiscrete actions, input_scale with a
+            CNN or Dict/Tuple space).
     """
     try:
         layout = observation_layout(observation_space)

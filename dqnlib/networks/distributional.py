@@ -24,19 +24,47 @@ from dqnlib.networks.heads import LinearFactory
 
 
 def midpoint_fractions(n: int, device: torch.device | None = None) -> torch.Tensor:
-    """The fractions ``(2i + 1) / 2n`` for i = 0..n-1 (QR-DQN's quantile midpoints)."""
+    """The fractions ``(2i + 1) / 2n`` for i = 0..n-1 (QR-DQN's quantile midpoints).
+
+    Args:
+        n: The number of fractions.
+        device: Where to create them; None: the default device.
+
+    Returns:
+        float32 fractions ``[n]``.
+    """
     return (torch.arange(n, device=device, dtype=torch.float32) + 0.5) / n
 
 
 def cosine_embedding(taus: torch.Tensor, size: int) -> torch.Tensor:
-    """IQN's embedding of fractions: ``cos(pi * i * tau)`` for i = 0..size-1, ``[..., size]``."""
+    """IQN's embedding of fractions: ``cos(pi * i * tau)`` for i = 0..size-1, ``[..., size]``.
+
+    Args:
+        taus: Fractions, any shape.
+        size: The number of cosine terms.
+
+    Returns:
+        The embedding, ``taus``' shape + ``[size]``.
+    """
     i = torch.arange(size, device=taus.device, dtype=taus.dtype)
     return torch.cos(math.pi * taus.unsqueeze(-1) * i)
 
 
 class ActionOutputs(nn.Module):
     """features ``[..., in_features]`` -> ``[..., n_actions, n_outputs]``, optionally dueling:
-    ``V + (A - mean_a A)`` (or ``- max_a A``) per output, from one layer giving [V, A_1..A_n]."""
+    ``V + (A - mean_a A)`` (or ``- max_a A``) per output, from one layer giving [V, A_1..A_n].
+
+    Args:
+        in_features: The feature size.
+        n_actions: The number of actions.
+        n_outputs: Outputs per action (atoms, quantiles).
+        dueling: Whether to combine a value and an advantage stream.
+        aggregator: The dueling baseline, "mean" or "max".
+        linear: The layer factory ``(in_features, out_features) -> module``; default ``nn.Linear``.
+
+    Raises:
+        ValueError: If a size is not a positive int or ``aggregator`` is unknown.
+    """
 
     def __init__(
         self,
@@ -58,6 +86,14 @@ class ActionOutputs(nn.Module):
         self.linear = linear(in_features, (n_actions + dueling) * n_outputs)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """The outputs of every action.
+
+        Args:
+            features: Features ``[..., in_features]``.
+
+        Returns:
+            Outputs ``[..., n_actions, n_outputs]``.
+        """
         out = self.linear(features)
         out = out.view(*out.shape[:-1], self.n_actions + self.dueling, self.n_outputs)
         if not self.dueling:
@@ -75,6 +111,19 @@ class CategoricalHead(nn.Module):
 
     ``distribution(features)`` -> logits ``[B, A, atoms]``; ``forward`` -> ``sum_i p_i z_i``.
     ``support`` is the tensor of atoms.
+
+    Args:
+        in_features: The feature size.
+        n_actions: The number of actions.
+        atoms: The number of atoms (an int >= 2); default 51, as C51.
+        v_min: The smallest atom.
+        v_max: The largest atom (> ``v_min``).
+        dueling: Whether to use the dueling decomposition (over atoms).
+        aggregator: The dueling baseline, "mean" or "max".
+        linear: The layer factory; default ``nn.Linear``.
+
+    Raises:
+        ValueError: If ``atoms`` < 2 or ``v_min`` < ``v_max`` are not finite numbers.
     """
 
     def __init__(
@@ -98,9 +147,25 @@ class CategoricalHead(nn.Module):
         self.register_buffer("support", torch.linspace(v_min, v_max, atoms))
 
     def distribution(self, features: torch.Tensor) -> torch.Tensor:
+        """The logits of a batch of features.
+
+        Args:
+            features: Features ``[B, in_features]``.
+
+        Returns:
+            Logits ``[B, A, atoms]``.
+        """
         return self.outputs(features)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """The expected Q-values of a batch of features.
+
+        Args:
+            features: Features ``[B, in_features]``.
+
+        Returns:
+            Expected Q-values ``[B, A]``.
+        """
         return (self.distribution(features).softmax(-1) * self.support).sum(-1)
 
 
@@ -109,6 +174,17 @@ class QuantileHead(nn.Module):
 
     ``distribution(features)`` -> ``[B, A, quantiles]``; ``forward`` -> their mean.
     ``fractions`` holds the midpoints ``(2i + 1) / 2N``.
+
+    Args:
+        in_features: The feature size.
+        n_actions: The number of actions.
+        quantiles: The number of quantiles N; default 200, as QR-DQN.
+        dueling: Whether to use the dueling decomposition (over quantiles).
+        aggregator: The dueling baseline, "mean" or "max".
+        linear: The layer factory; default ``nn.Linear``.
+
+    Raises:
+        ValueError: If a size is not a positive int or ``aggregator`` is unknown.
     """
 
     def __init__(
@@ -127,9 +203,25 @@ class QuantileHead(nn.Module):
         self.register_buffer("fractions", midpoint_fractions(quantiles))
 
     def distribution(self, features: torch.Tensor) -> torch.Tensor:
+        """The quantile values of a batch of features.
+
+        Args:
+            features: Features ``[B, in_features]``.
+
+        Returns:
+            Values ``[B, A, quantiles]``.
+        """
         return self.outputs(features)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """The expected Q-values (the quantiles' mean) of a batch of features.
+
+        Args:
+            features: Features ``[B, in_features]``.
+
+        Returns:
+            Expected Q-values ``[B, A]``.
+        """
         return self.distribution(features).mean(-1)
 
 
@@ -142,6 +234,18 @@ class ImplicitQuantileHead(nn.Module):
     ``acting_samples`` (K) fractions: drawn uniformly per row in train mode (as the paper
     acts), the fixed midpoints ``(2i + 1) / 2K`` in eval mode (evaluation and export are
     deterministic).
+
+    Args:
+        in_features: The feature size.
+        n_actions: The number of actions.
+        embedding: The number of cosine terms of the fraction embedding; default 64, as IQN.
+        acting_samples: K, the fractions ``forward`` averages over; default 32, as IQN.
+        dueling: Whether to use the dueling decomposition.
+        aggregator: The dueling baseline, "mean" or "max".
+        linear: The layer factory; default ``nn.Linear``.
+
+    Raises:
+        ValueError: If a size is not a positive int or ``aggregator`` is unknown.
     """
 
     def __init__(
@@ -164,6 +268,18 @@ class ImplicitQuantileHead(nn.Module):
         self.register_buffer("eval_fractions", midpoint_fractions(acting_samples))
 
     def distribution(self, features: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
+        """The values at per-row fractions.
+
+        Args:
+            features: Features ``[B, in_features]``.
+            taus: Fractions in [0, 1], ``[B, N]``.
+
+        Returns:
+            Values ``[B, A, N]``.
+
+        Raises:
+            ValueError: If ``taus`` is not ``[B, N]`` (not checked while tracing).
+        """
         if not torch.jit.is_tracing() and (taus.dim() != 2 or taus.shape[0] != features.shape[0]):
             raise ValueError(
                 f"taus must be [batch, N] with batch {features.shape[0]}, got {list(taus.shape)}"
@@ -173,11 +289,27 @@ class ImplicitQuantileHead(nn.Module):
         return values.squeeze(-1).transpose(1, 2)  # [B, A, N]
 
     def acting_fractions(self, batch: int, device: torch.device) -> torch.Tensor:
-        """K fractions per row: uniform draws in train mode, the fixed midpoints in eval mode."""
+        """K fractions per row: uniform draws in train mode, the fixed midpoints in eval mode.
+
+        Args:
+            batch: The number of rows.
+            device: Where to create them.
+
+        Returns:
+            Fractions ``[batch, acting_samples]``.
+        """
         if self.training:
             return torch.rand(batch, self.acting_samples, device=device)
         return self.eval_fractions.expand(batch, -1)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """The expected Q-values over ``acting_fractions``.
+
+        Args:
+            features: Features ``[B, in_features]``.
+
+        Returns:
+            Expected Q-values ``[B, A]``.
+        """
         taus = self.acting_fractions(features.shape[0], features.device)
         return self.distribution(features, taus).mean(-1)

@@ -17,7 +17,16 @@ LinearFactory = Callable[[int, int], nn.Module]
 
 class QHead(nn.Module):
     """A single linear layer (``linear``: ``nn.Linear`` or a noisy layer) producing one
-    Q-value per action."""
+    Q-value per action.
+
+    Args:
+        in_features: The feature size.
+        n_actions: The number of actions.
+        linear: The layer factory ``(in_features, out_features) -> module``; default ``nn.Linear``.
+
+    Raises:
+        ValueError: If a size is not a positive int.
+    """
 
     def __init__(self, in_features: int, n_actions: int, linear: LinearFactory = nn.Linear) -> None:
         super().__init__()
@@ -26,6 +35,14 @@ class QHead(nn.Module):
         self.linear = linear(in_features, n_actions)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """The Q-values of a batch of features.
+
+        Args:
+            features: Features ``[batch, in_features]``.
+
+        Returns:
+            Q-values ``[batch, n_actions]``.
+        """
         return self.linear(features)
 
 
@@ -44,6 +61,16 @@ class DuelingHead(nn.Module):
     `advantage`). With None both streams are linear and share one layer, `linear`, whose output
     is [V, A_1 .. A_n]; the mean aggregation of that output is a fixed matrix, so the head costs
     one layer and one matmul. ``linear`` builds each layer (``nn.Linear`` or a noisy layer).
+
+    Args:
+        in_features: The feature size.
+        n_actions: The number of actions.
+        hidden: The width of a ReLU layer in each stream; None: both streams linear, in one layer.
+        aggregator: "mean" (A - mean A) or "max" (A - max A).
+        linear: The layer factory ``(in_features, out_features) -> module``; default ``nn.Linear``.
+
+    Raises:
+        ValueError: If a size is not a positive int or ``aggregator`` is unknown.
     """
 
     def __init__(
@@ -73,13 +100,25 @@ class DuelingHead(nn.Module):
         self.register_buffer("combine", combine, persistent=False)
 
     def streams(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Return the raw value [B, 1] and advantage [B, n_actions] streams."""
+        """Return the raw value [B, 1] and advantage [B, n_actions] streams.
+
+        Args:
+            features: Features ``[B, in_features]``.
+        """
         if self.hidden is None:
             out = self.linear(features)
             return out[:, :1], out[:, 1:]
         return self.value(features), self.advantage(features)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """The Q-values V + (A - baseline) of a batch of features.
+
+        Args:
+            features: Features ``[B, in_features]``.
+
+        Returns:
+            Q-values ``[B, n_actions]``.
+        """
         if self.aggregator == "mean" and self.hidden is None:
             return self.linear(features) @ self.combine
         value, advantage = self.streams(features)

@@ -26,7 +26,14 @@ class Resamplable(Protocol):
 
 
 def noisy_layers(network: nn.Module) -> list[nn.Module]:
-    """The modules of ``network`` that draw noise (``Resamplable``), in module order."""
+    """The modules of ``network`` that draw noise (``Resamplable``), in module order.
+
+    Args:
+        network: The network searched (itself included).
+
+    Returns:
+        The modules with ``resample_noise``.
+    """
     return [m for m in network.modules() if isinstance(m, Resamplable)]
 
 
@@ -44,6 +51,15 @@ class NoisyLinear(nn.Module):
     paper). The noise lives in buffers (saved in checkpoints, so a resumed run continues on
     the same sample) and is drawn from torch's generator by ``resample_noise``; eval mode
     uses the mean weights.
+
+    Args:
+        in_features: Input size.
+        out_features: Output size.
+        sigma0: The initial noise scale (finite, >= 0; 0 starts noiseless); sigma starts at sigma0 /
+            sqrt(in_features).
+
+    Raises:
+        ValueError: If a size is not a positive int or ``sigma0`` is negative or not finite.
     """
 
     def __init__(self, in_features: int, out_features: int, sigma0: float = 0.5) -> None:
@@ -71,6 +87,14 @@ class NoisyLinear(nn.Module):
         self.noise_out.copy_(_scaled_noise(self.out_features, device))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """The layer's output: with the current noise in train mode, the mean weights in eval mode.
+
+        Args:
+            x: Inputs ``[..., in_features]``.
+
+        Returns:
+            Outputs ``[..., out_features]``.
+        """
         if not self.training:
             return F.linear(x, self.weight_mu, self.bias_mu)
         weight = torch.addcmul(

@@ -227,7 +227,12 @@ class NumpyForward:
     ReLU/Tanh/Sigmoid/SiLU/LeakyReLU/ELU activations, optional LayerNorm) and a ``QHead``,
     ``DuelingHead``, ``CategoricalHead`` or ``QuantileHead`` (expected Q-values, as their
     ``forward``), with float32 parameters on the CPU. Call it with an observation array
-    ``[batch, ...]``; it returns float32 Q-values ``[batch, n_actions]``."""
+    ``[batch, ...]``; it returns float32 Q-values ``[batch, n_actions]``.
+
+    Args:
+        network: The network, of the parts listed (use ``NumpyForward.of``, which checks them and
+            the parameters).
+    """
 
     def __init__(self, network: QNetwork) -> None:
         torso, head = _torso(network.torso), _head(network.head)
@@ -255,7 +260,15 @@ class NumpyForward:
 
     @classmethod
     def of(cls, network: nn.Module) -> NumpyForward | None:
-        """The numpy evaluator of ``network``, or None where it has no rule for a part."""
+        """The numpy evaluator of ``network``, or None where it has no rule for a part.
+
+        Args:
+            network: Any Q-network.
+
+        Returns:
+            The evaluator, or None where a part, a parameter's device or dtype, or a hook has no
+                numpy rule.
+        """
         if type(network) is not QNetwork or type(network.torso) is not MLPTorso:
             return None
         tensors = [*network.parameters(), *network.buffers()]
@@ -294,7 +307,12 @@ class ActingForward:
     """``network(obs)`` without gradients, for acting and evaluation: in numpy
     (``NumpyForward``) where it has a rule for the network and ``obs`` is a plain array of at
     most ``NUMPY_MAX_BATCH`` rows, through torch on ``device`` otherwise (``numpy=False``:
-    always). Returns a tensor either way (numpy's result shares its memory)."""
+    always). Returns a tensor either way (numpy's result shares its memory).
+
+    Args:
+        device: Where torch computes the network (numpy only ever on the CPU).
+        numpy: Whether the numpy path may be used (only with a CPU ``device``).
+    """
 
     def __init__(self, device: torch.device | str = "cpu", numpy: bool = True) -> None:
         self.device = torch.device(device)

@@ -14,7 +14,14 @@ from dqnlib.networks._checks import check_positive
 
 def scale_inputs(x: torch.Tensor) -> torch.Tensor:
     """Cast observations to float32: uint8 -> x / 255, other types (bool, integers, float64)
-    -> float32."""
+    -> float32.
+
+    Args:
+        x: Observations of any dtype.
+
+    Returns:
+        float32 observations, same shape.
+    """
     if x.dtype == torch.float32:
         return x
     if x.dtype == torch.uint8:
@@ -26,6 +33,11 @@ class ScaleInputs(nn.Module):
     """`scale_inputs` as a module, the first layer of the CNN torsos."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``scale_inputs(x)``.
+
+        Args:
+            x: Observations of any dtype.
+        """
         return scale_inputs(x)
 
 
@@ -33,6 +45,14 @@ class ChannelsFirst(nn.Module):
     """Permute an image batch from [B, H, W, C] to [B, C, H, W]."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """The images with channels first.
+
+        Args:
+            x: Images ``[B, H, W, C]``.
+
+        Returns:
+            The same images ``[B, C, H, W]`` (a view).
+        """
         return x.permute(0, 3, 1, 2)
 
 
@@ -63,6 +83,17 @@ class MLPTorso(nn.Module):
 
     The forward walks `layers` itself, without a module call for the container, the cast or
     the flatten: on a small network each module call is a few percent of an update.
+
+    Args:
+        in_features: The number of observation features (after flattening).
+        hidden_sizes: The width of each hidden layer; default two of 256.
+        activation: The activation module class; default ``nn.ReLU``.
+        input_scale: One factor for all features or one per feature (finite, > 0); None: no scaling.
+        layer_norm: Whether to put a LayerNorm between each Linear and its activation.
+
+    Raises:
+        ValueError: If a size is not a positive int or ``input_scale`` has the wrong length or a bad
+            factor.
     """
 
     def __init__(
@@ -90,6 +121,15 @@ class MLPTorso(nn.Module):
         self.out_features = previous
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The features of a batch of observations.
+
+        Args:
+            obs: Observations ``[batch, ...]`` (flattened after the batch dim).
+
+        Returns:
+            Features ``[batch, out_features]`` (the last hidden size; ``in_features`` without hidden
+                layers).
+        """
         x = scale_inputs(obs if obs.dim() == 2 else obs.flatten(1))
         if self.input_scale is not None:
             x = x * self.input_scale
@@ -119,6 +159,15 @@ class NatureCNN(nn.Module):
 
     Built for 84x84 frames; any height/width >= 36 works, but the published
     hyperparameters assume frames resized to 84x84 (e.g. by the Atari wrappers).
+
+    Args:
+        in_channels: Image channels (e.g. 4 stacked frames).
+        height: Image height in pixels (>= 36).
+        width: Image width in pixels (>= 36).
+        layer_norm: Whether to normalise each layer before its ReLU.
+
+    Raises:
+        ValueError: If ``in_channels`` is not a positive int or the image is smaller than 36x36.
     """
 
     def __init__(
@@ -142,12 +191,30 @@ class NatureCNN(nn.Module):
         self.out_features = 512
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The features of a batch of images.
+
+        Args:
+            obs: Images ``[B, C, H, W]`` (uint8 pixels are divided by 255).
+
+        Returns:
+            Features ``[B, 512]``.
+        """
         return self.layers(obs)
 
 
 class SmallCNN(nn.Module):
     """One 3x3 conv (16 channels) + 128-unit linear layer, for tiny CHW images such as MinAtar
-    (``layer_norm``: each layer normalised before its ReLU)."""
+    (``layer_norm``: each layer normalised before its ReLU).
+
+    Args:
+        in_channels: Image channels.
+        height: Image height (>= 3).
+        width: Image width (>= 3).
+        layer_norm: Whether to normalise each layer before its ReLU.
+
+    Raises:
+        ValueError: If ``in_channels`` is not a positive int or the image is smaller than 3x3.
+    """
 
     def __init__(self, in_channels: int, height: int, width: int, layer_norm: bool = False) -> None:
         super().__init__()
@@ -163,4 +230,12 @@ class SmallCNN(nn.Module):
         self.out_features = 128
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The features of a batch of images.
+
+        Args:
+            obs: Images ``[B, C, H, W]``.
+
+        Returns:
+            Features ``[B, 128]``.
+        """
         return self.layers(obs)
