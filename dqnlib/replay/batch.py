@@ -17,6 +17,18 @@ class Batch:
     partition of a `PartitionedReplay`), None for a replay of one part. action_mask and
     next_action_mask ([batch, n_actions] bool, True = allowed) are None unless the replay
     stores masks.
+
+    Args:
+        obs: Observations ``[batch, ...]``.
+        action: Actions taken ``[batch, ...]``.
+        reward: The discounted reward sums over the m steps, ``[batch]``.
+        discount: gamma^m * (1 - terminated), ``[batch]``.
+        next_obs: The observations m steps later, shaped as ``obs``.
+        weights: float32 importance weights ``[batch]`` (ones for uniform sampling).
+        indices: The rows' slots, for ``update_priorities``.
+        partition: Each row's part (0 = main); None for a replay of one part.
+        action_mask: ``[batch, n_actions]`` bool of allowed actions in ``obs``; None unless stored.
+        next_action_mask: The same for ``next_obs``; None unless stored.
     """
 
     obs: np.ndarray
@@ -32,7 +44,15 @@ class Batch:
 
 
 def check_batch_size(batch_size: int) -> None:
-    """batch_size must be an int > 0."""
+    """batch_size must be an int > 0.
+
+    Args:
+        batch_size: The value checked.
+
+    Raises:
+        TypeError: If it is not an int (a bool is not).
+        ValueError: If it is <= 0.
+    """
     if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)):
         raise TypeError(f"batch_size must be an int, got {batch_size!r}")
     if batch_size <= 0:

@@ -23,6 +23,23 @@ class ReplayBuffer:
     takes arrays with leading dim num_envs; `next_obs` must be the true next observation (the
     final one when an episode ends). Sampling is with replacement. `seed` seeds the default
     uniform sampler (ignored when `sampler` is given).
+
+    Args:
+        capacity: Transitions held (an int > 0).
+        observation_shape: The shape of one observation.
+        observation_dtype: The observations' dtype (kept in storage).
+        num_envs: The number of envs ``add`` takes steps of.
+        n_step: Steps summed per transition by ``add``'s accumulator.
+        gamma: The discount factor of ``add``'s accumulator.
+        sampler: Which slots a batch uses; None: ``UniformSampler(seed)``.
+        storage: An empty storage of ``capacity`` transitions; None: an ``ArrayStorage``.
+        action_dtype: The actions' dtype; default int64.
+        action_shape: The shape of one action; default ``()`` (a Discrete action).
+        seed: Seeds the default sampler (ignored with ``sampler``).
+
+    Raises:
+        TypeError: If ``capacity`` is not an int.
+        ValueError: If ``capacity`` <= 0 or differs from the storage's.
     """
 
     def __init__(
@@ -98,6 +115,20 @@ class ReplayBuffer:
         ``env_mask`` (bool per env, optional): envs where it is False contribute no transition
         this step; their episode is cut before it (pending n-step windows are flushed as a
         truncation, bootstrapping from ``obs``). The loop uses it to drop non-finite steps.
+
+        Args:
+            obs: Observations ``[num_envs, *observation_shape]``.
+            action: Actions ``[num_envs, *action_shape]``.
+            reward: Finite rewards ``[num_envs]``.
+            next_obs: The true next observations, shaped as ``obs``.
+            terminated: ``[num_envs]`` bool.
+            truncated: ``[num_envs]`` bool.
+            key: A per-env key ``[num_envs]`` (partition routing); None: none.
+            flags: Per-step bool flags ``[num_envs]`` by name; None: none.
+            env_mask: ``[num_envs]`` bool, False for envs that add nothing this step; None: all add.
+
+        Raises:
+            ValueError: If an input has the wrong shape or dtype, or a reward is not finite.
         """
         if self.accepts_rows and key is None and not flags and env_mask is None:
             step = (obs, action, reward, next_obs, terminated, truncated)
@@ -118,21 +149,40 @@ class ReplayBuffer:
     def add_rows(self, rows: Sequence[Row]) -> None:
         """Store completed transitions given as rows ``(obs, action, reward, discount,
         next_obs)`` (only when ``accepts_rows``: the storage writes single rows); the sampler
-        hears of them in one call, as it would of one ``extend``."""
+        hears of them in one call, as it would of one ``extend``.
+
+        Args:
+            rows: The completed transitions, oldest first.
+        """
         write = self.storage.add_one
         slots = [write(*row) for row in rows]
         if slots and not self.sampler.uniform:
             self.sampler.on_add(np.array(slots, dtype=np.int64))
 
     def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
-        """Store completed transitions (the dict an n-step accumulator emits)."""
+        """Store completed transitions (the dict an n-step accumulator emits).
+
+        Args:
+            transitions: Arrays by name with one common leading length.
+        """
         self.store(transitions)
 
     def extend_indexed(
         self, transitions: Mapping[str, np.ndarray], parts: np.ndarray | None = None
     ) -> np.ndarray:
         """Store transitions; returns their slots for ``update_priorities`` (``parts``, as a
-        partitioned memory takes them, must be all 0 here: one part)."""
+        partitioned memory takes them, must be all 0 here: one part).
+
+        Args:
+            transitions: Arrays by name with one common leading length.
+            parts: Each transition's part (all 0 here); None: part 0.
+
+        Returns:
+            int64 slots, in input order.
+
+        Raises:
+            ValueError: If a part is not 0.
+        """
         if parts is not None and np.any(np.asarray(parts) != 0):
             raise ValueError("parts: a replay of one part takes only part 0")
         return self.store(transitions)
@@ -150,7 +200,25 @@ class ReplayBuffer:
         flags: Mapping[str, np.ndarray] | None = None,
         env_mask: np.ndarray | None = None,
     ) -> dict[str, np.ndarray] | None:
-        """Check one vector step and run the n-step accumulator (nothing is stored)."""
+        """Check one vector step and run the n-step accumulator (nothing is stored).
+
+        Args:
+            obs: Observations ``[num_envs, *observation_shape]``.
+            action: Actions ``[num_envs, *action_shape]``.
+            reward: Finite rewards ``[num_envs]``.
+            next_obs: The true next observations, shaped as ``obs``.
+            terminated: ``[num_envs]`` bool.
+            truncated: ``[num_envs]`` bool.
+            key: A per-env key ``[num_envs]``; None: none.
+            flags: Per-step bool flags ``[num_envs]`` by name; None: none.
+            env_mask: ``[num_envs]`` bool, False for envs that add nothing this step; None: all add.
+
+        Returns:
+            The completed transitions, or None.
+
+        Raises:
+            ValueError: If an input has the wrong shape or dtype, or a reward is not finite.
+        """
         e = self.num_envs
         obs = self._check_obs("obs", obs)
         next_obs = self._check_obs("next_obs", next_obs)
@@ -204,13 +272,32 @@ class ReplayBuffer:
         return value if value.dtype == bool else value.astype(bool)
 
     def store(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Write accumulated transitions to storage, tell the sampler; return the slots."""
+        """Write accumulated transitions to storage, tell the sampler; return the slots.
+
+        Args:
+            transitions: Completed transitions, arrays by name.
+
+        Returns:
+            int64 slots.
+        """
         slots = self.storage.add(transitions)
         self.sampler.on_add(slots)
         return slots
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
-        """Draw a batch (with replacement); `step` drives annealed samplers (PER beta)."""
+        """Draw a batch (with replacement); `step` drives annealed samplers (PER beta).
+
+        Args:
+            batch_size: Rows to draw (an int > 0).
+            step: The env step, for annealed samplers.
+
+        Returns:
+            The batch (``partition`` None).
+
+        Raises:
+            TypeError: If ``batch_size`` is not an int.
+            ValueError: If ``batch_size`` <= 0 or the buffer is empty.
+        """
         size = len(self.storage)
         if not (type(batch_size) is int and batch_size > 0):
             check_batch_size(batch_size)
@@ -229,7 +316,15 @@ class ReplayBuffer:
         )
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
-        """Give sampled slots priority |td_error| (no-op for uniform sampling)."""
+        """Give sampled slots priority |td_error| (no-op for uniform sampling).
+
+        Args:
+            indices: The batch's ``indices``.
+            td_errors: Per-row errors, same shape (absolute values taken).
+
+        Raises:
+            ValueError: If the shapes differ, or the sampler rejects the values.
+        """
         indices, td_errors = np.asarray(indices, dtype=np.int64), np.asarray(td_errors)
         if indices.shape != td_errors.shape:
             raise ValueError(f"td_errors: shape {td_errors.shape} != indices {indices.shape}")
@@ -244,7 +339,11 @@ class ReplayBuffer:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore what `state_dict` returned into a buffer built with the same arguments."""
+        """Restore what `state_dict` returned into a buffer built with the same arguments.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self.storage.load_state_dict(state["storage"])
         self.sampler.load_state_dict(state["sampler"])
         self.accumulator.load_state_dict(state["accumulator"])

@@ -60,6 +60,13 @@ class CompiledSumTree(SumTreeBase):
     `find` descends left while the target is below the left child's sum and never enters an
     empty child, so a zero-valued leaf is never returned while the total is positive.
     `max_value` is the largest value ever written (it never decreases).
+
+    Args:
+        capacity: The number of leaves (an int >= 1).
+
+    Raises:
+        TypeError: If ``capacity`` is not an int.
+        ValueError: If ``capacity`` < 1.
     """
 
     def __init__(self, capacity: int) -> None:
@@ -76,13 +83,23 @@ class CompiledSumTree(SumTreeBase):
         return float(self._nodes[1])
 
     def assign(self, indices: np.ndarray, values: np.ndarray, top: float) -> None:
-        """`update` without its checks: int64 indices in range, finite float64 values >= 0."""
+        """`update` without its checks: int64 indices in range, finite float64 values >= 0.
+
+        Args:
+            indices: int64 leaves in [0, capacity).
+            values: Their new float64 values, finite and >= 0.
+            top: The largest of ``values`` (updates ``max_value``).
+        """
         _assign(self._nodes, self._first_leaf, indices, values)
         if top > self.max_value:
             self.max_value = top
 
     def find(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`find_prefix_sum` for 1-d float64 targets while total > 0; (leaves, their values)."""
+        """`find_prefix_sum` for 1-d float64 targets while total > 0; (leaves, their values).
+
+        Args:
+            targets: float64 prefix sums, ``[batch]``.
+        """
         leaves, found = np.empty(len(targets), dtype=np.int64), np.empty(len(targets))
         _find(self._nodes, self._first_leaf, targets, leaves, found)
         return leaves, found

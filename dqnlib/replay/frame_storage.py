@@ -35,6 +35,20 @@ class FrameStorage:
     cover the frames an env writes between a frame's first use and its last reuse (about
     stack + n_step); too small a window costs memory, never exactness. Memory is touched only
     as the pool fills (`np.zeros` pages); `nbytes()` measures it.
+
+    Args:
+        capacity: Transitions held (an int > 0).
+        observation_shape: ``(stack, *frame_shape)``, at least 2-D with positive sizes.
+        observation_dtype: The frames' dtype; default uint8.
+        action_shape: The shape of one action; default ``()``.
+        action_dtype: The actions' dtype; default int64.
+        frame_capacity: Pool frames to start with; None: capacity + capacity // 8 + 64 x stack.
+        window: Recent distinct frames of each env searched for a match (an int > 0).
+
+    Raises:
+        TypeError: If ``capacity``, ``frame_capacity`` or ``window`` is not an int.
+        ValueError: If one of them is <= 0 or ``observation_shape`` is not ``(stack,
+            *frame_shape)``.
     """
 
     def __init__(
@@ -109,6 +123,17 @@ class FrameStorage:
 
         Reads obs, action, reward, discount, next_obs and env_id (default 0). When given more
         than `capacity` transitions, only the last `capacity` are stored.
+
+        Args:
+            transitions: Arrays by field with one common length, obs and next_obs stacks ``[t,
+                stack, ...]``.
+
+        Returns:
+            int64 slots of the transitions stored.
+
+        Raises:
+            ValueError: If the fields differ in length or the stacks do not fit
+                ``observation_shape``.
         """
         count = len(transitions["obs"])
         if any(len(transitions[name]) != count for name in BATCH_FIELDS):
@@ -141,7 +166,14 @@ class FrameStorage:
         return slots
 
     def get(self, indices: np.ndarray) -> dict[str, np.ndarray]:
-        """The batch fields at `indices`, stacks rebuilt from the pool (copies)."""
+        """The batch fields at `indices`, stacks rebuilt from the pool (copies).
+
+        Args:
+            indices: Slots ``< len(storage)``.
+
+        Returns:
+            The batch fields, by name (obs and next_obs ``[len(indices), stack, ...]``).
+        """
         refs = self._refs.take(indices, axis=0)
         return {
             "obs": self._frames.take(refs[:, 0], axis=0),
@@ -236,7 +268,14 @@ class FrameStorage:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore what `state_dict` returned into a storage built with the same arguments."""
+        """Restore what `state_dict` returned into a storage built with the same arguments.
+
+        Args:
+            state: What ``state_dict()`` returned.
+
+        Raises:
+            ValueError: If the saved size, frame shape or a field's shape does not fit this storage.
+        """
         size, used = int(state["size"]), len(state["frames"])
         if not 0 <= size <= self.capacity:
             raise ValueError(f"state: size {size} does not fit capacity {self.capacity}")

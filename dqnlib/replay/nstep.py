@@ -34,6 +34,14 @@ class NStepAccumulator:
     the window's first step and each flag OR-ed over the window. A terminated or truncated env
     flushes all its pending windows (truncated ones keep bootstrapping from the final
     observation). The first add fixes whether `key` is given and which flags exist.
+
+    Args:
+        num_envs: The number of envs (an int >= 1).
+        n_step: The most steps summed per transition (an int >= 1).
+        gamma: The discount factor, in [0, 1].
+
+    Raises:
+        ValueError: If a value is out of range.
     """
 
     def __init__(self, num_envs: int, n_step: int, gamma: float) -> None:
@@ -73,6 +81,14 @@ class NStepAccumulator:
         Returns the completed transitions, oldest first, as (obs, action, reward, discount,
         next_obs): what `add` would return for the same step. obs and action may be views of
         the pending windows, valid until the next push.
+
+        Args:
+            obs: The observation (leading dim 1).
+            action: The action (leading dim 1).
+            reward: The reward.
+            next_obs: The true next observation (the final one at an episode's end).
+            terminated: Whether the episode terminated.
+            truncated: Whether it was truncated.
         """
         done = terminated or truncated
         n, gamma = self.n_step, self.gamma
@@ -123,6 +139,27 @@ class NStepAccumulator:
 
         Envs where ``env_mask`` is False add no step: their episode ends before it, pending
         windows are flushed bootstrapping from ``next_obs`` (pass their current obs there).
+
+        Args:
+            obs: Observations ``[num_envs, ...]``.
+            action: Actions ``[num_envs, ...]``.
+            reward: Rewards ``[num_envs]``.
+            next_obs: The true next observations (the final ones where an episode ends).
+            terminated: ``[num_envs]`` bool.
+            truncated: ``[num_envs]`` bool.
+            key: A per-env key ``[num_envs]`` (routes to a partition); None: none. Given on every
+                add or on none.
+            flags: Per-step bool flags ``[num_envs]`` by name (OR-ed over the window); the same
+                names on every add.
+            env_mask: ``[num_envs]`` bool, False for envs that add no step; None: all add.
+
+        Returns:
+            The completed transitions (obs, action, reward, discount, next_obs, terminated, env_id,
+                episode_start, key if given, the flags), or None.
+
+        Raises:
+            ValueError: If ``key`` or the flag names change between adds, or a flag reuses a
+                transition key.
         """
         flags = dict(flags) if flags else {}
         if flags or self._spec != (key is not None, ()):  # the common case needs no check
@@ -266,7 +303,14 @@ class NStepAccumulator:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore what `state_dict` returned (for the same num_envs and n_step)."""
+        """Restore what `state_dict` returned (for the same num_envs and n_step).
+
+        Args:
+            state: What ``state_dict()`` returned.
+
+        Raises:
+            ValueError: If it was saved for another number of envs.
+        """
         episode_start = np.asarray(state["episode_start"], dtype=bool)
         if episode_start.shape != (self.num_envs,):
             raise ValueError(f"state: saved for {episode_start.shape} envs, not {self.num_envs}")
@@ -302,6 +346,18 @@ def plain_rows(
     input is a numpy array of exactly the expected shape and dtype (obs and next_obs of
     ``obs_dtype``, action of ``action_dtype``, bool terminated and truncated) with a finite
     float reward: the general ``add`` then converts, or raises its errors.
+
+    Args:
+        accumulator: The single-env accumulator.
+        step: ``(obs, action, reward, next_obs, terminated, truncated)``, each with leading dim 1.
+        obs_batch_shape: The expected shape of obs and next_obs, ``(1, *observation_shape)``.
+        obs_dtype: Their expected dtype.
+        action_batch_shape: The expected action shape, ``(1, *action_shape)``.
+        action_dtype: Its expected dtype.
+
+    Returns:
+        The completed rows ``(obs, action, reward, discount, next_obs)``, or None when the fast path
+            does not apply.
     """
     obs, action, reward, next_obs, terminated, truncated = step
     if not accumulator.plain_single:

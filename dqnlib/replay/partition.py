@@ -15,13 +15,27 @@ Route = Callable[[Mapping[str, np.ndarray]], np.ndarray]
 
 
 def route_terminated(transitions: Mapping[str, np.ndarray]) -> np.ndarray:
-    """Predicate: the n-step transition reached a terminal state (the thesis' failures)."""
+    """Predicate: the n-step transition reached a terminal state (the thesis' failures).
+
+    Args:
+        transitions: The n-step transitions (their ``terminated`` is read).
+
+    Returns:
+        ``[t]`` bool.
+    """
     return np.asarray(transitions["terminated"], dtype=bool)
 
 
 def route_flag(name: str) -> Route:
     """Predicate on a per-step flag given to ``add(flags=...)``, OR-ed over the n-step window
-    (e.g. ``route_flag("life_lost")`` for the thesis' death partition)."""
+    (e.g. ``route_flag("life_lost")`` for the thesis' death partition).
+
+    Args:
+        name: The flag's name.
+
+    Returns:
+        A route; it raises ValueError on transitions without that flag.
+    """
 
     def route(transitions: Mapping[str, np.ndarray]) -> np.ndarray:
         if name not in transitions:
@@ -44,6 +58,21 @@ class Partition:
     (e.g. prioritized). storage: an
     empty `Storage` of `capacity` (e.g. a `FrameStorage`), or None for an `ArrayStorage` like
     main's (required when main's storage is not an `ArrayStorage`).
+
+    Args:
+        name: A non-empty name other than "main".
+        capacity: Transitions held (an int > 0).
+        share: Items per batch: an int count (>= 0) or a float fraction of batch_size in [0, 1].
+        route: A predicate over the n-step transitions (bool array); None: only ``key`` routes here.
+        key: The per-env key that routes here; None: only ``route`` does. Give at least one of the
+            two.
+        sampler: The partition's sampler; None: uniform, in the shared draw.
+        storage: An empty ``Storage`` of ``capacity``; None: an ``ArrayStorage`` like main's.
+
+    Raises:
+        TypeError: If ``capacity``, ``share``, ``route`` or ``storage`` has the wrong type.
+        ValueError: If ``name``, ``capacity`` or ``share`` is out of range, neither ``route`` nor
+            ``key`` is given, or the storage's capacity differs.
     """
 
     name: str
@@ -80,7 +109,14 @@ class Partition:
                 )
 
     def count(self, batch_size: int) -> int:
-        """Items this partition asks for in a batch of `batch_size`."""
+        """Items this partition asks for in a batch of `batch_size`.
+
+        Args:
+            batch_size: The batch size.
+
+        Returns:
+            The int share, or floor(share * batch_size) for a fraction.
+        """
         if isinstance(self.share, int):
             return self.share
         return math.floor(self.share * batch_size + 1e-9)

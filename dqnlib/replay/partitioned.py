@@ -64,6 +64,18 @@ class PartitionedReplay:
     running sum of the capacities), so `update_priorities` reaches the right part. Per-env
     keys must be `main_key` or a partition key. Importance weights are each part's own (ones
     for uniform parts).
+
+    Args:
+        main: An empty ``ReplayBuffer``: main's settings, sampler and storage.
+        partitions: At least one ``Partition``, unique names and keys.
+        main_key: The per-env key of main (differs from every partition key).
+        seed: Seeds the shared uniform draw when main's sampler is not a ``UniformSampler``.
+
+    Raises:
+        TypeError: If ``main`` is not a ``ReplayBuffer`` or ``partitions`` holds other objects, or a
+            partition without storage meets a main storage that is not an ``ArrayStorage``.
+        ValueError: If ``main`` is not empty, names or keys repeat, fractional shares sum over 1, or
+            a partition's storage is not empty or shared.
     """
 
     def __init__(
@@ -151,6 +163,21 @@ class PartitionedReplay:
         """Add one vector step: n-step accumulate once, then route each transition.
 
         ``env_mask`` works as in ``ReplayBuffer.add``.
+
+        Args:
+            obs: Observations ``[num_envs, *observation_shape]``.
+            action: Actions ``[num_envs, *action_shape]``.
+            reward: Finite rewards ``[num_envs]``.
+            next_obs: The true next observations, shaped as ``obs``.
+            terminated: ``[num_envs]`` bool.
+            truncated: ``[num_envs]`` bool.
+            key: A per-env key ``[num_envs]``, ``main_key`` or a partition's; None: none.
+            flags: Per-step bool flags ``[num_envs]`` by name (for ``route_flag``); None: none.
+            env_mask: ``[num_envs]`` bool, False for envs that add nothing this step; None: all add.
+
+        Raises:
+            ValueError: If a key is unknown, an input is malformed, or a route returns the wrong
+                shape.
         """
         if key is not None:
             self._check_keys(key)
@@ -163,13 +190,27 @@ class PartitionedReplay:
 
     def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
         """Route completed (n-step) transitions, e.g. a `Collector`'s, to their parts and
-        store them (each part's sampler is told which slots were written)."""
+        store them (each part's sampler is told which slots were written).
+
+        Args:
+            transitions: Arrays by name with one common leading length.
+        """
         self.extend_indexed(transitions)
 
     def route(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
         """Each transition's part (0 = main, i = the i-th partition): the first partition
         whose route or key takes it. What ``extend`` does before storing, on its own, so that
-        transitions can be tagged where they are made (a distributed actor)."""
+        transitions can be tagged where they are made (a distributed actor).
+
+        Args:
+            transitions: Arrays by name with one common leading length (``key`` optional).
+
+        Returns:
+            int64 parts ``[t]``.
+
+        Raises:
+            ValueError: If a key is unknown or a route returns the wrong shape.
+        """
         keys = transitions.get("key")
         if keys is not None:
             self._check_keys(keys)
@@ -179,7 +220,18 @@ class PartitionedReplay:
         self, transitions: Mapping[str, np.ndarray], parts: np.ndarray | None = None
     ) -> np.ndarray:
         """Store transitions in their parts (``parts`` as ``route`` gives them, else routed
-        here); returns each one's global row, in input order, for ``update_priorities``."""
+        here); returns each one's global row, in input order, for ``update_priorities``.
+
+        Args:
+            transitions: Arrays by name with one common leading length.
+            parts: Each transition's part; None: routed here.
+
+        Returns:
+            int64 global rows, in input order.
+
+        Raises:
+            ValueError: If ``parts`` has the wrong shape or a part out of range.
+        """
         part = self.route(transitions) if parts is None else np.asarray(parts, dtype=np.int64)
         if part.shape != (len(transitions["obs"]),):
             raise ValueError(f"parts: shape {part.shape}, expected ({len(transitions['obs'])},)")
@@ -275,7 +327,18 @@ class PartitionedReplay:
         )
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
-        """A batch with every partition's share (see the class docstring for shortfalls)."""
+        """A batch with every partition's share (see the class docstring for shortfalls).
+
+        Args:
+            batch_size: Rows to draw (an int > 0, at least the partitions' shares).
+            step: The env step, for annealed samplers.
+
+        Returns:
+            The batch, with ``partition`` set.
+
+        Raises:
+            ValueError: If the shares exceed ``batch_size`` or the memory is empty.
+        """
         plan = self._plans.get(batch_size)
         if plan is None:
             plan = self._plans[batch_size] = self._plan(batch_size)
@@ -310,7 +373,15 @@ class PartitionedReplay:
         return {name: np.concatenate([p[name] for p in pieces]) for name in BATCH_FIELDS}
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
-        """Send |td_error| to the samplers of the parts the indices belong to."""
+        """Send |td_error| to the samplers of the parts the indices belong to.
+
+        Args:
+            indices: The batch's global ``indices``.
+            td_errors: Per-row errors, same shape.
+
+        Raises:
+            ValueError: If the shapes differ or an index is out of range.
+        """
         indices = np.asarray(indices, dtype=np.int64)
         td_errors = np.asarray(td_errors, dtype=np.float64)
         if indices.shape != td_errors.shape:
@@ -344,7 +415,14 @@ class PartitionedReplay:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore what `state_dict` returned into one built with the same arguments."""
+        """Restore what `state_dict` returned into one built with the same arguments.
+
+        Args:
+            state: What ``state_dict()`` returned.
+
+        Raises:
+            ValueError: If it holds another number of partitions.
+        """
         if len(state["partitions"]) != len(self.partitions):
             raise ValueError(
                 f"state: {len(state['partitions'])} partitions saved, not {len(self.partitions)}"

@@ -23,7 +23,14 @@ class TransitionSink(Protocol):
 
     accepts_rows: bool
 
-    def extend(self, transitions: Mapping[str, np.ndarray]) -> None: ...
+    def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
+        """Store completed transitions.
+
+        Args:
+            transitions: Arrays by name with one common leading length (the n-step accumulator's
+                dict).
+        """
+        ...
 
 
 @runtime_checkable
@@ -38,12 +45,39 @@ class Replay(TransitionSink, Protocol):
 
     def __len__(self) -> int: ...
 
-    def sample(self, batch_size: int, step: int = 0) -> Batch: ...
+    def sample(self, batch_size: int, step: int = 0) -> Batch:
+        """Draw a batch.
 
-    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None: ...
+        Args:
+            batch_size: Rows to draw (> 0).
+            step: The env step, for annealed samplers (PER's beta).
 
-    def fill_levels(self) -> dict[str, int]: ...
+        Returns:
+            The batch.
+        """
+        ...
 
-    def state_dict(self) -> dict[str, Any]: ...
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        """Give sampled rows new priorities (a replay without priorities ignores it).
 
-    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+        Args:
+            indices: The rows' ``Batch.indices``.
+            td_errors: Per-row errors; their absolute values are the priorities.
+        """
+        ...
+
+    def fill_levels(self) -> dict[str, int]:
+        """Transitions held, by part name (``main`` first)."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """The contents, for checkpoints."""
+        ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore what ``state_dict`` returned.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
+        ...

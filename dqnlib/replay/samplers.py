@@ -35,19 +35,61 @@ class Sampler(Protocol):
     uses_priorities: bool
     uniform: bool
 
-    def on_add(self, indices: np.ndarray) -> None: ...
+    def on_add(self, indices: np.ndarray) -> None:
+        """Hear that slots were (re)written.
 
-    def sample(self, size: int, batch_size: int, step: int) -> tuple[np.ndarray, np.ndarray]: ...
+        Args:
+            indices: The slots written, int64.
+        """
+        ...
 
-    def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None: ...
+    def sample(self, size: int, batch_size: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """Draw slots and their importance weights.
 
-    def state_dict(self) -> dict[str, Any]: ...
+        Args:
+            size: The number of filled slots; draws are from [0, size).
+            batch_size: Slots to draw.
+            step: The env step, for annealed weights.
 
-    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+        Returns:
+            int64 indices and float32 weights, each ``[batch_size]``.
+        """
+        ...
+
+    def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None:
+        """Set the priorities of sampled slots.
+
+        Args:
+            indices: The slots.
+            priorities: Non-negative priorities, same shape.
+        """
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """The sampler's state, for checkpoints."""
+        ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore what ``state_dict`` returned.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
+        ...
 
 
 def make_rng(seed: RandomSource) -> np.random.Generator:
-    """A Generator from a seed, None (fresh entropy) or an existing Generator (used as is)."""
+    """A Generator from a seed, None (fresh entropy) or an existing Generator (used as is).
+
+    Args:
+        seed: An int seed, None or a Generator.
+
+    Returns:
+        The generator.
+
+    Raises:
+        TypeError: If ``seed`` is of another type.
+    """
     if isinstance(seed, np.random.Generator):
         return seed
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
@@ -60,6 +102,12 @@ class UniformSampler:
 
     It declares ``uniform``: a ``PartitionedReplay`` draws its part in one shared draw and
     never calls its ``sample``. A subclass that samples otherwise must set ``uniform = False``.
+
+    Args:
+        seed: A seed, None (fresh entropy) or a Generator used as is.
+
+    Raises:
+        TypeError: If ``seed`` is not an int, a Generator or None.
     """
 
     uses_priorities = False
@@ -73,25 +121,54 @@ class UniformSampler:
 
         One vectorised draw: floor(u * bound) with u a float64 in [0, 1), whose bias is below
         bound / 2**53.
+
+        Args:
+            bounds: The exclusive upper bound of each item, ``[size]``, or one int for all.
+            size: How many integers.
+
+        Returns:
+            int64 integers ``[size]``.
         """
         return (self._rng.random(size) * bounds).astype(np.int64)
 
     def on_add(self, indices: np.ndarray) -> None:
-        """Nothing to track."""
+        """Nothing to track.
+
+        Args:
+            indices: Ignored.
+        """
 
     def sample(self, size: int, batch_size: int, step: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """`batch_size` slots uniform in [0, size)."""
+        """`batch_size` slots uniform in [0, size).
+
+        Args:
+            size: The number of filled slots.
+            batch_size: Slots to draw.
+            step: Ignored.
+
+        Returns:
+            int64 indices ``[batch_size]`` and float32 weights of ones.
+        """
         return self.draw(size, batch_size), np.ones(batch_size, dtype=np.float32)
 
     def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None:
-        """Uniform sampling has no priorities."""
+        """Uniform sampling has no priorities.
+
+        Args:
+            indices: Ignored.
+            priorities: Ignored.
+        """
 
     def state_dict(self) -> dict[str, Any]:
         """The generator state."""
         return {"rng": self._rng.bit_generator.state}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore the generator state."""
+        """Restore the generator state.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self._rng.bit_generator.state = state["rng"]
 
 
@@ -106,6 +183,19 @@ class PrioritizedSampler:
     `backend` picks the tree (`sum_tree_backend`): "auto" compiles it with numba when the
     `fast` extra is installed. Both trees save the same state; their sums round differently,
     so a draw that lands within rounding of a boundary can pick the neighbouring slot.
+
+    Args:
+        alpha: The priority exponent (finite, >= 0; 0 samples uniformly).
+        beta: The importance-weight exponent: a float or a schedule of the env step; default linear
+            from 0.4 to 1.0 over 100k steps (``DEFAULT_BETA``).
+        eps: Added to every priority (finite, >= 0), so that no slot gets probability 0.
+        seed: A seed, None (fresh entropy) or a Generator used as is.
+        backend: The sum tree, "auto", "numpy" or "numba" (``sum_tree_backend``).
+
+    Raises:
+        ValueError: If ``alpha`` or ``eps`` is negative or not finite, or ``backend`` is unknown.
+        TypeError: If ``beta`` is neither a number nor callable, or ``seed`` has the wrong type.
+        ImportError: If ``backend`` is "numba" and numba is not installed.
     """
 
     uses_priorities = True
@@ -136,7 +226,11 @@ class PrioritizedSampler:
         self._starts = np.zeros(0)
 
     def on_add(self, indices: np.ndarray) -> None:
-        """New or overwritten slots get the max priority seen so far."""
+        """New or overwritten slots get the max priority seen so far.
+
+        Args:
+            indices: The slots written.
+        """
         indices = np.asarray(indices, dtype=np.int64)
         if len(indices) == 0:
             return
@@ -153,7 +247,20 @@ class PrioritizedSampler:
         self._tree.max_value = old.max_value
 
     def sample(self, size: int, batch_size: int, step: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """Stratified proportional draw from slots [0, size); returns (indices, weights)."""
+        """Stratified proportional draw from slots [0, size); returns (indices, weights).
+
+        Args:
+            size: The number of filled slots (at most the slots added).
+            batch_size: Slots to draw.
+            step: The env step, for the beta schedule.
+
+        Returns:
+            int64 indices and float32 weights (max 1), each ``[batch_size]``.
+
+        Raises:
+            ValueError: If ``size`` exceeds the slots added, beta is negative or not finite, or
+                every priority is 0.
+        """
         if size > self._seen:
             raise ValueError(f"size {size} exceeds the {self._seen} slots added to the sampler")
         beta = float(self.beta(step))
@@ -178,7 +285,16 @@ class PrioritizedSampler:
         return self._starts
 
     def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None:
-        """Set p = priorities + eps for sampled slots (priorities finite and >= 0)."""
+        """Set p = priorities + eps for sampled slots (priorities finite and >= 0).
+
+        Args:
+            indices: Slots already added.
+            priorities: Finite priorities >= 0, same shape (e.g. |TD error|).
+
+        Raises:
+            ValueError: If the shapes differ, an index was never added, or a priority is negative,
+                NaN or infinite.
+        """
         indices = np.asarray(indices, dtype=np.int64)
         priorities = np.asarray(priorities, dtype=np.float64)
         if indices.shape != priorities.shape:
@@ -200,7 +316,14 @@ class PrioritizedSampler:
         self._tree.assign(indices, values, top)
 
     def priorities(self, indices: np.ndarray) -> np.ndarray:
-        """Stored p^alpha at `indices`."""
+        """Stored p^alpha at `indices`.
+
+        Args:
+            indices: The slots.
+
+        Returns:
+            float64 p^alpha per slot.
+        """
         return self._tree.get(indices)
 
     def state_dict(self) -> dict[str, Any]:
@@ -212,7 +335,11 @@ class PrioritizedSampler:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore what `state_dict` returned."""
+        """Restore what `state_dict` returned.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         leaves = len(state["tree"]["leaves"])
         self._tree = self._tree_class(leaves)
         self._tree.load_state_dict(state["tree"])

@@ -35,13 +35,40 @@ class Storage(Protocol):
 
     def __len__(self) -> int: ...
 
-    def add(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray: ...
+    def add(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Store transitions and return the slot of each one stored.
 
-    def get(self, indices: np.ndarray) -> dict[str, np.ndarray]: ...
+        Args:
+            transitions: The n-step accumulator's dict of arrays (see the class).
 
-    def state_dict(self) -> dict[str, Any]: ...
+        Returns:
+            int64 slots.
+        """
+        ...
 
-    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+    def get(self, indices: np.ndarray) -> dict[str, np.ndarray]:
+        """The batch fields at slots.
+
+        Args:
+            indices: Slots ``< len(storage)``.
+
+        Returns:
+            At least obs, action, reward, discount and next_obs, each with leading dim
+                ``len(indices)``.
+        """
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """The contents as plain data and arrays."""
+        ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore what ``state_dict`` returned.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
+        ...
 
 
 @runtime_checkable
@@ -62,7 +89,20 @@ class SingleAddStorage(Storage, Protocol):
         reward: float,
         discount: float,
         next_obs: np.ndarray,
-    ) -> int: ...
+    ) -> int:
+        """Store one transition at the next slot.
+
+        Args:
+            obs: The observation, of the observation shape.
+            action: The action, of the action shape (or a scalar).
+            reward: The reward summed over its n steps.
+            discount: gamma^m * (1 - terminated).
+            next_obs: The observation m steps later.
+
+        Returns:
+            The slot written.
+        """
+        ...
 
 
 def allocate_arrays(
@@ -72,7 +112,18 @@ def allocate_arrays(
     action_shape: Sequence[int],
     action_dtype: np.typing.DTypeLike,
 ) -> dict[str, np.ndarray]:
-    """Zeroed arrays for `capacity` transitions (np.zeros: pages cost memory once written)."""
+    """Zeroed arrays for `capacity` transitions (np.zeros: pages cost memory once written).
+
+    Args:
+        capacity: Transitions to hold.
+        observation_shape: The shape of one observation.
+        observation_dtype: The observations' dtype.
+        action_shape: The shape of one action (``()`` for a Discrete one).
+        action_dtype: The actions' dtype.
+
+    Returns:
+        Arrays by field (obs, action, reward, discount, next_obs), reward and discount float32.
+    """
     obs_shape = (capacity, *observation_shape)
     return {
         "obs": np.zeros(obs_shape, dtype=observation_dtype),
@@ -84,7 +135,15 @@ def allocate_arrays(
 
 
 def gather(arrays: Mapping[str, np.ndarray], indices: np.ndarray) -> dict[str, np.ndarray]:
-    """`{field: array[indices]}` for the batch fields (np.take: the fast gather)."""
+    """`{field: array[indices]}` for the batch fields (np.take: the fast gather).
+
+    Args:
+        arrays: Arrays by field, with at least the batch fields.
+        indices: Rows to take.
+
+    Returns:
+        Copies of the rows, by batch field.
+    """
     return {name: arrays[name].take(indices, axis=0) for name in BATCH_FIELDS}
 
 
@@ -93,6 +152,19 @@ class ArrayStorage:
 
     Dtypes are kept (uint8 observations stay uint8); reward and discount are float32.
     `arrays` lets several storages share one block (see `ArrayStorage.split`).
+
+    Args:
+        capacity: Transitions held (an int > 0).
+        observation_shape: The shape of one observation.
+        observation_dtype: The observations' dtype (kept).
+        action_shape: The shape of one action; default ``()`` (a Discrete action).
+        action_dtype: The actions' dtype; default int64.
+        arrays: Arrays of ``capacity`` rows to write into (views of a shared block); None: allocate
+            them.
+
+    Raises:
+        TypeError: If ``capacity`` is not an int.
+        ValueError: If ``capacity`` <= 0 or an array of ``arrays`` is not ``capacity`` long.
     """
 
     def __init__(
@@ -146,6 +218,19 @@ class ArrayStorage:
 
         Storage i writes local slots into block rows `sum(capacities[:i]) + slot`, so one
         `gather(block, global_indices)` reads a batch drawn from several storages.
+
+        Args:
+            capacities: Each storage's capacity (ints > 0; at least one).
+            observation_shape: The shape of one observation.
+            observation_dtype: The observations' dtype.
+            action_shape: The shape of one action; default ``()``.
+            action_dtype: The actions' dtype; default int64.
+
+        Returns:
+            The block (arrays by field, ``sum(capacities)`` rows) and the storages, in order.
+
+        Raises:
+            ValueError: If ``capacities`` is empty or holds a value <= 0.
         """
         if not capacities or any(c <= 0 for c in capacities):
             raise ValueError(f"capacities must be a non-empty list of ints > 0, got {capacities}")
@@ -175,6 +260,15 @@ class ArrayStorage:
         """Write transitions at the cursor (wrapping around); return their slots.
 
         When given more than `capacity` transitions, only the last `capacity` are stored.
+
+        Args:
+            transitions: Arrays by field with one common length (the batch fields are read).
+
+        Returns:
+            int64 slots of the transitions stored.
+
+        Raises:
+            ValueError: If the batch fields differ in length.
         """
         t, count = transitions, len(transitions["obs"])
         if not (
@@ -207,7 +301,18 @@ class ArrayStorage:
         discount: float,
         next_obs: np.ndarray,
     ) -> int:
-        """Write one transition at the cursor (see `SingleAddStorage`); return its slot."""
+        """Write one transition at the cursor (see `SingleAddStorage`); return its slot.
+
+        Args:
+            obs: The observation.
+            action: The action (an array of the action shape, or a scalar).
+            reward: The reward summed over its n steps.
+            discount: gamma^m * (1 - terminated).
+            next_obs: The observation m steps later.
+
+        Returns:
+            The slot written.
+        """
         slot = self._cursor
         self._obs[slot] = obs
         self._action[slot] = action
@@ -220,7 +325,14 @@ class ArrayStorage:
         return slot
 
     def get(self, indices: np.ndarray) -> dict[str, np.ndarray]:
-        """The batch fields at `indices` (copies)."""
+        """The batch fields at `indices` (copies).
+
+        Args:
+            indices: Slots ``< len(storage)``.
+
+        Returns:
+            The batch fields, by name.
+        """
         return gather(self._arrays, indices)
 
     def state_dict(self) -> dict[str, Any]:
@@ -231,7 +343,14 @@ class ArrayStorage:
         return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore in place (shared blocks stay shared)."""
+        """Restore in place (shared blocks stay shared).
+
+        Args:
+            state: What ``state_dict()`` returned.
+
+        Raises:
+            ValueError: If the saved size or a field's shape does not fit this storage.
+        """
         size = int(state["size"])
         if not 0 <= size <= self.capacity:
             raise ValueError(f"state: size {size} does not fit capacity {self.capacity}")

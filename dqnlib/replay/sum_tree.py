@@ -39,19 +39,39 @@ class SumTreeBase(ABC):
     @abstractmethod
     def assign(self, indices: np.ndarray, values: np.ndarray, top: float) -> None:
         """`update` without its checks: int64 indices in range, finite float64 values >= 0
-        whose max is `top`."""
+        whose max is `top`.
+
+        Args:
+            indices: int64 leaves in [0, capacity).
+            values: Their new float64 values, finite and >= 0.
+            top: The largest of ``values`` (updates ``max_value``).
+        """
 
     @abstractmethod
     def find(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`find_prefix_sum` for 1-d float64 targets >= 0 (may be overwritten) while
-        total > 0; returns the leaves found and their values."""
+        total > 0; returns the leaves found and their values.
+
+        Args:
+            targets: float64 prefix sums to look up, ``[batch]`` (may be overwritten).
+
+        Returns:
+            The int64 leaves found and their values, each ``[batch]``.
+        """
 
     @abstractmethod
     def _rebuild(self) -> None:
         """Recompute every internal node from the leaves."""
 
     def get(self, indices: np.ndarray) -> np.ndarray:
-        """Leaf values at `indices`."""
+        """Leaf values at `indices`.
+
+        Args:
+            indices: Leaves in [0, capacity).
+
+        Returns:
+            float64 values.
+        """
         return self._leaves.take(np.asarray(indices, dtype=np.int64))
 
     def update(self, indices: np.ndarray, values: np.ndarray) -> None:
@@ -59,6 +79,14 @@ class SumTreeBase(ABC):
 
         Raises ValueError when the shapes differ, an index is outside [0, capacity), or a
         value is negative or not finite.
+
+        Args:
+            indices: Leaves in [0, capacity) (flattened).
+            values: Their new values, finite and >= 0, same shape.
+
+        Raises:
+            ValueError: If the shapes differ, an index is out of range, or a value is negative or
+                not finite.
         """
         indices = np.asarray(indices, dtype=np.int64).reshape(-1)
         values = np.asarray(values, dtype=np.float64).reshape(-1)
@@ -77,6 +105,15 @@ class SumTreeBase(ABC):
         """For each v, the leaf i with cumsum[i-1] <= v < cumsum[i] (v clipped to [0, total]).
 
         Never returns a zero-valued leaf while total > 0.
+
+        Args:
+            values: Prefix sums to look up, any shape.
+
+        Returns:
+            The int64 leaves found, ``values``' shape.
+
+        Raises:
+            ValueError: If the total is 0.
         """
         if self.total <= 0.0:
             raise ValueError("find_prefix_sum needs total > 0")
@@ -88,7 +125,14 @@ class SumTreeBase(ABC):
         return {"leaves": self._leaves[: self.capacity].copy(), "max_value": self.max_value}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore leaves and rebuild every internal node."""
+        """Restore leaves and rebuild every internal node.
+
+        Args:
+            state: What ``state_dict()`` returned (by any tree of the same capacity).
+
+        Raises:
+            ValueError: If the number of leaves differs from ``capacity``.
+        """
         leaves = np.asarray(state["leaves"], dtype=np.float64)
         if leaves.shape != (self.capacity,):
             raise ValueError(f"state: {leaves.shape} leaves, expected ({self.capacity},)")
@@ -109,6 +153,15 @@ class SumTree(SumTreeBase):
     An update recomputes the sums of the touched blocks. Parents are recomputed from their
     children, never adjusted by deltas, so they do not drift. `max_value` is the largest value
     ever written (it never decreases), the priority Schaul et al. give new items.
+
+    Args:
+        capacity: The number of leaves (an int >= 1).
+        arity: The branching factor (an int >= 2); default ``DEFAULT_ARITY`` (32).
+        top_size: The most entries of the top level (an int >= 1); default ``TOP_SIZE`` (4096).
+
+    Raises:
+        TypeError: If a size is not an int.
+        ValueError: If a size is below its minimum.
     """
 
     def __init__(self, capacity: int, arity: int = DEFAULT_ARITY, top_size: int = TOP_SIZE) -> None:
@@ -145,6 +198,11 @@ class SumTree(SumTreeBase):
         """`update` without its checks, for callers that checked already.
 
         indices: int64 in [0, capacity); values: float64, finite, >= 0, whose max is `top`.
+
+        Args:
+            indices: int64 leaves in [0, capacity).
+            values: Their new float64 values, finite and >= 0.
+            top: The largest of ``values``.
         """
         if len(indices) > 1:
             indices, values = _last_writes(indices, values)
@@ -175,6 +233,9 @@ class SumTree(SumTreeBase):
         """`find_prefix_sum` for 1-d float64 targets >= 0 (overwritten) while total > 0.
 
         Returns the leaves found and their values.
+
+        Args:
+            targets: float64 prefix sums >= 0, ``[batch]`` (overwritten).
         """
         if self._stale:
             self._refresh_top()
@@ -211,13 +272,32 @@ def _check_int(name: str, value: int, low: int) -> None:
 
 
 def check_capacity(capacity: int) -> None:
-    """A tree's capacity must be an int >= 1."""
+    """A tree's capacity must be an int >= 1.
+
+    Args:
+        capacity: The value checked.
+
+    Raises:
+        TypeError: If it is not an int.
+        ValueError: If it is < 1.
+    """
     _check_int("capacity", capacity, 1)
 
 
 def sum_tree_backend(backend: str = "auto") -> type:
     """The sum tree class for `backend`: "numpy" (`SumTree`), "numba" (`CompiledSumTree`,
-    needs the `fast` extra) or "auto" (numba when it is installed, else numpy)."""
+    needs the `fast` extra) or "auto" (numba when it is installed, else numpy).
+
+    Args:
+        backend: "auto", "numpy" or "numba".
+
+    Returns:
+        ``SumTree`` or ``CompiledSumTree``.
+
+    Raises:
+        ValueError: If ``backend`` is unknown.
+        ImportError: If ``backend`` is "numba" and numba is not installed.
+    """
     if backend == "numpy":
         return SumTree
     if backend not in ("auto", "numba"):
