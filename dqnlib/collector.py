@@ -20,11 +20,38 @@ class Actor(Protocol):
 
     def act(
         self, obs: np.ndarray, step: int, random_env_mask: np.ndarray | None = None
-    ) -> np.ndarray: ...
+    ) -> np.ndarray:
+        """Actions for a batch of observations, with exploration.
 
-    def epsilon(self, step: int) -> float: ...
+        Args:
+            obs: Encoded observations ``[num_envs, ...]``.
+            step: The env step.
+            random_env_mask: ``[num_envs]`` bool, True for envs in a fully random episode; None:
+                none.
 
-    def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None: ...
+        Returns:
+            Actions as indices 0..n-1 (the collector adds the action space's ``start``).
+        """
+        ...
+
+    def epsilon(self, step: int) -> float:
+        """The exploration rate at ``step``, logged with each episode.
+
+        Args:
+            step: The env step.
+        """
+        ...
+
+    def random_env_mask(self, episode_indices: np.ndarray) -> np.ndarray | None:
+        """Which envs play a fully random episode.
+
+        Args:
+            episode_indices: Each env's 0-based episode index, ``[num_envs]``.
+
+        Returns:
+            ``[num_envs]`` bool, or None when none does.
+        """
+        ...
 
 
 class NonFiniteError(ValueError):
@@ -33,7 +60,20 @@ class NonFiniteError(ValueError):
 
 @dataclass(frozen=True)
 class EpisodeRecord:
-    """A finished training episode; ``row()`` is its line in episodes.csv (same names)."""
+    """A finished training episode; ``row()`` is its line in episodes.csv (same names).
+
+    Args:
+        episode: The episode's 0-based number, in order of finishing.
+        step: The env step (steps kept) when it finished.
+        episode_return: Its undiscounted return.
+        length: Its length in env steps.
+        epsilon: The exploration rate when it finished.
+        random: Whether it was a fully random episode.
+        key: Its partition key (from the reset info's ``key_info``); None: none.
+        score: The sum of the info's ``score_info`` field (e.g. the unclipped reward); None when the
+            env reports none.
+        extra: Further columns (the trainer's replay fill levels); default empty.
+    """
 
     episode: int
     step: int
@@ -65,7 +105,14 @@ class EpisodeRecord:
 
 @dataclass
 class StepOutcome:
-    """What one ``Collector.step`` did: env steps kept, episodes finished, rewards kept."""
+    """What one ``Collector.step`` did: env steps kept, episodes finished, rewards kept.
+
+    Args:
+        kept: Env steps kept (all but the dropped non-finite ones).
+        episodes: The episodes that finished on the step.
+        max_abs_reward: The largest |reward| kept.
+        done: ``[num_envs]`` bool, True where an episode ended (reset later by ``reset_finished``).
+    """
 
     kept: int
     episodes: list[EpisodeRecord]
@@ -74,7 +121,17 @@ class StepOutcome:
 
 
 def info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> np.ndarray:
-    """One per-env field of a vector env's info dict, ``fill`` where the env did not report it."""
+    """One per-env field of a vector env's info dict, ``fill`` where the env did not report it.
+
+    Args:
+        info: A vector env's info dict (with ``_name`` masks).
+        name: The field.
+        num_envs: The number of envs.
+        fill: The value where the env did not report it.
+
+    Returns:
+        ``[num_envs]`` array.
+    """
     if name not in info:
         return np.full(num_envs, fill)
     values = np.asarray(info[name])
@@ -88,7 +145,16 @@ def nonfinite_rows(
     reward: np.ndarray, next_obs: np.ndarray, layout: ObservationLayout | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-env masks of non-finite rewards and non-finite observations (every floating entry
-    of a structured observation is checked: give its ``layout``)."""
+    of a structured observation is checked: give its ``layout``).
+
+    Args:
+        reward: Rewards ``[num_envs]``.
+        next_obs: Encoded observations ``[num_envs, ...]``.
+        layout: The observation layout (needed for structured observations); None: a plain array.
+
+    Returns:
+        The bad-reward and bad-observation masks, each ``[num_envs]`` bool.
+    """
     bad_reward = ~np.isfinite(reward)
     if layout is not None and layout.structured:
         return bad_reward, layout.nonfinite(next_obs)
@@ -111,6 +177,25 @@ class Collector:
     (float boxes as float32, Dict/Tuple spaces as structured arrays) before the actor or the
     sink sees them; actions are shifted by the action space's ``start``. Picklable when the
     env, actor and sink are, so it can run in another process.
+
+    Args:
+        env: A gymnasium vector env with autoreset disabled (``dqnlib.envs.make_vec_env`` builds
+            one).
+        actor: What picks the actions (e.g. a ``DQNAgent``).
+        sink: Where completed transitions go (a replay).
+        n_step: Steps summed per transition.
+        gamma: The discount factor of the n-step returns.
+        key_info: The reset info field whose value is each episode's partition key; None: no keys.
+        flag_infos: Step info fields handed on as per-step bool flags (for ``route_flag``).
+        score_info: The step info field summed into each episode's ``score`` (the game's own
+            reward, which the MinAtar and thesis-reward wrappers keep there); None: no score.
+        nonfinite: "raise" (a ``NonFiniteError``) or "drop" (skip the transition and cut the
+            episode) on a NaN or infinite reward or observation.
+        seed: The seed of the envs' first reset; None: unseeded.
+
+    Raises:
+        TypeError: If ``env`` is not a ``VectorEnv``.
+        ValueError: If ``env`` resets itself or ``nonfinite`` is unknown.
     """
 
     def __init__(
@@ -184,6 +269,17 @@ class Collector:
         episode's record (the trainer adds the replay's fill levels).
         Finished envs are reset by ``reset_finished`` (the trainer calls it after its
         callbacks have seen the step).
+
+        Args:
+            episode_extra: Called when an episode ends; its dict is added to each finished episode's
+                record. None: nothing added.
+
+        Returns:
+            What the step did.
+
+        Raises:
+            NonFiniteError: On a non-finite reward or observation when ``nonfinite`` is "raise".
+            ValueError: If ``key_info`` is set and a reset info lacks the field.
         """
         random_mask = self.actor.random_env_mask(self.episode_index)
         actions = self.actor.act(self.obs, self.step_count, random_mask)
@@ -330,6 +426,9 @@ class Collector:
         Envs whose episode was finished at save time continue exactly (their random state is
         restored before their reset). An env caught mid-episode cannot be restored (the
         simulator state is not saved): its episode is cut as a truncation and it starts anew.
+
+        Args:
+            saved: What ``state_dict()`` returned.
         """
         self.step_count, self.episodes = int(saved["step_count"]), int(saved["episodes"])
         self.dropped = int(saved["dropped"])

@@ -42,7 +42,17 @@ class SpaceError(ValueError):
 
 
 def leaf_dtype(space: gym.Space) -> tuple[tuple[int, ...], np.dtype]:
-    """The stored (shape, dtype) of one leaf space (see the module docstring)."""
+    """The stored (shape, dtype) of one leaf space (see the module docstring).
+
+    Args:
+        space: A Box, Discrete, MultiDiscrete or MultiBinary space.
+
+    Returns:
+        The stored shape and dtype.
+
+    Raises:
+        SpaceError: If the space is of another type or a Box is not numeric.
+    """
     if isinstance(space, gym.spaces.Box):
         dtype = np.dtype(space.dtype)
         if dtype.kind not in "biuf":
@@ -65,7 +75,18 @@ def _refusal(space: gym.Space) -> str:
 
 
 def leaves(space: gym.Space, prefix: str = "") -> Iterator[tuple[str, gym.Space]]:
-    """The leaf entries of a ``Dict``/``Tuple`` space as (path, space), in the space's order."""
+    """The leaf entries of a ``Dict``/``Tuple`` space as (path, space), in the space's order.
+
+    Args:
+        space: The space.
+        prefix: The path of ``space`` itself ("" at the top).
+
+    Yields:
+        ``(path, leaf space)`` pairs (one, with path ``prefix``, for a leaf space).
+
+    Raises:
+        SpaceError: If an entry cannot be encoded or its name contains '.'.
+    """
     if isinstance(space, gym.spaces.Dict):
         items: Any = space.spaces.items()
     elif isinstance(space, gym.spaces.Tuple):
@@ -99,7 +120,14 @@ def _leaf_values(obs: Any, space: gym.Space, prefix: str = "") -> Iterator[tuple
 class ObservationLayout:
     """How observations of ``space`` are stored: ``shape`` and ``dtype`` per observation
     (``dtype`` is structured, with ``shape == ()``, for Dict/Tuple spaces), and ``entries``:
-    the leaf spaces by field name (one entry named ``""`` for a leaf space)."""
+    the leaf spaces by field name (one entry named ``""`` for a leaf space).
+
+    Args:
+        space: The observation space.
+        shape: The stored shape of one observation (``()`` for a structured one).
+        dtype: The stored dtype (structured for Dict/Tuple spaces).
+        entries: ``(field name, leaf space)`` pairs.
+    """
 
     space: gym.Space
     shape: tuple[int, ...]
@@ -128,7 +156,14 @@ class ObservationLayout:
 
     def encode(self, batch: Any) -> np.ndarray:
         """A batch of observations as the vector env hands them (an array, or a dict/tuple of
-        arrays with a leading env dim) -> one array of ``dtype``, leading dim the batch."""
+        arrays with a leading env dim) -> one array of ``dtype``, leading dim the batch.
+
+        Args:
+            batch: Observations with a leading env dim, as the vector env gives them.
+
+        Returns:
+            One array of ``dtype``, ``[batch, *shape]``.
+        """
         if not self.structured:
             return np.asarray(batch, dtype=self.dtype)
         values = dict(_leaf_values(batch, self.space))
@@ -138,7 +173,14 @@ class ObservationLayout:
         return out
 
     def encode_one(self, obs: Any) -> np.ndarray:
-        """One observation (as ``env.step`` returns it) -> a batch of one, as ``encode``."""
+        """One observation (as ``env.step`` returns it) -> a batch of one, as ``encode``.
+
+        Args:
+            obs: One observation.
+
+        Returns:
+            An array of ``dtype``, ``[1, *shape]``.
+        """
         if not self.structured:
             return np.asarray(obs, dtype=self.dtype)[None]
         out = np.zeros(1, dtype=self.dtype)
@@ -147,7 +189,14 @@ class ObservationLayout:
         return out
 
     def nonfinite(self, batch: np.ndarray) -> np.ndarray:
-        """Per row: whether any floating entry holds a NaN or an infinity."""
+        """Per row: whether any floating entry holds a NaN or an infinity.
+
+        Args:
+            batch: An encoded batch.
+
+        Returns:
+            ``[batch]`` bool.
+        """
         bad = np.zeros(len(batch), dtype=bool)
         for _, array in self.fields(batch):
             if array.dtype.kind == "f":
@@ -155,7 +204,14 @@ class ObservationLayout:
         return bad
 
     def fields(self, batch: np.ndarray) -> Iterator[tuple[str, np.ndarray]]:
-        """(name, array) per entry of an encoded batch (``""`` and the batch for a leaf)."""
+        """(name, array) per entry of an encoded batch (``""`` and the batch for a leaf).
+
+        Args:
+            batch: An encoded batch.
+
+        Yields:
+            ``(name, array)`` per entry.
+        """
         if not self.structured:
             yield "", batch
             return
@@ -164,7 +220,18 @@ class ObservationLayout:
 
 
 def observation_layout(space: gym.Space) -> ObservationLayout:
-    """The layout of ``space``; raises ``SpaceError`` naming a space it cannot encode."""
+    """The layout of ``space``; raises ``SpaceError`` naming a space it cannot encode.
+
+    Args:
+        space: The observation space.
+
+    Returns:
+        Its layout.
+
+    Raises:
+        SpaceError: If the space (or an entry) cannot be encoded, has no entries, or has a malformed
+            ``action_mask`` entry.
+    """
     if not isinstance(space, (*_LEAVES, gym.spaces.Dict, gym.spaces.Tuple)):
         raise SpaceError(_refusal(space))
     entries = tuple(leaves(space))
@@ -192,7 +259,15 @@ def _check_mask_space(space: gym.Space) -> None:
 
 def to_tensor(array: Any, device: torch.device | str = "cpu") -> torch.Tensor:
     """``torch.as_tensor(array, device=device)``; a numpy array bound for the CPU goes through
-    ``torch.from_numpy`` (the same shared memory, a quarter of the call's cost)."""
+    ``torch.from_numpy`` (the same shared memory, a quarter of the call's cost).
+
+    Args:
+        array: An array or anything ``torch.as_tensor`` takes.
+        device: The tensor's device.
+
+    Returns:
+        The tensor (sharing memory where torch can).
+    """
     if type(array) is np.ndarray and (device == "cpu" or getattr(device, "type", None) == "cpu"):
         try:
             return torch.from_numpy(array)
@@ -203,7 +278,15 @@ def to_tensor(array: Any, device: torch.device | str = "cpu") -> torch.Tensor:
 
 def as_tensors(obs: Any, device: torch.device | str = "cpu") -> Observation:
     """An encoded batch (array or structured array), or a dict of per-entry arrays -> what the
-    network takes: one tensor, or a dict of tensors by entry name."""
+    network takes: one tensor, or a dict of tensors by entry name.
+
+    Args:
+        obs: An encoded batch, or a dict of per-entry arrays.
+        device: The tensors' device.
+
+    Returns:
+        A tensor, or a dict of tensors by entry name.
+    """
     if type(obs) is np.ndarray and obs.dtype.names is None:  # the common case, first
         return to_tensor(obs, device)
     if isinstance(obs, Mapping):
@@ -217,7 +300,14 @@ def as_tensors(obs: Any, device: torch.device | str = "cpu") -> Observation:
 
 
 def mask_of(obs: Any) -> np.ndarray | None:
-    """The ``action_mask`` entry of an encoded batch (bool ``[batch, n_actions]``), or None."""
+    """The ``action_mask`` entry of an encoded batch (bool ``[batch, n_actions]``), or None.
+
+    Args:
+        obs: An encoded batch (structured array) or a dict of per-entry arrays.
+
+    Returns:
+        The mask as bool ``[batch, n_actions]``, or None without an ``action_mask`` entry.
+    """
     if isinstance(obs, np.ndarray) and obs.dtype.names is not None and MASK_KEY in obs.dtype.names:
         return obs[MASK_KEY].astype(bool)
     if isinstance(obs, Mapping) and MASK_KEY in obs:
@@ -227,7 +317,14 @@ def mask_of(obs: Any) -> np.ndarray | None:
 
 def action_offset(action_space: gym.Space) -> int | np.ndarray | None:
     """What to add to the agent's action indices 0..n-1 for ``action_space`` (its
-    ``start``: an int for Discrete, an array for MultiDiscrete), or None when it is 0."""
+    ``start``: an int for Discrete, an array for MultiDiscrete), or None when it is 0.
+
+    Args:
+        action_space: The env's action space.
+
+    Returns:
+        The offset, or None.
+    """
     start = getattr(action_space, "start", None)
     if start is None or not np.any(start):
         return None
@@ -235,7 +332,17 @@ def action_offset(action_space: gym.Space) -> int | np.ndarray | None:
 
 
 def space_record(space: gym.Space) -> dict[str, Any]:
-    """A JSON-able description of an observation space, enough to rebuild its network."""
+    """A JSON-able description of an observation space, enough to rebuild its network.
+
+    Args:
+        space: A supported observation space.
+
+    Returns:
+        The record (type, shape/n/nvec/start/dtype, nested entries).
+
+    Raises:
+        SpaceError: If the space is not supported.
+    """
     if isinstance(space, gym.spaces.Dict):
         return {"type": "Dict", "entries": [[k, space_record(s)] for k, s in space.spaces.items()]}
     if isinstance(space, gym.spaces.Tuple):
@@ -252,7 +359,17 @@ def space_record(space: gym.Space) -> dict[str, Any]:
 
 
 def space_from_record(record: Mapping[str, Any]) -> gym.Space:
-    """Rebuild a space from ``space_record`` (Box bounds: [0, 255] for uint8, else unbounded)."""
+    """Rebuild a space from ``space_record`` (Box bounds: [0, 255] for uint8, else unbounded).
+
+    Args:
+        record: What ``space_record`` returned.
+
+    Returns:
+        The space.
+
+    Raises:
+        SpaceError: If the type is unknown or a Box dtype is not numeric.
+    """
     kind = record["type"]
     if kind == "Dict":
         return gym.spaces.Dict({str(k): space_from_record(s) for k, s in record["entries"]})

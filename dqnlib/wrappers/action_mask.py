@@ -14,7 +14,16 @@ class InfoActionMask(gym.Wrapper):
     """Move ``info["action_mask"]`` (True or 1 = allowed, one per action) into a Dict
     observation: ``{"observation": obs, "action_mask": mask}``, or the mask added to an env's
     own Dict observation. The mask stays in ``info`` too. Replay then keeps the next state's
-    mask with each transition, as it keeps any entry (gymnasium's Taxi-v3 reports one)."""
+    mask with each transition, as it keeps any entry (gymnasium's Taxi-v3 reports one).
+
+    Args:
+        env: An env with Discrete actions that reports ``info["action_mask"]`` after every reset and
+            step.
+
+    Raises:
+        ValueError: If the actions are not Discrete or the observation already has an
+            ``action_mask`` entry.
+    """
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
@@ -50,13 +59,31 @@ class InfoActionMask(gym.Wrapper):
         return self._with_mask(obs, info), info
 
     def step(self, action: Any) -> tuple[dict[str, Any], Any, bool, bool, dict[str, Any]]:
+        """Step the env and add the step's mask to the observation.
+
+        Args:
+            action: The action.
+
+        Returns:
+            ``(obs, reward, terminated, truncated, info)`` with the masked observation.
+
+        Raises:
+            ValueError: If the info has no mask, or one of the wrong shape.
+        """
         obs, reward, terminated, truncated, info = self.env.step(action)
         return self._with_mask(obs, info), reward, terminated, truncated, info
 
 
 def reports_info_mask(env: gym.Env) -> bool:
     """Whether ``env`` (a throwaway copy: it is reset) reports ``info["action_mask"]`` and does
-    not already carry a mask entry in its observation."""
+    not already carry a mask entry in its observation.
+
+    Args:
+        env: A throwaway env (it is reset).
+
+    Returns:
+        Whether the mask entry should be added.
+    """
     space = env.observation_space
     if isinstance(space, gym.spaces.Dict) and MASK_KEY in space.spaces:
         return False
