@@ -22,7 +22,13 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class EvalResult:
-    """One greedy evaluation: the mean and spread of ``returns`` at env step ``step``."""
+    """One greedy evaluation: the mean and spread of ``returns`` at env step ``step``.
+
+    Args:
+        step: The env step of the evaluation.
+        returns: Each episode's undiscounted return.
+        seconds: Wall-clock seconds it took.
+    """
 
     step: int
     returns: tuple[float, ...]
@@ -44,19 +50,59 @@ class TrainerCallback(Protocol):
     Any object with these methods works; subclass ``Callback`` to get no-op defaults.
     """
 
-    def on_training_start(self, trainer: Trainer) -> None: ...
+    def on_training_start(self, trainer: Trainer) -> None:
+        """Called once before the first env step.
 
-    def on_step(self, trainer: Trainer) -> None: ...
+        Args:
+            trainer: The trainer.
+        """
+        ...
 
-    def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None: ...
+    def on_step(self, trainer: Trainer) -> None:
+        """Called after every vector-env step.
 
-    def on_eval(self, trainer: Trainer, result: EvalResult) -> None: ...
+        Args:
+            trainer: The trainer.
+        """
+        ...
 
-    def on_training_end(self, trainer: Trainer) -> None: ...
+    def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None:
+        """Called once per finished training episode.
 
-    def state_dict(self) -> dict[str, Any]: ...
+        Args:
+            trainer: The trainer.
+            episode: The finished episode.
+        """
+        ...
 
-    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+    def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
+        """Called after each greedy evaluation.
+
+        Args:
+            trainer: The trainer.
+            result: The evaluation.
+        """
+        ...
+
+    def on_training_end(self, trainer: Trainer) -> None:
+        """Called once when the loop ends.
+
+        Args:
+            trainer: The trainer.
+        """
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """Progress to save in a checkpoint."""
+        ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` saved.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
+        ...
 
 
 class Callback:
@@ -67,30 +113,62 @@ class Callback:
     """
 
     def on_training_start(self, trainer: Trainer) -> None:
-        """Called once before the first env step."""
+        """Called once before the first env step.
+
+        Args:
+            trainer: The trainer.
+        """
 
     def on_step(self, trainer: Trainer) -> None:
-        """Called after every vector-env step (``trainer.state.step`` is already advanced)."""
+        """Called after every vector-env step (``trainer.state.step`` is already advanced).
+
+        Args:
+            trainer: The trainer.
+        """
 
     def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None:
-        """Called once per finished training episode."""
+        """Called once per finished training episode.
+
+        Args:
+            trainer: The trainer.
+            episode: The finished episode.
+        """
 
     def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
-        """Called after each greedy evaluation."""
+        """Called after each greedy evaluation.
+
+        Args:
+            trainer: The trainer.
+            result: The evaluation.
+        """
 
     def on_training_end(self, trainer: Trainer) -> None:
-        """Called once when the loop ends (also when stopped early)."""
+        """Called once when the loop ends (also when stopped early).
+
+        Args:
+            trainer: The trainer.
+        """
 
     def state_dict(self) -> dict[str, Any]:
         """Progress to save in a checkpoint."""
         return {}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what ``state_dict`` saved."""
+        """Restore what ``state_dict`` saved.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
 
 
 def crossed(previous_step: int, step: int, every: int) -> bool:
-    """True when a multiple of ``every`` lies in ``(previous_step, step]``."""
+    """True when a multiple of ``every`` lies in ``(previous_step, step]``.
+
+    Args:
+        previous_step: The step before.
+        step: The step now.
+        every: The period (<= 0: never).
+    """
     return every > 0 and step // every > previous_step // every
 
 
@@ -103,6 +181,17 @@ class EvalCallback(Callback):
     run on it; the interval returns to ``every_steps`` if learning resumes. Evaluations fall
     on multiples of ``every_steps``. Each evaluation plays new episodes (seed + 10,000 x its
     index).
+
+    Args:
+        make_env: Builds the evaluation env (a single, non-vector gymnasium env), once.
+        every_steps: Env steps between evaluations (>= 1).
+        episodes: Episodes per evaluation (>= 1).
+        seed: The first evaluation's seed; evaluation i uses seed + 10,000 i.
+        frozen_backoff: The factor the interval grows by while learning is frozen (>= 1; 1: no
+            back-off).
+
+    Raises:
+        ValueError: If a value is out of range.
     """
 
     def __init__(
@@ -130,6 +219,11 @@ class EvalCallback(Callback):
         self._next_due: int | None = None  # None: the next multiple of every_steps
 
     def on_step(self, trainer: Trainer) -> None:
+        """Evaluate when an evaluation is due.
+
+        Args:
+            trainer: The trainer.
+        """
         step = trainer.state.step
         due = (
             crossed(self._last_step, step, self.every_steps)
@@ -148,7 +242,14 @@ class EvalCallback(Callback):
         self._next_due = (step // self.every_steps) * self.every_steps + wait
 
     def run(self, trainer: Trainer) -> EvalResult:
-        """Evaluate now, log the result and tell every callback."""
+        """Evaluate now, log the result and tell every callback.
+
+        Args:
+            trainer: The trainer (its agent's ``predict`` plays).
+
+        Returns:
+            The evaluation.
+        """
         start = time.perf_counter()
         eval_seed = self.seed + 10_000 * len(self.history)
         returns = evaluate(trainer.agent.predict, self.env, self.episodes, seed=eval_seed)
@@ -158,9 +259,15 @@ class EvalCallback(Callback):
         return result
 
     def on_training_end(self, trainer: Trainer) -> None:
+        """Close the evaluation env.
+
+        Args:
+            trainer: The trainer.
+        """
         self.env.close()
 
     def state_dict(self) -> dict[str, Any]:
+        """The evaluation history and schedule."""
         return {
             "last_step": self._last_step,
             "history": [[r.step, list(r.returns), r.seconds] for r in self.history],
@@ -169,6 +276,11 @@ class EvalCallback(Callback):
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` saved.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self._last_step = int(state["last_step"])
         self.history = [EvalResult(int(s), tuple(r), float(t)) for s, r, t in state["history"]]
         self._interval = float(state.get("interval", self.every_steps))  # 0.2.0: no back-off
@@ -178,7 +290,14 @@ class EvalCallback(Callback):
 
 @dataclass
 class EarlyStopConfig:
-    """The thesis' optimal policy extraction: stop once a score is reached K times in a row."""
+    """The thesis' optimal policy extraction: stop once a score is reached K times in a row.
+
+    Args:
+        threshold: The score to reach; None disables early stopping.
+        times_in_a_row: Consecutive scores >= threshold that trigger it.
+        source: "train" (training episode returns) or "eval" (evaluation means).
+        action: "stop" (end training) or "freeze" (stop learning, keep acting).
+    """
 
     threshold: float | None = None
     """Score to reach; None disables early stopping."""
@@ -190,6 +309,14 @@ class EarlyStopConfig:
     """``stop`` ends training; ``freeze`` stops learning but keeps acting (and evaluating)."""
 
     def validate(self, prefix: str = "early_stop") -> None:
+        """Check every field.
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a value is out of range.
+        """
         check(self.times_in_a_row >= 1, f"{prefix}.times_in_a_row", ">= 1", self.times_in_a_row)
         check(self.source in ("train", "eval"), f"{prefix}.source", "'train' or 'eval'",
               self.source)  # fmt: skip
@@ -203,6 +330,15 @@ class EarlyStopping(Callback):
     ``source="train"`` counts training-episode returns, ``"eval"`` greedy evaluation means.
     ``action="stop"`` ends training; ``"freeze"`` stops learning but keeps acting, so the
     frozen policy keeps being evaluated and logged.
+
+    Args:
+        threshold: The score to reach.
+        times_in_a_row: Consecutive scores >= threshold that trigger it (>= 1).
+        source: "train" (non-random training episode returns) or "eval" (evaluation means).
+        action: "stop" (end training) or "freeze" (stop learning, keep acting).
+
+    Raises:
+        ConfigError: If a value is out of range.
     """
 
     def __init__(
@@ -245,17 +381,35 @@ class EarlyStopping(Callback):
         )
 
     def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None:
+        """Count a finished training episode's return (``source="train"``; random episodes skipped).
+
+        Args:
+            trainer: The trainer.
+            episode: The finished episode.
+        """
         if self.source == "train" and not episode.random:
             self._score(trainer, episode.episode_return)
 
     def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
+        """Count an evaluation's mean (``source="eval"``).
+
+        Args:
+            trainer: The trainer.
+            result: The evaluation.
+        """
         if self.source == "eval":
             self._score(trainer, result.mean)
 
     def state_dict(self) -> dict[str, Any]:
+        """The streak and the step it triggered at."""
         return {"streak": self.streak, "triggered_at": self.triggered_at}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` saved.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self.streak = int(state["streak"])
         self.triggered_at = state["triggered_at"]
 
@@ -265,6 +419,14 @@ class CheckpointCallback(Callback):
 
     With one env a due checkpoint waits for the end of the running episode (at most
     ``every_steps`` more steps), so that resuming reproduces the uninterrupted run exactly.
+
+    Args:
+        manager: Where the checkpoints are written (and pruned).
+        every_steps: Env steps between checkpoints (>= 1).
+        extra: Called at each save; its dict is saved under ``"extra"``. None: nothing extra.
+
+    Raises:
+        ValueError: If ``every_steps`` < 1.
     """
 
     def __init__(
@@ -285,6 +447,11 @@ class CheckpointCallback(Callback):
         self.boundary_step: int | None = None
 
     def on_step(self, trainer: Trainer) -> None:
+        """Save when a checkpoint is due (with one env, at the end of the running episode).
+
+        Args:
+            trainer: The trainer.
+        """
         step = trainer.state.step
         if self.due_since is None and crossed(self._last_step, step, self.every_steps):
             self.due_since = step
@@ -300,7 +467,11 @@ class CheckpointCallback(Callback):
         an episode boundary: that one is kept as the newest, so a ``--resume`` that extends
         the run replays the steps since it and continues exactly as an uninterrupted run of
         the new total would (a mid-episode checkpoint would cut the running episode). A run
-        stopped by a callback (e.g. divergence) always saves its end."""
+        stopped by a callback (e.g. divergence) always saves its end.
+
+        Args:
+            trainer: The trainer.
+        """
         if self.saved_steps and self.saved_steps[-1] == trainer.state.step:
             return
         collector = trainer.collector
@@ -314,7 +485,11 @@ class CheckpointCallback(Callback):
         self.save(trainer)
 
     def save(self, trainer: Trainer) -> None:
-        """Write a checkpoint now (the callback's own state included)."""
+        """Write a checkpoint now (the callback's own state included).
+
+        Args:
+            trainer: The trainer whose ``state_dict()`` is saved.
+        """
         self.due_since = None
         step = trainer.state.step
         self.saved_steps.append(step)
@@ -331,6 +506,7 @@ class CheckpointCallback(Callback):
         self.manager.save(state, step, boundary=self.saved_at_boundary)
 
     def state_dict(self) -> dict[str, Any]:
+        """The saved steps and the newest boundary checkpoint."""
         return {
             "last_step": self._last_step,
             "saved_steps": list(self.saved_steps),
@@ -339,6 +515,11 @@ class CheckpointCallback(Callback):
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` saved.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self._last_step = int(state["last_step"])
         self.saved_steps = [int(s) for s in state["saved_steps"]]
         self.saved_at_boundary = bool(state["saved_at_boundary"])

@@ -18,7 +18,16 @@ if TYPE_CHECKING:
 
 
 def q_bound(reward_bound: float, gamma: float, margin: float) -> float:
-    """``margin * r_max / (1 - gamma)``: no return can exceed ``r_max / (1 - gamma)``."""
+    """``margin * r_max / (1 - gamma)``: no return can exceed ``r_max / (1 - gamma)``.
+
+    Args:
+        reward_bound: r_max, the largest |reward| per step.
+        gamma: The discount factor (>= 1: no bound).
+        margin: The factor over the largest possible |return|.
+
+    Returns:
+        The bound (infinite for gamma >= 1).
+    """
     if gamma >= 1.0:
         return math.inf
     return margin * reward_bound / (1.0 - gamma)
@@ -32,7 +41,13 @@ def _parameters_finite(module: torch.nn.Module) -> bool:
 class RewardScale:
     """A robust scale of the rewards: the ``quantile`` of the non-zero per-step largest
     |reward| over the last ``window`` such steps, so one absurd reward cannot switch the
-    guard off. A reward above ``outlier_factor`` times the scale is an outlier."""
+    guard off. A reward above ``outlier_factor`` times the scale is an outlier.
+
+    Args:
+        window: The number of recent non-zero steps the quantile is over.
+        quantile: The quantile taken, in [0, 1].
+        outlier_factor: How many times the scale a reward must exceed to be an outlier.
+    """
 
     def __init__(self, window: int = 10_000, quantile: float = 0.99, outlier_factor: float = 100.0):
         self.values = np.zeros(window)
@@ -41,7 +56,14 @@ class RewardScale:
         self.current = 0.0
 
     def add(self, value: float) -> bool:
-        """Record one step's largest |reward|; True when it is an outlier (with >= 100 seen)."""
+        """Record one step's largest |reward|; True when it is an outlier (with >= 100 seen).
+
+        Args:
+            value: The step's largest |reward| (0 is not recorded).
+
+        Returns:
+            Whether it is an outlier.
+        """
         if value <= 0.0:
             return False
         outlier = self.count >= 100 and value > self.outlier_factor * self.current > 0.0
@@ -57,16 +79,31 @@ class RewardScale:
         return float(np.quantile(self.values[:n], self.quantile)) if n else 0.0
 
     def state_dict(self) -> dict[str, Any]:
+        """The window, count and current scale."""
         return {"values": self.values.copy(), "count": self.count, "current": self.current}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` saved.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self.values = np.asarray(state["values"], dtype=np.float64).copy()
         self.count, self.current = int(state["count"]), float(state["current"])
 
 
 @dataclass
 class DivergenceConfig:
-    """The divergence guard: non-finite values, or |Q| beyond margin * r_max / (1 - gamma)."""
+    """The divergence guard: non-finite values, or |Q| beyond margin * r_max / (1 - gamma).
+
+    Args:
+        action: "off", "stop" or "rollback".
+        margin: The |Q| bound's factor over r_max / (1 - gamma) (>= 1).
+        reward_bound: r_max (> 0); None: a robust scale of the rewards seen.
+        patience: Consecutive logged updates over the bound that count as divergence.
+        lr_factor: The learning rate's factor on each rollback, in (0, 1).
+        max_rollbacks: Rollbacks before the run stops (>= 0).
+    """
 
     action: Literal["off", "stop", "rollback"] = "stop"
     """What to do on divergence: nothing, stop the run, or roll back and lower the rate."""
@@ -84,6 +121,14 @@ class DivergenceConfig:
     """After this many rollbacks the run stops."""
 
     def validate(self, prefix: str = "divergence") -> None:
+        """Check every field.
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a value is out of range.
+        """
         check(self.action in ("off", "stop", "rollback"), f"{prefix}.action",
               "'off', 'stop' or 'rollback'", self.action)  # fmt: skip
         check(math.isfinite(self.margin) and self.margin >= 1, f"{prefix}.margin", ">= 1",
@@ -102,10 +147,20 @@ class DivergenceGuard(Callback):
     Diverged: a non-finite loss or parameter, or ``max |Q|`` (the rule's ``q_max_abs`` stat,
     when it reports one) above
     ``q_bound(r_max, gamma, margin)`` for ``patience`` checks in a row, where ``r_max`` is
-    ``reward_bound`` or else the largest |reward| seen so far. Then ``action="stop"`` ends the
+    ``reward_bound`` or else a robust scale of the rewards seen (``RewardScale``: the 0.99
+    quantile of the non-zero per-step largest |reward| over the last 10,000 such steps). Then ``action="stop"`` ends the
     run with ``state.stop_reason`` saying why; ``"rollback"`` restores the networks and the
     optimizer from the last healthy check (or the start of training), multiplies the learning
     rate by ``lr_factor`` and continues (at most ``max_rollbacks`` times, then stops).
+
+    Args:
+        gamma: The agent's discount factor (1.0: only non-finite values are checked, with a
+            warning).
+        settings: The guard's settings; None: ``DivergenceConfig()`` (stop, margin 2, patience 3).
+
+    Raises:
+        ConfigError: If ``settings`` is invalid.
+        ValueError: If ``settings.action`` is "off".
     """
 
     def __init__(self, gamma: float, settings: DivergenceConfig | None = None) -> None:
@@ -137,7 +192,14 @@ class DivergenceGuard(Callback):
             )
 
     def bound(self, trainer: Trainer) -> float:
-        """The |Q| bound now (infinite until a non-zero reward has been seen)."""
+        """The |Q| bound now (infinite until a non-zero reward has been seen).
+
+        Args:
+            trainer: The trainer.
+
+        Returns:
+            ``q_bound(r_max, gamma, margin)``, or infinity.
+        """
         r_max = self.reward_bound or self.rewards.scale()
         return q_bound(r_max, self.gamma, self.margin) if r_max > 0 else math.inf
 
@@ -145,10 +207,20 @@ class DivergenceGuard(Callback):
         self._good = trainer.agent.snapshot()
 
     def on_training_start(self, trainer: Trainer) -> None:
+        """Keep the starting networks as the first healthy snapshot.
+
+        Args:
+            trainer: The trainer.
+        """
         if self._good is None:
             self._snapshot(trainer)
 
     def on_step(self, trainer: Trainer) -> None:
+        """Record the step's rewards and check the latest logged update.
+
+        Args:
+            trainer: The trainer.
+        """
         reward = trainer.last_max_abs_reward
         if self.rewards.add(reward):
             trainer.record_event("outlier_reward", reward=reward, scale=self.rewards.current)
@@ -203,6 +275,7 @@ class DivergenceGuard(Callback):
         trainer.record_event("divergence", **{k: v for k, v in event.items() if k != "step"})
 
     def state_dict(self) -> dict[str, Any]:
+        """The counters and the reward scale."""
         return {
             "over_bound": self.over_bound,
             "rollbacks": self.rollbacks,
@@ -210,6 +283,11 @@ class DivergenceGuard(Callback):
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` saved.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self.over_bound = int(state["over_bound"])
         self.rollbacks = int(state["rollbacks"])
         self.rewards.load_state_dict(state["rewards"])

@@ -33,7 +33,22 @@ STATE_VERSION = "0.2.0"
 class TrainConfig:
     """The training loop's schedule: after ``learning_starts`` env steps, ``gradient_steps``
     updates every ``train_every`` env steps (the replay learner's schedule; a rollout learner
-    follows its own)."""
+    follows its own).
+
+    Args:
+        total_steps: Env steps to train for, summed over the parallel envs.
+        num_envs: Parallel environments.
+        vector: How the envs run: "auto", "sync", "async" or "envpool".
+        learning_starts: Env steps of pure collection before the first update.
+        train_every: Env steps between update phases.
+        gradient_steps: Gradient steps per update phase.
+        log_every_updates: Gradient steps between logged updates (updates.csv rows, divergence
+            checks).
+        nonfinite: "raise" or "drop" on a NaN/inf reward or observation.
+
+    Raises:
+        ConfigError: If a value is out of range.
+    """
 
     total_steps: int = 50_000
     """Env steps to train for (summed over parallel envs)."""
@@ -63,6 +78,14 @@ class TrainConfig:
         self.validate()
 
     def validate(self, prefix: str = "train") -> None:
+        """Check every field.
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a value is out of range.
+        """
         for name in ("total_steps", "num_envs", "train_every", "gradient_steps"):
             check(getattr(self, name) >= 1, f"{prefix}.{name}", ">= 1", getattr(self, name))
         check(self.log_every_updates >= 1, f"{prefix}.log_every_updates", ">= 1",
@@ -76,7 +99,20 @@ class TrainConfig:
 
 @dataclass
 class TrainState:
-    """Counters of a run; callbacks may set ``stop`` or clear ``learning``."""
+    """Counters of a run; callbacks may set ``stop`` or clear ``learning``.
+
+    Args:
+        step: Env transitions collected.
+        episodes: Training episodes finished.
+        learning: Whether gradient updates run.
+        stop: Whether the loop ends after the current step.
+        train_seconds: Wall-clock seconds in the loop, evaluation excluded.
+        eval_seconds: Wall-clock seconds evaluating.
+        next_update_step: The env step the next update phase is due at.
+        dropped: Transitions dropped as non-finite.
+        max_abs_reward: The largest |reward| seen so far.
+        stop_reason: Why a callback stopped the run, or None.
+    """
 
     step: int = 0
     """Env transitions collected (summed over parallel envs)."""
@@ -95,7 +131,8 @@ class TrainState:
     dropped: int = 0
     """Transitions dropped for a non-finite reward or observation."""
     max_abs_reward: float = 0.0
-    """Largest |reward| seen so far (the divergence guard's reward scale)."""
+    """Largest |reward| seen so far (the divergence guard keeps its own robust scale,
+    ``RewardScale``)."""
     stop_reason: str | None = None
     """Why a callback stopped the run early (e.g. divergence), if it says."""
 
@@ -110,11 +147,29 @@ class Learner(Protocol):
     own: what must survive a checkpoint lives in the trainer's replay and counters.
     """
 
-    def learn(self, trainer: Trainer) -> None: ...
+    def learn(self, trainer: Trainer) -> None:
+        """Take the gradient steps due after the latest collector step.
+
+        Args:
+            trainer: The trainer (its agent, replay, settings and state).
+        """
+        ...
 
     def replay_for(
         self, observation_space: gym.Space, action_space: gym.Space, num_envs: int, seed: int
-    ) -> Replay | None: ...
+    ) -> Replay | None:
+        """The sink the collector should fill for this learner.
+
+        Args:
+            observation_space: The env's single observation space.
+            action_space: The env's single action space.
+            num_envs: The number of parallel envs.
+            seed: The run's seed.
+
+        Returns:
+            The sink, or None for the config's replay.
+        """
+        ...
 
 
 class ReplayLearner:
@@ -123,6 +178,11 @@ class ReplayLearner:
     ``log_every_updates``-th update is logged."""
 
     def learn(self, trainer: Trainer) -> None:
+        """Run the update phases due at ``trainer.state.step``.
+
+        Args:
+            trainer: The trainer.
+        """
         s, state, agent = trainer.settings, trainer.state, trainer.agent
         while state.step >= state.next_update_step:
             state.next_update_step += s.train_every
@@ -133,6 +193,14 @@ class ReplayLearner:
     def replay_for(
         self, observation_space: Any, action_space: Any, num_envs: int, seed: int
     ) -> None:
+        """None: the config's replay.
+
+        Args:
+            observation_space: Ignored.
+            action_space: Ignored.
+            num_envs: Ignored.
+            seed: Ignored.
+        """
         return None
 
     def __repr__(self) -> str:
@@ -151,7 +219,11 @@ class TrainerRecords:
     last_stats: UpdateStats | None = None
 
     def record_eval(self, result: EvalResult) -> None:
-        """Log an evaluation and pass it to every callback (the event ``EvalCallback`` sends)."""
+        """Log an evaluation and pass it to every callback (the event ``EvalCallback`` sends).
+
+        Args:
+            result: The evaluation.
+        """
         self.state.eval_seconds += result.seconds
         if self.logger is not None:
             self.logger.log(
@@ -171,7 +243,11 @@ class TrainerRecords:
 
     def record_update(self, stats: UpdateStats | None) -> None:
         """Keep a logged update's stats (``last_stats``) and write its updates.csv row; None
-        (an update that was not logged) does nothing."""
+        (an update that was not logged) does nothing.
+
+        Args:
+            stats: The update's stats, or None.
+        """
         if stats is None:
             return
         self.last_stats = stats
@@ -180,7 +256,12 @@ class TrainerRecords:
             self.logger.log("updates", row)
 
     def record_event(self, kind: str, **fields: Any) -> None:
-        """Write one row to events.csv (divergence, outlier rewards, resumes...)."""
+        """Write one row to events.csv (divergence, outlier rewards, resumes...).
+
+        Args:
+            kind: The event's kind (e.g. "divergence").
+            **fields: Further columns of the row.
+        """
         if self.logger is not None:
             self.logger.log("events", {"kind": kind, "step": self.state.step, **fields})
 
@@ -201,6 +282,22 @@ class Trainer(TrainerRecords):
     ``replay`` defaults to ``agent.replay`` (which ``agent.update()`` samples from);
     ``learner`` (default ``ReplayLearner``: updates on ``settings``' schedule) decides when and
     how the collected transitions become gradient steps.
+
+    Args:
+        agent: The agent that acts and learns.
+        collector: The collector that steps the env with ``agent`` into ``replay``.
+        settings: The loop's schedule.
+        replay: The memory the collector fills; None: ``agent.replay``.
+        callbacks: Hooks called during the run (each with the ``TrainerCallback`` methods).
+        logger: Where the CSV logs go; None: no logs.
+        progress: Whether to show a progress bar; None: when stderr is a terminal.
+        learner: When and how collected transitions become gradient steps; None:
+            ``ReplayLearner()``.
+
+    Raises:
+        TypeError: If ``collector`` is not a ``Collector``, or ``learner`` or a callback lacks its
+            methods.
+        ValueError: If neither the trainer nor the agent has a replay.
     """
 
     def __init__(
@@ -307,7 +404,15 @@ class Trainer(TrainerRecords):
         }
 
     def load_state_dict(self, saved: dict[str, Any]) -> None:
-        """Restore ``state_dict()``; the next ``run()`` continues the run."""
+        """Restore ``state_dict()``; the next ``run()`` continues the run.
+
+        Args:
+            saved: What ``state_dict()`` returned.
+
+        Raises:
+            ValueError: If the checkpoint's layout version differs or it holds another number of
+                callbacks.
+        """
         version = saved.get("version")
         if version != STATE_VERSION:
             raise ValueError(

@@ -33,6 +33,18 @@ class RolloutBuffer:
     ``2 * length`` slots are full drops its oldest ``length``. Implements the ``Replay``
     protocol so the trainer can fill, checkpoint and report it; ``sample`` draws uniformly
     from what it holds.
+
+    Args:
+        length: Steps per env in a rollout (an int >= 1).
+        num_envs: The number of envs.
+        observation_shape: The stored shape of one observation.
+        observation_dtype: The stored observation dtype.
+        action_shape: The shape of one action; default ``()``.
+        action_dtype: The actions' dtype; default int64.
+        seed: Seeds ``sample``'s generator; None: fresh entropy.
+
+    Raises:
+        ValueError: If ``length`` is not an int >= 1.
     """
 
     accepts_rows = False
@@ -65,7 +77,14 @@ class RolloutBuffer:
         self.rng = np.random.default_rng(seed)
 
     def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
-        """Append completed one-step transitions (each row to its env's next slot)."""
+        """Append completed one-step transitions (each row to its env's next slot).
+
+        Args:
+            transitions: One-step transitions with ``env_id``, at most one per env.
+
+        Raises:
+            ValueError: If an env appears twice (n_step > 1).
+        """
         envs = np.asarray(transitions["env_id"])
         if len(np.unique(envs)) != len(envs):
             raise ValueError("a rollout takes one transition per env per step (n_step must be 1)")
@@ -104,7 +123,18 @@ class RolloutBuffer:
         return int(np.minimum(self.filled, self.length).sum())
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
-        """``batch_size`` stored transitions drawn uniformly (with replacement)."""
+        """``batch_size`` stored transitions drawn uniformly (with replacement).
+
+        Args:
+            batch_size: Rows to draw.
+            step: Ignored.
+
+        Returns:
+            The batch (weights ones; indices ``t * num_envs + env``).
+
+        Raises:
+            ValueError: If the buffer is empty.
+        """
         held = np.flatnonzero(np.arange(len(self.arrays["reward"]))[:, None] < self.filled)
         if not len(held):
             raise ValueError("the rollout buffer is empty")
@@ -115,12 +145,19 @@ class RolloutBuffer:
                      a["next_obs"][t, e], weights, t * self.num_envs + e)  # fmt: skip
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
-        """Nothing: a rollout is not prioritised."""
+        """Nothing: a rollout is not prioritised.
+
+        Args:
+            indices: Ignored.
+            td_errors: Ignored.
+        """
 
     def fill_levels(self) -> dict[str, int]:
+        """Transitions held, as ``{"rollout": n}``."""
         return {"rollout": len(self)}
 
     def state_dict(self) -> dict[str, Any]:
+        """The arrays, fill counts and generator state."""
         return {
             "arrays": {k: v.copy() for k, v in self.arrays.items()},
             "filled": self.filled.copy(),
@@ -128,6 +165,14 @@ class RolloutBuffer:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore what ``state_dict`` returned.
+
+        Args:
+            state: What ``state_dict()`` returned.
+
+        Raises:
+            ValueError: If an array's shape differs (another rollout length or env count).
+        """
         for name, value in state["arrays"].items():
             if value.shape != self.arrays[name].shape:
                 raise ValueError(
@@ -149,6 +194,15 @@ class RolloutLearner:
     ``length * num_envs / minibatches`` rows. Shuffles draw from torch's generator (saved in
     the agent's checkpoints). Updates are logged every ``train.log_every_updates``;
     ``train.learning_starts``, ``train_every`` and ``gradient_steps`` play no part.
+
+    Args:
+        length: Steps per env in a rollout (an int >= 1).
+        epochs: Passes over each rollout (an int >= 1).
+        minibatches: Minibatches per pass (an int >= 1).
+        lam: lambda of the Q(lambda) returns, in [0, 1].
+
+    Raises:
+        ValueError: If a value is out of range.
     """
 
     def __init__(self, length: int = 32, epochs: int = 2, minibatches: int = 4,
@@ -163,6 +217,20 @@ class RolloutLearner:
     def replay_for(
         self, observation_space: gym.Space, action_space: gym.Space, num_envs: int, seed: int
     ) -> RolloutBuffer:
+        """The ``RolloutBuffer`` the collector fills.
+
+        Args:
+            observation_space: The env's single observation space.
+            action_space: The env's single action space.
+            num_envs: The number of parallel envs.
+            seed: Seeds the buffer's ``sample``.
+
+        Returns:
+            An empty buffer of ``length`` steps per env.
+
+        Raises:
+            ValueError: If a rollout has fewer rows than ``minibatches``.
+        """
         if self.length * num_envs < self.minibatches:
             raise ValueError(
                 f"a rollout of {self.length} steps x {num_envs} envs cannot fill "
@@ -176,7 +244,13 @@ class RolloutLearner:
 
     def returns(self, network: torch.nn.Module, data: dict[str, torch.Tensor]) -> torch.Tensor:
         """Q(lambda) returns ``[T, N]`` of a rollout (tensors ``[T, N, ...]``; ``next_obs`` may
-        be a dict of them, whose ``action_mask`` entry limits the bootstrap), no gradient."""
+        be a dict of them, whose ``action_mask`` entry limits the bootstrap), no gradient.
+
+        Args:
+            network: The online Q-network (bootstraps each step from max_a Q(s', a)).
+            data: The rollout's tensors by name (reward, discount, next_obs, continues;
+                next_action_mask optional).
+        """
         with torch.no_grad():
             steps, envs = data["reward"].shape
             next_obs = _map(data["next_obs"], lambda x: x.flatten(0, 1))
@@ -189,6 +263,15 @@ class RolloutLearner:
                                     data["continues"], self.lam)  # fmt: skip
 
     def learn(self, trainer: Trainer) -> None:
+        """When the rollout is full: its returns, ``epochs`` passes of minibatch updates, then
+        a new rollout.
+
+        Args:
+            trainer: The trainer, whose replay is this learner's ``RolloutBuffer``.
+
+        Raises:
+            TypeError: If the trainer's replay is not a ``RolloutBuffer``.
+        """
         buffer, agent = trainer.replay, trainer.agent
         if not isinstance(buffer, RolloutBuffer):
             raise TypeError("RolloutLearner needs the trainer's replay to be its RolloutBuffer")
