@@ -145,13 +145,13 @@ class DivergenceGuard(Callback):
     """Checks each logged update (every ``log_every_updates``) for divergence.
 
     Diverged: a non-finite loss or parameter, or ``max |Q|`` (the rule's ``q_max_abs`` stat,
-    when it reports one) above
-    ``q_bound(r_max, gamma, margin)`` for ``patience`` checks in a row, where ``r_max`` is
-    ``reward_bound`` or else a robust scale of the rewards seen (``RewardScale``: the 0.99
-    quantile of the non-zero per-step largest |reward| over the last 10,000 such steps). Then ``action="stop"`` ends the
-    run with ``state.stop_reason`` saying why; ``"rollback"`` restores the networks and the
-    optimizer from the last healthy check (or the start of training), multiplies the learning
-    rate by ``lr_factor`` and continues (at most ``max_rollbacks`` times, then stops).
+    when it reports one) above ``q_bound(r_max, gamma, margin)`` for ``patience`` checks in a
+    row, where ``r_max`` is ``reward_bound`` or else a robust scale of the rewards seen
+    (``RewardScale``: the 0.99 quantile of the non-zero per-step largest |reward| over the last
+    10,000 such steps). Then ``action="stop"`` ends the run with ``state.stop_reason`` saying
+    why; ``"rollback"`` restores the networks and the optimizer from the last healthy check (or
+    the start of training), multiplies the learning rate by ``lr_factor`` and continues (at
+    most ``max_rollbacks`` times, then stops).
 
     Args:
         gamma: The agent's discount factor (1.0: only non-finite values are checked, with a
