@@ -402,7 +402,8 @@ def build_trainer(
         given = {"network": network, "update_rule": update_rule, "replay": replay,
                  "sampler": sampler, "routes": routes, "exploration": exploration,
                  "learner": learner}  # fmt: skip
-        trainer = build_distributed_trainer(config, callbacks, given)
+        trainer = build_distributed_trainer(config, callbacks, given,
+                                            None if run_dir is None else Path(run_dir))  # fmt: skip
         if run_dir is not None:
             attach_run_dir(trainer, trainer.config, Path(run_dir), resuming=resuming)
         return trainer

@@ -160,7 +160,7 @@ def _train(trainer: Trainer, run_dir: Path) -> int:
             print(line)
     if state.stop_reason:
         print(f"stopped early: {state.stop_reason}")
-    for name in ("episodes", "updates", "eval", "events"):
+    for name in ("episodes", "updates", "eval", "events", "throughput"):
         path = run_dir / f"{name}.csv"
         if path.exists():
             print(f"  {name + '.csv':13s} {path}")

@@ -53,6 +53,10 @@ def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 def config_changes(saved: dict[str, Any], config: Config) -> dict[str, tuple[Any, Any]]:
     """Keys whose value in ``config`` differs from the checkpoint's config: the changeable
     ones (key -> (before, after)); any other raises ``RunDirError`` naming it."""
+    try:  # settings newer than the checkpoint take their defaults on both sides
+        saved = json.loads(config_from_dict(saved).to_json())
+    except ConfigError:
+        pass  # compared as saved: the difference is named below
     before = _flat(json.loads(json.dumps(saved)))  # tuples and lists alike
     after = _flat(json.loads(config.to_json()))
     changed = {k: (before.get(k), after.get(k)) for k in sorted(set(before) | set(after))

@@ -19,7 +19,7 @@ import pandas as pd
 from dqnlib.checkpoint import fsync_dir
 from dqnlib.faults import fault
 
-LOG_FILES = ("episodes", "updates", "eval", "events")
+LOG_FILES = ("episodes", "updates", "eval", "events", "throughput")
 _CHUNK = 1 << 20
 
 
@@ -157,7 +157,7 @@ class RunLogger:
         return self.run_dir / f"{table}.csv"
 
     def log(self, table: str, row: dict[str, Any]) -> None:
-        """Queue one row for ``table`` (one of episodes, updates, eval, events)."""
+        """Queue one row for ``table`` (one of ``LOG_FILES``)."""
         pending = self._pending[table]
         pending.append(row)
         if len(pending) >= self.flush_every:

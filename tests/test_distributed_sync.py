@@ -230,7 +230,9 @@ def test_dqnlib_train_runs_a_distributed_run_and_resumes_it(tmp_path):
     ("extra", "message"),
     [
         (["--set", "train.num_envs=2"], "distributed.envs_per_actor"),
-        (["--set", 'distributed.backend="ray"'], "Ray is not built yet"),
+        (["--set", 'distributed.backend="mpi"'], "distributed.backend"),
+        (["--set", 'distributed.address="auto"'], "distributed.address"),
+        (["--set", 'distributed.compress="zstd"'], "distributed.compress"),
         (["--set", "distributed.actors=-1"], "distributed.actors"),
     ],
 )

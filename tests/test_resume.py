@@ -13,7 +13,7 @@ from dqnlib.checkpoint import CheckpointManager
 from dqnlib.cli import main
 from dqnlib.config import config_from_dict
 from dqnlib.presets import resolve_config
-from dqnlib.run_dir import RunDirError, check_compatible, resume_trainer
+from dqnlib.run_dir import RunDirError, check_compatible, config_changes, resume_trainer
 
 
 def config(steps=2400):
@@ -84,6 +84,16 @@ def test_resume_removes_the_temporary_files_a_killed_run_left(tmp_path):
         path.write_bytes(b"half written")
     resume_trainer(run_dir, progress=False)
     assert not any(path.exists() for path in left)
+
+
+def test_a_checkpoint_from_before_a_new_setting_resumes_with_its_default():
+    current = config()
+    saved = json.loads(current.to_json())
+    del saved["distributed"]["compress"]  # a setting this checkpoint's version did not have
+    assert config_changes(saved, current) == {}
+    saved["agent"]["gamma"] = 0.5  # a real change is still refused
+    with pytest.raises(RunDirError, match="agent.gamma"):
+        config_changes(saved, current)
 
 
 def test_training_into_a_used_run_dir_is_refused(tmp_path):

@@ -181,7 +181,7 @@ def test_fsync_writes_pending_rows_and_syncs_every_written_file(tmp_path, monkey
         str(p) for p in (tmp_path / "episodes.csv", tmp_path / "events.csv", tmp_path)
     )
     assert logger.state_dict()["rows_written"] == {"episodes": 1, "updates": 0, "eval": 0,
-                                                   "events": 1}  # fmt: skip
+                                                   "events": 1, "throughput": 0}  # fmt: skip
     assert len(pd.read_csv(tmp_path / "episodes.csv")) == 1
 
 

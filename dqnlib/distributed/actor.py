@@ -15,6 +15,7 @@ from dqnlib.build import build_agent, build_collector, build_replay, build_updat
 from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config, ExplorationConfig
 from dqnlib.distributed.blocks import Block, BlockSink
+from dqnlib.distributed.packing import pack
 from dqnlib.envs.make import make_vec_env
 from dqnlib.replay.batch import Batch
 from dqnlib.replay.partitioned import PartitionedReplay
@@ -53,7 +54,8 @@ class ApeXActor:
     """Actor ``actor`` of a distributed run: steps ``num_envs`` envs with epsilon
     ``epsilon``; ``collect()`` returns the next ``Block`` of at least ``block_size``
     transitions. ``env_offset`` shifts the transitions' ``env_id`` so that every (actor, env)
-    is its own stream in a shard (the frame-deduplicating storage needs that)."""
+    is its own stream in a shard (the frame-deduplicating storage needs that); ``codec``
+    (see ``packing.choose_codec``) compresses the block's large arrays."""
 
     def __init__(
         self,
@@ -65,9 +67,10 @@ class ApeXActor:
         block_size: int = 50,
         env_offset: int = 0,
         prioritized: bool = False,
+        codec: str = "none",
     ) -> None:
         self.actor, self.epsilon, self.block_size = actor, epsilon, block_size
-        self.env_offset, self.prioritized = env_offset, prioritized
+        self.env_offset, self.prioritized, self.codec = env_offset, prioritized, codec
         self.config = actor_config(config, actor, epsilon)
         self.env = make_vec_env(
             self.config.env_id,
@@ -99,10 +102,12 @@ class ApeXActor:
         self.target.load_state_dict(weights.get("target_network") or weights["q_network"])
         self.weights_version = version
 
-    def collect(self) -> Block:
-        """Step until ``block_size`` transitions are complete; the block of them."""
+    def collect(self, until_episode_end: bool = False) -> Block:
+        """Step until ``block_size`` transitions are complete, or (``until_episode_end``)
+        until an episode ends if that comes first, so that no finished episode waits in an
+        actor that may die; the block of them."""
         start = self.collector.step_count
-        while self.sink.count < self.block_size:
+        while self.sink.count < self.block_size and not (until_episode_end and self._episodes):
             self.collector.start()  # first use, or reset the envs the last step finished
             outcome = self.collector.step()
             self._max_abs_reward = max(self._max_abs_reward, outcome.max_abs_reward)
@@ -117,7 +122,7 @@ class ApeXActor:
         reward, self._max_abs_reward = self._max_abs_reward, 0.0
         return Block(
             self.actor,
-            transitions,
+            pack(transitions, self.codec),
             self.collector.step_count - start,
             priorities=self.priorities(transitions) if self.prioritized else None,
             parts=None if self.router is None else self.router.route(transitions),

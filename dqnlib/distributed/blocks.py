@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dqnlib.collector import EpisodeRecord
+from dqnlib.distributed.packing import Packed
 
 
 @dataclass
@@ -16,10 +17,11 @@ class Block:
     ``reward``, ``discount``, ``next_obs``, ...), with per-row initial ``priorities`` (None:
     the shard's sampler gives its own), per-row ``parts`` (the partition each row was routed
     to on the actor; None: one part), the env steps they took, the episodes that ended, and
-    the weight version the actor acted with."""
+    the weight version the actor acted with. Large arrays may travel ``Packed``
+    (compressed); the shard unpacks them."""
 
     actor: int
-    transitions: dict[str, np.ndarray]
+    transitions: dict[str, np.ndarray | Packed]
     env_steps: int
     priorities: np.ndarray | None = None
     parts: np.ndarray | None = None
@@ -29,7 +31,7 @@ class Block:
     """The largest |reward| of the block's env steps (the divergence guard's scale)."""
 
     def __len__(self) -> int:
-        return len(self.transitions["obs"]) if self.transitions else 0
+        return len(self.transitions["reward"]) if self.transitions else 0
 
 
 class BlockSink:

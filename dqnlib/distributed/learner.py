@@ -4,14 +4,25 @@ shards in proportion to their size, sending each shard its new priorities."""
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
 from dqnlib.agent import DQNAgent, UpdateStats
-from dqnlib.distributed.shard import ReplayShard
 from dqnlib.replay.batch import Batch
+
+
+class ShardLike(Protocol):
+    """What the learner needs of a shard (``ReplayShard`` here, a Ray shard's client)."""
+
+    uses_priorities: bool
+
+    def __len__(self) -> int: ...
+
+    def request(self, count: int, step: int) -> Callable[[], Batch]: ...
+
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None: ...
 
 
 def merge_batches(batches: Sequence[Batch]) -> Batch:
@@ -48,7 +59,12 @@ class ShardedLearner:
     """
 
     def __init__(
-        self, agent: DQNAgent, shards: Sequence[ReplayShard], batch_size: int, seed: int = 0
+        self,
+        agent: DQNAgent,
+        shards: Sequence[ShardLike],
+        batch_size: int,
+        seed: int = 0,
+        prefetch: bool = False,
     ) -> None:
         if not agent.learns:
             raise ValueError("the learner's agent must learn (learns=True)")
@@ -56,6 +72,8 @@ class ShardedLearner:
             raise ValueError("give at least one replay shard")
         self.agent, self.shards, self.batch_size = agent, list(shards), batch_size
         self.rng = np.random.default_rng(seed)
+        self.prefetch = prefetch
+        self._next: list[tuple[int, Callable[[], Batch]]] | None = None
 
     def __len__(self) -> int:
         """Transitions held by all shards."""
@@ -68,10 +86,29 @@ class ShardedLearner:
             raise ValueError("cannot sample: every replay shard is empty")
         return self.rng.multinomial(self.batch_size, sizes / sizes.sum())
 
-    def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:
-        """One gradient step on a batch drawn across the shards."""
+    def request(self, step: int = 0) -> list[tuple[int, Callable[[], Batch]]]:
+        """Ask the shards for the rows of the next batch (split by ``split``): per shard, a
+        function that returns its rows."""
         counts = self.split()
-        drawn = [(i, self.shards[i].sample(int(c), step)) for i, c in enumerate(counts) if c]
+        return [(i, self.shards[i].request(int(c), step)) for i, c in enumerate(counts) if c]
+
+    def discard_prefetched(self) -> None:
+        """Forget the batch asked for ahead (a shard was lost, or learning stops)."""
+        self._next = None
+
+    def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:
+        """One gradient step on a batch drawn across the shards; with ``prefetch`` the next
+        batch is asked for before this one is learned from, so remote shards sample it while
+        the learner trains."""
+        pending = self._next if self._next is not None else self.request(step)
+        self._next = None
+        try:
+            drawn = [(i, fetch()) for i, fetch in pending]
+        except BaseException:
+            self.discard_prefetched()
+            raise
+        if self.prefetch:
+            self._next = self.request(step)
         batch = merge_batches([b for _, b in drawn])
         prioritized = any(self.shards[i].uses_priorities for i, _ in drawn)
         result = self.agent.learn(self.agent.tensors(batch, weighted=prioritized), with_stats)

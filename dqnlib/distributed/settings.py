@@ -25,8 +25,12 @@ class DistributedConfig:
     actors: int = 0
     """Actors, each stepping its own vector env; 0: a single-process run (no actors)."""
     backend: str = "sync"
-    """``sync``: actors, shards and learner in this process, stepped in turn (exact, for
-    tests and debugging; a Ray backend is to come)."""
+    """``ray``: actors and replay shards as Ray actors in their own processes, the learner
+    in this one, all running at once (``pip install dqnlib[distributed]``); ``sync``: all
+    of them in this process, stepped in turn (exact, for tests and debugging)."""
+    address: str | None = None
+    """Ray only: None starts a local Ray for the run (shut down after it); ``auto`` or a
+    ``ray://host:port`` URL joins a running cluster."""
     envs_per_actor: int = 1
     """Envs in each actor's vector env."""
     shards: int = 1
@@ -44,13 +48,34 @@ class DistributedConfig:
     """Actor i of N explores with ``epsilon_base ** (1 + epsilon_alpha * i / (N - 1))``."""
     epsilon_alpha: float = 7.0
     """See ``epsilon_base``."""
+    compress: str = "auto"
+    """How blocks travel to the shards: ``lz4`` compresses the observation arrays, ``none``
+    sends them as they are, ``auto`` compresses uint8 (pixel) observations when lz4 is
+    installed."""
+    max_restarts: int = 3
+    """Ray only: times a dead actor or shard process is restarted (an actor loses its
+    running episode, a shard its transitions, each reported as an event); -1: always."""
+    throughput_every_s: float = 10.0
+    """Seconds between two rows of throughput.csv (0: no throughput log)."""
 
     def validate(self, prefix: str = "distributed") -> None:
         """Check every field; ``ConfigError`` names the first bad one."""
         check(type(self.actors) is int and self.actors >= 0, f"{prefix}.actors",
               "an int >= 0 (0: a single-process run)", self.actors)  # fmt: skip
-        check(self.backend == "sync", f"{prefix}.backend", "'sync' (Ray is not built yet)",
+        check(self.backend in ("sync", "ray"), f"{prefix}.backend", "'sync' or 'ray'",
               self.backend)  # fmt: skip
+        check(self.address is None or (isinstance(self.address, str) and self.address != ""),
+              f"{prefix}.address", "null (a local Ray), 'auto' or a ray:// URL",
+              self.address)  # fmt: skip
+        check(self.address is None or self.backend == "ray", f"{prefix}.address",
+              "null unless distributed.backend is 'ray'", self.address)  # fmt: skip
+        check(self.compress in ("auto", "lz4", "none"), f"{prefix}.compress",
+              "'auto', 'lz4' or 'none'", self.compress)  # fmt: skip
+        check(type(self.max_restarts) is int and self.max_restarts >= -1,
+              f"{prefix}.max_restarts", "an int >= -1", self.max_restarts)  # fmt: skip
+        every = self.throughput_every_s
+        check(isinstance(every, int | float) and math.isfinite(every) and every >= 0,
+              f"{prefix}.throughput_every_s", "a finite number >= 0", every)  # fmt: skip
         for name in ("envs_per_actor", "shards", "send_block", "weight_sync_period"):
             value = getattr(self, name)
             check(type(value) is int and value >= 1, f"{prefix}.{name}", "an int >= 1", value)

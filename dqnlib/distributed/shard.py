@@ -3,11 +3,13 @@ memory) that takes blocks of transitions already routed and prioritized by an ac
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from dqnlib.distributed.blocks import Block
+from dqnlib.distributed.packing import unpack
 from dqnlib.replay.batch import Batch
 from dqnlib.replay.protocol import Replay
 
@@ -35,7 +37,7 @@ class ReplayShard:
         """Store ``block``; returns the rows it went to."""
         if not len(block):
             return np.empty(0, dtype=np.int64)
-        rows = self.replay.extend_indexed(block.transitions, block.parts)
+        rows = self.replay.extend_indexed(unpack(block.transitions), block.parts)
         if block.priorities is not None and self.uses_priorities:
             self.replay.update_priorities(rows, block.priorities)
         self.blocks += 1
@@ -45,6 +47,11 @@ class ReplayShard:
     def sample(self, batch_size: int, step: int = 0) -> Batch:
         """A batch from the replay (``indices`` are its rows)."""
         return self.replay.sample(batch_size, step)
+
+    def request(self, count: int, step: int = 0) -> Callable[[], Batch]:
+        """``sample`` now; the function returns its batch (the learner's shard protocol)."""
+        batch = self.sample(count, step)
+        return lambda: batch
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
         """New priorities |td_errors| for rows ``indices`` of this shard."""

@@ -4,21 +4,21 @@ process, stepped in a fixed order, so that their logic is tested fast and determ
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+import gymnasium as gym
+
 from dqnlib.agent import UpdateStats
-from dqnlib.build import apply_cpu_settings, build_agent, build_replay
 from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config
 from dqnlib.distributed.actor import ApeXActor
+from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.learner import ShardedLearner
 from dqnlib.distributed.rate import RateControl
 from dqnlib.distributed.settings import DistributedConfig
 from dqnlib.distributed.shard import ReplayShard
-from dqnlib.envs.make import make_env
 
 
 @dataclass
@@ -42,13 +42,6 @@ class Progress:
         return dataclasses.asdict(self)
 
 
-def replay_ratio(config: Config, settings: DistributedConfig) -> float:
-    """Updates per env step: the setting, else the single-process trainer's."""
-    if settings.replay_ratio is not None:
-        return settings.replay_ratio
-    return config.train.gradient_steps / config.train.train_every
-
-
 class SyncRun:
     """One process: each round, every actor that the rate control lets send collects a
     block, its shard stores it, and the learner then updates while it is behind the replay
@@ -70,6 +63,47 @@ class SyncRun:
         """The largest |reward| of the latest round."""
         self.progress = Progress(blocks=[0] * len(actors), actor_steps=[0] * len(actors))
         self.publish()
+
+    @property
+    def num_envs(self) -> int:
+        """Envs over all actors."""
+        return sum(actor.env.num_envs for actor in self.actors)
+
+    @property
+    def at_episode_boundary(self) -> bool:
+        """Every actor's envs just ended their episodes (where a resume is exact)."""
+        return all(actor.at_episode_boundary for actor in self.actors)
+
+    @property
+    def env(self) -> gym.vector.VectorEnv:
+        """The first actor's vector env (its spaces are every actor's)."""
+        return self.actors[0].env
+
+    def shard_sizes(self) -> list[int]:
+        """Transitions held by each shard."""
+        return [len(shard) for shard in self.shards]
+
+    def in_flight(self) -> list[int]:
+        """Blocks on their way from each actor (none here: a block is stored as it is made)."""
+        return [0] * len(self.actors)
+
+    def take_events(self) -> list[tuple[str, dict[str, Any]]]:
+        """Events since the last call (an actor or shard lost; none in one process)."""
+        return []
+
+    def parts_state(self) -> dict[str, Any]:
+        """Every shard's replay and every actor's collector and exploration."""
+        return {
+            "shards": [shard.state_dict() for shard in self.shards],
+            "actors": [actor.state_dict() for actor in self.actors],
+        }
+
+    def load_parts_state(self, state: dict[str, Any]) -> None:
+        """Restore ``parts_state()``."""
+        for shard, saved in zip(self.shards, state["shards"], strict=True):
+            shard.load_state_dict(saved)
+        for actor, saved in zip(self.actors, state["actors"], strict=True):
+            actor.load_state_dict(saved)
 
     def shard_of(self, actor: int) -> ReplayShard:
         """Actor i sends to shard ``i % shards``."""
@@ -135,42 +169,11 @@ class SyncRun:
 
 def build_sync_run(config: Config, settings: DistributedConfig | None = None) -> SyncRun:
     """Actors, shards and the learner of ``config`` as ``settings`` (default: the config's
-    ``distributed`` section) lays them out."""
-    settings = config.distributed if settings is None else settings
-    settings.validate()
-    if settings.actors < 1:
-        raise ValueError("a distributed run needs distributed.actors >= 1")
-    config = copy.deepcopy(config)
-    apply_cpu_settings(config)
-    probe = make_env(config.env_id, **config.env_kwargs)
-    space, actions = probe.observation_space, probe.action_space
-    probe.close()
-    streams = settings.actors * settings.envs_per_actor
-    shards = []
-    for i in range(settings.shards):
-        shard_config = copy.deepcopy(config)
-        shard_config.seed = config.seed + 1_000 * i
-        shards.append(
-            ReplayShard(
-                build_replay(shard_config, space, streams, action_shape=tuple(actions.shape))
-            )
-        )
-    agent = build_agent(config, space, actions, streams, needs_replay=False)
-    learner = ShardedLearner(agent, shards, config.replay.batch_size, seed=config.seed + 17)
-    prioritized = shards[0].uses_priorities
-    actors = [
-        ApeXActor(
-            config,
-            i,
-            epsilon,
-            num_envs=settings.envs_per_actor,
-            block_size=settings.send_block,
-            env_offset=i * settings.envs_per_actor,
-            prioritized=prioritized,
-        )
-        for i, epsilon in enumerate(settings.epsilons())
-    ]
-    rate = RateControl(
-        replay_ratio(config, settings), config.train.learning_starts, settings.lead()
-    )
-    return SyncRun(actors, shards, learner, rate, settings.weight_sync_period)
+    ``distributed`` section) lays them out, all in this process."""
+    layout = Layout.of(config, settings)
+    shards = [ReplayShard(layout.replay(i)) for i in range(layout.settings.shards)]
+    learner = layout.learner(shards)
+    codec = "lz4" if layout.settings.compress == "lz4" else "none"  # nothing travels here
+    actors = [ApeXActor(layout.config, **layout.actor_kwargs(i, codec))
+              for i in range(layout.settings.actors)]  # fmt: skip
+    return SyncRun(actors, shards, learner, layout.rate(), layout.settings.weight_sync_period)

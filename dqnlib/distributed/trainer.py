@@ -8,7 +8,8 @@ import copy
 import dataclasses
 import time
 from collections.abc import Sequence
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
@@ -16,30 +17,12 @@ from dqnlib import registry
 from dqnlib.callbacks import Callback, TrainerCallback
 from dqnlib.config import Config, ConfigError
 from dqnlib.distributed.sync import SyncRun, build_sync_run
+from dqnlib.distributed.throughput import ThroughputLog
 from dqnlib.loop import STATE_VERSION, TrainConfig, TrainerRecords, TrainState
 from dqnlib.run_log import RunLogger
 
-
-class ActorsView:
-    """What callbacks read of a trainer's collector, over every actor."""
-
-    def __init__(self, run: SyncRun) -> None:
-        self.run = run
-
-    @property
-    def num_envs(self) -> int:
-        """Envs over all actors."""
-        return sum(actor.env.num_envs for actor in self.run.actors)
-
-    @property
-    def at_episode_boundary(self) -> bool:
-        """Every actor's envs just ended their episodes (where a resume is exact)."""
-        return all(actor.at_episode_boundary for actor in self.run.actors)
-
-    @property
-    def env(self) -> gym.vector.VectorEnv:
-        """The first actor's vector env."""
-        return self.run.actors[0].env
+if TYPE_CHECKING:
+    from dqnlib.distributed.ray_run import RayRun
 
 
 class DistributedTrainer(TrainerRecords):
@@ -53,15 +36,17 @@ class DistributedTrainer(TrainerRecords):
 
     def __init__(
         self,
-        run: SyncRun,
+        run: SyncRun | RayRun,
         settings: TrainConfig,
         *,
         callbacks: Sequence[TrainerCallback] = (),
         logger: RunLogger | None = None,
+        throughput_every_s: float = 0.0,
     ) -> None:
         self.run_parts = run
         self.agent = run.learner.agent
-        self.collector = ActorsView(run)
+        self.collector = run  # what callbacks read: num_envs, at_episode_boundary, env
+        self.throughput = ThroughputLog(throughput_every_s)
         self.settings = settings
         self.callbacks = list(callbacks)
         self.logger = logger
@@ -81,9 +66,14 @@ class DistributedTrainer(TrainerRecords):
         for callback in self.callbacks:
             callback.on_training_start(self)
         clock = time.perf_counter()
+        self.throughput.start(run)
         while state.step < self.settings.total_steps and not state.stop:
             run.learning = state.learning
             episodes, stats = run.step(self.settings.log_every_updates)
+            for kind, fields in run.take_events():
+                self.record_event(kind, **fields)
+            for row in self.throughput.rows(run):
+                self._log("throughput", row)
             state.step = run.progress.env_steps
             self.last_max_abs_reward = run.max_abs_reward
             state.max_abs_reward = max(state.max_abs_reward, run.max_abs_reward)
@@ -97,11 +87,21 @@ class DistributedTrainer(TrainerRecords):
                 callback.on_step(self)
             clock = time.perf_counter()
         state.train_seconds += time.perf_counter() - clock
+        for row in self.throughput.rows(run, final=True):
+            self._log("throughput", row)
         for callback in self.callbacks:
             callback.on_training_end(self)
         if self.logger is not None:
             self.logger.flush()
         return state
+
+    def _log(self, table: str, row: dict[str, Any]) -> None:
+        if self.logger is not None:
+            self.logger.log(table, {"step": self.state.step, **row})
+
+    def close(self) -> None:
+        """Stop the run's actors and shards (on Ray: their processes, and a local Ray)."""
+        self.run_parts.close()
 
     def state_dict(self) -> dict[str, Any]:
         """The learner (networks, optimizer, its sampling generator), every shard's replay,
@@ -113,8 +113,7 @@ class DistributedTrainer(TrainerRecords):
             "version": STATE_VERSION,
             "distributed": True,
             "learner": run.learner.state_dict(),
-            "shards": [shard.state_dict() for shard in run.shards],
-            "actors": [actor.state_dict() for actor in run.actors],
+            **run.parts_state(),
             "progress": run.progress.state_dict(),
             "state": dataclasses.asdict(self.state),
             "callbacks": [callback.state_dict() for callback in self.callbacks],
@@ -127,18 +126,18 @@ class DistributedTrainer(TrainerRecords):
         run = self.run_parts
         if not saved.get("distributed"):
             raise ValueError("the checkpoint is of a single-process run, not a distributed one")
-        if len(saved["actors"]) != len(run.actors) or len(saved["shards"]) != len(run.shards):
+        actors, shards = len(saved["progress"]["blocks"]), len(saved["shards"])
+        if actors != len(run.progress.blocks) or shards != len(run.shards):
             raise ValueError(
-                f"the checkpoint has {len(saved['actors'])} actors and {len(saved['shards'])} "
-                f"shards, this run {len(run.actors)} and {len(run.shards)}"
+                f"the checkpoint has {actors} actors and {shards} shards, this run "
+                f"{len(run.progress.blocks)} and {len(run.shards)}"
             )
+        if (saved["actors"] is None) != (not isinstance(run, SyncRun)):
+            raise ValueError("the checkpoint is of another distributed backend than this run")
         if len(saved["callbacks"]) != len(self.callbacks):
             raise ValueError("the checkpoint holds the state of other callbacks than this run's")
         run.learner.load_state_dict(saved["learner"])
-        for shard, state in zip(run.shards, saved["shards"], strict=True):
-            shard.load_state_dict(state)
-        for actor, state in zip(run.actors, saved["actors"], strict=True):
-            actor.load_state_dict(state)
+        run.load_parts_state(saved)
         run.progress = type(run.progress)(**saved["progress"])
         run.publish()
         self.state = TrainState(**saved["state"])
@@ -151,7 +150,10 @@ class DistributedTrainer(TrainerRecords):
 
 
 def build_distributed_trainer(
-    config: Config, callbacks: Sequence[Callback] = (), given: dict[str, Any] | None = None
+    config: Config,
+    callbacks: Sequence[Callback] = (),
+    given: dict[str, Any] | None = None,
+    run_dir: Path | None = None,
 ) -> DistributedTrainer:
     """The trainer of ``config.distributed`` (``config`` is copied and records what ran),
     with the config's callbacks and ``callbacks``. Parts come by name only (each actor and
@@ -175,8 +177,13 @@ def build_distributed_trainer(
     extra = list(callbacks)
     if extra:
         config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
-    trainer = DistributedTrainer(
-        build_sync_run(config), config.train, callbacks=[*default_callbacks(config), *extra]
-    )
+    if config.distributed.backend == "ray":
+        from dqnlib.distributed.ray_run import build_ray_run
+
+        run: SyncRun | RayRun = build_ray_run(config, run_dir)
+    else:
+        run = build_sync_run(config)
+    trainer = DistributedTrainer(run, config.train, callbacks=[*default_callbacks(config), *extra],
+                                 throughput_every_s=config.distributed.throughput_every_s)  # fmt: skip
     trainer.config = config
     return trainer

@@ -1,0 +1,322 @@
+"""The Ray backend: actors and replay shards in processes of their own, all running at once,
+and the learner in this process, under the same rate control as the synchronous backend.
+
+Each round this process stores the blocks that arrived (the transitions go from the actor's
+process to the shard's through Ray's object store, not through here), starts the next
+block of every actor the rate control lets run, and updates while the learner is behind the
+replay ratio, asking the shards for the next batch before learning from the current one.
+An actor that dies is restarted (its running episode is lost); a shard that dies restarts
+empty; each is an event in events.csv."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from dqnlib.agent import UpdateStats
+from dqnlib.collector import EpisodeRecord
+from dqnlib.config import Config
+from dqnlib.distributed.layout import Layout
+from dqnlib.distributed.learner import ShardedLearner
+from dqnlib.distributed.packing import choose_codec
+from dqnlib.distributed.rate import RateControl
+from dqnlib.distributed.ray_parts import ActorProcess, RemoteShard, ShardLost, ShardProcess
+from dqnlib.distributed.ray_session import RaySession
+from dqnlib.distributed.sync import Progress
+from dqnlib.envs.make import make_vec_env
+
+#: Seconds to wait for the actors and shards to start before giving up.
+START_TIMEOUT_S = 120.0
+#: Updates between two looks at the actors' blocks while the learner is behind.
+UPDATES_PER_LOOK = 8
+
+
+class RayRun:
+    """A distributed run on Ray (see the module's docstring); ``close`` stops every process
+    it started."""
+
+    def __init__(self, layout: Layout, session: RaySession, prefetch: bool = True) -> None:
+        import ray
+
+        self.layout, self.session = layout, session
+        settings = layout.settings
+        self.weight_sync_period = settings.weight_sync_period
+        self.max_restarts = settings.max_restarts
+        self.rate: RateControl = layout.rate()
+        codec = choose_codec(settings.compress)
+        restarts = {"max_restarts": settings.max_restarts, "max_task_retries": 0}
+        actor_class = ray.remote(ActorProcess).options(num_cpus=1, **restarts)
+        shard_class = ray.remote(ShardProcess).options(num_cpus=0, **restarts)
+        self.shard_handles = [shard_class.remote(_ShardBuild(layout, i))
+                              for i in range(settings.shards)]  # fmt: skip
+        self.actor_handles = [actor_class.remote(layout.config, layout.actor_kwargs(i, codec))
+                              for i in range(settings.actors)]  # fmt: skip
+        self.incarnations = [0] * settings.actors
+        self.restarts = [0] * settings.actors
+        self.alive = [True] * settings.actors
+        self.events: list[tuple[str, dict[str, Any]]] = []
+        try:
+            uses = ray.get([h.uses_priorities.remote() for h in self.shard_handles],
+                           timeout=START_TIMEOUT_S)  # fmt: skip
+            pids = ray.get([h.pid.remote() for h in self.actor_handles], timeout=START_TIMEOUT_S)
+        except ray.exceptions.GetTimeoutError:
+            self.close()
+            raise RuntimeError(
+                f"Ray could not start {settings.actors} actors (1 CPU each) and "
+                f"{settings.shards} shards within {START_TIMEOUT_S:.0f} s: "
+                f"the cluster has {ray.cluster_resources().get('CPU', 0):.0f} CPUs"
+            ) from None
+        for i, pid in enumerate(pids):
+            self.events.append(("actor_started", {"actor": i, "pid": pid}))
+        self.shards = [RemoteShard(h, i, bool(u))
+                       for i, (h, u) in enumerate(zip(self.shard_handles, uses, strict=True))]  # fmt: skip
+        self.learner: ShardedLearner = layout.learner(self.shards, prefetch=prefetch)
+        self.learning = True
+        self.max_abs_reward = 0.0
+        self.progress = Progress(blocks=[0] * settings.actors, actor_steps=[0] * settings.actors)
+        self.wire_bytes = 0
+        """Bytes of transitions sent by the actors (compressed where they were)."""
+        self._collecting: dict[Any, tuple[int, Any]] = {}  # header ref -> (actor, block ref)
+        self._adding: dict[Any, int] = {}  # shard add ref -> shard
+        self._weights_ref: Any = None
+        self._probe = make_vec_env(layout.config.env_id, 1, vector="sync",
+                                   imports=layout.config.imports, **layout.config.env_kwargs)  # fmt: skip
+        self.publish()
+
+    # What the trainer reads -------------------------------------------------------------
+    @property
+    def num_envs(self) -> int:
+        """Envs over all actors."""
+        return self.layout.streams
+
+    @property
+    def at_episode_boundary(self) -> bool:
+        """Always True: the actors run on while a checkpoint is taken, so no moment is more
+        exact than another (a resume starts every actor's envs anew)."""
+        return True
+
+    @property
+    def env(self) -> gym.vector.VectorEnv:
+        """A vector env of one env in this process, for its spaces."""
+        return self._probe
+
+    def shard_sizes(self) -> list[int]:
+        """Transitions held by each shard, as last reported."""
+        return [len(shard) for shard in self.shards]
+
+    def in_flight(self) -> list[int]:
+        """Blocks being collected per actor (0 or 1)."""
+        counts = [0] * len(self.actor_handles)
+        for actor, _ in self._collecting.values():
+            counts[actor] += 1
+        return counts
+
+    def take_events(self) -> list[tuple[str, dict[str, Any]]]:
+        """Events since the last call (actors started, lost, restarted; shards lost)."""
+        events, self.events = self.events, []
+        return events
+
+    # Weights ----------------------------------------------------------------------------
+    def publish(self) -> None:
+        """Put the learner's weights in the object store once and send every live actor a
+        reference (applied after the block it is collecting)."""
+        import ray
+
+        self._weights_ref = ray.put(self.learner.weights())
+        version = self.learner.agent.num_updates
+        for i, handle in enumerate(self.actor_handles):
+            if self.alive[i]:
+                handle.set_weights.remote(self._weights_ref, version)
+
+    # One round ----------------------------------------------------------------------------
+    def _start_blocks(self) -> None:
+        p = self.progress
+        busy = {actor for actor, _ in self._collecting.values()}
+        for i, handle in enumerate(self.actor_handles):
+            if not self.alive[i] or i in busy:
+                continue
+            if self.learning and not self.rate.actors_may_send(p.env_steps, p.updates):
+                return
+            header, block = handle.collect.options(num_returns=2).remote()
+            self._collecting[header] = (i, block)
+
+    def _learner_may_update(self) -> bool:
+        p = self.progress
+        return (self.learning and len(self.learner) > 0
+                and self.rate.learner_may_update(p.env_steps, p.updates))  # fmt: skip
+
+    def _actor_lost(self, actor: int) -> None:
+        import ray
+
+        self.restarts[actor] += 1
+        if self.max_restarts != -1 and self.restarts[actor] > self.max_restarts:
+            self.alive[actor] = False
+            self.events.append(("actor_dead", {"actor": actor, "restarts": self.max_restarts}))
+            if not any(self.alive):
+                raise RuntimeError("every actor of the distributed run died")
+            return
+        self.incarnations[actor] += 1
+        handle = self.actor_handles[actor]
+        try:
+            pid = ray.get(handle.restart.remote(self.incarnations[actor]), timeout=START_TIMEOUT_S)
+        except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError):
+            self._actor_lost(actor)
+            return
+        handle.set_weights.remote(self._weights_ref, self.learner.agent.num_updates)
+        self.events.append(("actor_lost", {
+            "actor": actor, "pid": pid, "restarts": self.restarts[actor],
+            "note": "its running episode is lost; restarted with new env seeds",
+        }))  # fmt: skip
+
+    def _receive(self, ready: list[Any]) -> list[EpisodeRecord]:
+        import ray
+
+        p, episodes = self.progress, []
+        for ref in ready:
+            if ref in self._adding:
+                shard = self._adding.pop(ref)
+                try:
+                    size, generation = ray.get(ref)
+                except ray.exceptions.RayActorError:
+                    self._shard_lost(shard)
+                    continue
+                self.shards[shard].size = size
+                continue
+            actor, block = self._collecting.pop(ref)
+            try:
+                header = ray.get(ref)
+            except ray.exceptions.RayActorError:
+                self._actor_lost(actor)
+                continue
+            shard = actor % len(self.shards)
+            self._adding[self.shard_handles[shard].add.remote(block)] = shard
+            p.env_steps += header.env_steps
+            p.actor_steps[actor] += header.env_steps
+            p.blocks[actor] += 1
+            lag = p.updates - header.weights_version
+            p.weight_lag_max, p.weight_lag_sum = max(p.weight_lag_max, lag), p.weight_lag_sum + lag
+            p.episodes += len(header.episodes)
+            episodes += header.episodes
+            self.wire_bytes += header.wire_bytes
+            self.max_abs_reward = max(self.max_abs_reward, header.max_abs_reward)
+        return episodes
+
+    def _shard_lost(self, shard: int) -> None:
+        lost = self.shards[shard].size
+        self.shards[shard].lost()
+        self.learner.discard_prefetched()
+        self.events.append(("shard_lost", {"shard": shard, "transitions_lost": lost,
+                                           "note": "restarted empty"}))  # fmt: skip
+
+    def step(self, log_every: int = 0) -> tuple[list[EpisodeRecord], list[UpdateStats]]:
+        """One round: blocks received and stored, blocks started, updates while behind."""
+        import ray
+
+        p = self.progress
+        before = (p.env_steps, p.updates)
+        stats: list[UpdateStats] = []
+        self.max_abs_reward = 0.0
+        self._start_blocks()
+        waiting = [*self._collecting, *self._adding]
+        timeout = 0.0 if self._learner_may_update() else 1.0
+        ready = []
+        if waiting:
+            ready, _ = ray.wait(waiting, num_returns=1, timeout=timeout)
+            if ready:
+                ready, _ = ray.wait(waiting, num_returns=len(waiting), timeout=0)
+        episodes = self._receive(ready)
+        done = 0
+        while done < UPDATES_PER_LOOK and self._learner_may_update():
+            logged = log_every > 0 and (p.updates + 1) % log_every == 0
+            try:
+                result = self.learner.update(p.env_steps, with_stats=logged)
+            except ShardLost as lost:
+                self._shard_lost(lost.shard)
+                break
+            if result is not None:
+                stats.append(result)
+            p.updates += 1
+            done += 1
+            if p.updates % self.weight_sync_period == 0:
+                self.publish()
+        if not self.learning:
+            self.learner.discard_prefetched()
+        idle = not self._collecting and not self._adding
+        if (p.env_steps, p.updates) == before and idle and not self._learner_may_update():
+            raise RuntimeError(
+                f"the distributed run is stalled at {p.env_steps} env steps and {p.updates} "
+                f"updates: no block is on its way and the learner may not update"
+            )
+        return episodes, stats
+
+    # State --------------------------------------------------------------------------------
+    def parts_state(self) -> dict[str, Any]:
+        """Every shard's replay (fetched from its process) and the actors' incarnations (the
+        actors' envs are not saved: they run on while the checkpoint is taken)."""
+        import ray
+
+        states = ray.get([h.state_dict.remote() for h in self.shard_handles])
+        return {"shards": states, "actors": None, "incarnations": list(self.incarnations)}
+
+    def load_parts_state(self, state: dict[str, Any]) -> None:
+        """Fill the shards from ``parts_state()`` and start every actor anew, on env seeds
+        past those of its earlier lives."""
+        import ray
+
+        for shard, (size, generation) in zip(
+            self.shards,
+            ray.get([h.load_state_dict.remote(s)
+                     for h, s in zip(self.shard_handles, state["shards"], strict=True)]),  # fmt: skip
+            strict=True,
+        ):
+            shard.size, shard.generation = size, generation
+        saved = state.get("incarnations") or [0] * len(self.actor_handles)
+        self.incarnations = [n + 1 for n in saved]
+        ray.get([h.restart.remote(n) for h, n in zip(self.actor_handles, self.incarnations,
+                                                     strict=True)])  # fmt: skip
+
+    def close(self) -> None:
+        """Stop the actors and shards, and the local Ray if the run started it."""
+        import ray
+
+        if ray.is_initialized():
+            for handle in [*self.actor_handles, *self.shard_handles]:
+                ray.kill(handle, no_restart=True)
+        if getattr(self, "_probe", None) is not None:
+            self._probe.close()
+        self.session.close()
+
+
+class _ShardBuild:
+    """Builds shard ``index``'s replay in the shard's process (picklable)."""
+
+    def __init__(self, layout: Layout, index: int) -> None:
+        self.layout, self.index = layout, index
+
+    def __call__(self) -> Any:
+        return self.layout.replay(self.index)
+
+
+def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
+    """A Ray run of ``config`` (its ``distributed`` section): a local Ray with temporary
+    files under ``run_dir/ray`` (or a short temp path), or the cluster at its ``address``."""
+    from dqnlib.distributed.ray_session import ray_available
+
+    if not ray_available():
+        raise RuntimeError("distributed.backend 'ray' needs Ray: pip install 'dqnlib[distributed]'")
+    layout = Layout.of(config)
+    cpus = max(os.cpu_count() or 1, layout.settings.actors)
+    session = RaySession(layout.settings.address, run_dir, cpus)
+    started = time.perf_counter()
+    try:
+        run = RayRun(layout, session)
+    except BaseException:
+        session.close()
+        raise
+    run.events.append(("ray_started", {"seconds": round(time.perf_counter() - started, 2),
+                                       "temp_dir": str(session.temp_dir or "")}))  # fmt: skip
+    return run

@@ -1,0 +1,94 @@
+"""Starting and stopping the Ray a distributed run uses: a local Ray whose temporary files go
+to a directory the run controls (its socket paths short enough for Unix), or a running
+cluster joined by address."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import secrets
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+#: Unix socket paths hold at most 107 bytes (``sun_path``); Ray puts its sockets at
+#: ``TEMP/session_YYYY-MM-DD_HH-MM-SS_ffffff_PID/sockets/plasma_store`` and similar.
+SOCKET_PATH_LIMIT = 107
+SOCKET_TAIL = len("/session_2026-01-01_00-00-00_000000_4194304/sockets/plasma_store") + 8
+
+
+def ray_available() -> bool:
+    """Whether Ray can be imported here (``pip install dqnlib[distributed]``)."""
+    return importlib.util.find_spec("ray") is not None
+
+
+def fits_socket_limit(directory: Path) -> bool:
+    """Whether Ray's socket paths under ``directory`` stay within the Unix limit."""
+    return len(str(directory.resolve()).encode()) + SOCKET_TAIL <= SOCKET_PATH_LIMIT
+
+
+def choose_temp_dir(run_dir: Path | None) -> tuple[Path, bool]:
+    """Where a local Ray keeps its temporary files: ``run_dir/ray`` when its socket paths fit
+    the limit, else a new short directory under the system temp directory. Returns the
+    directory and whether it is a fallback of ours (removed when Ray stops)."""
+    if run_dir is not None:
+        inside = Path(run_dir).resolve() / "ray"
+        if fits_socket_limit(inside):
+            return inside, False
+    short = Path(tempfile.mkdtemp(prefix="dqnray-"))
+    if not fits_socket_limit(short):
+        shutil.rmtree(short, ignore_errors=True)
+        raise RuntimeError(
+            f"the system temp directory {tempfile.gettempdir()} is too long a path for Ray's "
+            f"sockets ({SOCKET_PATH_LIMIT} bytes at most): set TMPDIR to a shorter one"
+        )
+    return short, True
+
+
+class RaySession:
+    """The Ray of one run. ``address`` None starts a local Ray (``num_cpus`` logical CPUs,
+    no dashboard, no usage report), shut down by ``close``; an address joins that cluster,
+    and ``close`` only disconnects. A Ray this process had already started is used as it is
+    and left running."""
+
+    def __init__(self, address: str | None, run_dir: Path | None, num_cpus: int) -> None:
+        import ray
+
+        self.temp_dir: Path | None = None
+        self._remove_temp = False
+        self._owned = False
+        if ray.is_initialized():
+            return
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # nothing leaves the machine
+        env_vars = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                    "PYTHONPATH": os.pathsep.join(filter(None, [os.getcwd(),
+                                                                os.environ.get("PYTHONPATH")]))}  # fmt: skip
+        kwargs: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "configure_logging": False,
+            "runtime_env": {"env_vars": env_vars},
+        }
+        if address is None:
+            # Token auth with a token of this run, so Ray writes none to ~/.ray.
+            os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
+            self.temp_dir, self._remove_temp = choose_temp_dir(run_dir)
+            self.temp_dir.mkdir(parents=True, exist_ok=True)
+            kwargs.update(num_cpus=num_cpus, _temp_dir=str(self.temp_dir))
+        else:
+            kwargs["address"] = address
+            del kwargs["include_dashboard"]
+        ray.init(**kwargs)
+        self._owned = True
+
+    def close(self) -> None:
+        """Shut down (a local Ray) or disconnect (a cluster); remove a fallback temp dir."""
+        if not self._owned:
+            return
+        import ray
+
+        self._owned = False
+        ray.shutdown()
+        if self._remove_temp and self.temp_dir is not None:
+            shutil.rmtree(self.temp_dir, ignore_errors=True)
