@@ -48,7 +48,20 @@ __all__ = [
 
 @dataclass
 class NetworkConfig:
-    """The Q-network: torso + head."""
+    """The Q-network: torso + head.
+
+    Args:
+        hidden_sizes: The MLP torso's hidden layer widths.
+        dueling: Whether the head is dueling.
+        dueling_aggregator: "mean" or "max".
+        torso: "auto", "mlp", "nature" or "small".
+        input_scale: Fixed feature factors, "bounds", or None (unscaled).
+        head: "q", "categorical", "quantile" or "implicit_quantile".
+        head_args: The distributional head's arguments; empty for "q".
+        noisy: Whether the head's layers are noisy.
+        noisy_sigma0: The noisy layers' initial noise scale.
+        layer_norm: Whether the torso normalises before each activation.
+    """
 
     hidden_sizes: tuple[int, ...] = (256, 256)
     """Hidden layer sizes of the MLP torso (ignored for CNN torsos)."""
@@ -78,6 +91,14 @@ class NetworkConfig:
     """LayerNorm before each activation of the torso (PQN's networks)."""
 
     def validate(self, prefix: str = "network") -> None:
+        """Check every field (a distributional head checks its own arguments).
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a value is invalid.
+        """
         from dqnlib.networks import DISTRIBUTIONAL_HEADS
 
         heads = ("q", *DISTRIBUTIONAL_HEADS)
@@ -111,7 +132,15 @@ class NetworkConfig:
 
 @dataclass
 class PartitionConfig:
-    """One small partition of the thesis' partitioned memory."""
+    """One small partition of the thesis' partitioned memory.
+
+    Args:
+        name: The partition's name.
+        capacity: Transitions held.
+        share: Items per batch: an int count or a fraction.
+        route: A registered route, or "key".
+        key: With route "key": the partition key routed here.
+    """
 
     name: str = "failure"
     """Partition name (used in logs: fill levels)."""
@@ -127,6 +156,15 @@ class PartitionConfig:
     """With ``route=key``: the partition key (e.g. a start mode) routed here."""
 
     def validate(self, prefix: str) -> None:
+        """Check every field.
+
+        Args:
+            prefix: The key the error messages put before each field (e.g.
+                ``replay.partitions[0]``).
+
+        Raises:
+            ConfigError: If a value is invalid.
+        """
         check(self.capacity > 0, f"{prefix}.capacity", "> 0", self.capacity)
         check(self.share > 0, f"{prefix}.share", "> 0 (a count or a fraction)", self.share)
         self.route.validate(f"{prefix}.route")
@@ -140,7 +178,19 @@ class PartitionConfig:
 
 @dataclass
 class ReplayConfig:
-    """Experience replay: storage size, batch, n-step, sampler and partitions."""
+    """Experience replay: storage size, batch, n-step, sampler and partitions.
+
+    Args:
+        capacity: Transitions held by the main memory.
+        batch_size: Transitions per gradient step.
+        n_step: n of the n-step return.
+        sampler: A registered sampler ("uniform", "prioritized") with its args.
+        flag_infos: Extra info fields passed to the routes as per-step flags.
+        partitions: The small partitions.
+        key_info: The reset info field read as each episode's partition key.
+        main_key: The key whose transitions go to main.
+        frame_storage: Whether to keep each stacked frame once; None: on for uint8 frame stacks.
+    """
 
     capacity: int = 100_000
     """Transitions held by the main partition."""
@@ -167,6 +217,14 @@ class ReplayConfig:
     frame stack (strictly the smallest, e.g. (4, 84, 84)), off otherwise."""
 
     def validate(self, prefix: str = "replay") -> None:
+        """Check every field and each partition.
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a value is invalid.
+        """
         check(self.capacity > 0, f"{prefix}.capacity", "> 0", self.capacity)
         check(self.batch_size > 0, f"{prefix}.batch_size", "> 0", self.batch_size)
         check(self.n_step >= 1, f"{prefix}.n_step", ">= 1", self.n_step)
@@ -181,7 +239,14 @@ class ReplayConfig:
 
 @dataclass
 class ExplorationConfig:
-    """epsilon-greedy with a linear decay to a floor, and optional fully random episodes."""
+    """epsilon-greedy with a linear decay to a floor, and optional fully random episodes.
+
+    Args:
+        eps_start: epsilon at step 0, in [0, 1].
+        eps_end: The floor, in [0, 1].
+        eps_steps: Env steps of the linear decay.
+        random_episode_every: Every k-th episode fully random; None: never.
+    """
 
     eps_start: float = 1.0
     """epsilon at step 0."""
@@ -193,6 +258,14 @@ class ExplorationConfig:
     """Every k-th episode is played fully at random (the thesis uses k = 25); None: never."""
 
     def validate(self, prefix: str = "exploration") -> None:
+        """Check every field.
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a value is invalid.
+        """
         check(0 <= self.eps_start <= 1, f"{prefix}.eps_start", "in [0, 1]", self.eps_start)
         check(0 <= self.eps_end <= 1, f"{prefix}.eps_end", "in [0, 1]", self.eps_end)
         check(self.eps_steps > 0, f"{prefix}.eps_steps", "> 0", self.eps_steps)
@@ -202,7 +275,19 @@ class ExplorationConfig:
 
 @dataclass
 class AgentConfig:
-    """The update rule: target, loss, optimizer and target-network schedule."""
+    """The update rule: target, loss, optimizer and target-network schedule.
+
+    Args:
+        rule: The update rule, a registered name with args.
+        gamma: The discount factor, in [0, 1].
+        lr: Adam's learning rate.
+        adam_eps: Adam's epsilon.
+        fused_adam: Whether to use torch's fused Adam.
+        grad_clip_norm: The gradient norm clip; None: none.
+        target_update: "hard" or "polyak".
+        target_update_period: Gradient updates between target updates.
+        tau: The Polyak coefficient, in (0, 1].
+    """
 
     rule: PartSpec = field(
         default_factory=lambda: PartSpec("td", {"target": "double", "loss": "huber"})
@@ -228,6 +313,14 @@ class AgentConfig:
     """Polyak coefficient (1.0 is a hard copy)."""
 
     def validate(self, prefix: str = "agent") -> None:
+        """Check every field.
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a value is invalid.
+        """
         self.rule.validate(f"{prefix}.rule")
         check(0 <= self.gamma <= 1, f"{prefix}.gamma", "in [0, 1]", self.gamma)
         check(self.lr > 0, f"{prefix}.lr", "> 0", self.lr)
@@ -245,7 +338,13 @@ class AgentConfig:
 
 @dataclass
 class EvalConfig:
-    """Periodic greedy evaluation on a separate environment."""
+    """Periodic greedy evaluation on a separate environment.
+
+    Args:
+        every_steps: Env steps between evaluations; 0 disables them.
+        episodes: Episodes per evaluation.
+        frozen_backoff: The interval's growth factor while learning is frozen (>= 1).
+    """
 
     every_steps: int = 1_000
     """Env steps between evaluations; 0 disables evaluation."""
@@ -257,6 +356,14 @@ class EvalConfig:
     checked on new episodes less and less often (1.0: every ``every_steps`` all along)."""
 
     def validate(self, prefix: str = "eval") -> None:
+        """Check every field.
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a value is invalid.
+        """
         check(self.every_steps >= 0, f"{prefix}.every_steps", ">= 0", self.every_steps)
         check(self.episodes >= 1, f"{prefix}.episodes", ">= 1", self.episodes)
         check(self.frozen_backoff >= 1, f"{prefix}.frozen_backoff", ">= 1",
@@ -265,7 +372,12 @@ class EvalConfig:
 
 @dataclass
 class CheckpointConfig:
-    """Periodic checkpoints in ``<run_dir>/checkpoints`` (see ``dqnlib train --resume``)."""
+    """Periodic checkpoints in ``<run_dir>/checkpoints`` (see ``dqnlib train --resume``).
+
+    Args:
+        every_steps: Env steps between checkpoints; 0 disables them.
+        keep: The newest checkpoints kept (>= 1).
+    """
 
     every_steps: int = 10_000
     """Env steps between checkpoints; 0 disables them."""
@@ -273,13 +385,44 @@ class CheckpointConfig:
     """How many of the newest checkpoints are kept."""
 
     def validate(self, prefix: str = "checkpoint") -> None:
+        """Check every field.
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a value is invalid.
+        """
         check(self.every_steps >= 0, f"{prefix}.every_steps", ">= 0", self.every_steps)
         check(self.keep >= 1, f"{prefix}.keep", ">= 1", self.keep)
 
 
 @dataclass
 class Config:
-    """Everything a training run needs; saved as ``config.json`` in the run directory."""
+    """Everything a training run needs; saved as ``config.json`` in the run directory.
+
+    Args:
+        env_id: A registered gymnasium environment id.
+        env_kwargs: Keyword arguments of every env made.
+        seed: The seed of every random part, in [0, ``MAX_SEED``].
+        device: The torch device.
+        torch_threads: Torch (and BLAS) threads; None: the libraries' defaults.
+        flush_denormal: Whether to flush denormal floats to zero on the CPU.
+        network: The built-in network's settings, or a registered network.
+        agent: The update rule, optimizer and target network.
+        replay: The replay memory.
+        exploration: The epsilon-greedy settings, or a registered exploration.
+        train: The loop's schedule.
+        eval: Periodic evaluation.
+        early_stop: Early stopping.
+        checkpoint: Periodic checkpoints.
+        divergence: The divergence guard.
+        distributed: Ape-X actors, shards and learner.
+        learner: "replay" or "rollout", with args.
+        callbacks: Extra registered callbacks.
+        imports: Modules the run imported (recorded only).
+        objects: Parts given as objects, by import path (recorded only).
+    """
 
     env_id: str = "CartPole-v1"
     """A registered gymnasium environment id."""
@@ -383,6 +526,15 @@ def config_from_dict(data: dict[str, Any]) -> Config:
 
     Keys of dqnlib 0.1.0 (``agent.target``, ``agent.loss``, ``replay.alpha`` ...) are read and
     rewritten to their place in 0.2 (``agent.rule.args.target`` ...).
+
+    Args:
+        data: A partial config as nested dicts (missing keys take the defaults).
+
+    Returns:
+        The validated config.
+
+    Raises:
+        ConfigError: If ``data`` is not a mapping, a key is unknown, or a value is invalid.
     """
     if not isinstance(data, dict):
         raise ConfigError(f"a config must be a mapping (a JSON object), got {type(data).__name__}")

@@ -32,7 +32,20 @@ def _part_spec(value: Any, key: str) -> PartSpec:
 
 
 def coerce(value: Any, hint: Any, key: str) -> Any:
-    """Convert ``value`` to the type ``hint``, raising ``ConfigError`` naming ``key``."""
+    """Convert ``value`` to the type ``hint``, raising ``ConfigError`` naming ``key``.
+
+    Args:
+        value: The value read (from JSON or an override).
+        hint: The field's type hint (unions, Literals, lists, tuples, dicts, dataclasses,
+            ``PartSpec`` and scalars).
+        key: The config key, for error messages.
+
+    Returns:
+        The converted value.
+
+    Raises:
+        ConfigError: If the value does not fit the hint.
+    """
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
     if origin in (typing.Union, types.UnionType):
@@ -96,7 +109,19 @@ def _scalar(value: Any, hint: Any, key: str) -> Any:
 
 
 def from_dict(cls: type, data: Any, prefix: str) -> Any:
-    """Build dataclass ``cls`` from a mapping, every field coerced; unknown keys refused."""
+    """Build dataclass ``cls`` from a mapping, every field coerced; unknown keys refused.
+
+    Args:
+        cls: The dataclass.
+        data: A mapping of its fields (missing ones take their defaults).
+        prefix: The section's key, for error messages ("" at the top).
+
+    Returns:
+        The instance.
+
+    Raises:
+        ConfigError: If ``data`` is not a mapping, a key is unknown, or a value is invalid.
+    """
     if not isinstance(data, dict):
         raise ConfigError(f"{prefix or 'config'} must be a mapping, got {data!r}")
     hints = typing.get_type_hints(cls)
@@ -126,6 +151,13 @@ def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
 
     A named part is replaced whole when the override names another part (its arguments do
     not carry over); a bare name in ``base`` takes an override of its ``args``.
+
+    Args:
+        base: The nested dict merged into (not changed).
+        override: The nested dict whose values win.
+
+    Returns:
+        The merged dict.
     """
     out = dict(base)
     for key, value in override.items():
@@ -145,7 +177,17 @@ def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
 
 
 def parse_override(text: str) -> dict[str, Any]:
-    """Turn ``a.b=value`` into ``{"a": {"b": value}}``; the value is read as JSON, else a string."""
+    """Turn ``a.b=value`` into ``{"a": {"b": value}}``; the value is read as JSON, else a string.
+
+    Args:
+        text: ``dotted.key=value``.
+
+    Returns:
+        The nested dict.
+
+    Raises:
+        ConfigError: If ``text`` has no ``=`` or no key.
+    """
     key, sep, raw = text.partition("=")
     if not sep or not key:
         raise ConfigError(f"override must look like key=value, got {text!r}")
@@ -169,7 +211,17 @@ _PER_KEYS = {"alpha": "alpha", "beta_start": "beta_start", "beta_end": "beta_end
 def migrate(data: dict[str, Any]) -> dict[str, Any]:
     """Rewrite dqnlib 0.1.0 keys to their 0.2 places (a copy; other keys untouched):
     ``agent.target``/``agent.loss`` -> ``agent.rule.args``; ``replay.alpha``, ``beta_*`` and
-    ``priority_eps`` -> ``replay.sampler.args`` (``eps``)."""
+    ``priority_eps`` -> ``replay.sampler.args`` (``eps``).
+
+    Args:
+        data: A partial config as nested dicts.
+
+    Returns:
+        The rewritten copy.
+
+    Raises:
+        ConfigError: If 0.1.0 PER keys come without a ``replay.sampler``.
+    """
     out = dict(data)
     agent = out.get("agent")
     if isinstance(agent, dict) and ({"target", "loss"} & set(agent)):

@@ -32,20 +32,47 @@ def _loss(fn: LossFn, **args: Any) -> LossFn:
 
 def td_rule(target: str = "double", loss: str = "huber", fuse_online: bool = False) -> TDRule:
     """The TD rule with a registered target rule and loss (each a name); ``fuse_online``: one
-    online forward over obs and next_obs together (``TDRule``)."""
+    online forward over obs and next_obs together (``TDRule``).
+
+    Args:
+        target: A registered target name ("double": Double DQN, "dqn": DQN's max).
+        loss: A registered loss name ("huber" or "mse").
+        fuse_online: Whether to fuse the two online forwards of a Double DQN target.
+
+    Raises:
+        RegistryError: If a name is not registered.
+    """
     return TDRule(build("target", target, {}), build("loss", loss, {}), fuse_online)
 
 
 def munchausen_rule(
     alpha: float = 0.9, temperature: float = 0.03, l0: float = -1.0, loss: str = "huber"
 ) -> MunchausenRule:
-    """M-DQN with its constants and a registered TD loss."""
+    """M-DQN with its constants and a registered TD loss.
+
+    Args:
+        alpha: The bonus scale (the paper's 0.9).
+        temperature: The entropy temperature (0.03).
+        l0: The log-policy clip (-1).
+        loss: A registered loss name.
+
+    Raises:
+        RegistryError: If ``loss`` is not registered.
+        ValueError: If a constant is out of range.
+    """
     return MunchausenRule({"alpha": alpha, "temperature": temperature, "l0": l0},
                           build("loss", loss, {}))  # fmt: skip
 
 
 def lambda_return_rule(loss: str = "mse") -> LambdaReturnRule:
-    """PQN's regression onto Q(lambda) returns with a registered loss."""
+    """PQN's regression onto Q(lambda) returns with a registered loss.
+
+    Args:
+        loss: A registered loss name; default "mse", as PQN.
+
+    Raises:
+        RegistryError: If ``loss`` is not registered.
+    """
     return LambdaReturnRule(build("loss", loss, {}))
 
 
@@ -57,7 +84,19 @@ def prioritized(
     beta_steps: int = 100_000,
     eps: float = 1e-6,
 ) -> PrioritizedSampler:
-    """Proportional PER with beta annealed linearly from ``beta_start`` to ``beta_end``."""
+    """Proportional PER with beta annealed linearly from ``beta_start`` to ``beta_end``.
+
+    Args:
+        seed: The sampler's seed (given by dqnlib).
+        alpha: The priority exponent.
+        beta_start: beta at step 0, in [0, 1].
+        beta_end: beta from ``beta_steps`` on, in [0, 1].
+        beta_steps: Env steps of the linear anneal (>= 1).
+        eps: Added to every priority.
+
+    Raises:
+        ValueError: If a value is out of range.
+    """
     for name, value in (("beta_start", beta_start), ("beta_end", beta_end)):
         if not 0.0 <= value <= 1.0:
             raise ValueError(f"{name} must be in [0, 1], got {value!r}")
@@ -74,14 +113,29 @@ def epsilon_greedy(
     eps_steps: int = 10_000,
     random_episode_every: int | None = None,
 ) -> EpsilonGreedy:
-    """epsilon-greedy with a linear decay and optional fully random episodes."""
+    """epsilon-greedy with a linear decay and optional fully random episodes.
+
+    Args:
+        seed: The exploration's seed (given by dqnlib).
+        n_actions: Given by dqnlib; unused.
+        eps_start: epsilon at step 0.
+        eps_end: epsilon from ``eps_steps`` on.
+        eps_steps: Env steps of the linear decay.
+        random_episode_every: Every k-th episode fully random; None (or 0): none.
+    """
     del n_actions  # epsilon-greedy learns the count from the Q-values
     episodes = RandomEpisodes(random_episode_every) if random_episode_every else None
     return EpsilonGreedy(Linear(eps_start, eps_end, eps_steps), seed=seed, random_episodes=episodes)
 
 
 def q_network(observation_space: gym.Space, n_actions: int, **args: Any) -> Any:
-    """The built-in torso + head network (``build_q_network``'s keywords as args)."""
+    """The built-in torso + head network (``build_q_network``'s keywords as args).
+
+    Args:
+        observation_space: The env's observation space (given by dqnlib).
+        n_actions: The number of actions (given by dqnlib).
+        **args: ``build_q_network``'s keyword arguments.
+    """
     return build_q_network(observation_space, n_actions, **args)
 
 

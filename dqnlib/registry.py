@@ -51,6 +51,20 @@ def register(
     """Register ``factory`` as ``name`` of ``kind``; without ``factory``, a decorator.
 
     Registering a taken name raises unless ``replace`` (the same factory again is a no-op).
+
+    Args:
+        kind: One of ``KINDS``.
+        name: A non-empty name without ':'.
+        factory: The factory (see the module docstring for its call); None: return a decorator that
+            registers the function it decorates.
+        replace: Whether a taken name may be given another factory.
+
+    Returns:
+        ``factory``, or the decorator when ``factory`` is None.
+
+    Raises:
+        RegistryError: If ``kind`` or ``name`` is invalid, the factory is not callable, or the name
+            is taken (without ``replace``).
     """
     _check_kind(kind)
     if not isinstance(name, str) or not name or ":" in name:
@@ -72,7 +86,18 @@ def register(
 
 
 def lookup(kind: str, name: str) -> Callable[..., Any]:
-    """The factory registered as ``name``; an error naming the registered ones otherwise."""
+    """The factory registered as ``name``; an error naming the registered ones otherwise.
+
+    Args:
+        kind: One of ``KINDS``.
+        name: The registered name.
+
+    Returns:
+        The factory.
+
+    Raises:
+        RegistryError: If ``kind`` or ``name`` is unknown.
+    """
     _check_kind(kind)
     factory = _PARTS[kind].get(name)
     if factory is None:
@@ -84,20 +109,45 @@ def lookup(kind: str, name: str) -> Callable[..., Any]:
 
 
 def names(kind: str) -> list[str]:
-    """Registered names of ``kind``, sorted."""
+    """Registered names of ``kind``, sorted.
+
+    Args:
+        kind: One of ``KINDS``.
+
+    Raises:
+        RegistryError: If ``kind`` is unknown.
+    """
     _check_kind(kind)
     return sorted(_PARTS[kind])
 
 
 def origin(obj: Any) -> str:
-    """``module.qualname`` of a class or function (of an instance: of its class)."""
+    """``module.qualname`` of a class or function (of an instance: of its class).
+
+    Args:
+        obj: A class, a function or an instance.
+    """
     target = obj if isinstance(obj, type) or inspect.isroutine(obj) else type(obj)
     return f"{target.__module__}.{target.__qualname__}"
 
 
 def build(kind: str, name: str, args: dict[str, Any], **context: Any) -> Any:
     """Call the factory of ``name`` with ``context`` and ``args``; a bad argument becomes an
-    error naming the part (TypeError from a wrong keyword, ValueError from a bad value)."""
+    error naming the part (TypeError from a wrong keyword, ValueError from a bad value).
+
+    Args:
+        kind: One of ``KINDS``.
+        name: The registered name.
+        args: The config's arguments for the factory.
+        **context: What dqnlib passes for the kind (e.g. ``seed``, ``observation_space``).
+
+    Returns:
+        What the factory returns.
+
+    Raises:
+        RegistryError: If the name is unknown, ``args`` sets a context key, or the factory raises
+            TypeError or ValueError.
+    """
     factory = lookup(kind, name)
     clash = set(args) & set(context)
     if clash:

@@ -13,7 +13,17 @@ class ConfigError(ValueError):
 
 
 def check(ok: bool, key: str, allowed: str, value: Any) -> None:
-    """Raise ``ConfigError("KEY must be ALLOWED, got VALUE")`` unless ``ok``."""
+    """Raise ``ConfigError("KEY must be ALLOWED, got VALUE")`` unless ``ok``.
+
+    Args:
+        ok: Whether the value is valid.
+        key: The config key, for the message.
+        allowed: What the key must be, for the message.
+        value: The value, for the message.
+
+    Raises:
+        ConfigError: If not ``ok``.
+    """
     if not ok:
         raise ConfigError(f"{key} must be {allowed}, got {value!r}")
 
@@ -24,12 +34,24 @@ class PartSpec:
 
     In a config it is ``{"name": ..., "args": {...}}``, or a bare string without arguments;
     ``--set SECTION.FIELD.args.KEY=VALUE`` reaches one argument.
+
+    Args:
+        name: The registered name.
+        args: Keyword arguments of the factory; default none.
     """
 
     name: str
     args: dict[str, Any] = field(default_factory=dict)
 
     def validate(self, prefix: str) -> None:
+        """Check that a name is given.
+
+        Args:
+            prefix: The key the error message names.
+
+        Raises:
+            ConfigError: If ``name`` is empty.
+        """
         check(bool(self.name), f"{prefix}.name", "a registered name", self.name)
 
     def to_json(self) -> str | dict[str, Any]:
@@ -39,7 +61,18 @@ class PartSpec:
 
 def read_json_object(path: Path, what: str) -> dict[str, Any]:
     """The JSON object in ``path``; ``ConfigError`` naming ``what`` when it is unreadable,
-    not JSON, or not an object."""
+    not JSON, or not an object.
+
+    Args:
+        path: The file.
+        what: What the file is, for the message (e.g. "preset file").
+
+    Returns:
+        The object.
+
+    Raises:
+        ConfigError: If the file is unreadable, not JSON, or not an object.
+    """
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as err:

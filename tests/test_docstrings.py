@@ -107,6 +107,7 @@ def public_objects() -> dict[str, object]:
                 visit(sub_path, sub)
         elif inspect.isfunction(obj):
             found.setdefault(path, obj)
+
     for path, members in directives():
         obj = resolve(path)
         if inspect.ismodule(obj):
@@ -126,18 +127,28 @@ def public_objects() -> dict[str, object]:
 
 def _parameters(obj) -> list[str] | None:
     """The parameters to document (``None``: a class whose signature is not its own to show)."""
-    if inspect.isclass(obj):
-        if issubclass(obj, (enum.Enum, BaseException)) or getattr(obj, "_is_protocol", False):
-            return None
+    if inspect.isclass(obj) and (
+        issubclass(obj, (enum.Enum, BaseException)) or getattr(obj, "_is_protocol", False)
+    ):
+        return None
     try:
         signature = inspect.signature(obj)
     except (TypeError, ValueError):
         return None
     skipped = (inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD)
     names = [p.name for p in signature.parameters.values() if p.kind not in skipped]
-    if inspect.isfunction(obj) and names and names[0] in ("self", "cls"):
+    if _is_method(obj) and names and names[0] in ("self", "cls"):
         names = names[1:]
     return names
+
+
+def _is_method(obj) -> bool:
+    """A function defined in a class body (its first parameter is ``self`` or ``cls``, unless
+    a staticmethod's, which the check does not drop unless it has one of those names)."""
+    if not inspect.isfunction(obj):
+        return False
+    outer = obj.__qualname__.rpartition(".")[0]
+    return bool(outer) and not outer.endswith("<locals>")
 
 
 def _variadic(obj) -> set[str]:
@@ -220,7 +231,7 @@ def undocumented(objects: dict[str, object]) -> list[str]:
 
 def _split() -> tuple[dict[str, object], dict[str, object]]:
     objects = public_objects()
-    inside = {p: o for p, o in objects.items() if p == DISTRIBUTED or p.startswith(DISTRIBUTED + ".")}
+    inside = {p: o for p, o in objects.items() if p.startswith(DISTRIBUTED + ".")}
     outside = {p: o for p, o in objects.items() if p not in inside}
     return outside, inside
 
@@ -261,7 +272,15 @@ def test_the_check_sees_the_api_pages_and_catches_a_misnamed_parameter():
         def __init__(self, size, colour):
             pass
 
+    def maker(cls, size):
+        """Summary.
+
+        Args:
+            size: How big.
+        """
+
     assert undocumented({"good": good}) == []
+    assert undocumented({"maker": maker}) == ["maker: Args misses cls"]
     assert undocumented({"misnamed": misnamed}) == [
         "misnamed: Args misses beta",
         "misnamed: Args names betta, not a parameter",

@@ -32,12 +32,26 @@ def _load(name: str) -> dict[str, Any] | None:
 
 
 def default_preset(env_id: str) -> str | None:
-    """The preset an env's file names as ``_default`` (used when no preset is given)."""
+    """The preset an env's file names as ``_default`` (used when no preset is given).
+
+    Args:
+        env_id: The environment id (its own file, else its namespace's).
+
+    Returns:
+        The name, or None.
+    """
     return _env_file(env_id).get("_default")
 
 
 def available_presets(env_id: str) -> list[str]:
-    """Preset names usable with ``env_id``: its own file's presets plus the generic ones."""
+    """Preset names usable with ``env_id``: its own file's presets plus the generic ones.
+
+    Args:
+        env_id: The environment id.
+
+    Returns:
+        The names, sorted ("base" excluded).
+    """
     own = _load(env_id) or {}
     names = set(_load(GENERIC) or {}) | set(own)
     names.discard("base")
@@ -45,7 +59,18 @@ def available_presets(env_id: str) -> list[str]:
 
 
 def preset_overrides(env_id: str, preset: str) -> dict[str, Any]:
-    """The partial config of ``preset`` for ``env_id``: generic, then env base, then env preset."""
+    """The partial config of ``preset`` for ``env_id``: generic, then env base, then env preset.
+
+    Args:
+        env_id: The environment id.
+        preset: A preset name.
+
+    Returns:
+        The partial config.
+
+    Raises:
+        ConfigError: If ``preset`` is unknown for ``env_id``.
+    """
     generic = _load(GENERIC) or {}
     own = _load(env_id) or {}
     if (preset not in generic and preset not in own) or preset == "base":
@@ -58,7 +83,17 @@ def preset_overrides(env_id: str, preset: str) -> dict[str, Any]:
 
 
 def preset_file(path: str | Path) -> dict[str, Any]:
-    """A preset from a JSON file: one partial config (keys starting with ``_`` are notes)."""
+    """A preset from a JSON file: one partial config (keys starting with ``_`` are notes).
+
+    Args:
+        path: The JSON file.
+
+    Returns:
+        The partial config.
+
+    Raises:
+        ConfigError: If the file is unreadable or not a JSON object.
+    """
     data = read_json_object(Path(path), "preset file")
     return {k: v for k, v in data.items() if not k.startswith("_")}
 
@@ -72,7 +107,22 @@ def resolve_config(
     overrides: Sequence[str] = (),
 ) -> Config:
     """Defaults, then the preset (a name, a ``.json`` file, or the env's default preset),
-    then ``seed`` and ``steps``, then each ``key=value`` override."""
+    then ``seed`` and ``steps``, then each ``key=value`` override.
+
+    Args:
+        env_id: The environment id.
+        preset: A preset name, a path ending in ``.json``, or None for the env's default preset (no
+            preset when it has none).
+        seed: The run's seed; None: the preset's or the default (0).
+        steps: ``train.total_steps``; None: the preset's or the default.
+        overrides: ``key=value`` strings, applied in order.
+
+    Returns:
+        The validated config.
+
+    Raises:
+        ConfigError: If the preset is unknown or unreadable, or the result is invalid.
+    """
     data: dict[str, Any] = {"env_id": env_id}
     preset = preset if preset is not None else default_preset(env_id)
     if preset is not None and preset.endswith(".json"):
