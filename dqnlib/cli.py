@@ -32,7 +32,17 @@ class CLIError(Exception):
 
 def import_modules(names: Sequence[str]) -> list[str]:
     """Import each ``--import`` module (a dotted name, found from the working directory too,
-    or a ``.py`` file) so that its envs and parts register; returns the names as given."""
+    or a ``.py`` file) so that its envs and parts register; returns the names as given.
+
+    Args:
+        names: Dotted module names or ``.py`` paths.
+
+    Returns:
+        ``names``, as a list.
+
+    Raises:
+        CLIError: If a module fails to import.
+    """
     for name in names:
         try:
             import_user_module(name)
@@ -42,7 +52,16 @@ def import_modules(names: Sequence[str]) -> list[str]:
 
 
 def require_imports(config: Config, given: Sequence[str], what: str) -> None:
-    """A run that used ``--import`` modules needs them again; none is imported for it."""
+    """A run that used ``--import`` modules needs them again; none is imported for it.
+
+    Args:
+        config: The run's config (its ``imports``).
+        given: The modules imported now.
+        what: The run or file, for the message.
+
+    Raises:
+        CLIError: If a module of the run is missing.
+    """
     missing = [name for name in config.imports if name not in given]
     if missing:
         flags = " ".join(f"--import {name}" for name in missing)
@@ -93,6 +112,18 @@ def _new_config(args: argparse.Namespace, imports: list[str]) -> Config:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    """``dqnlib train``: start a run (an env id and preset, or ``--config``) or ``--resume`` one.
+
+    Args:
+        args: The parsed command line.
+
+    Returns:
+        The exit code: 0, or ``EXIT_DIVERGED`` (3) when the divergence guard stopped the run.
+
+    Raises:
+        CLIError: On conflicting or missing arguments, a missing ``--import``, or a run directory
+            that is a file.
+    """
     from dqnlib.run_dir import load_config
     from dqnlib.run_lock import RunLock
 
@@ -184,6 +215,14 @@ def _restored_update(trainer: Trainer) -> int | None:
 
 
 def cmd_unlock(args: argparse.Namespace) -> int:
+    """``dqnlib unlock``: remove a run directory's lock.
+
+    Args:
+        args: The parsed command line (``run_dir``, ``force``).
+
+    Returns:
+        0.
+    """
     from dqnlib.run_lock import break_lock
 
     holder = break_lock(args.run_dir, force=args.force)
@@ -193,6 +232,17 @@ def cmd_unlock(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    """``dqnlib eval``: greedy episodes of a run's ``model.pt``, and their mean return.
+
+    Args:
+        args: The parsed command line (``run_dir``, ``episodes``, ``seed``, ``imports``).
+
+    Returns:
+        0.
+
+    Raises:
+        CLIError: If the run directory does not exist or a module of the run is not imported.
+    """
     from dqnlib.build import make_env
     from dqnlib.evaluation import evaluate, greedy_policy
     from dqnlib.model_io import load_model, read_record
@@ -213,6 +263,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    """``dqnlib plot``: the episode returns of runs in one figure.
+
+    Args:
+        args: The parsed command line (``run_dirs``, ``output``, ``window``, ``title``).
+
+    Returns:
+        0.
+
+    Raises:
+        CLIError: If a run directory does not exist.
+    """
     from dqnlib.plotting import plot_runs
 
     for run_dir in args.run_dirs:
@@ -224,6 +285,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
+    """``dqnlib presets``: list an env's presets, or print one resolved (``--show``).
+
+    Args:
+        args: The parsed command line (``env_id``, ``show``).
+
+    Returns:
+        0.
+    """
     if args.show:
         print(json.dumps(resolve_config(args.env_id, args.show).to_dict(), indent=2))
     else:
@@ -348,7 +417,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; user errors print one line and return exit code 2 (``DQNLIB_DEBUG=1``
-    shows the traceback instead)."""
+    shows the traceback instead).
+
+    Args:
+        argv: The arguments after the program name; None: ``sys.argv[1:]``.
+
+    Returns:
+        The exit code (2 for a user error).
+    """
     from dqnlib.checkpoint import CheckpointError
 
     args = build_parser().parse_args(argv)
