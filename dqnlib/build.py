@@ -91,7 +91,22 @@ def build_network(
     network: Any = None,
 ) -> nn.Module:
     """The Q-network: ``network`` (a module, or a factory ``(observation_space, n_actions)``),
-    else the config's (built-in settings or a registered factory), seeded by ``config.seed``."""
+    else the config's (built-in settings or a registered factory), seeded by ``config.seed``.
+
+    Args:
+        config: The run's config (``network`` and ``seed`` read; ``network`` rewritten to record a
+            given part).
+        observation_space: The env's single observation space.
+        n_actions: The number of actions, or one count per dimension (MultiDiscrete).
+        network: A module, a factory ``(observation_space, n_actions) -> module``, or None for the
+            config's.
+
+    Returns:
+        The Q-network.
+
+    Raises:
+        ConfigError: If the config names an unknown network or one given only as an object.
+    """
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         if isinstance(network, nn.Module):
@@ -134,7 +149,14 @@ def _route(config: Config, index: int, routes: dict[str, Any]) -> tuple[Any, Any
 
 def flag_infos(config: Config) -> list[str]:
     """Info fields the collector passes as per-step flags: those the ``flag`` routes read and
-    ``replay.flag_infos``."""
+    ``replay.flag_infos``.
+
+    Args:
+        config: The run's config.
+
+    Returns:
+        The field names, each once.
+    """
     names = [p.route.args.get("name") for p in config.replay.partitions if p.route.name == "flag"]
     return list(dict.fromkeys([*(n for n in names if n), *config.replay.flag_infos]))
 
@@ -155,6 +177,24 @@ def build_replay(
     ``action_shape``: one action's shape (``(D,)`` for MultiDiscrete actions).
     Stacked-frame observations get a ``FrameStorage`` in every part, and Dict observations
     with one frame-stack entry an ``EntryFrameStorage`` (``replay.frame_storage``).
+
+    Args:
+        config: The run's config (``replay``, ``agent.gamma``, ``seed``); sampler and routes given
+            here are recorded in it.
+        observation_space: The env's single observation space.
+        num_envs: The number of parallel envs.
+        sampler: A sampler object (one part only) or a factory ``(seed=...) -> Sampler``; None: the
+            config's.
+        routes: Route predicates by partition name, replacing the config's; None: the config's.
+        action_shape: One action's shape; default ``()`` (Discrete).
+
+    Returns:
+        A ``ReplayBuffer``, or a ``PartitionedReplay`` with the config's partitions.
+
+    Raises:
+        ConfigError: If a part is unknown, frame storage is asked for observations that are no frame
+            stacks, the arrays would not fit in memory, or a sampler object is given with
+            partitions.
     """
     from dqnlib.replay.entry_frames import EntryFrameStorage, frame_stack_entry, is_frame_stack
     from dqnlib.replay.frame_storage import FrameStorage
@@ -216,7 +256,20 @@ def build_exploration(
     config: Config, n_actions: int | tuple[int, ...], exploration: Any = None
 ) -> Exploration:
     """The exploration: ``exploration`` (an object, or a factory ``(seed, n_actions)``), else
-    the config's built-in epsilon-greedy or registered exploration."""
+    the config's built-in epsilon-greedy or registered exploration.
+
+    Args:
+        config: The run's config (``exploration``; seeded with ``seed + 1``).
+        n_actions: The number of actions (passed to a factory).
+        exploration: An ``Exploration``, a factory ``(seed=..., n_actions=...)``, or None for the
+            config's.
+
+    Returns:
+        The exploration.
+
+    Raises:
+        ConfigError: If the config names an unknown exploration.
+    """
     seed = config.seed + 1
     if exploration is not None:
         config.exploration = _record(config, "exploration", exploration)
@@ -231,7 +284,18 @@ def build_exploration(
 
 
 def build_update_rule(config: Config, update_rule: Any = None) -> UpdateRule:
-    """The update rule: ``update_rule`` (an object, or a factory ``()``), else the config's."""
+    """The update rule: ``update_rule`` (an object, or a factory ``()``), else the config's.
+
+    Args:
+        config: The run's config (``agent.rule``).
+        update_rule: An ``UpdateRule``, a factory with no arguments, or None for the config's.
+
+    Returns:
+        The rule.
+
+    Raises:
+        ConfigError: If the config names an unknown rule or bad arguments.
+    """
     if update_rule is None:
         return _named("rule", config.agent.rule, "agent.rule")
     config.agent.rule = _record(config, "rule", update_rule)
@@ -239,7 +303,18 @@ def build_update_rule(config: Config, update_rule: Any = None) -> UpdateRule:
 
 
 def build_learner(config: Config, learner: Any = None) -> Learner:
-    """The learner: ``learner`` (an object, or a factory ``()``), else the config's."""
+    """The learner: ``learner`` (an object, or a factory ``()``), else the config's.
+
+    Args:
+        config: The run's config (``learner``).
+        learner: A ``Learner``, a factory with no arguments, or None for the config's.
+
+    Returns:
+        The learner.
+
+    Raises:
+        ConfigError: If the config names an unknown learner.
+    """
     if learner is None:
         return _named("learner", config.learner, "learner")
     config.learner = _record(config, "learner", learner)
@@ -272,6 +347,30 @@ def build_agent(
     generator with ``config.seed + TORCH_SEED_OFFSET``: what
     draws from it while training (noisy layers, IQN's fractions, PQN's minibatch shuffles)
     then follows the seed in any process, and the agent's checkpoints save it.
+
+    Args:
+        config: The run's config (updated to record the parts used).
+        observation_space: The env's single observation space.
+        action_space: The env's single action space (Discrete or MultiDiscrete).
+        num_envs: The number of parallel envs (the replay's n-step windows).
+        network: A module or a factory (see ``build_network``); None: the config's.
+        update_rule: A rule or a factory (see ``build_update_rule``); None: the config's.
+        replay: A replay to use as it is; None: the learner's or the config's.
+        sampler: A sampler or a factory (see ``build_replay``); None: the config's.
+        routes: Route predicates by partition name; None: the config's.
+        exploration: An exploration or a factory (see ``build_exploration``); None: the config's.
+        learns: False builds an actor (network and exploration only).
+        learner: The learner whose ``replay_for`` may supply the replay; None: none asked.
+        needs_replay: False builds no replay when none is given or supplied.
+
+    Returns:
+        The agent, with Adam (the config's ``agent.lr``, ``adam_eps`` and ``fused_adam``) and a hard
+            or Polyak target updater.
+
+    Raises:
+        EnvError: If the spaces are not supported.
+        ConfigError: If a part is unknown or does not fit (a non-TD rule or non-replay learner with
+            MultiDiscrete actions).
     """
     n_actions = check_spaces(observation_space, action_space)
     ac = config.agent
@@ -320,7 +419,18 @@ def _check_branching(config: Config, rule: Any, learner: Learner | None) -> None
 
 
 def default_callbacks(config: Config) -> list[Callback]:
-    """Divergence guard, evaluation, early stopping and registered callbacks as configured."""
+    """Divergence guard, evaluation, early stopping and registered callbacks as configured.
+
+    Args:
+        config: The run's config.
+
+    Returns:
+        The callbacks, in that order.
+
+    Raises:
+        ConfigError: If early stopping counts evaluations but evaluation is off, or a callback name
+            is unknown.
+    """
     callbacks: list[Callback] = []
     if config.divergence.action != "off":
         callbacks.append(DivergenceGuard(config.agent.gamma, config.divergence))
@@ -347,7 +457,17 @@ def default_callbacks(config: Config) -> list[Callback]:
 
 
 def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink: Any) -> Collector:
-    """A collector of ``env`` into ``sink`` with the config's n-step, keys, flags and checks."""
+    """A collector of ``env`` into ``sink`` with the config's n-step, keys, flags and checks.
+
+    Args:
+        config: The run's config.
+        env: The vector env (autoreset disabled).
+        agent: The actor.
+        sink: Where transitions go (the agent's replay).
+
+    Returns:
+        The collector (seeded with ``config.seed``).
+    """
     uses_keys = any(p.route.name == "key" for p in config.replay.partitions)
     return Collector(
         env, agent, sink, n_step=config.replay.n_step, gamma=config.agent.gamma,
@@ -362,6 +482,9 @@ def apply_cpu_settings(config: Config) -> None:
 
     Process-wide by nature (they are thread flags of the CPU and of the libraries' pools), so
     they are applied where a process starts training, never inside the agent or replay.
+
+    Args:
+        config: The config (``torch_threads``, ``flush_denormal``).
     """
     if config.torch_threads is not None:
         torch.set_num_threads(config.torch_threads)
@@ -391,6 +514,29 @@ def build_trainer(
     trainer's ``config`` (a copy, written to ``run_dir/config.json``) records what was used.
     A ``run_dir`` that already holds a run is refused unless ``resuming``. Applies the
     process-wide CPU settings ``config.torch_threads`` and ``config.flush_denormal``.
+
+    Args:
+        config: The run's config (copied, not changed).
+        run_dir: Where logs, config.json and checkpoints go; None: nowhere.
+        network: A module or a factory (see ``build_network``); None: the config's.
+        update_rule: A rule or a factory; None: the config's.
+        replay: A replay to use as it is; None: the learner's or the config's.
+        sampler: A sampler or a factory (see ``build_replay``); None: the config's.
+        routes: Route predicates by partition name; None: the config's.
+        exploration: An exploration or a factory; None: the config's.
+        learner: A learner or a factory; None: the config's.
+        callbacks: Extra callbacks, after the configured ones.
+        progress: Whether to show a progress bar; None: when stderr is a terminal.
+        resuming: Whether ``run_dir`` may hold a run already (to resume it).
+
+    Returns:
+        The trainer (a distributed one when ``config.distributed.actors`` > 0).
+
+    Raises:
+        ConfigError: If the device is CUDA without CUDA, or a part is unknown or does not fit.
+        EnvError: If the environment cannot be made or its spaces are not supported.
+        RunDirError: If ``run_dir`` is a file, or holds config.json and not ``resuming``.
+        RunFilesError: If it holds log CSVs of an earlier run and not ``resuming``.
     """
     config = copy.deepcopy(config)
     apply_cpu_settings(config)

@@ -24,7 +24,18 @@ __all__ = ["RunDirError", "check_compatible", "load_config", "resume_trainer"]
 
 
 def load_config(run_dir: str | Path) -> Config:
-    """The resolved config a run directory was trained with."""
+    """The resolved config a run directory was trained with.
+
+    Args:
+        run_dir: The run directory.
+
+    Returns:
+        The validated config of ``run_dir/config.json``.
+
+    Raises:
+        RunDirError: If there is no config.json or it is not a JSON object.
+        ConfigError: If the config is invalid.
+    """
     path = Path(run_dir) / "config.json"
     if not path.is_file():
         raise RunDirError(f"{run_dir} is not a dqnlib run directory (no config.json)")
@@ -52,7 +63,18 @@ def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def config_changes(saved: dict[str, Any], config: Config) -> dict[str, tuple[Any, Any]]:
     """Keys whose value in ``config`` differs from the checkpoint's config: the changeable
-    ones (key -> (before, after)); any other raises ``RunDirError`` naming it."""
+    ones (key -> (before, after)); any other raises ``RunDirError`` naming it.
+
+    Args:
+        saved: The config a checkpoint recorded, as a dict.
+        config: The config now (from config.json).
+
+    Returns:
+        The changed keys (flattened, dotted) and their (before, after) values.
+
+    Raises:
+        RunDirError: If a key outside ``CHANGEABLE`` changed.
+    """
     try:  # settings newer than the checkpoint take their defaults on both sides
         saved = json.loads(config_from_dict(saved).to_json())
     except ConfigError:
@@ -82,8 +104,23 @@ def resume_trainer(
 
     Returns the trainer and the checkpoint's env step. ``total_steps`` extends (or shortens)
     the run. A corrupt newest checkpoint is reported (a warning naming it) and the one before
-    it is used; CSV logs are cut back to the checkpoint, so no row is duplicated or lost; temporary files a killed run left
-    are removed.
+    it is used; CSV logs are cut back to the checkpoint, so no row is duplicated or lost;
+    temporary files a killed run left are removed.
+
+    Args:
+        run_dir: The run directory.
+        total_steps: The run's new ``train.total_steps`` (written back to config.json); None:
+            unchanged.
+        callbacks: Extra callbacks, as the run had them (their number must match the checkpoint's).
+        progress: Whether to show a progress bar; None: when stderr is a terminal.
+
+    Returns:
+        The trainer and the checkpoint's env step.
+
+    Raises:
+        RunDirError: If the directory holds no usable config or checkpoint, the checkpoint was
+            written by 0.1.0 or by another network, or the config changed where the checkpoint
+            depends on it.
     """
     config = load_config(run_dir)
     remove_orphan_temporaries(Path(run_dir))  # a killed run's half-written model.pt or config

@@ -19,7 +19,14 @@ class RunDirError(ValueError):
 
 
 def network_meta(trainer: Trainer) -> dict[str, Any]:
-    """What a checkpoint must agree on with the trainer that loads it."""
+    """What a checkpoint must agree on with the trainer that loads it.
+
+    Args:
+        trainer: The trainer.
+
+    Returns:
+        The env id, observation shape and dtype, action count(s) and parameter shapes.
+    """
     layout = observation_layout(trainer.env.single_observation_space)
     return {
         "env_id": trainer.env.spec.id if trainer.env.spec else None,
@@ -35,7 +42,17 @@ def _plain(n_actions: int | tuple[int, ...]) -> int | list[int]:
 
 
 def check_compatible(saved: dict[str, Any], trainer: Trainer, source: str) -> None:
-    """Raise ``RunDirError`` naming the first difference between a checkpoint and ``trainer``."""
+    """Raise ``RunDirError`` naming the first difference between a checkpoint and ``trainer``.
+
+    Args:
+        saved: What ``network_meta`` recorded in the checkpoint.
+        trainer: The trainer that loads it.
+        source: The checkpoint, for the message.
+
+    Raises:
+        RunDirError: If the observation shape or dtype, the action count or a parameter shape
+            differs.
+    """
     current = network_meta(trainer)
     for key in ("observation_shape", "observation_dtype", "n_actions"):
         if saved[key] != current[key]:
@@ -53,6 +70,17 @@ def attach_run_dir(trainer: Trainer, config: Config, run_dir: Path, *, resuming:
     """Give ``trainer`` its logger and checkpoints in ``run_dir`` and write config.json.
 
     A directory that already holds a run is refused unless ``resuming``.
+
+    Args:
+        trainer: The trainer (given its logger and, when ``config.checkpoint.every_steps`` > 0, a
+            ``CheckpointCallback``).
+        config: The config written to config.json (unless ``resuming``).
+        run_dir: The run directory.
+        resuming: Whether the directory may hold the run already.
+
+    Raises:
+        RunDirError: If ``run_dir`` is a file, or holds config.json and not ``resuming``.
+        RunFilesError: If it holds log CSVs of an earlier run and not ``resuming``.
     """
     if run_dir.exists() and not run_dir.is_dir():
         raise RunDirError(f"--run-dir {run_dir} is a file, not a directory")

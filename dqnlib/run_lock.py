@@ -114,6 +114,10 @@ class RunLock:
 
     ``acquire()`` raises ``RunLockedError`` naming the holder when another process, or another
     ``RunLock`` in this one, holds the lock.
+
+    Args:
+        run_dir: The run directory (created on ``acquire`` if missing).
+        command: The command recorded as the holder's; None: this process's ``sys.argv``.
     """
 
     def __init__(self, run_dir: str | Path, command: str | None = None) -> None:
@@ -208,6 +212,17 @@ def break_lock(run_dir: str | Path, force: bool = False) -> dict[str, Any] | Non
 
     A lock that a process still holds is refused with ``RunLockedError`` unless ``force``;
     a forced break lets a second process in beside the first, so stop that one first.
+
+    Args:
+        run_dir: The run directory.
+        force: Whether to remove a lock that a process still holds.
+
+    Returns:
+        The holder's pid, host, start time and command, or None when there was no lock file.
+
+    Raises:
+        RunLockedError: If a process holds the lock and not ``force``.
+        RunLockError: If the lock file cannot be opened (e.g. a symlink).
     """
     run_dir = Path(run_dir)
     path = run_dir / LOCK_NAME

@@ -31,7 +31,15 @@ def default_vector(env_id: str, num_envs: int) -> str:
     with ``ASYNC_ATARI_FROM`` envs or more; ``sync`` everywhere else (CartPole: async 4-9x
     slower, a pipe round trip per env step; the picking arm x 2-8 on 2 cores: sync as fast
     or faster). ``envpool`` is never picked: its ids and preprocessing are its own and its
-    runs do not resume exactly."""
+    runs do not resume exactly.
+
+    Args:
+        env_id: The environment id.
+        num_envs: The number of envs.
+
+    Returns:
+        "async" or "sync".
+    """
     if env_id.startswith("ALE/") and num_envs >= ASYNC_ATARI_FROM:
         return "async"
     return "sync"
@@ -75,6 +83,18 @@ def make_env(env_id: str, *, info_mask: bool | None = None, **kwargs: Any) -> gy
 
     An env that reports ``info["action_mask"]`` gets ``InfoActionMask`` (the mask becomes an
     observation entry): ``info_mask=None`` finds out on a throwaway copy, True/False says so.
+
+    Args:
+        env_id: The environment id.
+        info_mask: Whether to wrap in ``InfoActionMask``; None: find out.
+        **kwargs: Keyword arguments of the env (``gymnasium.make``'s, or the pixel pipeline's).
+
+    Returns:
+        The environment.
+
+    Raises:
+        EnvError: If the id names a module, or the env cannot be made (an unknown id, a missing
+            extra, a bad keyword).
     """
     from dqnlib.wrappers.action_mask import InfoActionMask
 
@@ -107,7 +127,22 @@ def make_vec_env(
     each worker imports ``imports`` first, the modules given with ``--import``), and
     ``"envpool"`` in EnvPool's thread pool (``EnvPoolVectorEnv``: its own ids only, e.g.
     ``Pong-v5`` with EnvPool's Atari preprocessing; no exact resume); ``"auto"``: the one
-    ``default_vector`` picks for the env."""
+    ``default_vector`` picks for the env.
+
+    Args:
+        env_id: The environment id.
+        num_envs: The number of copies.
+        vector: "sync", "async", "envpool" or "auto".
+        imports: Modules each async worker imports first (``--import``).
+        **kwargs: Keyword arguments of every env.
+
+    Returns:
+        The vector env, autoreset disabled.
+
+    Raises:
+        EnvError: If ``vector`` is unknown, the env cannot be made, an async worker fails to start,
+            or EnvPool is missing or lacks the id.
+    """
     if vector == "auto":
         vector = default_vector(env_id, num_envs)
     if vector not in VECTOR_BACKENDS:
@@ -153,7 +188,16 @@ def _envpool(env_id: str, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
 
 def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> int | tuple[int, ...]:
     """Return the number of actions (a tuple, one count per dimension, for ``MultiDiscrete``
-    actions: action branching); refuse what the DQN family cannot handle."""
+    actions: action branching); refuse what the DQN family cannot handle.
+
+    Args:
+        observation_space: The env's single observation space.
+        action_space: The env's single action space.
+
+    Raises:
+        EnvError: If the observation space cannot be encoded, the actions are not Discrete or 1-D
+            MultiDiscrete, or an action mask does not fit.
+    """
     try:
         layout = observation_layout(observation_space)
     except SpaceError as err:
