@@ -1,5 +1,9 @@
 site_name: dqnlib
 site_description: The DQN family in PyTorch, built from small composable parts.
+site_url: https://dqnlib.github.io/dqnlib/
+repo_url: https://github.com/dqnlib/dqnlib
+repo_name: dqnlib/dqnlib
+edit_uri: ""
 docs_dir: docs
 strict: true
 
@@ -7,27 +11,29 @@ theme:
   name: material
   features:
     - navigation.sections
+    - navigation.indexes
     - navigation.top
     - content.code.copy
   palette:
     scheme: default
     primary: indigo
+  font: false  # the system's fonts: no request to Google Fonts, so pages read the same offline
 
 nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
-  - Observation spaces and masks: spaces.md
+  - Observation spaces and action masks: spaces.md
   - The modern DQN family:
-      - Overview: family/index.md
-      - C51, QR-DQN, IQN: family/distributional.md
+      - family/index.md
+      - "Distributional heads and rules: C51, QR-DQN, IQN": family/distributional.md
       - NoisyNets: family/noisy.md
-      - Munchausen: family/munchausen.md
+      - "Munchausen: M-DQN and M-IQN": family/munchausen.md
       - Rainbow: family/rainbow.md
       - PQN: family/pqn.md
   - Research recipes: recipes.md
   - Seeds, comparisons and tuning: experimenting.md
-  - Distributed training: distributed.md
+  - Distributed training (Ape-X): distributed.md
   - Experiments: experiments.md
   - Benchmarks: benchmarks.md
   - Picking environment: picking.md
@@ -39,7 +45,7 @@ nav:
       - Update rules: api/update_rule.md
       - Targets, losses and target updates: api/targets.md
       - Collector: api/collector.md
-      - Trainer and callbacks: api/trainer.md
+      - Trainer, learners, callbacks and the divergence guard: api/trainer.md
       - Networks: api/networks.md
       - Observation spaces: api/spaces.md
       - Replay: api/replay.md
@@ -48,11 +54,19 @@ nav:
       - Configuration: api/config.md
       - Building and run directories: api/build.md
       - Plotting, logs and saved models: api/plotting.md
-      - Experiments and tuning: api/experiments.md
+      - "Experiments: seeds, comparisons and tuning": api/experiments.md
       - Distributed training: api/distributed.md
 
 hooks:
   - docs/hooks.py
+
+# Mermaid ships with the site, so the concepts page's diagram draws without internet:
+# @mermaid-js/tiny 11.17.2 (mermaid without mindmap, architecture and KaTeX; MIT licence,
+# docs/javascripts/mermaid-LICENSE.txt), unmodified from npm's dist/mermaid.tiny.js. Material
+# uses a global `mermaid` when one is loaded and fetches it from unpkg only when none is.
+extra_javascript:
+  - javascripts/mermaid.tiny.js
+  - javascripts/mermaid-init.js
 
 exclude_docs: |
   hooks.py

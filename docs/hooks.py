@@ -4,6 +4,11 @@
   every ``*.png`` beside it is published under ``benchmark-results/``.
 - ``<!-- experiment-table: NAME -->``: ``docs/experiments/NAME_summary.csv`` (written by
   ``examples/thesis/``) as a markdown table.
+- ``{{ FILE | ROW | COLUMN }}`` or ``{{ FILE | ROW | COLUMN | FORMAT }}``: one measured figure,
+  read from a committed results file (see ``figure``). A marker that names no cell fails the
+  build, so a page cannot quote a figure its results file does not hold.
+- ``[text](repo:PATH)``: a link to ``PATH`` in the repository (``repo_url``), for files that
+  are not on the site; a path that does not exist fails the build.
 
 So the pages follow whatever the benchmark and experiment commands last wrote.
 """
@@ -11,16 +16,22 @@ So the pages follow whatever the benchmark and experiment commands last wrote.
 from __future__ import annotations
 
 import csv
+import json
 import re
 from pathlib import Path
 
+from mkdocs.exceptions import PluginError
 from mkdocs.structure.files import File, Files
 
-RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
 EXPERIMENTS = Path(__file__).resolve().parent / "experiments"
 MARKER = "<!-- benchmark-results -->"
 TABLE = re.compile(r"<!-- experiment-table: (\w+) -->")
 PUBLISHED = "benchmark-results"
+FIGURE = re.compile(r"\{\{([^{}|]+)\|([^{}|]*)\|([^{}|]*)(?:\|([^{}|]*))?\}\}")
+REPO_LINK = re.compile(r"\]\(repo:([^)\s#]+)(#[^)\s]*)?\)")
+BRANCH = "main"
 
 
 def _tables() -> list[Path]:
@@ -71,8 +82,123 @@ def _short(cell: str) -> str:
     return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.3g}"
 
 
+class FigureError(ValueError):
+    """A figure marker that names no single cell of an existing results file."""
+
+
+def _source(name: str) -> Path:
+    """A results file: a path from the repository root, or a bare name found in
+    ``benchmarks/results/`` or ``docs/experiments/``."""
+    found = [ROOT / name] if "/" in name else [RESULTS / name, EXPERIMENTS / name]
+    found = [path for path in found if path.is_file()]
+    if len(found) != 1:
+        raise FigureError(f"no single results file {name!r}")
+    return found[0]
+
+
+def _clean(cell: str) -> str:
+    return cell.strip().replace("`", "").replace("**", "")
+
+
+def _one(matches: list, what: str) -> str:
+    if len(matches) != 1:
+        raise FigureError(f"{what}: {len(matches)} cells match, not one")
+    return matches[0]
+
+
+def _table_cell(tables: list[list[list[str]]], keys: list[str], column: str, what: str) -> str:
+    """The cell under ``column`` of the one row whose first cells are ``keys``."""
+    matches = [
+        row[table[0].index(column)]
+        for table in tables
+        if column in table[0]
+        for row in table[1:]
+        if row[: len(keys)] == keys and len(row) == len(table[0])
+    ]
+    return _one(matches, what)
+
+
+def _md_tables(text: str) -> list[list[list[str]]]:
+    """The pipe tables of a markdown file, each as rows of cleaned cells (header first)."""
+    tables: list[list[list[str]]] = []
+    block: list[str] = []
+    for line in [*text.split("\n"), ""]:
+        if line.startswith("|"):
+            block.append(line)
+            continue
+        if len(block) > 1 and set(block[1]) <= set("|-: "):
+            rows = [[_clean(c) for c in b.strip().strip("|").split("|")] for b in block]
+            tables.append([rows[0], *rows[2:]])
+        block = []
+    return tables
+
+
+def _cell(path: Path, keys: list[str], column: str) -> str | float | int:
+    what = f"{path.name} | {'/'.join(keys)} | {column}"
+    if path.suffix == ".json":
+        value = json.loads(path.read_text())
+        for key in keys + ([column] if column else []):
+            try:
+                value = value[int(key) if isinstance(value, list) else key]
+            except (KeyError, IndexError, ValueError, TypeError):
+                raise FigureError(f"{what}: no key {key!r}") from None
+        return value
+    if path.suffix == ".csv":
+        with path.open(newline="") as handle:
+            return _table_cell([list(csv.reader(handle))], keys, column, what)
+    if path.suffix == ".md":
+        return _table_cell(_md_tables(path.read_text()), keys, column, what)
+    raise FigureError(f"{path.name}: figures come from .csv, .md or .json files")
+
+
+def figure(name: str, row: str, column: str, fmt: str = "") -> str:
+    """One figure of a results file, as text.
+
+    ``row`` selects the one table row whose first cells are its ``/``-separated values (in a
+    ``.csv`` or in any pipe table of a ``.md`` file) and ``column`` names the header of the
+    cell; in a ``.json`` file ``row/column`` is a key path. ``fmt`` is a Python format spec
+    (``.2f``, ``,.0f``), optionally after ``K/`` (K divided by the value: ``1e6/.0f`` turns
+    calls per second into microseconds per call) or ``K*`` (the value times K). Without one,
+    numbers get 3 significant digits and table text stays as it is.
+    """
+    keys = [_clean(key) for key in row.split("/")] if row.strip() else []
+    path = _source(name.strip())
+    cell = _cell(path, keys, column.strip())
+    if not fmt.strip():
+        return str(cell) if path.suffix == ".md" else _short(str(cell))
+    scale, op, spec = re.fullmatch(r"(?:([0-9.e+-]+)([/*]))?(.*)", fmt.strip()).groups()
+    try:
+        value = float(str(cell).replace(",", ""))
+    except ValueError:
+        raise FigureError(f"{name} | {row} | {column}: {cell!r} is not a number") from None
+    if op:
+        value = float(scale) / value if op == "/" else float(scale) * value
+    return format(value, spec)
+
+
+def _figures_in(markdown: str) -> str:
+    return FIGURE.sub(lambda match: figure(*(group or "" for group in match.groups())), markdown)
+
+
+def _repo_links(markdown: str, repo_url: str | None) -> str:
+    """``](repo:PATH)`` to the file's page in the repository, checking that it exists."""
+
+    def link(match: re.Match) -> str:
+        path, anchor = match.group(1), match.group(2) or ""
+        if not repo_url or not (ROOT / path).exists():
+            raise FigureError(f"repo link {path!r}: no such file, or no repo_url")
+        kind = "tree" if (ROOT / path).is_dir() else "blob"
+        return f"]({repo_url.rstrip('/')}/{kind}/{BRANCH}/{path}{anchor})"
+
+    return REPO_LINK.sub(link, markdown)
+
+
 def on_page_markdown(markdown: str, page, config, files) -> str:
     """Replace the markers with result tables and figures (or say none exist yet)."""
+    try:
+        markdown = _repo_links(_figures_in(markdown), config.get("repo_url"))
+    except FigureError as error:
+        raise PluginError(f"{page.file.src_path}: {error}") from None
     markdown = TABLE.sub(lambda match: experiment_table(match.group(1)), markdown)
     if MARKER not in markdown:
         return markdown

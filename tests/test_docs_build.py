@@ -1,32 +1,48 @@
-"""The documentation site builds with ``mkdocs build --strict`` (skipped without mkdocs)."""
+"""The documentation site builds with ``mkdocs build --strict`` (skipped without mkdocs), and
+the built site holds together: internal links resolve, scripts are local, the sitemap lists
+the pages. The site is built once for the module."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import re
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
+from urllib.parse import unquote, urlsplit
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+SITE_URL = "https://dqnlib.github.io/dqnlib/"
 
 pytest.importorskip("mkdocs")
 pytest.importorskip("material")
 pytest.importorskip("mkdocstrings_handlers.python")
 
+ATTR = re.compile(r"""<(a|link|script|img|source)\b[^>]*?\s(href|src)=["']([^"']*)["']""")
+ID = re.compile(r"""\sid=["']([^"']+)["']""")
 
-def test_mkdocs_build_strict(tmp_path):
-    site = tmp_path / "site"
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The site, built once with ``mkdocs build --strict``."""
+    site = tmp_path_factory.mktemp("docs") / "site"
     result = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=180,
         env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
     )
     assert result.returncode == 0, result.stdout + result.stderr
+    return site
+
+
+def test_mkdocs_build_strict(site: Path) -> None:
     for page in ("index.html", "recipes/index.html", "cli/index.html", "api/replay/index.html"):
         assert (site / page).is_file(), page
     recipes = (site / "recipes" / "index.html").read_text()
@@ -39,9 +55,83 @@ def test_mkdocs_build_strict(tmp_path):
     assert 'class="mermaid"' in concepts
 
 
-def test_result_tables_show_counts_in_full_and_fractions_short():
-    import importlib.util
+def test_figure_markers_are_rendered(site: Path) -> None:
+    """No ``{{ ... }}`` marker or ``repo:`` link reaches a built page."""
+    for page in site.rglob("*.html"):
+        text = page.read_text()
+        assert "{{" not in text, page  # rendered by docs/hooks.py
+        assert 'href="repo:' not in text, page
+    benchmarks = (site / "benchmarks" / "index.html").read_text()
+    assert "https://github.com/dqnlib/dqnlib/blob/main/benchmarks/README.md" in benchmarks
 
+
+def _targets(site: Path) -> list[tuple[Path, str]]:
+    """Every (page, internal href or src) of the built HTML."""
+    found = []
+    for page in sorted(site.rglob("*.html")):
+        for _tag, _attr, url in ATTR.findall(page.read_text()):
+            parts = urlsplit(url)
+            if parts.scheme or parts.netloc or url.startswith(("mailto:", "javascript:")):
+                continue
+            found.append((page, url))
+    return found
+
+
+def _resolve(site: Path, page: Path, path: str) -> Path:
+    base = urlsplit(SITE_URL).path  # 404.html links from the site's root path
+    if path.startswith(base):
+        target = site / unquote(path[len(base) :])
+    elif path.startswith("/"):
+        return site / "__outside_the_site__"
+    else:
+        target = page.parent / unquote(path)
+    return target / "index.html" if target.is_dir() or path.endswith("/") else target
+
+
+def test_internal_links_and_images_resolve(site: Path) -> None:
+    """Every internal href/src names a file of the site, and every #anchor an id on it."""
+    ids: dict[Path, set[str]] = {}
+    broken = []
+    for page, url in _targets(site):
+        path, _, anchor = url.partition("#")
+        target = _resolve(site, page, path) if path else page
+        if not target.resolve().is_file():
+            broken.append(f"{page.relative_to(site)}: {url}")
+            continue
+        if anchor and target.suffix == ".html":
+            if target not in ids:
+                ids[target] = set(ID.findall(target.read_text()))
+            if unquote(anchor) not in ids[target]:
+                broken.append(f"{page.relative_to(site)}: {url} (no such anchor)")
+    assert not broken, "\n".join(broken)
+
+
+def test_scripts_and_styles_are_local(site: Path) -> None:
+    """Pages load no script, stylesheet or font from the network (mermaid ships with the
+    site; the theme uses the system's fonts), so they read the same offline."""
+    remote = []
+    for page in site.rglob("*.html"):
+        for tag, _attr, url in ATTR.findall(page.read_text()):
+            outside = urlsplit(url).netloc and not url.startswith(SITE_URL)  # not canonical
+            if tag in ("script", "link") and outside:
+                remote.append(f"{page.relative_to(site)}: {url}")
+    assert not remote, "\n".join(remote)
+    concepts = (site / "concepts" / "index.html").read_text()
+    assert 'src="../javascripts/mermaid.tiny.js"' in concepts
+    bundled = site / "javascripts" / "mermaid.tiny.js"
+    assert bundled.is_file() and bundled.stat().st_size < 3_000_000
+    assert "startOnLoad: false" in (site / "javascripts" / "mermaid-init.js").read_text()
+
+
+def test_sitemap_lists_the_pages(site: Path) -> None:
+    tree = ET.parse(site / "sitemap.xml")
+    locs = {el.text for el in tree.iter("{http://www.sitemaps.org/schemas/sitemap/0.9}loc")}
+    for page in ("", "getting-started/", "concepts/", "benchmarks/", "api/replay/"):
+        assert SITE_URL + page in locs, page
+    assert len(locs) == len(list(site.rglob("index.html")))
+
+
+def test_result_tables_show_counts_in_full_and_fractions_short() -> None:
     spec = importlib.util.spec_from_file_location("hooks", ROOT / "docs" / "hooks.py")
     hooks = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(hooks)

@@ -1,0 +1,276 @@
+"""The docs say what the code and the committed results say (no site build needed).
+
+Measured figures: a results section is a section of a docs page (a heading down to the next
+heading of any level) whose heading has the word "result(s)" in it, or whose text holds a
+figure marker ``{{ FILE | ROW | COLUMN [| FORMAT] }}`` (so a section that renders one figure
+must render all of them). In its prose, outside code, markers, comments and link targets, a
+measured-looking number is a decimal (0.93), a percentage (94 %), a multiplier (2.1x) or a
+time (82 us, 2.5 ms, 24 s); each must come from a marker. Settings belong in code spans.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+import shlex
+from collections.abc import Iterator
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+PAGES = sorted(DOCS.rglob("*.md"))
+HEADING = re.compile(r"(#{1,6}) (.*)")
+RESULTS_HEADING = re.compile(r"\bresults?\b", re.IGNORECASE)
+MEASURED = re.compile(
+    r"(?<![\w.])(?:"
+    r"\d[\d,]*(?:\.\d+)?\s?%"  # a percentage
+    r"|\d+(?:\.\d+)?x\b"  # a multiplier
+    r"|\d[\d,]*(?:\.\d+)?\s?(?:us|µs|ms|s|seconds?|microseconds?|milliseconds?|min|minutes?"
+    r"|h|hours?)\b"  # a time
+    r"|\d+\.\d+(?!\.?\d)"  # a decimal, not a version such as 0.2.0
+    r")"
+)
+NOT_PROSE = [
+    re.compile(r"`[^`]*`"),  # inline code: commands and settings
+    re.compile(r"<!--.*?-->"),
+    re.compile(r"\]\([^)]*\)"),  # link targets
+    re.compile(r"<[^>]+>"),
+]
+
+
+def _hooks() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("docs_hooks", DOCS / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    return hooks
+
+
+HOOKS = _hooks()
+
+
+def _sections(text: str) -> Iterator[tuple[str, list[str]]]:
+    """(heading, prose lines) of a page; code blocks and snippet includes left out."""
+    heading, body, in_code = "", [], False
+    for line in text.split("\n"):
+        if line.lstrip().startswith("```"):
+            in_code = not in_code
+            continue
+        if in_code or line.lstrip().startswith("--8<--"):
+            continue
+        match = HEADING.fullmatch(line)
+        if match:
+            yield heading, body
+            heading, body = match.group(2), []
+        else:
+            body.append(line)
+    yield heading, body
+
+
+def unmarked_figures(text: str) -> list[tuple[str, str]]:
+    """(heading, number) of every measured-looking number in a results section of ``text``
+    that no marker renders."""
+    found = []
+    for heading, body in _sections(text):
+        prose = "\n".join(body)
+        if not (RESULTS_HEADING.search(heading) or HOOKS.FIGURE.search(prose)):
+            continue
+        prose = HOOKS.FIGURE.sub("FIGURE", prose)
+        for pattern in NOT_PROSE:
+            prose = pattern.sub(" ", prose)
+        found += [(heading, number) for number in MEASURED.findall(prose)]
+    return found
+
+
+def test_the_detector_flags_unmarked_figures_in_results_sections_only() -> None:
+    page = (
+        "# Page\n\nIt ran 2.5x faster.\n\n## Results\n\nThe update took 2.5 ms, 94 % of "
+        "the floor, in 0.93 of the time (`lr=0.01`, dqnlib 0.2.0, 50,000 steps).\n\n"
+        "```text\n1.5 ms\n```\n\n## Setup\n\nSo {{ a.csv | r | c }}x, but 3.1 s and 7 %.\n"
+    )
+    assert unmarked_figures(page) == [
+        ("Results", "2.5 ms"),
+        ("Results", "94 %"),
+        ("Results", "0.93"),
+        ("Setup", "3.1 s"),
+        ("Setup", "7 %"),
+    ]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(DOCS)))
+def test_no_unmarked_measured_figure_in_a_results_section(page: Path) -> None:
+    assert unmarked_figures(page.read_text()) == []
+
+
+def _markers() -> list[tuple[Path, tuple[str, ...]]]:
+    return [
+        (page, tuple(group or "" for group in match.groups()))
+        for page in PAGES
+        for match in HOOKS.FIGURE.finditer(page.read_text())
+    ]
+
+
+def test_every_figure_marker_names_one_cell_of_a_committed_results_file() -> None:
+    markers = _markers()
+    assert len(markers) > 50  # benchmarks, picking and spaces pages use them
+    failed = []
+    for page, groups in markers:
+        try:
+            HOOKS.figure(*groups)
+        except HOOKS.FigureError as error:
+            failed.append(f"{page.relative_to(ROOT)}: {error}")
+    assert not failed, "\n".join(failed)
+
+
+def test_markers_render_the_files_values_and_fail_on_a_missing_cell(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "t_summary.csv").write_text("comparison,contender,median\nup,a,250.0\nup,b,4e3\n")
+    (tmp_path / "t.md").write_text("# T\n\n| seed | far |\n|---|---|\n| `0` | 94 % |\n")
+    (tmp_path / "t.json").write_text('{"load": [1.69, 1.2], "steps": 13150}')
+    monkeypatch.setattr(HOOKS, "RESULTS", tmp_path)
+    figure = HOOKS.figure
+    assert figure("t_summary.csv", "up/a", "median") == "250"
+    assert figure("t_summary.csv", "up/b", "median") == "4,000"
+    assert figure("t_summary.csv", "up/a", "median", "1e6/.0f") == "4000"  # us per call
+    assert figure("t_summary.csv", "up/a", "median", "2*.1f") == "500.0"
+    assert figure("t.md", "0", "far") == "94 %"
+    assert (
+        figure("t.json", "load", "0", ".1f") == "1.7" and figure("t.json", "steps", "") == "13,150"
+    )
+    assert HOOKS._figures_in("at {{ t.md | 0 | far }} and {{t_summary.csv|up/b|median|.0f}}") == (
+        "at 94 % and 4000"
+    )
+    for bad in [
+        ("missing.csv", "up/a", "median"),  # no such file
+        ("t_summary.csv", "up", "median"),  # two rows
+        ("t_summary.csv", "up/c", "median"),  # no row
+        ("t_summary.csv", "up/a", "mean"),  # no column
+        ("t.md", "0", "far", ".2f"),  # not a number
+        ("t.json", "load", "5"),  # no key
+    ]:
+        with pytest.raises(HOOKS.FigureError):
+            figure(*bad)
+
+
+def test_repo_links_point_at_existing_files() -> None:
+    url = "https://github.com/o/r"
+    assert HOOKS._repo_links("[a](repo:benchmarks/README.md#x)", url) == (
+        f"[a]({url}/blob/main/benchmarks/README.md#x)"
+    )
+    assert HOOKS._repo_links("[r](repo:benchmarks/results)", url).endswith(
+        "/tree/main/benchmarks/results)"
+    )
+    with pytest.raises(HOOKS.FigureError):
+        HOOKS._repo_links("[a](repo:benchmarks/NOPE.md)", url)
+    for page in PAGES:
+        HOOKS._repo_links(page.read_text(), url)
+
+
+def test_pages_point_at_no_off_site_file_and_name_no_machine_path() -> None:
+    """A README or a results table named in a code span is not on the site: link it with
+    ``repo:``. Paths of one machine (a home, a venv) do not belong on a page."""
+    for page in PAGES:
+        prose = "\n".join(line for _, body in _sections(page.read_text()) for line in body)
+        spans = re.findall(r"`([^`\s]+)`", prose)
+        off_site = [s for s in spans if re.search(r"(^|/)(README\.md|results/[\w.-]+\.md)$", s)]
+        assert not off_site, f"{page.relative_to(ROOT)}: {off_site}"
+        text = page.read_text()
+        assert not re.search(r"/root/|/home/|/Users/|/work/|\.venv|venv-|/site-packages", text), (
+            page
+        )
+
+
+class _Loader(yaml.SafeLoader):
+    """mkdocs.yml with its ``!!python/name:`` tags read as None."""
+
+
+_Loader.add_multi_constructor("tag:yaml.org,2002:python/", lambda *_: None)
+
+
+def _nav(items: list) -> Iterator[tuple[str, str]]:
+    """(label, page) of the nav; a section whose first entry is its index page is labelled
+    by that page (navigation.indexes)."""
+    for item in items:
+        if isinstance(item, str):
+            continue  # a bare page: mkdocs labels it with its title
+        ((label, value),) = item.items()
+        if isinstance(value, list):
+            if isinstance(value[0], str) and value[0].endswith("index.md"):
+                yield label, value[0]
+            yield from _nav(value)
+        else:
+            yield label, value
+
+
+def _title(page: Path) -> str:
+    """The page's first heading, which mkdocs takes as its title."""
+    return next(heading for heading, _ in _sections(page.read_text()) if heading)
+
+
+def test_every_nav_label_is_its_pages_title() -> None:
+    config = yaml.load((ROOT / "mkdocs.yml").read_text(), Loader=_Loader)
+    entries = [(label, page) for label, page in _nav(config["nav"]) if page != "index.md"]
+    assert len(entries) > 30  # the home page is labelled Home; its heading is the project's name
+    wrong = [
+        (label, _title(DOCS / page)) for label, page in entries if label != _title(DOCS / page)
+    ]
+    assert not wrong, wrong
+
+
+def test_run_directory_table_names_every_log_file_and_event_kind() -> None:
+    from dqnlib.run_log import LOG_FILES
+
+    text = (DOCS / "getting-started.md").read_text()
+    table = text[text.index("## What a run directory holds") :].split("\n## ")[0]
+    names = re.findall(r"^\| `([^`]+)` \|", table, re.MULTILINE)
+    assert {f"{name}.csv" for name in LOG_FILES} <= set(names)
+    assert {"config.json", "model.pt", "episodes.png", "checkpoints/"} <= set(names)
+    source = "\n".join(path.read_text() for path in (ROOT / "dqnlib").rglob("*.py"))
+    kinds = set(re.findall(r"record_event\(\s*\"(\w+)\"", source))
+    events = next(line for line in table.split("\n") if line.startswith("| `events.csv`"))
+    assert kinds and all(f"`{kind}`" in events for kind in kinds), kinds
+
+
+def _dqnlib_commands() -> Iterator[tuple[Path, str]]:
+    """Every ``dqnlib ...`` command of a page's bash blocks and inline code."""
+    for page in PAGES:
+        text = page.read_text()
+        for block in re.findall(r"```bash\n(.*?)```", text, re.DOTALL):
+            for line in block.replace("\\\n", " ").split("\n"):
+                for part in line.split("&&"):
+                    if part.strip().startswith("dqnlib "):
+                        yield page, part.strip()
+        prose = re.sub(r"```.*?```", "", text, flags=re.DOTALL)
+        for span in re.findall(r"`(dqnlib [^`]+)`", prose):
+            words = span.split()  # a whole command, not a mention of one or of its option
+            if len(words) > 2 and not words[-1].startswith("-") and "..." not in span:
+                yield page, span
+
+
+def test_every_dqnlib_command_on_a_page_parses() -> None:
+    from dqnlib.cli import build_parser
+
+    commands = list(_dqnlib_commands())
+    assert any("train --config RUN_DIR/config.json" in command for _, command in commands)
+    failed = []
+    for page, command in commands:
+        try:
+            build_parser().parse_args(shlex.split(command, comments=True)[1:])
+        except SystemExit:
+            failed.append(f"{page.relative_to(ROOT)}: {command}")
+    assert not failed, "\n".join(failed)
+
+
+def test_install_notes_say_what_the_constraints_pin_and_give_the_cpu_route() -> None:
+    constraints = (ROOT / ".ci" / "constraints.txt").read_text()
+    pins = re.findall(r"^([\w-]+==[\w.]+)$", constraints, re.MULTILINE)
+    assert pins == ["torch==" + pins[0].split("==")[1]]  # one pin, torch's
+    for path in (ROOT / "README.md", DOCS / "getting-started.md"):
+        text = path.read_text()
+        assert f"`{pins[0]}`" in text, path
+        assert "--index-url https://download.pytorch.org/whl/cpu" in text, path
+        assert "CUDA" in text and "only makes pip take the CPU build" not in text, path
