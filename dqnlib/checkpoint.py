@@ -22,7 +22,11 @@ class CheckpointError(RuntimeError):
 
 
 def fsync_dir(directory: Path) -> None:
-    """Force a directory's entries (a rename, a new or deleted file) onto the disk."""
+    """Force a directory's entries (a rename, a new or deleted file) onto the disk.
+
+    Args:
+        directory: The directory.
+    """
     fd = os.open(directory, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -33,7 +37,12 @@ def fsync_dir(directory: Path) -> None:
 def atomic_write(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that ``path`` is either the old file or the whole new one:
     a temporary file in the same directory, fsync, rename, fsync of the directory. The
-    temporaries a killed writer left for ``path`` go first."""
+    temporaries a killed writer left for ``path`` go first.
+
+    Args:
+        path: The file to write.
+        data: Its new contents.
+    """
     remove_orphan_temporaries(path.parent, f".{path.name}.tmp-*")
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
@@ -76,7 +85,12 @@ def _orphan_temporary(path: Path) -> bool:
 
 def remove_orphan_temporaries(directory: Path, pattern: str = ".*.tmp-*") -> None:
     """Delete the temporaries of ``atomic_write`` in ``directory`` that no live process owns
-    (a writer killed between writing and renaming leaves one)."""
+    (a writer killed between writing and renaming leaves one).
+
+    Args:
+        directory: The directory searched (not recursively).
+        pattern: The glob of the temporaries; default every ``atomic_write`` temporary.
+    """
     for temporary in Path(directory).glob(pattern):
         if _orphan_temporary(temporary):
             temporary.unlink(missing_ok=True)
@@ -118,6 +132,13 @@ class CheckpointManager:
     is written last, so a checkpoint without one is incomplete and ignored. A checkpoint whose
     name, manifest and payload disagree on the step (a renamed file) is refused. Pruning keeps
     the last ``keep`` checkpoints and every step in ``protected`` (see ``keep_step``).
+
+    Args:
+        directory: Where the checkpoints are (created on the first save).
+        keep: How many of the newest unprotected checkpoints pruning keeps (>= 1).
+
+    Raises:
+        ValueError: If ``keep`` < 1.
     """
 
     def __init__(self, directory: str | Path, keep: int = 3) -> None:
@@ -138,7 +159,14 @@ class CheckpointManager:
         return sorted(step for step in found if step is not None)
 
     def keep_step(self, step: int) -> None:
-        """Protect the checkpoint at ``step`` from pruning (the last healthy one, say)."""
+        """Protect the checkpoint at ``step`` from pruning (the last healthy one, say).
+
+        Args:
+            step: A step with a checkpoint.
+
+        Raises:
+            ValueError: If there is no checkpoint at ``step``.
+        """
         if step not in self.steps():
             raise ValueError(f"no checkpoint at step {step} in {self.directory} to keep")
         self.protected.add(step)
@@ -147,7 +175,19 @@ class CheckpointManager:
         """Write a checkpoint of ``state`` at ``step``; on failure the older ones stay intact.
 
         ``boundary``: whether every env had just finished its episode (recorded in the
-        manifest; ``load_latest(prefer_boundary=True)`` prefers such checkpoints)."""
+        manifest; ``load_latest(prefer_boundary=True)`` prefers such checkpoints).
+
+        Args:
+            state: The state to save (tensors, arrays and plain data).
+            step: The env step, the checkpoint's name.
+            boundary: Whether every env had just finished its episode.
+
+        Returns:
+            The payload's path.
+
+        Raises:
+            CheckpointError: If writing fails (the older checkpoints stay intact).
+        """
         payload_path = self._payload_path(step)
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
@@ -189,7 +229,18 @@ class CheckpointManager:
         remove_orphan_temporaries(self.directory, f".{_PREFIX}*.tmp-*")
 
     def load(self, step: int) -> dict[str, Any]:
-        """Read and verify the checkpoint at ``step``; raise ``CheckpointError`` naming it."""
+        """Read and verify the checkpoint at ``step``; raise ``CheckpointError`` naming it.
+
+        Args:
+            step: The checkpoint's step.
+
+        Returns:
+            The saved state.
+
+        Raises:
+            CheckpointError: If the manifest or payload is missing, unreadable, corrupt, or names
+                another step.
+        """
         path = self._payload_path(step)
         manifest = _read_manifest(path.with_suffix(".json"))
         if manifest["step"] != step:
@@ -232,7 +283,17 @@ class CheckpointManager:
         """The newest intact checkpoint and its step; bad newer ones are skipped and named in
         one warning (or, when none is intact, in the error). ``prefer_boundary``: take the
         newest intact checkpoint taken at an episode boundary before any newer one taken
-        mid-episode (with one env, resuming from it is exact: the steps since are replayed)."""
+        mid-episode (with one env, resuming from it is exact: the steps since are replayed).
+
+        Args:
+            prefer_boundary: Whether checkpoints taken at an episode boundary come first.
+
+        Returns:
+            The state and its step.
+
+        Raises:
+            CheckpointError: If there is no checkpoint, or none is intact.
+        """
         steps = list(reversed(self.steps()))
         if not steps:
             raise CheckpointError(f"no checkpoint in {self.directory}")

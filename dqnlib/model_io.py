@@ -49,7 +49,18 @@ def save_model(
     (plus ``record``: notes about the weights, e.g. the update a divergence stop restored).
     ``observation_cast`` records the entries whose dtype is cast on the way in (float64
     -> float32). The file is written atomically: a crash leaves the old one or the whole
-    new one."""
+    new one.
+
+    Args:
+        network: The Q-network.
+        config: The run's config (``config.network`` records how to rebuild the network).
+        path: The file to write (replaced atomically).
+        observation_space: The env's single observation space.
+        record: Extra JSON-able notes stored in the file's metadata; None: none.
+
+    Returns:
+        ``path``, as a ``Path``.
+    """
     import io
 
     from dqnlib import __version__
@@ -131,7 +142,18 @@ def _build(config: Config, space: gym.Space, n_actions: int) -> nn.Module:
 
 
 def read_record(path: str | Path) -> Config:
-    """The config a model file records, without building its network."""
+    """The config a model file records, without building its network.
+
+    Args:
+        path: A model file.
+
+    Returns:
+        Its config.
+
+    Raises:
+        FileNotFoundError: If there is no file at ``path``.
+        ModelFileError: If the file is not a model file, is corrupt, or its config cannot be read.
+    """
     path = Path(path)
     meta, _ = _read(path)
     try:
@@ -145,6 +167,18 @@ def load_model(path: str | Path) -> tuple[nn.Module, Config]:
 
     Uses ``torch.load(weights_only=True)``: a file holding anything but tensors and plain data
     is refused, and nothing in it is executed. Files written by dqnlib 0.1.0 load too.
+
+    Args:
+        path: A model file.
+
+    Returns:
+        The network (in eval mode, on the CPU) and its config.
+
+    Raises:
+        FileNotFoundError: If there is no file at ``path``.
+        ModelFileError: If the file is corrupt, its record cannot be read or rebuilt (an
+            unregistered network factory, say), or its weights do not fit the network the record
+            describes.
     """
     path = Path(path)
     meta, state_dict = _read(path)

@@ -18,6 +18,16 @@ def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, pd.DataFrame | None]:
 
     The return column is ``episode_return``; a run of dqnlib 0.1.0 named it ``return``, which
     is read under the new name.
+
+    Args:
+        run_dir: The run directory.
+
+    Returns:
+        The episodes, and the evaluations (None without a non-empty eval.csv).
+
+    Raises:
+        FileNotFoundError: If there is no episodes.csv.
+        ValueError: If episodes.csv is empty or has no return column.
     """
     run_dir = Path(run_dir)
     episodes_path = run_dir / "episodes.csv"
@@ -36,7 +46,18 @@ def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, pd.DataFrame | None]:
 
 
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:
-    """Trailing mean over up to ``window`` values (shorter at the start)."""
+    """Trailing mean over up to ``window`` values (shorter at the start).
+
+    Args:
+        values: The values, 1-D.
+        window: The most values averaged (>= 1).
+
+    Returns:
+        float array, ``values``' length.
+
+    Raises:
+        ValueError: If ``window`` < 1.
+    """
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
     cumsum = np.cumsum(np.insert(np.asarray(values, dtype=float), 0, 0.0))
@@ -59,6 +80,21 @@ def plot_runs(
     are cut to the shortest one's episode count (evaluations past it are not drawn); for
     seeds and conditions compared by env step, see ``dqnlib.experiments.compare``. Returns
     the path written: ``out`` with ``.png`` appended when it has no suffix.
+
+    Args:
+        run_dirs: One or more run directories.
+        out: The figure's path (``.png`` added when it has no suffix; parents created).
+        window: The moving average's window, in episodes.
+        title: The figure's title; None: the run directories' names.
+        ylabel: The y axis label.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ValueError: If ``run_dirs`` is empty, ``window`` < 1, or a run's episodes.csv is empty or
+            malformed.
+        FileNotFoundError: If a run has no episodes.csv.
     """
     if not run_dirs:
         raise ValueError("plot_runs needs at least one run directory")

@@ -120,7 +120,14 @@ def _cut(path: Path, keep: int) -> None:
 
 
 def check_fresh(run_dir: str | Path) -> None:
-    """Refuse a directory that a new run is about to use when it already holds log CSVs."""
+    """Refuse a directory that a new run is about to use when it already holds log CSVs.
+
+    Args:
+        run_dir: The directory.
+
+    Raises:
+        RunFilesError: If it holds any of the log CSVs (``LOG_FILES``).
+    """
     run_dir = Path(run_dir)
     found = [f"{t}.csv" for t in LOG_FILES if os.path.lexists(run_dir / f"{t}.csv")]
     if found:
@@ -137,6 +144,14 @@ class RunLogger:
     tells how many rows each file holds, so a resumed run can continue without duplicates.
     A symlinked log file, or a non-empty one this run has written no row to, raises
     ``RunFilesError``.
+
+    Args:
+        run_dir: The run directory (created if missing).
+        flush_every: Rows of a table queued before they are written.
+
+    Raises:
+        RunFilesError: If ``run_dir`` is not a directory or a log file is a symlink or not a regular
+            file.
     """
 
     def __init__(self, run_dir: str | Path, flush_every: int = 200) -> None:
@@ -153,11 +168,24 @@ class RunLogger:
         self._columns: dict[str, list[str]] = {}
 
     def path(self, table: str) -> Path:
-        """The CSV file of ``table``."""
+        """The CSV file of ``table``.
+
+        Args:
+            table: One of ``LOG_FILES``.
+        """
         return self.run_dir / f"{table}.csv"
 
     def log(self, table: str, row: dict[str, Any]) -> None:
-        """Queue one row for ``table`` (one of ``LOG_FILES``)."""
+        """Queue one row for ``table`` (one of ``LOG_FILES``).
+
+        Args:
+            table: One of ``LOG_FILES``.
+            row: Column name -> value.
+
+        Raises:
+            RunFilesError: If the flush it may trigger finds the file holding rows this run did not
+                write.
+        """
         pending = self._pending[table]
         pending.append(row)
         if len(pending) >= self.flush_every:
@@ -241,6 +269,12 @@ class RunLogger:
         """Cut each CSV back to the rows a checkpoint knew of, so no row is duplicated.
 
         Every file is checked before any is changed; the kept rows stay byte-identical.
+
+        Args:
+            state: What ``state_dict()`` returned (in a checkpoint).
+
+        Raises:
+            RunFilesError: If a file is missing or holds fewer rows than the checkpoint counts.
         """
         saved = state["rows_written"]
         rows = {table: int(saved.get(table, 0)) for table in LOG_FILES}
