@@ -30,7 +30,16 @@ def _last_per_x(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class RunData:
-    """The logs of one finished run."""
+    """The logs of one finished run.
+
+    Args:
+        env_id: The environment id.
+        condition: The condition's label.
+        seed: The run's seed.
+        budget: The run's ``train.total_steps``.
+        episodes: Its episodes.csv.
+        evals: Its eval.csv, or None without evaluations.
+    """
 
     env_id: str
     condition: str
@@ -41,7 +50,16 @@ class RunData:
 
     def curve(self, kind: str, axis: Axis, window: int) -> tuple[np.ndarray, np.ndarray]:
         """(x, y) of the training curve (trailing mean of ``window`` episodes) or of the
-        greedy evaluations, against env step or episode index."""
+        greedy evaluations, against env step or episode index.
+
+        Args:
+            kind: "train" (episodes) or "eval" (evaluations; needs ``evals``).
+            axis: "step" (env step) or "episode" (training episode index).
+            window: The training curve's trailing-mean window, in episodes.
+
+        Returns:
+            x (strictly increasing) and y, float arrays.
+        """
         steps = self.episodes["step"].to_numpy()
         if kind == "train":
             y = moving_average(self.episodes["episode_return"].to_numpy(), window)
@@ -52,7 +70,11 @@ class RunData:
         return _last_per_x(x, self.evals["mean_return"].to_numpy(dtype=float))
 
     def final_return(self, window: int) -> float:
-        """The last evaluation's mean return (no evaluations: the last ``window`` episodes')."""
+        """The last evaluation's mean return (no evaluations: the last ``window`` episodes').
+
+        Args:
+            window: The episodes averaged without evaluations.
+        """
         if self.evals is not None:
             return float(self.evals["mean_return"].iloc[-1])
         return float(self.episodes["episode_return"].iloc[-window:].mean())
@@ -60,7 +82,14 @@ class RunData:
 
 @dataclass
 class Comparison:
-    """What ``compare`` found and wrote."""
+    """What ``compare`` found and wrote.
+
+    Args:
+        table: ``summary_table``'s table.
+        curves: ``curve_table``'s table.
+        files: The files written.
+        left_out: Runs not finished yet, not compared.
+    """
 
     table: pd.DataFrame
     curves: pd.DataFrame
@@ -73,6 +102,15 @@ def collect(exp_dirs: Sequence[str | Path]) -> tuple[list[RunData], list[str]]:
     """The finished runs of every experiment directory, and the keys of unfinished ones.
 
     A condition name used by two experiments is labelled ``EXPERIMENT/CONDITION``.
+
+    Args:
+        exp_dirs: Experiment directories.
+
+    Returns:
+        The finished runs' data, and the unfinished (or episode-less) runs' keys.
+
+    Raises:
+        ExperimentError: If a directory is no experiment directory.
     """
     specs = [(Path(d), load_experiment(d)) for d in exp_dirs]
     seen: dict[str, int] = {}
@@ -99,12 +137,23 @@ def collect(exp_dirs: Sequence[str | Path]) -> tuple[list[RunData], list[str]]:
 
 
 def format_number(value: float) -> str:
-    """4 significant digits, without an exponent for step counts."""
+    """4 significant digits, without an exponent for step counts.
+
+    Args:
+        value: The number.
+    """
     return f"{value:.0f}" if abs(value) >= 10_000 else f"{value:.4g}"
 
 
 def default_threshold(env_id: str) -> float | None:
-    """The env's registered ``reward_threshold`` (CartPole-v1: 475), if it has one."""
+    """The env's registered ``reward_threshold`` (CartPole-v1: 475), if it has one.
+
+    Args:
+        env_id: A gymnasium environment id.
+
+    Returns:
+        The threshold, or None (also for an id gymnasium does not know).
+    """
     import gymnasium as gym
 
     try:
@@ -132,7 +181,19 @@ def summary_table(
     seed: int = 0,
 ) -> pd.DataFrame:
     """One row per (env, condition): IQM and mean of each score with 95% stratified-bootstrap
-    CIs over seeds. A run that never reaches ``threshold`` counts at its budget (censored)."""
+    CIs over seeds. A run that never reaches ``threshold`` counts at its budget (censored).
+
+    Args:
+        runs: The runs (``collect``).
+        threshold: The return for "steps to threshold"; None: each env's registered threshold (none:
+            no such column).
+        window: Episodes averaged for a run without evaluations.
+        reps: Bootstrap replicates.
+        seed: The bootstrap's seed.
+
+    Returns:
+        The table.
+    """
     rows = []
     envs = list(dict.fromkeys(r.env_id for r in runs))
     for env_id in envs:
@@ -174,7 +235,20 @@ def curve_table(
 ) -> pd.DataFrame:
     """Long table of the curves on a common grid: env, condition, curve (train or eval), x,
     centre, low, high, runs (how many runs have a value there: interpolation never
-    extrapolates past a run's first or last point)."""
+    extrapolates past a run's first or last point).
+
+    Args:
+        runs: The runs (``collect``).
+        axis: "step" or "episode".
+        band: "iqr", "minmax" or "ci" (see ``stats.band``).
+        window: The training curve's trailing-mean window, in episodes.
+        points: Grid intervals per env (``points + 1`` grid points from 0 to the largest budget or
+            episode count).
+        seed: The "ci" band's bootstrap seed.
+
+    Returns:
+        The long table.
+    """
     frames = []
     for env_id in dict.fromkeys(r.env_id for r in runs):
         in_env = [r for r in runs if r.env_id == env_id]
@@ -208,7 +282,18 @@ def curve_table(
 
 def plot_curves(curves: pd.DataFrame, out: Path, *, axis: Axis, band: str, window: int) -> Path:
     """One row per env; training episodes on the left, greedy evaluations on the right.
-    A curve is drawn where every run of its condition has a value (the same runs all along)."""
+    A curve is drawn where every run of its condition has a value (the same runs all along).
+
+    Args:
+        curves: ``curve_table``'s table.
+        out: The PNG to write.
+        axis: The x axis the curves use, "step" or "episode".
+        band: The band the curves hold, "iqr", "minmax" or "ci" (for the caption).
+        window: The training curve's window (for the title).
+
+    Returns:
+        ``out``.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -256,7 +341,17 @@ def plot_curves(curves: pd.DataFrame, out: Path, *, axis: Axis, band: str, windo
 
 def plot_profiles(runs: Sequence[RunData], out: Path, *, window: int, seed: int = 0) -> Path:
     """Performance profiles of the final return: the fraction of runs scoring above tau, with
-    a 95% stratified-bootstrap band, one panel per env."""
+    a 95% stratified-bootstrap band, one panel per env.
+
+    Args:
+        runs: The runs (``collect``).
+        out: The PNG to write.
+        window: Episodes averaged for a run without evaluations.
+        seed: The bootstrap's seed.
+
+    Returns:
+        ``out``.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -306,7 +401,26 @@ def compare(
 ) -> Comparison:
     """Compare every condition of ``exp_dirs`` (finished runs only) and write
     ``compare_table.csv``, ``compare_curves.csv``, ``compare_curves.png`` and
-    ``compare_profile.png`` to ``out`` (default: the first experiment directory)."""
+    ``compare_profile.png`` to ``out`` (default: the first experiment directory).
+
+    Args:
+        exp_dirs: Experiment directories (at least one).
+        out: Where the files go; None: the first experiment directory.
+        axis: The curves' x axis, "step" or "episode".
+        band: The band over seeds, "iqr", "minmax" or "ci".
+        threshold: The return for "steps to threshold"; None: each env's registered threshold.
+        window: The training curve's trailing-mean window, in episodes.
+        points: Grid intervals of the curves.
+        reps: Bootstrap replicates of the table's intervals.
+        seed: The bootstrap's seed.
+
+    Returns:
+        The tables, the files written and the runs left out.
+
+    Raises:
+        ExperimentError: If ``exp_dirs`` is empty, ``axis`` or ``band`` is unknown, or no run has
+            finished.
+    """
     if not exp_dirs:
         raise ExperimentError("compare needs at least one experiment directory")
     if axis not in ("step", "episode"):

@@ -37,7 +37,15 @@ Status = Literal["finished", "diverged", "failed", "skipped"]
 
 @dataclass(frozen=True)
 class RunResult:
-    """How one run of an experiment ended in this call."""
+    """How one run of an experiment ended in this call.
+
+    Args:
+        run: The run.
+        status: "finished", "diverged" (stopped by the divergence guard: still a result), "failed"
+            or "skipped" (finished earlier).
+        seconds: Wall-clock seconds it trained in this call.
+        message: The last evaluation, or why it failed.
+    """
 
     run: RunSpec
     status: Status
@@ -46,12 +54,24 @@ class RunResult:
 
 
 def run_dir_of(exp_dir: Path, run: RunSpec) -> Path:
-    """Where ``run`` lives in the experiment directory."""
+    """Where ``run`` lives in the experiment directory.
+
+    Args:
+        exp_dir: The experiment directory.
+        run: The run.
+
+    Returns:
+        ``exp_dir/runs/ENV/CONDITION/seed-S``.
+    """
     return exp_dir / "runs" / run.key
 
 
 def is_finished(run_dir: Path) -> bool:
-    """Whether the run completed (its ``done.json`` exists)."""
+    """Whether the run completed (its ``done.json`` exists).
+
+    Args:
+        run_dir: The run's directory.
+    """
     return (run_dir / "done.json").is_file()
 
 
@@ -78,7 +98,17 @@ def _merge(old: ExperimentSpec, new: ExperimentSpec) -> ExperimentSpec:
 
 
 def load_experiment(exp_dir: str | Path) -> ExperimentSpec:
-    """The spec saved in an experiment directory."""
+    """The spec saved in an experiment directory.
+
+    Args:
+        exp_dir: The experiment directory.
+
+    Returns:
+        The spec of its ``experiment.json``.
+
+    Raises:
+        ExperimentError: If there is no ``experiment.json`` or it is invalid.
+    """
     path = Path(exp_dir) / SPEC_FILE
     if not path.is_file():
         raise ExperimentError(f"{exp_dir} is not an experiment directory (no {SPEC_FILE})")
@@ -86,7 +116,19 @@ def load_experiment(exp_dir: str | Path) -> ExperimentSpec:
 
 
 def prepare(spec: ExperimentSpec, exp_dir: str | Path, *, validate: bool = True) -> ExperimentSpec:
-    """Write (or extend) the experiment directory's spec; returns the spec that now holds."""
+    """Write (or extend) the experiment directory's spec; returns the spec that now holds.
+
+    Args:
+        spec: The spec.
+        exp_dir: The experiment directory (created if missing).
+        validate: Whether to check the spec first (``ExperimentSpec.validate``).
+
+    Returns:
+        The saved spec merged with ``spec`` (new envs, seeds and conditions added).
+
+    Raises:
+        ExperimentError: If the spec is invalid, or would change a run already defined there.
+    """
     if validate:
         spec.validate()
     exp_dir = Path(exp_dir)
@@ -199,6 +241,22 @@ def run_experiment(
     Returns one ``RunResult`` per run, in the spec's order. Prints a line as each run starts
     and ends. On ``KeyboardInterrupt`` the running trainings are stopped (their checkpoints
     stay) and the interrupt is raised again: the same call later carries on.
+
+    Args:
+        spec: The experiment.
+        exp_dir: The experiment directory (created, locked while it runs).
+        jobs: Runs trained at the same time (>= 1).
+        only: Condition names to train; empty: all.
+        echo: Where progress lines go.
+        python: The Python interpreter that runs ``dqnlib train``.
+
+    Returns:
+        One result per run.
+
+    Raises:
+        ExperimentError: If ``jobs`` < 1, the spec is invalid or changes a defined run, a condition
+            of ``only`` is unknown, or a run directory holds another run.
+        RunLockedError: If another process holds the experiment directory.
     """
     if jobs < 1:
         raise ExperimentError(f"jobs must be >= 1, got {jobs}")

@@ -28,7 +28,16 @@ _PRIMITIVE = (type(None), bool, int, float, str)
 
 @dataclass(frozen=True)
 class Param:
-    """One dimension of a search space."""
+    """One dimension of a search space.
+
+    Args:
+        key: The dotted config key.
+        kind: "float", "int" or "categorical".
+        low: The lower bound (float and int).
+        high: The upper bound (float and int).
+        log: Whether to sample on a log scale (float and int).
+        choices: The values of a categorical.
+    """
 
     key: str
     kind: str
@@ -38,7 +47,14 @@ class Param:
     choices: tuple[Any, ...] = ()
 
     def suggest(self, trial: optuna.Trial) -> Any:
-        """Sample this dimension for ``trial`` (Optuna's ``suggest_*``)."""
+        """Sample this dimension for ``trial`` (Optuna's ``suggest_*``).
+
+        Args:
+            trial: The Optuna trial.
+
+        Returns:
+            The sampled value, in the config's form.
+        """
         if self.kind == "float":
             return trial.suggest_float(self.key, self.low, self.high, log=self.log)
         if self.kind == "int":
@@ -50,14 +66,28 @@ class Param:
         return json.loads(text)
 
     def decode(self, stored: Any) -> Any:
-        """A value as Optuna stored it (``trial.params``) back to the config's form."""
+        """A value as Optuna stored it (``trial.params``) back to the config's form.
+
+        Args:
+            stored: The value in ``trial.params``.
+
+        Returns:
+            The value in the config's form (lists back from their JSON text).
+        """
         if self.kind == "categorical" and not all(isinstance(c, _PRIMITIVE) for c in self.choices):
             return json.loads(stored)
         return stored
 
 
 def default_space(steps: int) -> dict[str, dict[str, Any]]:
-    """Ranges for the parts every DQN run has, for a budget of ``steps`` env steps."""
+    """Ranges for the parts every DQN run has, for a budget of ``steps`` env steps.
+
+    Args:
+        steps: The env steps per trial (scales ``exploration.eps_steps``' range).
+
+    Returns:
+        The space in file form.
+    """
     return {
         "agent.lr": {"type": "float", "low": 1e-4, "high": 3e-3, "log": True},
         "agent.gamma": {"type": "categorical", "choices": [0.98, 0.99, 0.995]},
@@ -114,14 +144,35 @@ def _param(key: str, spec: Any) -> Param:
 
 
 def space_from_dict(data: dict[str, Any]) -> list[Param]:
-    """The parameters of a space in file form."""
+    """The parameters of a space in file form.
+
+    Args:
+        data: Dotted config key -> range (``type`` float, int or categorical, and its fields).
+
+    Returns:
+        One ``Param`` per key.
+
+    Raises:
+        ExperimentError: If the space is empty or a range is malformed.
+    """
     if not data:
         raise ExperimentError("the search space is empty")
     return [_param(key, spec) for key, spec in data.items()]
 
 
 def read_space(path: str | Path) -> dict[str, Any]:
-    """A space file's contents (``.json``, or ``.toml`` on Python 3.11+)."""
+    """A space file's contents (``.json``, or ``.toml`` on Python 3.11+).
+
+    Args:
+        path: The space file.
+
+    Returns:
+        Its contents (check them with ``space_from_dict``).
+
+    Raises:
+        ExperimentError: If a TOML file is unreadable or needs Python 3.11.
+        ConfigError: If a JSON file is unreadable or not an object.
+    """
     path = Path(path)
     if path.suffix == ".toml":
         try:

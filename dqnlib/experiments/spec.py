@@ -47,7 +47,13 @@ class ExperimentError(ConfigError):
 
 @dataclass(frozen=True)
 class Condition:
-    """One variant of a study: a preset plus ``key=value`` overrides."""
+    """One variant of a study: a preset plus ``key=value`` overrides.
+
+    Args:
+        name: The condition's name (a directory name: 1-64 letters, digits, '.', '_' or '-').
+        preset: A preset name or an absolute ``.json`` preset path; None: the env's default preset.
+        overrides: ``key=value`` overrides of this condition.
+    """
 
     name: str
     preset: str | None = None
@@ -56,7 +62,16 @@ class Condition:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run of an experiment: what ``dqnlib train`` is asked to do."""
+    """One run of an experiment: what ``dqnlib train`` is asked to do.
+
+    Args:
+        env_id: The environment id.
+        condition: The run's condition.
+        seed: The run's seed.
+        steps: ``train.total_steps``; None: the preset's.
+        overrides: The experiment's shared overrides, then the condition's.
+        imports: Modules the run imports (``--import``).
+    """
 
     env_id: str
     condition: Condition
@@ -108,7 +123,17 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class ExperimentSpec:
-    """A study: every condition over every seed on every env."""
+    """A study: every condition over every seed on every env.
+
+    Args:
+        name: The experiment's name (a directory name).
+        envs: The environment ids.
+        conditions: The conditions, distinctly named.
+        seeds: The seeds, distinct.
+        steps: Env steps per run; None: each preset's own.
+        overrides: ``key=value`` overrides every condition shares (before the condition's).
+        imports: Modules every run imports.
+    """
 
     name: str
     envs: tuple[str, ...]
@@ -227,7 +252,19 @@ def spec_from_dict(
     data: dict[str, Any], *, source: str = "experiment", base: Path | None = None
 ) -> ExperimentSpec:
     """An ``ExperimentSpec`` from the file form; ``ExperimentError`` names what is wrong.
-    Preset files are found relative to ``base`` (default: the working directory)."""
+    Preset files are found relative to ``base`` (default: the working directory).
+
+    Args:
+        data: The file's contents (keys name, env or envs, seeds, steps, set, imports, conditions).
+        source: The file, for error messages.
+        base: The directory relative ``.json`` presets are found from; None: the working directory.
+
+    Returns:
+        The spec.
+
+    Raises:
+        ExperimentError: If a key is unknown or a value is invalid.
+    """
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise ExperimentError(f"{source} has unknown keys {unknown}; allowed: {sorted(_TOP_KEYS)}")
@@ -259,7 +296,17 @@ def spec_from_dict(
 
 
 def load_spec(path: str | Path) -> ExperimentSpec:
-    """Read an experiment file: ``.toml`` (Python 3.11+) or ``.json``."""
+    """Read an experiment file: ``.toml`` (Python 3.11+) or ``.json``.
+
+    Args:
+        path: The file.
+
+    Returns:
+        The spec (presets relative to the file's directory).
+
+    Raises:
+        ExperimentError: If the file is unreadable, of another kind, or invalid.
+    """
     path = Path(path)
     if path.suffix == ".toml":
         try:
@@ -287,7 +334,23 @@ def single_condition(
     imports: Sequence[str] = (),
     name: str | None = None,
 ) -> ExperimentSpec:
-    """The experiment of ``dqnlib seeds``: one preset on one env over ``seeds``."""
+    """The experiment of ``dqnlib seeds``: one preset on one env over ``seeds``.
+
+    Args:
+        env_id: The environment id.
+        preset: A preset name or ``.json`` path; None: the env's default.
+        seeds: The seeds.
+        steps: Env steps per run; None: the preset's.
+        overrides: ``key=value`` overrides.
+        imports: Modules the runs import.
+        name: The experiment's name; None: ``ENV-PRESET``.
+
+    Returns:
+        The spec, with one condition named after the preset.
+
+    Raises:
+        ExperimentError: If a value is invalid.
+    """
     label = Path(preset).stem if preset and preset.endswith(".json") else preset or "default"
     label = re.sub(r"[^A-Za-z0-9._-]", "_", label)[:64]
     spec = {
@@ -303,5 +366,12 @@ def single_condition(
 
 
 def dumps(spec: ExperimentSpec) -> str:
-    """The spec as indented JSON."""
+    """The spec as indented JSON.
+
+    Args:
+        spec: The spec.
+
+    Returns:
+        The JSON text (with a trailing newline).
+    """
     return json.dumps(spec.to_dict(), indent=2) + "\n"

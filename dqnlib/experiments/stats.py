@@ -74,17 +74,38 @@ def _iqm_rows(matrix: np.ndarray) -> np.ndarray:
 
 
 def iqm(values: ArrayLike) -> float:
-    """Interquartile mean of all values: the mean after dropping ``int(0.25 * n)`` per end."""
+    """Interquartile mean of all values: the mean after dropping ``int(0.25 * n)`` per end.
+
+    Args:
+        values: Scores, any shape (flattened), finite.
+
+    Raises:
+        ValueError: If ``values`` is empty or holds NaN or inf.
+    """
     return float(_iqm_rows(_flat(values)[None, :])[0])
 
 
 def mean(values: ArrayLike) -> float:
-    """Mean of all values (flattened)."""
+    """Mean of all values (flattened).
+
+    Args:
+        values: Scores, any shape, finite.
+
+    Raises:
+        ValueError: If ``values`` is empty or holds NaN or inf.
+    """
     return float(_flat(values).mean())
 
 
 def median(values: ArrayLike) -> float:
-    """Median of all values (flattened)."""
+    """Median of all values (flattened).
+
+    Args:
+        values: Scores, any shape, finite.
+
+    Raises:
+        ValueError: If ``values`` is empty or holds NaN or inf.
+    """
     return float(np.median(_flat(values)))
 
 
@@ -119,6 +140,19 @@ def stratified_bootstrap(
 
     A replicate draws, for every task, as many runs as it has with replacement from its own
     runs, and applies ``statistic`` to the concatenation. Deterministic for a seed.
+
+    Args:
+        scores: One 1-D array of finite scores per task.
+        statistic: A function of a 1-D array (``iqm``, ``mean``, ``median`` run vectorised).
+        reps: Replicates (>= 1).
+        seed: The generator's seed.
+
+    Returns:
+        ``[reps]`` float array.
+
+    Raises:
+        ValueError: If ``statistic`` is not callable, ``reps`` < 1, or a task's scores are empty,
+            not 1-D, or not finite.
     """
     if not callable(statistic):
         raise ValueError(f"statistic must be callable, got {statistic!r}")
@@ -134,7 +168,22 @@ def interval_estimate(
     confidence: float = 0.95,
     seed: int = 0,
 ) -> tuple[float, float, float]:
-    """(point, lower, upper): ``statistic`` on the scores and its percentile bootstrap CI."""
+    """(point, lower, upper): ``statistic`` on the scores and its percentile bootstrap CI.
+
+    Args:
+        scores: One 1-D array of finite scores per task.
+        statistic: A function of a 1-D array.
+        reps: Bootstrap replicates (>= 1).
+        confidence: The interval's level, in (0, 1).
+        seed: The generator's seed.
+
+    Returns:
+        The point estimate and the interval's bounds.
+
+    Raises:
+        ValueError: If an argument is invalid (see ``stratified_bootstrap``) or ``confidence`` is
+            outside (0, 1).
+    """
     if not callable(statistic):
         raise ValueError(f"statistic must be callable, got {statistic!r}")
     _check_reps(reps)
@@ -150,7 +199,18 @@ def _taus(taus: ArrayLike) -> np.ndarray:
 
 
 def performance_profile(scores: Scores, taus: ArrayLike) -> np.ndarray:
-    """For each tau, the fraction of runs scoring > tau, per task, averaged over tasks."""
+    """For each tau, the fraction of runs scoring > tau, per task, averaged over tasks.
+
+    Args:
+        scores: One 1-D array of finite scores per task.
+        taus: The thresholds (infinities allowed).
+
+    Returns:
+        ``[len(taus)]`` fractions.
+
+    Raises:
+        ValueError: If the scores or taus are empty, not 1-D, or hold NaN (scores: or inf).
+    """
     tasks, thresholds = _task_scores(scores), _taus(taus)
     fractions = [np.mean(task[:, None] > thresholds[None, :], axis=0) for task in tasks]
     return np.mean(fractions, axis=0)
@@ -173,6 +233,19 @@ def performance_profile_ci(
     """(profile, lower, upper) per tau, by the stratified bootstrap of ``stratified_bootstrap``.
 
     The resamples are the same ones ``stratified_bootstrap`` draws for the same scores and seed.
+
+    Args:
+        scores: One 1-D array of finite scores per task.
+        taus: The thresholds.
+        reps: Bootstrap replicates (>= 1).
+        confidence: The band's level, in (0, 1).
+        seed: The generator's seed.
+
+    Returns:
+        The profile and its lower and upper bounds, each ``[len(taus)]``.
+
+    Raises:
+        ValueError: If an argument is invalid.
     """
     _check_reps(reps)
     _check_confidence(confidence)
@@ -205,6 +278,15 @@ def steps_to_threshold(
 
     Censored means the run never reached the threshold at a step within its budget; steps past
     ``budget`` are not counted. The caller keeps a censored run as censored, not dropped.
+
+    Args:
+        steps: The curve's env steps, non-decreasing.
+        values: The curve's values, same length.
+        threshold: The value to reach.
+        budget: The run's step budget (>= 0).
+
+    Raises:
+        ValueError: If the curve is malformed, ``threshold`` is NaN or ``budget`` < 0.
     """
     steps, values = _curve(steps, values, strict=False)
     if np.isnan(threshold):
@@ -218,7 +300,18 @@ def steps_to_threshold(
 
 
 def normalised_area(steps: ArrayLike, values: ArrayLike) -> float:
-    """The trapezoid area under the curve over its step span: its mean level in value units."""
+    """The trapezoid area under the curve over its step span: its mean level in value units.
+
+    Args:
+        steps: The curve's env steps, non-decreasing.
+        values: The curve's values, same length.
+
+    Returns:
+        The area divided by the step span (the single value for a one-point curve).
+
+    Raises:
+        ValueError: If the curve is malformed or several points span no steps.
+    """
     steps, values = _curve(steps, values, strict=False)
     if steps.size == 1:
         return float(values[0])
@@ -230,7 +323,19 @@ def normalised_area(steps: ArrayLike, values: ArrayLike) -> float:
 
 
 def to_grid(steps: ArrayLike, values: ArrayLike, grid: ArrayLike) -> np.ndarray:
-    """One run's curve linearly interpolated onto ``grid``; NaN outside its step range."""
+    """One run's curve linearly interpolated onto ``grid``; NaN outside its step range.
+
+    Args:
+        steps: The curve's steps, strictly increasing.
+        values: The curve's values, same length.
+        grid: The points to interpolate at.
+
+    Returns:
+        float array, ``grid``'s length.
+
+    Raises:
+        ValueError: If the curve is malformed or its steps are not strictly increasing.
+    """
     steps, values = _curve(steps, values, strict=True)
     points = _float_1d(grid, "grid", allow_inf=True)
     return np.interp(points, steps, values, left=np.nan, right=np.nan)
@@ -291,6 +396,20 @@ def band(
 
     "iqr": median and the 25th/75th percentiles; "minmax": mean, min and max; "ci": mean and
     the percentile bootstrap CI of the mean over runs. A point where no run has a value is NaN.
+
+    Args:
+        curves: ``[runs, points]``, NaN where a run has no value.
+        kind: "iqr", "minmax" or "ci".
+        reps: Bootstrap replicates of "ci" (>= 1).
+        confidence: The "ci" band's level, in (0, 1).
+        seed: The "ci" bootstrap's seed.
+
+    Returns:
+        Centre, low and high, each ``[points]``.
+
+    Raises:
+        ValueError: If ``kind`` is unknown, ``reps`` or ``confidence`` is out of range, or
+            ``curves`` is not 2-D, empty, or holds inf.
     """
     if kind not in _BANDS:
         raise ValueError(f"kind must be one of 'iqr', 'minmax', 'ci', got {kind!r}")

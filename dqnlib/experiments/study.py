@@ -16,7 +16,14 @@ if TYPE_CHECKING:
 
 
 def make_pruner(settings: TuneSettings) -> optuna.pruners.BasePruner:
-    """The pruner the settings name, with their startup and warm-up."""
+    """The pruner the settings name, with their startup and warm-up.
+
+    Args:
+        settings: The study's settings.
+
+    Returns:
+        Optuna's ``MedianPruner``, ``SuccessiveHalvingPruner`` or ``NopPruner``.
+    """
     import optuna
 
     warmup = int(settings.pruner_warmup * settings.steps)
@@ -51,7 +58,20 @@ def _storage(study_dir: Path, jobs: int) -> Any:
 
 
 def open_study(study_dir: Path, settings: TuneSettings, jobs: int, worker: int = 0) -> optuna.Study:
-    """The study in ``study_dir`` (created if new), with a TPE sampler seeded per worker."""
+    """The study in ``study_dir`` (created if new), with a TPE sampler seeded per worker.
+
+    Args:
+        study_dir: The study directory.
+        settings: The study's settings (its pruner and sampler seed).
+        jobs: The number of worker processes (several: the journal storage).
+        worker: This worker's index (offsets the sampler's seed).
+
+    Returns:
+        The study.
+
+    Raises:
+        ExperimentError: If an SQLite study is opened with several jobs.
+    """
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -73,7 +93,11 @@ def open_study(study_dir: Path, settings: TuneSettings, jobs: int, worker: int =
 
 def counted(study: optuna.Study) -> int:
     """Trials that count towards ``--trials``: finished (complete, pruned or failed), and
-    running ones; a trial interrupted by a stop is retried, not counted."""
+    running ones; a trial interrupted by a stop is retried, not counted.
+
+    Args:
+        study: The study.
+    """
     from optuna.trial import TrialState
 
     return sum(
@@ -84,7 +108,11 @@ def counted(study: optuna.Study) -> int:
 
 def requeue_interrupted(study: optuna.Study) -> int:
     """Trials left RUNNING by a stopped study: marked failed (``interrupted``) and their
-    parameters queued again. Returns how many."""
+    parameters queued again. Returns how many.
+
+    Args:
+        study: The study.
+    """
     from optuna.trial import TrialState
 
     stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))

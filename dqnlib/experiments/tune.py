@@ -49,7 +49,22 @@ PRUNERS = ("median", "halving", "none")
 
 @dataclass(frozen=True)
 class TuneSettings:
-    """What a study searches: saved as ``study.json``; a resumed study must match it."""
+    """What a study searches: saved as ``study.json``; a resumed study must match it.
+
+    Args:
+        env_id: The environment id.
+        steps: Env steps per trial run.
+        space: The search space in file form (``space_from_dict``).
+        preset: The base preset (a name or ``.json`` path); None: the env's default.
+        seeds: The seeds each trial trains on (the mean score is the trial's value).
+        overrides: ``key=value`` overrides every trial shares.
+        objective: "area" or "final".
+        pruner: "median", "halving" or "none".
+        pruner_startup: Trials finished before any is pruned.
+        pruner_warmup: The share of the budget run before pruning, in [0, 1).
+        sampler_seed: The TPE sampler's seed.
+        imports: Modules the trials import.
+    """
 
     env_id: str
     steps: int
@@ -102,7 +117,18 @@ class TuneSettings:
         return params
 
     def config(self, seed: int, params: dict[str, Any]) -> Any:
-        """The config of one trial's run."""
+        """The config of one trial's run.
+
+        Args:
+            seed: The run's seed.
+            params: Sampled values by dotted config key.
+
+        Returns:
+            The resolved config.
+
+        Raises:
+            ConfigError: If the preset or a value is invalid.
+        """
         sampled = [f"{key}={json.dumps(value)}" for key, value in params.items()]
         return resolve_config(
             self.env_id,
@@ -119,7 +145,17 @@ class TuneSettings:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TuneSettings:
-        """Settings from ``to_dict()``'s form."""
+        """Settings from ``to_dict()``'s form.
+
+        Args:
+            data: What ``to_dict()`` returned.
+
+        Returns:
+            The settings.
+
+        Raises:
+            ExperimentError: If a key is unknown or missing.
+        """
         data = dict(data)
         for key in ("seeds", "overrides", "imports"):
             data[key] = tuple(data.get(key, ()))
@@ -131,7 +167,12 @@ class TuneSettings:
 
 class TrialReporter(Callback):
     """Reports each evaluation's mean return to the Optuna trial and stops the run once the
-    pruner says so."""
+    pruner says so.
+
+    Args:
+        trial: The Optuna trial.
+        report: Whether this run reports (only a trial's first seed does).
+    """
 
     def __init__(self, trial: optuna.Trial, report: bool = True) -> None:
         self.trial = trial
@@ -139,7 +180,12 @@ class TrialReporter(Callback):
         self.pruned_at: int | None = None
 
     def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
-        """Report the evaluation's mean; stop the run when the pruner says so."""
+        """Report the evaluation's mean; stop the run when the pruner says so.
+
+        Args:
+            trainer: The trainer.
+            result: The evaluation.
+        """
         if not self.report:
             return
         self.trial.report(result.mean, result.step)
@@ -150,7 +196,18 @@ class TrialReporter(Callback):
 
 
 def score(history: list[EvalResult], objective: str) -> float:
-    """A run's value: its evaluation curve's mean level (``area``) or last mean (``final``)."""
+    """A run's value: its evaluation curve's mean level (``area``) or last mean (``final``).
+
+    Args:
+        history: The run's evaluations, in order.
+        objective: "area" (normalised area under the curve) or "final".
+
+    Returns:
+        The value.
+
+    Raises:
+        ExperimentError: If there is no evaluation.
+    """
     if not history:
         raise ExperimentError("the run ended before its first evaluation")
     means = [r.mean for r in history]
@@ -163,7 +220,20 @@ def run_trial(
     trial: optuna.Trial, settings: TuneSettings, params: list[Param], study_dir: Path
 ) -> float:
     """Train the trial's config on each seed (pruning on the first seed's evaluations);
-    the mean score over seeds."""
+    the mean score over seeds.
+
+    Args:
+        trial: The Optuna trial.
+        settings: The study's settings.
+        params: The search space's parameters.
+        study_dir: The study directory (runs go under ``trials/trial-N/seed-S``).
+
+    Returns:
+        The mean score over the seeds.
+
+    Raises:
+        TrialPruned: If the pruner stopped the first seed's run.
+    """
     import optuna
 
     sampled = {param.key: param.suggest(trial) for param in params}
@@ -186,7 +256,15 @@ def run_trial(
 def work(
     study_dir: Path, trials: int, jobs: int, worker: int = 0, echo: Callable[[str], None] = print
 ) -> None:
-    """Run trials until the study holds ``trials`` of them (one worker of ``jobs``)."""
+    """Run trials until the study holds ``trials`` of them (one worker of ``jobs``).
+
+    Args:
+        study_dir: The study directory (its ``study.json``).
+        trials: The number of trials the study should hold.
+        jobs: The number of workers (the storage to use).
+        worker: This worker's index.
+        echo: Where each trial's line goes.
+    """
     from dqnlib.settings import ConfigError as SettingsError
 
     settings = TuneSettings.from_dict(read_json_object(study_dir / "study.json", "study"))
@@ -220,7 +298,13 @@ def _start_settings(study_dir: Path, settings: TuneSettings) -> None:
 
 @dataclass
 class TuneResult:
-    """What ``tune`` left: the study and the files it wrote."""
+    """What ``tune`` left: the study and the files it wrote.
+
+    Args:
+        study: The Optuna study.
+        best_preset: The best trial's preset file, or None without a complete trial.
+        files: The files written.
+    """
 
     study: optuna.Study
     best_preset: Path | None
@@ -237,7 +321,24 @@ def tune(
     progress: bool = True,
 ) -> TuneResult:
     """Run (or resume) the study in ``study_dir`` until it holds ``trials`` trials, then write
-    ``trials.csv``, ``importance.png`` and ``best_preset.json``."""
+    ``trials.csv``, ``importance.png`` and ``best_preset.json``.
+
+    Args:
+        settings: The study's settings (a resumed study must match its ``study.json``).
+        study_dir: The study directory (created, locked while it runs).
+        trials: The number of trials the study should hold (>= 1).
+        jobs: Worker processes (>= 1; several use the journal storage).
+        echo: Where progress lines go.
+        progress: Whether to show a progress bar.
+
+    Returns:
+        The study, the best preset's path and the files written.
+
+    Raises:
+        ExperimentError: If ``trials`` or ``jobs`` < 1, the settings are invalid or differ from the
+            saved ones, or a worker fails.
+        RunLockedError: If another process holds the study directory.
+    """
     if trials < 1 or jobs < 1:
         raise ExperimentError(f"trials and jobs must be >= 1, got {trials} and {jobs}")
     settings.validate()

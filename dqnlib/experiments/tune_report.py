@@ -22,6 +22,14 @@ if TYPE_CHECKING:
 
 
 def describe(trial: optuna.trial.FrozenTrial) -> str:
+    """One line about a finished trial: its state, and its value or where it was pruned.
+
+    Args:
+        trial: The trial.
+
+    Returns:
+        The line.
+    """
     state = trial.state.name.lower()
     steps = trial.intermediate_values
     if trial.state.name == "PRUNED" and steps:
@@ -33,7 +41,15 @@ def describe(trial: optuna.trial.FrozenTrial) -> str:
 
 def best_preset(study: optuna.Study, settings: TuneSettings) -> dict[str, Any]:
     """The best trial as a preset file: the base preset, the shared overrides, the sampled
-    values and the budget, with a ``_source`` note saying where it came from."""
+    values and the budget, with a ``_source`` note saying where it came from.
+
+    Args:
+        study: The study (with a complete trial).
+        settings: The study's settings.
+
+    Returns:
+        The preset, as a partial config dict.
+    """
     best = study.best_trial
     params = {p.key: p for p in space_from_dict(settings.space)}
     if settings.preset is not None and settings.preset.endswith(".json"):
@@ -63,7 +79,14 @@ def report(
     study: optuna.Study, settings: TuneSettings, study_dir: Path, echo: Callable[[str], None]
 ) -> tuple[Path | None, list[Path]]:
     """Write ``trials.csv``, ``best_preset.json`` and ``importance.png`` (when there are
-    complete trials) and print the five best; (the preset's path or None, the files)."""
+    complete trials) and print the five best; (the preset's path or None, the files).
+
+    Args:
+        study: The study.
+        settings: The study's settings.
+        study_dir: Where the files go.
+        echo: Where the lines go.
+    """
     from optuna.trial import TrialState
 
     files = [study_dir / "trials.csv"]
@@ -100,7 +123,15 @@ def _short(value: Any) -> str:
 
 
 def plot_importance(study: optuna.Study, out: Path) -> Path:
-    """Optuna's parameter importances (PED-ANOVA) as a bar chart."""
+    """Optuna's parameter importances (PED-ANOVA) as a bar chart.
+
+    Args:
+        study: The study (at least 2 complete trials).
+        out: The PNG to write.
+
+    Returns:
+        ``out``.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
