@@ -291,9 +291,11 @@ def test_the_check_sees_the_api_pages_and_catches_a_misnamed_parameter():
 
 def test_every_public_parameter_is_documented():
     outside, _ = _split()
-    assert undocumented(outside) == []
+    problems = undocumented(outside)
+    assert not problems, "\n".join(problems)
 
 
 def test_every_public_parameter_of_distributed_is_documented():
     _, inside = _split()
-    assert undocumented(inside) == []
+    problems = undocumented(inside)
+    assert not problems, "\n".join(problems)
