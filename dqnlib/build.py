@@ -33,7 +33,7 @@ from dqnlib.exploration import Exploration
 from dqnlib.loop import Learner, ReplayLearner, Trainer
 from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
-from dqnlib.run_files import attach_run_dir
+from dqnlib.run_files import attach_run_dir, check_run_dir
 from dqnlib.settings import PartSpec
 from dqnlib.spaces import observation_layout
 from dqnlib.target_update import HardUpdate, PolyakUpdate
@@ -548,10 +548,16 @@ def build_trainer(
         given = {"network": network, "update_rule": update_rule, "replay": replay,
                  "sampler": sampler, "routes": routes, "exploration": exploration,
                  "learner": learner}  # fmt: skip
+        if run_dir is not None:  # before any Ray process writes there
+            check_run_dir(Path(run_dir), resuming=resuming)
         trainer = build_distributed_trainer(config, callbacks, given,
                                             None if run_dir is None else Path(run_dir))  # fmt: skip
         if run_dir is not None:
-            attach_run_dir(trainer, trainer.config, Path(run_dir), resuming=resuming)
+            try:
+                attach_run_dir(trainer, trainer.config, Path(run_dir), resuming=resuming)
+            except BaseException:
+                trainer.close()
+                raise
         return trainer
     if config.train.vector == "auto":  # the record names the backend that ran
         config.train.vector = default_vector(config.env_id, config.train.num_envs)

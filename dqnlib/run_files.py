@@ -66,6 +66,28 @@ def check_compatible(saved: dict[str, Any], trainer: Trainer, source: str) -> No
             )
 
 
+def check_run_dir(run_dir: Path, *, resuming: bool) -> None:
+    """Refuse a ``run_dir`` that is a file, or (unless ``resuming``) holds a run already.
+
+    Args:
+        run_dir: The run directory.
+        resuming: Whether it may hold a run already.
+
+    Raises:
+        RunDirError: If ``run_dir`` is a file, or holds config.json and not ``resuming``.
+        RunFilesError: If it holds log CSVs of an earlier run and not ``resuming``.
+    """
+    if run_dir.exists() and not run_dir.is_dir():
+        raise RunDirError(f"--run-dir {run_dir} is a file, not a directory")
+    if not resuming and (run_dir / "config.json").exists():
+        raise RunDirError(
+            f"run directory {run_dir} already holds a run: resume it with "
+            f"`dqnlib train --resume {run_dir}` or choose another --run-dir"
+        )
+    if not resuming:
+        check_fresh(run_dir)
+
+
 def attach_run_dir(trainer: Trainer, config: Config, run_dir: Path, *, resuming: bool) -> None:
     """Give ``trainer`` its logger and checkpoints in ``run_dir`` and write config.json.
 
@@ -82,15 +104,7 @@ def attach_run_dir(trainer: Trainer, config: Config, run_dir: Path, *, resuming:
         RunDirError: If ``run_dir`` is a file, or holds config.json and not ``resuming``.
         RunFilesError: If it holds log CSVs of an earlier run and not ``resuming``.
     """
-    if run_dir.exists() and not run_dir.is_dir():
-        raise RunDirError(f"--run-dir {run_dir} is a file, not a directory")
-    if not resuming and (run_dir / "config.json").exists():
-        raise RunDirError(
-            f"run directory {run_dir} already holds a run: resume it with "
-            f"`dqnlib train --resume {run_dir}` or choose another --run-dir"
-        )
-    if not resuming:
-        check_fresh(run_dir)
+    check_run_dir(run_dir, resuming=resuming)
     trainer.logger = RunLogger(run_dir)
     if not resuming:
         (run_dir / "config.json").write_text(config.to_json())

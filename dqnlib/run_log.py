@@ -119,6 +119,28 @@ def _cut(path: Path, keep: int) -> None:
     fsync_dir(path.parent)
 
 
+def _widen(path: Path, columns: list[str]) -> None:
+    """Rewrite ``path`` with the header ``columns`` (the old ones first), its rows blank in
+    the new columns: a temporary file, fsync, rename, as ``_cut`` does."""
+    with open(_open(path, os.O_RDONLY), newline="", encoding="utf-8") as src:
+        rows = list(csv.reader(src))
+    width = len(columns)
+    tmp = _temporary(path)
+    try:
+        with open(_open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), "w", newline="",
+                  encoding="utf-8") as out:  # fmt: skip
+            writer = csv.writer(out, lineterminator="\n")
+            writer.writerow(columns)
+            writer.writerows(row + [""] * (width - len(row)) for row in rows[1:])
+            out.flush()
+            os.fsync(out.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    fsync_dir(path.parent)
+
+
 def check_fresh(run_dir: str | Path) -> None:
     """Refuse a directory that a new run is about to use when it already holds log CSVs.
 
@@ -197,21 +219,30 @@ class RunLogger:
             return
         path = self.path(table)
         _check_regular(path)
-        fd = _open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
-        with open(fd, "a", newline="", encoding="utf-8") as out:
-            size = os.fstat(out.fileno()).st_size
-            if self.rows_written[table] == 0 and size > 0:
-                raise RunFilesError(
-                    f"{path} already holds rows that this run did not write (left from an "
-                    f"earlier run?): move it away or choose another --run-dir"
-                )
-            frame = pd.DataFrame(rows)
-            if size == 0:
-                self._columns[table] = list(frame.columns)
-            elif table not in self._columns:
+        flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT
+        fd = _open(path, flags)
+        size = os.fstat(fd).st_size
+        if self.rows_written[table] == 0 and size > 0:
+            os.close(fd)
+            raise RunFilesError(
+                f"{path} already holds rows that this run did not write (left from an "
+                f"earlier run?): move it away or choose another --run-dir"
+            )
+        frame = pd.DataFrame(rows)
+        if size == 0:
+            self._columns[table] = list(frame.columns)
+        else:
+            if table not in self._columns:
                 self._columns[table] = _read_header(path)
-            # Later chunks keep the first chunk's columns, so appended rows stay aligned.
-            frame = frame.reindex(columns=self._columns[table])
+            new = [name for name in frame.columns if name not in self._columns[table]]
+            if new:  # a column first seen now: the file's header and rows widen to hold it
+                os.close(fd)
+                self._columns[table] += new
+                _widen(path, self._columns[table])
+                fd = _open(path, flags)
+        # Every chunk is written in the file's columns, so appended rows stay aligned.
+        frame = frame.reindex(columns=self._columns[table])
+        with open(fd, "a", newline="", encoding="utf-8") as out:
             frame.to_csv(out, header=size == 0, index=False)
         self.rows_written[table] += len(rows)
         rows.clear()

@@ -204,3 +204,19 @@ def test_plot_returns_the_path_it_wrote(tmp_path, out, written):
     path = plot_runs([run], tmp_path / "plots" / out, window=2)
     assert path == tmp_path / "plots" / written
     assert [p.name for p in (tmp_path / "plots").iterdir()] == [written]
+
+
+def test_a_column_first_seen_in_a_later_chunk_widens_the_file_and_loses_nothing(tmp_path):
+    logger = RunLogger(tmp_path)
+    logger.log("events", {"kind": "actor_started", "step": 0, "pid": 11})
+    logger.flush()
+    logger.log("events", {"kind": "resume", "step": 5, "change": "agent.lr 0.1 -> 0.2"})
+    logger.log("events", {"kind": "actor_lost", "step": 9, "pid": 12, "note": "a, b"})
+    logger.flush()
+    text = (tmp_path / "events.csv").read_text()
+    assert text.splitlines()[0] == "kind,step,pid,change,note"
+    events = pd.read_csv(tmp_path / "events.csv")
+    assert events["change"].tolist()[1] == "agent.lr 0.1 -> 0.2"
+    assert events["note"].tolist()[2] == "a, b" and events["pid"].tolist()[::2] == [11, 12]
+    assert logger.state_dict()["rows_written"]["events"] == 3
+    assert not list(tmp_path.glob(".*tmp*"))

@@ -70,8 +70,11 @@ class DistributedTrainer(TrainerRecords):
         while state.step < self.settings.total_steps and not state.stop:
             run.learning = state.learning
             episodes, stats = run.step(self.settings.log_every_updates)
-            for kind, fields in run.take_events():
+            events = run.take_events()
+            for kind, fields in events:
                 self.record_event(kind, **fields)
+            if events and self.logger is not None:
+                self.logger.flush()  # an actor's loss is on the disk at once
             for row in self.throughput.rows(run):
                 self._log("throughput", row)
             state.step = run.progress.env_steps

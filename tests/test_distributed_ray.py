@@ -1,0 +1,150 @@
+"""The Ray backend under a real local Ray: two actors learn CartPole, a killed actor is
+restarted and the run goes on, a run resumes from its checkpoint, and no Ray process is left.
+Skipped without the distributed extra (``pip install 'dqnlib[distributed]'``)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+pytest.importorskip("ray")
+
+from dqnlib.envs.make import make_env  # noqa: E402
+from dqnlib.evaluation import evaluate, greedy_policy  # noqa: E402
+from dqnlib.model_io import load_model  # noqa: E402
+
+RAY = ["--set", "distributed.actors=2", "--set", 'distributed.backend="ray"', "--no-progress"]
+
+
+def start(args: list[str], cwd: Path) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"}
+    return subprocess.Popen([sys.executable, "-m", "dqnlib", "train", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+
+
+def finish(proc: subprocess.Popen, timeout: float = 400) -> tuple[int, str]:
+    out, _ = proc.communicate(timeout=timeout)
+    return proc.returncode, out
+
+
+def processes_mentioning(text: str) -> list[str]:
+    """Command lines of live processes that name ``text`` (Ray's raylet, GCS and workers name
+    their session directory)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if text in cmdline:
+            found.append(f"{entry.name}: {cmdline[:120]}")
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def ray_events(run: Path) -> pd.DataFrame:
+    return pd.read_csv(run / "events.csv")
+
+
+def assert_nothing_left(run: Path) -> None:
+    events = ray_events(run)
+    pids = events.loc[events["kind"].isin(["actor_started", "actor_lost"]), "pid"]
+    temp_dirs = events.loc[events["kind"] == "ray_started", "temp_dir"]
+    deadline = time.monotonic() + 15  # ray.shutdown has returned; the kernel reaps shortly
+    while time.monotonic() < deadline and any(alive(int(p)) for p in pids):
+        time.sleep(0.2)
+    assert not [int(p) for p in pids if alive(int(p))], "an actor process outlived the run"
+    for temp_dir in temp_dirs:
+        assert not processes_mentioning(str(temp_dir)), processes_mentioning(str(temp_dir))
+
+
+def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_path):
+    run = tmp_path / "run"
+    proc = start(["CartPole-v1", "--preset", "ddqn", "--seed", "0", "--steps", "20000",
+                  "--set", "eval.every_steps=2500", "--set", "eval.episodes=5",
+                  "--set", "distributed.send_block=25", "--run-dir", str(run), *RAY], tmp_path)  # fmt: skip
+    rc, out = finish(proc)
+    assert rc == 0, out
+    network, _ = load_model(run / "model.pt")
+    returns = evaluate(greedy_policy(network), make_env("CartPole-v1"), 10, seed=123)
+    assert np.mean(returns) >= 475, returns
+    episodes = pd.read_csv(run / "episodes.csv")
+    assert set(episodes["actor"]) == {0, 1}
+    assert episodes["episode"].tolist() == list(range(len(episodes)))
+    throughput = pd.read_csv(run / "throughput.csv")
+    assert {"learner", "actor0", "actor1", "shard0"} <= set(throughput["source"])
+    learner = throughput[throughput["source"] == "learner"]
+    assert learner["env_steps_per_s"].iloc[-1] > 0 and learner["updates_per_s"].iloc[-1] > 0
+    assert_nothing_left(run)
+
+
+def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_finishes(tmp_path):
+    run = tmp_path / "run"
+    proc = start(["CartPole-v1", "--seed", "1", "--steps", "6000", "--set", "eval.every_steps=0",
+                  "--set", "early_stop.threshold=null", "--run-dir", str(run), *RAY], tmp_path)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if (run / "events.csv").exists():
+            started = ray_events(run)
+            started = started[started["kind"] == "actor_started"]
+            if len(started) == 2:
+                break
+        time.sleep(0.2)
+    assert proc.poll() is None, finish(proc)[1]
+    time.sleep(4.0)  # let it train a while
+    victim = int(started.loc[started["actor"] == 0, "pid"].iloc[0])
+    os.kill(victim, signal.SIGKILL)
+    rc, out = finish(proc)
+    assert rc == 0, out
+    assert "done: " in out
+    events = ray_events(run)
+    lost = events[events["kind"] == "actor_lost"]
+    assert len(lost) == 1 and int(lost["actor"].iloc[0]) == 0, events
+    assert int(lost["pid"].iloc[0]) != victim and "running episode is lost" in lost["note"].iloc[0]
+    episodes = pd.read_csv(run / "episodes.csv")
+    assert episodes["episode"].tolist() == list(range(len(episodes)))  # none lost or twice
+    after = episodes[episodes["step"] > int(lost["step"].iloc[0])]
+    assert (after["actor"] == 0).any(), "the restarted actor sent no episode"
+    assert_nothing_left(run)
+
+
+def test_a_ray_run_resumes_from_its_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    first = ["CartPole-v1", "--seed", "2", "--steps", "2000", "--set", "eval.every_steps=0",
+             "--set", "checkpoint.every_steps=1000", "--set", "early_stop.threshold=null",
+             "--run-dir", str(run), *RAY]  # fmt: skip
+    rc, out = finish(start(first, tmp_path))
+    assert rc == 0, out
+    before = pd.read_csv(run / "episodes.csv")
+    updates_before = pd.read_csv(run / "updates.csv")["update"].iloc[-1]
+    rc, out = finish(start(["--resume", str(run), "--steps", "4000", "--no-progress"], tmp_path))
+    assert rc == 0, out
+    assert "resuming" in out and "done: " in out
+    episodes = pd.read_csv(run / "episodes.csv")
+    assert episodes["episode"].tolist() == list(range(len(episodes)))
+    assert len(episodes) > len(before) and episodes["step"].iloc[-1] > before["step"].iloc[-1]
+    steps = int(out.split("done: ")[1].split(" steps")[0])
+    assert 4000 <= steps < 4000 + 2 * 50  # at most a block per actor past the total
+    updates = pd.read_csv(run / "updates.csv")["update"]
+    assert updates.is_monotonic_increasing and updates.iloc[-1] > updates_before
+    shard = pd.read_csv(run / "throughput.csv")
+    shard = shard[shard["source"] == "shard0"]["transitions"]
+    assert shard.iloc[-1] > 2000  # the first part's transitions came back with the shard
+    assert_nothing_left(run)
