@@ -121,8 +121,8 @@ class DQNAgent:
             is a deep copy.
         n_actions: The number of actions (a Discrete space), or one count per dimension
             (MultiDiscrete).
-        replay: Where ``update()`` samples from; None for an agent that only ``learn``s from given
-            batches or only acts.
+        replay: Where ``update()`` samples from; None for an agent given its batches
+            (``learn(batch)``) or one that only acts.
         optimizer: The optimizer of ``q_network``'s parameters; None: Adam with lr 1e-3 and torch's
             default eps (1e-8), fused on CPU and CUDA (``build_agent`` passes one with the config's
             ``agent.lr``/``agent.adam_eps``).
