@@ -176,7 +176,12 @@ def _train(trainer: Trainer, run_dir: Path) -> int:
     from dqnlib.plotting import plot_runs
 
     config = trainer.config
-    state = trainer.run()
+    close = getattr(trainer, "close", None)  # a distributed run's processes
+    try:
+        state = trainer.run()
+    finally:
+        if close is not None:
+            close()
     space = trainer.env.single_observation_space
     save_model(trainer.agent.q_network, config, run_dir / "model.pt", space,
                record={"healthy_update": _restored_update(trainer)})  # fmt: skip
