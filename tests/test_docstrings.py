@@ -60,9 +60,12 @@ def resolve(path: str):
     """Import the object a directive names (a module, or an attribute path inside one)."""
     parts = path.split(".")
     for cut in range(len(parts), 0, -1):
+        candidate = ".".join(parts[:cut])
         try:
-            obj = importlib.import_module(".".join(parts[:cut]))
-        except ModuleNotFoundError:
+            obj = importlib.import_module(candidate)
+        except ModuleNotFoundError as err:
+            if err.name != candidate:  # a module it imports is missing: not a shorter path
+                raise
             continue
         for name in parts[cut:]:
             obj = getattr(obj, name)
