@@ -4,6 +4,7 @@ each actor and each shard, every few seconds."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any, Protocol
 
 from dqnlib.distributed.sync import Progress
@@ -25,16 +26,16 @@ class RunCounters(Protocol):
 class ThroughputLog:
     """Rows every ``every_s`` seconds (0: none): one for the learner (the whole run's env
     steps, updates, transitions held, blocks in flight, mean and largest weight lag of the
-    blocks since the last row), one per actor and one per shard."""
+    blocks since the last row), one per actor and one per shard. ``clock`` gives seconds."""
 
-    def __init__(self, every_s: float) -> None:
-        self.every_s = every_s
+    def __init__(self, every_s: float, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.every_s, self.clock = every_s, clock
         self._t0 = self._last = 0.0
         self._before: dict[str, Any] = {}
 
     def start(self, run: RunCounters) -> None:
         """Take the first snapshot (rates are measured from here)."""
-        self._t0 = self._last = time.perf_counter()
+        self._t0 = self._last = self.clock()
         self._before = self._snapshot(run)
 
     @staticmethod
@@ -45,7 +46,7 @@ class ThroughputLog:
 
     def rows(self, run: RunCounters, final: bool = False) -> list[dict[str, Any]]:
         """The rows due now (``final``: due whatever the time, if any time has passed)."""
-        now = time.perf_counter()
+        now = self.clock()
         seconds = now - self._last
         if self.every_s <= 0 or seconds <= 0 or (seconds < self.every_s and not final):
             return []
