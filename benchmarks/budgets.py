@@ -26,6 +26,8 @@ class Budget:
     pick_envs: int = 2
     acting_calls: int = 5_000
     compile_update: bool = True  # the torch.compile floor (tens of seconds to compile)
+    distributed_steps: int = 8_000
+    distributed_actors: tuple[int, ...] = (1, 2, 4)  # Ray actors; () leaves the group out
 
 
 SUITES: dict[str, Budget] = {
@@ -68,5 +70,6 @@ SUITES: dict[str, Budget] = {
         pick_envs=0,
         acting_calls=50,
         compile_update=False,
+        distributed_actors=(),
     ),
 }

@@ -7,7 +7,14 @@ import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from benchmarks import acting, replay_throughput, solve, update_throughput, vector_envs
+from benchmarks import (
+    acting,
+    distributed,
+    replay_throughput,
+    solve,
+    update_throughput,
+    vector_envs,
+)
 from benchmarks.budgets import SUITES, Budget
 from benchmarks.harness import Comparison, run_comparison
 
@@ -18,6 +25,7 @@ GROUPS: dict[str, Callable[[Budget], list[Comparison]]] = {
     "solve": solve.comparisons,
     "vector": vector_envs.comparisons,
     "acting": acting.comparisons,
+    "distributed": distributed.comparisons,
 }
 
 
@@ -75,7 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--only",
         nargs="+",
         metavar="NAME",
-        help="comparison names or groups (replay, update, solve, vector, acting)",
+        help="comparison names or groups (replay, update, solve, vector, acting, distributed)",
     )
     run_parser.add_argument("--out", type=Path, default=RESULTS, help="results folder")
     run_parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")

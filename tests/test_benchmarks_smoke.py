@@ -381,3 +381,22 @@ def test_version_worker_refuses_a_dqnlib_from_another_tree(tmp_path):
             pool.start("elsewhere", tmp_path)
     finally:
         pool.close()
+
+
+def test_the_distributed_model_finds_the_bounding_side_by_hand():
+    from benchmarks.distributed_model import Rates, bound, ceilings, simulate
+
+    rates = Rates(actor_steps_per_s=1000, learner_updates_per_s=600, cores=2)
+    # 1 actor + learner on 2 cores: each a full core; the learner at ratio 1 bounds at 600.
+    assert bound(rates, 1, ratio=1.0) == (600, "learner")
+    # 3 actors + learner share 2 cores: half a core each; actors 1500, learner 300.
+    assert ceilings(rates, 3, 1, 1.0, 64)["actors"] == 1500
+    assert bound(rates, 3, ratio=1.0) == (300, "learner")
+    assert bound(rates, 4, ratio=0.0) == (2000, "actors")  # collecting: 4 x 1000 x 2/4
+    net = Rates(1000, 600, transition_bytes=1000, bandwidth_bytes_per_s=5e5)
+    assert bound(net, 8, ratio=0.0) == (500, "network")
+    steps, updates = simulate(rates, 1, 1.0, seconds=5.0)
+    assert 560 <= steps <= 600 + 100 / 5  # learner-bound, the actors a lead (100) ahead
+    assert 560 <= updates <= 600
+    steps, _ = simulate(rates, 4, 0.0, seconds=5.0)
+    assert abs(steps - 2000) <= 50
