@@ -14,11 +14,12 @@ if TYPE_CHECKING:
     from dqnlib.experiments import ExperimentSpec
 
 
-def _run_spec(spec: ExperimentSpec, exp_dir: Path, jobs: int, only: Sequence[str] = ()) -> int:
+def _run_spec(spec: ExperimentSpec, exp_dir: Path, args: argparse.Namespace,
+              only: Sequence[str] = ()) -> int:  # fmt: skip
     from dqnlib.experiments import run_experiment
 
     try:
-        results = run_experiment(spec, exp_dir, jobs=jobs, only=only)
+        results = run_experiment(spec, exp_dir, jobs=args.jobs, only=only, ray=args.ray)
     except KeyboardInterrupt:
         print(f"interrupted: the same command carries on (finished runs are kept, the others "
               f"resume from their checkpoints) -> {exp_dir}", file=sys.stderr)  # fmt: skip
@@ -33,6 +34,15 @@ def _run_spec(spec: ExperimentSpec, exp_dir: Path, jobs: int, only: Sequence[str
     return 1 if failed else 0
 
 
+def _add_ray(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--ray", nargs="?", const="local", metavar="ADDRESS",
+        help="run the runs as Ray tasks: on a local Ray, or on the cluster at ADDRESS (auto or "
+        "ray://host:port; the experiment directory must be on shared storage); needs "
+        "dqnlib[distributed]",
+    )  # fmt: skip
+
+
 def cmd_seeds(args: argparse.Namespace) -> int:
     from dqnlib.experiments import single_condition
 
@@ -43,7 +53,7 @@ def cmd_seeds(args: argparse.Namespace) -> int:
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     spec = single_condition(args.env_id, preset, list(seeds), steps=args.steps,
                             overrides=args.set or [], imports=imports, name=args.name)  # fmt: skip
-    return _run_spec(spec, Path(args.out or Path("experiments") / spec.name), args.jobs)
+    return _run_spec(spec, Path(args.out or Path("experiments") / spec.name), args)
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
@@ -52,7 +62,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     spec = load_spec(args.file)
     import_modules(spec.imports)
     only = [name for text in args.only or [] for name in text.split(",") if name]
-    return _run_spec(spec, Path(args.out or Path("experiments") / spec.name), args.jobs, only)
+    return _run_spec(spec, Path(args.out or Path("experiments") / spec.name), args, only)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -131,6 +141,7 @@ def add_experiment_commands(sub: Any) -> None:
     seeds.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="override a config field of every run (repeatable)")  # fmt: skip
     seeds.add_argument("--jobs", type=_positive, default=1, help="runs at a time (default 1)")
+    _add_ray(seeds)
     seeds.add_argument("--name", help="experiment name (default ENV-PRESET)")
     seeds.add_argument("--out", help="experiment directory (default experiments/NAME)")
     _add_imports(seeds)
@@ -144,6 +155,7 @@ def add_experiment_commands(sub: Any) -> None:
     )
     experiment.add_argument("file", help="the experiment file (.toml or .json)")
     experiment.add_argument("--jobs", type=_positive, default=1, help="runs at a time")
+    _add_ray(experiment)
     experiment.add_argument("--out", help="experiment directory (default experiments/NAME)")
     experiment.add_argument(
         "--only",

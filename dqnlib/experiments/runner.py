@@ -22,12 +22,15 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Literal
+from typing import IO, TYPE_CHECKING, Literal
 
 from dqnlib.checkpoint import atomic_write
 from dqnlib.experiments.spec import ExperimentError, ExperimentSpec, RunSpec, spec_from_dict
 from dqnlib.run_lock import RunLock
 from dqnlib.settings import read_json_object
+
+if TYPE_CHECKING:
+    from dqnlib.experiments.ray_jobs import RayLauncher, RayProcess
 
 SPEC_FILE = "experiment.json"
 EXIT_DIVERGED = 3  # dqnlib train's code for a run the divergence guard stopped: still a result
@@ -204,7 +207,7 @@ class _Job:
     run: RunSpec
     run_dir: Path
     log: Path
-    process: subprocess.Popen[bytes]
+    process: subprocess.Popen[bytes] | RayProcess
     handle: IO[bytes]
     started: float
 
@@ -234,9 +237,11 @@ def run_experiment(
     only: Sequence[str] = (),
     echo: Callable[[str], None] = print,
     python: str = sys.executable,
+    ray: str | None = None,
 ) -> list[RunResult]:
     """Train every run of ``spec`` in ``exp_dir`` not yet finished, ``jobs`` at a time
-    (``only``: just the runs of these conditions).
+    (``only``: just the runs of these conditions), as child processes or (``ray``) as Ray
+    tasks.
 
     Returns one ``RunResult`` per run, in the spec's order. Prints a line as each run starts
     and ends. On ``KeyboardInterrupt`` the running trainings are stopped (their checkpoints
@@ -249,6 +254,10 @@ def run_experiment(
         only: Condition names to train; empty: all.
         echo: Where progress lines go.
         python: The Python interpreter that runs ``dqnlib train``.
+        ray: None: child processes of this one; ``local``: tasks on a local Ray (files
+            under ``exp_dir/ray`` or a short temp path); ``auto`` or a ``ray://`` URL: tasks
+            on that cluster (``exp_dir`` must be on storage every node sees). Needs the
+            distributed extra.
 
     Returns:
         One result per run.
@@ -284,10 +293,13 @@ def run_experiment(
             f"{len(pending)} to train with {jobs} job{'s' if jobs > 1 else ''} -> {exp_dir}"
         )
         running: list[_Job] = []
+        launcher = _ray_launcher(ray, exp_dir, jobs) if ray is not None and pending else None
+        if launcher is not None:
+            echo(f"  on Ray: {launcher.describe()}")
         try:
             while pending or running:
                 while pending and len(running) < jobs:
-                    running.append(_launch(pending.pop(0), exp_dir, python, echo))
+                    running.append(_launch(pending.pop(0), exp_dir, python, echo, launcher))
                 time.sleep(0.1)
                 for job in [j for j in running if j.process.poll() is not None]:
                     running.remove(job)
@@ -302,10 +314,29 @@ def run_experiment(
         except BaseException:
             _stop(running)
             raise
+        finally:
+            if launcher is not None:
+                launcher.close()
     return [results[run.key] for run in runs]
 
 
-def _launch(run: RunSpec, exp_dir: Path, python: str, echo: Callable[[str], None]) -> _Job:
+def _ray_launcher(ray: str, exp_dir: Path, jobs: int) -> RayLauncher:
+    from dqnlib.distributed.ray_session import ray_available
+
+    if not ray_available():
+        raise ExperimentError("running on Ray needs Ray: pip install 'dqnlib[distributed]'")
+    from dqnlib.experiments.ray_jobs import RayLauncher
+
+    return RayLauncher(None if ray == "local" else ray, exp_dir, jobs)
+
+
+def _launch(
+    run: RunSpec,
+    exp_dir: Path,
+    python: str,
+    echo: Callable[[str], None],
+    launcher: RayLauncher | None = None,
+) -> _Job:
     run_dir = run_dir_of(exp_dir, run)
     command = _command(run, run_dir, exp_dir, python)
     log = exp_dir / "logs" / f"{run.key.replace('/', '__')}.log"
@@ -313,15 +344,18 @@ def _launch(run: RunSpec, exp_dir: Path, python: str, echo: Callable[[str], None
     handle = open(log, "ab")  # noqa: SIM115 (closed when the job ends)
     handle.write(f"$ {shlex.join(command)}\n".encode())
     handle.flush()
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    process = subprocess.Popen(
-        command,
-        stdout=handle,
-        stderr=subprocess.STDOUT,
-        env=env,
-        stdin=subprocess.DEVNULL,
-        preexec_fn=_die_with_parent,
-    )
+    process: subprocess.Popen[bytes] | RayProcess
+    if launcher is not None:
+        process = launcher.start(command, log, {"PYTHONUNBUFFERED": "1"})
+    else:
+        process = subprocess.Popen(
+            command,
+            stdout=handle,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent,
+        )
     echo(f"  start {run.key}" + (" (resuming)" if "--resume" in command else ""))
     return _Job(run, run_dir, log, process, handle, time.monotonic())
 

@@ -1,0 +1,60 @@
+"""An experiment run as Ray tasks (``--ray``) on a local Ray: every run trains, the
+experiment resumes like the process pool's, and no Ray process is left. Skipped without the
+distributed extra."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("ray")
+
+from dqnlib.experiments import load_spec  # noqa: E402
+from dqnlib.experiments.runner import run_dir_of  # noqa: E402
+
+
+def processes_mentioning(text: str) -> list[str]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if text in cmdline:
+            found.append(f"{entry.name}: {cmdline[:120]}")
+    return found
+
+
+def test_an_experiment_runs_as_ray_tasks_and_resumes(tmp_path):
+    file = tmp_path / "e.json"
+    file.write_text(json.dumps({
+        "name": "ray-tiny", "env": "CartPole-v1", "seeds": 2, "steps": 600,
+        "set": ["network.hidden_sizes=[32]", "train.learning_starts=100", "eval.every_steps=300",
+                "eval.episodes=2", "early_stop.threshold=null", "checkpoint.every_steps=300"],
+        "conditions": [{"name": "dqn", "preset": "dqn"}, {"name": "ddqn", "preset": "ddqn"}],
+    }))  # fmt: skip
+    exp = tmp_path / "exp"
+    command = [sys.executable, "-m", "dqnlib", "experiment", str(file), "--jobs", "2", "--ray",
+               "--out", str(exp)]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, timeout=400)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "done: 4 trained" in done.stdout
+    spec = load_spec(file)
+    for run in spec.runs():
+        run_dir = run_dir_of(exp, run)
+        assert (run_dir / "done.json").is_file() and (run_dir / "model.pt").is_file()
+        log = exp / "logs" / f"{run.key.replace('/', '__')}.log"
+        assert "done: 600 steps" in log.read_text()
+    temp_dir = done.stdout.split("its files in ")[1].split()[0]
+    assert not processes_mentioning(temp_dir), processes_mentioning(temp_dir)
+    (run_dir_of(exp, spec.runs()[0]) / "done.json").unlink()  # as if it broke at the end
+    again = subprocess.run(command, capture_output=True, text=True, timeout=400)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "done: 1 trained" in again.stdout and "3 finished earlier" in again.stdout
