@@ -26,7 +26,17 @@ ACTOR_SEED_STRIDE = 7_919
 
 def actor_config(config: Config, actor: int, epsilon: float) -> Config:
     """The config an actor acts with: its own seed, and a constant ``epsilon`` (a registered
-    exploration part is kept as it is, e.g. NoisyNets with epsilon 0)."""
+    exploration part is kept as it is, e.g. NoisyNets with epsilon 0).
+
+    Args:
+        config: The run's config (copied, not changed).
+        actor: The actor's 0-based index: its env seeds start at ``config.seed`` plus
+            ``ACTOR_SEED_STRIDE * (actor + 1)``.
+        epsilon: The constant epsilon of an ``ExplorationConfig`` exploration.
+
+    Returns:
+        A copy of ``config`` with the actor's seed and exploration.
+    """
     config = copy.deepcopy(config)
     config.seed = config.seed + ACTOR_SEED_STRIDE * (actor + 1)
     if isinstance(config.exploration, ExplorationConfig):
@@ -38,7 +48,15 @@ def actor_config(config: Config, actor: int, epsilon: float) -> Config:
 
 def partition_router(config: Config, observation_space: Any) -> PartitionedReplay | None:
     """A partitioned memory of one slot per part, used only for its ``route``: the same
-    routes as the shards' memory, run where the transitions are made."""
+    routes as the shards' memory, run where the transitions are made.
+
+    Args:
+        config: The run's config (copied, not changed); ``replay.partitions`` give the routes.
+        observation_space: The env's single observation space.
+
+    Returns:
+        The router (use its ``route``), or None when the config has no partitions.
+    """
     if not config.replay.partitions:
         return None
     tiny = copy.deepcopy(config)
@@ -55,7 +73,18 @@ class ApeXActor:
     ``epsilon``; ``collect()`` returns the next ``Block`` of at least ``block_size``
     transitions. ``env_offset`` shifts the transitions' ``env_id`` so that every (actor, env)
     is its own stream in a shard (the frame-deduplicating storage needs that); ``codec``
-    (see ``packing.choose_codec``) compresses the block's large arrays."""
+    (see ``packing.choose_codec``) compresses the block's large arrays.
+
+    Args:
+        config: The run's config; the actor acts with ``actor_config(config, actor, epsilon)``.
+        actor: The actor's 0-based index (its seeds; ``Block.actor`` and its episodes' ``actor``).
+        epsilon: The actor's constant exploration epsilon.
+        num_envs: Envs in the actor's vector env (stepped in this process, one after another).
+        block_size: The fewest transitions a block holds (unless ``collect`` ends it early).
+        env_offset: Added to the transitions' ``env_id`` (0: unchanged).
+        prioritized: Whether blocks carry priorities: |TD error| under the actor's networks.
+        codec: "none", "lz4" or "lz4-uint8" (see ``packing.choose_codec``).
+    """
 
     def __init__(
         self,
@@ -97,7 +126,14 @@ class ApeXActor:
         return self.collector.at_episode_boundary
 
     def set_weights(self, weights: dict[str, Any], version: int) -> None:
-        """Act (and prioritize) with the learner's networks of update ``version``."""
+        """Act (and prioritize) with the learner's networks of update ``version``.
+
+        Args:
+            weights: ``ShardedLearner.weights()``: the ``q_network`` state dict and the
+                ``target_network`` one (None: the online network's serve as target).
+            version: The learner's update count the weights are of (the blocks'
+                ``weights_version`` from now on).
+        """
         self.agent.q_network.load_state_dict(weights["q_network"])
         self.target.load_state_dict(weights.get("target_network") or weights["q_network"])
         self.weights_version = version
@@ -105,7 +141,18 @@ class ApeXActor:
     def collect(self, until_episode_end: bool = False) -> Block:
         """Step until ``block_size`` transitions are complete, or (``until_episode_end``)
         until an episode ends if that comes first, so that no finished episode waits in an
-        actor that may die; the block of them."""
+        actor that may die; the block of them.
+
+        Args:
+            until_episode_end: Whether to stop after the first step on which an episode ends,
+                if that comes before ``block_size`` transitions.
+
+        Returns:
+            The block: the transitions completed (``block_size`` or more, fewer if it ended
+                early; packed with ``codec``), the env steps taken, priorities if
+                ``prioritized``, each row's part with partitions, and the episodes that ended
+                (their ``extra`` gains ``actor`` and ``weights_version``).
+        """
         start = self.collector.step_count
         while self.sink.count < self.block_size and not (until_episode_end and self._episodes):
             self.collector.start()  # first use, or reset the envs the last step finished
@@ -132,7 +179,15 @@ class ApeXActor:
         )
 
     def priorities(self, transitions: dict[str, np.ndarray]) -> np.ndarray:
-        """|TD error| of each transition under the actor's copy of the networks."""
+        """|TD error| of each transition under the actor's copy of the networks.
+
+        Args:
+            transitions: Unpacked transitions as the n-step accumulator emits them (``obs``,
+                ``action``, ``reward``, ``discount``, ``next_obs``, ...); a prioritized actor only.
+
+        Returns:
+            float64 priorities, ``[rows]``.
+        """
         assert self.rule is not None
         count = len(transitions["obs"])
         batch = Batch(
@@ -160,7 +215,11 @@ class ApeXActor:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore ``state_dict()`` (an env caught mid-episode starts anew)."""
+        """Restore ``state_dict()`` (an env caught mid-episode starts anew).
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self.collector.load_state_dict(state["collector"])
         if self.agent.exploration is not None and state["exploration"] is not None:
             self.agent.exploration.load_state_dict(state["exploration"])

@@ -18,7 +18,18 @@ class Block:
     the shard's sampler gives its own), per-row ``parts`` (the partition each row was routed
     to on the actor; None: one part), the env steps they took, the episodes that ended, and
     the weight version the actor acted with. Large arrays may travel ``Packed``
-    (compressed); the shard unpacks them."""
+    (compressed); the shard unpacks them.
+
+    Args:
+        actor: The 0-based index of the actor that made the block.
+        transitions: Arrays by name with one row per transition, each an array or ``Packed``.
+        env_steps: Env steps the actor took for the block, summed over its envs.
+        priorities: Each row's initial priority ``[rows]``; None: the shard's sampler gives its own.
+        parts: Each row's int64 part ``[rows]`` (0 = main); None: one part.
+        episodes: The episodes that ended while the block was collected.
+        weights_version: The learner's update count of the weights the actor acted with.
+        max_abs_reward: The largest |reward| of the block's env steps.
+    """
 
     actor: int
     transitions: dict[str, np.ndarray | Packed]
@@ -44,7 +55,11 @@ class BlockSink:
         self.count = 0
 
     def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
-        """Keep completed transitions (copies) until ``take``."""
+        """Keep completed transitions (copies) until ``take``.
+
+        Args:
+            transitions: Arrays by name with one common leading length (``obs`` among them).
+        """
         self._pieces.append({k: np.array(v) for k, v in transitions.items()})  # own copies
         self.count += len(transitions["obs"])
 
@@ -55,7 +70,15 @@ class BlockSink:
 
 
 def concat(pieces: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    """One dict of arrays from several with the same keys."""
+    """One dict of arrays from several with the same keys.
+
+    Args:
+        pieces: Dicts of arrays with the same keys, in order.
+
+    Returns:
+        Each key's arrays concatenated along the first axis (a single piece's arrays as they
+            are; {} for no pieces).
+    """
     if not pieces:
         return {}
     if len(pieces) == 1:

@@ -23,7 +23,15 @@ SHARD_SEED_STRIDE = 1_000
 
 
 def replay_ratio(config: Config, settings: DistributedConfig) -> float:
-    """Updates per env step: the setting, else the single-process trainer's."""
+    """Updates per env step: the setting, else the single-process trainer's.
+
+    Args:
+        config: The run's config (its ``train`` section gives the default).
+        settings: The run's distributed settings.
+
+    Returns:
+        ``settings.replay_ratio``, else ``train.gradient_steps / train.train_every``.
+    """
     if settings.replay_ratio is not None:
         return settings.replay_ratio
     return config.train.gradient_steps / config.train.train_every
@@ -32,7 +40,14 @@ def replay_ratio(config: Config, settings: DistributedConfig) -> float:
 @dataclass
 class Layout:
     """A distributed run's shape: ``config`` (a copy with the CPU settings applied), the
-    env's spaces and ``settings``."""
+    env's spaces and ``settings``.
+
+    Args:
+        config: The config every part is built from (``of`` gives a copy, CPU settings applied).
+        settings: The run's distributed settings.
+        observation_space: One env's observation space.
+        action_space: One env's action space.
+    """
 
     config: Config
     settings: DistributedConfig
@@ -41,7 +56,19 @@ class Layout:
 
     @classmethod
     def of(cls, config: Config, settings: DistributedConfig | None = None) -> Layout:
-        """The layout of ``config`` (``settings`` default: its ``distributed`` section)."""
+        """The layout of ``config`` (``settings`` default: its ``distributed`` section).
+
+        Args:
+            config: The run's config (copied, not changed).
+            settings: The distributed settings; None: ``config.distributed``.
+
+        Returns:
+            The layout, with the spaces of an env made from the config (then closed).
+
+        Raises:
+            ConfigError: If a setting is invalid.
+            ValueError: If ``settings.actors`` < 1.
+        """
         settings = config.distributed if settings is None else settings
         settings.validate()
         if settings.actors < 1:
@@ -59,7 +86,16 @@ class Layout:
         return self.settings.actors * self.settings.envs_per_actor
 
     def replay(self, shard: int) -> Replay:
-        """Shard ``shard``'s replay (its own seed)."""
+        """Shard ``shard``'s replay (its own seed).
+
+        Args:
+            shard: The shard's 0-based index: its seed is ``config.seed`` plus
+                ``SHARD_SEED_STRIDE * shard``.
+
+        Returns:
+            A new replay of the config's (full capacity in every shard), with a stream for each
+                (actor, env) of the run.
+        """
         config = copy.deepcopy(self.config)
         config.seed = self.config.seed + SHARD_SEED_STRIDE * shard
         shape = tuple(self.action_space.shape or ())
@@ -76,7 +112,17 @@ class Layout:
         return bool(build_replay(tiny, self.observation_space, 1).uses_priorities)
 
     def actor_kwargs(self, actor: int, codec: str) -> dict[str, Any]:
-        """``ApeXActor``'s arguments for actor ``actor``, after the config."""
+        """``ApeXActor``'s arguments for actor ``actor``, after the config.
+
+        Args:
+            actor: The actor's 0-based index.
+            codec: How its blocks travel (a ``packing.choose_codec`` result).
+
+        Returns:
+            Keyword arguments: the actor's epsilon, ``envs_per_actor`` envs, ``send_block`` as
+                the block size, ``actor * envs_per_actor`` as the env offset, ``prioritized``
+                and ``codec``.
+        """
         settings = self.settings
         return {
             "actor": actor,
@@ -89,7 +135,15 @@ class Layout:
         }
 
     def learner(self, shards: Sequence[Any], prefetch: bool = False) -> ShardedLearner:
-        """The learner: the library's agent over ``shards``."""
+        """The learner: the library's agent over ``shards``.
+
+        Args:
+            shards: The replay shards (``ReplayShard``, ``RemoteShard``: any ``ShardLike``).
+            prefetch: Whether each update asks for the next batch before learning from its own.
+
+        Returns:
+            A ``ShardedLearner`` of a new agent, drawing ``replay.batch_size`` rows per update.
+        """
         config = self.config
         agent = build_agent(config, self.observation_space, self.action_space, self.streams,
                             needs_replay=False)  # fmt: skip

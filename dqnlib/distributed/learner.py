@@ -20,13 +20,37 @@ class ShardLike(Protocol):
 
     def __len__(self) -> int: ...
 
-    def request(self, count: int, step: int) -> Callable[[], Batch]: ...
+    def request(self, count: int, step: int) -> Callable[[], Batch]:
+        """Ask for ``count`` rows.
 
-    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None: ...
+        Args:
+            count: Rows to draw.
+            step: The env step (a prioritized sampler's beta schedule reads it).
+
+        Returns:
+            A function that returns the batch (waiting for it, for a remote shard).
+        """
+        ...
+
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        """New priorities for rows of a batch this shard gave.
+
+        Args:
+            indices: The rows' ``Batch.indices``.
+            td_errors: Per-row TD errors; their absolute values are the priorities.
+        """
+        ...
 
 
 def merge_batches(batches: Sequence[Batch]) -> Batch:
-    """One batch from several (rows in order; optional fields kept only if all have them)."""
+    """One batch from several (rows in order; optional fields kept only if all have them).
+
+    Args:
+        batches: The batches, in order (at least one).
+
+    Returns:
+        Their rows in one batch (a single batch as it is); ``indices`` stay each batch's own.
+    """
     if len(batches) == 1:
         return batches[0]
 
@@ -56,6 +80,16 @@ class ShardedLearner:
 
     Importance weights of prioritized shards are each shard's own (normalised by its own
     largest weight), as a partitioned memory's parts are.
+
+    Args:
+        agent: The learning agent (``learns=True``); it is given batches, not a replay.
+        shards: The replay shards (at least one).
+        batch_size: Rows per update, over all shards.
+        seed: The seed of the generator that splits each batch among the shards.
+        prefetch: Whether ``update`` asks for the next batch before learning from its own.
+
+    Raises:
+        ValueError: If the agent does not learn, or ``shards`` is empty.
     """
 
     def __init__(
@@ -88,7 +122,17 @@ class ShardedLearner:
 
     def request(self, step: int = 0) -> list[tuple[int, Callable[[], Batch]]]:
         """Ask the shards for the rows of the next batch (split by ``split``): per shard, a
-        function that returns its rows."""
+        function that returns its rows.
+
+        Args:
+            step: The env step, for the shards' samplers.
+
+        Returns:
+            ``(shard index, fetch)`` for each shard given rows (``fetch()`` returns them).
+
+        Raises:
+            ValueError: If every shard is empty.
+        """
         counts = self.split()
         return [(i, self.shards[i].request(int(c), step)) for i, c in enumerate(counts) if c]
 
@@ -99,7 +143,19 @@ class ShardedLearner:
     def update(self, step: int = 0, with_stats: bool = False) -> UpdateStats | None:
         """One gradient step on a batch drawn across the shards; with ``prefetch`` the next
         batch is asked for before this one is learned from, so remote shards sample it while
-        the learner trains."""
+        the learner trains.
+
+        Args:
+            step: The env step, for the shards' samplers (a prefetched batch was asked for with
+                the previous update's).
+            with_stats: Whether to read the step's stats on the host.
+
+        Returns:
+            The step's stats, or None unless ``with_stats``.
+
+        Raises:
+            ValueError: If every shard is empty.
+        """
         pending = self._next if self._next is not None else self.request(step)
         self._next = None
         try:
@@ -135,6 +191,10 @@ class ShardedLearner:
         return {"agent": self.agent.state_dict(), "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore ``state_dict()``."""
+        """Restore ``state_dict()``.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self.agent.load_state_dict(state["agent"])
         self.rng.bit_generator.state = state["rng"]

@@ -15,7 +15,14 @@ MIN_BYTES = 4096
 
 @dataclass(frozen=True)
 class Packed:
-    """An array compressed by ``codec``, with what it takes to rebuild it."""
+    """An array compressed by ``codec``, with what it takes to rebuild it.
+
+    Args:
+        codec: The compressor of ``data`` ("lz4").
+        dtype: The array's dtype as ``numpy.dtype.str`` gives it (e.g. "|u1").
+        shape: The array's shape.
+        data: The compressed bytes of the array (C order).
+    """
 
     codec: str
     dtype: str
@@ -36,7 +43,18 @@ def lz4_available() -> bool:
 def choose_codec(setting: str) -> str:
     """The codec ``distributed.compress`` asks for on this machine: ``lz4``, ``lz4-uint8``
     (``auto`` with lz4 installed: pixel arrays only) or ``none``; ``lz4`` without lz4
-    installed raises ``ValueError``."""
+    installed raises ``ValueError``.
+
+    Args:
+        setting: ``distributed.compress``: "auto", "lz4" or "none".
+
+    Returns:
+        "lz4" (every array of ``MIN_BYTES`` or more), "lz4-uint8" (only the uint8 ones of that
+            size) or "none".
+
+    Raises:
+        ValueError: If ``setting`` is "lz4" and lz4 is not installed, or is none of the three.
+    """
     if setting == "none":
         return "none"
     if setting == "lz4":
@@ -56,7 +74,16 @@ def _wanted(array: np.ndarray, codec: str) -> bool:
 
 
 def pack(transitions: Mapping[str, np.ndarray], codec: str) -> dict[str, np.ndarray | Packed]:
-    """``transitions`` with every array the codec takes replaced by its ``Packed`` form."""
+    """``transitions`` with every array the codec takes replaced by its ``Packed`` form.
+
+    Args:
+        transitions: Arrays by name.
+        codec: A ``choose_codec`` result: "none", "lz4" or "lz4-uint8".
+
+    Returns:
+        A new dict: the arrays of ``MIN_BYTES`` or more that the codec takes as ``Packed``,
+            the others as they are.
+    """
     if codec == "none":
         return dict(transitions)
     import lz4.frame
@@ -72,7 +99,15 @@ def pack(transitions: Mapping[str, np.ndarray], codec: str) -> dict[str, np.ndar
 
 
 def unpack(transitions: Mapping[str, np.ndarray | Packed]) -> dict[str, np.ndarray]:
-    """The arrays ``pack`` was given."""
+    """The arrays ``pack`` was given.
+
+    Args:
+        transitions: Arrays by name, each an array or ``Packed``.
+
+    Returns:
+        A new dict of arrays; those that were packed are decompressed (read-only: they view
+            the decompressed bytes).
+    """
     out: dict[str, np.ndarray] = {}
     for key, value in transitions.items():
         if isinstance(value, Packed):
@@ -86,5 +121,12 @@ def unpack(transitions: Mapping[str, np.ndarray | Packed]) -> dict[str, np.ndarr
 
 
 def wire_bytes(transitions: Mapping[str, np.ndarray | Packed]) -> int:
-    """Bytes of the arrays (packed or not) a block carries."""
+    """Bytes of the arrays (packed or not) a block carries.
+
+    Args:
+        transitions: A block's arrays by name, each an array or ``Packed``.
+
+    Returns:
+        The sum of their ``nbytes`` (a ``Packed`` one's compressed size).
+    """
     return sum(int(value.nbytes) for value in transitions.values())

@@ -37,7 +37,17 @@ class ShardLost(RuntimeError):
 
 @dataclass
 class BlockHeader:
-    """What the learner's process reads of a block (the transitions go to the shard)."""
+    """What the learner's process reads of a block (the transitions go to the shard).
+
+    Args:
+        actor: The 0-based index of the actor that made the block.
+        rows: Transitions in the block.
+        env_steps: Env steps the actor took for the block, summed over its envs.
+        episodes: The episodes that ended while it was collected (the block goes without them).
+        weights_version: The learner's update count of the weights the actor acted with.
+        max_abs_reward: The largest |reward| of the block's env steps.
+        wire_bytes: Bytes of the block's arrays as they travel (compressed where they are).
+    """
 
     actor: int
     rows: int
@@ -53,7 +63,14 @@ def _one_thread() -> None:
 
 
 class ActorProcess:
-    """A Ray actor around ``ApeXActor(config, **kwargs)``."""
+    """A Ray actor around ``ApeXActor(config, **kwargs)``.
+
+    Args:
+        config: The run's config (the layout's).
+        kwargs: ``ApeXActor``'s other arguments (``Layout.actor_kwargs``).
+        incarnation: The actor's life (0: its first): its seeds move on by
+            ``INCARNATION_SEED_STRIDE`` per life.
+    """
 
     def __init__(self, config: Config, kwargs: dict[str, Any], incarnation: int = 0) -> None:
         _one_thread()
@@ -66,7 +83,14 @@ class ActorProcess:
         return ApeXActor(config, **self.kwargs)
 
     def restart(self, incarnation: int) -> int:
-        """Start again with the env seeds of ``incarnation``; returns the process id."""
+        """Start again with the env seeds of ``incarnation``; returns the process id.
+
+        Args:
+            incarnation: The new life's number (see the class).
+
+        Returns:
+            The process id.
+        """
         self.actor.close()
         self.actor = self._build(incarnation)
         return os.getpid()
@@ -76,7 +100,12 @@ class ActorProcess:
         return os.getpid()
 
     def set_weights(self, weights: dict[str, Any], version: int) -> None:
-        """Act with the learner's weights of update ``version``."""
+        """Act with the learner's weights of update ``version``.
+
+        Args:
+            weights: ``ShardedLearner.weights()``, as the object store hands it out.
+            version: The learner's update count the weights are of.
+        """
         self.actor.set_weights(weights, version)
 
     def collect(self) -> tuple[BlockHeader, Block]:
@@ -94,7 +123,11 @@ class ActorProcess:
 class ShardProcess:
     """A Ray actor around a ``ReplayShard`` of ``build()``'s replay. Each life of the
     process has its own ``generation``: priorities computed on rows of an earlier life (the
-    process died and restarted empty) are ignored."""
+    process died and restarted empty) are ignored.
+
+    Args:
+        build: Makes the replay to hold; picklable, called in the shard's process.
+    """
 
     def __init__(self, build: Callable[[], Replay]) -> None:
         _one_thread()
@@ -106,16 +139,38 @@ class ShardProcess:
         return os.getpid()
 
     def add(self, block: Block) -> tuple[int, str]:
-        """Store ``block``; the shard's size and generation after it."""
+        """Store ``block``; the shard's size and generation after it.
+
+        Args:
+            block: An actor's block (without its episodes, which the learner's process got).
+
+        Returns:
+            The transitions the shard holds, and its generation.
+        """
         self.shard.add(block)
         return len(self.shard), self.generation
 
     def sample(self, count: int, step: int) -> tuple[Batch, str]:
-        """``count`` rows, and the generation their indices belong to."""
+        """``count`` rows, and the generation their indices belong to.
+
+        Args:
+            count: Rows to draw.
+            step: The env step (a prioritized sampler's beta schedule reads it).
+
+        Returns:
+            The batch, and the shard's generation.
+        """
         return self.shard.sample(count, step), self.generation
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray, generation: str) -> None:
-        """New priorities for rows of this life (rows of an earlier life are ignored)."""
+        """New priorities for rows of this life (rows of an earlier life are ignored).
+
+        Args:
+            indices: Rows of a batch this shard gave (``Batch.indices``).
+            td_errors: Per-row TD errors; their absolute values are the priorities.
+            generation: The generation ``sample`` gave with that batch; another than the
+                shard's current one: ignored.
+        """
         if generation == self.generation:
             self.shard.update_priorities(indices, td_errors)
 
@@ -128,7 +183,15 @@ class ShardProcess:
         return self.shard.state_dict()
 
     def load_state_dict(self, state: dict[str, Any]) -> tuple[int, str]:
-        """Restore ``state_dict()``; the size and generation after it."""
+        """Restore ``state_dict()``; the size and generation after it.
+
+        Args:
+            state: What ``state_dict()`` returned (of this life or an earlier one).
+
+        Returns:
+            The transitions the shard holds, and its new generation (priorities of batches
+                drawn before are ignored).
+        """
         self.shard.load_state_dict(state)
         self.generation = uuid.uuid4().hex
         return len(self.shard), self.generation
@@ -136,7 +199,14 @@ class ShardProcess:
 
 def writable(batch: Batch) -> Batch:
     """``batch`` with its arrays writable (Ray hands them out read-only, from shared
-    memory; torch warns on those)."""
+    memory; torch warns on those).
+
+    Args:
+        batch: A batch as ``ray.get`` returns it.
+
+    Returns:
+        A new batch: each read-only array copied, the other fields as they are.
+    """
     def own(array: Any) -> Any:
         return array if array is None or array.flags.writeable else np.array(array)
 
@@ -145,7 +215,13 @@ def writable(batch: Batch) -> Batch:
 
 class RemoteShard:
     """The learner's view of shard ``index`` in another process: its last known size, and
-    requests whose answers are fetched when the learner needs them."""
+    requests whose answers are fetched when the learner needs them.
+
+    Args:
+        handle: The Ray actor handle of the ``ShardProcess``.
+        index: The shard's 0-based index (what ``ShardLost`` names).
+        uses_priorities: Whether the shard's replay prioritizes.
+    """
 
     def __init__(self, handle: Any, index: int, uses_priorities: bool) -> None:
         self.handle, self.index, self.uses_priorities = handle, index, uses_priorities
@@ -162,7 +238,16 @@ class RemoteShard:
 
     def request(self, count: int, step: int) -> Callable[[], Batch]:
         """Ask for ``count`` rows now; the function waits for them (``ShardLost`` if the
-        shard died)."""
+        shard died).
+
+        Args:
+            count: Rows to draw.
+            step: The env step (a prioritized sampler's beta schedule reads it).
+
+        Returns:
+            A function that waits for the batch and returns it writable; it raises
+                ``ShardLost`` if the shard's process died.
+        """
         import ray
 
         ref = self.handle.sample.remote(count, step)
@@ -178,5 +263,10 @@ class RemoteShard:
         return fetch
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
-        """Send new priorities for rows of the latest batch (not awaited)."""
+        """Send new priorities for rows of the latest batch (not awaited).
+
+        Args:
+            indices: Rows of the latest batch fetched from this shard (``Batch.indices``).
+            td_errors: Per-row TD errors; their absolute values are the priorities.
+        """
         self.handle.update_priorities.remote(indices, td_errors, self.generation)

@@ -37,7 +37,17 @@ UPDATES_PER_LOOK = 8
 
 class RayRun:
     """A distributed run on Ray (see the module's docstring); ``close`` stops every process
-    it started."""
+    it started.
+
+    Args:
+        layout: The run's layout: its config, settings and spaces.
+        session: The Ray the processes start in (``close`` closes it).
+        prefetch: Whether the learner asks for the next batch before learning from its own.
+
+    Raises:
+        RuntimeError: If the actors and shards do not start within ``START_TIMEOUT_S`` seconds.
+        ValueError: If ``distributed.compress`` is "lz4" and lz4 is not installed.
+    """
 
     def __init__(self, layout: Layout, session: RaySession, prefetch: bool = True) -> None:
         import ray
@@ -213,7 +223,20 @@ class RayRun:
                                            "note": "restarted empty"}))  # fmt: skip
 
     def step(self, log_every: int = 0) -> tuple[list[EpisodeRecord], list[UpdateStats]]:
-        """One round: blocks received and stored, blocks started, updates while behind."""
+        """One round: blocks received and stored, blocks started, updates while behind.
+
+        Args:
+            log_every: Return the stats of every ``log_every``-th update (counted over the
+                run); 0: none.
+
+        Returns:
+            The episodes of the blocks received, and the stats of the round's logged updates
+                (a round makes at most ``UPDATES_PER_LOOK`` updates).
+
+        Raises:
+            RuntimeError: If no block is on its way and the learner may not update, or every
+                actor has died.
+        """
         import ray
 
         p = self.progress
@@ -264,7 +287,11 @@ class RayRun:
 
     def load_parts_state(self, state: dict[str, Any]) -> None:
         """Fill the shards from ``parts_state()`` and start every actor anew, on env seeds
-        past those of its earlier lives."""
+        past those of its earlier lives.
+
+        Args:
+            state: What ``parts_state()`` returned (a trainer's saved state holds it too).
+        """
         import ray
 
         for shard, (size, generation) in zip(
@@ -303,7 +330,21 @@ class _ShardBuild:
 
 def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
     """A Ray run of ``config`` (its ``distributed`` section): a local Ray with temporary
-    files under ``run_dir/ray`` (or a short temp path), or the cluster at its ``address``."""
+    files under ``run_dir/ray`` (or a short temp path), or the cluster at its ``address``.
+
+    Args:
+        config: The run's config (copied, not changed).
+        run_dir: The run's directory, for a local Ray's temporary files; None: a short temp
+            directory.
+
+    Returns:
+        The run (its ``actor_started`` and ``ray_started`` events waiting in ``take_events``).
+
+    Raises:
+        RuntimeError: If Ray is not installed, or the actors and shards do not start in time.
+        ConfigError: If a distributed setting is invalid.
+        ValueError: If ``distributed.actors`` < 1.
+    """
     from dqnlib.distributed.ray_session import ray_available
 
     if not ray_available():

@@ -24,14 +24,32 @@ def ray_available() -> bool:
 
 
 def fits_socket_limit(directory: Path) -> bool:
-    """Whether Ray's socket paths under ``directory`` stay within the Unix limit."""
+    """Whether Ray's socket paths under ``directory`` stay within the Unix limit.
+
+    Args:
+        directory: A directory for Ray's temporary files (resolved; it need not exist).
+
+    Returns:
+        True if its resolved path and Ray's longest socket tail fit ``SOCKET_PATH_LIMIT`` bytes.
+    """
     return len(str(directory.resolve()).encode()) + SOCKET_TAIL <= SOCKET_PATH_LIMIT
 
 
 def choose_temp_dir(run_dir: Path | None) -> tuple[Path, bool]:
     """Where a local Ray keeps its temporary files: ``run_dir/ray`` when its socket paths fit
     the limit, else a new short directory under the system temp directory. Returns the
-    directory and whether it is a fallback of ours (removed when Ray stops)."""
+    directory and whether it is a fallback of ours (removed when Ray stops).
+
+    Args:
+        run_dir: The run's directory; None: the fallback.
+
+    Returns:
+        The directory (a fallback is created here, ``run_dir/ray`` is not), and whether it is
+            a fallback.
+
+    Raises:
+        RuntimeError: If the system temp directory's path is too long for the fallback too.
+    """
     if run_dir is not None:
         inside = Path(run_dir).resolve() / "ray"
         if fits_socket_limit(inside):
@@ -50,7 +68,17 @@ class RaySession:
     """The Ray of one run. ``address`` None starts a local Ray (``num_cpus`` logical CPUs,
     no dashboard, no usage report), shut down by ``close``; an address joins that cluster,
     and ``close`` only disconnects. A Ray this process had already started is used as it is
-    and left running."""
+    and left running.
+
+    Args:
+        address: None: start a local Ray; "auto" or a ``ray://host:port`` URL: join that cluster.
+        run_dir: The run's directory, under which a local Ray keeps its temporary files (see
+            ``choose_temp_dir``); None: a short temp directory. Unused when joining a cluster.
+        num_cpus: The logical CPUs a local Ray offers; unused when joining a cluster.
+
+    Raises:
+        RuntimeError: If no temporary directory has a path short enough for Ray's sockets.
+    """
 
     def __init__(self, address: str | None, run_dir: Path | None, num_cpus: int) -> None:
         import ray

@@ -10,7 +10,19 @@ from dqnlib.settings import check
 
 def actor_epsilons(actors: int, base: float = 0.4, alpha: float = 7.0) -> list[float]:
     """Actor i of N explores with ``base ** (1 + alpha * i / (N - 1))`` (Horgan et al. 2018);
-    a single actor with ``base``."""
+    a single actor with ``base``.
+
+    Args:
+        actors: The number of actors N (>= 1).
+        base: Actor 0's epsilon (a single actor's).
+        alpha: How much lower the last actor's is: ``base ** (1 + alpha)``.
+
+    Returns:
+        Each actor's epsilon, actor 0's first (decreasing for ``alpha`` > 0).
+
+    Raises:
+        ValueError: If ``actors`` < 1.
+    """
     if actors < 1:
         raise ValueError(f"actors must be >= 1, got {actors}")
     if actors == 1:
@@ -20,7 +32,28 @@ def actor_epsilons(actors: int, base: float = 0.4, alpha: float = 7.0) -> list[f
 
 @dataclass
 class DistributedConfig:
-    """Actors, replay shards and a learner (``dqnlib.distributed``)."""
+    """Actors, replay shards and a learner (``dqnlib.distributed``).
+
+    Args:
+        actors: Actors, each stepping its own vector env; 0: a single-process run.
+        backend: "sync" (every part in this process, in turn) or "ray" (actors and shards in
+            processes of their own, the learner in this one).
+        address: Ray only: None starts a local Ray; "auto" or a ray:// URL joins a cluster.
+        envs_per_actor: Envs in each actor's vector env.
+        shards: Replay shards; actor i sends to shard ``i % shards``.
+        send_block: Transitions an actor gathers before it sends them.
+        weight_sync_period: Learner updates between two weight publications to the actors.
+        replay_ratio: Learner updates per env step; None: the single-process trainer's,
+            ``train.gradient_steps / train.train_every``.
+        max_lead: Env steps the actors may run ahead of the learner's updates before they wait;
+            None: ``2 * actors * send_block``.
+        epsilon_base: Actor 0's epsilon; actor i of N explores with it to the power
+            ``1 + epsilon_alpha * i / (N - 1)`` (a single actor with ``epsilon_base``).
+        epsilon_alpha: The spread of the actors' epsilons (see ``epsilon_base``).
+        compress: How blocks travel to the shards: "auto", "lz4" or "none".
+        max_restarts: Ray only: times a dead actor or shard process is restarted; -1: always.
+        throughput_every_s: Seconds between two rows of throughput.csv; 0: no throughput log.
+    """
 
     actors: int = 0
     """Actors, each stepping its own vector env; 0: a single-process run (no actors)."""
@@ -59,7 +92,14 @@ class DistributedConfig:
     """Seconds between two rows of throughput.csv (0: no throughput log)."""
 
     def validate(self, prefix: str = "distributed") -> None:
-        """Check every field; ``ConfigError`` names the first bad one."""
+        """Check every field; ``ConfigError`` names the first bad one.
+
+        Args:
+            prefix: The section name the error messages put before each key.
+
+        Raises:
+            ConfigError: If a field is invalid.
+        """
         check(type(self.actors) is int and self.actors >= 0, f"{prefix}.actors",
               "an int >= 0 (0: a single-process run)", self.actors)  # fmt: skip
         check(self.backend in ("sync", "ray"), f"{prefix}.backend", "'sync' or 'ray'",

@@ -16,7 +16,14 @@ from dqnlib.replay.protocol import Replay
 
 class ReplayShard:
     """Holds ``replay``; ``add`` stores a block (in the parts its rows were routed to, with
-    their initial priorities when the replay prioritizes)."""
+    their initial priorities when the replay prioritizes).
+
+    Args:
+        replay: The replay to hold: one with ``extend_indexed`` (a buffer or partitioned memory).
+
+    Raises:
+        TypeError: If ``replay`` has no ``extend_indexed``.
+    """
 
     def __init__(self, replay: Replay) -> None:
         if not hasattr(replay, "extend_indexed"):
@@ -34,7 +41,15 @@ class ReplayShard:
         return bool(self.replay.uses_priorities)
 
     def add(self, block: Block) -> np.ndarray:
-        """Store ``block``; returns the rows it went to."""
+        """Store ``block``; returns the rows it went to.
+
+        Args:
+            block: An actor's block (its arrays may be ``Packed``).
+
+        Returns:
+            int64 rows of the block's transitions, in order (empty for an empty block, which
+                the counters do not count).
+        """
         if not len(block):
             return np.empty(0, dtype=np.int64)
         rows = self.replay.extend_indexed(unpack(block.transitions), block.parts)
@@ -45,16 +60,37 @@ class ReplayShard:
         return rows
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
-        """A batch from the replay (``indices`` are its rows)."""
+        """A batch from the replay (``indices`` are its rows).
+
+        Args:
+            batch_size: Rows to draw.
+            step: The env step (a prioritized sampler's beta schedule reads it).
+
+        Returns:
+            The batch.
+        """
         return self.replay.sample(batch_size, step)
 
     def request(self, count: int, step: int = 0) -> Callable[[], Batch]:
-        """``sample`` now; the function returns its batch (the learner's shard protocol)."""
+        """``sample`` now; the function returns its batch (the learner's shard protocol).
+
+        Args:
+            count: Rows to draw.
+            step: The env step (a prioritized sampler's beta schedule reads it).
+
+        Returns:
+            A function that returns the batch drawn.
+        """
         batch = self.sample(count, step)
         return lambda: batch
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
-        """New priorities |td_errors| for rows ``indices`` of this shard."""
+        """New priorities |td_errors| for rows ``indices`` of this shard.
+
+        Args:
+            indices: Rows of this shard (a batch's ``indices``).
+            td_errors: Per-row TD errors, same shape; their absolute values are the priorities.
+        """
         self.replay.update_priorities(indices, td_errors)
 
     def fill_levels(self) -> dict[str, int]:
@@ -70,6 +106,10 @@ class ReplayShard:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore ``state_dict()``."""
+        """Restore ``state_dict()``.
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
         self.replay.load_state_dict(state["replay"])
         self.blocks, self.transitions = int(state["blocks"]), int(state["transitions"])

@@ -23,7 +23,17 @@ from dqnlib.distributed.shard import ReplayShard
 
 @dataclass
 class Progress:
-    """Counters of a distributed run (what the throughput CSV reports)."""
+    """Counters of a distributed run (what the throughput CSV reports).
+
+    Args:
+        env_steps: Env steps taken, over all actors.
+        updates: Learner updates done.
+        blocks: Blocks sent, per actor.
+        actor_steps: Env steps, per actor.
+        weight_lag_max: The most learner updates any block's weights were behind when it arrived.
+        weight_lag_sum: Those lags summed over all blocks.
+        episodes: Episodes ended, over all actors.
+    """
 
     env_steps: int = 0
     updates: int = 0
@@ -45,7 +55,16 @@ class Progress:
 class SyncRun:
     """One process: each round, every actor that the rate control lets send collects a
     block, its shard stores it, and the learner then updates while it is behind the replay
-    ratio, publishing its weights every ``weight_sync_period`` updates."""
+    ratio, publishing its weights every ``weight_sync_period`` updates.
+
+    Args:
+        actors: The actors, actor i at index i (``ApeXActor.actor``).
+        shards: The replay shards; actor i sends to shard ``i % len(shards)``.
+        learner: The learner over ``shards``.
+        rate: The rate control of the actors and the learner.
+        weight_sync_period: Learner updates between two weight publications (the actors also
+            get the learner's weights at the start).
+    """
 
     def __init__(
         self,
@@ -99,14 +118,25 @@ class SyncRun:
         }
 
     def load_parts_state(self, state: dict[str, Any]) -> None:
-        """Restore ``parts_state()``."""
+        """Restore ``parts_state()``.
+
+        Args:
+            state: What ``parts_state()`` returned (a trainer's saved state holds it too).
+        """
         for shard, saved in zip(self.shards, state["shards"], strict=True):
             shard.load_state_dict(saved)
         for actor, saved in zip(self.actors, state["actors"], strict=True):
             actor.load_state_dict(saved)
 
     def shard_of(self, actor: int) -> ReplayShard:
-        """Actor i sends to shard ``i % shards``."""
+        """Actor i sends to shard ``i % shards``.
+
+        Args:
+            actor: The actor's 0-based index.
+
+        Returns:
+            The shard it sends to.
+        """
         return self.shards[actor % len(self.shards)]
 
     def publish(self) -> None:
@@ -117,7 +147,18 @@ class SyncRun:
 
     def step(self, log_every: int = 0) -> tuple[list[EpisodeRecord], list[UpdateStats]]:
         """One round of collecting and learning (no updates while ``learning`` is False):
-        the episodes that ended, and the stats of every ``log_every``-th update (0: none)."""
+        the episodes that ended, and the stats of every ``log_every``-th update (0: none).
+
+        Args:
+            log_every: Return the stats of every ``log_every``-th update (counted over the
+                run); 0: none.
+
+        Returns:
+            The episodes that ended in the round, and the stats of its logged updates.
+
+        Raises:
+            RuntimeError: If the rate control lets neither the actors nor the learner move.
+        """
         p = self.progress
         before = (p.env_steps, p.updates)
         episodes: list[EpisodeRecord] = []
@@ -156,7 +197,17 @@ class SyncRun:
         return episodes, stats
 
     def run(self, total_steps: int) -> Progress:
-        """Rounds until the actors have taken ``total_steps`` env steps."""
+        """Rounds until the actors have taken ``total_steps`` env steps.
+
+        Args:
+            total_steps: Env steps over all actors (the last round may take a few more).
+
+        Returns:
+            The run's counters.
+
+        Raises:
+            RuntimeError: If the run stalls (see ``step``).
+        """
         while self.progress.env_steps < total_steps:
             self.step()
         return self.progress
@@ -169,7 +220,19 @@ class SyncRun:
 
 def build_sync_run(config: Config, settings: DistributedConfig | None = None) -> SyncRun:
     """Actors, shards and the learner of ``config`` as ``settings`` (default: the config's
-    ``distributed`` section) lays them out, all in this process."""
+    ``distributed`` section) lays them out, all in this process.
+
+    Args:
+        config: The run's config (copied, not changed).
+        settings: The distributed settings; None: ``config.distributed``.
+
+    Returns:
+        The run, the actors given the learner's initial weights.
+
+    Raises:
+        ConfigError: If a distributed setting is invalid.
+        ValueError: If ``settings.actors`` < 1.
+    """
     layout = Layout.of(config, settings)
     shards = [ReplayShard(layout.replay(i)) for i in range(layout.settings.shards)]
     learner = layout.learner(shards)

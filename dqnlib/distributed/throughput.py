@@ -25,8 +25,14 @@ class RunCounters(Protocol):
 
 class ThroughputLog:
     """Rows every ``every_s`` seconds (0: none): one for the learner (the whole run's env
-    steps, updates, transitions held, blocks in flight, mean and largest weight lag of the
-    blocks since the last row), one per actor and one per shard. ``clock`` gives seconds."""
+    steps, updates, transitions held, blocks in flight, the mean weight lag of the blocks
+    since the last row and the largest of the whole run), one per actor and one per shard.
+    ``clock`` gives seconds.
+
+    Args:
+        every_s: Seconds between two rows; 0 (or less): no rows.
+        clock: The time in seconds (rates are differences of it); default ``time.perf_counter``.
+    """
 
     def __init__(self, every_s: float, clock: Callable[[], float] = time.perf_counter) -> None:
         self.every_s, self.clock = every_s, clock
@@ -34,7 +40,11 @@ class ThroughputLog:
         self._before: dict[str, Any] = {}
 
     def start(self, run: RunCounters) -> None:
-        """Take the first snapshot (rates are measured from here)."""
+        """Take the first snapshot (rates are measured from here).
+
+        Args:
+            run: The run whose counters are read (``SyncRun``, ``RayRun``).
+        """
         self._t0 = self._last = self.clock()
         self._before = self._snapshot(run)
 
@@ -45,7 +55,17 @@ class ThroughputLog:
                 "blocks": sum(p.blocks), "lag_sum": p.weight_lag_sum}  # fmt: skip
 
     def rows(self, run: RunCounters, final: bool = False) -> list[dict[str, Any]]:
-        """The rows due now (``final``: due whatever the time, if any time has passed)."""
+        """The rows due now (``final``: due whatever the time, if any time has passed).
+
+        Args:
+            run: The run whose counters are read (the one given to ``start``).
+            final: Whether the rows are due however short the time since the last (the run's
+                end).
+
+        Returns:
+            The learner's row, one per actor and one per shard, each with every column of
+                ``COLUMNS`` (None where the source has no value); [] when none is due.
+        """
         now = self.clock()
         seconds = now - self._last
         if self.every_s <= 0 or seconds <= 0 or (seconds < self.every_s and not final):

@@ -32,6 +32,14 @@ class DistributedTrainer(TrainerRecords):
     episodes are numbered in the order they arrive (episodes.csv gains ``actor`` and
     ``weights_version``), every ``log_every_updates``-th update is logged, and a callback
     that freezes learning stops the learner while the actors keep playing.
+
+    Args:
+        run: The run's parts: a ``SyncRun`` or a ``RayRun``.
+        settings: The ``train`` section (``total_steps``, ``learning_starts``,
+            ``log_every_updates``, ...).
+        callbacks: The callbacks, called in order.
+        logger: Where the CSV logs go; None: no logs.
+        throughput_every_s: Seconds between two rows of throughput.csv; 0: none.
     """
 
     def __init__(
@@ -125,7 +133,15 @@ class DistributedTrainer(TrainerRecords):
 
     def load_state_dict(self, saved: dict[str, Any]) -> None:
         """Restore ``state_dict()``: the next ``run()`` continues the run (an actor caught
-        mid-episode starts that env anew, the episode cut as a truncation)."""
+        mid-episode starts that env anew, the episode cut as a truncation).
+
+        Args:
+            saved: What ``state_dict()`` returned (a checkpoint's trainer state).
+
+        Raises:
+            ValueError: If ``saved`` is of a single-process run, of other numbers of actors or
+                shards, of the other backend, or holds the state of other callbacks.
+        """
         run = self.run_parts
         if not saved.get("distributed"):
             raise ValueError("the checkpoint is of a single-process run, not a distributed one")
@@ -161,7 +177,27 @@ def build_distributed_trainer(
     """The trainer of ``config.distributed`` (``config`` is copied and records what ran),
     with the config's callbacks and ``callbacks``. Parts come by name only (each actor and
     shard builds its own from the config): ``given`` parts that are not None are refused, as
-    are a learner other than ``replay`` and ``train.num_envs`` > 1."""
+    are a learner other than ``replay`` and ``train.num_envs`` > 1.
+
+    Args:
+        config: The run's config (copied, not changed); its ``distributed`` section lays the
+            run out.
+        callbacks: Extra callbacks, after the configured ones.
+        given: Parts by name as ``build_trainer`` takes them (``network``, ``replay``, ...);
+            each must be None. None: none given.
+        run_dir: The run's directory: on the Ray backend a local Ray's temporary files go
+            under ``run_dir/ray`` when its socket paths fit; None: a short temp directory.
+
+    Returns:
+        The trainer, without a logger (``build_trainer`` attaches the run directory's).
+
+    Raises:
+        ConfigError: If a part is given as an object, the learner is not ``replay``,
+            ``train.num_envs`` is not 1, or a distributed setting is invalid.
+        ValueError: If ``distributed.actors`` < 1.
+        RuntimeError: On the Ray backend: if Ray is not installed, or the actors and shards
+            do not start in time.
+    """
     from dqnlib.build import default_callbacks
 
     objects = sorted(name for name, part in (given or {}).items() if part is not None)
