@@ -33,6 +33,8 @@ from dqnlib.envs.make import make_vec_env
 START_TIMEOUT_S = 120.0
 #: Updates between two looks at the actors' blocks while the learner is behind.
 UPDATES_PER_LOOK = 8
+#: Blocks asked of each actor ahead: it starts the next as soon as it sends one.
+BLOCKS_IN_FLIGHT = 2
 
 
 class RayRun:
@@ -68,18 +70,23 @@ class RayRun:
         self.incarnations = [0] * settings.actors
         self.restarts = [0] * settings.actors
         self.alive = [True] * settings.actors
+        self.shard_alive = [True] * settings.shards
         self.events: list[tuple[str, dict[str, Any]]] = []
         try:
             uses = ray.get([h.uses_priorities.remote() for h in self.shard_handles],
                            timeout=START_TIMEOUT_S)  # fmt: skip
             pids = ray.get([h.pid.remote() for h in self.actor_handles], timeout=START_TIMEOUT_S)
+            self.shard_pids = ray.get([h.pid.remote() for h in self.shard_handles],
+                                      timeout=START_TIMEOUT_S)  # fmt: skip
         except ray.exceptions.GetTimeoutError:
+            cpus = ray.cluster_resources().get("CPU", 0)  # before close stops a local Ray
             self.close()
             raise RuntimeError(
                 f"Ray could not start {settings.actors} actors (1 CPU each) and "
                 f"{settings.shards} shards within {START_TIMEOUT_S:.0f} s: "
-                f"the cluster has {ray.cluster_resources().get('CPU', 0):.0f} CPUs"
+                f"the cluster has {cpus:.0f} CPUs"
             ) from None
+        self.actor_pids = list(pids)
         for i, pid in enumerate(pids):
             self.events.append(("actor_started", {"actor": i, "pid": pid}))
         self.shards = [RemoteShard(h, i, bool(u))
@@ -145,14 +152,16 @@ class RayRun:
     # One round ----------------------------------------------------------------------------
     def _start_blocks(self) -> None:
         p = self.progress
-        busy = {actor for actor, _ in self._collecting.values()}
-        for i, handle in enumerate(self.actor_handles):
-            if not self.alive[i] or i in busy:
-                continue
-            if self.learning and not self.rate.actors_may_send(p.env_steps, p.updates):
-                return
-            header, block = handle.collect.options(num_returns=2).remote()
-            self._collecting[header] = (i, block)
+        in_flight = self.in_flight()
+        for _ in range(BLOCKS_IN_FLIGHT):
+            for i, handle in enumerate(self.actor_handles):
+                if not self.alive[i] or in_flight[i] >= BLOCKS_IN_FLIGHT:
+                    continue
+                if self.learning and not self.rate.actors_may_send(p.env_steps, p.updates):
+                    return
+                header, block = handle.collect.options(num_returns=2).remote()
+                self._collecting[header] = (i, block)
+                in_flight[i] += 1
 
     def _learner_may_update(self) -> bool:
         p = self.progress
@@ -160,19 +169,28 @@ class RayRun:
                 and self.rate.learner_may_update(p.env_steps, p.updates))  # fmt: skip
 
     def _actor_lost(self, actor: int) -> None:
+        """A block of ``actor`` failed: restart it (once per new process: its other block in
+        flight fails too), or give it up when Ray no longer restarts it."""
         import ray
 
-        self.restarts[actor] += 1
-        if self.max_restarts != -1 and self.restarts[actor] > self.max_restarts:
+        if not self.alive[actor]:
+            return
+        handle = self.actor_handles[actor]
+        pid, why = ping(handle)
+        if pid is not None and pid == self.actor_pids[actor]:
+            return  # a late error of the death already handled
+        if pid is None:
             self.alive[actor] = False
-            self.events.append(("actor_dead", {"actor": actor, "restarts": self.max_restarts}))
+            self.events.append(("actor_dead", {"actor": actor, "restarts": self.restarts[actor],
+                                               "note": f"given up ({why}); the others go on"}))  # fmt: skip
             if not any(self.alive):
                 raise RuntimeError("every actor of the distributed run died")
             return
+        self.actor_pids[actor] = pid
+        self.restarts[actor] += 1
         self.incarnations[actor] += 1
-        handle = self.actor_handles[actor]
         try:
-            pid = ray.get(handle.restart.remote(self.incarnations[actor]), timeout=START_TIMEOUT_S)
+            ray.get(handle.restart.remote(self.incarnations[actor]), timeout=START_TIMEOUT_S)
         except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError):
             self._actor_lost(actor)
             return
@@ -202,7 +220,7 @@ class RayRun:
             except ray.exceptions.RayActorError:
                 self._actor_lost(actor)
                 continue
-            shard = actor % len(self.shards)
+            shard = self._shard_for(actor)
             self._adding[self.shard_handles[shard].add.remote(block)] = shard
             p.env_steps += header.env_steps
             p.actor_steps[actor] += header.env_steps
@@ -215,15 +233,40 @@ class RayRun:
             self.max_abs_reward = max(self.max_abs_reward, header.max_abs_reward)
         return episodes
 
+    def _shard_for(self, actor: int) -> int:
+        """Actor i sends to shard ``i % shards``, or to a live one if that one is given up."""
+        live = [j for j, ok in enumerate(self.shard_alive) if ok]
+        home = actor % len(self.shards)
+        return home if self.shard_alive[home] else live[actor % len(live)]
+
     def _shard_lost(self, shard: int) -> None:
+        """A call to ``shard`` failed: report a restart once per new process, or give the
+        shard up when Ray no longer restarts it."""
+        import ray
+
+        if not self.shard_alive[shard]:
+            return
+        pid, why = ping(self.shard_handles[shard])
+        if pid is not None and pid == self.shard_pids[shard]:
+            return  # a late error of the death already reported
         lost = self.shards[shard].size
         self.shards[shard].lost()
         self.learner.discard_prefetched()
-        self.events.append(("shard_lost", {"shard": shard, "transitions_lost": lost,
+        if pid is None:
+            self.shard_alive[shard] = False
+            self.events.append(("shard_dead", {"shard": shard, "transitions_lost": lost,
+                                               "note": f"given up ({why}); its actors send "
+                                                       "elsewhere"}))  # fmt: skip
+            if not any(self.shard_alive):
+                raise RuntimeError("every replay shard of the distributed run died")
+            return
+        self.shard_pids[shard] = pid
+        self.events.append(("shard_lost", {"shard": shard, "pid": pid, "transitions_lost": lost,
                                            "note": "restarted empty"}))  # fmt: skip
 
     def step(self, log_every: int = 0) -> tuple[list[EpisodeRecord], list[UpdateStats]]:
-        """One round: blocks received and stored, blocks started, updates while behind.
+        """One round: blocks started (up to ``BLOCKS_IN_FLIGHT`` per actor), those that
+        arrived stored and their actors' next ones started, then updates while behind.
 
         Args:
             log_every: Return the stats of every ``log_every``-th update (counted over the
@@ -252,6 +295,7 @@ class RayRun:
             if ready:
                 ready, _ = ray.wait(waiting, num_returns=len(waiting), timeout=0)
         episodes = self._receive(ready)
+        self._start_blocks()  # the actors that just sent go on at once
         done = 0
         while done < UPDATES_PER_LOOK and self._learner_may_update():
             logged = log_every > 0 and (p.updates + 1) % log_every == 0
@@ -316,6 +360,34 @@ class RayRun:
         if getattr(self, "_probe", None) is not None:
             self._probe.close()
         self.session.close()
+
+
+def ping(handle: Any, timeout: float = START_TIMEOUT_S) -> tuple[int | None, str]:
+    """The process id of a Ray actor, waiting while Ray restarts it; None (and why) once it
+    is dead for good or does not answer within ``timeout`` seconds.
+
+    Args:
+        handle: The Ray actor (an ``ActorProcess`` or ``ShardProcess``).
+        timeout: Seconds to wait in all.
+
+    Returns:
+        The process id or None, and a word on why not.
+    """
+    import ray
+
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return None, f"no answer within {timeout:.0f} s"
+        try:
+            return int(ray.get(handle.pid.remote(), timeout=left)), ""
+        except ray.exceptions.ActorUnavailableError:
+            time.sleep(0.2)  # restarting
+        except ray.exceptions.GetTimeoutError:
+            return None, f"no answer within {timeout:.0f} s"
+        except ray.exceptions.RayActorError as err:
+            return None, type(err).__name__
 
 
 class _ShardBuild:

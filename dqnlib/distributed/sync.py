@@ -16,6 +16,7 @@ from dqnlib.config import Config
 from dqnlib.distributed.actor import ApeXActor
 from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.learner import ShardedLearner
+from dqnlib.distributed.packing import choose_codec
 from dqnlib.distributed.rate import RateControl
 from dqnlib.distributed.settings import DistributedConfig
 from dqnlib.distributed.shard import ReplayShard
@@ -236,7 +237,8 @@ def build_sync_run(config: Config, settings: DistributedConfig | None = None) ->
     layout = Layout.of(config, settings)
     shards = [ReplayShard(layout.replay(i)) for i in range(layout.settings.shards)]
     learner = layout.learner(shards)
-    codec = "lz4" if layout.settings.compress == "lz4" else "none"  # nothing travels here
+    # Nothing travels in one process: compress only when asked to (lz4 must then be there).
+    codec = choose_codec("lz4") if layout.settings.compress == "lz4" else "none"
     actors = [ApeXActor(layout.config, **layout.actor_kwargs(i, codec))
               for i in range(layout.settings.actors)]  # fmt: skip
     return SyncRun(actors, shards, learner, layout.rate(), layout.settings.weight_sync_period)
