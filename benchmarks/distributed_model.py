@@ -43,8 +43,9 @@ class Rates:
     """Cores shared by the learner and the actors (inf: one core each)."""
 
 
-def ceilings(rates: Rates, actors: int, shards: int, ratio: float,
-             batch_size: int) -> dict[str, float]:  # fmt: skip
+def ceilings(
+    rates: Rates, actors: int, shards: int, ratio: float, batch_size: int
+) -> dict[str, float]:
     """Each side's ceiling in env steps per second (``ratio``: updates per env step; 0: no
     learning)."""
     processes = actors + (1 if ratio > 0 else 0)
@@ -60,16 +61,25 @@ def ceilings(rates: Rates, actors: int, shards: int, ratio: float,
     return out
 
 
-def bound(rates: Rates, actors: int, shards: int = 1, ratio: float = 1.0,
-          batch_size: int = 64) -> tuple[float, str]:  # fmt: skip
+def bound(
+    rates: Rates, actors: int, shards: int = 1, ratio: float = 1.0, batch_size: int = 64
+) -> tuple[float, str]:
     """Env steps per second of the run and the side that bounds it."""
     sides = ceilings(rates, actors, shards, ratio, batch_size)
     side = min(sides, key=sides.__getitem__)
     return sides[side], side
 
 
-def simulate(rates: Rates, actors: int, ratio: float, *, block: int = 50, lead: int | None = None,
-             seconds: float = 20.0, dt: float = 1e-3) -> tuple[float, float]:  # fmt: skip
+def simulate(
+    rates: Rates,
+    actors: int,
+    ratio: float,
+    *,
+    block: int = 50,
+    lead: int | None = None,
+    seconds: float = 20.0,
+    dt: float = 1e-3,
+) -> tuple[float, float]:
     """Env steps and updates per second of ``actors`` actors and a learner stepped every
     ``dt`` seconds: an actor's block counts when whole, an actor waits while the env steps
     are ``lead`` (default 2 x actors x block) ahead of what the updates cover, the learner
@@ -96,8 +106,11 @@ def simulate(rates: Rates, actors: int, ratio: float, *, block: int = 50, lead: 
 
 def _medians(path: Path) -> dict[tuple[str, str, str], float]:
     with path.open() as handle:
-        return {(r["comparison"], r["contender"], r["metric"]): float(r["median"])
-                for r in csv.DictReader(handle) if r["median"]}  # fmt: skip
+        return {
+            (r["comparison"], r["contender"], r["metric"]): float(r["median"])
+            for r in csv.DictReader(handle)
+            if r["median"]
+        }
 
 
 def calibrate(medians: dict[tuple[str, str, str], float], cores: float) -> Rates:
@@ -107,15 +120,16 @@ def calibrate(medians: dict[tuple[str, str, str], float], cores: float) -> Rates
     actor = medians[("distributed_collect", "ray-1", "env_steps_per_s")]
     collect = medians[("distributed_collect", "single", "env_steps_per_s")]
     learn = medians[("distributed_learning", "single", "env_steps_per_s")]
-    ratio = (medians[("distributed_learning", "single", "updates_per_s")] / learn)
+    ratio = medians[("distributed_learning", "single", "updates_per_s")] / learn
     learner = ratio / (1 / learn - 1 / collect)
     return Rates(actor_steps_per_s=actor, learner_updates_per_s=learner, cores=cores)
 
 
-def compare_with_measured(medians: dict[tuple[str, str, str], float], rates: Rates) -> list[str]:
-    """Markdown rows: each Ray run of the benchmark, measured beside the model."""
-    rows = ["| run | actors | measured env steps/s | bound | bounded by | simulated |",
-            "|---|---|---|---|---|---|"]  # fmt: skip
+def compare_with_measured(
+    medians: dict[tuple[str, str, str], float], rates: Rates
+) -> list[dict[str, object]]:
+    """Each Ray run of the benchmark, measured beside the model's bound and simulation."""
+    rows: list[dict[str, object]] = []
     for comparison in ("distributed_learning", "distributed_collect"):
         for n in (1, 2, 4, 8):
             measured = medians.get((comparison, f"ray-{n}", "env_steps_per_s"))
@@ -126,16 +140,46 @@ def compare_with_measured(medians: dict[tuple[str, str, str], float], rates: Rat
                 ratio = medians[(comparison, f"ray-{n}", "updates_per_s")] / measured
             value, side = bound(rates, n, ratio=ratio)
             simulated, _ = simulate(rates, n, ratio, seconds=5.0)
-            rows.append(f"| {comparison} | {n} | {measured:.0f} | {value:.0f} | {side} | "
-                        f"{simulated:.0f} |")  # fmt: skip
+            rows.append(
+                {
+                    "comparison": comparison,
+                    "actors": n,
+                    "measured": round(measured),
+                    "bound": round(value),
+                    "bounded_by": side,
+                    "simulated": round(simulated),
+                }
+            )
     return rows
+
+
+def costs(medians: dict[tuple[str, str, str], float], rates: Rates) -> list[dict[str, object]]:
+    """Microseconds per env step collecting (one process, one Ray actor: their difference
+    is what the Ray path adds per transition) and per update (the learner)."""
+    single = 1e6 / medians[("distributed_collect", "single", "env_steps_per_s")]
+    actor = 1e6 / rates.actor_steps_per_s
+    return [
+        {"what": "collect_single_us", "us": round(single, 1)},
+        {"what": "collect_ray_actor_us", "us": round(actor, 1)},
+        {"what": "ray_overhead_us", "us": round(actor - single, 1)},
+        {"what": "update_us", "us": round(1e6 / rates.learner_updates_per_s, 1)},
+    ]
+
+
+def write_rows(rows: list[dict[str, object]], path: Path) -> None:
+    """The rows as a CSV file (the docs' figures read it)."""
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Calibrate on the benchmark's figures (or take the rates given) and print the model:
     beside the measurements, and for ``--actors`` on ``--cores`` cores."""
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.distributed_model",
-                                     description=__doc__)  # fmt: skip
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.distributed_model", description=__doc__
+    )
     parser.add_argument("--summary", type=Path, default=RESULTS / "quick-distributed_summary.csv")
     parser.add_argument("--cores", type=float, default=2.0, help="cores of the machine(s)")
     parser.add_argument("--actor-rate", type=float, help="env steps/s of one actor")
@@ -145,19 +189,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--ratio", type=float, default=1.0, help="updates per env step")
     parser.add_argument("--actors", type=int, nargs="+", default=[1, 2, 4])
     parser.add_argument("--shards", type=int, default=1)
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=RESULTS / "quick-distributed_model.csv",
+        help="where the comparison with the benchmark goes",
+    )
     args = parser.parse_args(argv)
     medians = _medians(args.summary) if args.summary.exists() else {}
     rates = calibrate(medians, args.cores) if medians else Rates(0.0, 0.0, cores=args.cores)
-    rates = replace(rates, transition_bytes=args.bytes, bandwidth_bytes_per_s=args.bandwidth,
-                    actor_steps_per_s=args.actor_rate or rates.actor_steps_per_s,
-                    learner_updates_per_s=args.learner_rate or rates.learner_updates_per_s)  # fmt: skip
+    rates = replace(
+        rates,
+        transition_bytes=args.bytes,
+        bandwidth_bytes_per_s=args.bandwidth,
+        actor_steps_per_s=args.actor_rate or rates.actor_steps_per_s,
+        learner_updates_per_s=args.learner_rate or rates.learner_updates_per_s,
+    )
     if not rates.actor_steps_per_s or not rates.learner_updates_per_s:
         parser.error("no benchmark summary: give --actor-rate and --learner-rate")
-    print(f"rates: actor {rates.actor_steps_per_s:.0f} env steps/s, learner "
-          f"{rates.learner_updates_per_s:.0f} updates/s, {args.cores:g} cores")  # fmt: skip
+    print(
+        f"rates: actor {rates.actor_steps_per_s:.0f} env steps/s, learner "
+        f"{rates.learner_updates_per_s:.0f} updates/s, {args.cores:g} cores"
+    )
     if medians:
-        print("\n".join(compare_with_measured(medians, replace(rates, cores=2.0))))
-        print()
+        rows = compare_with_measured(medians, replace(rates, cores=2.0))
+        print("| run | actors | measured env steps/s | bound | bounded by | simulated |")
+        print("|---|---|---|---|---|---|")
+        for row in rows:
+            print("| " + " | ".join(str(v) for v in row.values()) + " |")
+        write_rows(rows, args.out)
+        per_step = costs(medians, rates)
+        write_rows(per_step, args.out.with_name(args.out.stem + "_costs.csv"))
+        print(per_step)
+        print(f"-> {args.out}\n")
     print("| actors | shards | bound env steps/s | bounded by | simulated env steps/s |")
     print("|---|---|---|---|---|")
     for n in args.actors:

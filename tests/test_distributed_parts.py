@@ -26,8 +26,11 @@ def frames(count: int) -> np.ndarray:
 
 def test_lz4_packs_pixel_arrays_and_gives_back_the_same_arrays():
     pytest.importorskip("lz4")
-    transitions = {"obs": frames(32), "next_obs": frames(32),
-                   "reward": np.arange(32, dtype=np.float32)}  # fmt: skip
+    transitions = {
+        "obs": frames(32),
+        "next_obs": frames(32),
+        "reward": np.arange(32, dtype=np.float32),
+    }
     packed = pack(transitions, "lz4-uint8")
     assert isinstance(packed["obs"], Packed) and isinstance(packed["next_obs"], Packed)
     assert packed["reward"] is transitions["reward"]  # small and float: as it is
@@ -45,7 +48,7 @@ def test_auto_compresses_only_uint8_and_lz4_compresses_any_large_array():
     assert not isinstance(pack(floats, "lz4-uint8")["obs"], Packed)
     assert isinstance(pack(floats, "lz4")["obs"], Packed)
     assert pack(floats, "none")["obs"] is floats["obs"]
-    with pytest.raises(ValueError, match="distributed.compress"):
+    with pytest.raises(ValueError, match=r"distributed\.compress"):
         choose_codec("zstd")
 
 
@@ -115,8 +118,12 @@ def test_a_restarted_shard_ignores_priorities_computed_on_its_earlier_life():
     from dqnlib.distributed.layout import Layout
     from dqnlib.distributed.ray_parts import ShardProcess
 
-    config = resolve_config("CartPole-v1", "ddqn", seed=0,
-                            overrides=["replay.sampler=prioritized", "distributed.actors=1"])  # fmt: skip
+    config = resolve_config(
+        "CartPole-v1",
+        "ddqn",
+        seed=0,
+        overrides=["replay.sampler=prioritized", "distributed.actors=1"],
+    )
     layout = Layout.of(config)
     run = build_sync_run(config)
     shard = ShardProcess(lambda: layout.replay(0))

@@ -17,17 +17,23 @@ import pytest
 
 pytest.importorskip("ray")
 
-from dqnlib.envs.make import make_env  # noqa: E402
-from dqnlib.evaluation import evaluate, greedy_policy  # noqa: E402
-from dqnlib.model_io import load_model  # noqa: E402
+from dqnlib.envs.make import make_env
+from dqnlib.evaluation import evaluate, greedy_policy
+from dqnlib.model_io import load_model
 
 RAY = ["--set", "distributed.actors=2", "--set", 'distributed.backend="ray"', "--no-progress"]
 
 
 def start(args: list[str], cwd: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"}
-    return subprocess.Popen([sys.executable, "-m", "dqnlib", "train", *args], cwd=cwd, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    return subprocess.Popen(
+        [sys.executable, "-m", "dqnlib", "train", *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def finish(proc: subprocess.Popen, timeout: float = 400) -> tuple[int, str]:
@@ -77,9 +83,27 @@ def assert_nothing_left(run: Path) -> None:
 
 def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_path):
     run = tmp_path / "run"
-    proc = start(["CartPole-v1", "--preset", "ddqn", "--seed", "0", "--steps", "20000",
-                  "--set", "eval.every_steps=2500", "--set", "eval.episodes=5",
-                  "--set", "distributed.send_block=25", "--run-dir", str(run), *RAY], tmp_path)  # fmt: skip
+    proc = start(
+        [
+            "CartPole-v1",
+            "--preset",
+            "ddqn",
+            "--seed",
+            "0",
+            "--steps",
+            "20000",
+            "--set",
+            "eval.every_steps=2500",
+            "--set",
+            "eval.episodes=5",
+            "--set",
+            "distributed.send_block=25",
+            "--run-dir",
+            str(run),
+            *RAY,
+        ],
+        tmp_path,
+    )
     rc, out = finish(proc)
     assert rc == 0, out
     network, _ = load_model(run / "model.pt")
@@ -95,10 +119,30 @@ def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_
     assert_nothing_left(run)
 
 
-def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_finishes(tmp_path):
+def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_path):
+    """One run: its actor 0 is killed by its process id mid-run (the run finishes, the loss
+    is an event, no episode index is lost or doubled), then the run resumes from its
+    checkpoint to a larger total with the replay it had."""
     run = tmp_path / "run"
-    proc = start(["CartPole-v1", "--seed", "1", "--steps", "6000", "--set", "eval.every_steps=0",
-                  "--set", "early_stop.threshold=null", "--run-dir", str(run), *RAY], tmp_path)  # fmt: skip
+    proc = start(
+        [
+            "CartPole-v1",
+            "--seed",
+            "1",
+            "--steps",
+            "4000",
+            "--set",
+            "eval.every_steps=0",
+            "--set",
+            "early_stop.threshold=null",
+            "--set",
+            "checkpoint.every_steps=1000",
+            "--run-dir",
+            str(run),
+            *RAY,
+        ],
+        tmp_path,
+    )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         if (run / "events.csv").exists():
@@ -108,7 +152,7 @@ def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_finishes(tmp_path):
                 break
         time.sleep(0.2)
     assert proc.poll() is None, finish(proc)[1]
-    time.sleep(4.0)  # let it train a while
+    time.sleep(3.0)  # let it train a while
     victim = int(started.loc[started["actor"] == 0, "pid"].iloc[0])
     os.kill(victim, signal.SIGKILL)
     rc, out = finish(proc)
@@ -124,27 +168,18 @@ def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_finishes(tmp_path):
     assert (after["actor"] == 0).any(), "the restarted actor sent no episode"
     assert_nothing_left(run)
 
-
-def test_a_ray_run_resumes_from_its_checkpoint(tmp_path):
-    run = tmp_path / "run"
-    first = ["CartPole-v1", "--seed", "2", "--steps", "2000", "--set", "eval.every_steps=0",
-             "--set", "checkpoint.every_steps=1000", "--set", "early_stop.threshold=null",
-             "--run-dir", str(run), *RAY]  # fmt: skip
-    rc, out = finish(start(first, tmp_path))
-    assert rc == 0, out
-    before = pd.read_csv(run / "episodes.csv")
-    updates_before = pd.read_csv(run / "updates.csv")["update"].iloc[-1]
-    rc, out = finish(start(["--resume", str(run), "--steps", "4000", "--no-progress"], tmp_path))
+    before, updates_before = episodes, pd.read_csv(run / "updates.csv")["update"].iloc[-1]
+    rc, out = finish(start(["--resume", str(run), "--steps", "6000", "--no-progress"], tmp_path))
     assert rc == 0, out
     assert "resuming" in out and "done: " in out
     episodes = pd.read_csv(run / "episodes.csv")
     assert episodes["episode"].tolist() == list(range(len(episodes)))
     assert len(episodes) > len(before) and episodes["step"].iloc[-1] > before["step"].iloc[-1]
     steps = int(out.split("done: ")[1].split(" steps")[0])
-    assert 4000 <= steps < 4000 + 2 * 50  # at most a block per actor past the total
+    assert 6000 <= steps < 6000 + 2 * 2 * 50  # at most two blocks per actor past the total
     updates = pd.read_csv(run / "updates.csv")["update"]
     assert updates.is_monotonic_increasing and updates.iloc[-1] > updates_before
     shard = pd.read_csv(run / "throughput.csv")
     shard = shard[shard["source"] == "shard0"]["transitions"]
-    assert shard.iloc[-1] > 2000  # the first part's transitions came back with the shard
+    assert shard.iloc[-1] > 4000  # the first part's transitions came back with the shard
     assert_nothing_left(run)

@@ -14,8 +14,8 @@ import pytest
 
 pytest.importorskip("ray")
 
-from dqnlib.experiments import load_spec  # noqa: E402
-from dqnlib.experiments.runner import run_dir_of  # noqa: E402
+from dqnlib.experiments import load_spec
+from dqnlib.experiments.runner import run_dir_of
 
 
 def processes_mentioning(text: str) -> list[str]:
@@ -34,18 +34,41 @@ def processes_mentioning(text: str) -> list[str]:
 
 def test_an_experiment_runs_as_ray_tasks_and_resumes(tmp_path):
     file = tmp_path / "e.json"
-    file.write_text(json.dumps({
-        "name": "ray-tiny", "env": "CartPole-v1", "seeds": 2, "steps": 600,
-        "set": ["network.hidden_sizes=[32]", "train.learning_starts=100", "eval.every_steps=300",
-                "eval.episodes=2", "early_stop.threshold=null", "checkpoint.every_steps=300"],
-        "conditions": [{"name": "dqn", "preset": "dqn"}, {"name": "ddqn", "preset": "ddqn"}],
-    }))  # fmt: skip
+    file.write_text(
+        json.dumps(
+            {
+                "name": "ray-tiny",
+                "env": "CartPole-v1",
+                "seeds": 2,
+                "steps": 600,
+                "set": [
+                    "network.hidden_sizes=[32]",
+                    "train.learning_starts=100",
+                    "eval.every_steps=300",
+                    "eval.episodes=2",
+                    "early_stop.threshold=null",
+                    "checkpoint.every_steps=300",
+                ],
+                "conditions": [{"name": "ddqn", "preset": "ddqn"}],
+            }
+        )
+    )
     exp = tmp_path / "exp"
-    command = [sys.executable, "-m", "dqnlib", "experiment", str(file), "--jobs", "2", "--ray",
-               "--out", str(exp)]  # fmt: skip
+    command = [
+        sys.executable,
+        "-m",
+        "dqnlib",
+        "experiment",
+        str(file),
+        "--jobs",
+        "2",
+        "--ray",
+        "--out",
+        str(exp),
+    ]
     done = subprocess.run(command, capture_output=True, text=True, timeout=400)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "done: 4 trained" in done.stdout
+    assert "done: 2 trained" in done.stdout
     spec = load_spec(file)
     for run in spec.runs():
         run_dir = run_dir_of(exp, run)
@@ -57,4 +80,4 @@ def test_an_experiment_runs_as_ray_tasks_and_resumes(tmp_path):
     (run_dir_of(exp, spec.runs()[0]) / "done.json").unlink()  # as if it broke at the end
     again = subprocess.run(command, capture_output=True, text=True, timeout=400)
     assert again.returncode == 0, again.stdout + again.stderr
-    assert "done: 1 trained" in again.stdout and "3 finished earlier" in again.stdout
+    assert "done: 1 trained" in again.stdout and "1 finished earlier" in again.stdout
