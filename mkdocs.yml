@@ -34,6 +34,7 @@ nav:
   - Research recipes: recipes.md
   - Seeds, comparisons and tuning: experimenting.md
   - Distributed training (Ape-X): distributed.md
+  - 'Past this machine: a throughput model': distributed-scaling.md
   - Experiments: experiments.md
   - Benchmarks: benchmarks.md
   - Picking environment: picking.md

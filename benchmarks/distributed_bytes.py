@@ -1,5 +1,5 @@
 """Bytes per transition between an actor and a shard, as sent and with lz4: CartPole's
-vector, and the picking arm's camera frames (84x84 grayscale, 4 stacked), each from blocks
+vector, and the picking arm's wrist camera (one 84x84 grayscale frame), each from blocks
 the library's actor made.
 
 ``python -m benchmarks.distributed_bytes`` writes ``results/distributed_bytes.csv``.

@@ -1,14 +1,17 @@
 """A throughput model of a distributed run: which side bounds N actors and M shards.
 
-``bound`` is the closed form: each side's ceiling in env steps per second (the actors, the
-learner at the replay ratio, the shards' inserts and sampling, the network), with processes
-sharing the machine's cores when there are more processes than cores; the smallest ceiling
-bounds the run. ``simulate`` steps the same parts through time with the rate control's
-backpressure and whole blocks, which the closed form leaves out.
+``bound`` is the closed form. Each env step costs CPU on three sides: ``1 / a`` seconds in
+an actor (env, acting, building and sending its block), ``o`` in the learner's process
+(taking in its block: header, shard insert call) and ``r / L`` there too for the updates the
+replay ratio ``r`` asks for. Each process gets at most one core, all of them together the
+machine's cores, and the shards and the network have ceilings of their own; the smallest
+ceiling bounds the run. ``simulate`` steps the same parts through time with the rate
+control's backpressure and whole blocks, which the closed form leaves out.
 
-``python -m benchmarks.distributed_model`` calibrates the model on this machine from
-``results/quick-distributed_summary.csv`` (the distributed benchmark) and prints the
-predictions beside the measurements, then the same model for machines it cannot measure.
+``python -m benchmarks.distributed_model`` calibrates ``a``, ``o`` and ``L`` on three of the
+distributed benchmark's runs (``results/quick-distributed_summary.csv``), checks the model on
+the others, writes both to ``results/quick-distributed_model*.csv`` and prints the model for
+the machine its flags describe.
 """
 
 from __future__ import annotations
@@ -25,12 +28,14 @@ RESULTS = Path(__file__).parent / "results"
 
 @dataclass(frozen=True)
 class Rates:
-    """What each part manages alone on a core of its own."""
+    """What each part costs or manages."""
 
     actor_steps_per_s: float
-    """Env steps per second of one actor (env, acting, building and sending blocks)."""
+    """Env steps per second of one actor on a core of its own."""
     learner_updates_per_s: float
-    """Gradient updates per second of the learner (batch conversion included)."""
+    """Updates per second of the learner on a core of its own (fetching batches included)."""
+    receive_s: float = 0.0
+    """Seconds of the learner's process per env step taken in (its block's share)."""
     shard_inserts_per_s: float = math.inf
     """Transitions per second one shard stores."""
     shard_rows_per_s: float = math.inf
@@ -40,7 +45,7 @@ class Rates:
     bandwidth_bytes_per_s: float = math.inf
     """Bytes per second between the actors and the shards (inf: one machine)."""
     cores: float = math.inf
-    """Cores shared by the learner and the actors (inf: one core each)."""
+    """Cores shared by all processes (inf: a core each)."""
 
 
 def ceilings(
@@ -48,15 +53,16 @@ def ceilings(
 ) -> dict[str, float]:
     """Each side's ceiling in env steps per second (``ratio``: updates per env step; 0: no
     learning)."""
-    processes = actors + (1 if ratio > 0 else 0)
-    share = min(1.0, rates.cores / processes)  # the core each process gets
+    learner_s = rates.receive_s + (ratio / rates.learner_updates_per_s if ratio > 0 else 0.0)
+    actor_s = 1.0 / rates.actor_steps_per_s
     out = {
-        "actors": actors * rates.actor_steps_per_s * share,
+        "actors": actors * rates.actor_steps_per_s,
+        "learner": 1.0 / learner_s if learner_s > 0 else math.inf,
+        "cores": rates.cores / (learner_s + actor_s),
         "shard inserts": shards * rates.shard_inserts_per_s,
         "network": rates.bandwidth_bytes_per_s / rates.transition_bytes,
     }
     if ratio > 0:
-        out["learner"] = rates.learner_updates_per_s * share / ratio
         out["shard sampling"] = shards * rates.shard_rows_per_s / (ratio * batch_size)
     return out
 
@@ -81,25 +87,37 @@ def simulate(
     dt: float = 1e-3,
 ) -> tuple[float, float]:
     """Env steps and updates per second of ``actors`` actors and a learner stepped every
-    ``dt`` seconds: an actor's block counts when whole, an actor waits while the env steps
-    are ``lead`` (default 2 x actors x block) ahead of what the updates cover, the learner
-    while it is not behind ``ratio``; waiting processes free their share of the cores."""
+    ``dt`` seconds: an actor's block counts when whole and costs the learner's process
+    ``receive_s`` per env step before it updates; the actors wait while two blocks each are
+    not yet taken in, or the env steps are ``lead`` (default 2 x actors x block) ahead of
+    what the updates cover; the learner waits while it is not behind ``ratio`` and nothing
+    is to be taken in; busy processes share the cores, at most one each."""
     lead = 2 * actors * block if lead is None else lead
     partial = [0.0] * actors
-    env_steps, updates, t = 0, 0.0, 0.0
+    env_steps, waiting, updates, t = 0.0, 0.0, 0.0, 0.0  # waiting: steps not yet taken in
     while t < seconds:
-        actors_go = ratio <= 0 or env_steps < updates / ratio + lead
-        learner_go = ratio > 0 and updates < ratio * env_steps
+        in_flight_full = waiting >= 2 * actors * block  # two blocks each, not taken in yet
+        ahead = ratio > 0 and env_steps + waiting >= updates / ratio + lead
+        actors_go = not in_flight_full and not ahead
+        learner_go = waiting > 0 or (ratio > 0 and updates < ratio * env_steps)
         running = actors * actors_go + learner_go
         share = min(1.0, rates.cores / running) if running else 0.0
         if actors_go:
             for i in range(actors):
                 partial[i] += rates.actor_steps_per_s * share * dt
                 if partial[i] >= block:
-                    env_steps += block
                     partial[i] -= block
-        if learner_go:
-            updates = min(updates + rates.learner_updates_per_s * share * dt, ratio * env_steps)
+                    waiting += block
+        budget = share * dt if learner_go else 0.0
+        if rates.receive_s > 0:
+            taken = min(waiting, budget / rates.receive_s)
+            budget -= taken * rates.receive_s
+        else:
+            taken = waiting
+        waiting -= taken
+        env_steps += taken
+        if ratio > 0 and budget > 0:
+            updates = min(updates + rates.learner_updates_per_s * budget, ratio * env_steps)
         t += dt
     return env_steps / seconds, updates / seconds
 
@@ -114,15 +132,22 @@ def _medians(path: Path) -> dict[tuple[str, str, str], float]:
 
 
 def calibrate(medians: dict[tuple[str, str, str], float], cores: float) -> Rates:
-    """Rates from the benchmark: an actor's rate from one Ray actor collecting, the
-    learner's from the single process (env steps/s learning against collecting: the
-    difference of their inverses is the update's cost per env step)."""
-    actor = medians[("distributed_collect", "ray-1", "env_steps_per_s")]
-    collect = medians[("distributed_collect", "single", "env_steps_per_s")]
-    learn = medians[("distributed_learning", "single", "env_steps_per_s")]
-    ratio = medians[("distributed_learning", "single", "updates_per_s")] / learn
-    learner = ratio / (1 / learn - 1 / collect)
-    return Rates(actor_steps_per_s=actor, learner_updates_per_s=learner, cores=cores)
+    """``a``, ``o`` and ``L`` from three Ray runs: one actor collecting (the actor bounds it:
+    ``a``), two actors collecting (the learner's process bounds it, taking in blocks: ``o``),
+    one actor learning (the learner bounds it: ``L`` from what is left of its second)."""
+
+    def rate(comparison: str, contender: str, metric: str = "env_steps_per_s") -> float:
+        return medians[(comparison, contender, metric)]
+
+    actor = rate("distributed_collect", "ray-1")
+    receive = 1.0 / rate("distributed_collect", "ray-2")
+    steps = rate("distributed_learning", "ray-1")
+    ratio = rate("distributed_learning", "ray-1", "updates_per_s") / steps
+    learner = ratio / (1.0 / steps - receive)
+    return Rates(actor, learner, receive_s=receive, cores=cores)
+
+
+CALIBRATION = {("distributed_collect", 1), ("distributed_collect", 2), ("distributed_learning", 1)}
 
 
 def compare_with_measured(
@@ -148,22 +173,31 @@ def compare_with_measured(
                     "bound": round(value),
                     "bounded_by": side,
                     "simulated": round(simulated),
+                    "used_to_calibrate": (comparison, n) in CALIBRATION,
                 }
             )
     return rows
 
 
 def costs(medians: dict[tuple[str, str, str], float], rates: Rates) -> list[dict[str, object]]:
-    """Microseconds per env step collecting (one process, one Ray actor: their difference
-    is what the Ray path adds per transition) and per update (the learner)."""
-    single = 1e6 / medians[("distributed_collect", "single", "env_steps_per_s")]
-    actor = 1e6 / rates.actor_steps_per_s
-    return [
-        {"what": "collect_single_us", "us": round(single, 1)},
-        {"what": "collect_ray_actor_us", "us": round(actor, 1)},
-        {"what": "ray_overhead_us", "us": round(actor - single, 1)},
-        {"what": "update_us", "us": round(1e6 / rates.learner_updates_per_s, 1)},
-    ]
+    """Microseconds per env step and per update: collecting in one process and in a Ray
+    actor, taking a block's step in on the learner's side, and an update in one process
+    (from its learning and collecting runs) and on Ray (``L``)."""
+
+    def rate(comparison: str, metric: str = "env_steps_per_s") -> float:
+        return medians[(comparison, "single", metric)]
+
+    collect = 1e6 / rate("distributed_collect")
+    learn = 1e6 / rate("distributed_learning")
+    ratio = rate("distributed_learning", "updates_per_s") / rate("distributed_learning")
+    rows = {
+        "collect_single_us": collect,
+        "collect_ray_actor_us": 1e6 / rates.actor_steps_per_s,
+        "receive_ray_us": 1e6 * rates.receive_s,
+        "update_single_us": (learn - collect) / ratio,
+        "update_ray_us": 1e6 / rates.learner_updates_per_s,
+    }
+    return [{"what": name, "us": round(value, 1)} for name, value in rows.items()]
 
 
 def write_rows(rows: list[dict[str, object]], path: Path) -> None:

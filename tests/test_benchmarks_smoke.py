@@ -387,16 +387,18 @@ def test_the_distributed_model_finds_the_bounding_side_by_hand():
     from benchmarks.distributed_model import Rates, bound, ceilings, simulate
 
     rates = Rates(actor_steps_per_s=1000, learner_updates_per_s=600, cores=2)
-    # 1 actor + learner on 2 cores: each a full core; the learner at ratio 1 bounds at 600.
+    # Learning at ratio 1: the learner's 600; the cores' 2 / (1/600 + 1/1000) = 750.
     assert bound(rates, 1, ratio=1.0) == (600, "learner")
-    # 3 actors + learner share 2 cores: half a core each; actors 1500, learner 300.
-    assert ceilings(rates, 3, 1, 1.0, 64)["actors"] == 1500
-    assert bound(rates, 3, ratio=1.0) == (300, "learner")
-    assert bound(rates, 4, ratio=0.0) == (2000, "actors")  # collecting: 4 x 1000 x 2/4
+    assert ceilings(rates, 3, 1, 1.0, 64)["cores"] == pytest.approx(750)
+    # Collecting with 4 actors: 4000 from the actors, 2 / (1/1000) = 2000 from the cores.
+    assert bound(rates, 4, ratio=0.0) == (2000, "cores")
+    taking_in = Rates(1000, 600, receive_s=0.0005, cores=2)  # 2000/s at most on one core
+    value, side = bound(taking_in, 4, ratio=0.0)
+    assert side == "cores" and abs(value - 2 / 0.0015) < 1e-6
     net = Rates(1000, 600, transition_bytes=1000, bandwidth_bytes_per_s=5e5)
     assert bound(net, 8, ratio=0.0) == (500, "network")
     steps, updates = simulate(rates, 1, 1.0, seconds=5.0)
     assert 560 <= steps <= 600 + 100 / 5  # learner-bound, the actors a lead (100) ahead
     assert 560 <= updates <= 600
-    steps, _ = simulate(rates, 4, 0.0, seconds=5.0)
-    assert abs(steps - 2000) <= 50
+    steps, _ = simulate(Rates(1000, 600, cores=8), 4, 0.0, seconds=5.0)
+    assert abs(steps - 4000) <= 50  # four actors, a core each, nothing to wait for
