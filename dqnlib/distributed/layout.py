@@ -145,10 +145,12 @@ class Layout:
             A ``ShardedLearner`` of a new agent, drawing ``replay.batch_size`` rows per update.
         """
         config = self.config
-        agent = build_agent(config, self.observation_space, self.action_space, self.streams,
-                            needs_replay=False)  # fmt: skip
-        return ShardedLearner(agent, shards, config.replay.batch_size, seed=config.seed + 17,
-                              prefetch=prefetch)  # fmt: skip
+        agent = build_agent(
+            config, self.observation_space, self.action_space, self.streams, needs_replay=False
+        )
+        return ShardedLearner(
+            agent, shards, config.replay.batch_size, seed=config.seed + 17, prefetch=prefetch
+        )
 
     def rate(self) -> RateControl:
         """The rate control of the run."""

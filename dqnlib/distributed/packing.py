@@ -59,8 +59,10 @@ def choose_codec(setting: str) -> str:
         return "none"
     if setting == "lz4":
         if not lz4_available():
-            raise ValueError("distributed.compress is 'lz4' but lz4 is not installed: pip "
-                             "install 'dqnlib[distributed]' or set distributed.compress=none")  # fmt: skip
+            raise ValueError(
+                "distributed.compress is 'lz4' but lz4 is not installed: pip "
+                "install 'dqnlib[distributed]' or set distributed.compress=none"
+            )
         return "lz4"
     if setting == "auto":
         return "lz4-uint8" if lz4_available() else "none"

@@ -27,7 +27,7 @@ from dqnlib.replay.protocol import Replay
 INCARNATION_SEED_STRIDE = 104_729
 
 
-class ShardLost(RuntimeError):
+class ShardLostError(RuntimeError):
     """A replay shard's process died (the shard restarts empty)."""
 
     def __init__(self, shard: int) -> None:
@@ -114,9 +114,15 @@ class ActorProcess:
         from dqnlib.distributed.packing import wire_bytes
 
         block = self.actor.collect(until_episode_end=True)
-        header = BlockHeader(block.actor, len(block), block.env_steps, block.episodes,
-                             block.weights_version, block.max_abs_reward,
-                             wire_bytes(block.transitions))  # fmt: skip
+        header = BlockHeader(
+            block.actor,
+            len(block),
+            block.env_steps,
+            block.episodes,
+            block.weights_version,
+            block.max_abs_reward,
+            wire_bytes(block.transitions),
+        )
         return header, dataclasses.replace(block, episodes=[])
 
 
@@ -162,7 +168,9 @@ class ShardProcess:
         """
         return self.shard.sample(count, step), self.generation
 
-    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray, generation: str) -> None:
+    def update_priorities(
+        self, indices: np.ndarray, td_errors: np.ndarray, generation: str
+    ) -> None:
         """New priorities for rows of this life (rows of an earlier life are ignored).
 
         Args:
@@ -207,6 +215,7 @@ def writable(batch: Batch) -> Batch:
     Returns:
         A new batch: each read-only array copied, the other fields as they are.
     """
+
     def own(array: Any) -> Any:
         return array if array is None or array.flags.writeable else np.array(array)
 
@@ -219,7 +228,7 @@ class RemoteShard:
 
     Args:
         handle: The Ray actor handle of the ``ShardProcess``.
-        index: The shard's 0-based index (what ``ShardLost`` names).
+        index: The shard's 0-based index (what ``ShardLostError`` names).
         uses_priorities: Whether the shard's replay prioritizes.
     """
 
@@ -237,7 +246,7 @@ class RemoteShard:
         self.size = 0
 
     def request(self, count: int, step: int) -> Callable[[], Batch]:
-        """Ask for ``count`` rows now; the function waits for them (``ShardLost`` if the
+        """Ask for ``count`` rows now; the function waits for them (``ShardLostError`` if the
         shard died).
 
         Args:
@@ -246,7 +255,7 @@ class RemoteShard:
 
         Returns:
             A function that waits for the batch and returns it writable; it raises
-                ``ShardLost`` if the shard's process died.
+                ``ShardLostError`` if the shard's process died.
         """
         import ray
 
@@ -256,7 +265,7 @@ class RemoteShard:
             try:
                 batch, generation = ray.get(ref)
             except ray.exceptions.RayActorError:
-                raise ShardLost(self.index) from None
+                raise ShardLostError(self.index) from None
             self.generation = generation
             return writable(batch)
 

@@ -24,7 +24,7 @@ from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.learner import ShardedLearner
 from dqnlib.distributed.packing import choose_codec
 from dqnlib.distributed.rate import RateControl
-from dqnlib.distributed.ray_parts import ActorProcess, RemoteShard, ShardLost, ShardProcess
+from dqnlib.distributed.ray_parts import ActorProcess, RemoteShard, ShardLostError, ShardProcess
 from dqnlib.distributed.ray_session import RaySession
 from dqnlib.distributed.sync import Progress
 from dqnlib.envs.make import make_vec_env
@@ -63,21 +63,26 @@ class RayRun:
         restarts = {"max_restarts": settings.max_restarts, "max_task_retries": 0}
         actor_class = ray.remote(ActorProcess).options(num_cpus=1, **restarts)
         shard_class = ray.remote(ShardProcess).options(num_cpus=0, **restarts)
-        self.shard_handles = [shard_class.remote(_ShardBuild(layout, i))
-                              for i in range(settings.shards)]  # fmt: skip
-        self.actor_handles = [actor_class.remote(layout.config, layout.actor_kwargs(i, codec))
-                              for i in range(settings.actors)]  # fmt: skip
+        self.shard_handles = [
+            shard_class.remote(_ShardBuild(layout, i)) for i in range(settings.shards)
+        ]
+        self.actor_handles = [
+            actor_class.remote(layout.config, layout.actor_kwargs(i, codec))
+            for i in range(settings.actors)
+        ]
         self.incarnations = [0] * settings.actors
         self.restarts = [0] * settings.actors
         self.alive = [True] * settings.actors
         self.shard_alive = [True] * settings.shards
         self.events: list[tuple[str, dict[str, Any]]] = []
         try:
-            uses = ray.get([h.uses_priorities.remote() for h in self.shard_handles],
-                           timeout=START_TIMEOUT_S)  # fmt: skip
+            uses = ray.get(
+                [h.uses_priorities.remote() for h in self.shard_handles], timeout=START_TIMEOUT_S
+            )
             pids = ray.get([h.pid.remote() for h in self.actor_handles], timeout=START_TIMEOUT_S)
-            self.shard_pids = ray.get([h.pid.remote() for h in self.shard_handles],
-                                      timeout=START_TIMEOUT_S)  # fmt: skip
+            self.shard_pids = ray.get(
+                [h.pid.remote() for h in self.shard_handles], timeout=START_TIMEOUT_S
+            )
         except ray.exceptions.GetTimeoutError:
             cpus = ray.cluster_resources().get("CPU", 0)  # before close stops a local Ray
             self.close()
@@ -89,8 +94,10 @@ class RayRun:
         self.actor_pids = list(pids)
         for i, pid in enumerate(pids):
             self.events.append(("actor_started", {"actor": i, "pid": pid}))
-        self.shards = [RemoteShard(h, i, bool(u))
-                       for i, (h, u) in enumerate(zip(self.shard_handles, uses, strict=True))]  # fmt: skip
+        self.shards = [
+            RemoteShard(h, i, bool(u))
+            for i, (h, u) in enumerate(zip(self.shard_handles, uses, strict=True))
+        ]
         self.learner: ShardedLearner = layout.learner(self.shards, prefetch=prefetch)
         self.learning = True
         self.max_abs_reward = 0.0
@@ -100,8 +107,13 @@ class RayRun:
         self._collecting: dict[Any, tuple[int, Any]] = {}  # header ref -> (actor, block ref)
         self._adding: dict[Any, int] = {}  # shard add ref -> shard
         self._weights_ref: Any = None
-        self._probe = make_vec_env(layout.config.env_id, 1, vector="sync",
-                                   imports=layout.config.imports, **layout.config.env_kwargs)  # fmt: skip
+        self._probe = make_vec_env(
+            layout.config.env_id,
+            1,
+            vector="sync",
+            imports=layout.config.imports,
+            **layout.config.env_kwargs,
+        )
         self.publish()
 
     # What the trainer reads -------------------------------------------------------------
@@ -165,8 +177,11 @@ class RayRun:
 
     def _learner_may_update(self) -> bool:
         p = self.progress
-        return (self.learning and len(self.learner) > 0
-                and self.rate.learner_may_update(p.env_steps, p.updates))  # fmt: skip
+        return (
+            self.learning
+            and len(self.learner) > 0
+            and self.rate.learner_may_update(p.env_steps, p.updates)
+        )
 
     def _actor_lost(self, actor: int) -> None:
         """A block of ``actor`` failed: restart it (once per new process: its other block in
@@ -181,8 +196,16 @@ class RayRun:
             return  # a late error of the death already handled
         if pid is None:
             self.alive[actor] = False
-            self.events.append(("actor_dead", {"actor": actor, "restarts": self.restarts[actor],
-                                               "note": f"given up ({why}); the others go on"}))  # fmt: skip
+            self.events.append(
+                (
+                    "actor_dead",
+                    {
+                        "actor": actor,
+                        "restarts": self.restarts[actor],
+                        "note": f"given up ({why}); the others go on",
+                    },
+                )
+            )
             if not any(self.alive):
                 raise RuntimeError("every actor of the distributed run died")
             return
@@ -195,10 +218,17 @@ class RayRun:
             self._actor_lost(actor)
             return
         handle.set_weights.remote(self._weights_ref, self.learner.agent.num_updates)
-        self.events.append(("actor_lost", {
-            "actor": actor, "pid": pid, "restarts": self.restarts[actor],
-            "note": "its running episode is lost; restarted with new env seeds",
-        }))  # fmt: skip
+        self.events.append(
+            (
+                "actor_lost",
+                {
+                    "actor": actor,
+                    "pid": pid,
+                    "restarts": self.restarts[actor],
+                    "note": "its running episode is lost; restarted with new env seeds",
+                },
+            )
+        )
 
     def _receive(self, ready: list[Any]) -> list[EpisodeRecord]:
         import ray
@@ -208,7 +238,7 @@ class RayRun:
             if ref in self._adding:
                 shard = self._adding.pop(ref)
                 try:
-                    size, generation = ray.get(ref)
+                    size, _ = ray.get(ref)
                 except ray.exceptions.RayActorError:
                     self._shard_lost(shard)
                     continue
@@ -242,7 +272,6 @@ class RayRun:
     def _shard_lost(self, shard: int) -> None:
         """A call to ``shard`` failed: report a restart once per new process, or give the
         shard up when Ray no longer restarts it."""
-        import ray
 
         if not self.shard_alive[shard]:
             return
@@ -254,15 +283,26 @@ class RayRun:
         self.learner.discard_prefetched()
         if pid is None:
             self.shard_alive[shard] = False
-            self.events.append(("shard_dead", {"shard": shard, "transitions_lost": lost,
-                                               "note": f"given up ({why}); its actors send "
-                                                       "elsewhere"}))  # fmt: skip
+            self.events.append(
+                (
+                    "shard_dead",
+                    {
+                        "shard": shard,
+                        "transitions_lost": lost,
+                        "note": f"given up ({why}); its actors send elsewhere",
+                    },
+                )
+            )
             if not any(self.shard_alive):
                 raise RuntimeError("every replay shard of the distributed run died")
             return
         self.shard_pids[shard] = pid
-        self.events.append(("shard_lost", {"shard": shard, "pid": pid, "transitions_lost": lost,
-                                           "note": "restarted empty"}))  # fmt: skip
+        self.events.append(
+            (
+                "shard_lost",
+                {"shard": shard, "pid": pid, "transitions_lost": lost, "note": "restarted empty"},
+            )
+        )
 
     def step(self, log_every: int = 0) -> tuple[list[EpisodeRecord], list[UpdateStats]]:
         """One round: blocks started (up to ``BLOCKS_IN_FLIGHT`` per actor), those that
@@ -301,7 +341,7 @@ class RayRun:
             logged = log_every > 0 and (p.updates + 1) % log_every == 0
             try:
                 result = self.learner.update(p.env_steps, with_stats=logged)
-            except ShardLost as lost:
+            except ShardLostError as lost:
                 self._shard_lost(lost.shard)
                 break
             if result is not None:
@@ -340,15 +380,23 @@ class RayRun:
 
         for shard, (size, generation) in zip(
             self.shards,
-            ray.get([h.load_state_dict.remote(s)
-                     for h, s in zip(self.shard_handles, state["shards"], strict=True)]),  # fmt: skip
+            ray.get(
+                [
+                    h.load_state_dict.remote(s)
+                    for h, s in zip(self.shard_handles, state["shards"], strict=True)
+                ]
+            ),
             strict=True,
         ):
             shard.size, shard.generation = size, generation
         saved = state.get("incarnations") or [0] * len(self.actor_handles)
         self.incarnations = [n + 1 for n in saved]
-        ray.get([h.restart.remote(n) for h, n in zip(self.actor_handles, self.incarnations,
-                                                     strict=True)])  # fmt: skip
+        ray.get(
+            [
+                h.restart.remote(n)
+                for h, n in zip(self.actor_handles, self.incarnations, strict=True)
+            ]
+        )
 
     def close(self) -> None:
         """Stop the actors and shards, and the local Ray if the run started it."""
@@ -430,6 +478,13 @@ def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
     except BaseException:
         session.close()
         raise
-    run.events.append(("ray_started", {"seconds": round(time.perf_counter() - started, 2),
-                                       "temp_dir": str(session.temp_dir or "")}))  # fmt: skip
+    run.events.append(
+        (
+            "ray_started",
+            {
+                "seconds": round(time.perf_counter() - started, 2),
+                "temp_dir": str(session.temp_dir or ""),
+            },
+        )
+    )
     return run

@@ -89,9 +89,13 @@ class RaySession:
         if ray.is_initialized():
             return
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # nothing leaves the machine
-        env_vars = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                    "PYTHONPATH": os.pathsep.join(filter(None, [os.getcwd(),
-                                                                os.environ.get("PYTHONPATH")]))}  # fmt: skip
+        env_vars = {
+            "OMP_NUM_THREADS": "1",
+            "MKL_NUM_THREADS": "1",
+            "PYTHONPATH": os.pathsep.join(
+                filter(None, [os.getcwd(), os.environ.get("PYTHONPATH")])
+            ),
+        }
         kwargs: dict[str, Any] = {
             "include_dashboard": False,
             "log_to_driver": False,

@@ -100,22 +100,44 @@ class DistributedConfig:
         Raises:
             ConfigError: If a field is invalid.
         """
-        check(type(self.actors) is int and self.actors >= 0, f"{prefix}.actors",
-              "an int >= 0 (0: a single-process run)", self.actors)  # fmt: skip
-        check(self.backend in ("sync", "ray"), f"{prefix}.backend", "'sync' or 'ray'",
-              self.backend)  # fmt: skip
-        check(self.address is None or (isinstance(self.address, str) and self.address != ""),
-              f"{prefix}.address", "null (a local Ray), 'auto' or a ray:// URL",
-              self.address)  # fmt: skip
-        check(self.address is None or self.backend == "ray", f"{prefix}.address",
-              "null unless distributed.backend is 'ray'", self.address)  # fmt: skip
-        check(self.compress in ("auto", "lz4", "none"), f"{prefix}.compress",
-              "'auto', 'lz4' or 'none'", self.compress)  # fmt: skip
-        check(type(self.max_restarts) is int and self.max_restarts >= -1,
-              f"{prefix}.max_restarts", "an int >= -1", self.max_restarts)  # fmt: skip
+        check(
+            type(self.actors) is int and self.actors >= 0,
+            f"{prefix}.actors",
+            "an int >= 0 (0: a single-process run)",
+            self.actors,
+        )
+        check(self.backend in ("sync", "ray"), f"{prefix}.backend", "'sync' or 'ray'", self.backend)
+        check(
+            self.address is None or (isinstance(self.address, str) and self.address != ""),
+            f"{prefix}.address",
+            "null (a local Ray), 'auto' or a ray:// URL",
+            self.address,
+        )
+        check(
+            self.address is None or self.backend == "ray",
+            f"{prefix}.address",
+            "null unless distributed.backend is 'ray'",
+            self.address,
+        )
+        check(
+            self.compress in ("auto", "lz4", "none"),
+            f"{prefix}.compress",
+            "'auto', 'lz4' or 'none'",
+            self.compress,
+        )
+        check(
+            type(self.max_restarts) is int and self.max_restarts >= -1,
+            f"{prefix}.max_restarts",
+            "an int >= -1",
+            self.max_restarts,
+        )
         every = self.throughput_every_s
-        check(isinstance(every, int | float) and math.isfinite(every) and every >= 0,
-              f"{prefix}.throughput_every_s", "a finite number >= 0", every)  # fmt: skip
+        check(
+            isinstance(every, int | float) and math.isfinite(every) and every >= 0,
+            f"{prefix}.throughput_every_s",
+            "a finite number >= 0",
+            every,
+        )
         for name in ("envs_per_actor", "shards", "send_block", "weight_sync_period"):
             value = getattr(self, name)
             check(type(value) is int and value >= 1, f"{prefix}.{name}", "an int >= 1", value)

@@ -239,6 +239,8 @@ def build_sync_run(config: Config, settings: DistributedConfig | None = None) ->
     learner = layout.learner(shards)
     # Nothing travels in one process: compress only when asked to (lz4 must then be there).
     codec = choose_codec("lz4") if layout.settings.compress == "lz4" else "none"
-    actors = [ApeXActor(layout.config, **layout.actor_kwargs(i, codec))
-              for i in range(layout.settings.actors)]  # fmt: skip
+    actors = [
+        ApeXActor(layout.config, **layout.actor_kwargs(i, codec))
+        for i in range(layout.settings.actors)
+    ]
     return SyncRun(actors, shards, learner, layout.rate(), layout.settings.weight_sync_period)

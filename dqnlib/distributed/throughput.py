@@ -9,8 +9,18 @@ from typing import Any, Protocol
 
 from dqnlib.distributed.sync import Progress
 
-COLUMNS = ("seconds", "source", "env_steps", "env_steps_per_s", "updates", "updates_per_s",
-           "transitions", "in_flight", "weight_lag_mean", "weight_lag_max")  # fmt: skip
+COLUMNS = (
+    "seconds",
+    "source",
+    "env_steps",
+    "env_steps_per_s",
+    "updates",
+    "updates_per_s",
+    "transitions",
+    "in_flight",
+    "weight_lag_mean",
+    "weight_lag_max",
+)
 
 
 class RunCounters(Protocol):
@@ -51,8 +61,13 @@ class ThroughputLog:
     @staticmethod
     def _snapshot(run: RunCounters) -> dict[str, Any]:
         p = run.progress
-        return {"env_steps": p.env_steps, "updates": p.updates, "actor_steps": list(p.actor_steps),
-                "blocks": sum(p.blocks), "lag_sum": p.weight_lag_sum}  # fmt: skip
+        return {
+            "env_steps": p.env_steps,
+            "updates": p.updates,
+            "actor_steps": list(p.actor_steps),
+            "blocks": sum(p.blocks),
+            "lag_sum": p.weight_lag_sum,
+        }
 
     def rows(self, run: RunCounters, final: bool = False) -> list[dict[str, Any]]:
         """The rows due now (``final``: due whatever the time, if any time has passed).
@@ -76,18 +91,35 @@ class ThroughputLog:
         elapsed = round(now - self._t0, 3)
         blocks = after["blocks"] - before["blocks"]
         sizes, in_flight = run.shard_sizes(), run.in_flight()
-        rows = [{
-            **blank, "seconds": elapsed, "source": "learner", "env_steps": after["env_steps"],
-            "env_steps_per_s": (after["env_steps"] - before["env_steps"]) / seconds,
-            "updates": after["updates"], "updates_per_s": (after["updates"] - before["updates"]) / seconds,
-            "transitions": sum(sizes), "in_flight": sum(in_flight),
-            "weight_lag_mean": (after["lag_sum"] - before["lag_sum"]) / blocks if blocks else None,
-            "weight_lag_max": run.progress.weight_lag_max,
-        }]  # fmt: skip
+        rows = [
+            {
+                **blank,
+                "seconds": elapsed,
+                "source": "learner",
+                "env_steps": after["env_steps"],
+                "env_steps_per_s": (after["env_steps"] - before["env_steps"]) / seconds,
+                "updates": after["updates"],
+                "updates_per_s": (after["updates"] - before["updates"]) / seconds,
+                "transitions": sum(sizes),
+                "in_flight": sum(in_flight),
+                "weight_lag_mean": (after["lag_sum"] - before["lag_sum"]) / blocks
+                if blocks
+                else None,
+                "weight_lag_max": run.progress.weight_lag_max,
+            }
+        ]
         for i, steps in enumerate(after["actor_steps"]):
             rate = (steps - before["actor_steps"][i]) / seconds
-            rows.append({**blank, "seconds": elapsed, "source": f"actor{i}", "env_steps": steps,
-                         "env_steps_per_s": rate, "in_flight": in_flight[i]})  # fmt: skip
+            rows.append(
+                {
+                    **blank,
+                    "seconds": elapsed,
+                    "source": f"actor{i}",
+                    "env_steps": steps,
+                    "env_steps_per_s": rate,
+                    "in_flight": in_flight[i],
+                }
+            )
         for j, size in enumerate(sizes):
             rows.append({**blank, "seconds": elapsed, "source": f"shard{j}", "transitions": size})
         return rows

@@ -222,7 +222,11 @@ def build_distributed_trainer(
         run: SyncRun | RayRun = build_ray_run(config, run_dir)
     else:
         run = build_sync_run(config)
-    trainer = DistributedTrainer(run, config.train, callbacks=[*default_callbacks(config), *extra],
-                                 throughput_every_s=config.distributed.throughput_every_s)  # fmt: skip
+    trainer = DistributedTrainer(
+        run,
+        config.train,
+        callbacks=[*default_callbacks(config), *extra],
+        throughput_every_s=config.distributed.throughput_every_s,
+    )
     trainer.config = config
     return trainer

@@ -20,9 +20,14 @@ def run_command(command: list[str], log: str, env: dict[str, str]) -> int:
     from dqnlib.experiments.runner import _die_with_parent
 
     with open(log, "ab") as handle:
-        process = subprocess.Popen(command, stdout=handle, stderr=subprocess.STDOUT,
-                                   env={**os.environ, **env}, stdin=subprocess.DEVNULL,
-                                   preexec_fn=_die_with_parent)  # fmt: skip
+        process = subprocess.Popen(
+            command,
+            stdout=handle,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, **env},
+            stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent,
+        )
         try:
             return process.wait()
         except BaseException:  # cancelled: Ray raises in the task
