@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
+import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config
 from dqnlib.distributed.actor import ApeXActor
 from dqnlib.distributed.blocks import Block
+from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.shard import ReplayShard
 from dqnlib.replay.batch import Batch
 from dqnlib.replay.protocol import Replay
@@ -279,3 +281,41 @@ class RemoteShard:
             td_errors: Per-row TD errors; their absolute values are the priorities.
         """
         self.handle.update_priorities.remote(indices, td_errors, self.generation)
+
+
+def ping(handle: Any, timeout: float = 120.0) -> tuple[int | None, str]:
+    """The process id of a Ray actor, waiting while Ray restarts it; None (and why) once it
+    is dead for good or does not answer within ``timeout`` seconds.
+
+    Args:
+        handle: The Ray actor (an ``ActorProcess`` or ``ShardProcess``).
+        timeout: Seconds to wait in all.
+
+    Returns:
+        The process id or None, and a word on why not.
+    """
+    import ray
+
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return None, f"no answer within {timeout:.0f} s"
+        try:
+            return int(ray.get(handle.pid.remote(), timeout=left)), ""
+        except ray.exceptions.ActorUnavailableError:
+            time.sleep(0.2)  # restarting
+        except ray.exceptions.GetTimeoutError:
+            return None, f"no answer within {timeout:.0f} s"
+        except ray.exceptions.RayActorError as err:
+            return None, type(err).__name__
+
+
+class ShardReplayBuild:
+    """Builds shard ``index``'s replay in the shard's process (picklable)."""
+
+    def __init__(self, layout: Layout, index: int) -> None:
+        self.layout, self.index = layout, index
+
+    def __call__(self) -> Any:
+        return self.layout.replay(self.index)

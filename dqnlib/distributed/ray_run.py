@@ -24,7 +24,14 @@ from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.learner import ShardedLearner
 from dqnlib.distributed.packing import choose_codec
 from dqnlib.distributed.rate import RateControl
-from dqnlib.distributed.ray_parts import ActorProcess, RemoteShard, ShardLostError, ShardProcess
+from dqnlib.distributed.ray_parts import (
+    ActorProcess,
+    RemoteShard,
+    ShardLostError,
+    ShardProcess,
+    ShardReplayBuild,
+    ping,
+)
 from dqnlib.distributed.ray_session import RaySession
 from dqnlib.distributed.sync import Progress
 from dqnlib.envs.make import make_vec_env
@@ -64,7 +71,7 @@ class RayRun:
         actor_class = ray.remote(ActorProcess).options(num_cpus=1, **restarts)
         shard_class = ray.remote(ShardProcess).options(num_cpus=0, **restarts)
         self.shard_handles = [
-            shard_class.remote(_ShardBuild(layout, i)) for i in range(settings.shards)
+            shard_class.remote(ShardReplayBuild(layout, i)) for i in range(settings.shards)
         ]
         self.actor_handles = [
             actor_class.remote(layout.config, layout.actor_kwargs(i, codec))
@@ -408,44 +415,6 @@ class RayRun:
         if getattr(self, "_probe", None) is not None:
             self._probe.close()
         self.session.close()
-
-
-def ping(handle: Any, timeout: float = START_TIMEOUT_S) -> tuple[int | None, str]:
-    """The process id of a Ray actor, waiting while Ray restarts it; None (and why) once it
-    is dead for good or does not answer within ``timeout`` seconds.
-
-    Args:
-        handle: The Ray actor (an ``ActorProcess`` or ``ShardProcess``).
-        timeout: Seconds to wait in all.
-
-    Returns:
-        The process id or None, and a word on why not.
-    """
-    import ray
-
-    deadline = time.monotonic() + timeout
-    while True:
-        left = deadline - time.monotonic()
-        if left <= 0:
-            return None, f"no answer within {timeout:.0f} s"
-        try:
-            return int(ray.get(handle.pid.remote(), timeout=left)), ""
-        except ray.exceptions.ActorUnavailableError:
-            time.sleep(0.2)  # restarting
-        except ray.exceptions.GetTimeoutError:
-            return None, f"no answer within {timeout:.0f} s"
-        except ray.exceptions.RayActorError as err:
-            return None, type(err).__name__
-
-
-class _ShardBuild:
-    """Builds shard ``index``'s replay in the shard's process (picklable)."""
-
-    def __init__(self, layout: Layout, index: int) -> None:
-        self.layout, self.index = layout, index
-
-    def __call__(self) -> Any:
-        return self.layout.replay(self.index)
 
 
 def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
