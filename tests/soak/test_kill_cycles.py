@@ -198,19 +198,23 @@ def test_random_sigkill_cycles_then_resume_equal_an_uninterrupted_run(
     run = tmp_path / "run"
     manager = CheckpointManager(run / "checkpoints")
     rng = np.random.default_rng(16)
+    started = time.monotonic()
     proc = start(tmp_path, [*config, "--steps", str(TOTAL), "--run-dir", str(run)])
     landed = {"random": 0, "checkpoint.prune": 0}
     cycles = 0
+    to_first_checkpoint = 0.0  # this machine's start-up and first interval, measured below
     while True:
         cycles += 1
         assert cycles < 200, "the run never reached its total"
         newest = manager.steps()[-1] if manager.steps() else 0
         if cycles % 5 == 0:  # anywhere after the start: imports, loading, cut-back, training
-            time.sleep(rng.uniform(0.3, 6.0))
+            time.sleep(rng.uniform(0.1, 1.2) * to_first_checkpoint)
         elif not wait_for_checkpoint(manager, proc, newest):
             break
         else:
-            time.sleep(rng.uniform(0.0, 0.4))  # shortly after a checkpoint, at a random moment
+            if cycles == 1:
+                to_first_checkpoint = time.monotonic() - started
+            time.sleep(rng.uniform(0.0, 0.2))  # shortly after a checkpoint, at a random moment
         if proc.poll() is not None:
             break
         proc.send_signal(signal.SIGKILL)
