@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from ray_helpers import processes_mentioning
 
 pytest.importorskip("ray")
 
@@ -39,22 +40,6 @@ def start(args: list[str], cwd: Path) -> subprocess.Popen:
 def finish(proc: subprocess.Popen, timeout: float = 400) -> tuple[int, str]:
     out, _ = proc.communicate(timeout=timeout)
     return proc.returncode, out
-
-
-def processes_mentioning(text: str) -> list[str]:
-    """Command lines of live processes that name ``text`` (Ray's raylet, GCS and workers name
-    their session directory)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        if text in cmdline:
-            found.append(f"{entry.name}: {cmdline[:120]}")
-    return found
 
 
 def alive(pid: int) -> bool:

@@ -5,31 +5,16 @@ distributed extra."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from ray_helpers import processes_mentioning
 
 pytest.importorskip("ray")
 
 from dqnlib.experiments import load_spec
 from dqnlib.experiments.runner import run_dir_of
-
-
-def processes_mentioning(text: str) -> list[str]:
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        if text in cmdline:
-            found.append(f"{entry.name}: {cmdline[:120]}")
-    return found
 
 
 def test_an_experiment_runs_as_ray_tasks_and_resumes(tmp_path):
