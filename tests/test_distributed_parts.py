@@ -138,3 +138,17 @@ def test_a_restarted_shard_ignores_priorities_computed_on_its_earlier_life():
     shard.update_priorities(rows[:1], np.full(1, 50.0), generation)
     changed = sampler.priorities(rows) != before
     assert changed[0] and not changed[1:].any()
+
+
+def test_actors_act_on_the_cpu_and_get_cpu_copies_of_the_learners_weights():
+    from dqnlib.distributed.actor import actor_config
+
+    config = resolve_config("CartPole-v1", "ddqn", seed=0, overrides=["distributed.actors=1"])
+    config.device = "cuda"  # the learner's device; never the actors'
+    assert actor_config(config, 0, 0.4).device == "cpu" and config.device == "cuda"
+    run = build_sync_run(resolve_config("CartPole-v1", "ddqn", seed=0),
+                         DistributedConfig(actors=1))  # fmt: skip
+    weights = run.learner.weights()
+    live = run.learner.agent.q_network.state_dict()
+    for name, tensor in weights["q_network"].items():
+        assert tensor.device.type == "cpu" and tensor.data_ptr() != live[name].data_ptr()

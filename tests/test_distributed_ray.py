@@ -109,13 +109,18 @@ def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_
 
 
 def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_path):
-    """One run: its actor 0 is killed by its process id mid-run (the run finishes, the loss
-    is an event, no episode index is lost or doubled), then the run resumes from its
-    checkpoint to a larger total with the replay it had."""
+    """One run, with prioritized partitions (the thesis' failure partition) in its shard:
+    its actor 0 is killed by its process id mid-run (the run finishes, the loss is an event,
+    no episode index is lost or doubled), then the run resumes from its checkpoint to a
+    larger total with the replay it had."""
     run = tmp_path / "run"
     proc = start(
         [
             "CartPole-v1",
+            "--preset",
+            "ddqn-failure",  # the partitioned memory: failures routed on the actors
+            "--set",
+            "replay.sampler=prioritized",  # worker-side priorities, sent back to the shard
             "--seed",
             "1",
             "--steps",

@@ -25,8 +25,9 @@ ACTOR_SEED_STRIDE = 7_919
 
 
 def actor_config(config: Config, actor: int, epsilon: float) -> Config:
-    """The config an actor acts with: its own seed, and a constant ``epsilon`` (a registered
-    exploration part is kept as it is, e.g. NoisyNets with epsilon 0).
+    """The config an actor acts with: its own seed, a constant ``epsilon`` (a registered
+    exploration part is kept as it is, e.g. NoisyNets with epsilon 0), and the CPU (the
+    learner alone takes ``config.device``: a Ray actor is given no GPU).
 
     Args:
         config: The run's config (copied, not changed).
@@ -35,10 +36,11 @@ def actor_config(config: Config, actor: int, epsilon: float) -> Config:
         epsilon: The constant epsilon of an ``ExplorationConfig`` exploration.
 
     Returns:
-        A copy of ``config`` with the actor's seed and exploration.
+        A copy of ``config`` with the actor's seed, exploration and device.
     """
     config = copy.deepcopy(config)
     config.seed = config.seed + ACTOR_SEED_STRIDE * (actor + 1)
+    config.device = "cpu"
     if isinstance(config.exploration, ExplorationConfig):
         config.exploration = dataclasses.replace(
             config.exploration, eps_start=epsilon, eps_end=epsilon, eps_steps=1

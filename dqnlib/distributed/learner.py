@@ -3,11 +3,11 @@ shards in proportion to their size, sending each shard its new priorities."""
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
+import torch
 
 from dqnlib.agent import DQNAgent, UpdateStats
 from dqnlib.replay.batch import Batch
@@ -179,11 +179,16 @@ class ShardedLearner:
         return result.stats
 
     def weights(self) -> dict[str, Any]:
-        """Copies of the networks for the actors (online and target)."""
+        """Copies of the networks for the actors (online and target), on the CPU (where the
+        actors act, whatever the learner's device)."""
         target = self.agent.target_network
+
+        def on_cpu(network: torch.nn.Module) -> dict[str, torch.Tensor]:
+            return {k: v.detach().to("cpu", copy=True) for k, v in network.state_dict().items()}
+
         return {
-            "q_network": copy.deepcopy(self.agent.q_network.state_dict()),
-            "target_network": None if target is None else copy.deepcopy(target.state_dict()),
+            "q_network": on_cpu(self.agent.q_network),
+            "target_network": None if target is None else on_cpu(target),
         }
 
     def state_dict(self) -> dict[str, Any]:
