@@ -312,7 +312,12 @@ def ping(handle: Any, timeout: float = 120.0) -> tuple[int | None, str]:
 
 
 class ShardReplayBuild:
-    """Builds shard ``index``'s replay in the shard's process (picklable)."""
+    """Builds shard ``index``'s replay in the shard's process (picklable).
+
+    Args:
+        layout: The run's layout (its config, spaces and settings).
+        index: The shard's 0-based index (its replay's seed follows from it).
+    """
 
     def __init__(self, layout: Layout, index: int) -> None:
         self.layout, self.index = layout, index
