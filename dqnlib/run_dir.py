@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -75,10 +76,10 @@ def config_changes(saved: dict[str, Any], config: Config) -> dict[str, tuple[Any
     Raises:
         RunDirError: If a key outside ``CHANGEABLE`` changed.
     """
-    try:  # settings newer than the checkpoint take their defaults on both sides
+    # Settings newer than the checkpoint take their defaults on both sides; a config that
+    # does not parse is compared as saved (the difference is named below).
+    with contextlib.suppress(ConfigError):
         saved = json.loads(config_from_dict(saved).to_json())
-    except ConfigError:
-        pass  # compared as saved: the difference is named below
     before = _flat(json.loads(json.dumps(saved)))  # tuples and lists alike
     after = _flat(json.loads(config.to_json()))
     changed = {k: (before.get(k), after.get(k)) for k in sorted(set(before) | set(after))

@@ -92,7 +92,7 @@ def test_a_checkpoint_from_before_a_new_setting_resumes_with_its_default():
     del saved["distributed"]["compress"]  # a setting this checkpoint's version did not have
     assert config_changes(saved, current) == {}
     saved["agent"]["gamma"] = 0.5  # a real change is still refused
-    with pytest.raises(RunDirError, match="agent.gamma"):
+    with pytest.raises(RunDirError, match=r"agent\.gamma"):
         config_changes(saved, current)
 
 

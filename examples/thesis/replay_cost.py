@@ -19,11 +19,11 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import torch
+from examples.thesis.partitioned_memory import EXPERIMENT
 
 from dqnlib.build import build_agent
 from dqnlib.presets import resolve_config
 from examples.thesis.common import COMMON, OUT, STEPS
-from examples.thesis.partitioned_memory import EXPERIMENT
 
 FILL = 20_000
 
