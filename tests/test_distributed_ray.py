@@ -104,7 +104,8 @@ def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_
     throughput = pd.read_csv(run / "throughput.csv")
     assert {"learner", "actor0", "actor1", "shard0"} <= set(throughput["source"])
     learner = throughput[throughput["source"] == "learner"]
-    assert learner["env_steps_per_s"].iloc[-1] > 0 and learner["updates_per_s"].iloc[-1] > 0
+    # rates over the run (the last interval may have no update: the preset freezes learning)
+    assert learner["env_steps_per_s"].max() > 0 and learner["updates_per_s"].max() > 0
     assert_nothing_left(run)
 
 

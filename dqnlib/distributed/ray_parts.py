@@ -48,7 +48,6 @@ class BlockHeader:
         episodes: The episodes that ended while it was collected (the block goes without them).
         weights_version: The learner's update count of the weights the actor acted with.
         max_abs_reward: The largest |reward| of the block's env steps.
-        wire_bytes: Bytes of the block's arrays as they travel (compressed where they are).
     """
 
     actor: int
@@ -57,7 +56,6 @@ class BlockHeader:
     episodes: list[EpisodeRecord]
     weights_version: int
     max_abs_reward: float
-    wire_bytes: int
 
 
 def _one_thread() -> None:
@@ -113,8 +111,6 @@ class ActorProcess:
     def collect(self) -> tuple[BlockHeader, Block]:
         """The next block (it ends early at an episode's end, so that no finished episode
         is lost with the process), and its header for the learner's process."""
-        from dqnlib.distributed.packing import wire_bytes
-
         block = self.actor.collect(until_episode_end=True)
         header = BlockHeader(
             block.actor,
@@ -123,7 +119,6 @@ class ActorProcess:
             block.episodes,
             block.weights_version,
             block.max_abs_reward,
-            wire_bytes(block.transitions),
         )
         return header, dataclasses.replace(block, episodes=[])
 

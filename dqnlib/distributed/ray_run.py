@@ -109,8 +109,6 @@ class RayRun:
         self.learning = True
         self.max_abs_reward = 0.0
         self.progress = Progress(blocks=[0] * settings.actors, actor_steps=[0] * settings.actors)
-        self.wire_bytes = 0
-        """Bytes of transitions sent by the actors (compressed where they were)."""
         self._collecting: dict[Any, tuple[int, Any]] = {}  # header ref -> (actor, block ref)
         self._adding: dict[Any, int] = {}  # shard add ref -> shard
         self._weights_ref: Any = None
@@ -266,7 +264,6 @@ class RayRun:
             p.weight_lag_max, p.weight_lag_sum = max(p.weight_lag_max, lag), p.weight_lag_sum + lag
             p.episodes += len(header.episodes)
             episodes += header.episodes
-            self.wire_bytes += header.wire_bytes
             self.max_abs_reward = max(self.max_abs_reward, header.max_abs_reward)
         return episodes
 
