@@ -119,6 +119,21 @@ def _cut(path: Path, keep: int) -> None:
     fsync_dir(path.parent)
 
 
+def _replace(path: Path, data: bytes) -> None:
+    """Put ``data`` at ``path`` whole: a temporary file, fsync, rename, as ``_cut`` does."""
+    tmp = _temporary(path)
+    try:
+        with open(_open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), "wb") as out:
+            out.write(data)
+            out.flush()
+            os.fsync(out.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    fsync_dir(path.parent)
+
+
 def _widen(path: Path, columns: list[str]) -> None:
     """Rewrite ``path`` with the header ``columns`` (the old ones first), its rows blank in
     the new columns: a temporary file, fsync, rename, as ``_cut`` does."""
@@ -219,31 +234,41 @@ class RunLogger:
             return
         path = self.path(table)
         _check_regular(path)
-        flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT
-        fd = _open(path, flags)
-        size = os.fstat(fd).st_size
-        if self.rows_written[table] == 0 and size > 0:
-            os.close(fd)
-            raise RunFilesError(
-                f"{path} already holds rows that this run did not write (left from an "
-                f"earlier run?): move it away or choose another --run-dir"
-            )
-        frame = pd.DataFrame(rows)
-        if size == 0:
-            self._columns[table] = list(frame.columns)
-        else:
-            if table not in self._columns:
-                self._columns[table] = _read_header(path)
-            new = [name for name in frame.columns if name not in self._columns[table]]
-            if new:  # a column first seen now: the file's header and rows widen to hold it
+        try:
+            fd: int | None = _open(path, os.O_WRONLY | os.O_APPEND)
+        except FileNotFoundError:
+            fd = None
+        try:
+            size = 0 if fd is None else os.fstat(fd).st_size
+            if self.rows_written[table] == 0 and size > 0:
+                raise RunFilesError(
+                    f"{path} already holds rows that this run did not write (left from an "
+                    f"earlier run?): move it away or choose another --run-dir"
+                )
+            frame = pd.DataFrame(rows)
+            if size == 0:
+                self._columns[table] = list(frame.columns)
+            else:
+                if table not in self._columns:
+                    self._columns[table] = _read_header(path)
+                new = [name for name in frame.columns if name not in self._columns[table]]
+                if new:  # a column first seen now: the file's header and rows widen to hold it
+                    os.close(fd)
+                    fd = None
+                    self._columns[table] += new
+                    _widen(path, self._columns[table])
+                    fd = _open(path, os.O_WRONLY | os.O_APPEND)
+            # Every chunk is written in the file's columns, so appended rows stay aligned.
+            frame = frame.reindex(columns=self._columns[table])
+            data = memoryview(frame.to_csv(header=size == 0, index=False).encode("utf-8"))
+            if size == 0:  # a reader never sees the file without its header
+                _replace(path, bytes(data))
+            else:
+                while data:  # one write call for a chunk of any usual size
+                    data = data[os.write(fd, data) :]
+        finally:
+            if fd is not None:
                 os.close(fd)
-                self._columns[table] += new
-                _widen(path, self._columns[table])
-                fd = _open(path, flags)
-        # Every chunk is written in the file's columns, so appended rows stay aligned.
-        frame = frame.reindex(columns=self._columns[table])
-        with open(fd, "a", newline="", encoding="utf-8") as out:
-            frame.to_csv(out, header=size == 0, index=False)
         self.rows_written[table] += len(rows)
         rows.clear()
 

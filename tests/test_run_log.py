@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -177,12 +178,32 @@ def test_fsync_writes_pending_rows_and_syncs_every_written_file(tmp_path, monkey
 
     monkeypatch.setattr(os, "fsync", record)
     logger.fsync()
-    assert sorted(synced) == sorted(
+    final = [path for path in synced if not Path(path).name.startswith(".")]  # not temporaries
+    assert set(final) == {
         str(p) for p in (tmp_path / "episodes.csv", tmp_path / "events.csv", tmp_path)
-    )
+    }
     assert logger.state_dict()["rows_written"] == {"episodes": 1, "updates": 0, "eval": 0,
                                                    "events": 1, "throughput": 0}  # fmt: skip
     assert len(pd.read_csv(tmp_path / "episodes.csv")) == 1
+
+
+def test_a_log_file_first_appears_with_its_header_and_rows(tmp_path, monkeypatch):
+    """A reader polling a live run (a dashboard, a test) never finds a log file empty: the
+    first chunk is written to a temporary and renamed; only the temporary is created."""
+    created = []
+    real_open = os.open
+
+    def record(path, flags, *args):
+        if flags & os.O_CREAT:
+            created.append(Path(path).name)
+        return real_open(path, flags, *args)
+
+    monkeypatch.setattr(os, "open", record)
+    logger = RunLogger(tmp_path, flush_every=1)
+    logger.log("events", {"kind": "started"})
+    logger.log("events", {"kind": "stopped", "pid": 7})  # widens the file: a rename as well
+    assert "events.csv" not in created and created
+    assert (tmp_path / "events.csv").read_text() == "kind,pid\nstarted,\nstopped,7\n"
 
 
 def _plot_run(tmp_path):
