@@ -1,8 +1,11 @@
-"""The robot's controller: Cartesian tool-point targets -> joint targets for the position servos.
+"""The robot's controller: Cartesian tool-point targets -> joint speeds for the arm's servos.
 
 Damped-least-squares inverse kinematics on a private copy of the kinematic state, warm-started
 from the previous joint target, holding the tool pointing straight down with the fingers closing
-along the world y axis. Gravity is compensated in the model (``gravcomp``), so the servos track.
+along the world y axis. Each control period the servos' references move in a straight line
+from where they are to the new joint target, at no more than each joint's speed limit (a
+reference further away than one period at full speed gets there over several periods).
+Gravity is compensated through the servos, so they track.
 """
 
 from __future__ import annotations
@@ -12,7 +15,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from dqnlib.envs.pick._deps import mujoco
-from dqnlib.envs.pick.robot import ARM_JOINTS, GRIPPER_ACTUATOR, TOOL_SITE, RobotSpec
+from dqnlib.envs.pick.robot import (
+    ARM_JOINTS,
+    DAMPER_SUFFIX,
+    GRIPPER_ACTUATOR,
+    TOOL_SITE,
+    RobotSpec,
+)
 
 # Tool frame pointing down: the flange's z axis along -world z, the fingers' y along world y.
 TOOL_DOWN = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
@@ -25,15 +34,33 @@ class ArmController:
 
     Args:
         model: the compiled scene (from ``scene_xml``).
-        spec: the robot's spec (for the gripper opening).
+        spec: the robot's spec (for the gripper opening and the joint speed limits).
+        period: the control period (s): physics timestep times substeps per env step.
         damping: DLS damping (m); larger is steadier near singularities, slower to converge.
-        iterations: IK iterations per ``set_target`` call. Warm-started from the previous
-            solution with the target moving ~1 cm per call, one iteration tracks to < 1 mm.
+        iterations: most IK iterations per ``set_target`` call; it stops once the pose error
+            is below ``tolerance``. Warm-started from the previous solution, a 1 cm move takes
+            one or two; a single iteration per 3 cm move let the tool tilt by 8 degrees.
+        tolerance: pose error (m, and rad for the orientation) at which the IK stops.
+        ramp: pieces of the control period over which the velocity servos' target speeds
+            change from the last period's to this one's in equal steps (``advance``); 1
+            changes them at once, which jerked the tool at 50 m/s^2 at each start and stop.
     """
 
     def __init__(
-        self, model, spec: RobotSpec, *, damping: float = 0.02, iterations: int = 1
+        self,
+        model,
+        spec: RobotSpec,
+        *,
+        period: float,
+        damping: float = 0.02,
+        iterations: int = 8,
+        tolerance: float = 1e-4,
+        ramp: int = 4,
     ) -> None:
+        if ramp < 1:
+            raise ValueError(f"ramp must be >= 1, got {ramp}")
+        if not period > 0:
+            raise ValueError(f"period must be > 0, got {period}")
         if not damping > 0:
             raise ValueError(f"damping must be > 0, got {damping}")
         if iterations < 1:
@@ -42,6 +69,9 @@ class ArmController:
         self.spec = spec
         self.damping = damping
         self.iterations = iterations
+        self.tolerance = tolerance
+        self.ramp = ramp
+        self.period = period
         self._scratch = mujoco.MjData(model)
         joints = [model.joint(name) for name in ARM_JOINTS]
         self._qadr = np.array([int(j.qposadr[0]) for j in joints])
@@ -49,7 +79,15 @@ class ArmController:
         self._low = np.array([j.range[0] for j in joints])
         self._high = np.array([j.range[1] for j in joints])
         self._arm_act = np.array([model.actuator(name).id for name in ARM_JOINTS])
+        self._damper_act = np.array(
+            [model.actuator(name + DAMPER_SUFFIX).id for name in ARM_JOINTS]
+        )
+        self._act_adr = np.array([int(model.actuator_actadr[a]) for a in self._arm_act])
+        self._speed = np.radians(np.asarray(spec.joint_speed_limits, float))
+        self._command = np.zeros(len(ARM_JOINTS))
+        self._previous = np.zeros(len(ARM_JOINTS))
         self._grip_act = model.actuator(GRIPPER_ACTUATOR).id
+        self._grip_act_adr = int(model.actuator_actadr[self._grip_act])
         self._site = model.site(TOOL_SITE).id
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
@@ -63,7 +101,11 @@ class ArmController:
     def solve(
         self, tool_target: Sequence[float], q_start: np.ndarray, iterations: int
     ) -> np.ndarray:
-        """Return joint angles placing the tool point at ``tool_target``, pointing down."""
+        """Return joint angles placing the tool point at ``tool_target``, pointing down.
+
+        ``residual`` is left at the pose error of the last pose evaluated (the returned one
+        when the IK converged within ``iterations``, the one before the last step otherwise).
+        """
         d, jac, err = self._scratch, self._jac, self._err
         q = np.minimum(np.maximum(np.asarray(q_start, float), self._low), self._high)
         target = np.asarray(tool_target, float)
@@ -76,40 +118,76 @@ class ArmController:
             err[:3] = target - d.site_xpos[self._site]
             err[3:] = (e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1])
             err[3:] *= 0.5
+            self.residual = float(np.abs(err).max())
+            if self.residual < self.tolerance:
+                break
             mujoco.mj_jacSite(self.model, d, self._jacp, self._jacr, self._site)
             jac[:3] = self._jacp[:, self._vadr]
             jac[3:] = self._jacr[:, self._vadr]
             dq = jac.T @ np.linalg.solve(jac @ jac.T + self._damp_eye, err)
             q = np.minimum(np.maximum(q + dq, self._low), self._high)
-        self.residual = float(np.abs(err).max())
         return q
 
     def set_target(self, data, tool_target: Sequence[float]) -> None:
-        """Update the arm's servo targets so the tool point moves to ``tool_target``.
+        """Set the arm's servo speeds so that the tool point moves to ``tool_target``.
 
+        The servos' references head for the new joint target so as to reach it at the end of
+        this control period, at speeds scaled down together where a joint would pass its
+        speed limit (so the joints stay coordinated and the tool keeps to its path; the
+        target is then reached over more periods). Call ``advance`` to run the period.
         The IK is skipped when the target is unchanged and the last solution had converged.
         """
         target = np.asarray(tool_target, float)
-        if self.residual > 1e-5 or not np.array_equal(target, self._last_target):
+        if self.residual >= self.tolerance or not np.array_equal(target, self._last_target):
             self.joint_target = self.solve(target, self.joint_target, self.iterations)
             self._last_target = target.copy()
-        data.ctrl[self._arm_act] = self.joint_target
+        error = self.joint_target - data.act[self._act_adr]
+        wanted = error / self.period
+        scale = min(1.0, float(np.min(self._speed / (np.abs(wanted) + 1e-12))))
+        self._previous = self._command
+        self._command = scale * wanted
+
+    def advance(self, model, data, substeps: int) -> None:
+        """Run ``substeps`` physics steps: the references move at the speeds ``set_target``
+        chose, while the velocity servos' speeds ramp to them from the last period's over
+        ``ramp`` equal pieces (a step in their target speed jerks the arm)."""
+        data.ctrl[self._arm_act] = self._command
+        pieces = min(self.ramp, substeps)
+        done = 0
+        for piece in range(1, pieces + 1):
+            fraction = piece / pieces
+            data.ctrl[self._damper_act] = self._previous + (self._command - self._previous) * fraction
+            steps = substeps * piece // pieces - done
+            mujoco.mj_step(model, data, nstep=steps)
+            done += steps
 
     def set_gripper(self, data, closed: bool) -> None:
-        """Command the gripper fully closed or fully open (the servo's force limit squeezes)."""
-        data.ctrl[self._grip_act] = 0.0 if closed else self.spec.max_opening
+        """Move the gripper towards fully closed or fully open at its finger speed (the servo's
+        force limit squeezes)."""
+        rate = 2.0 * self.spec.grip_speed
+        data.ctrl[self._grip_act] = -rate if closed else rate
 
     def reset(self, data, tool_target: Sequence[float], *, iterations: int = 60) -> None:
-        """Put the arm at rest with the tool point at ``tool_target`` (solved from the seed)."""
+        """Put the arm at rest with the tool point at ``tool_target`` (solved from the seed) and
+        the gripper's reference fully open."""
         self.joint_target = self.solve(tool_target, IK_SEED, iterations)
         self._last_target = np.asarray(tool_target, float).copy()
         data.qpos[self._qadr] = self.joint_target
         data.qvel[self._vadr] = 0.0
-        data.ctrl[self._arm_act] = self.joint_target
+        data.act[self._act_adr] = self.joint_target
+        self._command = np.zeros(len(ARM_JOINTS))
+        self._previous = np.zeros(len(ARM_JOINTS))
+        data.ctrl[self._arm_act] = 0.0
+        data.ctrl[self._damper_act] = 0.0
+        data.act[self._grip_act_adr] = self.spec.max_opening  # the fingers start open
 
     def joint_positions(self, data) -> np.ndarray:
         """Arm joint angles (rad)."""
         return data.qpos[self._qadr]
+
+    def joint_references(self, data) -> np.ndarray:
+        """Where the arm's servos are taking the joints now (rad)."""
+        return data.act[self._act_adr]
 
     def joint_velocities(self, data) -> np.ndarray:
         """Arm joint velocities (rad/s)."""

@@ -126,7 +126,9 @@ class PickEnv(gym.Env):
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self.objects.bind(self.model)
-        self.controller = ArmController(self.model, self.robot_spec)
+        self.controller = ArmController(
+            self.model, self.robot_spec, period=self.physics.timestep * self.physics.substeps
+        )
         self._finger_qadr = [int(self.model.joint(j).qposadr[0]) for j in FINGER_JOINTS]
         self._pads = [self.model.geom(g).id for g in PAD_GEOMS]
         self._object_geom = self.model.geom(OBJECT_GEOM).id
@@ -197,7 +199,7 @@ class PickEnv(gym.Env):
             self._target = np.minimum(np.maximum(moved, self._low), self._high)
         self.controller.set_target(self.data, self._target)
         self.controller.set_gripper(self.data, self._closed)
-        mujoco.mj_step(self.model, self.data, nstep=self.physics.substeps)
+        self.controller.advance(self.model, self.data, self.physics.substeps)
         self._steps += 1
         self._last = self._state()
         terms = self.task.evaluate(self._last)
@@ -216,8 +218,8 @@ class PickEnv(gym.Env):
     def _state(self) -> PickState:
         d = self.data
         pairs = d.contact.geom[: d.ncon]
-        left = right = on_table = False
-        floor_force = 0.0
+        left = right = on_table = held = False
+        robot_on_table = object_on_table = 0.0
         for i, (g1, g2) in enumerate(pairs):
             other = g2 if g1 == self._object_geom else g1 if g2 == self._object_geom else -1
             if other == self._pads[0]:
@@ -226,9 +228,16 @@ class PickEnv(gym.Env):
                 right = True
             elif other == self._table:
                 on_table = True
-            elif self._table in (g1, g2) and other == -1:
-                mujoco.mj_contactForce(self.model, d, i, self._force)
-                floor_force = max(floor_force, abs(float(self._force[0])))
+                object_on_table += self._normal_force(i)
+            elif other != -1:
+                held = True  # another part of the gripper touches the object
+            elif self._table in (g1, g2):
+                robot_on_table += self._normal_force(i)
+        # Pressing on the object presses on the table through it: what the table bears beyond
+        # the object's weight counts as the gripper's force whenever the gripper touches it.
+        through_object = 0.0
+        if left or right or held:
+            through_object = max(object_on_table - self._object_weight(), 0.0)
         obj = self.objects.position(d)
         return PickState(
             tool=self.controller.tool_position(d).copy(),
@@ -238,8 +247,16 @@ class PickEnv(gym.Env):
             left_contact=left,
             right_contact=right,
             object_on_table=on_table,
-            floor_force=floor_force,
+            floor_force=robot_on_table + through_object,
         )
+
+    def _normal_force(self, contact: int) -> float:
+        mujoco.mj_contactForce(self.model, self.data, contact, self._force)
+        return abs(float(self._force[0]))
+
+    def _object_weight(self) -> float:
+        gravity = float(np.linalg.norm(self.model.opt.gravity))
+        return float(self.model.body_mass[self.objects.body_id]) * gravity
 
     def _observe(self) -> np.ndarray:
         if self.camera is not None:

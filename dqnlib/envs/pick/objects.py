@@ -127,6 +127,11 @@ class ObjectManager:
         data.qpos[qadr + 3 : qadr + 7] = yaw_quat(yaw)
         data.qvel[vadr : vadr + 6] = 0.0
 
+    @property
+    def body_id(self) -> int:
+        """The object body's id in the bound model."""
+        return self._require_ids()[0]
+
     def half_size(self, model) -> float:
         """Current half edge of the object (m)."""
         return float(model.geom_size[self._require_ids()[1], 0])

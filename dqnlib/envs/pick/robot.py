@@ -2,6 +2,10 @@
 
 Only primitive geoms. The arm stands at the world origin on the table (z = 0). In the zero pose
 every link points up; joints 2, 3 and 5 pitch about y, joints 1, 4 and 6 roll about the link axis.
+Each arm joint is driven by an integrated-velocity servo: the controller commands a joint speed
+(at most the joint's speed limit) that MuJoCo integrates into the servo's reference, so the
+reference moves in a straight line through each control period instead of jumping; the
+joint's torque (gravity compensation included) is capped at its torque limit.
 The gripper's two slide fingers are coupled by a joint equality and driven together through a
 fixed tendon (the sum of the two finger strokes, i.e. the opening between the pads) by one
 force-limited position servo, so closing on an object always squeezes it with a bounded force.
@@ -9,6 +13,7 @@ force-limited position servo, so closing on an object always squeezes it with a 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from dqnlib.envs.pick._geometry import look_at_xyaxes
@@ -18,6 +23,7 @@ FINGER_JOINTS = ("finger_left", "finger_right")
 PAD_GEOMS = ("pad_left", "pad_right")
 TOOL_SITE = "tool"
 GRIPPER_ACTUATOR = "gripper"
+DAMPER_SUFFIX = "_damper"  # the velocity servo beside each arm joint's position servo
 
 
 @dataclass(frozen=True)
@@ -31,11 +37,28 @@ class RobotSpec:
         wrist: wrist pitch joint to the flange (70 mm).
         finger_stroke: travel of each finger; the opening between the pads is twice this.
         pad_friction: sliding friction of the finger pads (they win contact priority).
+        pad_solref, pad_solimp: MuJoCo's contact softness of the pads (``solref`` time
+            constant and damping ratio, ``solimp`` dmin, dmax, width), which the pads impose
+            on their contacts with the object.
         grip_force: force limit of the gripper servo (N, on each finger).
-        finger_damping: viscous damping of each finger (N s/m); it caps the closing speed at
-            about grip_force / finger_damping (0.16 m/s), so thin pads cannot tunnel into the box.
+        grip_speed: speed of each finger (m/s; Hand-E: 20-150 mm/s): the gripper servo's
+            reference moves at this speed until fully open or closed, and the servo squeezes
+            with up to ``grip_force`` once the pads meet the object.
+        finger_damping: viscous damping of each finger (N s/m). Kept light: a damping that
+            slowed the fingers to a safe closing speed (250) made the squeezing pads oscillate
+            by 2.8 mm at 3 Hz under the 2 ms timestep.
         arm_kp, arm_kv: position and velocity gains of the arm's joint servos.
-        gravity_compensation: cancel gravity on the arm and gripper so the servos track exactly.
+        joint_speed_limits: largest speed of each arm joint (deg/s), J1..J6.
+        joint_torque_limits: largest torque of each arm joint (N m), J1..J6, gravity
+            compensation included.
+        gravity_compensation: the joint servos cancel the weight of the arm and gripper (not of
+            a held object), within the torque limits.
+
+    The speed and torque limits are conservative choices, not a datasheet's: the VS060's
+    data sheet could not be consulted where this was written, so each limit is set below what
+    6 kg-class six-axis arms typically reach (about 200-400 deg/s), and each torque limit
+    holds the arm at full reach with a 2 kg object with at least twice the torque to spare.
+    A policy trained under them never asks for a move a real arm of this class cannot make.
     """
 
     base_height: float = 0.345
@@ -44,11 +67,25 @@ class RobotSpec:
     wrist: float = 0.070
     finger_stroke: float = 0.025
     pad_friction: float = 1.5
+    pad_solref: tuple[float, float] = (0.01, 1.0)
+    pad_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
     grip_force: float = 40.0
-    finger_damping: float = 250.0
+    grip_speed: float = 0.15
+    finger_damping: float = 20.0
     arm_kp: float = 3000.0
     arm_kv: float = 120.0
+    joint_speed_limits: tuple[float, ...] = (150.0, 150.0, 180.0, 240.0, 240.0, 360.0)
+    joint_torque_limits: tuple[float, ...] = (80.0, 120.0, 60.0, 15.0, 15.0, 8.0)
     gravity_compensation: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("grip_force", "grip_speed", "finger_stroke", "arm_kp"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("joint_speed_limits", "joint_torque_limits"):
+            limits = getattr(self, name)
+            if len(limits) != len(ARM_JOINTS) or not all(value > 0 for value in limits):
+                raise ValueError(f"{name} must be {len(ARM_JOINTS)} values > 0, got {limits}")
 
     @property
     def max_opening(self) -> float:
@@ -78,11 +115,18 @@ _FINGER_HALF = (0.011, 0.004, 0.025)
 
 _WRIST_CAMERA = (-0.05, 0.0, 0.06)
 
-# Stiffer than MuJoCo's default, so a 40 N squeeze sinks the pads < 1 mm into the box.
-_PAD_CONTACT = 'solref="0.01 1" solimp="0.95 0.99 0.001"'
-
 # Collision bits: robot geoms collide with the world and the object, never with each other.
 ROBOT_COLLISION = 'contype="2" conaffinity="1"'
+
+
+def _softness(solref: tuple[float, ...], solimp: tuple[float, ...]) -> str:
+    return f'solref="{" ".join(map(str, solref))}" solimp="{" ".join(map(str, solimp))}"'
+
+
+def _joint_limits(spec: RobotSpec, index: int) -> str:
+    torque = spec.joint_torque_limits[index]
+    gravity = ' actuatorgravcomp="true"' if spec.gravity_compensation else ""
+    return f' actuatorfrcrange="{-torque:g} {torque:g}"{gravity}'
 
 
 def arm_body_xml(spec: RobotSpec) -> str:
@@ -93,29 +137,29 @@ def arm_body_xml(spec: RobotSpec) -> str:
 <geom name="base" type="cylinder" size="0.08 0.05" pos="0 0 0.05" rgba="0.3 0.3 0.35 1"
       {ROBOT_COLLISION}/>
 <body name="link1" pos="0 0 0.1" childclass="robot"{grav}>
-  <joint name="joint1" axis="0 0 1" range="-170 170"/>
+  <joint name="joint1" axis="0 0 1" range="-170 170"{_joint_limits(spec, 0)}/>
   <inertial pos="0 0 0.1" mass="3" diaginertia="0.03 0.03 0.02"/>
   <geom type="cylinder" size="0.07 {(spec.base_height - 0.1) / 2:.4f}"
         pos="0 0 {(spec.base_height - 0.1) / 2:.4f}"/>
   <body name="link2" pos="0 0 {spec.base_height - 0.1:.4f}"{grav}>
-    <joint name="joint2" axis="0 1 0" range="-120 120"/>
+    <joint name="joint2" axis="0 1 0" range="-120 120"{_joint_limits(spec, 1)}/>
     <inertial pos="0 0 {spec.upper_arm / 2:.4f}" mass="3" diaginertia="0.03 0.03 0.005"/>
     <geom type="capsule" fromto="0 0 0 0 0 {spec.upper_arm:.4f}" size="0.05"/>
     <body name="link3" pos="0 0 {spec.upper_arm:.4f}"{grav}>
-      <joint name="joint3" axis="0 1 0" range="-20 160"/>
+      <joint name="joint3" axis="0 1 0" range="-20 160"{_joint_limits(spec, 2)}/>
       <inertial pos="0 0 0.07" mass="2" diaginertia="0.01 0.01 0.003"/>
       <geom type="capsule" fromto="0 0 0 0 0 {half_fore:.4f}" size="0.045"/>
       <body name="link4" pos="0 0 {half_fore:.4f}"{grav}>
-        <joint name="joint4" axis="0 0 1" range="-270 270"/>
+        <joint name="joint4" axis="0 0 1" range="-270 270"{_joint_limits(spec, 3)}/>
         <inertial pos="0 0 0.07" mass="1.5" diaginertia="0.006 0.006 0.002"/>
         <geom type="capsule" fromto="0 0 0 0 0 {half_fore:.4f}" size="0.035"/>
         <body name="link5" pos="0 0 {half_fore:.4f}"{grav}>
-          <joint name="joint5" axis="0 1 0" range="-120 120"/>
+          <joint name="joint5" axis="0 1 0" range="-120 120"{_joint_limits(spec, 4)}/>
           <inertial pos="0 0 0.03" mass="0.8" diaginertia="0.001 0.001 0.001"/>
           <geom type="cylinder" size="0.035 {spec.wrist / 2:.4f}" pos="0 0 {spec.wrist / 2:.4f}"
                />
           <body name="link6" pos="0 0 {spec.wrist:.4f}"{grav}>
-            <joint name="joint6" axis="0 0 1" range="-360 360"/>
+            <joint name="joint6" axis="0 0 1" range="-360 360"{_joint_limits(spec, 5)}/>
             {_gripper_xml(spec)}
           </body>
         </body>
@@ -140,7 +184,7 @@ def _gripper_xml(spec: RobotSpec) -> str:
   <geom name="finger_{name}" type="box" size="{_FINGER_HALF[0]} {_FINGER_HALF[1]} {_FINGER_HALF[2]}"
         pos="0 {sign * (2 * _PAD_HALF[1] + _FINGER_HALF[1]):.4f} {finger_z:.4f}"/>
   <geom name="pad_{name}" type="box" size="{_PAD_HALF[0]} {_PAD_HALF[1]} {_PAD_HALF[2]}"
-        pos="0 {sign * _PAD_HALF[1]:.4f} {pad_z:.4f}" condim="4" priority="1" {_PAD_CONTACT}
+        pos="0 {sign * _PAD_HALF[1]:.4f} {pad_z:.4f}" condim="4" priority="1" {_softness(spec.pad_solref, spec.pad_solimp)}
         friction="{spec.pad_friction} 0.01 0.0001" rgba="0.15 0.15 0.15 1" {ROBOT_COLLISION}/>
 </body>""")
     return f"""
@@ -168,16 +212,28 @@ def robot_defaults_xml() -> str:
 
 
 def robot_actuators_xml(spec: RobotSpec) -> str:
-    """Return the arm's joint servos and the gripper's opening servo (for ``<actuator>``)."""
+    """Return the arm's joint servos and the gripper's opening servo (for ``<actuator>``).
+
+    Each arm joint has two actuators sharing one control, the reference's speed (rad/s): an
+    integrated-velocity servo (``kp`` times the reference's lead, the reference kept within
+    the joint's range) and a velocity servo (``kv`` times the joint's speed error). Damping
+    against the reference's speed rather than against rest leaves no lag proportional to
+    speed, which had tilted the tool by 8 degrees in 0.75 m/s moves.
+    """
     arm = "\n".join(
-        f'<position name="{j}" joint="{j}" kp="{spec.arm_kp}" kv="{spec.arm_kv}"/>'
-        for j in ARM_JOINTS
+        f'<intvelocity name="{j}" joint="{j}" kp="{spec.arm_kp}" inheritrange="1" '
+        f'ctrlrange="{-math.radians(speed):.6g} {math.radians(speed):.6g}"/>\n'
+        f'<velocity name="{j}{DAMPER_SUFFIX}" joint="{j}" kv="{spec.arm_kv}" '
+        f'ctrlrange="{-math.radians(speed):.6g} {math.radians(speed):.6g}"/>'
+        for j, speed in zip(ARM_JOINTS, spec.joint_speed_limits, strict=True)
     )
     grip_kp = 5.0 * spec.grip_force / spec.max_opening
+    rate = 2.0 * spec.grip_speed  # the opening is the sum of the two fingers' strokes
     return f"""
 {arm}
-<position name="{GRIPPER_ACTUATOR}" tendon="opening" kp="{grip_kp:.1f}"
-          ctrlrange="0 {spec.max_opening}" forcerange="{-spec.grip_force} {spec.grip_force}"/>
+<intvelocity name="{GRIPPER_ACTUATOR}" tendon="opening" kp="{grip_kp:.1f}"
+             actrange="0 {spec.max_opening}" ctrlrange="{-rate:.6g} {rate:.6g}"
+             forcerange="{-spec.grip_force} {spec.grip_force}"/>
 """
 
 

@@ -29,12 +29,16 @@ class PhysicsSpec:
             scripted picks of 0.1-2 kg boxes and 16k random steps squeezing 0.5-2 kg boxes
             ran without a bad-acceleration warning under both). "Euler" and "RK4" diverge.
         impratio: ratio of frictional to normal constraint impedance (elliptic cones).
+        table_solref, table_solimp: MuJoCo's contact softness of the table, which it imposes
+            on every contact it takes part in (it has contact priority).
     """
 
     timestep: float = 0.002
     substeps: int = 20
     integrator: str = "implicitfast"
     impratio: float = 10.0
+    table_solref: tuple[float, float] = (0.005, 1.0)
+    table_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
 
     def __post_init__(self) -> None:
         if not self.timestep > 0:
@@ -69,7 +73,9 @@ def scene_xml(robot: RobotSpec, physics: PhysicsSpec, object_body_xml: str) -> s
   <worldbody>
     <light pos="0.4 -0.3 1.5" dir="0 0.2 -1" castshadow="false" diffuse="0.6 0.6 0.6"/>
     <geom name="{TABLE_GEOM}" type="plane" size="3 3 0.05" rgba="0.22 0.24 0.27 1"
-          contype="1" conaffinity="2"/>
+          contype="1" conaffinity="2" priority="2"
+          solref="{" ".join(map(str, physics.table_solref))}"
+          solimp="{" ".join(map(str, physics.table_solimp))}"/>
     <camera name="scene" pos="{" ".join(map(str, SCENE_CAMERA_POS))}" xyaxes="{scene_axes}"
             fovy="50"/>
     {arm_body_xml(robot)}

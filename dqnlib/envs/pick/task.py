@@ -7,8 +7,10 @@ Reward per step (the thesis' shaping, after its reference [13]):
 - lifted (both finger pads touch the object and the object does not touch the table):
   ``lift_scale * (1 + height / target_height)``, larger and growing with the object's height;
 - success: once lifted with ``height > target_height``, ``+success_bonus`` and the episode ends;
-- stuck: ``-stuck_penalty`` added whenever the gripper presses on the table (contact normal force
-  above ``floor_force``) or the tool point is blocked more than ``block_distance`` from its target.
+- stuck: ``-stuck_penalty`` added whenever the gripper presses on the table (the normal force of
+  its contacts with the table, plus what the table bears beyond the object's weight while the
+  gripper touches the object, above ``floor_force``) or the tool point is blocked more than
+  ``block_distance`` from its target.
 
 ``height`` is how far the object's centre has risen above its resting height on the table.
 Every term is multiplied by ``reward_scale`` (0.01 by default: the +1000 bonus becomes +10).
@@ -67,7 +69,8 @@ class TaskSpec:
         success_bonus: reward when the lifted object passes ``target_height`` (the episode ends).
         target_height: rise of the object's centre that counts as picked (m).
         stuck_penalty: subtracted on each step the arm is stuck.
-        floor_force: gripper-on-table normal force that counts as pressing into the floor (N).
+        floor_force: gripper-on-table normal force, directly or through the object it touches,
+            that counts as pressing into the floor (N).
         block_distance: tool-to-target distance that counts as blocked (m); the tool normally
             lags its target by about 5 mm.
         start_weights: relative probability of each start mode (``far``: home pose;
