@@ -15,15 +15,18 @@ every physics substep (through MuJoCo's control callback):
     python -m benchmarks.pick_physics --tag after
     PYTHONPATH=/path/to/old/checkout python -m benchmarks.pick_physics --tag before
 
-Writes ``benchmarks/results/pick_physics_<tag>.csv`` (metric, value, unit) and a ``.json``
-beside it with the machine record and the MuJoCo version. Runs on the env's public API, so
-an older checkout can be measured with the same script.
+    python -m benchmarks.pick_physics --compare before after   # pick_physics.md
+
+Writes ``benchmarks/results/pick_physics_<tag>.csv`` (key, metric, value, unit) and a
+``.json`` beside it with the machine record and the MuJoCo version. Runs on the env's public
+API (and the action names), so an older checkout can be measured with the same script.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import inspect
 import json
 import math
 from collections.abc import Callable, Iterator
@@ -136,8 +139,9 @@ def slip(mass: float, step_size: float = 0.03, swings: int = 3) -> dict[str, flo
     """How far a held box moves relative to the tool while the arm swings at speed."""
     pick = _pick()
     env = pick.PickEnv(
-        objects=pick.ObjectSpec(mass=mass, yaw_range=(0.0, 0.0), x_range=(0.45, 0.45),
-                                y_range=(0.0, 0.0)),  # fmt: skip
+        objects=pick.ObjectSpec(
+            mass=mass, yaw_range=(0.0, 0.0), x_range=(0.45, 0.45), y_range=(0.0, 0.0)
+        ),
         step_size=0.01,
     )
     env.reset(seed=0, options={"start_mode": "in_grasp"})
@@ -310,8 +314,10 @@ def measure(episodes: int) -> list[tuple[str, float, str]]:
         rows.append((f"random actions: J{j + 1} torque max", joints["joint_torque_max"][j], "N m"))
     for mass in (0.1, 0.5):
         facts = slip(mass)
-        rows += [(f"0.75 m/s swings, {mass} kg box: slip", facts["slip_mm"], "mm"),
-                 (f"0.75 m/s swings, {mass} kg box: dropped", facts["dropped"], "0/1")]
+        rows += [
+            (f"0.75 m/s swings, {mass} kg box: slip", facts["slip_mm"], "mm"),
+            (f"0.75 m/s swings, {mass} kg box: dropped", facts["dropped"], "0/1"),
+        ]
     rows.append(("pad into box, face-on squeeze", pad_penetration(0.0), "mm"))
     rows.append(("pad into box, edge-on squeeze (45 deg)", pad_penetration(math.pi / 4), "mm"))
     depths = 1000 * table_penetration_scripted()
@@ -326,7 +332,11 @@ def measure(episodes: int) -> list[tuple[str, float, str]]:
              ("closed gripper pressed down: steady force on table", press["force_steady_n"], "N"),
              (f"closed gripper pressed down: stuck steps of {press['steps']}",
               press["stuck_steps"], "steps")]  # fmt: skip
-    for name, objects in (("default cube", {}), ("randomised size, mass, friction", RANDOMISED)):
+    shapes = [("default cube", {}), ("randomised size, mass, friction", RANDOMISED)]
+    if "shapes" in inspect.signature(_pick().ObjectSpec).parameters:  # Picking II's shapes
+        shapes += [(f"randomised {shape}", {**RANDOMISED, "shapes": (shape,)})
+                   for shape in ("long_box", "cylinder")]  # fmt: skip
+    for name, objects in shapes:
         success = scripted_success(objects, episodes)
         for mode in _pick().START_MODES:
             rows.append((f"scripted success, {name}: {mode}", 100 * success[mode], "%"))
@@ -335,19 +345,49 @@ def measure(episodes: int) -> list[tuple[str, float, str]]:
     return rows
 
 
+def key(metric: str) -> str:
+    """A metric's short name for doc markers: its words in lower case, joined by ``_``."""
+    return "_".join("".join(c if c.isalnum() else " " for c in metric.lower()).split())
+
+
+def compare(before: str, after: str) -> Path:
+    """Write ``pick_physics.md``: the two tags' figures side by side, one row per metric."""
+
+    def read(tag: str) -> dict[str, tuple[str, str]]:
+        with open(RESULTS / f"pick_physics_{tag}.csv", newline="", encoding="utf-8") as src:
+            return {row["metric"]: (row["value"], row["unit"]) for row in csv.DictReader(src)}
+
+    old, new = read(before), read(after)
+    lines = ["# MuJoCo picking: the physics facts, before and after Picking II", "",
+             f"`python -m benchmarks.pick_physics --tag {after}` on this checkout; "
+             f"`{before}`: the same script on the checkout before the changes.", "",
+             f"| metric | {before} | {after} | unit |", "|---|---|---|---|"]  # fmt: skip
+    for metric, (value, unit) in new.items():
+        lines.append(f"| {metric} | {old.get(metric, ('-',))[0]} | {value} | {unit} |")
+    path = RESULTS / "pick_physics.md"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Measure and write ``pick_physics_<tag>.csv`` and ``.json``."""
+    """Measure and write ``pick_physics_<tag>.csv`` and ``.json`` (or, with ``--compare``,
+    the table of two tags)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tag", default="quick")
     parser.add_argument("--episodes", type=int, default=50, help="scripted episodes per mode")
+    parser.add_argument("--compare", nargs=2, metavar=("BEFORE", "AFTER"),
+                        help="write pick_physics.md from two tags' results")  # fmt: skip
     args = parser.parse_args(argv)
+    if args.compare:
+        print(compare(*args.compare))
+        return
     rows = measure(args.episodes)
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"pick_physics_{args.tag}.csv"
     with open(path, "w", newline="", encoding="utf-8") as out:
         writer = csv.writer(out, lineterminator="\n")
-        writer.writerow(("metric", "value", "unit"))
-        writer.writerows((name, f"{value:.4g}", unit) for name, value, unit in rows)
+        writer.writerow(("key", "metric", "value", "unit"))
+        writer.writerows((key(name), name, f"{value:.4g}", unit) for name, value, unit in rows)
     record = machine_record()
     record["mujoco"] = _pick().env.mujoco.__version__
     import dqnlib

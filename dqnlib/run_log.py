@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import errno
+import io
 import os
 import stat
 from pathlib import Path
@@ -136,24 +137,15 @@ def _replace(path: Path, data: bytes) -> None:
 
 def _widen(path: Path, columns: list[str]) -> None:
     """Rewrite ``path`` with the header ``columns`` (the old ones first), its rows blank in
-    the new columns: a temporary file, fsync, rename, as ``_cut`` does."""
+    the new columns, through ``_replace``."""
     with open(_open(path, os.O_RDONLY), newline="", encoding="utf-8") as src:
         rows = list(csv.reader(src))
     width = len(columns)
-    tmp = _temporary(path)
-    try:
-        with open(_open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), "w", newline="",
-                  encoding="utf-8") as out:  # fmt: skip
-            writer = csv.writer(out, lineterminator="\n")
-            writer.writerow(columns)
-            writer.writerows(row + [""] * (width - len(row)) for row in rows[1:])
-            out.flush()
-            os.fsync(out.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    fsync_dir(path.parent)
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(columns)
+    writer.writerows(row + [""] * (width - len(row)) for row in rows[1:])
+    _replace(path, text.getvalue().encode("utf-8"))
 
 
 def check_fresh(run_dir: str | Path) -> None:

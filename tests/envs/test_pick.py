@@ -62,8 +62,8 @@ def test_check_env_passes_on_the_registered_env():
     register_envs()
     env = gym.make(PICK_ID)
     check_env(env.unwrapped, skip_render_check=True)
-    assert env.action_space.n == 9
-    assert env.observation_space.shape == (32,)
+    assert env.action_space.n == 11
+    assert env.observation_space.shape == (37,)
     env.close()
 
 
@@ -111,7 +111,7 @@ def test_episodes_are_truncated_after_max_steps():
 
 
 # --- bad input -----------------------------------------------------------------------------
-@pytest.mark.parametrize("action", [9, -1, 1.5, "1", np.array([1, 2]), None])
+@pytest.mark.parametrize("action", [11, -1, 1.5, "1", np.array([1, 2]), None])
 def test_actions_outside_the_space_raise(env, action):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
@@ -234,7 +234,11 @@ def test_each_start_mode_places_the_tool_as_described(env, mode):
         "in_grasp": obj,
     }[mode]
     np.testing.assert_allclose(tool, expected, atol=1e-3)
-    np.testing.assert_allclose(env.controller.tool_rotation(env.data), TOOL_DOWN, atol=1e-3)
+    yaw = float(obs[OBS_LAYOUT["target_yaw"]][0])
+    grasp = float(obs[OBS_LAYOUT["object_yaw"]][0])
+    assert yaw == pytest.approx(grasp if mode == "in_grasp" else 0.0, abs=1e-6)
+    turn = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    np.testing.assert_allclose(env.controller.tool_rotation(env.data), turn @ TOOL_DOWN, atol=1e-3)
     assert env.step(STAY)[4]["start_mode"] == mode
 
 

@@ -54,11 +54,11 @@ def test_pressing_a_held_object_into_the_table_is_stuck():
     env = PickEnv(objects=ObjectSpec(half_size=0.024), task=task)
     env.reset(seed=0, options={"start_mode": "in_grasp"})
     for _ in range(30):
-        obs, _, _, _, info = env.step(CLOSE)
+        *_, info = env.step(CLOSE)
     assert not info["stuck"]  # holding the box still on the table is not pressing
     _, _, _, _, info = env.step(MINUS_Z)
     table = env.model.geom("table").id
     touching = {env.model.geom(g).name for c in env.data.contact[: env.data.ncon]
                 for g in c.geom if table in c.geom}  # fmt: skip
     assert touching == {"table", "object"}
-    assert info["stuck"] and env._last.floor_force > task.spec.floor_force
+    assert info["stuck"] and env._last.object_press_force > task.spec.object_press_force

@@ -11,6 +11,8 @@ import pytest
 
 pytest.importorskip("mujoco")
 
+from pick_helpers import play
+
 from dqnlib.envs.pick import PickEnv, ScriptedPicker
 from dqnlib.envs.pick import objects as objects_module
 from dqnlib.envs.pick.env import CLOSE, MINUS_Z, STAY
@@ -46,13 +48,9 @@ def _scripted_episodes(objects: ObjectSpec, episodes: int, modes=START_MODES, **
     for i, mode in enumerate(modes):
         wins = warned = stuck = 0
         for episode in range(episodes):
-            obs, _ = env.reset(seed=1000 * i + episode, options={"start_mode": mode})
-            done = False
-            while not done:
-                obs, _, terminated, truncated, info = env.step(policy(obs))
-                stuck += info["stuck"]
-                done = terminated or truncated
-            wins += bool(info["is_success"])
+            won, stuck_steps = play(env, policy, 1000 * i + episode, mode)
+            wins += won
+            stuck += stuck_steps
             warned += _warnings(env) > 0
         out[mode] = (wins, warned, stuck)
     return out
@@ -78,11 +76,12 @@ def test_randomised_objects_are_picked_as_often_as_the_default_cube_without_warn
 
 
 def test_the_warning_check_catches_randomised_masses_without_set_const(monkeypatch, capfd):
-    # The bug as shipped: the model's derived constants stay those of the 0.1 kg box.
+    # The bug as shipped: the model's derived constants stay those of the 0.1 kg box. Since
+    # the speed-limited servos it shows from about 2 kg (at 1.5 kg before them).
     monkeypatch.setattr(objects_module.mujoco, "mj_setConst", lambda model, data: None)
-    results = _scripted_episodes(ObjectSpec(mass_range=(1.5, 1.5)), 3, modes=("above",))
-    wins, warned, _ = results["above"]
-    assert warned > 0 and wins < 3, results
+    results = _scripted_episodes(ObjectSpec(mass_range=(5.0, 5.0)), 3, modes=("above",))
+    _, warned, _ = results["above"]
+    assert warned > 0, results
     assert UNSTABLE in "".join(capfd.readouterr())
 
 

@@ -72,7 +72,7 @@ def test_benchmark_writes_success_per_start_mode_csv_plot_and_model(tmp_path):
     record = json.loads((tmp_path / "picking_t.json").read_text())
     assert record["config_first_seed"]["replay"]["main_key"] == "far"
     _, meta = load_torchscript(tmp_path / "picking_t_seed0.pt")
-    assert meta["step"] == 200 and meta["n_actions"] == 9
+    assert meta["step"] == 200 and meta["n_actions"] == 11
 
 
 def test_dueling_ddqn_example_exports_a_network_the_exported_example_plays(tmp_path):
@@ -88,7 +88,7 @@ def test_dueling_ddqn_example_exports_a_network_the_exported_example_plays(tmp_p
     ]
     module, _ = load_torchscript(out)
     obs = np.stack([PickEnv().reset(seed=s)[0] for s in range(3)])
-    assert module(torch.as_tensor(obs)).shape == (3, 9)
+    assert module(torch.as_tensor(obs)).shape == (3, 11)
     played = subprocess.run(
         [sys.executable, "examples/pick_exported.py", "--model", str(out), "--episodes", "1"],
         capture_output=True, text=True, timeout=300,

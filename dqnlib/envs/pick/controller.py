@@ -94,14 +94,19 @@ class ArmController:
         self._jac = np.zeros((6, 6))
         self._err = np.zeros(6)
         self._damp_eye = damping**2 * np.eye(6)
-        self._last_target = np.full(3, np.nan)
+        self._last_target = np.full(4, np.nan)  # the tool point and yaw last solved for
         self.joint_target = IK_SEED.copy()
         self.residual = np.inf
 
     def solve(
-        self, tool_target: Sequence[float], q_start: np.ndarray, iterations: int
+        self,
+        tool_target: Sequence[float],
+        q_start: np.ndarray,
+        iterations: int,
+        yaw: float = 0.0,
     ) -> np.ndarray:
-        """Return joint angles placing the tool point at ``tool_target``, pointing down.
+        """Return joint angles placing the tool point at ``tool_target``, pointing down, turned
+        by ``yaw`` (rad) about the world z axis (at 0 the fingers close along world y).
 
         ``residual`` is left at the pose error of the last pose evaluated (the returned one
         when the IK converged within ``iterations``, the one before the last step otherwise).
@@ -109,12 +114,14 @@ class ArmController:
         d, jac, err = self._scratch, self._jac, self._err
         q = np.minimum(np.maximum(np.asarray(q_start, float), self._low), self._high)
         target = np.asarray(tool_target, float)
+        c, s_ = np.cos(yaw), np.sin(yaw)
+        wanted = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ TOOL_DOWN
         for _ in range(iterations):
             d.qpos[self._qadr] = q
             mujoco.mj_kinematics(self.model, d)
             mujoco.mj_comPos(self.model, d)
             rot = d.site_xmat[self._site].reshape(3, 3)
-            e = TOOL_DOWN @ rot.T  # rotation from the current to the wanted frame
+            e = wanted @ rot.T  # rotation from the current to the wanted frame
             err[:3] = target - d.site_xpos[self._site]
             err[3:] = (e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1])
             err[3:] *= 0.5
@@ -128,8 +135,9 @@ class ArmController:
             q = np.minimum(np.maximum(q + dq, self._low), self._high)
         return q
 
-    def set_target(self, data, tool_target: Sequence[float]) -> None:
-        """Set the arm's servo speeds so that the tool point moves to ``tool_target``.
+    def set_target(self, data, tool_target: Sequence[float], yaw: float = 0.0) -> None:
+        """Set the arm's servo speeds so that the tool point moves to ``tool_target``, the
+        tool turned by ``yaw``.
 
         The servos' references head for the new joint target so as to reach it at the end of
         this control period, at speeds scaled down together where a joint would pass its
@@ -137,10 +145,10 @@ class ArmController:
         target is then reached over more periods). Call ``advance`` to run the period.
         The IK is skipped when the target is unchanged and the last solution had converged.
         """
-        target = np.asarray(tool_target, float)
+        target = np.append(np.asarray(tool_target, float), yaw)
         if self.residual >= self.tolerance or not np.array_equal(target, self._last_target):
-            self.joint_target = self.solve(target, self.joint_target, self.iterations)
-            self._last_target = target.copy()
+            self.joint_target = self.solve(target[:3], self.joint_target, self.iterations, yaw)
+            self._last_target = target
         error = self.joint_target - data.act[self._act_adr]
         wanted = error / self.period
         scale = min(1.0, float(np.min(self._speed / (np.abs(wanted) + 1e-12))))
@@ -156,7 +164,9 @@ class ArmController:
         done = 0
         for piece in range(1, pieces + 1):
             fraction = piece / pieces
-            data.ctrl[self._damper_act] = self._previous + (self._command - self._previous) * fraction
+            data.ctrl[self._damper_act] = (
+                self._previous + (self._command - self._previous) * fraction
+            )
             steps = substeps * piece // pieces - done
             mujoco.mj_step(model, data, nstep=steps)
             done += steps
@@ -167,11 +177,15 @@ class ArmController:
         rate = 2.0 * self.spec.grip_speed
         data.ctrl[self._grip_act] = -rate if closed else rate
 
-    def reset(self, data, tool_target: Sequence[float], *, iterations: int = 60) -> None:
+    def reset(
+        self, data, tool_target: Sequence[float], yaw: float = 0.0, *, iterations: int = 60
+    ) -> None:
         """Put the arm at rest with the tool point at ``tool_target`` (solved from the seed) and
         the gripper's reference fully open."""
-        self.joint_target = self.solve(tool_target, IK_SEED, iterations)
-        self._last_target = np.asarray(tool_target, float).copy()
+        seed = IK_SEED.copy()
+        seed[5] -= yaw  # joint 6 turns the tool (its axis points down)
+        self.joint_target = self.solve(tool_target, seed, iterations, yaw)
+        self._last_target = np.append(np.asarray(tool_target, float), yaw)
         data.qpos[self._qadr] = self.joint_target
         data.qvel[self._vadr] = 0.0
         data.act[self._act_adr] = self.joint_target

@@ -15,13 +15,16 @@ from dqnlib.envs.pick.robot import FINGER_JOINTS, PAD_GEOMS, RobotSpec
 from dqnlib.envs.pick.scene import MAX_RENDER_SIZE, TABLE_GEOM, PhysicsSpec, scene_xml
 from dqnlib.envs.pick.task import PickState, PickTask, RewardTerms
 
-STAY, PLUS_X, MINUS_X, PLUS_Y, MINUS_Y, PLUS_Z, MINUS_Z, OPEN, CLOSE = range(9)
-ACTION_NAMES = ("stay", "+x", "-x", "+y", "-y", "+z", "-z", "open", "close")
+STAY, PLUS_X, MINUS_X, PLUS_Y, MINUS_Y, PLUS_Z, MINUS_Z, OPEN, CLOSE, PLUS_YAW, MINUS_YAW = range(
+    11
+)
+ACTION_NAMES = ("stay", "+x", "-x", "+y", "-y", "+z", "-z", "open", "close", "+yaw", "-yaw")
 _DIRECTIONS = np.array(
     [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]]
-    + [[0, 0, 0]] * 2,
+    + [[0, 0, 0]] * 4,
     dtype=float,
 )
+_TURNS = {PLUS_YAW: 1.0, MINUS_YAW: -1.0}
 
 # Layout of the vector observation (float32).
 _FIELDS = (
@@ -29,11 +32,14 @@ _FIELDS = (
     ("joint_vel", 6),
     ("tool", 3),
     ("target", 3),
+    ("target_yaw", 1),
     ("opening", 1),
     ("closed_command", 1),
     ("object_pos", 3),
     ("object_quat", 4),
     ("object_rel", 3),
+    ("object_yaw", 1),
+    ("object_extents", 3),
     ("finger_contacts", 2),
 )
 
@@ -57,11 +63,14 @@ START_TABLE_CLEARANCE = 0.002
 class PickEnv(gym.Env):
     """Pick a box off the table with a six-joint arm and a parallel gripper.
 
-    Actions (Discrete(9)): 0 stay, 1/2 +-x, 3/4 +-y, 5/6 +-z (each moves the tool-point target by
-    ``step_size``), 7 open, 8 close. Observations: the vector in ``OBS_LAYOUT`` (joint angles and
-    velocities, tool point and its target, gripper opening and command, object pose, object
-    relative to the tool, finger-pad contacts), or with ``observation="image"`` uint8 images
-    (H, W, C) from the cameras in ``image``. ``info["start_mode"]`` names the episode's start.
+    Actions (Discrete(11)): 0 stay, 1/2 +-x, 3/4 +-y, 5/6 +-z (each moves the tool-point target by
+    ``step_size``), 7 open, 8 close, 9/10 +-yaw (turn the tool's target about the vertical by
+    ``yaw_step``, within +-``yaw_limit``). Observations: the vector in ``OBS_LAYOUT`` (joint
+    angles and velocities, tool point, its target and target yaw, gripper opening and command,
+    object pose, object relative to the tool, the yaw to grasp the object at, its half extents,
+    finger-pad contacts), or with ``observation="image"`` uint8 images (H, W, C) from the
+    cameras in ``image``. ``info["start_mode"]`` names the episode's start; an in-grasp start
+    begins turned to the object's grasp yaw.
 
     Args:
         observation: "vector" or "image".
@@ -69,6 +78,8 @@ class PickEnv(gym.Env):
         robot, physics, objects, image: specs of the parts (defaults when None).
         task: the task part (reward, start modes); ``PickTask()`` when None.
         step_size: Cartesian step of the target per move action (m).
+        yaw_step: turn of the target per yaw action (rad); 7.5 degrees by default.
+        yaw_limit: largest target yaw either way (rad); a half turn covers every grasp.
         max_episode_steps: episodes are truncated after this many steps.
         workspace: ((x, y, z) low, (x, y, z) high) bounds of the tool-point target (m). The
             default floor of z = 0 lets the pads press about 1 cm into the table (stuck).
@@ -88,6 +99,8 @@ class PickEnv(gym.Env):
         task: PickTask | None = None,
         image: ImageSpec | None = None,
         step_size: float = 0.01,
+        yaw_step: float = np.pi / 24,
+        yaw_limit: float = np.pi / 2,
         max_episode_steps: int = 200,
         workspace: tuple[tuple[float, float, float], tuple[float, float, float]] = (
             (0.25, -0.30, 0.0),
@@ -101,6 +114,10 @@ class PickEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not step_size > 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
+        if not yaw_step > 0 or not yaw_limit >= 0:
+            raise ValueError(
+                f"yaw_step must be > 0 and yaw_limit >= 0, got {yaw_step}, {yaw_limit}"
+            )
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
         max_h, max_w = MAX_RENDER_SIZE
@@ -118,6 +135,8 @@ class PickEnv(gym.Env):
         self.task = task or PickTask()
         self.objects = ObjectManager(objects)
         self.step_size = step_size
+        self.yaw_step = yaw_step
+        self.yaw_limit = yaw_limit
         self.max_episode_steps = max_episode_steps
         self._low, self._high = low, high
         self._render_size = render_size
@@ -147,6 +166,7 @@ class PickEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(len(ACTION_NAMES))
 
         self._target = np.zeros(3)
+        self._yaw = 0.0
         self._closed = False
         self._steps = 0
         self._start_mode = ""
@@ -167,7 +187,9 @@ class PickEnv(gym.Env):
         lowest = self.robot_spec.fingertip_offset + START_TABLE_CLEARANCE
         start[2] = max(start[2], lowest)  # the fingertips start clear of the table
         self._target = np.clip(start, self._low, self._high)
-        self.controller.reset(d, self._target)
+        grasp = self.objects.grasp_yaw(d) if mode == "in_grasp" else 0.0
+        self._yaw = float(np.clip(grasp, -self.yaw_limit, self.yaw_limit))
+        self.controller.reset(d, self._target, self._yaw)
         d.qpos[self._finger_qadr] = self.robot_spec.finger_stroke
         self._closed = False
         self.controller.set_gripper(d, closed=False)
@@ -197,7 +219,10 @@ class PickEnv(gym.Env):
         if a < OPEN:
             moved = self._target + self.step_size * _DIRECTIONS[a]
             self._target = np.minimum(np.maximum(moved, self._low), self._high)
-        self.controller.set_target(self.data, self._target)
+        elif a in _TURNS:
+            turned = self._yaw + self.yaw_step * _TURNS[a]
+            self._yaw = min(max(turned, -self.yaw_limit), self.yaw_limit)
+        self.controller.set_target(self.data, self._target, self._yaw)
         self.controller.set_gripper(self.data, self._closed)
         self.controller.advance(self.model, self.data, self.physics.substeps)
         self._steps += 1
@@ -218,26 +243,26 @@ class PickEnv(gym.Env):
     def _state(self) -> PickState:
         d = self.data
         pairs = d.contact.geom[: d.ncon]
-        left = right = on_table = held = False
-        robot_on_table = object_on_table = 0.0
+        left = right = on_table = False
+        robot_on_table = object_on_table = pushed_down = 0.0
         for i, (g1, g2) in enumerate(pairs):
             other = g2 if g1 == self._object_geom else g1 if g2 == self._object_geom else -1
+            if other == self._table:
+                on_table = True
+                object_on_table += self._normal_force(i)
+                continue
             if other == self._pads[0]:
                 left = True
             elif other == self._pads[1]:
                 right = True
-            elif other == self._table:
-                on_table = True
-                object_on_table += self._normal_force(i)
-            elif other != -1:
-                held = True  # another part of the gripper touches the object
-            elif self._table in (g1, g2):
-                robot_on_table += self._normal_force(i)
-        # Pressing on the object presses on the table through it: what the table bears beyond
-        # the object's weight counts as the gripper's force whenever the gripper touches it.
-        through_object = 0.0
-        if left or right or held:
-            through_object = max(object_on_table - self._object_weight(), 0.0)
+            elif other == -1:
+                if self._table in (g1, g2):
+                    robot_on_table += self._normal_force(i)
+                continue
+            pushed_down += self._downward_push(i, on_object_as_second=g2 == self._object_geom)
+        # Pushing the object down while it rests on the table presses on the table through it:
+        # the gripper's downward push on the object, up to what the table bears.
+        through_object = min(pushed_down, object_on_table) if on_table else 0.0
         obj = self.objects.position(d)
         return PickState(
             tool=self.controller.tool_position(d).copy(),
@@ -247,16 +272,21 @@ class PickEnv(gym.Env):
             left_contact=left,
             right_contact=right,
             object_on_table=on_table,
-            floor_force=robot_on_table + through_object,
+            floor_force=robot_on_table,
+            object_press_force=through_object,
         )
 
     def _normal_force(self, contact: int) -> float:
         mujoco.mj_contactForce(self.model, self.data, contact, self._force)
         return abs(float(self._force[0]))
 
-    def _object_weight(self) -> float:
-        gravity = float(np.linalg.norm(self.model.opt.gravity))
-        return float(self.model.body_mass[self.objects.body_id]) * gravity
+    def _downward_push(self, contact: int, *, on_object_as_second: bool) -> float:
+        """The downward force (N) a gripper contact exerts on the object (0 if upward)."""
+        mujoco.mj_contactForce(self.model, self.data, contact, self._force)
+        frame = self.data.contact[contact].frame.reshape(3, 3)  # rows: normal, tangents
+        vertical = float(frame[:, 2] @ self._force[:3])  # world z of the force on geom 2
+        on_object = vertical if on_object_as_second else -vertical
+        return max(-on_object, 0.0)
 
     def _observe(self) -> np.ndarray:
         if self.camera is not None:
@@ -268,11 +298,14 @@ class PickEnv(gym.Env):
         out[lay["joint_vel"]] = self.controller.joint_velocities(d)
         out[lay["tool"]] = s.tool
         out[lay["target"]] = s.target
+        out[lay["target_yaw"]] = self._yaw
         out[lay["opening"]] = d.qpos[self._finger_qadr[0]] + d.qpos[self._finger_qadr[1]]
         out[lay["closed_command"]] = float(self._closed)
         out[lay["object_pos"]] = obj
         out[lay["object_quat"]] = self.objects.quaternion(d)
         out[lay["object_rel"]] = obj - s.tool
+        out[lay["object_yaw"]] = self.objects.grasp_yaw(d)
+        out[lay["object_extents"]] = self.objects.extents
         out[lay["finger_contacts"]] = (float(s.left_contact), float(s.right_contact))
         return out.astype(np.float32)
 

@@ -1,4 +1,10 @@
-"""The object manager part: the object's MJCF, and spawning it with randomised properties."""
+"""The object manager part: the object's MJCF, and spawning it with randomised properties.
+
+Three shapes, drawn per episode from ``ObjectSpec.shapes``: a cube (any yaw fits the open
+gripper), a long box (graspable only across its width: the gripper must turn to it) and a
+cylinder lying on its side (graspable only across its axis). A compiled model's geom may change
+type and size between MuJoCo's primitives, so one geom serves every shape.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +17,9 @@ from dqnlib.envs.pick._geometry import yaw_quat
 
 OBJECT_BODY = "object"
 OBJECT_GEOM = "object"
+SHAPES = ("cube", "long_box", "cylinder")
+# A lying cylinder's axis (its local z) along the world x axis, before its yaw.
+_LYING = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
 
 
 def _check_range(name: str, value: tuple[float, float] | None, low: float = -np.inf) -> None:
@@ -26,6 +35,10 @@ class ObjectSpec:
 
     Attributes:
         half_size: nominal half edge of the cube (m); 15 mm fits the 50 mm opening at any yaw.
+            A long box is ``half_size`` wide and high and ``length_ratio`` times as long; a
+            cylinder has radius ``half_size`` and is ``length_ratio`` times as long.
+        shapes: the shapes an episode draws from, uniformly (see ``SHAPES``).
+        length_ratio: half length over ``half_size`` for the long box and the cylinder.
         mass: nominal mass (kg).
         friction: nominal sliding friction.
         x_range, y_range: spawn area of the object's centre on the table (m, world frame).
@@ -35,6 +48,8 @@ class ObjectSpec:
     """
 
     half_size: float = 0.015
+    shapes: tuple[str, ...] = ("cube",)
+    length_ratio: float = 2.5
     mass: float = 0.1
     friction: float = 1.0
     x_range: tuple[float, float] = (0.36, 0.50)
@@ -45,6 +60,11 @@ class ObjectSpec:
     friction_range: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
+        unknown = [shape for shape in self.shapes if shape not in SHAPES]
+        if not self.shapes or unknown:
+            raise ValueError(f"shapes must be a non-empty choice of {SHAPES}, got {self.shapes}")
+        if not self.length_ratio >= 1:
+            raise ValueError(f"length_ratio must be >= 1, got {self.length_ratio}")
         for name in ("half_size", "mass", "friction"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -54,10 +74,19 @@ class ObjectSpec:
             _check_range(name, getattr(self, name), low=1e-6)
 
 
+def _compose(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """The quaternion of rotating by ``second``, then by ``first``."""
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, first, second)
+    return out
+
+
 class ObjectManager:
     """Writes the object into the scene and places it at the start of each episode.
 
     Holds no random state: every draw comes from the generator passed to ``spawn``.
+    ``shape`` and ``extents`` (half extents along the object's length, width and height, m)
+    describe the object spawned last.
     """
 
     def __init__(self, spec: ObjectSpec | None = None) -> None:
@@ -65,6 +94,8 @@ class ObjectManager:
         self._ids: tuple[int, int, int, int] | None = None
         self._bvh = slice(0, 0)
         self._scratch = None
+        self.shape = self.spec.shapes[0]
+        self.extents = np.full(3, self.spec.half_size)
 
     def body_xml(self) -> str:
         """Return the object's MJCF ``<body>`` (for ``<worldbody>``)."""
@@ -110,21 +141,42 @@ class ObjectManager:
         """
         body, geom, qadr, vadr = self._require_ids()
         s = self.spec
+        self.shape = (
+            s.shapes[int(rng.integers(len(s.shapes)))] if len(s.shapes) > 1 else s.shapes[0]
+        )
         half = rng.uniform(*s.half_size_range) if s.half_size_range else s.half_size
         mass = rng.uniform(*s.mass_range) if s.mass_range else s.mass
         friction = rng.uniform(*s.friction_range) if s.friction_range else s.friction
         x, y = rng.uniform(*s.x_range), rng.uniform(*s.y_range)
         yaw = rng.uniform(*s.yaw_range)
-        model.geom_size[geom] = half
-        model.geom_rbound[geom] = half * np.sqrt(3.0)
-        model.geom_aabb[geom] = (0.0, 0.0, 0.0, half, half, half)
-        model.bvh_aabb[self._bvh] = (0.0, 0.0, 0.0, half, half, half)  # the box's own node
+        length = s.length_ratio * half
+        if self.shape == "cylinder":
+            model.geom_type[geom] = mujoco.mjtGeom.mjGEOM_CYLINDER
+            model.geom_size[geom] = (half, length, 0.0)
+            extents = np.array([length, half, half])  # along its axis (world x at yaw 0)
+            radial = mass * (3 * half**2 + (2 * length) ** 2) / 12.0
+            inertia = (radial, radial, mass * half**2 / 2.0)  # its local z is the axis
+            quat = _compose(yaw_quat(yaw), _LYING)
+        else:
+            model.geom_type[geom] = mujoco.mjtGeom.mjGEOM_BOX
+            extents = np.array([length if self.shape == "long_box" else half, half, half])
+            model.geom_size[geom] = extents
+            full = 2.0 * extents
+            inertia = mass / 12.0 * np.array([full[1] ** 2 + full[2] ** 2,
+                                              full[0] ** 2 + full[2] ** 2,
+                                              full[0] ** 2 + full[1] ** 2])  # fmt: skip
+            quat = yaw_quat(yaw)
+        local = model.geom_size[geom] if self.shape != "cylinder" else (half, half, length)
+        model.geom_rbound[geom] = float(np.linalg.norm(local))
+        model.geom_aabb[geom] = (0.0, 0.0, 0.0, *local)
+        model.bvh_aabb[self._bvh] = (0.0, 0.0, 0.0, *local)  # the geom's own node
         model.geom_friction[geom, 0] = friction
         model.body_mass[body] = mass
-        model.body_inertia[body] = mass * (2.0 * half) ** 2 / 6.0
+        model.body_inertia[body] = inertia
         mujoco.mj_setConst(model, self._scratch)
+        self.extents = extents
         data.qpos[qadr : qadr + 3] = (x, y, half)
-        data.qpos[qadr + 3 : qadr + 7] = yaw_quat(yaw)
+        data.qpos[qadr + 3 : qadr + 7] = quat
         data.qvel[vadr : vadr + 6] = 0.0
 
     @property
@@ -133,8 +185,20 @@ class ObjectManager:
         return self._require_ids()[0]
 
     def half_size(self, model) -> float:
-        """Current half edge of the object (m)."""
-        return float(model.geom_size[self._require_ids()[1], 0])
+        """Current half width (and half height) of the object (m): a cube's half edge, a long
+        box's half width, a cylinder's radius."""
+        geom = self._require_ids()[1]
+        return float(model.geom_size[geom, 0 if self.shape == "cylinder" else 1])
+
+    def grasp_yaw(self, data) -> float:
+        """The yaw (rad, in [-pi/2, pi/2)) at which the fingers close across the object: across
+        a long box's width or a cylinder's axis; for a cube, the nearest to 0 of its four."""
+        rotation = np.zeros(9)
+        mujoco.mju_quat2Mat(rotation, self.quaternion(data))
+        axis = rotation.reshape(3, 3)[:, 2 if self.shape == "cylinder" else 0]
+        yaw = float(np.arctan2(axis[1], axis[0]))
+        period = np.pi / 2 if self.shape == "cube" else np.pi
+        return float((yaw + period / 2) % period - period / 2)
 
     def position(self, data) -> np.ndarray:
         """Object centre in the world frame (a view into ``data``)."""

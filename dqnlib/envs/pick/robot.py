@@ -47,7 +47,8 @@ class RobotSpec:
         finger_damping: viscous damping of each finger (N s/m). Kept light: a damping that
             slowed the fingers to a safe closing speed (250) made the squeezing pads oscillate
             by 2.8 mm at 3 Hz under the 2 ms timestep.
-        arm_kp, arm_kv: position and velocity gains of the arm's joint servos.
+        arm_kp, arm_kv: position and velocity gains of the strongest joint's servos; the
+            others' scale with their torque limits.
         joint_speed_limits: largest speed of each arm joint (deg/s), J1..J6.
         joint_torque_limits: largest torque of each arm joint (N m), J1..J6, gravity
             compensation included.
@@ -174,6 +175,7 @@ def _gripper_xml(spec: RobotSpec) -> str:
     pad_z = _PALM_BOTTOM + _PAD_CENTRE
     finger_z = _PALM_BOTTOM + _FINGER_HALF[2]
     fingers = []
+    softness = _softness(spec.pad_solref, spec.pad_solimp)
     for name, sign in (("left", 1.0), ("right", -1.0)):
         fingers.append(f"""
 <body name="finger_{name}" pos="0 0 0">
@@ -184,7 +186,7 @@ def _gripper_xml(spec: RobotSpec) -> str:
   <geom name="finger_{name}" type="box" size="{_FINGER_HALF[0]} {_FINGER_HALF[1]} {_FINGER_HALF[2]}"
         pos="0 {sign * (2 * _PAD_HALF[1] + _FINGER_HALF[1]):.4f} {finger_z:.4f}"/>
   <geom name="pad_{name}" type="box" size="{_PAD_HALF[0]} {_PAD_HALF[1]} {_PAD_HALF[2]}"
-        pos="0 {sign * _PAD_HALF[1]:.4f} {pad_z:.4f}" condim="4" priority="1" {_softness(spec.pad_solref, spec.pad_solimp)}
+        pos="0 {sign * _PAD_HALF[1]:.4f} {pad_z:.4f}" condim="4" priority="1" {softness}
         friction="{spec.pad_friction} 0.01 0.0001" rgba="0.15 0.15 0.15 1" {ROBOT_COLLISION}/>
 </body>""")
     return f"""
@@ -218,15 +220,25 @@ def robot_actuators_xml(spec: RobotSpec) -> str:
     integrated-velocity servo (``kp`` times the reference's lead, the reference kept within
     the joint's range) and a velocity servo (``kv`` times the joint's speed error). Damping
     against the reference's speed rather than against rest leaves no lag proportional to
-    speed, which had tilted the tool by 8 degrees in 0.75 m/s moves.
+    speed, which had tilted the tool by 8 degrees in 0.75 m/s moves. The gains are
+    ``arm_kp`` and ``arm_kv`` for the strongest joint and scale with each joint's torque limit,
+    so every servo saturates at the same error; with full gains a wrist joint chattered at its
+    torque limit (its damping far too stiff for its inertia at the 2 ms step).
     """
-    arm = "\n".join(
-        f'<intvelocity name="{j}" joint="{j}" kp="{spec.arm_kp}" inheritrange="1" '
-        f'ctrlrange="{-math.radians(speed):.6g} {math.radians(speed):.6g}"/>\n'
-        f'<velocity name="{j}{DAMPER_SUFFIX}" joint="{j}" kv="{spec.arm_kv}" '
-        f'ctrlrange="{-math.radians(speed):.6g} {math.radians(speed):.6g}"/>'
-        for j, speed in zip(ARM_JOINTS, spec.joint_speed_limits, strict=True)
-    )
+    strongest = max(spec.joint_torque_limits)
+    servos = []
+    for joint, speed, torque in zip(
+        ARM_JOINTS, spec.joint_speed_limits, spec.joint_torque_limits, strict=True
+    ):
+        share = torque / strongest  # the gains scale with the joint's torque
+        limit = f'ctrlrange="{-math.radians(speed):.6g} {math.radians(speed):.6g}"'
+        servos.append(
+            f'<intvelocity name="{joint}" joint="{joint}" kp="{spec.arm_kp * share:.6g}" '
+            f'inheritrange="1" {limit}/>\n'
+            f'<velocity name="{joint}{DAMPER_SUFFIX}" joint="{joint}" '
+            f'kv="{spec.arm_kv * share:.6g}" {limit}/>'
+        )
+    arm = "\n".join(servos)
     grip_kp = 5.0 * spec.grip_force / spec.max_opening
     rate = 2.0 * spec.grip_speed  # the opening is the sum of the two fingers' strokes
     return f"""

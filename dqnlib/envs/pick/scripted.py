@@ -8,11 +8,13 @@ from dqnlib.envs.pick.env import (
     CLOSE,
     MINUS_X,
     MINUS_Y,
+    MINUS_YAW,
     MINUS_Z,
     OBS_LAYOUT,
     OPEN,
     PLUS_X,
     PLUS_Y,
+    PLUS_YAW,
     PLUS_Z,
     STAY,
 )
@@ -21,7 +23,8 @@ from dqnlib.envs.pick.env import (
 class ScriptedPicker:
     """Maps a vector observation of ``PickEnv`` to an action; stateless, so it works from any start.
 
-    Align the target over the object (rising first when low and off to the side), descend with
+    Turn the tool to the object's grasp yaw (rising first when low), align the target over the
+    object (rising first when low and off to the side), descend with
     the gripper open towards the object's centre height, but no lower than keeps the fingertips
     ``table_clearance`` above the table, close, wait for both pads to touch, lift.
 
@@ -39,6 +42,7 @@ class ScriptedPicker:
             ``RobotSpec.fingertip_offset``.
         table_height: height of the table's surface (m).
         table_clearance: smallest gap kept between the fingertips and the table (m).
+        yaw_step: the environment's turn per yaw action (rad).
     """
 
     def __init__(
@@ -50,6 +54,7 @@ class ScriptedPicker:
         fingertip_offset: float = 0.012,
         table_height: float = 0.0,
         table_clearance: float = 0.002,
+        yaw_step: float = np.pi / 24,
     ) -> None:
         if not step_size > 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
@@ -63,6 +68,7 @@ class ScriptedPicker:
         self.fingertip_offset = fingertip_offset
         self.table_height = table_height
         self.table_clearance = table_clearance
+        self.yaw_step = yaw_step
 
     @classmethod
     def for_env(cls, env) -> ScriptedPicker:
@@ -72,6 +78,7 @@ class ScriptedPicker:
             step_size=env.step_size,
             max_opening=spec.max_opening,
             fingertip_offset=spec.fingertip_offset,
+            yaw_step=env.yaw_step,
         )
 
     def __call__(self, observation: np.ndarray) -> int:
@@ -90,6 +97,11 @@ class ScriptedPicker:
             return OPEN if opening < 0.004 else STAY
         if opening < self.max_opening - 0.005:
             return STAY  # still opening
+        turn = float(o[OBS_LAYOUT["object_yaw"]][0] - o[OBS_LAYOUT["target_yaw"]][0])
+        if abs(turn) > self.yaw_step / 2:
+            if target[2] < obj[2] + self.clearance:
+                return PLUS_Z  # turn clear of the object
+            return PLUS_YAW if turn > 0 else MINUS_YAW
         dx, dy = obj[0] - target[0], obj[1] - target[1]
         if max(abs(dx), abs(dy)) > half:
             if target[2] < obj[2] + self.clearance and np.hypot(dx, dy) > 1.5 * self.step_size:

@@ -8,9 +8,9 @@ Reward per step (the thesis' shaping, after its reference [13]):
   ``lift_scale * (1 + height / target_height)``, larger and growing with the object's height;
 - success: once lifted with ``height > target_height``, ``+success_bonus`` and the episode ends;
 - stuck: ``-stuck_penalty`` added whenever the gripper presses on the table (the normal force of
-  its contacts with the table, plus what the table bears beyond the object's weight while the
-  gripper touches the object, above ``floor_force``) or the tool point is blocked more than
-  ``block_distance`` from its target.
+  its contacts with the table above ``floor_force``), presses the object into the table (its
+  downward push on an object resting on the table above ``object_press_force``) or the tool
+  point is blocked more than ``block_distance`` from its target.
 
 ``height`` is how far the object's centre has risen above its resting height on the table.
 Every term is multiplied by ``reward_scale`` (0.01 by default: the +1000 bonus becomes +10).
@@ -39,6 +39,7 @@ class PickState:
     right_contact: bool
     object_on_table: bool
     floor_force: float
+    object_press_force: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -69,8 +70,11 @@ class TaskSpec:
         success_bonus: reward when the lifted object passes ``target_height`` (the episode ends).
         target_height: rise of the object's centre that counts as picked (m).
         stuck_penalty: subtracted on each step the arm is stuck.
-        floor_force: gripper-on-table normal force, directly or through the object it touches,
-            that counts as pressing into the floor (N).
+        floor_force: gripper-on-table normal force that counts as pressing into the floor (N).
+        object_press_force: downward push of the gripper on an object resting on the table
+            that counts as pressing it into the table (N). Above what closing on an object
+            can wedge down (a pad meeting a lying cylinder above its axis: up to 25 N under a
+            40 N squeeze), below what the arm pushes with (over 200 N).
         block_distance: tool-to-target distance that counts as blocked (m); the tool normally
             lags its target by about 5 mm.
         start_weights: relative probability of each start mode (``far``: home pose;
@@ -91,6 +95,7 @@ class TaskSpec:
     target_height: float = 0.10
     stuck_penalty: float = 5.0
     floor_force: float = 5.0
+    object_press_force: float = 40.0
     block_distance: float = 0.03
     start_weights: Mapping[str, float] | None = None
     home: tuple[float, float, float] = (0.30, 0.0, 0.30)
@@ -102,6 +107,7 @@ class TaskSpec:
             "approach_length",
             "target_height",
             "floor_force",
+            "object_press_force",
             "block_distance",
             "reward_scale",
         ):
@@ -155,9 +161,11 @@ class PickTask:
         return state.left_contact and state.right_contact and not state.object_on_table
 
     def is_stuck(self, state: PickState) -> bool:
-        """The gripper presses on the table, or the tool is blocked far from its target."""
+        """The gripper presses on the table, directly or through the object, or the tool is
+        blocked far from its target."""
         blocked = math.dist(state.target, state.tool) > self.spec.block_distance
-        return state.floor_force > self.spec.floor_force or blocked
+        pressing = state.floor_force > self.spec.floor_force
+        return pressing or state.object_press_force > self.spec.object_press_force or blocked
 
     def evaluate(self, state: PickState) -> RewardTerms:
         """Return the step's reward terms for the state after the step."""
