@@ -16,7 +16,7 @@ from pathlib import Path
 RESULTS = Path(__file__).parent / "results"
 CASES = {
     "CartPole-v1": ("CartPole-v1", []),
-    "Pick-v0 camera": ("dqnlib/Pick-v0", ['env_kwargs={"observation": "image"}']),
+    "Pick camera RGB": ("dqnlib/Pick-v1", ['env_kwargs={"observation": "image"}']),
 }
 
 

@@ -24,6 +24,7 @@ PACKAGES = (
     "tianshou",
     "torchrl",
     "tensordict",
+    "mujoco",
 )
 
 

@@ -1,7 +1,7 @@
 """Picking benchmark: greedy success per start mode against env steps, and the env's speed.
 
 Trains Dueling DDQN with one memory partition per start mode (the preset
-``dueling-ddqn-startmodes`` of ``dqnlib/Pick-v0``) on the vector observation, and every
+``dueling-ddqn-startmodes`` of ``dqnlib/Pick-v1``) on the vector observation, and every
 ``--eval-every`` env steps plays ``--eval-episodes`` greedy episodes from each start mode.
 
     python -m benchmarks.picking --steps 1000000 --seeds 0 1 2 --jobs 2  # the full protocol

@@ -99,11 +99,11 @@ def comparisons(budget: Budget) -> list[Comparison]:
         out.append(
             Comparison(
                 f"collect_pick_x{n}",
-                f"Env steps/s of the collector, the picking arm (dqnlib/Pick-v0, vector "
+                f"Env steps/s of the collector, the picking arm (dqnlib/Pick-v1, vector "
                 f"observation) x {n} envs, random actions.",
                 units,
                 [
-                    Contender(v, collect("dqnlib/Pick-v0", n, v, steps // 10))
+                    Contender(v, collect("dqnlib/Pick-v1", n, v, steps // 10))
                     for v in ("sync", "async")
                 ],
                 reference="sync",

@@ -1,7 +1,7 @@
 """dqnlib: the DQN family in PyTorch, built from small composable parts.
 
-Importing dqnlib registers its environments with gymnasium (``dqnlib/Pick-v0``,
-``dqnlib/PickImage-v0``) without importing MuJoCo.
+Importing dqnlib registers its environments with gymnasium (``dqnlib/Pick-v1``,
+``dqnlib/PickImage-v1``, ``dqnlib/PickImageProprio-v1``) without importing MuJoCo.
 """
 
 from dqnlib import parts as _parts  # registers the library's own parts by name

@@ -428,7 +428,7 @@ class Config:
     """A registered gymnasium environment id."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for every env made from ``env_id`` (training and evaluation), e.g.
-    ``{"reward_scale": 0.01}`` for ``dqnlib/Pick-v0`` or ``{"max_episode_steps": 300}``."""
+    ``{"reward_scale": 0.01}`` for ``dqnlib/Pick-v1`` or ``{"max_episode_steps": 300}``."""
     seed: int = 0
     """Seed of every random part (envs, networks, replay, exploration, and torch's generator,
     which noisy layers, IQN's fractions and PQN's shuffles draw from)."""

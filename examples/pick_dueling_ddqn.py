@@ -2,11 +2,11 @@
 
     python examples/pick_dueling_ddqn.py --steps 200000 --export pick_q.pt --gif pick.gif
 
-The thesis' setup (section V) on the vector observation of ``dqnlib/Pick-v0``: every episode
+The thesis' setup (section V) on the vector observation of ``dqnlib/Pick-v1``: every episode
 starts far (home pose), 10 cm above the object, or with the object between the open fingers;
 far transitions go to the main memory, the two others each to their own partition, and every
 batch takes a third from each, so the easy starts are learned while the far one is explored.
-The same run from a preset: ``dqnlib train dqnlib/Pick-v0 --preset dueling-ddqn-startmodes``.
+The same run from a preset: ``dqnlib train dqnlib/Pick-v1 --preset dueling-ddqn-startmodes``.
 Needs the ``mujoco`` extra.
 """
 
@@ -142,4 +142,4 @@ if args.export:
     from dqnlib.export import export_torchscript
 
     example = np.stack([eval_env.reset(seed=s)[0] for s in range(16)])
-    print("wrote", export_torchscript(q_net, example, args.export, metadata={"env": "Pick-v0"}))
+    print("wrote", export_torchscript(q_net, example, args.export, metadata={"env": "Pick-v1"}))

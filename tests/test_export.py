@@ -40,7 +40,7 @@ def test_torchscript_round_trip_gives_the_same_actions_for_new_batches(tmp_path,
     net = _network(space)
     path = export_torchscript(
         net, _observations(space, 8, 0), tmp_path / "q.pt", method=method,
-        metadata={"env_id": "dqnlib/Pick-v0"},
+        metadata={"env_id": "dqnlib/Pick-v1"},
     )  # fmt: skip
     module, meta = load_torchscript(path)
     obs = _observations(space, 257, 1)  # another batch size than the example's
@@ -54,7 +54,7 @@ def test_torchscript_round_trip_gives_the_same_actions_for_new_batches(tmp_path,
         "observation_shape": list(space.shape),
         "observation_dtype": str(space.dtype),
         "n_actions": 9,
-        "env_id": "dqnlib/Pick-v0",
+        "env_id": "dqnlib/Pick-v1",
     }
 
 

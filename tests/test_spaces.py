@@ -326,7 +326,7 @@ def test_async_workers_give_the_sync_run_exactly(tmp_path):
 
 def test_auto_picks_the_backend_the_vector_benchmark_found_faster(tmp_path):
     assert default_vector("CartPole-v1", 32) == "sync"  # async 4-9x slower
-    assert default_vector("dqnlib/Pick-v0", 8) == "sync"  # as fast or faster on 2 cores
+    assert default_vector("dqnlib/Pick-v1", 8) == "sync"  # as fast or faster on 2 cores
     assert default_vector("ALE/Pong-v5", 8) == "async"  # 1.13x
     assert default_vector("ALE/Pong-v5", 4) == "sync"
     assert TrainConfig().vector == "auto"
@@ -338,19 +338,24 @@ def test_auto_picks_the_backend_the_vector_benchmark_found_faster(tmp_path):
     trainer.env.close()
 
 
-def test_the_camera_arm_renders_in_spawned_workers():
+@pytest.mark.parametrize("observation", ["image", "image+proprio"])
+def test_the_camera_arm_renders_in_spawned_workers(observation):
     """A forked worker cannot use its parent's rendering context; spawned ones render."""
     pytest.importorskip("dqnlib.envs.pick")  # sets MUJOCO_GL=egl (headless) before MuJoCo loads
     from dqnlib.envs import PICK_ID
+    from dqnlib.envs.pick import PROPRIO_SIZE
 
     try:
-        env = make_vec_env(PICK_ID, 2, vector="async", observation="image")
+        env = make_vec_env(PICK_ID, 2, vector="async", observation=observation)
     except RuntimeError as err:  # the parent's own probe cannot render: no GL here at all
         pytest.skip(f"no working GL backend for offscreen rendering: {err}")
     obs, _ = env.reset(seed=0)
     for _ in range(5):
         obs, *_ = env.step(np.zeros(2, int))
-    assert obs.shape == (2, 84, 84, 1) and obs.dtype == np.uint8 and obs.std() > 0
+    image = obs if observation == "image" else obs["image"]
+    assert image.shape == (2, 84, 84, 3) and image.dtype == np.uint8 and image.std() > 0
+    if observation == "image+proprio":
+        assert obs["proprio"].shape == (2, PROPRIO_SIZE) and np.isfinite(obs["proprio"]).all()
     env.close()
 
 

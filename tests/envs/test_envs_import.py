@@ -39,7 +39,7 @@ def test_making_the_env_without_mujoco_says_how_to_install():
         "import sys; sys.modules['mujoco'] = None\n"
         "import gymnasium as gym, dqnlib.envs as e; e.register_envs()\n"
         "try:\n"
-        "    gym.make('dqnlib/Pick-v0')\n"
+        "    gym.make('dqnlib/Pick-v1')\n"
         "except ModuleNotFoundError as err:\n"
         "    print('caught', err)\n"
     )

@@ -344,18 +344,19 @@ def _image_env(**kw):
 def test_image_observation_shape_dtype_and_render():
     e = _image_env(observation="image", render_mode="rgb_array")
     obs, _ = e.reset(seed=0)
-    assert obs.shape == (84, 84, 1) and obs.dtype == np.uint8  # the wrist camera
+    assert obs.shape == (84, 84, 3) and obs.dtype == np.uint8  # the wrist camera, RGB
     assert e.observation_space.contains(obs)
     obs2, *_ = e.step(MINUS_Z)
     assert e.observation_space.contains(obs2) and not np.array_equal(obs, obs2)
     frame = e.render()
     assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8 and frame.std() > 5
     e.close()
-    rgb = _image_env(
-        observation="image", image=ImageSpec(cameras=("scene", "wrist"), grayscale=False)
-    )
-    assert rgb.reset(seed=0)[0].shape == (84, 84, 6)
-    rgb.close()
+    both = _image_env(observation="image", image=ImageSpec(cameras=("scene", "wrist")))
+    assert both.reset(seed=0)[0].shape == (84, 84, 6)
+    both.close()
+    gray = _image_env(observation="image", image=ImageSpec(grayscale=True))
+    assert gray.reset(seed=0)[0].shape == (84, 84, 1)
+    gray.close()
 
 
 def test_missing_gl_backend_raises_naming_mujoco_gl():

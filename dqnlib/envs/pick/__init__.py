@@ -8,7 +8,14 @@ MuJoCo; without it, ModuleNotFoundError says ``pip install dqnlib[mujoco]``.
 
 from dqnlib.envs.pick.camera import CameraRig, ImageSpec, preprocess
 from dqnlib.envs.pick.controller import ArmController
-from dqnlib.envs.pick.env import ACTION_NAMES, OBS_LAYOUT, OBS_SIZE, PickEnv
+from dqnlib.envs.pick.env import (
+    ACTION_NAMES,
+    OBS_LAYOUT,
+    OBS_SIZE,
+    PROPRIO_FIELDS,
+    PROPRIO_SIZE,
+    PickEnv,
+)
 from dqnlib.envs.pick.objects import ObjectManager, ObjectSpec
 from dqnlib.envs.pick.robot import RobotSpec
 from dqnlib.envs.pick.scene import PhysicsSpec
@@ -19,6 +26,8 @@ __all__ = [
     "ACTION_NAMES",
     "OBS_LAYOUT",
     "OBS_SIZE",
+    "PROPRIO_FIELDS",
+    "PROPRIO_SIZE",
     "START_MODES",
     "ArmController",
     "CameraRig",

@@ -24,7 +24,8 @@ class ImageSpec:
             twice the speed of both cameras (each camera costs one offscreen render, 2-3 ms on
             a software GL); the scene camera shows the whole arm but the box as a few pixels.
         height, width: size of the observation.
-        grayscale: one channel per camera when True, RGB (three) when False.
+        grayscale: one channel per camera when True, RGB (three, the default) when False. In
+            grayscale a grasped orange box was grey 108 on a table at 92.
         render_height, render_width: size rendered before cropping and resizing
             (default: the observation size, which needs no resize at all).
         crop: (top, left, height, width) in rendered pixels, or None for the whole image.
@@ -33,7 +34,7 @@ class ImageSpec:
     cameras: tuple[str, ...] = ("wrist",)
     height: int = 84
     width: int = 84
-    grayscale: bool = True
+    grayscale: bool = False
     render_height: int | None = None
     render_width: int | None = None
     crop: tuple[int, int, int, int] | None = None

@@ -55,6 +55,21 @@ def _layout() -> dict[str, slice]:
 OBS_LAYOUT: dict[str, slice] = _layout()
 OBS_SIZE = sum(size for _, size in _FIELDS)
 
+# What the robot knows of itself, beside its camera images (observation="image+proprio").
+PROPRIO_FIELDS = (
+    "joint_pos",
+    "joint_vel",
+    "tool",
+    "target",
+    "target_yaw",
+    "opening",
+    "closed_command",
+    "finger_contacts",
+)
+_PROPRIO_INDEX = np.concatenate([np.arange(OBS_SIZE)[OBS_LAYOUT[name]] for name in PROPRIO_FIELDS])
+PROPRIO_SIZE = len(_PROPRIO_INDEX)
+OBSERVATIONS = ("vector", "image", "image+proprio")
+
 # Gap kept between the fingertips and the table (z = 0) at the start of an episode (m): an
 # in-grasp start at the centre of a cube smaller than 28 mm would otherwise begin pressing.
 START_TABLE_CLEARANCE = 0.002
@@ -73,7 +88,7 @@ class PickEnv(gym.Env):
     begins turned to the object's grasp yaw.
 
     Args:
-        observation: "vector" or "image".
+        observation: "vector", "image" or "image+proprio".
         render_mode: None or "rgb_array" (the scene camera at ``render_size``).
         robot, physics, objects, image: specs of the parts (defaults when None).
         task: the task part (reward, start modes); ``PickTask()`` when None.
@@ -108,8 +123,8 @@ class PickEnv(gym.Env):
         ),
         render_size: tuple[int, int] = (240, 320),
     ) -> None:
-        if observation not in ("vector", "image"):
-            raise ValueError(f"observation must be 'vector' or 'image', got {observation!r}")
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not step_size > 0:
@@ -157,10 +172,14 @@ class PickEnv(gym.Env):
 
         self.camera: CameraRig | None = None
         self._frame_renderer = None
-        if observation == "image":
+        if observation != "vector":
             self.image_spec = image or ImageSpec()
             self.camera = CameraRig(self.model, self.image_spec)
-            self.observation_space = gym.spaces.Box(0, 255, self.image_spec.shape, np.uint8)
+            pixels = gym.spaces.Box(0, 255, self.image_spec.shape, np.uint8)
+            self.observation_space = pixels
+            if observation == "image+proprio":
+                proprio = gym.spaces.Box(-np.inf, np.inf, (PROPRIO_SIZE,), np.float32)
+                self.observation_space = gym.spaces.Dict({"image": pixels, "proprio": proprio})
         else:
             self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
         self.action_space = gym.spaces.Discrete(len(ACTION_NAMES))
@@ -288,9 +307,15 @@ class PickEnv(gym.Env):
         on_object = vertical if on_object_as_second else -vertical
         return max(-on_object, 0.0)
 
-    def _observe(self) -> np.ndarray:
-        if self.camera is not None:
+    def _observe(self) -> np.ndarray | dict[str, np.ndarray]:
+        if self.observation_kind == "image":
             return self.camera.observe(self.data)
+        vector = self._vector()
+        if self.observation_kind == "vector":
+            return vector
+        return {"image": self.camera.observe(self.data), "proprio": vector[_PROPRIO_INDEX]}
+
+    def _vector(self) -> np.ndarray:
         d, s, out = self.data, self._last, self._obs
         lay = OBS_LAYOUT
         obj = self.objects.position(d)

@@ -114,7 +114,10 @@ _PAD_CENTRE = 0.038
 _PAD_HALF = (0.011, 0.002, 0.012)
 _FINGER_HALF = (0.011, 0.004, 0.025)
 
-_WRIST_CAMERA = (-0.05, 0.0, 0.06)
+# Beside the palm and below its bottom face (the palm filled the top third of the image from
+# higher up), looking down past the fingertips: the fingers frame the image's sides.
+_WRIST_CAMERA = (-0.07, 0.0, 0.095)
+_WRIST_TARGET = (0.0, 0.0, 0.2)
 
 # Collision bits: robot geoms collide with the world and the object, never with each other.
 ROBOT_COLLISION = 'contype="2" conaffinity="1"'
@@ -193,9 +196,9 @@ def _gripper_xml(spec: RobotSpec) -> str:
 <inertial pos="0 0 0.05" mass="0.9" diaginertia="0.001 0.001 0.001"/>
 <geom name="coupling" type="cylinder" size="0.035 0.005" pos="0 0 0.005"/>
 <geom name="palm" type="box" size="0.03 0.045 0.04" pos="0 0 0.05" class="gripper"/>
-<site name="{TOOL_SITE}" pos="0 0 {pad_z:.4f}" size="0.004" rgba="1 0 0 0.6"/>
+<site name="{TOOL_SITE}" pos="0 0 {pad_z:.4f}" size="0.004" rgba="1 0 0 0.6" group="4"/>
 <camera name="wrist" pos="{" ".join(map(str, _WRIST_CAMERA))}"
-        xyaxes="{look_at_xyaxes(_WRIST_CAMERA, (0.0, 0.0, 0.2), up=(1.0, 0.0, 0.0))}" fovy="70"/>
+        xyaxes="{look_at_xyaxes(_WRIST_CAMERA, _WRIST_TARGET, up=(1.0, 0.0, 0.0))}" fovy="75"/>
 {"".join(fingers)}
 """
 

@@ -51,8 +51,9 @@ class PhysicsSpec:
             )
 
 
-SCENE_CAMERA_POS = (0.90, -0.45, 0.50)
-SCENE_CAMERA_TARGET = (0.38, 0.0, 0.13)
+# Frames the whole arm from its base to its raised elbow, and the workspace in front of it.
+SCENE_CAMERA_POS = (0.95, -0.55, 0.55)
+SCENE_CAMERA_TARGET = (0.33, 0.0, 0.30)
 
 
 def scene_xml(robot: RobotSpec, physics: PhysicsSpec, object_body_xml: str) -> str:
@@ -77,7 +78,7 @@ def scene_xml(robot: RobotSpec, physics: PhysicsSpec, object_body_xml: str) -> s
           solref="{" ".join(map(str, physics.table_solref))}"
           solimp="{" ".join(map(str, physics.table_solimp))}"/>
     <camera name="scene" pos="{" ".join(map(str, SCENE_CAMERA_POS))}" xyaxes="{scene_axes}"
-            fovy="50"/>
+            fovy="55"/>
     {arm_body_xml(robot)}
     {object_body_xml}
   </worldbody>
