@@ -17,6 +17,7 @@ from dqnlib.envs.pick.env import (
     PickEnv,
 )
 from dqnlib.envs.pick.objects import ObjectManager, ObjectSpec
+from dqnlib.envs.pick.randomisation import RandomisationSpec
 from dqnlib.envs.pick.robot import RobotSpec
 from dqnlib.envs.pick.scene import PhysicsSpec
 from dqnlib.envs.pick.scripted import ScriptedPicker
@@ -38,6 +39,7 @@ __all__ = [
     "PickEnv",
     "PickState",
     "PickTask",
+    "RandomisationSpec",
     "RewardTerms",
     "RobotSpec",
     "ScriptedPicker",

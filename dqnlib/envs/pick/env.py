@@ -11,6 +11,7 @@ from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick.camera import CameraRig, ImageSpec, make_renderer
 from dqnlib.envs.pick.controller import ArmController
 from dqnlib.envs.pick.objects import OBJECT_GEOM, ObjectManager, ObjectSpec
+from dqnlib.envs.pick.randomisation import RandomisationSpec, Randomiser
 from dqnlib.envs.pick.robot import FINGER_JOINTS, PAD_GEOMS, RobotSpec
 from dqnlib.envs.pick.scene import MAX_RENDER_SIZE, TABLE_GEOM, PhysicsSpec, scene_xml
 from dqnlib.envs.pick.task import PickState, PickTask, RewardTerms
@@ -99,6 +100,8 @@ class PickEnv(gym.Env):
         workspace: ((x, y, z) low, (x, y, z) high) bounds of the tool-point target (m). The
             default floor of z = 0 lets the pads press about 1 cm into the table (stuck).
         render_size: (height, width) of ``render()`` frames.
+        randomisation: lighting, object look, camera jitter, observation noise and latency
+            (a ``RandomisationSpec`` or a dict of its fields; all off when None).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
@@ -122,6 +125,7 @@ class PickEnv(gym.Env):
             (0.65, 0.30, 0.40),
         ),
         render_size: tuple[int, int] = (240, 320),
+        randomisation: RandomisationSpec | dict[str, Any] | None = None,
     ) -> None:
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
@@ -169,6 +173,7 @@ class PickEnv(gym.Env):
         self._table = self.model.geom(TABLE_GEOM).id
         self._force = np.zeros(6)
         self._obs = np.zeros(OBS_SIZE)
+        self.randomiser = Randomiser(self.model, RandomisationSpec.of(randomisation))
 
         self.camera: CameraRig | None = None
         self._frame_renderer = None
@@ -201,6 +206,8 @@ class PickEnv(gym.Env):
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         self.objects.spawn(m, d, self.np_random)
+        self.randomiser.seed(seed)
+        self.randomiser.episode(m)
         mode = (options or {}).get("start_mode") or self.task.sample_start_mode(self.np_random)
         start = self.task.start_tool_position(mode, self.objects.position(d))
         lowest = self.robot_spec.fingertip_offset + START_TABLE_CLEARANCE
@@ -217,7 +224,7 @@ class PickEnv(gym.Env):
         self._steps = 0
         self._start_mode = mode
         self._last = self._state()
-        return self._observe(), {"start_mode": mode}
+        return self.randomiser.observe(self._observe(), first=True), {"start_mode": mode}
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply one discrete action for ``physics.substeps`` physics steps."""
@@ -248,7 +255,8 @@ class PickEnv(gym.Env):
         self._last = self._state()
         terms = self.task.evaluate(self._last)
         truncated = self._steps >= self.max_episode_steps and not terms.is_success
-        return self._observe(), terms.total, terms.is_success, truncated, self._info(terms)
+        observation = self.randomiser.observe(self._observe(), first=False)
+        return observation, terms.total, terms.is_success, truncated, self._info(terms)
 
     def _info(self, terms: RewardTerms) -> dict[str, Any]:
         return {

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dqnlib.envs.pick._geometry import look_at_xyaxes
+from dqnlib.envs.pick.randomisation import texture_assets_xml
 from dqnlib.envs.pick.robot import (
     RobotSpec,
     arm_body_xml,
@@ -71,6 +72,7 @@ def scene_xml(robot: RobotSpec, physics: PhysicsSpec, object_body_xml: str) -> s
     <headlight ambient="0.4 0.4 0.4" diffuse="0.5 0.5 0.5"/>
   </visual>
   <default>{robot_defaults_xml()}</default>
+  <asset>{texture_assets_xml()}</asset>
   <worldbody>
     <light pos="0.4 -0.3 1.5" dir="0 0.2 -1" castshadow="false" diffuse="0.6 0.6 0.6"/>
     <geom name="{TABLE_GEOM}" type="plane" size="3 3 0.05" rgba="0.22 0.24 0.27 1"

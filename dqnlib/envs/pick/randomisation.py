@@ -1,0 +1,190 @@
+"""The randomisation part for sim-to-real: lighting, object colour and texture, camera pose
+jitter, observation noise and latency. Each is off by default.
+
+Everything is drawn from the randomiser's own generator, seeded from the episode's reset
+seed, so turning one on changes what it should and nothing else: the object, the start and
+the physics stay those of the same seed without it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dqnlib.envs.pick._deps import mujoco
+from dqnlib.envs.pick.objects import OBJECT_GEOM
+
+TEXTURED_MATERIAL = "object_checker"
+_STREAM = 0x5EED  # the randomiser's generator: SeedSequence(seed, spawn_key=(_STREAM,))
+
+
+def _check_pair(name: str, value: tuple[float, float] | None) -> None:
+    if value is not None and (len(value) != 2 or not 0 <= value[0] <= value[1]):
+        raise ValueError(f"{name} must be (low, high) with 0 <= low <= high, got {value}")
+
+
+@dataclass(frozen=True)
+class RandomisationSpec:
+    """What is randomised, and how much; everything off by default.
+
+    Attributes:
+        light_intensity: (low, high) factor on every light's diffuse and the headlight, drawn
+            per episode; None keeps the lighting.
+        light_position: largest shift of each light along each axis per episode (m).
+        object_colour: draw the object's RGB colour uniformly per episode.
+        object_texture: give the object a checker texture in half the episodes.
+        camera_position: largest shift of each camera along each axis per episode (m).
+        camera_angle: largest turn of each camera about each axis per episode (rad).
+        observation_noise: standard deviation of Gaussian noise added to every vector (and
+            ``proprio``) observation value, per step.
+        image_noise: standard deviation of Gaussian noise added to every image pixel (levels of
+            0-255), per step.
+        latency: steps by which every observation lags the simulation (0: none).
+    """
+
+    light_intensity: tuple[float, float] | None = None
+    light_position: float = 0.0
+    object_colour: bool = False
+    object_texture: bool = False
+    camera_position: float = 0.0
+    camera_angle: float = 0.0
+    observation_noise: float = 0.0
+    image_noise: float = 0.0
+    latency: int = 0
+
+    def __post_init__(self) -> None:
+        _check_pair("light_intensity", self.light_intensity)
+        for name in (
+            "light_position",
+            "camera_position",
+            "camera_angle",
+            "observation_noise",
+            "image_noise",
+        ):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.latency < 0:
+            raise ValueError(f"latency must be >= 0, got {self.latency}")
+
+    @classmethod
+    def of(cls, value: RandomisationSpec | dict[str, Any] | None) -> RandomisationSpec:
+        """A spec from a spec, a dict of its fields (as a JSON config gives), or None."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if not isinstance(value, dict):
+            raise ValueError(f"randomisation must be a RandomisationSpec or a dict, got {value!r}")
+        unknown = set(value) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"randomisation has unknown keys {sorted(unknown)}")
+        pairs = {k: tuple(v) for k, v in value.items() if k == "light_intensity" and v is not None}
+        return cls(**{**value, **pairs})
+
+    @property
+    def visual(self) -> bool:
+        """Whether anything the model renders is randomised."""
+        return bool(
+            self.light_intensity
+            or self.light_position
+            or self.object_colour
+            or self.object_texture
+            or self.camera_position
+            or self.camera_angle
+        )
+
+
+def texture_assets_xml() -> str:
+    """The checker texture and material ``object_texture`` switches the object to."""
+    return f"""
+<texture name="{TEXTURED_MATERIAL}" type="2d" builtin="checker" width="64" height="64"
+         rgb1="0.9 0.9 0.9" rgb2="0.1 0.1 0.1"/>
+<material name="{TEXTURED_MATERIAL}" texture="{TEXTURED_MATERIAL}" texrepeat="3 3"/>
+"""
+
+
+class Randomiser:
+    """Applies a ``RandomisationSpec`` to a compiled model each episode and to each observation.
+
+    Args:
+        model: the compiled scene (with ``texture_assets_xml`` in its assets).
+        spec: what to randomise.
+    """
+
+    def __init__(self, model, spec: RandomisationSpec) -> None:
+        self.spec = spec
+        self._rng = np.random.default_rng()
+        self._geom = model.geom(OBJECT_GEOM).id
+        self._material = model.material(TEXTURED_MATERIAL).id
+        self._nominal = {
+            "light_diffuse": model.light_diffuse.copy(),
+            "light_pos": model.light_pos.copy(),
+            "headlight": model.vis.headlight.diffuse.copy(),
+            "cam_pos": model.cam_pos.copy(),
+            "cam_quat": model.cam_quat.copy(),
+            "geom_rgba": model.geom_rgba[self._geom].copy(),
+            "geom_matid": int(model.geom_matid[self._geom]),
+        }
+        self._history: deque = deque(maxlen=spec.latency + 1)
+
+    def seed(self, seed: int | None) -> None:
+        """Restart the randomiser's generator from an episode's reset seed (None: unchanged)."""
+        if seed is not None:
+            self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_STREAM,)))
+
+    def episode(self, model) -> None:
+        """Draw this episode's lighting, object look and camera poses into ``model``."""
+        s, rng, nominal = self.spec, self._rng, self._nominal
+        if s.light_intensity:
+            factor = rng.uniform(*s.light_intensity)
+            model.light_diffuse[:] = np.clip(nominal["light_diffuse"] * factor, 0.0, 1.0)
+            model.vis.headlight.diffuse[:] = np.clip(nominal["headlight"] * factor, 0.0, 1.0)
+        if s.light_position:
+            shift = rng.uniform(-s.light_position, s.light_position, nominal["light_pos"].shape)
+            model.light_pos[:] = nominal["light_pos"] + shift
+        if s.object_colour:
+            model.geom_rgba[self._geom, :3] = rng.uniform(0.0, 1.0, 3)
+        if s.object_texture:
+            textured = bool(rng.integers(2))
+            model.geom_matid[self._geom] = self._material if textured else nominal["geom_matid"]
+        if s.camera_position:
+            shift = rng.uniform(-s.camera_position, s.camera_position, nominal["cam_pos"].shape)
+            model.cam_pos[:] = nominal["cam_pos"] + shift
+        if s.camera_angle:
+            for camera, quat in enumerate(nominal["cam_quat"]):
+                turn = rng.uniform(-s.camera_angle, s.camera_angle, 3)
+                delta = np.zeros(4)
+                mujoco.mju_axisAngle2Quat(delta, turn / (np.linalg.norm(turn) + 1e-12),
+                                          float(np.linalg.norm(turn)))  # fmt: skip
+                mujoco.mju_mulQuat(model.cam_quat[camera], quat, delta)
+
+    def observe(self, observation: Any, *, first: bool) -> Any:
+        """The observation the policy gets: noisy, and ``latency`` steps old (the oldest kept
+        one; at an episode's start, the first observation repeated)."""
+        noisy = self._noisy(observation)
+        if first:
+            self._history.clear()
+            self._history.extend([noisy] * (self.spec.latency + 1))
+        else:
+            self._history.append(noisy)
+        return self._history[0]
+
+    def _noisy(self, observation: Any) -> Any:
+        if isinstance(observation, dict):
+            return {key: self._noisy_array(key, value) for key, value in observation.items()}
+        return self._noisy_array("image" if observation.dtype == np.uint8 else "vector",
+                                 observation)  # fmt: skip
+
+    def _noisy_array(self, kind: str, array: np.ndarray) -> np.ndarray:
+        if kind == "image":
+            if not self.spec.image_noise:
+                return array
+            noise = self._rng.normal(0.0, self.spec.image_noise, array.shape)
+            return np.clip(np.rint(array + noise), 0, 255).astype(np.uint8)
+        if not self.spec.observation_noise:
+            return array
+        noise = self._rng.normal(0.0, self.spec.observation_noise, array.shape)
+        return (array + noise).astype(array.dtype)
