@@ -335,7 +335,7 @@ def measure(episodes: int) -> list[tuple[str, float, str]]:
     shapes = [("default cube", {}), ("randomised size, mass, friction", RANDOMISED)]
     if "shapes" in inspect.signature(_pick().ObjectSpec).parameters:  # Picking II's shapes
         shapes += [(f"randomised {shape}", {**RANDOMISED, "shapes": (shape,)})
-                   for shape in ("long_box", "cylinder")]  # fmt: skip
+                   for shape in ("long_box", "cylinder", "hex_prism", "hex_bar")]  # fmt: skip
     for name, objects in shapes:
         success = scripted_success(objects, episodes)
         for mode in _pick().START_MODES:

@@ -98,7 +98,6 @@ def test_a_spawned_object_matches_a_model_compiled_with_its_properties(half, mas
         "geom_rbound",
         "geom_aabb",
         "geom_friction",
-        "bvh_aabb",
         "body_mass",
         "body_inertia",
         "body_subtreemass",
@@ -112,6 +111,8 @@ def test_a_spawned_object_matches_a_model_compiled_with_its_properties(half, mas
             getattr(env.model, field), getattr(compiled, field), rtol=1e-9, atol=1e-12,
             err_msg=field,
         )  # fmt: skip
+    nodes = env.objects._bvh  # the box's own bounding-volume node (the meshes' keep their size)
+    np.testing.assert_allclose(env.model.bvh_aabb[nodes], compiled.bvh_aabb[nodes], rtol=1e-9)
     for _ in range(25):  # the box rests on its face: collision uses the new size
         env.step(STAY)
     z = env.objects.position(env.data)[2]

@@ -38,15 +38,18 @@ def test_yaw_actions_turn_the_tool_by_their_step_up_to_the_limit():
 @pytest.mark.parametrize(
     ("shape", "yaw", "grasp"),
     [("cube", 0.6, 0.6), ("cube", 1.0, 1.0 - np.pi / 2), ("long_box", 1.0, 1.0),
-     ("long_box", -2.0, np.pi - 2.0), ("cylinder", 1.0, 1.0)],
+     ("long_box", -2.0, np.pi - 2.0), ("cylinder", 1.0, 1.0), ("hex_prism", 0.6, 0.6 - np.pi / 3),
+     ("hex_bar", -2.0, np.pi - 2.0)],
 )  # fmt: skip
 def test_the_grasp_yaw_follows_each_shapes_symmetry(shape, yaw, grasp):
     env = PickEnv(objects=ObjectSpec(shapes=(shape,), yaw_range=(yaw, yaw)))
     obs, _ = env.reset(seed=0)
     assert float(obs[OBS_LAYOUT["object_yaw"]][0]) == pytest.approx(grasp, abs=1e-6)
-    extents = obs[OBS_LAYOUT["object_extents"]]
-    long = shape != "cube"
-    np.testing.assert_allclose(extents, [0.0375 if long else 0.015, 0.015, 0.015], rtol=1e-6)
+    corner = 0.015 / np.cos(np.pi / 6)  # a hexagon's corner radius for 15 mm to its flats
+    expected = {"cube": [0.015, 0.015, 0.015], "long_box": [0.0375, 0.015, 0.015],
+                "cylinder": [0.0375, 0.015, 0.015], "hex_prism": [corner, 0.015, 0.015],
+                "hex_bar": [0.0375, corner, 0.015]}[shape]  # fmt: skip
+    np.testing.assert_allclose(obs[OBS_LAYOUT["object_extents"]], expected, rtol=1e-6)
     for _ in range(25):  # every shape rests on the table at its half height
         env.step(STAY)
     assert abs(env.objects.position(env.data)[2] - 0.015) < 5e-4

@@ -160,7 +160,9 @@ class PickEnv(gym.Env):
         self._low, self._high = low, high
         self._render_size = render_size
 
-        xml = scene_xml(self.robot_spec, self.physics, self.objects.body_xml())
+        xml = scene_xml(
+            self.robot_spec, self.physics, self.objects.body_xml(), self.objects.assets_xml()
+        )
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self.objects.bind(self.model)

@@ -1,9 +1,10 @@
 """The object manager part: the object's MJCF, and spawning it with randomised properties.
 
-Three shapes, drawn per episode from ``ObjectSpec.shapes``: a cube (any yaw fits the open
-gripper), a long box (graspable only across its width: the gripper must turn to it) and a
-cylinder lying on its side (graspable only across its axis). A compiled model's geom may change
-type and size between MuJoCo's primitives, so one geom serves every shape.
+Five shapes, drawn per episode from ``ObjectSpec.shapes``: a cube (any yaw fits the open
+gripper), a long box (graspable only across its width: the gripper must turn to it), a
+cylinder lying on its side (graspable only across its axis), and two meshes (``meshes``): a
+hexagonal prism standing up and a hexagonal bar lying on a flat. A compiled model's geom may
+change type, size and mesh, so one geom serves every shape.
 """
 
 from __future__ import annotations
@@ -12,12 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dqnlib.envs.pick import meshes
 from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick._geometry import yaw_quat
+from dqnlib.envs.pick.meshes import MESH_SHAPES
 
 OBJECT_BODY = "object"
 OBJECT_GEOM = "object"
-SHAPES = ("cube", "long_box", "cylinder")
+SHAPES = ("cube", "long_box", "cylinder", *MESH_SHAPES)
 # A lying cylinder's axis (its local z) along the world x axis, before its yaw.
 _LYING = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
 
@@ -36,7 +39,10 @@ class ObjectSpec:
     Attributes:
         half_size: nominal half edge of the cube (m); 15 mm fits the 50 mm opening at any yaw.
             A long box is ``half_size`` wide and high and ``length_ratio`` times as long; a
-            cylinder has radius ``half_size`` and is ``length_ratio`` times as long.
+            cylinder has radius ``half_size`` and is ``length_ratio`` times as long; the
+            hexagonal prism and bar are ``half_size`` from centre to flats (the bar
+            ``length_ratio`` times as long) and keep the nominal size under
+            ``half_size_range`` (a compiled mesh cannot be rescaled).
         shapes: the shapes an episode draws from, uniformly (see ``SHAPES``).
         length_ratio: half length over ``half_size`` for the long box and the cylinder.
         mass: nominal mass (kg).
@@ -74,6 +80,28 @@ class ObjectSpec:
             _check_range(name, getattr(self, name), low=1e-6)
 
 
+@dataclass(frozen=True)
+class _Geometry:
+    """The object's geom for one shape: MuJoCo type, mesh id (-1: none), size, the geom's pose
+    in the body, half extents of its bounding box in the geom's frame, the extents observed
+    (along length, width, height), inertia per kg and the rest orientation before the yaw."""
+
+    type: int
+    mesh: int
+    size: np.ndarray
+    pos: np.ndarray
+    frame: np.ndarray
+    halves: np.ndarray
+    extents: np.ndarray
+    unit_inertia: np.ndarray
+    rest: np.ndarray
+    rbound: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.rbound:
+            object.__setattr__(self, "rbound", float(np.linalg.norm(self.halves)))
+
+
 def _compose(first: np.ndarray, second: np.ndarray) -> np.ndarray:
     """The quaternion of rotating by ``second``, then by ``first``."""
     out = np.zeros(4)
@@ -94,8 +122,13 @@ class ObjectManager:
         self._ids: tuple[int, int, int, int] | None = None
         self._bvh = slice(0, 0)
         self._scratch = None
+        self._meshes: dict[str, int] = {}
         self.shape = self.spec.shapes[0]
         self.extents = np.full(3, self.spec.half_size)
+
+    def assets_xml(self) -> str:
+        """Return the mesh shapes' ``<mesh>`` assets (for ``<asset>``), at the nominal size."""
+        return meshes.assets_xml(self.spec.half_size, self.spec.length_ratio)
 
     def body_xml(self) -> str:
         """Return the object's MJCF ``<body>`` (for ``<worldbody>``)."""
@@ -115,10 +148,46 @@ class ObjectManager:
         geom = model.geom(OBJECT_GEOM).id
         joint = model.body_jntadr[body]
         self._ids = (body, geom, int(model.jnt_qposadr[joint]), int(model.jnt_dofadr[joint]))
+        self._meshes = {shape: model.mesh(meshes.mesh_name(shape)).id for shape in MESH_SHAPES}
         start, count = int(model.body_bvhadr[body]), int(model.body_bvhnum[body])
         self._bvh = slice(start, start + count) if start >= 0 else slice(0, 0)
         # mj_setConst runs kinematics at qpos0 in the mjData it is given: keep that off the sim.
         self._scratch = mujoco.MjData(model)
+
+    def _shape_geometry(self, model, shape: str, half: float) -> _Geometry:
+        """How the object's geom is set for ``shape`` at half width ``half``."""
+        length = self.spec.length_ratio * half
+        identity = np.array([1.0, 0.0, 0.0, 0.0])
+        if shape == "cylinder":
+            radial = (3 * half**2 + (2 * length) ** 2) / 12.0
+            return _Geometry(
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER, mesh=-1, size=np.array([half, length, 0.0]),
+                pos=np.zeros(3), frame=identity, halves=np.array([half, half, length]),
+                extents=np.array([length, half, half]),  # along its axis (world x at yaw 0)
+                unit_inertia=np.array([radial, radial, half**2 / 2.0]),  # local z: the axis
+                rest=_LYING,
+            )  # fmt: skip
+        if shape in MESH_SHAPES:
+            mesh = self._meshes[shape]
+            start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+            corners = model.mesh_vert[start : start + count]  # in the mesh's own frame
+            halves = np.abs(corners).max(axis=0)
+            return _Geometry(
+                type=mujoco.mjtGeom.mjGEOM_MESH, mesh=mesh, size=halves,
+                pos=model.mesh_pos[mesh].copy(), frame=model.mesh_quat[mesh].copy(),
+                halves=halves, extents=meshes.extents(shape, half, self.spec.length_ratio),
+                unit_inertia=meshes.unit_inertia(shape, half, self.spec.length_ratio),
+                rest=identity, rbound=float(np.linalg.norm(corners, axis=1).max()),
+            )  # fmt: skip
+        extents = np.array([length if shape == "long_box" else half, half, half])
+        full = 2.0 * extents
+        return _Geometry(
+            type=mujoco.mjtGeom.mjGEOM_BOX, mesh=-1, size=extents, pos=np.zeros(3),
+            frame=identity, halves=extents, extents=extents,
+            unit_inertia=np.array([full[1] ** 2 + full[2] ** 2, full[0] ** 2 + full[2] ** 2,
+                                   full[0] ** 2 + full[1] ** 2]) / 12.0,
+            rest=identity,
+        )  # fmt: skip
 
     def _require_ids(self) -> tuple[int, int, int, int]:
         if self._ids is None:
@@ -149,27 +218,20 @@ class ObjectManager:
         friction = rng.uniform(*s.friction_range) if s.friction_range else s.friction
         x, y = rng.uniform(*s.x_range), rng.uniform(*s.y_range)
         yaw = rng.uniform(*s.yaw_range)
-        length = s.length_ratio * half
-        if self.shape == "cylinder":
-            model.geom_type[geom] = mujoco.mjtGeom.mjGEOM_CYLINDER
-            model.geom_size[geom] = (half, length, 0.0)
-            extents = np.array([length, half, half])  # along its axis (world x at yaw 0)
-            radial = mass * (3 * half**2 + (2 * length) ** 2) / 12.0
-            inertia = (radial, radial, mass * half**2 / 2.0)  # its local z is the axis
-            quat = _compose(yaw_quat(yaw), _LYING)
-        else:
-            model.geom_type[geom] = mujoco.mjtGeom.mjGEOM_BOX
-            extents = np.array([length if self.shape == "long_box" else half, half, half])
-            model.geom_size[geom] = extents
-            full = 2.0 * extents
-            inertia = mass / 12.0 * np.array([full[1] ** 2 + full[2] ** 2,
-                                              full[0] ** 2 + full[2] ** 2,
-                                              full[0] ** 2 + full[1] ** 2])  # fmt: skip
-            quat = yaw_quat(yaw)
-        local = model.geom_size[geom] if self.shape != "cylinder" else (half, half, length)
-        model.geom_rbound[geom] = float(np.linalg.norm(local))
-        model.geom_aabb[geom] = (0.0, 0.0, 0.0, *local)
-        model.bvh_aabb[self._bvh] = (0.0, 0.0, 0.0, *local)  # the geom's own node
+        if self.shape in MESH_SHAPES:
+            half = s.half_size  # a compiled mesh keeps its size
+        shape = self._shape_geometry(model, self.shape, half)
+        model.geom_type[geom] = shape.type
+        model.geom_dataid[geom] = shape.mesh
+        model.geom_size[geom] = shape.size
+        model.geom_pos[geom] = shape.pos
+        model.geom_quat[geom] = shape.frame
+        model.geom_rbound[geom] = shape.rbound
+        model.geom_aabb[geom] = (0.0, 0.0, 0.0, *shape.halves)
+        model.bvh_aabb[self._bvh] = (0.0, 0.0, 0.0, *shape.halves)  # the geom's own node
+        inertia = mass * shape.unit_inertia
+        quat = _compose(yaw_quat(yaw), shape.rest)
+        extents = shape.extents
         model.geom_friction[geom, 0] = friction
         model.body_mass[body] = mass
         model.body_inertia[body] = inertia
@@ -192,12 +254,13 @@ class ObjectManager:
 
     def grasp_yaw(self, data) -> float:
         """The yaw (rad, in [-pi/2, pi/2)) at which the fingers close across the object: across
-        a long box's width or a cylinder's axis; for a cube, the nearest to 0 of its four."""
+        a long box's width, a cylinder's or a hexagonal bar's axis; for a cube and a hexagonal
+        prism, the nearest to 0 of the yaws that close on two faces."""
         rotation = np.zeros(9)
         mujoco.mju_quat2Mat(rotation, self.quaternion(data))
         axis = rotation.reshape(3, 3)[:, 2 if self.shape == "cylinder" else 0]
         yaw = float(np.arctan2(axis[1], axis[0]))
-        period = np.pi / 2 if self.shape == "cube" else np.pi
+        period = {"cube": np.pi / 2, "hex_prism": np.pi / 3}.get(self.shape, np.pi)
         return float((yaw + period / 2) % period - period / 2)
 
     def position(self, data) -> np.ndarray:

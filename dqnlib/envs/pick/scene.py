@@ -57,7 +57,9 @@ SCENE_CAMERA_POS = (0.95, -0.55, 0.55)
 SCENE_CAMERA_TARGET = (0.33, 0.0, 0.30)
 
 
-def scene_xml(robot: RobotSpec, physics: PhysicsSpec, object_body_xml: str) -> str:
+def scene_xml(
+    robot: RobotSpec, physics: PhysicsSpec, object_body_xml: str, object_assets_xml: str = ""
+) -> str:
     """Return the complete MJCF document."""
     tendon, equality = robot_coupling_xml()
     scene_axes = look_at_xyaxes(SCENE_CAMERA_POS, SCENE_CAMERA_TARGET)
@@ -72,7 +74,7 @@ def scene_xml(robot: RobotSpec, physics: PhysicsSpec, object_body_xml: str) -> s
     <headlight ambient="0.4 0.4 0.4" diffuse="0.5 0.5 0.5"/>
   </visual>
   <default>{robot_defaults_xml()}</default>
-  <asset>{texture_assets_xml()}</asset>
+  <asset>{texture_assets_xml()}{object_assets_xml}</asset>
   <worldbody>
     <light pos="0.4 -0.3 1.5" dir="0 0.2 -1" castshadow="false" diffuse="0.6 0.6 0.6"/>
     <geom name="{TABLE_GEOM}" type="plane" size="3 3 0.05" rgba="0.22 0.24 0.27 1"
