@@ -9,67 +9,37 @@ import numpy as np
 
 from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick.camera import CameraRig, ImageSpec, make_renderer
+from dqnlib.envs.pick.commands import (  # noqa: F401  (the action names, re-exported)
+    ACTION_NAMES,
+    CLOSE,
+    MINUS_X,
+    MINUS_Y,
+    MINUS_YAW,
+    MINUS_Z,
+    OPEN,
+    PLUS_X,
+    PLUS_Y,
+    PLUS_YAW,
+    PLUS_Z,
+    STAY,
+    CartesianCommand,
+    CommandLimits,
+    apply_action,
+)
 from dqnlib.envs.pick.controller import ArmController
 from dqnlib.envs.pick.objects import OBJECT_GEOM, ObjectManager, ObjectSpec
+from dqnlib.envs.pick.observation import (  # noqa: F401  (re-exported)
+    OBS_LAYOUT,
+    OBS_SIZE,
+    OBSERVATIONS,
+    PROPRIO_FIELDS,
+    PROPRIO_INDEX,
+    PROPRIO_SIZE,
+)
 from dqnlib.envs.pick.randomisation import RandomisationSpec, Randomiser
 from dqnlib.envs.pick.robot import FINGER_JOINTS, PAD_GEOMS, RobotSpec
 from dqnlib.envs.pick.scene import MAX_RENDER_SIZE, TABLE_GEOM, PhysicsSpec, scene_xml
 from dqnlib.envs.pick.task import PickState, PickTask, RewardTerms
-
-STAY, PLUS_X, MINUS_X, PLUS_Y, MINUS_Y, PLUS_Z, MINUS_Z, OPEN, CLOSE, PLUS_YAW, MINUS_YAW = range(
-    11
-)
-ACTION_NAMES = ("stay", "+x", "-x", "+y", "-y", "+z", "-z", "open", "close", "+yaw", "-yaw")
-_DIRECTIONS = np.array(
-    [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]]
-    + [[0, 0, 0]] * 4,
-    dtype=float,
-)
-_TURNS = {PLUS_YAW: 1.0, MINUS_YAW: -1.0}
-
-# Layout of the vector observation (float32).
-_FIELDS = (
-    ("joint_pos", 6),
-    ("joint_vel", 6),
-    ("tool", 3),
-    ("target", 3),
-    ("target_yaw", 1),
-    ("opening", 1),
-    ("closed_command", 1),
-    ("object_pos", 3),
-    ("object_quat", 4),
-    ("object_rel", 3),
-    ("object_yaw", 1),
-    ("object_extents", 3),
-    ("finger_contacts", 2),
-)
-
-
-def _layout() -> dict[str, slice]:
-    out, start = {}, 0
-    for name, size in _FIELDS:
-        out[name] = slice(start, start + size)
-        start += size
-    return out
-
-
-OBS_LAYOUT: dict[str, slice] = _layout()
-OBS_SIZE = sum(size for _, size in _FIELDS)
-
-# What the robot knows of itself, beside its camera images (observation="image+proprio").
-PROPRIO_FIELDS = (
-    "joint_pos",
-    "joint_vel",
-    "tool",
-    "target",
-    "target_yaw",
-    "opening",
-    "closed_command",
-    "finger_contacts",
-)
-_PROPRIO_INDEX = np.concatenate([np.arange(OBS_SIZE)[OBS_LAYOUT[name]] for name in PROPRIO_FIELDS])
-PROPRIO_SIZE = len(_PROPRIO_INDEX)
-OBSERVATIONS = ("vector", "image", "image+proprio")
 
 # Gap kept between the fingertips and the table (z = 0) at the start of an episode (m): an
 # in-grasp start at the centre of a cube smaller than 28 mm would otherwise begin pressing.
@@ -237,19 +207,47 @@ class PickEnv(gym.Env):
             and self.action_space.contains(action)
         ):
             raise ValueError(f"action must be an int in [0, {n}), got {action!r}")
-        a = int(action)
         if self._last is None:
             raise RuntimeError("call reset() before step()")
-        if a == OPEN:
-            self._closed = False
-        elif a == CLOSE:
-            self._closed = True
-        if a < OPEN:
-            moved = self._target + self.step_size * _DIRECTIONS[a]
-            self._target = np.minimum(np.maximum(moved, self._low), self._high)
-        elif a in _TURNS:
-            turned = self._yaw + self.yaw_step * _TURNS[a]
-            self._yaw = min(max(turned, -self.yaw_limit), self.yaw_limit)
+        return self.send(apply_action(self.command, int(action), self.command_limits))
+
+    @property
+    def command(self) -> CartesianCommand:
+        """The command the arm follows now: tool target, yaw and gripper."""
+        return CartesianCommand(tuple(float(v) for v in self._target), self._yaw, self._closed)
+
+    @property
+    def command_limits(self) -> CommandLimits:
+        """How far each action moves the command, and the workspace it stays within."""
+        return CommandLimits(
+            step_size=self.step_size,
+            yaw_step=self.yaw_step,
+            yaw_limit=self.yaw_limit,
+            low=tuple(float(v) for v in self._low),
+            high=tuple(float(v) for v in self._high),
+        )
+
+    def send(
+        self, command: CartesianCommand
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Follow ``command`` for one control period (``physics.substeps`` physics steps), as
+        ``step`` does for the command its action makes; the target is kept in the workspace
+        and the yaw within ``yaw_limit``.
+
+        Args:
+            command: The tool target, yaw and gripper state to follow.
+
+        Returns:
+            What ``step`` returns.
+        """
+        if self._last is None:
+            raise RuntimeError("call reset() before send()")
+        target = np.asarray(command.tool_target, float)
+        if target.shape != (3,) or not np.all(np.isfinite(target)) or not np.isfinite(command.yaw):
+            raise ValueError(f"command must hold a finite (x, y, z) target and yaw, got {command}")
+        self._target = np.minimum(np.maximum(target, self._low), self._high)
+        self._yaw = float(min(max(command.yaw, -self.yaw_limit), self.yaw_limit))
+        self._closed = bool(command.gripper_closed)
         self.controller.set_target(self.data, self._target, self._yaw)
         self.controller.set_gripper(self.data, self._closed)
         self.controller.advance(self.model, self.data, self.physics.substeps)
@@ -323,7 +321,7 @@ class PickEnv(gym.Env):
         vector = self._vector()
         if self.observation_kind == "vector":
             return vector
-        return {"image": self.camera.observe(self.data), "proprio": vector[_PROPRIO_INDEX]}
+        return {"image": self.camera.observe(self.data), "proprio": vector[PROPRIO_INDEX]}
 
     def _vector(self) -> np.ndarray:
         d, s, out = self.data, self._last, self._obs
