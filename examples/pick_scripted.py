@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass
 
-from dqnlib.envs.pick import START_MODES, PickEnv, ScriptedPicker
+from dqnlib.envs.pick import START_MODES, ObjectSpec, PickEnv, ScriptedPicker
+from dqnlib.envs.pick.objects import SHAPES
 
 
 @dataclass
@@ -21,6 +22,7 @@ class Args:
     episodes: int = 3  # episodes per start mode
     seed: int = 0  # seed of the first episode
     gif: str | None = None  # save the first episode of each start mode here (.gif or .mp4)
+    shape: str = "cube"  # the object: one of dqnlib.envs.pick.objects.SHAPES
 
 
 def parse_args() -> Args:
@@ -28,13 +30,16 @@ def parse_args() -> Args:
     parser.add_argument("--episodes", type=int, default=Args.episodes)
     parser.add_argument("--seed", type=int, default=Args.seed)
     parser.add_argument("--gif", default=None, help="path of a GIF/MP4 to write")
+    parser.add_argument("--shape", default=Args.shape, choices=SHAPES)
     return Args(**vars(parser.parse_args()))
 
 
 def main() -> None:
     args = parse_args()
-    env = PickEnv(render_mode="rgb_array" if args.gif else None)
-    policy = ScriptedPicker(step_size=env.step_size, max_opening=env.robot_spec.max_opening)
+    env = PickEnv(
+        render_mode="rgb_array" if args.gif else None, objects=ObjectSpec(shapes=(args.shape,))
+    )
+    policy = ScriptedPicker.for_env(env)
     frames = []
     for mode in START_MODES:
         wins = 0
