@@ -85,7 +85,7 @@ class SuccessPerStartMode(Callback):
                 obs, _ = self.env.reset(seed=seed, options={"start_mode": mode})
                 total, done, info = 0.0, False, {}
                 while not done:
-                    action = int(trainer.agent.predict(obs[None])[0])
+                    action = int(trainer.agent.predict(_batch_of_one(obs))[0])
                     obs, reward, terminated, truncated, info = self.env.step(action)
                     total += float(reward)
                     done = terminated or truncated
@@ -112,7 +112,7 @@ class SuccessPerStartMode(Callback):
         if self.export_path is not None:
             from dqnlib.export import export_torchscript
 
-            example = np.stack([self.env.reset(seed=s)[0] for s in range(8)])
+            example = _stack([self.env.reset(seed=s)[0] for s in range(8)])
             meta = {
                 "env_id": PICK_ID,
                 "step": trainer.state.step,
@@ -122,6 +122,18 @@ class SuccessPerStartMode(Callback):
         trainer.state.eval_seconds += time.perf_counter() - start
         line = ", ".join(f"{r['start_mode']} {r['success']:.0%}" for r in self.rows[-3:])
         print(f"seed {self.seed} step {trainer.state.step}: {line}", flush=True)
+
+
+def _batch_of_one(obs):
+    """A batch of one observation (a Dict observation entry by entry)."""
+    return {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
+
+
+def _stack(observations: list):
+    """A batch of observations (a Dict observation entry by entry)."""
+    if isinstance(observations[0], dict):
+        return {k: np.stack([o[k] for o in observations]) for k in observations[0]}
+    return np.stack(observations)
 
 
 def make_config(preset: str, steps: int, seed: int, overrides: list[str]) -> Config:
@@ -227,6 +239,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--set", nargs="*", default=[], help="config overrides key=value")
     parser.add_argument("--task", nargs="*", default=[], help="TaskSpec overrides key=value")
     parser.add_argument("--episode-steps", type=int, default=200, help="PickEnv max_episode_steps")
+    parser.add_argument(
+        "--observation", default="vector", choices=("vector", "image", "image+proprio"),
+        help="PickEnv observation: the vector, the wrist camera, or both as a Dict",
+    )  # fmt: skip
     parser.add_argument("--eval-every", type=int, default=25_000, help="env steps")
     parser.add_argument("--eval-episodes", type=int, default=50, help="per start mode")
     parser.add_argument("--jobs", type=int, default=1, help="seeds trained in parallel")
@@ -253,6 +269,8 @@ def main(argv: list[str] | None = None) -> None:
         return
 
     env_kwargs = env_kwargs_from(args.task) | {"max_episode_steps": args.episode_steps}
+    if args.observation != "vector":
+        env_kwargs["observation"] = args.observation
     csv_path = args.out / f"picking_{args.tag}.csv"
     configs = {seed: make_config(args.preset, args.steps, seed, args.set) for seed in args.seeds}
     jobs = []
