@@ -2,13 +2,15 @@
 
     python examples/pick_exported.py --model pick_q.pt --episodes 20 --gif docs/img/pick_trained.gif
 
-The network is loaded with ``torch.jit.load`` alone: no dqnlib class is needed to act, which is
+The network is loaded with ``torch.jit.load`` alone (a Dict observation's network takes its
+entries in the order its metadata lists): no dqnlib class is needed to act, which is
 how a trained policy leaves the training code (e.g. for a robot's controller). Files come from
 ``dqnlib.export.export_torchscript``, ``examples/pick_dueling_ddqn.py --export`` or
 ``benchmarks/picking.py --export-dir``. Needs the ``mujoco`` extra.
 """
 
 import argparse
+import json
 from dataclasses import dataclass
 
 import torch
@@ -22,6 +24,7 @@ class Args:
     episodes: int = 20  # greedy episodes per start mode
     seed: int = 0  # seed of the first episode
     gif: str = ""  # save one episode per start mode here (its first success, else its best)
+    observation: str = "vector"  # what the network was trained on: vector, image, image+proprio
 
 
 def parse_args() -> Args:
@@ -33,8 +36,25 @@ def parse_args() -> Args:
 
 args = parse_args()
 torch.set_num_threads(1)
-q_net = torch.jit.load(args.model).eval()
-env = PickEnv(render_mode="rgb_array" if args.gif else None, render_size=(180, 240))
+extra = {"dqnlib.json": ""}  # the metadata export_torchscript stores beside the weights
+q_net = torch.jit.load(args.model, _extra_files=extra).eval()
+entries = [
+    e["name"] for e in json.loads(extra["dqnlib.json"] or "{}").get("observation_entries", [])
+]
+env = PickEnv(
+    observation=args.observation,
+    render_mode="rgb_array" if args.gif else None,
+    render_size=(180, 240),
+)
+
+
+def inputs(obs) -> list[torch.Tensor]:
+    """The network's inputs for one observation: a Dict's entries in their exported order."""
+    if entries:
+        return [torch.as_tensor(obs[name][None]) for name in entries]
+    return [torch.as_tensor(obs[None])]
+
+
 frames = []
 for i, mode in enumerate(START_MODES):
     wins, shown = 0, None  # shown: (success, return, seed, frames) of the episode for the GIF
@@ -47,7 +67,7 @@ for i, mode in enumerate(START_MODES):
             if record:
                 episode_frames.append(env.render())
             with torch.no_grad():
-                action = int(q_net(torch.as_tensor(obs[None])).argmax(1)[0])
+                action = int(q_net(*inputs(obs)).argmax(1)[0])
             obs, reward, terminated, truncated, info = env.step(action)
             ret += reward
             done = terminated or truncated

@@ -319,3 +319,36 @@ def test_a_users_env_and_part_are_run_compared_and_tuned_by_name(tmp_path):
     preset = json.loads((tmp_path / "studies/Chain-v0-300/best_preset.json").read_text())
     assert preset["replay"]["sampler"]["name"] == "recent"
     assert 20 <= preset["replay"]["sampler"]["args"]["window"] <= 80
+
+
+def test_a_ctrl_c_that_lands_where_python_swallows_it_still_stops_the_experiment(
+    tmp_path, monkeypatch
+):
+    """A SIGINT raised inside an at-fork hook (a run's process starting) is "ignored" by
+    Python; the experiment trained on to the end and exited 0. The interrupt is now recorded
+    by a handler and raised by the loop."""
+    import os
+
+    import dqnlib.experiments.runner as runner
+
+    real_launch = runner._launch
+    launched = []
+
+    def launch_and_interrupt(*args, **kwargs):
+        job = real_launch(*args, **kwargs)
+        launched.append(job)
+        if len(launched) == 1:
+            try:  # as an at-fork hook does: the exception of the signal never leaves
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+            except KeyboardInterrupt:
+                pass
+        return job
+
+    monkeypatch.setattr(runner, "_launch", launch_and_interrupt)
+    spec = load_spec(_write_toml(tmp_path / "e.toml", 1500))
+    with pytest.raises(KeyboardInterrupt):
+        runner.run_experiment(spec, tmp_path / "exp", jobs=1, echo=lambda line: None)
+    assert len(launched) == 1  # stopped at once: no later run was started
+    assert launched[0].process.poll() is not None  # and the running one was stopped
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored

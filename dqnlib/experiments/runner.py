@@ -18,8 +18,10 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Literal
@@ -169,6 +171,23 @@ def _command(run: RunSpec, run_dir: Path, exp_dir: Path, python: str) -> list[st
     return [*base, *run.train_args(), "--run-dir", str(run_dir)]
 
 
+@contextmanager
+def _deferred_interrupt() -> Iterator[threading.Event]:
+    """While the experiment runs, Ctrl-C (SIGINT) sets the event the loop checks instead of
+    raising wherever it lands: raised in an at-fork hook while a run's process started, the
+    KeyboardInterrupt was swallowed ("Exception ignored") and the Ctrl-C lost, so the
+    experiment trained on to the end. Off the main thread nothing changes."""
+    event = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield event
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: event.set())
+    try:
+        yield event
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _die_with_parent() -> None:
     """In the child (Linux): get SIGTERM when the experiment process dies, so a killed
     experiment leaves no run training on its own (its checkpoints stay)."""
@@ -297,20 +316,23 @@ def run_experiment(
         if launcher is not None:
             echo(f"  on Ray: {launcher.describe()}")
         try:
-            while pending or running:
-                while pending and len(running) < jobs:
-                    running.append(_launch(pending.pop(0), exp_dir, python, echo, launcher))
-                time.sleep(0.1)
-                for job in [j for j in running if j.process.poll() is not None]:
-                    running.remove(job)
-                    result = _finish(job, int(job.process.returncode), exp_dir)
-                    results[job.run.key] = result
-                    done = sum(r.status != "skipped" for r in results.values())
-                    echo(
-                        f"[{done}/{len(pending) + len(running) + done}] {job.run.key}: "
-                        f"{result.status} in {result.seconds:.0f} s"
-                        + (f", {result.message}" if result.message else "")
-                    )
+            with _deferred_interrupt() as interrupted:
+                while pending or running:
+                    while pending and len(running) < jobs:
+                        running.append(_launch(pending.pop(0), exp_dir, python, echo, launcher))
+                    time.sleep(0.1)
+                    if interrupted.is_set():
+                        raise KeyboardInterrupt
+                    for job in [j for j in running if j.process.poll() is not None]:
+                        running.remove(job)
+                        result = _finish(job, int(job.process.returncode), exp_dir)
+                        results[job.run.key] = result
+                        done = sum(r.status != "skipped" for r in results.values())
+                        echo(
+                            f"[{done}/{len(pending) + len(running) + done}] {job.run.key}: "
+                            f"{result.status} in {result.seconds:.0f} s"
+                            + (f", {result.message}" if result.message else "")
+                        )
         except BaseException:
             _stop(running)
             raise
