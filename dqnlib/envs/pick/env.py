@@ -9,23 +9,8 @@ import numpy as np
 
 from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick.camera import CameraRig, ImageSpec, make_renderer
-from dqnlib.envs.pick.commands import (  # noqa: F401  (the action names, re-exported)
-    ACTION_NAMES,
-    CLOSE,
-    MINUS_X,
-    MINUS_Y,
-    MINUS_YAW,
-    MINUS_Z,
-    OPEN,
-    PLUS_X,
-    PLUS_Y,
-    PLUS_YAW,
-    PLUS_Z,
-    STAY,
-    CartesianCommand,
-    CommandLimits,
-    apply_action,
-)
+from dqnlib.envs.pick.commands import *  # noqa: F403  (the action names, re-exported)
+from dqnlib.envs.pick.commands import ACTION_NAMES, CartesianCommand, CommandLimits, apply_action
 from dqnlib.envs.pick.controller import ArmController
 from dqnlib.envs.pick.objects import OBJECT_GEOM, ObjectManager, ObjectSpec
 from dqnlib.envs.pick.observation import (  # noqa: F401  (re-exported)
