@@ -210,6 +210,7 @@ class ObjectManager:
         """
         body, geom, qadr, vadr = self._require_ids()
         s = self.spec
+        # One shape draws nothing, so a single-shape spec keeps the draws it had before shapes.
         self.shape = (
             s.shapes[int(rng.integers(len(s.shapes)))] if len(s.shapes) > 1 else s.shapes[0]
         )
@@ -229,22 +230,14 @@ class ObjectManager:
         model.geom_rbound[geom] = shape.rbound
         model.geom_aabb[geom] = (0.0, 0.0, 0.0, *shape.halves)
         model.bvh_aabb[self._bvh] = (0.0, 0.0, 0.0, *shape.halves)  # the geom's own node
-        inertia = mass * shape.unit_inertia
-        quat = _compose(yaw_quat(yaw), shape.rest)
-        extents = shape.extents
         model.geom_friction[geom, 0] = friction
         model.body_mass[body] = mass
-        model.body_inertia[body] = inertia
+        model.body_inertia[body] = mass * shape.unit_inertia
         mujoco.mj_setConst(model, self._scratch)
-        self.extents = extents
+        self.extents = shape.extents
         data.qpos[qadr : qadr + 3] = (x, y, half)
-        data.qpos[qadr + 3 : qadr + 7] = quat
+        data.qpos[qadr + 3 : qadr + 7] = _compose(yaw_quat(yaw), shape.rest)
         data.qvel[vadr : vadr + 6] = 0.0
-
-    @property
-    def body_id(self) -> int:
-        """The object body's id in the bound model."""
-        return self._require_ids()[0]
 
     def half_size(self, model) -> float:
         """Current half width (and half height) of the object (m): a cube's half edge, a long

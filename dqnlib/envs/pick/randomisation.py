@@ -84,18 +84,6 @@ class RandomisationSpec:
         pairs = {k: tuple(v) for k, v in value.items() if k == "light_intensity" and v is not None}
         return cls(**{**value, **pairs})
 
-    @property
-    def visual(self) -> bool:
-        """Whether anything the model renders is randomised."""
-        return bool(
-            self.light_intensity
-            or self.light_position
-            or self.object_colour
-            or self.object_texture
-            or self.camera_position
-            or self.camera_angle
-        )
-
 
 def texture_assets_xml() -> str:
     """The checker texture and material ``object_texture`` switches the object to."""
