@@ -22,6 +22,8 @@ over the pipe and reads back the measurement the child timed, so rounds stay int
   steps/s of ``trainer.run()`` with learning, preset ``dueling-ddqn`` (or the one named),
   ``--steps`` steps with ``--learning-starts``, evaluation, early stopping and checkpoints
   off; round r trains seed r in both versions.
+- ``baseline_acting_xN`` (each ``--acting-envs`` N): ``agent.act`` calls/s at batch N, the
+  CartPole ``dueling-ddqn`` network at epsilon 0.05, as `benchmarks.acting` times it.
 
 Ratios use ``dqnlib`` (the working tree) as the reference. Results:
 benchmarks/results/baseline_commit-COMMIT*.
@@ -58,6 +60,7 @@ DEFAULT_COMMIT = "36f4641"
 FLOOR = "torch-floor-fused-adam-flush"
 UPDATE_PRESET, TRAIN_PRESET = "dqn", "dueling-ddqn"
 QUIET = ("eval.every_steps=0", "early_stop.threshold=null", "checkpoint.every_steps=0")
+ACTING_SET = ("seed=0", "exploration.eps_start=0.05", "exploration.eps_end=0.05")
 
 
 def git(repo: Path, *args: str) -> bytes:
@@ -203,7 +206,7 @@ def remote(
 
 
 def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Comparison]:
-    """The update and env-steps comparisons; `trees` maps contender name -> its tree."""
+    """The update, env-steps and acting comparisons; `trees` maps contender name -> its tree."""
     fill = args.fill
     update_set = [
         "seed=0", "agent.lr=0.0023", "agent.target_update_period=1000",
@@ -218,7 +221,13 @@ def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Compariso
 
     update: list[Contender] = []
     train: dict[str, list[Contender]] = {preset: [] for preset in args.train_presets}
+    acting: dict[int, list[Contender]] = {n: [] for n in args.acting_envs}
     for name, tree in trees.items():
+        for n, contenders in acting.items():
+            prepare_act = {"op": "prepare_act", "preset": TRAIN_PRESET, "num_envs": n}
+            prepare_act["overrides"] = [*ACTING_SET, *extra(name)]
+            act = {"op": "act", "calls": args.acting_calls}
+            contenders.append(Contender(name, remote(pool, name, tree, prepare_act, act)))
         prepare: dict[str, Any] = {"op": "prepare_update", "preset": UPDATE_PRESET}
         prepare["overrides"] = [*update_set, *extra(name)]
         trial = {"op": "update", "updates": args.updates}
@@ -242,6 +251,17 @@ def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Compariso
         )
         for i, (preset, contenders) in enumerate(train.items())
     ]
+    actings = [
+        Comparison(
+            f"baseline_acting_x{n}",
+            f"`agent.act` calls/s, CartPole dueling network 4-256-256 ({TRAIN_PRESET}), epsilon "
+            f"0.05, batch {n}, {args.acting_calls} calls per trial. us per call = 1e6 / rate.",
+            {"calls_per_s": "calls/s"},
+            contenders,
+            reference="dqnlib",
+        )
+        for n, contenders in acting.items()
+    ]
     return [
         Comparison(
             "baseline_update_throughput",
@@ -253,11 +273,12 @@ def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Compariso
             reference="dqnlib",
         ),
         *trains,
+        *actings,
     ]
 
 
 def run(args: Any) -> list[Path]:
-    """Resolve the commit, run both comparisons and write the result files."""
+    """Resolve the commit, run the comparisons and write the result files."""
     from benchmarks.machine import machine_record
     from benchmarks.report import write_all
 
@@ -319,6 +340,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="PRESET",
         help="CartPole presets timed with learning, one comparison each",
     )
+    parser.add_argument("--acting-envs", type=int, nargs="*", default=[1, 8], metavar="N",
+                        help="batch sizes of the acting comparisons (none: skip them)")  # fmt: skip
+    parser.add_argument("--acting-calls", type=int, default=20_000, help="act calls per trial")
     parser.add_argument("--threads", type=int, default=1, help="torch threads in each child")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="config override for every dqnlib contender")  # fmt: skip
@@ -329,7 +353,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--tag", default=None, help="file name prefix (default from the commit)")
     parser.add_argument("--no-plots", action="store_true", help="CSV, markdown and machine only")
     args = parser.parse_args(argv)
-    sizes = (args.rounds, args.updates, args.fill, args.steps, args.threads)
+    sizes = (args.rounds, args.updates, args.fill, args.steps, args.threads, args.acting_calls)
+    sizes += tuple(args.acting_envs)
     if min(sizes) < 1 or not 0 <= args.learning_starts < args.steps:
         parser.error("sizes must be >= 1 and 0 <= --learning-starts < --steps")
     try:

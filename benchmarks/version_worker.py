@@ -19,6 +19,10 @@ Requests (``op``):
   -> ``updates_per_s``.
 - ``train``: build a trainer from ``preset`` + ``overrides`` (untimed), time ``trainer.run()``
   -> ``env_steps_per_s`` and ``steps``.
+- ``prepare_act``: an agent of ``preset`` + ``overrides`` for ``num_envs`` CartPole envs, as
+  `benchmarks.acting` builds it (the config's CPU settings applied), and a batch of random
+  observations. Untimed.
+- ``act``: ``calls`` calls of ``agent.act``, timed -> ``calls_per_s``.
 - ``reset``: drop the agent and the floor (between comparisons); ``quit``.
 """
 
@@ -66,6 +70,7 @@ class Worker:
     def __init__(self, root: Path) -> None:
         self.root = root.resolve()
         self.agent: Any = None
+        self.obs: Any = None
         self.floor: Callable[[int], Any] | None = None
 
     def dqnlib_file(self) -> str:
@@ -100,6 +105,30 @@ class Worker:
             agent.update()
         return {"updates_per_s": n / (time.perf_counter() - start)}
 
+    def prepare_act(self, request: dict[str, Any]) -> dict[str, Any]:
+        import gymnasium as gym
+        import numpy as np
+
+        from dqnlib.build import apply_cpu_settings, build_agent
+
+        self.dqnlib_file()
+        config = resolve_config()(ENV_ID, request["preset"], overrides=list(request["overrides"]))
+        apply_cpu_settings(config)
+        n = int(request["num_envs"])
+        space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
+        self.agent = build_agent(config, space, gym.spaces.Discrete(2), n)
+        self.obs = np.random.default_rng(0).standard_normal((n, 4)).astype(np.float32)
+        return {}
+
+    def act(self, request: dict[str, Any]) -> dict[str, Any]:
+        if self.agent is None:
+            raise RuntimeError("act before prepare_act")
+        agent, obs, n = self.agent, self.obs, int(request["calls"])
+        start = time.perf_counter()
+        for step in range(n):
+            agent.act(obs, step)
+        return {"calls_per_s": n / (time.perf_counter() - start)}
+
     def prepare_floor(self, request: dict[str, Any]) -> dict[str, Any]:
         from benchmarks.update_throughput import torch_floor
 
@@ -115,7 +144,7 @@ class Worker:
     def reset(self, _: dict[str, Any]) -> dict[str, Any]:
         import gc
 
-        self.agent = self.floor = None
+        self.agent = self.floor = self.obs = None
         gc.collect()
         return {}
 
@@ -144,6 +173,8 @@ def serve(worker: Worker, requests: TextIO, replies: TextIO) -> None:
         "prepare_floor": worker.prepare_floor,
         "floor": worker.floor_rate,
         "train": worker.train,
+        "prepare_act": worker.prepare_act,
+        "act": worker.act,
         "reset": worker.reset,
     }
     for line in requests:

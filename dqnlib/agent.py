@@ -235,7 +235,7 @@ class DQNAgent:
         mask = mask_of(obs)
         if self.exploration is None:
             return masked_greedy(self._q_values(obs, training=True), mask)
-        n_envs = len(next(iter(obs.values()))) if isinstance(obs, Mapping) else len(obs)
+        n_envs = len(obs) if type(obs) is np.ndarray else _batch_size(obs)
         compute = lambda: self._q_values(obs, training=True)  # noqa: E731
         if self._branch_actions is not None:
             branches, width = self._branch_actions.shape
@@ -502,3 +502,8 @@ def _check_optimizer(optimizer: torch.optim.Optimizer, trained: list[torch.Tenso
             "the optimizer does not hold any parameter of q_network: build the optimizer "
             "after the network (build_trainer(config, network=...) does)"
         )
+
+
+def _batch_size(obs: Any) -> int:
+    """The batch size of a dict of per-entry arrays or a (structured) array."""
+    return len(next(iter(obs.values()))) if isinstance(obs, Mapping) else len(obs)

@@ -35,7 +35,8 @@ def greedy(q_values: torch.Tensor) -> np.ndarray:
     """
     _check_q_shape(q_values)
     if q_values.is_cpu and q_values.dtype != torch.bfloat16:  # numpy's argmax: less overhead
-        return q_values.detach().numpy().argmax(axis=-1)
+        values = q_values.detach() if q_values.requires_grad else q_values
+        return values.numpy().argmax(axis=-1)
     return q_values.argmax(dim=-1).cpu().numpy()
 
 
@@ -137,13 +138,21 @@ def epsilon_greedy(
     if len(shape) == 3:
         coin, uniform = rng.random(n_envs), rng.random(shape[:2])
         explore = (coin < epsilon)[:, None]
+    elif n_envs == 1 and type(epsilon) is float:  # one env (deployment, evaluation): no arrays
+        coin, draw = rng.random(2).tolist()  # the same draws as rng.random((2, 1))
+        if coin >= epsilon:
+            return masked_greedy(q_values() if callable(q_values) else q_values, mask)
+        return random_actions(np.array([draw]), n_actions, mask)
     else:
         coin, uniform = rng.random((2, n_envs))
         explore = coin < epsilon
-    if not explore.any():  # each numpy call on a few envs costs microseconds: skip the unused
+    # Each numpy call on a few envs costs microseconds: skip the part no env uses (one count,
+    # a quarter of what any() and all() cost on a one-env array).
+    explorers = np.count_nonzero(explore)
+    if explorers == 0:
         return masked_greedy(q_values() if callable(q_values) else q_values, mask)
     randoms = random_actions(uniform, n_actions, mask)
-    if explore.all():
+    if explorers == explore.size:
         return randoms
     values = q_values() if callable(q_values) else q_values
     return np.where(explore, randoms, masked_greedy(values, mask))

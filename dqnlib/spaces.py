@@ -308,8 +308,9 @@ def mask_of(obs: Any) -> np.ndarray | None:
     Returns:
         The mask as bool ``[batch, n_actions]``, or None without an ``action_mask`` entry.
     """
-    if isinstance(obs, np.ndarray) and obs.dtype.names is not None and MASK_KEY in obs.dtype.names:
-        return obs[MASK_KEY].astype(bool)
+    if isinstance(obs, np.ndarray):
+        names = obs.dtype.names
+        return None if names is None or MASK_KEY not in names else obs[MASK_KEY].astype(bool)
     if isinstance(obs, Mapping) and MASK_KEY in obs:
         return np.asarray(obs[MASK_KEY]).astype(bool)
     return None

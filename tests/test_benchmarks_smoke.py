@@ -347,6 +347,7 @@ def test_baseline_commit_pairs_the_working_tree_with_a_commit_in_child_processes
     except Skip as exc:
         pytest.skip(f"no baseline commit: {exc}")
     sizes = ["--rounds", "1", "--updates", "3", "--fill", "150", "--steps", "120"]
+    sizes += ["--acting-envs", "1", "3", "--acting-calls", "5"]
     argv = ["--commit", "HEAD", *sizes, "--learning-starts", "100", "--no-plots"]
     argv += ["--out", str(tmp_path)]
     assert baseline_commit.main(argv) == 0
@@ -360,6 +361,10 @@ def test_baseline_commit_pairs_the_working_tree_with_a_commit_in_child_processes
         ("baseline_update_throughput", baseline_commit.FLOOR),
         ("baseline_cartpole_env_steps", "dqnlib"),
         ("baseline_cartpole_env_steps", old),
+        ("baseline_acting_x1", "dqnlib"),
+        ("baseline_acting_x1", old),
+        ("baseline_acting_x3", "dqnlib"),
+        ("baseline_acting_x3", old),
     ]
     for key in expected:
         assert rows[key]["status"] == "ok", (key, rows[key]["reason"])

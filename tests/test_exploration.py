@@ -167,3 +167,25 @@ def test_agent_skips_the_network_on_all_random_steps():
     agent.exploration = EpsilonGreedy(Constant(0.0), seed=0)
     np.testing.assert_array_equal(agent.act(obs, 0), agent.predict(obs))
     assert len(forwards) == 2
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.3, 1.0])
+@pytest.mark.parametrize("masked", [False, True])
+def test_one_env_acts_and_draws_as_a_batch_of_one(eps, masked):
+    # One env with a float epsilon takes a path without arrays; it must pick the actions and
+    # advance the rng exactly as the array path does (epsilon given per env).
+    mask = np.array([[False, True, False, True]]) if masked else None
+    one_rng, array_rng = np.random.default_rng(11), np.random.default_rng(11)
+    chosen = []
+    for seed in range(300):
+        q = random_q(1, 4, seed)
+        one = epsilon_greedy(q, eps, one_rng, mask=mask)
+        batch = epsilon_greedy(q, np.array([eps]), array_rng, mask=mask)
+        np.testing.assert_array_equal(one, batch)
+        assert one.shape == (1,) and one.dtype == np.int64
+        chosen.append(int(one[0]))
+    assert one_rng.random() == array_rng.random()
+    if masked:
+        assert set(chosen) <= {1, 3}
+    if eps == 0.3:
+        assert len(set(chosen)) == (2 if masked else 4)

@@ -57,12 +57,12 @@ def _networks():
 def test_numpy_q_values_match_torch(name, network):
     fast = NumpyForward.of(network)
     assert fast is not None, name
-    for batch in (1, 8, 64):
+    for batch in (1, 2, 5, 8, 64):
         obs = np.random.default_rng(batch).standard_normal((batch, 4)).astype(np.float32) * 3
         with torch.no_grad():
             expected = network(torch.from_numpy(obs)).numpy()
         q = fast(obs)
-        assert q.dtype == np.float32 and q.shape == (batch, 3)
+        assert q.dtype == np.float32 and q.shape == (batch, 3) and q.flags.c_contiguous
         np.testing.assert_allclose(q, expected, rtol=1e-5, atol=1e-5)
 
 

@@ -1,10 +1,11 @@
 """A fast acting path: the Q-values of small MLP Q-networks computed with numpy on the CPU.
 
-A torch forward of a small MLP at batch 1 is mostly per-op dispatch (about 100 us for the
-CartPole 4-256-256-2 network on this project's machine); the same arithmetic in numpy costs
-a fraction of that. ``NumpyForward.of(network)`` returns a numpy evaluator for the networks it
-knows and None for every other (CNNs, noisy layers, IQN, dict observations, custom modules,
-GPU or non-float32 parameters, modules with hooks), which then stay on torch.
+A torch forward of a small MLP at batch 1 is mostly per-op dispatch (41-45 us for the
+CartPole 4-256-256-2 network on this project's machine, up to 200 us on a slower host); the
+same arithmetic in numpy costs a quarter of that (9-10 us here). ``NumpyForward.of(network)``
+returns a numpy evaluator for the networks it knows and None for every other (CNNs, noisy
+layers, IQN, dict observations, custom modules, GPU or non-float32 parameters, modules with
+hooks), which then stay on torch.
 
 The arrays it multiplies are views of the live parameters (``tensor.detach().numpy()`` shares
 memory), so optimizer steps and ``load_state_dict``, which write in place, are seen without a
@@ -15,6 +16,7 @@ entries: ``NumpyForward.current()`` notices both, and the caller builds a new on
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Callable
 from typing import Any
 
@@ -29,22 +31,34 @@ from dqnlib.networks.torsos import MLPTorso
 from dqnlib.spaces import as_tensors
 
 Op = Callable[[np.ndarray], np.ndarray]
+"""One step of the forward on feature-major activations ``[features, batch]``."""
+
+# Activations are feature-major, ``[features, batch]``: a layer is then ``W @ h`` with the live
+# C-ordered weight ``[out, in]``, for which OpenBLAS keeps its fast small-matrix kernel up to
+# batch 8 and beyond (row-major ``x @ W.T`` read the weight transposed and ran 2.5-3.5x slower
+# from 5 rows on, in a direct timing of the 256x256 layer). np.dot, not @: the same product of
+# 2-D arrays at 0.2 us less per call.
 
 
 def _view(tensor: torch.Tensor) -> np.ndarray:
     return tensor.detach().numpy()
 
 
+def _column(tensor: torch.Tensor) -> np.ndarray:
+    """A vector parameter as a live ``[n, 1]`` view, to broadcast over the batch columns."""
+    return _view(tensor).reshape(-1, 1)
+
+
 def _linear(layer: nn.Module) -> Op:
     if type(layer) is not nn.Linear:
         raise _UnsupportedError(layer)
-    weight_t = _view(layer.weight).T
+    weight = _view(layer.weight)
     if layer.bias is None:
-        return lambda x: x @ weight_t
-    bias = _view(layer.bias)
+        return lambda h: np.dot(weight, h)
+    bias = _column(layer.bias)
 
-    def linear(x: np.ndarray) -> np.ndarray:
-        out = x @ weight_t
+    def linear(h: np.ndarray) -> np.ndarray:
+        out = np.dot(weight, h)
         out += bias
         return out
 
@@ -80,13 +94,13 @@ def _layer_norm(layer: nn.LayerNorm) -> Op:
     eps = np.float32(layer.eps)
     scale = shift = None
     if layer.weight is not None:
-        scale = _view(layer.weight)
+        scale = _column(layer.weight)
     if layer.bias is not None:
-        shift = _view(layer.bias)
+        shift = _column(layer.bias)
 
-    def norm(x: np.ndarray) -> np.ndarray:
-        centred = x - x.mean(axis=-1, keepdims=True)
-        out = centred / np.sqrt((centred * centred).mean(axis=-1, keepdims=True) + eps)
+    def norm(h: np.ndarray) -> np.ndarray:
+        centred = h - h.mean(axis=0, keepdims=True)
+        out = centred / np.sqrt((centred * centred).mean(axis=0, keepdims=True) + eps)
         if scale is not None:
             out *= scale
         if shift is not None:
@@ -105,10 +119,10 @@ def _layer(layer: nn.Module) -> Op:
 
 
 def _chain(ops: list[Op]) -> Op:
-    def run(x: np.ndarray) -> np.ndarray:
+    def run(h: np.ndarray) -> np.ndarray:
         for op in ops:
-            x = op(x)
-        return x
+            h = op(h)
+        return h
 
     return run
 
@@ -119,25 +133,22 @@ def _stream(module: nn.Module) -> Op:
     return _linear(module)
 
 
-def _torso(torso: MLPTorso) -> Op:
-    ops = [_layer(layer) for layer in torso.layers]
+def _torso(torso: MLPTorso) -> tuple[Op, list[Op]]:
+    """The torso's input cast (as ``MLPTorso.forward`` casts), made feature-major, and its
+    layers."""
     scale = None
     if torso.input_scale is not None:
         scale = _view(torso.input_scale)
 
-    def run(obs: np.ndarray) -> np.ndarray:
-        x = obs.reshape(len(obs), -1)
+    def prepare(obs: np.ndarray) -> np.ndarray:
+        x = obs if obs.ndim == 2 else obs.reshape(len(obs), -1)
         if x.dtype == np.uint8:
             x = x.astype(np.float32) / np.float32(255.0)
         elif x.dtype != np.float32:
             x = x.astype(np.float32)
-        if scale is not None:
-            x = x * scale
-        for op in ops:
-            x = op(x)
-        return x
+        return (x if scale is None else x * scale).T
 
-    return run
+    return prepare, [_layer(layer) for layer in torso.layers]
 
 
 def _baseline(advantage: np.ndarray, aggregator: str, axis: int) -> np.ndarray:
@@ -146,37 +157,38 @@ def _baseline(advantage: np.ndarray, aggregator: str, axis: int) -> np.ndarray:
     return advantage.max(axis=axis, keepdims=True)
 
 
-def _dueling(head: DuelingHead) -> Op:
+def _dueling(head: DuelingHead) -> list[Op]:
     aggregator = head.aggregator
     if head.hidden is None:
         linear = _linear(head.linear)
         if aggregator == "mean":
-            combine = _view(head.combine)
-            return lambda x: linear(x) @ combine
+            combine = _view(head.combine).T  # q = out @ combine, so q.T = combine.T @ out.T
+            return [linear, lambda h: np.dot(combine, h)]
 
-        def shared(x: np.ndarray) -> np.ndarray:
-            out = linear(x)
-            value, advantage = out[:, :1], out[:, 1:]
-            return value + (advantage - _baseline(advantage, aggregator, 1))
+        def shared(h: np.ndarray) -> np.ndarray:
+            out = linear(h)
+            value, advantage = out[:1], out[1:]
+            return value + (advantage - _baseline(advantage, aggregator, 0))
 
-        return shared
+        return [shared]
     value_stream = _stream(head.value)
     advantage_stream = _stream(head.advantage)
 
-    def streams(x: np.ndarray) -> np.ndarray:
-        value, advantage = value_stream(x), advantage_stream(x)
-        return value + (advantage - _baseline(advantage, aggregator, 1))
+    def streams(h: np.ndarray) -> np.ndarray:
+        value, advantage = value_stream(h), advantage_stream(h)
+        return value + (advantage - _baseline(advantage, aggregator, 0))
 
-    return streams
+    return [streams]
 
 
 def _outputs(outputs: ActionOutputs) -> Op:
+    """The head's outputs batch-major, ``[batch, actions, n_outputs]``."""
     linear = _linear(outputs.linear)
     rows = outputs.n_actions + outputs.dueling
     dueling, aggregator = outputs.dueling, outputs.aggregator
 
-    def run(x: np.ndarray) -> np.ndarray:
-        out = linear(x).reshape(len(x), rows, outputs.n_outputs)
+    def run(h: np.ndarray) -> np.ndarray:
+        out = linear(h).T.reshape(h.shape[1], rows, outputs.n_outputs)
         if not dueling:
             return out
         value, advantage = out[:, :1], out[:, 1:]
@@ -189,25 +201,25 @@ def _categorical(head: CategoricalHead) -> Op:
     logits_of = _outputs(head.outputs)
     support = _view(head.support)
 
-    def run(x: np.ndarray) -> np.ndarray:
-        logits = logits_of(x)
+    def run(h: np.ndarray) -> np.ndarray:
+        logits = logits_of(h)
         weights = np.exp(logits - logits.max(axis=-1, keepdims=True))
-        return (weights * support).sum(-1) / weights.sum(-1)
+        return ((weights * support).sum(-1) / weights.sum(-1)).T
 
     return run
 
 
-def _head(head: nn.Module) -> Op:
+def _head(head: nn.Module) -> list[Op]:
     kind = type(head)
     if kind is QHead:
-        return _linear(head.linear)
+        return [_linear(head.linear)]
     if kind is DuelingHead:
         return _dueling(head)
     if kind is CategoricalHead:
-        return _categorical(head)
+        return [_categorical(head)]
     if kind is QuantileHead:
         values = _outputs(head.outputs)
-        return lambda x: values(x).mean(-1)
+        return [lambda h: values(h).mean(-1).T]
     raise _UnsupportedError(head)
 
 
@@ -235,28 +247,37 @@ class NumpyForward:
     """
 
     def __init__(self, network: QNetwork) -> None:
-        torso, head = _torso(network.torso), _head(network.head)
+        prepare, layers = _torso(network.torso)
+        ops = [*layers, *_head(network.head)]
         self.network = network
         self._first = next(network.parameters())
         self._pointer = self._first.data_ptr()
-        self._entries = [
+        # What must stay the same object: every submodule, parameter and buffer entry.
+        entries = [
             (entries, key, value)
             for module in network.modules()
             for entries in (module._modules, module._parameters, module._buffers)
             for key, value in entries.items()
         ]
+        self._entry_dicts = [entries for entries, _, _ in entries]
+        self._entry_keys = [key for _, key, _ in entries]
+        self._entry_values = [value for _, _, value in entries]
         # What must keep its size: the layer lists walked, and every hook registry (a hook
         # registered later must run, so torch must run the network).
-        module_hooks = [(d, 0) for m in network.modules()
-                        for d in (m._forward_hooks, m._forward_pre_hooks)]  # fmt: skip
-        global_hooks = [(torch.nn.modules.module._global_forward_hooks, 0),
-                        (torch.nn.modules.module._global_forward_pre_hooks, 0)]  # fmt: skip
-        self._sizes = [
-            *[(m._modules, len(m._modules)) for m in network.modules() if type(m) is nn.Sequential],
-            *module_hooks,
-            *global_hooks,
-        ]
-        self._run = lambda obs: head(torso(obs))
+        module_hooks = [d for m in network.modules() for d in (m._forward_hooks, m._forward_pre_hooks)]
+        global_hooks = [torch.nn.modules.module._global_forward_hooks,
+                        torch.nn.modules.module._global_forward_pre_hooks]  # fmt: skip
+        layer_lists = [m._modules for m in network.modules() if type(m) is nn.Sequential]
+        self._registries = [*layer_lists, *module_hooks, *global_hooks]
+        self._sizes = [len(registry) for registry in self._registries]
+
+        def run(obs: np.ndarray) -> np.ndarray:
+            h = prepare(obs)
+            for op in ops:
+                h = op(h)
+            return np.ascontiguousarray(h.T)  # no copy at batch 1
+
+        self._run = run
 
     @classmethod
     def of(cls, network: nn.Module) -> NumpyForward | None:
@@ -285,11 +306,13 @@ class NumpyForward:
         """Whether the views still compute the network: False once its tensors were converted
         or moved (``.to()``, ``.double()``: the first weight's pointer changes) or a
         submodule, parameter or buffer was replaced, a layer added or a forward hook
-        registered (4.5 us on the CartPole dueling network here)."""
+        registered (under 1 us on the CartPole dueling network here)."""
+        # map() walks the lists in C: a third of a Python loop's cost.
+        found = map(dict.get, self._entry_dicts, self._entry_keys)
         return (
             self._first.data_ptr() == self._pointer
-            and all(entries.get(key) is value for entries, key, value in self._entries)
-            and all(len(registry) == size for registry, size in self._sizes)
+            and all(map(operator.is_, found, self._entry_values))
+            and list(map(len, self._registries)) == self._sizes
         )
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -340,6 +363,6 @@ class ActingForward:
         ):
             fast = self._numpy_forward(network)
             if fast is not None:
-                return torch.from_numpy(fast(obs))
+                return torch.from_numpy(fast._run(obs))
         with torch.no_grad():
             return network(as_tensors(obs, self.device))
