@@ -189,3 +189,20 @@ def test_the_cli_reports_a_bad_space_file_in_one_line(tmp_path, capsys):
     )
     err = capsys.readouterr().err.strip()
     assert code == 2 and "space agent.lr" in err and len(err.splitlines()) == 1
+
+
+def test_a_trial_number_that_finds_an_older_runs_directory_keeps_it_and_runs(tmp_path):
+    # A journal restored from a copy gives out trial numbers whose directories hold runs of
+    # trials it no longer knows: the trial must run, and the older files must stay.
+    settings = _settings(steps=600, seeds=(0,))
+    study_dir = tmp_path / "study"
+    older = study_dir / "trials" / "trial-0" / "seed-0"
+    older.mkdir(parents=True)
+    (older / "config.json").write_text('{"an": "older run"}')
+    result = tune(settings, study_dir, 1, progress=False)
+    trial = result.study.trials[0]
+    assert trial.state.name == "COMPLETE"
+    assert trial.user_attrs["replaced_dir"] == "trials/trial-0.replaced-0"
+    kept = study_dir / "trials" / "trial-0.replaced-0" / "seed-0" / "config.json"
+    assert kept.read_text() == '{"an": "older run"}'
+    assert load_config(study_dir / "trials" / "trial-0" / "seed-0").env_id == "CartPole-v1"

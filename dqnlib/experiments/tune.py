@@ -237,9 +237,10 @@ def run_trial(
     import optuna
 
     sampled = {param.key: param.suggest(trial) for param in params}
+    trial_dir = _fresh_trial_dir(trial, study_dir)
     values = []
     for index, seed in enumerate(settings.seeds):
-        run_dir = study_dir / "trials" / f"trial-{trial.number}" / f"seed-{seed}"
+        run_dir = trial_dir / f"seed-{seed}"
         reporter = TrialReporter(trial, report=index == 0)
         trainer = build_trainer(
             settings.config(seed, sampled), run_dir, callbacks=[reporter], progress=False
@@ -251,6 +252,24 @@ def run_trial(
         values.append(score(evaluator.history, settings.objective))
     trial.set_user_attr("seed_values", values)
     return float(np.mean(values))
+
+
+def _fresh_trial_dir(trial: optuna.Trial, study_dir: Path) -> Path:
+    """``trials/trial-N``, empty: a directory left there by a trial of the same number that the
+    storage no longer holds (a journal restored from a copy) is renamed to
+    ``trial-N.replaced-K``, kept, and named in the trial's ``replaced_dir`` attribute."""
+    trial_dir = study_dir / "trials" / f"trial-{trial.number}"
+    if trial_dir.exists():
+        kept = next(
+            path
+            for k in range(10_000)
+            if not (path := trial_dir.with_name(f"{trial_dir.name}.replaced-{k}")).exists()
+        )
+        trial_dir.rename(kept)
+        trial.set_user_attr("replaced_dir", str(kept.relative_to(study_dir)))
+        message = f"trial {trial.number}: {trial_dir} held an older run; kept as {kept}"
+        print(message, file=sys.stderr)
+    return trial_dir
 
 
 def work(

@@ -252,10 +252,11 @@ class NumpyForward:
         self.network = network
         self._first = next(network.parameters())
         self._pointer = self._first.data_ptr()
+        modules = list(network.modules())
         # What must stay the same object: every submodule, parameter and buffer entry.
         entries = [
             (entries, key, value)
-            for module in network.modules()
+            for module in modules
             for entries in (module._modules, module._parameters, module._buffers)
             for key, value in entries.items()
         ]
@@ -264,10 +265,12 @@ class NumpyForward:
         self._entry_values = [value for _, _, value in entries]
         # What must keep its size: the layer lists walked, and every hook registry (a hook
         # registered later must run, so torch must run the network).
-        module_hooks = [d for m in network.modules() for d in (m._forward_hooks, m._forward_pre_hooks)]
-        global_hooks = [torch.nn.modules.module._global_forward_hooks,
-                        torch.nn.modules.module._global_forward_pre_hooks]  # fmt: skip
-        layer_lists = [m._modules for m in network.modules() if type(m) is nn.Sequential]
+        module_hooks = [d for m in modules for d in (m._forward_hooks, m._forward_pre_hooks)]
+        global_hooks = [
+            torch.nn.modules.module._global_forward_hooks,
+            torch.nn.modules.module._global_forward_pre_hooks,
+        ]
+        layer_lists = [m._modules for m in modules if type(m) is nn.Sequential]
         self._registries = [*layer_lists, *module_hooks, *global_hooks]
         self._sizes = [len(registry) for registry in self._registries]
 
