@@ -31,6 +31,13 @@ nav:
       - "Munchausen: M-DQN and M-IQN": family/munchausen.md
       - Rainbow: family/rainbow.md
       - PQN: family/pqn.md
+  - Presets: presets.md
+  - Guides:
+      - "Saving, loading and exporting": guides/saving-and-exporting.md
+      - Reading the logged metrics: guides/metrics.md
+      - Troubleshooting: guides/troubleshooting.md
+      - "Pixel environments: MinAtar and Atari": guides/pixels.md
+  - Examples: examples.md
   - Research recipes: recipes.md
   - Seeds, comparisons and tuning: experimenting.md
   - Distributed training (Ape-X): distributed.md
@@ -40,6 +47,11 @@ nav:
   - Picking environment: picking.md
   - CLI reference: cli.md
   - From 0.1.0 to 0.2.0: migration.md
+  - Project:
+      - Changelog: changelog.md
+      - References: references.md
+      - Citing and licence: citing.md
+      - Contributing: contributing.md
   - API reference:
       - Protocols: api/protocols.md
       - Agent: api/agent.md
@@ -72,7 +84,10 @@ extra_javascript:
 exclude_docs: |
   hooks.py
   gen_cli.py
+  preset_tables.py
   recipes/*.py
+  guides/*.py
+  guides/*.csv
 
 markdown_extensions:
   - admonition

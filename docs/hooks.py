@@ -7,6 +7,8 @@
 - ``{{ FILE | ROW | COLUMN }}`` or ``{{ FILE | ROW | COLUMN | FORMAT }}``: one measured figure,
   read from a committed results file (see ``figure``). A marker that names no cell fails the
   build, so a page cannot quote a figure its results file does not hold.
+- ``<!-- preset-tables -->``: a table per env of every preset that fits it, rendered from the
+  preset files (``docs/preset_tables.py``).
 - ``[text](repo:PATH)``: a link to ``PATH`` in the repository (``repo_url``), for files that
   are not on the site; a path that does not exist fails the build.
 
@@ -16,6 +18,7 @@ So the pages follow whatever the benchmark and experiment commands last wrote.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import re
 from pathlib import Path
@@ -32,6 +35,15 @@ PUBLISHED = "benchmark-results"
 FIGURE = re.compile(r"\{\{([^{}|]+)\|([^{}|]*)\|([^{}|]*)(?:\|([^{}|]*))?\}\}")
 REPO_LINK = re.compile(r"\]\(repo:([^)\s#]+)(#[^)\s]*)?\)")
 BRANCH = "main"
+PRESETS = "<!-- preset-tables -->"
+
+
+def _preset_tables() -> str:
+    """``docs/preset_tables.py``'s ``render()`` (loaded by path: hooks are not a package)."""
+    spec = importlib.util.spec_from_file_location("preset_tables", ROOT / "docs" / "preset_tables.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.render()
 
 
 def _tables() -> list[Path]:
@@ -200,6 +212,8 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     except FigureError as error:
         raise PluginError(f"{page.file.src_path}: {error}") from None
     markdown = TABLE.sub(lambda match: experiment_table(match.group(1)), markdown)
+    if PRESETS in markdown:
+        markdown = markdown.replace(PRESETS, _preset_tables())
     if MARKER not in markdown:
         return markdown
     parts = []

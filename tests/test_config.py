@@ -165,3 +165,28 @@ def test_every_preset_of_every_preset_file_is_a_valid_config(env_id):
     assert {"c51", "qr-dqn", "iqn", "m-dqn", "m-iqn", "rainbow", "pqn"} <= set(names)
     for name in names:
         resolve_config(env_id, name)
+
+
+def test_the_death_partition_is_listed_only_for_envs_that_report_a_lost_life():
+    # dueling-ddqn-death routes on info["life_lost"], which the pixel pipelines add: listed for
+    # MinAtar and Atari ids (with or without a preset file of their own), not for CartPole or
+    # LunarLander, whose partition would stay empty; still usable by name for an env that
+    # reports the flag.
+    for env_id in ("MinAtar/Breakout-v1", "MinAtar/Asterix-v1", "ALE/BeamRider-v5"):
+        assert "dueling-ddqn-death" in available_presets(env_id), env_id
+    for env_id in ("CartPole-v1", "LunarLander-v3", "dqnlib/Pick-v1"):
+        assert "dueling-ddqn-death" not in available_presets(env_id), env_id
+        assert "dueling-ddqn" in available_presets(env_id)
+    (death,) = resolve_config("CartPole-v1", "dueling-ddqn-death").replay.partitions
+    assert death.name == "death" and "life_lost" in str(death.route)
+
+
+@pytest.mark.parametrize("env_id", [*ENV_IDS, "LunarLander-v3"])
+def test_an_env_base_does_not_undo_what_makes_rainbow_rainbow(env_id):
+    # The env files' bases set epsilon-greedy schedules and 1-step returns for their DQNs;
+    # merged over the generic Rainbow they used to turn it into an epsilon-greedy 1-step
+    # agent on Atari, MinAtar and the arm. generic.json's _defining keeps them.
+    config = resolve_config(env_id, "rainbow")
+    assert config.replay.n_step == 3
+    assert config.exploration.eps_start == config.exploration.eps_end == 0.0
+    assert config.network.noisy and config.replay.sampler.name == "prioritized"

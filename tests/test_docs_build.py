@@ -138,3 +138,20 @@ def test_result_tables_show_counts_in_full_and_fractions_short() -> None:
     assert hooks._short("1.315e+04") == "13,150" and hooks._short("5308") == "5,308"
     assert hooks._short("0.6517") == "0.652" and hooks._short("101.5") == "102"
     assert hooks._short("True") == "True" and hooks._short("[1, 2]") == "[1, 2]"
+
+
+def test_the_presets_page_lists_what_fits_each_env(site: Path) -> None:
+    """Rendered from the preset files: a section per env with a row per fitting preset."""
+    import html
+    import re
+
+    from dqnlib.presets import available_presets
+
+    text = html.unescape(re.sub(r"<[^>]+>", "", (site / "presets" / "index.html").read_text()))
+    sections = dict(re.findall(r"\n(\S+)¶\n(.*?)(?=\n\S+¶\n|\Z)", text, flags=re.S))
+    for env_id in ("CartPole-v1", "MinAtar/Breakout-v1", "dqnlib/Pick-v1"):
+        body = sections[env_id]
+        for name in available_presets(env_id):
+            assert f"\n{name}" in body or f" {name} " in body, (env_id, name)
+    assert "dueling-ddqn-death" in sections["MinAtar/Breakout-v1"]
+    assert "dueling-ddqn-death" not in sections["CartPole-v1"]

@@ -43,8 +43,27 @@ def default_preset(env_id: str) -> str | None:
     return _env_file(env_id).get("_default")
 
 
+def env_infos(env_id: str) -> set[str]:
+    """The step-info flags ``env_id`` is known to report: ``life_lost`` for the pixel ids
+    (``MinAtar/...``, ``ALE/...``: their pipeline adds it), plus its preset file's ``_infos``.
+
+    Args:
+        env_id: The environment id.
+
+    Returns:
+        The flag names.
+    """
+    from dqnlib.wrappers.pipeline import pixel_extra
+
+    known = {"life_lost"} if pixel_extra(env_id) is not None else set()
+    return known | set(_env_file(env_id).get("_infos", []))
+
+
 def available_presets(env_id: str) -> list[str]:
-    """Preset names usable with ``env_id``: its own file's presets plus the generic ones.
+    """Preset names that fit ``env_id``: its own file's presets plus the generic ones, less
+    the generic presets needing a step-info flag the env is not known to report (the death
+    partition reads ``info["life_lost"]``; an env of yours that reports it can still name
+    the preset).
 
     Args:
         env_id: The environment id.
@@ -53,13 +72,18 @@ def available_presets(env_id: str) -> list[str]:
         The names, sorted ("base" excluded).
     """
     own = _load(env_id) or {}
-    names = set(_load(GENERIC) or {}) | set(own)
+    needs = (_read(GENERIC) or {}).get("_needs_info", {})
+    infos = env_infos(env_id)
+    generic = {name for name in _load(GENERIC) or {} if set(needs.get(name, [])) <= infos}
+    names = generic | set(own)
     names.discard("base")
     return sorted(names)
 
 
 def preset_overrides(env_id: str, preset: str) -> dict[str, Any]:
-    """The partial config of ``preset`` for ``env_id``: generic, then env base, then env preset.
+    """The partial config of ``preset`` for ``env_id``: generic, then env base, then the
+    generic preset's defining keys again (generic.json's ``_defining``: what makes the preset
+    that algorithm, which a base must not undo), then env preset.
 
     Args:
         env_id: The environment id.
@@ -79,7 +103,23 @@ def preset_overrides(env_id: str, preset: str) -> dict[str, Any]:
             f"available: {', '.join(available_presets(env_id))}"
         )
     out = merge(generic.get(preset, {}), own.get("base", {}))
+    defining = (_read(GENERIC) or {}).get("_defining", {}).get(preset, [])
+    out = merge(out, _subset(generic.get(preset, {}), defining))
     return merge(out, own.get(preset, {}))
+
+
+def _subset(partial: dict[str, Any], dotted_keys: Sequence[str]) -> dict[str, Any]:
+    """The entries of ``partial`` at ``dotted_keys`` (``"replay.n_step"``), nested as in it."""
+    out: dict[str, Any] = {}
+    for dotted in dotted_keys:
+        *sections, key = dotted.split(".")
+        source, target = partial, out
+        for section in sections:
+            source = source.get(section, {})
+            target = target.setdefault(section, {})
+        if key in source:
+            target[key] = source[key]
+    return out
 
 
 def preset_file(path: str | Path) -> dict[str, Any]:
