@@ -40,7 +40,9 @@ PRESETS = "<!-- preset-tables -->"
 
 def _preset_tables() -> str:
     """``docs/preset_tables.py``'s ``render()`` (loaded by path: hooks are not a package)."""
-    spec = importlib.util.spec_from_file_location("preset_tables", ROOT / "docs" / "preset_tables.py")
+    spec = importlib.util.spec_from_file_location(
+        "preset_tables", ROOT / "docs" / "preset_tables.py"
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module.render()
@@ -205,6 +207,36 @@ def _repo_links(markdown: str, repo_url: str | None) -> str:
     return REPO_LINK.sub(link, markdown)
 
 
+def _owner(png: Path, tables: list[Path]) -> Path | None:
+    """The results table a figure belongs to: the one whose name is the longest prefix of the
+    figure's (``cartpole_solve_curves.png`` -> ``cartpole_solve.md``)."""
+    prefixes = [t for t in tables if png.stem == t.stem or png.stem.startswith(t.stem + "_")]
+    return max(prefixes, key=lambda t: len(t.stem), default=None)
+
+
+def _figure_block(png: Path, table: Path | None) -> str:
+    source = f" (the run of `{table.name}`)" if table is not None else ""
+    return f"![{png.stem}]({PUBLISHED}/{png.name})\n\n*Figure: `{png.name}`{source}.*\n"
+
+
+SCIENTIFIC = re.compile(r"(?<![\w.])(\d(?:\.\d+)?e[+-]\d+)(?![\w.])")
+
+
+def _readable(markdown: str) -> str:
+    """Table cells in scientific notation as plain numbers (13,150, not 1.315e+04)."""
+
+    def plain(match: re.Match) -> str:
+        value = float(match.group(1))
+        if abs(value) >= 1000:
+            return f"{value:,.0f}"
+        return f"{value:.3g}" if abs(value) >= 0.01 else match.group(1)
+
+    return "\n".join(
+        SCIENTIFIC.sub(plain, line) if line.startswith("|") else line
+        for line in markdown.split("\n")
+    )
+
+
 def on_page_markdown(markdown: str, page, config, files) -> str:
     """Replace the markers with result tables and figures (or say none exist yet)."""
     try:
@@ -217,10 +249,15 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     if MARKER not in markdown:
         return markdown
     parts = []
-    for table in _tables():
-        parts.append(f"### `{table.name}`\n\n{_demote(table.read_text()).strip()}\n")
-    for png in _figures():
-        parts.append(f"![{png.stem}]({PUBLISHED}/{png.name})\n")
+    tables, figures = _tables(), _figures()
+    owner = {png: _owner(png, tables) for png in figures}
+    for table in tables:
+        parts.append(f"### `{table.name}`\n\n{_readable(_demote(table.read_text())).strip()}\n")
+        parts += [_figure_block(png, table) for png in figures if owner[png] == table]
+    loose = [png for png in figures if owner[png] is None]
+    if loose:
+        parts.append("### Other figures\n")
+        parts += [_figure_block(png, None) for png in loose]
     if not parts:
         parts.append(
             "!!! note\n    No results are committed yet: `benchmarks/results/` holds no `.md` "
