@@ -154,7 +154,7 @@ def test_env_kwargs_the_env_does_not_take_are_named():
 
 
 ENV_IDS = ["CartPole-v1", "Acrobot-v1", "MinAtar/Breakout-v1", "MinAtar/SpaceInvaders-v1",
-           "ALE/BeamRider-v5", "dqnlib/Pick-v1", "Pendulum-v1"]  # fmt: skip
+           "ALE/BeamRider-v5", "dqnlib/Pick-v1", "Pendulum-v1", "MountainCar-v0"]  # fmt: skip
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
