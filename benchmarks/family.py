@@ -273,7 +273,7 @@ def report(out: Path) -> Path:
              "Rows: one per seed run; `python -m benchmarks.family report` rewrites this page.",
              ""]  # fmt: skip
     for env_id, rows in frame.groupby("env_id", sort=False):
-        section = env_id.split("-")[0].replace("/", "_").lower()  # a snippet name: docs/family/
+        section = _slug(env_id)  # a snippet name: docs/family/
         lines += [
             f"## {env_id}",
             "",
@@ -318,7 +318,48 @@ def report(out: Path) -> Path:
         lines += [f"<!-- --8<-- [end:{section}] -->", ""]
     page = out / "family.md"
     page.write_text("\n".join(lines))
+    for env_id, rows in frame.groupby("env_id", sort=False):
+        plot_curves(env_id, rows, out / f"family_{_slug(env_id)}_curves.png")
     return page
+
+
+def _slug(env_id: str) -> str:
+    return env_id.split("-")[0].replace("/", "_").lower()
+
+
+def plot_curves(env_id: str, rows: Any, path: Path) -> Path:
+    """The greedy evaluation return against env steps, a panel per algorithm: each seed's
+    curve, and their mean over the steps every seed reached (the rows' ``curve`` column)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    present = [a for a in ALGORITHMS if not rows[rows.algorithm == a].empty]
+    columns = min(5, len(present))
+    lines = -(-len(present) // columns)
+    fig, axes = plt.subplots(lines, columns, figsize=(2.6 * columns, 2.3 * lines + 0.6),
+                             sharex=True, sharey=True, squeeze=False)  # fmt: skip
+    for ax, algorithm in zip(axes.flat, present, strict=False):
+        runs = rows[rows.algorithm == algorithm]
+        curves = [dict(json.loads(c)) for c in runs.curve if isinstance(c, str) and c != "[]"]
+        for curve in curves:
+            ax.plot(list(curve), list(curve.values()), color="grey", lw=0.8, alpha=0.6)
+        common = sorted(set.intersection(*(set(c) for c in curves))) if curves else []
+        if common:
+            ax.plot(common, [np.mean([c[s] for c in curves]) for s in common], color="C0", lw=2)
+        ax.set_title(f"{algorithm} ({len(curves)} seeds)", fontsize=9)
+    for ax in axes.flat[len(present) :]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("env step")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("greedy return")
+    fig.suptitle(f"{env_id}: each seed (grey) and the mean (blue)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
 def main(argv: Sequence[str] | None = None) -> int:
