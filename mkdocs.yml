@@ -43,6 +43,7 @@ nav:
   - Distributed training (Ape-X): distributed.md
   - 'Past this machine: a throughput model': distributed-scaling.md
   - Experiments: experiments.md
+  - Results per environment: results.md
   - Benchmarks: benchmarks.md
   - Picking environment: picking.md
   - CLI reference: cli.md
