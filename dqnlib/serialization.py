@@ -8,6 +8,7 @@ unpickling), so arrays are stored as tensors tagged with their dtype and come ba
 from __future__ import annotations
 
 import io
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -41,23 +42,44 @@ def _dtype_from_record(record: dict[str, Any]) -> np.dtype:
     return np.dtype(layout, align=bool(record.get("aligned", False)))
 
 
-def to_safe(obj: Any) -> Any:
+def _saved_tensor(array: np.ndarray, dtypes: dict[int, str]) -> torch.Tensor:
+    """A tensor sharing ``array``'s memory, only to be saved. ``torch.save`` refuses two
+    tensors that start at one address with different dtypes (arrays unpickled from one
+    buffer, as Ray hands a replay shard's state out, can; so can empty arrays), so such an
+    array is copied; ``dtypes`` records the address of every array shared so far. A read-only
+    array is shared without torch's warning about writing to it: nothing writes to it."""
+    array = np.ascontiguousarray(array)
+    address = array.__array_interface__["data"][0]
+    if dtypes.setdefault(address, array.dtype.str) != array.dtype.str or array.size == 0:
+        array = array.copy()
+        dtypes.setdefault(array.__array_interface__["data"][0], array.dtype.str)
+    if array.flags.writeable:
+        return torch.from_numpy(array)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+        return torch.from_numpy(array)
+
+
+def to_safe(obj: Any, _dtypes: dict[int, str] | None = None) -> Any:
     """Convert numpy arrays and scalars inside ``obj`` to tensors or plain values."""
+    dtypes = {} if _dtypes is None else _dtypes
     if isinstance(obj, np.ndarray):
         if obj.dtype.kind in "biuf":
-            return {_ARRAY: torch.from_numpy(np.ascontiguousarray(obj)), "dtype": obj.dtype.str}
+            return {_ARRAY: _saved_tensor(obj, dtypes), "dtype": obj.dtype.str}
         if obj.dtype.kind in "USO":
             return {_TEXT: obj.tolist(), "dtype": obj.dtype.str, "shape": list(obj.shape)}
         if obj.dtype.names is not None:  # a structured array (Dict/Tuple observations)
-            fields = {name: to_safe(np.ascontiguousarray(obj[name])) for name in obj.dtype.names}
+            fields = {
+                name: to_safe(np.ascontiguousarray(obj[name]), dtypes) for name in obj.dtype.names
+            }
             return {_STRUCT: fields, "dtype": _dtype_record(obj.dtype), "shape": list(obj.shape)}
         raise TypeError(f"cannot save an array of dtype {obj.dtype}")
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, dict):
-        return {key: to_safe(value) for key, value in obj.items()}
+        return {key: to_safe(value, dtypes) for key, value in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [to_safe(value) for value in obj]
+        return [to_safe(value, dtypes) for value in obj]
     if obj is None or isinstance(obj, (bool, int, float, str, torch.Tensor)):
         return obj
     raise TypeError(f"cannot save an object of type {type(obj).__name__}: {obj!r}")

@@ -266,8 +266,11 @@ def to_tensor(array: Any, device: torch.device | str = "cpu") -> torch.Tensor:
         device: The tensor's device.
 
     Returns:
-        The tensor (sharing memory where torch can).
+        The tensor (sharing memory where torch can; a read-only array, as Ray's object store
+        hands batches out, is copied first: a tensor may be written to).
     """
+    if type(array) is np.ndarray and not array.flags.writeable:
+        array = array.copy()
     if type(array) is np.ndarray and (device == "cpu" or getattr(device, "type", None) == "cpu"):
         try:
             return torch.from_numpy(array)

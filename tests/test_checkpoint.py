@@ -252,3 +252,27 @@ def test_a_zero_byte_payload_gives_a_reason(tmp_path):
     _plant(manager, 2, b"")  # a manifest that agrees with the empty file
     with pytest.raises(CheckpointError, match=r"ckpt-000000000002.pt is empty \(0 bytes\)"):
         manager.load(2)
+
+
+def test_state_arrays_that_share_one_buffer_save_and_load_without_a_warning():
+    # Ray unpickles a replay shard's state with its arrays as read-only views of one buffer;
+    # two of them starting at one address with different dtypes (or two empty arrays) made
+    # torch.save refuse the checkpoint, now and then, mid-run.
+    import warnings
+
+    buffer = np.arange(32, dtype=np.uint8)
+    state = {
+        "as_floats": buffer[:16].view(np.float32),
+        "as_bytes": buffer[:16],
+        "rest": buffer[16:],
+        "empty_f": np.zeros(0, np.float32),
+        "empty_i": np.zeros(0, np.int64),
+    }
+    for array in state.values():
+        array.flags.writeable = False
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        back = loads(dumps(state))
+    for key, array in state.items():
+        assert back[key].dtype == array.dtype
+        np.testing.assert_array_equal(back[key], array)

@@ -178,3 +178,26 @@ def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_pa
     shard = shard[shard["source"] == "shard0"]["transitions"]
     assert shard.iloc[-1] > 4000  # the first part's transitions came back with the shard
     assert_nothing_left(run)
+
+
+def test_a_ray_run_on_an_imported_env_with_a_dict_frame_stack_observation(tmp_path):
+    # The env is registered by a module given with --import: every actor and shard process
+    # of Ray is fresh and must import it too. Its Dict observation holds a uint8 frame stack
+    # (stored once per frame on the shard) and blocks travel lz4-compressed.
+    module = Path(__file__).with_name("space_envs.py")  # relative to the driver's cwd too
+    (tmp_path / "space_envs.py").write_text(module.read_text())
+    run = tmp_path / "run"
+    proc = start(
+        ["dqnlib-test/StackedDict-v0", "--import", "space_envs.py", "--preset", "ddqn",
+         "--steps", "800", "--set", "train.learning_starts=200", "--set", "eval.every_steps=400",
+         "--set", "eval.episodes=2", "--set", 'distributed.compress="lz4"',
+         "--run-dir", str(run), *RAY],
+        tmp_path,
+    )  # fmt: skip
+    rc, out = finish(proc)
+    assert rc == 0, out
+    assert "warning" not in out, out  # read-only batches from the object store are copied
+    episodes = pd.read_csv(run / "episodes.csv")
+    assert set(episodes["actor"]) == {0, 1} and episodes["step"].iloc[-1] >= 800
+    assert len(pd.read_csv(run / "eval.csv")) >= 2 and (run / "model.pt").is_file()
+    assert_nothing_left(run)

@@ -258,3 +258,25 @@ def test_freezing_stops_the_learner_while_the_actors_keep_playing():
     trainer.settings.total_steps = 1600
     trainer.run()
     assert trainer.agent.num_updates == frozen_at and trainer.state.step >= 1600
+
+
+def _stacked_dict_weights(frame_storage: bool) -> list[torch.Tensor]:
+    import space_envs  # noqa: F401  (registers dqnlib-test/StackedDict-v0)
+
+    overrides = [*SMALL, f"replay.frame_storage={str(frame_storage).lower()}"]
+    config = resolve_config("dqnlib-test/StackedDict-v0", "ddqn", seed=3, overrides=overrides)
+    run = build_sync_run(config, DistributedConfig(actors=2, send_block=10))
+    storage = type(run.shards[0].replay.storage).__name__
+    assert storage == ("EntryFrameStorage" if frame_storage else "ArrayStorage")
+    progress = run.run(600)
+    assert progress.updates > 100 and min(progress.blocks) > 0
+    return [p.detach().clone() for p in run.learner.agent.q_network.parameters()]
+
+
+def test_a_dict_with_a_frame_stack_trains_the_same_with_frames_stored_once():
+    # Two actors send Dict observations whose uint8 stack the shard keeps once per frame (each
+    # (actor, env) its own frame stream): the learner must see exactly the batches it sees with
+    # every stack stored whole, so its weights after the same updates are equal.
+    once, whole = _stacked_dict_weights(True), _stacked_dict_weights(False)
+    for a, b in zip(once, whole, strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)

@@ -482,3 +482,23 @@ def test_the_cli_refuses_a_text_observation_in_one_line_and_writes_nothing(tmp_p
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "observation space Text" in lines[0] and "Traceback" not in lines[0]
     assert not run_dir.exists()
+
+
+def test_a_read_only_batch_becomes_a_tensor_of_its_own_without_a_warning():
+    # Ray's object store hands batches out read-only; torch warns on such arrays and a tensor
+    # sharing their memory could be written to. to_tensor copies them (and only them).
+    import warnings
+
+    from dqnlib.spaces import to_tensor
+
+    frozen = np.arange(6, dtype=np.float32).reshape(2, 3)
+    frozen.flags.writeable = False
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tensor = to_tensor(frozen)
+    assert torch.equal(tensor, torch.arange(6, dtype=torch.float32).reshape(2, 3))
+    tensor += 1
+    assert frozen[0, 0] == 0  # its own memory
+    live = np.zeros(3, dtype=np.float32)
+    to_tensor(live)[0] = 5  # a writable array is still shared, not copied
+    assert live[0] == 5

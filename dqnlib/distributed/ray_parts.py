@@ -8,7 +8,7 @@ import dataclasses
 import os
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +23,7 @@ from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.shard import ReplayShard
 from dqnlib.replay.batch import Batch
 from dqnlib.replay.protocol import Replay
+from dqnlib.user_modules import import_user_module
 
 #: A restarted actor (or one resumed) acts on env seeds ``INCARNATION_SEED_STRIDE`` further
 #: on for each restart, so that it does not replay the episodes of its earlier life.
@@ -58,8 +59,39 @@ class BlockHeader:
     max_abs_reward: float
 
 
-def _one_thread() -> None:
-    torch.set_num_threads(1)
+@dataclass(frozen=True)
+class ProcessSetup:
+    """What a Ray actor's fresh process needs before it builds anything: one torch thread,
+    the driver's working directory, and the user's modules (``--import``) imported, so that
+    the envs and parts they register can be named there too.
+
+    Args:
+        imports: The modules, as ``config.imports`` names them (``.py`` files or dotted names).
+        cwd: The driver's working directory (relative paths resolve from it).
+    """
+
+    imports: tuple[str, ...] = ()
+    cwd: str = ""
+
+    @classmethod
+    def here(cls, imports: Sequence[str]) -> ProcessSetup:
+        """The setup of this (the driver's) process for ``imports``.
+
+        Args:
+            imports: ``config.imports``.
+
+        Returns:
+            The setup.
+        """
+        return cls(tuple(imports), os.getcwd())
+
+    def apply(self) -> None:
+        """Set this process up (in the Ray actor's process)."""
+        torch.set_num_threads(1)
+        if self.cwd and os.path.isdir(self.cwd):
+            os.chdir(self.cwd)
+        for module in self.imports:
+            import_user_module(module)
 
 
 class ActorProcess:
@@ -68,12 +100,19 @@ class ActorProcess:
     Args:
         config: The run's config (the layout's).
         kwargs: ``ApeXActor``'s other arguments (``Layout.actor_kwargs``).
+        setup: How to set the process up first; None: ``ProcessSetup()`` (one thread only).
         incarnation: The actor's life (0: its first): its seeds move on by
             ``INCARNATION_SEED_STRIDE`` per life.
     """
 
-    def __init__(self, config: Config, kwargs: dict[str, Any], incarnation: int = 0) -> None:
-        _one_thread()
+    def __init__(
+        self,
+        config: Config,
+        kwargs: dict[str, Any],
+        setup: ProcessSetup | None = None,
+        incarnation: int = 0,
+    ) -> None:
+        (setup or ProcessSetup()).apply()
         self.config, self.kwargs = config, kwargs
         self.actor = self._build(incarnation)
 
@@ -130,10 +169,11 @@ class ShardProcess:
 
     Args:
         build: Makes the replay to hold; picklable, called in the shard's process.
+        setup: How to set the process up first; None: ``ProcessSetup()`` (one thread only).
     """
 
-    def __init__(self, build: Callable[[], Replay]) -> None:
-        _one_thread()
+    def __init__(self, build: Callable[[], Replay], setup: ProcessSetup | None = None) -> None:
+        (setup or ProcessSetup()).apply()
         self.shard = ReplayShard(build())
         self.generation = uuid.uuid4().hex
 

@@ -26,6 +26,7 @@ from dqnlib.distributed.packing import choose_codec
 from dqnlib.distributed.rate import RateControl
 from dqnlib.distributed.ray_parts import (
     ActorProcess,
+    ProcessSetup,
     RemoteShard,
     ShardLostError,
     ShardProcess,
@@ -42,6 +43,12 @@ START_TIMEOUT_S = 120.0
 UPDATES_PER_LOOK = 8
 #: Blocks asked of each actor ahead: it starts the next as soon as it sends one.
 BLOCKS_IN_FLIGHT = 2
+
+
+class StartError(OSError):
+    """A Ray actor or shard of the run could not start: its ``__init__`` raised (the message
+    ends with its error), or Ray found no CPU for it in time. An ``OSError``, so the CLI
+    prints it as one line."""
 
 
 class RayRun:
@@ -70,11 +77,12 @@ class RayRun:
         restarts = {"max_restarts": settings.max_restarts, "max_task_retries": 0}
         actor_class = ray.remote(ActorProcess).options(num_cpus=1, **restarts)
         shard_class = ray.remote(ShardProcess).options(num_cpus=0, **restarts)
+        setup = ProcessSetup.here(layout.config.imports)
         self.shard_handles = [
-            shard_class.remote(ShardReplayBuild(layout, i)) for i in range(settings.shards)
+            shard_class.remote(ShardReplayBuild(layout, i), setup) for i in range(settings.shards)
         ]
         self.actor_handles = [
-            actor_class.remote(layout.config, layout.actor_kwargs(i, codec))
+            actor_class.remote(layout.config, layout.actor_kwargs(i, codec), setup)
             for i in range(settings.actors)
         ]
         self.incarnations = [0] * settings.actors
@@ -90,10 +98,14 @@ class RayRun:
             self.shard_pids = ray.get(
                 [h.pid.remote() for h in self.shard_handles], timeout=START_TIMEOUT_S
             )
+        except ray.exceptions.RayActorError as err:  # its __init__ raised: name the cause
+            self.close()
+            lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+            raise StartError(f"a Ray actor of the run could not start: {lines[-1]}") from None
         except ray.exceptions.GetTimeoutError:
             cpus = ray.cluster_resources().get("CPU", 0)  # before close stops a local Ray
             self.close()
-            raise RuntimeError(
+            raise StartError(
                 f"Ray could not start {settings.actors} actors (1 CPU each) and "
                 f"{settings.shards} shards within {START_TIMEOUT_S:.0f} s: "
                 f"the cluster has {cpus:.0f} CPUs"
