@@ -180,6 +180,7 @@ def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_pa
     assert_nothing_left(run)
 
 
+@pytest.mark.long
 def test_a_ray_run_on_an_imported_env_with_a_dict_frame_stack_observation(tmp_path):
     # The env is registered by a module given with --import: every actor and shard process
     # of Ray is fresh and must import it too. Its Dict observation holds a uint8 frame stack
@@ -201,3 +202,22 @@ def test_a_ray_run_on_an_imported_env_with_a_dict_frame_stack_observation(tmp_pa
     assert set(episodes["actor"]) == {0, 1} and episodes["step"].iloc[-1] >= 800
     assert len(pd.read_csv(run / "eval.csv")) >= 2 and (run / "model.pt").is_file()
     assert_nothing_left(run)
+
+
+@pytest.mark.long
+def test_an_actor_that_cannot_start_is_one_line_and_exit_code_2(tmp_path):
+    # The module registers its env in the driver only (not in Ray's worker processes), so the
+    # actors cannot make it: the run must end with one line naming the cause, not a traceback.
+    (tmp_path / "driver_only.py").write_text(
+        "import sys\nimport gymnasium as gym\n"
+        "if 'default_worker' not in sys.argv[0]:\n"
+        "    gym.register('driver-only/CartPole-v1', entry_point="
+        "'gymnasium.envs.classic_control:CartPoleEnv', max_episode_steps=500)\n"
+    )
+    proc = start(["driver-only/CartPole-v1", "--import", "driver_only.py", "--steps", "500",
+                  "--run-dir", str(tmp_path / "run"), *RAY], tmp_path)  # fmt: skip
+    rc, out = finish(proc, timeout=200)
+    assert rc == 2, out
+    assert "Traceback" not in out, out
+    (line,) = [line for line in out.splitlines() if "error:" in line]
+    assert "could not start" in line and "driver-only" in line, line
