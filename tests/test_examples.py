@@ -25,3 +25,12 @@ def test_cartpole_examples_run(script, expected, tmp_path):
     result = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert expected in result.stdout
+
+
+def test_the_minatar_example_runs(tmp_path):
+    pytest.importorskip("minatar")
+    args = [sys.executable, str(EXAMPLES / "minatar_dueling_ddqn.py"), "--steps", "1500",
+            "--learning-starts", "500"]  # fmt: skip
+    result = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "greedy score over 10 episodes" in result.stdout, result.stdout
