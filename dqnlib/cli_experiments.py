@@ -170,7 +170,7 @@ def add_experiment_commands(sub: Any) -> None:
         help="compare the conditions of experiment directories: curves, IQM table, profiles",
         description="Curves by env step (or episode) with a band over seeds, and per condition "
         "the final greedy return, the area under the evaluation curve and the steps to a "
-        "threshold as IQM and mean with 95%% stratified-bootstrap CIs; writes PNG and CSV.",
+        "threshold as IQM and mean with 95% stratified-bootstrap CIs; writes PNG and CSV.",
     )
     comp.add_argument("exp_dirs", nargs="+", metavar="EXP_DIR", help="experiment directories")
     comp.add_argument("--by", choices=("step", "episode"), default="step", help="x axis")

@@ -44,3 +44,13 @@ def test_cli_page_documents_every_command_and_option():
         for action in command._actions:
             for flag in action.option_strings:
                 assert flag in page, f"{name} {flag} missing from docs/cli.md"
+
+
+def test_no_help_text_shows_an_escaped_percent_sign():
+    # argparse %-formats help strings but not descriptions: "95%%" there is printed as it is.
+    from dqnlib.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if a.dest == "command").choices
+    for name, command in commands.items():
+        assert "%%" not in command.format_help(), name
