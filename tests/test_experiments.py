@@ -352,3 +352,17 @@ def test_a_ctrl_c_that_lands_where_python_swallows_it_still_stops_the_experiment
     assert len(launched) == 1  # stopped at once: no later run was started
     assert launched[0].process.poll() is not None  # and the running one was stopped
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+
+
+def test_a_curve_goes_on_dashed_over_the_runs_left_when_one_stops_early():
+    # A run the divergence guard stopped at step 30,000 used to end its condition's curve
+    # there (drawn only where every run has a value), hiding the four runs that went on.
+    from dqnlib.experiments.compare import segments
+
+    runs = [5, 5, 5, 4, 4, 4, 0]
+    line = pd.DataFrame({"x": range(7), "centre": 0.0, "low": 0.0, "high": 0.0, "runs": runs})
+    every, fewer = segments(line)
+    assert list(every["x"]) == [0, 1, 2]
+    assert list(fewer["x"]) == [2, 3, 4, 5]  # from the last full point, to the last run's end
+    whole, none = segments(line.assign(runs=5))
+    assert len(whole) == 7 and none.empty

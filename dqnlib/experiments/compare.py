@@ -280,9 +280,33 @@ def curve_table(
     return pd.concat(frames, ignore_index=True)
 
 
+def segments(line: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """A condition's curve (``curve_table`` rows of one env, condition and kind) as the part
+    where every run has a value, and the part after it where fewer do (runs that stopped
+    early: the divergence guard, an early stop); either may be empty.
+
+    Args:
+        line: The rows, in grid order.
+
+    Returns:
+        (every run, fewer runs after the last point every run reached).
+    """
+    runs = line["runs"].to_numpy()
+    most = runs.max() if len(runs) else 0
+    if most == 0:
+        return line.iloc[:0], line.iloc[:0]
+    last = int(np.flatnonzero(runs == most)[-1])
+    going_on = (runs[last + 1 :] > 0) & (runs[last + 1 :] < most)
+    stretch = len(going_on) if going_on.all() else int(np.argmin(going_on))
+    # the dashed part starts at the last full point, so that it joins the solid one
+    fewer = line.iloc[last : last + 1 + stretch] if stretch else line.iloc[:0]
+    return line[runs == most], fewer
+
+
 def plot_curves(curves: pd.DataFrame, out: Path, *, axis: Axis, band: str, window: int) -> Path:
     """One row per env; training episodes on the left, greedy evaluations on the right.
-    A curve is drawn where every run of its condition has a value (the same runs all along).
+    A curve is solid where every run of its condition has a value and dashed after that,
+    over the runs that go on (the legend says how many).
 
     Args:
         curves: ``curve_table``'s table.
@@ -308,16 +332,18 @@ def plot_curves(curves: pd.DataFrame, out: Path, *, axis: Axis, band: str, windo
             ax = axes[row, col]
             part = curves[(curves["env"] == env_id) & (curves["curve"] == kind)]
             for name, line in part.groupby("condition", sort=False):
-                full = line[line["runs"] == line["runs"].max()]
+                full, fewer = segments(line)
                 color = f"C{names.index(name) % 10}"
-                ax.plot(
-                    full["x"],
-                    full["centre"],
-                    color=color,
-                    lw=1.8,
-                    label=f"{name} ({int(line['runs'].max())} runs)",
-                )
+                label = f"{name} ({int(line['runs'].max())} runs"
+                if not fewer.empty:
+                    label += f"; {int(fewer['runs'].min())} to the end, dashed"
+                ax.plot(full["x"], full["centre"], color=color, lw=1.8, label=label + ")")
                 ax.fill_between(full["x"], full["low"], full["high"], color=color, alpha=0.2)
+                if not fewer.empty:
+                    ax.plot(fewer["x"], fewer["centre"], color=color, lw=1.4, ls="--")
+                    ax.fill_between(
+                        fewer["x"], fewer["low"], fewer["high"], color=color, alpha=0.08
+                    )
             what = (
                 f"training episodes (trailing mean of {window})"
                 if kind == "train"
