@@ -132,7 +132,7 @@ def render() -> str:
         presets = available_presets(env_id)
         parts.append(f"## {env_id}\n\n{data.get('_doc', '')}\n\n{_table(env_id, presets)}\n")
     generic = json.loads((resources.files("dqnlib.presets") / f"{GENERIC}.json").read_text())
-    example = "LunarLander-v3"  # an id without a preset file: the generic presets alone
+    example = "MyEnv-v0"  # any id without a preset file: the generic presets alone
     parts.append(
         "## Any other environment\n\n"
         f"{generic['_doc']}\n\nAs they resolve for an env with no preset file of its own "

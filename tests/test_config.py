@@ -190,3 +190,19 @@ def test_an_env_base_does_not_undo_what_makes_rainbow_rainbow(env_id):
     assert config.replay.n_step == 3
     assert config.exploration.eps_start == config.exploration.eps_end == 0.0
     assert config.network.noisy and config.replay.sampler.name == "prioritized"
+
+
+def test_the_shipped_lunarlander_preset_is_the_studys_best_trial():
+    # dqnlib/presets/LunarLander-v3.json's 'tuned' is what `dqnlib tune` exported (trial 34 of
+    # benchmarks/studies/lunarlander-3seeds), evaluated on 10 episodes as in the comparison.
+    from pathlib import Path
+
+    best = Path(__file__).parents[1] / "benchmarks/studies/lunarlander-3seeds/best_preset.json"
+    shipped = resolve_config("LunarLander-v3", "tuned", seed=10).to_dict()
+    exported = resolve_config("LunarLander-v3", str(best), seed=10).to_dict()
+    assert exported["eval"]["episodes"] == 5 and shipped["eval"]["episodes"] == 10
+    for record in (shipped, exported):
+        record.pop("eval")
+    assert shipped == exported
+    assert "tuned" in available_presets("LunarLander-v3")
+    assert resolve_config("LunarLander-v3", None).agent.lr != shipped["agent"]["lr"]  # not default
