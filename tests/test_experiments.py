@@ -347,11 +347,31 @@ def test_a_ctrl_c_that_lands_where_python_swallows_it_still_stops_the_experiment
 
     monkeypatch.setattr(runner, "_launch", launch_and_interrupt)
     spec = load_spec(_write_toml(tmp_path / "e.toml", 1500))
-    with pytest.raises(KeyboardInterrupt):
-        runner.run_experiment(spec, tmp_path / "exp", jobs=1, echo=lambda line: None)
+    # as in a terminal, whatever the test process was started with (nohup ignores SIGINT)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            runner.run_experiment(spec, tmp_path / "exp", jobs=1, echo=lambda line: None)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert len(launched) == 1  # stopped at once: no later run was started
     assert launched[0].process.poll() is not None  # and the running one was stopped
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+
+
+def test_an_experiment_started_with_sigint_ignored_leaves_it_ignored(tmp_path):
+    # A process started in the background or under nohup ignores Ctrl-C on purpose; the
+    # runner's Ctrl-C handler must not turn that back on.
+    import dqnlib.experiments.runner as runner
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with runner._deferred_interrupt() as interrupted:
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            assert not interrupted.is_set()
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_a_curve_goes_on_dashed_over_the_runs_left_when_one_stops_early():

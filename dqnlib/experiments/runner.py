@@ -176,9 +176,11 @@ def _deferred_interrupt() -> Iterator[threading.Event]:
     """While the experiment runs, Ctrl-C (SIGINT) sets the event the loop checks instead of
     raising wherever it lands: raised in an at-fork hook while a run's process started, the
     KeyboardInterrupt was swallowed ("Exception ignored") and the Ctrl-C lost, so the
-    experiment trained on to the end. Off the main thread nothing changes."""
+    experiment trained on to the end. Off the main thread, or where SIGINT is ignored (a
+    process started in the background or under nohup), nothing changes."""
     event = threading.Event()
-    if threading.current_thread() is not threading.main_thread():
+    main = threading.current_thread() is threading.main_thread()
+    if not main or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         yield event
         return
     previous = signal.signal(signal.SIGINT, lambda signum, frame: event.set())
