@@ -60,9 +60,12 @@ def _saved_tensor(array: np.ndarray, dtypes: dict[int, str]) -> torch.Tensor:
         return torch.from_numpy(array)
 
 
-def to_safe(obj: Any, _dtypes: dict[int, str] | None = None) -> Any:
+def to_safe(obj: Any) -> Any:
     """Convert numpy arrays and scalars inside ``obj`` to tensors or plain values."""
-    dtypes = {} if _dtypes is None else _dtypes
+    return _to_safe(obj, {})
+
+
+def _to_safe(obj: Any, dtypes: dict[int, str]) -> Any:
     if isinstance(obj, np.ndarray):
         if obj.dtype.kind in "biuf":
             return {_ARRAY: _saved_tensor(obj, dtypes), "dtype": obj.dtype.str}
@@ -70,16 +73,16 @@ def to_safe(obj: Any, _dtypes: dict[int, str] | None = None) -> Any:
             return {_TEXT: obj.tolist(), "dtype": obj.dtype.str, "shape": list(obj.shape)}
         if obj.dtype.names is not None:  # a structured array (Dict/Tuple observations)
             fields = {
-                name: to_safe(np.ascontiguousarray(obj[name]), dtypes) for name in obj.dtype.names
+                name: _to_safe(np.ascontiguousarray(obj[name]), dtypes) for name in obj.dtype.names
             }
             return {_STRUCT: fields, "dtype": _dtype_record(obj.dtype), "shape": list(obj.shape)}
         raise TypeError(f"cannot save an array of dtype {obj.dtype}")
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, dict):
-        return {key: to_safe(value, dtypes) for key, value in obj.items()}
+        return {key: _to_safe(value, dtypes) for key, value in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [to_safe(value, dtypes) for value in obj]
+        return [_to_safe(value, dtypes) for value in obj]
     if obj is None or isinstance(obj, (bool, int, float, str, torch.Tensor)):
         return obj
     raise TypeError(f"cannot save an object of type {type(obj).__name__}: {obj!r}")

@@ -45,7 +45,7 @@ def default_preset(env_id: str) -> str | None:
 
 def env_infos(env_id: str) -> set[str]:
     """The step-info flags ``env_id`` is known to report: ``life_lost`` for the pixel ids
-    (``MinAtar/...``, ``ALE/...``: their pipeline adds it), plus its preset file's ``_infos``.
+    (``MinAtar/...``, ``ALE/...``: their pipeline adds it), none for the others.
 
     Args:
         env_id: The environment id.
@@ -55,8 +55,7 @@ def env_infos(env_id: str) -> set[str]:
     """
     from dqnlib.wrappers.pipeline import pixel_extra
 
-    known = {"life_lost"} if pixel_extra(env_id) is not None else set()
-    return known | set(_env_file(env_id).get("_infos", []))
+    return {"life_lost"} if pixel_extra(env_id) is not None else set()
 
 
 def available_presets(env_id: str) -> list[str]:
