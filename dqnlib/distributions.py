@@ -18,7 +18,8 @@ def categorical_projection(
     onto ``support`` (evenly spaced atoms z_j): ``[batch, n_atoms]``.
 
     Each shifted atom, clipped to [v_min, v_max], splits its mass between the two atoms
-    around it in proportion to closeness: m_j = sum_i p_i * max(0, 1 - |Tz_i - z_j| / dz).
+    around it in proportion to closeness: m_j = sum_i p_i * max(0, 1 - |Tz_i - z_j| / dz),
+    computed by scattering each atom's mass to its two neighbours (O(batch * n_atoms)).
     A terminal row (discount 0) puts all mass at the atoms around r.
 
     Args:
@@ -38,11 +39,17 @@ def categorical_projection(
             f"probs must be [batch, {support.shape[0]}] (one row per transition over the "
             f"support), got {list(probs.shape)}"
         )
+    last = support.shape[0] - 1
     v_min, v_max = support[0], support[-1]
-    spacing = (v_max - v_min) / (support.shape[0] - 1)
     shifted = (reward[:, None] + discount[:, None] * support[None, :]).clamp(v_min, v_max)
-    closeness = 1.0 - (shifted[:, :, None] - support[None, None, :]).abs() / spacing
-    return (probs[:, :, None] * closeness.clamp(min=0.0)).sum(1)
+    position = ((shifted - v_min) * (last / (v_max - v_min))).clamp(0, last)  # in atoms
+    lower = position.floor()
+    upper_share = position - lower  # the mass past the lower atom goes to the next one
+    lower = lower.long()
+    upper = (lower + 1).clamp(max=last)  # on v_max: upper_share is 0
+    projected = torch.zeros_like(probs)
+    projected.scatter_add_(1, lower, probs * (1.0 - upper_share))
+    return projected.scatter_add_(1, upper, probs * upper_share)
 
 
 def quantile_huber_loss(

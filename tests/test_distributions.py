@@ -109,6 +109,30 @@ def test_projection_is_a_distribution(data, n_atoms, v_min, width):
 
 @settings(max_examples=50, deadline=None)
 @given(
+    data=st.data(),
+    n_atoms=st.integers(2, 9),
+    v_min=st.floats(-10, 0),
+    width=st.floats(0.5, 20),
+)
+def test_projection_matches_the_closeness_formula(data, n_atoms, v_min, width):
+    """The scattered projection equals m_j = sum_i p_i max(0, 1 - |Tz_i - z_j| / dz)."""
+    support = torch.linspace(v_min, v_min + width, n_atoms, dtype=torch.float64)
+    raw = torch.tensor(data.draw(prob_rows(n_atoms)), dtype=torch.float64)
+    probs = raw / raw.sum(1, keepdim=True)
+    b = len(probs)
+    reward = torch.tensor(data.draw(st.lists(st.floats(-30, 30), min_size=b, max_size=b)))
+    discount = torch.tensor(data.draw(st.lists(st.floats(0, 1), min_size=b, max_size=b)))
+    reward, discount = reward.double(), discount.double()
+    shifted = (reward[:, None] + discount[:, None] * support).clamp(support[0], support[-1])
+    spacing = (support[-1] - support[0]) / (n_atoms - 1)
+    closeness = (1 - (shifted[:, :, None] - support[None, None, :]).abs() / spacing).clamp(min=0)
+    expected = (probs[:, :, None] * closeness).sum(1)
+    got = categorical_projection(support, probs, reward, discount)
+    torch.testing.assert_close(got, expected, atol=1e-9, rtol=0)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
     raw=st.lists(st.floats(0.01, 1.0), min_size=4, max_size=4),
     discount=st.floats(0, 1),
     u=st.floats(0, 1),
