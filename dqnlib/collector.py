@@ -3,6 +3,7 @@ completed n-step transitions to a sink (a replay, or anything that takes them)."
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
@@ -226,6 +227,7 @@ class Collector:
         self.num_envs = n = env.num_envs
         self.accumulator = NStepAccumulator(n, n_step, gamma)
         self.key_info, self.flag_infos = key_info, tuple(flag_infos)
+        self._unreported = set(self.flag_infos)  # flag fields no step info has held yet
         self.score_info, self.nonfinite, self.seed = score_info, nonfinite, seed
         self.layout = observation_layout(env.single_observation_space)
         self._obs_shape, self._obs_dtype = (n, *self.layout.shape), self.layout.dtype
@@ -317,6 +319,8 @@ class Collector:
                 if rows:
                     sink.add_rows(rows)
                 return
+        if self._unreported:
+            self._unreported.difference_update(info.keys())
         flags = {name: info_column(info, name, self.num_envs, False) for name in self.flag_infos}
         obs, actions, reward, next_obs, terminated, truncated = step
         if keep is not None:
@@ -367,6 +371,8 @@ class Collector:
     def _finish(
         self, done: np.ndarray, random_mask: np.ndarray | None, extra: dict[str, Any]
     ) -> list[EpisodeRecord]:
+        if self.episodes == 0 and self._unreported:
+            self._warn_unreported()
         records = []
         epsilon = self.actor.epsilon(self.step_count)
         for env_index in np.flatnonzero(done):
@@ -390,6 +396,22 @@ class Collector:
             self.episode_index[env_index] = self.episodes_started
             self.episodes_started += 1
         return records
+
+    def _warn_unreported(self) -> None:
+        """Warn once, when the first episode ends, of the flag fields no step info held: a
+        partition routed on one of them (``route: flag:NAME``) would stay empty."""
+        names = ", ".join(sorted(self._unreported))
+        try:
+            spec = self.env.spec or self.env.get_attr("spec")[0]
+        except (AttributeError, IndexError):  # a vector env that cannot say
+            spec = None
+        env_id = spec.id if spec is not None else "the env"
+        warnings.warn(
+            f"no step info of {env_id}'s first episode held {names}: a replay partition routed "
+            f"on it (route flag:NAME) stays empty unless the env reports it (the death presets "
+            f"are for the MinAtar and ALE pipelines, which add life_lost)",
+            stacklevel=3,
+        )
 
     # ------------------------------------------------------------------ state
     def _env_rngs(self) -> list[np.random.Generator] | None:

@@ -2,6 +2,7 @@
 
 import multiprocessing as mp
 import sys
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -253,3 +254,51 @@ def test_a_collector_in_a_child_process_feeds_a_replay_in_the_parent():
 def test_registry_names_the_known_parts_in_its_error():
     with pytest.raises(ConfigError, match=r"unknown rule 'nope' \(registered: .*td"):
         build_trainer(quick_config("agent.rule=nope"), progress=False)
+
+
+class _ReportsLifeLost(gym.Wrapper):
+    """CartPole whose step info holds life_lost (False), as the pixel pipelines' does."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, {**info, "life_lost": False}
+
+
+def _flag_collector(env):
+    actor = build_agent(quick_config(), OBS, ACTIONS, learns=False)
+    replay = ReplayBuffer(1_000, (4,), np.float32, seed=0)
+    return Collector(env, actor, replay, flag_infos=("life_lost",), seed=0)
+
+
+def _run_episodes(collector, episodes):
+    collector.start()
+    while collector.episodes < episodes:
+        collector.step()
+        if collector.pending_reset.any():
+            collector.reset_finished()
+
+
+def test_a_flag_no_step_info_holds_warns_once_when_the_first_episode_ends():
+    collector = _flag_collector(make_vec_env("CartPole-v1", 2))
+    collector.start()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        while collector.episodes == 0:
+            assert not caught  # nothing before the first episode ends
+            collector.step()
+            if collector.pending_reset.any():
+                collector.reset_finished()
+        _run_episodes(collector, 6)
+    assert len(caught) == 1
+    assert "CartPole-v1's first episode held life_lost" in str(caught[0].message)
+
+
+def test_a_flag_the_env_reports_gives_no_warning():
+    env = gym.vector.SyncVectorEnv(
+        [lambda: _ReportsLifeLost(gym.make("CartPole-v1"))] * 2,
+        autoreset_mode=gym.vector.AutoresetMode.DISABLED,
+    )
+    collector = _flag_collector(env)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _run_episodes(collector, 4)
