@@ -1,5 +1,6 @@
 """Distributional targets and losses: C51 projection, quantile Huber loss, IQN embeddings."""
 
+import functools
 import math
 
 import pytest
@@ -82,21 +83,31 @@ def prob_rows(n_atoms):
     )
 
 
+PROJECTION_CASES = {  # drawn_rows' arguments
+    "data": st.data(),
+    "n_atoms": st.integers(2, 9),
+    "v_min": st.floats(-10, 0),
+    "width": st.floats(0.5, 20),
+}
+
+
+def drawn_rows(data, n_atoms, v_min, width, dtype):
+    """A support on [v_min, v_min + width] and 1-4 rows of probs, rewards and discounts."""
+    support = torch.linspace(v_min, v_min + width, n_atoms, dtype=dtype)
+    raw = torch.tensor(data.draw(prob_rows(n_atoms)), dtype=dtype)
+    b = len(raw)
+    reward = data.draw(st.lists(st.floats(-30, 30), min_size=b, max_size=b))
+    discount = data.draw(st.lists(st.floats(0, 1), min_size=b, max_size=b))
+    as_tensor = functools.partial(torch.tensor, dtype=dtype)
+    return support, raw / raw.sum(1, keepdim=True), as_tensor(reward), as_tensor(discount)
+
+
 @settings(max_examples=50, deadline=None)
-@given(
-    data=st.data(),
-    n_atoms=st.integers(2, 7),
-    v_min=st.floats(-10, 0),
-    width=st.floats(0.5, 20),
-)
+@given(**PROJECTION_CASES)
 def test_projection_is_a_distribution(data, n_atoms, v_min, width):
     """Any input projects to rows of shape [B, n_atoms], >= 0, summing to 1."""
-    support = torch.linspace(v_min, v_min + width, n_atoms)
-    raw = torch.tensor(data.draw(prob_rows(n_atoms)))
-    probs = raw / raw.sum(1, keepdim=True)
+    support, probs, reward, discount = drawn_rows(data, n_atoms, v_min, width, torch.float32)
     b = len(probs)
-    reward = torch.tensor(data.draw(st.lists(st.floats(-30, 30), min_size=b, max_size=b)))
-    discount = torch.tensor(data.draw(st.lists(st.floats(0, 1), min_size=b, max_size=b)))
     got = categorical_projection(support, probs, reward, discount)
     assert got.shape == (b, n_atoms)
     assert (got >= 0).all()
@@ -108,21 +119,10 @@ def test_projection_is_a_distribution(data, n_atoms, v_min, width):
 
 
 @settings(max_examples=50, deadline=None)
-@given(
-    data=st.data(),
-    n_atoms=st.integers(2, 9),
-    v_min=st.floats(-10, 0),
-    width=st.floats(0.5, 20),
-)
+@given(**PROJECTION_CASES)
 def test_projection_matches_the_closeness_formula(data, n_atoms, v_min, width):
     """The scattered projection equals m_j = sum_i p_i max(0, 1 - |Tz_i - z_j| / dz)."""
-    support = torch.linspace(v_min, v_min + width, n_atoms, dtype=torch.float64)
-    raw = torch.tensor(data.draw(prob_rows(n_atoms)), dtype=torch.float64)
-    probs = raw / raw.sum(1, keepdim=True)
-    b = len(probs)
-    reward = torch.tensor(data.draw(st.lists(st.floats(-30, 30), min_size=b, max_size=b)))
-    discount = torch.tensor(data.draw(st.lists(st.floats(0, 1), min_size=b, max_size=b)))
-    reward, discount = reward.double(), discount.double()
+    support, probs, reward, discount = drawn_rows(data, n_atoms, v_min, width, torch.float64)
     shifted = (reward[:, None] + discount[:, None] * support).clamp(support[0], support[-1])
     spacing = (support[-1] - support[0]) / (n_atoms - 1)
     closeness = (1 - (shifted[:, :, None] - support[None, None, :]).abs() / spacing).clamp(min=0)
