@@ -16,6 +16,7 @@ from dqnlib.losses import LossFn
 from dqnlib.networks.noisy import noisy_layers
 from dqnlib.networks.numpy_forward import ActingForward
 from dqnlib.replay import Batch, Replay
+from dqnlib.schedules import Schedule
 from dqnlib.spaces import MASK_KEY, as_tensors, mask_of, to_tensor
 from dqnlib.target_update import HardUpdate, TargetUpdater
 from dqnlib.targets import TargetRule
@@ -192,6 +193,11 @@ class DQNAgent:
         self.grad_clip_norm = grad_clip_norm
         self.learns = learns
         self.num_updates = 0
+        self.lr_schedule: Schedule | None = None
+        """A factor of the base learning rate by env step (``schedule_learning_rate``); None:
+        the base rate throughout."""
+        self._base_lr = 0.0
+        self._lr_step = 0
         self.update_rule: UpdateRule | None = None
         self.target_network: nn.Module | None = None
         self.optimizer: torch.optim.Optimizer | None = None
@@ -208,6 +214,7 @@ class DQNAgent:
         self.target_updater = target_updater or HardUpdate(500)
         self._trained_parameters = [p for p in self.q_network.parameters() if p.requires_grad]
         _check_optimizer(self.optimizer, self._trained_parameters)
+        self._base_lr = float(self.optimizer.param_groups[0]["lr"])
 
     # ----------------------------------------------------------------- acting
     def _q_values(self, obs: Any, training: bool) -> torch.Tensor:
@@ -411,17 +418,40 @@ class DQNAgent:
     # ------------------------------------------------------- steering (guard)
     @property
     def learning_rate(self) -> float:
-        """The first parameter group's learning rate."""
+        """The first parameter group's learning rate (the base rate times the schedule's
+        factor at the last scheduled step)."""
         return float(self.optimizer.param_groups[0]["lr"]) if self.optimizer else 0.0
 
+    @property
+    def base_learning_rate(self) -> float:
+        """The rate ``lr_schedule`` scales (what ``set_learning_rate`` set)."""
+        return self._base_lr
+
     def set_learning_rate(self, rate: float) -> None:
-        """Set every parameter group's learning rate.
+        """Set the base learning rate: every parameter group gets it times the schedule's
+        factor at the last scheduled step (the rate itself without a schedule).
 
         Args:
-            rate: The new learning rate.
+            rate: The new base learning rate.
         """
+        self._base_lr = float(rate)
+        self._apply_learning_rate()
+
+    def schedule_learning_rate(self, step: int) -> None:
+        """Follow ``lr_schedule`` to env step ``step`` (the trainer calls it before learning);
+        nothing without a schedule.
+
+        Args:
+            step: The env step.
+        """
+        if self.lr_schedule is not None and self.optimizer is not None:
+            self._lr_step = int(step)
+            self._apply_learning_rate()
+
+    def _apply_learning_rate(self) -> None:
+        factor = 1.0 if self.lr_schedule is None else self.lr_schedule(self._lr_step)
         for group in self.optimizer.param_groups:
-            group["lr"] = rate
+            group["lr"] = self._base_lr * factor
 
     def snapshot(self) -> dict[str, Any]:
         """A deep copy of what learning changes (networks, optimizer, update count)."""
@@ -457,6 +487,8 @@ class DQNAgent:
             **self._learning_state(),
             "exploration": self.exploration.state_dict() if self.exploration else None,
             "torch_rng": torch.get_rng_state(),
+            "base_lr": self._base_lr,
+            "lr_step": self._lr_step,
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -467,6 +499,9 @@ class DQNAgent:
         """
         self.restore(state)
         self.num_updates = int(state["num_updates"])
+        if self.optimizer is not None:  # a checkpoint from before the schedule: its lr
+            self._base_lr = float(state.get("base_lr", self.learning_rate))
+            self._lr_step = int(state.get("lr_step", 0))
         if self.exploration is not None and state.get("exploration") is not None:
             self.exploration.load_state_dict(state["exploration"])
         torch.set_rng_state(state["torch_rng"])

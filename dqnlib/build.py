@@ -34,6 +34,7 @@ from dqnlib.loop import Learner, ReplayLearner, Trainer
 from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
 from dqnlib.run_files import attach_run_dir, check_run_dir
+from dqnlib.schedules import Linear
 from dqnlib.settings import PartSpec
 from dqnlib.spaces import observation_layout
 from dqnlib.target_update import HardUpdate, PolyakUpdate
@@ -397,11 +398,15 @@ def build_agent(
         updater: HardUpdate | PolyakUpdate = HardUpdate(ac.target_update_period)
     else:
         updater = PolyakUpdate(ac.tau, ac.target_update_period)
-    return DQNAgent(
+    agent = DQNAgent(
         q_network, n_actions, replay, optimizer=optimizer, update_rule=rule,
         target_updater=updater, exploration=explorer, batch_size=config.replay.batch_size,
         grad_clip_norm=ac.grad_clip_norm, device=config.device,
     )  # fmt: skip
+    if ac.lr_end is not None:
+        steps = ac.lr_steps if ac.lr_steps is not None else config.train.total_steps
+        agent.lr_schedule = Linear(1.0, ac.lr_end / ac.lr, steps)
+    return agent
 
 
 def _check_branching(config: Config, rule: Any, learner: Learner | None) -> None:
@@ -540,6 +545,8 @@ def build_trainer(
     """
     config = copy.deepcopy(config)
     apply_cpu_settings(config)
+    if config.agent.lr_end is not None and config.agent.lr_steps is None:  # the record says
+        config.agent.lr_steps = config.train.total_steps  # how long the decay ran
     if config.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"device is {config.device!r} but CUDA is not available here")
     if config.distributed.actors > 0:

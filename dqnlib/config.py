@@ -281,6 +281,9 @@ class AgentConfig:
         rule: The update rule, a registered name with args.
         gamma: The discount factor, in [0, 1].
         lr: Adam's learning rate.
+        lr_end: The learning rate ``lr`` decays to, linearly over ``lr_steps`` env steps; None:
+            ``lr`` throughout.
+        lr_steps: Env steps of that decay; None: ``train.total_steps`` (recorded as the number).
         adam_eps: Adam's epsilon.
         fused_adam: Whether to use torch's fused Adam.
         grad_clip_norm: The gradient norm clip; None: none.
@@ -299,6 +302,11 @@ class AgentConfig:
     """Discount factor."""
     lr: float = 1e-3
     """Adam learning rate."""
+    lr_end: float | None = None
+    """The learning rate at env step ``lr_steps``, reached linearly from ``lr`` (PQN anneals
+    to 0); None: ``lr`` throughout."""
+    lr_steps: int | None = None
+    """Env steps of the learning-rate decay; None: ``train.total_steps``."""
     adam_eps: float = 1e-8
     """Adam epsilon."""
     fused_adam: bool = True
@@ -324,6 +332,9 @@ class AgentConfig:
         self.rule.validate(f"{prefix}.rule")
         check(0 <= self.gamma <= 1, f"{prefix}.gamma", "in [0, 1]", self.gamma)
         check(self.lr > 0, f"{prefix}.lr", "> 0", self.lr)
+        end, steps = self.lr_end, self.lr_steps
+        check(end is None or end >= 0, f"{prefix}.lr_end", ">= 0 or null", end)
+        check(steps is None or steps >= 1, f"{prefix}.lr_steps", ">= 1 or null", steps)
         check(self.adam_eps > 0, f"{prefix}.adam_eps", "> 0", self.adam_eps)
         clip = self.grad_clip_norm
         check(clip is None or clip > 0, f"{prefix}.grad_clip_norm", "> 0 or null", clip)

@@ -252,15 +252,15 @@ class DivergenceGuard(Callback):
         event = {"step": state.step, "update": agent.num_updates, "why": why}
         can_roll_back = self._good is not None and self.rollbacks < self.max_rollbacks
         if self.action == "rollback" and can_roll_back:
-            rate = agent.learning_rate * self.lr_factor
+            rate = agent.base_learning_rate * self.lr_factor
             agent.restore(self._good)
             agent.set_learning_rate(rate)
             self.rollbacks += 1
             self.over_bound = 0
-            event["action"] = f"rolled back, lr -> {agent.learning_rate:.3g}"
+            event["action"] = f"rolled back, lr -> {agent.base_learning_rate:.3g}"
         else:
             if self._good is not None:  # keep the healthy weights, not the diverged ones
-                rate = agent.learning_rate  # as lowered by any rollbacks
+                rate = agent.base_learning_rate  # as lowered by any rollbacks
                 agent.restore(self._good)
                 agent.set_learning_rate(rate)
                 self.restored_update = int(self._good["num_updates"])

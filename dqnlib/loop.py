@@ -353,6 +353,7 @@ class Trainer(TrainerRecords):
         for callback in self.callbacks:
             callback.on_training_start(self)
         bar = tqdm(total=s.total_steps, initial=state.step, disable=not self.progress, unit="step")
+        schedule_lr = getattr(self.agent, "schedule_learning_rate", None)
         clock = time.perf_counter()
         while state.step < s.total_steps and not state.stop:
             outcome = collector.step(self._fill_levels)
@@ -364,6 +365,8 @@ class Trainer(TrainerRecords):
             for record in outcome.episodes:
                 self._episode_end(record)
             if state.learning:
+                if schedule_lr is not None:
+                    schedule_lr(state.step)
                 self.learner.learn(self)
             state.train_seconds += time.perf_counter() - clock
             for callback in self.callbacks:

@@ -156,6 +156,7 @@ class ShardedLearner:
         Raises:
             ValueError: If every shard is empty.
         """
+        self.agent.schedule_learning_rate(step)
         pending = self._next if self._next is not None else self.request(step)
         self._next = None
         try:
