@@ -290,8 +290,9 @@ def report(out: Path) -> Path:
             ]
         else:
             lines += [
-                "| algorithm | seeds | mean final return (std) | min-max | env steps/s |",
-                "|---|---|---|---|---|",
+                "| algorithm | seeds | mean final return (std) | min-max | median train s | "
+                "env steps/s |",
+                "|---|---|---|---|---|---|",
             ]
         for algorithm in ALGORITHMS:
             runs = rows[rows.algorithm == algorithm]
@@ -313,6 +314,7 @@ def report(out: Path) -> Path:
                 lines.append(
                     f"| {algorithm} | {len(runs)} | {final.mean():.1f} ({std}) | "
                     f"{final.min():.1f} to {final.max():.1f} | "
+                    f"{_median(list(runs.train_seconds))} | "
                     f"{_median(list(runs.env_steps / runs.train_seconds))} |"
                 )
         lines += [f"<!-- --8<-- [end:{section}] -->", ""]

@@ -407,3 +407,28 @@ def test_the_distributed_model_finds_the_bounding_side_by_hand():
     assert 560 <= updates <= 600
     steps, _ = simulate(Rates(1000, 600, cores=8), 4, 0.0, seconds=5.0)
     assert abs(steps - 4000) <= 50  # four actors, a core each, nothing to wait for
+
+
+def test_family_report_tables_by_hand(tmp_path):
+    """Two Acrobot seeds (-80 and -70: mean -75.0, std 7.1, 100k steps in 400 and 600 s:
+    median 500 s, 208 env steps/s) and one unsolved CartPole seed; resumable runs skip done
+    rows."""
+    from benchmarks import family
+
+    def row(env_id, seed, final, seconds, steps, solve=""):
+        return {"env_id": env_id, "algorithm": "dqn", "seed": seed, "steps_to_solve": solve,
+                "seconds_to_solve": "", "stability": "", "final_return": final,
+                "train_seconds": seconds, "wall_seconds": seconds, "updates": 1,
+                "env_steps": steps, "curve": json.dumps([[steps, final]])}  # fmt: skip
+
+    path = tmp_path / family.RAW
+    for r in (row("Acrobot-v1", 0, -80.0, 400.0, 100_000),
+              row("Acrobot-v1", 1, -70.0, 600.0, 100_000),
+              row("CartPole-v1", 0, 200.0, 50.0, 20_000)):  # fmt: skip
+        family.append_row(path, r)
+    assert family.done_runs(path) == {("Acrobot-v1", "dqn", 0), ("Acrobot-v1", "dqn", 1),
+                                      ("CartPole-v1", "dqn", 0)}  # fmt: skip
+    page = family.report(tmp_path).read_text()
+    assert "| dqn | 2 | -75.0 (7.1) | -80.0 to -70.0 | 500 | 208 |" in page
+    assert "| dqn | 1 | 0/1 | - (-) | - | - | - |" in page
+    assert (tmp_path / "family_acrobot_curves.png").stat().st_size > 0
