@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -49,7 +50,7 @@ def load_config(run_dir: str | Path) -> Config:
 
 #: Settings a user may change in config.json before ``--resume`` (to get out of trouble);
 #: every other change is refused, because the checkpoint depends on it.
-CHANGEABLE = ("agent.lr", "divergence.", "train.total_steps")
+CHANGEABLE = ("agent.lr", "agent.lr_end", "agent.lr_steps", "divergence.", "train.total_steps")
 
 
 def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -60,6 +61,19 @@ def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[f"{prefix}{key}"] = value
     return out
+
+
+def _warn_decay_ends_early(config: Config, run_dir: Path) -> None:
+    """Warn when a run extended past its learning-rate decay keeps ``agent.lr_end`` (0 stops
+    learning) for the steps added."""
+    agent, total = config.agent, config.train.total_steps
+    if agent.lr_end is not None and agent.lr_steps is not None and agent.lr_steps < total:
+        warnings.warn(
+            f"the learning rate decays to agent.lr_end {agent.lr_end:g} by env step "
+            f"{agent.lr_steps:,} and stays there up to the new total {total:,}; to stretch the "
+            f"decay, set agent.lr_steps in {run_dir / 'config.json'}",
+            stacklevel=3,
+        )
 
 
 def config_changes(saved: dict[str, Any], config: Config) -> dict[str, tuple[Any, Any]]:
@@ -128,6 +142,7 @@ def resume_trainer(
     if total_steps is not None:
         config.train.total_steps = total_steps
         config.validate()
+        _warn_decay_ends_early(config, Path(run_dir))
     manager = CheckpointManager(Path(run_dir) / "checkpoints", config.checkpoint.keep)
     try:
         state, step = manager.load_latest(prefer_boundary=config.train.num_envs == 1)

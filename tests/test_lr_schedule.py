@@ -27,8 +27,8 @@ class RecordRate(Callback):
 
 def test_the_rate_decays_linearly_by_env_step_then_stays_at_lr_end():
     """lr 1e-3 -> 2e-4 over 1,000 env steps: 1e-3 - 8e-7 * step, then 2e-4 (every step)."""
-    config = resolve_config("CartPole-v1", "dqn", seed=0, steps=1_300,
-                            overrides=[*QUICK, "agent.lr_end=0.0002", "agent.lr_steps=1000"])  # fmt: skip
+    decay = ["agent.lr_end=0.0002", "agent.lr_steps=1000"]
+    config = resolve_config("CartPole-v1", "dqn", seed=0, steps=1_300, overrides=[*QUICK, *decay])
     record = RecordRate()
     trainer = build_trainer(config, callbacks=[record], progress=False)
     trainer.run()
@@ -88,3 +88,29 @@ def test_a_decaying_rate_resumes_bitwise(tmp_path):
                    "learner.args.length=50", "agent.lr_end=0"],
     )  # fmt: skip
     assert 700 <= assert_resumes_bitwise(config, tmp_path) < 1400
+
+
+def test_extending_a_run_past_its_decay_warns_and_a_longer_decay_resumes(tmp_path):
+    """The decay ran to 0 by step 400; --steps 800 would keep it at 0: a warning says so,
+    and lr_steps 800 in config.json stretches it (the rate at step 600: 1e-3 * 0.25)."""
+    import json
+    import warnings
+
+    from dqnlib.run_dir import resume_trainer
+
+    config = resolve_config("CartPole-v1", "dqn", seed=0, steps=400,
+                            overrides=[*QUICK, "agent.lr_end=0", "checkpoint.every_steps=200",
+                                       "checkpoint.keep=3"])  # fmt: skip
+    build_trainer(config, tmp_path, progress=False).run()
+    with pytest.warns(UserWarning, match=r"decays to agent.lr_end 0 by env step 400 .* 800"):
+        resume_trainer(tmp_path, total_steps=800, progress=False)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    saved["agent"]["lr_steps"] = 800
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    record = RecordRate()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        trainer, _ = resume_trainer(tmp_path, total_steps=800, progress=False)
+    trainer.callbacks.append(record)
+    trainer.run()
+    assert record.rates[600] == pytest.approx(1e-3 * 0.25)
