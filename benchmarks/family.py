@@ -16,6 +16,8 @@ Protocol, per env:
   the stability (share still >= 475). Training seconds exclude evaluation.
 - Acrobot-v1: 100,000 env steps; the greedy return of 10 episodes at the end (and every
   10,000 steps for the curve).
+- MinAtar SpaceInvaders and Breakout: 100,000 env steps, epsilon over the first 10,000 (the
+  presets' decay over 100,000 fits their 1M-step budget); evaluations every 25,000 steps.
 Each algorithm is the env's preset of that name (``dqnlib.presets``); DQN and Double DQN run
 on the same network and schedule as the others (the ``-scaled`` settings on CartPole).
 ``sb3-contrib-qr-dqn`` is SB3-contrib's QR-DQN with the RL zoo's tuned hyperparameters for the
@@ -44,6 +46,8 @@ SAME_NETWORK = {
     "CartPole-v1": ["network.hidden_sizes=[128,128]", "network.input_scale=bounds",
                     "network.dueling=true", "train.train_every=8", "train.gradient_steps=8"],
 }  # fmt: skip
+SHORT_BUDGET = ["exploration.eps_steps=10000"]  # the presets' 100k decay fits 1M steps
+BUDGET = {"MinAtar/SpaceInvaders-v1": SHORT_BUDGET, "MinAtar/Breakout-v1": SHORT_BUDGET}
 PROTOCOL = {
     "CartPole-v1": {"steps": 20_000, "eval_every": 1_000, "episodes": 10, "threshold": 475.0},
     "Acrobot-v1": {"steps": 100_000, "eval_every": 10_000, "episodes": 10, "threshold": None},
@@ -58,9 +62,10 @@ PROTOCOL_TEXT = {
     "evaluations still >= 475). Training seconds exclude evaluation.",
     "Acrobot-v1": "100,000 env steps per seed; the greedy return of 10 episodes at the end.",
     "MinAtar/SpaceInvaders-v1": "100,000 env steps per seed (about 1 % of the budget of "
-    "Obando-Ceron and Castro 2021); the greedy return of 10 episodes at the end.",
-    "MinAtar/Breakout-v1": "100,000 env steps per seed; the greedy return of 10 episodes at "
-    "the end.",
+    "Obando-Ceron and Castro 2021), epsilon decaying over the first 10,000 (the presets' "
+    "100,000 fit a 1M-step run); the greedy return of 10 episodes at the end.",
+    "MinAtar/Breakout-v1": "100,000 env steps per seed, epsilon decaying over the first "
+    "10,000; the greedy return of 10 episodes at the end.",
 }
 SB3_QRDQN = "sb3-contrib-qr-dqn"
 ALGORITHMS = ("dqn", "ddqn", "c51", "qr-dqn", "iqn", "m-dqn", "m-iqn", "rainbow", "pqn", SB3_QRDQN)
@@ -87,6 +92,7 @@ def algorithm_config(env_id: str, algorithm: str, seed: int, steps: int) -> Any:
     from dqnlib.presets import resolve_config
 
     overrides = list(SAME_NETWORK.get(env_id, [])) if algorithm in ("dqn", "ddqn") else []
+    overrides += BUDGET.get(env_id, [])
     overrides += ["eval.every_steps=0", "early_stop.threshold=null", "checkpoint.every_steps=0"]
     return resolve_config(env_id, algorithm, seed=seed, steps=steps, overrides=overrides)
 
