@@ -10,20 +10,18 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
-import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import torch
 from threadpoolctl import threadpool_limits
 from torch import nn
 
 from dqnlib import registry
 from dqnlib.agent import DQNAgent
+from dqnlib.build_replay import build_replay, flag_infos
 from dqnlib.callbacks import Callback, EarlyStopping, EvalCallback
 from dqnlib.collector import Collector
 from dqnlib.config import Config, ConfigError, NetworkConfig
@@ -32,11 +30,11 @@ from dqnlib.envs.make import EnvError, check_spaces, default_vector, make_env, m
 from dqnlib.exploration import Exploration
 from dqnlib.loop import Learner, ReplayLearner, Trainer
 from dqnlib.networks import build_q_network
-from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
+from dqnlib.part_names import build_named, record_part
+from dqnlib.replay import Replay
 from dqnlib.run_files import attach_run_dir, check_run_dir
 from dqnlib.schedules import Linear
 from dqnlib.settings import PartSpec
-from dqnlib.spaces import observation_layout
 from dqnlib.target_update import HardUpdate, PolyakUpdate
 from dqnlib.update_rule import TDRule, UpdateRule
 
@@ -49,6 +47,7 @@ __all__ = [
     "build_trainer",
     "check_spaces",
     "default_callbacks",
+    "flag_infos",
     "make_env",
     "make_vec_env",
 ]
@@ -56,33 +55,6 @@ __all__ = [
 TORCH_SEED_OFFSET = 3
 """torch's global generator is seeded with ``config.seed + 3`` when an agent is built (the
 network's initialisation uses ``config.seed`` itself, the exploration ``+ 1``)."""
-
-OBJECT = "object:"
-"""Prefix of a part name recording an object passed in Python (never registered)."""
-
-
-def _record(config: Config, kind: str, part: Any) -> PartSpec:
-    """The config's record of an injected part: its registered name when it is a registered
-    factory, else ``object:<import path>`` (also listed in ``config.objects``)."""
-    for name in registry.names(kind):
-        if registry.lookup(kind, name) is part:
-            return PartSpec(name)
-    path = registry.origin(part)
-    config.objects[kind] = path
-    return PartSpec(OBJECT + path)
-
-
-def _named(kind: str, spec: PartSpec, key: str, **context: Any) -> Any:
-    if spec.name.startswith(OBJECT):
-        raise ConfigError(
-            f"{key} was a Python object ({spec.name.removeprefix(OBJECT)}) passed to "
-            "build_trainer: a config cannot rebuild it; register a factory with "
-            f"dqnlib.register({kind!r}, NAME, factory) and name it in the config"
-        )
-    try:
-        return registry.build(kind, spec.name, spec.args, **context)
-    except registry.RegistryError as err:
-        raise ConfigError(f"{key}: {err}") from None
 
 
 def build_network(
@@ -111,146 +83,16 @@ def build_network(
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         if isinstance(network, nn.Module):
-            config.network = _record(config, "network", network)
+            config.network = record_part(config, "network", network)
             return network
         if network is not None:
-            config.network = _record(config, "network", network)
+            config.network = record_part(config, "network", network)
             return network(observation_space, n_actions)
         nc = config.network
         if isinstance(nc, NetworkConfig):
             return build_q_network(observation_space, n_actions, **dataclasses.asdict(nc))
-        return _named("network", nc, "network", observation_space=observation_space,
+        return build_named("network", nc, "network", observation_space=observation_space,
                       n_actions=n_actions)  # fmt: skip
-
-
-def _sampler_factory(config: Config, sampler: Any) -> Callable[[int], Sampler]:
-    """One sampler per part, seeded per part: from the object/factory given, or the config."""
-    if sampler is None:
-        spec = config.replay.sampler
-        return lambda seed: _named("sampler", spec, "replay.sampler", seed=seed)
-    config.replay.sampler = _record(config, "sampler", sampler)
-    if callable(sampler) and not isinstance(sampler, Sampler):
-        return lambda seed: sampler(seed=seed)
-    if config.replay.partitions:
-        raise ConfigError("a sampler object serves one part: give a factory (seed -> sampler)")
-    return lambda seed: sampler
-
-
-def _route(config: Config, index: int, routes: dict[str, Any]) -> tuple[Any, Any]:
-    """(route predicate, key) of partition ``index``."""
-    part = config.replay.partitions[index]
-    if part.name in routes:
-        part.route = _record(config, "route", routes[part.name])
-        return routes[part.name], None
-    if part.route.name == "key":
-        return None, part.key
-    route = _named("route", part.route, f"replay.partitions[{index}].route")
-    return route, part.key
-
-
-def flag_infos(config: Config) -> list[str]:
-    """Info fields the collector passes as per-step flags: those the ``flag`` routes read and
-    ``replay.flag_infos``.
-
-    Args:
-        config: The run's config.
-
-    Returns:
-        The field names, each once.
-    """
-    names = [p.route.args.get("name") for p in config.replay.partitions if p.route.name == "flag"]
-    return list(dict.fromkeys([*(n for n in names if n), *config.replay.flag_infos]))
-
-
-def build_replay(
-    config: Config,
-    observation_space: gym.Space,
-    num_envs: int,
-    *,
-    sampler: Any = None,
-    routes: dict[str, Any] | None = None,
-    action_shape: tuple[int, ...] = (),
-) -> Replay:
-    """The replay the config asks for: one buffer, or the partitioned memory.
-
-    ``sampler``: a sampler object (one part) or a factory ``(seed=...) -> Sampler``;
-    ``routes``: partition name -> route predicate, overriding the config's routes;
-    ``action_shape``: one action's shape (``(D,)`` for MultiDiscrete actions).
-    Stacked-frame observations get a ``FrameStorage`` in every part, and Dict observations
-    with one frame-stack entry an ``EntryFrameStorage`` (``replay.frame_storage``).
-
-    Args:
-        config: The run's config (``replay``, ``agent.gamma``, ``seed``); sampler and routes given
-            here are recorded in it.
-        observation_space: The env's single observation space.
-        num_envs: The number of parallel envs.
-        sampler: A sampler object (one part only) or a factory ``(seed=...) -> Sampler``; None: the
-            config's.
-        routes: Route predicates by partition name, replacing the config's; None: the config's.
-        action_shape: One action's shape; default ``()`` (Discrete).
-
-    Returns:
-        A ``ReplayBuffer``, or a ``PartitionedReplay`` with the config's partitions.
-
-    Raises:
-        ConfigError: If a part is unknown, frame storage is asked for observations that are no frame
-            stacks, the arrays would not fit in memory, or a sampler object is given with
-            partitions.
-    """
-    from dqnlib.replay.entry_frames import EntryFrameStorage, frame_stack_entry, is_frame_stack
-    from dqnlib.replay.frame_storage import FrameStorage
-
-    rc, seed = config.replay, config.seed
-    layout = observation_layout(observation_space)
-    shape, dtype = layout.shape, layout.dtype
-    _check_replay_size(config, shape, dtype)
-    entry = frame_stack_entry(dtype)
-    stacks = entry is not None if layout.structured else is_frame_stack(shape, dtype)
-    frames = stacks if rc.frame_storage is None else rc.frame_storage
-    if frames and not (stacks or (len(shape) >= 2 and not layout.structured)):
-        raise ConfigError(
-            f"replay.frame_storage is true but observations of {observation_space} are not "
-            "stacks of frames (stack, *frame_shape), nor a Dict with one such entry"
-        )
-
-    def storage(capacity: int) -> FrameStorage | EntryFrameStorage | None:
-        if not frames:
-            return None
-        if layout.structured:
-            return EntryFrameStorage(capacity, dtype, entry, action_shape=action_shape)
-        return FrameStorage(capacity, shape, dtype, action_shape=action_shape)
-
-    make_sampler = _sampler_factory(config, sampler)
-    main = ReplayBuffer(
-        rc.capacity, shape, dtype, num_envs=num_envs, n_step=rc.n_step, gamma=config.agent.gamma,
-        sampler=make_sampler(seed + 100), storage=storage(rc.capacity), action_shape=action_shape,
-    )  # fmt: skip
-    if not rc.partitions:
-        return main
-    partitions = []
-    for i, part in enumerate(rc.partitions):
-        route, key = _route(config, i, routes or {})
-        partitions.append(
-            Partition(part.name, part.capacity, part.share, route=route, key=key,
-                      sampler=make_sampler(seed + 101 + i), storage=storage(part.capacity))
-        )  # fmt: skip
-    return PartitionedReplay(main, partitions, main_key=rc.main_key)
-
-
-def _check_replay_size(config: Config, shape: tuple[int, ...], dtype: np.dtype) -> None:
-    """Refuse a replay whose observation arrays alone would not fit in this machine's memory."""
-    rc = config.replay
-    capacity = rc.capacity + sum(p.capacity for p in rc.partitions)
-    needed = 2 * capacity * math.prod(shape) * dtype.itemsize
-    try:
-        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return
-    if needed > available:
-        raise ConfigError(
-            f"replay.capacity: {capacity:,} transitions of {shape} {dtype} need about "
-            f"{needed / 2**30:,.1f} GiB, more than this machine's {available / 2**30:,.1f} GiB"
-        )
 
 
 def build_exploration(
@@ -273,13 +115,13 @@ def build_exploration(
     """
     seed = config.seed + 1
     if exploration is not None:
-        config.exploration = _record(config, "exploration", exploration)
+        config.exploration = record_part(config, "exploration", exploration)
         if isinstance(exploration, Exploration):
             return exploration
         return exploration(seed=seed, n_actions=n_actions)
     ec = config.exploration
     if isinstance(ec, PartSpec):
-        return _named("exploration", ec, "exploration", seed=seed, n_actions=n_actions)
+        return build_named("exploration", ec, "exploration", seed=seed, n_actions=n_actions)
     return registry.build("exploration", "epsilon_greedy", dataclasses.asdict(ec), seed=seed,
                           n_actions=n_actions)  # fmt: skip
 
@@ -298,8 +140,8 @@ def build_update_rule(config: Config, update_rule: Any = None) -> UpdateRule:
         ConfigError: If the config names an unknown rule or bad arguments.
     """
     if update_rule is None:
-        return _named("rule", config.agent.rule, "agent.rule")
-    config.agent.rule = _record(config, "rule", update_rule)
+        return build_named("rule", config.agent.rule, "agent.rule")
+    config.agent.rule = record_part(config, "rule", update_rule)
     return update_rule if isinstance(update_rule, UpdateRule) else update_rule()
 
 
@@ -317,8 +159,8 @@ def build_learner(config: Config, learner: Any = None) -> Learner:
         ConfigError: If the config names an unknown learner.
     """
     if learner is None:
-        return _named("learner", config.learner, "learner")
-    config.learner = _record(config, "learner", learner)
+        return build_named("learner", config.learner, "learner")
+    config.learner = record_part(config, "learner", learner)
     return learner if isinstance(learner, Learner) else learner()
 
 
@@ -457,7 +299,7 @@ def default_callbacks(config: Config) -> list[Callback]:
             )
         callbacks.append(EarlyStopping(es.threshold, es.times_in_a_row, es.source, es.action))
     for i, spec in enumerate(config.callbacks):
-        callbacks.append(_named("callback", spec, f"callbacks[{i}]"))
+        callbacks.append(build_named("callback", spec, f"callbacks[{i}]"))
     return callbacks
 
 
