@@ -10,6 +10,7 @@ from pathlib import Path
 from benchmarks import (
     acting,
     distributed,
+    qr_update,
     replay_throughput,
     solve,
     update_throughput,
@@ -21,7 +22,10 @@ from benchmarks.harness import Comparison, run_comparison
 RESULTS = Path(__file__).parent / "results"
 GROUPS: dict[str, Callable[[Budget], list[Comparison]]] = {
     "replay": replay_throughput.comparisons,
-    "update": update_throughput.comparisons,
+    "update": lambda budget: [
+        *update_throughput.comparisons(budget),
+        *qr_update.comparisons(budget),
+    ],
     "solve": solve.comparisons,
     "vector": vector_envs.comparisons,
     "acting": acting.comparisons,
