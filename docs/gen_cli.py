@@ -42,10 +42,10 @@ and its arguments under `args`: `--set agent.rule.args.target=dqn`,
 code 2 and a message naming the key. Keys of dqnlib 0.1.0 (`agent.target`, `replay.alpha`...)
 are still read; see [From 0.1.0 to 0.2.0](migration.md).
 
-`--import MODULE` (`train`, `eval`, `seeds` and `tune`; an experiment file has `imports`) imports a module of your own first, so that the
-environments and parts it registers can be named. A run records the modules it imported, and
-`eval` and `--resume` of that run need them passed again; nothing is imported because a file
-names it.
+`--import MODULE` (`train`, `eval`, `seeds` and `tune`; an experiment file has `imports`)
+imports a module of your own first, so that the environments and parts it registers can be
+named. A run records the modules it imported, and `eval` and `--resume` of that run need them
+passed again; nothing is imported because a file names it.
 """
 
 

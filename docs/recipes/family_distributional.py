@@ -6,7 +6,8 @@ import torch
 import dqnlib
 from dqnlib.build import build_trainer
 
-SHORT = ["eval.every_steps=0", "early_stop.threshold=null", "train.learning_starts=300"]  # 40 updates
+# 600 steps, learning from step 300: about 40 updates each
+SHORT = ["eval.every_steps=0", "early_stop.threshold=null", "train.learning_starts=300"]
 obs = np.zeros((3, 4), dtype=np.float32)
 for preset in ("c51", "qr-dqn", "iqn"):
     config = dqnlib.resolve_config("CartPole-v1", preset, seed=0, steps=600, overrides=SHORT)
