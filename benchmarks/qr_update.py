@@ -19,7 +19,7 @@ from benchmarks.budgets import Budget
 from benchmarks.harness import Comparison, Contender, Measurement, Trial, require
 from benchmarks.harness import timed_rate as _rate
 from benchmarks.replay_data import OBS_DIM, make_transitions
-from benchmarks.update_throughput import FILL, HIDDEN, MAX_GRAD_NORM
+from benchmarks.update_throughput import FILL, HIDDEN, MAX_GRAD_NORM, fill_sb3
 
 QUANTILES = 25  # rl-baselines3-zoo hyperparams/qrdqn.yml, Acrobot-v1
 BATCH = 128
@@ -76,7 +76,6 @@ def sb3_contrib_qr(updates: int) -> Callable[[], Trial]:
         require("sb3_contrib")
         import gymnasium as gym
         from sb3_contrib import QRDQN
-        from stable_baselines3.common.logger import configure
 
         model = QRDQN(
             "MlpPolicy", gym.make("CartPole-v1"), learning_rate=LEARNING_RATE,
@@ -85,14 +84,7 @@ def sb3_contrib_qr(updates: int) -> Callable[[], Trial]:
             policy_kwargs={"net_arch": list(HIDDEN), "n_quantiles": QUANTILES},
             seed=0, device="cpu",
         )  # fmt: skip
-        model.set_logger(configure(None, [""]))
-        data = make_transitions(FILL)
-        done = data.terminated.astype(np.float32)
-        for i in range(FILL):
-            model.replay_buffer.add(
-                data.obs[i : i + 1], data.next_obs[i : i + 1], data.action[i : i + 1, None],
-                data.reward[i : i + 1], done[i : i + 1], [{}],
-            )  # fmt: skip
+        fill_sb3(model)
 
         def trial(_: int) -> Measurement:
             rate = _rate(updates, lambda: model.train(updates, BATCH))

@@ -123,6 +123,20 @@ def torch_floor(
     return setup
 
 
+def fill_sb3(model: Any) -> None:
+    """Silence an SB3 model's logger and put ``FILL`` random transitions in its replay."""
+    from stable_baselines3.common.logger import configure
+
+    model.set_logger(configure(None, [""]))
+    data = make_transitions(FILL)
+    done = data.terminated.astype(np.float32)
+    for i in range(FILL):
+        model.replay_buffer.add(
+            data.obs[i : i + 1], data.next_obs[i : i + 1], data.action[i : i + 1, None],
+            data.reward[i : i + 1], done[i : i + 1], [{}],
+        )  # fmt: skip
+
+
 def sb3_train(updates: int, flush: bool) -> Callable[[], Trial]:
     """SB3 ``DQN.train(gradient_steps=updates, batch_size=64)`` with net_arch [256, 256]."""
 
@@ -130,7 +144,6 @@ def sb3_train(updates: int, flush: bool) -> Callable[[], Trial]:
         require("stable_baselines3")
         import gymnasium as gym
         from stable_baselines3 import DQN
-        from stable_baselines3.common.logger import configure
 
         model = DQN(
             "MlpPolicy",
@@ -143,14 +156,7 @@ def sb3_train(updates: int, flush: bool) -> Callable[[], Trial]:
             seed=0,
             device="cpu",
         )
-        model.set_logger(configure(None, [""]))
-        data = make_transitions(FILL)
-        done = data.terminated.astype(np.float32)
-        for i in range(FILL):
-            model.replay_buffer.add(
-                data.obs[i : i + 1], data.next_obs[i : i + 1], data.action[i : i + 1, None],
-                data.reward[i : i + 1], done[i : i + 1], [{}],
-            )  # fmt: skip
+        fill_sb3(model)
 
         def trial(_: int) -> Measurement:
             return Measurement(
