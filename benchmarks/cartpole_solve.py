@@ -50,9 +50,9 @@ def dqnlib_solve(
     def setup() -> Trial:
         require("dqnlib.build")
         from dqnlib.build import build_trainer
-        from dqnlib.callbacks import Callback
         from dqnlib.config import config_from_dict, merge, parse_override
         from dqnlib.presets import preset_overrides
+        from dqnlib.training.callbacks import Callback
 
         base = preset_overrides(ENV_ID, preset)
         for text in overrides:

@@ -170,10 +170,10 @@ def dqnlib(kind: str, device: str, updates: int) -> Callable[[], Trial]:
 
         from benchmarks.replay_ours import fill_bulk
         from dqnlib.agent import DQNAgent
+        from dqnlib.math.targets import DQNTarget
         from dqnlib.networks import build_q_network
         from dqnlib.replay import ReplayBuffer, UniformSampler
         from dqnlib.target_update import HardUpdate
-        from dqnlib.targets import DQNTarget
 
         torch.manual_seed(0)
         data = _data(kind)

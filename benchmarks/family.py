@@ -163,7 +163,7 @@ def run_one(env_id: str, algorithm: str, seed: int) -> dict[str, Any]:
     if algorithm == SB3_QRDQN:
         return run_sb3_qrdqn(env_id, seed)
     from dqnlib.build import build_trainer
-    from dqnlib.callbacks import Callback
+    from dqnlib.training.callbacks import Callback
 
     config = algorithm_config(env_id, algorithm, seed, PROTOCOL[env_id]["steps"])
     curve = Curve(env_id)

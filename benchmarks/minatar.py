@@ -50,9 +50,9 @@ def run_one(variant: str, seed: int, steps: int, overrides: tuple[str, ...]) -> 
     import torch
 
     from dqnlib.build import build_trainer
-    from dqnlib.callbacks import Callback
     from dqnlib.evaluation import evaluate
     from dqnlib.presets import resolve_config
+    from dqnlib.training.callbacks import Callback
     from dqnlib.wrappers import make_minatar_env
 
     class Episodes(Callback):

@@ -4,7 +4,7 @@ Reads the TorchScript that ``python -m benchmarks.picking ... --export-dir DIR``
 seed (a file this machine wrote, so loading it is safe), rebuilds the same network from the
 run's recorded config, checks that both give the same Q-values, evaluates the greedy policy
 on fresh starts (seeds the benchmark's evaluations never used) and writes
-``dqnlib/envs/pick/policies/<name>.pt`` (``save_model``: tensors and JSON only) and the card.
+``dqnlib/policies/files/<name>.pt`` (``save_model``: tensors and JSON only) and the card.
 
     python -m benchmarks.pick_ship --export DIR/picking_v1_1m_seed1.pt \
         --results benchmarks/results/picking_v1_1m --seed 1
@@ -72,8 +72,8 @@ def main(argv: list[str] | None = None) -> None:
     from dqnlib.config import config_from_dict
     from dqnlib.envs import PICK_ID
     from dqnlib.envs.pick import PickEnv
-    from dqnlib.envs.pick.shipped import POLICY_DIR, PolicyCard, ShippedPolicy, write_policy
     from dqnlib.export import load_torchscript
+    from dqnlib.policies.shipped import POLICY_DIR, PolicyCard, ShippedPolicy, write_policy
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--export", type=Path, required=True, help="the seed's TorchScript")

@@ -31,11 +31,11 @@ import numpy as np
 import torch
 
 from dqnlib.build import apply_cpu_settings, build_agent, build_collector, make_vec_env
-from dqnlib.callbacks import Callback, crossed
 from dqnlib.config import Config, config_from_dict, merge, parse_override
 from dqnlib.envs import PICK_ID
-from dqnlib.loop import Trainer
 from dqnlib.presets import preset_overrides
+from dqnlib.training.callbacks import Callback, crossed
+from dqnlib.training.trainer import Trainer
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ("seed", "step", "start_mode", "success", "mean_return", "episodes", "train_seconds")
@@ -220,7 +220,7 @@ def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
 def measure_speed(steps: int) -> dict[str, float]:
     """Env steps per CPU second: vector observation, 84x84 images from each camera setup."""
     pick = _pick()
-    from dqnlib.envs.pick.evaluate import steps_per_second
+    from dqnlib.envs.pick.scripted_check import steps_per_second
 
     out = {"vector": steps_per_second(pick.PickEnv(), steps)}
     for cameras in (("wrist",), ("scene",), ("scene", "wrist")):  # the default first

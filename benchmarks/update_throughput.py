@@ -185,10 +185,10 @@ def dqnlib_update(
 
         from benchmarks.replay_ours import fill_bulk, make_buffer
         from dqnlib.agent import DQNAgent
+        from dqnlib.math.targets import DoubleDQNTarget, DQNTarget
         from dqnlib.networks import build_q_network
+        from dqnlib.rules import TDRule
         from dqnlib.target_update import HardUpdate
-        from dqnlib.targets import DoubleDQNTarget, DQNTarget
-        from dqnlib.update_rule import TDRule
 
         torch.manual_seed(0)
         space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)

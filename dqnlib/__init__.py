@@ -4,7 +4,7 @@ Importing dqnlib registers its environments with gymnasium (``dqnlib/Pick-v1``,
 ``dqnlib/PickImage-v1``, ``dqnlib/PickImageProprio-v1``) without importing MuJoCo.
 """
 
-from dqnlib import parts as _parts  # registers the library's own parts by name
+from dqnlib import _moved
 from dqnlib.agent import DQNAgent, LearnResult, UpdateStats
 from dqnlib.collector import Collector, EpisodeRecord
 from dqnlib.envs import register_envs
@@ -16,9 +16,11 @@ from dqnlib.exploration import (
     epsilon_greedy,
     greedy,
 )
-from dqnlib.losses import huber_loss, mse_loss
+from dqnlib.math.losses import huber_loss, mse_loss
+from dqnlib.math.targets import DoubleDQNTarget, DQNTarget, double_dqn_target, dqn_target
 from dqnlib.networks import DuelingHead, QHead, QNetwork, build_q_network
 from dqnlib.presets import resolve_config
+from dqnlib.registry import builtins as _builtins  # registers the library's own parts by name
 from dqnlib.registry import register
 from dqnlib.replay import (
     Batch,
@@ -29,14 +31,16 @@ from dqnlib.replay import (
     ReplayBuffer,
     UniformSampler,
 )
+from dqnlib.rules.td import TDRule
 from dqnlib.schedules import Constant, Exponential, Linear, Piecewise
 from dqnlib.target_update import HardUpdate, PolyakUpdate
-from dqnlib.targets import DoubleDQNTarget, DQNTarget, double_dqn_target, dqn_target
-from dqnlib.update_rule import RuleOutput, TDRule, TensorBatch, UpdateRule
+from dqnlib.update_rule import RuleOutput, TensorBatch, UpdateRule
 
 __version__ = "0.2.0"
 
-del _parts
+del _builtins
+
+_moved.install()
 
 register_envs()
 

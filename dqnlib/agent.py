@@ -12,15 +12,16 @@ import torch
 from torch import nn
 
 from dqnlib.exploration import Exploration, QValues, masked_greedy
-from dqnlib.losses import LossFn
+from dqnlib.math.losses import LossFn
+from dqnlib.math.targets import TargetRule
 from dqnlib.networks.noisy import noisy_layers
 from dqnlib.networks.numpy_forward import ActingForward
 from dqnlib.replay import Batch, Replay
+from dqnlib.rules.td import TDRule
 from dqnlib.schedules import Schedule
 from dqnlib.spaces import MASK_KEY, as_tensors, mask_of, to_tensor
 from dqnlib.target_update import HardUpdate, TargetUpdater
-from dqnlib.targets import TargetRule
-from dqnlib.update_rule import TDRule, TensorBatch, UpdateRule
+from dqnlib.update_rule import TensorBatch, UpdateRule
 
 
 def clip_grad_norm(parameters: list[torch.Tensor], max_norm: float) -> torch.Tensor:

@@ -64,7 +64,7 @@ def save_model(
     import io
 
     from dqnlib import __version__
-    from dqnlib.checkpoint import atomic_write
+    from dqnlib.run.checkpoint import atomic_write
 
     path = Path(path)
     layout = observation_layout(observation_space)

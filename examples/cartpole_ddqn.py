@@ -11,15 +11,15 @@ import torch
 
 from dqnlib.agent import DQNAgent
 from dqnlib.build import make_vec_env
-from dqnlib.callbacks import EvalCallback
 from dqnlib.collector import Collector
 from dqnlib.exploration import EpsilonGreedy
-from dqnlib.loop import TrainConfig, Trainer
+from dqnlib.math.targets import DoubleDQNTarget
 from dqnlib.networks import build_q_network
 from dqnlib.replay import ReplayBuffer, UniformSampler
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate
-from dqnlib.targets import DoubleDQNTarget
+from dqnlib.training.callbacks import EvalCallback
+from dqnlib.training.trainer import TrainConfig, Trainer
 
 parser = argparse.ArgumentParser(description=__doc__)
 parser.add_argument("--steps", type=int, default=30_000, help="env steps to train for")

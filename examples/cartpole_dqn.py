@@ -12,12 +12,12 @@ import torch
 
 from dqnlib.evaluation import evaluate
 from dqnlib.exploration import epsilon_greedy, greedy
-from dqnlib.losses import huber_loss
+from dqnlib.math.losses import huber_loss
+from dqnlib.math.targets import dqn_target
 from dqnlib.networks import build_q_network
 from dqnlib.replay import ReplayBuffer, UniformSampler
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate
-from dqnlib.targets import dqn_target
 
 
 @dataclass

@@ -6,8 +6,8 @@ python examples/cartpole_dueling_ddqn.py --steps 30000 --run-dir runs/dueling
 import argparse
 
 from dqnlib.build import build_trainer
-from dqnlib.plotting import plot_runs
 from dqnlib.presets import resolve_config
+from dqnlib.visual.plots import plot_runs
 
 parser = argparse.ArgumentParser(description=__doc__)
 parser.add_argument("--steps", type=int, default=30_000, help="env steps to train for")

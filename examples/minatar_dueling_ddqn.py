@@ -15,12 +15,12 @@ import torch
 
 from dqnlib.evaluation import evaluate
 from dqnlib.exploration import epsilon_greedy, greedy
-from dqnlib.losses import huber_loss
+from dqnlib.math.losses import huber_loss
+from dqnlib.math.targets import double_dqn_target
 from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, ReplayBuffer, route_flag
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate
-from dqnlib.targets import double_dqn_target
 from dqnlib.wrappers import make_minatar_env
 
 

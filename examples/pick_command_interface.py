@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from dqnlib.envs.pick import START_MODES, PickEnv
 from dqnlib.envs.pick.bridge import SimulatedRobot
 from dqnlib.envs.pick.commands import ACTION_NAMES, apply_action
-from dqnlib.envs.pick.shipped import load_policy
+from dqnlib.policies.shipped import load_policy
 
 
 @dataclass

@@ -19,12 +19,12 @@ import torch
 
 from dqnlib.envs.pick import START_MODES, PickEnv, PickTask, TaskSpec
 from dqnlib.exploration import epsilon_greedy, greedy
-from dqnlib.losses import huber_loss
+from dqnlib.math.losses import huber_loss
+from dqnlib.math.targets import double_dqn_target
 from dqnlib.networks import build_q_network
 from dqnlib.replay import Partition, PartitionedReplay, ReplayBuffer, UniformSampler
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate
-from dqnlib.targets import double_dqn_target
 
 
 @dataclass
@@ -135,7 +135,7 @@ for i, mode in enumerate(START_MODES):
         wins += info["is_success"]
     print(f"greedy success from {mode}: {wins}/{args.eval_episodes}")
 if args.gif:
-    from dqnlib.video import save_episode_video
+    from dqnlib.visual.video import save_episode_video
 
     print("wrote", save_episode_video(frames, args.gif, fps=eval_env.metadata["render_fps"]))
 if args.export:

@@ -88,7 +88,7 @@ for i, mode in enumerate(START_MODES):
 if args.gif and not frames:
     print("no episode was run: no GIF written")
 elif args.gif:
-    from dqnlib.video import save_episode_video
+    from dqnlib.visual.video import save_episode_video
 
     path = save_episode_video(frames, args.gif, fps=env.metadata["render_fps"])
     print("wrote", path)

@@ -60,7 +60,7 @@ def main() -> None:
             )
         print(f"{mode:9s} success {wins}/{args.episodes}")
     if args.gif:
-        from dqnlib.video import save_episode_video
+        from dqnlib.visual.video import save_episode_video
 
         print("wrote", save_episode_video(frames, args.gif, fps=env.metadata["render_fps"]))
     env.close()

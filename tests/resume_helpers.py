@@ -6,8 +6,8 @@ import shutil
 import pandas as pd
 import torch
 
-from dqnlib.checkpoint import CheckpointManager
-from dqnlib.run_dir import resume_trainer
+from dqnlib.run.checkpoint import CheckpointManager
+from dqnlib.run.resume import resume_trainer
 
 
 def comparable(run_dir, table):

@@ -9,7 +9,7 @@ from torch import nn
 from dqnlib.agent import DQNAgent, clip_grad_norm
 from dqnlib.build import EnvError, build_agent, check_spaces
 from dqnlib.config import config_from_dict
-from dqnlib.losses import huber_loss
+from dqnlib.math.losses import huber_loss
 from dqnlib.replay import PrioritizedSampler, ReplayBuffer, UniformSampler
 from dqnlib.schedules import Constant
 from dqnlib.target_update import HardUpdate

@@ -13,11 +13,12 @@ from dqnlib.envs.make import EnvError, check_spaces, make_env
 from dqnlib.evaluation import evaluate
 from dqnlib.exploration import epsilon_greedy, greedy
 from dqnlib.export import export_torchscript, load_torchscript
+from dqnlib.math.targets import DoubleDQNTarget, DQNTarget
 from dqnlib.model_io import load_model, save_model
 from dqnlib.networks import BranchingHead
 from dqnlib.presets import resolve_config
-from dqnlib.targets import DoubleDQNTarget, DQNTarget
-from dqnlib.update_rule import TDRule, TensorBatch
+from dqnlib.rules import TDRule
+from dqnlib.update_rule import TensorBatch
 
 DIALS = "dqnlib-test/Dials-v0"
 QUICK = ["eval.every_steps=0", "train.learning_starts=200", "replay.capacity=5000",

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from dqnlib.checkpoint import CheckpointError, CheckpointManager, atomic_write
-from dqnlib.serialization import dumps, from_safe, loads, to_safe
+from dqnlib.run.checkpoint import CheckpointError, CheckpointManager, atomic_write
+from dqnlib.run.serialization import dumps, from_safe, loads, to_safe
 
 
 def test_state_round_trips_through_the_safe_format():
@@ -199,7 +199,7 @@ def test_a_protected_step_survives_pruning(tmp_path):
 
 PRUNE = """
 import sys
-from dqnlib.checkpoint import CheckpointManager
+from dqnlib.run.checkpoint import CheckpointManager
 manager = CheckpointManager(sys.argv[1], keep=1)
 manager.save({"state": {"step": 1}}, 1)
 manager.save({"state": {"step": 2}}, 2)

@@ -11,8 +11,8 @@ import numpy as np
 import torch
 
 from dqnlib.model_io import load_model
-from dqnlib.plotting import load_run
-from dqnlib.run_dir import load_config
+from dqnlib.run.resume import load_config
+from dqnlib.visual.plots import load_run
 
 RUN = Path(__file__).parent / "data" / "v0.1.0-run"
 

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pandas as pd
 
-from dqnlib.checkpoint import CheckpointManager
+from dqnlib.run.checkpoint import CheckpointManager
 
 KILLS = 4
 TOTAL = 4000

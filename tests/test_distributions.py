@@ -8,7 +8,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dqnlib.distributions import categorical_projection, quantile_huber_loss, quantile_target
+from dqnlib.math.distributions import categorical_projection, quantile_huber_loss, quantile_target
 from dqnlib.networks.distributional import cosine_embedding, midpoint_fractions
 
 S3 = torch.tensor([0.0, 1.0, 2.0])  # dz = 1

@@ -9,8 +9,8 @@ import pytest
 
 from dqnlib.build import build_trainer
 from dqnlib.collector import NonFiniteError
-from dqnlib.divergence import DivergenceGuard, q_bound
 from dqnlib.presets import resolve_config
+from dqnlib.training.divergence import DivergenceGuard, q_bound
 
 
 def diverging(action, tmp_path=None):

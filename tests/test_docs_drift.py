@@ -222,7 +222,7 @@ def test_every_nav_label_is_its_pages_title() -> None:
 
 
 def test_run_directory_table_names_every_log_file_and_event_kind() -> None:
-    from dqnlib.run_log import LOG_FILES
+    from dqnlib.run.log import LOG_FILES
 
     text = (DOCS / "getting-started.md").read_text()
     table = text[text.index("## What a run directory holds") :].split("\n## ")[0]

@@ -242,8 +242,8 @@ def _split() -> tuple[dict[str, object], dict[str, object]]:
 def test_the_check_sees_the_api_pages_and_catches_a_misnamed_parameter():
     outside, inside = _split()
     assert "dqnlib.agent.DQNAgent" in outside and "dqnlib.agent.DQNAgent.update" in outside
-    assert "dqnlib.run_dir.resume_trainer" in outside
-    assert "dqnlib.run_dir.CHANGEABLE" not in outside  # a constant: nothing to document
+    assert "dqnlib.run.resume.resume_trainer" in outside
+    assert "dqnlib.run.resume.CHANGEABLE" not in outside  # a constant: nothing to document
     assert any(path.startswith(DISTRIBUTED) for path in inside)
 
     def good(alpha, beta=1):

@@ -16,7 +16,7 @@ from dqnlib.experiments.spec import ExperimentError  # noqa: E402
 from dqnlib.experiments.study import open_study  # noqa: E402
 from dqnlib.experiments.tune import TuneSettings, tune  # noqa: E402
 from dqnlib.presets import resolve_config  # noqa: E402
-from dqnlib.run_dir import load_config  # noqa: E402
+from dqnlib.run.resume import load_config  # noqa: E402
 
 FIXED = (
     "network.hidden_sizes=[32]",

@@ -6,10 +6,10 @@ import pytest
 import torch
 
 from dqnlib.build import build_trainer
-from dqnlib.divergence import DivergenceGuard
 from dqnlib.export import export_onnx, export_torchscript, load_torchscript, onnx_available
 from dqnlib.networks import build_q_network
 from dqnlib.presets import resolve_config
+from dqnlib.training.divergence import DivergenceGuard
 
 SPACE = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
 HEADS = {

@@ -9,8 +9,8 @@ five seeds); IQN, M-IQN and Rainbow take a minute or more and run in the slow ti
 import pytest
 
 from dqnlib.build import build_trainer
-from dqnlib.callbacks import Callback
 from dqnlib.presets import resolve_config
+from dqnlib.training.callbacks import Callback
 
 LONG = pytest.mark.long  # a minute or more: the slow tier (pytest -m "soak or long")
 BUDGETS = {  # preset -> env steps allowed (seed 0 needed, in benchmarks/results/family.md)

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from torch import nn
 
-from dqnlib.distributions import quantile_huber_loss
-from dqnlib.munchausen import Munchausen
+from dqnlib.math.distributions import quantile_huber_loss
+from dqnlib.math.munchausen import Munchausen
 from dqnlib.rules import (
     CategoricalRule,
     ImplicitQuantileRule,

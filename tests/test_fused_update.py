@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 import torch
 
+from dqnlib.math.targets import DoubleDQNTarget, DQNTarget
 from dqnlib.networks import build_q_network
 from dqnlib.registry import build
-from dqnlib.targets import DoubleDQNTarget, DQNTarget
-from dqnlib.update_rule import TDRule, TensorBatch
+from dqnlib.rules import TDRule
+from dqnlib.update_rule import TensorBatch
 
 BOX = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
 DICT = gym.spaces.Dict(

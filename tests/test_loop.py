@@ -6,8 +6,8 @@ import pandas as pd
 import pytest
 
 from dqnlib.build import build_trainer
-from dqnlib.callbacks import Callback, EarlyStopping, EvalCallback
 from dqnlib.config import config_from_dict
+from dqnlib.training.callbacks import Callback, EarlyStopping, EvalCallback
 
 
 def tiny_config(**train):

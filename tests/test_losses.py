@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from dqnlib.losses import huber_loss, mse_loss
+from dqnlib.math.losses import huber_loss, mse_loss
 
 
 def test_huber_quadratic_and_linear_regimes():

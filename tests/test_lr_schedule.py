@@ -7,9 +7,9 @@ from resume_helpers import assert_resumes_bitwise
 
 from dqnlib.agent import DQNAgent
 from dqnlib.build import build_trainer
-from dqnlib.callbacks import Callback
 from dqnlib.presets import resolve_config
 from dqnlib.schedules import Linear
+from dqnlib.training.callbacks import Callback
 
 QUICK = ["network.hidden_sizes=[16]", "eval.every_steps=0", "early_stop.threshold=null",
          "checkpoint.every_steps=0", "train.learning_starts=100", "agent.lr=0.001"]  # fmt: skip
@@ -96,7 +96,7 @@ def test_extending_a_run_past_its_decay_warns_and_a_longer_decay_resumes(tmp_pat
     import json
     import warnings
 
-    from dqnlib.run_dir import resume_trainer
+    from dqnlib.run.resume import resume_trainer
 
     config = resolve_config("CartPole-v1", "dqn", seed=0, steps=400,
                             overrides=[*QUICK, "agent.lr_end=0", "checkpoint.every_steps=200",

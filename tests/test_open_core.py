@@ -15,9 +15,11 @@ from dqnlib.agent import DQNAgent
 from dqnlib.build import build_agent, build_trainer, make_vec_env
 from dqnlib.collector import Collector
 from dqnlib.config import ConfigError
+from dqnlib.math import taken
 from dqnlib.replay import Batch, Partition, PartitionedReplay, ReplayBuffer, route_terminated
+from dqnlib.rules import TDRule
 from dqnlib.target_update import HardUpdate, hard_update
-from dqnlib.update_rule import RuleOutput, TDRule, TensorBatch, taken
+from dqnlib.update_rule import RuleOutput, TensorBatch
 
 OBS = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
 ACTIONS = gym.spaces.Discrete(2)

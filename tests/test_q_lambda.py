@@ -6,8 +6,8 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dqnlib.returns import q_lambda_returns
-from dqnlib.rollout import RolloutBuffer
+from dqnlib.math.returns import q_lambda_returns
+from dqnlib.training.rollout import RolloutBuffer
 
 
 def col(*values):

@@ -9,11 +9,11 @@ import pytest
 from resume_helpers import assert_resume_reproduces, keep_only_the_first_checkpoint
 
 from dqnlib.build import build_trainer
-from dqnlib.checkpoint import CheckpointManager
 from dqnlib.cli import main
 from dqnlib.config import config_from_dict
 from dqnlib.presets import resolve_config
-from dqnlib.run_dir import RunDirError, check_compatible, config_changes, resume_trainer
+from dqnlib.run.checkpoint import CheckpointManager
+from dqnlib.run.resume import RunDirError, check_compatible, config_changes, resume_trainer
 
 
 def config(steps=2400):

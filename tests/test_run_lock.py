@@ -10,12 +10,12 @@ import textwrap
 
 import pytest
 
-from dqnlib.run_lock import RunLock, RunLockedError, RunLockError, break_lock
+from dqnlib.run.lock import RunLock, RunLockedError, RunLockError, break_lock
 
 HOLD = textwrap.dedent(
     """
     import os, sys, time
-    from dqnlib.run_lock import RunLock
+    from dqnlib.run.lock import RunLock
     lock = RunLock(sys.argv[1], command="holder")
     lock.acquire()
     if sys.argv[2] == "fork":

@@ -10,10 +10,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-import dqnlib.run_log as run_log
-from dqnlib.faults import ENV_VAR
-from dqnlib.plotting import plot_runs
-from dqnlib.run_log import RunFilesError, RunLogger, check_fresh
+import dqnlib.run.log as run_log
+from dqnlib.run.faults import ENV_VAR
+from dqnlib.run.log import RunFilesError, RunLogger, check_fresh
+from dqnlib.visual.plots import plot_runs
 
 AWKWARD = (0.1 + 0.2, 1 / 3, 1e-17, 2 / 3 * 1e300, -0.0)
 
@@ -84,7 +84,7 @@ def test_a_table_cut_to_no_rows_starts_again_with_a_header(tmp_path):
 CUT = textwrap.dedent(
     """
     import sys
-    from dqnlib.run_log import RunLogger
+    from dqnlib.run.log import RunLogger
     RunLogger(sys.argv[1]).load_state_dict({"rows_written": {"episodes": int(sys.argv[2])}})
     """
 )

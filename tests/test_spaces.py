@@ -15,12 +15,11 @@ from dqnlib.envs.make import EnvError, default_vector, make_env, make_vec_env
 from dqnlib.evaluation import evaluate
 from dqnlib.exploration import epsilon_greedy, masked_greedy, random_actions
 from dqnlib.export import export_onnx, export_torchscript, load_torchscript, onnx_available
-from dqnlib.loop import TrainConfig
 from dqnlib.model_io import load_model, save_model
 from dqnlib.networks import build_q_network
 from dqnlib.networks.encoders import OneHot
 from dqnlib.presets import resolve_config
-from dqnlib.serialization import dumps, loads
+from dqnlib.run.serialization import dumps, loads
 from dqnlib.spaces import (
     SpaceError,
     as_tensors,
@@ -28,6 +27,7 @@ from dqnlib.spaces import (
     space_from_record,
     space_record,
 )
+from dqnlib.training.trainer import TrainConfig
 
 MULTI = gym.make("dqnlib-test/MultiSpaces-v0").observation_space
 QUICK = ["eval.every_steps=0", "train.learning_starts=200", "replay.capacity=5000",

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from dqnlib.targets import (
+from dqnlib.math.targets import (
     DoubleDQNTarget,
     DQNTarget,
     FunctionTarget,

@@ -18,7 +18,7 @@ from dqnlib.export import (
     run_onnx,
 )
 from dqnlib.model_io import load_model
-from dqnlib.video import save_episode_video
+from dqnlib.visual.video import save_episode_video
 
 with tempfile.TemporaryDirectory() as tmp:
     run_dir = Path(tmp) / "cartpole"

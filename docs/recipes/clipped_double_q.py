@@ -5,7 +5,7 @@ import numpy as np
 import torch
 
 from dqnlib import DQNAgent, ReplayBuffer, build_q_network
-from dqnlib.targets import TargetRule
+from dqnlib.math.targets import TargetRule
 
 
 class ClippedDoubleQTarget:

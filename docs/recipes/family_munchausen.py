@@ -6,7 +6,7 @@ import torch
 
 import dqnlib
 from dqnlib.build import build_trainer
-from dqnlib.munchausen import Munchausen
+from dqnlib.math.munchausen import Munchausen
 
 m = Munchausen(alpha=0.9, temperature=1.0, l0=-1.0)
 q_s = torch.tensor([[0.0, 0.0]])  # pi(.|s) = (1/2, 1/2): temperature * log pi = -0.69 > l0

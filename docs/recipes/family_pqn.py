@@ -3,7 +3,7 @@ and no target network."""
 
 import dqnlib
 from dqnlib.build import build_trainer
-from dqnlib.rollout import RolloutBuffer, RolloutLearner
+from dqnlib.training.rollout import RolloutBuffer, RolloutLearner
 
 config = dqnlib.resolve_config(
     "CartPole-v1", "pqn", seed=0, steps=4_000,

@@ -10,8 +10,9 @@ from torch import nn
 
 import dqnlib
 from dqnlib.build import build_trainer
-from dqnlib.losses import huber_loss
-from dqnlib.update_rule import RuleOutput, TensorBatch, taken
+from dqnlib.math import taken
+from dqnlib.math.losses import huber_loss
+from dqnlib.update_rule import RuleOutput, TensorBatch
 
 
 class MunchausenRule:

@@ -1,15 +1,15 @@
 """A custom callback: watch training episodes and stop once their moving average is high enough.
 
-Callbacks subclass ``dqnlib.callbacks.Callback`` and override the hooks they need; they steer
-the loop through ``trainer.state`` (``stop``, ``learning``) and save their progress in
+Callbacks subclass ``dqnlib.training.callbacks.Callback`` and override the hooks they need;
+they steer the loop through ``trainer.state`` (``stop``, ``learning``) and save their progress in
 ``state_dict`` so a checkpointed run resumes where it was.
 """
 
 from collections import deque
 
 from dqnlib.build import build_trainer
-from dqnlib.callbacks import Callback
 from dqnlib.presets import resolve_config
+from dqnlib.training.callbacks import Callback
 
 
 class StopOnMovingAverage(Callback):

@@ -1,34 +1,31 @@
 """Distributed training, Ape-X style (Horgan et al. 2018): actors with their own epsilons
 and worker-side priorities, replay shards holding the library's replays, and the library's
 agent as the learner, under a replay-ratio rate control. ``SyncRun`` runs them in one
-process; ``dqnlib train ENV --set distributed.actors=N`` trains through them.
+process; ``dqnlib train ENV --set distributed.actors=N`` trains through them. The settings
+section is ``dqnlib.config.DistributedConfig``."""
 
-Names are imported on first use, so that ``dqnlib.config`` can hold the settings section."""
+from dqnlib.config.running import DistributedConfig, actor_epsilons
+from dqnlib.distributed.actor import ApeXActor
+from dqnlib.distributed.blocks import Block, BlockSink
+from dqnlib.distributed.learner import ShardedLearner, merge_batches
+from dqnlib.distributed.rate import RateControl
+from dqnlib.distributed.shard import ReplayShard
+from dqnlib.distributed.sync import Progress, SyncRun, build_sync_run
+from dqnlib.distributed.trainer import DistributedTrainer, build_distributed_trainer
 
-from importlib import import_module
-from typing import Any
-
-_WHERE = {
-    "ApeXActor": "actor",
-    "Block": "blocks",
-    "BlockSink": "blocks",
-    "DistributedConfig": "settings",
-    "DistributedTrainer": "trainer",
-    "Progress": "sync",
-    "RateControl": "rate",
-    "ReplayShard": "shard",
-    "ShardedLearner": "learner",
-    "SyncRun": "sync",
-    "actor_epsilons": "settings",
-    "build_distributed_trainer": "trainer",
-    "build_sync_run": "sync",
-    "merge_batches": "learner",
-}
-
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _WHERE:
-        raise AttributeError(f"module 'dqnlib.distributed' has no attribute {name!r}")
-    return getattr(import_module(f"dqnlib.distributed.{_WHERE[name]}"), name)
+__all__ = [
+    "ApeXActor",
+    "Block",
+    "BlockSink",
+    "DistributedConfig",
+    "DistributedTrainer",
+    "Progress",
+    "RateControl",
+    "ReplayShard",
+    "ShardedLearner",
+    "SyncRun",
+    "actor_epsilons",
+    "build_distributed_trainer",
+    "build_sync_run",
+    "merge_batches",
+]

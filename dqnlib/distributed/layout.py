@@ -12,9 +12,9 @@ import gymnasium as gym
 
 from dqnlib.build import apply_cpu_settings, build_agent, build_replay
 from dqnlib.config import Config
+from dqnlib.config.running import DistributedConfig
 from dqnlib.distributed.learner import ShardedLearner
 from dqnlib.distributed.rate import RateControl
-from dqnlib.distributed.settings import DistributedConfig
 from dqnlib.envs.make import make_env
 from dqnlib.replay.protocol import Replay
 

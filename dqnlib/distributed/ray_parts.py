@@ -21,9 +21,9 @@ from dqnlib.distributed.actor import ApeXActor
 from dqnlib.distributed.blocks import Block
 from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.shard import ReplayShard
+from dqnlib.registry.imports import import_user_module
 from dqnlib.replay.batch import Batch
 from dqnlib.replay.protocol import Replay
-from dqnlib.user_modules import import_user_module
 
 #: A restarted actor (or one resumed) acts on env seeds ``INCARNATION_SEED_STRIDE`` further
 #: on for each restart, so that it does not replay the episodes of its earlier life.

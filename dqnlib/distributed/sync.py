@@ -13,12 +13,12 @@ import gymnasium as gym
 from dqnlib.agent import UpdateStats
 from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config
+from dqnlib.config.running import DistributedConfig
 from dqnlib.distributed.actor import ApeXActor
 from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.learner import ShardedLearner
 from dqnlib.distributed.packing import choose_codec
 from dqnlib.distributed.rate import RateControl
-from dqnlib.distributed.settings import DistributedConfig
 from dqnlib.distributed.shard import ReplayShard
 
 

@@ -14,12 +14,12 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 
 from dqnlib import registry
-from dqnlib.callbacks import Callback, TrainerCallback
 from dqnlib.config import Config, ConfigError
 from dqnlib.distributed.sync import SyncRun, build_sync_run
 from dqnlib.distributed.throughput import ThroughputLog
-from dqnlib.loop import STATE_VERSION, TrainConfig, TrainerRecords, TrainState
-from dqnlib.run_log import RunLogger
+from dqnlib.run.log import RunLogger
+from dqnlib.training.callbacks import Callback, TrainerCallback
+from dqnlib.training.trainer import STATE_VERSION, TrainConfig, TrainerRecords, TrainState
 
 if TYPE_CHECKING:
     from dqnlib.distributed.ray_run import RayRun

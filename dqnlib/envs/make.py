@@ -8,8 +8,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from dqnlib.registry.imports import import_user_module
 from dqnlib.spaces import MASK_KEY, SpaceError, observation_layout
-from dqnlib.user_modules import import_user_module
 
 
 class EnvError(ValueError):

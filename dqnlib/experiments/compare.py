@@ -15,8 +15,8 @@ import pandas as pd
 from dqnlib.experiments import stats
 from dqnlib.experiments.runner import is_finished, load_experiment, run_dir_of
 from dqnlib.experiments.spec import ExperimentError
-from dqnlib.plotting import load_run, moving_average
-from dqnlib.run_dir import load_config
+from dqnlib.run.resume import load_config
+from dqnlib.visual.plots import load_run, moving_average
 
 Axis = Literal["step", "episode"]
 

@@ -26,10 +26,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Literal
 
-from dqnlib.checkpoint import atomic_write
+from dqnlib.config.base import read_json_object
 from dqnlib.experiments.spec import ExperimentError, ExperimentSpec, RunSpec, spec_from_dict
-from dqnlib.run_lock import RunLock
-from dqnlib.settings import read_json_object
+from dqnlib.run.checkpoint import atomic_write
+from dqnlib.run.lock import RunLock
 
 if TYPE_CHECKING:
     from dqnlib.experiments.ray_jobs import RayLauncher, RayProcess

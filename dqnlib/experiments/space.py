@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from dqnlib.config.base import read_json_object
 from dqnlib.experiments.spec import ExperimentError
-from dqnlib.settings import read_json_object
 
 if TYPE_CHECKING:
     import optuna

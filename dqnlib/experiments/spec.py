@@ -32,9 +32,9 @@ from pathlib import Path
 from typing import Any
 
 from dqnlib.config import MAX_SEED, Config, ConfigError
+from dqnlib.config.base import read_json_object
 from dqnlib.envs.make import EnvError, make_env
 from dqnlib.presets import resolve_config
-from dqnlib.settings import read_json_object
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
 _TOP_KEYS = {"name", "env", "envs", "seeds", "steps", "set", "imports", "conditions"}

@@ -24,9 +24,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dqnlib.build import build_trainer
-from dqnlib.callbacks import Callback, EvalCallback, EvalResult
-from dqnlib.checkpoint import atomic_write
 from dqnlib.config import ConfigError
+from dqnlib.config.base import read_json_object
 from dqnlib.envs.make import EnvError, make_env
 from dqnlib.experiments import stats
 from dqnlib.experiments.space import Param, space_from_dict
@@ -34,14 +33,15 @@ from dqnlib.experiments.spec import ExperimentError
 from dqnlib.experiments.study import counted, open_study, requeue_interrupted
 from dqnlib.experiments.tune_report import describe, report
 from dqnlib.presets import resolve_config
-from dqnlib.run_lock import RunLock
-from dqnlib.settings import read_json_object
-from dqnlib.user_modules import import_user_module
+from dqnlib.registry.imports import import_user_module
+from dqnlib.run.checkpoint import atomic_write
+from dqnlib.run.lock import RunLock
+from dqnlib.training.callbacks import Callback, EvalCallback, EvalResult
 
 if TYPE_CHECKING:
     import optuna
 
-    from dqnlib.loop import Trainer
+    from dqnlib.training.trainer import Trainer
 
 OBJECTIVES = ("area", "final")
 PRUNERS = ("median", "halving", "none")
@@ -284,7 +284,7 @@ def work(
         worker: This worker's index.
         echo: Where each trial's line goes.
     """
-    from dqnlib.settings import ConfigError as SettingsError
+    from dqnlib.config.base import ConfigError as SettingsError
 
     settings = TuneSettings.from_dict(read_json_object(study_dir / "study.json", "study"))
     for module in settings.imports:  # a worker process registers the user's parts again

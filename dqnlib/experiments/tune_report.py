@@ -8,10 +8,10 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from dqnlib.checkpoint import atomic_write
 from dqnlib.config import merge, parse_override
 from dqnlib.experiments.space import space_from_dict
 from dqnlib.presets import default_preset, preset_file, preset_overrides
+from dqnlib.run.checkpoint import atomic_write
 
 if TYPE_CHECKING:
     from collections.abc import Callable

@@ -19,21 +19,9 @@ import math
 import torch
 from torch import nn
 
+from dqnlib.math.distributions import midpoint_fractions
 from dqnlib.networks._checks import check_positive
 from dqnlib.networks.heads import LinearFactory
-
-
-def midpoint_fractions(n: int, device: torch.device | None = None) -> torch.Tensor:
-    """The fractions ``(2i + 1) / 2n`` for i = 0..n-1 (QR-DQN's quantile midpoints).
-
-    Args:
-        n: The number of fractions.
-        device: Where to create them; None: the default device.
-
-    Returns:
-        float32 fractions ``[n]``.
-    """
-    return (torch.arange(n, device=device, dtype=torch.float32) + 0.5) / n
 
 
 def cosine_embedding(taus: torch.Tensor, size: int) -> torch.Tensor:

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from dqnlib.config import Config, ConfigError, config_from_dict, merge, parse_override
-from dqnlib.settings import read_json_object
+from dqnlib.config.base import read_json_object
 
 GENERIC = "generic"
 

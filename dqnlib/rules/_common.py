@@ -16,6 +16,25 @@ def rows(distribution: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     return distribution.gather(1, index).squeeze(1)
 
 
+def td_stats(q_all: torch.Tensor, td_error: torch.Tensor) -> dict[str, torch.Tensor]:
+    """A TD rule's stats: mean and max |Q| of the online Q-values (the divergence guard reads
+    ``q_max_abs``) and the mean |TD error|, detached.
+
+    Args:
+        q_all: The online Q-values of the batch, any shape.
+        td_error: The per-row TD errors.
+
+    Returns:
+        Detached 0-dim tensors ``q_mean_abs``, ``q_max_abs`` and ``td_error_mean_abs``.
+    """
+    q_abs = q_all.detach().abs()
+    return {
+        "q_mean_abs": q_abs.mean(),
+        "q_max_abs": q_abs.max(),
+        "td_error_mean_abs": td_error.detach().abs().mean(),
+    }
+
+
 def weighted_mean(per_row: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
     """The batch mean of ``weights * per_row`` (plain mean without weights)."""
     return per_row.mean() if weights is None else (weights * per_row).mean()

@@ -5,9 +5,10 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from dqnlib.distributions import categorical_projection
+from dqnlib.math.actions import masked
+from dqnlib.math.distributions import categorical_projection
 from dqnlib.rules._common import distribution_of, per_row_output, rows
-from dqnlib.update_rule import RuleOutput, TensorBatch, masked
+from dqnlib.update_rule import RuleOutput, TensorBatch
 
 
 class CategoricalRule:

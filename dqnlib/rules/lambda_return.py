@@ -5,8 +5,10 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from dqnlib.losses import LossFn, mse_loss
-from dqnlib.update_rule import RuleOutput, TensorBatch, taken, td_stats
+from dqnlib.math.actions import taken
+from dqnlib.math.losses import LossFn, mse_loss
+from dqnlib.rules._common import td_stats
+from dqnlib.update_rule import RuleOutput, TensorBatch
 
 RETURNS = "returns"
 """The ``TensorBatch.extras`` key holding each row's return (``RolloutLearner`` fills it)."""

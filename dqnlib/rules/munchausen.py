@@ -8,9 +8,11 @@ from typing import Any
 import torch
 from torch import nn
 
-from dqnlib.losses import LossFn, huber_loss
-from dqnlib.munchausen import Munchausen
-from dqnlib.update_rule import RuleOutput, TensorBatch, taken, td_stats
+from dqnlib.math.actions import taken
+from dqnlib.math.losses import LossFn, huber_loss
+from dqnlib.math.munchausen import Munchausen
+from dqnlib.rules._common import td_stats
+from dqnlib.update_rule import RuleOutput, TensorBatch
 
 
 class MunchausenRule:

@@ -8,11 +8,11 @@ from typing import Any
 import torch
 from torch import nn
 
-from dqnlib.distributions import quantile_huber_loss, quantile_target
-from dqnlib.munchausen import Munchausen
-from dqnlib.networks.distributional import midpoint_fractions
+from dqnlib.math.actions import masked
+from dqnlib.math.distributions import midpoint_fractions, quantile_huber_loss, quantile_target
+from dqnlib.math.munchausen import Munchausen
 from dqnlib.rules._common import distribution_of, per_row_output, rows
-from dqnlib.update_rule import RuleOutput, TensorBatch, masked
+from dqnlib.update_rule import RuleOutput, TensorBatch
 
 
 def _check_kappa(kappa: float) -> float:

@@ -30,7 +30,7 @@ from dqnlib.envs.pick import (
 )
 from dqnlib.envs.pick.controller import TOOL_DOWN
 from dqnlib.envs.pick.env import CLOSE, MINUS_Z, PLUS_X, STAY
-from dqnlib.envs.pick.evaluate import scripted_success
+from dqnlib.envs.pick.scripted_check import scripted_success
 
 THESIS = TaskSpec(reward_scale=1.0)  # the thesis' magnitudes: +1000 bonus, approach <= 1
 

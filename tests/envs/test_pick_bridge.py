@@ -24,7 +24,7 @@ from dqnlib.envs.pick.commands import (
     CommandLimits,
     apply_action,
 )
-from dqnlib.envs.pick.shipped import POLICY_DIR, load_policy
+from dqnlib.policies.shipped import POLICY_DIR, load_policy
 
 LIMITS = CommandLimits(step_size=0.01, yaw_step=0.1, yaw_limit=0.15,
                        low=(0.0, -1.0, 0.0), high=(0.505, 1.0, 1.0))  # fmt: skip

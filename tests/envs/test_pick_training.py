@@ -16,10 +16,10 @@ pytest.importorskip("dqnlib.envs.pick")
 
 from benchmarks import picking
 from dqnlib.build import build_agent, build_collector
-from dqnlib.callbacks import Callback
 from dqnlib.envs.pick import START_MODES, PickEnv
 from dqnlib.export import load_torchscript
-from dqnlib.loop import Trainer
+from dqnlib.training.callbacks import Callback
+from dqnlib.training.trainer import Trainer
 
 
 class _Episodes(Callback):

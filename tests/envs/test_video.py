@@ -1,9 +1,9 @@
-"""dqnlib.video: GIFs written through imageio read back frame for frame."""
+"""dqnlib.visual.video: GIFs written through imageio read back frame for frame."""
 
 import numpy as np
 import pytest
 
-from dqnlib.video import save_episode_video
+from dqnlib.visual.video import save_episode_video
 
 iio = pytest.importorskip("imageio.v3")
 

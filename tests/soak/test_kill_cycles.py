@@ -12,7 +12,7 @@ taken mid-episode:
 
 - SIGKILL at a random moment (seeded draws): mostly shortly after the resumed process wrote a
   checkpoint, sometimes at any moment after its start (imports, loading, the CSV cut-back);
-- kills at the fault-injection points (``DQNLIB_FAULT``, see ``dqnlib/faults.py``) that random
+- kills at the fault-injection points (``DQNLIB_FAULT``, see ``dqnlib/run/faults.py``) that random
   timing almost never reaches: inside the resume's CSV cut-back (half way through the
   temporary file, and before its rename) and inside checkpoint pruning.
 
@@ -37,7 +37,7 @@ import numpy as np
 import pytest
 import torch
 
-from dqnlib.checkpoint import CheckpointManager
+from dqnlib.run.checkpoint import CheckpointManager
 
 pytestmark = pytest.mark.soak
 

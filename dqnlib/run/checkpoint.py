@@ -10,8 +10,8 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from dqnlib.faults import fault
-from dqnlib.serialization import dumps, loads
+from dqnlib.run.faults import fault
+from dqnlib.run.serialization import dumps, loads
 
 FORMAT_VERSION = 1
 _PREFIX = "ckpt-"

@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 
 from dqnlib.config import Config, ConfigError
-from dqnlib.part_names import build_named, record_part
+from dqnlib.build.named import build_named, record_part
 from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
 from dqnlib.spaces import observation_layout
 

@@ -7,7 +7,7 @@ from typing import Any
 
 from dqnlib import registry
 from dqnlib.config import Config, ConfigError
-from dqnlib.settings import PartSpec
+from dqnlib.config.base import PartSpec
 
 OBJECT = "object:"
 """Prefix of a part name recording an object passed in Python (never registered)."""

@@ -19,7 +19,7 @@ import numpy as np
 from dqnlib.envs.pick.commands import ACTION_NAMES
 from dqnlib.envs.pick.env import OBS_LAYOUT, PickEnv
 
-POLICY_DIR = Path(__file__).resolve().parent / "policies"
+POLICY_DIR = Path(__file__).resolve().parent / "files"
 
 
 @dataclass(frozen=True)

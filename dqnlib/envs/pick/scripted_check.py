@@ -1,7 +1,7 @@
 """Measure the scripted picker's success per start mode and the environment's speed.
 
-python -m dqnlib.envs.pick.evaluate --episodes 20
-python -m dqnlib.envs.pick.evaluate --speed --steps 3000
+python -m dqnlib.envs.pick.scripted_check --episodes 20
+python -m dqnlib.envs.pick.scripted_check --speed --steps 3000
 """
 
 from __future__ import annotations

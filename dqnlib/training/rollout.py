@@ -14,12 +14,13 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from dqnlib.loop import Trainer
+from dqnlib.math.actions import masked
+from dqnlib.math.returns import q_lambda_returns
 from dqnlib.replay import Batch
-from dqnlib.returns import q_lambda_returns
 from dqnlib.rules.lambda_return import RETURNS
 from dqnlib.spaces import MASK_KEY, Observation, as_tensors, observation_layout
-from dqnlib.update_rule import TensorBatch, masked
+from dqnlib.training.trainer import Trainer
+from dqnlib.update_rule import TensorBatch
 
 _FIELDS = ("obs", "action", "reward", "discount", "next_obs", "episode_start")
 

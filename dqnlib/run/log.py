@@ -17,8 +17,8 @@ from typing import Any, BinaryIO
 
 import pandas as pd
 
-from dqnlib.checkpoint import fsync_dir
-from dqnlib.faults import fault
+from dqnlib.run.checkpoint import fsync_dir
+from dqnlib.run.faults import fault
 
 LOG_FILES = ("episodes", "updates", "eval", "events", "throughput")
 _CHUNK = 1 << 20

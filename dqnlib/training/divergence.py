@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
-from dqnlib.callbacks import Callback
-from dqnlib.settings import check
+from dqnlib.config.running import DivergenceConfig
+from dqnlib.training.callbacks import Callback
 
 if TYPE_CHECKING:
-    from dqnlib.loop import Trainer
+    from dqnlib.training.trainer import Trainer
 
 
 def q_bound(reward_bound: float, gamma: float, margin: float) -> float:
@@ -90,55 +89,6 @@ class RewardScale:
         """
         self.values = np.asarray(state["values"], dtype=np.float64).copy()
         self.count, self.current = int(state["count"]), float(state["current"])
-
-
-@dataclass
-class DivergenceConfig:
-    """The divergence guard: non-finite values, or |Q| beyond margin * r_max / (1 - gamma).
-
-    Args:
-        action: "off", "stop" or "rollback".
-        margin: The |Q| bound's factor over r_max / (1 - gamma) (>= 1).
-        reward_bound: r_max (> 0); None: a robust scale of the rewards seen.
-        patience: Consecutive logged updates over the bound that count as divergence.
-        lr_factor: The learning rate's factor on each rollback, in (0, 1).
-        max_rollbacks: Rollbacks before the run stops (>= 0).
-    """
-
-    action: Literal["off", "stop", "rollback"] = "stop"
-    """What to do on divergence: nothing, stop the run, or roll back and lower the rate."""
-    margin: float = 2.0
-    """|Q| bound = margin * r_max / (1 - gamma)."""
-    reward_bound: float | None = None
-    """r_max; null: a robust scale of the rewards seen (the 0.99 quantile of the non-zero
-    per-step largest |reward| over the last 10,000 such steps; outliers 100x above it are
-    reported in events.csv)."""
-    patience: int = 3
-    """Consecutive logged updates over the bound that count as divergence."""
-    lr_factor: float = 0.5
-    """On rollback the learning rate is multiplied by this."""
-    max_rollbacks: int = 5
-    """After this many rollbacks the run stops."""
-
-    def validate(self, prefix: str = "divergence") -> None:
-        """Check every field.
-
-        Args:
-            prefix: The section name the error messages put before each key.
-
-        Raises:
-            ConfigError: If a value is out of range.
-        """
-        check(self.action in ("off", "stop", "rollback"), f"{prefix}.action",
-              "'off', 'stop' or 'rollback'", self.action)  # fmt: skip
-        check(math.isfinite(self.margin) and self.margin >= 1, f"{prefix}.margin", ">= 1",
-              self.margin)  # fmt: skip
-        rb = self.reward_bound
-        check(rb is None or (math.isfinite(rb) and rb > 0), f"{prefix}.reward_bound",
-              "> 0 or null", rb)  # fmt: skip
-        check(self.patience >= 1, f"{prefix}.patience", ">= 1", self.patience)
-        check(0 < self.lr_factor < 1, f"{prefix}.lr_factor", "in (0, 1)", self.lr_factor)
-        check(self.max_rollbacks >= 0, f"{prefix}.max_rollbacks", ">= 0", self.max_rollbacks)
 
 
 class DivergenceGuard(Callback):

@@ -3,7 +3,7 @@ agent's gradient steps, callbacks watch.
 
 The trainer calls ``learner.learn(trainer)`` after every collector step while learning is on.
 ``ReplayLearner`` is DQN's shape (updates from a replay on a fixed schedule);
-``dqnlib.rollout.RolloutLearner`` is PQN's (epochs over each finished rollout).
+``dqnlib.training.rollout.RolloutLearner`` is PQN's (epochs over each finished rollout).
 """
 
 from __future__ import annotations
@@ -13,88 +13,20 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 from tqdm import tqdm
 
 from dqnlib.agent import DQNAgent, UpdateStats
-from dqnlib.callbacks import EvalResult, TrainerCallback, crossed
 from dqnlib.collector import Collector, EpisodeRecord
+from dqnlib.config.running import TrainConfig
 from dqnlib.replay import Replay
-from dqnlib.run_log import RunLogger
-from dqnlib.settings import check
+from dqnlib.run.log import RunLogger
+from dqnlib.training.callbacks import EvalResult, TrainerCallback, crossed
 
 #: The state layout this version writes into checkpoints (0.1.0 wrote none).
 STATE_VERSION = "0.2.0"
-
-
-@dataclass
-class TrainConfig:
-    """The training loop's schedule: after ``learning_starts`` env steps, ``gradient_steps``
-    updates every ``train_every`` env steps (the replay learner's schedule; a rollout learner
-    follows its own).
-
-    Args:
-        total_steps: Env steps to train for, summed over the parallel envs.
-        num_envs: Parallel environments.
-        vector: How the envs run: "auto", "sync", "async" or "envpool".
-        learning_starts: Env steps of pure collection before the first update.
-        train_every: Env steps between update phases.
-        gradient_steps: Gradient steps per update phase.
-        log_every_updates: Gradient steps between logged updates (updates.csv rows, divergence
-            checks).
-        nonfinite: "raise" or "drop" on a NaN/inf reward or observation.
-
-    Raises:
-        ConfigError: If a value is out of range.
-    """
-
-    total_steps: int = 50_000
-    """Env steps to train for (summed over parallel envs)."""
-    num_envs: int = 1
-    """Parallel environments (gymnasium.vector)."""
-    vector: Literal["auto", "sync", "async", "envpool"] = "auto"
-    """How the ``num_envs`` envs run: ``sync`` steps them in the training process
-    (``SyncVectorEnv``), ``async`` one worker process each (``AsyncVectorEnv``, started with
-    spawn): for slow envs such as MuJoCo's, on more than one core; ``envpool`` in EnvPool's
-    C++ thread pool (the ``envpool`` extra; its own ids, e.g. ``Pong-v5``; no exact resume);
-    ``auto`` the faster of sync and async in the vector benchmark for the env
-    (``dqnlib.envs.make.default_vector``: async for Atari from 8 envs, else sync), written
-    to config.json as the backend it chose."""
-    learning_starts: int = 1_000
-    """Env steps of pure collection before the first update."""
-    train_every: int = 1
-    """Env steps between update phases."""
-    gradient_steps: int = 1
-    """Gradient steps per update phase."""
-    log_every_updates: int = 100
-    """Write a row to updates.csv (and check for divergence) every this many gradient steps."""
-    nonfinite: Literal["raise", "drop"] = "raise"
-    """A NaN/inf reward or observation from the env: stop with an error naming the env step
-    and field, or drop the transition (counted in episodes.csv's ``dropped``)."""
-
-    def __post_init__(self) -> None:
-        self.validate()
-
-    def validate(self, prefix: str = "train") -> None:
-        """Check every field.
-
-        Args:
-            prefix: The section name the error messages put before each key.
-
-        Raises:
-            ConfigError: If a value is out of range.
-        """
-        for name in ("total_steps", "num_envs", "train_every", "gradient_steps"):
-            check(getattr(self, name) >= 1, f"{prefix}.{name}", ">= 1", getattr(self, name))
-        check(self.log_every_updates >= 1, f"{prefix}.log_every_updates", ">= 1",
-              self.log_every_updates)  # fmt: skip
-        check(self.learning_starts >= 0, f"{prefix}.learning_starts", ">= 0", self.learning_starts)
-        check(self.nonfinite in ("raise", "drop"), f"{prefix}.nonfinite", "'raise' or 'drop'",
-              self.nonfinite)  # fmt: skip
-        check(self.vector in ("auto", "sync", "async", "envpool"), f"{prefix}.vector",
-              "'auto', 'sync', 'async' or 'envpool'", self.vector)  # fmt: skip
 
 
 @dataclass
@@ -328,7 +260,7 @@ class Trainer(TrainerRecords):
             if not isinstance(callback, TrainerCallback):
                 raise TypeError(
                     f"callback {callback!r} lacks the TrainerCallback hooks: subclass "
-                    "dqnlib.callbacks.Callback"
+                    "dqnlib.training.callbacks.Callback"
                 )
         self.logger = logger
         self.progress = sys.stderr.isatty() if progress is None else progress

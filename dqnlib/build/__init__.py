@@ -21,22 +21,23 @@ from torch import nn
 
 from dqnlib import registry
 from dqnlib.agent import DQNAgent
-from dqnlib.build_replay import build_replay, flag_infos
-from dqnlib.callbacks import Callback, EarlyStopping, EvalCallback
+from dqnlib.build.replay import build_replay, flag_infos
+from dqnlib.training.callbacks import Callback, EarlyStopping, EvalCallback
 from dqnlib.collector import Collector
 from dqnlib.config import Config, ConfigError, NetworkConfig
-from dqnlib.divergence import DivergenceGuard
+from dqnlib.training.divergence import DivergenceGuard
 from dqnlib.envs.make import EnvError, check_spaces, default_vector, make_env, make_vec_env
 from dqnlib.exploration import Exploration
-from dqnlib.loop import Learner, ReplayLearner, Trainer
+from dqnlib.training.trainer import Learner, ReplayLearner, Trainer
 from dqnlib.networks import build_q_network
-from dqnlib.part_names import build_named, record_part
+from dqnlib.build.named import build_named, record_part
 from dqnlib.replay import Replay
-from dqnlib.run_files import attach_run_dir, check_run_dir
+from dqnlib.run.files import attach_run_dir, check_run_dir
 from dqnlib.schedules import Linear
-from dqnlib.settings import PartSpec
+from dqnlib.config.base import PartSpec
 from dqnlib.target_update import HardUpdate, PolyakUpdate
-from dqnlib.update_rule import TDRule, UpdateRule
+from dqnlib.rules.td import TDRule
+from dqnlib.update_rule import UpdateRule
 
 __all__ = [
     "EnvError",

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
-from dqnlib.update_rule import masked, taken
+from dqnlib.math.actions import masked, taken
 
 
 @dataclass(frozen=True)

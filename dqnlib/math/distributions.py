@@ -11,6 +11,19 @@ import torch
 import torch.nn.functional as F
 
 
+def midpoint_fractions(n: int, device: torch.device | None = None) -> torch.Tensor:
+    """The fractions ``(2i + 1) / 2n`` for i = 0..n-1 (QR-DQN's quantile midpoints).
+
+    Args:
+        n: The number of fractions.
+        device: Where to create them; None: the default device.
+
+    Returns:
+        float32 fractions ``[n]``.
+    """
+    return (torch.arange(n, device=device, dtype=torch.float32) + 0.5) / n
+
+
 def categorical_projection(
     support: torch.Tensor, probs: torch.Tensor, reward: torch.Tensor, discount: torch.Tensor
 ) -> torch.Tensor:

@@ -6,12 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from dqnlib.callbacks import CheckpointCallback
-from dqnlib.checkpoint import CheckpointManager
 from dqnlib.config import Config
-from dqnlib.loop import Trainer
-from dqnlib.run_log import RunLogger, check_fresh
+from dqnlib.run.checkpoint import CheckpointManager
+from dqnlib.run.log import RunLogger, check_fresh
 from dqnlib.spaces import observation_layout
+from dqnlib.training.callbacks import CheckpointCallback
+from dqnlib.training.trainer import Trainer
 
 
 class RunDirError(ValueError):

@@ -10,7 +10,7 @@ import types
 import typing
 from typing import Any, Literal
 
-from dqnlib.settings import ConfigError, PartSpec
+from dqnlib.config.base import ConfigError, PartSpec
 
 
 def _part_spec(value: Any, key: str) -> PartSpec:

@@ -17,10 +17,10 @@ import numpy as np
 
 from dqnlib.config import Config
 from dqnlib.presets import available_presets, resolve_config
-from dqnlib.user_modules import import_user_module
+from dqnlib.registry.imports import import_user_module
 
 if TYPE_CHECKING:
-    from dqnlib.loop import Trainer
+    from dqnlib.training.trainer import Trainer
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
@@ -79,7 +79,7 @@ def _new_config(args: argparse.Namespace, imports: list[str]) -> Config:
     if args.config:
         if args.env_id or args.preset:
             raise CLIError("--config runs a saved config: give no env id or --preset with it")
-        from dqnlib.run_dir import RunDirError, load_config
+        from dqnlib.run.resume import RunDirError, load_config
 
         path = Path(args.config)
         try:
@@ -124,8 +124,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         CLIError: On conflicting or missing arguments, a missing ``--import``, or a run directory
             that is a file.
     """
-    from dqnlib.run_dir import load_config
-    from dqnlib.run_lock import RunLock
+    from dqnlib.run.lock import RunLock
+    from dqnlib.run.resume import load_config
 
     progress = False if args.no_progress else None
     config = None
@@ -156,7 +156,7 @@ def _start(
 ) -> int:
     """Resume ``run_dir`` (``config`` None) or start ``config`` in it, then train."""
     from dqnlib.build import build_trainer
-    from dqnlib.run_dir import resume_trainer
+    from dqnlib.run.resume import resume_trainer
 
     if config is None:
         trainer, step = resume_trainer(run_dir, total_steps=args.steps, progress=progress)
@@ -171,9 +171,9 @@ def _start(
 
 
 def _train(trainer: Trainer, run_dir: Path) -> int:
-    from dqnlib.callbacks import EarlyStopping
     from dqnlib.model_io import save_model
-    from dqnlib.plotting import plot_runs
+    from dqnlib.training.callbacks import EarlyStopping
+    from dqnlib.visual.plots import plot_runs
 
     config = trainer.config
     close = getattr(trainer, "close", None)  # a distributed run's processes
@@ -211,7 +211,7 @@ def _train(trainer: Trainer, run_dir: Path) -> int:
 
 def _restored_update(trainer: Trainer) -> int | None:
     """The update whose networks a divergence stop restored (None: the run's last ones)."""
-    from dqnlib.divergence import DivergenceGuard
+    from dqnlib.training.divergence import DivergenceGuard
 
     for callback in trainer.callbacks:
         if isinstance(callback, DivergenceGuard) and callback.restored_update is not None:
@@ -228,7 +228,7 @@ def cmd_unlock(args: argparse.Namespace) -> int:
     Returns:
         0.
     """
-    from dqnlib.run_lock import break_lock
+    from dqnlib.run.lock import break_lock
 
     holder = break_lock(args.run_dir, force=args.force)
     print(f"removed the lock of {args.run_dir}" + (f" (held by {holder})" if holder else "")
@@ -279,7 +279,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     Raises:
         CLIError: If a run directory does not exist.
     """
-    from dqnlib.plotting import plot_runs
+    from dqnlib.visual.plots import plot_runs
 
     for run_dir in args.run_dirs:
         if not Path(run_dir).is_dir():
@@ -332,7 +332,7 @@ def _add_imports(parser: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (its help texts are the CLI reference)."""
-    from dqnlib.cli_experiments import add_experiment_commands
+    from dqnlib.cli.experiments import add_experiment_commands
 
     parser = _Parser(
         prog="dqnlib",
@@ -430,7 +430,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns:
         The exit code (2 for a user error).
     """
-    from dqnlib.checkpoint import CheckpointError
+    from dqnlib.run.checkpoint import CheckpointError
 
     args = build_parser().parse_args(argv)
 

@@ -11,13 +11,13 @@ from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 import gymnasium as gym
 import numpy as np
 
-from dqnlib.checkpoint import CheckpointManager
+from dqnlib.config.running import EarlyStopConfig
 from dqnlib.evaluation import evaluate
-from dqnlib.settings import check
+from dqnlib.run.checkpoint import CheckpointManager
 
 if TYPE_CHECKING:
     from dqnlib.collector import EpisodeRecord
-    from dqnlib.loop import Trainer
+    from dqnlib.training.trainer import Trainer
 
 
 @dataclass(frozen=True)
@@ -286,42 +286,6 @@ class EvalCallback(Callback):
         self._interval = float(state.get("interval", self.every_steps))  # 0.2.0: no back-off
         next_due = state.get("next_due")
         self._next_due = None if next_due is None else int(next_due)
-
-
-@dataclass
-class EarlyStopConfig:
-    """The thesis' optimal policy extraction: stop once a score is reached K times in a row.
-
-    Args:
-        threshold: The score to reach; None disables early stopping.
-        times_in_a_row: Consecutive scores >= threshold that trigger it.
-        source: "train" (training episode returns) or "eval" (evaluation means).
-        action: "stop" (end training) or "freeze" (stop learning, keep acting).
-    """
-
-    threshold: float | None = None
-    """Score to reach; None disables early stopping."""
-    times_in_a_row: int = 5
-    """How many consecutive scores >= threshold trigger it."""
-    source: Literal["train", "eval"] = "train"
-    """Count training episode returns or greedy evaluation means."""
-    action: Literal["stop", "freeze"] = "stop"
-    """``stop`` ends training; ``freeze`` stops learning but keeps acting (and evaluating)."""
-
-    def validate(self, prefix: str = "early_stop") -> None:
-        """Check every field.
-
-        Args:
-            prefix: The section name the error messages put before each key.
-
-        Raises:
-            ConfigError: If a value is out of range.
-        """
-        check(self.times_in_a_row >= 1, f"{prefix}.times_in_a_row", ">= 1", self.times_in_a_row)
-        check(self.source in ("train", "eval"), f"{prefix}.source", "'train' or 'eval'",
-              self.source)  # fmt: skip
-        check(self.action in ("stop", "freeze"), f"{prefix}.action", "'stop' or 'freeze'",
-              self.action)  # fmt: skip
 
 
 class EarlyStopping(Callback):

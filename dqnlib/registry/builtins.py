@@ -8,12 +8,11 @@ from typing import Any
 import gymnasium as gym
 
 from dqnlib.exploration import EpsilonGreedy, RandomEpisodes
-from dqnlib.loop import ReplayLearner
-from dqnlib.losses import LossFn, huber_loss, mse_loss
+from dqnlib.math.losses import LossFn, huber_loss, mse_loss
+from dqnlib.math.targets import DoubleDQNTarget, DQNTarget
 from dqnlib.networks import build_q_network
 from dqnlib.registry import build, register
 from dqnlib.replay import PrioritizedSampler, UniformSampler, route_flag, route_terminated
-from dqnlib.rollout import RolloutLearner
 from dqnlib.rules import (
     CategoricalRule,
     ImplicitQuantileRule,
@@ -21,9 +20,10 @@ from dqnlib.rules import (
     MunchausenRule,
     QuantileRule,
 )
+from dqnlib.rules.td import TDRule
 from dqnlib.schedules import Linear
-from dqnlib.targets import DoubleDQNTarget, DQNTarget
-from dqnlib.update_rule import TDRule
+from dqnlib.training.rollout import RolloutLearner
+from dqnlib.training.trainer import ReplayLearner
 
 
 def _loss(fn: LossFn, **args: Any) -> LossFn:

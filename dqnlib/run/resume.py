@@ -10,17 +10,17 @@ from pathlib import Path
 from typing import Any
 
 from dqnlib.build import build_trainer
-from dqnlib.callbacks import Callback
-from dqnlib.checkpoint import (
+from dqnlib.config import Config, ConfigError, config_from_dict
+from dqnlib.config.base import read_json_object
+from dqnlib.run.checkpoint import (
     CheckpointError,
     CheckpointManager,
     atomic_write,
     remove_orphan_temporaries,
 )
-from dqnlib.config import Config, ConfigError, config_from_dict
-from dqnlib.loop import Trainer
-from dqnlib.run_files import RunDirError, check_compatible
-from dqnlib.settings import read_json_object
+from dqnlib.run.files import RunDirError, check_compatible
+from dqnlib.training.callbacks import Callback
+from dqnlib.training.trainer import Trainer
 
 __all__ = ["RunDirError", "check_compatible", "load_config", "resume_trainer"]
 

@@ -1,0 +1,2 @@
+"""What a person looks at: thesis-style plots of runs (``plots``) and episode videos
+(``video``, the ``mujoco`` extra's imageio)."""
