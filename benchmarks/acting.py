@@ -23,7 +23,7 @@ from benchmarks.harness import timed_rate as _rate
 def _agent(num_envs: int, numpy_acting: bool) -> Any:
     import gymnasium as gym
 
-    from dqnlib.build import apply_cpu_settings, build_agent
+    from dqnlib.builders import apply_cpu_settings, build_agent
     from dqnlib.presets import resolve_config
 
     overrides = ["exploration.eps_start=0.05", "exploration.eps_end=0.05"]

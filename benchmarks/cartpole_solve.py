@@ -48,8 +48,8 @@ def dqnlib_solve(
     evaluations)."""
 
     def setup() -> Trial:
-        require("dqnlib.build")
-        from dqnlib.build import build_trainer
+        require("dqnlib.builders")
+        from dqnlib import build_trainer
         from dqnlib.config import config_from_dict, merge, parse_override
         from dqnlib.presets import preset_overrides
         from dqnlib.training.callbacks import Callback

@@ -162,7 +162,7 @@ def run_one(env_id: str, algorithm: str, seed: int) -> dict[str, Any]:
     """Train one seed of one algorithm under the env's protocol; the result row."""
     if algorithm == SB3_QRDQN:
         return run_sb3_qrdqn(env_id, seed)
-    from dqnlib.build import build_trainer
+    from dqnlib import build_trainer
     from dqnlib.training.callbacks import Callback
 
     config = algorithm_config(env_id, algorithm, seed, PROTOCOL[env_id]["steps"])

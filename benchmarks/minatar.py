@@ -1,6 +1,6 @@
 """Dueling DDQN with and without the thesis' death partition on MinAtar SpaceInvaders.
 
-Each (variant, seed) run trains with `dqnlib.build` from the env's preset (`dueling-ddqn`
+Each (variant, seed) run trains with `dqnlib.builders` from the env's preset (`dueling-ddqn`
 or `dueling-ddqn-death`, plus the `--set` overrides given to both), records the game score
 (`info["raw_reward"]`, not the +1/-1 training reward) of every training episode, and ends
 with a greedy evaluation on the raw-score env. Curves are the mean score of the episodes
@@ -49,7 +49,7 @@ def run_one(variant: str, seed: int, steps: int, overrides: tuple[str, ...]) -> 
     """Train one run; return its episodes (step, score, return) and greedy evaluation."""
     import torch
 
-    from dqnlib.build import build_trainer
+    from dqnlib import build_trainer
     from dqnlib.evaluation import evaluate
     from dqnlib.presets import resolve_config
     from dqnlib.training.callbacks import Callback

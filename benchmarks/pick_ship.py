@@ -68,7 +68,7 @@ def fresh_success(policy, episodes: int) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> None:
     """Rebuild, check, evaluate and write the shipped policy."""
-    from dqnlib.build import build_agent
+    from dqnlib.builders import build_agent
     from dqnlib.config import config_from_dict
     from dqnlib.envs import PICK_ID
     from dqnlib.envs.pick import PickEnv

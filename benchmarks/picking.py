@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from dqnlib.build import apply_cpu_settings, build_agent, build_collector, make_vec_env
+from dqnlib.builders import apply_cpu_settings, build_agent, build_collector, make_vec_env
 from dqnlib.config import Config, config_from_dict, merge, parse_override
 from dqnlib.envs import PICK_ID
 from dqnlib.presets import preset_overrides

@@ -17,7 +17,7 @@ from benchmarks.harness import Comparison, Contender, Measurement, Trial, requir
 
 
 def _collector(env_id: str, num_envs: int, vector: str, env_kwargs: dict[str, Any]) -> Any:
-    from dqnlib.build import build_agent, build_collector
+    from dqnlib.builders import build_agent, build_collector
     from dqnlib.envs.make import make_vec_env
     from dqnlib.presets import resolve_config
 

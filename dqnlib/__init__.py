@@ -16,6 +16,7 @@ from dqnlib.exploration import (
     epsilon_greedy,
     greedy,
 )
+from dqnlib.launch import build_trainer
 from dqnlib.math.losses import huber_loss, mse_loss
 from dqnlib.math.targets import DoubleDQNTarget, DQNTarget, double_dqn_target, dqn_target
 from dqnlib.networks import DuelingHead, QHead, QNetwork, build_q_network
@@ -78,6 +79,7 @@ __all__ = [
     "UpdateRule",
     "UpdateStats",
     "build_q_network",
+    "build_trainer",
     "double_dqn_target",
     "dqn_target",
     "epsilon_greedy",

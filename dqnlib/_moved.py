@@ -17,6 +17,8 @@ from types import ModuleType
 from typing import Any
 
 MODULES = {
+    "dqnlib.build": "dqnlib.builders",
+    "dqnlib.build_replay": "dqnlib.builders.replay",
     "dqnlib.callbacks": "dqnlib.training.callbacks",
     "dqnlib.checkpoint": "dqnlib.run.checkpoint",
     "dqnlib.cli_experiments": "dqnlib.cli.experiments",
@@ -30,7 +32,7 @@ MODULES = {
     "dqnlib.loop": "dqnlib.training.trainer",
     "dqnlib.losses": "dqnlib.math.losses",
     "dqnlib.munchausen": "dqnlib.math.munchausen",
-    "dqnlib.part_names": "dqnlib.build.named",
+    "dqnlib.part_names": "dqnlib.builders.named",
     "dqnlib.parts": "dqnlib.registry.builtins",
     "dqnlib.plotting": "dqnlib.visual.plots",
     "dqnlib.returns": "dqnlib.math.returns",
@@ -48,6 +50,7 @@ MODULES = {
 """Old module name -> where its code lives now."""
 
 NAMES: dict[str, dict[str, str]] = {
+    "dqnlib.builders": {"build_trainer": "dqnlib.launch"},
     "dqnlib.update_rule": {
         "TDRule": "dqnlib.rules.td",
         "masked": "dqnlib.math.actions",

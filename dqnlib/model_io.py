@@ -128,7 +128,7 @@ def _space(meta: dict[str, Any]) -> gym.Space:
 
 
 def _build(config: Config, space: gym.Space, n_actions: int) -> nn.Module:
-    from dqnlib.build import build_network
+    from dqnlib.builders import build_network
 
     nc = config.network
     if isinstance(nc, NetworkConfig) and nc.input_scale is not None:

@@ -91,6 +91,10 @@ class UpdateRule(Protocol):
     in PQN). ``priorities(online, target, batch)``: per-row priorities without gradients, for
     an actor that prioritises its own transitions (Ape-X). A rule with random parts draws from
     torch's generator, which the agent saves in its checkpoints.
+
+    Optional capability: ``branching = True`` says the rule takes branching Q-values
+    ``[batch, D, N]`` and actions ``[batch, D]`` (MultiDiscrete actions); a rule without it is
+    refused for them (``supports_branching``).
     """
 
     uses_target: bool
@@ -118,6 +122,15 @@ class UpdateRule(Protocol):
                 gradients.
         """
         ...
+
+
+def supports_branching(part: object) -> bool:
+    """Whether a rule or learner declares ``branching = True`` (MultiDiscrete actions).
+
+    Args:
+        part: An update rule or a learner.
+    """
+    return getattr(part, "branching", False) is True
 
 
 def __getattr__(name: str) -> Any:

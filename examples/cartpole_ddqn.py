@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from dqnlib.agent import DQNAgent
-from dqnlib.build import make_vec_env
+from dqnlib.builders import make_vec_env
 from dqnlib.collector import Collector
 from dqnlib.exploration import EpsilonGreedy
 from dqnlib.math.targets import DoubleDQNTarget

@@ -5,7 +5,7 @@ python examples/cartpole_dueling_ddqn.py --steps 30000 --run-dir runs/dueling
 
 import argparse
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.presets import resolve_config
 from dqnlib.visual.plots import plot_runs
 

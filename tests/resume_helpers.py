@@ -42,7 +42,7 @@ def assert_resumes_bitwise(config, tmp_path):
     """Train ``config`` in ``tmp_path/full``, resume a copy cut back to its first checkpoint
     in ``tmp_path/part`` and check it ends the same, bit for bit; return that checkpoint's
     step."""
-    from dqnlib.build import build_trainer
+    from dqnlib import build_trainer
 
     full = tmp_path / "full"
     trainer = build_trainer(config, full, progress=False)

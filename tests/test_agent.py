@@ -7,7 +7,7 @@ import torch
 from torch import nn
 
 from dqnlib.agent import DQNAgent, clip_grad_norm
-from dqnlib.build import EnvError, build_agent, check_spaces
+from dqnlib.builders import EnvError, build_agent, check_spaces
 from dqnlib.config import config_from_dict
 from dqnlib.math.losses import huber_loss
 from dqnlib.replay import PrioritizedSampler, ReplayBuffer, UniformSampler
@@ -158,7 +158,7 @@ def test_clip_grad_norm_matches_torch_above_and_below_the_limit(max_norm):
 
 
 def test_flush_denormal_setting_is_applied_by_the_trainer_builder():
-    from dqnlib.build import apply_cpu_settings
+    from dqnlib.builders import apply_cpu_settings
 
     def denormal() -> float:  # 1e-30 * 1e-10 is below float32's smallest normal (1.2e-38)
         return (torch.tensor([1e-30]) * 1e-10).item()
@@ -176,7 +176,7 @@ def test_flush_denormal_setting_is_applied_by_the_trainer_builder():
 def test_the_thread_setting_limits_torch_and_numpys_blas_alike():
     from threadpoolctl import threadpool_info, threadpool_limits
 
-    from dqnlib.build import apply_cpu_settings
+    from dqnlib.builders import apply_cpu_settings
 
     def blas_threads() -> set[int]:
         return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}

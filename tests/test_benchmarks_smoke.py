@@ -314,17 +314,17 @@ def test_stop_at_solve_ends_a_run_at_its_first_solve():
 def test_preset_trials_start_at_first_seed_with_the_overrides(monkeypatch):
     """Round r of a comparison from --first-seed F trains seed F + r (held-out seeds), with
     each --set override applied over the preset."""
-    import dqnlib.build
+    import dqnlib
     from benchmarks.budgets import SUITES
     from benchmarks.cartpole_solve import dqnlib_solve, preset_comparison
 
-    seen, build = [], dqnlib.build.build_trainer
+    seen, build = [], dqnlib.build_trainer
 
     def recording(config, *args, **kwargs):
         seen.append((config.seed, config.replay.n_step, config.network.hidden_sizes))
         return build(config, *args, **kwargs)
 
-    monkeypatch.setattr(dqnlib.build, "build_trainer", recording)
+    monkeypatch.setattr(dqnlib, "build_trainer", recording)
     trial = dqnlib_solve(
         "dueling-ddqn", SUITES["smoke"], first_seed=3, overrides=["replay.n_step=5"]
     )()

@@ -7,7 +7,7 @@ import space_envs  # noqa: F401  (registers dqnlib-test/Dials-v0)
 import torch
 from torch import nn
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.config import ConfigError
 from dqnlib.envs.make import EnvError, check_spaces, make_env
 from dqnlib.evaluation import evaluate

@@ -61,7 +61,7 @@ def test_bad_values_name_the_key(override, message):
 def test_unknown_part_names_are_refused_naming_the_key():
     # Names are registered parts: they resolve when the parts are built (a user's module,
     # passed with --import, may register them), with the key and the registered names.
-    from dqnlib.build import build_agent, build_replay
+    from dqnlib.builders import build_agent, build_replay
 
     obs = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
     for override in ("agent.target=triple", "agent.rule.args.target=triple"):  # 0.1.0, 0.2 keys
@@ -131,7 +131,7 @@ def test_generic_presets_serve_any_env():
 
 
 def test_env_kwargs_reach_the_training_and_evaluation_envs():
-    from dqnlib.build import build_trainer
+    from dqnlib import build_trainer
 
     config = resolve_config(
         "CartPole-v1", "dqn", seed=0, steps=300,
@@ -148,7 +148,7 @@ def test_env_kwargs_reach_the_training_and_evaluation_envs():
 
 
 def test_env_kwargs_the_env_does_not_take_are_named():
-    from dqnlib.build import EnvError, make_env
+    from dqnlib.builders import EnvError, make_env
 
     with pytest.raises(EnvError, match=r"env_kwargs.*no_such_option"):
         make_env("CartPole-v1", no_such_option=1)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from dqnlib.build import build_agent
+from dqnlib.builders import build_agent
 from dqnlib.distributed import (
     ApeXActor,
     DistributedConfig,
@@ -245,7 +245,7 @@ def test_a_distributed_run_refuses_what_it_cannot_do_in_one_line(tmp_path, capsy
 
 
 def test_freezing_stops_the_learner_while_the_actors_keep_playing():
-    from dqnlib.build import build_trainer
+    from dqnlib import build_trainer
 
     config = _config("distributed.actors=2", "distributed.send_block=20",
                      "early_stop.threshold=15", "early_stop.source=\"train\"",

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.collector import NonFiniteError
 from dqnlib.presets import resolve_config
 from dqnlib.training.divergence import DivergenceGuard, q_bound

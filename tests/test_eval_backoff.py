@@ -4,7 +4,7 @@ import pandas as pd
 import pytest
 from resume_helpers import assert_resumes_bitwise
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.config import ConfigError
 from dqnlib.presets import resolve_config
 

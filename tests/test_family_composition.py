@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.export import export_onnx, export_torchscript, load_torchscript, onnx_available
 from dqnlib.networks import build_q_network
 from dqnlib.presets import resolve_config

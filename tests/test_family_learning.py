@@ -8,7 +8,7 @@ five seeds); IQN, M-IQN and Rainbow take a minute or more and run in the slow ti
 
 import pytest
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.presets import resolve_config
 from dqnlib.training.callbacks import Callback
 

@@ -3,7 +3,7 @@
 import pytest
 from resume_helpers import assert_resumes_bitwise
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.presets import resolve_config
 
 SMALL = [

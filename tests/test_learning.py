@@ -4,7 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dqnlib.build import build_trainer, make_env
+from dqnlib import build_trainer
+from dqnlib.builders import make_env
 from dqnlib.evaluation import evaluate
 from dqnlib.presets import resolve_config
 

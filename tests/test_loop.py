@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.config import config_from_dict
 from dqnlib.training.callbacks import Callback, EarlyStopping, EvalCallback
 

@@ -5,8 +5,8 @@ import pytest
 import torch
 from resume_helpers import assert_resumes_bitwise
 
+from dqnlib import build_trainer
 from dqnlib.agent import DQNAgent
-from dqnlib.build import build_trainer
 from dqnlib.presets import resolve_config
 from dqnlib.schedules import Linear
 from dqnlib.training.callbacks import Callback

@@ -1,6 +1,6 @@
 """Learning test: Dueling DDQN with the death partition learns MinAtar SpaceInvaders.
 
-One seeded run of 30,000 env steps through ``dqnlib.build`` (the CLI's path), preset
+One seeded run of 30,000 env steps through ``dqnlib.builders`` (the CLI's path), preset
 ``dueling-ddqn-death`` with the fast settings of ``benchmarks/minatar.py --fast``. Its greedy
 policy is scored on the game's own score, as is a uniformly random policy, over the same 20
 start states, in this test. Measured here (torch 1 thread): greedy 14.7 (std 6.2), random
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import torch
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.evaluation import evaluate
 from dqnlib.presets import resolve_config
 

@@ -1,5 +1,5 @@
 """Pixel envs end to end: replay storage choice, MinAtar and (when installed) ALE BeamRider
-through dqnlib.build and the CLI, and the one-line error for a missing extra."""
+through dqnlib.builders and the CLI, and the one-line error for a missing extra."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from dqnlib.build import build_replay, build_trainer
+from dqnlib import build_trainer
+from dqnlib.builders import build_replay
 from dqnlib.cli import main
 from dqnlib.config import ConfigError, config_from_dict
 from dqnlib.presets import resolve_config

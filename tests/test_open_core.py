@@ -11,8 +11,9 @@ import torch
 from torch import nn
 
 import dqnlib
+from dqnlib import build_trainer
 from dqnlib.agent import DQNAgent
-from dqnlib.build import build_agent, build_trainer, make_vec_env
+from dqnlib.builders import build_agent, make_vec_env
 from dqnlib.collector import Collector
 from dqnlib.config import ConfigError
 from dqnlib.math import taken

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from resume_helpers import assert_resume_reproduces, keep_only_the_first_checkpoint
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.cli import main
 from dqnlib.config import config_from_dict
 from dqnlib.presets import resolve_config

@@ -9,7 +9,7 @@ import space_envs  # registers the dqnlib-test/... envs
 import torch
 from resume_helpers import assert_resumes_bitwise
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.config import ConfigError
 from dqnlib.envs.make import EnvError, default_vector, make_env, make_vec_env
 from dqnlib.evaluation import evaluate

@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from torch import nn
 
 import dqnlib
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.update_rule import RuleOutput
 
 

@@ -7,7 +7,7 @@ and the CLI (``dqnlib train Corridor-v0 --preset ddqn`` once this module is impo
 import gymnasium as gym
 import numpy as np
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.presets import resolve_config
 
 

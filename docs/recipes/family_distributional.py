@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 import dqnlib
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 
 # 600 steps, learning from step 300: about 40 updates each
 SHORT = ["eval.every_steps=0", "early_stop.threshold=null", "train.learning_starts=300"]

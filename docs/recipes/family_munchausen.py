@@ -5,7 +5,7 @@ import math
 import torch
 
 import dqnlib
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.math.munchausen import Munchausen
 
 m = Munchausen(alpha=0.9, temperature=1.0, l0=-1.0)

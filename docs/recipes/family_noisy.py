@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 import dqnlib
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.networks import noisy_layers
 
 config = dqnlib.resolve_config(

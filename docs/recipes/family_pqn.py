@@ -2,7 +2,7 @@
 and no target network."""
 
 import dqnlib
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.training.rollout import RolloutBuffer, RolloutLearner
 
 config = dqnlib.resolve_config(

@@ -1,7 +1,7 @@
 """Rainbow as a preset, beside what only dqnlib has: the thesis' failure partition."""
 
 import dqnlib
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.replay import PartitionedReplay
 
 config = dqnlib.resolve_config(

@@ -13,8 +13,7 @@ import torch
 from torch import nn
 
 import dqnlib
-from dqnlib import DuelingHead, QNetwork
-from dqnlib.build import build_trainer
+from dqnlib import DuelingHead, QNetwork, build_trainer
 from dqnlib.model_io import load_model, save_model
 
 

@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 import dqnlib
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.math import taken
 from dqnlib.math.losses import huber_loss
 from dqnlib.update_rule import RuleOutput, TensorBatch

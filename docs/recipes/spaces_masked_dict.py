@@ -12,7 +12,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.evaluation import evaluate
 from dqnlib.export import export_torchscript, load_torchscript
 from dqnlib.presets import resolve_config

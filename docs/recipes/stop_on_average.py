@@ -7,7 +7,7 @@ they steer the loop through ``trainer.state`` (``stop``, ``learning``) and save 
 
 from collections import deque
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.presets import resolve_config
 from dqnlib.training.callbacks import Callback
 

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from dqnlib.cli import CLIError, _add_imports, _positive, import_modules
+from dqnlib.cli.common import CLIError, add_imports, import_modules, positive
 
 if TYPE_CHECKING:
     from dqnlib.experiments import ExperimentSpec
@@ -135,16 +135,16 @@ def add_experiment_commands(sub: Any) -> None:
     )
     seeds.add_argument("env_id", help="a registered gymnasium id, e.g. CartPole-v1")
     seeds.add_argument("--preset", help="preset name or a .json file")
-    seeds.add_argument("--seeds", type=_positive, default=5, help="how many seeds (default 5)")
+    seeds.add_argument("--seeds", type=positive, default=5, help="how many seeds (default 5)")
     seeds.add_argument("--first-seed", type=int, default=0, help="the first seed (default 0)")
-    seeds.add_argument("--steps", type=_positive, help="env steps per run (train.total_steps)")
+    seeds.add_argument("--steps", type=positive, help="env steps per run (train.total_steps)")
     seeds.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="override a config field of every run (repeatable)")  # fmt: skip
-    seeds.add_argument("--jobs", type=_positive, default=1, help="runs at a time (default 1)")
+    seeds.add_argument("--jobs", type=positive, default=1, help="runs at a time (default 1)")
     _add_ray(seeds)
     seeds.add_argument("--name", help="experiment name (default ENV-PRESET)")
     seeds.add_argument("--out", help="experiment directory (default experiments/NAME)")
-    _add_imports(seeds)
+    add_imports(seeds)
     seeds.set_defaults(func=cmd_seeds)
 
     experiment = sub.add_parser(
@@ -154,7 +154,7 @@ def add_experiment_commands(sub: Any) -> None:
         "at a time, into one experiment directory; rerun to carry on (see docs/experiments.md).",
     )
     experiment.add_argument("file", help="the experiment file (.toml or .json)")
-    experiment.add_argument("--jobs", type=_positive, default=1, help="runs at a time")
+    experiment.add_argument("--jobs", type=positive, default=1, help="runs at a time")
     _add_ray(experiment)
     experiment.add_argument("--out", help="experiment directory (default experiments/NAME)")
     experiment.add_argument(
@@ -180,9 +180,9 @@ def add_experiment_commands(sub: Any) -> None:
     comp.add_argument("--threshold", type=float,
                       help="return for 'steps to threshold' (default: the env's "
                       "reward_threshold, e.g. 475 for CartPole-v1)")  # fmt: skip
-    comp.add_argument("--window", type=_positive, default=20,
+    comp.add_argument("--window", type=positive, default=20,
                       help="trailing mean of training episodes (default 20)")  # fmt: skip
-    comp.add_argument("--reps", type=_positive, default=2000, help="bootstrap replicates")
+    comp.add_argument("--reps", type=positive, default=2000, help="bootstrap replicates")
     comp.add_argument("--out", help="directory for the outputs (default: the first EXP_DIR)")
     comp.set_defaults(func=cmd_compare)
 
@@ -195,8 +195,8 @@ def add_experiment_commands(sub: Any) -> None:
         "dqnlib[experiments].",
     )
     tun.add_argument("env_id", help="a registered gymnasium id")
-    tun.add_argument("--trials", type=_positive, required=True, help="trials in the study")
-    tun.add_argument("--steps", type=_positive, required=True, help="env steps per trial")
+    tun.add_argument("--trials", type=positive, required=True, help="trials in the study")
+    tun.add_argument("--steps", type=positive, required=True, help="env steps per trial")
     tun.add_argument(
         "--space",
         help="search space file (.json/.toml; default: lr, gamma, "
@@ -209,10 +209,10 @@ def add_experiment_commands(sub: Any) -> None:
         metavar="KEY=VALUE",
         help="fixed override of every trial (repeatable)",
     )
-    tun.add_argument("--jobs", type=_positive, default=1, help="trials at a time (processes)")
+    tun.add_argument("--jobs", type=positive, default=1, help="trials at a time (processes)")
     tun.add_argument(
         "--seeds-per-trial",
-        type=_positive,
+        type=positive,
         default=1,
         help="seeds each trial trains (score: their mean; pruning: the first's)",
     )
@@ -239,5 +239,5 @@ def add_experiment_commands(sub: Any) -> None:
     tun.add_argument("--sampler-seed", type=int, default=0, help="TPE's seed")
     tun.add_argument("--out", help="study directory (default studies/ENV-STEPS)")
     tun.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _add_imports(tun)
+    add_imports(tun)
     tun.set_defaults(func=cmd_tune)

@@ -2,7 +2,7 @@
 
 The package imports no runtime part of dqnlib: sections are plain data checked by their own
 ``validate``; choices between parts are registered names (``PartSpec``), resolved by
-``dqnlib.build``. ``learning`` holds what learns (network, agent, replay, exploration),
+``dqnlib.builders``. ``learning`` holds what learns (network, agent, replay, exploration),
 ``running`` how a run goes (train, eval, early_stop, checkpoint, divergence, distributed),
 ``run`` the whole ``Config``.
 """

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from dqnlib.build import build_agent, build_collector, build_replay, build_update_rule
+from dqnlib.builders import build_agent, build_collector, build_replay, build_update_rule
 from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config, ExplorationConfig
 from dqnlib.distributed.blocks import Block, BlockSink

@@ -10,7 +10,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from dqnlib.build import apply_cpu_settings, build_agent, build_replay
+from dqnlib.builders import apply_cpu_settings, build_agent, build_replay
 from dqnlib.config import Config
 from dqnlib.config.running import DistributedConfig
 from dqnlib.distributed.learner import ShardedLearner

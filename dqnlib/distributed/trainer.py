@@ -14,9 +14,11 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 
 from dqnlib import registry
+from dqnlib.builders.running import default_callbacks
 from dqnlib.config import Config, ConfigError
 from dqnlib.distributed.sync import SyncRun, build_sync_run
 from dqnlib.distributed.throughput import ThroughputLog
+from dqnlib.run.files import check_run_dir, open_run_dir
 from dqnlib.run.log import RunLogger
 from dqnlib.training.callbacks import Callback, TrainerCallback
 from dqnlib.training.trainer import STATE_VERSION, TrainConfig, TrainerRecords, TrainState
@@ -40,6 +42,7 @@ class DistributedTrainer(TrainerRecords):
         callbacks: The callbacks, called in order.
         logger: Where the CSV logs go; None: no logs.
         throughput_every_s: Seconds between two rows of throughput.csv; 0: none.
+        config: The resolved ``Config`` the run follows; None for one put together by hand.
     """
 
     def __init__(
@@ -50,6 +53,7 @@ class DistributedTrainer(TrainerRecords):
         callbacks: Sequence[TrainerCallback] = (),
         logger: RunLogger | None = None,
         throughput_every_s: float = 0.0,
+        config: Config | None = None,
     ) -> None:
         self.run_parts = run
         self.agent = run.learner.agent
@@ -61,7 +65,7 @@ class DistributedTrainer(TrainerRecords):
         self.state = TrainState(next_update_step=max(settings.learning_starts, 1))
         self.last_stats = None
         self.last_max_abs_reward = 0.0
-        self.config: Config | None = None
+        self.config = config
 
     @property
     def env(self) -> gym.vector.VectorEnv:
@@ -173,6 +177,8 @@ def build_distributed_trainer(
     callbacks: Sequence[Callback] = (),
     given: dict[str, Any] | None = None,
     run_dir: Path | None = None,
+    *,
+    resuming: bool = False,
 ) -> DistributedTrainer:
     """The trainer of ``config.distributed`` (``config`` is copied and records what ran),
     with the config's callbacks and ``callbacks``. Parts come by name only (each actor and
@@ -185,11 +191,13 @@ def build_distributed_trainer(
         callbacks: Extra callbacks, after the configured ones.
         given: Parts by name as ``build_trainer`` takes them (``network``, ``replay``, ...);
             each must be None. None: none given.
-        run_dir: The run's directory: on the Ray backend a local Ray's temporary files go
-            under ``run_dir/ray`` when its socket paths fit; None: a short temp directory.
+        run_dir: The run's directory (logs, config.json, checkpoints); on the Ray backend a
+            local Ray's temporary files go under ``run_dir/ray`` when its socket paths fit;
+            None: no files, and a short temp directory for Ray.
+        resuming: Whether ``run_dir`` may hold the run already (to resume it).
 
     Returns:
-        The trainer, without a logger (``build_trainer`` attaches the run directory's).
+        The trainer, with the run directory's logger and checkpoints.
 
     Raises:
         ConfigError: If a part is given as an object, the learner is not ``replay``,
@@ -197,9 +205,8 @@ def build_distributed_trainer(
         ValueError: If ``distributed.actors`` < 1.
         RuntimeError: On the Ray backend: if Ray is not installed, or the actors and shards
             do not start in time.
+        RunDirError: If ``run_dir`` is a file, or holds config.json and not ``resuming``.
     """
-    from dqnlib.build import default_callbacks
-
     objects = sorted(name for name, part in (given or {}).items() if part is not None)
     if objects:
         raise ConfigError(
@@ -216,17 +223,27 @@ def build_distributed_trainer(
     extra = list(callbacks)
     if extra:
         config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
+    configured = [*default_callbacks(config), *extra]
+    if run_dir is not None:  # before any Ray process writes there
+        check_run_dir(run_dir, resuming=resuming)
     if config.distributed.backend == "ray":
         from dqnlib.distributed.ray_run import build_ray_run
 
         run: SyncRun | RayRun = build_ray_run(config, run_dir)
     else:
         run = build_sync_run(config)
-    trainer = DistributedTrainer(
+    try:
+        logger, checkpoints = (
+            (None, []) if run_dir is None else open_run_dir(config, run_dir, resuming=resuming)
+        )
+    except BaseException:
+        run.close()
+        raise
+    return DistributedTrainer(
         run,
         config.train,
-        callbacks=[*default_callbacks(config), *extra],
+        callbacks=[*configured, *checkpoints],
+        logger=logger,
         throughput_every_s=config.distributed.throughput_every_s,
+        config=config,
     )
-    trainer.config = config
-    return trainer

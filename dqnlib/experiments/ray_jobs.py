@@ -17,7 +17,7 @@ from dqnlib.distributed.ray_session import RaySession
 def run_command(command: list[str], log: str, env: dict[str, str]) -> int:
     """In a Ray worker: run ``command`` with its output appended to ``log``; its exit code.
     A cancelled task stops the command (SIGTERM, then SIGKILL after 10 s)."""
-    from dqnlib.experiments.runner import _die_with_parent
+    from dqnlib.experiments.children import die_with_parent
 
     with open(log, "ab") as handle:
         process = subprocess.Popen(
@@ -26,7 +26,7 @@ def run_command(command: list[str], log: str, env: dict[str, str]) -> int:
             stderr=subprocess.STDOUT,
             env={**os.environ, **env},
             stdin=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent,
+            preexec_fn=die_with_parent,
         )
         try:
             return process.wait()

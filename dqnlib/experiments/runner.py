@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING, Literal
 
 from dqnlib.config.base import read_json_object
+from dqnlib.experiments.children import die_with_parent
 from dqnlib.experiments.spec import ExperimentError, ExperimentSpec, RunSpec, spec_from_dict
 from dqnlib.run.checkpoint import atomic_write
 from dqnlib.run.lock import RunLock
@@ -188,17 +189,6 @@ def _deferred_interrupt() -> Iterator[threading.Event]:
         yield event
     finally:
         signal.signal(signal.SIGINT, previous)
-
-
-def _die_with_parent() -> None:
-    """In the child (Linux): get SIGTERM when the experiment process dies, so a killed
-    experiment leaves no run training on its own (its checkpoints stay)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 def _last_line(log: Path) -> str:
@@ -378,7 +368,7 @@ def _launch(
             stderr=subprocess.STDOUT,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
             stdin=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent,
+            preexec_fn=die_with_parent,
         )
     echo(f"  start {run.key}" + (" (resuming)" if "--resume" in command else ""))
     return _Job(run, run_dir, log, process, handle, time.monotonic())

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.config import ConfigError
 from dqnlib.config.base import read_json_object
 from dqnlib.envs.make import EnvError, make_env

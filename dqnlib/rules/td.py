@@ -47,6 +47,7 @@ class TDRule:
     """
 
     uses_target = True
+    branching = True
 
     def __init__(
         self,

@@ -88,32 +88,34 @@ def check_run_dir(run_dir: Path, *, resuming: bool) -> None:
         check_fresh(run_dir)
 
 
-def attach_run_dir(trainer: Trainer, config: Config, run_dir: Path, *, resuming: bool) -> None:
-    """Give ``trainer`` its logger and checkpoints in ``run_dir`` and write config.json.
-
-    A directory that already holds a run is refused unless ``resuming``.
+def open_run_dir(
+    config: Config, run_dir: Path, *, resuming: bool
+) -> tuple[RunLogger, list[CheckpointCallback]]:
+    """The logger and checkpoints of a run in ``run_dir``; config.json written (unless
+    ``resuming``). A directory that already holds a run is refused unless ``resuming``.
 
     Args:
-        trainer: The trainer (given its logger and, when ``config.checkpoint.every_steps`` > 0, a
-            ``CheckpointCallback``).
-        config: The config written to config.json (unless ``resuming``).
+        config: The config written to config.json (what ran) and into every checkpoint.
         run_dir: The run directory.
         resuming: Whether the directory may hold the run already.
+
+    Returns:
+        The run's logger, and its ``CheckpointCallback`` (none when
+        ``config.checkpoint.every_steps`` is 0), to be given to the trainer.
 
     Raises:
         RunDirError: If ``run_dir`` is a file, or holds config.json and not ``resuming``.
         RunFilesError: If it holds log CSVs of an earlier run and not ``resuming``.
     """
     check_run_dir(run_dir, resuming=resuming)
-    trainer.logger = RunLogger(run_dir)
+    logger = RunLogger(run_dir)
     if not resuming:
         (run_dir / "config.json").write_text(config.to_json())
-    if config.checkpoint.every_steps > 0:
-        manager = CheckpointManager(run_dir / "checkpoints", config.checkpoint.keep)
-        trainer.callbacks.append(
-            CheckpointCallback(
-                manager,
-                config.checkpoint.every_steps,
-                extra=lambda: {"meta": network_meta(trainer), "config": trainer.config.to_dict()},
-            )
-        )
+    if config.checkpoint.every_steps == 0:
+        return logger, []
+    manager = CheckpointManager(run_dir / "checkpoints", config.checkpoint.keep)
+
+    def extra(trainer: Trainer) -> dict[str, Any]:
+        return {"meta": network_meta(trainer), "config": config.to_dict()}
+
+    return logger, [CheckpointCallback(manager, config.checkpoint.every_steps, extra=extra)]

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from dqnlib.build import build_trainer
+from dqnlib import build_trainer
 from dqnlib.config import Config, ConfigError, config_from_dict
 from dqnlib.config.base import read_json_object
 from dqnlib.run.checkpoint import (

@@ -387,7 +387,8 @@ class CheckpointCallback(Callback):
     Args:
         manager: Where the checkpoints are written (and pruned).
         every_steps: Env steps between checkpoints (>= 1).
-        extra: Called at each save; its dict is saved under ``"extra"``. None: nothing extra.
+        extra: Called with the trainer at each save; its dict is saved under ``"extra"``. None:
+            nothing extra.
 
     Raises:
         ValueError: If ``every_steps`` < 1.
@@ -397,7 +398,7 @@ class CheckpointCallback(Callback):
         self,
         manager: CheckpointManager,
         every_steps: int,
-        extra: Callable[[], dict[str, Any]] | None = None,
+        extra: Callable[[Trainer], dict[str, Any]] | None = None,
     ) -> None:
         if every_steps < 1:
             raise ValueError(f"every_steps must be >= 1, got {every_steps}")
@@ -464,7 +465,7 @@ class CheckpointCallback(Callback):
             trainer.logger.fsync()
         state = trainer.state_dict()
         if self.extra is not None:
-            state["extra"] = self.extra()
+            state["extra"] = self.extra(trainer)
         # Pruning never takes the newest boundary checkpoint (one env: resume starts there).
         self.manager.protected = set() if self.boundary_step is None else {self.boundary_step}
         self.manager.save(state, step, boundary=self.saved_at_boundary)

@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from dqnlib.agent import DQNAgent, UpdateStats
 from dqnlib.collector import Collector, EpisodeRecord
-from dqnlib.config.running import TrainConfig
+from dqnlib.config import Config, TrainConfig
 from dqnlib.replay import Replay
 from dqnlib.run.log import RunLogger
 from dqnlib.training.callbacks import EvalResult, TrainerCallback, crossed
@@ -107,7 +107,9 @@ class Learner(Protocol):
 class ReplayLearner:
     """After ``learning_starts`` env steps, ``gradient_steps`` updates (``agent.update``:
     sample, learn, priorities) every ``train_every`` env steps (``TrainConfig``); every
-    ``log_every_updates``-th update is logged."""
+    ``log_every_updates``-th update is logged. Learns branching (MultiDiscrete) agents."""
+
+    branching = True
 
     def learn(self, trainer: Trainer) -> None:
         """Run the update phases due at ``trainer.state.step``.
@@ -225,6 +227,8 @@ class Trainer(TrainerRecords):
         progress: Whether to show a progress bar; None: when stderr is a terminal.
         learner: When and how collected transitions become gradient steps; None:
             ``ReplayLearner()``.
+        config: The resolved ``Config`` the trainer runs (``dqnlib.build_trainer`` passes it);
+            None for a trainer put together by hand.
 
     Raises:
         TypeError: If ``collector`` is not a ``Collector``, or ``learner`` or a callback lacks its
@@ -243,6 +247,7 @@ class Trainer(TrainerRecords):
         logger: RunLogger | None = None,
         progress: bool | None = None,
         learner: Learner | None = None,
+        config: Config | None = None,
     ) -> None:
         if not isinstance(collector, Collector):
             raise TypeError(f"collector must be a Collector, got {type(collector).__name__}")
@@ -269,8 +274,8 @@ class Trainer(TrainerRecords):
         """Stats of the latest logged update (every ``log_every_updates``), for callbacks."""
         self.last_max_abs_reward = 0.0
         """The largest |reward| of the latest vector step (kept transitions only)."""
-        self.config: Any = None
-        """The resolved ``Config`` when built by ``dqnlib.build.build_trainer`` (else None)."""
+        self.config = config
+        """The resolved ``Config`` when built by ``dqnlib.build_trainer`` (else None)."""
 
     @property
     def env(self) -> gym.vector.VectorEnv:

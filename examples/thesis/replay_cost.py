@@ -21,7 +21,7 @@ import pandas as pd
 import torch
 from examples.thesis.partitioned_memory import EXPERIMENT
 
-from dqnlib.build import build_agent
+from dqnlib.builders import build_agent
 from dqnlib.presets import resolve_config
 from examples.thesis.common import COMMON, OUT, STEPS
 

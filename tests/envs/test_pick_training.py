@@ -15,7 +15,7 @@ import torch
 pytest.importorskip("dqnlib.envs.pick")
 
 from benchmarks import picking
-from dqnlib.build import build_agent, build_collector
+from dqnlib.builders import build_agent, build_collector
 from dqnlib.envs.pick import START_MODES, PickEnv
 from dqnlib.export import load_torchscript
 from dqnlib.training.callbacks import Callback

@@ -11,8 +11,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dqnlib.builders.named import build_named, record_part
 from dqnlib.config import Config, ConfigError
-from dqnlib.build.named import build_named, record_part
 from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
 from dqnlib.spaces import observation_layout
 

@@ -1,0 +1,205 @@
+"""``dqnlib train``: start a run (an env id and preset, or ``--config``) or ``--resume`` one."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from dqnlib.cli.common import EXIT_DIVERGED, CLIError, add_imports, import_modules, require_imports
+from dqnlib.config import Config
+from dqnlib.presets import resolve_config
+
+if TYPE_CHECKING:
+    from dqnlib.training.trainer import Trainer
+
+
+def _default_run_dir(config: Config, preset: str | None) -> Path:
+    name = config.env_id.replace("/", "_")
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    label = Path(preset).stem if preset and preset.endswith(".json") else preset or "default"
+    return Path("runs") / f"{name}-{label}-s{config.seed}-{stamp}"
+
+
+def _new_config(args: argparse.Namespace, imports: list[str]) -> Config:
+    if args.config:
+        if args.env_id or args.preset:
+            raise CLIError("--config runs a saved config: give no env id or --preset with it")
+        from dqnlib.run.resume import RunDirError, load_config
+
+        path = Path(args.config)
+        try:
+            config = load_config(path.parent) if path.name == "config.json" else None
+        except RunDirError as err:
+            raise CLIError(str(err)) from None
+        if config is None:
+            raise CLIError(f"--config {path}: give the config.json of a run")
+        if config.objects:
+            parts = ", ".join(f"{k} ({v})" for k, v in config.objects.items())
+            raise CLIError(f"{path} cannot be rerun: it used parts given as objects: {parts}")
+        require_imports(config, imports, str(path))
+        data = config.to_dict()
+        if args.seed is not None:
+            data["seed"] = args.seed
+        from dqnlib.config import config_from_dict, merge, parse_override
+
+        if args.steps is not None:
+            data = merge(data, {"train": {"total_steps": args.steps}})
+        for text in args.set or []:
+            data = merge(data, parse_override(text))
+        return config_from_dict(data)
+    if not args.env_id:
+        raise CLIError("give an environment id (e.g. CartPole-v1), --config FILE or --resume DIR")
+    config = resolve_config(
+        args.env_id, args.preset, seed=args.seed, steps=args.steps, overrides=args.set or []
+    )
+    config.imports = imports
+    return config
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """``dqnlib train``: start a run (an env id and preset, or ``--config``) or ``--resume`` one.
+
+    Args:
+        args: The parsed command line.
+
+    Returns:
+        The exit code: 0, or ``EXIT_DIVERGED`` (3) when the divergence guard stopped the run.
+
+    Raises:
+        CLIError: On conflicting or missing arguments, a missing ``--import``, or a run directory
+            that is a file.
+    """
+    from dqnlib.run.lock import RunLock
+    from dqnlib.run.resume import load_config
+
+    progress = False if args.no_progress else None
+    config = None
+    imports = import_modules(args.imports or [])
+    if args.resume:
+        if args.env_id or args.preset or args.config or args.seed is not None or args.set:
+            raise CLIError("--resume uses the run's own config: give only --resume and --steps")
+        if args.run_dir:
+            raise CLIError("--resume continues RUN_DIR itself: give no --run-dir")
+        run_dir = Path(args.resume)
+        require_imports(load_config(run_dir), imports, str(run_dir))
+    else:
+        config = _new_config(args, imports)
+        run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(config, args.preset)
+        if run_dir.exists() and not run_dir.is_dir():
+            raise CLIError(f"--run-dir {run_dir} is a file, not a directory")
+    created = not run_dir.exists()
+    try:
+        with RunLock(run_dir, command=" ".join(sys.argv)):
+            return _start(args, run_dir, config, progress)
+    finally:
+        if created and run_dir.is_dir() and not any(run_dir.iterdir()):
+            run_dir.rmdir()  # a start that failed leaves no empty directory behind
+
+
+def _start(
+    args: argparse.Namespace, run_dir: Path, config: Config | None, progress: bool | None
+) -> int:
+    """Resume ``run_dir`` (``config`` None) or start ``config`` in it, then train."""
+    from dqnlib import build_trainer
+    from dqnlib.run.resume import resume_trainer
+
+    if config is None:
+        trainer, step = resume_trainer(run_dir, total_steps=args.steps, progress=progress)
+        print(f"resuming {run_dir} from its checkpoint at env step {step}")
+    else:
+        trainer = build_trainer(config, run_dir, progress=progress)
+        print(
+            f"training {config.env_id} ({args.preset or 'default'} preset, seed "
+            f"{config.seed}) for {config.train.total_steps} steps -> {run_dir}"
+        )
+    return _train(trainer, run_dir)
+
+
+def _train(trainer: Trainer, run_dir: Path) -> int:
+    from dqnlib.model_io import save_model
+    from dqnlib.training.callbacks import EarlyStopping
+    from dqnlib.visual.plots import plot_runs
+
+    config = trainer.config
+    close = getattr(trainer, "close", None)  # a distributed run's processes
+    try:
+        state = trainer.run()
+    finally:
+        if close is not None:
+            close()
+    space = trainer.env.single_observation_space
+    save_model(trainer.agent.q_network, config, run_dir / "model.pt", space,
+               record={"healthy_update": _restored_update(trainer)})  # fmt: skip
+    figure = plot_runs([run_dir], run_dir / "episodes.png") if state.episodes else None
+    print(
+        f"done: {state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} "
+        f"updates in {state.train_seconds:.1f} s (+{state.eval_seconds:.1f} s evaluating)"
+    )
+    for callback in trainer.callbacks:
+        line = callback.summary() if isinstance(callback, EarlyStopping) else None
+        if line:
+            print(line)
+    if state.stop_reason:
+        print(f"stopped early: {state.stop_reason}")
+    for name in ("episodes", "updates", "eval", "events", "throughput"):
+        path = run_dir / f"{name}.csv"
+        if path.exists():
+            print(f"  {name + '.csv':13s} {path}")
+    print(f"  {'config.json':13s} {run_dir / 'config.json'}")
+    print(f"  {'model.pt':13s} {run_dir / 'model.pt'}")
+    print(f"  {'plot':13s} {figure or 'none (no episode finished)'}")
+    if (run_dir / "checkpoints").is_dir():
+        print(f"  {'checkpoints':13s} {run_dir / 'checkpoints'}")
+    diverged = state.stop_reason is not None and state.stop_reason.startswith("divergence")
+    return EXIT_DIVERGED if diverged else 0
+
+
+def _restored_update(trainer: Trainer) -> int | None:
+    """The update whose networks a divergence stop restored (None: the run's last ones)."""
+    from dqnlib.training.divergence import DivergenceGuard
+
+    for callback in trainer.callbacks:
+        if isinstance(callback, DivergenceGuard) and callback.restored_update is not None:
+            return callback.restored_update
+    return None
+
+
+def add_train_command(sub: Any) -> None:
+    """Add ``train`` to the CLI's subcommands.
+
+    Args:
+        sub: The subparsers of the ``dqnlib`` parser.
+    """
+    train = sub.add_parser(
+        "train",
+        help="train an agent and write CSV logs, a plot and the model to a run directory",
+        description="Train an agent. Config = defaults < preset < --seed/--steps < --set.",
+    )
+    train.add_argument("env_id", nargs="?", help="a registered gymnasium id, e.g. CartPole-v1")
+    train.add_argument(
+        "--preset", help="preset name (`dqnlib presets ENV_ID` lists them) or a .json file"
+    )
+    train.add_argument("--config", help="rerun a saved RUN_DIR/config.json (with --set changes)")
+    train.add_argument("--seed", type=int, help="seed of every random part (default 0)")
+    train.add_argument("--steps", type=int, help="total env steps (train.total_steps)")
+    train.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a config field, e.g. --set agent.lr=5e-4 --set network.dueling=true "
+        "--set agent.rule.args.target=dqn (VALUE is read as JSON; repeatable)",
+    )
+    train.add_argument(
+        "--run-dir", help="output directory (default runs/<env>-<preset>-s<seed>-<time>)"
+    )
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue RUN_DIR from its newest intact checkpoint (with --steps: a new total)",
+    )
+    add_imports(train)
+    train.set_defaults(func=cmd_train)
