@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from dqnlib import registry
 from dqnlib.config.base import ConfigError, PartSpec, check
 
 
@@ -39,8 +40,9 @@ class NetworkConfig:
     """MLP torso: multiply the observation features by these fixed factors (one per feature,
     or one for all) before the first layer; ``bounds``: 1 / max(|low|, |high|) of each
     feature with finite bounds in the observation space (1 for the others); null: unscaled."""
-    head: Literal["q", "categorical", "quantile", "implicit_quantile"] = "q"
-    """``q``: one value per action; ``categorical`` (C51: args ``atoms`` 51, ``v_min`` -10,
+    head: str = "q"
+    """``q``: one value per action; a registered head (``dqnlib.register("head", ...)``):
+    ``categorical`` (C51: args ``atoms`` 51, ``v_min`` -10,
     ``v_max`` 10), ``quantile`` (QR-DQN: ``quantiles`` 200) or ``implicit_quantile`` (IQN:
     ``embedding`` 64, ``acting_samples`` 32) give a distribution per action, learned by the
     rule of the same name; their forward is the expected Q. ``dueling`` applies to each."""
@@ -63,15 +65,13 @@ class NetworkConfig:
         Raises:
             ConfigError: If a value is invalid.
         """
-        from dqnlib.networks import DISTRIBUTIONAL_HEADS
-
-        heads = ("q", *DISTRIBUTIONAL_HEADS)
+        heads = ("q", *registry.names("head"))
         check(self.head in heads, f"{prefix}.head", f"one of {heads}", self.head)
         if self.head == "q":
             check(not self.head_args, f"{prefix}.head_args", "empty for head 'q'", self.head_args)
         else:
             try:  # the head checks its own arguments
-                DISTRIBUTIONAL_HEADS[self.head](1, 1, **self.head_args)
+                registry.lookup("head", self.head)(1, 1, **self.head_args)
             except (TypeError, ValueError) as err:
                 raise ConfigError(f"{prefix}.head_args: {err}") from None
         sigma = self.noisy_sigma0

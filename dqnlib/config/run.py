@@ -7,6 +7,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from dqnlib import registry
 from dqnlib.config.base import ConfigError, PartSpec, check
 from dqnlib.config.learning import (
     AgentConfig,
@@ -23,8 +24,6 @@ from dqnlib.config.running import (
     EvalConfig,
     TrainConfig,
 )
-
-_DISTRIBUTIONAL_RULES = ("categorical", "quantile", "implicit_quantile")
 
 MAX_SEED = 2**31 - 1
 """The largest seed: seeds derived from it (+ 1,000,000 for evaluation, + 10,000 per evaluation
@@ -124,14 +123,17 @@ class Config:
         return self
 
     def _check_pairings(self) -> None:
-        """The built-in parts that only work together: distributional rules and heads, PQN's
-        rule and learner (parts of your own are checked when they run)."""
-        rule, head = self.agent.rule.name, getattr(self.network, "head", None)
-        if rule in _DISTRIBUTIONAL_RULES and head is not None and head != rule:
-            raise ConfigError(
-                f"agent.rule {rule!r} learns a distribution: it needs network.head {rule!r}, "
-                f"got {head!r}"
-            )
+        """The parts that only work together: what a registered rule requires (a
+        distributional rule its head), PQN's rule and learner (parts of your own without
+        ``requires`` are checked when they run)."""
+        rule = self.agent.rule.name
+        for key, needed in registry.requirements("rule", rule).items():
+            section, _, name = key.partition(".")
+            actual = getattr(getattr(self, section), name, None)  # None: a network of your own
+            if actual is not None and actual != needed:
+                raise ConfigError(
+                    f"agent.rule {rule!r} needs {key} {needed!r} (as registered), got {actual!r}"
+                )
         rollout, regression = self.learner.name == "rollout", rule == "lambda_return"
         if rollout != regression and self.learner.name in ("replay", "rollout"):
             raise ConfigError(

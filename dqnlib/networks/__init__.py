@@ -1,7 +1,7 @@
 """Q-networks: torsos (feature extractors), heads, QNetwork and build_q_network."""
 
 from dqnlib.networks.branching import BranchingHead
-from dqnlib.networks.builder import DISTRIBUTIONAL_HEADS, bounds_input_scale, build_q_network
+from dqnlib.networks.builder import bounds_input_scale, build_q_network
 from dqnlib.networks.distributional import (
     ActionOutputs,
     CategoricalHead,
@@ -16,7 +16,6 @@ from dqnlib.networks.q_network import QNetwork
 from dqnlib.networks.torsos import ChannelsFirst, MLPTorso, NatureCNN, ScaleInputs, SmallCNN
 
 __all__ = [
-    "DISTRIBUTIONAL_HEADS",
     "ActionOutputs",
     "BranchingHead",
     "CategoricalHead",

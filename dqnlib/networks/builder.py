@@ -11,9 +11,9 @@ import gymnasium as gym
 import numpy as np
 from torch import nn
 
+from dqnlib import registry
 from dqnlib.networks._checks import check_positive
 from dqnlib.networks.branching import BranchingHead
-from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
 from dqnlib.networks.encoders import FlatFloat, MultiInputTorso, OneHot
 from dqnlib.networks.heads import Aggregator, DuelingHead, QHead
 from dqnlib.networks.noisy import NoisyLinear
@@ -23,13 +23,6 @@ from dqnlib.spaces import SpaceError, observation_layout
 
 TorsoName = Literal["auto", "mlp", "nature", "small"]
 _TORSOS = ("auto", "mlp", "nature", "small")
-HeadName = Literal["q", "categorical", "quantile", "implicit_quantile"]
-DISTRIBUTIONAL_HEADS = {
-    "categorical": CategoricalHead,
-    "quantile": QuantileHead,
-    "implicit_quantile": ImplicitQuantileHead,
-}
-"""The distributional heads by name; their keyword arguments come in ``head_args``."""
 _SUPPORTED = (
     "supported: Box (vectors, 3-D images CHW or HWC), Discrete, MultiDiscrete, MultiBinary and "
     "Dict/Tuple of them"
@@ -84,7 +77,7 @@ def build_q_network(
     torso: TorsoName = "auto",
     channels_last: bool | None = None,
     input_scale: float | Sequence[float] | Literal["bounds"] | None = None,
-    head: HeadName = "q",
+    head: str = "q",
     head_args: Mapping[str, Any] | None = None,
     noisy: bool = False,
     noisy_sigma0: float = 0.5,
@@ -101,8 +94,8 @@ def build_q_network(
     (HWC unless the first dim is strictly the smallest); HWC images are permuted to CHW.
     `input_scale` (MLP torso only): fixed factors the observation features are multiplied by,
     or "bounds" for `bounds_input_scale(observation_space)`.
-    `head`: "q" (one value per action), or a distributional head of `DISTRIBUTIONAL_HEADS`
-    ("categorical" args atoms/v_min/v_max, "quantile" args quantiles, "implicit_quantile"
+    `head`: "q" (one value per action), or a head registered as kind "head" (built in:
+    "categorical" args atoms/v_min/v_max, "quantile" args quantiles, "implicit_quantile"
     args embedding/acting_samples, given in `head_args`); `dueling` applies to every head.
     `n_actions` a sequence (``MultiDiscrete`` actions, one count per dimension): a
     `BranchingHead` (one advantage stream per dimension, a shared value with `dueling`;
@@ -150,8 +143,9 @@ def build_q_network(
         )
     if torso not in _TORSOS:
         raise ValueError(f"torso must be one of {_TORSOS}, got {torso!r}")
-    if head != "q" and head not in DISTRIBUTIONAL_HEADS:
-        raise ValueError(f"head must be 'q' or one of {sorted(DISTRIBUTIONAL_HEADS)}, got {head!r}")
+    heads = registry.names("head")
+    if head != "q" and head not in heads:
+        raise ValueError(f"head must be 'q' or one of {heads}, got {head!r}")
     if head == "q" and head_args:
         raise ValueError(f"head 'q' takes no head_args, got {dict(head_args)!r}")
     if layout.structured:
@@ -177,12 +171,19 @@ def build_q_network(
                                     input_scale, layer_norm)  # fmt: skip
     linear = functools.partial(NoisyLinear, sigma0=noisy_sigma0) if noisy else nn.Linear
     if branches is not None:
-        out: nn.Module = BranchingHead(features, branches, dueling=dueling,
-                                       aggregator=dueling_aggregator, linear=linear)  # fmt: skip
+        out: nn.Module = BranchingHead(
+            features, branches, dueling=dueling, aggregator=dueling_aggregator, linear=linear
+        )
     elif head != "q":
-        cls = DISTRIBUTIONAL_HEADS[head]
-        out = cls(features, n_actions, dueling=dueling, aggregator=dueling_aggregator,
-                             linear=linear, **dict(head_args or {}))  # fmt: skip
+        distributional = registry.lookup("head", head)
+        out = distributional(
+            features,
+            n_actions,
+            dueling=dueling,
+            aggregator=dueling_aggregator,
+            linear=linear,
+            **dict(head_args or {}),
+        )
     elif dueling:
         out = DuelingHead(features, n_actions, aggregator=dueling_aggregator, linear=linear)
     else:

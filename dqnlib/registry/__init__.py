@@ -4,6 +4,8 @@ A factory is called with the builder's context for its kind (below) and the ``ar
 config's ``{"name": ..., "args": {...}}``:
 
 - ``network``: ``factory(observation_space, n_actions, **args) -> nn.Module``
+- ``head``: ``factory(in_features, n_actions, dueling=..., aggregator=..., linear=..., **args)``
+  -> a distributional head (``network.head`` names it, ``network.head_args`` are its args)
 - ``rule``: ``factory(**args) -> UpdateRule``
 - ``target``, ``loss``: ``factory(**args)`` -> a target rule / a TD loss function
 - ``sampler``: ``factory(seed=..., **args) -> Sampler``
@@ -11,7 +13,9 @@ config's ``{"name": ..., "args": {...}}``:
 - ``exploration``: ``factory(seed=..., n_actions=..., **args) -> Exploration``
 - ``callback``: ``factory(**args) -> Callback``
 
-Names resolve only against modules already imported: nothing is imported because a config or
+A part may say what it needs of the rest of the config (``requires``, e.g. a distributional
+rule its head): the config refuses a run that pairs it otherwise. Names resolve only against
+modules already imported: nothing is imported because a config or
 a model file names it (``dqnlib train --import MODULE`` imports a user's module).
 """
 
@@ -23,6 +27,7 @@ from typing import Any
 
 KINDS = (
     "network",
+    "head",
     "rule",
     "target",
     "loss",
@@ -34,6 +39,7 @@ KINDS = (
 )
 
 _PARTS: dict[str, dict[str, Callable[..., Any]]] = {kind: {} for kind in KINDS}
+_REQUIRES: dict[str, dict[str, dict[str, Any]]] = {kind: {} for kind in KINDS}
 
 
 class RegistryError(ValueError):
@@ -46,7 +52,12 @@ def _check_kind(kind: str) -> None:
 
 
 def register(
-    kind: str, name: str, factory: Callable[..., Any] | None = None, *, replace: bool = False
+    kind: str,
+    name: str,
+    factory: Callable[..., Any] | None = None,
+    *,
+    replace: bool = False,
+    requires: dict[str, Any] | None = None,
 ) -> Any:
     """Register ``factory`` as ``name`` of ``kind``; without ``factory``, a decorator.
 
@@ -58,6 +69,8 @@ def register(
         factory: The factory (see the module docstring for its call); None: return a decorator that
             registers the function it decorates.
         replace: Whether a taken name may be given another factory.
+        requires: Config keys and the values this part needs there (e.g.
+            ``{"network.head": "categorical"}`` for C51's rule); None: nothing.
 
     Returns:
         ``factory``, or the decorator when ``factory`` is None.
@@ -80,6 +93,7 @@ def register(
                 "pass replace=True to override it"
             )
         _PARTS[kind][name] = fn
+        _REQUIRES[kind][name] = dict(requires or {})
         return fn
 
     return add if factory is None else add(factory)
@@ -119,6 +133,21 @@ def names(kind: str) -> list[str]:
     """
     _check_kind(kind)
     return sorted(_PARTS[kind])
+
+
+def requirements(kind: str, name: str) -> dict[str, Any]:
+    """What the part registered as ``name`` needs of the config (``register``'s ``requires``);
+    empty for an unknown name (the builder reports that one).
+
+    Args:
+        kind: One of ``KINDS``.
+        name: The registered name.
+
+    Raises:
+        RegistryError: If ``kind`` is unknown.
+    """
+    _check_kind(kind)
+    return dict(_REQUIRES[kind].get(name, {}))
 
 
 def origin(obj: Any) -> str:

@@ -11,6 +11,7 @@ from dqnlib.exploration import EpsilonGreedy, RandomEpisodes
 from dqnlib.math.losses import LossFn, huber_loss, mse_loss
 from dqnlib.math.targets import DoubleDQNTarget, DQNTarget
 from dqnlib.networks import build_q_network
+from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
 from dqnlib.registry import build, register
 from dqnlib.replay import PrioritizedSampler, UniformSampler, route_flag, route_terminated
 from dqnlib.rules import (
@@ -141,9 +142,13 @@ def q_network(observation_space: gym.Space, n_actions: int, **args: Any) -> Any:
 
 register("network", "q_network", q_network)
 register("rule", "td", td_rule)
-register("rule", "categorical", CategoricalRule)
-register("rule", "quantile", QuantileRule)
-register("rule", "implicit_quantile", ImplicitQuantileRule)
+register("head", "categorical", CategoricalHead)
+register("head", "quantile", QuantileHead)
+register("head", "implicit_quantile", ImplicitQuantileHead)
+register("rule", "categorical", CategoricalRule, requires={"network.head": "categorical"})
+register("rule", "quantile", QuantileRule, requires={"network.head": "quantile"})
+register("rule", "implicit_quantile", ImplicitQuantileRule,
+         requires={"network.head": "implicit_quantile"})  # fmt: skip
 register("rule", "munchausen", munchausen_rule)
 register("rule", "lambda_return", lambda_return_rule)
 register("learner", "replay", ReplayLearner)
