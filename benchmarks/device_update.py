@@ -165,11 +165,11 @@ def dqnlib(kind: str, device: str, updates: int) -> Callable[[], Trial]:
     """dqnlib ``DQNAgent.update()`` sampling from a uniform CPU replay, DQN target, Huber."""
 
     def setup() -> Trial:
-        require("dqnlib.agent")
+        require("dqnlib.agents")
         import torch
 
         from benchmarks.replay_ours import fill_bulk
-        from dqnlib.agent import DQNAgent
+        from dqnlib.agents import DQNAgent
         from dqnlib.math.targets import DQNTarget
         from dqnlib.networks import build_q_network
         from dqnlib.replay import ReplayBuffer, UniformSampler

@@ -30,12 +30,12 @@ def dqnlib_qr(updates: int, double: bool) -> Callable[[], Trial]:
     """dqnlib ``DQNAgent.update()`` with a quantile head and ``QuantileRule``."""
 
     def setup() -> Trial:
-        require("dqnlib.agent")
+        require("dqnlib.agents")
         import gymnasium as gym
         import torch
 
         from benchmarks.replay_ours import fill_bulk, make_buffer
-        from dqnlib.agent import DQNAgent
+        from dqnlib.agents import DQNAgent
         from dqnlib.networks import build_q_network
         from dqnlib.rules import QuantileRule
         from dqnlib.target_update import HardUpdate

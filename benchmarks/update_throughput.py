@@ -179,12 +179,12 @@ def dqnlib_update(
     Double DQN's, ``fuse_online``: its two online forwards as one), Huber, Adam."""
 
     def setup() -> Trial:
-        require("dqnlib.agent")
+        require("dqnlib.agents")
         import gymnasium as gym
         import torch
 
         from benchmarks.replay_ours import fill_bulk, make_buffer
-        from dqnlib.agent import DQNAgent
+        from dqnlib.agents import DQNAgent
         from dqnlib.math.targets import DoubleDQNTarget, DQNTarget
         from dqnlib.networks import build_q_network
         from dqnlib.rules import TDRule

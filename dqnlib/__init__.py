@@ -5,7 +5,7 @@ Importing dqnlib registers its environments with gymnasium (``dqnlib/Pick-v1``,
 """
 
 from dqnlib import _moved
-from dqnlib.agent import DQNAgent, LearnResult, UpdateStats
+from dqnlib.agents import DQNAgent, LearnResult, QActor, QLearner, UpdateStats
 from dqnlib.collector import Collector, EpisodeRecord
 from dqnlib.envs import register_envs
 from dqnlib.exploration import (
@@ -66,7 +66,9 @@ __all__ = [
     "Piecewise",
     "PolyakUpdate",
     "PrioritizedSampler",
+    "QActor",
     "QHead",
+    "QLearner",
     "QNetwork",
     "QValues",
     "RandomEpisodes",

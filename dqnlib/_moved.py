@@ -17,6 +17,7 @@ from types import ModuleType
 from typing import Any
 
 MODULES = {
+    "dqnlib.agent": "dqnlib.agents.dqn_agent",
     "dqnlib.build": "dqnlib.builders",
     "dqnlib.build_replay": "dqnlib.builders.replay",
     "dqnlib.callbacks": "dqnlib.training.callbacks",

@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from dqnlib.agent import DQNAgent
+from dqnlib.agents import DQNAgent
 from dqnlib.builders import make_vec_env
 from dqnlib.collector import Collector
 from dqnlib.exploration import EpsilonGreedy

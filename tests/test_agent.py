@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from dqnlib.agent import DQNAgent, clip_grad_norm
+from dqnlib.agents import DQNAgent, clip_grad_norm
 from dqnlib.builders import EnvError, build_agent, check_spaces
 from dqnlib.config import config_from_dict
 from dqnlib.math.losses import huber_loss

@@ -241,7 +241,9 @@ def _split() -> tuple[dict[str, object], dict[str, object]]:
 
 def test_the_check_sees_the_api_pages_and_catches_a_misnamed_parameter():
     outside, inside = _split()
-    assert "dqnlib.agent.DQNAgent" in outside and "dqnlib.agent.DQNAgent.update" in outside
+    assert "dqnlib.agents.dqn_agent.DQNAgent" in outside
+    assert "dqnlib.agents.dqn_agent.DQNAgent.update" in outside
+    assert "dqnlib.agents.learner.QLearner.learn" in outside
     assert "dqnlib.run.resume.resume_trainer" in outside
     assert "dqnlib.run.resume.CHANGEABLE" not in outside  # a constant: nothing to document
     assert any(path.startswith(DISTRIBUTED) for path in inside)

@@ -154,7 +154,7 @@ def test_lazy_q_values_give_the_same_actions_and_draws(eps):
 
 
 def test_agent_skips_the_network_on_all_random_steps():
-    from dqnlib.agent import DQNAgent
+    from dqnlib.agents import DQNAgent
     from dqnlib.schedules import Constant
 
     net = torch.nn.Linear(4, 2)  # any module stands in for a Q-network

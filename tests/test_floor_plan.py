@@ -20,7 +20,6 @@ EXEMPT_CYCLES = [{"dqnlib.replay.sum_tree", "dqnlib.replay.compiled_sum_tree"}]
 """The compiled sum tree's backend choice: the numpy tree picks the numba one when installed."""
 
 STILL_OVER_400 = {
-    "agent.py",
     "collector.py",
     "distributed/ray_run.py",
     "experiments/compare.py",

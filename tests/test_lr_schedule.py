@@ -6,7 +6,7 @@ import torch
 from resume_helpers import assert_resumes_bitwise
 
 from dqnlib import build_trainer
-from dqnlib.agent import DQNAgent
+from dqnlib.agents import DQNAgent
 from dqnlib.presets import resolve_config
 from dqnlib.schedules import Linear
 from dqnlib.training.callbacks import Callback

@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dqnlib.agent import DQNAgent
+from dqnlib.agents import DQNAgent
 from dqnlib.networks import NoisyLinear, build_q_network, noisy_layers
 from dqnlib.update_rule import TensorBatch
 

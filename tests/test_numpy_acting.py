@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from dqnlib.agent import DQNAgent
+from dqnlib.agents import DQNAgent
 from dqnlib.evaluation import greedy_policy
 from dqnlib.exploration import EpsilonGreedy
 from dqnlib.networks import (
@@ -193,7 +193,7 @@ def test_an_agent_acts_the_same_with_and_without_numpy_through_training():
             agents[0].q_network.parameters(), agents[1].q_network.parameters(), strict=True
         ):
             torch.testing.assert_close(a, b)
-    assert agents[0]._forward._fast is not None  # the numpy path did run
+    assert agents[0].actor._forward._fast is not None  # the numpy path did run
 
 
 def test_the_evaluation_policy_uses_numpy_and_picks_the_torch_argmax():

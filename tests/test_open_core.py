@@ -12,8 +12,8 @@ from torch import nn
 
 import dqnlib
 from dqnlib import build_trainer
-from dqnlib.agent import DQNAgent
-from dqnlib.builders import build_agent, make_vec_env
+from dqnlib.agents import DQNAgent, QActor
+from dqnlib.builders import build_actor, build_agent, make_vec_env
 from dqnlib.collector import Collector
 from dqnlib.config import ConfigError
 from dqnlib.math import taken
@@ -153,18 +153,24 @@ def test_next_action_mask_is_honoured_by_the_td_rule():
     assert target.item() == 1.0  # action 1 (value 2) is not allowed in s'
 
 
-def test_actor_only_agent_acts_saves_and_loads():
+def test_an_actor_acts_saves_and_loads_and_starts_as_the_agent_of_its_config():
     config = quick_config()
-    actor = build_agent(config, OBS, ACTIONS, learns=False)
-    assert actor.optimizer is None and actor.target_network is None and actor.replay is None
-    obs = np.zeros((3, 4), np.float32)
+    actor = build_actor(config, OBS, ACTIONS)
+    assert isinstance(actor, QActor) and not hasattr(actor, "learn")
+    obs = np.random.default_rng(0).normal(size=(3, 4)).astype(np.float32)
     assert actor.act(obs, 0).shape == (3,)
-    state = actor.state_dict()
-    other = build_agent(quick_config("seed=5"), OBS, ACTIONS, learns=False)
-    other.load_state_dict(state)
+    agent = build_agent(quick_config(), OBS, ACTIONS)
+    for ours, theirs in zip(actor.q_network.parameters(), agent.q_network.parameters()):
+        assert torch.equal(ours, theirs)  # one config, one seed: the same network
+    other = build_actor(quick_config("seed=5"), OBS, ACTIONS)
+    assert not all(
+        torch.equal(a, b)
+        for a, b in zip(other.q_network.parameters(), actor.q_network.parameters())
+    )
+    other.load_state_dict(actor.state_dict())
     np.testing.assert_array_equal(other.predict(obs), actor.predict(obs))
-    with pytest.raises(RuntimeError, match="actor"):
-        actor.learn(batch_of())
+    other.load_state_dict(agent.state_dict())  # an agent's state holds what an actor needs
+    np.testing.assert_array_equal(other.predict(obs), agent.predict(obs))
 
 
 def test_predict_runs_in_eval_mode_and_acting_in_train_mode():
@@ -235,7 +241,7 @@ def _collect(agent, queue, steps):
 
 
 def test_a_collector_in_a_child_process_feeds_a_replay_in_the_parent():
-    actor = build_agent(quick_config(), OBS, ACTIONS, learns=False)
+    actor = build_actor(quick_config(), OBS, ACTIONS)
     context = mp.get_context("spawn")
     queue = context.Queue()
     child = context.Process(target=_collect, args=(actor, queue, 200))
@@ -268,7 +274,7 @@ class _ReportsLifeLost(gym.Wrapper):
 
 
 def _flag_collector(env):
-    actor = build_agent(quick_config(), OBS, ACTIONS, learns=False)
+    actor = build_actor(quick_config(), OBS, ACTIONS)
     replay = ReplayBuffer(1_000, (4,), np.float32, seed=0)
     return Collector(env, actor, replay, flag_infos=("life_lost",), seed=0)
 

@@ -10,7 +10,7 @@ used: registered names with their args, and parts given only as objects by their
 from typing import Any
 
 from dqnlib._moved import moved_name
-from dqnlib.builders.agent import build_agent
+from dqnlib.builders.agent import build_actor, build_agent
 from dqnlib.builders.named import OBJECT, build_named, record_part
 from dqnlib.builders.parts import (
     TORCH_SEED_OFFSET,
@@ -28,6 +28,7 @@ __all__ = [
     "TORCH_SEED_OFFSET",
     "EnvError",
     "apply_cpu_settings",
+    "build_actor",
     "build_agent",
     "build_collector",
     "build_exploration",

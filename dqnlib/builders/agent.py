@@ -6,9 +6,10 @@ from typing import Any
 
 import gymnasium as gym
 import torch
+from torch import nn
 
 from dqnlib import registry
-from dqnlib.agent import DQNAgent
+from dqnlib.agents import DQNAgent, QActor
 from dqnlib.builders.parts import (
     TORCH_SEED_OFFSET,
     build_exploration,
@@ -18,6 +19,7 @@ from dqnlib.builders.parts import (
 from dqnlib.builders.replay import build_replay
 from dqnlib.config import Config, ConfigError
 from dqnlib.envs.make import check_spaces
+from dqnlib.exploration import Exploration
 from dqnlib.replay import Replay
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate, PolyakUpdate
@@ -37,14 +39,13 @@ def build_agent(
     sampler: Any = None,
     routes: dict[str, Any] | None = None,
     exploration: Any = None,
-    learns: bool = True,
     learner: Learner | None = None,
     needs_replay: bool = True,
 ) -> DQNAgent:
     """A ``DQNAgent`` whose parts follow ``config`` unless given here (objects or factories).
 
-    ``learns=False`` builds an actor: network and exploration only (no replay, optimizer,
-    target network or rule). The replay is ``replay``, else the one ``learner`` asks for
+    An agent that only acts is ``build_actor``'s. The replay is ``replay``, else the one
+    ``learner`` asks for
     (``replay_for``: PQN's rollout), else the config's. ``config`` is updated to record what
     was used. ``needs_replay=False``: a learner fed batches from elsewhere (``learn(batch)``,
     the replay shards of ``dqnlib.distributed``) gets no replay. Seeds torch's global
@@ -63,7 +64,6 @@ def build_agent(
         sampler: A sampler or a factory (see ``build_replay``); None: the config's.
         routes: Route predicates by partition name; None: the config's.
         exploration: An exploration or a factory (see ``build_exploration``); None: the config's.
-        learns: False builds an actor (network and exploration only).
         learner: The learner whose ``replay_for`` may supply the replay; None: none asked.
         needs_replay: False builds no replay when none is given or supplied.
 
@@ -76,14 +76,10 @@ def build_agent(
         ConfigError: If a part is unknown or does not fit (a non-TD rule or non-replay learner with
             MultiDiscrete actions).
     """
-    n_actions = check_spaces(observation_space, action_space)
     ac = config.agent
-    q_network = build_network(config, observation_space, n_actions, network)
-    torch.manual_seed(config.seed + TORCH_SEED_OFFSET)  # noise, fractions, rollout shuffles
-    explorer = build_exploration(config, n_actions, exploration)
-    if not learns:
-        return DQNAgent(q_network, n_actions, exploration=explorer, device=config.device,
-                        learns=False)  # fmt: skip
+    n_actions, q_network, explorer = _acting_parts(
+        config, observation_space, action_space, network, exploration
+    )
     if replay is not None:
         config.objects["replay"] = registry.origin(replay)
     elif learner is not None:
@@ -110,6 +106,49 @@ def build_agent(
         steps = ac.lr_steps if ac.lr_steps is not None else config.train.total_steps
         agent.lr_schedule = Linear(1.0, ac.lr_end / ac.lr, steps)
     return agent
+
+
+def build_actor(
+    config: Config,
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    *,
+    network: Any = None,
+    exploration: Any = None,
+) -> QActor:
+    """A ``QActor`` (network and exploration only) whose parts follow ``config`` unless given;
+    seeded as ``build_agent`` seeds them, so an actor and an agent of one config start alike.
+
+    Args:
+        config: The run's config (updated to record the parts used).
+        observation_space: The env's single observation space.
+        action_space: The env's single action space (Discrete or MultiDiscrete).
+        network: A module or a factory (see ``build_network``); None: the config's.
+        exploration: An exploration or a factory (see ``build_exploration``); None: the config's.
+
+    Returns:
+        The actor.
+
+    Raises:
+        EnvError: If the spaces are not supported.
+        ConfigError: If a part is unknown.
+    """
+    n_actions, q_network, explorer = _acting_parts(
+        config, observation_space, action_space, network, exploration
+    )
+    return QActor(q_network, n_actions, exploration=explorer, device=config.device)
+
+
+def _acting_parts(
+    config: Config, observation_space: gym.Space, action_space: gym.Space, network: Any,
+    exploration: Any,
+) -> tuple[int | tuple[int, ...], nn.Module, Exploration]:  # fmt: skip
+    """The action count, the network and the exploration, seeded in this order (then torch's
+    generator with ``config.seed + TORCH_SEED_OFFSET``: noise, fractions, rollout shuffles)."""
+    n_actions = check_spaces(observation_space, action_space)
+    q_network = build_network(config, observation_space, n_actions, network)
+    torch.manual_seed(config.seed + TORCH_SEED_OFFSET)
+    return n_actions, q_network, build_exploration(config, n_actions, exploration)
 
 
 def _check_branching(config: Config, rule: Any, learner: Learner | None) -> None:

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from dqnlib.builders import build_agent, build_collector, build_replay, build_update_rule
+from dqnlib.agents import tensor_batch
+from dqnlib.builders import build_actor, build_collector, build_replay, build_update_rule
 from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config, ExplorationConfig
 from dqnlib.distributed.blocks import Block, BlockSink
@@ -111,7 +112,7 @@ class ApeXActor:
             **self.config.env_kwargs,
         )
         space, actions = self.env.single_observation_space, self.env.single_action_space
-        self.agent = build_agent(self.config, space, actions, num_envs, learns=False)
+        self.agent = build_actor(self.config, space, actions)
         self.rule = build_update_rule(copy.deepcopy(self.config)) if prioritized else None
         self.target = copy.deepcopy(self.agent.q_network).requires_grad_(False)
         self.router = partition_router(self.config, space)
@@ -202,7 +203,7 @@ class ApeXActor:
             np.arange(count),
         )
         with torch.no_grad():
-            tensors = self.agent.tensors(batch, weighted=False)
+            tensors = tensor_batch(batch, self.agent.device, weighted=False)
             values = self.rule.priorities(self.agent.q_network, self.target, tensors)
         return values.abs().cpu().numpy().astype(np.float64)
 

@@ -9,7 +9,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
-from dqnlib.agent import DQNAgent, UpdateStats
+from dqnlib.agents import DQNAgent, UpdateStats
 from dqnlib.replay.batch import Batch
 
 
@@ -82,14 +82,14 @@ class ShardedLearner:
     largest weight), as a partitioned memory's parts are.
 
     Args:
-        agent: The learning agent (``learns=True``); it is given batches, not a replay.
+        agent: The learning agent; it is given batches, not a replay.
         shards: The replay shards (at least one).
         batch_size: Rows per update, over all shards.
         seed: The seed of the generator that splits each batch among the shards.
         prefetch: Whether ``update`` asks for the next batch before learning from its own.
 
     Raises:
-        ValueError: If the agent does not learn, or ``shards`` is empty.
+        ValueError: If ``shards`` is empty.
     """
 
     def __init__(
@@ -100,8 +100,6 @@ class ShardedLearner:
         seed: int = 0,
         prefetch: bool = False,
     ) -> None:
-        if not agent.learns:
-            raise ValueError("the learner's agent must learn (learns=True)")
         if not shards:
             raise ValueError("give at least one replay shard")
         self.agent, self.shards, self.batch_size = agent, list(shards), batch_size

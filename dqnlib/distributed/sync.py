@@ -10,7 +10,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from dqnlib.agent import UpdateStats
+from dqnlib.agents import UpdateStats
 from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config
 from dqnlib.config.running import DistributedConfig

@@ -18,7 +18,7 @@ from typing import Any, Protocol, runtime_checkable
 import gymnasium as gym
 from tqdm import tqdm
 
-from dqnlib.agent import DQNAgent, UpdateStats
+from dqnlib.agents import DQNAgent, UpdateStats
 from dqnlib.collector import Collector, EpisodeRecord
 from dqnlib.config import Config, TrainConfig
 from dqnlib.replay import Replay
