@@ -108,7 +108,6 @@ class Worker:
     def prepare_act(self, request: dict[str, Any]) -> dict[str, Any]:
         import gymnasium as gym
         import numpy as np
-
         from dqnlib.build import apply_cpu_settings, build_agent
 
         self.dqnlib_file()

@@ -160,13 +160,10 @@ def test_an_actor_acts_saves_and_loads_and_starts_as_the_agent_of_its_config():
     obs = np.random.default_rng(0).normal(size=(3, 4)).astype(np.float32)
     assert actor.act(obs, 0).shape == (3,)
     agent = build_agent(quick_config(), OBS, ACTIONS)
-    for ours, theirs in zip(actor.q_network.parameters(), agent.q_network.parameters()):
-        assert torch.equal(ours, theirs)  # one config, one seed: the same network
+    ours, theirs = list(actor.q_network.parameters()), list(agent.q_network.parameters())
+    assert all(map(torch.equal, ours, theirs))  # one config, one seed: the same network
     other = build_actor(quick_config("seed=5"), OBS, ACTIONS)
-    assert not all(
-        torch.equal(a, b)
-        for a, b in zip(other.q_network.parameters(), actor.q_network.parameters())
-    )
+    assert not all(map(torch.equal, other.q_network.parameters(), ours))
     other.load_state_dict(actor.state_dict())
     np.testing.assert_array_equal(other.predict(obs), actor.predict(obs))
     other.load_state_dict(agent.state_dict())  # an agent's state holds what an actor needs
