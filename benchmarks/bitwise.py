@@ -9,7 +9,10 @@ archive``), each child outside the repo with ``PYTHONPATH`` set to its copy (che
 parent imports no dqnlib: it compares model.pt and the final checkpoint (networks, optimizer,
 replay, random states), read with ``torch.load(weights_only=True)``, tensor by tensor bit for
 bit, the plain values but clock times, and episodes.csv and updates.csv cell for cell.
-Writes benchmarks/results/bitwise-COMMIT.md and .csv; exit code 0 only if all are identical.
+A checkpoint of the 0.2.0 layout is read in 0.3.0's (``LAYOUT_0_3``: the same values under the
+keys 0.3.0 gives them); a log column listed in ``EXPECTED`` is left out, with its reason in
+the results. Writes benchmarks/results/bitwise-COMMIT.md and .csv; exit code 0 only if all
+are identical.
 """
 
 from __future__ import annotations
@@ -50,6 +53,14 @@ COMMON = ("eval.every_steps=0", "early_stop.threshold=null", "torch_threads=1")
 ENV_ID, SEED, DEFAULT_COMMIT = "CartPole-v1", 0, "fd094d2"
 REPO = Path(__file__).resolve().parents[1]
 LOGS = ("episodes.csv", "updates.csv")  # compared cell for cell
+# (run, log) -> (a column that differs by design, why): left out of that comparison.
+EXPECTED: dict[tuple[str, str], tuple[str, str]] = {
+    ("distributed-sync", "updates.csv"): (
+        "update",
+        "0.3 numbers a logged update as the learner counted it; 0.2's distributed trainer "
+        "wrote the count at the end of the round",
+    ),
+}
 VOLATILE = ("seconds", "wall_time", "written")  # leaf keys / CSV columns holding clock time
 CHILD_ENV = {"PYTHONHASHSEED": "0", "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1",
              "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}  # fmt: skip
@@ -158,26 +169,54 @@ def compare_leaves(a: Mapping[str, Any], b: Mapping[str, Any]) -> Diff:
     return result
 
 
+def layout_0_3(payload: dict[str, Any]) -> dict[str, Any]:
+    """A checkpoint payload of the 0.2.0 trainer-state layout under 0.3.0's keys: the replay
+    schedule's next step out of the counters, the collector (or a distributed run's learner,
+    shards, actors and progress) under ``source``; any other payload as it is."""
+    if payload.get("version") != "0.2.0":
+        return payload
+    out = dict(payload, version="0.3.0", state=dict(payload["state"]))
+    schedule = {"next_update_step": out["state"].pop("next_update_step")}
+    if out.pop("distributed", False):
+        parts = ("learner", "shards", "actors", "progress")
+        out.update(source={k: out.pop(k) for k in parts}, schedule=None, agent=None, replay=None)
+    else:
+        out.update(source=out.pop("collector"), schedule=schedule)
+    out["distributed"] = bool(payload.get("distributed"))
+    return out
+
+
 def load(path: Path | None) -> dict[str, Any]:
-    """A torch file read with ``weights_only=True`` (model.pt's JSON meta parsed); {} if none."""
+    """A torch file read with ``weights_only=True`` (model.pt's JSON meta parsed, a 0.2.0
+    checkpoint in 0.3.0's layout); {} if none."""
     found = path is not None and path.is_file()
     payload = torch.load(path, map_location="cpu", weights_only=True) if found else {}
+    payload = layout_0_3(payload)
     return payload | {"meta": json.loads(payload["meta"])} if "meta" in payload else payload
 
 
-def read_csv(path: Path) -> list[list[str]]:
-    """The CSV's header and rows, without the clock-time columns; [] when absent."""
+def read_csv(path: Path, leave_out: str | None = None) -> list[list[str]]:
+    """The CSV's header and rows, without the clock-time columns (and ``leave_out``); [] when
+    absent."""
     rows = list(csv.reader(path.read_text().splitlines())) if path.is_file() else [[]]
-    keep = [i for i, col in enumerate(rows[0]) if not any(w in col for w in VOLATILE)]
+    keep = [
+        i for i, col in enumerate(rows[0])
+        if not any(w in col for w in VOLATILE) and col != leave_out
+    ]  # fmt: skip
     return [[row[i] for i in keep if i < len(row)] for row in rows]
 
 
-def compare_runs(a: Path, b: Path) -> dict[str, Any]:
-    """Compare two run directories: model.pt, the newest checkpoint, the CSV logs."""
+def compare_runs(a: Path, b: Path, run: str = "") -> dict[str, Any]:
+    """Compare two run directories: model.pt, the newest checkpoint, the CSV logs (a column
+    ``EXPECTED`` names for ``run`` left out)."""
     model = compare_leaves(load(a / "model.pt"), load(b / "model.pt"))
     ckpt = [max((d / "checkpoints").glob("ckpt-*.pt"), default=None) for d in (a, b)]
     checkpoint = compare_leaves(load(ckpt[0]), load(ckpt[1]))
-    logs = {name: (read_csv(a / name), read_csv(b / name)) for name in LOGS}
+    left_out = {name: EXPECTED.get((run, name), (None, ""))[0] for name in LOGS}
+    logs = {
+        name: (read_csv(a / name, left_out[name]), read_csv(b / name, left_out[name]))
+        for name in LOGS
+    }
     differing = ["model.pt missing"] if not model.tensors else []
     differing += [f"model.pt{k}" for k in model.differing]
     differing += [f"checkpoint{k}" for k in checkpoint.differing]
@@ -210,7 +249,7 @@ def run_all(args: argparse.Namespace, sha: str, scratch: Path) -> list[dict[str,
         if failed:
             row.update(identical=False, episodes_identical=False, first_difference=failed[0])
         else:
-            row.update(compare_runs(scratch / "tree" / name, scratch / "commit" / name))
+            row.update(compare_runs(scratch / "tree" / name, scratch / "commit" / name, name))
         print(f"{name}:", "identical" if row["identical"] else "DIFFERENT", row["first_difference"])
         rows.append(row)
     return rows
@@ -288,6 +327,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "versions": f"python {sys.version.split()[0]}, torch {torch.__version__}",
         "total wall time": f"{seconds:.0f} s ({args.jobs} children at a time)",
         "all identical": "yes" if same else "**no**",
+        "left out by design": "; ".join(
+            f"{run} {log} column `{column}`: {why}"
+            for (run, log), (column, why) in EXPECTED.items()
+        )
+        or "nothing",
     }
     summary = f"{sum(r['identical'] for r in rows)}/{len(rows)} identical in {seconds:.0f} s"
     print(write_results(rows, header, Path(args.out), f"bitwise-{sha[:7]}"), summary)

@@ -25,6 +25,7 @@ MODULES = {
     "dqnlib.cli_experiments": "dqnlib.cli.experiments",
     "dqnlib.config_parse": "dqnlib.config.parse",
     "dqnlib.distributed.settings": "dqnlib.config.running",
+    "dqnlib.distributed.trainer": "dqnlib.distributed.source",
     "dqnlib.distributions": "dqnlib.math.distributions",
     "dqnlib.divergence": "dqnlib.training.divergence",
     "dqnlib.envs.pick.evaluate": "dqnlib.envs.pick.scripted_check",
@@ -51,7 +52,17 @@ MODULES = {
 """Old module name -> where its code lives now."""
 
 NAMES: dict[str, dict[str, str]] = {
-    "dqnlib.builders": {"build_trainer": "dqnlib.launch"},
+    "dqnlib.builders": {
+        "build_trainer": "dqnlib.launch",
+        "build_learner": "dqnlib.builders.parts:build_schedule",
+    },
+    "dqnlib.training.trainer": {
+        "Learner": "dqnlib.training.updates:UpdateSchedule",
+        "ReplayLearner": "dqnlib.training.updates:ReplaySchedule",
+    },
+    "dqnlib.training.rollout": {"RolloutLearner": "dqnlib.training.rollout:RolloutSchedule"},
+    "dqnlib.distributed": {"DistributedTrainer": "dqnlib.training.trainer:Trainer"},
+    "dqnlib.distributed.source": {"DistributedTrainer": "dqnlib.training.trainer:Trainer"},
     "dqnlib.update_rule": {
         "TDRule": "dqnlib.rules.td",
         "masked": "dqnlib.math.actions",
@@ -59,7 +70,8 @@ NAMES: dict[str, dict[str, str]] = {
         "td_stats": "dqnlib.rules._common",
     },
 }
-"""Old module -> {name: new module} for names that left a module that is still there."""
+"""Old module -> {name: new module, or ``module:new_name``} for names that left (or were
+renamed in) a module that is still there; the module's ``__getattr__`` asks ``moved_name``."""
 
 
 def _warn(old: str, new: str) -> None:
@@ -109,8 +121,9 @@ def moved_name(module: str, name: str) -> Any:
     new = NAMES.get(module, {}).get(name)
     if new is None:
         raise AttributeError(f"module {module!r} has no attribute {name!r}")
-    _warn(f"{module}.{name}", f"{new}.{name}")
-    return getattr(importlib.import_module(new), name)
+    where, _, attr = new.partition(":")
+    _warn(f"{module}.{name}", f"{where}.{attr or name}")
+    return getattr(importlib.import_module(where), attr or name)
 
 
 def install() -> None:

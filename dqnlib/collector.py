@@ -6,7 +6,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -14,6 +14,9 @@ import numpy as np
 from dqnlib.replay.nstep import NStepAccumulator, plain_rows
 from dqnlib.replay.protocol import TransitionSink
 from dqnlib.spaces import ObservationLayout, action_offset, observation_layout
+
+if TYPE_CHECKING:
+    from dqnlib.agents import UpdateStats
 
 
 class Actor(Protocol):
@@ -106,19 +109,28 @@ class EpisodeRecord:
 
 @dataclass
 class StepOutcome:
-    """What one ``Collector.step`` did: env steps kept, episodes finished, rewards kept.
+    """What one step of a source did: env steps kept, episodes finished, rewards kept, and,
+    from a source that learns itself (a distributed run), its logged updates, events and
+    further log rows.
 
     Args:
         kept: Env steps kept (all but the dropped non-finite ones).
         episodes: The episodes that finished on the step.
         max_abs_reward: The largest |reward| kept.
-        done: ``[num_envs]`` bool, True where an episode ended (reset later by ``reset_finished``).
+        done: ``[num_envs]`` bool, True where an episode ended (reset later by ``reset_finished``);
+            None from a source whose envs reset themselves.
+        updates: The stats of the logged updates the source made (none from a collector).
+        events: ``(kind, fields)`` rows for events.csv (an actor lost...).
+        rows: ``(table, row)`` rows for other logs (throughput.csv).
     """
 
     kept: int
     episodes: list[EpisodeRecord]
     max_abs_reward: float
-    done: np.ndarray
+    done: np.ndarray | None = None
+    updates: Sequence[UpdateStats] = ()
+    events: Sequence[tuple[str, dict[str, Any]]] = ()
+    rows: Sequence[tuple[str, dict[str, Any]]] = ()
 
 
 def info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> np.ndarray:
@@ -198,6 +210,8 @@ class Collector:
         TypeError: If ``env`` is not a ``VectorEnv``.
         ValueError: If ``env`` resets itself or ``nonfinite`` is unknown.
     """
+
+    learns = False
 
     def __init__(
         self,
@@ -334,6 +348,14 @@ class Collector:
         )  # fmt: skip
         if transitions is not None:
             sink.extend(transitions)
+
+    def close(self) -> None:
+        """Close the env (its worker processes, for an async vector env)."""
+        self.env.close()
+
+    def final_rows(self) -> list[tuple[str, dict[str, Any]]]:
+        """No rows: a collector writes no log of its own."""
+        return []
 
     def reset_finished(self) -> None:
         """Reset the envs whose episode ended on the last step."""

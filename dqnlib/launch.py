@@ -17,10 +17,10 @@ import torch
 
 from dqnlib import registry
 from dqnlib.builders.agent import build_agent
-from dqnlib.builders.parts import build_learner
+from dqnlib.builders.parts import build_schedule
 from dqnlib.builders.running import apply_cpu_settings, build_collector, default_callbacks
 from dqnlib.config import Config, ConfigError
-from dqnlib.distributed.trainer import DistributedTrainer, build_distributed_trainer
+from dqnlib.distributed.source import build_distributed_trainer
 from dqnlib.envs.make import default_vector, make_vec_env
 from dqnlib.replay import Replay
 from dqnlib.run.files import open_run_dir
@@ -42,7 +42,7 @@ def build_trainer(
     callbacks: Sequence[Callback] = (),
     progress: bool | None = None,
     resuming: bool = False,
-) -> Trainer | DistributedTrainer:
+) -> Trainer:
     """Everything wired for ``trainer.run()``; logs and checkpoints go to ``run_dir``.
 
     Parts given here (objects or factories, see ``build_agent``) replace the config's; the
@@ -59,13 +59,15 @@ def build_trainer(
         sampler: A sampler or a factory (see ``build_replay``); None: the config's.
         routes: Route predicates by partition name; None: the config's.
         exploration: An exploration or a factory; None: the config's.
-        learner: A learner or a factory; None: the config's.
+        learner: The update schedule (``UpdateSchedule``) or a factory ``(settings)``; None: the
+            config's ``learner``.
         callbacks: Extra callbacks, after the configured ones.
         progress: Whether to show a progress bar; None: when stderr is a terminal.
         resuming: Whether ``run_dir`` may hold a run already (to resume it).
 
     Returns:
-        The trainer (a distributed one when ``config.distributed.actors`` > 0).
+        The trainer: over a collector, or over a distributed run's actors, shards and learner
+            when ``config.distributed.actors`` > 0.
 
     Raises:
         ConfigError: If the device is CUDA without CUDA, or a part is unknown or does not fit.
@@ -84,16 +86,18 @@ def build_trainer(
         given = {"network": network, "update_rule": update_rule, "replay": replay,
                  "sampler": sampler, "routes": routes, "exploration": exploration,
                  "learner": learner}  # fmt: skip
-        return build_distributed_trainer(config, callbacks, given, directory, resuming=resuming)
+        return build_distributed_trainer(
+            config, callbacks, given, directory, progress=progress, resuming=resuming
+        )
     if config.train.vector == "auto":  # the record names the backend that ran
         config.train.vector = default_vector(config.env_id, config.train.num_envs)
     env = make_vec_env(config.env_id, config.train.num_envs, vector=config.train.vector,
                        imports=config.imports, **config.env_kwargs)  # fmt: skip
-    chosen_learner = build_learner(config, learner)
+    schedule = build_schedule(config, learner)
     agent = build_agent(
         config, env.single_observation_space, env.single_action_space, config.train.num_envs,
         network=network, update_rule=update_rule, replay=replay, sampler=sampler, routes=routes,
-        exploration=exploration, learner=chosen_learner,
+        exploration=exploration, learner=schedule,
     )  # fmt: skip
     extra = list(callbacks)
     if extra:
@@ -110,6 +114,6 @@ def build_trainer(
         callbacks=[*configured, *checkpoints],
         logger=logger,
         progress=progress,
-        learner=chosen_learner,
+        schedule=schedule,
         config=config,
     )

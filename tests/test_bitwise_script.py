@@ -126,3 +126,24 @@ def test_describe_hashes_the_trees_dqnlib(tmp_path: Path) -> None:
     assert bitwise.describe(tmp_path, tmp_path) == before
     (tmp_path / "dqnlib" / "a.py").write_text("x = 2\n")
     assert bitwise.describe(tmp_path, tmp_path) != before
+
+
+def test_a_0_2_0_checkpoint_is_read_in_the_0_3_0_layout():
+    single = {
+        "version": "0.2.0", "agent": 1, "replay": 2, "collector": 3,
+        "state": {"step": 5, "next_update_step": 7}, "callbacks": [], "logger": None,
+    }  # fmt: skip
+    assert bitwise.layout_0_3(single) == {
+        "version": "0.3.0", "agent": 1, "replay": 2, "source": 3, "distributed": False,
+        "schedule": {"next_update_step": 7}, "state": {"step": 5}, "callbacks": [],
+        "logger": None,
+    }  # fmt: skip
+    dist = {"version": "0.2.0", "distributed": True, "learner": 1, "shards": 2, "actors": 3,
+            "progress": 4, "state": {"step": 5, "next_update_step": 7}}  # fmt: skip
+    assert bitwise.layout_0_3(dist) == {
+        "version": "0.3.0", "distributed": True, "agent": None, "replay": None,
+        "schedule": None, "source": {"learner": 1, "shards": 2, "actors": 3, "progress": 4},
+        "state": {"step": 5},
+    }  # fmt: skip
+    newer = {"version": "0.3.0", "source": 1}
+    assert bitwise.layout_0_3(newer) is newer

@@ -60,6 +60,6 @@ def test_sigkill_at_random_moments_then_resume_finishes_with_every_episode_once(
     # the end) the last one taken at an episode boundary, which a resume replays from.
     newest = manager.steps()[-1]
     assert newest == TOTAL or (
-        newest < TOTAL and manager.load(newest)["collector"]["pending_reset"].all()
+        newest < TOTAL and manager.load(newest)["source"]["pending_reset"].all()
     )
     assert json.loads((run_dir / "config.json").read_text())["seed"] == 5

@@ -167,6 +167,16 @@ def test_files_are_at_most_400_lines_but_those_not_yet_split():
     assert over == STILL_OVER_400
 
 
+def test_one_trainer_class():
+    trainers = sorted(
+        f"{path.relative_to(PACKAGE)}:{node.name}"
+        for path in PACKAGE.rglob("*.py")
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.ClassDef) and node.name.endswith("Trainer")
+    )
+    assert trainers == ["training/trainer.py:Trainer"]
+
+
 @pytest.mark.parametrize(
     ("old", "new"),
     [

@@ -43,7 +43,7 @@ def newest_is_the_end_or_a_boundary(run_dir, total):
     newest = manager.steps()[-1]
     if newest == total:
         return True
-    return newest < total and bool(manager.load(newest)["collector"]["pending_reset"].all())
+    return newest < total and bool(manager.load(newest)["source"]["pending_reset"].all())
 
 
 def test_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path):

@@ -62,11 +62,13 @@ class UpdateStats:
         learning_rate: The optimizer's learning rate at the step.
         values: The rule's own stats by name (the TD rule: q_mean_abs, q_max_abs,
             td_error_mean_abs).
+        update: The learner's update count after the step (the step's number, from 1).
     """
 
     loss: float
     learning_rate: float
     values: Mapping[str, float]
+    update: int = 0
 
     def __getattr__(self, name: str) -> float:
         try:
@@ -203,7 +205,7 @@ class QLearner:
         names = list(output.stats)
         values = torch.stack([output.loss.detach(), *output.stats.values()]).tolist()
         rule_stats = dict(zip(names, values[1:], strict=True))
-        stats = UpdateStats(values[0], self.learning_rate, rule_stats)
+        stats = UpdateStats(values[0], self.learning_rate, rule_stats, self.num_updates)
         return LearnResult(output.priorities, stats)
 
     def priorities(self, batch: Batch) -> np.ndarray:

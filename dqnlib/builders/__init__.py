@@ -15,8 +15,8 @@ from dqnlib.builders.named import OBJECT, build_named, record_part
 from dqnlib.builders.parts import (
     TORCH_SEED_OFFSET,
     build_exploration,
-    build_learner,
     build_network,
+    build_schedule,
     build_update_rule,
 )
 from dqnlib.builders.replay import build_replay, flag_infos
@@ -32,10 +32,10 @@ __all__ = [
     "build_agent",
     "build_collector",
     "build_exploration",
-    "build_learner",
     "build_named",
     "build_network",
     "build_replay",
+    "build_schedule",
     "build_update_rule",
     "check_spaces",
     "default_callbacks",
@@ -47,5 +47,6 @@ __all__ = [
 
 
 def __getattr__(name: str) -> Any:
-    """``build_trainer``, which lived here in 0.2 (now ``dqnlib.build_trainer``)."""
+    """``build_trainer`` and ``build_learner``, which lived here in 0.2 (now
+    ``dqnlib.build_trainer`` and ``build_schedule``)."""
     return moved_name(__name__, name)

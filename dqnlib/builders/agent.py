@@ -23,7 +23,7 @@ from dqnlib.exploration import Exploration
 from dqnlib.replay import Replay
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate, PolyakUpdate
-from dqnlib.training.trainer import Learner
+from dqnlib.training.updates import UpdateSchedule
 from dqnlib.update_rule import supports_branching
 
 
@@ -39,7 +39,7 @@ def build_agent(
     sampler: Any = None,
     routes: dict[str, Any] | None = None,
     exploration: Any = None,
-    learner: Learner | None = None,
+    learner: UpdateSchedule | None = None,
     needs_replay: bool = True,
 ) -> DQNAgent:
     """A ``DQNAgent`` whose parts follow ``config`` unless given here (objects or factories).
@@ -64,7 +64,8 @@ def build_agent(
         sampler: A sampler or a factory (see ``build_replay``); None: the config's.
         routes: Route predicates by partition name; None: the config's.
         exploration: An exploration or a factory (see ``build_exploration``); None: the config's.
-        learner: The learner whose ``replay_for`` may supply the replay; None: none asked.
+        learner: The update schedule whose ``replay_for`` may supply the replay; None: none
+            asked.
         needs_replay: False builds no replay when none is given or supplied.
 
     Returns:
@@ -151,7 +152,7 @@ def _acting_parts(
     return n_actions, q_network, build_exploration(config, n_actions, exploration)
 
 
-def _check_branching(config: Config, rule: Any, learner: Learner | None) -> None:
+def _check_branching(config: Config, rule: Any, learner: UpdateSchedule | None) -> None:
     """MultiDiscrete actions: a rule and a learner that declare ``branching``."""
     if not supports_branching(rule):
         raise ConfigError(

@@ -1,5 +1,6 @@
 """The parts of an agent, each by name or as an object: the network, the exploration, the
-update rule and the learner (the optimizer is built after the network, by ``build_agent``)."""
+update rule and the update schedule (the optimizer is built after the network, by
+``build_agent``)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from dqnlib.config import Config, NetworkConfig
 from dqnlib.config.base import PartSpec
 from dqnlib.exploration import Exploration
 from dqnlib.networks import build_q_network
-from dqnlib.training.trainer import Learner
+from dqnlib.training.updates import UpdateSchedule
 from dqnlib.update_rule import UpdateRule
 
 TORCH_SEED_OFFSET = 3
@@ -112,20 +113,22 @@ def build_update_rule(config: Config, update_rule: Any = None) -> UpdateRule:
     return update_rule if isinstance(update_rule, UpdateRule) else update_rule()
 
 
-def build_learner(config: Config, learner: Any = None) -> Learner:
-    """The learner: ``learner`` (an object, or a factory ``()``), else the config's.
+def build_schedule(config: Config, learner: Any = None) -> UpdateSchedule:
+    """The update schedule: ``learner`` (an object, or a factory ``(settings)``), else the
+    config's ``learner`` (a registered name, given ``settings=config.train``).
 
     Args:
-        config: The run's config (``learner``).
-        learner: A ``Learner``, a factory with no arguments, or None for the config's.
+        config: The run's config (``learner``, ``train``).
+        learner: An ``UpdateSchedule``, a factory ``(settings) -> UpdateSchedule``, or None for
+            the config's.
 
     Returns:
-        The learner.
+        The schedule.
 
     Raises:
-        ConfigError: If the config names an unknown learner.
+        ConfigError: If the config names an unknown schedule.
     """
     if learner is None:
-        return build_named("learner", config.learner, "learner")
+        return build_named("learner", config.learner, "learner", settings=config.train)
     config.learner = record_part(config, "learner", learner)
-    return learner if isinstance(learner, Learner) else learner()
+    return learner if isinstance(learner, UpdateSchedule) else learner(config.train)

@@ -124,12 +124,10 @@ def _train(trainer: Trainer, run_dir: Path) -> int:
     from dqnlib.visual.plots import plot_runs
 
     config = trainer.config
-    close = getattr(trainer, "close", None)  # a distributed run's processes
     try:
         state = trainer.run()
     finally:
-        if close is not None:
-            close()
+        trainer.close()  # its envs, and a distributed run's processes
     space = trainer.env.single_observation_space
     save_model(trainer.agent.q_network, config, run_dir / "model.pt", space,
                record={"healthy_update": _restored_update(trainer)})  # fmt: skip

@@ -4,21 +4,24 @@ agent as the learner, under a replay-ratio rate control. ``SyncRun`` runs them i
 process; ``dqnlib train ENV --set distributed.actors=N`` trains through them. The settings
 section is ``dqnlib.config.DistributedConfig``."""
 
+from typing import Any
+
+from dqnlib._moved import moved_name
 from dqnlib.config.running import DistributedConfig, actor_epsilons
 from dqnlib.distributed.actor import ApeXActor
 from dqnlib.distributed.blocks import Block, BlockSink
 from dqnlib.distributed.learner import ShardedLearner, merge_batches
 from dqnlib.distributed.rate import RateControl
 from dqnlib.distributed.shard import ReplayShard
+from dqnlib.distributed.source import DistributedSource, build_distributed_trainer
 from dqnlib.distributed.sync import Progress, SyncRun, build_sync_run
-from dqnlib.distributed.trainer import DistributedTrainer, build_distributed_trainer
 
 __all__ = [
     "ApeXActor",
     "Block",
     "BlockSink",
     "DistributedConfig",
-    "DistributedTrainer",
+    "DistributedSource",
     "Progress",
     "RateControl",
     "ReplayShard",
@@ -29,3 +32,8 @@ __all__ = [
     "build_sync_run",
     "merge_batches",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """``DistributedTrainer``, the second trainer class of 0.2 (now the one ``Trainer``)."""
+    return moved_name(__name__, name)

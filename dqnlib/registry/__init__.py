@@ -12,6 +12,8 @@ config's ``{"name": ..., "args": {...}}``:
 - ``route``: ``factory(**args) -> predicate(transitions) -> bool array``
 - ``exploration``: ``factory(seed=..., n_actions=..., **args) -> Exploration``
 - ``callback``: ``factory(**args) -> Callback``
+- ``learner``: ``factory(settings=TrainConfig, **args) -> UpdateSchedule`` (when and how the
+  collected steps become gradient steps: ``replay``, ``rollout``)
 
 A part may say what it needs of the rest of the config (``requires``, e.g. a distributional
 rule its head): the config refuses a run that pairs it otherwise. Names resolve only against

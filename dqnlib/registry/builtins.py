@@ -23,8 +23,8 @@ from dqnlib.rules import (
 )
 from dqnlib.rules.td import TDRule
 from dqnlib.schedules import Linear
-from dqnlib.training.rollout import RolloutLearner
-from dqnlib.training.trainer import ReplayLearner
+from dqnlib.training.rollout import RolloutSchedule
+from dqnlib.training.updates import ReplaySchedule
 
 
 def _loss(fn: LossFn, **args: Any) -> LossFn:
@@ -151,8 +151,8 @@ register("rule", "implicit_quantile", ImplicitQuantileRule,
          requires={"network.head": "implicit_quantile"})  # fmt: skip
 register("rule", "munchausen", munchausen_rule)
 register("rule", "lambda_return", lambda_return_rule)
-register("learner", "replay", ReplayLearner)
-register("learner", "rollout", RolloutLearner)
+register("learner", "replay", ReplaySchedule)
+register("learner", "rollout", RolloutSchedule)
 register("target", "dqn", DQNTarget)
 register("target", "double", DoubleDQNTarget)
 register("loss", "huber", functools.partial(_loss, huber_loss))

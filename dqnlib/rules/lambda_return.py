@@ -11,7 +11,7 @@ from dqnlib.rules._common import td_stats
 from dqnlib.update_rule import RuleOutput, TensorBatch
 
 RETURNS = "returns"
-"""The ``TensorBatch.extras`` key holding each row's return (``RolloutLearner`` fills it)."""
+"""The ``TensorBatch.extras`` key holding each row's return (``RolloutSchedule`` fills it)."""
 
 
 class LambdaReturnRule:
@@ -45,7 +45,7 @@ class LambdaReturnRule:
         """
         if RETURNS not in batch.extras:
             raise ValueError(
-                "LambdaReturnRule learns from batch.extras['returns'] (a RolloutLearner fills "
+                "LambdaReturnRule learns from batch.extras['returns'] (a RolloutSchedule fills "
                 "it); this batch has none: use it with learner 'rollout'"
             )
         return batch.extras[RETURNS]

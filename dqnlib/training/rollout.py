@@ -2,7 +2,7 @@
 epochs of minibatch updates over it; no replay memory and no target network.
 
 ``RolloutBuffer`` is the sink the collector fills (the last ``length`` steps of each env, in
-order); ``RolloutLearner`` is the trainer's learner for it.
+order); ``RolloutSchedule`` is the trainer's update schedule for it.
 """
 
 from __future__ import annotations
@@ -14,12 +14,14 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from dqnlib._moved import moved_name
+from dqnlib.agents import DQNAgent, UpdateStats
+from dqnlib.config import TrainConfig
 from dqnlib.math.actions import masked
 from dqnlib.math.returns import q_lambda_returns
-from dqnlib.replay import Batch
+from dqnlib.replay import Batch, Replay
 from dqnlib.rules.lambda_return import RETURNS
 from dqnlib.spaces import MASK_KEY, Observation, as_tensors, observation_layout
-from dqnlib.training.trainer import Trainer
 from dqnlib.update_rule import TensorBatch
 
 _FIELDS = ("obs", "action", "reward", "discount", "next_obs", "episode_start")
@@ -185,7 +187,7 @@ class RolloutBuffer:
         self.rng.bit_generator.state = state["rng"]
 
 
-class RolloutLearner:
+class RolloutSchedule:
     """PQN: when every env has run ``length`` steps, compute the Q(lambda) returns of the
     rollout with the current network (``lam``), then ``epochs`` passes of ``minibatches``
     shuffled minibatches through ``agent.learn`` (the rule regresses onto the returns:
@@ -194,9 +196,11 @@ class RolloutLearner:
     Gradient steps per rollout: ``epochs * minibatches``; each minibatch holds
     ``length * num_envs / minibatches`` rows. Shuffles draw from torch's generator (saved in
     the agent's checkpoints). Updates are logged every ``train.log_every_updates``;
-    ``train.learning_starts``, ``train_every`` and ``gradient_steps`` play no part.
+    ``train.learning_starts``, ``train_every`` and ``gradient_steps`` play no part. The buffer
+    holds all there is to checkpoint.
 
     Args:
+        settings: The ``train`` section (``log_every_updates``); None: its defaults.
         length: Steps per env in a rollout (an int >= 1).
         epochs: Passes over each rollout (an int >= 1).
         minibatches: Minibatches per pass (an int >= 1).
@@ -206,14 +210,21 @@ class RolloutLearner:
         ValueError: If a value is out of range.
     """
 
-    def __init__(self, length: int = 32, epochs: int = 2, minibatches: int = 4,
-                 lam: float = 0.65) -> None:  # fmt: skip
+    def __init__(
+        self,
+        settings: TrainConfig | None = None,
+        length: int = 32,
+        epochs: int = 2,
+        minibatches: int = 4,
+        lam: float = 0.65,
+    ) -> None:
         for name, value in (("length", length), ("epochs", epochs), ("minibatches", minibatches)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an int >= 1, got {value!r}")
         if not 0.0 <= lam <= 1.0:
             raise ValueError(f"lam must be in [0, 1], got {lam!r}")
         self.length, self.epochs, self.minibatches, self.lam = length, epochs, minibatches, lam
+        self.log_every = (TrainConfig() if settings is None else settings).log_every_updates
 
     def replay_for(
         self, observation_space: gym.Space, action_space: gym.Space, num_envs: int, seed: int
@@ -263,29 +274,32 @@ class RolloutLearner:
             return q_lambda_returns(data["reward"], data["discount"], next_value,
                                     data["continues"], self.lam)  # fmt: skip
 
-    def learn(self, trainer: Trainer) -> None:
+    def learn(self, step: int, agent: DQNAgent, replay: Replay) -> list[UpdateStats]:
         """When the rollout is full: its returns, ``epochs`` passes of minibatch updates, then
         a new rollout.
 
         Args:
-            trainer: The trainer, whose replay is this learner's ``RolloutBuffer``.
+            step: The env steps collected so far (a rollout is due when it is full, not by step).
+            agent: The agent that learns.
+            replay: The ``RolloutBuffer`` the collector fills.
+
+        Returns:
+            The stats of the logged updates.
 
         Raises:
-            TypeError: If the trainer's replay is not a ``RolloutBuffer``.
+            TypeError: If ``replay`` is not a ``RolloutBuffer``.
         """
-        buffer, agent = trainer.replay, trainer.agent
-        if not isinstance(buffer, RolloutBuffer):
-            raise TypeError("RolloutLearner needs the trainer's replay to be its RolloutBuffer")
-        if not buffer.ready:
-            return
+        if not isinstance(replay, RolloutBuffer):
+            raise TypeError("RolloutSchedule needs the trainer's replay to be its RolloutBuffer")
+        if not replay.ready:
+            return []
         device = agent.device
-        data = {k: as_tensors(v, device) for k, v in buffer.rollout().items()}
+        data = {k: as_tensors(v, device) for k, v in replay.rollout().items()}
         agent.q_network.train()
         returns = self.returns(agent.q_network, data).flatten()
         flat = {k: _map(data[k], lambda x: x.flatten(0, 1))
                 for k in ("obs", "action", "reward", "discount", "next_obs")}  # fmt: skip
-        rows = len(returns)
-        every = trainer.settings.log_every_updates
+        rows, logged = len(returns), []
         for _ in range(self.epochs):
             order = torch.randperm(rows, device=device)
             for part in order.tensor_split(self.minibatches):
@@ -293,15 +307,34 @@ class RolloutLearner:
                 batch = TensorBatch(rows_of["obs"], rows_of["action"], rows_of["reward"],
                                     rows_of["discount"], rows_of["next_obs"],
                                     extras={RETURNS: returns[part]})  # fmt: skip
-                log_now = (agent.num_updates + 1) % every == 0
-                trainer.record_update(agent.learn(batch, with_stats=log_now).stats)
-        buffer.clear()
+                log_now = (agent.num_updates + 1) % self.log_every == 0
+                stats = agent.learn(batch, with_stats=log_now).stats
+                if stats is not None:
+                    logged.append(stats)
+        replay.clear()
+        return logged
+
+    def state_dict(self) -> dict[str, Any]:
+        """Nothing: the rollout buffer holds what a checkpoint needs."""
+        return {}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Nothing to restore (see ``state_dict``).
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
 
     def __repr__(self) -> str:
-        return (f"RolloutLearner(length={self.length}, epochs={self.epochs}, "
+        return (f"RolloutSchedule(length={self.length}, epochs={self.epochs}, "
                 f"minibatches={self.minibatches}, lam={self.lam})")  # fmt: skip
 
 
 def _map(value: Observation, fn: Callable[[torch.Tensor], torch.Tensor]) -> Observation:
     """``fn`` on a tensor, or on each tensor of a dict of them (Dict observations)."""
     return {k: fn(v) for k, v in value.items()} if isinstance(value, dict) else fn(value)
+
+
+def __getattr__(name: str) -> Any:
+    """Names of 0.2 (``RolloutLearner``), from where they live now."""
+    return moved_name(__name__, name)
