@@ -6,8 +6,9 @@ Importing dqnlib registers its environments with gymnasium (``dqnlib/Pick-v1``,
 
 from dqnlib import _moved
 from dqnlib.agents import DQNAgent, LearnResult, QActor, QLearner, UpdateStats
-from dqnlib.collector import Collector, EpisodeRecord
+from dqnlib.collector import Collector
 from dqnlib.envs import register_envs
+from dqnlib.episodes import EpisodeRecord
 from dqnlib.exploration import (
     EpsilonGreedy,
     Exploration,

@@ -24,7 +24,7 @@ from dqnlib.distributed.source import build_distributed_trainer
 from dqnlib.envs.make import default_vector, make_vec_env
 from dqnlib.replay import Replay
 from dqnlib.run.files import open_run_dir
-from dqnlib.training.callbacks import Callback
+from dqnlib.training.hooks import Callback
 from dqnlib.training.trainer import Trainer
 
 

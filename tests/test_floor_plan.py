@@ -20,14 +20,12 @@ EXEMPT_CYCLES = [{"dqnlib.replay.sum_tree", "dqnlib.replay.compiled_sum_tree"}]
 """The compiled sum tree's backend choice: the numpy tree picks the numba one when installed."""
 
 STILL_OVER_400 = {
-    "collector.py",
     "distributed/ray_run.py",
     "experiments/compare.py",
     "experiments/stats.py",
     "experiments/tune.py",
     "replay/partitioned.py",
     "spaces.py",
-    "training/callbacks.py",
 }
 """Files not yet split (issue 33's later stages); a file that shrinks leaves this set."""
 

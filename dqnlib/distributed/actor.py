@@ -13,11 +13,11 @@ import torch
 
 from dqnlib.agents import tensor_batch
 from dqnlib.builders import build_actor, build_collector, build_replay, build_update_rule
-from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config, ExplorationConfig
 from dqnlib.distributed.blocks import Block, BlockSink
 from dqnlib.distributed.packing import pack
 from dqnlib.envs.make import make_vec_env
+from dqnlib.episodes import EpisodeRecord
 from dqnlib.replay.batch import Batch
 from dqnlib.replay.partitioned import PartitionedReplay
 

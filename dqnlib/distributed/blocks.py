@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dqnlib.collector import EpisodeRecord
 from dqnlib.distributed.packing import Packed
+from dqnlib.episodes import EpisodeRecord
 
 
 @dataclass

@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config
 from dqnlib.distributed.actor import ApeXActor
 from dqnlib.distributed.blocks import Block
 from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.shard import ReplayShard
+from dqnlib.episodes import EpisodeRecord
 from dqnlib.registry.imports import import_user_module
 from dqnlib.replay.batch import Batch
 from dqnlib.replay.protocol import Replay

@@ -18,7 +18,6 @@ from typing import Any
 import gymnasium as gym
 
 from dqnlib.agents import UpdateStats
-from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config
 from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.learner import ShardedLearner
@@ -36,6 +35,7 @@ from dqnlib.distributed.ray_parts import (
 from dqnlib.distributed.ray_session import RaySession
 from dqnlib.distributed.sync import Progress
 from dqnlib.envs.make import make_vec_env
+from dqnlib.episodes import EpisodeRecord
 
 #: Seconds to wait for the actors and shards to start before giving up.
 START_TIMEOUT_S = 120.0

@@ -15,12 +15,12 @@ import gymnasium as gym
 from dqnlib import registry
 from dqnlib._moved import moved_name
 from dqnlib.builders.running import default_callbacks
-from dqnlib.collector import StepOutcome
 from dqnlib.config import Config, ConfigError
 from dqnlib.distributed.sync import SyncRun, build_sync_run
 from dqnlib.distributed.throughput import ThroughputLog
+from dqnlib.episodes import StepOutcome
 from dqnlib.run.files import check_run_dir, open_run_dir
-from dqnlib.training.callbacks import Callback
+from dqnlib.training.hooks import Callback
 from dqnlib.training.trainer import Trainer
 
 if TYPE_CHECKING:

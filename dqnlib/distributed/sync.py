@@ -11,7 +11,6 @@ from typing import Any
 import gymnasium as gym
 
 from dqnlib.agents import UpdateStats
-from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config
 from dqnlib.config.running import DistributedConfig
 from dqnlib.distributed.actor import ApeXActor
@@ -20,6 +19,7 @@ from dqnlib.distributed.learner import ShardedLearner
 from dqnlib.distributed.packing import choose_codec
 from dqnlib.distributed.rate import RateControl
 from dqnlib.distributed.shard import ReplayShard
+from dqnlib.episodes import EpisodeRecord
 
 
 @dataclass

@@ -10,7 +10,7 @@ from dqnlib.config import Config
 from dqnlib.run.checkpoint import CheckpointManager
 from dqnlib.run.log import RunLogger, check_fresh
 from dqnlib.spaces import observation_layout
-from dqnlib.training.callbacks import CheckpointCallback
+from dqnlib.training.checkpoints import CheckpointCallback
 from dqnlib.training.trainer import Trainer
 
 

@@ -19,7 +19,7 @@ from dqnlib.run.checkpoint import (
     remove_orphan_temporaries,
 )
 from dqnlib.run.files import RunDirError, check_compatible
-from dqnlib.training.callbacks import Callback
+from dqnlib.training.hooks import Callback
 from dqnlib.training.trainer import Trainer
 
 __all__ = ["RunDirError", "check_compatible", "load_config", "resume_trainer"]

@@ -1,175 +1,36 @@
-"""Callbacks: small hooks the training loop calls (evaluation, early stopping, user code)."""
+"""Callbacks of the training loop: greedy evaluation and early stopping (the thesis' optimal
+policy extraction); the hooks they implement are in ``dqnlib.training.hooks``, checkpoints in
+``dqnlib.training.checkpoints``."""
 
 from __future__ import annotations
 
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Literal
 
 import gymnasium as gym
-import numpy as np
 
 from dqnlib.config.running import EarlyStopConfig
 from dqnlib.evaluation import evaluate
-from dqnlib.run.checkpoint import CheckpointManager
 
 if TYPE_CHECKING:
-    from dqnlib.collector import EpisodeRecord
+    from dqnlib.episodes import EpisodeRecord
     from dqnlib.training.trainer import Trainer
 
 
-@dataclass(frozen=True)
-class EvalResult:
-    """One greedy evaluation: the mean and spread of ``returns`` at env step ``step``.
+from dqnlib.training.checkpoints import CheckpointCallback
+from dqnlib.training.hooks import Callback, EvalResult, TrainerCallback, crossed
 
-    Args:
-        step: The env step of the evaluation.
-        returns: Each episode's undiscounted return.
-        seconds: Wall-clock seconds it took.
-    """
-
-    step: int
-    returns: tuple[float, ...]
-    seconds: float
-
-    @property
-    def mean(self) -> float:
-        return float(np.mean(self.returns))
-
-    @property
-    def std(self) -> float:
-        return float(np.std(self.returns))
-
-
-@runtime_checkable
-class TrainerCallback(Protocol):
-    """What the trainer calls on a callback: the five hooks and the state round trip.
-
-    Any object with these methods works; subclass ``Callback`` to get no-op defaults.
-    """
-
-    def on_training_start(self, trainer: Trainer) -> None:
-        """Called once before the first env step.
-
-        Args:
-            trainer: The trainer.
-        """
-        ...
-
-    def on_step(self, trainer: Trainer) -> None:
-        """Called after every vector-env step.
-
-        Args:
-            trainer: The trainer.
-        """
-        ...
-
-    def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None:
-        """Called once per finished training episode.
-
-        Args:
-            trainer: The trainer.
-            episode: The finished episode.
-        """
-        ...
-
-    def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
-        """Called after each greedy evaluation.
-
-        Args:
-            trainer: The trainer.
-            result: The evaluation.
-        """
-        ...
-
-    def on_training_end(self, trainer: Trainer) -> None:
-        """Called once when the loop ends.
-
-        Args:
-            trainer: The trainer.
-        """
-        ...
-
-    def state_dict(self) -> dict[str, Any]:
-        """Progress to save in a checkpoint."""
-        ...
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what ``state_dict`` saved.
-
-        Args:
-            state: What ``state_dict()`` returned.
-        """
-        ...
-
-
-class Callback:
-    """The ``TrainerCallback`` protocol with no-op hooks; override the ones you need.
-
-    Hooks get the ``Trainer``, whose ``state`` a callback may change: ``state.stop = True``
-    ends training, ``state.learning = False`` stops gradient updates but keeps acting.
-    """
-
-    def on_training_start(self, trainer: Trainer) -> None:
-        """Called once before the first env step.
-
-        Args:
-            trainer: The trainer.
-        """
-
-    def on_step(self, trainer: Trainer) -> None:
-        """Called after every vector-env step (``trainer.state.step`` is already advanced).
-
-        Args:
-            trainer: The trainer.
-        """
-
-    def on_episode_end(self, trainer: Trainer, episode: EpisodeRecord) -> None:
-        """Called once per finished training episode.
-
-        Args:
-            trainer: The trainer.
-            episode: The finished episode.
-        """
-
-    def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
-        """Called after each greedy evaluation.
-
-        Args:
-            trainer: The trainer.
-            result: The evaluation.
-        """
-
-    def on_training_end(self, trainer: Trainer) -> None:
-        """Called once when the loop ends (also when stopped early).
-
-        Args:
-            trainer: The trainer.
-        """
-
-    def state_dict(self) -> dict[str, Any]:
-        """Progress to save in a checkpoint."""
-        return {}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what ``state_dict`` saved.
-
-        Args:
-            state: What ``state_dict()`` returned.
-        """
-
-
-def crossed(previous_step: int, step: int, every: int) -> bool:
-    """True when a multiple of ``every`` lies in ``(previous_step, step]``.
-
-    Args:
-        previous_step: The step before.
-        step: The step now.
-        every: The period (<= 0: never).
-    """
-    return every > 0 and step // every > previous_step // every
+__all__ = [
+    "Callback",
+    "CheckpointCallback",
+    "EarlyStopping",
+    "EvalCallback",
+    "EvalResult",
+    "TrainerCallback",
+    "crossed",
+]
 
 
 class EvalCallback(Callback):
@@ -376,118 +237,3 @@ class EarlyStopping(Callback):
         """
         self.streak = int(state["streak"])
         self.triggered_at = state["triggered_at"]
-
-
-class CheckpointCallback(Callback):
-    """Saves ``trainer.state_dict()`` every ``every_steps`` env steps and at the end.
-
-    With one env a due checkpoint waits for the end of the running episode (at most
-    ``every_steps`` more steps), so that resuming reproduces the uninterrupted run exactly.
-
-    Args:
-        manager: Where the checkpoints are written (and pruned).
-        every_steps: Env steps between checkpoints (>= 1).
-        extra: Called with the trainer at each save; its dict is saved under ``"extra"``. None:
-            nothing extra.
-
-    Raises:
-        ValueError: If ``every_steps`` < 1.
-    """
-
-    def __init__(
-        self,
-        manager: CheckpointManager,
-        every_steps: int,
-        extra: Callable[[Trainer], dict[str, Any]] | None = None,
-    ) -> None:
-        if every_steps < 1:
-            raise ValueError(f"every_steps must be >= 1, got {every_steps}")
-        self.manager = manager
-        self.every_steps = every_steps
-        self.extra = extra
-        self.due_since: int | None = None
-        self._last_step = 0
-        self.saved_steps: list[int] = []
-        self.saved_at_boundary = False
-        self.boundary_step: int | None = None
-
-    def on_step(self, trainer: Trainer) -> None:
-        """Save when a checkpoint is due (with one env, at the end of the running episode).
-
-        Args:
-            trainer: The trainer.
-        """
-        step = trainer.state.step
-        if self.due_since is None and crossed(self._last_step, step, self.every_steps):
-            self.due_since = step
-        self._last_step = step
-        if self.due_since is None:
-            return
-        at_boundary = trainer.collector.at_episode_boundary
-        if at_boundary or step - self.due_since >= self.every_steps:
-            self.save(trainer)
-
-    def on_training_end(self, trainer: Trainer) -> None:
-        """Save the end of the run, unless one env is caught mid-episode after a checkpoint at
-        an episode boundary: that one is kept as the newest, so a ``--resume`` that extends
-        the run replays the steps since it and continues exactly as an uninterrupted run of
-        the new total would (a mid-episode checkpoint would cut the running episode). A run
-        stopped by a callback (e.g. divergence) always saves its end.
-
-        Args:
-            trainer: The trainer.
-        """
-        if self.saved_steps and self.saved_steps[-1] == trainer.state.step:
-            return
-        collector = trainer.collector
-        if (
-            collector.num_envs == 1
-            and self.saved_at_boundary
-            and not collector.at_episode_boundary
-            and trainer.state.stop_reason is None
-        ):
-            return
-        self.save(trainer)
-
-    def save(self, trainer: Trainer) -> None:
-        """Write a checkpoint now (the callback's own state included).
-
-        Args:
-            trainer: The trainer whose ``state_dict()`` is saved.
-        """
-        self.due_since = None
-        step = trainer.state.step
-        self.saved_steps.append(step)
-        self.saved_at_boundary = trainer.collector.at_episode_boundary
-        if self.saved_at_boundary and trainer.collector.num_envs == 1:
-            self.boundary_step = step  # the checkpoint an exact resume starts from
-        if trainer.logger is not None:  # the rows the checkpoint counts are on the disk first
-            trainer.logger.fsync()
-        state = trainer.state_dict()
-        if self.extra is not None:
-            state["extra"] = self.extra(trainer)
-        # Pruning never takes the newest boundary checkpoint (one env: resume starts there).
-        self.manager.protected = set() if self.boundary_step is None else {self.boundary_step}
-        self.manager.save(state, step, boundary=self.saved_at_boundary)
-
-    def state_dict(self) -> dict[str, Any]:
-        """The saved steps and the newest boundary checkpoint."""
-        return {
-            "last_step": self._last_step,
-            "saved_steps": list(self.saved_steps),
-            "saved_at_boundary": self.saved_at_boundary,
-            "boundary_step": self.boundary_step,
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what ``state_dict`` saved.
-
-        Args:
-            state: What ``state_dict()`` returned.
-        """
-        self._last_step = int(state["last_step"])
-        self.saved_steps = [int(s) for s in state["saved_steps"]]
-        self.saved_at_boundary = bool(state["saved_at_boundary"])
-        self.boundary_step = state["boundary_step"]
-        self.manager.protected = set() if self.boundary_step is None else {self.boundary_step}
-        self.due_since = None

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from dqnlib.config.running import DivergenceConfig
-from dqnlib.training.callbacks import Callback
+from dqnlib.training.hooks import Callback
 
 if TYPE_CHECKING:
     from dqnlib.training.trainer import Trainer

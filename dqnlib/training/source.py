@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import gymnasium as gym
 
 if TYPE_CHECKING:
-    from dqnlib.collector import StepOutcome
+    from dqnlib.episodes import StepOutcome
 
 
 @runtime_checkable

@@ -20,11 +20,11 @@ from tqdm import tqdm
 
 from dqnlib._moved import moved_name
 from dqnlib.agents import DQNAgent, UpdateStats
-from dqnlib.collector import EpisodeRecord
 from dqnlib.config import Config, TrainConfig
+from dqnlib.episodes import EpisodeRecord
 from dqnlib.replay import Replay
 from dqnlib.run.log import RunLogger
-from dqnlib.training.callbacks import EvalResult, TrainerCallback, crossed
+from dqnlib.training.hooks import EvalResult, TrainerCallback, crossed
 from dqnlib.training.source import Source
 from dqnlib.training.state import STATE_VERSION, TrainState, current_layout
 from dqnlib.training.updates import ReplaySchedule, UpdateSchedule
