@@ -5,6 +5,7 @@ Importing dqnlib registers its environments with gymnasium (``dqnlib/Pick-v1``,
 """
 
 from dqnlib import _moved
+from dqnlib._version import __version__ as __version__
 from dqnlib.agents import DQNAgent, LearnResult, QActor, QLearner, UpdateStats
 from dqnlib.collector import Collector
 from dqnlib.envs import register_envs
@@ -37,8 +38,6 @@ from dqnlib.rules.td import TDRule
 from dqnlib.schedules import Constant, Exponential, Linear, Piecewise
 from dqnlib.target_update import HardUpdate, PolyakUpdate
 from dqnlib.update_rule import RuleOutput, TensorBatch, UpdateRule
-
-__version__ = "0.2.0"
 
 del _builtins
 

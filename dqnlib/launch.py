@@ -2,13 +2,15 @@
 
 It picks what the trainer runs over (one process's collector, or the actors and shards of a
 distributed run), builds the parts through ``dqnlib.builders``, opens the run directory
-(logger, config.json, checkpoints) and hands all of it to the trainer's constructor: nothing
-is set on a trainer after it is built.
+(logger, config.json, checkpoints; model.pt, the plot and summary.json when a run ends) and
+hands all of it to the trainer's constructor: nothing is set on a trainer after it is built,
+and a run started from Python leaves the files a command-line run leaves.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -24,6 +26,7 @@ from dqnlib.distributed.source import build_distributed_trainer
 from dqnlib.envs.make import default_vector, make_vec_env
 from dqnlib.replay import Replay
 from dqnlib.run.files import open_run_dir
+from dqnlib.run.outputs import finish_run
 from dqnlib.training.hooks import Callback
 from dqnlib.training.trainer import Trainer
 
@@ -116,4 +119,5 @@ def build_trainer(
         progress=progress,
         schedule=schedule,
         config=config,
+        finish=None if directory is None else functools.partial(finish_run, run_dir=directory),
     )

@@ -63,7 +63,7 @@ def save_model(
     """
     import io
 
-    from dqnlib import __version__
+    from dqnlib._version import __version__
     from dqnlib.run.checkpoint import atomic_write
 
     path = Path(path)

@@ -119,50 +119,18 @@ def _start(
 
 
 def _train(trainer: Trainer, run_dir: Path) -> int:
-    from dqnlib.model_io import save_model
-    from dqnlib.training.callbacks import EarlyStopping
-    from dqnlib.visual.plots import plot_runs
+    """Run the trainer (its run writes model.pt, the plot and summary.json) and print the
+    summary; ``EXIT_DIVERGED`` when the divergence guard stopped it."""
+    from dqnlib.run.outputs import summary_lines
 
-    config = trainer.config
     try:
         state = trainer.run()
     finally:
         trainer.close()  # its envs, and a distributed run's processes
-    space = trainer.env.single_observation_space
-    save_model(trainer.agent.q_network, config, run_dir / "model.pt", space,
-               record={"healthy_update": _restored_update(trainer)})  # fmt: skip
-    figure = plot_runs([run_dir], run_dir / "episodes.png") if state.episodes else None
-    print(
-        f"done: {state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} "
-        f"updates in {state.train_seconds:.1f} s (+{state.eval_seconds:.1f} s evaluating)"
-    )
-    for callback in trainer.callbacks:
-        line = callback.summary() if isinstance(callback, EarlyStopping) else None
-        if line:
-            print(line)
-    if state.stop_reason:
-        print(f"stopped early: {state.stop_reason}")
-    for name in ("episodes", "updates", "eval", "events", "throughput"):
-        path = run_dir / f"{name}.csv"
-        if path.exists():
-            print(f"  {name + '.csv':13s} {path}")
-    print(f"  {'config.json':13s} {run_dir / 'config.json'}")
-    print(f"  {'model.pt':13s} {run_dir / 'model.pt'}")
-    print(f"  {'plot':13s} {figure or 'none (no episode finished)'}")
-    if (run_dir / "checkpoints").is_dir():
-        print(f"  {'checkpoints':13s} {run_dir / 'checkpoints'}")
+    for line in summary_lines(trainer.outputs):
+        print(line)
     diverged = state.stop_reason is not None and state.stop_reason.startswith("divergence")
     return EXIT_DIVERGED if diverged else 0
-
-
-def _restored_update(trainer: Trainer) -> int | None:
-    """The update whose networks a divergence stop restored (None: the run's last ones)."""
-    from dqnlib.training.divergence import DivergenceGuard
-
-    for callback in trainer.callbacks:
-        if isinstance(callback, DivergenceGuard) and callback.restored_update is not None:
-            return callback.restored_update
-    return None
 
 
 def add_train_command(sub: Any) -> None:

@@ -6,6 +6,7 @@ single-process run."""
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,6 +21,7 @@ from dqnlib.distributed.sync import SyncRun, build_sync_run
 from dqnlib.distributed.throughput import ThroughputLog
 from dqnlib.episodes import StepOutcome
 from dqnlib.run.files import check_run_dir, open_run_dir
+from dqnlib.run.outputs import finish_run
 from dqnlib.training.hooks import Callback
 from dqnlib.training.trainer import Trainer
 
@@ -223,6 +225,7 @@ def build_distributed_trainer(
         logger=logger,
         progress=progress,
         config=config,
+        finish=None if run_dir is None else functools.partial(finish_run, run_dir=run_dir),
     )
 
 

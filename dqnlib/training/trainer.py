@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -51,6 +51,9 @@ class Trainer:
         progress: Whether to show a progress bar; None: when stderr is a terminal.
         config: The resolved ``Config`` the trainer runs (``dqnlib.build_trainer`` passes it);
             None for a trainer put together by hand.
+        finish: Called with the trainer when ``run()`` ends, after the callbacks; its result is
+            ``outputs`` (``build_trainer`` with a run directory: model.pt, the plot and
+            summary.json, ``dqnlib.run.outputs.finish_run``). None: nothing.
 
     Raises:
         TypeError: If ``source`` lacks the ``Source`` methods, or ``schedule`` or a callback
@@ -71,6 +74,7 @@ class Trainer:
         logger: RunLogger | None = None,
         progress: bool | None = None,
         config: Config | None = None,
+        finish: Callable[[Trainer], Any] | None = None,
     ) -> None:
         if not isinstance(source, Source):
             raise TypeError(f"source {type(source).__name__} lacks the Source methods")
@@ -104,6 +108,9 @@ class Trainer:
         """Stats of the latest logged update (every ``log_every_updates``), for callbacks."""
         self.last_max_abs_reward = 0.0
         """The largest |reward| of the latest step (kept transitions only)."""
+        self.finish = finish
+        self.outputs: Any = None
+        """What ``finish`` returned at the end of the latest ``run()`` (None before)."""
 
     @property
     def collector(self) -> Source:
@@ -159,6 +166,8 @@ class Trainer:
             callback.on_training_end(self)
         if self.logger is not None:
             self.logger.flush()
+        if self.finish is not None:
+            self.outputs = self.finish(self)
         return state
 
     def _fill_levels(self) -> dict[str, int]:

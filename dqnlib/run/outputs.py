@@ -1,0 +1,92 @@
+"""What a run leaves in its directory when it ends, besides its logs: ``model.pt`` (the final
+networks), ``episodes.png`` and ``summary.json``; the same for a run started from Python or
+from the command line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from dqnlib.model_io import save_model
+from dqnlib.run.checkpoint import atomic_write
+from dqnlib.training.callbacks import EarlyStopping
+from dqnlib.training.divergence import DivergenceGuard
+from dqnlib.training.trainer import Trainer
+from dqnlib.visual.plots import plot_runs
+
+LOGS = ("episodes", "updates", "eval", "events", "throughput")
+
+
+def finish_run(trainer: Trainer, run_dir: Path) -> dict[str, Any]:
+    """Write ``run_dir``'s model.pt, episodes.png (when an episode finished) and summary.json.
+
+    model.pt holds the final networks, or those a divergence stop restored (its record names
+    the update, ``healthy_update``).
+
+    Args:
+        trainer: The trainer whose run just ended.
+        run_dir: The run directory.
+
+    Returns:
+        The summary written to summary.json.
+    """
+    state, restored = trainer.state, _restored_update(trainer)
+    space = trainer.env.single_observation_space
+    save_model(trainer.agent.q_network, trainer.config, run_dir / "model.pt", space,
+               record={"healthy_update": restored})  # fmt: skip
+    figure = plot_runs([run_dir], run_dir / "episodes.png") if state.episodes else None
+    solved = [c.summary() for c in trainer.callbacks if isinstance(c, EarlyStopping)]
+    files = {f"{name}.csv": run_dir / f"{name}.csv" for name in LOGS}
+    files = {name: path for name, path in files.items() if path.exists()}
+    files.update({"config.json": run_dir / "config.json", "model.pt": run_dir / "model.pt"})
+    if figure is not None:
+        files["plot"] = figure
+    if (run_dir / "checkpoints").is_dir():
+        files["checkpoints"] = run_dir / "checkpoints"
+    summary = {
+        "env_steps": state.step,
+        "episodes": state.episodes,
+        "updates": trainer.agent.num_updates,
+        "train_seconds": state.train_seconds,
+        "eval_seconds": state.eval_seconds,
+        "solved": next((line for line in solved if line), None),
+        "stop_reason": state.stop_reason,
+        "healthy_update": restored,
+        "files": {name: str(path) for name, path in files.items()},
+    }
+    atomic_write(run_dir / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
+    return summary
+
+
+def summary_lines(summary: dict[str, Any]) -> list[str]:
+    """The summary as the command line prints it.
+
+    Args:
+        summary: What ``finish_run`` returned.
+    """
+    lines = [
+        f"done: {summary['env_steps']} steps, {summary['episodes']} episodes, "
+        f"{summary['updates']} updates in {summary['train_seconds']:.1f} s "
+        f"(+{summary['eval_seconds']:.1f} s evaluating)"
+    ]
+    if summary["solved"]:
+        lines.append(summary["solved"])
+    if summary["stop_reason"]:
+        lines.append(f"stopped early: {summary['stop_reason']}")
+    files = summary["files"]
+    lines += [f"  {name:13s} {files[name]}" for name in files if name.endswith(".csv")]
+    lines.append(f"  {'config.json':13s} {files['config.json']}")
+    lines.append(f"  {'model.pt':13s} {files['model.pt']}")
+    lines.append(f"  {'plot':13s} {files.get('plot', 'none (no episode finished)')}")
+    if "checkpoints" in files:
+        lines.append(f"  {'checkpoints':13s} {files['checkpoints']}")
+    return lines
+
+
+def _restored_update(trainer: Trainer) -> int | None:
+    """The update whose networks a divergence stop restored (None: the run's last ones)."""
+    for callback in trainer.callbacks:
+        if isinstance(callback, DivergenceGuard) and callback.restored_update is not None:
+            return callback.restored_update
+    return None
