@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from dqnlib.config import Config, ConfigError, NetworkConfig, config_from_dict
+from dqnlib.builders.named import OBJECT
+from dqnlib.config import Config, ConfigError, NetworkConfig, PartSpec, config_from_dict
 from dqnlib.networks.branching import branch_counts
 from dqnlib.spaces import (
     ObservationLayout,
@@ -60,6 +62,11 @@ def save_model(
 
     Returns:
         ``path``, as a ``Path``.
+
+    Warns:
+        UserWarning: When the network was given as an object (``config.network`` records
+            ``object:...``): no config rebuilds it, so the file records that loading it needs
+            ``load_model(path, network=...)``.
     """
     import io
 
@@ -76,6 +83,14 @@ def save_model(
         "n_actions": _n_actions(network, layout),
         **(record or {}),
     }
+    given = _given_as_object(config)
+    if given is not None:
+        meta["loading"] = f"needs network=: the network was given as an object ({given})"
+        warnings.warn(
+            f"{path}: the network was given as an object ({given}); load the file with "
+            f"dqnlib.model_io.load_model({str(path)!r}, network=a {given.rsplit('.', 1)[-1]})",
+            stacklevel=2,
+        )
     if isinstance(observation_space, gym.spaces.Box):  # what 0.1.0 readers look for
         meta["observation_shape"] = list(observation_space.shape)
         meta["observation_dtype"] = str(observation_space.dtype)
@@ -162,14 +177,19 @@ def read_record(path: str | Path) -> Config:
         raise ModelFileError(f"{path}: its record cannot be read: {err}") from None
 
 
-def load_model(path: str | Path) -> tuple[nn.Module, Config]:
-    """Rebuild the network saved by ``save_model`` and return it (in eval mode) with its config.
+def load_model(path: str | Path, network: nn.Module | None = None) -> tuple[nn.Module, Config]:
+    """Rebuild the network saved by ``save_model`` (or load the weights into ``network``) and
+    return it (in eval mode) with its config.
 
     Uses ``torch.load(weights_only=True)``: a file holding anything but tensors and plain data
-    is refused, and nothing in it is executed. Files written by dqnlib 0.1.0 load too.
+    is refused, and nothing in it is executed. Files written by dqnlib 0.1.0 load too. A
+    network that was given to ``build_trainer`` as an object has no config to rebuild it: pass
+    one of the same architecture as ``network``.
 
     Args:
         path: A model file.
+        network: The module to load the weights into (its tensors must have the file's names
+            and shapes); None: the network the file's config describes.
 
     Returns:
         The network (in eval mode, on the CPU) and its config.
@@ -187,6 +207,16 @@ def load_model(path: str | Path) -> tuple[nn.Module, Config]:
         space, n_actions = _space(meta), _read_n_actions(meta["n_actions"])
     except (ConfigError, KeyError, TypeError, ValueError, SpaceError) as err:
         raise ModelFileError(f"{path}: its record cannot be read: {err}") from None
+    if network is not None:
+        _check_shapes(path, network, state_dict, "the network given")
+        network.load_state_dict(state_dict)
+        return network.eval(), config
+    given = _given_as_object(config)
+    if given is not None:
+        raise ModelFileError(
+            f"{path}: its network was given as an object ({given}), which no config rebuilds: "
+            f"pass one, load_model(path, network=...)"
+        )
     try:
         with torch.device("meta"):
             shell = _build(config, space, n_actions)
@@ -204,8 +234,21 @@ def _read_n_actions(value: Any) -> int | tuple[int, ...]:
     return int(value)
 
 
-def _check_shapes(path: Path, shell: nn.Module, state_dict: dict[str, torch.Tensor]) -> None:
-    """The file's tensors must be exactly those of the network its record describes."""
+def _given_as_object(config: Config) -> str | None:
+    """The import path of a network given as an object (the config cannot rebuild it)."""
+    spec = config.network
+    if isinstance(spec, PartSpec) and spec.name.startswith(OBJECT):
+        return spec.name.removeprefix(OBJECT)
+    return None
+
+
+def _check_shapes(
+    path: Path,
+    shell: nn.Module,
+    state_dict: dict[str, torch.Tensor],
+    what: str = "the network its record describes",
+) -> None:
+    """The file's tensors must be exactly those of ``shell``."""
     expected = {k: tuple(v.shape) for k, v in shell.state_dict().items()}
     size = sum(math.prod(shape) for shape in expected.values())
     if size > MAX_PARAMETERS:
@@ -215,5 +258,5 @@ def _check_shapes(path: Path, shell: nn.Module, state_dict: dict[str, torch.Tens
         if expected.get(name) != found.get(name):
             raise ModelFileError(
                 f"{path}: tensor {name} has shape {found.get(name)} in the file but "
-                f"{expected.get(name)} in the network its record describes"
+                f"{expected.get(name)} in {what}"
             )
