@@ -20,9 +20,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from dqnlib import registry
 from dqnlib.builders.named import OBJECT
 from dqnlib.config import Config, ConfigError, NetworkConfig, PartSpec, config_from_dict
 from dqnlib.networks.branching import branch_counts
+from dqnlib.registry.imports import module_name
 from dqnlib.spaces import (
     ObservationLayout,
     SpaceError,
@@ -83,6 +85,7 @@ def save_model(
         "n_actions": _n_actions(network, layout),
         **(record or {}),
     }
+    meta["needs_imports"] = _needed_for_play(config)
     given = _given_as_object(config)
     if given is not None:
         meta["loading"] = f"needs network=: the network was given as an object ({given})"
@@ -232,6 +235,39 @@ def _read_n_actions(value: Any) -> int | tuple[int, ...]:
     if isinstance(value, list):
         return tuple(int(n) for n in value)
     return int(value)
+
+
+def _needed_for_play(config: Config) -> list[str]:
+    """The ``--import`` modules greedy play needs: those that registered the env or the
+    network (an update rule's or exploration's module is not)."""
+    owners = set()
+    try:
+        entry = gym.spec(config.env_id).entry_point
+        owners.add(entry.split(":")[0] if isinstance(entry, str) else entry.__module__)
+    except gym.error.Error:
+        pass  # an id no registry knows here: the record keeps every module
+    spec = config.network
+    if isinstance(spec, PartSpec) and spec.name in registry.names("network"):
+        owners.add(registry.lookup("network", spec.name).__module__)
+    names = {module_name(form): form for form in config.imports}
+    return [form for name, form in names.items()
+            if any(owner == name or owner.startswith(name + ".") for owner in owners)]  # fmt: skip
+
+
+def needed_imports(path: str | Path) -> list[str] | None:
+    """The ``--import`` modules a model file's greedy play needs (the env's and the network's);
+    None for a file of 0.2.0 or before, which did not record them (every module of the run).
+
+    Args:
+        path: A model file.
+
+    Raises:
+        FileNotFoundError: If there is no file at ``path``.
+        ModelFileError: If the file is not a model file or is corrupt.
+    """
+    meta, _ = _read(Path(path))
+    needs = meta.get("needs_imports")
+    return None if needs is None else [str(form) for form in needs]
 
 
 def _given_as_object(config: Config) -> str | None:

@@ -6,8 +6,13 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from dqnlib.config import Config
-from dqnlib.registry.imports import import_user_module
+from dqnlib.registry.imports import (
+    import_user_module,
+    in_forms_given,
+    missing_modules,
+    module_name,
+    recorded_form,
+)
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
@@ -17,42 +22,55 @@ class CLIError(Exception):
     """A user error: printed as one line, exit code 2."""
 
 
-def import_modules(names: Sequence[str]) -> list[str]:
+def import_modules(forms: Sequence[str]) -> list[str]:
     """Import each ``--import`` module (a dotted name, found from the working directory too,
-    or a ``.py`` file) so that its envs and parts register; returns the names as given.
+    or a ``.py`` file by any path) so that its envs and parts register.
 
     Args:
-        names: Dotted module names or ``.py`` paths.
+        forms: Dotted module names or ``.py`` paths.
 
     Returns:
-        ``names``, as a list.
+        The forms as a run records them (a file by its absolute path).
 
     Raises:
         CLIError: If a module fails to import.
     """
-    for name in names:
+    for form in forms:
         try:
-            import_user_module(name)
+            import_user_module(form)
         except ImportError as err:
-            raise CLIError(f"--import {name}: {err}") from None
-    return list(names)
+            raise CLIError(f"--import {form}: {err}") from None
+    return [recorded_form(form) for form in forms]
 
 
-def require_imports(config: Config, given: Sequence[str], what: str) -> None:
-    """A run that used ``--import`` modules needs them again; none is imported for it.
+def require_imports(
+    recorded: Sequence[str], given: Sequence[str], what: str, needed: Sequence[str] | None = None
+) -> list[str]:
+    """A run that used ``--import`` modules needs them again (by name, in any form); none is
+    imported for it.
 
     Args:
-        config: The run's config (its ``imports``).
-        given: The modules imported now.
+        recorded: The modules the run recorded (``config.imports``).
+        given: The modules imported now (any form).
         what: The run or file, for the message.
+        needed: The recorded modules this command needs (``eval``: those of the env and the
+            network); None: all of them.
+
+    Returns:
+        The recorded modules as the forms given now (for this process's children).
 
     Raises:
-        CLIError: If a module of the run is missing.
+        CLIError: If a module the command needs is not imported, naming the forms that do.
     """
-    missing = [name for name in config.imports if name not in given]
+    missing = missing_modules(recorded if needed is None else needed, given)
     if missing:
-        flags = " ".join(f"--import {name}" for name in missing)
-        raise CLIError(f"{what} was trained with modules that are not imported now: add {flags}")
+        names = ", ".join(module_name(form) for form in missing)
+        flags = " ".join(f"--import {form}" for form in missing)
+        raise CLIError(
+            f"{what} needs the module{'s' * (len(missing) > 1)} {names} it was trained with, "
+            f"not imported now: pass {flags} (its dotted name, or any path to the same file)"
+        )
+    return in_forms_given(recorded, given)
 
 
 class Parser(argparse.ArgumentParser):

@@ -44,13 +44,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
     """
     from dqnlib.builders import make_env
     from dqnlib.evaluation import evaluate, greedy_policy
-    from dqnlib.model_io import load_model, read_record
+    from dqnlib.model_io import load_model, needed_imports, read_record
 
     imports = import_modules(args.imports or [])
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
         raise CLIError(f"run directory {run_dir} does not exist")
-    require_imports(read_record(run_dir / "model.pt"), imports, str(run_dir / "model.pt"))
+    model = run_dir / "model.pt"
+    require_imports(read_record(model).imports, imports, str(model), needed_imports(model))
     network, config = load_model(run_dir / "model.pt")
     env = make_env(config.env_id, **config.env_kwargs)
     returns = evaluate(greedy_policy(network), env, args.episodes, seed=args.seed)

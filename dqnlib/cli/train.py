@@ -39,7 +39,7 @@ def _new_config(args: argparse.Namespace, imports: list[str]) -> Config:
         if config.objects:
             parts = ", ".join(f"{k} ({v})" for k, v in config.objects.items())
             raise CLIError(f"{path} cannot be rerun: it used parts given as objects: {parts}")
-        require_imports(config, imports, str(path))
+        config.imports = require_imports(config.imports, imports, str(path))
         data = config.to_dict()
         if args.seed is not None:
             data["seed"] = args.seed
@@ -84,7 +84,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.run_dir:
             raise CLIError("--resume continues RUN_DIR itself: give no --run-dir")
         run_dir = Path(args.resume)
-        require_imports(load_config(run_dir), imports, str(run_dir))
+        require_imports(load_config(run_dir).imports, imports, str(run_dir))
     else:
         config = _new_config(args, imports)
         run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(config, args.preset)
