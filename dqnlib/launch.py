@@ -26,7 +26,7 @@ from dqnlib.distributed.source import build_distributed_trainer
 from dqnlib.envs.make import default_vector, make_vec_env
 from dqnlib.replay import Replay
 from dqnlib.run.files import open_run_dir
-from dqnlib.run.outputs import finish_run
+from dqnlib.run.outputs import finish_run, save_best
 from dqnlib.training.hooks import Callback
 from dqnlib.training.trainer import Trainer
 
@@ -106,7 +106,8 @@ def build_trainer(
     if extra:
         config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
     collector = build_collector(config, env, agent, agent.replay)
-    configured = [*default_callbacks(config), *extra]
+    on_best = None if directory is None else functools.partial(save_best, run_dir=directory)
+    configured = [*default_callbacks(config, on_best), *extra]
     logger, checkpoints = (
         (None, []) if directory is None else open_run_dir(config, directory, resuming=resuming)
     )

@@ -3,6 +3,7 @@ process-wide CPU settings."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -18,11 +19,15 @@ from dqnlib.training.callbacks import Callback, EarlyStopping, EvalCallback
 from dqnlib.training.divergence import DivergenceGuard
 
 
-def default_callbacks(config: Config) -> list[Callback]:
+def default_callbacks(
+    config: Config, on_best: Callable[[Any, Any], None] | None = None
+) -> list[Callback]:
     """Divergence guard, evaluation, early stopping and registered callbacks as configured.
 
     Args:
         config: The run's config.
+        on_best: Given to the evaluation (``EvalCallback``), when ``eval.keep_best`` is on and
+            no early stop is set: called at every new best evaluation. None: nothing.
 
     Returns:
         The callbacks, in that order.
@@ -42,6 +47,7 @@ def default_callbacks(config: Config) -> list[Callback]:
                 config.eval.episodes,
                 seed=config.seed + 1_000_000,
                 frozen_backoff=config.eval.frozen_backoff,
+                on_best=on_best if keeps_best(config) else None,
             )
         )
     es = config.early_stop
@@ -54,6 +60,17 @@ def default_callbacks(config: Config) -> list[Callback]:
     for i, spec in enumerate(config.callbacks):
         callbacks.append(build_named("callback", spec, f"callbacks[{i}]"))
     return callbacks
+
+
+def keeps_best(config: Config) -> bool:
+    """Whether a run keeps its best evaluated networks: evaluation on, ``eval.keep_best``, and
+    no early stop (which keeps a solved policy itself).
+
+    Args:
+        config: The run's config.
+    """
+    e = config.eval
+    return e.every_steps > 0 and e.keep_best and config.early_stop.threshold is None
 
 
 def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink: Any) -> Collector:

@@ -31,10 +31,12 @@ def cmd_unlock(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    """``dqnlib eval``: greedy episodes of a run's ``model.pt``, and their mean return.
+    """``dqnlib eval``: greedy episodes of a run's ``model.pt`` (``--best``: ``model_best.pt``),
+    and their mean return.
 
     Args:
-        args: The parsed command line (``run_dir``, ``episodes``, ``seed``, ``imports``).
+        args: The parsed command line (``run_dir``, ``episodes``, ``seed``, ``best``,
+            ``imports``).
 
     Returns:
         0.
@@ -50,9 +52,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
         raise CLIError(f"run directory {run_dir} does not exist")
-    model = run_dir / "model.pt"
+    model = run_dir / ("model_best.pt" if args.best else "model.pt")
+    if args.best and not model.is_file():
+        raise CLIError(
+            f"{run_dir} has no model_best.pt: only a run with evaluation on and no early stop "
+            "keeps its best evaluated networks (eval.keep_best)"
+        )
     require_imports(read_record(model).imports, imports, str(model), needed_imports(model))
-    network, config = load_model(run_dir / "model.pt")
+    network, config = load_model(model)
     env = make_env(config.env_id, **config.env_kwargs)
     returns = evaluate(greedy_policy(network), env, args.episodes, seed=args.seed)
     print(
@@ -109,11 +116,17 @@ def add_inspection_commands(sub: Any) -> None:
     ev = sub.add_parser(
         "eval",
         help="evaluate a trained run's greedy policy",
-        description="Run greedy episodes with RUN_DIR/model.pt and print the mean return.",
+        description="Run greedy episodes with RUN_DIR/model.pt (the final networks) and print "
+        "the mean return.",
     )
     ev.add_argument("run_dir", help="a run directory written by `dqnlib train`")
     ev.add_argument("--episodes", type=positive, default=20, help="episodes to play (default 20)")
     ev.add_argument("--seed", type=int, default=12345, help="seed of the first reset")
+    ev.add_argument(
+        "--best",
+        action="store_true",
+        help="play RUN_DIR/model_best.pt: the networks of the run's best evaluation",
+    )
     add_imports(ev)
     ev.set_defaults(func=cmd_eval)
 

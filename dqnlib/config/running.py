@@ -86,6 +86,7 @@ class EvalConfig:
         every_steps: Env steps between evaluations; 0 disables them.
         episodes: Episodes per evaluation.
         frozen_backoff: The interval's growth factor while learning is frozen (>= 1).
+        keep_best: Whether a run without early stopping keeps its best evaluated networks.
     """
 
     every_steps: int = 1_000
@@ -96,6 +97,11 @@ class EvalConfig:
     """While learning is frozen (``early_stop.action="freeze"``), each interval between
     evaluations is this many times the one before: the policy cannot change, so it is
     checked on new episodes less and less often (1.0: every ``every_steps`` all along)."""
+    keep_best: bool = True
+    """When ``early_stop.threshold`` is null (nothing keeps a solved policy): the networks of
+    the best finite greedy evaluation go to ``model_best.pt`` as they are evaluated (never
+    those of a run the divergence guard stopped), so a policy that solves the task and then
+    collapses is still handed over; ``model.pt`` stays the final networks."""
 
     def validate(self, prefix: str = "eval") -> None:
         """Check every field.

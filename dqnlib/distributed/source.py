@@ -21,7 +21,7 @@ from dqnlib.distributed.sync import SyncRun, build_sync_run
 from dqnlib.distributed.throughput import ThroughputLog
 from dqnlib.episodes import StepOutcome
 from dqnlib.run.files import check_run_dir, open_run_dir
-from dqnlib.run.outputs import finish_run
+from dqnlib.run.outputs import finish_run, save_best
 from dqnlib.training.hooks import Callback
 from dqnlib.training.trainer import Trainer
 
@@ -198,7 +198,8 @@ def build_distributed_trainer(
     extra = list(callbacks)
     if extra:
         config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
-    configured = [*default_callbacks(config), *extra]
+    on_best = None if run_dir is None else functools.partial(save_best, run_dir=run_dir)
+    configured = [*default_callbacks(config, on_best), *extra]
     if run_dir is not None:  # before any Ray process writes there
         check_run_dir(run_dir, resuming=resuming)
     if config.distributed.backend == "ray":

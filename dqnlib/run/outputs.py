@@ -1,6 +1,6 @@
-"""What a run leaves in its directory when it ends, besides its logs: ``model.pt`` (the final
-networks), ``episodes.png`` and ``summary.json``; the same for a run started from Python or
-from the command line."""
+"""What a run leaves in its directory besides its logs: ``model.pt`` (the final networks),
+``episodes.png`` and ``summary.json`` when it ends, and ``model_best.pt`` (the best evaluated
+networks) as it goes; the same for a run started from Python or from the command line."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ from typing import Any
 
 from dqnlib.model_io import save_model
 from dqnlib.run.checkpoint import atomic_write
-from dqnlib.training.callbacks import EarlyStopping
+from dqnlib.training.callbacks import EarlyStopping, EvalCallback
 from dqnlib.training.divergence import DivergenceGuard
+from dqnlib.training.hooks import EvalResult
 from dqnlib.training.trainer import Trainer
 from dqnlib.visual.plots import plot_runs
 
@@ -40,6 +41,9 @@ def finish_run(trainer: Trainer, run_dir: Path) -> dict[str, Any]:
     files = {f"{name}.csv": run_dir / f"{name}.csv" for name in LOGS}
     files = {name: path for name, path in files.items() if path.exists()}
     files.update({"config.json": run_dir / "config.json", "model.pt": run_dir / "model.pt"})
+    best = next((c.best for c in trainer.callbacks if isinstance(c, EvalCallback)), None)
+    if best is not None and (run_dir / "model_best.pt").is_file():
+        files["model_best.pt"] = run_dir / "model_best.pt"
     if figure is not None:
         files["plot"] = figure
     if (run_dir / "checkpoints").is_dir():
@@ -53,10 +57,26 @@ def finish_run(trainer: Trainer, run_dir: Path) -> dict[str, Any]:
         "solved": next((line for line in solved if line), None),
         "stop_reason": state.stop_reason,
         "healthy_update": restored,
+        "best_step": None if best is None else best.step,
+        "best_mean": None if best is None else best.mean,
         "files": {name: str(path) for name, path in files.items()},
     }
     atomic_write(run_dir / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
     return summary
+
+
+def save_best(trainer: Trainer, result: EvalResult, run_dir: Path) -> None:
+    """Write the networks of a new best evaluation to ``run_dir/model_best.pt`` (its record:
+    ``best_step``, ``best_mean``).
+
+    Args:
+        trainer: The trainer (its agent's online network is saved).
+        result: The evaluation.
+        run_dir: The run directory.
+    """
+    space = trainer.env.single_observation_space
+    save_model(trainer.agent.q_network, trainer.config, run_dir / "model_best.pt", space,
+               record={"best_step": result.step, "best_mean": result.mean})  # fmt: skip
 
 
 def summary_lines(summary: dict[str, Any]) -> list[str]:
@@ -78,6 +98,9 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
     lines += [f"  {name:13s} {files[name]}" for name in files if name.endswith(".csv")]
     lines.append(f"  {'config.json':13s} {files['config.json']}")
     lines.append(f"  {'model.pt':13s} {files['model.pt']}")
+    if "model_best.pt" in files:
+        where = f"best evaluation, {summary['best_mean']:.1f} at env step {summary['best_step']}"
+        lines.append(f"  {'model_best.pt':13s} {files['model_best.pt']} ({where})")
     lines.append(f"  {'plot':13s} {files.get('plot', 'none (no episode finished)')}")
     if "checkpoints" in files:
         lines.append(f"  {'checkpoints':13s} {files['checkpoints']}")

@@ -50,6 +50,8 @@ class EvalCallback(Callback):
         seed: The first evaluation's seed; evaluation i uses seed + 10,000 i.
         frozen_backoff: The factor the interval grows by while learning is frozen (>= 1; 1: no
             back-off).
+        on_best: Called with the trainer and the evaluation whenever an evaluation's mean is
+            finite and above every earlier one's (not after a divergence stop); None: nothing.
 
     Raises:
         ValueError: If a value is out of range.
@@ -62,6 +64,7 @@ class EvalCallback(Callback):
         episodes: int = 10,
         seed: int = 0,
         frozen_backoff: float = 1.0,
+        on_best: Callable[[Trainer, EvalResult], None] | None = None,
     ) -> None:
         if every_steps < 1:
             raise ValueError(f"every_steps must be >= 1, got {every_steps}")
@@ -75,6 +78,9 @@ class EvalCallback(Callback):
         self.seed = seed
         self.frozen_backoff = frozen_backoff
         self.history: list[EvalResult] = []
+        self.on_best = on_best
+        self.best: EvalResult | None = None
+        """The evaluation with the highest finite mean so far (the first of equals)."""
         self._last_step = 0
         self._interval = float(every_steps)
         self._next_due: int | None = None  # None: the next multiple of every_steps
@@ -116,6 +122,12 @@ class EvalCallback(Callback):
         returns = evaluate(trainer.agent.predict, self.env, self.episodes, seed=eval_seed)
         result = EvalResult(trainer.state.step, tuple(returns), time.perf_counter() - start)
         self.history.append(result)
+        diverged = (trainer.state.stop_reason or "").startswith("divergence")
+        better = self.best is None or result.mean > self.best.mean
+        if math.isfinite(result.mean) and not diverged and better:
+            self.best = result
+            if self.on_best is not None:
+                self.on_best(trainer, result)
         trainer.record_eval(result)
         return result
 
@@ -134,6 +146,7 @@ class EvalCallback(Callback):
             "history": [[r.step, list(r.returns), r.seconds] for r in self.history],
             "interval": self._interval,
             "next_due": self._next_due,
+            "best": None if self.best is None else self.history.index(self.best),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -147,6 +160,8 @@ class EvalCallback(Callback):
         self._interval = float(state.get("interval", self.every_steps))  # 0.2.0: no back-off
         next_due = state.get("next_due")
         self._next_due = None if next_due is None else int(next_due)
+        best = state.get("best")  # 0.2.0 kept no best
+        self.best = None if best is None else self.history[int(best)]
 
 
 class EarlyStopping(Callback):
