@@ -53,6 +53,11 @@ COMMON = ("eval.every_steps=0", "early_stop.threshold=null", "torch_threads=1")
 ENV_ID, SEED, DEFAULT_COMMIT = "CartPole-v1", 0, "fd094d2"
 REPO = Path(__file__).resolve().parents[1]
 LOGS = ("episodes.csv", "updates.csv")  # compared cell for cell
+# Leaves the tree's files hold and the commit's do not (path suffix -> why): not differences.
+ADDED: dict[str, str] = {
+    "/meta/needs_imports": "0.3's model.pt records the --import modules greedy play needs",
+    "/config/eval/keep_best": "0.3's setting eval.keep_best (model_best.pt), off in these runs",
+}
 # (run, log) -> (a column that differs by design, why): left out of that comparison.
 EXPECTED: dict[tuple[str, str], tuple[str, str]] = {
     ("distributed-sync", "updates.csv"): (
@@ -149,10 +154,13 @@ def tensor_diff(a: torch.Tensor, b: torch.Tensor) -> float:
 
 def compare_leaves(a: Mapping[str, Any], b: Mapping[str, Any]) -> Diff:
     """Compare two state dicts (or any nested payloads) leaf by leaf: tensors bit for bit
-    (differing ones listed first), plain values with ``==`` (keys naming clock time skipped)."""
+    (differing ones listed first), plain values with ``==`` (keys naming clock time skipped,
+    and a leaf only ``a`` holds whose path ends as one of ``ADDED``)."""
     left, right = flatten(a), flatten(b)
     result, tensors, plain = Diff(), [], []
     for key in sorted(set(left) | set(right)):
+        if key not in right and key.endswith(tuple(ADDED)):
+            continue  # a record the newer version adds
         x, y = left.get(key), right.get(key)
         if isinstance(x, torch.Tensor) or isinstance(y, torch.Tensor):
             result.tensors += 1
@@ -327,6 +335,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "versions": f"python {sys.version.split()[0]}, torch {torch.__version__}",
         "total wall time": f"{seconds:.0f} s ({args.jobs} children at a time)",
         "all identical": "yes" if same else "**no**",
+        "added by the tree": "; ".join(f"`{key}`: {why}" for key, why in ADDED.items()),
         "left out by design": "; ".join(
             f"{run} {log} column `{column}`: {why}"
             for (run, log), (column, why) in EXPECTED.items()
