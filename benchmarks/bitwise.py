@@ -155,11 +155,11 @@ def tensor_diff(a: torch.Tensor, b: torch.Tensor) -> float:
 def compare_leaves(a: Mapping[str, Any], b: Mapping[str, Any]) -> Diff:
     """Compare two state dicts (or any nested payloads) leaf by leaf: tensors bit for bit
     (differing ones listed first), plain values with ``==`` (keys naming clock time skipped,
-    and a leaf only ``a`` holds whose path ends as one of ``ADDED``)."""
+    and a leaf only ``a`` holds under a path of ``ADDED``)."""
     left, right = flatten(a), flatten(b)
     result, tensors, plain = Diff(), [], []
     for key in sorted(set(left) | set(right)):
-        if key not in right and key.endswith(tuple(ADDED)):
+        if key not in right and any(f"{added}/" in f"{key}/" for added in ADDED):
             continue  # a record the newer version adds
         x, y = left.get(key), right.get(key)
         if isinstance(x, torch.Tensor) or isinstance(y, torch.Tensor):

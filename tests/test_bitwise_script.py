@@ -150,7 +150,7 @@ def test_a_0_2_0_checkpoint_is_read_in_the_0_3_0_layout():
 
 
 def test_a_record_the_tree_adds_is_no_difference_but_one_it_drops_is():
-    tree = {"meta": {"needs_imports": [], "config": {"seed": 0}}}
+    tree = {"meta": {"needs_imports": ["rules"], "config": {"seed": 0}}}
     commit = {"meta": {"config": {"seed": 0}}}
     assert bitwise.compare_leaves(tree, commit).differing == ()
-    assert bitwise.compare_leaves(commit, tree).differing == ("/meta/needs_imports",)
+    assert bitwise.compare_leaves(commit, tree).differing == ("/meta/needs_imports/0",)
