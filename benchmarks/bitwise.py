@@ -185,6 +185,9 @@ def layout_0_3(payload: dict[str, Any]) -> dict[str, Any]:
         return payload
     out = dict(payload, version="0.3.0", state=dict(payload["state"]))
     schedule = {"next_update_step": out["state"].pop("next_update_step")}
+    learner = payload.get("extra", {}).get("config", {}).get("learner", {})
+    if learner.get("name") == "rollout":  # PQN's rollout schedule keeps no state of its own
+        schedule = {}
     if out.pop("distributed", False):
         parts = ("learner", "shards", "actors", "progress")
         out.update(source={k: out.pop(k) for k in parts}, schedule=None, agent=None, replay=None)

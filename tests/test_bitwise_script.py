@@ -154,3 +154,11 @@ def test_a_record_the_tree_adds_is_no_difference_but_one_it_drops_is():
     commit = {"meta": {"config": {"seed": 0}}}
     assert bitwise.compare_leaves(tree, commit).differing == ()
     assert bitwise.compare_leaves(commit, tree).differing == ("/meta/needs_imports/0",)
+
+
+def test_a_0_2_0_rollout_run_has_no_schedule_state():
+    pqn = {
+        "version": "0.2.0", "agent": 1, "replay": 2, "collector": 3,
+        "state": {"next_update_step": 7}, "extra": {"config": {"learner": {"name": "rollout"}}},
+    }  # fmt: skip
+    assert bitwise.layout_0_3(pqn)["schedule"] == {}

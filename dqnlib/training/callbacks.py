@@ -40,8 +40,8 @@ class EvalCallback(Callback):
     each interval is ``frozen_backoff`` times the one before (1.0: every ``every_steps`` all
     along), so a frozen policy is still checked on new episodes without spending most of the
     run on it; the interval returns to ``every_steps`` if learning resumes. Evaluations fall
-    on multiples of ``every_steps``. Each evaluation plays new episodes (seed + 10,000 x its
-    index).
+    on multiples of ``every_steps``, and one more at the end of training when the last was
+    not there. Each evaluation plays new episodes (seed + 10,000 x its index).
 
     Args:
         make_env: Builds the evaluation env (a single, non-vector gymnasium env), once.
@@ -132,11 +132,15 @@ class EvalCallback(Callback):
         return result
 
     def on_training_end(self, trainer: Trainer) -> None:
-        """Close the evaluation env.
+        """Evaluate the final policy (unless the last evaluation was at this step), then close
+        the evaluation env: every run ends with an evaluation of what it hands over.
 
         Args:
             trainer: The trainer.
         """
+        last = self.history[-1].step if self.history else 0
+        if trainer.state.step > last:
+            self.run(trainer)
         self.env.close()
 
     def state_dict(self) -> dict[str, Any]:
