@@ -47,29 +47,32 @@ nav:
   - Benchmarks: benchmarks.md
   - Picking environment: picking.md
   - CLI reference: cli.md
-  - From 0.1.0 to 0.2.0: migration.md
+  - Upgrading: migration.md
   - Project:
       - Changelog: changelog.md
       - References: references.md
       - Citing and licence: citing.md
       - Contributing: contributing.md
   - API reference:
+      - api/index.md
       - Protocols: api/protocols.md
-      - Agent: api/agent.md
+      - The math layer: api/math.md
+      - Configuration and the command line: api/config.md
+      - Registry and named parts: api/registry.md
       - Update rules: api/update_rule.md
-      - Targets, losses and target updates: api/targets.md
-      - Collector: api/collector.md
-      - Trainer, learners, callbacks and the divergence guard: api/trainer.md
       - Networks: api/networks.md
-      - Observation spaces: api/spaces.md
       - Replay: api/replay.md
       - Exploration and schedules: api/exploration.md
-      - Registry and named parts: api/registry.md
-      - Configuration: api/config.md
-      - Building and run directories: api/build.md
-      - Plotting, logs and saved models: api/plotting.md
-      - "Experiments: seeds, comparisons and tuning": api/experiments.md
+      - Observation spaces: api/spaces.md
+      - Environments: api/envs.md
+      - "Agents: actor and learner": api/agent.md
+      - Collector and episodes: api/collector.md
+      - "Trainer, sources, update schedules and callbacks": api/trainer.md
+      - "Building: launch and the builders": api/build.md
+      - Run directories: api/run.md
       - Distributed training: api/distributed.md
+      - Plots and saved models: api/plotting.md
+      - "Experiments: seeds, comparisons and tuning": api/experiments.md
 
 hooks:
   - docs/hooks.py
