@@ -377,7 +377,7 @@ def test_an_experiment_started_with_sigint_ignored_leaves_it_ignored(tmp_path):
 def test_a_curve_goes_on_dashed_over_the_runs_left_when_one_stops_early():
     # A run the divergence guard stopped at step 30,000 used to end its condition's curve
     # there (drawn only where every run has a value), hiding the four runs that went on.
-    from dqnlib.experiments.compare import segments
+    from dqnlib.experiments.compare_figures import segments
 
     runs = [5, 5, 5, 4, 4, 4, 0]
     line = pd.DataFrame({"x": range(7), "centre": 0.0, "low": 0.0, "high": 0.0, "runs": runs})

@@ -70,7 +70,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     result = compare(args.exp_dirs, out=args.out, axis=args.by, band=args.band,
                      threshold=args.threshold, window=args.window, reps=args.reps)  # fmt: skip
-    shown = [c for c in result.table.columns if not c.endswith(" ci") and c != "evaluated"]
+    hidden = ("evaluated", "note")
+    shown = [c for c in result.table.columns if not c.endswith(" ci") and c not in hidden]
     table = result.table[shown].copy()
     for column in [c for c in result.table.columns if c.endswith(" ci")]:
         table[column.removesuffix(" ci")] = [f"{format_number(v)} {ci}" for v, ci in
@@ -80,6 +81,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print(table.to_string(index=False))
     print("(IQM and mean over seeds with 95% stratified-bootstrap confidence intervals; "
           "final return: the last greedy evaluation)")  # fmt: skip
+    if "note" in result.table:
+        for env, condition, note in result.table[["env", "condition", "note"]].dropna().values:
+            print(f"  {env} {condition}: {note}")
     for key in result.left_out:
         print(f"  not finished, left out: {key}")
     for path in result.files:

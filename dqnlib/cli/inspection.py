@@ -86,7 +86,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     for run_dir in args.run_dirs:
         if not Path(run_dir).is_dir():
             raise CLIError(f"run directory {run_dir} does not exist")
-    out = plot_runs(args.run_dirs, args.output, window=args.window, title=args.title)
+    out = plot_runs(args.run_dirs, args.output, window=args.window, title=args.title, by=args.by)
     print(f"wrote {out}")
     return 0
 
@@ -134,7 +134,7 @@ def add_inspection_commands(sub: Any) -> None:
         "plot",
         help="plot score per episode (several runs: mean and spread)",
         description="Per-episode score and its moving average, with greedy evaluations marked. "
-        "Several runs: their mean and min-max band by episode, cut to the shortest run; to "
+        "Several runs: their mean and min-max band, cut to the shortest run; to "
         "compare seeds and conditions by env step with confidence intervals, use dqnlib compare.",
     )
     plot.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories")
@@ -143,6 +143,12 @@ def add_inspection_commands(sub: Any) -> None:
         "--window", type=positive, default=20, help="moving-average window (episodes)"
     )
     plot.add_argument("--title", help="figure title")
+    plot.add_argument(
+        "--by",
+        choices=("step", "episode"),
+        default="step",
+        help="x axis: env step (default) or training episode",
+    )
     plot.set_defaults(func=cmd_plot)
 
     presets = sub.add_parser(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal
 
 import matplotlib
 
@@ -73,13 +74,14 @@ def plot_runs(
     window: int = 20,
     title: str | None = None,
     ylabel: str = "episode return",
+    by: Literal["step", "episode"] = "step",
 ) -> Path:
-    """Plot one run (per-episode score + moving average) or several (mean and min-max band).
+    """Plot one run (per-episode score + moving average) or several (mean and min-max band),
+    against env steps (``by="episode"``: the training episode), with the greedy evaluations.
 
-    Greedy evaluations are marked at the training episode during which they ran. Several runs
-    are cut to the shortest one's episode count (evaluations past it are not drawn); for
-    seeds and conditions compared by env step, see ``dqnlib.experiments.compare``. Returns
-    the path written: ``out`` with ``.png`` appended when it has no suffix.
+    Several runs are drawn where all of them have data (up to the shortest run); for seeds
+    and conditions compared with confidence intervals, see ``dqnlib.experiments.compare``.
+    Returns the path written: ``out`` with ``.png`` appended when it has no suffix.
 
     Args:
         run_dirs: One or more run directories.
@@ -87,49 +89,59 @@ def plot_runs(
         window: The moving average's window, in episodes.
         title: The figure's title; None: the run directories' names.
         ylabel: The y axis label.
+        by: The x axis: "step" (the env step an episode ended at) or "episode".
 
     Returns:
         The path written.
 
     Raises:
-        ValueError: If ``run_dirs`` is empty, ``window`` < 1, or a run's episodes.csv is empty or
-            malformed.
+        ValueError: If ``run_dirs`` is empty, ``window`` < 1, ``by`` is unknown, or a run's
+            episodes.csv is empty or malformed.
         FileNotFoundError: If a run has no episodes.csv.
     """
     if not run_dirs:
         raise ValueError("plot_runs needs at least one run directory")
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
+    if by not in ("step", "episode"):
+        raise ValueError(f"by must be 'step' or 'episode', got {by!r}")
     out = Path(out)
     if not out.suffix:
         out = out.with_name(f"{out.name}.png")
     runs = [load_run(d) for d in run_dirs]
     fig, ax = plt.subplots(figsize=(8, 4.5))
+
+    def x_of(episodes: pd.DataFrame) -> np.ndarray:
+        return episodes["step" if by == "step" else "episode"].to_numpy(dtype=float)
+
     if len(runs) == 1:
         episodes, _ = runs[0]
         ret = episodes["episode_return"].to_numpy()
-        ax.plot(episodes["episode"], ret, lw=0.8, alpha=0.5, label="score per episode")
-        ax.plot(episodes["episode"], moving_average(ret, window), lw=2, label=f"mean of {window}")
+        ax.plot(x_of(episodes), ret, lw=0.8, alpha=0.5, label="score per episode")
+        ax.plot(x_of(episodes), moving_average(ret, window), lw=2, label=f"mean of {window}")
+        end = x_of(episodes)[-1]
     else:
-        length = min(len(e) for e, _ in runs)
+        end = min(x_of(e)[-1] for e, _ in runs)
+        x = np.linspace(max(x_of(e)[0] for e, _ in runs), end, 200)
         stacked = np.stack(
-            [moving_average(e["episode_return"].to_numpy()[:length], window) for e, _ in runs]
-        )
-        x = np.arange(length)
+            [np.interp(x, x_of(e), moving_average(e["episode_return"].to_numpy(), window))
+             for e, _ in runs]
+        )  # fmt: skip
         ax.plot(x, stacked.mean(0), lw=2, label=f"mean over {len(runs)} runs (window {window})")
         ax.fill_between(x, stacked.min(0), stacked.max(0), alpha=0.25, label="min-max across runs")
-    shown = len(runs[0][0]) if len(runs) == 1 else length
     labelled = False
     for episodes, evals in runs:
         if evals is None or evals.empty:
             continue
-        at = np.searchsorted(episodes["step"].to_numpy(), evals["step"].to_numpy())
-        inside = at < shown  # the several-run curve stops at the shortest run's episodes
+        at = evals["step"].to_numpy(dtype=float)
+        if by == "episode":
+            at = np.searchsorted(episodes["step"].to_numpy(), at).astype(float)
+        inside = at <= end  # several runs: drawn up to the shortest one
+        label = None if labelled else "greedy evaluation"
         ax.scatter(at[inside], evals["mean_return"].to_numpy()[inside], marker="x", s=18,
-                   color="black", zorder=3,
-                   label=None if labelled else "greedy evaluation (each run's)")  # fmt: skip
+                   color="black", zorder=3, label=label)  # fmt: skip
         labelled = True
-    ax.set_xlabel("episode")
+    ax.set_xlabel("env step" if by == "step" else "training episode")
     ax.set_ylabel(ylabel)
     ax.set_title(title or ", ".join(Path(d).name for d in run_dirs)[:80])
     ax.grid(alpha=0.3)
