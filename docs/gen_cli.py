@@ -40,7 +40,7 @@ and its arguments under `args`: `--set agent.rule.args.target=dqn`,
 `--set replay.sampler.args.alpha=0.7`. A value is read as JSON when it parses (`true`,
 `5e-4`, `[64,64]`, `null`) and as a string otherwise. An unknown key or a bad value exits with
 code 2 and a message naming the key. Keys of dqnlib 0.1.0 (`agent.target`, `replay.alpha`...)
-are still read; see [From 0.1.0 to 0.2.0](migration.md).
+are still read; see [From 0.1.0 to 0.2.0](migration.md#from-010-to-020).
 
 `--import MODULE` (`train`, `eval`, `seeds` and `tune`; an experiment file has `imports`)
 imports a module of your own first, so that the environments and parts it registers can be
