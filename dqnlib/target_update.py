@@ -14,7 +14,7 @@ due (counted after the update); returns whether it did."""
 
 
 def _tensors(module: nn.Module) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-    """Parameters and buffers in one traversal (about half the cost of .parameters() + .buffers()).
+    """Parameters and buffers in one traversal (cheaper than .parameters() + .buffers()).
 
     dict.fromkeys drops tied tensors so that each is updated once.
     """

@@ -68,15 +68,15 @@ class Config:
     device: str = "cpu"
     """Torch device."""
     torch_threads: int | None = 1
-    """Torch intra-op threads, set for the whole process by ``build_trainer`` (1 is fastest
-    for small networks on a CPU: more threads spin on tiny ops), and as many for numpy's BLAS
-    (the numpy acting path's matmuls: with a second thread of its own, OpenBLAS ran an
-    8-env act 2-3x slower beside another busy core); null keeps both libraries' defaults."""
+    """Torch intra-op threads, set for the whole process by ``build_trainer`` (1 suits small
+    networks on a CPU: more threads spin on tiny ops), and as many for numpy's BLAS (the
+    numpy acting path's matmuls, which a second BLAS thread slows beside another busy core;
+    ``benchmarks/acting.py`` measures acting); null keeps both libraries' defaults."""
     flush_denormal: bool = True
     """Flush denormal floats to zero on the CPU, set for the whole process by ``build_trainer``.
     Adam's second-moment estimates of tiny gradients fall into the denormal range, where CPU
-    arithmetic is many times slower: on a 2-core Xeon it tripled the cost of an Adam step of
-    the CartPole network. False leaves the process as it is."""
+    arithmetic is many times slower (``benchmarks/update_throughput.py`` has the floors with
+    and without flushing). False leaves the process as it is."""
     network: NetworkConfig | PartSpec = field(default_factory=NetworkConfig)
     """The built-in Q-network's settings, or ``{"name": ..., "args": {...}}`` for a network
     factory registered with ``dqnlib.register("network", ...)``."""

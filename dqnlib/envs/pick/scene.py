@@ -25,10 +25,11 @@ class PhysicsSpec:
     Attributes:
         timestep: physics step (s).
         substeps: physics steps per environment step (20 x 2 ms = 25 Hz control).
-        integrator: "implicitfast" (default: about 25% faster than "implicit" here, and as
-            stable with this gripper, whose fingers are damped and whose servo has no kv:
-            scripted picks of 0.1-2 kg boxes and 16k random steps squeezing 0.5-2 kg boxes
-            ran without a bad-acceleration warning under both). "Euler" and "RK4" diverge.
+        integrator: "implicitfast" (default: cheaper per step than "implicit", which it
+            approximates by leaving out the Coriolis derivatives, and as stable with this
+            gripper, whose fingers are damped and whose servo has no kv: scripted picks of
+            0.1-2 kg boxes and 16k random steps squeezing 0.5-2 kg boxes ran without a
+            bad-acceleration warning under both). "Euler" and "RK4" diverge.
         impratio: ratio of frictional to normal constraint impedance (elliptic cones).
         table_solref, table_solimp: MuJoCo's contact softness of the table, which it imposes
             on every contact it takes part in (it has contact priority).
