@@ -180,7 +180,7 @@ def _two_processes_on_one_run_dir(cwd: Path, base: Path) -> None:
         assert first.poll() is None, f"the first run ended early: {first.stderr.read()}"
         assert holder.get("pid") == first.pid, f"no lock naming pid {first.pid}: {holder}"
         config = (run / "config.json").read_bytes()
-        os.setpriority(os.PRIO_PROCESS, first.pid, 19)  # it only has to hold the lock now
+        os.kill(first.pid, signal.SIGSTOP)  # it only has to hold the lock now: it cannot end
         with ThreadPoolExecutor(3) as pool:  # the contenders, all at once
             second, resume, unlock = pool.map(
                 lambda argv: dqnlib(cwd, *argv), [train_new(seed=2), RESUME, ["unlock", "run"]]

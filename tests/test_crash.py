@@ -36,19 +36,24 @@ def test_sigkill_at_random_moments_then_resume_finishes_with_every_episode_once(
     ]  # fmt: skip
     proc = start(first)
     outcomes = []
-    for _ in range(KILLS):
-        deadline = time.monotonic() + 120
-        while not manager.steps() and time.monotonic() < deadline:  # let a checkpoint exist
-            time.sleep(0.05)
-        time.sleep(rng.uniform(0.2, 1.5))
-        if proc.poll() is not None:
-            break
+    # Each kill lands at a random moment up to a quarter second after the run passed a
+    # checkpoint drawn at random from 500..2500 steps: 1,500 steps or more before its end
+    # (seconds of training on any CPU), so the run is killed KILLS times on every machine.
+    targets = sorted(rng.choice(np.arange(500, 2501, 250), KILLS, replace=False))
+    for target in targets:
+        deadline = time.monotonic() + 300
+        while not manager.steps() or manager.steps()[-1] < target:
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, f"no checkpoint at step {target} in 300 s"
+            time.sleep(0.02)
+        time.sleep(rng.uniform(0.0, 0.25))
+        assert proc.poll() is None, "the run ended before it was killed"
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         outcomes.append(manager.steps()[-1])
         proc = start(["--resume", str(run_dir)])
     assert proc.wait(timeout=300) == 0, proc.stderr.read().decode()
-    assert len(outcomes) >= 2, "the run finished before it could be killed twice"
+    assert len(outcomes) == KILLS
     # Every checkpoint on disk is whole: its manifest's checksum matches.
     for step in manager.steps():
         manager.load(step)

@@ -54,6 +54,14 @@ def ray_events(run: Path) -> pd.DataFrame:
     return pd.read_csv(run / "events.csv")
 
 
+def actors_with_episodes(run: Path) -> set[int]:
+    """The actors with a row in episodes.csv so far (read while the run writes it)."""
+    try:
+        return set(pd.read_csv(run / "episodes.csv")["actor"])
+    except (OSError, KeyError, pd.errors.EmptyDataError, pd.errors.ParserError):
+        return set()
+
+
 def assert_nothing_left(run: Path) -> None:
     events = ray_events(run)
     pids = events.loc[events["kind"].isin(["actor_started", "actor_lost"]), "pid"]
@@ -147,7 +155,13 @@ def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_pa
                 break
         time.sleep(0.2)
     assert proc.poll() is None, finish(proc)[1]
-    time.sleep(3.0)  # let it train a while
+    # Kill it mid-run: once an episode of actor 0 is on disk (the first checkpoint, at 1,000
+    # of the 4,000 steps, flushes the log at the latest), not after a sleep.
+    while time.monotonic() < deadline and proc.poll() is None:
+        if 0 in actors_with_episodes(run):
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None, finish(proc)[1]
     victim = int(started.loc[started["actor"] == 0, "pid"].iloc[0])
     os.kill(victim, signal.SIGKILL)
     rc, out = finish(proc)

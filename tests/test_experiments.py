@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -128,11 +130,57 @@ def _wait_for(condition, timeout: float, process: subprocess.Popen) -> None:
         time.sleep(0.1)
 
 
-@pytest.mark.slow
+def _runs_of(parent: int) -> dict[int, Path]:
+    """The training processes an experiment process started: pid -> run directory (Linux)."""
+    runs = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            argv = (stat.parent / "cmdline").read_bytes().split(b"\0")
+        except (OSError, ValueError, IndexError):
+            continue  # gone meanwhile
+        if ppid == parent and b"--run-dir" in argv:
+            runs[int(stat.parent.name)] = Path(argv[argv.index(b"--run-dir") + 1].decode())
+    return runs
+
+
+def _status(pid: int) -> dict[str, str]:
+    """/proc/PID/status as a dict; {} once the process is gone."""
+    try:
+        lines = Path(f"/proc/{pid}/status").read_text().splitlines()
+    except OSError:
+        return {}
+    return dict(line.split(":\t", 1) for line in lines if ":\t" in line)
+
+
+def _state(pid: int) -> str:
+    """T: stopped, Z: a zombie, "": gone (R, S, D: running)."""
+    return _status(pid).get("State", "")[:1]
+
+
+def _term_pending_or_gone(pid: int) -> bool:
+    status = _status(pid)
+    if status.get("State", "Z")[0] == "Z":
+        return True
+    pending = int(status["ShdPnd"], 16) | int(status["SigPnd"], 16)
+    return bool(pending >> (signal.SIGTERM - 1) & 1)
+
+
+def _signal(pids, signum: int) -> None:
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signum)
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads /proc (Linux)")
 def test_two_jobs_run_an_experiment_that_is_interrupted_and_resumed(tmp_path):
     """2 conditions x 2 seeds with --jobs 2; Ctrl-C once a run finished and a later one has
     a checkpoint; the same command then trains only what is left, resuming from checkpoints,
-    and compare reads the whole experiment."""
+    and compare reads the whole experiment.
+
+    No race with the clock: the running trainings are stopped (SIGSTOP) where a run has
+    finished and a running one has a checkpoint, then the experiment gets the Ctrl-C, and
+    the trainings go on only once its SIGTERM is pending, so none can finish meanwhile."""
     file = _write_toml(tmp_path / "e.toml", 1500)
     exp = tmp_path / "exp"
     command = [
@@ -148,16 +196,39 @@ def test_two_jobs_run_an_experiment_that_is_interrupted_and_resumed(tmp_path):
     ]
     spec = load_spec(file)
     dirs = [run_dir_of(exp, run) for run in spec.runs()]
-    first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # Ctrl-C as in a terminal: a test process started in the background may ignore SIGINT,
+    # which its children inherit (the experiment then trained to the end and exited 0).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        first = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+    def unfinished_with_a_checkpoint(run_dirs) -> bool:
+        return any(
+            list((d / "checkpoints").glob("*.pt")) and not (d / "done.json").is_file()
+            for d in run_dirs
+        )
+
     _wait_for(lambda: any((d / "done.json").is_file() for d in dirs), 120, first)
-    _wait_for(
-        lambda: any(
-            list((d / "checkpoints").glob("*.pt")) and not (d / "done.json").is_file() for d in dirs
-        ),
-        120,
-        first,
-    )
+    while True:
+        _wait_for(lambda: unfinished_with_a_checkpoint(dirs), 120, first)
+        running = _runs_of(first.pid)
+        _signal(running, signal.SIGSTOP)
+        _wait_for(lambda: all(_state(p) in "TZ" for p in running), 60, first)  # noqa: B023
+        frozen = {pid: d for pid, d in running.items() if _state(pid) == "T"}
+        if unfinished_with_a_checkpoint(frozen.values()):
+            break
+        _signal(running, signal.SIGCONT)  # that one had just ended: wait for the next
+        time.sleep(0.1)
     first.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + 60
+    while not all(_term_pending_or_gone(pid) for pid in running):
+        assert time.monotonic() < deadline, "the experiment did not stop its runs"
+        time.sleep(0.05)
+    _signal(running, signal.SIGCONT)  # the pending SIGTERM ends each before it runs on
     out, _ = first.communicate(timeout=60)
     assert first.returncode == 130, out
     assert "interrupted: the same command carries on" in out
@@ -327,8 +398,6 @@ def test_a_ctrl_c_that_lands_where_python_swallows_it_still_stops_the_experiment
     """A SIGINT raised inside an at-fork hook (a run's process starting) is "ignored" by
     Python; the experiment trained on to the end and exited 0. The interrupt is now recorded
     by a handler and raised by the loop."""
-    import os
-
     import dqnlib.experiments.runner as runner
 
     real_launch = runner._launch
