@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import space_envs  # noqa: F401  (registers dqnlib-test/Dials-v0)
 import torch
+from learning_seeds import seed
 from torch import nn
 
 from dqnlib.build import build_trainer
@@ -114,10 +115,11 @@ def test_rules_without_a_branching_form_are_refused_by_name(preset, message):
         build_trainer(config, progress=False)
 
 
+@pytest.mark.learning
 def test_dials_reach_the_optimum_and_the_model_saves_loads_and_exports(tmp_path):
     """Two dials (3 and 4 settings, the first starting at -1): greedy sets both right on
     every held-out episode, 4.0; the saved model and the TorchScript file act the same."""
-    config = resolve_config(DIALS, None, seed=0, steps=4000, overrides=QUICK)
+    config = resolve_config(DIALS, None, seed=seed(0), steps=4000, overrides=QUICK)
     trainer = build_trainer(config, progress=False)
     trainer.run()
     env = make_env(DIALS)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from learning_seeds import seed
 from ray_helpers import processes_mentioning
 
 pytest.importorskip("ray")
@@ -74,6 +75,7 @@ def assert_nothing_left(run: Path) -> None:
         assert not processes_mentioning(str(temp_dir)), processes_mentioning(str(temp_dir))
 
 
+@pytest.mark.learning
 def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_path):
     run = tmp_path / "run"
     proc = start(
@@ -82,7 +84,7 @@ def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_
             "--preset",
             "ddqn",
             "--seed",
-            "0",
+            str(seed(0)),
             "--steps",
             "20000",
             "--set",

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from learning_seeds import seed
 
 from dqnlib.build import build_agent
 from dqnlib.distributed import (
@@ -188,8 +189,9 @@ def test_an_actor_resumes_exactly_from_its_state_at_an_episode_boundary():
 
 
 @pytest.mark.long
+@pytest.mark.learning
 def test_two_actors_and_a_shard_learn_cartpole_on_the_sync_backend():
-    config = resolve_config("CartPole-v1", "ddqn", seed=0)
+    config = resolve_config("CartPole-v1", "ddqn", seed=seed(0))
     run = build_sync_run(config, DistributedConfig(actors=2, send_block=25))
     run.run(20_000)
     returns = evaluate(run.learner.agent.predict, make_env("CartPole-v1"), 10, seed=123)

@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+from learning_seeds import seed
 
 from dqnlib.build import build_trainer
 from dqnlib.collector import NonFiniteError
@@ -18,7 +19,7 @@ def diverging(action, tmp_path=None):
     return resolve_config(
         "CartPole-v1",
         "dqn",
-        seed=0,
+        seed=seed(0),
         steps=3000,
         overrides=[
             "agent.lr=3.0",
@@ -41,6 +42,7 @@ def test_bound_is_margin_times_rmax_over_one_minus_gamma():
     assert q_bound(1.0, 1.0, 2.0) == float("inf")
 
 
+@pytest.mark.learning
 def test_a_diverging_config_is_stopped_with_a_clear_reason(tmp_path):
     trainer = build_trainer(diverging("stop"), tmp_path, progress=False)
     state = trainer.run()
@@ -52,6 +54,7 @@ def test_a_diverging_config_is_stopped_with_a_clear_reason(tmp_path):
     assert re.fullmatch(r"stopped; networks of update \d+ restored", events["action"][0])
 
 
+@pytest.mark.learning
 def test_rollback_lowers_the_learning_rate_and_continues(tmp_path):
     trainer = build_trainer(diverging("rollback"), tmp_path, progress=False)
     guard = next(cb for cb in trainer.callbacks if isinstance(cb, DivergenceGuard))
@@ -65,9 +68,10 @@ def test_rollback_lowers_the_learning_rate_and_continues(tmp_path):
     )
 
 
+@pytest.mark.learning
 def test_a_healthy_run_is_never_flagged():
     config = resolve_config(
-        "CartPole-v1", "ddqn", steps=2000,
+        "CartPole-v1", "ddqn", seed=seed(0), steps=2000,
         overrides=["eval.every_steps=0", "early_stop.threshold=null", "train.log_every_updates=10"],
     )  # fmt: skip
     trainer = build_trainer(config, progress=False)

@@ -7,6 +7,7 @@ import runpy
 import sys
 from pathlib import Path
 
+import learning_seeds
 import pytest
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -19,10 +20,32 @@ def test_every_recipe_is_on_the_recipes_page_or_its_topics():
     assert included == {path.name for path in RECIPES}
 
 
-@pytest.mark.parametrize("path", RECIPES, ids=[p.stem for p in RECIPES])
-def test_recipe_runs(path, capsys):
+# The recipes that train and assert what the training gave (learning tests).
+LEARNING = {"corridor_env", "layernorm_network", "spaces_masked_dict", "stop_on_average"}
+
+
+@pytest.mark.parametrize(
+    "path",
+    [pytest.param(p, marks=[pytest.mark.learning] if p.stem in LEARNING else []) for p in RECIPES],
+    ids=[p.stem for p in RECIPES],
+)
+def test_recipe_runs(path, capsys, monkeypatch):
+    if path.stem in LEARNING and learning_seeds.OFFSET:  # tests/seed_check.py: other seeds
+        import dqnlib
+        import dqnlib.presets
+
+        def shifted(*args, seed=None, **kwargs):
+            return resolve_config(*args, seed=learning_seeds.seed(seed or 0), **kwargs)
+
+        resolve_config = dqnlib.presets.resolve_config
+        monkeypatch.setattr(dqnlib.presets, "resolve_config", shifted)
+        monkeypatch.setattr(dqnlib, "resolve_config", shifted)
     runpy.run_path(str(path), run_name="__main__")  # each recipe asserts its own outcome
     assert capsys.readouterr().out.strip(), f"{path.name} printed nothing"
+
+
+def test_every_learning_recipe_exists():
+    assert {p.stem for p in RECIPES} >= LEARNING
 
 
 def test_cli_page_matches_the_parser():

@@ -7,6 +7,7 @@ import json
 
 import pandas as pd
 import pytest
+from learning_seeds import seed
 
 optuna = pytest.importorskip("optuna")
 
@@ -39,6 +40,7 @@ def _settings(**changes) -> TuneSettings:
         "steps": 1500,
         "space": space,
         "preset": "ddqn",
+        "seeds": (seed(0),),
         "overrides": FIXED,
         "pruner_startup": 1,
         "pruner_warmup": 0.3,
@@ -47,6 +49,7 @@ def _settings(**changes) -> TuneSettings:
 
 
 @pytest.mark.slow
+@pytest.mark.learning
 def test_a_study_prunes_stops_resumes_and_exports_a_preset_that_trains(tmp_path, capsys):
     settings = _settings()
     study_dir = tmp_path / "study"
@@ -85,8 +88,8 @@ def test_a_study_prunes_stops_resumes_and_exports_a_preset_that_trains(tmp_path,
     best = second.study.best_trial
     preset = json.loads(second.best_preset.read_text())
     assert preset["_source"]["trial"] == best.number and preset["_source"]["value"] == best.value
-    ran = load_config(study_dir / "trials" / f"trial-{best.number}" / "seed-0").to_dict()
-    again = resolve_config("CartPole-v1", str(second.best_preset), seed=0).to_dict()
+    ran = load_config(study_dir / "trials" / f"trial-{best.number}" / f"seed-{seed(0)}").to_dict()
+    again = resolve_config("CartPole-v1", str(second.best_preset), seed=seed(0)).to_dict()
     for record in (ran, again):
         record.pop("objects")
         record["train"].pop("vector")

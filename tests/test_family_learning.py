@@ -7,6 +7,7 @@ five seeds); IQN, M-IQN and Rainbow take a minute or more and run in the slow ti
 """
 
 import pytest
+from learning_seeds import seed
 
 from dqnlib.build import build_trainer
 from dqnlib.callbacks import Callback
@@ -36,7 +37,7 @@ class Evaluations(Callback):
 
 def solve(preset: str, budget: int, overrides: list[str] = ()) -> tuple[int, list[float]]:
     config = resolve_config(
-        "CartPole-v1", preset, seed=0, steps=budget,
+        "CartPole-v1", preset, seed=seed(0), steps=budget,
         overrides=["early_stop.action=stop", "checkpoint.every_steps=0", *overrides],
     )  # fmt: skip
     evaluations = Evaluations()
@@ -45,6 +46,7 @@ def solve(preset: str, budget: int, overrides: list[str] = ()) -> tuple[int, lis
     return state.step, evaluations.means
 
 
+@pytest.mark.learning
 @pytest.mark.parametrize(
     "preset", [pytest.param(p, marks=TIER.get(p, [])) for p in BUDGETS], ids=list(BUDGETS)
 )
@@ -54,6 +56,7 @@ def test_the_preset_reaches_a_greedy_475(preset):
 
 
 @LONG
+@pytest.mark.learning
 def test_noisy_nets_alone_explore_enough_to_learn():
     """Epsilon 0 from the first step: every exploratory action comes from the noise (on the
     `-scaled` network alone, without Rainbow's PER, C51 and n-step)."""

@@ -3,6 +3,7 @@
 import numpy as np
 import pandas as pd
 import pytest
+from learning_seeds import seed
 
 from dqnlib.build import build_trainer, make_env
 from dqnlib.evaluation import evaluate
@@ -10,10 +11,11 @@ from dqnlib.presets import resolve_config
 
 
 @pytest.mark.slow
+@pytest.mark.learning
 def test_default_cartpole_preset_solves_within_50k_steps():
     # The default preset (dueling-ddqn) with its early stop switched to "stop": training ends at
     # the first greedy evaluation >= 475, which must come within 50,000 env steps.
-    config = resolve_config("CartPole-v1", None, seed=0, overrides=["early_stop.action=stop"])
+    config = resolve_config("CartPole-v1", None, seed=seed(0), overrides=["early_stop.action=stop"])
     assert config.train.total_steps == 50_000
     trainer = build_trainer(config, progress=False)
     state = trainer.run()
@@ -22,6 +24,7 @@ def test_default_cartpole_preset_solves_within_50k_steps():
     assert np.mean(returns) >= 475, returns
 
 
+@pytest.mark.learning
 def test_scaled_inputs_solve_cartpole_where_the_same_preset_unscaled_has_not():
     # dueling-ddqn-scaled is dueling-ddqn-fast with input_scale="bounds" (pole angle x 2.39,
     # cart position x 0.21). Seed 0: the preset's own first evaluation (1,000 steps) already
@@ -31,7 +34,7 @@ def test_scaled_inputs_solve_cartpole_where_the_same_preset_unscaled_has_not():
         config = resolve_config(
             "CartPole-v1",
             "dueling-ddqn-scaled",
-            seed=0,
+            seed=seed(0),
             overrides=[
                 "early_stop.action=stop",
                 "train.total_steps=3000",

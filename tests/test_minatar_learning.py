@@ -17,6 +17,7 @@ import importlib.util
 import numpy as np
 import pytest
 import torch
+from learning_seeds import seed
 
 from dqnlib.build import build_trainer
 from dqnlib.evaluation import evaluate
@@ -39,6 +40,7 @@ FAST = [
 ]
 
 pytestmark = [
+    pytest.mark.learning,
     pytest.mark.long,  # about 3.5 minutes: the slow tier (pytest -m "soak or long")
     pytest.mark.skipif(
         importlib.util.find_spec("minatar") is None, reason="needs the minatar extra"
@@ -49,7 +51,7 @@ pytestmark = [
 def test_dueling_ddqn_with_death_partition_beats_random_on_space_invaders() -> None:
     from dqnlib.wrappers import make_minatar_env
 
-    config = resolve_config(ENV_ID, "dueling-ddqn-death", seed=0, steps=STEPS, overrides=FAST)
+    config = resolve_config(ENV_ID, "dueling-ddqn-death", seed=seed(0), steps=STEPS, overrides=FAST)
     trainer = build_trainer(config, progress=False)  # sets torch to 1 thread (torch_threads)
     trainer.run()
     deaths, episodes = trainer.agent.replay.fill_levels()["death"], trainer.state.episodes

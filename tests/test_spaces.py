@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import space_envs  # registers the dqnlib-test/... envs
 import torch
+from learning_seeds import seed
 from resume_helpers import assert_resumes_bitwise
 
 from dqnlib.build import build_trainer
@@ -182,10 +183,11 @@ def test_the_targets_bootstrap_only_from_allowed_next_actions():
     env.close()
 
 
+@pytest.mark.learning
 def test_masked_env_learns_its_masked_optimum_and_unmasked_it_would_crash():
     """MaskedTrap raises on a disallowed action: training with epsilon-greedy exploration
     proves every action taken was allowed; the greedy return is the masked optimum 5.5."""
-    config = resolve_config("dqnlib-test/MaskedTrap-v0", None, seed=0, steps=3000,
+    config = resolve_config("dqnlib-test/MaskedTrap-v0", None, seed=seed(0), steps=3000,
                             overrides=QUICK)  # fmt: skip
     trainer = build_trainer(config, progress=False)
     trainer.run()
@@ -275,9 +277,10 @@ def test_a_dict_run_resumes_bitwise(tmp_path, vector):
 
 
 # ------------------------------------------------------------------------------ learning
+@pytest.mark.learning
 def test_a_discrete_observation_env_reaches_its_optimum():
     """DiscreteChain: 5 moves right pay 4 x -0.01 + 1 = 0.96, the best return there is."""
-    config = resolve_config("dqnlib-test/DiscreteChain-v0", None, seed=0, steps=3000,
+    config = resolve_config("dqnlib-test/DiscreteChain-v0", None, seed=seed(0), steps=3000,
                             overrides=QUICK)  # fmt: skip
     trainer = build_trainer(config, progress=False)
     trainer.run()
@@ -285,11 +288,12 @@ def test_a_discrete_observation_env_reaches_its_optimum():
     assert returns == pytest.approx([0.96] * 3)
 
 
+@pytest.mark.learning
 @pytest.mark.parametrize("env_id", ["dqnlib-test/DictTarget-v0", "dqnlib-test/FlatDictTarget-v0"])
 def test_a_dict_env_and_its_flattened_float64_box_reach_the_optimum(env_id):
     """DictTarget (Discrete(3, start=-1) actions; the env raises on any other): greedy walks
     straight to the target, 1 - 0.05 x (distance - 1), on every held-out start."""
-    config = resolve_config(env_id, None, seed=0, steps=8000, overrides=QUICK)
+    config = resolve_config(env_id, None, seed=seed(0), steps=8000, overrides=QUICK)
     trainer = build_trainer(config, progress=False)
     trainer.run()
     env = make_env(env_id)
