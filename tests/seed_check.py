@@ -8,10 +8,14 @@ test's training seeds become ``seed + offset``, read from ``DQNLIB_TEST_SEED_OFF
     python tests/seed_check.py                 # offsets 1..5, the default suite's tests
     python tests/seed_check.py --tier all      # with the slow tier's learning tests too
     python tests/seed_check.py --offsets 3 --jobs 1 -k family
+    python tests/seed_check.py --broken        # lr 0: every learning test must fail
 
 Each offset is one pytest process (``--jobs`` at a time, 2 by default); its JUnit XML goes
 to ``--out`` (the table is rebuilt from the files there with ``--table-only``). The exit
-status is 1 when a test failed on any offset.
+status is 1 when a test failed on any offset. With ``--broken`` every optimizer step runs
+at learning rate 0 (``tests/broken_learning/sitecustomize.py``, in every process of the
+run) on the tests' own seeds: a learning test that still passes asserts nothing the
+training gave, and the exit status is 1.
 """
 
 from __future__ import annotations
@@ -29,15 +33,22 @@ ROOT = Path(__file__).resolve().parents[1]
 TIERS = {"default": "learning and not soak and not long", "all": "learning"}
 
 
-def run_offset(offset: int, marker: str, keyword: str | None, out: Path) -> Path:
-    """One pytest process over the learning tests with the seeds shifted by ``offset``."""
-    xml = out / f"offset-{offset}.xml"
+def run_offset(
+    offset: int, marker: str, keyword: str | None, out: Path, broken: bool = False
+) -> Path:
+    """One pytest process over the learning tests with the seeds shifted by ``offset``
+    (``broken``: every optimizer step at learning rate 0)."""
+    name = "broken" if broken else f"offset-{offset}"
+    xml = out / f"{name}.xml"
     command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", marker,
                f"--junitxml={xml}", "-o", "junit_family=xunit1"]  # fmt: skip
     if keyword:
         command += ["-k", keyword]
     env = {**os.environ, "DQNLIB_TEST_SEED_OFFSET": str(offset)}
-    with (out / f"offset-{offset}.log").open("w") as log:
+    if broken:
+        path = [str(Path(__file__).with_name("broken_learning")), env.get("PYTHONPATH", "")]
+        env.update(DQNLIB_TEST_LR_ZERO="1", PYTHONPATH=os.pathsep.join(filter(None, path)))
+    with (out / f"{name}.log").open("w") as log:
         subprocess.run(command, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
     return xml
 
@@ -76,6 +87,16 @@ def table(offsets: list[int], out: Path) -> tuple[str, bool]:
     return "\n".join(lines), all_passed
 
 
+def broken_table(out: Path) -> tuple[str, bool]:
+    results = outcomes(out / "broken.xml")
+    width = max([len(n) for n in results] + [4])
+    lines = [f"{'test':<{width}}  with learning rate 0", "-" * (width + 24)]
+    for name, outcome in sorted(results.items()):
+        verdict = {"failed": "fails, as it must", "passed": "PASSES: asserts no learning"}
+        lines.append(f"{name:<{width}}  {verdict.get(outcome, outcome)}")
+    return "\n".join(lines), all(o != "passed" for o in results.values())
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--offsets", type=int, nargs="+", default=[1, 2, 3, 4, 5])
@@ -87,14 +108,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--out", type=Path, default=Path(tempfile.gettempdir()) / "dqnlib-seed-check"
     )
+    parser.add_argument("--broken", action="store_true",
+                        help="run once on the tests' own seeds at learning rate 0")  # fmt: skip
     parser.add_argument("--table-only", action="store_true",
                         help="print the table from the XML files already in --out")  # fmt: skip
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    marker = TIERS[args.tier]
+    if args.broken:
+        if not args.table_only:
+            run_offset(0, marker, args.keyword, args.out, broken=True)
+        text, all_failed = broken_table(args.out)
+        print(text)
+        return 0 if all_failed else 1
     if not args.table_only:
         with ThreadPoolExecutor(args.jobs) as pool:
-            list(pool.map(lambda k: run_offset(k, TIERS[args.tier], args.keyword, args.out),
-                          args.offsets))  # fmt: skip
+            list(pool.map(lambda k: run_offset(k, marker, args.keyword, args.out), args.offsets))
     text, all_passed = table(args.offsets, args.out)
     print(text)
     return 0 if all_passed else 1

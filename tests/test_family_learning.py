@@ -1,9 +1,15 @@
-"""Each of the modern family learns CartPole-v1 to a greedy 475 within a stated budget.
+"""Each of the modern family learns CartPole-v1: a greedy evaluation reaches a stated level
+within a stated budget, on any seed.
 
-The presets are the CartPole-v1 ones (docs/family/); seed 0; a greedy evaluation of 10
-episodes every 1,000 env steps, the run stopping at the first mean >= 475. Budgets leave room
-over the steps seed 0 needed in benchmarks/results/family.md (its own evaluation protocol,
-five seeds); IQN, M-IQN and Rainbow take a minute or more and run in the slow tier.
+The presets are the CartPole-v1 ones (docs/family/); a greedy evaluation of 10 episodes every
+1,000 env steps, the run stopping at the first mean >= the level. Levels and budgets come
+from the five seeds of benchmarks/results/family.md (the curves in family_raw.csv, the same
+protocol), with room: each level is far above what a network that does not learn plays and
+below what every one of those seeds reached, in at least twice the steps the slowest seed
+needed (Rainbow: 20,000 for its 15,000). Solving (475) is the benchmark's claim over five
+seeds, not one seed's here: seed 0's steps to 475 do not carry over to other seeds (C51 took
+2,000 to 11,000; Rainbow solved 3 of 5 within 20,000). IQN, M-IQN and Rainbow take a minute
+or more and run in the slow tier.
 """
 
 import pytest
@@ -14,14 +20,14 @@ from dqnlib.callbacks import Callback
 from dqnlib.presets import resolve_config
 
 LONG = pytest.mark.long  # a minute or more: the slow tier (pytest -m "soak or long")
-BUDGETS = {  # preset -> env steps allowed (seed 0 needed, in benchmarks/results/family.md)
-    "c51": 5_000,  # 2,000
-    "qr-dqn": 5_000,  # 2,000
-    "m-dqn": 3_000,  # 1,000
-    "pqn": 4_000,  # 3,000
-    "iqn": 5_000,  # 1,000 (an IQN update costs about three DQN ones)
-    "m-iqn": 4_000,  # 1,000
-    "rainbow": 15_000,  # 7,000
+LEVELS = {  # preset -> (greedy level, env steps allowed): where the slowest seed reached it
+    "c51": (200, 3_000),  # step 1,000 (every seed >= 279)
+    "qr-dqn": (200, 3_000),  # 1,000 (>= 341)
+    "m-dqn": (200, 3_000),  # 1,000 (>= 246)
+    "pqn": (200, 6_000),  # 3,000 (162 and 164 at 2,000)
+    "iqn": (200, 5_000),  # 2,000 (158 at 1,000)
+    "m-iqn": (200, 5_000),  # 2,000 (48 at 1,000)
+    "rainbow": (180, 20_000),  # 15,000 (188; 3 of 5 solve within 20,000)
 }
 TIER = {"iqn": [LONG], "m-iqn": [LONG], "rainbow": [LONG]}
 NOISY = ["network.noisy=true", "exploration.eps_start=0", "exploration.eps_end=0"]
@@ -35,24 +41,26 @@ class Evaluations(Callback):
         self.means.append(result.mean)
 
 
-def solve(preset: str, budget: int, overrides: list[str] = ()) -> tuple[int, list[float]]:
+def learn(preset: str, level: float, budget: int, overrides: list[str] = ()) -> list[float]:
+    """The greedy evaluations of a run that stops at the first one >= level."""
     config = resolve_config(
         "CartPole-v1", preset, seed=seed(0), steps=budget,
-        overrides=["early_stop.action=stop", "checkpoint.every_steps=0", *overrides],
+        overrides=["early_stop.action=stop", f"early_stop.threshold={level}",
+                   "checkpoint.every_steps=0", *overrides],
     )  # fmt: skip
     evaluations = Evaluations()
-    trainer = build_trainer(config, callbacks=[evaluations], progress=False)
-    state = trainer.run()
-    return state.step, evaluations.means
+    build_trainer(config, callbacks=[evaluations], progress=False).run()
+    return evaluations.means
 
 
 @pytest.mark.learning
 @pytest.mark.parametrize(
-    "preset", [pytest.param(p, marks=TIER.get(p, [])) for p in BUDGETS], ids=list(BUDGETS)
+    "preset", [pytest.param(p, marks=TIER.get(p, [])) for p in LEVELS], ids=list(LEVELS)
 )
-def test_the_preset_reaches_a_greedy_475(preset):
-    steps, means = solve(preset, BUDGETS[preset])
-    assert means and means[-1] >= 475, f"{preset}: evaluations {means} within {steps} steps"
+def test_the_preset_learns_to_its_level(preset):
+    level, budget = LEVELS[preset]
+    means = learn(preset, level, budget)
+    assert means and max(means) >= level, f"{preset}: evaluations {means} within {budget} steps"
 
 
 @LONG
@@ -60,5 +68,5 @@ def test_the_preset_reaches_a_greedy_475(preset):
 def test_noisy_nets_alone_explore_enough_to_learn():
     """Epsilon 0 from the first step: every exploratory action comes from the noise (on the
     `-scaled` network alone, without Rainbow's PER, C51 and n-step)."""
-    steps, means = solve("dueling-ddqn-scaled", 15_000, NOISY)
-    assert means and means[-1] >= 475, f"evaluations {means} within {steps} steps"
+    means = learn("dueling-ddqn-scaled", 475, 15_000, NOISY)
+    assert means and max(means) >= 475, f"evaluations {means} within 15,000 steps"
