@@ -31,6 +31,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 TIERS = {"default": "learning and not soak and not long", "all": "learning"}
+# Learning tests whose assertion is a property that holds without learning too (they are
+# learning tests for their dependence on the seed): they pass at learning rate 0.
+HOLDS_WITHOUT_LEARNING = {
+    "tests/test_divergence.py::test_a_healthy_run_is_never_flagged": "no false alarm",
+}
 
 
 def run_offset(
@@ -91,10 +96,16 @@ def broken_table(out: Path) -> tuple[str, bool]:
     results = outcomes(out / "broken.xml")
     width = max([len(n) for n in results] + [4])
     lines = [f"{'test':<{width}}  with learning rate 0", "-" * (width + 24)]
+    as_it_must = True
     for name, outcome in sorted(results.items()):
-        verdict = {"failed": "fails, as it must", "passed": "PASSES: asserts no learning"}
-        lines.append(f"{name:<{width}}  {verdict.get(outcome, outcome)}")
-    return "\n".join(lines), all(o != "passed" for o in results.values())
+        if name in HOLDS_WITHOUT_LEARNING:
+            verdict = f"{outcome} (a property: {HOLDS_WITHOUT_LEARNING[name]})"
+        elif outcome == "passed":
+            verdict, as_it_must = "PASSES: it asserts nothing the training gave", False
+        else:
+            verdict = f"{outcome}, as it must"
+        lines.append(f"{name:<{width}}  {verdict}")
+    return "\n".join(lines), as_it_must
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,6 +1,10 @@
 """The Ray backend under a real local Ray: two actors learn CartPole, a killed actor is
 restarted and the run goes on, a run resumes from its checkpoint, and no Ray process is left.
-Skipped without the distributed extra (``pip install 'dqnlib[distributed]'``)."""
+Skipped without the distributed extra (``pip install 'dqnlib[distributed]'``).
+
+A Ray run costs 15 to 25 s of start and stop on 2 cores before it trains: the default suite
+keeps one short run (an imported env's Dict observation, 800 steps); the learning run, the
+killed actor and the failed start are in the slow tier (``pytest -m "soak or long"``)."""
 
 from __future__ import annotations
 
@@ -75,6 +79,7 @@ def assert_nothing_left(run: Path) -> None:
         assert not processes_mentioning(str(temp_dir)), processes_mentioning(str(temp_dir))
 
 
+@pytest.mark.long
 @pytest.mark.learning
 def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_path):
     run = tmp_path / "run"
@@ -119,6 +124,7 @@ def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_
     assert_nothing_left(run)
 
 
+@pytest.mark.long
 def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_path):
     """One run, with prioritized partitions (the thesis' failure partition) in its shard:
     its actor 0 is killed by its process id mid-run (the run finishes, the loss is an event,
@@ -196,7 +202,6 @@ def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_pa
     assert_nothing_left(run)
 
 
-@pytest.mark.long
 def test_a_ray_run_on_an_imported_env_with_a_dict_frame_stack_observation(tmp_path):
     # The env is registered by a module given with --import: every actor and shard process
     # of Ray is fresh and must import it too. Its Dict observation holds a uint8 frame stack

@@ -274,3 +274,12 @@ def test_install_notes_say_what_the_constraints_pin_and_give_the_cpu_route() -> 
         assert f"`{pins[0]}`" in text, path
         assert "--index-url https://download.pytorch.org/whl/cpu" in text, path
         assert "CUDA" in text and "only makes pip take the CPU build" not in text, path
+
+
+def test_every_page_gives_the_test_command_ci_runs() -> None:
+    ci = (ROOT / ".ci" / "run").read_text()
+    (command,) = [line for line in ci.splitlines() if line.startswith("pip install -c")]
+    assert "pytest" in command
+    for path in (ROOT / "README.md", DOCS / "contributing.md", DOCS / "getting-started.md"):
+        lines = [line for line in path.read_text().splitlines() if "-m pytest -q" in line]
+        assert command in lines, f"{path.name} gives another test command than .ci/run"

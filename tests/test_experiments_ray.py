@@ -1,6 +1,6 @@
 """An experiment run as Ray tasks (``--ray``) on a local Ray: every run trains, the
 experiment resumes like the process pool's, and no Ray process is left. Skipped without the
-distributed extra."""
+distributed extra. In the slow tier (two Ray starts and four runs: minutes on 2 cores)."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from dqnlib.experiments import load_spec
 from dqnlib.experiments.runner import run_dir_of
 
 
+@pytest.mark.long
 def test_an_experiment_runs_as_ray_tasks_and_resumes(tmp_path):
     file = tmp_path / "e.json"
     file.write_text(

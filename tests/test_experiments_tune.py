@@ -64,6 +64,7 @@ def test_a_study_prunes_stops_resumes_and_exports_a_preset_that_trains(tmp_path,
     assert states == ["COMPLETE", "PRUNED"], states
     assert max(first.study.trials[1].intermediate_values) < settings.steps
     finished = {t.number: t.datetime_complete for t in first.study.trials}
+    capsys.readouterr()  # what the second tune prints is asserted below, not this one's
 
     # a stop in the middle of a trial leaves it RUNNING in the storage: it is retried
     stale = open_study(study_dir, settings, jobs=1).ask()

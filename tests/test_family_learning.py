@@ -4,8 +4,8 @@ within a stated budget, on any seed.
 The presets are the CartPole-v1 ones (docs/family/); a greedy evaluation of 10 episodes every
 1,000 env steps, the run stopping at the first mean >= the level. Levels and budgets come
 from the five seeds of benchmarks/results/family.md (the curves in family_raw.csv, the same
-protocol), with room: each level is far above what a network that does not learn plays and
-below what every one of those seeds reached, in at least twice the steps the slowest seed
+protocol), with room: each level is far above what a network that does not learn plays (about
+10) and below what every one of those seeds reached, in at least twice the steps the slowest seed
 needed (Rainbow: 20,000 for its 15,000). Solving (475) is the benchmark's claim over five
 seeds, not one seed's here: seed 0's steps to 475 do not carry over to other seeds (C51 took
 2,000 to 11,000; Rainbow solved 3 of 5 within 20,000). IQN, M-IQN and Rainbow take a minute
@@ -30,6 +30,9 @@ LEVELS = {  # preset -> (greedy level, env steps allowed): where the slowest see
     "rainbow": (180, 20_000),  # 15,000 (188; 3 of 5 solve within 20,000)
 }
 TIER = {"iqn": [LONG], "m-iqn": [LONG], "rainbow": [LONG]}
+# Untrained, the networks play 9 to 76 greedy on seeds 0-11 (learning rate 0; most about 10),
+# but PQN's on seed 0 already plays 491: a run there passes without learning.
+BASE_SEED = {"pqn": 1}
 NOISY = ["network.noisy=true", "exploration.eps_start=0", "exploration.eps_end=0"]
 
 
@@ -44,7 +47,7 @@ class Evaluations(Callback):
 def learn(preset: str, level: float, budget: int, overrides: list[str] = ()) -> list[float]:
     """The greedy evaluations of a run that stops at the first one >= level."""
     config = resolve_config(
-        "CartPole-v1", preset, seed=seed(0), steps=budget,
+        "CartPole-v1", preset, seed=seed(BASE_SEED.get(preset, 0)), steps=budget,
         overrides=["early_stop.action=stop", f"early_stop.threshold={level}",
                    "checkpoint.every_steps=0", *overrides],
     )  # fmt: skip

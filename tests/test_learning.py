@@ -25,28 +25,33 @@ def test_default_cartpole_preset_solves_within_50k_steps():
 
 
 @pytest.mark.learning
-def test_scaled_inputs_solve_cartpole_where_the_same_preset_unscaled_has_not():
+def test_scaled_inputs_solve_cartpole_sooner_than_the_same_preset_unscaled():
     # dueling-ddqn-scaled is dueling-ddqn-fast with input_scale="bounds" (pole angle x 2.39,
-    # cart position x 0.21). Seed 0: the preset's own first evaluation (1,000 steps) already
-    # reaches 475 and stops the run; unscaled, its evaluations stay below 475 past 12,000.
-    steps = {}
-    for scale in ("bounds", "null"):
-        config = resolve_config(
-            "CartPole-v1",
-            "dueling-ddqn-scaled",
-            seed=seed(0),
-            overrides=[
-                "early_stop.action=stop",
-                "train.total_steps=3000",
-                f"network.input_scale={scale}",
-            ],
-        )
-        trainer = build_trainer(config, progress=False)
-        steps[scale] = trainer.run().step
-        if scale == "bounds":
-            returns = evaluate(trainer.agent.predict, make_env("CartPole-v1"), 20, seed=2024)
-            assert np.mean(returns) >= 475, returns
-    assert steps["bounds"] <= 2000 and steps["null"] == 3000, steps
+    # cart position x 0.21). Each run stops at its first greedy evaluation >= 475 (every 1,000
+    # steps) or at 3,000 steps. On seeds 0-5, scaled: 5 stopped at 1,000, one ran to 3,000;
+    # unscaled: none stopped (the preset's median on seeds 10-29: 1,000 against 5,000). Three
+    # seeds: scaled takes fewer steps in all, and each scaled run that stopped plays >= 450 on
+    # 20 held-out episodes.
+    steps = {"bounds": 0, "null": 0}
+    for base in (0, 1, 2):
+        for scale in steps:
+            config = resolve_config(
+                "CartPole-v1",
+                "dueling-ddqn-scaled",
+                seed=seed(base),
+                overrides=[
+                    "early_stop.action=stop",
+                    "train.total_steps=3000",
+                    f"network.input_scale={scale}",
+                ],
+            )
+            trainer = build_trainer(config, progress=False)
+            stopped = trainer.run().step
+            steps[scale] += stopped
+            if scale == "bounds" and stopped < 3000:
+                returns = evaluate(trainer.agent.predict, make_env("CartPole-v1"), 20, seed=2024)
+                assert np.mean(returns) >= 450, returns
+    assert steps["bounds"] < steps["null"], steps
 
 
 def test_same_seed_and_config_give_identical_episode_logs(tmp_path):

@@ -186,13 +186,22 @@ def test_the_targets_bootstrap_only_from_allowed_next_actions():
 @pytest.mark.learning
 def test_masked_env_learns_its_masked_optimum_and_unmasked_it_would_crash():
     """MaskedTrap raises on a disallowed action: training with epsilon-greedy exploration
-    proves every action taken was allowed; the greedy return is the masked optimum 5.5."""
+    proves every action taken was allowed; the greedy return is the masked optimum 5.5, and
+    on the even steps Q(1) - Q(0) is its true 0.9 (both lead to the same next state) within
+    0.15: 0.87 to 0.92 on seeds 0-5, where an untrained network (seed 0's plays 5.5 too) has
+    0.4 to 0.5."""
     config = resolve_config("dqnlib-test/MaskedTrap-v0", None, seed=seed(0), steps=3000,
                             overrides=QUICK)  # fmt: skip
     trainer = build_trainer(config, progress=False)
     trainer.run()
     env = make_env("dqnlib-test/MaskedTrap-v0")
     assert evaluate(trainer.agent.predict, env, 3, seed=5) == pytest.approx([5.5] * 3)
+    layout = observation_layout(trainer.env.single_observation_space)
+    steps = np.array([[t / 10, 0] for t in range(0, 10, 2)])  # the even steps
+    even = layout.encode({"action_mask": np.array([[1, 1, 0]] * 5, np.int8), "observation": steps})
+    with torch.no_grad():
+        q = trainer.agent.q_network.eval()(as_tensors(even))
+    assert ((q[:, 1] - q[:, 0] - 0.9).abs() < 0.15).all(), q
     unmasked = resolve_config(
         "dqnlib-test/MaskedTrap-v0",
         None,
@@ -279,9 +288,12 @@ def test_a_dict_run_resumes_bitwise(tmp_path, vector):
 # ------------------------------------------------------------------------------ learning
 @pytest.mark.learning
 def test_a_discrete_observation_env_reaches_its_optimum():
-    """DiscreteChain: 5 moves right pay 4 x -0.01 + 1 = 0.96, the best return there is."""
+    """DiscreteChain: 5 moves right pay 4 x -0.01 + 1 = 0.96, the best return there is. The
+    reward travels 5 states back: the target network syncs every 100 steps (the default 500
+    gave 6 syncs in the run, learning it on some seeds only)."""
     config = resolve_config("dqnlib-test/DiscreteChain-v0", None, seed=seed(0), steps=3000,
-                            overrides=QUICK)  # fmt: skip
+                            overrides=[*QUICK, "agent.target_update_period=100",
+                                       "exploration.eps_steps=1500"])  # fmt: skip
     trainer = build_trainer(config, progress=False)
     trainer.run()
     returns = evaluate(trainer.agent.predict, make_env("dqnlib-test/DiscreteChain-v0"), 3, seed=1)
