@@ -1,6 +1,10 @@
 """The Ray backend under a real local Ray: two actors learn CartPole, a killed actor is
 restarted and the run goes on, a run resumes from its checkpoint, and no Ray process is left.
-Skipped without the distributed extra (``pip install 'dqnlib[distributed]'``)."""
+Skipped without the distributed extra (``pip install 'dqnlib[distributed]'``).
+
+A Ray run costs 15 to 25 s of start and stop on 2 cores before it trains: the default suite
+keeps one short run (an imported env's Dict observation, 800 steps); the learning run, the
+killed actor and the failed start are in the slow tier (``pytest -m "soak or long"``)."""
 
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from learning_seeds import seed
 from ray_helpers import processes_mentioning
 
 pytest.importorskip("ray")
@@ -54,6 +59,14 @@ def ray_events(run: Path) -> pd.DataFrame:
     return pd.read_csv(run / "events.csv")
 
 
+def actors_with_episodes(run: Path) -> set[int]:
+    """The actors with a row in episodes.csv so far (read while the run writes it)."""
+    try:
+        return set(pd.read_csv(run / "episodes.csv")["actor"])
+    except (OSError, KeyError, pd.errors.EmptyDataError, pd.errors.ParserError):
+        return set()
+
+
 def assert_nothing_left(run: Path) -> None:
     events = ray_events(run)
     pids = events.loc[events["kind"].isin(["actor_started", "actor_lost"]), "pid"]
@@ -66,6 +79,8 @@ def assert_nothing_left(run: Path) -> None:
         assert not processes_mentioning(str(temp_dir)), processes_mentioning(str(temp_dir))
 
 
+@pytest.mark.long
+@pytest.mark.learning
 def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_path):
     run = tmp_path / "run"
     proc = start(
@@ -74,7 +89,7 @@ def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_
             "--preset",
             "ddqn",
             "--seed",
-            "0",
+            str(seed(0)),
             "--steps",
             "20000",
             "--set",
@@ -109,6 +124,7 @@ def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_
     assert_nothing_left(run)
 
 
+@pytest.mark.long
 def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_path):
     """One run, with prioritized partitions (the thesis' failure partition) in its shard:
     its actor 0 is killed by its process id mid-run (the run finishes, the loss is an event,
@@ -147,7 +163,13 @@ def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_pa
                 break
         time.sleep(0.2)
     assert proc.poll() is None, finish(proc)[1]
-    time.sleep(3.0)  # let it train a while
+    # Kill it mid-run: once an episode of actor 0 is on disk (the first checkpoint, at 1,000
+    # of the 4,000 steps, flushes the log at the latest), not after a sleep.
+    while time.monotonic() < deadline and proc.poll() is None:
+        if 0 in actors_with_episodes(run):
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None, finish(proc)[1]
     victim = int(started.loc[started["actor"] == 0, "pid"].iloc[0])
     os.kill(victim, signal.SIGKILL)
     rc, out = finish(proc)
@@ -180,7 +202,6 @@ def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_pa
     assert_nothing_left(run)
 
 
-@pytest.mark.long
 def test_a_ray_run_on_an_imported_env_with_a_dict_frame_stack_observation(tmp_path):
     # The env is registered by a module given with --import: every actor and shard process
     # of Ray is fresh and must import it too. Its Dict observation holds a uint8 frame stack
