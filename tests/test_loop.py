@@ -93,7 +93,7 @@ def test_eval_callback_fires_at_every_multiple():
     config = tiny_config(total_steps=250, num_envs=2)
     evals = EvalCallback(lambda: gym.make("CartPole-v1"), every_steps=100, episodes=2)
     build_trainer(config, callbacks=[evals], progress=False).run()
-    assert [r.step for r in evals.history] == [100, 200]
+    assert [r.step for r in evals.history] == [100, 200, 250]  # and the final policy
 
 
 def test_early_stopping_stop_ends_the_run():
