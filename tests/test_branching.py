@@ -118,8 +118,10 @@ def test_rules_without_a_branching_form_are_refused_by_name(preset, message):
 @pytest.mark.learning
 def test_dials_reach_the_optimum_and_the_model_saves_loads_and_exports(tmp_path):
     """Two dials (3 and 4 settings, the first starting at -1): greedy sets both right on
-    every held-out episode, 4.0; the saved model and the TorchScript file act the same."""
-    config = resolve_config(DIALS, None, seed=seed(0), steps=4000, overrides=QUICK)
+    every held-out episode, 4.0; the saved model and the TorchScript file act the same.
+    6,000 steps: every one of seeds 0-9 is right on all 10 episodes (at 4,000 seed 5 set
+    one dial wrong in one)."""
+    config = resolve_config(DIALS, None, seed=seed(0), steps=6000, overrides=QUICK)
     trainer = build_trainer(config, progress=False)
     trainer.run()
     env = make_env(DIALS)

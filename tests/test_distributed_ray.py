@@ -2,9 +2,9 @@
 restarted and the run goes on, a run resumes from its checkpoint, and no Ray process is left.
 Skipped without the distributed extra (``pip install 'dqnlib[distributed]'``).
 
-A Ray run costs 15 to 25 s of start and stop on 2 cores before it trains: the default suite
-keeps one short run (an imported env's Dict observation, 800 steps); the learning run, the
-killed actor and the failed start are in the slow tier (``pytest -m "soak or long"``)."""
+A Ray run costs 15 to 25 s of start and stop on 2 cores before it trains, and a minute or
+more in all: these tests are in the slow tier (``pytest -m "soak or long"``); the default
+suite tests the parts (tests/test_distributed_parts.py) and the sync backend's runs."""
 
 from __future__ import annotations
 
@@ -202,6 +202,7 @@ def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_pa
     assert_nothing_left(run)
 
 
+@pytest.mark.long
 def test_a_ray_run_on_an_imported_env_with_a_dict_frame_stack_observation(tmp_path):
     # The env is registered by a module given with --import: every actor and shard process
     # of Ray is fresh and must import it too. Its Dict observation holds a uint8 frame stack

@@ -181,7 +181,7 @@ def test_two_jobs_run_an_experiment_that_is_interrupted_and_resumed(tmp_path):
     No race with the clock: the running trainings are stopped (SIGSTOP) where a run has
     finished and a running one has a checkpoint, then the experiment gets the Ctrl-C, and
     the trainings go on only once its SIGTERM is pending, so none can finish meanwhile."""
-    file = _write_toml(tmp_path / "e.toml", 1500)
+    file = _write_toml(tmp_path / "e.toml", 1000)
     exp = tmp_path / "exp"
     command = [
         sys.executable,
@@ -245,7 +245,7 @@ def test_two_jobs_run_an_experiment_that_is_interrupted_and_resumed(tmp_path):
     for d in dirs:
         episodes = pd.read_csv(d / "episodes.csv")
         assert episodes["episode"].tolist() == list(range(len(episodes)))  # no row twice
-        assert episodes["step"].iloc[-1] <= 1500 and (d / "model.pt").is_file()
+        assert episodes["step"].iloc[-1] <= 1000 and (d / "model.pt").is_file()
     result = compare([exp])
     assert result.table["condition"].tolist() == ["dqn", "ddqn"]
     assert (result.table["runs"] == 2).all() and not result.left_out
@@ -322,7 +322,7 @@ def test_compare_refuses_a_directory_that_is_no_experiment(tmp_path, capsys):
     assert "is not an experiment directory" in capsys.readouterr().err
 
 
-@pytest.mark.slow
+@pytest.mark.long  # a minute: experiment, compare and tune processes
 def test_a_users_env_and_part_are_run_compared_and_tuned_by_name(tmp_path):
     """An experiment file that imports the user's module: its env and sampler by name in
     every run process, then compare; and a tuning study on the same parts."""

@@ -28,10 +28,10 @@ def test_default_cartpole_preset_solves_within_50k_steps():
 def test_scaled_inputs_solve_cartpole_sooner_than_the_same_preset_unscaled():
     # dueling-ddqn-scaled is dueling-ddqn-fast with input_scale="bounds" (pole angle x 2.39,
     # cart position x 0.21). Each run stops at its first greedy evaluation >= 475 (every 1,000
-    # steps) or at 3,000 steps. On seeds 0-5, scaled: 5 stopped at 1,000, one ran to 3,000;
-    # unscaled: none stopped (the preset's median on seeds 10-29: 1,000 against 5,000). Three
-    # seeds: scaled takes fewer steps in all, and each scaled run that stopped plays >= 450 on
-    # 20 held-out episodes.
+    # steps) or at 2,000 steps. Up to 3,000 on seeds 0-5, scaled: 5 stopped at 1,000, one ran
+    # on; unscaled: none stopped (the preset's median on seeds 10-29: 1,000 against 5,000).
+    # Three seeds: scaled takes fewer steps in all, and each scaled run that stopped plays
+    # >= 450 on 20 held-out episodes.
     steps = {"bounds": 0, "null": 0}
     for base in (0, 1, 2):
         for scale in steps:
@@ -41,14 +41,14 @@ def test_scaled_inputs_solve_cartpole_sooner_than_the_same_preset_unscaled():
                 seed=seed(base),
                 overrides=[
                     "early_stop.action=stop",
-                    "train.total_steps=3000",
+                    "train.total_steps=2000",
                     f"network.input_scale={scale}",
                 ],
             )
             trainer = build_trainer(config, progress=False)
             stopped = trainer.run().step
             steps[scale] += stopped
-            if scale == "bounds" and stopped < 3000:
+            if scale == "bounds" and stopped < 2000:
                 returns = evaluate(trainer.agent.predict, make_env("CartPole-v1"), 20, seed=2024)
                 assert np.mean(returns) >= 450, returns
     assert steps["bounds"] < steps["null"], steps

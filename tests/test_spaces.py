@@ -275,7 +275,9 @@ def test_model_file_records_the_space_and_the_cast(tmp_path):
     torch.testing.assert_close(loaded(x.double()), net(x))  # float64 input is cast too
 
 
-@pytest.mark.parametrize("vector", ["sync", "async"])
+# async: its worker processes' RNG states too, in the slow tier (a minute; the async run
+# equal to the sync one is test_async_workers_give_the_sync_run_exactly)
+@pytest.mark.parametrize("vector", ["sync", pytest.param("async", marks=pytest.mark.long)])
 def test_a_dict_run_resumes_bitwise(tmp_path, vector):
     config = resolve_config("dqnlib-test/MultiSpaces-v0", None, seed=3, steps=1200,
                             overrides=[*QUICK, "checkpoint.every_steps=400", "checkpoint.keep=5",
