@@ -56,7 +56,7 @@ LOGS = ("episodes.csv", "updates.csv")  # compared cell for cell
 # Leaves the tree's files hold and the commit's do not (path suffix -> why): not differences.
 ADDED: dict[str, str] = {
     "/meta/needs_imports": "0.3's model.pt records the --import modules greedy play needs",
-    "/config/eval/keep_best": "0.3's setting eval.keep_best (model_best.pt), inert with evaluation off",
+    "/config/eval/keep_best": "0.3's eval.keep_best (model_best.pt), inert with evaluation off",
 }
 # (run, log) -> (a column that differs by design, why): left out of that comparison.
 EXPECTED: dict[tuple[str, str], tuple[str, str]] = {
