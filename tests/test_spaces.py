@@ -217,8 +217,11 @@ def test_masked_env_learns_its_masked_optimum_and_unmasked_it_would_crash():
 def test_the_family_acts_and_bootstraps_within_the_mask(preset):
     """MaskedTrap raises on a disallowed action: each family member's exploration (and
     PQN's rollouts) stays within the mask, and its targets see the next state's mask."""
+    # 32 quantiles, not the generic preset's 200 (a loss of 200 x 200 pairs a sample: a minute
+    # of the suite for what any count shows)
+    cheaper = ["network.head_args.quantiles=32"] if preset == "qr-dqn" else []
     config = resolve_config("dqnlib-test/MaskedTrap-v0", preset, seed=1, steps=800,
-                            overrides=[*QUICK, "train.num_envs=2"])  # fmt: skip
+                            overrides=[*QUICK, "train.num_envs=2", *cheaper])  # fmt: skip
     trainer = build_trainer(config, progress=False)
     trainer.run()
     assert trainer.agent.num_updates > 0
