@@ -13,11 +13,11 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 
+from dqnlib.config import TrainConfig
 from dqnlib.replay import Replay
 
 if TYPE_CHECKING:
     from dqnlib.agents import DQNAgent, UpdateStats
-    from dqnlib.config import TrainConfig
 
 
 @runtime_checkable
@@ -81,12 +81,8 @@ class ReplaySchedule:
     branching = True
 
     def __init__(self, settings: TrainConfig | None = None) -> None:
-        if settings is None:
-            from dqnlib.config import TrainConfig
-
-            settings = TrainConfig()
-        self.settings = settings
-        self.next_update_step = max(settings.learning_starts, 1)
+        self.settings = TrainConfig() if settings is None else settings
+        self.next_update_step = max(self.settings.learning_starts, 1)
         """The env step the next update phase is due at."""
 
     def learn(self, step: int, agent: DQNAgent, replay: Replay) -> list[UpdateStats]:
