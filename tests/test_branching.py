@@ -116,6 +116,7 @@ def test_rules_without_a_branching_form_are_refused_by_name(preset, message):
         build_trainer(config, progress=False)
 
 
+@pytest.mark.long
 @pytest.mark.learning
 def test_dials_reach_the_optimum_and_the_model_saves_loads_and_exports(tmp_path):
     """Two dials (3 and 4 settings, the first starting at -1): greedy sets both right on

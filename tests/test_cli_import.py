@@ -129,7 +129,11 @@ def _run_dir_with_env_id(tmp_path, env_id):
     return run
 
 
-@pytest.mark.parametrize("script", [False, True], ids=["python -m dqnlib", "dqnlib script"])
+@pytest.mark.parametrize(
+    "script",
+    [False, pytest.param(True, marks=pytest.mark.long)],  # the same check through the script
+    ids=["python -m dqnlib", "dqnlib script"],
+)
 def test_a_module_named_in_a_run_directory_is_never_imported(tmp_path, script):
     if script and shutil.which("dqnlib") is None:
         pytest.skip("the dqnlib script is not on PATH")

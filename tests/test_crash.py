@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from dqnlib.run.checkpoint import CheckpointManager
 
@@ -24,6 +25,7 @@ def start(args):
     )  # fmt: skip
 
 
+@pytest.mark.soak
 def test_sigkill_at_random_moments_then_resume_finishes_with_every_episode_once(tmp_path):
     run_dir = tmp_path / "run"
     manager = CheckpointManager(run_dir / "checkpoints")

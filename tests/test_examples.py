@@ -13,8 +13,10 @@ EXAMPLES = Path(__file__).parent.parent / "examples"
     ("script", "expected"),
     [
         ("cartpole_dqn.py", "greedy evaluation over 10 episodes"),
-        ("cartpole_ddqn.py", "greedy actions for 3 start states"),
-        ("cartpole_dueling_ddqn.py", "episodes in 1200 steps"),
+        pytest.param(
+            "cartpole_ddqn.py", "greedy actions for 3 start states", marks=pytest.mark.long
+        ),
+        pytest.param("cartpole_dueling_ddqn.py", "episodes in 1200 steps", marks=pytest.mark.long),
         ("cartpole_failure_partition.py", "a batch of 64 holds 8 terminal transitions"),
     ],
 )

@@ -25,9 +25,16 @@ FAMILIES = {
 }  # fmt: skip
 
 
+LONG = ("m-iqn", "rainbow")
+"""Families whose resume check runs in the slow tier (a minute or more each)."""
+
+
 @pytest.mark.parametrize(
     "preset",
-    [pytest.param(p, marks=[pytest.mark.long] if p == "m-iqn" else []) for p in FAMILIES],
+    [
+        pytest.param(p, marks=[pytest.mark.long] if p in ("m-iqn", "rainbow") else [])
+        for p in FAMILIES
+    ],
     ids=list(FAMILIES),
 )
 def test_a_resumed_run_reproduces_the_uninterrupted_run_bitwise(tmp_path, preset):

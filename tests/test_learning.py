@@ -11,7 +11,7 @@ from dqnlib.evaluation import evaluate
 from dqnlib.presets import resolve_config
 
 
-@pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.learning
 def test_default_cartpole_preset_solves_within_50k_steps():
     # The default preset (dueling-ddqn) with its early stop switched to "stop": training ends at
@@ -25,6 +25,7 @@ def test_default_cartpole_preset_solves_within_50k_steps():
     assert np.mean(returns) >= 475, returns
 
 
+@pytest.mark.long
 @pytest.mark.learning
 def test_scaled_inputs_solve_cartpole_sooner_than_the_same_preset_unscaled():
     # dueling-ddqn-scaled is dueling-ddqn-fast with input_scale="bounds" (pole angle x 2.39,
