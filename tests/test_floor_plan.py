@@ -24,7 +24,6 @@ STILL_OVER_400 = {
     "experiments/stats.py",
     "experiments/tune.py",
     "replay/partitioned.py",
-    "spaces.py",
 }
 """Files not yet split (issue 33's later stages); a file that shrinks leaves this set."""
 
