@@ -12,6 +12,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
+from dqnlib.experiments import curves as learning_curves
 from dqnlib.experiments import stats
 from dqnlib.experiments.compare_figures import plot_curves, plot_profiles
 from dqnlib.experiments.runner import is_finished, load_experiment, run_dir_of
@@ -193,9 +194,12 @@ def default_threshold(env_id: str) -> float | None:
 def _per_run_scores(run: RunData, threshold: float | None, window: int) -> dict[str, float]:
     kind = "eval" if run.evals is not None else "train"
     x, y = run.curve(kind, "step", window)
-    scores = {"final return": run.final_return(window), "area": stats.normalised_area(x, y)}
+    scores = {
+        "final return": run.final_return(window),
+        "area": learning_curves.normalised_area(x, y),
+    }
     if threshold is not None:
-        step, reached = stats.steps_to_threshold(x, y, threshold, run.budget)
+        step, reached = learning_curves.steps_to_threshold(x, y, threshold, run.budget)
         scores["steps to threshold"], scores["reached"] = step, float(reached)
     return scores
 
@@ -271,7 +275,7 @@ def curve_table(
     Args:
         runs: The runs (``collect``).
         axis: "step" or "episode".
-        band: "iqr", "minmax" or "ci" (see ``stats.band``).
+        band: "iqr", "minmax" or "ci" (see ``dqnlib.experiments.curves.band``).
         window: The training curve's trailing-mean window, in episodes.
         points: Grid intervals per env (``points + 1`` grid points from 0 to the largest budget or
             episode count).
@@ -291,13 +295,13 @@ def curve_table(
                 if kind == "eval" and any(r.evals is None for r in group):
                     continue
                 curves = np.stack(
-                    [stats.to_grid(*r.curve(kind, axis, window), grid) for r in group]
+                    [learning_curves.to_grid(*r.curve(kind, axis, window), grid) for r in group]
                 )
                 carried = np.zeros(len(grid), dtype=int)
                 if kind == "eval":
                     for run, curve in zip(group, curves, strict=True):
                         carried += np.isfinite(curve) & (grid > run.last_evaluated(axis))
-                centre, low, high = stats.band(curves, band, seed=seed)
+                centre, low, high = learning_curves.band(curves, band, seed=seed)
                 frames.append(
                     pd.DataFrame(
                         {
