@@ -12,7 +12,7 @@ from dqnlib.presets import resolve_config
 if TYPE_CHECKING:
     import optuna
 
-    from dqnlib.experiments.tune import TuneSettings
+    from dqnlib.experiments.tune_settings import TuneSettings
 
 
 def make_pruner(settings: TuneSettings) -> optuna.pruners.BasePruner:

@@ -17,287 +17,30 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from dqnlib import build_trainer
-from dqnlib.config import ConfigError
 from dqnlib.config.base import read_json_object
-from dqnlib.envs.make import EnvError, make_env
-from dqnlib.experiments import stats
-from dqnlib.experiments.space import Param, space_from_dict
 from dqnlib.experiments.spec import ExperimentError
 from dqnlib.experiments.study import counted, open_study, requeue_interrupted
 from dqnlib.experiments.tune_report import describe, report
-from dqnlib.presets import resolve_config
-from dqnlib.registry.imports import import_user_module
+from dqnlib.experiments.tune_settings import (  # noqa: F401  (re-exported)
+    OBJECTIVES,
+    PRUNERS,
+    TuneSettings,
+)
+from dqnlib.experiments.tune_trials import (  # noqa: F401  (re-exported)
+    TrialReporter,
+    run_trial,
+    score,
+    work,
+)
 from dqnlib.run.checkpoint import atomic_write
 from dqnlib.run.lock import RunLock
-from dqnlib.training.callbacks import Callback, EvalCallback, EvalResult
 
 if TYPE_CHECKING:
     import optuna
-
-    from dqnlib.training.trainer import Trainer
-
-OBJECTIVES = ("area", "final")
-PRUNERS = ("median", "halving", "none")
-
-
-@dataclass(frozen=True)
-class TuneSettings:
-    """What a study searches: saved as ``study.json``; a resumed study must match it.
-
-    Args:
-        env_id: The environment id.
-        steps: Env steps per trial run.
-        space: The search space in file form (``space_from_dict``).
-        preset: The base preset (a name or ``.json`` path); None: the env's default.
-        seeds: The seeds each trial trains on (the mean score is the trial's value).
-        overrides: ``key=value`` overrides every trial shares.
-        objective: "area" or "final".
-        pruner: "median", "halving" or "none".
-        pruner_startup: Trials finished before any is pruned.
-        pruner_warmup: The share of the budget run before pruning, in [0, 1).
-        sampler_seed: The TPE sampler's seed.
-        imports: Modules the trials import.
-    """
-
-    env_id: str
-    steps: int
-    space: dict[str, Any]
-    preset: str | None = None
-    seeds: tuple[int, ...] = (0,)
-    overrides: tuple[str, ...] = ()
-    objective: str = "area"
-    """``area``: the mean level of the evaluation curve (normalised area under it, rewarding
-    fast and steady learning); ``final``: the last evaluation's mean return."""
-    pruner: str = "median"
-    pruner_startup: int = 2
-    """Trials finished before any is pruned."""
-    pruner_warmup: float = 0.25
-    """Share of the budget a trial runs before it can be pruned."""
-    sampler_seed: int = 0
-    imports: tuple[str, ...] = ()
-
-    def validate(self) -> list[Param]:
-        """Check every setting and that each space key is a config field; the parameters."""
-        if self.objective not in OBJECTIVES:
-            raise ExperimentError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
-        if self.pruner not in PRUNERS:
-            raise ExperimentError(f"pruner must be one of {PRUNERS}, got {self.pruner!r}")
-        if self.steps < 1 or self.pruner_startup < 0 or not 0 <= self.pruner_warmup < 1:
-            raise ExperimentError(
-                "steps must be >= 1, pruner startup >= 0 and pruner warm-up in [0, 1), got "
-                f"{self.steps}, {self.pruner_startup}, {self.pruner_warmup}"
-            )
-        if not self.seeds:
-            raise ExperimentError("give at least one seed per trial")
-        params = space_from_dict(self.space)
-        config = self.config(0, {})
-        try:
-            make_env(self.env_id, info_mask=False, **config.env_kwargs).close()
-        except EnvError as err:
-            raise ExperimentError(str(err)) from None
-        if config.eval.every_steps == 0 or config.eval.every_steps > self.steps:
-            raise ExperimentError(
-                f"tuning scores the evaluation curve, but eval.every_steps is "
-                f"{config.eval.every_steps} for a budget of {self.steps}: set it below the budget"
-            )
-        for param in params:
-            value = param.choices[0] if param.kind == "categorical" else param.low
-            value = int(value) if param.kind == "int" else value
-            try:
-                self.config(0, {param.key: value})
-            except ConfigError as err:
-                raise ExperimentError(f"space {param.key}: {err}") from None
-        return params
-
-    def config(self, seed: int, params: dict[str, Any]) -> Any:
-        """The config of one trial's run.
-
-        Args:
-            seed: The run's seed.
-            params: Sampled values by dotted config key.
-
-        Returns:
-            The resolved config.
-
-        Raises:
-            ConfigError: If the preset or a value is invalid.
-        """
-        sampled = [f"{key}={json.dumps(value)}" for key, value in params.items()]
-        return resolve_config(
-            self.env_id,
-            self.preset,
-            seed=seed,
-            steps=self.steps,
-            overrides=[*self.overrides, *sampled],
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """The settings as JSON values (``study.json``)."""
-        data = asdict(self)
-        return json.loads(json.dumps(data))  # tuples as lists, as read back
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TuneSettings:
-        """Settings from ``to_dict()``'s form.
-
-        Args:
-            data: What ``to_dict()`` returned.
-
-        Returns:
-            The settings.
-
-        Raises:
-            ExperimentError: If a key is unknown or missing.
-        """
-        data = dict(data)
-        for key in ("seeds", "overrides", "imports"):
-            data[key] = tuple(data.get(key, ()))
-        try:
-            return cls(**data)
-        except TypeError as err:
-            raise ExperimentError(f"study settings: {err}") from None
-
-
-class TrialReporter(Callback):
-    """Reports each evaluation's mean return to the Optuna trial and stops the run once the
-    pruner says so.
-
-    Args:
-        trial: The Optuna trial.
-        report: Whether this run reports (only a trial's first seed does).
-    """
-
-    def __init__(self, trial: optuna.Trial, report: bool = True) -> None:
-        self.trial = trial
-        self.report = report
-        self.pruned_at: int | None = None
-
-    def on_eval(self, trainer: Trainer, result: EvalResult) -> None:
-        """Report the evaluation's mean; stop the run when the pruner says so.
-
-        Args:
-            trainer: The trainer.
-            result: The evaluation.
-        """
-        if not self.report:
-            return
-        self.trial.report(result.mean, result.step)
-        budget_left = result.step < trainer.config.train.total_steps  # the last one completes
-        if budget_left and self.trial.should_prune():
-            self.pruned_at = result.step
-            trainer.state.stop = True
-
-
-def score(history: list[EvalResult], objective: str) -> float:
-    """A run's value: its evaluation curve's mean level (``area``) or last mean (``final``).
-
-    Args:
-        history: The run's evaluations, in order.
-        objective: "area" (normalised area under the curve) or "final".
-
-    Returns:
-        The value.
-
-    Raises:
-        ExperimentError: If there is no evaluation.
-    """
-    if not history:
-        raise ExperimentError("the run ended before its first evaluation")
-    means = [r.mean for r in history]
-    if objective == "final":
-        return means[-1]
-    return stats.normalised_area([r.step for r in history], means)
-
-
-def run_trial(
-    trial: optuna.Trial, settings: TuneSettings, params: list[Param], study_dir: Path
-) -> float:
-    """Train the trial's config on each seed (pruning on the first seed's evaluations);
-    the mean score over seeds.
-
-    Args:
-        trial: The Optuna trial.
-        settings: The study's settings.
-        params: The search space's parameters.
-        study_dir: The study directory (runs go under ``trials/trial-N/seed-S``).
-
-    Returns:
-        The mean score over the seeds.
-
-    Raises:
-        TrialPruned: If the pruner stopped the first seed's run.
-    """
-    import optuna
-
-    sampled = {param.key: param.suggest(trial) for param in params}
-    trial_dir = _fresh_trial_dir(trial, study_dir)
-    values = []
-    for index, seed in enumerate(settings.seeds):
-        run_dir = trial_dir / f"seed-{seed}"
-        reporter = TrialReporter(trial, report=index == 0)
-        trainer = build_trainer(
-            settings.config(seed, sampled), run_dir, callbacks=[reporter], progress=False
-        )
-        trainer.run()
-        if reporter.pruned_at is not None:
-            raise optuna.TrialPruned(f"pruned at env step {reporter.pruned_at}")
-        evaluator = next(c for c in trainer.callbacks if isinstance(c, EvalCallback))
-        values.append(score(evaluator.history, settings.objective))
-    trial.set_user_attr("seed_values", values)
-    return float(np.mean(values))
-
-
-def _fresh_trial_dir(trial: optuna.Trial, study_dir: Path) -> Path:
-    """``trials/trial-N``, empty: a directory left there by a trial of the same number that the
-    storage no longer holds (a journal restored from a copy) is renamed to
-    ``trial-N.replaced-K``, kept, and named in the trial's ``replaced_dir`` attribute."""
-    trial_dir = study_dir / "trials" / f"trial-{trial.number}"
-    if trial_dir.exists():
-        kept = next(
-            path
-            for k in range(10_000)
-            if not (path := trial_dir.with_name(f"{trial_dir.name}.replaced-{k}")).exists()
-        )
-        trial_dir.rename(kept)
-        trial.set_user_attr("replaced_dir", str(kept.relative_to(study_dir)))
-        message = f"trial {trial.number}: {trial_dir} held an older run; kept as {kept}"
-        print(message, file=sys.stderr)
-    return trial_dir
-
-
-def work(
-    study_dir: Path, trials: int, jobs: int, worker: int = 0, echo: Callable[[str], None] = print
-) -> None:
-    """Run trials until the study holds ``trials`` of them (one worker of ``jobs``).
-
-    Args:
-        study_dir: The study directory (its ``study.json``).
-        trials: The number of trials the study should hold.
-        jobs: The number of workers (the storage to use).
-        worker: This worker's index.
-        echo: Where each trial's line goes.
-    """
-    from dqnlib.config.base import ConfigError as SettingsError
-
-    settings = TuneSettings.from_dict(read_json_object(study_dir / "study.json", "study"))
-    for module in settings.imports:  # a worker process registers the user's parts again
-        import_user_module(module)
-    params = settings.validate()
-    study = open_study(study_dir, settings, jobs, worker)
-    while counted(study) < trials:
-        study.optimize(
-            lambda trial: run_trial(trial, settings, params, study_dir),
-            n_trials=1,
-            catch=(SettingsError, ExperimentError, ValueError),
-            callbacks=[lambda _, trial: echo(describe(trial))],
-        )
 
 
 def _start_settings(study_dir: Path, settings: TuneSettings) -> None:
@@ -419,7 +162,7 @@ def _in_workers(
         command = [
             sys.executable,
             "-m",
-            "dqnlib.experiments.tune",
+            "dqnlib.experiments.tune_trials",
             str(study_dir),
             str(trials),
             str(jobs),
@@ -463,8 +206,3 @@ def _in_workers(
     failed = [w for w, (p, _) in enumerate(procs) if p.returncode != 0]
     if failed:
         raise ExperimentError(f"tuning worker(s) {failed} failed: see {study_dir / 'logs'}")
-
-
-if __name__ == "__main__":  # a worker of ``tune(..., jobs=N)``
-    _dir, _trials, _jobs, _worker = sys.argv[1:5]
-    work(Path(_dir), int(_trials), int(_jobs), int(_worker))

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
     import optuna
 
-    from dqnlib.experiments.tune import TuneSettings
+    from dqnlib.experiments.tune_settings import TuneSettings
 
 
 def describe(trial: optuna.trial.FrozenTrial) -> str:
