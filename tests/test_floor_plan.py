@@ -21,10 +21,7 @@ EXEMPT_CYCLES = [{"dqnlib.replay.sum_tree", "dqnlib.replay.compiled_sum_tree"}]
 
 STILL_OVER_400 = {
     "distributed/ray_run.py",
-    "experiments/stats.py",
-    "experiments/tune.py",
     "replay/partitioned.py",
-    "spaces.py",
 }
 """Files not yet split (issue 33's later stages); a file that shrinks leaves this set."""
 
