@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.wrappers import FrameStackObservation
 
-from dqnlib.replay import ArrayStorage, ReplayBuffer
+from dqnlib.replay import ArrayStorage, NStepInlet, ReplayBuffer
 from dqnlib.replay.frame_storage import FrameStorage
 
 FRAME = (84, 84)
@@ -67,7 +67,8 @@ def steps(count: int, seed: int = 0) -> Iterator[tuple[np.ndarray, ...]]:
 def ours(capacity: int, n_step: int, frames: bool) -> tuple[Callable, Callable, Callable]:
     shape = (STACK, *FRAME)
     storage = FrameStorage(capacity, shape) if frames else ArrayStorage(capacity, shape, np.uint8)
-    buffer = ReplayBuffer(capacity, shape, np.uint8, n_step=n_step, storage=storage, seed=0)
+    buffer = ReplayBuffer(capacity, shape, np.uint8, storage=storage, seed=0)
+    inlet = NStepInlet(buffer, n_step=n_step)
 
     def nbytes() -> int:
         if frames:
@@ -75,7 +76,7 @@ def ours(capacity: int, n_step: int, frames: bool) -> tuple[Callable, Callable, 
         state = storage.state_dict()  # once full: copies of the whole arrays
         return sum(v.nbytes for v in state.values() if isinstance(v, np.ndarray))
 
-    return buffer.add, lambda: buffer.sample(32), nbytes
+    return inlet.add, lambda: buffer.sample(32), nbytes
 
 
 def sb3(capacity: int, optimize: bool) -> tuple[Callable, Callable, Callable]:

@@ -17,7 +17,7 @@ def _replay() -> Any:
 
 
 def _steps(data: Transitions, keys: int = 0) -> list[tuple[tuple, dict]]:
-    """Per-step (args, kwargs) for ReplayBuffer.add with num_envs=1; `keys` > 0 cycles a key."""
+    """Per-step (args, kwargs) for NStepInlet.add with num_envs=1; `keys` > 0 cycles a key."""
     return [
         (
             (data.obs[i : i + 1], data.action[i : i + 1], data.reward[i : i + 1],
@@ -64,16 +64,17 @@ def make_partitioned(capacity: int, parts: int, seed: int = 0) -> Any:
 
 def fill(memory: Any, data: Transitions, keys: int = 0) -> None:
     """Add every transition, one step per call (untimed preparation; routes partition keys)."""
+    inlet = _replay().NStepInlet(memory)
     for args, kwargs in _steps(data, keys):
-        memory.add(*args, **kwargs)
+        inlet.add(*args, **kwargs)
 
 
 def fill_bulk(buffer: Any, data: Transitions, gamma: float = 0.99, chunk: int = 8192) -> None:
-    """Write 1-step transitions straight to a ReplayBuffer with `store` (fast, untimed)."""
+    """Write 1-step transitions straight to a ReplayBuffer with `extend` (fast, untimed)."""
     discount = (gamma * (1.0 - data.terminated)).astype(np.float32)
     for start in range(0, len(data), chunk):
         part = slice(start, start + chunk)
-        buffer.store(
+        buffer.extend(
             {
                 "obs": data.obs[part],
                 "action": data.action[part],
@@ -94,18 +95,19 @@ def spread_priorities(buffer: Any, seed: int = 2) -> None:
 
 
 def ours_add(capacity: int, data: Transitions) -> Callable[[], Trial]:
-    """ReplayBuffer.add (uniform sampler), one step of one env per call."""
+    """Raw steps through NStepInlet.add into a ReplayBuffer (uniform sampler), one step of one
+    env per call (the 0.2 ``ReplayBuffer.add``)."""
 
     def setup() -> Trial:
         make_buffer(16)
         steps = _steps(data)
 
         def trial(_: int) -> Measurement:
-            buffer = make_buffer(capacity)
+            inlet = _replay().NStepInlet(make_buffer(capacity))
 
             def body() -> None:
                 for args, kwargs in steps:
-                    buffer.add(*args, **kwargs)
+                    inlet.add(*args, **kwargs)
 
             return Measurement({"adds_per_s": _rate(len(steps), body)})
 

@@ -27,6 +27,7 @@ from dqnlib.registry import builtins as _builtins  # registers the library's own
 from dqnlib.registry import register
 from dqnlib.replay import (
     Batch,
+    NStepInlet,
     Partition,
     PartitionedReplay,
     PrioritizedSampler,
@@ -61,6 +62,7 @@ __all__ = [
     "HardUpdate",
     "LearnResult",
     "Linear",
+    "NStepInlet",
     "Partition",
     "PartitionedReplay",
     "Piecewise",

@@ -11,8 +11,9 @@ import gymnasium as gym
 import numpy as np
 
 from dqnlib.episodes import Actor, EpisodeRecord, StepOutcome
-from dqnlib.replay.nstep import NStepAccumulator, plain_rows
+from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.replay.protocol import TransitionSink
+from dqnlib.replay.rows import plain_rows
 from dqnlib.spaces import ObservationLayout, action_offset, observation_layout
 
 __all__ = ["Actor", "Collector", "EpisodeRecord", "NonFiniteError", "StepOutcome", "info_column"]
@@ -74,11 +75,11 @@ class Collector:
     partition key read from each reset's info (``key_info``), per-step flags read from the
     step info (``flag_infos``), the non-finite checks (``nonfinite``: raise naming the env
     step and field, or drop the transition and cut the episode) and the n-step accumulator:
-    the sink receives completed n-step transitions (``extend``, or ``add_rows`` when it
-    declares ``accepts_rows``). Observations are encoded as ``dqnlib.spaces`` lays them out
-    (float boxes as float32, Dict/Tuple spaces as structured arrays) before the actor or the
-    sink sees them; actions are shifted by the action space's ``start``. Picklable when the
-    env, actor and sink are, so it can run in another process.
+    the sink receives completed n-step transitions through ``extend`` (one env's plain steps
+    as ``Rows``). Observations are encoded as ``dqnlib.spaces`` lays them out (float boxes
+    as float32, Dict/Tuple spaces as structured arrays) before the actor or the sink sees
+    them; actions are shifted by the action space's ``start``. Picklable when the env, actor
+    and sink are, so it can run in another process.
 
     Args:
         env: A gymnasium vector env with autoreset disabled (``dqnlib.envs.make_vec_env`` builds
@@ -213,14 +214,14 @@ class Collector:
 
     def _hand_out(self, step: tuple[Any, ...], info: dict[str, Any], keep: Any) -> None:
         sink = self.sink
-        if sink.accepts_rows and self.key_info is None and not self.flag_infos and keep is None:
+        if self.key_info is None and not self.flag_infos and keep is None:
             rows = plain_rows(
                 self.accumulator, step, self._obs_shape, self._obs_dtype,
                 self._action_shape, self._action_dtype,
             )  # fmt: skip
             if rows is not None:
-                if rows:
-                    sink.add_rows(rows)
+                if rows.rows:
+                    sink.extend(rows)
                 return
         if self._unreported:
             self._unreported.difference_update(info.keys())

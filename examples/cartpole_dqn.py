@@ -15,7 +15,7 @@ from dqnlib.exploration import epsilon_greedy, greedy
 from dqnlib.math.losses import huber_loss
 from dqnlib.math.targets import dqn_target
 from dqnlib.networks import build_q_network
-from dqnlib.replay import ReplayBuffer, UniformSampler
+from dqnlib.replay import NStepInlet, ReplayBuffer, UniformSampler
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate
 
@@ -49,8 +49,9 @@ q_net = build_q_network(env.observation_space, env.action_space.n, hidden_sizes=
 target_net = build_q_network(env.observation_space, env.action_space.n, hidden_sizes=(256, 256))
 target_net.load_state_dict(q_net.state_dict())
 optimizer = torch.optim.Adam(q_net.parameters(), lr=args.lr)
-replay = ReplayBuffer(50_000, env.observation_space.shape, np.float32, gamma=args.gamma,
+replay = ReplayBuffer(50_000, env.observation_space.shape, np.float32,
                       sampler=UniformSampler(seed=args.seed))  # fmt: skip
+inlet = NStepInlet(replay, gamma=args.gamma)  # raw env steps -> (1-step) transitions
 epsilon = Linear(1.0, 0.02, args.eps_steps)
 update_target = HardUpdate(args.target_period)
 
@@ -61,8 +62,8 @@ for step in range(args.steps):
         q_values = q_net(torch.as_tensor(obs[None]))
     action = int(epsilon_greedy(q_values, epsilon(step), rng)[0])
     next_obs, reward, terminated, truncated, _ = env.step(action)
-    replay.add(obs[None], np.array([action]), np.array([reward]), next_obs[None],
-               np.array([terminated]), np.array([truncated]))  # fmt: skip
+    inlet.add(obs[None], np.array([action]), np.array([reward]), next_obs[None],
+              np.array([terminated]), np.array([truncated]))  # fmt: skip
     episode_return += reward
     obs = next_obs
     if terminated or truncated:

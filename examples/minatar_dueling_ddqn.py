@@ -18,7 +18,7 @@ from dqnlib.exploration import epsilon_greedy, greedy
 from dqnlib.math.losses import huber_loss
 from dqnlib.math.targets import double_dqn_target
 from dqnlib.networks import build_q_network
-from dqnlib.replay import Partition, PartitionedReplay, ReplayBuffer, route_flag
+from dqnlib.replay import NStepInlet, Partition, PartitionedReplay, ReplayBuffer, route_flag
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate
 from dqnlib.wrappers import make_minatar_env
@@ -58,10 +58,10 @@ q_net = build_q_network(env.observation_space, n_actions, dueling=True, torso="s
 target_net = build_q_network(env.observation_space, n_actions, dueling=True, torso="small")
 target_net.load_state_dict(q_net.state_dict())
 optimizer = torch.optim.Adam(q_net.parameters(), lr=args.lr)
-main = ReplayBuffer(100_000, env.observation_space.shape, np.bool_, n_step=args.n_step,
-                    gamma=args.gamma, seed=args.seed)  # fmt: skip
+main = ReplayBuffer(100_000, env.observation_space.shape, np.bool_, seed=args.seed)
 deaths = Partition("death", 10_000, args.death_share, route=route_flag("life_lost"))
 replay = PartitionedReplay(main, [deaths], seed=args.seed)
+inlet = NStepInlet(replay, n_step=args.n_step, gamma=args.gamma)
 epsilon = Linear(1.0, 0.05, args.eps_steps)
 update_target = HardUpdate(args.target_period)
 
@@ -72,9 +72,9 @@ for step in range(args.steps):
         q_values = q_net(torch.as_tensor(obs[None]))
     action = int(epsilon_greedy(q_values, epsilon(step), rng)[0])
     next_obs, reward, terminated, truncated, info = env.step(action)
-    replay.add(obs[None], np.array([action]), np.array([reward]), next_obs[None],
-               np.array([terminated]), np.array([truncated]),
-               flags={"life_lost": np.array([info["life_lost"]])})  # fmt: skip
+    inlet.add(obs[None], np.array([action]), np.array([reward]), next_obs[None],
+              np.array([terminated]), np.array([truncated]),
+              flags={"life_lost": np.array([info["life_lost"]])})  # fmt: skip
     score += info["raw_reward"]
     obs = next_obs
     if terminated or truncated:

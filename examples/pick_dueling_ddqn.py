@@ -22,7 +22,7 @@ from dqnlib.exploration import epsilon_greedy, greedy
 from dqnlib.math.losses import huber_loss
 from dqnlib.math.targets import double_dqn_target
 from dqnlib.networks import build_q_network
-from dqnlib.replay import Partition, PartitionedReplay, ReplayBuffer, UniformSampler
+from dqnlib.replay import NStepInlet, Partition, PartitionedReplay, ReplayBuffer, UniformSampler
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate
 
@@ -66,12 +66,12 @@ q_net = build_q_network(space, n_actions, hidden_sizes=(args.hidden,) * 2, dueli
 target_net = build_q_network(space, n_actions, hidden_sizes=(args.hidden,) * 2, dueling=True)
 target_net.load_state_dict(q_net.state_dict())
 optimizer = torch.optim.Adam(q_net.parameters(), lr=args.lr)
-main = ReplayBuffer(args.capacity, space.shape, np.float32, n_step=args.n_step, gamma=args.gamma,
-                    sampler=UniformSampler(seed=args.seed))  # fmt: skip
+main = ReplayBuffer(args.capacity, space.shape, np.float32, sampler=UniformSampler(seed=args.seed))
 replay = PartitionedReplay(main, [
     Partition("above", args.capacity, 1 / 3, key="above"),
     Partition("in_grasp", args.capacity, 1 / 3, key="in_grasp"),
 ], main_key="far")  # fmt: skip
+inlet = NStepInlet(replay, n_step=args.n_step, gamma=args.gamma)  # routed by each step's key
 epsilon = Linear(1.0, args.eps_end, args.eps_steps)
 update_target = HardUpdate(args.target_period)
 
@@ -83,8 +83,8 @@ for step in range(args.steps):
         q_values = q_net(torch.as_tensor(obs[None]))
     action = int(epsilon_greedy(q_values, epsilon(step), rng)[0])
     next_obs, reward, terminated, truncated, info = env.step(action)
-    replay.add(obs[None], np.array([action]), np.array([reward]), next_obs[None],
-               np.array([terminated]), np.array([truncated]), key=np.array([mode]))  # fmt: skip
+    inlet.add(obs[None], np.array([action]), np.array([reward]), next_obs[None],
+              np.array([terminated]), np.array([truncated]), key=np.array([mode]))  # fmt: skip
     obs = next_obs
     if terminated or truncated:
         recent[mode] = [*recent[mode][-19:], info["is_success"]]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import weakref
 from collections.abc import Iterator
 from typing import Any
 
@@ -16,6 +17,7 @@ from dqnlib.replay import (
     ReplayBuffer,
 )
 from dqnlib.replay.frame_storage import FrameStorage
+from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.schedules import Constant
 
 STACK = 4
@@ -86,30 +88,38 @@ def vector_steps(
                 obs[e] = env.reset()[0]
 
 
+ACCUMULATORS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""The n-step accumulator `collect` feeds each buffer through (see `fed`)."""
+
+
+def fed(buffer: ReplayBuffer, n_step: int) -> ReplayBuffer:
+    """``buffer``, given the accumulator (2 envs, gamma 0.9) that ``collect`` feeds it through."""
+    ACCUMULATORS[buffer] = NStepAccumulator(2, n_step, 0.9)
+    return buffer
+
+
 def collect(buffers: list[Any], steps: int, *, keep: float = 1.0, **kw: Any) -> None:
-    """Add every vector step of `vector_steps(steps, **kw)` to each buffer.
+    """Add every vector step of `vector_steps(steps, **kw)` to each buffer (through its
+    accumulator, see `fed`).
 
     `keep` < 1 stores only a random subset of the transitions (as a partition sees them).
     """
     for *step, draws in vector_steps(steps, **kw):
         for buffer in buffers:
-            transitions = buffer.accumulate(*step)
+            transitions = ACCUMULATORS[buffer].add(*step)
             if transitions is not None:
                 mask = draws[: len(transitions["obs"])] < keep
-                buffer.store({k: v[mask] for k, v in transitions.items()})
+                buffer.extend({k: v[mask] for k, v in transitions.items()})
 
 
 def pair(capacity: int, n_step: int, frame_shape: tuple[int, ...] = (3, 4), **kw: Any):
-    """A ReplayBuffer on FrameStorage and one on ArrayStorage with the same arguments."""
+    """A ReplayBuffer on FrameStorage and one on ArrayStorage with the same arguments, each
+    `fed` with an n-step accumulator."""
     shape = (STACK, *frame_shape)
-    frames = ReplayBuffer(
-        capacity, shape, np.uint8, num_envs=2, n_step=n_step, gamma=0.9,
-        storage=FrameStorage(capacity, shape, **kw), **_samplers(0),
-    )  # fmt: skip
-    arrays = ReplayBuffer(
-        capacity, shape, np.uint8, num_envs=2, n_step=n_step, gamma=0.9, **_samplers(0)
-    )
-    return frames, arrays
+    storage = FrameStorage(capacity, shape, **kw)
+    frames = ReplayBuffer(capacity, shape, np.uint8, storage=storage, **_samplers(0))
+    arrays = ReplayBuffer(capacity, shape, np.uint8, **_samplers(0))
+    return fed(frames, n_step), fed(arrays, n_step)
 
 
 def _samplers(seed: int) -> dict[str, Any]:

@@ -10,7 +10,7 @@ from dqnlib.agents import DQNAgent, clip_grad_norm
 from dqnlib.builders import EnvError, build_agent, check_spaces
 from dqnlib.config import config_from_dict
 from dqnlib.math.losses import huber_loss
-from dqnlib.replay import PrioritizedSampler, ReplayBuffer, UniformSampler
+from dqnlib.replay import NStepInlet, PrioritizedSampler, ReplayBuffer, UniformSampler
 from dqnlib.schedules import Constant
 from dqnlib.target_update import HardUpdate
 
@@ -19,10 +19,11 @@ OBS = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 
 def filled_replay(sampler=None, n=200, seed=0):
     rng = np.random.default_rng(seed)
-    replay = ReplayBuffer(1000, (3,), np.float32, gamma=0.9, sampler=sampler or UniformSampler(0))
+    replay = ReplayBuffer(1000, (3,), np.float32, sampler=sampler or UniformSampler(0))
+    inlet = NStepInlet(replay, gamma=0.9)
     for _ in range(n):
         obs = rng.normal(size=(1, 3)).astype(np.float32)
-        replay.add(obs, rng.integers(0, 2, 1), rng.normal(size=1), obs + 0.1,
+        inlet.add(obs, rng.integers(0, 2, 1), rng.normal(size=1), obs + 0.1,
                    rng.random(1) < 0.1, np.zeros(1, bool))  # fmt: skip
     return replay
 

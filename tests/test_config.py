@@ -70,7 +70,7 @@ def test_unknown_part_names_are_refused_naming_the_key():
             build_agent(config, obs, gym.spaces.Discrete(2))
     config = config_from_dict({"replay": {"partitions": [{"name": "x", "route": "sometimes"}]}})
     with pytest.raises(ConfigError, match=r"replay.partitions\[0\].route.*'sometimes'"):
-        build_replay(config, obs, 1)
+        build_replay(config, obs)
 
 
 def test_partition_config_is_validated():

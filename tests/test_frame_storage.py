@@ -8,11 +8,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from frame_helpers import (
+    ACCUMULATORS,
     HAS_ATARI,
     STACK,
     assert_pool_invariants,
     assert_same_contents,
     collect,
+    fed,
     pair,
 )
 from gymnasium import spaces
@@ -20,6 +22,7 @@ from gymnasium.wrappers import FrameStackObservation
 
 from dqnlib.replay import (
     ArrayStorage,
+    NStepInlet,
     ReplayBuffer,
     Storage,
 )
@@ -62,11 +65,12 @@ class CountingFrames(gym.Env):
 
 def test_stacks_at_an_episode_boundary_by_hand() -> None:
     env = FrameStackObservation(CountingFrames(), 3)
-    buffer = ReplayBuffer(8, (3, 1, 2), np.uint8, n_step=1, storage=FrameStorage(8, (3, 1, 2)))
+    buffer = ReplayBuffer(8, (3, 1, 2), np.uint8, storage=FrameStorage(8, (3, 1, 2)))
+    inlet = NStepInlet(buffer)
     obs, _ = env.reset()
     for _ in range(4):  # episode 0: frames 0, 1, 2; episode 1: frames 10, 11, 12
         next_obs, _, terminated, _, _ = env.step(0)
-        buffer.add(obs[None], [0], [0.0], next_obs[None], [terminated], [False])
+        inlet.add(obs[None], [0], [0.0], next_obs[None], [terminated], [False])
         obs = env.reset()[0] if terminated else next_obs
     data = buffer.storage.get(np.arange(4))
     firsts = lambda stacks: stacks[:, :, 0, 0].tolist()  # noqa: E731
@@ -112,9 +116,7 @@ def test_more_transitions_than_capacity_in_one_add_keeps_the_last() -> None:
 def test_bytes_per_transition_84x84_within_1_1_frames() -> None:
     capacity = 2_000
     storage = FrameStorage(capacity, (STACK, 84, 84))
-    buffer = ReplayBuffer(
-        capacity, (STACK, 84, 84), np.uint8, num_envs=2, n_step=3, storage=storage
-    )
+    buffer = fed(ReplayBuffer(capacity, (STACK, 84, 84), np.uint8, storage=storage), 3)
     # all frames distinct (no black ones), so nothing is saved by chance repeats
     collect([buffer], 1_500, frame_shape=(84, 84), max_length=400, black_every=0)
     assert len(storage) == capacity
@@ -142,7 +144,11 @@ def test_beamrider_frames_through_the_pipeline() -> None:
         )
         flags = {"life_lost": np.array([r[4]["life_lost"] for r in results])}
         for buffer in (frames, arrays):
-            buffer.add(obs, action, reward, next_obs, terminated, truncated, flags=flags)
+            transitions = ACCUMULATORS[buffer].add(
+                obs, action, reward, next_obs, terminated, truncated, flags=flags
+            )
+            if transitions is not None:
+                buffer.extend(transitions)
         obs = next_obs.copy()
         for e, env in enumerate(envs):
             if terminated[e] or truncated[e]:
@@ -171,6 +177,7 @@ def test_state_dict_round_trip_then_more_adds() -> None:
     )
     restored, _ = pair(capacity=40, n_step=3)
     restored.load_state_dict(state)
+    ACCUMULATORS[restored].load_state_dict(ACCUMULATORS[frames].state_dict())
     assert_same_contents(restored, arrays)
     collect([restored, arrays], 70, seed=4)  # match windows start empty after loading
     assert_same_contents(restored, arrays)

@@ -11,6 +11,7 @@ from frame_helpers import (
 )
 
 from dqnlib.replay import (
+    NStepInlet,
     Partition,
     PartitionedReplay,
     PrioritizedSampler,
@@ -39,16 +40,16 @@ def partitioned(main_storage: str, part_storage: str, prioritized: str) -> Parti
         return PrioritizedSampler(alpha=0.6, beta=Constant(0.5), seed=4)
 
     main = ReplayBuffer(
-        40, shape, np.uint8, num_envs=2, n_step=3, gamma=0.9, seed=3,
-        storage=storage(main_storage, 40), sampler=sampler("main"),
-    )  # fmt: skip
+        40, shape, np.uint8, seed=3, storage=storage(main_storage, 40), sampler=sampler("main")
+    )
     parts = [
         Partition("death", 8, 3, route=route_terminated, sampler=sampler("death"),
                   storage=storage(part_storage, 8)),
         Partition("big", 6, 0.25, route=lambda t: t["reward"] > 1.0,
                   storage=storage(part_storage, 6)),
     ]  # fmt: skip
-    return PartitionedReplay(main, parts, seed=5)
+    memory = PartitionedReplay(main, parts, seed=5)
+    return memory, NStepInlet(memory, num_envs=2, n_step=3, gamma=0.9)
 
 
 @pytest.mark.parametrize("prioritized", ["death", "main"])
@@ -56,12 +57,12 @@ def partitioned(main_storage: str, part_storage: str, prioritized: str) -> Parti
 def test_partitioned_on_frame_storage_samples_what_the_array_block_samples(
     kinds: tuple[str, str], prioritized: str
 ) -> None:
-    frames = partitioned(*kinds, prioritized)
-    arrays = partitioned("arrays", "arrays", prioritized)
+    frames, frames_in = partitioned(*kinds, prioritized)
+    arrays, arrays_in = partitioned("arrays", "arrays", prioritized)
     assert frames._block is None and arrays._block is not None  # own storages vs one block
     for *step, _ in vector_steps(150, seed=7):
-        frames.add(*step)
-        arrays.add(*step)
+        frames_in.add(*step)
+        arrays_in.add(*step)
     levels = frames.fill_levels()
     assert levels == arrays.fill_levels() and levels["death"] == 8 and levels["big"] == 6
     rng = np.random.default_rng(1)
@@ -82,10 +83,10 @@ def test_partitioned_on_frame_storage_samples_what_the_array_block_samples(
 
 
 def test_partitioned_frame_storage_state_round_trip() -> None:
-    buffer = partitioned("frames", "frames", "death")
+    buffer, inlet = partitioned("frames", "frames", "death")
     for *step, _ in vector_steps(80, seed=2):
-        buffer.add(*step)
-    restored = partitioned("frames", "frames", "death")
+        inlet.add(*step)
+    restored, _ = partitioned("frames", "frames", "death")
     restored.load_state_dict(buffer.state_dict())
     a, b = buffer.sample(16, 3), restored.sample(16, 3)
     for name in FIELDS:

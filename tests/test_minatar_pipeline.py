@@ -27,7 +27,7 @@ DEATH = {"partitions": [{"name": "death", "capacity": 50, "share": 2, "route": "
 
 def replay_for(space: gym.spaces.Box, **replay: object) -> PartitionedReplay:
     config = config_from_dict({"replay": {"capacity": 100, **DEATH, **replay}})
-    return build_replay(config, space, num_envs=1)
+    return build_replay(config, space)
 
 
 @pytest.mark.parametrize(

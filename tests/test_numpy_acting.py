@@ -19,7 +19,7 @@ from dqnlib.networks import (
     build_q_network,
 )
 from dqnlib.networks.numpy_forward import NUMPY_MAX_BATCH, ActingForward, NumpyForward
-from dqnlib.replay import ReplayBuffer, UniformSampler
+from dqnlib.replay import NStepInlet, ReplayBuffer, UniformSampler
 from dqnlib.schedules import Constant
 
 BOX = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
@@ -173,11 +173,11 @@ def test_an_agent_acts_the_same_with_and_without_numpy_through_training():
     assert agents[0].numpy_acting and not agents[1].numpy_acting
     rng = np.random.default_rng(3)
     for agent in agents:
-        data = np.random.default_rng(1)
+        data, inlet = np.random.default_rng(1), NStepInlet(agent.replay)
         for _ in range(300):
             obs = data.standard_normal((1, 4)).astype(np.float32)
-            agent.replay.add(obs, data.integers(0, 2, 1), data.standard_normal(1), obs + 0.1,
-                             data.random(1) < 0.1, np.zeros(1, bool))  # fmt: skip
+            inlet.add(obs, data.integers(0, 2, 1), data.standard_normal(1), obs + 0.1,
+                      data.random(1) < 0.1, np.zeros(1, bool))  # fmt: skip
     for _round in range(3):
         obs = rng.standard_normal((8, 4)).astype(np.float32)
         actions = [agent.act(obs, 0) for agent in agents]

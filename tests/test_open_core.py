@@ -17,7 +17,14 @@ from dqnlib.builders import build_actor, build_agent, make_vec_env
 from dqnlib.collector import Collector
 from dqnlib.config import ConfigError
 from dqnlib.math import taken
-from dqnlib.replay import Batch, Partition, PartitionedReplay, ReplayBuffer, route_terminated
+from dqnlib.replay import (
+    Batch,
+    NStepInlet,
+    Partition,
+    PartitionedReplay,
+    ReplayBuffer,
+    route_terminated,
+)
 from dqnlib.rules import TDRule
 from dqnlib.target_update import HardUpdate, hard_update
 from dqnlib.update_rule import RuleOutput, TensorBatch
@@ -123,10 +130,11 @@ def test_a_rule_without_target_network_gets_none_and_no_sync():
 
 def test_learn_takes_any_batch_and_update_sends_priorities():
     replay = ReplayBuffer(100, (4,), np.float32, sampler=dqnlib.PrioritizedSampler(seed=0))
+    inlet = NStepInlet(replay)
     rng = np.random.default_rng(0)
     for _ in range(50):
         obs = rng.normal(size=(1, 4)).astype(np.float32)
-        replay.add(obs, rng.integers(0, 2, 1), rng.normal(size=1), obs, np.zeros(1, bool),
+        inlet.add(obs, rng.integers(0, 2, 1), rng.normal(size=1), obs, np.zeros(1, bool),
                    np.zeros(1, bool))  # fmt: skip
     torch.manual_seed(0)
     agent = DQNAgent(nn.Linear(4, 2), 2, replay, batch_size=16)
@@ -205,9 +213,10 @@ def test_partitioned_batches_say_where_each_row_came_from():
         [Partition("failure", 10, share=4, route=route_terminated)],
         seed=0,
     )
+    inlet = NStepInlet(replay)
     for t in range(30):
         obs = np.array([[t]], np.float32)
-        replay.add(obs, np.zeros(1, int), np.zeros(1), obs, np.array([t % 10 == 9]),
+        inlet.add(obs, np.zeros(1, int), np.zeros(1), obs, np.array([t % 10 == 9]),
                    np.zeros(1, bool))  # fmt: skip
     batch = replay.sample(16)
     assert (batch.partition == 1).sum() == 3  # the 3 failures held, main makes up the rest
@@ -215,9 +224,7 @@ def test_partitioned_batches_say_where_each_row_came_from():
 
 
 class _QueueSink:
-    """Sends each block of transitions through a queue (picklable; no rows)."""
-
-    accepts_rows = False
+    """Sends each block of transitions through a queue (picklable)."""
 
     def __init__(self, queue):
         self.queue = queue

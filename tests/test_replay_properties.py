@@ -5,7 +5,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dqnlib.replay import Partition, PartitionedReplay, PrioritizedSampler, ReplayBuffer
+from dqnlib.replay import (
+    NStepInlet,
+    Partition,
+    PartitionedReplay,
+    PrioritizedSampler,
+    ReplayBuffer,
+)
 
 shapes = st.lists(st.integers(1, 4), min_size=1, max_size=3).map(tuple)
 priority = st.one_of(
@@ -31,11 +37,11 @@ def test_prioritized_buffer_invariants(
 ):
     rng = np.random.default_rng(seed)
     sampler = PrioritizedSampler(alpha=alpha, beta=0.5, eps=1e-3, seed=seed)
-    buffer = ReplayBuffer(capacity, shape, np.float32, num_envs=num_envs, n_step=n_step,
-                          gamma=0.9, sampler=sampler)  # fmt: skip
+    buffer = ReplayBuffer(capacity, shape, np.float32, sampler=sampler)
+    inlet = NStepInlet(buffer, num_envs=num_envs, n_step=n_step, gamma=0.9)
     for _ in range(steps):
         obs = rng.normal(size=(num_envs, *shape)).astype(np.float32)
-        buffer.add(obs, rng.integers(0, 3, num_envs), rng.normal(size=num_envs), obs,
+        inlet.add(obs, rng.integers(0, 3, num_envs), rng.normal(size=num_envs), obs,
                    rng.random(num_envs) < 0.2, rng.random(num_envs) < 0.1)  # fmt: skip
     assert 0 <= len(buffer) <= capacity
     if len(buffer) == 0:
@@ -75,9 +81,10 @@ def test_partitioned_prioritized_counts_and_errors(
     failure = Partition("failure", capacity, share, route=lambda t: t["terminated"],
                         sampler=PrioritizedSampler(seed=seed + 1))  # fmt: skip
     replay = PartitionedReplay(main, [failure])
+    inlet = NStepInlet(replay)
     for _ in range(steps):
         obs = rng.normal(size=(1, 2)).astype(np.float32)
-        replay.add(obs, np.array([0]), np.array([1.0]), obs, rng.random(1) < 0.3, np.array([False]))
+        inlet.add(obs, np.array([0]), np.array([1.0]), obs, rng.random(1) < 0.3, np.array([False]))
     levels = replay.fill_levels()
     assert levels["main"] <= main_capacity and levels["failure"] <= capacity
     from_failure = min(share, levels["failure"])

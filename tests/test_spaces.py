@@ -392,26 +392,34 @@ def test_a_frame_stack_entry_keeps_each_frame_once_and_comes_back_exactly():
     """Two replays fed the same 3-step transitions of StackedDict: the one with the frame
     stack entry in a FrameStorage returns the same bytes as plain arrays, in a third of the
     memory (each 64-byte frame once instead of about 2 x 4 times)."""
-    from dqnlib.replay import ArrayStorage, EntryFrameStorage, ReplayBuffer, UniformSampler
+    from dqnlib.replay import (
+        ArrayStorage,
+        EntryFrameStorage,
+        NStepInlet,
+        ReplayBuffer,
+        UniformSampler,
+    )
 
     env = make_vec_env("dqnlib-test/StackedDict-v0", 2)
     layout = observation_layout(env.single_observation_space)
     capacity = 400
 
     def replay(storage):
-        return ReplayBuffer(capacity, (), layout.dtype, num_envs=2, n_step=3, gamma=0.9,
-                            sampler=UniformSampler(seed=0), storage=storage)  # fmt: skip
+        buffer = ReplayBuffer(
+            capacity, (), layout.dtype, sampler=UniformSampler(seed=0), storage=storage
+        )
+        return buffer, NStepInlet(buffer, num_envs=2, n_step=3, gamma=0.9)
 
-    frames = replay(EntryFrameStorage(capacity, layout.dtype, "frames"))
-    arrays = replay(ArrayStorage(capacity, (), layout.dtype))
+    frames, frames_in = replay(EntryFrameStorage(capacity, layout.dtype, "frames"))
+    arrays, arrays_in = replay(ArrayStorage(capacity, (), layout.dtype))
     obs = layout.encode(env.reset(seed=0)[0])
     rng = np.random.default_rng(0)
     for _ in range(600):  # wraps the 400 slots
         action = rng.integers(2, size=2)
         nxt, reward, terminated, truncated, _ = env.step(action)
         nxt = layout.encode(nxt)
-        for part in (frames, arrays):
-            part.add(obs, action, reward, nxt, terminated, truncated)
+        for inlet in (frames_in, arrays_in):
+            inlet.add(obs, action, reward, nxt, terminated, truncated)
         done = terminated | truncated
         obs = layout.encode(env.reset(options={"reset_mask": done})[0]) if done.any() else nxt
     a, b = frames.sample(128), arrays.sample(128)
@@ -419,7 +427,7 @@ def test_a_frame_stack_entry_keeps_each_frame_once_and_comes_back_exactly():
         assert getattr(a, field).tobytes() == getattr(b, field).tobytes(), field
     assert frames.storage.nbytes() < 0.4 * capacity * 2 * layout.dtype.itemsize  # 0.31 here
     state = loads(dumps(frames.state_dict()))
-    again = replay(EntryFrameStorage(capacity, layout.dtype, "frames"))
+    again, _ = replay(EntryFrameStorage(capacity, layout.dtype, "frames"))
     again.load_state_dict(state)
     assert again.sample(16).obs.tobytes() == replay_sample(frames, 16).obs.tobytes()
 

@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from dqnlib import DQNAgent, ReplayBuffer, build_q_network
+from dqnlib import DQNAgent, NStepInlet, ReplayBuffer, build_q_network
 from dqnlib.math.targets import TargetRule
 
 
@@ -35,10 +35,10 @@ assert torch.allclose(target, torch.tensor([1.0 + 0.5 * 2.0, 0.0]))
 # The agent uses it like the built-in rules.
 obs_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
 replay = ReplayBuffer(1_000, (4,), np.float32, seed=0)
-rng = np.random.default_rng(0)
+inlet, rng = NStepInlet(replay), np.random.default_rng(0)
 for _ in range(100):
     obs = rng.uniform(-1, 1, (1, 4)).astype(np.float32)
-    replay.add(obs, rng.integers(0, 2, 1), np.ones(1), obs, np.zeros(1, bool), np.zeros(1, bool))
+    inlet.add(obs, rng.integers(0, 2, 1), np.ones(1), obs, np.zeros(1, bool), np.zeros(1, bool))
 torch.manual_seed(0)
 agent = DQNAgent(build_q_network(obs_space, 2, hidden_sizes=(32,)), 2, replay, target_rule=rule)
 stats = agent.update(with_stats=True)

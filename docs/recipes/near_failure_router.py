@@ -2,7 +2,13 @@
 
 import numpy as np
 
-from dqnlib.replay import Partition, PartitionedReplay, ReplayBuffer, route_terminated
+from dqnlib.replay import (
+    NStepInlet,
+    Partition,
+    PartitionedReplay,
+    ReplayBuffer,
+    route_terminated,
+)
 
 ANGLE_LIMIT = 0.2095  # CartPole fails beyond 12 degrees
 
@@ -15,20 +21,20 @@ def route_near_failure(transitions):
 
 
 replay = PartitionedReplay(
-    ReplayBuffer(10_000, (4,), np.float32, num_envs=2, seed=0),
+    ReplayBuffer(10_000, (4,), np.float32, seed=0),
     [
         Partition("failure", capacity=500, share=8, route=route_terminated),
         Partition("near_failure", capacity=1_000, share=0.25, route=route_near_failure),
     ],
     seed=0,
 )
-rng = np.random.default_rng(0)
+inlet, rng = NStepInlet(replay, num_envs=2), np.random.default_rng(0)
 for t in range(400):  # two envs of fake CartPole steps; env 0 fails every 50 steps
     obs = rng.normal(0, 0.05, (2, 4)).astype(np.float32)
     next_obs = obs.copy()
     next_obs[:, 2] = rng.uniform(-0.2, 0.2, 2)
     terminated = np.array([t % 50 == 49, False])
-    replay.add(obs, rng.integers(0, 2, 2), np.ones(2), next_obs, terminated, np.zeros(2, bool))
+    inlet.add(obs, rng.integers(0, 2, 2), np.ones(2), next_obs, terminated, np.zeros(2, bool))
 
 levels = replay.fill_levels()
 print(levels)

@@ -5,7 +5,7 @@ from typing import Any
 
 import numpy as np
 
-from dqnlib.replay import ReplayBuffer, Sampler
+from dqnlib.replay import NStepInlet, ReplayBuffer, Sampler
 
 
 class RecentSampler:
@@ -43,9 +43,10 @@ class RecentSampler:
 sampler = RecentSampler(window=3, seed=0)
 assert isinstance(sampler, Sampler)  # the protocol every sampler follows
 buffer = ReplayBuffer(8, (1,), np.float32, sampler=sampler)
+inlet = NStepInlet(buffer)  # raw env steps in (a Collector does this for the envs it steps)
 for t in range(10):  # observation t, reward t: the buffer wraps around after 8
     obs = np.array([[t]], np.float32)
-    buffer.add(obs, np.zeros(1, int), np.array([t]), obs + 1, np.zeros(1, bool), np.zeros(1, bool))
+    inlet.add(obs, np.zeros(1, int), np.array([t]), obs + 1, np.zeros(1, bool), np.zeros(1, bool))
 batch = buffer.sample(32)
 assert set(batch.reward.tolist()) == {7.0, 8.0, 9.0}, batch.reward  # only the last three
 print("sampled rewards:", sorted(set(batch.reward.tolist())))

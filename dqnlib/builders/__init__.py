@@ -19,7 +19,7 @@ from dqnlib.builders.parts import (
     build_schedule,
     build_update_rule,
 )
-from dqnlib.builders.replay import build_replay, flag_infos
+from dqnlib.builders.replay import build_replay, build_router, flag_infos
 from dqnlib.builders.running import apply_cpu_settings, build_collector, default_callbacks
 from dqnlib.envs.make import EnvError, check_spaces, make_env, make_vec_env
 
@@ -35,6 +35,7 @@ __all__ = [
     "build_named",
     "build_network",
     "build_replay",
+    "build_router",
     "build_schedule",
     "build_update_rule",
     "check_spaces",

@@ -86,8 +86,10 @@ def build_agent(
     elif learner is not None:
         replay = learner.replay_for(observation_space, action_space, num_envs, config.seed + 100)
     if replay is None and needs_replay:
-        replay = build_replay(config, observation_space, num_envs, sampler=sampler, routes=routes,
-                              action_shape=tuple(action_space.shape))  # fmt: skip
+        replay = build_replay(
+            config, observation_space, sampler=sampler, routes=routes,
+            action_shape=tuple(action_space.shape),
+        )  # fmt: skip
     rule = build_update_rule(config, update_rule)
     if isinstance(n_actions, tuple):
         _check_branching(config, rule, learner)

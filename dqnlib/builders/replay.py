@@ -13,10 +13,17 @@ import numpy as np
 
 from dqnlib.builders.named import build_named, record_part
 from dqnlib.config import Config, ConfigError
-from dqnlib.replay import Partition, PartitionedReplay, Replay, ReplayBuffer, Sampler
+from dqnlib.replay import (
+    Partition,
+    PartitionedReplay,
+    PartitionRouter,
+    Replay,
+    ReplayBuffer,
+    Sampler,
+)
 from dqnlib.spaces import observation_layout
 
-__all__ = ["build_replay", "flag_infos"]
+__all__ = ["build_replay", "build_router", "flag_infos"]
 
 
 def _sampler_factory(config: Config, sampler: Any) -> Callable[[int], Sampler]:
@@ -61,7 +68,6 @@ def flag_infos(config: Config) -> list[str]:
 def build_replay(
     config: Config,
     observation_space: gym.Space,
-    num_envs: int,
     *,
     sampler: Any = None,
     routes: dict[str, Any] | None = None,
@@ -76,10 +82,9 @@ def build_replay(
     with one frame-stack entry an ``EntryFrameStorage`` (``replay.frame_storage``).
 
     Args:
-        config: The run's config (``replay``, ``agent.gamma``, ``seed``); sampler and routes given
-            here are recorded in it.
+        config: The run's config (``replay``, ``seed``); sampler and routes given here are
+            recorded in it.
         observation_space: The env's single observation space.
-        num_envs: The number of parallel envs.
         sampler: A sampler object (one part only) or a factory ``(seed=...) -> Sampler``; None: the
             config's.
         routes: Route predicates by partition name, replacing the config's; None: the config's.
@@ -118,9 +123,13 @@ def build_replay(
 
     make_sampler = _sampler_factory(config, sampler)
     main = ReplayBuffer(
-        rc.capacity, shape, dtype, num_envs=num_envs, n_step=rc.n_step, gamma=config.agent.gamma,
-        sampler=make_sampler(seed + 100), storage=storage(rc.capacity), action_shape=action_shape,
-    )  # fmt: skip
+        rc.capacity,
+        shape,
+        dtype,
+        sampler=make_sampler(seed + 100),
+        storage=storage(rc.capacity),
+        action_shape=action_shape,
+    )
     if not rc.partitions:
         return main
     partitions = []
@@ -131,6 +140,30 @@ def build_replay(
                       sampler=make_sampler(seed + 101 + i), storage=storage(part.capacity))
         )  # fmt: skip
     return PartitionedReplay(main, partitions, main_key=rc.main_key)
+
+
+def build_router(config: Config, routes: dict[str, Any] | None = None) -> PartitionRouter | None:
+    """The router of the config's partitioned memory (its routes and keys, nothing stored),
+    for routing transitions where they are made (an Ape-X actor).
+
+    Args:
+        config: The run's config (``replay.partitions``, ``replay.main_key``).
+        routes: Route predicates by partition name, replacing the config's; None: the config's.
+
+    Returns:
+        The router, or None when the config has no partitions.
+
+    Raises:
+        ConfigError: If a route is unknown.
+    """
+    rc = config.replay
+    if not rc.partitions:
+        return None
+    partitions = []
+    for i, part in enumerate(rc.partitions):
+        route, key = _route(config, i, routes or {})
+        partitions.append(Partition(part.name, part.capacity, part.share, route=route, key=key))
+    return PartitionRouter(partitions, main_key=rc.main_key)
 
 
 def _check_replay_size(config: Config, shape: tuple[int, ...], dtype: np.dtype) -> None:

@@ -12,14 +12,13 @@ import numpy as np
 import torch
 
 from dqnlib.agents import tensor_batch
-from dqnlib.builders import build_actor, build_collector, build_replay, build_update_rule
+from dqnlib.builders import build_actor, build_collector, build_router, build_update_rule
 from dqnlib.config import Config, ExplorationConfig
 from dqnlib.distributed.blocks import Block, BlockSink
 from dqnlib.distributed.packing import pack
 from dqnlib.envs.make import make_vec_env
 from dqnlib.episodes import EpisodeRecord
 from dqnlib.replay.batch import Batch
-from dqnlib.replay.partitioned import PartitionedReplay
 
 #: Env seeds of actor i start at ``config.seed + ACTOR_SEED_STRIDE * (i + 1)``.
 ACTOR_SEED_STRIDE = 7_919
@@ -47,28 +46,6 @@ def actor_config(config: Config, actor: int, epsilon: float) -> Config:
             config.exploration, eps_start=epsilon, eps_end=epsilon, eps_steps=1
         )
     return config
-
-
-def partition_router(config: Config, observation_space: Any) -> PartitionedReplay | None:
-    """A partitioned memory of one slot per part, used only for its ``route``: the same
-    routes as the shards' memory, run where the transitions are made.
-
-    Args:
-        config: The run's config (copied, not changed); ``replay.partitions`` give the routes.
-        observation_space: The env's single observation space.
-
-    Returns:
-        The router (use its ``route``), or None when the config has no partitions.
-    """
-    if not config.replay.partitions:
-        return None
-    tiny = copy.deepcopy(config)
-    tiny.replay.capacity, tiny.replay.frame_storage = 1, False
-    for part in tiny.replay.partitions:
-        part.capacity = 1
-    router = build_replay(tiny, observation_space, 1)
-    assert isinstance(router, PartitionedReplay)
-    return router
 
 
 class ApeXActor:
@@ -115,7 +92,7 @@ class ApeXActor:
         self.agent = build_actor(self.config, space, actions)
         self.rule = build_update_rule(copy.deepcopy(self.config)) if prioritized else None
         self.target = copy.deepcopy(self.agent.q_network).requires_grad_(False)
-        self.router = partition_router(self.config, space)
+        self.router = build_router(self.config)  # the shards' routes, run where steps are made
         self.sink = BlockSink()
         self.collector = build_collector(self.config, self.env, self.agent, self.sink)
         self.weights_version = 0

@@ -48,8 +48,6 @@ class Block:
 class BlockSink:
     """A collector's sink that keeps the completed transitions until ``take``."""
 
-    accepts_rows = False
-
     def __init__(self) -> None:
         self._pieces: list[dict[str, np.ndarray]] = []
         self.count = 0

@@ -99,7 +99,7 @@ class Layout:
         config = copy.deepcopy(self.config)
         config.seed = self.config.seed + SHARD_SEED_STRIDE * shard
         shape = tuple(self.action_space.shape or ())
-        return build_replay(config, self.observation_space, self.streams, action_shape=shape)
+        return build_replay(config, self.observation_space, action_shape=shape)
 
     @property
     def prioritized(self) -> bool:
@@ -109,7 +109,7 @@ class Layout:
         tiny.replay.capacity, tiny.replay.frame_storage = 1, False
         for part in tiny.replay.partitions:
             part.capacity = 1
-        return bool(build_replay(tiny, self.observation_space, 1).uses_priorities)
+        return bool(build_replay(tiny, self.observation_space).uses_priorities)
 
     def actor_kwargs(self, actor: int, codec: str) -> dict[str, Any]:
         """``ApeXActor``'s arguments for actor ``actor``, after the config.

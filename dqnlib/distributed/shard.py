@@ -19,15 +19,15 @@ class ReplayShard:
     their initial priorities when the replay prioritizes).
 
     Args:
-        replay: The replay to hold: one with ``extend_indexed`` (a buffer or partitioned memory).
+        replay: The replay to hold (a buffer or partitioned memory).
 
     Raises:
-        TypeError: If ``replay`` has no ``extend_indexed``.
+        TypeError: If ``replay`` is not a ``Replay``.
     """
 
     def __init__(self, replay: Replay) -> None:
-        if not hasattr(replay, "extend_indexed"):
-            raise TypeError(f"a shard needs a replay with extend_indexed, got {type(replay)}")
+        if not isinstance(replay, Replay):
+            raise TypeError(f"a shard needs a Replay, got {type(replay).__name__}")
         self.replay = replay
         self.blocks = 0
         self.transitions = 0
@@ -52,7 +52,7 @@ class ReplayShard:
         """
         if not len(block):
             return np.empty(0, dtype=np.int64)
-        rows = self.replay.extend_indexed(unpack(block.transitions), block.parts)
+        rows = self.replay.extend(unpack(block.transitions), block.parts)
         if block.priorities is not None and self.uses_priorities:
             self.replay.update_priorities(rows, block.priorities)
         self.blocks += 1

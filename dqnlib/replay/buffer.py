@@ -1,41 +1,40 @@
-"""`ReplayBuffer`: storage + sampler, with input checks and an n-step accumulator for `add`."""
+"""`ReplayBuffer`: a storage and a sampler, filled through `extend`."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from dqnlib.replay.batch import Batch, check_batch_size
-from dqnlib.replay.nstep import NStepAccumulator, Row, plain_rows
+from dqnlib.replay.inlet import legacy_inlet, legacy_windows, restore_legacy_windows
+from dqnlib.replay.rows import Rows
 from dqnlib.replay.samplers import Sampler, UniformSampler
 from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
 
 
 class ReplayBuffer:
-    """Experience replay for vector envs: a storage and a pluggable sampler.
+    """Experience replay: a storage and a pluggable sampler.
 
-    Two ways in: `extend(transitions)` (and `add_rows`) store transitions already turned into
-    n-step ones, as a `Collector` hands them out; `add(...)` takes raw vector steps and runs
-    the buffer's own n-step accumulator (`n_step`, `gamma`) first, for standalone use. `add`
-    takes arrays with leading dim num_envs; `next_obs` must be the true next observation (the
-    final one when an episode ends). Sampling is with replacement. `seed` seeds the default
-    uniform sampler (ignored when `sampler` is given).
+    One way in: ``extend(transitions)`` stores completed n-step transitions, as a
+    ``Collector`` or an ``NStepInlet`` (for envs stepped by hand) hands them out. Sampling is
+    with replacement. ``seed`` seeds the default uniform sampler (ignored when ``sampler`` is
+    given).
 
     Args:
         capacity: Transitions held (an int > 0).
         observation_shape: The shape of one observation.
         observation_dtype: The observations' dtype (kept in storage).
-        num_envs: The number of envs ``add`` takes steps of.
-        n_step: Steps summed per transition by ``add``'s accumulator.
-        gamma: The discount factor of ``add``'s accumulator.
         sampler: Which slots a batch uses; None: ``UniformSampler(seed)``.
         storage: An empty storage of ``capacity`` transitions; None: an ``ArrayStorage``.
         action_dtype: The actions' dtype; default int64.
         action_shape: The shape of one action; default ``()`` (a Discrete action).
         seed: Seeds the default sampler (ignored with ``sampler``).
+        num_envs: Deprecated since 0.3 (the settings of the deprecated ``add``; use an
+            ``NStepInlet``).
+        n_step: Deprecated since 0.3, as ``num_envs``.
+        gamma: Deprecated since 0.3, as ``num_envs``.
 
     Raises:
         TypeError: If ``capacity`` is not an int.
@@ -48,14 +47,14 @@ class ReplayBuffer:
         observation_shape: Sequence[int],
         observation_dtype: np.typing.DTypeLike,
         *,
-        num_envs: int = 1,
-        n_step: int = 1,
-        gamma: float = 0.99,
         sampler: Sampler | None = None,
         storage: Storage | None = None,
         action_dtype: np.typing.DTypeLike = np.int64,
         action_shape: Sequence[int] = (),
         seed: int | np.random.Generator | None = None,
+        num_envs: int | None = None,
+        n_step: int | None = None,
+        gamma: float | None = None,
     ) -> None:
         if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)):
             raise TypeError(f"capacity must be an int, got {capacity!r}")
@@ -66,9 +65,6 @@ class ReplayBuffer:
         self.observation_dtype = np.dtype(observation_dtype)
         self.action_shape = tuple(int(d) for d in action_shape)
         self.action_dtype = np.dtype(action_dtype)
-        self.num_envs = num_envs
-        self._obs_batch_shape = (num_envs, *self.observation_shape)
-        self.accumulator = NStepAccumulator(num_envs, n_step, gamma)
         if storage is None:
             storage = ArrayStorage(
                 self.capacity,
@@ -81,11 +77,21 @@ class ReplayBuffer:
             raise ValueError(f"storage: capacity {storage.capacity} != capacity {capacity}")
         self.storage = storage
         self.sampler: Sampler = UniformSampler(seed) if sampler is None else sampler
-        self._one_shape = (1, *self.action_shape)
-        self.accepts_rows = isinstance(storage, SingleAddStorage)
+        self.legacy_settings = (num_envs or 1, n_step or 1, 0.99 if gamma is None else gamma)
 
     def __len__(self) -> int:
         return len(self.storage)
+
+    @property
+    def storage(self) -> Storage:
+        """Where the transitions live (replaceable by an empty storage of the same capacity)."""
+        return self._storage
+
+    @storage.setter
+    def storage(self, storage: Storage) -> None:
+        self._storage = storage
+        # The private fast path: one env's rows written one at a time, no arrays stacked.
+        self._writes_rows = isinstance(storage, SingleAddStorage)
 
     @property
     def uses_priorities(self) -> bool:
@@ -97,6 +103,37 @@ class ReplayBuffer:
         """Transitions held, by part (a plain buffer has only ``main``)."""
         return {"main": len(self.storage)}
 
+    def extend(
+        self, transitions: Mapping[str, np.ndarray], parts: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Store completed transitions (the dict an n-step accumulator emits); the sampler
+        hears of their slots.
+
+        Args:
+            transitions: Arrays by name with one common leading length.
+            parts: Each transition's part, as a partitioned memory takes them: all 0 here (one
+                part); None: part 0.
+
+        Returns:
+            int64 slots, in input order, for ``update_priorities``.
+
+        Raises:
+            ValueError: If a part is not 0.
+        """
+        if parts is not None and np.any(np.asarray(parts) != 0):
+            raise ValueError("parts: a replay of one part takes only part 0")
+        if self._writes_rows and type(transitions) is Rows:
+            write = self.storage.add_one
+            slots = np.array(
+                [write(o, a, r, d, n) for o, a, r, d, n, _, _ in transitions.rows], dtype=np.int64
+            )
+            if len(slots) and not self.sampler.uniform:
+                self.sampler.on_add(slots)
+            return slots
+        slots = self.storage.add(transitions)
+        self.sampler.on_add(slots)
+        return slots
+
     def add(
         self,
         obs: np.ndarray,
@@ -105,184 +142,23 @@ class ReplayBuffer:
         next_obs: np.ndarray,
         terminated: np.ndarray,
         truncated: np.ndarray,
-        *,
-        key: np.ndarray | Sequence[Any] | None = None,
-        flags: Mapping[str, np.ndarray] | None = None,
-        env_mask: np.ndarray | None = None,
+        **kwargs: Any,
     ) -> None:
-        """Add one vector step; completed n-step transitions go to storage.
-
-        ``env_mask`` (bool per env, optional): envs where it is False contribute no transition
-        this step; their episode is cut before it (pending n-step windows are flushed as a
-        truncation, bootstrapping from ``obs``). The loop uses it to drop non-finite steps.
+        """Deprecated since 0.3: ``NStepInlet(buffer, num_envs=..., n_step=...,
+        gamma=...).add(...)`` (this buffer's inlet, made on first use from the deprecated
+        constructor arguments).
 
         Args:
             obs: Observations ``[num_envs, *observation_shape]``.
             action: Actions ``[num_envs, *action_shape]``.
             reward: Finite rewards ``[num_envs]``.
-            next_obs: The true next observations, shaped as ``obs``.
+            next_obs: The true next observations.
             terminated: ``[num_envs]`` bool.
             truncated: ``[num_envs]`` bool.
-            key: A per-env key ``[num_envs]`` (partition routing); None: none.
-            flags: Per-step bool flags ``[num_envs]`` by name; None: none.
-            env_mask: ``[num_envs]`` bool, False for envs that add nothing this step; None: all add.
-
-        Raises:
-            ValueError: If an input has the wrong shape or dtype, or a reward is not finite.
+            **kwargs: ``key``, ``flags``, ``env_mask`` as ``NStepInlet.add`` takes them.
         """
-        if self.accepts_rows and key is None and not flags and env_mask is None:
-            step = (obs, action, reward, next_obs, terminated, truncated)
-            rows = plain_rows(
-                self.accumulator, step, self._obs_batch_shape, self.observation_dtype,
-                self._one_shape, self.action_dtype,
-            )  # fmt: skip
-            if rows is not None:
-                self.add_rows(rows)
-                return
-        transitions = self.accumulate(
-            obs, action, reward, next_obs, terminated, truncated,
-            key=key, flags=flags, env_mask=env_mask,
-        )  # fmt: skip
-        if transitions is not None:
-            self.store(transitions)
-
-    def add_rows(self, rows: Sequence[Row]) -> None:
-        """Store completed transitions given as rows ``(obs, action, reward, discount,
-        next_obs)`` (only when ``accepts_rows``: the storage writes single rows); the sampler
-        hears of them in one call, as it would of one ``extend``.
-
-        Args:
-            rows: The completed transitions, oldest first.
-        """
-        write = self.storage.add_one
-        slots = [write(*row) for row in rows]
-        if slots and not self.sampler.uniform:
-            self.sampler.on_add(np.array(slots, dtype=np.int64))
-
-    def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
-        """Store completed transitions (the dict an n-step accumulator emits).
-
-        Args:
-            transitions: Arrays by name with one common leading length.
-        """
-        self.store(transitions)
-
-    def extend_indexed(
-        self, transitions: Mapping[str, np.ndarray], parts: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Store transitions; returns their slots for ``update_priorities`` (``parts``, as a
-        partitioned memory takes them, must be all 0 here: one part).
-
-        Args:
-            transitions: Arrays by name with one common leading length.
-            parts: Each transition's part (all 0 here); None: part 0.
-
-        Returns:
-            int64 slots, in input order.
-
-        Raises:
-            ValueError: If a part is not 0.
-        """
-        if parts is not None and np.any(np.asarray(parts) != 0):
-            raise ValueError("parts: a replay of one part takes only part 0")
-        return self.store(transitions)
-
-    def accumulate(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: np.ndarray,
-        next_obs: np.ndarray,
-        terminated: np.ndarray,
-        truncated: np.ndarray,
-        *,
-        key: np.ndarray | Sequence[Any] | None = None,
-        flags: Mapping[str, np.ndarray] | None = None,
-        env_mask: np.ndarray | None = None,
-    ) -> dict[str, np.ndarray] | None:
-        """Check one vector step and run the n-step accumulator (nothing is stored).
-
-        Args:
-            obs: Observations ``[num_envs, *observation_shape]``.
-            action: Actions ``[num_envs, *action_shape]``.
-            reward: Finite rewards ``[num_envs]``.
-            next_obs: The true next observations, shaped as ``obs``.
-            terminated: ``[num_envs]`` bool.
-            truncated: ``[num_envs]`` bool.
-            key: A per-env key ``[num_envs]``; None: none.
-            flags: Per-step bool flags ``[num_envs]`` by name; None: none.
-            env_mask: ``[num_envs]`` bool, False for envs that add nothing this step; None: all add.
-
-        Returns:
-            The completed transitions, or None.
-
-        Raises:
-            ValueError: If an input has the wrong shape or dtype, or a reward is not finite.
-        """
-        e = self.num_envs
-        obs = self._check_obs("obs", obs)
-        next_obs = self._check_obs("next_obs", next_obs)
-        if env_mask is not None:
-            env_mask = self._check_bool("env_mask", env_mask)
-            keep = env_mask.reshape((e,) + (1,) * len(self.observation_shape))
-            next_obs = np.where(keep, next_obs, obs)
-            reward = np.where(env_mask, np.asarray(reward, dtype=np.float64), 0.0)
-        action = np.asarray(action)
-        if action.shape != (e, *self.action_shape):
-            raise ValueError(f"action: shape {action.shape}, expected {(e, *self.action_shape)}")
-        if action.dtype != self.action_dtype and not np.can_cast(
-            action.dtype, self.action_dtype, casting="same_kind"
-        ):
-            raise ValueError(f"action: dtype {action.dtype} does not fit {self.action_dtype}")
-        reward = np.asarray(reward, dtype=np.float64)
-        if reward.shape != (e,):
-            raise ValueError(f"reward: shape {reward.shape}, expected ({e},)")
-        # One reduction: a finite sum means finite rewards (a non-finite one may be overflow).
-        if not math.isfinite(reward[0] if e == 1 else np.add.reduce(reward)) and not np.all(
-            np.isfinite(reward)
-        ):
-            raise ValueError(f"reward: must be finite, got {reward}")
-        terminated = self._check_bool("terminated", terminated)
-        truncated = self._check_bool("truncated", truncated)
-        if key is not None:
-            key = np.asarray(key)
-            if key.shape != (e,):
-                raise ValueError(f"key: shape {key.shape}, expected ({e},)")
-        if flags:
-            flags = {name: self._check_bool(f"flags[{name!r}]", f) for name, f in flags.items()}
-        return self.accumulator.add(
-            obs, action, reward, next_obs, terminated, truncated,
-            key=key, flags=flags, env_mask=env_mask,
-        )  # fmt: skip
-
-    def _check_obs(self, name: str, value: np.ndarray) -> np.ndarray:
-        value = np.asarray(value)
-        if value.shape != self._obs_batch_shape:
-            raise ValueError(f"{name}: shape {value.shape}, expected {self._obs_batch_shape}")
-        if value.dtype == self.observation_dtype:
-            return value
-        if not np.can_cast(value.dtype, self.observation_dtype, casting="same_kind"):
-            raise ValueError(f"{name}: dtype {value.dtype} does not fit {self.observation_dtype}")
-        return value.astype(self.observation_dtype)
-
-    def _check_bool(self, name: str, value: np.ndarray) -> np.ndarray:
-        value = np.asarray(value)
-        if value.shape != (self.num_envs,):
-            raise ValueError(f"{name}: shape {value.shape}, expected ({self.num_envs},)")
-        return value if value.dtype == bool else value.astype(bool)
-
-    def store(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Write accumulated transitions to storage, tell the sampler; return the slots.
-
-        Args:
-            transitions: Completed transitions, arrays by name.
-
-        Returns:
-            int64 slots.
-        """
-        slots = self.storage.add(transitions)
-        self.sampler.on_add(slots)
-        return slots
+        inlet = legacy_inlet(self, self.legacy_settings)
+        inlet.add(obs, action, reward, next_obs, terminated, truncated, **kwargs)
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
         """Draw a batch (with replacement); `step` drives annealed samplers (PER beta).
@@ -331,12 +207,9 @@ class ReplayBuffer:
         self.sampler.update_priorities(indices, np.abs(td_errors, dtype=np.float64))
 
     def state_dict(self) -> dict[str, Any]:
-        """Storage, sampler and pending n-step windows."""
-        return {
-            "storage": self.storage.state_dict(),
-            "sampler": self.sampler.state_dict(),
-            "accumulator": self.accumulator.state_dict(),
-        }
+        """Storage and sampler (and the deprecated ``add``'s pending windows, once used)."""
+        state = {"storage": self.storage.state_dict(), "sampler": self.sampler.state_dict()}
+        return state | legacy_windows(self)
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore what `state_dict` returned into a buffer built with the same arguments.
@@ -346,4 +219,4 @@ class ReplayBuffer:
         """
         self.storage.load_state_dict(state["storage"])
         self.sampler.load_state_dict(state["sampler"])
-        self.accumulator.load_state_dict(state["accumulator"])
+        restore_legacy_windows(self, self.legacy_settings, state)

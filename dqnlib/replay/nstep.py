@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-
-_ONE = (1,)
-_BOOL = np.dtype(bool)
 
 #: Keys the accumulator emits besides the user's flags (flag names may not reuse them).
 TRANSITION_KEYS = (
@@ -79,8 +75,8 @@ class NStepAccumulator:
         """Push one step of the single env (only when `plain_single`; rows, not batches).
 
         Returns the completed transitions, oldest first, as (obs, action, reward, discount,
-        next_obs): what `add` would return for the same step. obs and action may be views of
-        the pending windows, valid until the next push.
+        next_obs, terminated, episode_start): what `add` would return for the same step. obs
+        and action may be views of the pending windows, valid until the next push.
 
         Args:
             obs: The observation (leading dim 1).
@@ -93,8 +89,11 @@ class NStepAccumulator:
         done = terminated or truncated
         n, gamma = self.n_step, self.gamma
         if n == 1:
+            start = bool(self._episode_start[0])
             self._episode_start[0] = done
-            return [(obs, action, reward, 0.0 if terminated else gamma, next_obs)]
+            return [
+                (obs, action, reward, 0.0 if terminated else gamma, next_obs, terminated, start)
+            ]
         pending = self._pending  # allocated by the general `add` that fixed the spec
         head, count = int(self._head[0]), int(self._count[0])
         write = (head + count) % n
@@ -114,8 +113,9 @@ class NStepAccumulator:
                 summed = sum(powers[k] * rewards[start + k] for k in range(count - start))
                 src = (head + start) % n
                 discount = gamma ** (count - start) * alive
-                out.append((pending["obs"][0, src], pending["action"][0, src], summed, discount,
-                            next_obs))  # fmt: skip
+                first = bool(pending["start"][0, src])
+                row = (pending["obs"][0, src], pending["action"][0, src], summed, discount)
+                out.append((*row, next_obs, terminated, first))
         if done:
             head, count = 0, 0
         elif count == n:
@@ -327,61 +327,6 @@ class NStepAccumulator:
         self.plain_single = self.num_envs == 1 and self._spec == (False, ())
 
 
-Row = tuple[np.ndarray, np.ndarray, float, float, np.ndarray]
-"""One completed transition: (obs, action, reward, discount, next_obs)."""
-
-
-def plain_rows(
-    accumulator: NStepAccumulator,
-    step: tuple[Any, Any, Any, Any, Any, Any],
-    obs_batch_shape: tuple[int, ...],
-    obs_dtype: np.dtype,
-    action_batch_shape: tuple[int, ...],
-    action_dtype: np.dtype,
-) -> list[Row] | None:
-    """Push one single-env vector step ``(obs, action, reward, next_obs, terminated,
-    truncated)`` through ``accumulator.add_plain`` and return the completed rows.
-
-    Returns None, having done nothing, unless the accumulator is ``plain_single`` and every
-    input is a numpy array of exactly the expected shape and dtype (obs and next_obs of
-    ``obs_dtype``, action of ``action_dtype``, bool terminated and truncated) with a finite
-    float reward: the general ``add`` then converts, or raises its errors.
-
-    Args:
-        accumulator: The single-env accumulator.
-        step: ``(obs, action, reward, next_obs, terminated, truncated)``, each with leading dim 1.
-        obs_batch_shape: The expected shape of obs and next_obs, ``(1, *observation_shape)``.
-        obs_dtype: Their expected dtype.
-        action_batch_shape: The expected action shape, ``(1, *action_shape)``.
-        action_dtype: Its expected dtype.
-
-    Returns:
-        The completed rows ``(obs, action, reward, discount, next_obs)``, or None when the fast path
-            does not apply.
-    """
-    obs, action, reward, next_obs, terminated, truncated = step
-    if not accumulator.plain_single:
-        return None
-    try:
-        if not (
-            obs.shape == obs_batch_shape
-            and next_obs.shape == obs_batch_shape
-            and obs.dtype is obs_dtype
-            and next_obs.dtype is obs_dtype
-            and action.shape == action_batch_shape
-            and action.dtype is action_dtype
-            and reward.shape == _ONE
-            and terminated.shape == _ONE
-            and truncated.shape == _ONE
-            and terminated.dtype is _BOOL
-            and truncated.dtype is _BOOL
-        ):
-            return None
-    except AttributeError:  # not arrays: the general path converts them
-        return None
-    r = reward.item()
-    if type(r) is not float or not math.isfinite(r):
-        return None
-    return accumulator.add_plain(
-        obs[0], action[0], r, next_obs[0], terminated.item(), truncated.item()
-    )
+Row = tuple[np.ndarray, np.ndarray, float, float, np.ndarray, bool, bool]
+"""One completed transition: (obs, action, reward, discount, next_obs, terminated,
+episode_start)."""

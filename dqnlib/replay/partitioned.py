@@ -14,9 +14,12 @@ import numpy as np
 
 from dqnlib.replay.batch import Batch, check_batch_size
 from dqnlib.replay.buffer import ReplayBuffer
+from dqnlib.replay.inlet import legacy_inlet, legacy_windows, restore_legacy_windows
 from dqnlib.replay.partition import Partition
+from dqnlib.replay.partition_storage import compose_storages
+from dqnlib.replay.routing import PartitionRouter
 from dqnlib.replay.samplers import UniformSampler
-from dqnlib.replay.storage import BATCH_FIELDS, ArrayStorage, Storage, gather
+from dqnlib.replay.storage import BATCH_FIELDS, gather
 
 
 @dataclass(frozen=True)
@@ -31,16 +34,16 @@ class _Plan:
 
 
 class PartitionedReplay:
-    """Main memory plus partitions, with the `ReplayBuffer` add/sample API.
+    """Main memory plus partitions, with the `ReplayBuffer` extend/sample API.
 
     `main` (an empty `ReplayBuffer`) is only read, none of its attributes is reassigned: it
-    gives main's settings (capacity, observation and action shape and dtype, num_envs,
-    n_step, gamma) and main's sampler, which this memory drives (adds, draws, priorities,
-    state). Add through this memory, not through main. It composes its own parts:
+    gives main's settings (capacity, observation and action shape and dtype) and main's
+    sampler, which this memory drives (adds, draws, priorities, state). Store through this
+    memory, not through main. It composes its own parts:
 
-    - Input: `add` checks a vector step as `ReplayBuffer.add` does and runs its own n-step
-      accumulator (main's settings; main's accumulator is not used) once, before routing.
-      `extend` takes transitions already n-step (a `Collector` hands them out).
+    - Routing: `extend` stores completed n-step transitions (a `Collector` or an
+      `NStepInlet` hands them out) in the part its `PartitionRouter` names, or in the parts
+      given with them (routed where they were made, by an Ape-X actor).
     - Storages, main's first. When main's storage is an `ArrayStorage` and no partition
       brings one, every part is a view of one new array block of `main.capacity + sum of
       the partition capacities` rows (one gather per field per batch); main's storage stays
@@ -90,27 +93,20 @@ class PartitionedReplay:
             raise TypeError(f"main must be a ReplayBuffer, got {type(main).__name__}")
         if len(main) != 0:
             raise ValueError("main must be empty when partitioned")
-        partitions = list(partitions)
-        if not partitions or not all(isinstance(p, Partition) for p in partitions):
-            raise TypeError("partitions must be a non-empty sequence of Partition")
-        names = [p.name for p in partitions]
-        if len(set(names)) != len(names):
-            raise ValueError(f"partitions: names must be unique, got {names}")
-        keys = [p.key for p in partitions if p.key is not None]
-        if len(set(keys)) != len(keys) or main_key in keys:
-            raise ValueError(f"partitions: keys must be unique and differ from main_key, {keys}")
+        router = PartitionRouter(partitions, main_key)
+        partitions = router.partitions
         fraction = sum(p.share for p in partitions if isinstance(p.share, float))
         if fraction > 1.0:
             raise ValueError(f"share: fractional shares sum to {fraction} > 1")
-        self.main, self.partitions = main, partitions
-        # The input stage: a one-slot buffer with main's settings that never stores; only its
-        # `accumulate` (main's input checks, a fresh n-step accumulator) is used.
-        self._inlet = ReplayBuffer(
-            1, main.observation_shape, main.observation_dtype, num_envs=main.num_envs,
-            n_step=main.accumulator.n_step, gamma=main.accumulator.gamma,
-            action_shape=main.action_shape, action_dtype=main.action_dtype, seed=0,
-        )  # fmt: skip
-        self._block, storages = _compose_storages(main, partitions)
+        self.main, self.partitions, self.router = main, partitions, router
+        self.legacy_settings = main.legacy_settings
+        # What a step must be shaped as (an `NStepInlet` reads them): main's.
+        self.observation_shape, self.observation_dtype = (
+            main.observation_shape,
+            main.observation_dtype,
+        )
+        self.action_shape, self.action_dtype = main.action_shape, main.action_dtype
+        self._block, storages = compose_storages(main, partitions)
         self._storages = storages
         self._offsets = np.cumsum([0] + [s.capacity for s in storages[:-1]])
         self._ends = self._offsets + [s.capacity for s in storages]
@@ -122,15 +118,12 @@ class PartitionedReplay:
         self._samplers = [None if main.sampler.uniform else main.sampler] + [
             None if p.sampler is None or p.sampler.uniform else p.sampler for p in partitions
         ]
-        self._known_keys = np.array([main_key, *keys])
         self._sizes = (0,) * len(storages)
         self._size_array = np.zeros(len(storages), dtype=np.int64)  # the bounds of uniform draws
         self._plans: dict[int, _Plan] = {}
         # The most items any cached plan asks of each partition: a plan stays valid while
         # every partition holds at least that many (its counts are then min(wanted, size)).
         self._asked = [0] * len(partitions)
-
-    accepts_rows = False  # every transition is routed: `extend` only
 
     def __len__(self) -> int:
         return sum(self._sizes)
@@ -147,102 +140,48 @@ class PartitionedReplay:
             p.name: n for p, n in zip(self.partitions, self._sizes[1:], strict=True)
         }
 
-    def add(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: np.ndarray,
-        next_obs: np.ndarray,
-        terminated: np.ndarray,
-        truncated: np.ndarray,
-        *,
-        key: np.ndarray | Sequence[Any] | None = None,
-        flags: Mapping[str, np.ndarray] | None = None,
-        env_mask: np.ndarray | None = None,
-    ) -> None:
-        """Add one vector step: n-step accumulate once, then route each transition.
-
-        ``env_mask`` works as in ``ReplayBuffer.add``.
+    def check_keys(self, keys: Any) -> None:
+        """Refuse keys that are neither ``main_key`` nor a partition's (``NStepInlet`` asks
+        before it accumulates a step).
 
         Args:
-            obs: Observations ``[num_envs, *observation_shape]``.
-            action: Actions ``[num_envs, *action_shape]``.
-            reward: Finite rewards ``[num_envs]``.
-            next_obs: The true next observations, shaped as ``obs``.
-            terminated: ``[num_envs]`` bool.
-            truncated: ``[num_envs]`` bool.
-            key: A per-env key ``[num_envs]``, ``main_key`` or a partition's; None: none.
-            flags: Per-step bool flags ``[num_envs]`` by name (for ``route_flag``); None: none.
-            env_mask: ``[num_envs]`` bool, False for envs that add nothing this step; None: all add.
+            keys: Per-env or per-transition keys.
 
         Raises:
-            ValueError: If a key is unknown, an input is malformed, or a route returns the wrong
-                shape.
+            ValueError: If a key is unknown.
         """
-        if key is not None:
-            self._check_keys(key)
-        transitions = self._inlet.accumulate(
-            obs, action, reward, next_obs, terminated, truncated,
-            key=key, flags=flags, env_mask=env_mask,
-        )  # fmt: skip
-        if transitions is not None:
-            self.extend(transitions)
+        self.router.check_keys(keys)
 
-    def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
-        """Route completed (n-step) transitions, e.g. a `Collector`'s, to their parts and
-        store them (each part's sampler is told which slots were written).
-
-        Args:
-            transitions: Arrays by name with one common leading length.
-        """
-        self.extend_indexed(transitions)
-
-    def route(self, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Each transition's part (0 = main, i = the i-th partition): the first partition
-        whose route or key takes it. What ``extend`` does before storing, on its own, so that
-        transitions can be tagged where they are made (a distributed actor).
-
-        Args:
-            transitions: Arrays by name with one common leading length (``key`` optional).
-
-        Returns:
-            int64 parts ``[t]``.
-
-        Raises:
-            ValueError: If a key is unknown or a route returns the wrong shape.
-        """
-        keys = transitions.get("key")
-        if keys is not None:
-            self._check_keys(keys)
-        return self._route(transitions, keys)
-
-    def extend_indexed(
+    def extend(
         self, transitions: Mapping[str, np.ndarray], parts: np.ndarray | None = None
     ) -> np.ndarray:
-        """Store transitions in their parts (``parts`` as ``route`` gives them, else routed
-        here); returns each one's global row, in input order, for ``update_priorities``.
+        """Store completed (n-step) transitions in their parts (``parts`` as a
+        ``PartitionRouter`` gives them, else routed here); each part's sampler hears of its
+        slots.
 
         Args:
             transitions: Arrays by name with one common leading length.
             parts: Each transition's part; None: routed here.
 
         Returns:
-            int64 global rows, in input order.
+            int64 global rows, in input order, for ``update_priorities``.
 
         Raises:
-            ValueError: If ``parts`` has the wrong shape or a part out of range.
+            ValueError: If a key is unknown, a route returns the wrong shape, or ``parts`` has
+                the wrong shape or a part out of range.
         """
-        part = self.route(transitions) if parts is None else np.asarray(parts, dtype=np.int64)
-        if part.shape != (len(transitions["obs"]),):
-            raise ValueError(f"parts: shape {part.shape}, expected ({len(transitions['obs'])},)")
-        if len(part) and (part.min() < 0 or part.max() >= len(self._storages)):
+        part = self.router.route(transitions) if parts is None else np.asarray(parts, np.int64)
+        count = len(transitions["obs"])
+        if part.shape != (count,):
+            raise ValueError(f"parts: shape {part.shape}, expected ({count},)")
+        if count and (part.min() < 0 or part.max() >= len(self._storages)):
             raise ValueError(f"parts must be in [0, {len(self._storages)}), got {part}")
-        rows = np.empty(len(part), dtype=np.int64)
-        if len(part) == 1:  # one transition (a single-env step): no masks to take
+        rows = np.empty(count, dtype=np.int64)
+        if count == 1:  # one transition (a single-env step): no masks to take
             rows[:] = self._store(int(part[0]), transitions)
         else:
             for g, n in enumerate(np.bincount(part, minlength=len(self._storages)).tolist()):
-                if n == len(part) > 0:
+                if n == count > 0:
                     rows[:] = self._store(g, transitions)
                 elif n:
                     mask = part == g
@@ -252,6 +191,32 @@ class PartitionedReplay:
             self._set_sizes(sizes)
         return rows
 
+    def add(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        **kwargs: Any,
+    ) -> None:
+        """Deprecated since 0.3: ``NStepInlet(memory, num_envs=..., n_step=...,
+        gamma=...).add(...)`` (this memory's inlet, made on first use from main's deprecated
+        constructor arguments).
+
+        Args:
+            obs: Observations ``[num_envs, *observation_shape]``.
+            action: Actions ``[num_envs, *action_shape]``.
+            reward: Finite rewards ``[num_envs]``.
+            next_obs: The true next observations.
+            terminated: ``[num_envs]`` bool.
+            truncated: ``[num_envs]`` bool.
+            **kwargs: ``key``, ``flags``, ``env_mask`` as ``NStepInlet.add`` takes them.
+        """
+        inlet = legacy_inlet(self, self.legacy_settings)
+        inlet.add(obs, action, reward, next_obs, terminated, truncated, **kwargs)
+
     def _store(self, g: int, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
         """Write to part ``g``; its sampler hears of the slots; returns their global rows."""
         slots = self._storages[g].add(transitions)
@@ -259,14 +224,6 @@ class PartitionedReplay:
         if sampler is not None:
             sampler.on_add(slots)
         return slots + self._offsets[g]
-
-    def _check_keys(self, key: Any) -> None:
-        unknown = ~np.isin(np.asarray(key), self._known_keys)
-        if unknown.any():
-            raise ValueError(
-                f"key: unknown partition keys {np.unique(np.asarray(key)[unknown]).tolist()},"
-                f" known: {self._known_keys.tolist()}"
-            )
 
     def _set_sizes(self, sizes: tuple[int, ...]) -> None:
         """New fill levels; drop the cached plans only where a part's count in them changes
@@ -276,27 +233,6 @@ class PartitionedReplay:
         if old[0] == 0 or any(n < a for n, a in zip(old[1:], self._asked, strict=True)):
             self._plans = {}
             self._asked = [0] * len(self.partitions)
-
-    def _route(self, transitions: Mapping[str, np.ndarray], keys: np.ndarray | None) -> np.ndarray:
-        """Each transition's part: the first partition whose route or key takes it, else 0."""
-        count = len(transitions["obs"])
-        hits = []
-        for p in self.partitions:  # every route sees the transitions, in partition order
-            hit = None
-            if p.route is not None:
-                hit = np.asarray(p.route(transitions), dtype=bool)
-                if hit.shape != (count,):
-                    raise ValueError(
-                        f"route of {p.name!r} returned shape {hit.shape}, not ({count},)"
-                    )
-            if p.key is not None and keys is not None:
-                hit = keys == p.key if hit is None else hit | (keys == p.key)
-            hits.append(hit)
-        part = np.zeros(count, dtype=np.int64)
-        for g in range(len(hits), 0, -1):  # written last to first: the first match wins
-            if hits[g - 1] is not None:
-                part[hits[g - 1]] = g
-        return part
 
     def _plan(self, batch_size: int) -> _Plan:
         check_batch_size(batch_size)
@@ -402,8 +338,8 @@ class PartitionedReplay:
             "main": {
                 "storage": self._storages[0].state_dict(),
                 "sampler": self.main.sampler.state_dict(),
-                "accumulator": self._inlet.accumulator.state_dict(),
-            },
+            }
+            | legacy_windows(self),
             "partitions": [
                 {
                     "storage": storage.state_dict(),
@@ -430,7 +366,7 @@ class PartitionedReplay:
         main = state["main"]
         self._storages[0].load_state_dict(main["storage"])
         self.main.sampler.load_state_dict(main["sampler"])
-        self._inlet.accumulator.load_state_dict(main["accumulator"])
+        restore_legacy_windows(self, self.legacy_settings, main)
         for storage, sampler, saved in zip(
             self._storages[1:], self._samplers[1:], state["partitions"], strict=True
         ):
@@ -453,41 +389,3 @@ def _apportion(count: int, sizes: Sequence[int]) -> list[int]:
     for g in by_remainder[:left]:
         shares[g] += 1
     return shares
-
-
-def _compose_storages(
-    main: ReplayBuffer, partitions: Sequence[Partition]
-) -> tuple[dict[str, np.ndarray] | None, list[Storage]]:
-    """The storage of every part (main first), and their shared array block if they have one.
-
-    `main` is only read: with an `ArrayStorage` in main and no partition storage, a new block
-    holds every part (main's storage stays unused); otherwise main's storage is main's part.
-    """
-    settings = {
-        "observation_shape": main.observation_shape,
-        "observation_dtype": main.observation_dtype,
-        "action_shape": main.action_shape,
-        "action_dtype": main.action_dtype,
-    }
-    first = main.storage
-    if isinstance(first, ArrayStorage) and all(p.storage is None for p in partitions):
-        block, storages = ArrayStorage.split(
-            [main.capacity] + [p.capacity for p in partitions], **settings
-        )
-        return block, list(storages)
-    storages: list[Storage] = [first]
-    for p in partitions:
-        storage = p.storage
-        if storage is None:
-            if not isinstance(first, ArrayStorage):
-                raise TypeError(
-                    f"partition {p.name!r}: give it a storage (main's storage is a "
-                    f"{type(first).__name__}, not an ArrayStorage to copy)"
-                )
-            storage = ArrayStorage(p.capacity, **settings)
-        elif len(storage) != 0:
-            raise ValueError(f"partition {p.name!r}: storage must be empty")
-        elif any(storage is s for s in storages):
-            raise ValueError(f"partition {p.name!r}: storage is already used by another part")
-        storages.append(storage)
-    return None, storages

@@ -12,23 +12,22 @@ from dqnlib.replay.batch import Batch
 
 @runtime_checkable
 class TransitionSink(Protocol):
-    """Where a collector puts completed (already n-step) transitions.
+    """Where a collector puts completed (already n-step) transitions: one door.
 
-    `extend(transitions)` takes the dict the n-step accumulator emits (obs, action, reward,
-    discount, next_obs, terminated, env_id, episode_start, and optional key and flags).
-    `accepts_rows` declares `add_rows(rows)`, a faster path for plain transitions (no key,
-    no flags; each row `(obs, action, reward, discount, next_obs)`) that a single-env
-    collector uses.
+    `extend(transitions)` takes the mapping the n-step accumulator emits (obs, action, reward,
+    discount, next_obs, terminated, env_id, episode_start, and optional key and flags); read
+    its arrays before returning (they may be views the collector reuses).
     """
 
-    accepts_rows: bool
-
-    def extend(self, transitions: Mapping[str, np.ndarray]) -> None:
+    def extend(self, transitions: Mapping[str, np.ndarray]) -> Any:
         """Store completed transitions.
 
         Args:
             transitions: Arrays by name with one common leading length (the n-step accumulator's
-                dict).
+                mapping).
+
+        Returns:
+            Whatever the sink reports (a replay: the slots it stored them in).
         """
         ...
 
@@ -37,6 +36,8 @@ class TransitionSink(Protocol):
 class Replay(TransitionSink, Protocol):
     """A replay memory: a `TransitionSink` that samples batches.
 
+    `extend(transitions, parts=None)` returns each transition's row for `update_priorities`
+    (`parts`: the part each was routed to where it was made, for a partitioned memory).
     `uses_priorities` declares whether `update_priorities` changes anything (a learner skips
     computing priorities when it is False); `fill_levels()` reports transitions held by part.
     """
@@ -44,6 +45,20 @@ class Replay(TransitionSink, Protocol):
     uses_priorities: bool
 
     def __len__(self) -> int: ...
+
+    def extend(
+        self, transitions: Mapping[str, np.ndarray], parts: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Store completed transitions; their rows, in input order.
+
+        Args:
+            transitions: Arrays by name with one common leading length.
+            parts: Each transition's part (0 = main) when routed already; None: the replay's own.
+
+        Returns:
+            int64 rows, in input order.
+        """
+        ...
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
         """Draw a batch.

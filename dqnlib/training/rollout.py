@@ -50,7 +50,6 @@ class RolloutBuffer:
         ValueError: If ``length`` is not an int >= 1.
     """
 
-    accepts_rows = False
     uses_priorities = False
 
     def __init__(

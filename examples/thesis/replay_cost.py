@@ -23,6 +23,7 @@ from examples.thesis.partitioned_memory import EXPERIMENT
 
 from dqnlib.builders import build_agent
 from dqnlib.presets import resolve_config
+from dqnlib.replay import NStepInlet
 from examples.thesis.common import COMMON, OUT, STEPS
 
 FILL = 20_000
@@ -51,8 +52,9 @@ def build_filled_agents(steps):
             "CartPole-v1", condition.preset, steps=STEPS, overrides=[*COMMON, *condition.overrides]
         )
         agent = build_agent(config, env.observation_space, env.action_space)
+        inlet = NStepInlet(agent.replay, n_step=config.replay.n_step, gamma=config.agent.gamma)
         for obs, action, reward, next_obs, terminated, truncated in steps:
-            agent.replay.add(
+            inlet.add(
                 obs[None], np.array([action]), np.array([reward]), next_obs[None],
                 np.array([terminated]), np.array([truncated]),
             )  # fmt: skip

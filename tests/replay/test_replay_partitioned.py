@@ -1,5 +1,7 @@
 """Partitioned memory: exact shares, routing by predicate and key, shortfall, wrap, state."""
 
+import weakref
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -8,34 +10,32 @@ from hypothesis import strategies as st
 import dqnlib.replay.partitioned as partitioned_module
 from dqnlib.replay import (
     FrameStorage,
+    NStepInlet,
     Partition,
     PartitionedReplay,
+    PartitionRouter,
     PrioritizedSampler,
     ReplayBuffer,
     UniformSampler,
     route_terminated,
 )
 
+INLETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""Each memory's `NStepInlet`, with the n-step settings it was made with."""
+
 
 def make(partitions, n_step=1, num_envs=1, main_capacity=50, **kwargs):
-    main = ReplayBuffer(
-        main_capacity,
-        (1,),
-        np.float32,
-        num_envs=num_envs,
-        n_step=n_step,
-        gamma=0.5,
-        seed=0,
-        **kwargs,
-    )
-    return PartitionedReplay(main, partitions, seed=0)
+    main = ReplayBuffer(main_capacity, (1,), np.float32, seed=0, **kwargs)
+    buf = PartitionedReplay(main, partitions, seed=0)
+    INLETS[buf] = NStepInlet(buf, num_envs=num_envs, n_step=n_step, gamma=0.5)
+    return buf
 
 
 def add(buf, values, term=None, key=None, num_envs=1):
     for v in values:
         obs = np.full((num_envs, 1), v, np.float32)
         terminated = np.full(num_envs, bool(term and term(v)))
-        buf.add(
+        INLETS[buf].add(
             obs,
             np.zeros(num_envs, int),
             np.ones(num_envs),
@@ -347,21 +347,21 @@ def composed(main):
         for name, share, route in [("fail", 2, route_terminated), ("big", 0.25, big)]
     ]  # fmt: skip
     buf = PartitionedReplay(main, parts, seed=0)
+    inlet = INLETS[buf] = NStepInlet(buf, n_step=2, gamma=0.5)
     for v in [*range(10), 10, 100, 101]:
         obs = np.full((1, *main.observation_shape), v, main.observation_dtype)
-        buf.add(obs, np.zeros(1, int), np.ones(1), obs, np.array([v == 10]), np.zeros(1, bool))
+        inlet.add(obs, np.zeros(1, int), np.ones(1), obs, np.array([v == 10]), np.zeros(1, bool))
     return buf
 
 
 @pytest.mark.parametrize("frames", [False, True])
 def test_main_is_read_never_changed(frames):
     shape = (2, 2, 3) if frames else (1,)
-    main = ReplayBuffer(20, shape, np.uint8, n_step=2, gamma=0.5, seed=0,
-                        storage=FrameStorage(20, shape) if frames else None)  # fmt: skip
+    storage = FrameStorage(20, shape) if frames else None
+    main = ReplayBuffer(20, shape, np.uint8, seed=0, storage=storage)
     storage, sampler = main.storage, main.sampler
     buf = composed(main)
     assert main.storage is storage and main.sampler is sampler
-    assert main.accumulator.state_dict()["pending"] == {}  # the memory runs its own n-step
     assert buf.fill_levels() == {"main": 9, "fail": 2, "big": 1}
     assert len(main) == (9 if frames else 0)  # own storages use main's; the block does not
     batch = buf.sample(8)
@@ -374,7 +374,7 @@ def test_main_is_read_never_changed(frames):
 
 
 def test_the_block_serves_a_batch_with_one_gather_and_no_part_reads(monkeypatch):
-    buf = composed(ReplayBuffer(20, (1,), np.float32, n_step=2, gamma=0.5, seed=0))
+    buf = composed(ReplayBuffer(20, (1,), np.float32, seed=0))
     assert all(np.shares_memory(s._arrays["obs"], buf._block["obs"]) for s in buf._storages)
     assert not np.shares_memory(buf.main.storage._arrays["obs"], buf._block["obs"])
     calls, take = [], partitioned_module.gather
@@ -386,14 +386,51 @@ def test_the_block_serves_a_batch_with_one_gather_and_no_part_reads(monkeypatch)
     assert batch.obs[batch.partition == 2, 0].tolist() == [100.0]
 
 
-def test_state_keeps_the_buffer_layout_and_pending_windows():
-    build = lambda: ReplayBuffer(20, (1,), np.float32, n_step=2, gamma=0.5, seed=0)  # noqa: E731
+def test_state_keeps_the_buffer_layout_and_the_inlet_its_pending_windows():
+    build = lambda: ReplayBuffer(20, (1,), np.float32, seed=0)  # noqa: E731
     buf, restored = composed(build()), composed(build())
     state = buf.state_dict()
     assert set(state["main"]) == set(build().state_dict())  # the layout written before loads
     restored.load_state_dict(state)
+    INLETS[restored].load_state_dict(INLETS[buf].state_dict())
     for b in (buf, restored):  # the pending window (value 101) completes identically
         add(b, [5.0])
     assert restored.fill_levels() == buf.fill_levels() == {"main": 9, "fail": 2, "big": 2}
     a, b = buf.sample(8), restored.sample(8)
     assert np.array_equal(a.indices, b.indices) and np.array_equal(a.obs, b.obs)
+
+
+def test_a_router_routes_where_transitions_are_made_and_the_memory_stores_as_routed():
+    fail = Partition("fail", 5, 1, route=route_terminated)
+    keyed = Partition("far", 5, 1, key="far")
+    router = PartitionRouter([fail, keyed])
+    transitions = {
+        "obs": np.arange(4.0).reshape(4, 1),
+        "action": np.zeros(4, int),
+        "reward": np.ones(4),
+        "discount": np.ones(4),
+        "next_obs": np.zeros((4, 1)),
+        "terminated": np.array([False, True, True, False]),
+        "key": np.array(["main", "far", "main", "far"]),
+    }
+    parts = router.route(transitions)
+    assert parts.tolist() == [0, 1, 1, 2]  # the first partition that takes it wins
+    buf = make([fail, keyed])
+    rows = buf.extend(transitions, parts)
+    assert np.array_equal(parts_of(buf, rows), parts)
+    assert buf.fill_levels() == {"main": 1, "fail": 2, "far": 1}
+    with pytest.raises(ValueError, match="parts must be in"):
+        buf.extend(transitions, np.array([0, 1, 2, 3]))
+    with pytest.raises(ValueError, match="unknown partition keys"):
+        router.route(transitions | {"key": np.array(["main", "near", "main", "far"])})
+
+
+def test_the_0_2_add_still_works_with_a_deprecation_warning():
+    main = ReplayBuffer(10, (1,), np.float32, n_step=2, gamma=0.5, seed=0)
+    buf = PartitionedReplay(main, [Partition("fail", 5, 1, route=route_terminated)], seed=0)
+    obs, no = np.zeros((1, 1), np.float32), np.array([False])
+    with pytest.warns(DeprecationWarning, match="NStepInlet"):
+        buf.add(obs, np.zeros(1, int), np.ones(1), obs, no, no)
+    buf.add(obs, np.zeros(1, int), np.ones(1), obs, np.array([True]), no)
+    assert buf.fill_levels() == {"main": 0, "fail": 2}
+    assert set(buf.state_dict()["main"]) == {"storage", "sampler", "accumulator"}
