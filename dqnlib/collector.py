@@ -141,9 +141,7 @@ class Collector:
         # The actor picks actions 0..n-1; a Discrete(start=s) env takes s..s+n-1 (and a
         # MultiDiscrete one its per-dimension starts).
         self._action_start = action_offset(action_space)
-        self.step_count = 0
-        self.episodes = 0
-        self.dropped = 0
+        self.step_count, self.episodes, self.dropped = 0, 0, 0
         self.obs: np.ndarray | None = None  # None until the first reset
         self.keys: np.ndarray | None = None
         self.pending_reset = np.zeros(n, dtype=bool)

@@ -21,7 +21,6 @@ EXEMPT_CYCLES = [{"dqnlib.replay.sum_tree", "dqnlib.replay.compiled_sum_tree"}]
 
 STILL_OVER_400 = {
     "distributed/ray_run.py",
-    "replay/partitioned.py",
 }
 """Files not yet split (issue 33's later stages); a file that shrinks leaves this set."""
 
