@@ -9,10 +9,10 @@ archive``), each child outside the repo with ``PYTHONPATH`` set to its copy (che
 parent imports no dqnlib: it compares model.pt and the final checkpoint (networks, optimizer,
 replay, random states), read with ``torch.load(weights_only=True)``, tensor by tensor bit for
 bit, the plain values but clock times, and episodes.csv and updates.csv cell for cell.
-A checkpoint of the 0.2.0 layout is read in 0.3.0's (``LAYOUT_0_3``: the same values under the
-keys 0.3.0 gives them); a log column listed in ``EXPECTED`` is left out, with its reason in
-the results. Writes benchmarks/results/bitwise-COMMIT.md and .csv; exit code 0 only if all
-are identical.
+A checkpoint of the 0.2.0 layout is read in 0.3.0's (``layout_0_3``: the same values under the
+keys 0.3.0 gives them, the replays' unused n-step windows left out); a log column listed in
+``EXPECTED`` is left out, with its reason in the results. Writes
+benchmarks/results/bitwise-COMMIT.md and .csv; exit code 0 only if all are identical.
 """
 
 from __future__ import annotations
@@ -194,7 +194,28 @@ def layout_0_3(payload: dict[str, Any]) -> dict[str, Any]:
     else:
         out.update(source=out.pop("collector"), schedule=schedule)
     out["distributed"] = bool(payload.get("distributed"))
+    _drop_unused_replay_windows(out)
     return out
+
+
+def _drop_unused_replay_windows(node: Any) -> None:
+    """0.2.0's replays held an n-step accumulator for their own ``add``, never used in a
+    trainer's run (the collector's is the one in use); 0.3.0's replays hold none. Removed
+    where it is unused (no spec, no pending window), so a used one still shows as a
+    difference."""
+    if isinstance(node, list):
+        for value in node:
+            _drop_unused_replay_windows(value)
+    if not isinstance(node, dict):
+        return
+    for key, value in node.items():
+        if key != "replay" or not isinstance(value, dict):
+            _drop_unused_replay_windows(value)
+            continue
+        for holder in (value, value.get("main")):
+            windows = holder.get("accumulator") if isinstance(holder, dict) else None
+            if isinstance(windows, dict) and windows["spec"] is None and not windows["pending"]:
+                del holder["accumulator"]
 
 
 def load(path: Path | None) -> dict[str, Any]:
