@@ -137,6 +137,54 @@ def test_no_import_cycle_inside_the_package():
     assert not found, f"import cycles: {[sorted(c) for c in found]}"
 
 
+ROWS = [
+    ("cli", "experiments", "__main__"),
+    ("", "run.resume", "policies"),  # "": dqnlib/__init__, the public face
+    ("launch",),
+    ("distributed",),
+    ("builders", "registry.builtins", "run.files", "run.outputs", "model_io"),
+    ("training",),
+    ("collector", "episodes"),
+    ("agents", "evaluation", "export"),
+    ("update_rule", "rules", "networks", "replay", "exploration", "target_update", "presets",
+     "envs", "wrappers"),  # fmt: skip
+    ("run.log", "run.checkpoint", "run.lock", "run.faults", "run.serialization", "run"),
+    ("math", "config", "registry", "spaces", "schedules", "visual", "_moved", "_version"),
+]
+"""docs/contributing.md's floor plan, top to bottom: a module imports from its own row and
+the rows below it. A name is a module or a package (its modules too, unless a longer name
+places them); ``run`` alone is the package's ``__init__``."""
+
+
+def layer_of(module: str) -> int:
+    """The row of a module of dqnlib (the longest name of ``ROWS`` that holds it)."""
+    inner = module.removeprefix("dqnlib").removeprefix(".")
+    found = [
+        (len(name), row)
+        for row, names in enumerate(ROWS)
+        for name in names
+        if inner == name or (name not in ("", "run") and inner.startswith(f"{name}."))
+    ]
+    assert found, f"{module} is in no row of ROWS (docs/contributing.md's floor plan)"
+    return max(found)[1]
+
+
+def test_every_import_points_down_the_floor_plan():
+    up = [
+        f"{module} -> {target}"
+        for module, targets in import_graph(PACKAGE).items()
+        for target in targets
+        if layer_of(target) < layer_of(module)
+    ]
+    assert not up, f"imports that point up a row of docs/contributing.md's floor plan: {up}"
+
+
+def test_the_layer_check_finds_an_import_that_points_up():
+    assert layer_of("dqnlib.replay.buffer") > layer_of("dqnlib.training.trainer")
+    assert layer_of("dqnlib.run.resume") < layer_of("dqnlib.run") < layer_of("dqnlib.config")
+    assert layer_of("dqnlib") == 1 and layer_of("dqnlib.registry.builtins") == 4
+
+
 def test_the_config_package_imports_no_runtime_part():
     """Config is data at the bottom: it may read the registry of names, nothing else."""
     graph = import_graph(PACKAGE)
