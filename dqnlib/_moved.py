@@ -75,8 +75,11 @@ renamed in) a module that is still there; the module's ``__getattr__`` asks ``mo
 
 
 def _warn(old: str, new: str) -> None:
-    warnings.warn(f"{old} moved to {new} in dqnlib 0.3; import it from there", DeprecationWarning,
-                  stacklevel=3)  # fmt: skip
+    warnings.warn(
+        f"{old} moved to {new} in dqnlib 0.3; import it from there",
+        DeprecationWarning,
+        stacklevel=3,
+    )
 
 
 class _Alias(importlib.abc.Loader):

@@ -73,9 +73,11 @@ def _prepare(
 
 
 def _metadata(
-    module: nn.Module, inputs: tuple[torch.Tensor, ...], names: list[str] | None,
+    module: nn.Module,
+    inputs: tuple[torch.Tensor, ...],
+    names: list[str] | None,
     extra: dict[str, Any] | None,
-) -> dict:  # fmt: skip
+) -> dict:
     try:
         with torch.no_grad():
             q_values = module(*inputs)

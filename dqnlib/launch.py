@@ -86,22 +86,41 @@ def build_trainer(
         raise ConfigError(f"device is {config.device!r} but CUDA is not available here")
     directory = None if run_dir is None else Path(run_dir)
     if config.distributed.actors > 0:
-        given = {"network": network, "update_rule": update_rule, "replay": replay,
-                 "sampler": sampler, "routes": routes, "exploration": exploration,
-                 "learner": learner}  # fmt: skip
+        given = {
+            "network": network,
+            "update_rule": update_rule,
+            "replay": replay,
+            "sampler": sampler,
+            "routes": routes,
+            "exploration": exploration,
+            "learner": learner,
+        }
         return build_distributed_trainer(
             config, callbacks, given, directory, progress=progress, resuming=resuming
         )
     if config.train.vector == "auto":  # the record names the backend that ran
         config.train.vector = default_vector(config.env_id, config.train.num_envs)
-    env = make_vec_env(config.env_id, config.train.num_envs, vector=config.train.vector,
-                       imports=config.imports, **config.env_kwargs)  # fmt: skip
+    env = make_vec_env(
+        config.env_id,
+        config.train.num_envs,
+        vector=config.train.vector,
+        imports=config.imports,
+        **config.env_kwargs,
+    )
     schedule = build_schedule(config, learner)
     agent = build_agent(
-        config, env.single_observation_space, env.single_action_space, config.train.num_envs,
-        network=network, update_rule=update_rule, replay=replay, sampler=sampler, routes=routes,
-        exploration=exploration, learner=schedule,
-    )  # fmt: skip
+        config,
+        env.single_observation_space,
+        env.single_action_space,
+        config.train.num_envs,
+        network=network,
+        update_rule=update_rule,
+        replay=replay,
+        sampler=sampler,
+        routes=routes,
+        exploration=exploration,
+        learner=schedule,
+    )
     extra = list(callbacks)
     if extra:
         config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)

@@ -250,8 +250,11 @@ def _needed_for_play(config: Config) -> list[str]:
     if isinstance(spec, PartSpec) and spec.name in registry.names("network"):
         owners.add(registry.lookup("network", spec.name).__module__)
     names = {module_name(form): form for form in config.imports}
-    return [form for name, form in names.items()
-            if any(owner == name or owner.startswith(name + ".") for owner in owners)]  # fmt: skip
+    return [
+        form
+        for name, form in names.items()
+        if any(owner == name or owner.startswith(name + ".") for owner in owners)
+    ]
 
 
 def needed_imports(path: str | Path) -> list[str] | None:

@@ -85,10 +85,15 @@ class DQNAgent:
             q_network, n_actions, exploration=exploration, device=device, numpy_acting=numpy_acting
         )
         self.learner = QLearner(
-            self.actor.q_network, optimizer=optimizer, update_rule=update_rule,
-            target_rule=target_rule, loss_fn=loss_fn, target_updater=target_updater,
-            grad_clip_norm=grad_clip_norm, device=device,
-        )  # fmt: skip
+            self.actor.q_network,
+            optimizer=optimizer,
+            update_rule=update_rule,
+            target_rule=target_rule,
+            loss_fn=loss_fn,
+            target_updater=target_updater,
+            grad_clip_norm=grad_clip_norm,
+            device=device,
+        )
         self.replay = replay
         self.batch_size = batch_size
 

@@ -87,9 +87,12 @@ def build_agent(
         replay = learner.replay_for(observation_space, action_space, num_envs, config.seed + 100)
     if replay is None and needs_replay:
         replay = build_replay(
-            config, observation_space, sampler=sampler, routes=routes,
+            config,
+            observation_space,
+            sampler=sampler,
+            routes=routes,
             action_shape=tuple(action_space.shape),
-        )  # fmt: skip
+        )
     rule = build_update_rule(config, update_rule)
     if isinstance(n_actions, tuple):
         _check_branching(config, rule, learner)
@@ -101,10 +104,17 @@ def build_agent(
     else:
         updater = PolyakUpdate(ac.tau, ac.target_update_period)
     agent = DQNAgent(
-        q_network, n_actions, replay, optimizer=optimizer, update_rule=rule,
-        target_updater=updater, exploration=explorer, batch_size=config.replay.batch_size,
-        grad_clip_norm=ac.grad_clip_norm, device=config.device,
-    )  # fmt: skip
+        q_network,
+        n_actions,
+        replay,
+        optimizer=optimizer,
+        update_rule=rule,
+        target_updater=updater,
+        exploration=explorer,
+        batch_size=config.replay.batch_size,
+        grad_clip_norm=ac.grad_clip_norm,
+        device=config.device,
+    )
     if ac.lr_end is not None:
         steps = ac.lr_steps if ac.lr_steps is not None else config.train.total_steps
         agent.lr_schedule = Linear(1.0, ac.lr_end / ac.lr, steps)
@@ -143,9 +153,12 @@ def build_actor(
 
 
 def _acting_parts(
-    config: Config, observation_space: gym.Space, action_space: gym.Space, network: Any,
+    config: Config,
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    network: Any,
     exploration: Any,
-) -> tuple[int | tuple[int, ...], nn.Module, Exploration]:  # fmt: skip
+) -> tuple[int | tuple[int, ...], nn.Module, Exploration]:
     """The action count, the network and the exploration, seeded in this order (then torch's
     generator with ``config.seed + TORCH_SEED_OFFSET``: noise, fractions, rollout shuffles)."""
     n_actions = check_spaces(observation_space, action_space)

@@ -59,8 +59,9 @@ def build_network(
         nc = config.network
         if isinstance(nc, NetworkConfig):
             return build_q_network(observation_space, n_actions, **dataclasses.asdict(nc))
-        return build_named("network", nc, "network", observation_space=observation_space,
-                           n_actions=n_actions)  # fmt: skip
+        return build_named(
+            "network", nc, "network", observation_space=observation_space, n_actions=n_actions
+        )
 
 
 def build_exploration(
@@ -90,8 +91,9 @@ def build_exploration(
     ec = config.exploration
     if isinstance(ec, PartSpec):
         return build_named("exploration", ec, "exploration", seed=seed, n_actions=n_actions)
-    return registry.build("exploration", "epsilon_greedy", dataclasses.asdict(ec), seed=seed,
-                          n_actions=n_actions)  # fmt: skip
+    return registry.build(
+        "exploration", "epsilon_greedy", dataclasses.asdict(ec), seed=seed, n_actions=n_actions
+    )
 
 
 def build_update_rule(config: Config, update_rule: Any = None) -> UpdateRule:

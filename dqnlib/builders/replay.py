@@ -136,9 +136,16 @@ def build_replay(
     for i, part in enumerate(rc.partitions):
         route, key = _route(config, i, routes or {})
         partitions.append(
-            Partition(part.name, part.capacity, part.share, route=route, key=key,
-                      sampler=make_sampler(seed + 101 + i), storage=storage(part.capacity))
-        )  # fmt: skip
+            Partition(
+                part.name,
+                part.capacity,
+                part.share,
+                route=route,
+                key=key,
+                sampler=make_sampler(seed + 101 + i),
+                storage=storage(part.capacity),
+            )
+        )
     return PartitionedReplay(main, partitions, main_key=rc.main_key)
 
 

@@ -87,10 +87,16 @@ def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink:
     """
     uses_keys = any(p.route.name == "key" for p in config.replay.partitions)
     return Collector(
-        env, agent, sink, n_step=config.replay.n_step, gamma=config.agent.gamma,
-        key_info=config.replay.key_info if uses_keys else None, flag_infos=flag_infos(config),
-        nonfinite=config.train.nonfinite, seed=config.seed,
-    )  # fmt: skip
+        env,
+        agent,
+        sink,
+        n_step=config.replay.n_step,
+        gamma=config.agent.gamma,
+        key_info=config.replay.key_info if uses_keys else None,
+        flag_infos=flag_infos(config),
+        nonfinite=config.train.nonfinite,
+        seed=config.seed,
+    )
 
 
 def apply_cpu_settings(config: Config) -> None:

@@ -49,8 +49,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     def one_line(message: Warning | str, *_: object, **__: object) -> None:
-        print(f"dqnlib {args.command}: warning: {' '.join(str(message).split())}",
-              file=sys.stderr)  # fmt: skip
+        print(f"dqnlib {args.command}: warning: {' '.join(str(message).split())}", file=sys.stderr)
 
     with warnings.catch_warnings():  # warnings as one line each, for this call only
         warnings.showwarning = one_line

@@ -14,21 +14,27 @@ if TYPE_CHECKING:
     from dqnlib.experiments import ExperimentSpec
 
 
-def _run_spec(spec: ExperimentSpec, exp_dir: Path, args: argparse.Namespace,
-              only: Sequence[str] = ()) -> int:  # fmt: skip
+def _run_spec(
+    spec: ExperimentSpec, exp_dir: Path, args: argparse.Namespace, only: Sequence[str] = ()
+) -> int:
     from dqnlib.experiments import run_experiment
 
     try:
         results = run_experiment(spec, exp_dir, jobs=args.jobs, only=only, ray=args.ray)
     except KeyboardInterrupt:
-        print(f"interrupted: the same command carries on (finished runs are kept, the others "
-              f"resume from their checkpoints) -> {exp_dir}", file=sys.stderr)  # fmt: skip
+        print(
+            f"interrupted: the same command carries on (finished runs are kept, the others "
+            f"resume from their checkpoints) -> {exp_dir}",
+            file=sys.stderr,
+        )
         return 130
     failed = [r for r in results if r.status == "failed"]
     counts = {s: sum(r.status == s for r in results) for s in ("finished", "diverged", "skipped")}
-    print(f"done: {counts['finished']} trained, {counts['diverged']} stopped by the divergence "
-          f"guard, {counts['skipped']} finished earlier, {len(failed)} failed -> {exp_dir}"
-          f"\n  compare: dqnlib compare {exp_dir}")  # fmt: skip
+    print(
+        f"done: {counts['finished']} trained, {counts['diverged']} stopped by the divergence "
+        f"guard, {counts['skipped']} finished earlier, {len(failed)} failed -> {exp_dir}"
+        f"\n  compare: dqnlib compare {exp_dir}"
+    )
     for result in failed:
         print(f"  failed: {result.run.key}: {result.message}", file=sys.stderr)
     return 1 if failed else 0
@@ -36,11 +42,14 @@ def _run_spec(spec: ExperimentSpec, exp_dir: Path, args: argparse.Namespace,
 
 def _add_ray(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--ray", nargs="?", const="local", metavar="ADDRESS",
+        "--ray",
+        nargs="?",
+        const="local",
+        metavar="ADDRESS",
         help="run the runs as Ray tasks: on a local Ray, or on the cluster at ADDRESS (auto or "
         "ray://host:port; the experiment directory must be on shared storage); needs "
         "dqnlib[distributed]",
-    )  # fmt: skip
+    )
 
 
 def cmd_seeds(args: argparse.Namespace) -> int:
@@ -51,8 +60,15 @@ def cmd_seeds(args: argparse.Namespace) -> int:
     if preset and preset.endswith(".json"):
         preset = str(Path(preset).resolve())
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    spec = single_condition(args.env_id, preset, list(seeds), steps=args.steps,
-                            overrides=args.set or [], imports=imports, name=args.name)  # fmt: skip
+    spec = single_condition(
+        args.env_id,
+        preset,
+        list(seeds),
+        steps=args.steps,
+        overrides=args.set or [],
+        imports=imports,
+        name=args.name,
+    )
     return _run_spec(spec, Path(args.out or Path("experiments") / spec.name), args)
 
 
@@ -68,19 +84,31 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from dqnlib.experiments.compare import compare, format_number
 
-    result = compare(args.exp_dirs, out=args.out, axis=args.by, band=args.band,
-                     threshold=args.threshold, window=args.window, reps=args.reps)  # fmt: skip
+    result = compare(
+        args.exp_dirs,
+        out=args.out,
+        axis=args.by,
+        band=args.band,
+        threshold=args.threshold,
+        window=args.window,
+        reps=args.reps,
+    )
     hidden = ("evaluated", "note")
     shown = [c for c in result.table.columns if not c.endswith(" ci") and c not in hidden]
     table = result.table[shown].copy()
     for column in [c for c in result.table.columns if c.endswith(" ci")]:
-        table[column.removesuffix(" ci")] = [f"{format_number(v)} {ci}" for v, ci in
-                                             zip(result.table[column.removesuffix(" ci")],
-                                                 result.table[column], strict=True)]  # fmt: skip
+        table[column.removesuffix(" ci")] = [
+            f"{format_number(v)} {ci}"
+            for v, ci in zip(
+                result.table[column.removesuffix(" ci")], result.table[column], strict=True
+            )
+        ]
     with pd_options():
         print(table.to_string(index=False))
-    print("(IQM and mean over seeds with 95% stratified-bootstrap confidence intervals; "
-          "final return: the last greedy evaluation)")  # fmt: skip
+    print(
+        "(IQM and mean over seeds with 95% stratified-bootstrap confidence intervals; "
+        "final return: the last greedy evaluation)"
+    )
     if "note" in result.table:
         for env, condition, note in result.table[["env", "condition", "note"]].dropna().values:
             print(f"  {env} {condition}: {note}")
@@ -106,17 +134,27 @@ def cmd_tune(args: argparse.Namespace) -> int:
     space = read_space(args.space) if args.space else default_space(args.steps)
     first = args.first_seed
     settings = TuneSettings(
-        env_id=args.env_id, steps=args.steps, space=space, preset=preset,
-        seeds=tuple(range(first, first + args.seeds_per_trial)), overrides=tuple(args.set or ()),
-        objective=args.objective, pruner=args.pruner, pruner_startup=args.pruner_startup,
-        pruner_warmup=args.pruner_warmup, sampler_seed=args.sampler_seed, imports=tuple(imports),
-    )  # fmt: skip
+        env_id=args.env_id,
+        steps=args.steps,
+        space=space,
+        preset=preset,
+        seeds=tuple(range(first, first + args.seeds_per_trial)),
+        overrides=tuple(args.set or ()),
+        objective=args.objective,
+        pruner=args.pruner,
+        pruner_startup=args.pruner_startup,
+        pruner_warmup=args.pruner_warmup,
+        sampler_seed=args.sampler_seed,
+        imports=tuple(imports),
+    )
     out = Path(args.out or Path("studies") / f"{args.env_id.replace('/', '_')}-{args.steps}")
     try:
         tune(settings, out, args.trials, jobs=args.jobs, progress=not args.no_progress)
     except KeyboardInterrupt:
-        print(f"interrupted: the same command resumes the study from its storage -> {out}",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"interrupted: the same command resumes the study from its storage -> {out}",
+            file=sys.stderr,
+        )
         return 130
     return 0
 
@@ -142,8 +180,12 @@ def add_experiment_commands(sub: Any) -> None:
     seeds.add_argument("--seeds", type=positive, default=5, help="how many seeds (default 5)")
     seeds.add_argument("--first-seed", type=int, default=0, help="the first seed (default 0)")
     seeds.add_argument("--steps", type=positive, help="env steps per run (train.total_steps)")
-    seeds.add_argument("--set", action="append", metavar="KEY=VALUE",
-                       help="override a config field of every run (repeatable)")  # fmt: skip
+    seeds.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a config field of every run (repeatable)",
+    )
     seeds.add_argument("--jobs", type=positive, default=1, help="runs at a time (default 1)")
     _add_ray(seeds)
     seeds.add_argument("--name", help="experiment name (default ENV-PRESET)")
@@ -178,14 +220,25 @@ def add_experiment_commands(sub: Any) -> None:
     )
     comp.add_argument("exp_dirs", nargs="+", metavar="EXP_DIR", help="experiment directories")
     comp.add_argument("--by", choices=("step", "episode"), default="step", help="x axis")
-    comp.add_argument("--band", choices=("iqr", "minmax", "ci"), default="iqr",
-                      help="band over seeds: 25-75%% (with the median), min-max or the 95%% "
-                      "bootstrap CI of the mean (with the mean); default iqr")  # fmt: skip
-    comp.add_argument("--threshold", type=float,
-                      help="return for 'steps to threshold' (default: the env's "
-                      "reward_threshold, e.g. 475 for CartPole-v1)")  # fmt: skip
-    comp.add_argument("--window", type=positive, default=20,
-                      help="trailing mean of training episodes (default 20)")  # fmt: skip
+    comp.add_argument(
+        "--band",
+        choices=("iqr", "minmax", "ci"),
+        default="iqr",
+        help="band over seeds: 25-75%% (with the median), min-max or the 95%% "
+        "bootstrap CI of the mean (with the mean); default iqr",
+    )
+    comp.add_argument(
+        "--threshold",
+        type=float,
+        help="return for 'steps to threshold' (default: the env's "
+        "reward_threshold, e.g. 475 for CartPole-v1)",
+    )
+    comp.add_argument(
+        "--window",
+        type=positive,
+        default=20,
+        help="trailing mean of training episodes (default 20)",
+    )
     comp.add_argument("--reps", type=positive, default=2000, help="bootstrap replicates")
     comp.add_argument("--out", help="directory for the outputs (default: the first EXP_DIR)")
     comp.set_defaults(func=cmd_compare)

@@ -25,8 +25,11 @@ def cmd_unlock(args: argparse.Namespace) -> int:
     from dqnlib.run.lock import break_lock
 
     holder = break_lock(args.run_dir, force=args.force)
-    print(f"removed the lock of {args.run_dir}" + (f" (held by {holder})" if holder else "")
-          if holder is not None else f"{args.run_dir} has no lock")  # fmt: skip
+    print(
+        f"removed the lock of {args.run_dir}" + (f" (held by {holder})" if holder else "")
+        if holder is not None
+        else f"{args.run_dir} has no lock"
+    )
     return 0
 
 

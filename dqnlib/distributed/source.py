@@ -116,8 +116,11 @@ class DistributedSource:
         """The learner (networks, optimizer, its sampling generator), every shard's replay,
         every actor's collector and exploration, and the run's counters."""
         run = self.run
-        return {"learner": run.learner.state_dict(), **run.parts_state(),
-                "progress": run.progress.state_dict()}  # fmt: skip
+        return {
+            "learner": run.learner.state_dict(),
+            **run.parts_state(),
+            "progress": run.progress.state_dict(),
+        }
 
     def load_state_dict(self, saved: Mapping[str, Any]) -> None:
         """Restore ``state_dict()`` (an actor caught mid-episode starts that env anew, the

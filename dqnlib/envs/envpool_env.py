@@ -45,8 +45,9 @@ class EnvPoolVectorEnv(gym.vector.VectorEnv):
     def _new_pool(self, seed: int) -> Any:
         import envpool
 
-        return envpool.make(self.task_id, env_type="gymnasium", num_envs=self.num_envs,
-                            seed=seed, **self._kwargs)  # fmt: skip
+        return envpool.make(
+            self.task_id, env_type="gymnasium", num_envs=self.num_envs, seed=seed, **self._kwargs
+        )
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

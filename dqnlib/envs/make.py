@@ -154,9 +154,10 @@ def make_vec_env(
         factory = functools.partial(_worker_env, tuple(imports), env_id, info_mask, **kwargs)
         try:
             return gym.vector.AsyncVectorEnv(
-                [factory] * num_envs, autoreset_mode=gym.vector.AutoresetMode.DISABLED,
+                [factory] * num_envs,
+                autoreset_mode=gym.vector.AutoresetMode.DISABLED,
                 context="spawn",
-            )  # fmt: skip
+            )
         except (ConnectionError, EOFError) as err:
             raise EnvError(
                 f"an async worker could not make {env_id!r} ({err}; its own error is printed "
@@ -181,8 +182,10 @@ def _envpool(env_id: str, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
             "train.vector='envpool' needs EnvPool: pip install dqnlib[envpool]"
         ) from None
     if env_id not in known:
-        raise EnvError(f"EnvPool has no env {env_id!r} (it has {len(known)}, e.g. CartPole-v1, "
-                       "Acrobot-v1, Pong-v5)")  # fmt: skip
+        raise EnvError(
+            f"EnvPool has no env {env_id!r} (it has {len(known)}, e.g. CartPole-v1, "
+            "Acrobot-v1, Pong-v5)"
+        )
     return EnvPoolVectorEnv(env_id, num_envs, **kwargs)
 
 

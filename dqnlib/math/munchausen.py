@@ -54,8 +54,9 @@ class Munchausen:
         """
         return torch.log_softmax(masked(q, mask) / self.temperature, dim=1)
 
-    def bonus(self, q_target_obs: torch.Tensor, action: torch.Tensor,
-              mask: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
+    def bonus(
+        self, q_target_obs: torch.Tensor, action: torch.Tensor, mask: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """``alpha * clip(temperature * log pi(a|s), l0, 0)`` per row: ``[batch]``.
 
         Args:

@@ -154,8 +154,9 @@ def build_q_network(
                 "input_scale applies to a single vector observation, not to a Dict/Tuple space "
                 "(scale the entries in the env, or give a network of your own)"
             )
-        body, features = _build_multi_input(layout.entries, hidden_sizes, torso, channels_last,
-                                            layer_norm)  # fmt: skip
+        body, features = _build_multi_input(
+            layout.entries, hidden_sizes, torso, channels_last, layer_norm
+        )
     elif not isinstance(observation_space, gym.spaces.Box):
         if torso not in ("auto", "mlp") or input_scale is not None:
             raise ValueError(
@@ -167,8 +168,9 @@ def build_q_network(
         mlp = MLPTorso(encoder.out_features, hidden_sizes, layer_norm=layer_norm)
         body, features = nn.Sequential(encoder, mlp), mlp.out_features
     else:
-        body, features = _build_box(observation_space, hidden_sizes, torso, channels_last,
-                                    input_scale, layer_norm)  # fmt: skip
+        body, features = _build_box(
+            observation_space, hidden_sizes, torso, channels_last, input_scale, layer_norm
+        )
     linear = functools.partial(NoisyLinear, sigma0=noisy_sigma0) if noisy else nn.Linear
     if branches is not None:
         out: nn.Module = BranchingHead(
@@ -261,8 +263,9 @@ def _build_multi_input(
         cnn, size = _build_cnn(tuple(space.shape), "auto", channels_last, layer_norm)
         cnns.append(cnn)
         features += size
-    body = MultiInputTorso([n for n, _ in vectors], encoders, mlp, [n for n, _ in images], cnns,
-                           features)  # fmt: skip
+    body = MultiInputTorso(
+        [n for n, _ in vectors], encoders, mlp, [n for n, _ in images], cnns, features
+    )
     return body, features
 
 

@@ -64,8 +64,11 @@ class ActionOutputs(nn.Module):
         linear: LinearFactory = nn.Linear,
     ) -> None:
         super().__init__()
-        for name, value in (("in_features", in_features), ("n_actions", n_actions),
-                            ("n_outputs", n_outputs)):  # fmt: skip
+        for name, value in (
+            ("in_features", in_features),
+            ("n_actions", n_actions),
+            ("n_outputs", n_outputs),
+        ):
             check_positive(name, value)
         if aggregator not in ("mean", "max"):
             raise ValueError(f"aggregator must be 'mean' or 'max', got {aggregator!r}")

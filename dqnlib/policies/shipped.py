@@ -51,8 +51,15 @@ class PolicyCard:
     success: dict[str, Any]
 
     @classmethod
-    def for_env(cls, env: PickEnv, *, name: str, env_id: str, trained: dict[str, Any],
-                success: dict[str, Any]) -> PolicyCard:  # fmt: skip
+    def for_env(
+        cls,
+        env: PickEnv,
+        *,
+        name: str,
+        env_id: str,
+        trained: dict[str, Any],
+        success: dict[str, Any],
+    ) -> PolicyCard:
         """The card of a policy for ``env`` (its layout, actions, period and limits)."""
         limits = env.command_limits
         return cls(
@@ -71,8 +78,9 @@ class PolicyCard:
 
     def mismatches(self, env: PickEnv) -> list[str]:
         """How ``env`` differs from what the policy was trained on (empty: it matches)."""
-        other = PolicyCard.for_env(env, name=self.name, env_id=self.env_id,
-                                   trained=self.trained, success=self.success)  # fmt: skip
+        other = PolicyCard.for_env(
+            env, name=self.name, env_id=self.env_id, trained=self.trained, success=self.success
+        )
         out = []
         for field in ("observation_layout", "action_names", "workspace"):
             if getattr(self, field) != getattr(other, field):
@@ -109,15 +117,21 @@ def write_policy(network, config, card: PolicyCard, env: PickEnv, directory: Pat
     from dqnlib.model_io import save_model
 
     directory.mkdir(parents=True, exist_ok=True)
-    save_model(network, config, directory / f"{card.name}.pt", env.observation_space,
-               record={"card": card.name})  # fmt: skip
+    save_model(
+        network,
+        config,
+        directory / f"{card.name}.pt",
+        env.observation_space,
+        record={"card": card.name},
+    )
     path = directory / f"{card.name}.json"
     path.write_text(json.dumps(card.__dict__, indent=2) + "\n", encoding="utf-8")
     return path
 
 
-def load_policy(name: str = "vector", directory: Path = POLICY_DIR, env: PickEnv | None = None
-                ) -> ShippedPolicy:  # fmt: skip
+def load_policy(
+    name: str = "vector", directory: Path = POLICY_DIR, env: PickEnv | None = None
+) -> ShippedPolicy:
     """Load a shipped policy and check its card against ``env`` (a default ``PickEnv``).
 
     Args:

@@ -61,8 +61,9 @@ def munchausen_rule(
         RegistryError: If ``loss`` is not registered.
         ValueError: If a constant is out of range.
     """
-    return MunchausenRule({"alpha": alpha, "temperature": temperature, "l0": l0},
-                          build("loss", loss, {}))  # fmt: skip
+    return MunchausenRule(
+        {"alpha": alpha, "temperature": temperature, "l0": l0}, build("loss", loss, {})
+    )
 
 
 def lambda_return_rule(loss: str = "mse") -> LambdaReturnRule:
@@ -147,8 +148,12 @@ register("head", "quantile", QuantileHead)
 register("head", "implicit_quantile", ImplicitQuantileHead)
 register("rule", "categorical", CategoricalRule, requires={"network.head": "categorical"})
 register("rule", "quantile", QuantileRule, requires={"network.head": "quantile"})
-register("rule", "implicit_quantile", ImplicitQuantileRule,
-         requires={"network.head": "implicit_quantile"})  # fmt: skip
+register(
+    "rule",
+    "implicit_quantile",
+    ImplicitQuantileRule,
+    requires={"network.head": "implicit_quantile"},
+)
 register("rule", "munchausen", munchausen_rule)
 register("rule", "lambda_return", lambda_return_rule)
 register("learner", "replay", ReplaySchedule)

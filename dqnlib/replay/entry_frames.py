@@ -58,8 +58,9 @@ class EntryFrameStorage:
             action_shape=action_shape,
             action_dtype=action_dtype,
         )
-        self._rest = ArrayStorage(capacity, (), self._rest_dtype,
-                                  action_shape=action_shape, action_dtype=action_dtype)  # fmt: skip
+        self._rest = ArrayStorage(
+            capacity, (), self._rest_dtype, action_shape=action_shape, action_dtype=action_dtype
+        )
 
     def __len__(self) -> int:
         return len(self._rest)

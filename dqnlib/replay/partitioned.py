@@ -293,9 +293,15 @@ class PartitionedReplay:
         else:
             data = gather(self._block, indices)  # one gather per field, every part at once
         return Batch(
-            data["obs"], data["action"], data["reward"], data["discount"], data["next_obs"],
-            weights, indices, plan.partition.copy(),  # a copy: a caller may change a batch
-        )  # fmt: skip
+            data["obs"],
+            data["action"],
+            data["reward"],
+            data["discount"],
+            data["next_obs"],
+            weights,
+            indices,
+            plan.partition.copy(),  # a copy: a caller may change a batch
+        )
 
     def _get(self, indices: np.ndarray, segments: tuple[tuple[int, int], ...]) -> dict:
         """Batch fields from each part's own storage; `segments` say which rows are whose."""

@@ -57,9 +57,14 @@ class MunchausenRule:
         """
         with torch.no_grad():
             return self.munchausen.target(
-                batch.reward, batch.discount, batch.action, target(batch.obs),
-                target(batch.next_obs), batch.next_action_mask, batch.action_mask,
-            )  # fmt: skip
+                batch.reward,
+                batch.discount,
+                batch.action,
+                target(batch.obs),
+                target(batch.next_obs),
+                batch.next_action_mask,
+                batch.action_mask,
+            )
 
     def __call__(
         self,

@@ -274,8 +274,9 @@ class CheckpointManager:
 
     def _at_boundary(self, step: int) -> bool:
         try:
-            return bool(_read_manifest(self._payload_path(step).with_suffix(".json")).get(
-                "boundary", True))  # fmt: skip
+            return bool(
+                _read_manifest(self._payload_path(step).with_suffix(".json")).get("boundary", True)
+            )
         except CheckpointError:
             return False
 
@@ -307,7 +308,8 @@ class CheckpointManager:
                 refused.append(str(err))
                 continue
             if refused:
-                warnings.warn(f"skipped {len(refused)} checkpoint(s): {'; '.join(refused)}",
-                              stacklevel=2)  # fmt: skip
+                warnings.warn(
+                    f"skipped {len(refused)} checkpoint(s): {'; '.join(refused)}", stacklevel=2
+                )
             return state, step
         raise CheckpointError(f"no intact checkpoint in {self.directory}: {'; '.join(refused)}")

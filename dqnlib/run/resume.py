@@ -96,8 +96,11 @@ def config_changes(saved: dict[str, Any], config: Config) -> dict[str, tuple[Any
         saved = json.loads(config_from_dict(saved).to_json())
     before = _flat(json.loads(json.dumps(saved)))  # tuples and lists alike
     after = _flat(json.loads(config.to_json()))
-    changed = {k: (before.get(k), after.get(k)) for k in sorted(set(before) | set(after))
-               if before.get(k) != after.get(k)}  # fmt: skip
+    changed = {
+        k: (before.get(k), after.get(k))
+        for k in sorted(set(before) | set(after))
+        if before.get(k) != after.get(k)
+    }
     for key, (old, new) in changed.items():
         if not key.startswith(CHANGEABLE):
             raise RunDirError(

@@ -37,8 +37,12 @@ def _dtype_from_record(record: dict[str, Any]) -> np.dtype:
     for fmt in formats:
         if fmt.base.kind not in "biuf":
             raise ValueError(f"a saved structured array has a field of dtype {fmt.base}")
-    layout = {"names": record["names"], "formats": formats, "offsets": record["offsets"],
-              "itemsize": record["itemsize"]}  # fmt: skip
+    layout = {
+        "names": record["names"],
+        "formats": formats,
+        "offsets": record["offsets"],
+        "itemsize": record["itemsize"],
+    }
     return np.dtype(layout, align=bool(record.get("aligned", False)))
 
 

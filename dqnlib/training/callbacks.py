@@ -210,8 +210,9 @@ class EarlyStopping(Callback):
                 trainer.state.stop = True
             else:
                 trainer.state.learning = False
-            trainer.record_event("early_stop", action=self.action, score=score,
-                                 threshold=self.threshold)  # fmt: skip
+            trainer.record_event(
+                "early_stop", action=self.action, score=score, threshold=self.threshold
+            )
 
     def summary(self) -> str | None:
         """One line for the end of a run: when the threshold was reached and what followed."""

@@ -143,8 +143,15 @@ class RolloutBuffer:
         t, e = np.divmod(held[self.rng.integers(len(held), size=batch_size)], self.num_envs)
         a = self.arrays
         weights = np.ones(batch_size, np.float32)
-        return Batch(a["obs"][t, e], a["action"][t, e], a["reward"][t, e], a["discount"][t, e],
-                     a["next_obs"][t, e], weights, t * self.num_envs + e)  # fmt: skip
+        return Batch(
+            a["obs"][t, e],
+            a["action"][t, e],
+            a["reward"][t, e],
+            a["discount"][t, e],
+            a["next_obs"][t, e],
+            weights,
+            t * self.num_envs + e,
+        )
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
         """Nothing: a rollout is not prioritised.
@@ -249,9 +256,14 @@ class RolloutSchedule:
             )
         layout = observation_layout(observation_space)
         return RolloutBuffer(
-            self.length, num_envs, layout.shape, layout.dtype,
-            tuple(action_space.shape), action_space.dtype, seed=seed,
-        )  # fmt: skip
+            self.length,
+            num_envs,
+            layout.shape,
+            layout.dtype,
+            tuple(action_space.shape),
+            action_space.dtype,
+            seed=seed,
+        )
 
     def returns(self, network: torch.nn.Module, data: dict[str, torch.Tensor]) -> torch.Tensor:
         """Q(lambda) returns ``[T, N]`` of a rollout (tensors ``[T, N, ...]``; ``next_obs`` may
@@ -270,8 +282,9 @@ class RolloutSchedule:
                 mask = next_obs[MASK_KEY].bool()
             q_next = masked(network(next_obs), mask)
             next_value = q_next.amax(1).view(steps, envs)
-            return q_lambda_returns(data["reward"], data["discount"], next_value,
-                                    data["continues"], self.lam)  # fmt: skip
+            return q_lambda_returns(
+                data["reward"], data["discount"], next_value, data["continues"], self.lam
+            )
 
     def learn(self, step: int, agent: DQNAgent, replay: Replay) -> list[UpdateStats]:
         """When the rollout is full: its returns, ``epochs`` passes of minibatch updates, then
@@ -296,16 +309,23 @@ class RolloutSchedule:
         data = {k: as_tensors(v, device) for k, v in replay.rollout().items()}
         agent.q_network.train()
         returns = self.returns(agent.q_network, data).flatten()
-        flat = {k: _map(data[k], lambda x: x.flatten(0, 1))
-                for k in ("obs", "action", "reward", "discount", "next_obs")}  # fmt: skip
+        flat = {
+            k: _map(data[k], lambda x: x.flatten(0, 1))
+            for k in ("obs", "action", "reward", "discount", "next_obs")
+        }
         rows, logged = len(returns), []
         for _ in range(self.epochs):
             order = torch.randperm(rows, device=device)
             for part in order.tensor_split(self.minibatches):
                 rows_of = {k: _map(v, lambda x, p=part: x[p]) for k, v in flat.items()}
-                batch = TensorBatch(rows_of["obs"], rows_of["action"], rows_of["reward"],
-                                    rows_of["discount"], rows_of["next_obs"],
-                                    extras={RETURNS: returns[part]})  # fmt: skip
+                batch = TensorBatch(
+                    rows_of["obs"],
+                    rows_of["action"],
+                    rows_of["reward"],
+                    rows_of["discount"],
+                    rows_of["next_obs"],
+                    extras={RETURNS: returns[part]},
+                )
                 log_now = (agent.num_updates + 1) % self.log_every == 0
                 stats = agent.learn(batch, with_stats=log_now).stats
                 if stats is not None:
@@ -325,8 +345,10 @@ class RolloutSchedule:
         """
 
     def __repr__(self) -> str:
-        return (f"RolloutSchedule(length={self.length}, epochs={self.epochs}, "
-                f"minibatches={self.minibatches}, lam={self.lam})")  # fmt: skip
+        return (
+            f"RolloutSchedule(length={self.length}, epochs={self.epochs}, "
+            f"minibatches={self.minibatches}, lam={self.lam})"
+        )
 
 
 def _map(value: Observation, fn: Callable[[torch.Tensor], torch.Tensor]) -> Observation:

@@ -124,9 +124,11 @@ def plot_runs(
         end = min(x_of(e)[-1] for e, _ in runs)
         x = np.linspace(max(x_of(e)[0] for e, _ in runs), end, 200)
         stacked = np.stack(
-            [np.interp(x, x_of(e), moving_average(e["episode_return"].to_numpy(), window))
-             for e, _ in runs]
-        )  # fmt: skip
+            [
+                np.interp(x, x_of(e), moving_average(e["episode_return"].to_numpy(), window))
+                for e, _ in runs
+            ]
+        )
         ax.plot(x, stacked.mean(0), lw=2, label=f"mean over {len(runs)} runs (window {window})")
         ax.fill_between(x, stacked.min(0), stacked.max(0), alpha=0.25, label="min-max across runs")
     labelled = False
@@ -138,8 +140,15 @@ def plot_runs(
             at = np.searchsorted(episodes["step"].to_numpy(), at).astype(float)
         inside = at <= end  # several runs: drawn up to the shortest one
         label = None if labelled else "greedy evaluation"
-        ax.scatter(at[inside], evals["mean_return"].to_numpy()[inside], marker="x", s=18,
-                   color="black", zorder=3, label=label)  # fmt: skip
+        ax.scatter(
+            at[inside],
+            evals["mean_return"].to_numpy()[inside],
+            marker="x",
+            s=18,
+            color="black",
+            zorder=3,
+            label=label,
+        )
         labelled = True
     ax.set_xlabel("env step" if by == "step" else "training episode")
     ax.set_ylabel(ylabel)

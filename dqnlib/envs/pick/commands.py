@@ -16,9 +16,22 @@ STAY, PLUS_X, MINUS_X, PLUS_Y, MINUS_Y, PLUS_Z, MINUS_Z, OPEN, CLOSE, PLUS_YAW, 
 )
 ACTION_NAMES = ("stay", "+x", "-x", "+y", "-y", "+z", "-z", "open", "close", "+yaw", "-yaw")
 __all__ = [
-    "ACTION_NAMES", "CLOSE", "MINUS_X", "MINUS_Y", "MINUS_YAW", "MINUS_Z", "OPEN", "PLUS_X",
-    "PLUS_Y", "PLUS_YAW", "PLUS_Z", "STAY", "CartesianCommand", "CommandLimits", "apply_action",
-]  # fmt: skip
+    "ACTION_NAMES",
+    "CLOSE",
+    "MINUS_X",
+    "MINUS_Y",
+    "MINUS_YAW",
+    "MINUS_Z",
+    "OPEN",
+    "PLUS_X",
+    "PLUS_Y",
+    "PLUS_YAW",
+    "PLUS_Z",
+    "STAY",
+    "CartesianCommand",
+    "CommandLimits",
+    "apply_action",
+]
 _MOVES = {
     PLUS_X: (1.0, 0.0, 0.0),
     MINUS_X: (-1.0, 0.0, 0.0),

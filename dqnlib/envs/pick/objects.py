@@ -161,33 +161,53 @@ class ObjectManager:
         if shape == "cylinder":
             radial = (3 * half**2 + (2 * length) ** 2) / 12.0
             return _Geometry(
-                type=mujoco.mjtGeom.mjGEOM_CYLINDER, mesh=-1, size=np.array([half, length, 0.0]),
-                pos=np.zeros(3), frame=identity, halves=np.array([half, half, length]),
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                mesh=-1,
+                size=np.array([half, length, 0.0]),
+                pos=np.zeros(3),
+                frame=identity,
+                halves=np.array([half, half, length]),
                 extents=np.array([length, half, half]),  # along its axis (world x at yaw 0)
                 unit_inertia=np.array([radial, radial, half**2 / 2.0]),  # local z: the axis
                 rest=_LYING,
-            )  # fmt: skip
+            )
         if shape in MESH_SHAPES:
             mesh = self._meshes[shape]
             start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
             corners = model.mesh_vert[start : start + count]  # in the mesh's own frame
             halves = np.abs(corners).max(axis=0)
             return _Geometry(
-                type=mujoco.mjtGeom.mjGEOM_MESH, mesh=mesh, size=halves,
-                pos=model.mesh_pos[mesh].copy(), frame=model.mesh_quat[mesh].copy(),
-                halves=halves, extents=meshes.extents(shape, half, self.spec.length_ratio),
+                type=mujoco.mjtGeom.mjGEOM_MESH,
+                mesh=mesh,
+                size=halves,
+                pos=model.mesh_pos[mesh].copy(),
+                frame=model.mesh_quat[mesh].copy(),
+                halves=halves,
+                extents=meshes.extents(shape, half, self.spec.length_ratio),
                 unit_inertia=meshes.unit_inertia(shape, half, self.spec.length_ratio),
-                rest=identity, rbound=float(np.linalg.norm(corners, axis=1).max()),
-            )  # fmt: skip
+                rest=identity,
+                rbound=float(np.linalg.norm(corners, axis=1).max()),
+            )
         extents = np.array([length if shape == "long_box" else half, half, half])
         full = 2.0 * extents
         return _Geometry(
-            type=mujoco.mjtGeom.mjGEOM_BOX, mesh=-1, size=extents, pos=np.zeros(3),
-            frame=identity, halves=extents, extents=extents,
-            unit_inertia=np.array([full[1] ** 2 + full[2] ** 2, full[0] ** 2 + full[2] ** 2,
-                                   full[0] ** 2 + full[1] ** 2]) / 12.0,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            mesh=-1,
+            size=extents,
+            pos=np.zeros(3),
+            frame=identity,
+            halves=extents,
+            extents=extents,
+            unit_inertia=np.array(
+                [
+                    full[1] ** 2 + full[2] ** 2,
+                    full[0] ** 2 + full[2] ** 2,
+                    full[0] ** 2 + full[1] ** 2,
+                ]
+            )
+            / 12.0,
             rest=identity,
-        )  # fmt: skip
+        )
 
     def _require_ids(self) -> tuple[int, int, int, int]:
         if self._ids is None:

@@ -145,8 +145,9 @@ class Randomiser:
             for camera, quat in enumerate(nominal["cam_quat"]):
                 turn = rng.uniform(-s.camera_angle, s.camera_angle, 3)
                 delta = np.zeros(4)
-                mujoco.mju_axisAngle2Quat(delta, turn / (np.linalg.norm(turn) + 1e-12),
-                                          float(np.linalg.norm(turn)))  # fmt: skip
+                mujoco.mju_axisAngle2Quat(
+                    delta, turn / (np.linalg.norm(turn) + 1e-12), float(np.linalg.norm(turn))
+                )
                 mujoco.mju_mulQuat(model.cam_quat[camera], quat, delta)
 
     def observe(self, observation: Any, *, first: bool) -> Any:
@@ -163,8 +164,9 @@ class Randomiser:
     def _noisy(self, observation: Any) -> Any:
         if isinstance(observation, dict):
             return {key: self._noisy_array(key, value) for key, value in observation.items()}
-        return self._noisy_array("image" if observation.dtype == np.uint8 else "vector",
-                                 observation)  # fmt: skip
+        return self._noisy_array(
+            "image" if observation.dtype == np.uint8 else "vector", observation
+        )
 
     def _noisy_array(self, kind: str, array: np.ndarray) -> np.ndarray:
         if kind == "image":
