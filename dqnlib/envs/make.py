@@ -21,17 +21,16 @@ VECTOR_BACKENDS = ("sync", "async", "envpool")
 EnvPool's C++ thread pool (the ``envpool`` extra, for the ids it knows)."""
 
 ASYNC_ATARI_FROM = 8
-"""``auto`` runs ALE ids in worker processes from this many envs on (the vector benchmark:
-Pong x 8 async 1.13x sync on 2 cores; at x 2 and x 4 the two were within noise)."""
+"""``auto`` runs ALE ids in worker processes from this many envs on (where the vector
+benchmark, ``benchmarks/results/quick-vector.md``, found async ahead of sync)."""
 
 
 def default_vector(env_id: str, num_envs: int) -> str:
     """The backend ``vector="auto"`` picks: the faster of ``sync`` and ``async`` in the vector
     benchmark (``benchmarks/results/quick-vector.md``). ``async`` for Atari (``ALE/...``)
-    with ``ASYNC_ATARI_FROM`` envs or more; ``sync`` everywhere else (CartPole: async 4-9x
-    slower, a pipe round trip per env step; the picking arm x 2-8 on 2 cores: sync as fast
-    or faster). ``envpool`` is never picked: its ids and preprocessing are its own and its
-    runs do not resume exactly.
+    with ``ASYNC_ATARI_FROM`` envs or more; ``sync`` everywhere else (a cheap env pays a
+    pipe round trip per env step in async; the benchmark has the figures). ``envpool`` is
+    never picked: its ids and preprocessing are its own and its runs do not resume exactly.
 
     Args:
         env_id: The environment id.

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dqnlib import build_trainer
-from dqnlib.config.base import read_json_object
+from dqnlib.config.base import ConfigError, read_json_object
 from dqnlib.experiments.curves import normalised_area
 from dqnlib.experiments.space import Param
 from dqnlib.experiments.spec import ExperimentError
@@ -147,8 +147,6 @@ def work(
         worker: This worker's index.
         echo: Where each trial's line goes.
     """
-    from dqnlib.config.base import ConfigError as SettingsError
-
     settings = TuneSettings.from_dict(read_json_object(study_dir / "study.json", "study"))
     for module in settings.imports:  # a worker process registers the user's parts again
         import_user_module(module)
@@ -158,7 +156,7 @@ def work(
         study.optimize(
             lambda trial: run_trial(trial, settings, params, study_dir),
             n_trials=1,
-            catch=(SettingsError, ExperimentError, ValueError),
+            catch=(ConfigError, ExperimentError, ValueError),
             callbacks=[lambda _, trial: echo(describe(trial))],
         )
 

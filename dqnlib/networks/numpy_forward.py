@@ -34,10 +34,10 @@ Op = Callable[[np.ndarray], np.ndarray]
 """One step of the forward on feature-major activations ``[features, batch]``."""
 
 # Activations are feature-major, ``[features, batch]``: a layer is then ``W @ h`` with the live
-# C-ordered weight ``[out, in]``, for which OpenBLAS keeps its fast small-matrix kernel up to
-# batch 8 and beyond (row-major ``x @ W.T`` read the weight transposed and ran 2.5-3.5x slower
-# from 5 rows on, in a direct timing of the 256x256 layer). np.dot, not @: the same product of
-# 2-D arrays at 0.2 us less per call.
+# C-ordered weight ``[out, in]``, for which OpenBLAS keeps its fast small-matrix kernel at
+# small batches (row-major ``x @ W.T`` reads the weight transposed and leaves that kernel).
+# np.dot, not @: the same product of 2-D arrays with less overhead per call
+# (``python -m benchmarks run --only acting`` measures acting).
 
 
 def _view(tensor: torch.Tensor) -> np.ndarray:
@@ -323,10 +323,9 @@ class NumpyForward:
 
 
 NUMPY_MAX_BATCH = 64
-"""The largest batch ``ActingForward`` computes in numpy: on the CartPole 4-256-256-2 network
-numpy was faster than torch at 1, 8 and 64 rows (``python -m benchmarks run --only acting``),
-and about as fast at 128 in a direct timing loop, where OpenBLAS's small-matrix path stops
-paying."""
+"""The largest batch ``ActingForward`` computes in numpy, past which torch takes over
+(OpenBLAS's small-matrix path stops paying; ``python -m benchmarks run --only acting``
+compares the two at 1, 8 and 64 rows)."""
 
 
 class ActingForward:

@@ -1,8 +1,8 @@
 """A binary sum tree whose batch loops are compiled with numba (the optional `fast` extra).
 
 Same interface, rules and state format as `SumTree`, so a checkpoint written with one loads
-into the other. Where numpy pays about a microsecond per call, a whole 64-item query or
-update here is one call of a compiled loop.
+into the other. Where numpy pays a call's overhead per level, a whole 64-item query or
+update here is one call of a compiled loop (``benchmarks`` times both).
 """
 
 from __future__ import annotations

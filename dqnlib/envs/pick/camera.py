@@ -20,9 +20,9 @@ class ImageSpec:
 
     Attributes:
         cameras: which cameras to stack along the channel axis ("scene", "wrist"). The default,
-            the wrist camera alone, shows the box large from every start and renders at about
-            twice the speed of both cameras (each camera costs one offscreen render, 2-3 ms on
-            a software GL); the scene camera shows the whole arm but the box as a few pixels.
+            the wrist camera alone, shows the box large from every start and costs half the
+            renders of both cameras (one offscreen render per camera per step); the scene
+            camera shows the whole arm but the box as a few pixels.
         height, width: size of the observation.
         grayscale: one channel per camera when True, RGB (three, the default) when False. In
             grayscale a grasped orange box was grey 108 on a table at 92.
