@@ -3,6 +3,7 @@ completed n-step transitions to a sink (a replay, or anything that takes them)."
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Callable, Sequence
 from typing import Any, Literal
@@ -14,7 +15,7 @@ from dqnlib.episodes import Actor, EpisodeRecord, StepOutcome
 from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.replay.protocol import TransitionSink
 from dqnlib.replay.rows import plain_rows
-from dqnlib.spaces import ObservationLayout, action_offset, observation_layout
+from dqnlib.spaces import action_offset, observation_layout
 
 __all__ = ["Actor", "Collector", "EpisodeRecord", "NonFiniteError", "StepOutcome", "info_column"]
 
@@ -42,30 +43,6 @@ def info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> np
     if mask is None:
         return values
     return np.where(mask, values, fill)
-
-
-def nonfinite_rows(
-    reward: np.ndarray, next_obs: np.ndarray, layout: ObservationLayout | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-env masks of non-finite rewards and non-finite observations (every floating entry
-    of a structured observation is checked: give its ``layout``).
-
-    Args:
-        reward: Rewards ``[num_envs]``.
-        next_obs: Encoded observations ``[num_envs, ...]``.
-        layout: The observation layout (needed for structured observations); None: a plain array.
-
-    Returns:
-        The bad-reward and bad-observation masks, each ``[num_envs]`` bool.
-    """
-    bad_reward = ~np.isfinite(reward)
-    if layout is not None and layout.structured:
-        return bad_reward, layout.nonfinite(next_obs)
-    if np.issubdtype(next_obs.dtype, np.floating):
-        bad_obs = ~np.isfinite(next_obs).reshape(len(next_obs), -1).all(axis=1)
-    else:
-        bad_obs = np.zeros(len(next_obs), dtype=bool)
-    return bad_reward, bad_obs
 
 
 class Collector:
@@ -134,6 +111,7 @@ class Collector:
         self._unreported = set(self.flag_infos)  # flag fields no step info has held yet
         self.score_info, self.nonfinite, self.seed = score_info, nonfinite, seed
         self.layout = observation_layout(env.single_observation_space)
+        self._env_buffer = getattr(env, "copy", True) is False  # obs the env will overwrite
         self._obs_shape, self._obs_dtype = (n, *self.layout.shape), self.layout.dtype
         action_space = env.single_action_space
         self._action_shape = (n, *action_space.shape)
@@ -152,6 +130,12 @@ class Collector:
         self.episode_index = np.arange(n)
         self.episodes_started = n
 
+    def _encode(self, raw: Any) -> np.ndarray:
+        """The env's observations encoded, in an array of the collector's own (a vector env
+        built with ``copy=False`` hands out its buffer, which its next step overwrites)."""
+        obs = self.layout.encode(raw)
+        return obs.copy() if obs is raw and self._env_buffer else obs
+
     @property
     def at_episode_boundary(self) -> bool:
         """Every env's episode just ended (what an exact checkpoint waits for)."""
@@ -161,7 +145,7 @@ class Collector:
         """Reset the envs on first use; reset the ones that finished before a save."""
         if self.obs is None:
             obs, info = self.env.reset(seed=self.seed)
-            self.obs = self.layout.encode(obs)
+            self.obs = self._encode(obs)
             self.keys = self._keys(info, np.ones(self.num_envs, dtype=bool))
         elif self.pending_reset.any():
             self.reset_finished()
@@ -188,8 +172,8 @@ class Collector:
         random_mask = self.actor.random_env_mask(self.episode_index)
         actions = self.actor.act(self.obs, self.step_count, random_mask)
         env_actions = actions if self._action_start is None else actions + self._action_start
-        next_obs, reward, terminated, truncated, info = self.env.step(env_actions)
-        next_obs = self.layout.encode(next_obs)
+        raw, reward, terminated, truncated, info = self.env.step(env_actions)
+        next_obs = self._encode(raw)
         done = terminated | truncated
         keep = self._check_finite(reward, next_obs)
         if keep is not None:  # drop mode: cut those envs' episodes, store the rest
@@ -249,7 +233,7 @@ class Collector:
         """Reset the envs whose episode ended on the last step."""
         mask = self.pending_reset
         obs, info = self.env.reset(options={"reset_mask": mask})
-        self.obs = self.layout.encode(obs)
+        self.obs = self._encode(obs)
         self.keys = self._keys(info, mask)
         self.pending_reset = np.zeros(self.num_envs, dtype=bool)
 
@@ -264,7 +248,10 @@ class Collector:
 
     def _check_finite(self, reward: np.ndarray, next_obs: np.ndarray) -> np.ndarray | None:
         """None when every transition is finite; else raise, or (drop mode) a keep-mask."""
-        bad_reward, bad_obs = nonfinite_rows(reward, next_obs, self.layout)
+        # One sum each first: a finite sum holds no NaN or infinity (an overflow falls through).
+        if math.isfinite(np.add.reduce(reward)) and self.layout.all_finite(next_obs):
+            return None
+        bad_reward, bad_obs = ~np.isfinite(reward), self.layout.nonfinite(next_obs)
         if not (bad_reward.any() or bad_obs.any()):
             return None
         env = int(np.flatnonzero(bad_reward | bad_obs)[0])

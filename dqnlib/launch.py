@@ -105,6 +105,7 @@ def build_trainer(
         config.train.num_envs,
         vector=config.train.vector,
         imports=config.imports,
+        copy_obs=False,  # the collector copies what it keeps
         **config.env_kwargs,
     )
     schedule = build_schedule(config, learner)

@@ -146,8 +146,17 @@ ROWS = [
     ("training",),
     ("collector", "episodes"),
     ("agents", "evaluation", "export"),
-    ("update_rule", "rules", "networks", "replay", "exploration", "target_update", "presets",
-     "envs", "wrappers"),  # fmt: skip
+    (
+        "update_rule",
+        "rules",
+        "networks",
+        "replay",
+        "exploration",
+        "target_update",
+        "presets",
+        "envs",
+        "wrappers",
+    ),
     ("run.log", "run.checkpoint", "run.lock", "run.faults", "run.serialization", "run"),
     ("math", "config", "registry", "spaces", "schedules", "visual", "_moved", "_version"),
 ]

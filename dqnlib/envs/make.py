@@ -8,6 +8,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from dqnlib.envs.sync_vector import DirectSyncVectorEnv
 from dqnlib.registry.imports import import_user_module
 from dqnlib.spaces import MASK_KEY, SpaceError, observation_layout
 
@@ -117,10 +118,12 @@ def make_vec_env(
     *,
     vector: str = "sync",
     imports: Sequence[str] = (),
+    copy_obs: bool = True,
     **kwargs: Any,
 ) -> gym.vector.VectorEnv:
     """``num_envs`` copies of ``make_env(env_id)`` in a vector env that never resets itself:
-    ``vector="sync"`` steps them in this process (``SyncVectorEnv``), ``"async"`` in one
+    ``vector="sync"`` steps them in this process (a ``DirectSyncVectorEnv``: gymnasium's
+    ``SyncVectorEnv`` without its per-step stacking), ``"async"`` in one
     worker process each (``AsyncVectorEnv``, workers started with ``spawn``: a forked
     process cannot use its parent's rendering context, and spawn is the same on every OS;
     each worker imports ``imports`` first, the modules given with ``--import``), and
@@ -133,6 +136,9 @@ def make_vec_env(
         num_envs: The number of copies.
         vector: "sync", "async", "envpool" or "auto".
         imports: Modules each async worker imports first (``--import``).
+        copy_obs: Whether each step and reset hands out a copy of the observations (gymnasium's
+            default); False hands out the env's own buffer, which the next step overwrites
+            (a ``Collector`` copies what it keeps, without a deep copy).
         **kwargs: Keyword arguments of every env.
 
     Returns:
@@ -156,6 +162,7 @@ def make_vec_env(
                 [factory] * num_envs,
                 autoreset_mode=gym.vector.AutoresetMode.DISABLED,
                 context="spawn",
+                copy=copy_obs,
             )
         except (ConnectionError, EOFError) as err:
             raise EnvError(
@@ -166,9 +173,7 @@ def make_vec_env(
                 "'if __name__ == \"__main__\":'"
             ) from None
     factory = functools.partial(make_env, env_id, info_mask=info_mask, **kwargs)
-    return gym.vector.SyncVectorEnv(
-        [factory] * num_envs, autoreset_mode=gym.vector.AutoresetMode.DISABLED
-    )
+    return DirectSyncVectorEnv([factory] * num_envs, copy=copy_obs)
 
 
 def _envpool(env_id: str, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:

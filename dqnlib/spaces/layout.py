@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -175,6 +176,22 @@ class ObservationLayout:
         for name, value in _leaf_values(obs, self.space):
             out[name][0] = value
         return out
+
+    def all_finite(self, batch: np.ndarray) -> bool:
+        """Whether every floating entry of an encoded batch is finite: one sum per floating
+        field (a finite sum holds no NaN or infinity; a sum that overflows says False, and
+        ``nonfinite`` then finds the rows, if any).
+
+        Args:
+            batch: An encoded batch.
+
+        Returns:
+            True when no floating entry is a NaN or an infinity (False may be an overflow).
+        """
+        for _, array in self.fields(batch):
+            if array.dtype.kind == "f" and not math.isfinite(np.add.reduce(array, axis=None)):
+                return False
+        return True
 
     def nonfinite(self, batch: np.ndarray) -> np.ndarray:
         """Per row: whether any floating entry holds a NaN or an infinity.
