@@ -20,7 +20,6 @@ EXEMPT_CYCLES = [{"dqnlib.replay.sum_tree", "dqnlib.replay.compiled_sum_tree"}]
 """The compiled sum tree's backend choice: the numpy tree picks the numba one when installed."""
 
 STILL_OVER_400 = {
-    "distributed/ray_run.py",
     "experiments/stats.py",
     "experiments/tune.py",
     "replay/partitioned.py",

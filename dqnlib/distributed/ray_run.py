@@ -17,38 +17,24 @@ from typing import Any
 
 import gymnasium as gym
 
+from dqnlib._moved import moved_name
 from dqnlib.agents import UpdateStats
 from dqnlib.config import Config
 from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.learner import ShardedLearner
 from dqnlib.distributed.packing import choose_codec
 from dqnlib.distributed.rate import RateControl
-from dqnlib.distributed.ray_parts import (
-    ActorProcess,
-    ProcessSetup,
-    RemoteShard,
-    ShardLostError,
-    ShardProcess,
-    ShardReplayBuild,
-    ping,
-)
+from dqnlib.distributed.ray_parts import RemoteShard, ShardLostError
+from dqnlib.distributed.ray_processes import RayProcesses
 from dqnlib.distributed.ray_session import RaySession
 from dqnlib.distributed.sync import Progress
 from dqnlib.envs.make import make_vec_env
 from dqnlib.episodes import EpisodeRecord
 
-#: Seconds to wait for the actors and shards to start before giving up.
-START_TIMEOUT_S = 120.0
 #: Updates between two looks at the actors' blocks while the learner is behind.
 UPDATES_PER_LOOK = 8
 #: Blocks asked of each actor ahead: it starts the next as soon as it sends one.
 BLOCKS_IN_FLIGHT = 2
-
-
-class StartError(OSError):
-    """A Ray actor or shard of the run could not start: its ``__init__`` raised (the message
-    ends with its error), or Ray found no CPU for it in time. An ``OSError``, so the CLI
-    prints it as one line."""
 
 
 class RayRun:
@@ -61,61 +47,21 @@ class RayRun:
         prefetch: Whether the learner asks for the next batch before learning from its own.
 
     Raises:
-        RuntimeError: If the actors and shards do not start within ``START_TIMEOUT_S`` seconds.
+        StartError: If an actor or shard could not start (``ray_processes``).
         ValueError: If ``distributed.compress`` is "lz4" and lz4 is not installed.
     """
 
     def __init__(self, layout: Layout, session: RaySession, prefetch: bool = True) -> None:
-        import ray
-
         self.layout, self.session = layout, session
         settings = layout.settings
         self.weight_sync_period = settings.weight_sync_period
-        self.max_restarts = settings.max_restarts
         self.rate: RateControl = layout.rate()
-        codec = choose_codec(settings.compress)
-        restarts = {"max_restarts": settings.max_restarts, "max_task_retries": 0}
-        actor_class = ray.remote(ActorProcess).options(num_cpus=1, **restarts)
-        shard_class = ray.remote(ShardProcess).options(num_cpus=0, **restarts)
-        setup = ProcessSetup.here(layout.config.imports)
-        self.shard_handles = [
-            shard_class.remote(ShardReplayBuild(layout, i), setup) for i in range(settings.shards)
-        ]
-        self.actor_handles = [
-            actor_class.remote(layout.config, layout.actor_kwargs(i, codec), setup)
-            for i in range(settings.actors)
-        ]
-        self.incarnations = [0] * settings.actors
-        self.restarts = [0] * settings.actors
-        self.alive = [True] * settings.actors
-        self.shard_alive = [True] * settings.shards
-        self.events: list[tuple[str, dict[str, Any]]] = []
-        try:
-            uses = ray.get(
-                [h.uses_priorities.remote() for h in self.shard_handles], timeout=START_TIMEOUT_S
-            )
-            pids = ray.get([h.pid.remote() for h in self.actor_handles], timeout=START_TIMEOUT_S)
-            self.shard_pids = ray.get(
-                [h.pid.remote() for h in self.shard_handles], timeout=START_TIMEOUT_S
-            )
-        except ray.exceptions.RayActorError as err:  # its __init__ raised: name the cause
-            self.close()
-            lines = [line.strip() for line in str(err).splitlines() if line.strip()]
-            raise StartError(f"a Ray actor of the run could not start: {lines[-1]}") from None
-        except ray.exceptions.GetTimeoutError:
-            cpus = ray.cluster_resources().get("CPU", 0)  # before close stops a local Ray
-            self.close()
-            raise StartError(
-                f"Ray could not start {settings.actors} actors (1 CPU each) and "
-                f"{settings.shards} shards within {START_TIMEOUT_S:.0f} s: "
-                f"the cluster has {cpus:.0f} CPUs"
-            ) from None
-        self.actor_pids = list(pids)
-        for i, pid in enumerate(pids):
-            self.events.append(("actor_started", {"actor": i, "pid": pid}))
+        self.processes = RayProcesses(layout, choose_codec(settings.compress))
         self.shards = [
-            RemoteShard(h, i, bool(u))
-            for i, (h, u) in enumerate(zip(self.shard_handles, uses, strict=True))
+            RemoteShard(h, i, u)
+            for i, (h, u) in enumerate(
+                zip(self.processes.shard_handles, self.processes.uses_priorities, strict=True)
+            )
         ]
         self.learner: ShardedLearner = layout.learner(self.shards, prefetch=prefetch)
         self.learning = True
@@ -156,14 +102,14 @@ class RayRun:
 
     def in_flight(self) -> list[int]:
         """Blocks being collected per actor (0 or 1)."""
-        counts = [0] * len(self.actor_handles)
+        counts = [0] * len(self.processes.actor_handles)
         for actor, _ in self._collecting.values():
             counts[actor] += 1
         return counts
 
     def take_events(self) -> list[tuple[str, dict[str, Any]]]:
         """Events since the last call (actors started, lost, restarted; shards lost)."""
-        events, self.events = self.events, []
+        events, self.processes.events = self.processes.events, []
         return events
 
     # Weights ----------------------------------------------------------------------------
@@ -174,8 +120,8 @@ class RayRun:
 
         self._weights_ref = ray.put(self.learner.weights())
         version = self.learner.agent.num_updates
-        for i, handle in enumerate(self.actor_handles):
-            if self.alive[i]:
+        for i, handle in enumerate(self.processes.actor_handles):
+            if self.processes.alive[i]:
                 handle.set_weights.remote(self._weights_ref, version)
 
     # One round ----------------------------------------------------------------------------
@@ -183,8 +129,8 @@ class RayRun:
         p = self.progress
         in_flight = self.in_flight()
         for _ in range(BLOCKS_IN_FLIGHT):
-            for i, handle in enumerate(self.actor_handles):
-                if not self.alive[i] or in_flight[i] >= BLOCKS_IN_FLIGHT:
+            for i, handle in enumerate(self.processes.actor_handles):
+                if not self.processes.alive[i] or in_flight[i] >= BLOCKS_IN_FLIGHT:
                     continue
                 if self.learning and not self.rate.actors_may_send(p.env_steps, p.updates):
                     return
@@ -201,51 +147,8 @@ class RayRun:
         )
 
     def _actor_lost(self, actor: int) -> None:
-        """A block of ``actor`` failed: restart it (once per new process: its other block in
-        flight fails too), or give it up when Ray no longer restarts it."""
-        import ray
-
-        if not self.alive[actor]:
-            return
-        handle = self.actor_handles[actor]
-        pid, why = ping(handle)
-        if pid is not None and pid == self.actor_pids[actor]:
-            return  # a late error of the death already handled
-        if pid is None:
-            self.alive[actor] = False
-            self.events.append(
-                (
-                    "actor_dead",
-                    {
-                        "actor": actor,
-                        "restarts": self.restarts[actor],
-                        "note": f"given up ({why}); the others go on",
-                    },
-                )
-            )
-            if not any(self.alive):
-                raise RuntimeError("every actor of the distributed run died")
-            return
-        self.actor_pids[actor] = pid
-        self.restarts[actor] += 1
-        self.incarnations[actor] += 1
-        try:
-            ray.get(handle.restart.remote(self.incarnations[actor]), timeout=START_TIMEOUT_S)
-        except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError):
-            self._actor_lost(actor)
-            return
-        handle.set_weights.remote(self._weights_ref, self.learner.agent.num_updates)
-        self.events.append(
-            (
-                "actor_lost",
-                {
-                    "actor": actor,
-                    "pid": pid,
-                    "restarts": self.restarts[actor],
-                    "note": "its running episode is lost; restarted with new env seeds",
-                },
-            )
-        )
+        """A block of ``actor`` failed: restart it with the current weights, or give it up."""
+        self.processes.actor_lost(actor, self._weights_ref, self.learner.agent.num_updates)
 
     def _receive(self, ready: list[Any]) -> list[EpisodeRecord]:
         import ray
@@ -268,7 +171,7 @@ class RayRun:
                 self._actor_lost(actor)
                 continue
             shard = self._shard_for(actor)
-            self._adding[self.shard_handles[shard].add.remote(block)] = shard
+            self._adding[self.processes.shard_handles[shard].add.remote(block)] = shard
             p.env_steps += header.env_steps
             p.actor_steps[actor] += header.env_steps
             p.blocks[actor] += 1
@@ -281,44 +184,16 @@ class RayRun:
 
     def _shard_for(self, actor: int) -> int:
         """Actor i sends to shard ``i % shards``, or to a live one if that one is given up."""
-        live = [j for j, ok in enumerate(self.shard_alive) if ok]
+        live = [j for j, ok in enumerate(self.processes.shard_alive) if ok]
         home = actor % len(self.shards)
-        return home if self.shard_alive[home] else live[actor % len(live)]
+        return home if self.processes.shard_alive[home] else live[actor % len(live)]
 
     def _shard_lost(self, shard: int) -> None:
-        """A call to ``shard`` failed: report a restart once per new process, or give the
-        shard up when Ray no longer restarts it."""
-
-        if not self.shard_alive[shard]:
-            return
-        pid, why = ping(self.shard_handles[shard])
-        if pid is not None and pid == self.shard_pids[shard]:
-            return  # a late error of the death already reported
-        lost = self.shards[shard].size
-        self.shards[shard].lost()
-        self.learner.discard_prefetched()
-        if pid is None:
-            self.shard_alive[shard] = False
-            self.events.append(
-                (
-                    "shard_dead",
-                    {
-                        "shard": shard,
-                        "transitions_lost": lost,
-                        "note": f"given up ({why}); its actors send elsewhere",
-                    },
-                )
-            )
-            if not any(self.shard_alive):
-                raise RuntimeError("every replay shard of the distributed run died")
-            return
-        self.shard_pids[shard] = pid
-        self.events.append(
-            (
-                "shard_lost",
-                {"shard": shard, "pid": pid, "transitions_lost": lost, "note": "restarted empty"},
-            )
-        )
+        """A call to ``shard`` failed: on a new loss its count is zeroed and the learner's
+        prefetched batch (possibly from it) dropped."""
+        if self.processes.shard_lost(shard, self.shards[shard].size):
+            self.shards[shard].lost()
+            self.learner.discard_prefetched()
 
     def step(self, log_every: int = 0) -> tuple[list[EpisodeRecord], list[UpdateStats]]:
         """One round: blocks started (up to ``BLOCKS_IN_FLIGHT`` per actor), those that
@@ -382,8 +257,8 @@ class RayRun:
         actors' envs are not saved: they run on while the checkpoint is taken)."""
         import ray
 
-        states = ray.get([h.state_dict.remote() for h in self.shard_handles])
-        return {"shards": states, "actors": None, "incarnations": list(self.incarnations)}
+        states = ray.get([h.state_dict.remote() for h in self.processes.shard_handles])
+        return {"shards": states, "actors": None, "incarnations": list(self.processes.incarnations)}
 
     def load_parts_state(self, state: dict[str, Any]) -> None:
         """Fill the shards from ``parts_state()`` and start every actor anew, on env seeds
@@ -399,30 +274,27 @@ class RayRun:
             ray.get(
                 [
                     h.load_state_dict.remote(s)
-                    for h, s in zip(self.shard_handles, state["shards"], strict=True)
+                    for h, s in zip(self.processes.shard_handles, state["shards"], strict=True)
                 ]
             ),
             strict=True,
         ):
             shard.size, shard.generation = size, generation
-        saved = state.get("incarnations") or [0] * len(self.actor_handles)
-        self.incarnations = [n + 1 for n in saved]
+        saved = state.get("incarnations") or [0] * len(self.processes.actor_handles)
+        self.processes.incarnations = [n + 1 for n in saved]
         ray.get(
             [
                 h.restart.remote(n)
-                for h, n in zip(self.actor_handles, self.incarnations, strict=True)
+                for h, n in zip(
+                    self.processes.actor_handles, self.processes.incarnations, strict=True
+                )
             ]
         )
 
     def close(self) -> None:
         """Stop the actors and shards, and the local Ray if the run started it."""
-        import ray
-
-        if ray.is_initialized():
-            for handle in [*self.actor_handles, *self.shard_handles]:
-                ray.kill(handle, no_restart=True)
-        if getattr(self, "_probe", None) is not None:
-            self._probe.close()
+        self.processes.kill()
+        self._probe.close()
         self.session.close()
 
 
@@ -439,7 +311,8 @@ def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
         The run (its ``actor_started`` and ``ray_started`` events waiting in ``take_events``).
 
     Raises:
-        RuntimeError: If Ray is not installed, or the actors and shards do not start in time.
+        RuntimeError: If Ray is not installed.
+        StartError: If an actor or shard could not start, or not in time.
         ConfigError: If a distributed setting is invalid.
         ValueError: If ``distributed.actors`` < 1.
     """
@@ -456,7 +329,7 @@ def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
     except BaseException:
         session.close()
         raise
-    run.events.append(
+    run.processes.events.append(
         (
             "ray_started",
             {
@@ -466,3 +339,8 @@ def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
         )
     )
     return run
+
+
+def __getattr__(name: str) -> Any:
+    """``StartError`` and ``START_TIMEOUT_S``, from ``ray_processes`` where they live now."""
+    return moved_name(__name__, name)
