@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 from dqnlib.cli.common import EXIT_DIVERGED, CLIError, add_imports, import_modules, require_imports
 from dqnlib.config import Config
 from dqnlib.presets import resolve_config
+from dqnlib.run.signals import Interrupted, StopSignals
 
 if TYPE_CHECKING:
     from dqnlib.training.trainer import Trainer
@@ -62,11 +63,16 @@ def _new_config(args: argparse.Namespace, imports: list[str]) -> Config:
 def cmd_train(args: argparse.Namespace) -> int:
     """``dqnlib train``: start a run (an env id and preset, or ``--config``) or ``--resume`` one.
 
+    Ctrl-C (SIGINT) or SIGTERM ends the run at the end of its current step: its logs flushed,
+    a checkpoint written there (when the run keeps checkpoints), its processes stopped, and
+    one line on stderr saying how to go on; a second signal stops it where it is.
+
     Args:
         args: The parsed command line.
 
     Returns:
-        The exit code: 0, or ``EXIT_DIVERGED`` (3) when the divergence guard stopped the run.
+        The exit code: 0, ``EXIT_DIVERGED`` (3) when the divergence guard stopped the run,
+        or 128 + the signal's number when a signal did (130 for SIGINT, 143 for SIGTERM).
 
     Raises:
         CLIError: On conflicting or missing arguments, a missing ``--import``, or a run directory
@@ -92,45 +98,87 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise CLIError(f"--run-dir {run_dir} is a file, not a directory")
     created = not run_dir.exists()
     try:
-        with RunLock(run_dir, command=" ".join(sys.argv)):
-            return _start(args, run_dir, config, progress)
+        with StopSignals() as stops, RunLock(run_dir, command=" ".join(sys.argv)):
+            return _start(args, run_dir, config, progress, stops)
+    except Interrupted as stop:  # while the run started: nothing new to save
+        then = (f"dqnlib train --resume {run_dir} continues from its last checkpoint"
+                if args.resume else "nothing was trained")  # fmt: skip
+        print(f"interrupted ({stop.name}) while the run started: {then}", file=sys.stderr)
+        return stop.exit_code
     finally:
         if created and run_dir.is_dir() and not any(run_dir.iterdir()):
             run_dir.rmdir()  # a start that failed leaves no empty directory behind
 
 
 def _start(
-    args: argparse.Namespace, run_dir: Path, config: Config | None, progress: bool | None
+    args: argparse.Namespace,
+    run_dir: Path,
+    config: Config | None,
+    progress: bool | None,
+    stops: StopSignals,
 ) -> int:
-    """Resume ``run_dir`` (``config`` None) or start ``config`` in it, then train."""
+    """Resume ``run_dir`` (``config`` None) or start ``config`` in it, then train; a signal
+    while it trains ends it as ``cmd_train`` says."""
     from dqnlib import build_trainer
     from dqnlib.run.resume import resume_trainer
 
     if config is None:
         trainer, step = resume_trainer(run_dir, total_steps=args.steps, progress=progress)
-        print(f"resuming {run_dir} from its checkpoint at env step {step}")
     else:
         trainer = build_trainer(config, run_dir, progress=progress)
-        print(
-            f"training {config.env_id} ({args.preset or 'default'} preset, seed "
-            f"{config.seed}) for {config.train.total_steps} steps -> {run_dir}"
-        )
-    return _train(trainer, run_dir)
+    try:
+        if config is None:
+            print(f"resuming {run_dir} from its checkpoint at env step {step}")
+        else:
+            print(
+                f"training {config.env_id} ({args.preset or 'default'} preset, seed "
+                f"{config.seed}) for {config.train.total_steps} steps -> {run_dir}"
+            )
+        stops.defer(trainer.interrupt)
+        try:
+            return _train(trainer)
+        finally:
+            stops.ignore()  # what follows (a checkpoint, stopping Ray) runs to its end
+    except Interrupted as stop:
+        print(_stopped(trainer, stop, run_dir), file=sys.stderr)
+        return stop.exit_code
+    finally:
+        trainer.close()  # its envs, and a distributed run's processes
 
 
-def _train(trainer: Trainer, run_dir: Path) -> int:
+def _train(trainer: Trainer) -> int:
     """Run the trainer (its run writes model.pt, the plot and summary.json) and print the
     summary; ``EXIT_DIVERGED`` when the divergence guard stopped it."""
     from dqnlib.run.outputs import summary_lines
 
-    try:
-        state = trainer.run()
-    finally:
-        trainer.close()  # its envs, and a distributed run's processes
+    state = trainer.run()
     for line in summary_lines(trainer.outputs):
         print(line)
     diverged = state.stop_reason is not None and state.stop_reason.startswith("divergence")
     return EXIT_DIVERGED if diverged else 0
+
+
+def _stopped(trainer: Trainer, stop: Interrupted, run_dir: Path) -> str:
+    """After a signal: a checkpoint where the loop stopped (``stop.step``; none where the
+    signal landed elsewhere), by the rule of the run's end; the line saying how to go on."""
+    from dqnlib.training.checkpoints import CheckpointCallback
+
+    head = f"interrupted ({stop.name}) at env step {trainer.state.step}"
+    saving = [c for c in trainer.callbacks if isinstance(c, CheckpointCallback)]
+    if not saving:
+        return f"{head}: the run keeps no checkpoints (checkpoint.every_steps 0), nothing to resume"
+    checkpoints = saving[0].manager
+    before, failed = checkpoints.steps(), ""
+    if stop.step is not None:
+        try:
+            saving[0].on_training_end(trainer)
+        except Exception as err:  # any: e.g. Ray's processes ended with the signal
+            failed = f"; no checkpoint could be written now ({' '.join(str(err).split())[:200]})"
+    after = checkpoints.steps()
+    if not after:
+        return f"{head}{failed}: no checkpoint yet, nothing to resume"
+    written = " (checkpoint written)" if after[-1] not in before else ""
+    return f"{head}{written}{failed}: dqnlib train --resume {run_dir} continues the run"
 
 
 def add_train_command(sub: Any) -> None:

@@ -8,9 +8,13 @@ import importlib.util
 import os
 import secrets
 import shutil
+import signal
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any
+
+from dqnlib.run.signals import SIGNALS, Interrupted
 
 #: Unix socket paths hold at most 107 bytes (``sun_path``); Ray puts its sockets at
 #: ``TEMP/session_YYYY-MM-DD_HH-MM-SS_ffffff_PID/sockets/plasma_store`` and similar.
@@ -68,7 +72,9 @@ class RaySession:
     """The Ray of one run. ``address`` None starts a local Ray (``num_cpus`` logical CPUs,
     no dashboard, no usage report), shut down by ``close``; an address joins that cluster,
     and ``close`` only disconnects. A Ray this process had already started is used as it is
-    and left running.
+    and left running. ``ray.init`` sets SIGTERM handlers of its own; the process's handlers
+    are put back after it, and a SIGTERM that Ray's handler turned into ``SystemExit`` while
+    it started is raised as ``Interrupted`` (after the session is closed).
 
     Args:
         address: None: start a local Ray; "auto" or a ``ray://host:port`` URL: join that cluster.
@@ -78,6 +84,7 @@ class RaySession:
 
     Raises:
         RuntimeError: If no temporary directory has a path short enough for Ray's sockets.
+        Interrupted: If SIGTERM came while Ray started.
     """
 
     def __init__(self, address: str | None, run_dir: Path | None, num_cpus: int) -> None:
@@ -111,8 +118,20 @@ class RaySession:
         else:
             kwargs["address"] = address
             del kwargs["include_dashboard"]
-        ray.init(**kwargs)
+        handlers = {s: h for s in SIGNALS if (h := signal.getsignal(s)) is not None}
         self._owned = True
+        try:
+            ray.init(**kwargs)
+        except SystemExit:  # Ray's own SIGTERM handlers end a start with sys.exit
+            self.close()
+            raise Interrupted(signal.SIGTERM) from None
+        except BaseException:
+            self.close()
+            raise
+        finally:
+            if threading.current_thread() is threading.main_thread():
+                for signum, handler in handlers.items():
+                    signal.signal(signum, handler)
 
     def close(self) -> None:
         """Shut down (a local Ray) or disconnect (a cluster); remove a fallback temp dir."""

@@ -156,11 +156,15 @@ def resume_trainer(
         )
     changes = config_changes(saved_config, config)
     trainer = build_trainer(config, run_dir, callbacks=callbacks, progress=progress, resuming=True)
-    check_compatible(state["extra"]["meta"], trainer, f"checkpoint of {run_dir}")
-    try:
-        trainer.load_state_dict(state)
-    except ValueError as err:
-        raise RunDirError(f"checkpoint of {run_dir}: {err}") from None
+    try:  # on any failure (Ctrl-C while a distributed run's shards load) its processes stop
+        check_compatible(state["extra"]["meta"], trainer, f"checkpoint of {run_dir}")
+        try:
+            trainer.load_state_dict(state)
+        except ValueError as err:
+            raise RunDirError(f"checkpoint of {run_dir}: {err}") from None
+    except BaseException:
+        trainer.close()
+        raise
     for key, (before, after) in changes.items():
         if key == "agent.lr":
             trainer.agent.set_learning_rate(after)

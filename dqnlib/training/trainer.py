@@ -24,6 +24,7 @@ from dqnlib.config import Config, TrainConfig
 from dqnlib.episodes import EpisodeRecord
 from dqnlib.replay import Replay
 from dqnlib.run.log import RunLogger
+from dqnlib.run.signals import Interrupted
 from dqnlib.training.hooks import EvalResult, TrainerCallback, crossed
 from dqnlib.training.source import Source
 from dqnlib.training.state import STATE_VERSION, TrainState, current_layout
@@ -111,6 +112,7 @@ class Trainer:
         self.finish = finish
         self.outputs: Any = None
         """What ``finish`` returned at the end of the latest ``run()`` (None before)."""
+        self._interrupt: int | None = None
 
     @property
     def collector(self) -> Source:
@@ -124,7 +126,16 @@ class Trainer:
 
     # ------------------------------------------------------------------- loop
     def run(self) -> TrainState:
-        """Train until ``total_steps`` transitions or a callback stops the run."""
+        """Train until ``total_steps`` transitions or a callback stops the run.
+
+        Returns:
+            The run's counters.
+
+        Raises:
+            Interrupted: After ``interrupt(signum)``, at the end of the step then running (its
+                callbacks called, the logs flushed): where the checkpoint callback saves, so
+                a checkpoint may be taken then.
+        """
         s, state, source, schedule = self.settings, self.state, self.source, self.schedule
         source.start()
         for callback in self.callbacks:
@@ -153,6 +164,9 @@ class Trainer:
             for callback in self.callbacks:
                 callback.on_step(self)
             clock = time.perf_counter()
+            if self._interrupt is not None:
+                bar.close()
+                self._stop_here(self._interrupt)
             if outcome.episodes:
                 source.reset_finished()
             if self.progress and crossed(previous_step, state.step, 1000):
@@ -169,6 +183,23 @@ class Trainer:
         if self.finish is not None:
             self.outputs = self.finish(self)
         return state
+
+    def interrupt(self, signum: int) -> None:
+        """Ask the loop of ``run()`` to raise ``Interrupted(signum)`` at the end of its current
+        step (safe to call from a signal handler: it only sets a flag).
+
+        Args:
+            signum: The signal that asked (e.g. ``signal.SIGINT``).
+        """
+        self._interrupt = signum
+
+    def _stop_here(self, signum: int) -> None:
+        """End an interrupted loop: the source's last rows logged, the logs flushed."""
+        self._interrupt = None
+        self._report((), self.source.final_rows())
+        if self.logger is not None:
+            self.logger.flush()
+        raise Interrupted(signum, step=self.state.step)
 
     def _fill_levels(self) -> dict[str, int]:
         return {f"fill_{k}": v for k, v in self.replay.fill_levels().items()}
