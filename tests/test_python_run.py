@@ -38,3 +38,4 @@ def test_the_cli_prints_the_summary_the_run_wrote(tmp_path, capsys):
     summary = json.loads((run_dir / "summary.json").read_text())
     assert f"done: {summary['env_steps']} steps, {summary['episodes']} episodes" in out
     assert all(name in summary["files"] for name in ("config.json", "model.pt", "plot"))
+    assert summary["start_seconds"] is None  # a Ray run's start; nothing to start here

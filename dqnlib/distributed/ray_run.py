@@ -70,6 +70,9 @@ class RayRun:
         self._collecting: dict[Any, tuple[int, Any]] = {}  # header ref -> (actor, block ref)
         self._adding: dict[Any, int] = {}  # shard add ref -> shard
         self._weights_ref: Any = None
+        self.start_seconds: float | None = None
+        """Seconds from the session's start of Ray to the first round (Ray, the actors and
+        shards, and a resume's loading of them); None before the first round."""
         self._probe = make_vec_env(
             layout.config.env_id,
             1,
@@ -213,6 +216,8 @@ class RayRun:
         """
         import ray
 
+        if self.start_seconds is None:
+            self.start_seconds = round(time.perf_counter() - self.session.began, 2)
         p = self.progress
         before = (p.env_steps, p.updates)
         stats: list[UpdateStats] = []
@@ -313,6 +318,7 @@ def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
     Raises:
         RuntimeError: If Ray is not installed.
         StartError: If an actor or shard could not start, or not in time.
+        Interrupted: If SIGTERM came while Ray started (``RaySession``).
         ConfigError: If a distributed setting is invalid.
         ValueError: If ``distributed.actors`` < 1.
     """

@@ -11,6 +11,7 @@ import shutil
 import signal
 import tempfile
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -90,6 +91,8 @@ class RaySession:
     def __init__(self, address: str | None, run_dir: Path | None, num_cpus: int) -> None:
         import ray
 
+        self.began = time.perf_counter()
+        """When the session began to start Ray (``time.perf_counter``)."""
         self.temp_dir: Path | None = None
         self._remove_temp = False
         self._owned = False

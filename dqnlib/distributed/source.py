@@ -81,6 +81,12 @@ class DistributedSource:
         """Every actor's envs just ended their episodes."""
         return self.run.at_episode_boundary
 
+    @property
+    def start_seconds(self) -> float | None:
+        """On Ray: seconds from starting Ray to the first round (its processes up, a resume's
+        replay loaded); None before it, and on the sync backend (nothing to start)."""
+        return None if isinstance(self.run, SyncRun) else self.run.start_seconds
+
     def start(self) -> None:
         """Start the throughput clock (the actors' envs started when they were built)."""
         self.throughput.start(self.run)

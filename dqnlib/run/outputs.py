@@ -23,7 +23,8 @@ def finish_run(trainer: Trainer, run_dir: Path) -> dict[str, Any]:
     """Write ``run_dir``'s model.pt, episodes.png (when an episode finished) and summary.json.
 
     model.pt holds the final networks, or those a divergence stop restored (its record names
-    the update, ``healthy_update``).
+    the update, ``healthy_update``). ``start_seconds`` is a Ray run's start (Ray, its actors
+    and shards, until the first round); None for runs with nothing to start.
 
     Args:
         trainer: The trainer whose run just ended.
@@ -59,6 +60,8 @@ def finish_run(trainer: Trainer, run_dir: Path) -> dict[str, Any]:
         "healthy_update": restored,
         "best_step": None if best is None else best.step,
         "best_mean": None if best is None else best.mean,
+        # a Ray run's start (Ray and its processes up, until the first round); others: None
+        "start_seconds": getattr(trainer.source, "start_seconds", None),
         "files": {name: str(path) for name, path in files.items()},
     }
     atomic_write(run_dir / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
