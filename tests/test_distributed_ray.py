@@ -8,6 +8,7 @@ suite tests the parts (tests/test_distributed_parts.py) and the sync backend's r
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -18,8 +19,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hostile_helpers import ckpt_steps
 from learning_seeds import seed
 from ray_helpers import processes_mentioning
+from signal_helpers import TINY, signal_group, start_train, wait_for
 
 pytest.importorskip("ray")
 
@@ -77,6 +80,62 @@ def assert_nothing_left(run: Path) -> None:
     assert not [int(p) for p in pids if alive(int(p))], "an actor process outlived the run"
     for temp_dir in temp_dirs:
         assert not processes_mentioning(str(temp_dir)), processes_mentioning(str(temp_dir))
+
+
+def fallback_temp_dir(run: Path) -> Path:
+    """The run's ``dqnray-*`` directory (tmp_path is too long a path for Ray's sockets)."""
+    temp_dir = Path(ray_events(run).query("kind == 'ray_started'")["temp_dir"].iloc[0])
+    assert temp_dir.name.startswith("dqnray-"), temp_dir
+    return temp_dir
+
+
+def loop_started(run: Path) -> bool:
+    """Whether events.csv has the ``ray_started`` row (written by the first round)."""
+    try:
+        return "ray_started" in set(ray_events(run)["kind"])
+    except (OSError, KeyError, pd.errors.EmptyDataError, pd.errors.ParserError):
+        return False
+
+
+@pytest.mark.long
+def test_ctrl_c_ends_a_ray_run_with_a_checkpoint_and_one_line_and_resume_continues(tmp_path):
+    # Ctrl-C as a terminal sends it, to the process group (Ray's own processes ignore it),
+    # once the first 200 episodes are on disk and long before a periodic checkpoint.
+    run = tmp_path / "run"
+    proc = start_train(["CartPole-v1", *TINY, "--run-dir", str(run), *RAY], tmp_path)
+    wait_for(proc, (run / "episodes.csv").exists)
+    out, err = signal_group(proc, signal.SIGINT)
+    assert proc.returncode == 130, out + err
+    (line,) = err.splitlines()
+    assert line.startswith("interrupted (SIGINT) at env step ") and "checkpoint written" in line
+    assert f"dqnlib train --resume {run} continues the run" in line
+    (step,) = ckpt_steps(run)
+    episodes = pd.read_csv(run / "episodes.csv")
+    assert len(episodes) >= 200 and episodes["step"].max() <= step
+    assert not fallback_temp_dir(run).exists()
+    assert_nothing_left(run)
+    rc, out = finish(start(["--resume", str(run), "--steps", str(step + 200), "--no-progress"],
+                           tmp_path))  # fmt: skip
+    assert rc == 0 and f"from its checkpoint at env step {step}" in out, out
+    after = pd.read_csv(run / "episodes.csv")
+    assert after["episode"].tolist() == list(range(len(after))) and len(after) > len(episodes)
+    assert json.loads((run / "summary.json").read_text())["start_seconds"] > 0
+    assert_nothing_left(run)
+
+
+@pytest.mark.long
+def test_sigterm_to_the_group_as_timeout_sends_it_ends_a_ray_run_as_cleanly(tmp_path):
+    # `timeout` sends SIGTERM to its whole process group: Ray's raylet and GCS get it too.
+    run = tmp_path / "run"
+    proc = start_train(["CartPole-v1", *TINY, "--run-dir", str(run), *RAY], tmp_path)
+    wait_for(proc, lambda: loop_started(run))
+    out, err = signal_group(proc, signal.SIGTERM)
+    assert proc.returncode == 143, out + err
+    (line,) = err.splitlines()
+    assert line.startswith("interrupted (SIGTERM) at env step ") and "checkpoint written" in line
+    assert len(ckpt_steps(run)) == 1
+    assert not fallback_temp_dir(run).exists()
+    assert_nothing_left(run)
 
 
 @pytest.mark.long
