@@ -4,6 +4,7 @@ cluster joined by address."""
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import os
 import secrets
@@ -12,10 +13,11 @@ import signal
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from dqnlib.run.signals import SIGNALS, Interrupted
+from dqnlib.run.signals import SIGNALS
 
 #: Unix socket paths hold at most 107 bytes (``sun_path``); Ray puts its sockets at
 #: ``TEMP/session_YYYY-MM-DD_HH-MM-SS_ffffff_PID/sockets/plasma_store`` and similar.
@@ -69,13 +71,51 @@ def choose_temp_dir(run_dir: Path | None) -> tuple[Path, bool]:
     return short, True
 
 
+_starting = False
+"""True while ``ray.init`` runs here, for ``_apart_at_fork``."""
+
+
+def _apart_at_fork() -> None:
+    """In a child forked while Ray starts (its GCS, raylet, dashboard): a process group of its
+    own and SIGTERM not held back, so Ctrl-C in a terminal or ``timeout``'s SIGTERM, sent to
+    the group, reaches this process alone (Ray's processes would stop at once and take the
+    shards' replay with them; this one checkpoints first, then stops them)."""
+    if _starting:
+        with contextlib.suppress(OSError):
+            os.setpgid(0, 0)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+
+
+os.register_at_fork(after_in_child=_apart_at_fork)
+
+
+@contextlib.contextmanager
+def _starting_apart() -> Iterator[None]:
+    """While ``ray.init`` runs: its processes apart (``_apart_at_fork``; Ray starts them with
+    a ``preexec_fn``, so fork hooks run), and SIGTERM held back here, so that Ray's own
+    SIGTERM handlers never run; the handlers found are put back, then a SIGTERM that came
+    meanwhile is handled by them."""
+    global _starting
+    handlers = {s: h for s in SIGNALS if (h := signal.getsignal(s)) is not None}
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    _starting = True
+    try:
+        yield
+    finally:
+        _starting = False
+        if threading.current_thread() is threading.main_thread():
+            for signum, handler in handlers.items():
+                signal.signal(signum, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
 class RaySession:
     """The Ray of one run. ``address`` None starts a local Ray (``num_cpus`` logical CPUs,
     no dashboard, no usage report), shut down by ``close``; an address joins that cluster,
     and ``close`` only disconnects. A Ray this process had already started is used as it is
-    and left running. ``ray.init`` sets SIGTERM handlers of its own; the process's handlers
-    are put back after it, and a SIGTERM that Ray's handler turned into ``SystemExit`` while
-    it started is raised as ``Interrupted`` (after the session is closed).
+    and left running. A local Ray's processes are started apart from this process's group
+    (see ``_starting_apart``), so that a signal to the group reaches only this process, which
+    then stops them.
 
     Args:
         address: None: start a local Ray; "auto" or a ``ray://host:port`` URL: join that cluster.
@@ -85,7 +125,7 @@ class RaySession:
 
     Raises:
         RuntimeError: If no temporary directory has a path short enough for Ray's sockets.
-        Interrupted: If SIGTERM came while Ray started.
+        Interrupted: If SIGINT or SIGTERM came while Ray started (under ``StopSignals``).
     """
 
     def __init__(self, address: str | None, run_dir: Path | None, num_cpus: int) -> None:
@@ -121,20 +161,13 @@ class RaySession:
         else:
             kwargs["address"] = address
             del kwargs["include_dashboard"]
-        handlers = {s: h for s in SIGNALS if (h := signal.getsignal(s)) is not None}
         self._owned = True
         try:
-            ray.init(**kwargs)
-        except SystemExit:  # Ray's own SIGTERM handlers end a start with sys.exit
-            self.close()
-            raise Interrupted(signal.SIGTERM) from None
+            with _starting_apart():
+                ray.init(**kwargs)
         except BaseException:
             self.close()
             raise
-        finally:
-            if threading.current_thread() is threading.main_thread():
-                for signum, handler in handlers.items():
-                    signal.signal(signum, handler)
 
     def close(self) -> None:
         """Shut down (a local Ray) or disconnect (a cluster); remove a fallback temp dir."""
