@@ -172,7 +172,7 @@ def _stopped(trainer: Trainer, stop: Interrupted, run_dir: Path) -> str:
     if stop.step is not None:
         try:
             saving[0].on_training_end(trainer)
-        except Exception as err:  # any: e.g. Ray's processes ended with the signal
+        except Exception as err:  # any (a full disk, Ray killed apart): one line, not a traceback
             failed = f"; no checkpoint could be written now ({' '.join(str(err).split())[:200]})"
     after = checkpoints.steps()
     if not after:
