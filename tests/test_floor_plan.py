@@ -19,12 +19,6 @@ PACKAGE = Path(dqnlib.__file__).resolve().parent
 EXEMPT_CYCLES = [{"dqnlib.replay.sum_tree", "dqnlib.replay.compiled_sum_tree"}]
 """The compiled sum tree's backend choice: the numpy tree picks the numba one when installed."""
 
-STILL_OVER_400 = {
-    "distributed/ray_run.py",
-}
-"""Files not yet split (issue 33's later stages); a file that shrinks leaves this set."""
-
-
 def module_names(package: Path) -> dict[str, Path]:
     """Every module of ``package`` by dotted name (a package by its own name)."""
     names = {}
@@ -208,13 +202,13 @@ def test_the_top_level_is_short():
     assert len(top) <= 15, top
 
 
-def test_files_are_at_most_400_lines_but_those_not_yet_split():
+def test_files_are_at_most_400_lines():
     over = {
-        str(p.relative_to(PACKAGE))
+        str(p.relative_to(PACKAGE)): lines
         for p in PACKAGE.rglob("*.py")
-        if len(p.read_text().splitlines()) > 400
+        if (lines := len(p.read_text().splitlines())) > 400
     }
-    assert over == STILL_OVER_400
+    assert not over, f"files over 400 lines (split them, one job each): {over}"
 
 
 def test_one_trainer_class():
