@@ -10,7 +10,7 @@ parent imports no dqnlib: it compares model.pt and the final checkpoint (network
 replay, random states), read with ``torch.load(weights_only=True)``, tensor by tensor bit for
 bit, the plain values but clock times, and episodes.csv and updates.csv cell for cell.
 A checkpoint of the 0.2.0 layout is read in 0.3.0's (``LAYOUT_0_3``: the same values under the
-keys 0.3.0 gives them); a log column listed in ``EXPECTED`` is left out, with its reason in
+keys 0.3.0 gives them), and a config key 0.3.0 moved (``MOVED``) at its new place; a log column listed in ``EXPECTED`` is left out, with its reason in
 the results. Writes benchmarks/results/bitwise-COMMIT.md and .csv; exit code 0 only if all
 are identical.
 """
@@ -58,6 +58,10 @@ ADDED: dict[str, str] = {
     "/meta/needs_imports": "0.3's model.pt records the --import modules greedy play needs",
     "/config/eval/keep_best": "0.3's eval.keep_best (model_best.pt), inert with evaluation off",
 }
+# Config keys 0.3 moved under the part that reads them (0.2.0's path -> 0.3's, under config/):
+# the same value at its new place is no difference.
+MOVED = {"agent/gamma": "returns/gamma", "replay/n_step": "returns/n_step",
+         "replay/batch_size": "train/batch_size"}  # fmt: skip
 # (run, log) -> (a column that differs by design, why): left out of that comparison.
 EXPECTED: dict[tuple[str, str], tuple[str, str]] = {
     ("distributed-sync", "updates.csv"): (
@@ -152,11 +156,20 @@ def tensor_diff(a: torch.Tensor, b: torch.Tensor) -> float:
     return max(float(diff.nan_to_num(nan=math.inf).max()), math.ulp(0.0))
 
 
+def moved_keys(leaves: dict[str, Any]) -> dict[str, Any]:
+    """Flattened leaves with each config key of ``MOVED`` at its 0.3 path."""
+    out = {}
+    for key, value in leaves.items():
+        head, sep, tail = key.rpartition("/config/")
+        out[f"{head}{sep}{MOVED.get(tail, tail)}" if sep else key] = value
+    return out
+
+
 def compare_leaves(a: Mapping[str, Any], b: Mapping[str, Any]) -> Diff:
     """Compare two state dicts (or any nested payloads) leaf by leaf: tensors bit for bit
     (differing ones listed first), plain values with ``==`` (keys naming clock time skipped,
     and a leaf only ``a`` holds under a path of ``ADDED``)."""
-    left, right = flatten(a), flatten(b)
+    left, right = moved_keys(flatten(a)), moved_keys(flatten(b))
     result, tensors, plain = Diff(), [], []
     for key in sorted(set(left) | set(right)):
         if key not in right and any(f"{added}/" in f"{key}/" for added in ADDED):

@@ -149,7 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a config field of every preset, e.g. --set replay.n_step=5",
+        help="override a config field of every preset, e.g. --set returns.n_step=5",
     )
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = parser.parse_args(argv)

@@ -21,7 +21,7 @@ def _collector(env_id: str, num_envs: int, vector: str, env_kwargs: dict[str, An
     from dqnlib.envs.make import make_vec_env
     from dqnlib.presets import resolve_config
 
-    overrides = ["exploration.eps_start=1.0", "exploration.eps_end=1.0", "replay.n_step=1",
+    overrides = ["exploration.eps_start=1.0", "exploration.eps_end=1.0", "returns.n_step=1",
                  "replay.partitions=[]", "replay.capacity=20000"]  # fmt: skip
     config = resolve_config(env_id, None, overrides=overrides)
     env = make_vec_env(env_id, num_envs, vector=vector, **env_kwargs)

@@ -102,8 +102,8 @@ def row(env_id: str, preset: str) -> list[str]:
         learning += f", {train.num_envs} envs"
     name = f"`{preset}`" + (" (default)" if preset == default_preset(env_id) else "")
     return [
-        name, _rule(config), _network(config), f"{config.agent.lr:g}", f"{config.agent.gamma:g}",
-        str(config.replay.batch_size), _replay(config), str(config.replay.n_step),
+        name, _rule(config), _network(config), f"{config.agent.lr:g}", f"{config.returns.gamma:g}",
+        str(config.train.batch_size), _replay(config), str(config.returns.n_step),
         _target(config), exploration, learning, _number(train.total_steps),
     ]  # fmt: skip
 

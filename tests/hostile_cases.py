@@ -114,20 +114,20 @@ REFUSALS: dict[str, Refusal] = {
         train_new("--set", "network.hidden_sizes=[64,"), mentions=("network.hidden_sizes",)),
     "--set non-number": Refusal(train_new("--set", "agent.lr=fast"), mentions=("agent.lr",)),
     "--set wrong type": Refusal(
-        train_new("--set", 'replay.batch_size="many"'), mentions=("replay.batch_size",)),
+        train_new("--set", 'train.batch_size="many"'), mentions=("train.batch_size",)),
     "--set unknown key": Refusal(train_new("--set", "agent.lrr=0.1"), mentions=("lrr",)),
     "agent.lr=Infinity": Refusal(train_new("--set", "agent.lr=Infinity"), mentions=("agent.lr",)),
     "agent.lr=1e999": Refusal(train_new("--set", "agent.lr=1e999"), mentions=("agent.lr",)),
-    "agent.gamma=1.5 (out of range)": Refusal(
-        train_new("--set", "agent.gamma=1.5"), mentions=("agent.gamma",)),
+    "agent.gamma=1.5 (0.2's key, out of range)": Refusal(
+        train_new("--set", "agent.gamma=1.5"), mentions=("returns.gamma",)),
     "exploration.eps_end=NaN": Refusal(
         train_new("--set", "exploration.eps_end=NaN"), mentions=("exploration.eps_end",)),
     "--seed -1 (then a retry works)": Refusal(train_new(seed=-1), mentions=("seed",), retry=True),
     "--seed 2**32+1": Refusal(train_new(seed=2**32 + 1), mentions=("seed",)),
     "device=cuda without CUDA": Refusal(
         train_new("--set", "device=cuda"), mentions=("cuda",), needs_no_cuda=True),
-    "replay.batch_size > replay.capacity": Refusal(
-        train_new("--set", "replay.capacity=64", "--set", "replay.batch_size=128"),
+    "train.batch_size > replay.capacity": Refusal(
+        train_new("--set", "replay.capacity=64", "--set", "train.batch_size=128"),
         mentions=("batch_size",)),
     "replay.capacity=10**12, cannot fit in memory (then a retry works)": Refusal(
         train_new("--set", f"replay.capacity={10**12}"), mentions=("replay.capacity",),
@@ -146,9 +146,9 @@ REFUSALS: dict[str, Refusal] = {
     # -- train --resume: a run directory that is not what it claims
     "--resume config.json a JSON list": Refusal(
         RESUME, base=True, setup=_write("run/config.json", "[]\n"), mentions=("config.json",)),
-    "--resume after replay.n_step 3 -> 7": Refusal(
-        [*RESUME, "--steps", "600"], base=True, setup=_config("replay.n_step", 7),
-        mentions=("replay.n_step", "3", "7")),
+    "--resume after returns.n_step 3 -> 7": Refusal(
+        [*RESUME, "--steps", "600"], base=True, setup=_config("returns.n_step", 7),
+        mentions=("returns.n_step", "3", "7")),
     "--resume after replay.capacity 50000 -> 12345": Refusal(
         [*RESUME, "--steps", "600"], base=True, setup=_config("replay.capacity", 12345),
         mentions=("replay.capacity", "50000", "12345")),

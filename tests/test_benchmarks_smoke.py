@@ -321,12 +321,12 @@ def test_preset_trials_start_at_first_seed_with_the_overrides(monkeypatch):
     seen, build = [], dqnlib.build_trainer
 
     def recording(config, *args, **kwargs):
-        seen.append((config.seed, config.replay.n_step, config.network.hidden_sizes))
+        seen.append((config.seed, config.returns.n_step, config.network.hidden_sizes))
         return build(config, *args, **kwargs)
 
     monkeypatch.setattr(dqnlib, "build_trainer", recording)
     trial = dqnlib_solve(
-        "dueling-ddqn", SUITES["smoke"], first_seed=3, overrides=["replay.n_step=5"]
+        "dueling-ddqn", SUITES["smoke"], first_seed=3, overrides=["returns.n_step=5"]
     )()
     for round_index in (0, 2):
         trial(round_index)

@@ -162,3 +162,11 @@ def test_a_0_2_0_rollout_run_has_no_schedule_state():
         "state": {"next_update_step": 7}, "extra": {"config": {"learner": {"name": "rollout"}}},
     }  # fmt: skip
     assert bitwise.layout_0_3(pqn)["schedule"] == {}
+
+
+def test_a_config_key_0_3_moved_is_compared_at_its_new_place():
+    tree = {"meta": {"config": {"returns": {"gamma": 0.99}, "train": {"batch_size": 64}}}}
+    commit = {"meta": {"config": {"agent": {"gamma": 0.99}, "replay": {"batch_size": 64}}}}
+    assert bitwise.compare_leaves(tree, commit).differing == ()
+    commit["meta"]["config"]["agent"]["gamma"] = 0.9
+    assert bitwise.compare_leaves(tree, commit).differing == ("/meta/config/returns/gamma",)

@@ -40,9 +40,9 @@ def test_resolution_order_defaults_preset_flags_sets():
     ("override", "message"),
     [
         ("agent.lr=-1", "agent.lr must be > 0"),
-        ("agent.gamma=1.5", r"agent.gamma must be in \[0, 1\]"),
+        ("returns.gamma=1.5", r"returns.gamma must be in \[0, 1\]"),
         ("replay.capacity=0", "replay.capacity must be > 0"),
-        ("replay.batch_size=0", "replay.batch_size must be > 0"),
+        ("train.batch_size=0", "train.batch_size must be > 0"),
         ("agent.lr=fast", "agent.lr must be a number"),
         ("agent.lr_end=-0.1", r"agent.lr_end must be >= 0 or null"),
         ("agent.lr_steps=0", r"agent.lr_steps must be >= 1 or null"),
@@ -190,7 +190,7 @@ def test_an_env_base_does_not_undo_what_makes_rainbow_rainbow(env_id):
     # merged over the generic Rainbow they used to turn it into an epsilon-greedy 1-step
     # agent on Atari, MinAtar and the arm. generic.json's _defining keeps them.
     config = resolve_config(env_id, "rainbow")
-    assert config.replay.n_step == 3
+    assert config.returns.n_step == 3
     assert config.exploration.eps_start == config.exploration.eps_end == 0.0
     assert config.network.noisy and config.replay.sampler.name == "prioritized"
 

@@ -22,7 +22,7 @@ from dqnlib.evaluation import evaluate
 from dqnlib.presets import resolve_config
 from dqnlib.replay.batch import Batch
 
-SMALL = ["network.hidden_sizes=[32]", "train.learning_starts=100", "replay.n_step=1"]
+SMALL = ["network.hidden_sizes=[32]", "train.learning_starts=100", "returns.n_step=1"]
 
 
 def _config(*overrides: str, preset: str = "ddqn"):

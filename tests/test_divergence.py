@@ -114,7 +114,7 @@ def test_nonfinite_transitions_can_be_dropped_and_counted(tmp_path):
     gym.register("NaNdrop-v0", lambda: NaNAt(gym.make("CartPole-v1"), 5, "reward"))
     config = resolve_config(
         "NaNdrop-v0", "dqn", steps=600,
-        overrides=["eval.every_steps=0", "train.nonfinite=drop", "replay.n_step=3"],
+        overrides=["eval.every_steps=0", "train.nonfinite=drop", "returns.n_step=3"],
     )  # fmt: skip
     trainer = build_trainer(config, tmp_path, progress=False)
     state = trainer.run()

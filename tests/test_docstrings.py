@@ -8,11 +8,15 @@ takes parameters (besides ``self``/``cls``; ``*args``/``**kwargs`` are skipped) 
 Google-style ``Args:`` section, parsed with griffe, naming each parameter and nothing that is
 not one. A class may document its ``__init__``'s parameters in its own docstring or in
 ``__init__``'s (the site merges the two, ``merge_init_into_class``); a NamedTuple documents
-its fields as ``Attributes:`` (griffe checks no ``Args:`` of one).
+its fields as ``Attributes:`` (griffe checks no ``Args:`` of one). A config section (a
+dataclass of ``dqnlib.config``) is documented by its field declarations instead: every field
+needs the attribute docstring below it (``dqnlib.config.fields.field_docs``), and no ``Args:``
+repeats them.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import importlib
 import inspect
@@ -21,6 +25,8 @@ import re
 from pathlib import Path
 
 import pytest
+
+from dqnlib.config.fields import field_docs
 
 griffe = pytest.importorskip("griffe")
 
@@ -205,10 +211,34 @@ def documented_args(text: str, kinds=("parameters",)) -> list[str] | None:
     return names
 
 
+def _config_section(obj) -> bool:
+    """A dataclass of the config package: its fields document themselves."""
+    return (
+        inspect.isclass(obj)
+        and dataclasses.is_dataclass(obj)
+        and obj.__module__.startswith("dqnlib.config")
+    )
+
+
+def section_problems(path: str, cls) -> list[str]:
+    """``path: problem`` for each field of a config section without its doc, and for an
+    ``Args:`` section repeating them."""
+    docs = field_docs(cls)
+    fields = [f.name for f in dataclasses.fields(cls) if f.init]
+    problems = [f"{path}: field {name} has no doc" for name in fields if not docs.get(name)]
+    if any(documented_args(doc) is not None for doc in _docstrings(cls)):
+        problems.append(f"{path}: Args repeats the fields' docs")
+    return problems
+
+
 def undocumented(objects: dict[str, object]) -> list[str]:
-    """``path: problem`` for each object whose ``Args:`` misses or misnames a parameter."""
+    """``path: problem`` for each object whose ``Args:`` misses or misnames a parameter (a
+    config section: see ``section_problems``)."""
     problems = []
     for path, obj in sorted(objects.items()):
+        if _config_section(obj):
+            problems += section_problems(path, obj)
+            continue
         wanted = _parameters(obj)
         if not wanted:
             continue
@@ -292,6 +322,28 @@ def test_the_check_sees_the_api_pages_and_catches_a_misnamed_parameter():
     ]
     assert undocumented({"bare": bare}) == ["bare: no Args section (parameters alpha)"]
     assert undocumented({"Thing": Thing}) == ["Thing: Args misses colour"]
+
+
+def test_a_config_section_is_documented_by_its_fields():
+    outside, _ = _split()
+    assert "dqnlib.config.running.TrainConfig" in outside
+
+    @dataclasses.dataclass
+    class Section:
+        """Summary.
+
+        Args:
+            size: How big.
+        """
+
+        size: int = 1
+        """How big."""
+        colour: str = "red"
+
+    assert section_problems("Section", Section) == [
+        "Section: field colour has no doc",
+        "Section: Args repeats the fields' docs",
+    ]
 
 
 def test_every_public_parameter_is_documented():

@@ -33,7 +33,7 @@ GOOD, USELESS = 3e-3, 1e-9
 def _settings(**changes) -> TuneSettings:
     space = {
         "agent.lr": {"type": "categorical", "choices": [GOOD, USELESS]},
-        "replay.batch_size": {"type": "categorical", "choices": [32, 64]},
+        "train.batch_size": {"type": "categorical", "choices": [32, 64]},
     }
     base = {
         "env_id": "CartPole-v1",
@@ -57,8 +57,8 @@ def test_a_study_prunes_stops_resumes_and_exports_a_preset_that_trains(tmp_path,
     (study_dir / "study.json").write_text(json.dumps(settings.to_dict()))
     study = open_study(study_dir, settings, jobs=1)
     # a learning trial first (the pruner's startup), then one whose lr cannot learn
-    study.enqueue_trial({"agent.lr": GOOD, "replay.batch_size": 64})
-    study.enqueue_trial({"agent.lr": USELESS, "replay.batch_size": 64})
+    study.enqueue_trial({"agent.lr": GOOD, "train.batch_size": 64})
+    study.enqueue_trial({"agent.lr": USELESS, "train.batch_size": 64})
     first = tune(settings, study_dir, 2, progress=False)
     states = [t.state.name for t in first.study.trials]
     assert states == ["COMPLETE", "PRUNED"], states
@@ -70,7 +70,7 @@ def test_a_study_prunes_stops_resumes_and_exports_a_preset_that_trains(tmp_path,
     stale = open_study(study_dir, settings, jobs=1).ask()
     stale_params = {
         "agent.lr": stale.suggest_categorical("agent.lr", [GOOD, USELESS]),
-        "replay.batch_size": stale.suggest_categorical("replay.batch_size", [32, 64]),
+        "train.batch_size": stale.suggest_categorical("train.batch_size", [32, 64]),
     }
     second = tune(settings, study_dir, 4, progress=False)
     out = capsys.readouterr().out
@@ -160,9 +160,9 @@ def test_the_default_space_covers_the_parts_and_scales_with_the_budget(capsys):
     space = default_space(100_000)
     assert {
         "agent.lr",
-        "replay.batch_size",
+        "train.batch_size",
         "agent.target_update_period",
-        "replay.n_step",
+        "returns.n_step",
         "network.hidden_sizes",
         "exploration.eps_steps",
         "train.train_every",

@@ -15,8 +15,8 @@ def tiny_config(**train):
         {
             "env_id": "CartPole-v1",
             "network": {"hidden_sizes": [16]},
-            "replay": {"capacity": 2000, "batch_size": 8},
-            "train": {"total_steps": 300, "learning_starts": 100, **train},
+            "replay": {"capacity": 2000},
+            "train": {"total_steps": 300, "learning_starts": 100, "batch_size": 8, **train},
             "eval": {"every_steps": 0},
         }
     )
@@ -60,7 +60,7 @@ def test_truncated_episodes_are_bootstrapped_from_their_final_observation():
     )
     config = tiny_config(total_steps=20, learning_starts=1000)
     config.env_id = "ShortCartPole-v0"
-    config.replay.n_step = 1
+    config.returns.n_step = 1
     recorder = Recorder()
     trainer = build_trainer(config, callbacks=[recorder], progress=False)
     trainer.run()

@@ -91,8 +91,8 @@ def test_a_checkpoint_from_before_a_new_setting_resumes_with_its_default():
     saved = json.loads(current.to_json())
     del saved["distributed"]["compress"]  # a setting this checkpoint's version did not have
     assert config_changes(saved, current) == {}
-    saved["agent"]["gamma"] = 0.5  # a real change is still refused
-    with pytest.raises(RunDirError, match=r"agent\.gamma"):
+    saved["returns"]["gamma"] = 0.5  # a real change is still refused
+    with pytest.raises(RunDirError, match=r"returns\.gamma"):
         config_changes(saved, current)
 
 

@@ -235,7 +235,7 @@ def test_the_family_acts_and_bootstraps_within_the_mask(preset):
 # ------------------------------------------------------------------- training and files
 def test_a_dict_env_trains_stores_entry_dtypes_saves_loads_and_exports(tmp_path):
     config = resolve_config("dqnlib-test/MultiSpaces-v0", None, steps=600,
-                            overrides=[*QUICK, "train.num_envs=2", "replay.n_step=3"])  # fmt: skip
+                            overrides=[*QUICK, "train.num_envs=2", "returns.n_step=3"])  # fmt: skip
     trainer = build_trainer(config, tmp_path / "run", progress=False)
     trainer.run()
     layout = observation_layout(trainer.env.single_observation_space)

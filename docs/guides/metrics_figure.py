@@ -24,7 +24,7 @@ from dqnlib.cli import main
 HERE = Path(__file__).resolve().parent
 DIVERGING = [
     "agent.lr=0.01",
-    "agent.gamma=0.999",
+    "returns.gamma=0.999",
     "agent.grad_clip_norm=null",
     "agent.rule.args.loss=mse",
     "agent.target_update_period=1",

@@ -15,7 +15,7 @@ config = dqnlib.resolve_config(
 trainer = build_trainer(config, progress=False)
 net, replay = config.network, trainer.agent.replay
 assert (net.head, net.dueling, net.noisy) == ("categorical", True, True)
-assert config.replay.n_step == 3 and config.replay.sampler.name == "prioritized"
+assert config.returns.n_step == 3 and config.replay.sampler.name == "prioritized"
 assert isinstance(replay, PartitionedReplay)
 trainer.run()
 batch = replay.sample(64, trainer.state.step)

@@ -100,7 +100,7 @@ def build_agent(
         updater = PolyakUpdate(ac.tau, ac.target_update_period)
     agent = DQNAgent(
         q_network, n_actions, replay, optimizer=optimizer, update_rule=rule,
-        target_updater=updater, exploration=explorer, batch_size=config.replay.batch_size,
+        target_updater=updater, exploration=explorer, batch_size=config.train.batch_size,
         grad_clip_norm=ac.grad_clip_norm, device=config.device,
     )  # fmt: skip
     if ac.lr_end is not None:

@@ -76,7 +76,7 @@ def build_replay(
     with one frame-stack entry an ``EntryFrameStorage`` (``replay.frame_storage``).
 
     Args:
-        config: The run's config (``replay``, ``agent.gamma``, ``seed``); sampler and routes given
+        config: The run's config (``replay``, ``returns``, ``seed``); sampler and routes given
             here are recorded in it.
         observation_space: The env's single observation space.
         num_envs: The number of parallel envs.
@@ -117,8 +117,9 @@ def build_replay(
         return FrameStorage(capacity, shape, dtype, action_shape=action_shape)
 
     make_sampler = _sampler_factory(config, sampler)
+    returns = config.returns
     main = ReplayBuffer(
-        rc.capacity, shape, dtype, num_envs=num_envs, n_step=rc.n_step, gamma=config.agent.gamma,
+        rc.capacity, shape, dtype, num_envs=num_envs, n_step=returns.n_step, gamma=returns.gamma,
         sampler=make_sampler(seed + 100), storage=storage(rc.capacity), action_shape=action_shape,
     )  # fmt: skip
     if not rc.partitions:

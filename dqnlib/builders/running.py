@@ -38,7 +38,7 @@ def default_callbacks(
     """
     callbacks: list[Callback] = []
     if config.divergence.action != "off":
-        callbacks.append(DivergenceGuard(config.agent.gamma, config.divergence))
+        callbacks.append(DivergenceGuard(config.returns.gamma, config.divergence))
     if config.eval.every_steps > 0:
         callbacks.append(
             EvalCallback(
@@ -87,7 +87,7 @@ def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink:
     """
     uses_keys = any(p.route.name == "key" for p in config.replay.partitions)
     return Collector(
-        env, agent, sink, n_step=config.replay.n_step, gamma=config.agent.gamma,
+        env, agent, sink, n_step=config.returns.n_step, gamma=config.returns.gamma,
         key_info=config.replay.key_info if uses_keys else None, flag_infos=flag_infos(config),
         nonfinite=config.train.nonfinite, seed=config.seed,
     )  # fmt: skip

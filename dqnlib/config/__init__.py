@@ -1,10 +1,11 @@
 """Typed, validated configuration as data: one dataclass per section, built from nested dicts.
 
-The package imports no runtime part of dqnlib: sections are plain data checked by their own
+The package imports no runtime part of dqnlib: sections are plain data, each field declared
+once (``fields``: type, constraint, default and doc) and checked by its section's
 ``validate``; choices between parts are registered names (``PartSpec``), resolved by
-``dqnlib.builders``. ``learning`` holds what learns (network, agent, replay, exploration),
-``running`` how a run goes (train, eval, early_stop, checkpoint, divergence, distributed),
-``run`` the whole ``Config``.
+``dqnlib.builders``. ``learning`` holds what learns (network, agent, returns, replay,
+exploration), ``running`` how a run goes (train, eval, early_stop, checkpoint, divergence,
+distributed), ``run`` the whole ``Config``.
 """
 
 from dqnlib.config.base import ConfigError, PartSpec, check, read_json_object
@@ -14,6 +15,7 @@ from dqnlib.config.learning import (
     NetworkConfig,
     PartitionConfig,
     ReplayConfig,
+    ReturnsConfig,
 )
 from dqnlib.config.parse import merge, parse_override
 from dqnlib.config.run import MAX_SEED, Config, config_from_dict
@@ -42,6 +44,7 @@ __all__ = [
     "PartSpec",
     "PartitionConfig",
     "ReplayConfig",
+    "ReturnsConfig",
     "TrainConfig",
     "actor_epsilons",
     "check",

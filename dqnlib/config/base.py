@@ -34,14 +34,12 @@ class PartSpec:
 
     In a config it is ``{"name": ..., "args": {...}}``, or a bare string without arguments;
     ``--set SECTION.FIELD.args.KEY=VALUE`` reaches one argument.
-
-    Args:
-        name: The registered name.
-        args: Keyword arguments of the factory; default none.
     """
 
     name: str
+    """The registered name."""
     args: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the factory; default none."""
 
     def validate(self, prefix: str) -> None:
         """Check that a name is given.

@@ -1,4 +1,5 @@
-"""Reading configs: type coercion naming the key, merging, ``key=value`` and 0.1.0 keys."""
+"""Reading configs: type coercion naming the key, merging, ``key=value``, and the keys of
+0.1.0 and 0.2.0 moved to their place now."""
 
 from __future__ import annotations
 
@@ -178,6 +179,7 @@ def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
 
 def parse_override(text: str) -> dict[str, Any]:
     """Turn ``a.b=value`` into ``{"a": {"b": value}}``; the value is read as JSON, else a string.
+    A key of 0.2.0 that moved (``MOVED``) comes back at its new place.
 
     Args:
         text: ``dotted.key=value``.
@@ -201,17 +203,24 @@ def parse_override(text: str) -> dict[str, Any]:
     for part in parts[:-1]:
         node = node.setdefault(part, {})
     node[parts[-1]] = value
-    return out
+    return move_keys(out)
 
 
 _PER_KEYS = {"alpha": "alpha", "beta_start": "beta_start", "beta_end": "beta_end",
              "beta_steps": "beta_steps", "priority_eps": "eps"}  # fmt: skip
 
+MOVED = {
+    ("agent", "gamma"): ("returns", "gamma"),
+    ("replay", "n_step"): ("returns", "n_step"),
+    ("replay", "batch_size"): ("train", "batch_size"),
+}
+"""Keys of 0.1.0 and 0.2.0 (section, key) -> their place since 0.3.0: under the part that
+reads them (the returns by the collector, the replay and the divergence guard; the batch size
+by the update schedule)."""
 
-def migrate(data: dict[str, Any]) -> dict[str, Any]:
-    """Rewrite dqnlib 0.1.0 keys to their 0.2 places (a copy; other keys untouched):
-    ``agent.target``/``agent.loss`` -> ``agent.rule.args``; ``replay.alpha``, ``beta_*`` and
-    ``priority_eps`` -> ``replay.sampler.args`` (``eps``).
+
+def move_keys(data: dict[str, Any]) -> dict[str, Any]:
+    """``MOVED``'s old keys put at their new place (a copy; other keys untouched).
 
     Args:
         data: A partial config as nested dicts.
@@ -220,9 +229,44 @@ def migrate(data: dict[str, Any]) -> dict[str, Any]:
         The rewritten copy.
 
     Raises:
-        ConfigError: If 0.1.0 PER keys come without a ``replay.sampler``.
+        ConfigError: If a key is given at both places with different values.
     """
     out = dict(data)
+    for (old_section, key), (section, new_key) in MOVED.items():
+        old, new = out.get(old_section), out.get(section, {})
+        if not isinstance(old, dict) or key not in old or not isinstance(new, dict):
+            continue  # nothing to move, or not a mapping (from_dict names it)
+        old, new = dict(old), dict(new)
+        value = old.pop(key)
+        if new_key in new and new[new_key] != value:
+            raise ConfigError(
+                f"{old_section}.{key} is {section}.{new_key} since 0.3.0: set one of them, "
+                f"got {value!r} and {new[new_key]!r}"
+            )
+        new[new_key] = value
+        out[old_section], out[section] = old, new
+        if not old:
+            del out[old_section]  # it held only moved keys
+    return out
+
+
+def migrate(data: dict[str, Any]) -> dict[str, Any]:
+    """Rewrite keys of dqnlib 0.1.0 and 0.2.0 to their place now (a copy; other keys
+    untouched): ``agent.target``/``agent.loss`` -> ``agent.rule.args``; ``replay.alpha``,
+    ``beta_*`` and ``priority_eps`` -> ``replay.sampler.args`` (``eps``); ``MOVED``'s keys
+    (``agent.gamma`` -> ``returns.gamma``, ...). A config of today comes back equal.
+
+    Args:
+        data: A partial config as nested dicts.
+
+    Returns:
+        The rewritten copy.
+
+    Raises:
+        ConfigError: If 0.1.0 PER keys come without a ``replay.sampler``, or a moved key is
+            given at both places with different values.
+    """
+    out = move_keys(data)
     agent = out.get("agent")
     if isinstance(agent, dict) and ({"target", "loss"} & set(agent)):
         agent = dict(agent)

@@ -5,15 +5,17 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
 from dqnlib import registry
 from dqnlib.config.base import ConfigError, PartSpec, check
+from dqnlib.config.fields import Ge, NonEmpty, Within, check_fields
 from dqnlib.config.learning import (
     AgentConfig,
     ExplorationConfig,
     NetworkConfig,
     ReplayConfig,
+    ReturnsConfig,
 )
 from dqnlib.config.parse import from_dict, merge, migrate
 from dqnlib.config.running import (
@@ -32,42 +34,19 @@ round, + 100 per replay part) must fit the 32-bit seeds some environments take."
 
 @dataclass
 class Config:
-    """Everything a training run needs; saved as ``config.json`` in the run directory.
+    """Everything a training run needs; saved as ``config.json`` in the run directory."""
 
-    Args:
-        env_id: A registered gymnasium environment id.
-        env_kwargs: Keyword arguments of every env made.
-        seed: The seed of every random part, in [0, ``MAX_SEED``].
-        device: The torch device.
-        torch_threads: Torch (and BLAS) threads; None: the libraries' defaults.
-        flush_denormal: Whether to flush denormal floats to zero on the CPU.
-        network: The built-in network's settings, or a registered network.
-        agent: The update rule, optimizer and target network.
-        replay: The replay memory.
-        exploration: The epsilon-greedy settings, or a registered exploration.
-        train: The loop's schedule.
-        eval: Periodic evaluation.
-        early_stop: Early stopping.
-        checkpoint: Periodic checkpoints.
-        divergence: The divergence guard.
-        distributed: Ape-X actors, shards and learner.
-        learner: "replay" or "rollout", with args.
-        callbacks: Extra registered callbacks.
-        imports: Modules the run imported (recorded only).
-        objects: Parts given as objects, by import path (recorded only).
-    """
-
-    env_id: str = "CartPole-v1"
+    env_id: Annotated[str, NonEmpty()] = "CartPole-v1"
     """A registered gymnasium environment id."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for every env made from ``env_id`` (training and evaluation), e.g.
     ``{"reward_scale": 0.01}`` for ``dqnlib/Pick-v1`` or ``{"max_episode_steps": 300}``."""
-    seed: int = 0
+    seed: Annotated[int, Within(0, MAX_SEED)] = 0
     """Seed of every random part (envs, networks, replay, exploration, and torch's generator,
     which noisy layers, IQN's fractions and PQN's shuffles draw from)."""
     device: str = "cpu"
     """Torch device."""
-    torch_threads: int | None = 1
+    torch_threads: Annotated[int | None, Ge(1)] = 1
     """Torch intra-op threads, set for the whole process by ``build_trainer`` (1 suits small
     networks on a CPU: more threads spin on tiny ops), and as many for numpy's BLAS (the
     numpy acting path's matmuls, which a second BLAS thread slows beside another busy core;
@@ -81,14 +60,23 @@ class Config:
     """The built-in Q-network's settings, or ``{"name": ..., "args": {...}}`` for a network
     factory registered with ``dqnlib.register("network", ...)``."""
     agent: AgentConfig = field(default_factory=AgentConfig)
+    """The update rule, optimizer and target network."""
+    returns: ReturnsConfig = field(default_factory=ReturnsConfig)
+    """The discount and the n of the n-step returns."""
     replay: ReplayConfig = field(default_factory=ReplayConfig)
+    """The replay memory."""
     exploration: ExplorationConfig | PartSpec = field(default_factory=ExplorationConfig)
     """Built-in epsilon-greedy settings, or a registered exploration by name."""
     train: TrainConfig = field(default_factory=TrainConfig)
+    """The loop's schedule."""
     eval: EvalConfig = field(default_factory=EvalConfig)
+    """Periodic greedy evaluation."""
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
+    """Early stopping."""
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    """Periodic checkpoints."""
     divergence: DivergenceConfig = field(default_factory=DivergenceConfig)
+    """The divergence guard."""
     distributed: DistributedConfig = field(default_factory=DistributedConfig)
     """Ape-X style actors, replay shards and a learner (``actors`` 0: one process)."""
     learner: PartSpec = field(default_factory=lambda: PartSpec("replay"))
@@ -106,19 +94,13 @@ class Config:
     does not rebuild them."""
 
     def validate(self) -> Config:
-        """Check every field; raise ``ConfigError`` naming the first bad one."""
-        check(bool(self.env_id), "env_id", "a non-empty environment id", self.env_id)
-        allowed = f"in [0, {MAX_SEED}] (the seeds derived from it, e.g. + 1,000,000 for evaluation)"
-        check(0 <= self.seed <= MAX_SEED, "seed", allowed, self.seed)
-        threads = self.torch_threads
-        check(threads is None or threads >= 1, "torch_threads", ">= 1 or null", threads)
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if dataclasses.is_dataclass(value):
-                value.validate(f.name)
-        for i, spec in enumerate(self.callbacks):
-            spec.validate(f"callbacks[{i}]")
-        self.learner.validate("learner")
+        """Check every field and section against its declaration, then the parts that only
+        work together; ``ConfigError`` names the first bad key.
+
+        Returns:
+            This config.
+        """
+        check_fields(self, "")
         self._check_pairings()
         return self
 
@@ -134,6 +116,12 @@ class Config:
                 raise ConfigError(
                     f"agent.rule {rule!r} needs {key} {needed!r} (as registered), got {actual!r}"
                 )
+        check(
+            self.train.batch_size <= self.replay.capacity,
+            "train.batch_size",
+            f"<= replay.capacity ({self.replay.capacity})",
+            self.train.batch_size,
+        )
         rollout, regression = self.learner.name == "rollout", rule == "lambda_return"
         if rollout != regression and self.learner.name in ("replay", "rollout"):
             raise ConfigError(
@@ -142,12 +130,24 @@ class Config:
             )
         if rollout:
             rc = self.replay
-            check(rc.n_step == 1, "replay.n_step", "1 with learner 'rollout' (Q(lambda) returns "
-                  "span the rollout)", rc.n_step)  # fmt: skip
-            check(not rc.partitions, "replay.partitions", "empty with learner 'rollout' (no "
-                  "replay memory)", [p.name for p in rc.partitions])  # fmt: skip
-            check(rc.sampler.name == "uniform", "replay.sampler", "'uniform' with learner "
-                  "'rollout' (each epoch uses every step once)", rc.sampler.name)  # fmt: skip
+            check(
+                self.returns.n_step == 1,
+                "returns.n_step",
+                "1 with learner 'rollout' (Q(lambda) returns span the rollout)",
+                self.returns.n_step,
+            )
+            check(
+                not rc.partitions,
+                "replay.partitions",
+                "empty with learner 'rollout' (no replay memory)",
+                [p.name for p in rc.partitions],
+            )
+            check(
+                rc.sampler.name == "uniform",
+                "replay.sampler",
+                "'uniform' with learner 'rollout' (each epoch uses every step once)",
+                rc.sampler.name,
+            )
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (JSON-able)."""

@@ -142,14 +142,14 @@ class Layout:
             prefetch: Whether each update asks for the next batch before learning from its own.
 
         Returns:
-            A ``ShardedLearner`` of a new agent, drawing ``replay.batch_size`` rows per update.
+            A ``ShardedLearner`` of a new agent, drawing ``train.batch_size`` rows per update.
         """
         config = self.config
         agent = build_agent(
             config, self.observation_space, self.action_space, self.streams, needs_replay=False
         )
         return ShardedLearner(
-            agent, shards, config.replay.batch_size, seed=config.seed + 17, prefetch=prefetch
+            agent, shards, config.train.batch_size, seed=config.seed + 17, prefetch=prefetch
         )
 
     def rate(self) -> RateControl:

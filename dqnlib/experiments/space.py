@@ -3,7 +3,7 @@
 A space file (JSON, or TOML on Python 3.11+) maps dotted config keys to ranges::
 
     {"agent.lr": {"type": "float", "low": 1e-4, "high": 3e-3, "log": true},
-     "replay.batch_size": {"type": "categorical", "choices": [32, 64, 128]},
+     "train.batch_size": {"type": "categorical", "choices": [32, 64, 128]},
      "network.hidden_sizes": {"type": "categorical", "choices": [[64, 64], [256, 256]]},
      "agent.target_update_period": {"type": "int", "low": 100, "high": 2000, "log": true}}
 
@@ -90,13 +90,13 @@ def default_space(steps: int) -> dict[str, dict[str, Any]]:
     """
     return {
         "agent.lr": {"type": "float", "low": 1e-4, "high": 3e-3, "log": True},
-        "agent.gamma": {"type": "categorical", "choices": [0.98, 0.99, 0.995]},
+        "returns.gamma": {"type": "categorical", "choices": [0.98, 0.99, 0.995]},
         "agent.target_update_period": {
             "type": "categorical",
             "choices": [100, 250, 500, 1000, 2000],
         },
-        "replay.batch_size": {"type": "categorical", "choices": [32, 64, 128, 256]},
-        "replay.n_step": {"type": "categorical", "choices": [1, 3, 5]},
+        "train.batch_size": {"type": "categorical", "choices": [32, 64, 128, 256]},
+        "returns.n_step": {"type": "categorical", "choices": [1, 3, 5]},
         "network.hidden_sizes": {
             "type": "categorical",
             "choices": [[64, 64], [128, 128], [256, 256]],

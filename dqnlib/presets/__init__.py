@@ -10,6 +10,7 @@ from typing import Any
 
 from dqnlib.config import Config, ConfigError, config_from_dict, merge, parse_override
 from dqnlib.config.base import read_json_object
+from dqnlib.config.parse import move_keys
 
 GENERIC = "generic"
 
@@ -27,8 +28,11 @@ def _env_file(env_id: str) -> dict[str, Any]:
 
 
 def _load(name: str) -> dict[str, Any] | None:
+    """The presets of a file by name, each with moved keys at their place now."""
     data = _read(name) if name == GENERIC else _env_file(name)
-    return None if data is None else {k: v for k, v in data.items() if not k.startswith("_")}
+    if data is None:
+        return None
+    return {k: move_keys(v) for k, v in data.items() if not k.startswith("_")}
 
 
 def default_preset(env_id: str) -> str | None:
@@ -108,7 +112,7 @@ def preset_overrides(env_id: str, preset: str) -> dict[str, Any]:
 
 
 def _subset(partial: dict[str, Any], dotted_keys: Sequence[str]) -> dict[str, Any]:
-    """The entries of ``partial`` at ``dotted_keys`` (``"replay.n_step"``), nested as in it."""
+    """The entries of ``partial`` at ``dotted_keys`` (``"returns.n_step"``), nested as in it."""
     out: dict[str, Any] = {}
     for dotted in dotted_keys:
         *sections, key = dotted.split(".")
@@ -122,7 +126,8 @@ def _subset(partial: dict[str, Any], dotted_keys: Sequence[str]) -> dict[str, An
 
 
 def preset_file(path: str | Path) -> dict[str, Any]:
-    """A preset from a JSON file: one partial config (keys starting with ``_`` are notes).
+    """A preset from a JSON file: one partial config (keys starting with ``_`` are notes; keys
+    of 0.2.0 that moved come back at their place now).
 
     Args:
         path: The JSON file.
@@ -134,7 +139,7 @@ def preset_file(path: str | Path) -> dict[str, Any]:
         ConfigError: If the file is unreadable or not a JSON object.
     """
     data = read_json_object(Path(path), "preset file")
-    return {k: v for k, v in data.items() if not k.startswith("_")}
+    return move_keys({k: v for k, v in data.items() if not k.startswith("_")})
 
 
 def resolve_config(

@@ -136,7 +136,7 @@ class DivergenceGuard(Callback):
         self.rewards = RewardScale()
         if gamma >= 1.0:
             warnings.warn(
-                "agent.gamma is 1.0: returns have no bound r_max / (1 - gamma), so the "
+                "returns.gamma is 1.0: returns have no bound r_max / (1 - gamma), so the "
                 "divergence guard checks only for non-finite values",
                 stacklevel=2,
             )

@@ -48,7 +48,7 @@ def test_startmodes_preset_fills_one_memory_per_start_mode():
     finished = {m: sum(r.length for r in episodes.records if r.key == m) for m in START_MODES}
     assert all(finished[m] > 0 for m in START_MODES)  # every start mode was drawn
     # A finished episode is flushed whole; the running one holds back n_step - 1 transitions.
-    running = int(trainer.collector.episode_length[0]) - (config.replay.n_step - 1)
+    running = int(trainer.collector.episode_length[0]) - (config.returns.n_step - 1)
     current = trainer.collector.keys[0]
     for mode, part in (("far", "main"), ("above", "above"), ("in_grasp", "in_grasp")):
         assert fill[part] == finished[mode] + (max(running, 0) if mode == current else 0)
