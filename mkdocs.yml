@@ -89,6 +89,7 @@ exclude_docs: |
   hooks.py
   gen_cli.py
   preset_tables.py
+  config_tables.py
   recipes/*.py
   guides/*.py
   guides/*.csv

@@ -33,14 +33,16 @@ The configuration of `dqnlib train` is built in layers: the defaults of
 `--show NAME` prints one resolved; or a `.json` file of your own), then `--seed` and
 `--steps`, then every `--set key=value` in order. `--config RUN_DIR/config.json` starts
 from a saved run's config instead of the defaults and a preset. Keys are the dotted field
-names of `Config`, for example `agent.lr`, `replay.n_step`, `replay.partitions`,
+names of `Config`, for example `agent.lr`, `returns.n_step`, `replay.partitions`,
 `exploration.random_episode_every`, `early_stop.threshold`. A named part (`agent.rule`,
 `replay.sampler`, a partition's `route`) is set by name, `--set replay.sampler=prioritized`,
 and its arguments under `args`: `--set agent.rule.args.target=dqn`,
 `--set replay.sampler.args.alpha=0.7`. A value is read as JSON when it parses (`true`,
 `5e-4`, `[64,64]`, `null`) and as a string otherwise. An unknown key or a bad value exits with
 code 2 and a message naming the key. Keys of dqnlib 0.1.0 (`agent.target`, `replay.alpha`...)
-are still read; see [From 0.1.0 to 0.2.0](migration.md#from-010-to-020).
+and of 0.2.0 (`agent.gamma`, `replay.n_step`, `replay.batch_size`) are still read; see
+[Upgrading](migration.md). Every key, its type, default and constraint is in
+[the configuration reference](api/config.md#every-key).
 
 `--import MODULE` (`train`, `eval`, `seeds` and `tune`; an experiment file has `imports`)
 imports a module of your own first, so that the environments and parts it registers can be

@@ -9,6 +9,9 @@
   build, so a page cannot quote a figure its results file does not hold.
 - ``<!-- preset-tables -->``: a table per env of every preset that fits it, rendered from the
   preset files (``docs/preset_tables.py``).
+- ``<!-- config-tables -->``: a parameter table per config section (key, type, default,
+  constraint, doc), rendered from the field declarations (``docs/config_tables.py``);
+  ``<!-- config-table: SECTION -->`` one section's.
 - ``[text](repo:PATH)``: a link to ``PATH`` in the repository (``repo_url``), for files that
   are not on the site; a path that does not exist fails the build.
 
@@ -36,16 +39,33 @@ FIGURE = re.compile(r"\{\{([^{}|]+)\|([^{}|]*)\|([^{}|]*)(?:\|([^{}|]*))?\}\}")
 REPO_LINK = re.compile(r"\]\(repo:([^)\s#]+)(#[^)\s]*)?\)")
 BRANCH = "main"
 PRESETS = "<!-- preset-tables -->"
+CONFIG_TABLES = "<!-- config-tables -->"
+CONFIG_TABLE = re.compile(r"<!-- config-table: ([\w.\[\]]+) -->")
+
+
+def _docs_module(name: str):
+    """``docs/NAME.py`` (loaded by path: hooks are not a package)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "docs" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def _preset_tables() -> str:
-    """``docs/preset_tables.py``'s ``render()`` (loaded by path: hooks are not a package)."""
-    spec = importlib.util.spec_from_file_location(
-        "preset_tables", ROOT / "docs" / "preset_tables.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.render()
+    """``docs/preset_tables.py``'s ``render()``."""
+    return _docs_module("preset_tables").render()
+
+
+def _config_tables(markdown: str) -> str:
+    """The config markers replaced by ``docs/config_tables.py``'s tables."""
+    if CONFIG_TABLES not in markdown and not CONFIG_TABLE.search(markdown):
+        return markdown
+    module = _docs_module("config_tables")
+    try:
+        markdown = CONFIG_TABLE.sub(lambda match: module.render(match.group(1)), markdown)
+    except KeyError as error:
+        raise PluginError(f"config-table: no config section {error}") from None
+    return markdown.replace(CONFIG_TABLES, module.render())
 
 
 def _tables() -> list[Path]:
@@ -246,6 +266,7 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     markdown = TABLE.sub(lambda match: experiment_table(match.group(1)), markdown)
     if PRESETS in markdown:
         markdown = markdown.replace(PRESETS, _preset_tables())
+    markdown = _config_tables(markdown)
     if MARKER not in markdown:
         return markdown
     parts = []
