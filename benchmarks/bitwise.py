@@ -10,8 +10,8 @@ parent imports no dqnlib: it compares model.pt and the final checkpoint (network
 replay, random states), read with ``torch.load(weights_only=True)``, tensor by tensor bit for
 bit, the plain values but clock times, and episodes.csv and updates.csv cell for cell.
 A checkpoint of the 0.2.0 layout is read in 0.3.0's (``LAYOUT_0_3``: the same values under the
-keys 0.3.0 gives them), and a config key 0.3.0 moved (``MOVED``) at its new place; a log column listed in ``EXPECTED`` is left out, with its reason in
-the results. Writes benchmarks/results/bitwise-COMMIT.md and .csv; exit code 0 only if all
+keys 0.3.0 gives them), and a config key 0.3.0 moved (``MOVED``) at its new place; a log
+column listed in ``EXPECTED`` is left out, with its reason in the results. Writes benchmarks/results/bitwise-COMMIT.md and .csv; exit code 0 only if all
 are identical.
 """
 
