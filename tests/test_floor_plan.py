@@ -19,6 +19,7 @@ PACKAGE = Path(dqnlib.__file__).resolve().parent
 EXEMPT_CYCLES = [{"dqnlib.replay.sum_tree", "dqnlib.replay.compiled_sum_tree"}]
 """The compiled sum tree's backend choice: the numpy tree picks the numba one when installed."""
 
+
 def module_names(package: Path) -> dict[str, Path]:
     """Every module of ``package`` by dotted name (a package by its own name)."""
     names = {}

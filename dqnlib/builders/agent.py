@@ -111,7 +111,7 @@ def build_agent(
         update_rule=rule,
         target_updater=updater,
         exploration=explorer,
-        batch_size=config.replay.batch_size,
+        batch_size=config.train.batch_size,
         grad_clip_norm=ac.grad_clip_norm,
         device=config.device,
     )

@@ -52,7 +52,7 @@ def build_filled_agents(steps):
             "CartPole-v1", condition.preset, steps=STEPS, overrides=[*COMMON, *condition.overrides]
         )
         agent = build_agent(config, env.observation_space, env.action_space)
-        inlet = NStepInlet(agent.replay, n_step=config.replay.n_step, gamma=config.agent.gamma)
+        inlet = NStepInlet(agent.replay, n_step=config.returns.n_step, gamma=config.returns.gamma)
         for obs, action, reward, next_obs, terminated, truncated in steps:
             inlet.add(
                 obs[None], np.array([action]), np.array([reward]), next_obs[None],
