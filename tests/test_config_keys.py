@@ -1,7 +1,9 @@
 """Config keys: each field declared once (its constraint checked from the declaration), and the
 keys 0.3.0 moved under the part that reads them still read at their 0.2.0 place."""
 
+import dataclasses
 import json
+from typing import Annotated
 
 import pytest
 
@@ -45,6 +47,22 @@ def test_a_section_built_in_python_is_checked_from_its_declarations():
         TrainConfig(batch_size=0)
     with pytest.raises(ConfigError, match=r"^x\.lr_end must be >= 0 or null, got -1\.0$"):
         check_fields(AgentConfig(lr_end=-1.0), "x")
+
+
+def test_a_constraint_holds_wherever_none_is_written_in_the_type():
+    """``Annotated[int, Ge(1)] | None`` and ``Annotated[int | None, Ge(1)]`` check alike."""
+
+    @dataclasses.dataclass
+    class Section:
+        inside: Annotated[int | None, Ge(1)] = None
+        """A count, or null."""
+        outside: Annotated[int, Ge(1)] | None = None
+        """The same, with None written outside."""
+
+    for name in ("inside", "outside"):
+        check_fields(Section(**{name: None}), "s")
+        with pytest.raises(ConfigError, match=rf"^s\.{name} must be >= 1 or null, got 0$"):
+            check_fields(Section(**{name: 0}), "s")
 
 
 def test_every_field_of_every_section_has_its_doc():

@@ -152,7 +152,15 @@ ROWS = [
         "envs",
         "wrappers",
     ),
-    ("run.log", "run.checkpoint", "run.lock", "run.faults", "run.serialization", "run"),
+    (
+        "run.log",
+        "run.checkpoint",
+        "run.lock",
+        "run.faults",
+        "run.serialization",
+        "run.signals",
+        "run",
+    ),
     ("math", "config", "registry", "spaces", "schedules", "visual", "_moved", "_version"),
 ]
 """docs/contributing.md's floor plan, top to bottom: a module imports from its own row and

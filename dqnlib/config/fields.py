@@ -197,7 +197,15 @@ def constraints(cls: type) -> dict[str, tuple[Constraint, ...]]:
         The constraints by field name (empty for an unconstrained field).
     """
     hints = typing.get_type_hints(cls, include_extras=True)
-    return {f.name: getattr(hints[f.name], "__metadata__", ()) for f in dataclasses.fields(cls)}
+    return {f.name: _metadata(hints[f.name]) for f in dataclasses.fields(cls)}
+
+
+def _metadata(hint: Any) -> tuple[Constraint, ...]:
+    """The constraints of ``Annotated[T | None, ...]``, and of ``Annotated[T, ...] | None``
+    too (so a constraint is never lost to where ``None`` was written)."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return tuple(m for arg in typing.get_args(hint) for m in getattr(arg, "__metadata__", ()))
+    return getattr(hint, "__metadata__", ())
 
 
 def check_fields(section: Any, prefix: str) -> None:
