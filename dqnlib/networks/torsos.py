@@ -82,7 +82,8 @@ class MLPTorso(nn.Module):
     scale by orders of magnitude (CartPole's pole angle against its velocities).
 
     The forward walks `layers` itself, without a module call for the container, the cast or
-    the flatten: on a small network each module call is a few percent of an update.
+    the flatten: on a small network each module call's overhead is a visible share of an
+    update (``benchmarks/update_throughput.py`` times updates).
 
     Args:
         in_features: The number of observation features (after flattening).
