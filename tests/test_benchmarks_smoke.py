@@ -337,6 +337,7 @@ def test_preset_trials_start_at_first_seed_with_the_overrides(monkeypatch):
     assert names == ["dqnlib:ddqn a.b=1"]
 
 
+@pytest.mark.long
 def test_baseline_commit_pairs_the_working_tree_with_a_commit_in_child_processes(tmp_path):
     """The old-commit comparison on tiny budgets, HEAD as the baseline: every contender runs in
     its own child process and writes its rows (the numbers mean nothing)."""

@@ -172,6 +172,7 @@ def _signal(pids, signum: int) -> None:
             os.kill(pid, signum)
 
 
+@pytest.mark.long
 @pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads /proc (Linux)")
 def test_two_jobs_run_an_experiment_that_is_interrupted_and_resumed(tmp_path):
     """2 conditions x 2 seeds with --jobs 2; Ctrl-C once a run finished and a later one has

@@ -305,6 +305,7 @@ def test_a_discrete_observation_env_reaches_its_optimum():
     assert returns == pytest.approx([0.96] * 3)
 
 
+@pytest.mark.long
 @pytest.mark.learning
 @pytest.mark.parametrize("env_id", ["dqnlib-test/DictTarget-v0", "dqnlib-test/FlatDictTarget-v0"])
 def test_a_dict_env_and_its_flattened_float64_box_reach_the_optimum(env_id):
