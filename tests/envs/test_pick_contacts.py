@@ -19,7 +19,15 @@ from benchmarks.pick_physics import (
     table_penetration_scripted,
     table_penetration_tilted,
 )
-from dqnlib.envs.pick import ACTION_NAMES, ObjectSpec, PickEnv, PickTask, TaskSpec
+from dqnlib.envs.pick import (
+    ACTION_NAMES,
+    ObjectSpec,
+    PickEnv,
+    PickTask,
+    RandomisationSpec,
+    ScriptedPicker,
+    TaskSpec,
+)
 
 CLOSE, MINUS_Z = ACTION_NAMES.index("close"), ACTION_NAMES.index("-z")
 
@@ -62,3 +70,38 @@ def test_pressing_a_held_object_into_the_table_is_stuck():
                 for g in c.geom if table in c.geom}  # fmt: skip
     assert touching == {"table", "object"}
     assert info["stuck"] and env._last.object_press_force > task.spec.object_press_force
+
+
+def _grasp_contact_frictions(env) -> set[float]:
+    """The sliding frictions of every contact the object takes part in now."""
+    obj = env.model.geom("object").id
+    return {round(float(c.friction[0]), 6) for c in env.data.contact[: env.data.ncon]
+            if obj in c.geom}  # fmt: skip
+
+
+@pytest.mark.parametrize("friction", [0.2, 3.0])
+def test_contact_friction_follows_the_object_and_the_pads(friction):
+    env = PickEnv(objects=ObjectSpec(friction=friction),
+                  randomisation=RandomisationSpec(pad_friction=(0.8, 0.8)))  # fmt: skip
+    env.reset(seed=0, options={"start_mode": "in_grasp"})
+    for _ in range(10):
+        env.step(CLOSE)
+    # the table's friction is 1: the pair with it has the object's; the pads' is the product
+    assert _grasp_contact_frictions(env) == {round(friction, 6), round(0.8 * friction, 6)}
+
+
+def test_a_heavy_slippery_cube_slips_from_the_grasp_and_a_grippy_one_holds():
+    held = {}
+    for friction in (0.05, 1.0):
+        env = PickEnv(objects=ObjectSpec(mass=1.0, friction=friction))
+        picker = ScriptedPicker.for_env(env)
+        wins = 0
+        for episode in range(4):
+            obs, _ = env.reset(seed=episode, options={"start_mode": "in_grasp"})
+            done = False
+            while not done:
+                obs, _, terminated, truncated, info = env.step(picker(obs))
+                done = terminated or truncated
+            wins += info["is_success"]
+        held[friction] = wins
+    assert held == {0.05: 0, 1.0: 4}, held

@@ -11,6 +11,7 @@ from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick.camera import CameraRig, ImageSpec, make_renderer
 from dqnlib.envs.pick.commands import *  # noqa: F403  (the action names, re-exported)
 from dqnlib.envs.pick.commands import ACTION_NAMES, CartesianCommand, CommandLimits, apply_action
+from dqnlib.envs.pick.contacts import ContactPairs
 from dqnlib.envs.pick.controller import ArmController
 from dqnlib.envs.pick.objects import OBJECT_GEOM, ObjectManager, ObjectSpec
 from dqnlib.envs.pick.observation import (  # noqa: F401  (re-exported)
@@ -131,6 +132,7 @@ class PickEnv(gym.Env):
         self._force = np.zeros(6)
         self._obs = np.zeros(OBS_SIZE)
         self.randomiser = Randomiser(self.model, RandomisationSpec.of(randomisation))
+        self.contacts = ContactPairs(self.model, TABLE_GEOM)
 
         self.camera: CameraRig | None = None
         self._frame_renderer = None
@@ -165,6 +167,7 @@ class PickEnv(gym.Env):
         self.objects.spawn(m, d, self.np_random)
         self.randomiser.seed(seed)
         self.randomiser.episode(m)
+        self.contacts.update(m)
         mode = (options or {}).get("start_mode") or self.task.sample_start_mode(self.np_random)
         start = self.task.start_tool_position(mode, self.objects.position(d))
         lowest = self.robot_spec.fingertip_offset + START_TABLE_CLEARANCE

@@ -1,5 +1,5 @@
 """The randomisation part for sim-to-real: lighting, object colour and texture, camera pose
-jitter, observation noise and latency. Each is off by default.
+jitter, the pads' friction, observation noise and latency. Each is off by default.
 
 Everything is drawn from the randomiser's own generator, seeded from the episode's reset
 seed, so turning one on changes what it should and nothing else: the object, the start and
@@ -16,6 +16,7 @@ import numpy as np
 
 from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick.objects import OBJECT_GEOM
+from dqnlib.envs.pick.robot import PAD_GEOMS
 
 TEXTURED_MATERIAL = "object_checker"
 _STREAM = 0x5EED  # the randomiser's generator: SeedSequence(seed, spawn_key=(_STREAM,))
@@ -38,6 +39,8 @@ class RandomisationSpec:
         object_texture: give the object a checker texture in half the episodes.
         camera_position: largest shift of each camera along each axis per episode (m).
         camera_angle: largest turn of each camera about each axis per episode (rad).
+        pad_friction: (low, high) sliding friction of the finger pads, drawn per episode (the
+            object's own is ``ObjectSpec.friction_range``); None keeps ``RobotSpec``'s.
         observation_noise: standard deviation of Gaussian noise added to every vector (and
             ``proprio``) observation value, per step.
         image_noise: standard deviation of Gaussian noise added to every image pixel (levels of
@@ -51,12 +54,14 @@ class RandomisationSpec:
     object_texture: bool = False
     camera_position: float = 0.0
     camera_angle: float = 0.0
+    pad_friction: tuple[float, float] | None = None
     observation_noise: float = 0.0
     image_noise: float = 0.0
     latency: int = 0
 
     def __post_init__(self) -> None:
         _check_pair("light_intensity", self.light_intensity)
+        _check_pair("pad_friction", self.pad_friction)
         for name in (
             "light_position",
             "camera_position",
@@ -81,7 +86,8 @@ class RandomisationSpec:
         unknown = set(value) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"randomisation has unknown keys {sorted(unknown)}")
-        pairs = {k: tuple(v) for k, v in value.items() if k == "light_intensity" and v is not None}
+        ranges = ("light_intensity", "pad_friction")
+        pairs = {k: tuple(v) for k, v in value.items() if k in ranges and v is not None}
         return cls(**{**value, **pairs})
 
 
@@ -107,6 +113,7 @@ class Randomiser:
         self._rng = np.random.default_rng()
         self._geom = model.geom(OBJECT_GEOM).id
         self._material = model.material(TEXTURED_MATERIAL).id
+        self._pads = [model.geom(pad).id for pad in PAD_GEOMS]
         self._nominal = {
             "light_diffuse": model.light_diffuse.copy(),
             "light_pos": model.light_pos.copy(),
@@ -124,7 +131,8 @@ class Randomiser:
             self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_STREAM,)))
 
     def episode(self, model) -> None:
-        """Draw this episode's lighting, object look and camera poses into ``model``."""
+        """Draw this episode's lighting, object look, camera poses and pad friction into
+        ``model`` (the env then updates the contact pairs' frictions)."""
         s, rng, nominal = self.spec, self._rng, self._nominal
         if s.light_intensity:
             factor = rng.uniform(*s.light_intensity)
@@ -149,6 +157,8 @@ class Randomiser:
                     delta, turn / (np.linalg.norm(turn) + 1e-12), float(np.linalg.norm(turn))
                 )
                 mujoco.mju_mulQuat(model.cam_quat[camera], quat, delta)
+        if s.pad_friction:
+            model.geom_friction[self._pads, 0] = rng.uniform(*s.pad_friction)
 
     def observe(self, observation: Any, *, first: bool) -> Any:
         """The observation the policy gets: noisy, and ``latency`` steps old (the oldest kept

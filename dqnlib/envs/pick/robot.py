@@ -36,10 +36,11 @@ class RobotSpec:
         forearm: elbow to the wrist pitch joint (300 mm).
         wrist: wrist pitch joint to the flange (70 mm).
         finger_stroke: travel of each finger; the opening between the pads is twice this.
-        pad_friction: sliding friction of the finger pads (they win contact priority).
+        pad_friction: sliding friction of the finger pads; their contact with the object has
+            the product of the pad's and the object's (``contacts``).
         pad_solref, pad_solimp: MuJoCo's contact softness of the pads (``solref`` time
-            constant and damping ratio, ``solimp`` dmin, dmax, width), which the pads impose
-            on their contacts with the object.
+            constant and damping ratio, ``solimp`` dmin, dmax, width), which their pairs with
+            the object have.
         grip_force: force limit of the gripper servo (N, on each finger).
         grip_speed: speed of each finger (m/s; Hand-E: 20-150 mm/s): the gripper servo's
             reference moves at this speed until fully open or closed, and the servo squeezes

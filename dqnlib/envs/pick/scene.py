@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dqnlib.envs.pick._geometry import look_at_xyaxes
+from dqnlib.envs.pick.contacts import contact_pairs_xml
 from dqnlib.envs.pick.randomisation import texture_assets_xml
 from dqnlib.envs.pick.robot import (
     RobotSpec,
@@ -32,7 +33,8 @@ class PhysicsSpec:
             bad-acceleration warning under both). "Euler" and "RK4" diverge.
         impratio: ratio of frictional to normal constraint impedance (elliptic cones).
         table_solref, table_solimp: MuJoCo's contact softness of the table, which it imposes
-            on every contact it takes part in (it has contact priority).
+            on every contact it takes part in (it has contact priority; its pair with the
+            object has the same, ``contacts``).
     """
 
     timestep: float = 0.002
@@ -63,6 +65,7 @@ def scene_xml(
 ) -> str:
     """Return the complete MJCF document."""
     tendon, equality = robot_coupling_xml()
+    pairs = contact_pairs_xml(robot, TABLE_GEOM, physics.table_solref, physics.table_solimp)
     scene_axes = look_at_xyaxes(SCENE_CAMERA_POS, SCENE_CAMERA_TARGET)
     return f"""
 <mujoco model="dqnlib_pick">
@@ -87,6 +90,7 @@ def scene_xml(
     {arm_body_xml(robot)}
     {object_body_xml}
   </worldbody>
+  <contact>{pairs}</contact>
   <tendon>{tendon}</tendon>
   <equality>{equality}</equality>
   <actuator>{robot_actuators_xml(robot)}</actuator>
