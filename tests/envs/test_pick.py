@@ -258,12 +258,13 @@ def test_driving_the_gripper_into_the_table_is_detected_as_stuck():
     assert rewards[-1] < 0.0
 
 
-def test_a_target_out_of_reach_is_detected_as_blocked():
+def test_a_target_out_of_reach_is_kept_within_reach_and_followed():
     e = PickEnv(workspace=((0.25, -0.3, 0.0), (1.5, 0.3, 0.4)))
     e.reset(seed=0, options={"start_mode": "far"})
     flags = [e.step(PLUS_X)[4]["stuck"] for _ in range(70)]
-    assert not flags[0]
-    assert flags[-1]  # target at x = 1.0 m, beyond the ~0.6 m reach
+    target = e.command.tool_target
+    assert target[0] == pytest.approx(e.reach.radius(target[2]))  # stopped at the reach
+    assert not any(flags)  # the tool follows it: never blocked
 
 
 # --- object manager ------------------------------------------------------------------------

@@ -12,16 +12,16 @@ import pytest
 pytest.importorskip("mujoco")
 
 from benchmarks.pick_physics import every_substep, motion, slip
-from dqnlib.envs.pick import ACTION_NAMES, PickEnv, RobotSpec
+from dqnlib.envs.pick import ACTION_NAMES, MotionLimits, PickEnv, RobotSpec
 
 
 @pytest.mark.parametrize("step_size", [0.01, 0.03])
 def test_a_straight_move_runs_at_the_commanded_speed_without_jolts(step_size):
     facts = motion(step_size)
-    commanded = facts["commanded_speed"]
-    assert commanded * 0.97 < facts["speed_min"] <= facts["speed_max"] < commanded * 1.1, facts
-    limit = 20.0 if step_size == 0.01 else 80.0  # starting at 0.75 m/s within one period
-    assert facts["accel_peak"] < limit, facts
+    # a 3 cm step asks for 0.75 m/s: the tool keeps to the speed limit instead
+    expected = min(facts["commanded_speed"], MotionLimits().tool_speed)
+    assert expected * 0.97 < facts["speed_min"] <= facts["speed_max"] < expected * 1.15, facts
+    assert facts["accel_peak"] < 15.0, facts
 
 
 def test_random_actions_keep_every_joint_within_its_speed_and_torque_limits():

@@ -5,7 +5,9 @@ import pytest
 
 pytest.importorskip("dqnlib.envs.pick")
 
-from dqnlib.envs.pick import PickEnv, RandomisationSpec
+from dqnlib.envs.pick import OBS_LAYOUT, PickEnv, RandomisationSpec
+from dqnlib.envs.pick.noise import COMMAND_MASK, FLAG_FIELDS, SENSOR_NOISE
+from dqnlib.envs.pick.scripted_check import scripted_success
 
 ACTIONS = np.random.default_rng(0).integers(11, size=30)
 
@@ -89,12 +91,29 @@ def test_the_camera_jitter_stays_within_its_bounds():
         assert shift.max() <= 0.01 and shift.max() > 0
 
 
+def _clean(fields) -> np.ndarray:
+    mask = COMMAND_MASK.copy()
+    for name in fields:
+        mask[OBS_LAYOUT[name]] = True
+    return mask
+
+
 def test_observation_noise_has_its_standard_deviation_and_leaves_the_state_alone():
     plain, plain_states = _rollout(PickEnv())
     noisy, noisy_states = _rollout(PickEnv(randomisation={"observation_noise": 0.05}))
     difference = np.array(noisy) - np.array(plain)
-    assert difference.std() == pytest.approx(0.05, rel=0.1)
+    clean = _clean(FLAG_FIELDS)  # flags and the command are never noisy
+    assert np.all(difference[:, clean] == 0.0)
+    assert difference[:, ~clean].std() == pytest.approx(0.05, rel=0.1)
     np.testing.assert_array_equal(plain_states, noisy_states)
+
+
+@pytest.mark.parametrize("name", sorted(SENSOR_NOISE))
+def test_sensor_noise_has_each_channels_level(name):
+    plain, _ = _rollout(PickEnv())
+    noisy, _ = _rollout(PickEnv(randomisation={"sensor_noise": True}))
+    difference = (np.array(noisy) - np.array(plain))[:, OBS_LAYOUT[name]]
+    assert difference.std() == pytest.approx(SENSOR_NOISE[name], rel=0.35)
 
 
 def test_image_noise_has_its_standard_deviation():
@@ -105,11 +124,27 @@ def test_image_noise_has_its_standard_deviation():
 
 
 @pytest.mark.parametrize("latency", [1, 3])
-def test_latency_delays_every_observation_by_its_steps(latency):
-    plain, _ = _rollout(PickEnv())
-    late, _ = _rollout(PickEnv(randomisation={"latency": latency}))
+def test_latency_delays_the_measured_observation_and_never_the_command(latency):
+    plain, plain_states = _rollout(PickEnv())
+    late, late_states = _rollout(PickEnv(randomisation={"latency": latency}))
     for t, observation in enumerate(late):
-        np.testing.assert_array_equal(observation, plain[max(t - latency, 0)])
+        np.testing.assert_array_equal(observation[~COMMAND_MASK],
+                                      plain[max(t - latency, 0)][~COMMAND_MASK])  # fmt: skip
+        np.testing.assert_array_equal(observation[COMMAND_MASK], plain[t][COMMAND_MASK])
+    np.testing.assert_array_equal(plain_states, late_states)  # the arm is not delayed
+
+
+def test_actuation_delay_holds_each_command_back_and_shows_the_command_sent():
+    plain, plain_states = _rollout(PickEnv())
+    delayed, delayed_states = _rollout(PickEnv(randomisation={"actuation_delay": 2}))
+    for t, observation in enumerate(delayed):
+        np.testing.assert_array_equal(observation[COMMAND_MASK], plain[t][COMMAND_MASK])
+    assert not np.array_equal(plain_states, delayed_states)
+
+
+def test_the_scripted_picker_survives_a_step_of_latency_from_above():
+    env = PickEnv(randomisation={"latency": 1})
+    assert scripted_success(4, env=env)["above"] == 1.0
 
 
 def test_randomisation_is_reproducible_from_the_seed():
@@ -122,6 +157,7 @@ def test_randomisation_is_reproducible_from_the_seed():
 @pytest.mark.parametrize(
     ("settings", "message"),
     [({"latency": -1}, "latency"), ({"light_intensity": (2.0, 1.0)}, "light_intensity"),
+     ({"actuation_delay": -1}, "actuation_delay"), ({"pad_friction": (2.0, 1.0)}, "pad_friction"),
      ({"observation_noise": -0.1}, "observation_noise"), ({"blur": 1}, "unknown keys")],
 )  # fmt: skip
 def test_bad_randomisation_settings_are_refused(settings, message):

@@ -16,6 +16,7 @@ from dqnlib.envs.pick.env import (
     PROPRIO_SIZE,
     PickEnv,
 )
+from dqnlib.envs.pick.limits import CommandRefusedError, MotionLimits, UnreachableTargetError
 from dqnlib.envs.pick.objects import ObjectManager, ObjectSpec
 from dqnlib.envs.pick.randomisation import RandomisationSpec
 from dqnlib.envs.pick.robot import RobotSpec
@@ -32,7 +33,9 @@ __all__ = [
     "START_MODES",
     "ArmController",
     "CameraRig",
+    "CommandRefusedError",
     "ImageSpec",
+    "MotionLimits",
     "ObjectManager",
     "ObjectSpec",
     "PhysicsSpec",
@@ -44,5 +47,6 @@ __all__ = [
     "RobotSpec",
     "ScriptedPicker",
     "TaskSpec",
+    "UnreachableTargetError",
     "preprocess",
 ]

@@ -43,7 +43,9 @@ class ArmController:
         tolerance: pose error (m, and rad for the orientation) at which the IK stops.
         ramp: pieces of the control period over which the velocity servos' target speeds
             change from the last period's to this one's in equal steps (``advance``); 1
-            changes them at once, which jerked the tool at 50 m/s^2 at each start and stop.
+            changes them at once, which jerked the tool at 50 m/s^2 at each start and stop;
+            the default, one piece per physics step of a 20-step period, spreads the change
+            over the whole period (the tool's acceleration peaks lowest).
     """
 
     def __init__(
@@ -55,7 +57,7 @@ class ArmController:
         damping: float = 0.02,
         iterations: int = 8,
         tolerance: float = 1e-4,
-        ramp: int = 4,
+        ramp: int = 20,
     ) -> None:
         if ramp < 1:
             raise ValueError(f"ramp must be >= 1, got {ramp}")

@@ -13,6 +13,8 @@ from dqnlib.envs.pick.commands import *  # noqa: F403  (the action names, re-exp
 from dqnlib.envs.pick.commands import ACTION_NAMES, CartesianCommand, CommandLimits, apply_action
 from dqnlib.envs.pick.contacts import ContactPairs
 from dqnlib.envs.pick.controller import ArmController
+from dqnlib.envs.pick.limits import CommandGate, MotionLimits, ToolDownReach
+from dqnlib.envs.pick.motion import ToolPath
 from dqnlib.envs.pick.objects import OBJECT_GEOM, ObjectManager, ObjectSpec
 from dqnlib.envs.pick.observation import (  # noqa: F401  (re-exported)
     OBS_LAYOUT,
@@ -55,9 +57,14 @@ class PickEnv(gym.Env):
         max_episode_steps: episodes are truncated after this many steps.
         workspace: ((x, y, z) low, (x, y, z) high) bounds of the tool-point target (m). The
             default floor of z = 0 lets the pads press about 1 cm into the table (stuck).
+            Targets are also kept within the arm's tool-down reach (``limits``), which cuts
+            off the box's far corners.
+        motion: the command layer's limits (``MotionLimits``: displacement per command, tool
+            speed and acceleration, reach margin, clip or refuse); defaults when None.
         render_size: (height, width) of ``render()`` frames.
-        randomisation: lighting, object look, camera jitter, observation noise and latency
-            (a ``RandomisationSpec`` or a dict of its fields; all off when None).
+        randomisation: lighting, object look, camera jitter, pad friction, observation noise
+            and latency, actuation delay (a ``RandomisationSpec`` or a dict of its fields; all
+            off when None).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
@@ -82,6 +89,7 @@ class PickEnv(gym.Env):
         ),
         render_size: tuple[int, int] = (240, 320),
         randomisation: RandomisationSpec | dict[str, Any] | None = None,
+        motion: MotionLimits | None = None,
     ) -> None:
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
@@ -103,6 +111,12 @@ class PickEnv(gym.Env):
         low, high = np.asarray(workspace[0], float), np.asarray(workspace[1], float)
         if low.shape != (3,) or high.shape != (3,) or not np.all(low < high):
             raise ValueError(f"workspace must be ((x, y, z) low, (x, y, z) high), got {workspace}")
+        self.motion_limits = motion or MotionLimits()
+        if step_size > self.motion_limits.max_displacement:
+            raise ValueError(
+                f"step_size {step_size} m is above max_displacement "
+                f"{self.motion_limits.max_displacement} m"
+            )
         self.observation_kind = observation
         self.render_mode = render_mode
         self.robot_spec = robot or RobotSpec()
@@ -122,9 +136,12 @@ class PickEnv(gym.Env):
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self.objects.bind(self.model)
-        self.controller = ArmController(
-            self.model, self.robot_spec, period=self.physics.timestep * self.physics.substeps
-        )
+        period = self.physics.timestep * self.physics.substeps
+        self.controller = ArmController(self.model, self.robot_spec, period=period)
+        limits = self.motion_limits
+        self.reach = ToolDownReach(self.robot_spec, limits.reach_margin)
+        self._gate = CommandGate(limits, self.reach, low, high)
+        self._path = ToolPath(period, limits.tool_speed, limits.tool_acceleration)
         self._finger_qadr = [int(self.model.joint(j).qposadr[0]) for j in FINGER_JOINTS]
         self._pads = [self.model.geom(g).id for g in PAD_GEOMS]
         self._object_geom = self.model.geom(OBJECT_GEOM).id
@@ -172,10 +189,12 @@ class PickEnv(gym.Env):
         start = self.task.start_tool_position(mode, self.objects.position(d))
         lowest = self.robot_spec.fingertip_offset + START_TABLE_CLEARANCE
         start[2] = max(start[2], lowest)  # the fingertips start clear of the table
-        self._target = np.clip(start, self._low, self._high)
+        self._target = self.reach.clip(np.clip(start, self._low, self._high))
+        self._path.reset(self._target)
         grasp = self.objects.grasp_yaw(d) if mode == "in_grasp" else 0.0
         self._yaw = float(np.clip(grasp, -self.yaw_limit, self.yaw_limit))
         self.controller.reset(d, self._target, self._yaw)
+        self.randomiser.actuation.restart((self._target.copy(), self._yaw, False))
         d.qpos[self._finger_qadr] = self.robot_spec.finger_stroke
         self._closed = False
         self.controller.set_gripper(d, closed=False)
@@ -197,7 +216,8 @@ class PickEnv(gym.Env):
             raise ValueError(f"action must be an int in [0, {n}), got {action!r}")
         if self._last is None:
             raise RuntimeError("call reset() before step()")
-        return self.send(apply_action(self.command, int(action), self.command_limits))
+        command = apply_action(self.command, int(action), self.command_limits)
+        return self._follow(command, refuse=False)
 
     @property
     def command(self) -> CartesianCommand:
@@ -219,25 +239,41 @@ class PickEnv(gym.Env):
         self, command: CartesianCommand
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Follow ``command`` for one control period (``physics.substeps`` physics steps), as
-        ``step`` does for the command its action makes; the target is kept in the workspace
-        and the yaw within ``yaw_limit``.
+        ``step`` does for the command its action makes. Before any motion the target is kept
+        in the workspace box and the yaw within ``yaw_limit``; a target out of the arm's
+        tool-down reach or farther than ``motion.max_displacement`` from the current one is
+        clipped, or refused under ``motion.on_limit="refuse"``. The tool then heads for the
+        target within ``motion.tool_speed`` and ``motion.tool_acceleration``.
 
         Args:
             command: The tool target, yaw and gripper state to follow.
 
         Returns:
             What ``step`` returns.
+
+        Raises:
+            ValueError: the command's target or yaw is not finite.
+            CommandRefusedError: past a limit, under ``on_limit="refuse"``
+                (``UnreachableTargetError`` for one out of reach); the arm has not moved.
         """
+        return self._follow(command, refuse=self.motion_limits.on_limit == "refuse")
+
+    def _follow(
+        self, command: CartesianCommand, *, refuse: bool
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._last is None:
             raise RuntimeError("call reset() before send()")
         target = np.asarray(command.tool_target, float)
         if target.shape != (3,) or not np.all(np.isfinite(target)) or not np.isfinite(command.yaw):
             raise ValueError(f"command must hold a finite (x, y, z) target and yaw, got {command}")
-        self._target = np.minimum(np.maximum(target, self._low), self._high)
+        self._target = self._gate.check(target, self._target, refuse=refuse)
         self._yaw = float(min(max(command.yaw, -self.yaw_limit), self.yaw_limit))
         self._closed = bool(command.gripper_closed)
-        self.controller.set_target(self.data, self._target, self._yaw)
-        self.controller.set_gripper(self.data, self._closed)
+        target, yaw, closed = self.randomiser.actuation.push(
+            (self._target.copy(), self._yaw, self._closed)
+        )  # the command sent ``actuation_delay`` steps ago
+        self.controller.set_target(self.data, self._path.advance(target), yaw)
+        self.controller.set_gripper(self.data, closed)
         self.controller.advance(self.model, self.data, self.physics.substeps)
         self._steps += 1
         self._last = self._state()
@@ -281,7 +317,7 @@ class PickEnv(gym.Env):
         obj = self.objects.position(d)
         return PickState(
             tool=self.controller.tool_position(d).copy(),
-            target=self._target.copy(),
+            target=self._path.point.copy(),  # where the tool is being taken now
             object_position=obj.copy(),
             object_height=float(obj[2]) - self._rest_height,
             left_contact=left,
@@ -318,7 +354,7 @@ class PickEnv(gym.Env):
         out[lay["joint_pos"]] = self.controller.joint_positions(d)
         out[lay["joint_vel"]] = self.controller.joint_velocities(d)
         out[lay["tool"]] = s.tool
-        out[lay["target"]] = s.target
+        out[lay["target"]] = self._target
         out[lay["target_yaw"]] = self._yaw
         out[lay["opening"]] = d.qpos[self._finger_qadr[0]] + d.qpos[self._finger_qadr[1]]
         out[lay["closed_command"]] = float(self._closed)

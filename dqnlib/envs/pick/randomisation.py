@@ -1,5 +1,6 @@
 """The randomisation part for sim-to-real: lighting, object colour and texture, camera pose
-jitter, the pads' friction, observation noise and latency. Each is off by default.
+jitter, the pads' friction, observation noise and latency, actuation delay. Each is off by
+default.
 
 Everything is drawn from the randomiser's own generator, seeded from the episode's reset
 seed, so turning one on changes what it should and nothing else: the object, the start and
@@ -8,14 +9,16 @@ the physics stay those of the same seed without it.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from dqnlib.envs.pick._deps import mujoco
+from dqnlib.envs.pick.delays import DelayLine
+from dqnlib.envs.pick.noise import COMMAND_MASK, channel_noise
 from dqnlib.envs.pick.objects import OBJECT_GEOM
+from dqnlib.envs.pick.observation import PROPRIO_INDEX
 from dqnlib.envs.pick.robot import PAD_GEOMS
 
 TEXTURED_MATERIAL = "object_checker"
@@ -41,11 +44,16 @@ class RandomisationSpec:
         camera_angle: largest turn of each camera about each axis per episode (rad).
         pad_friction: (low, high) sliding friction of the finger pads, drawn per episode (the
             object's own is ``ObjectSpec.friction_range``); None keeps ``RobotSpec``'s.
-        observation_noise: standard deviation of Gaussian noise added to every vector (and
-            ``proprio``) observation value, per step.
+        observation_noise: standard deviation of Gaussian noise added to every measured value
+            of the vector (and ``proprio``) observation, per step; never to the flags nor to
+            the command (``noise``).
+        sensor_noise: add noise at ``noise.SENSOR_NOISE``'s per-channel sensor levels.
         image_noise: standard deviation of Gaussian noise added to every image pixel (levels of
             0-255), per step.
-        latency: steps by which every observation lags the simulation (0: none).
+        latency: steps by which the measured observation (sensors and images) lags the
+            simulation (0: none); the command fields are always the current command.
+        actuation_delay: steps by which a command reaches the arm (0: none); the observed
+            command is the one sent.
     """
 
     light_intensity: tuple[float, float] | None = None
@@ -56,8 +64,10 @@ class RandomisationSpec:
     camera_angle: float = 0.0
     pad_friction: tuple[float, float] | None = None
     observation_noise: float = 0.0
+    sensor_noise: bool = False
     image_noise: float = 0.0
     latency: int = 0
+    actuation_delay: int = 0
 
     def __post_init__(self) -> None:
         _check_pair("light_intensity", self.light_intensity)
@@ -71,8 +81,9 @@ class RandomisationSpec:
         ):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.latency < 0:
-            raise ValueError(f"latency must be >= 0, got {self.latency}")
+        for name in ("latency", "actuation_delay"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
 
     @classmethod
     def of(cls, value: RandomisationSpec | dict[str, Any] | None) -> RandomisationSpec:
@@ -123,7 +134,10 @@ class Randomiser:
             "geom_rgba": model.geom_rgba[self._geom].copy(),
             "geom_matid": int(model.geom_matid[self._geom]),
         }
-        self._history: deque = deque(maxlen=spec.latency + 1)
+        self._latency = DelayLine(spec.latency)
+        self.actuation = DelayLine(spec.actuation_delay)
+        self._std = channel_noise(spec.observation_noise, spec.sensor_noise)
+        self._noisy_channels = bool(self._std.any())
 
     def seed(self, seed: int | None) -> None:
         """Restart the randomiser's generator from an episode's reset seed (None: unchanged)."""
@@ -161,22 +175,30 @@ class Randomiser:
             model.geom_friction[self._pads, 0] = rng.uniform(*s.pad_friction)
 
     def observe(self, observation: Any, *, first: bool) -> Any:
-        """The observation the policy gets: noisy, and ``latency`` steps old (the oldest kept
-        one; at an episode's start, the first observation repeated)."""
+        """The observation the policy gets: its measured part noisy and ``latency`` steps old
+        (at an episode's start, the first observation repeated), its command part current."""
         noisy = self._noisy(observation)
-        if first:
-            self._history.clear()
-            self._history.extend([noisy] * (self.spec.latency + 1))
-        else:
-            self._history.append(noisy)
-        return self._history[0]
+        late = self._latency.restart(noisy) if first else self._latency.push(noisy)
+        if not self.spec.latency:
+            return late
+        if isinstance(late, dict):
+            return {key: self._current_command(key, value, observation[key])
+                    for key, value in late.items()}  # fmt: skip
+        return self._current_command(_kind(late), late, observation)
+
+    @staticmethod
+    def _current_command(kind: str, late: np.ndarray, now: np.ndarray) -> np.ndarray:
+        if kind == "image":
+            return late
+        mask = COMMAND_MASK if kind == "vector" else COMMAND_MASK[PROPRIO_INDEX]
+        out = late.copy()
+        out[mask] = now[mask]
+        return out
 
     def _noisy(self, observation: Any) -> Any:
         if isinstance(observation, dict):
             return {key: self._noisy_array(key, value) for key, value in observation.items()}
-        return self._noisy_array(
-            "image" if observation.dtype == np.uint8 else "vector", observation
-        )
+        return self._noisy_array(_kind(observation), observation)
 
     def _noisy_array(self, kind: str, array: np.ndarray) -> np.ndarray:
         if kind == "image":
@@ -184,7 +206,11 @@ class Randomiser:
                 return array
             noise = self._rng.normal(0.0, self.spec.image_noise, array.shape)
             return np.clip(np.rint(array + noise), 0, 255).astype(np.uint8)
-        if not self.spec.observation_noise:
+        if not self._noisy_channels:
             return array
-        noise = self._rng.normal(0.0, self.spec.observation_noise, array.shape)
-        return (array + noise).astype(array.dtype)
+        std = self._std if kind == "vector" else self._std[PROPRIO_INDEX]
+        return (array + self._rng.normal(0.0, 1.0, array.shape) * std).astype(array.dtype)
+
+
+def _kind(array: np.ndarray) -> str:
+    return "image" if array.dtype == np.uint8 else "vector"

@@ -56,11 +56,11 @@ class RobotSpec:
         gravity_compensation: the joint servos cancel the weight of the arm and gripper (not of
             a held object), within the torque limits.
 
-    The speed and torque limits are conservative choices, not a datasheet's: the VS060's
-    data sheet could not be consulted where this was written, so each limit is set below what
-    6 kg-class six-axis arms typically reach (about 200-400 deg/s), and each torque limit
+    The speed limits are the VS060's as DENSO's own published robot description for the
+    VS060 gives them (J1..J6: 225, 150, 164, 225, 173 and 360 deg/s); the servos' references
+    keep to them and the joints' actual speeds stay within them (tests/envs/test_pick_motion.py
+    checks scripted picks at every step size). The torque limits are not a data sheet's: each
     holds the arm at full reach with a 2 kg object with at least twice the torque to spare.
-    A policy trained under them never asks for a move a real arm of this class cannot make.
     """
 
     base_height: float = 0.345
@@ -76,7 +76,7 @@ class RobotSpec:
     finger_damping: float = 20.0
     arm_kp: float = 3000.0
     arm_kv: float = 120.0
-    joint_speed_limits: tuple[float, ...] = (150.0, 150.0, 180.0, 240.0, 240.0, 360.0)
+    joint_speed_limits: tuple[float, ...] = (225.0, 150.0, 164.0, 225.0, 173.0, 360.0)
     joint_torque_limits: tuple[float, ...] = (80.0, 120.0, 60.0, 15.0, 15.0, 8.0)
     gravity_compensation: bool = True
 

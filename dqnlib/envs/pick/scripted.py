@@ -26,7 +26,9 @@ class ScriptedPicker:
     Turn the tool to the object's grasp yaw (rising first when low), align the target over the
     object (rising first when low and off to the side), descend with
     the gripper open towards the object's centre height, but no lower than keeps the fingertips
-    ``table_clearance`` above the table, close, wait for both pads to touch, lift.
+    ``table_clearance`` above the table, wait for the tool to reach its target (it trails the
+    target where a step is faster than the tool's speed limit), close, wait for both pads to
+    touch, lift.
 
     The target moves on a ``step_size`` grid that need not pass through the object's centre (from
     the far start's home height it reaches 0.02 or 0.01 m, not a 30 mm cube's centre at 0.015 m),
@@ -43,6 +45,8 @@ class ScriptedPicker:
         table_height: height of the table's surface (m).
         table_clearance: smallest gap kept between the fingertips and the table (m).
         yaw_step: the environment's turn per yaw action (rad).
+        arrival: distance from the tool point to its target within which it counts as
+            arrived, to close (m); the tool normally trails a moving target by a few mm.
     """
 
     def __init__(
@@ -55,6 +59,7 @@ class ScriptedPicker:
         table_height: float = 0.0,
         table_clearance: float = 0.002,
         yaw_step: float = np.pi / 24,
+        arrival: float = 0.005,
     ) -> None:
         if not step_size > 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
@@ -69,6 +74,7 @@ class ScriptedPicker:
         self.table_height = table_height
         self.table_clearance = table_clearance
         self.yaw_step = yaw_step
+        self.arrival = arrival
 
     @classmethod
     def for_env(cls, env) -> ScriptedPicker:
@@ -112,4 +118,6 @@ class ScriptedPicker:
         lowest = self.table_height + self.table_clearance + self.fingertip_offset
         if target[2] > obj[2] + half and target[2] - self.step_size >= lowest - 1e-9:
             return MINUS_Z
+        if np.linalg.norm(o[OBS_LAYOUT["tool"]] - target) > self.arrival:
+            return STAY  # the tool is still on its way down
         return CLOSE

@@ -1,0 +1,61 @@
+"""The tool point's path to its target, within a speed and an acceleration limit.
+
+Each control period the path's point (the reference the controller solves the IK for) moves
+at one velocity: the velocity that would reach the target this period, capped at the speed
+limit and at the speed from which the acceleration limit still stops at the target, and
+changed from the last period's by at most the acceleration limit times the period.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class ToolPath:
+    """A point heading for a target with bounded speed and acceleration, one period at a time.
+
+    Args:
+        period: the control period (s).
+        speed: largest speed (m/s).
+        acceleration: largest acceleration (m/s^2).
+    """
+
+    def __init__(self, period: float, speed: float, acceleration: float) -> None:
+        self.period = period
+        self.speed = speed
+        self.acceleration = acceleration
+        self.point = np.zeros(3)
+        self.velocity = np.zeros(3)
+
+    def reset(self, point: np.ndarray) -> None:
+        """Rest at ``point``."""
+        self.point = np.array(point, float)
+        self.velocity = np.zeros(3)
+
+    def advance(self, target: np.ndarray) -> np.ndarray:
+        """Move one period towards ``target`` and return the path's new point.
+
+        Args:
+            target: where the path heads (m).
+
+        Returns:
+            The new point (m), a copy.
+        """
+        offset = np.asarray(target, float) - self.point
+        distance = float(np.linalg.norm(offset))
+        if distance > 0.0:
+            stopping = math.sqrt(2.0 * self.acceleration * distance)
+            pace = min(distance / self.period, self.speed, stopping)
+            wanted = offset * (pace / distance)
+        else:
+            wanted = np.zeros(3)
+        change = wanted - self.velocity
+        most = self.acceleration * self.period
+        size = float(np.linalg.norm(change))
+        if size > most:
+            change *= most / size
+        self.velocity = self.velocity + change
+        self.point = self.point + self.velocity * self.period
+        return self.point.copy()
