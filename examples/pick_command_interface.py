@@ -4,7 +4,7 @@ implements: observe, choose an action, turn it into a Cartesian command, send it
     python examples/pick_command_interface.py --episodes 10
 
 On a real arm, replace ``SimulatedRobot`` with a class that implements
-``dqnlib.envs.pick.bridge.RobotBridge``: ``observe()`` from the joint encoders, the gripper
+``dqnlib.envs.pick.bridge.RobotBridge``: ``status()`` from the joint encoders, the gripper
 and a perception system's object pose (laid out as ``OBS_LAYOUT``), ``send(command)`` to the
 arm's Cartesian streaming interface, once per ``control_period``. Needs the ``mujoco`` extra.
 """
@@ -13,8 +13,8 @@ import argparse
 from dataclasses import dataclass
 
 from dqnlib.envs.pick import START_MODES, PickEnv
-from dqnlib.envs.pick.bridge import SimulatedRobot
 from dqnlib.envs.pick.commands import ACTION_NAMES, apply_action
+from dqnlib.envs.pick.sim_robot import SimulatedRobot
 from dqnlib.policies.shipped import load_policy
 
 

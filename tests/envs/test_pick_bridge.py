@@ -12,7 +12,6 @@ import pytest
 pytest.importorskip("dqnlib.envs.pick")
 
 from dqnlib.envs.pick import START_MODES, PickEnv, ScriptedPicker
-from dqnlib.envs.pick.bridge import SimulatedRobot
 from dqnlib.envs.pick.commands import (
     CLOSE,
     MINUS_YAW,
@@ -24,6 +23,7 @@ from dqnlib.envs.pick.commands import (
     CommandLimits,
     apply_action,
 )
+from dqnlib.envs.pick.sim_robot import SimulatedRobot
 from dqnlib.policies.shipped import POLICY_DIR, load_policy
 
 LIMITS = CommandLimits(step_size=0.01, yaw_step=0.1, yaw_limit=0.15,

@@ -11,11 +11,12 @@ from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick.camera import CameraRig, ImageSpec, make_renderer
 from dqnlib.envs.pick.commands import *  # noqa: F403  (the action names, re-exported)
 from dqnlib.envs.pick.commands import ACTION_NAMES, CartesianCommand, CommandLimits, apply_action
+from dqnlib.envs.pick.contact_state import ContactReader
 from dqnlib.envs.pick.contacts import ContactPairs
 from dqnlib.envs.pick.controller import ArmController
 from dqnlib.envs.pick.limits import CommandGate, MotionLimits, ToolDownReach
 from dqnlib.envs.pick.motion import ToolPath
-from dqnlib.envs.pick.objects import OBJECT_GEOM, ObjectManager, ObjectSpec
+from dqnlib.envs.pick.objects import ObjectManager, ObjectSpec
 from dqnlib.envs.pick.observation import (  # noqa: F401  (re-exported)
     OBS_LAYOUT,
     OBS_SIZE,
@@ -25,7 +26,7 @@ from dqnlib.envs.pick.observation import (  # noqa: F401  (re-exported)
     PROPRIO_SIZE,
 )
 from dqnlib.envs.pick.randomisation import RandomisationSpec, Randomiser
-from dqnlib.envs.pick.robot import FINGER_JOINTS, PAD_GEOMS, RobotSpec
+from dqnlib.envs.pick.robot import FINGER_JOINTS, RobotSpec
 from dqnlib.envs.pick.scene import MAX_RENDER_SIZE, TABLE_GEOM, PhysicsSpec, scene_xml
 from dqnlib.envs.pick.task import PickState, PickTask, RewardTerms
 
@@ -143,10 +144,7 @@ class PickEnv(gym.Env):
         self._gate = CommandGate(limits, self.reach, low, high)
         self._path = ToolPath(period, limits.tool_speed, limits.tool_acceleration)
         self._finger_qadr = [int(self.model.joint(j).qposadr[0]) for j in FINGER_JOINTS]
-        self._pads = [self.model.geom(g).id for g in PAD_GEOMS]
-        self._object_geom = self.model.geom(OBJECT_GEOM).id
-        self._table = self.model.geom(TABLE_GEOM).id
-        self._force = np.zeros(6)
+        self._touch = ContactReader(self.model, TABLE_GEOM)
         self._obs = np.zeros(OBS_SIZE)
         self.randomiser = Randomiser(self.model, RandomisationSpec.of(randomisation))
         self.contacts = ContactPairs(self.model, TABLE_GEOM)
@@ -293,51 +291,31 @@ class PickEnv(gym.Env):
     # --- state and observation -----------------------------------------------------------
     def _state(self) -> PickState:
         d = self.data
-        pairs = d.contact.geom[: d.ncon]
-        left = right = on_table = False
-        robot_on_table = object_on_table = pushed_down = 0.0
-        for i, (g1, g2) in enumerate(pairs):
-            other = g2 if g1 == self._object_geom else g1 if g2 == self._object_geom else -1
-            if other == self._table:
-                on_table = True
-                object_on_table += self._normal_force(i)
-                continue
-            if other == self._pads[0]:
-                left = True
-            elif other == self._pads[1]:
-                right = True
-            elif other == -1:
-                if self._table in (g1, g2):
-                    robot_on_table += self._normal_force(i)
-                continue
-            pushed_down += self._downward_push(i, on_object_as_second=g2 == self._object_geom)
-        # Pushing the object down while it rests on the table presses on the table through it:
-        # the gripper's downward push on the object, up to what the table bears.
-        through_object = min(pushed_down, object_on_table) if on_table else 0.0
+        touch = self._touch.read(d)
         obj = self.objects.position(d)
         return PickState(
             tool=self.controller.tool_position(d).copy(),
             target=self._path.point.copy(),  # where the tool is being taken now
             object_position=obj.copy(),
             object_height=float(obj[2]) - self._rest_height,
-            left_contact=left,
-            right_contact=right,
-            object_on_table=on_table,
-            floor_force=robot_on_table,
-            object_press_force=through_object,
+            left_contact=touch.left,
+            right_contact=touch.right,
+            object_on_table=touch.object_on_table,
+            floor_force=touch.robot_on_table,
+            object_press_force=touch.through_object,
         )
 
-    def _normal_force(self, contact: int) -> float:
-        mujoco.mj_contactForce(self.model, self.data, contact, self._force)
-        return abs(float(self._force[0]))
+    @property
+    def last_state(self) -> PickState | None:
+        """The task's view of the arm, object and contacts after the last reset or step."""
+        return self._last
 
-    def _downward_push(self, contact: int, *, on_object_as_second: bool) -> float:
-        """The downward force (N) a gripper contact exerts on the object (0 if upward)."""
-        mujoco.mj_contactForce(self.model, self.data, contact, self._force)
-        frame = self.data.contact[contact].frame.reshape(3, 3)  # rows: normal, tangents
-        vertical = float(frame[:, 2] @ self._force[:3])  # world z of the force on geom 2
-        on_object = vertical if on_object_as_second else -vertical
-        return max(-on_object, 0.0)
+    def halt(self) -> None:
+        """Stop the tool's path at once where the tool is (an emergency stop's brake); the
+        next ``send`` or ``step`` starts from rest there."""
+        self._target = self.reach.clip(self.controller.tool_position(self.data).copy())
+        self._path.reset(self._target)
+        self.randomiser.actuation.restart((self._target.copy(), self._yaw, self._closed))
 
     def _observe(self) -> np.ndarray | dict[str, np.ndarray]:
         if self.observation_kind == "image":

@@ -59,3 +59,8 @@ class ToolPath:
         self.velocity = self.velocity + change
         self.point = self.point + self.velocity * self.period
         return self.point.copy()
+
+    def stopping_point(self) -> np.ndarray:
+        """Where the point comes to rest braking at the acceleration limit from now (m)."""
+        speed = float(np.linalg.norm(self.velocity))
+        return self.point + self.velocity * (speed / (2.0 * self.acceleration))
