@@ -54,7 +54,7 @@ def test_random_actions_keep_every_joint_within_its_speed_and_torque_limits():
 
 
 def test_the_speed_limit_spreads_a_large_jump_over_several_periods_on_one_path():
-    spec = RobotSpec(joint_speed_limits=(20.0,) * 6)
+    spec = RobotSpec(joint_speed_limits=(20.0,) * 6, reference_speed_share=1.0)
     env = PickEnv(robot=spec, step_size=0.05)
     env.reset(seed=0, options={"start_mode": "above"})
     start = env.controller.joint_references(env.data).copy()

@@ -86,6 +86,7 @@ class ArmController:
         )
         self._act_adr = np.array([int(model.actuator_actadr[a]) for a in self._arm_act])
         self._speed = np.radians(np.asarray(spec.joint_speed_limits, float))
+        self._speed *= spec.reference_speed_share
         self._command = np.zeros(len(ARM_JOINTS))
         self._previous = np.zeros(len(ARM_JOINTS))
         self._grip_act = model.actuator(GRIPPER_ACTUATOR).id

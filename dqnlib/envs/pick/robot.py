@@ -51,6 +51,9 @@ class RobotSpec:
         arm_kp, arm_kv: position and velocity gains of the strongest joint's servos; the
             others' scale with their torque limits.
         joint_speed_limits: largest speed of each arm joint (deg/s), J1..J6.
+        reference_speed_share: the share of each joint's speed limit its servo's reference
+            moves at, at most: a joint catching up with its reference overshoots the
+            reference's speed, and the margin keeps the actual speed within the limit.
         joint_torque_limits: largest torque of each arm joint (N m), J1..J6, gravity
             compensation included.
         gravity_compensation: the joint servos cancel the weight of the arm and gripper (not of
@@ -77,6 +80,7 @@ class RobotSpec:
     arm_kp: float = 3000.0
     arm_kv: float = 120.0
     joint_speed_limits: tuple[float, ...] = (225.0, 150.0, 164.0, 225.0, 173.0, 360.0)
+    reference_speed_share: float = 0.9
     joint_torque_limits: tuple[float, ...] = (80.0, 120.0, 60.0, 15.0, 15.0, 8.0)
     gravity_compensation: bool = True
 
@@ -84,6 +88,10 @@ class RobotSpec:
         for name in ("grip_force", "grip_speed", "finger_stroke", "arm_kp"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.reference_speed_share <= 1:
+            raise ValueError(
+                f"reference_speed_share must be in (0, 1], got {self.reference_speed_share}"
+            )
         for name in ("joint_speed_limits", "joint_torque_limits"):
             limits = getattr(self, name)
             if len(limits) != len(ARM_JOINTS) or not all(value > 0 for value in limits):
@@ -231,11 +239,12 @@ def robot_actuators_xml(spec: RobotSpec) -> str:
     """
     strongest = max(spec.joint_torque_limits)
     servos = []
-    for joint, speed, torque in zip(
+    for joint, limit_deg, torque in zip(
         ARM_JOINTS, spec.joint_speed_limits, spec.joint_torque_limits, strict=True
     ):
         share = torque / strongest  # the gains scale with the joint's torque
-        limit = f'ctrlrange="{-math.radians(speed):.6g} {math.radians(speed):.6g}"'
+        speed = math.radians(limit_deg) * spec.reference_speed_share
+        limit = f'ctrlrange="{-speed:.6g} {speed:.6g}"'
         servos.append(
             f'<intvelocity name="{joint}" joint="{joint}" kp="{spec.arm_kp * share:.6g}" '
             f'inheritrange="1" {limit}/>\n'
