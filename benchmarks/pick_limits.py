@@ -10,6 +10,8 @@ Measured on the env's public API, so an older checkout can be measured with the 
 - the scripted picker under one step of observation latency, per start mode;
 - the share of the default workspace box the arm cannot reach with the tool pointing down
   (inverse kinematics on a 9x9x9 grid), and, after, the share the reach check admits;
+- the grasp at rest: the deepest pad-into-object contact (mm) and how far a held cube
+  (0.1, 1 and 2 kg) creeps relative to the tool in 4 s;
 - after: a real-time simulated robot's period and jitter over 50 periods.
 
     python -m benchmarks.pick_limits --tag after
@@ -153,6 +155,32 @@ def workspace() -> dict:
     return {"box_unreachable": unreachable / 9**3, "box_admitted": admitted / 9**3}
 
 
+def grasp() -> dict:
+    """Pad sink (mm, deepest contact) and creep (mm in 4 s at rest) of a lifted cube."""
+    from benchmarks.pick_physics import _action, _close_until_held, _penetrations
+    from dqnlib.envs.pick import ObjectSpec, PickEnv
+
+    out = {}
+    for mass in (0.1, 1.0, 2.0):
+        spec = ObjectSpec(mass=mass, yaw_range=(0.0, 0.0), x_range=(0.45, 0.45),
+                          y_range=(0.0, 0.0))  # fmt: skip
+        env = PickEnv(objects=spec)
+        env.reset(seed=0, options={"start_mode": "in_grasp"})
+        _close_until_held(env)
+        for name in ("+z",) * 6 + ("stay",) * 5:
+            env.step(_action(name))
+        start = env.objects.position(env.data) - env.controller.tool_position(env.data)
+        sink = 0.0
+        for _ in range(100):  # 4 s
+            env.step(_action("stay"))
+            for pad in ("pad_left", "pad_right"):
+                sink = max([sink, *_penetrations(env, pad, "object")])
+        end = env.objects.position(env.data) - env.controller.tool_position(env.data)
+        out[f"grasp_{mass:g}kg_sink_mm"] = 1000 * sink
+        out[f"grasp_{mass:g}kg_creep_mm"] = 1000 * float(np.linalg.norm(end - start))
+    return out
+
+
 def real_time(periods: int = 50) -> dict:
     """A real-time simulated robot's mean period and jitter (ms)."""
     try:
@@ -183,6 +211,7 @@ def main(argv: list[str] | None = None) -> None:
         facts.update(part(args.episodes))
     facts.update(far_command())
     facts.update(workspace())
+    facts.update(grasp())
     facts.update(real_time())
     path = RESULTS / f"pick_limits_{args.tag}.json"
     path.write_text(json.dumps(facts, indent=1, sort_keys=True) + "\n")

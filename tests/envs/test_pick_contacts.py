@@ -13,6 +13,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
+from benchmarks.pick_limits import grasp
 from benchmarks.pick_physics import (
     pad_penetration,
     press_into_table,
@@ -105,3 +106,9 @@ def test_a_heavy_slippery_cube_slips_from_the_grasp_and_a_grippy_one_holds():
             wins += info["is_success"]
         held[friction] = wins
     assert held == {0.05: 0, 1.0: 4}, held
+
+
+def test_a_held_cube_creeps_less_than_a_fifth_of_a_millimetre_in_four_seconds_at_rest():
+    facts = grasp()
+    assert max(v for k, v in facts.items() if k.endswith("creep_mm")) < 0.2, facts
+    assert max(v for k, v in facts.items() if k.endswith("sink_mm")) < 1.0, facts

@@ -60,9 +60,11 @@ class RobotSpec:
             a held object), within the torque limits.
 
     The speed limits are the VS060's as DENSO's own published robot description for the
-    VS060 gives them (J1..J6: 225, 150, 164, 225, 173 and 360 deg/s); the servos' references
-    keep to them and the joints' actual speeds stay within them (tests/envs/test_pick_motion.py
-    checks scripted picks at every step size). The torque limits are not a data sheet's: each
+    VS060 gives them (J1..J6: 225, 150, 164, 225, 173 and 360 deg/s: the joint ``velocity``
+    limits of ``vs060_description/vs060.urdf`` in DENSO's ``denso_robot_ros``, rounded to the
+    degree); the servos' references keep to ``reference_speed_share`` of them, and the joints'
+    actual speeds stay within them (tests/envs/test_pick_limits.py checks scripted picks at
+    every step size). The torque limits are not a data sheet's: each
     holds the arm at full reach with a 2 kg object with at least twice the torque to spare.
     """
 

@@ -31,7 +31,9 @@ class PhysicsSpec:
             gripper, whose fingers are damped and whose servo has no kv: scripted picks of
             0.1-2 kg boxes and 16k random steps squeezing 0.5-2 kg boxes ran without a
             bad-acceleration warning under both). "Euler" and "RK4" diverge.
-        impratio: ratio of frictional to normal constraint impedance (elliptic cones).
+        impratio: ratio of frictional to normal constraint impedance (elliptic cones). The
+            frictional constraints' softness lets a held object creep down the pads at rest;
+            a larger ratio makes them stiffer (the creep figures: ``benchmarks.pick_limits``).
         table_solref, table_solimp: MuJoCo's contact softness of the table, which it imposes
             on every contact it takes part in (it has contact priority; its pair with the
             object has the same, ``contacts``).
@@ -40,7 +42,7 @@ class PhysicsSpec:
     timestep: float = 0.002
     substeps: int = 20
     integrator: str = "implicitfast"
-    impratio: float = 10.0
+    impratio: float = 100.0
     table_solref: tuple[float, float] = (0.005, 1.0)
     table_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
 
