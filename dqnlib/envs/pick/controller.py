@@ -41,11 +41,6 @@ class ArmController:
             is below ``tolerance``. Warm-started from the previous solution, a 1 cm move takes
             one or two; a single iteration per 3 cm move let the tool tilt by 8 degrees.
         tolerance: pose error (m, and rad for the orientation) at which the IK stops.
-        ramp: pieces of the control period over which the velocity servos' target speeds
-            change from the last period's to this one's in equal steps (``advance``); 1
-            changes them at once, which jerked the tool at 50 m/s^2 at each start and stop;
-            the default, one piece per physics step of a 20-step period, spreads the change
-            over the whole period (the tool's acceleration peaks lowest).
     """
 
     def __init__(
@@ -57,10 +52,7 @@ class ArmController:
         damping: float = 0.02,
         iterations: int = 8,
         tolerance: float = 1e-4,
-        ramp: int = 20,
     ) -> None:
-        if ramp < 1:
-            raise ValueError(f"ramp must be >= 1, got {ramp}")
         if not period > 0:
             raise ValueError(f"period must be > 0, got {period}")
         if not damping > 0:
@@ -72,7 +64,6 @@ class ArmController:
         self.damping = damping
         self.iterations = iterations
         self.tolerance = tolerance
-        self.ramp = ramp
         self.period = period
         self._scratch = mujoco.MjData(model)
         joints = [model.joint(name) for name in ARM_JOINTS]
@@ -88,7 +79,6 @@ class ArmController:
         self._speed = np.radians(np.asarray(spec.joint_speed_limits, float))
         self._speed *= spec.reference_speed_share
         self._command = np.zeros(len(ARM_JOINTS))
-        self._previous = np.zeros(len(ARM_JOINTS))
         self._grip_act = model.actuator(GRIPPER_ACTUATOR).id
         self._grip_act_adr = int(model.actuator_actadr[self._grip_act])
         self._site = model.site(TOOL_SITE).id
@@ -155,24 +145,15 @@ class ArmController:
         error = self.joint_target - data.act[self._act_adr]
         wanted = error / self.period
         scale = min(1.0, float(np.min(self._speed / (np.abs(wanted) + 1e-12))))
-        self._previous = self._command
         self._command = scale * wanted
 
     def advance(self, model, data, substeps: int) -> None:
         """Run ``substeps`` physics steps: the references move at the speeds ``set_target``
-        chose, while the velocity servos' speeds ramp to them from the last period's over
-        ``ramp`` equal pieces (a step in their target speed jerks the arm)."""
+        chose, while the velocity servos' target speeds follow them through a first-order
+        filter (``RobotSpec.damper_filter``: a step in their target speed jerks the arm)."""
         data.ctrl[self._arm_act] = self._command
-        pieces = min(self.ramp, substeps)
-        done = 0
-        for piece in range(1, pieces + 1):
-            fraction = piece / pieces
-            data.ctrl[self._damper_act] = (
-                self._previous + (self._command - self._previous) * fraction
-            )
-            steps = substeps * piece // pieces - done
-            mujoco.mj_step(model, data, nstep=steps)
-            done += steps
+        data.ctrl[self._damper_act] = self._command
+        mujoco.mj_step(model, data, nstep=substeps)
 
     def set_gripper(self, data, closed: bool) -> None:
         """Move the gripper towards fully closed or fully open at its finger speed (the servo's
@@ -193,7 +174,6 @@ class ArmController:
         data.qvel[self._vadr] = 0.0
         data.act[self._act_adr] = self.joint_target
         self._command = np.zeros(len(ARM_JOINTS))
-        self._previous = np.zeros(len(ARM_JOINTS))
         data.ctrl[self._arm_act] = 0.0
         data.ctrl[self._damper_act] = 0.0
         data.act[self._grip_act_adr] = self.spec.max_opening  # the fingers start open

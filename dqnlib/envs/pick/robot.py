@@ -58,6 +58,9 @@ class RobotSpec:
             compensation included.
         gravity_compensation: the joint servos cancel the weight of the arm and gripper (not of
             a held object), within the torque limits.
+        damper_filter: time constant (s) of the first-order filter through which each velocity
+            servo's target speed follows the commanded one (MuJoCo's ``filterexact``
+            dynamics): a step in the target speed jerked the tool at each start and stop.
 
     The speed limits are the VS060's as DENSO's own published robot description for the
     VS060 gives them (J1..J6: 225, 150, 164, 225, 173 and 360 deg/s: the joint ``velocity``
@@ -85,9 +88,10 @@ class RobotSpec:
     reference_speed_share: float = 0.9
     joint_torque_limits: tuple[float, ...] = (80.0, 120.0, 60.0, 15.0, 15.0, 8.0)
     gravity_compensation: bool = True
+    damper_filter: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("grip_force", "grip_speed", "finger_stroke", "arm_kp"):
+        for name in ("grip_force", "grip_speed", "finger_stroke", "arm_kp", "damper_filter"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if not 0 < self.reference_speed_share <= 1:
@@ -232,7 +236,8 @@ def robot_actuators_xml(spec: RobotSpec) -> str:
 
     Each arm joint has two actuators sharing one control, the reference's speed (rad/s): an
     integrated-velocity servo (``kp`` times the reference's lead, the reference kept within
-    the joint's range) and a velocity servo (``kv`` times the joint's speed error). Damping
+    the joint's range) and a velocity servo (``kv`` times the joint's speed error, its target
+    speed filtered over ``damper_filter``). Damping
     against the reference's speed rather than against rest leaves no lag proportional to
     speed, which had tilted the tool by 8 degrees in 0.75 m/s moves. The gains are
     ``arm_kp`` and ``arm_kv`` for the strongest joint and scale with each joint's torque limit,
@@ -250,8 +255,9 @@ def robot_actuators_xml(spec: RobotSpec) -> str:
         servos.append(
             f'<intvelocity name="{joint}" joint="{joint}" kp="{spec.arm_kp * share:.6g}" '
             f'inheritrange="1" {limit}/>\n'
-            f'<velocity name="{joint}{DAMPER_SUFFIX}" joint="{joint}" '
-            f'kv="{spec.arm_kv * share:.6g}" {limit}/>'
+            f'<general name="{joint}{DAMPER_SUFFIX}" joint="{joint}" dyntype="filterexact" '
+            f'dynprm="{spec.damper_filter:g}" gainprm="{spec.arm_kv * share:.6g}" '
+            f'biastype="affine" biasprm="0 0 -{spec.arm_kv * share:.6g}" {limit}/>'
         )
     arm = "\n".join(servos)
     grip_kp = 5.0 * spec.grip_force / spec.max_opening
