@@ -36,10 +36,11 @@ class RobotSpec:
         forearm: elbow to the wrist pitch joint (300 mm).
         wrist: wrist pitch joint to the flange (70 mm).
         finger_stroke: travel of each finger; the opening between the pads is twice this.
-        pad_friction: sliding friction of the finger pads (they win contact priority).
+        pad_friction: sliding friction of the finger pads; their contact with the object has
+            the product of the pad's and the object's (``contacts``).
         pad_solref, pad_solimp: MuJoCo's contact softness of the pads (``solref`` time
-            constant and damping ratio, ``solimp`` dmin, dmax, width), which the pads impose
-            on their contacts with the object.
+            constant and damping ratio, ``solimp`` dmin, dmax, width), which their pairs with
+            the object have.
         grip_force: force limit of the gripper servo (N, on each finger).
         grip_speed: speed of each finger (m/s; Hand-E: 20-150 mm/s): the gripper servo's
             reference moves at this speed until fully open or closed, and the servo squeezes
@@ -50,16 +51,24 @@ class RobotSpec:
         arm_kp, arm_kv: position and velocity gains of the strongest joint's servos; the
             others' scale with their torque limits.
         joint_speed_limits: largest speed of each arm joint (deg/s), J1..J6.
+        reference_speed_share: the share of each joint's speed limit its servo's reference
+            moves at, at most: a joint catching up with its reference overshoots the
+            reference's speed, and the margin keeps the actual speed within the limit.
         joint_torque_limits: largest torque of each arm joint (N m), J1..J6, gravity
             compensation included.
         gravity_compensation: the joint servos cancel the weight of the arm and gripper (not of
             a held object), within the torque limits.
+        damper_filter: time constant (s) of the first-order filter through which each velocity
+            servo's target speed follows the commanded one (MuJoCo's ``filterexact``
+            dynamics): a step in the target speed jerked the tool at each start and stop.
 
-    The speed and torque limits are conservative choices, not a datasheet's: the VS060's
-    data sheet could not be consulted where this was written, so each limit is set below what
-    6 kg-class six-axis arms typically reach (about 200-400 deg/s), and each torque limit
+    The speed limits are the VS060's as DENSO's own published robot description for the
+    VS060 gives them (J1..J6: 225, 150, 164, 225, 173 and 360 deg/s: the joint ``velocity``
+    limits of ``vs060_description/vs060.urdf`` in DENSO's ``denso_robot_ros``, rounded to the
+    degree); the servos' references keep to ``reference_speed_share`` of them, and the joints'
+    actual speeds stay within them (tests/envs/test_pick_limits.py checks scripted picks at
+    every step size). The torque limits are not a data sheet's: each
     holds the arm at full reach with a 2 kg object with at least twice the torque to spare.
-    A policy trained under them never asks for a move a real arm of this class cannot make.
     """
 
     base_height: float = 0.345
@@ -75,14 +84,20 @@ class RobotSpec:
     finger_damping: float = 20.0
     arm_kp: float = 3000.0
     arm_kv: float = 120.0
-    joint_speed_limits: tuple[float, ...] = (150.0, 150.0, 180.0, 240.0, 240.0, 360.0)
+    joint_speed_limits: tuple[float, ...] = (225.0, 150.0, 164.0, 225.0, 173.0, 360.0)
+    reference_speed_share: float = 0.9
     joint_torque_limits: tuple[float, ...] = (80.0, 120.0, 60.0, 15.0, 15.0, 8.0)
     gravity_compensation: bool = True
+    damper_filter: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("grip_force", "grip_speed", "finger_stroke", "arm_kp"):
+        for name in ("grip_force", "grip_speed", "finger_stroke", "arm_kp", "damper_filter"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.reference_speed_share <= 1:
+            raise ValueError(
+                f"reference_speed_share must be in (0, 1], got {self.reference_speed_share}"
+            )
         for name in ("joint_speed_limits", "joint_torque_limits"):
             limits = getattr(self, name)
             if len(limits) != len(ARM_JOINTS) or not all(value > 0 for value in limits):
@@ -221,7 +236,8 @@ def robot_actuators_xml(spec: RobotSpec) -> str:
 
     Each arm joint has two actuators sharing one control, the reference's speed (rad/s): an
     integrated-velocity servo (``kp`` times the reference's lead, the reference kept within
-    the joint's range) and a velocity servo (``kv`` times the joint's speed error). Damping
+    the joint's range) and a velocity servo (``kv`` times the joint's speed error, its target
+    speed filtered over ``damper_filter``). Damping
     against the reference's speed rather than against rest leaves no lag proportional to
     speed, which had tilted the tool by 8 degrees in 0.75 m/s moves. The gains are
     ``arm_kp`` and ``arm_kv`` for the strongest joint and scale with each joint's torque limit,
@@ -230,16 +246,18 @@ def robot_actuators_xml(spec: RobotSpec) -> str:
     """
     strongest = max(spec.joint_torque_limits)
     servos = []
-    for joint, speed, torque in zip(
+    for joint, limit_deg, torque in zip(
         ARM_JOINTS, spec.joint_speed_limits, spec.joint_torque_limits, strict=True
     ):
         share = torque / strongest  # the gains scale with the joint's torque
-        limit = f'ctrlrange="{-math.radians(speed):.6g} {math.radians(speed):.6g}"'
+        speed = math.radians(limit_deg) * spec.reference_speed_share
+        limit = f'ctrlrange="{-speed:.6g} {speed:.6g}"'
         servos.append(
             f'<intvelocity name="{joint}" joint="{joint}" kp="{spec.arm_kp * share:.6g}" '
             f'inheritrange="1" {limit}/>\n'
-            f'<velocity name="{joint}{DAMPER_SUFFIX}" joint="{joint}" '
-            f'kv="{spec.arm_kv * share:.6g}" {limit}/>'
+            f'<general name="{joint}{DAMPER_SUFFIX}" joint="{joint}" dyntype="filterexact" '
+            f'dynprm="{spec.damper_filter:g}" gainprm="{spec.arm_kv * share:.6g}" '
+            f'biastype="affine" biasprm="0 0 -{spec.arm_kv * share:.6g}" {limit}/>'
         )
     arm = "\n".join(servos)
     grip_kp = 5.0 * spec.grip_force / spec.max_opening
