@@ -63,6 +63,7 @@ NAMES: dict[str, dict[str, str]] = {
     "dqnlib.training.rollout": {"RolloutLearner": "dqnlib.training.rollout:RolloutSchedule"},
     "dqnlib.distributed": {"DistributedTrainer": "dqnlib.training.trainer:Trainer"},
     "dqnlib.distributed.source": {"DistributedTrainer": "dqnlib.training.trainer:Trainer"},
+    "dqnlib.envs.pick.bridge": {"SimulatedRobot": "dqnlib.envs.pick.sim_robot"},
     "dqnlib.distributed.ray_run": {
         "StartError": "dqnlib.distributed.ray_processes",
         "START_TIMEOUT_S": "dqnlib.distributed.ray_processes",

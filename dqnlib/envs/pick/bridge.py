@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
+from dqnlib._moved import moved_name
 from dqnlib.envs.pick.commands import CartesianCommand, CommandLimits
 
 
@@ -120,3 +121,8 @@ class RobotBridge(Protocol):
     def estop(self) -> RobotStatus:
         """Stop the arm at once and refuse every command until a reset."""
         ...
+
+
+def __getattr__(name: str) -> Any:
+    """``SimulatedRobot``, from ``sim_robot`` where it lives now (its 0.2 import path)."""
+    return moved_name(__name__, name)
