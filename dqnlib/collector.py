@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -150,17 +150,11 @@ class Collector:
         elif self.pending_reset.any():
             self.reset_finished()
 
-    def step(self, episode_extra: Callable[[], dict[str, Any]] | None = None) -> StepOutcome:
+    def step(self) -> StepOutcome:
         """One vector step: act, step the env, hand out transitions, close episodes.
 
-        ``episode_extra()`` (called only when an episode ends) is added to each finished
-        episode's record (the trainer adds the replay's fill levels).
         Finished envs are reset by ``reset_finished`` (the trainer calls it after its
         callbacks have seen the step).
-
-        Args:
-            episode_extra: Called when an episode ends; its dict is added to each finished episode's
-                record. None: nothing added.
 
         Returns:
             What the step did.
@@ -190,7 +184,7 @@ class Collector:
         self.step_count += kept
         records = []
         if done.any():
-            records = self._finish(done, random_mask, episode_extra() if episode_extra else {})
+            records = self._finish(done, random_mask)
         self.obs, self.pending_reset = next_obs, done
         return StepOutcome(kept, records, float(np.abs(kept_reward).max()), done)
 
@@ -265,9 +259,7 @@ class Collector:
         self.dropped += int((~keep).sum())
         return keep
 
-    def _finish(
-        self, done: np.ndarray, random_mask: np.ndarray | None, extra: dict[str, Any]
-    ) -> list[EpisodeRecord]:
+    def _finish(self, done: np.ndarray, random_mask: np.ndarray | None) -> list[EpisodeRecord]:
         if self.episodes == 0 and self._unreported:
             self._warn_unreported()
         records = []
@@ -283,7 +275,6 @@ class Collector:
                     random=bool(random_mask[env_index]) if random_mask is not None else False,
                     key=None if self.keys is None else self.keys[env_index],
                     score=float(self.episode_score[env_index]) if self.has_score else None,
-                    extra=extra,
                 )
             )
             self.episodes += 1

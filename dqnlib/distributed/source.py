@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import copy
 import functools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -91,16 +91,12 @@ class DistributedSource:
         """Start the throughput clock (the actors' envs started when they were built)."""
         self.throughput.start(self.run)
 
-    def step(self, episode_extra: Callable[[], dict[str, Any]] | None = None) -> StepOutcome:
+    def step(self) -> StepOutcome:
         """One round of the run.
-
-        Args:
-            episode_extra: Not used: the actors' episodes carry their own extras.
 
         Returns:
             The round's episodes, logged updates, events and throughput rows.
         """
-        del episode_extra
         run = self.run
         episodes, stats = run.step(self.log_every)
         events = run.take_events()

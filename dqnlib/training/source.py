@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import gymnasium as gym
@@ -42,12 +42,8 @@ class Source(Protocol):
         """Reset the envs, unless a loaded state already holds them."""
         ...
 
-    def step(self, episode_extra: Callable[[], dict[str, Any]] | None = None) -> StepOutcome:
-        """One step of every env (a distributed run: one round of its actors and learner).
-
-        Args:
-            episode_extra: Called when an episode ends; its dict goes into the episode's record.
-        """
+    def step(self) -> StepOutcome:
+        """One step of every env (a distributed run: one round of its actors and learner)."""
         ...
 
     def final_rows(self) -> list[tuple[str, dict[str, Any]]]:

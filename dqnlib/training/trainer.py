@@ -141,12 +141,11 @@ class Trainer:
         for callback in self.callbacks:
             callback.on_training_start(self)
         bar = tqdm(total=s.total_steps, initial=state.step, disable=not self.progress, unit="step")
-        extra = None if source.learns else self._fill_levels
         clock = time.perf_counter()
         while state.step < s.total_steps and not state.stop:
             if source.learns:
                 source.learning = state.learning
-            outcome = source.step(extra)
+            outcome = source.step()
             self._report(outcome.events, outcome.rows)
             previous_step = state.step
             state.step, state.dropped = source.step_count, source.dropped
@@ -154,8 +153,9 @@ class Trainer:
             self.last_max_abs_reward = outcome.max_abs_reward
             for stats in outcome.updates:
                 self.record_update(stats)
-            for record in outcome.episodes:
-                self._episode_end(record)
+            levels = self._fill_levels() if outcome.episodes and not source.learns else {}
+            for record in outcome.episodes:  # with the replay's fill levels after the step
+                self._episode_end(dataclasses.replace(record, extra={**record.extra, **levels}))
             if state.learning and schedule is not None:
                 self.agent.schedule_learning_rate(state.step)
                 for stats in schedule.learn(state.step, self.agent, self.replay):
