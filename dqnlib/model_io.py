@@ -22,6 +22,7 @@ from torch import nn
 
 from dqnlib import registry
 from dqnlib.builders.named import OBJECT
+from dqnlib.builders.parts import MAX_PARAMETERS
 from dqnlib.config import Config, ConfigError, NetworkConfig, PartSpec, config_from_dict
 from dqnlib.networks.branching import branch_counts
 from dqnlib.registry.imports import module_name
@@ -33,9 +34,6 @@ from dqnlib.spaces import (
     space_from_record,
     space_record,
 )
-
-#: The largest network ``load_model`` builds (parameters); a record asking for more is refused.
-MAX_PARAMETERS = 500_000_000
 
 
 class ModelFileError(ValueError):

@@ -72,6 +72,25 @@ def _symlinked_log(cwd: Path) -> None:
     (cwd / "run" / "episodes.csv").symlink_to(outside)
 
 
+def _linked(rel: str, dangling: bool = False) -> Callable[[Path], None]:
+    """``run/REL`` made a symlink to ``outside/REL`` (its old contents moved there, or a file
+    made for it), or to a path that does not exist."""
+
+    def setup(cwd: Path) -> None:
+        link, outside = cwd / "run" / rel, cwd / "outside" / rel
+        outside.parent.mkdir(parents=True, exist_ok=True)
+        link.parent.mkdir(parents=True, exist_ok=True)
+        if dangling:
+            outside = cwd / "outside" / "missing"
+        elif link.exists():
+            shutil.move(link, outside)
+        else:
+            outside.write_text("a file outside the run\n")
+        link.symlink_to(outside)
+
+    return setup
+
+
 def _evil_module(then: Callable[[Path], None]) -> Callable[[Path], None]:
     def setup(cwd: Path) -> None:
         (cwd / "evil_mod.py").write_text(EVIL_MODULE)
@@ -104,6 +123,9 @@ EVAL = ["eval", "run", "--episodes", "1"]
 EVIL_ID = "evil_mod:CartPole-v1"
 PRESET_EVAL_OFF = json.dumps({"eval": {"every_steps": 0},
                               "early_stop": {"threshold": 400, "source": "eval"}})  # fmt: skip
+
+EXP = ('name = "x"\nenv = "CartPole-v1"\nseeds = 1\nsteps = 100\nimports = ["evil_mod"]\n'
+       '[[conditions]]\nname = "a"\npreset = "dqn"\n')  # fmt: skip
 
 REFUSALS: dict[str, Refusal] = {
     # -- train: a new run whose settings are wrong
@@ -143,7 +165,30 @@ REFUSALS: dict[str, Refusal] = {
     "--config holding a JSON list": Refusal(
         ["train", "--config", "old/config.json", "--no-progress", "--run-dir", "run"],
         setup=_write("old/config.json", "[1, 2, 3]\n"), mentions=("config.json",)),
+    "train.learning_starts=0 with returns.n_step=3 (issue 39)": Refusal(
+        train_new("--set", "returns.n_step=3", "--set", "train.learning_starts=0"),
+        mentions=("train.learning_starts", "returns.n_step")),
+    "train.learning_starts=4 with train.num_envs=4, returns.n_step=3 (issue 39)": Refusal(
+        train_new("--set", "returns.n_step=3", "--set", "train.num_envs=4",
+                  "--set", "train.learning_starts=4"),
+        mentions=("train.learning_starts", "train.num_envs")),
+    "preset file env_id other than the command line's (issue 39)": Refusal(
+        train_new("--preset", "p.json"), setup=_write("p.json", '{"env_id": "Acrobot-v1"}'),
+        mentions=("Acrobot-v1", "CartPole-v1")),
+    "network.hidden_sizes=[200000,200000], over the parameter cap (issue 39)": Refusal(
+        train_new("--set", "network.hidden_sizes=[200000,200000]"),
+        mentions=("network.hidden_sizes",)),
+    "new run, run/config.json a dangling symlink (issue 39)": Refusal(
+        train_new(), setup=_linked("config.json", dangling=True), mentions=("config.json",)),
     # -- train --resume: a run directory that is not what it claims
+    **{f"--resume with {rel} a symlink out of the run (issue 39)": Refusal(
+        [*RESUME, "--steps", "600"], base=True, setup=_linked(rel), mentions=(rel,))
+       for rel in ("episodes.png", "summary.json", "model.pt", "model_best.pt", "checkpoints")},
+    "--resume --steps below the checkpoint's step (issue 39)": Refusal(
+        [*RESUME, "--steps", "200"], base=True, mentions=("train.total_steps", "400")),
+    "--resume, config.json train.total_steps below the checkpoint's (issue 39)": Refusal(
+        RESUME, base=True, setup=_config("train.total_steps", 200),
+        mentions=("train.total_steps", "400")),
     "--resume config.json a JSON list": Refusal(
         RESUME, base=True, setup=_write("run/config.json", "[]\n"), mentions=("config.json",)),
     "--resume after returns.n_step 3 -> 7": Refusal(
@@ -199,6 +244,13 @@ REFUSALS: dict[str, Refusal] = {
     "eval, model.pt metadata hidden_sizes=[60000, 60000]": Refusal(
         EVAL, base=True, setup=_model_meta("config.network.hidden_sizes", [60000, 60000]),
         mentions=("model.pt",)),
+    # -- experiment
+    "experiment file listing imports, no --import (issue 39)": Refusal(
+        ["experiment", "exp.toml", "--out", "out"], setup=_evil_module(_write("exp.toml", EXP)),
+        mentions=("--import evil_mod",)),
+    # -- presets
+    "presets of an unknown env id (issue 39)": Refusal(["presets", "NoSuch-v0"],
+                                                       mentions=("NoSuch-v0",)),
     # -- plot
     "plot --window 0": Refusal(["plot", "run", "--window", "0"], base=True,
                                mentions=("--window",)),

@@ -14,11 +14,15 @@ from torch import nn
 from dqnlib import registry
 from dqnlib.builders.named import build_named, record_part
 from dqnlib.config import Config, NetworkConfig
-from dqnlib.config.base import PartSpec
+from dqnlib.config.base import ConfigError, PartSpec
 from dqnlib.exploration import Exploration
 from dqnlib.networks import build_q_network
 from dqnlib.training.updates import UpdateSchedule
 from dqnlib.update_rule import UpdateRule
+
+MAX_PARAMETERS = 500_000_000
+"""The largest network built from a config (parameters and buffers): a bigger one is refused
+before any of it is allocated (``load_model`` refuses a record asking for more, too)."""
 
 TORCH_SEED_OFFSET = 3
 """torch's global generator is seeded with ``config.seed + 3`` when an agent is built (the
@@ -46,9 +50,12 @@ def build_network(
         The Q-network.
 
     Raises:
-        ConfigError: If the config names an unknown network or one given only as an object.
+        ConfigError: If the config names an unknown network or one given only as an object, or
+            its built-in network would be over ``MAX_PARAMETERS``.
     """
     with torch.random.fork_rng(devices=[]):
+        if isinstance(config.network, NetworkConfig):
+            _check_size(config.network, observation_space, n_actions)
         torch.manual_seed(config.seed)
         if isinstance(network, nn.Module):
             config.network = record_part(config, "network", network)
@@ -61,6 +68,21 @@ def build_network(
             return build_q_network(observation_space, n_actions, **dataclasses.asdict(nc))
         return build_named(
             "network", nc, "network", observation_space=observation_space, n_actions=n_actions
+        )
+
+
+def _check_size(
+    nc: NetworkConfig, observation_space: gym.Space, n_actions: int | tuple[int, ...]
+) -> None:
+    """Refuse a built-in network over ``MAX_PARAMETERS``, counted on torch's meta device
+    (nothing allocated)."""
+    with torch.device("meta"):
+        shell = build_q_network(observation_space, n_actions, **dataclasses.asdict(nc))
+    size = sum(t.numel() for t in shell.state_dict().values())
+    if size > MAX_PARAMETERS:
+        raise ConfigError(
+            f"network.hidden_sizes {list(nc.hidden_sizes)} (with network.torso {nc.torso!r}) "
+            f"gives a network of {size:,} values, more than the {MAX_PARAMETERS:,} allowed"
         )
 
 

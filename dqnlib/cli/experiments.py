@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from dqnlib.cli.common import CLIError, add_imports, import_modules, positive
+from dqnlib.registry.imports import missing_modules
 
 if TYPE_CHECKING:
     from dqnlib.experiments import ExperimentSpec
@@ -72,11 +74,25 @@ def cmd_seeds(args: argparse.Namespace) -> int:
     return _run_spec(spec, Path(args.out or Path("experiments") / spec.name), args)
 
 
+def _file_imports(named: Sequence[str], args: argparse.Namespace, path: str) -> list[str]:
+    """The modules of the command line's ``--import`` (imported here, the runs import them
+    too); a file's ``imports`` are never imported because the file says so: each must be given
+    with ``--import`` (by name, in any form)."""
+    missing = missing_modules(named, args.imports or [])
+    if missing:
+        flags = " ".join(f"--import {form}" for form in missing)
+        raise CLIError(
+            f"{path} lists imports {', '.join(missing)}: a file never imports code, pass "
+            f"{flags} on the command line if you trust the module"
+        )
+    return import_modules(args.imports or [])
+
+
 def cmd_experiment(args: argparse.Namespace) -> int:
     from dqnlib.experiments import load_spec
 
     spec = load_spec(args.file)
-    import_modules(spec.imports)
+    spec = dataclasses.replace(spec, imports=tuple(_file_imports(spec.imports, args, args.file)))
     only = [name for text in args.only or [] for name in text.split(",") if name]
     return _run_spec(spec, Path(args.out or Path("experiments") / spec.name), args, only)
 
@@ -209,6 +225,7 @@ def add_experiment_commands(sub: Any) -> None:
         metavar="CONDITION[,CONDITION]",
         help="train only the runs of these conditions (repeatable)",
     )
+    add_imports(experiment)
     experiment.set_defaults(func=cmd_experiment)
 
     comp = sub.add_parser(

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from dqnlib.cli.common import CLIError, add_imports, import_modules, positive, require_imports
-from dqnlib.presets import available_presets, resolve_config
+from dqnlib.presets import available_presets, known_env, resolve_config
 
 
 def cmd_unlock(args: argparse.Namespace) -> int:
@@ -98,11 +98,20 @@ def cmd_presets(args: argparse.Namespace) -> int:
     """``dqnlib presets``: list an env's presets, or print one resolved (``--show``).
 
     Args:
-        args: The parsed command line (``env_id``, ``show``).
+        args: The parsed command line (``env_id``, ``show``, ``imports``).
 
     Returns:
         0.
+
+    Raises:
+        CLIError: If the env id is unknown, or an ``--import`` module fails to import.
     """
+    import_modules(args.imports or [])
+    if not known_env(args.env_id):
+        raise CLIError(
+            f"unknown environment {args.env_id!r}: not a gymnasium id, a pixel id or one with "
+            f"presets (an env of your own: --import the module that registers it)"
+        )
     if args.show:
         print(json.dumps(resolve_config(args.env_id, args.show).to_dict(), indent=2))
     else:
@@ -159,6 +168,7 @@ def add_inspection_commands(sub: Any) -> None:
     )
     presets.add_argument("env_id", nargs="?", default="CartPole-v1", help="environment id")
     presets.add_argument("--show", metavar="PRESET", help="print the resolved config of a preset")
+    add_imports(presets)
     presets.set_defaults(func=cmd_presets)
 
     unlock = sub.add_parser(

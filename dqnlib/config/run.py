@@ -122,6 +122,7 @@ class Config:
             f"<= replay.capacity ({self.replay.capacity})",
             self.train.batch_size,
         )
+        self._check_first_update()
         rollout, regression = self.learner.name == "rollout", rule == "lambda_return"
         if rollout != regression and self.learner.name in ("replay", "rollout"):
             raise ConfigError(
@@ -148,6 +149,24 @@ class Config:
                 "'uniform' with learner 'rollout' (each epoch uses every step once)",
                 rc.sampler.name,
             )
+
+    def _check_first_update(self) -> None:
+        """The first update phase (at env step ``max(learning_starts, 1)``, after
+        ``ceil(learning_starts / num_envs)`` vector steps) must find a transition in the
+        replay: each env completes its first n-step window at vector step ``returns.n_step``
+        (sooner only when an episode ends), so ``max(learning_starts, 1) > (n_step - 1) *
+        num_envs``.
+        Only for the one-process replay learner (a rollout ignores ``learning_starts``)."""
+        if self.learner.name != "replay" or self.distributed.actors:
+            return
+        n, envs = self.returns.n_step, self.train.num_envs
+        check(
+            max(self.train.learning_starts, 1) > (n - 1) * envs,
+            "train.learning_starts",
+            f"> {(n - 1) * envs} with returns.n_step {n} and train.num_envs {envs} (the first "
+            f"update needs a completed {n}-step transition: (n_step - 1) * num_envs steps first)",
+            self.train.learning_starts,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (JSON-able)."""

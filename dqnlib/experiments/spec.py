@@ -7,7 +7,7 @@ An experiment file names the runs of one study::
     seeds = 5                       # seeds 0..4, or a list: [0, 3, 7]
     steps = 30000                   # env steps per run (default: each preset's own)
     set = ["eval.every_steps=1000"] # overrides every condition shares
-    imports = []                    # modules whose envs and parts register (--import)
+    imports = []                    # modules to register envs, each also given with --import
 
     [[conditions]]
     name = "uniform"

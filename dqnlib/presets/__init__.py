@@ -62,6 +62,23 @@ def env_infos(env_id: str) -> set[str]:
     return {"life_lost"} if pixel_extra(env_id) is not None else set()
 
 
+def known_env(env_id: str) -> bool:
+    """Whether ``env_id`` is an environment this process can name: registered with gymnasium
+    (dqnlib's own and ``--import``-ed ones too), a pixel id, or one with a preset file.
+
+    Args:
+        env_id: The environment id.
+
+    Returns:
+        True if it is known.
+    """
+    import gymnasium as gym
+
+    from dqnlib.wrappers.pipeline import pixel_extra
+
+    return env_id in gym.registry or pixel_extra(env_id) is not None or bool(_env_file(env_id))
+
+
 def available_presets(env_id: str) -> list[str]:
     """Preset names that fit ``env_id``: its own file's presets plus the generic ones, less
     the generic presets needing a step-info flag the env is not known to report (the death
@@ -165,12 +182,19 @@ def resolve_config(
         The validated config.
 
     Raises:
-        ConfigError: If the preset is unknown or unreadable, or the result is invalid.
+        ConfigError: If the preset is unknown or unreadable, a preset file names another
+            env_id, or the result is invalid.
     """
     data: dict[str, Any] = {"env_id": env_id}
     preset = preset if preset is not None else default_preset(env_id)
     if preset is not None and preset.endswith(".json"):
-        data = merge(data, preset_file(preset))
+        partial = preset_file(preset)
+        if partial.get("env_id", env_id) != env_id:
+            raise ConfigError(
+                f"preset file {preset} sets env_id {partial['env_id']!r}, but the command "
+                f"line names {env_id!r}: drop one of them"
+            )
+        data = merge(data, partial)
     elif preset is not None:
         data = merge(data, preset_overrides(env_id, preset))
     if seed is not None:

@@ -7,8 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from dqnlib.config import Config
-from dqnlib.run.checkpoint import CheckpointManager
-from dqnlib.run.log import RunLogger, check_fresh
+from dqnlib.run.checkpoint import CheckpointManager, atomic_write
+from dqnlib.run.log import RunLogger, check_fresh, check_no_links
 from dqnlib.spaces import observation_layout
 from dqnlib.training.checkpoints import CheckpointCallback
 from dqnlib.training.trainer import Trainer
@@ -75,10 +75,12 @@ def check_run_dir(run_dir: Path, *, resuming: bool) -> None:
 
     Raises:
         RunDirError: If ``run_dir`` is a file, or holds config.json and not ``resuming``.
-        RunFilesError: If it holds log CSVs of an earlier run and not ``resuming``.
+        RunFilesError: If it holds log CSVs of an earlier run and not ``resuming``, or a run
+            file or ``checkpoints/`` in it is a symlink.
     """
     if run_dir.exists() and not run_dir.is_dir():
         raise RunDirError(f"--run-dir {run_dir} is a file, not a directory")
+    check_no_links(run_dir)
     if not resuming and (run_dir / "config.json").exists():
         raise RunDirError(
             f"run directory {run_dir} already holds a run: resume it with "
@@ -105,12 +107,13 @@ def open_run_dir(
 
     Raises:
         RunDirError: If ``run_dir`` is a file, or holds config.json and not ``resuming``.
-        RunFilesError: If it holds log CSVs of an earlier run and not ``resuming``.
+        RunFilesError: If it holds log CSVs of an earlier run and not ``resuming``, or a run
+            file or ``checkpoints/`` in it is a symlink.
     """
     check_run_dir(run_dir, resuming=resuming)
     logger = RunLogger(run_dir)
     if not resuming:
-        (run_dir / "config.json").write_text(config.to_json())
+        atomic_write(run_dir / "config.json", config.to_json().encode())
     if config.checkpoint.every_steps == 0:
         return logger, []
     manager = CheckpointManager(run_dir / "checkpoints", config.checkpoint.keep)

@@ -1,8 +1,9 @@
 """CSV logs of a run, written with pandas: episodes.csv, updates.csv, eval.csv, events.csv.
 
-Run files are never written through symlinks. The resume's cut-back keeps the first rows of
-each file byte for byte (no pandas round trip) in a temporary file that then replaces the
-file, so a crash at any moment leaves either the old file or the new one.
+Run files are never written through symlinks (``check_no_links`` refuses a run directory
+holding one; the CSVs are opened without following links). The resume's cut-back keeps the
+first rows of each file byte for byte (no pandas round trip) in a temporary file that then
+replaces the file, so a crash at any moment leaves either the old file or the new one.
 """
 
 from __future__ import annotations
@@ -28,11 +29,34 @@ class RunFilesError(ValueError):
     """A run's CSV files are not what the run expects: leftover, symlinked, or short."""
 
 
-def _symlink_error(path: Path) -> RunFilesError:
+#: What a run writes in its directory besides the CSVs (the lock is opened without following
+#: a link): none of them, nor ``checkpoints/``, may be a symlink (``check_no_links``).
+RUN_FILES = ("config.json", "summary.json", "model.pt", "model_best.pt", "episodes.png")
+
+
+def _symlink_error(path: Path, kind: str = "file") -> RunFilesError:
     return RunFilesError(
         f"{path} is a symlink: dqnlib never writes run files through links; "
-        f"replace it with a regular file"
+        f"replace it with a regular {kind}"
     )
+
+
+def check_no_links(run_dir: str | Path) -> None:
+    """Refuse a run directory where a run file (``RUN_FILES``, the CSVs) or ``checkpoints/`` is
+    a symlink, dangling or not: nothing of a run is written through a link.
+
+    Args:
+        run_dir: The run directory.
+
+    Raises:
+        RunFilesError: Naming the first link.
+    """
+    run_dir = Path(run_dir)
+    for name in (*RUN_FILES, *(f"{table}.csv" for table in LOG_FILES)):
+        if (run_dir / name).is_symlink():
+            raise _symlink_error(run_dir / name)
+    if (run_dir / "checkpoints").is_symlink():
+        raise _symlink_error(run_dir / "checkpoints", "directory")
 
 
 def _check_regular(path: Path) -> bool:

@@ -76,6 +76,26 @@ def _warn_decay_ends_early(config: Config, run_dir: Path) -> None:
         )
 
 
+def _reached(run_dir: Path, step: int) -> int:
+    """The furthest env step the run got to: the checkpoint's it resumes from, or where it
+    last ended (summary.json; a one-env run keeps an earlier boundary checkpoint)."""
+    ended = 0
+    with contextlib.suppress(ConfigError):
+        value = read_json_object(run_dir / "summary.json", "summary").get("env_steps")
+        ended = value if isinstance(value, int) and not isinstance(value, bool) else 0
+    return max(step, ended)
+
+
+def _check_total(total: int, reached: int, run_dir: Path) -> None:
+    """Refuse a total below the step the run's checkpoints reached (resuming would cut the
+    logs back and replace the final model with an older one)."""
+    if total < reached:
+        raise RunDirError(
+            f"train.total_steps {total:,} is below env step {reached:,}, which {run_dir} has "
+            f"already reached: give --steps {reached:,} or more (nothing was changed)"
+        )
+
+
 def config_changes(saved: dict[str, Any], config: Config) -> dict[str, tuple[Any, Any]]:
     """Keys whose value in ``config`` differs from the checkpoint's config: the changeable
     ones (key -> (before, after)); any other raises ``RunDirError`` naming it.
@@ -151,6 +171,7 @@ def resume_trainer(
         state, step = manager.load_latest(prefer_boundary=config.train.num_envs == 1)
     except CheckpointError as err:
         raise RunDirError(str(err)) from None
+    _check_total(config.train.total_steps, _reached(Path(run_dir), step), Path(run_dir))
     saved_config = state.get("extra", {}).get("config")
     if saved_config is None:
         raise RunDirError(
