@@ -324,8 +324,9 @@ def test_compare_refuses_a_directory_that_is_no_experiment(tmp_path, capsys):
 
 @pytest.mark.long  # a minute: experiment, compare and tune processes
 def test_a_users_env_and_part_are_run_compared_and_tuned_by_name(tmp_path):
-    """An experiment file that imports the user's module: its env and sampler by name in
-    every run process, then compare; and a tuning study on the same parts."""
+    """An experiment file naming the user's module (imported because ``--import`` gives it
+    too): its env and sampler by name in every run process, then compare; and a tuning study
+    on the same parts."""
     from tests.test_cli_import import USER_MODULE
 
     (tmp_path / "chainmod.py").write_text(USER_MODULE)
@@ -354,7 +355,7 @@ def test_a_users_env_and_part_are_run_compared_and_tuned_by_name(tmp_path):
             timeout=300,
         )
 
-    ran = cli("experiment", "chain.json", "--jobs", "2")
+    ran = cli("experiment", "chain.json", "--jobs", "2", "--import", "chainmod")
     assert ran.returncode == 0, ran.stdout + ran.stderr
     record = json.loads(
         (tmp_path / "experiments/chain/runs/Chain-v0/recent/seed-1/config.json").read_text()
