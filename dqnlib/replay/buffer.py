@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from dqnlib.replay.batch import Batch, check_batch_size
-from dqnlib.replay.inlet import legacy_inlet, legacy_windows, restore_legacy_windows
+from dqnlib.replay.inlet import deprecated_add, legacy_windows, restore_legacy_windows
 from dqnlib.replay.rows import Rows
 from dqnlib.replay.samplers import Sampler, UniformSampler
 from dqnlib.replay.storage import ArrayStorage, SingleAddStorage, Storage
@@ -134,31 +134,7 @@ class ReplayBuffer:
         self.sampler.on_add(slots)
         return slots
 
-    def add(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: np.ndarray,
-        next_obs: np.ndarray,
-        terminated: np.ndarray,
-        truncated: np.ndarray,
-        **kwargs: Any,
-    ) -> None:
-        """Deprecated since 0.3: ``NStepInlet(buffer, num_envs=..., n_step=...,
-        gamma=...).add(...)`` (this buffer's inlet, made on first use from the deprecated
-        constructor arguments).
-
-        Args:
-            obs: Observations ``[num_envs, *observation_shape]``.
-            action: Actions ``[num_envs, *action_shape]``.
-            reward: Finite rewards ``[num_envs]``.
-            next_obs: The true next observations.
-            terminated: ``[num_envs]`` bool.
-            truncated: ``[num_envs]`` bool.
-            **kwargs: ``key``, ``flags``, ``env_mask`` as ``NStepInlet.add`` takes them.
-        """
-        inlet = legacy_inlet(self, self.legacy_settings)
-        inlet.add(obs, action, reward, next_obs, terminated, truncated, **kwargs)
+    add = deprecated_add  # 0.2's raw-step door, onto an NStepInlet
 
     def sample(self, batch_size: int, step: int = 0) -> Batch:
         """Draw a batch (with replacement); `step` drives annealed samplers (PER beta).

@@ -210,6 +210,35 @@ def legacy_inlet(replay: Any, settings: tuple[int, int, float]) -> NStepInlet:
     return inlet
 
 
+def deprecated_add(
+    replay: Any,
+    obs: np.ndarray,
+    action: np.ndarray,
+    reward: np.ndarray,
+    next_obs: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+    **kwargs: Any,
+) -> None:
+    """Deprecated since 0.3: ``NStepInlet(replay, num_envs=..., n_step=...,
+    gamma=...).add(...)``. The replay's ``add`` (``ReplayBuffer``, ``PartitionedReplay``): one
+    step into the replay's own inlet, made on first use from its deprecated constructor
+    arguments (``replay.legacy_settings``).
+
+    Args:
+        replay: The replay (``self``).
+        obs: Observations ``[num_envs, *observation_shape]``.
+        action: Actions ``[num_envs, *action_shape]``.
+        reward: Finite rewards ``[num_envs]``.
+        next_obs: The true next observations.
+        terminated: ``[num_envs]`` bool.
+        truncated: ``[num_envs]`` bool.
+        **kwargs: ``key``, ``flags``, ``env_mask`` as ``NStepInlet.add`` takes them.
+    """
+    inlet = legacy_inlet(replay, replay.legacy_settings)
+    inlet.add(obs, action, reward, next_obs, terminated, truncated, **kwargs)
+
+
 def legacy_windows(replay: Any) -> dict[str, Any]:
     """``{"accumulator": ...}``: the deprecated ``add``'s pending windows, once it was used
     (``{}`` before).

@@ -14,7 +14,7 @@ import numpy as np
 
 from dqnlib.replay.batch import Batch, check_batch_size
 from dqnlib.replay.buffer import ReplayBuffer
-from dqnlib.replay.inlet import legacy_inlet, legacy_windows, restore_legacy_windows
+from dqnlib.replay.inlet import deprecated_add, legacy_windows, restore_legacy_windows
 from dqnlib.replay.partition import Partition
 from dqnlib.replay.partition_storage import compose_storages
 from dqnlib.replay.routing import PartitionRouter
@@ -191,31 +191,7 @@ class PartitionedReplay:
             self._set_sizes(sizes)
         return rows
 
-    def add(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: np.ndarray,
-        next_obs: np.ndarray,
-        terminated: np.ndarray,
-        truncated: np.ndarray,
-        **kwargs: Any,
-    ) -> None:
-        """Deprecated since 0.3: ``NStepInlet(memory, num_envs=..., n_step=...,
-        gamma=...).add(...)`` (this memory's inlet, made on first use from main's deprecated
-        constructor arguments).
-
-        Args:
-            obs: Observations ``[num_envs, *observation_shape]``.
-            action: Actions ``[num_envs, *action_shape]``.
-            reward: Finite rewards ``[num_envs]``.
-            next_obs: The true next observations.
-            terminated: ``[num_envs]`` bool.
-            truncated: ``[num_envs]`` bool.
-            **kwargs: ``key``, ``flags``, ``env_mask`` as ``NStepInlet.add`` takes them.
-        """
-        inlet = legacy_inlet(self, self.legacy_settings)
-        inlet.add(obs, action, reward, next_obs, terminated, truncated, **kwargs)
+    add = deprecated_add  # 0.2's raw-step door, onto an NStepInlet
 
     def _store(self, g: int, transitions: Mapping[str, np.ndarray]) -> np.ndarray:
         """Write to part ``g``; its sampler hears of the slots; returns their global rows."""

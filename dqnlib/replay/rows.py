@@ -8,21 +8,12 @@ from typing import Any
 
 import numpy as np
 
-from dqnlib.replay.nstep import NStepAccumulator, Row
+from dqnlib.replay.nstep import TRANSITION_KEYS, NStepAccumulator, Row
 
 _ONE = (1,)
 _BOOL = np.dtype(bool)
 
-_COLUMNS = (
-    "obs",
-    "action",
-    "reward",
-    "discount",
-    "next_obs",
-    "terminated",
-    "env_id",
-    "episode_start",
-)
+_COLUMNS = tuple(key for key in TRANSITION_KEYS if key != "key")  # the dict's, a key aside
 
 
 class Rows(Mapping[str, np.ndarray]):
