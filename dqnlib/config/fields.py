@@ -235,6 +235,31 @@ def check_fields(section: Any, prefix: str) -> None:
                 item.validate(f"{key}[{i}]" if isinstance(value, list) else key)
 
 
+class Section:
+    """A config section checked from its declarations alone: ``validate`` is
+    ``check_fields`` (a section with rules across its fields writes its own). The subclass
+    names its key, the default prefix of the messages: ``class TrainConfig(Section,
+    key="train")``.
+    """
+
+    key: typing.ClassVar[str] = ""
+
+    def __init_subclass__(cls, key: str = "", **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.key = key
+
+    def validate(self, prefix: str | None = None) -> None:
+        """Check every field against its declaration.
+
+        Args:
+            prefix: The section's key in the messages; None: the class's ``key``.
+
+        Raises:
+            ConfigError: Naming the first bad key.
+        """
+        check_fields(self, self.key if prefix is None else prefix)
+
+
 @functools.cache
 def field_docs(cls: type) -> dict[str, str]:
     """Each field's doc: the attribute docstring below its declaration, read from the source

@@ -8,7 +8,7 @@ from typing import Annotated, Any, Literal
 
 from dqnlib import registry
 from dqnlib.config.base import ConfigError, PartSpec, check
-from dqnlib.config.fields import Each, Ge, Gt, NonEmpty, Registered, Within, check_fields
+from dqnlib.config.fields import Each, Ge, Gt, NonEmpty, Registered, Section, Within, check_fields
 
 
 @dataclass
@@ -65,7 +65,7 @@ class NetworkConfig:
 
 
 @dataclass
-class ReturnsConfig:
+class ReturnsConfig(Section, key="returns"):
     """The n-step discounted returns, resolved once as each transition is stored (the
     collector's accumulator, a replay's inlet) and bounding |Q| in the divergence guard."""
 
@@ -73,17 +73,6 @@ class ReturnsConfig:
     """Discount factor."""
     n_step: Annotated[int, Ge(1)] = 1
     """n of the n-step return."""
-
-    def validate(self, prefix: str = "returns") -> None:
-        """Check every field against its declaration.
-
-        Args:
-            prefix: The section's key in the messages.
-
-        Raises:
-            ConfigError: Naming the first bad key.
-        """
-        check_fields(self, prefix)
 
 
 @dataclass
@@ -161,7 +150,7 @@ class ReplayConfig:
 
 
 @dataclass
-class ExplorationConfig:
+class ExplorationConfig(Section, key="exploration"):
     """epsilon-greedy with a linear decay to a floor, and optional fully random episodes."""
 
     eps_start: Annotated[float, Within(0, 1)] = 1.0
@@ -173,20 +162,9 @@ class ExplorationConfig:
     random_episode_every: Annotated[int | None, Ge(1)] = None
     """Every k-th episode is played fully at random (the thesis uses k = 25); None: never."""
 
-    def validate(self, prefix: str = "exploration") -> None:
-        """Check every field against its declaration.
-
-        Args:
-            prefix: The section's key in the messages.
-
-        Raises:
-            ConfigError: Naming the first bad key.
-        """
-        check_fields(self, prefix)
-
 
 @dataclass
-class AgentConfig:
+class AgentConfig(Section, key="agent"):
     """The update rule: target, loss, optimizer and target-network schedule."""
 
     rule: PartSpec = field(
@@ -215,14 +193,3 @@ class AgentConfig:
     """Gradient updates between target updates."""
     tau: Annotated[float, Within(0, 1, "(]")] = 1.0
     """Polyak coefficient (1.0 is a hard copy)."""
-
-    def validate(self, prefix: str = "agent") -> None:
-        """Check every field against its declaration.
-
-        Args:
-            prefix: The section's key in the messages.
-
-        Raises:
-            ConfigError: Naming the first bad key.
-        """
-        check_fields(self, prefix)

@@ -8,11 +8,11 @@ from dataclasses import dataclass
 from typing import Annotated, Literal
 
 from dqnlib.config.base import check
-from dqnlib.config.fields import Ge, Gt, NonEmpty, Within, check_fields
+from dqnlib.config.fields import Ge, Gt, NonEmpty, Section, Within, check_fields
 
 
 @dataclass
-class TrainConfig:
+class TrainConfig(Section, key="train"):
     """The training loop's schedule: after ``learning_starts`` env steps, ``gradient_steps``
     updates of ``batch_size`` transitions every ``train_every`` env steps (the replay update
     schedule's; a rollout schedule follows its own)."""
@@ -46,20 +46,9 @@ class TrainConfig:
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self, prefix: str = "train") -> None:
-        """Check every field against its declaration.
-
-        Args:
-            prefix: The section's key in the messages.
-
-        Raises:
-            ConfigError: Naming the first bad key.
-        """
-        check_fields(self, prefix)
-
 
 @dataclass
-class EvalConfig:
+class EvalConfig(Section, key="eval"):
     """Periodic greedy evaluation on a separate environment."""
 
     every_steps: Annotated[int, Ge(0)] = 1_000
@@ -76,20 +65,9 @@ class EvalConfig:
     those of a run the divergence guard stopped), so a policy that solves the task and then
     collapses is still handed over; ``model.pt`` stays the final networks."""
 
-    def validate(self, prefix: str = "eval") -> None:
-        """Check every field against its declaration.
-
-        Args:
-            prefix: The section's key in the messages.
-
-        Raises:
-            ConfigError: Naming the first bad key.
-        """
-        check_fields(self, prefix)
-
 
 @dataclass
-class EarlyStopConfig:
+class EarlyStopConfig(Section, key="early_stop"):
     """The thesis' optimal policy extraction: stop once a score is reached K times in a row."""
 
     threshold: float | None = None
@@ -101,20 +79,9 @@ class EarlyStopConfig:
     action: Literal["stop", "freeze"] = "stop"
     """``stop`` ends training; ``freeze`` stops learning but keeps acting (and evaluating)."""
 
-    def validate(self, prefix: str = "early_stop") -> None:
-        """Check every field against its declaration.
-
-        Args:
-            prefix: The section's key in the messages.
-
-        Raises:
-            ConfigError: Naming the first bad key.
-        """
-        check_fields(self, prefix)
-
 
 @dataclass
-class CheckpointConfig:
+class CheckpointConfig(Section, key="checkpoint"):
     """Periodic checkpoints in ``<run_dir>/checkpoints`` (see ``dqnlib train --resume``)."""
 
     every_steps: Annotated[int, Ge(0)] = 10_000
@@ -122,20 +89,9 @@ class CheckpointConfig:
     keep: Annotated[int, Ge(1)] = 3
     """How many of the newest checkpoints are kept."""
 
-    def validate(self, prefix: str = "checkpoint") -> None:
-        """Check every field against its declaration.
-
-        Args:
-            prefix: The section's key in the messages.
-
-        Raises:
-            ConfigError: Naming the first bad key.
-        """
-        check_fields(self, prefix)
-
 
 @dataclass
-class DivergenceConfig:
+class DivergenceConfig(Section, key="divergence"):
     """The divergence guard: non-finite values, or |Q| beyond margin * r_max / (1 - gamma)."""
 
     action: Literal["off", "stop", "rollback"] = "stop"
@@ -152,17 +108,6 @@ class DivergenceConfig:
     """On rollback the learning rate is multiplied by this."""
     max_rollbacks: Annotated[int, Ge(0)] = 5
     """After this many rollbacks the run stops."""
-
-    def validate(self, prefix: str = "divergence") -> None:
-        """Check every field against its declaration.
-
-        Args:
-            prefix: The section's key in the messages.
-
-        Raises:
-            ConfigError: Naming the first bad key.
-        """
-        check_fields(self, prefix)
 
 
 def actor_epsilons(actors: int, base: float = 0.4, alpha: float = 7.0) -> list[float]:
