@@ -16,6 +16,7 @@ from pathlib import Path
 from hostile_cases import (
     EVAL,
 )
+from hostile_divergence import DIVERGENCE_SCENARIOS
 from hostile_helpers import (
     MARKER,
     RESUME,
@@ -217,8 +218,10 @@ SCENARIOS: dict[str, Callable[[Path, Path], None]] = {
         _newest_checkpoint_bad("match"),
     "checkpoint renamed to a higher step: refused, previous one used": _renamed_checkpoint,
     "--seed 2**32-1 with evaluation (derived seeds)": _top_seed_with_evaluation,
+    **DIVERGENCE_SCENARIOS,
 }  # fmt: skip
 
 
 WITHOUT_BASE = {name for name, fn in SCENARIOS.items()
-                if fn in (_two_processes_on_one_run_dir, _top_seed_with_evaluation)}  # fmt: skip
+                if fn in (_two_processes_on_one_run_dir, _top_seed_with_evaluation,
+                          *DIVERGENCE_SCENARIOS.values())}  # fmt: skip

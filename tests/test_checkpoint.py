@@ -276,3 +276,32 @@ def test_state_arrays_that_share_one_buffer_save_and_load_without_a_warning():
     for key, array in state.items():
         assert back[key].dtype == array.dtype
         np.testing.assert_array_equal(back[key], array)
+
+
+def test_a_newer_bad_manifest_behind_a_preferred_boundary_checkpoint_is_named(tmp_path):
+    manager = CheckpointManager(tmp_path)
+    manager.save({"x": 1}, 10, boundary=True)
+    manager.save({"x": 2}, 20, boundary=False)  # mid-episode: intact, passed over quietly
+    manager.save({"x": 3}, 30, boundary=False)
+    (tmp_path / "ckpt-000000000030.json").write_bytes(b"")
+    with pytest.warns(UserWarning, match=r"skipped 1 checkpoint\(s\): .*ckpt-000000000030"):
+        assert manager.load_latest(prefer_boundary=True)[1] == 10
+
+
+def test_a_resume_here_checkpoint_is_preferred_like_a_boundary_one(tmp_path):
+    manager = CheckpointManager(tmp_path)
+    manager.save({"x": 1}, 10, boundary=True)
+    manager.save({"x": 2}, 20, boundary=False, resume_here=True)
+    manager.save({"x": 3}, 30, boundary=False)
+    assert manager.load_latest(prefer_boundary=True) == ({"x": 2}, 20)
+
+
+def test_retire_after_removes_only_the_newer_checkpoints(tmp_path):
+    manager = CheckpointManager(tmp_path, keep=5)
+    for step in (10, 20, 30):
+        manager.save({"x": step}, step)
+    assert manager.retire_after(10) == [20, 30]
+    assert manager.steps() == [10] and sorted(p.name for p in tmp_path.iterdir()) == [
+        "ckpt-000000000010.json",
+        "ckpt-000000000010.pt",
+    ]

@@ -6,11 +6,14 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 from learning_seeds import seed
 
 from dqnlib import build_trainer
 from dqnlib.collector import NonFiniteError
+from dqnlib.model_io import load_model
 from dqnlib.presets import resolve_config
+from dqnlib.run.outputs import finish_run
 from dqnlib.training.divergence import DivergenceGuard, q_bound
 
 
@@ -123,3 +126,41 @@ def test_nonfinite_transitions_can_be_dropped_and_counted(tmp_path):
     assert (episodes["length"] == 4).all()  # each episode is cut where the NaN came
     batch = trainer.agent.replay.sample(256)
     assert np.isfinite(batch.reward).all() and np.isfinite(batch.next_obs).all()
+
+
+def _short_run(tmp_path, action):
+    config = resolve_config(
+        "CartPole-v1", "dqn", seed=seed(0), steps=300,
+        overrides=["eval.every_steps=0", "early_stop.threshold=null",
+                   "train.learning_starts=100", f"divergence.action={action}"],
+    )  # fmt: skip
+    trainer = build_trainer(config, tmp_path, progress=False)
+    trainer.run()
+    return trainer
+
+
+def test_model_pt_is_never_replaced_by_a_nonfinite_network(tmp_path):
+    trainer = _short_run(tmp_path, "off")  # no guard: nothing else catches it
+    written = (tmp_path / "model.pt").read_bytes()
+    with torch.no_grad():
+        next(trainer.agent.q_network.parameters()).fill_(float("nan"))
+    with pytest.warns(UserWarning, match="model.pt not written: the final networks hold non-f"):
+        summary = finish_run(trainer, tmp_path)
+    assert (tmp_path / "model.pt").read_bytes() == written and "model.pt" in summary["files"]
+
+
+def test_a_run_ending_over_the_bound_writes_the_healthy_snapshot(tmp_path):
+    trainer = _short_run(tmp_path, "stop")
+    guard = next(cb for cb in trainer.callbacks if isinstance(cb, DivergenceGuard))
+    guard._good, guard.over_bound = trainer.agent.snapshot(), 1  # one check over, not stopped
+    with torch.no_grad():
+        for p in trainer.agent.q_network.parameters():
+            p.add_(1.0)
+    own = {k: v.clone() for k, v in trainer.agent.q_network.state_dict().items()}
+    summary = finish_run(trainer, tmp_path)
+    saved = load_model(tmp_path / "model.pt")[0].state_dict()
+    healthy = guard._good["q_network"]
+    assert all(torch.equal(saved[k], healthy[k]) for k in healthy)
+    assert summary["healthy_update"] == guard._good["num_updates"]
+    now = trainer.agent.q_network.state_dict()  # the agent (and a resume) keeps its own
+    assert all(torch.equal(now[k], own[k]) for k in own)

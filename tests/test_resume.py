@@ -127,3 +127,21 @@ def test_resume_errors_are_one_line(tmp_path, capsys):
     assert "not a dqnlib run directory" in capsys.readouterr().err
     assert main(["train", "--resume", str(tmp_path), "--seed", "1"]) == 2
     assert "--resume uses the run's own config" in capsys.readouterr().err
+
+
+def test_a_resume_retires_the_newer_checkpoints_it_supersedes(tmp_path):
+    """A one-env resume from a boundary checkpoint: the newer ones (a bad manifest, named
+    in the warning) are gone, so they crowd out none of the resumed run's own."""
+    run_dir = tmp_path / "run"
+    build_trainer(config(steps=900), run_dir, progress=False).run()
+    manager = CheckpointManager(run_dir / "checkpoints")
+    newest = manager.steps()[-1]
+    stale = run_dir / "checkpoints" / f"ckpt-{newest + 1:012d}.json"
+    stale.write_bytes(b"")
+    with pytest.warns(UserWarning, match=stale.name):
+        trainer, step = resume_trainer(run_dir, total_steps=1500, progress=False)
+    assert step == newest and manager.steps()[-1] == newest and not stale.exists()
+    trainer.run()
+    trainer.close()
+    events = pd.read_csv(run_dir / "events.csv")
+    assert f"checkpoint {newest + 1} superseded, removed" in set(events["change"])

@@ -171,16 +171,20 @@ class CheckpointManager:
             raise ValueError(f"no checkpoint at step {step} in {self.directory} to keep")
         self.protected.add(step)
 
-    def save(self, state: dict[str, Any], step: int, *, boundary: bool = True) -> Path:
+    def save(
+        self, state: dict[str, Any], step: int, *, boundary: bool = True, resume_here: bool = False
+    ) -> Path:
         """Write a checkpoint of ``state`` at ``step``; on failure the older ones stay intact.
 
-        ``boundary``: whether every env had just finished its episode (recorded in the
-        manifest; ``load_latest(prefer_boundary=True)`` prefers such checkpoints).
+        ``boundary`` and ``resume_here`` are recorded in the manifest;
+        ``load_latest(prefer_boundary=True)`` prefers checkpoints with either.
 
         Args:
             state: The state to save (tensors, arrays and plain data).
             step: The env step, the checkpoint's name.
             boundary: Whether every env had just finished its episode.
+            resume_here: Whether a resume starts here even mid-episode (a divergence stop's
+                restored healthy networks).
 
         Returns:
             The payload's path.
@@ -200,6 +204,7 @@ class CheckpointManager:
                 "sha256": hashlib.sha256(data).hexdigest(),
                 "written": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                 "boundary": bool(boundary),
+                "resume_here": bool(resume_here),
             }
             atomic_write(payload_path.with_suffix(".json"), json.dumps(manifest).encode())
         except OSError as err:
@@ -227,6 +232,38 @@ class CheckpointManager:
             if orphan and step < steps[-1]:
                 payload.unlink(missing_ok=True)
         remove_orphan_temporaries(self.directory, f".{_PREFIX}*.tmp-*")
+
+    def _unreadable_manifests(self, newer_than: int, named: list[str]) -> list[str]:
+        """Why each newer checkpoint not tried (``load_latest`` preferred an older boundary
+        one) has a manifest that cannot be read: such a one is skipped by name, not silently."""
+        found = []
+        for step in self.steps():
+            path = self._payload_path(step).with_suffix(".json")
+            if step <= newer_than or any(str(path) in reason for reason in named):
+                continue
+            try:
+                _read_manifest(path)
+            except CheckpointError as err:
+                found.append(str(err))
+        return found
+
+    def retire_after(self, step: int) -> list[int]:
+        """Remove the checkpoints newer than ``step`` (manifest first), which a resume from
+        ``step`` supersedes: left, they would crowd the resumed run's own out of the newest
+        ``keep`` and could be taken by a later resume.
+
+        Args:
+            step: The step a resume started from.
+
+        Returns:
+            The steps removed.
+        """
+        newer = [s for s in self.steps() if s > step]
+        for old in newer:
+            path = self._payload_path(old)
+            path.with_suffix(".json").unlink(missing_ok=True)
+            path.unlink(missing_ok=True)
+        return newer
 
     def load(self, step: int) -> dict[str, Any]:
         """Read and verify the checkpoint at ``step``; raise ``CheckpointError`` naming it.
@@ -272,19 +309,20 @@ class CheckpointManager:
             )
         return state
 
-    def _at_boundary(self, step: int) -> bool:
+    def _preferred(self, step: int) -> bool:
+        """Taken at an episode boundary, or marked as where a resume starts."""
         try:
-            return bool(
-                _read_manifest(self._payload_path(step).with_suffix(".json")).get("boundary", True)
-            )
+            manifest = _read_manifest(self._payload_path(step).with_suffix(".json"))
         except CheckpointError:
             return False
+        return bool(manifest.get("boundary", True) or manifest.get("resume_here", False))
 
     def load_latest(self, prefer_boundary: bool = False) -> tuple[dict[str, Any], int]:
         """The newest intact checkpoint and its step; bad newer ones are skipped and named in
         one warning (or, when none is intact, in the error). ``prefer_boundary``: take the
-        newest intact checkpoint taken at an episode boundary before any newer one taken
-        mid-episode (with one env, resuming from it is exact: the steps since are replayed).
+        newest intact checkpoint taken at an episode boundary (or marked ``resume_here``)
+        before any newer one taken mid-episode (with one env, resuming from it is exact: the
+        steps since are replayed).
 
         Args:
             prefer_boundary: Whether checkpoints taken at an episode boundary come first.
@@ -299,7 +337,7 @@ class CheckpointManager:
         if not steps:
             raise CheckpointError(f"no checkpoint in {self.directory}")
         if prefer_boundary:
-            steps.sort(key=lambda step: not self._at_boundary(step))  # stable: newest first
+            steps.sort(key=lambda step: not self._preferred(step))  # stable: newest first
         refused = []
         for step in steps:
             try:
@@ -307,6 +345,7 @@ class CheckpointManager:
             except CheckpointError as err:
                 refused.append(str(err))
                 continue
+            refused += self._unreadable_manifests(newer_than=step, named=refused)
             if refused:
                 warnings.warn(
                     f"skipped {len(refused)} checkpoint(s): {'; '.join(refused)}", stacklevel=2

@@ -4,9 +4,14 @@ networks) as it goes; the same for a run started from Python or from the command
 
 from __future__ import annotations
 
+import copy
 import json
+import warnings
 from pathlib import Path
 from typing import Any
+
+import torch
+from torch import nn
 
 from dqnlib.model_io import save_model
 from dqnlib.run.checkpoint import atomic_write
@@ -22,9 +27,12 @@ LOGS = ("episodes", "updates", "eval", "events", "throughput")
 def finish_run(trainer: Trainer, run_dir: Path) -> dict[str, Any]:
     """Write ``run_dir``'s model.pt, episodes.png (when an episode finished) and summary.json.
 
-    model.pt holds the final networks, or those a divergence stop restored (its record names
-    the update, ``healthy_update``). ``start_seconds`` is a Ray run's start (Ray, its actors
-    and shards, until the first round); None for runs with nothing to start.
+    model.pt holds the final networks, or the healthy ones of the divergence guard (restored
+    by a stop, or the last healthy snapshot of a run that ended over the bound; its record
+    names the update, ``healthy_update``); networks with non-finite parameters are never
+    written (model.pt stays as it was, with a warning). ``start_seconds`` is a Ray run's
+    start (Ray, its actors and shards, until the first round); None for runs with nothing
+    to start.
 
     Args:
         trainer: The trainer whose run just ended.
@@ -33,15 +41,26 @@ def finish_run(trainer: Trainer, run_dir: Path) -> dict[str, Any]:
     Returns:
         The summary written to summary.json.
     """
-    state, restored = trainer.state, _restored_update(trainer)
+    state = trainer.state
+    network, restored = _final_network(trainer)
     space = trainer.env.single_observation_space
-    save_model(trainer.agent.q_network, trainer.config, run_dir / "model.pt", space,
-               record={"healthy_update": restored})  # fmt: skip
+    if network is None:
+        warnings.warn(
+            f"model.pt not written: the final networks hold non-finite parameters and no "
+            f"healthy snapshot exists (divergence.action is off); {run_dir / 'model.pt'} "
+            "is as it was",
+            stacklevel=2,
+        )
+    else:
+        save_model(network, trainer.config, run_dir / "model.pt", space,
+                   record={"healthy_update": restored})  # fmt: skip
     figure = plot_runs([run_dir], run_dir / "episodes.png") if state.episodes else None
     solved = [c.summary() for c in trainer.callbacks if isinstance(c, EarlyStopping)]
     files = {f"{name}.csv": run_dir / f"{name}.csv" for name in LOGS}
     files = {name: path for name, path in files.items() if path.exists()}
-    files.update({"config.json": run_dir / "config.json", "model.pt": run_dir / "model.pt"})
+    files["config.json"] = run_dir / "config.json"
+    if (run_dir / "model.pt").is_file():
+        files["model.pt"] = run_dir / "model.pt"
     best = next((c.best for c in trainer.callbacks if isinstance(c, EvalCallback)), None)
     if best is not None and (run_dir / "model_best.pt").is_file():
         files["model_best.pt"] = run_dir / "model_best.pt"
@@ -100,7 +119,7 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
     files = summary["files"]
     lines += [f"  {name:13s} {files[name]}" for name in files if name.endswith(".csv")]
     lines.append(f"  {'config.json':13s} {files['config.json']}")
-    lines.append(f"  {'model.pt':13s} {files['model.pt']}")
+    lines.append(f"  {'model.pt':13s} {files.get('model.pt', 'not written (non-finite networks)')}")
     if "model_best.pt" in files:
         where = f"best evaluation, {summary['best_mean']:.1f} at env step {summary['best_step']}"
         lines.append(f"  {'model_best.pt':13s} {files['model_best.pt']} ({where})")
@@ -110,9 +129,24 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _restored_update(trainer: Trainer) -> int | None:
-    """The update whose networks a divergence stop restored (None: the run's last ones)."""
+def _final_network(trainer: Trainer) -> tuple[nn.Module | None, int | None]:
+    """The network model.pt gets and the healthy update it comes from (None: the last one).
+
+    A divergence stop has already restored the healthy networks; a run that ended over the
+    bound (not yet stopped) gets its last healthy snapshot, the agent keeping its own; a
+    network with non-finite parameters is never written (None).
+    """
+    network = trainer.agent.q_network
     for callback in trainer.callbacks:
-        if isinstance(callback, DivergenceGuard) and callback.restored_update is not None:
-            return callback.restored_update
-    return None
+        if not isinstance(callback, DivergenceGuard):
+            continue
+        if callback.restored_update is not None:
+            return network, callback.restored_update
+        snapshot = callback.healthy_at_end()
+        if snapshot is not None:
+            healthy = copy.deepcopy(network)
+            healthy.load_state_dict(snapshot["q_network"])
+            return healthy, int(snapshot["num_updates"])
+    if not all(bool(torch.isfinite(p).all()) for p in network.parameters()):
+        return None, None
+    return network, None

@@ -193,6 +193,8 @@ def resume_trainer(
         if key == "agent.lr":
             trainer.agent.set_learning_rate(after)
         trainer.record_event("resume", change=f"{key} {before} -> {after}")
+    for superseded in manager.retire_after(step):
+        trainer.record_event("resume", change=f"checkpoint {superseded} superseded, removed")
     if total_steps is not None:  # a later plain --resume keeps the new total
         atomic_write(Path(run_dir) / "config.json", trainer.config.to_json().encode())
     return trainer, step

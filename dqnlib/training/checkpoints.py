@@ -105,7 +105,10 @@ class CheckpointCallback(Callback):
             state["extra"] = self.extra(trainer)
         # Pruning never takes the newest boundary checkpoint (one env: resume starts there).
         self.manager.protected = set() if self.boundary_step is None else {self.boundary_step}
-        self.manager.save(state, step, boundary=self.saved_at_boundary)
+        # A divergence stop's healthy networks are where a resume starts, even mid-episode.
+        self.manager.save(
+            state, step, boundary=self.saved_at_boundary, resume_here=trainer.state.diverged
+        )
 
     def state_dict(self) -> dict[str, Any]:
         """The saved steps and the newest boundary checkpoint."""

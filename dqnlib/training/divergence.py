@@ -214,6 +214,7 @@ class DivergenceGuard(Callback):
                 agent.restore(self._good)
                 agent.set_learning_rate(rate)
                 self.restored_update = int(self._good["num_updates"])
+            self.over_bound = 0  # the restored networks are the healthy ones
             event["action"] = f"stopped; networks of update {self.restored_update} restored"
             state.stop = True
             state.stop_reason = (
@@ -224,12 +225,26 @@ class DivergenceGuard(Callback):
         self.events.append(event)
         trainer.record_event("divergence", **{k: v for k, v in event.items() if k != "step"})
 
+    def healthy_at_end(self) -> dict[str, Any] | None:
+        """The healthy snapshot when the run ended over the bound (fewer than ``patience``
+        checks in a row, so not stopped), for model.pt; None when the final networks are fine.
+        The agent keeps its networks: a resume continues exactly as an uninterrupted run.
+
+        Returns:
+            What ``agent.snapshot()`` returned at the last healthy check, or None.
+        """
+        if self.over_bound == 0 or self.restored_update is not None:
+            return None
+        return self._good
+
     def state_dict(self) -> dict[str, Any]:
-        """The counters and the reward scale."""
+        """The counters, the reward scale and the healthy snapshot (so a resumed run rolls
+        back, or restarts after a stop, from the same networks as an uninterrupted one)."""
         return {
             "over_bound": self.over_bound,
             "rollbacks": self.rollbacks,
             "rewards": self.rewards.state_dict(),
+            "good": self._good,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -241,3 +256,4 @@ class DivergenceGuard(Callback):
         self.over_bound = int(state["over_bound"])
         self.rollbacks = int(state["rollbacks"])
         self.rewards.load_state_dict(state["rewards"])
+        self._good = state.get("good")  # absent before 0.3: the loaded networks count

@@ -50,6 +50,11 @@ class TrainState:
     stop_reason: str | None = None
     """Why a callback stopped the run early (e.g. divergence), if it says."""
 
+    @property
+    def diverged(self) -> bool:
+        """Whether the divergence guard stopped the run (its healthy networks restored)."""
+        return (self.stop_reason or "").startswith("divergence")
+
 
 def current_layout(saved: Mapping[str, Any]) -> dict[str, Any]:
     """A trainer's saved state in this version's layout (0.2.0's rewritten, not changed).

@@ -327,7 +327,7 @@ class Trainer:
         else:
             self.source.load_state_dict(saved["source"])
         self.state = TrainState(**saved["state"])
-        if (self.state.stop_reason or "").startswith("divergence"):  # continue from healthy
+        if self.state.diverged:  # continue from the healthy networks it holds
             self.state.stop, self.state.stop_reason = False, None
         for callback, state in zip(self.callbacks, saved["callbacks"], strict=True):
             callback.load_state_dict(state)
