@@ -100,8 +100,9 @@ class DivergenceConfig(Section, key="divergence"):
     """|Q| bound = margin * r_max / (1 - gamma)."""
     reward_bound: Annotated[float | None, Gt(0)] = None
     """r_max; null: a robust scale of the rewards seen (the 0.99 quantile of the non-zero
-    per-step largest |reward| over the last 10,000 such steps; outliers 100x above it are
-    reported in events.csv)."""
+    per-step largest |reward| over the last 10,000 such steps). Reported in events.csv either
+    way: a reward above 2**24 (absurd, from the first step) and one 10,000x the largest of
+    that window (an outlier)."""
     patience: Annotated[int, Ge(1)] = 3
     """Consecutive logged updates over the bound that count as divergence."""
     lr_factor: Annotated[float, Within(0, 1, "()")] = 0.5

@@ -37,40 +37,70 @@ def _parameters_finite(module: torch.nn.Module) -> bool:
     return bool(torch.isfinite(torch.stack(norms)).all())
 
 
+ABSURD = 2.0**24
+"""|value| above which a reward or observation is absurd, whatever came before: float32
+(what the networks compute in) resolves steps of one only up to 2**24."""
+
+OUTLIER_FACTOR = 1e4
+"""A reward this many times the largest |reward| of the recent window is an outlier; a task's
+sparse bonus stays below it (the picking arm's +1000 over its 2-5 lift and stuck terms)."""
+
+
 class RewardScale:
-    """A robust scale of the rewards: the ``quantile`` of the non-zero per-step largest
-    |reward| over the last ``window`` such steps, so one absurd reward cannot switch the
-    guard off. A reward above ``outlier_factor`` times the scale is an outlier.
+    """A robust scale of the rewards (the ``quantile`` of the non-zero per-step largest
+    |reward| over the last ``window`` such steps: the guard's r_max) and what is reported.
+
+    A reward above ``ABSURD`` is absurd from the first step; it is reported and kept out of
+    the window, so it can neither set the scale nor hide later ones. Once ``min_seen``
+    non-zero rewards are in the window, one above ``outlier_factor`` times the window's
+    largest is an outlier. Neither stops a run.
 
     Args:
-        window: The number of recent non-zero steps the quantile is over.
+        window: The number of recent non-zero steps the scale is over.
         quantile: The quantile taken, in [0, 1].
-        outlier_factor: How many times the scale a reward must exceed to be an outlier.
+        outlier_factor: How many times the window's largest |reward| an outlier exceeds.
+        min_seen: Non-zero rewards seen before outliers are looked for.
     """
 
-    def __init__(self, window: int = 10_000, quantile: float = 0.99, outlier_factor: float = 100.0):
+    def __init__(
+        self,
+        window: int = 10_000,
+        quantile: float = 0.99,
+        outlier_factor: float = OUTLIER_FACTOR,
+        min_seen: int = 100,
+    ) -> None:
         self.values = np.zeros(window)
         self.count = 0
-        self.quantile, self.outlier_factor = quantile, outlier_factor
+        self.quantile, self.outlier_factor, self.min_seen = quantile, outlier_factor, min_seen
         self.current = 0.0
+        self.largest = 0.0
+        """The largest |reward| in the window."""
 
-    def add(self, value: float) -> bool:
-        """Record one step's largest |reward|; True when it is an outlier (with >= 100 seen).
+    def add(self, value: float) -> str | None:
+        """Record one step's largest |reward|; say whether it is absurd or an outlier.
 
         Args:
             value: The step's largest |reward| (0 is not recorded).
 
         Returns:
-            Whether it is an outlier.
+            "absurd", "outlier" or None.
         """
         if value <= 0.0:
-            return False
-        outlier = self.count >= 100 and value > self.outlier_factor * self.current > 0.0
-        self.values[self.count % len(self.values)] = value
+            return None
+        if value > ABSURD:
+            return "absurd"
+        seen = min(self.count, len(self.values))
+        outlier = seen >= self.min_seen and value > self.outlier_factor * self.largest
+        slot = self.count % len(self.values)
+        dropped, self.values[slot] = self.values[slot], value
         self.count += 1
+        if value >= self.largest:
+            self.largest = value
+        elif dropped >= self.largest:  # the largest left the window
+            self.largest = float(self.values[: min(self.count, len(self.values))].max())
         if self.count <= 100 or self.count % 1_000 == 0:
             self.current = self.scale()
-        return outlier
+        return "outlier" if outlier else None
 
     def scale(self) -> float:
         """The scale now (0 before any non-zero reward)."""
@@ -89,6 +119,8 @@ class RewardScale:
         """
         self.values = np.asarray(state["values"], dtype=np.float64).copy()
         self.count, self.current = int(state["count"]), float(state["current"])
+        seen = min(self.count, len(self.values))
+        self.largest = float(self.values[:seen].max()) if seen else 0.0
 
 
 class DivergenceGuard(Callback):
@@ -101,7 +133,8 @@ class DivergenceGuard(Callback):
     10,000 such steps). Then ``action="stop"`` ends the run with ``state.stop_reason`` saying
     why; ``"rollback"`` restores the networks and the optimizer from the last healthy check (or
     the start of training), multiplies the learning rate by ``lr_factor`` and continues (at
-    most ``max_rollbacks`` times, then stops).
+    most ``max_rollbacks`` times, then stops). Absurd and outlier rewards (``RewardScale``)
+    are written to events.csv; they never stop a run by themselves.
 
     Args:
         gamma: The agent's discount factor (1.0: only non-finite values are checked, with a
@@ -172,8 +205,12 @@ class DivergenceGuard(Callback):
             trainer: The trainer.
         """
         reward = trainer.last_max_abs_reward
-        if self.rewards.add(reward):
-            trainer.record_event("outlier_reward", reward=reward, scale=self.rewards.current)
+        largest = self.rewards.largest
+        kind = self.rewards.add(reward)
+        if kind == "absurd":
+            trainer.record_event("absurd_reward", reward=reward, above=ABSURD)
+        elif kind == "outlier":  # with the largest of the window before it
+            trainer.record_event("outlier_reward", reward=reward, largest=largest)
         stats = trainer.last_stats
         if stats is None or stats is self._checked:
             return
