@@ -112,6 +112,9 @@ class StepOutcome:
         updates: The stats of the logged updates the source made (none from a collector).
         events: ``(kind, fields)`` rows for events.csv (an actor lost...).
         rows: ``(table, row)`` rows for other logs (throughput.csv).
+        stop_reason: Why the source cannot go on (every actor of a distributed run died);
+            the trainer ends the run there as a stop (a checkpoint, model.pt), and a resume
+            continues it.
     """
 
     kept: int
@@ -121,3 +124,4 @@ class StepOutcome:
     updates: Sequence[UpdateStats] = ()
     events: Sequence[tuple[str, dict[str, Any]]] = ()
     rows: Sequence[tuple[str, dict[str, Any]]] = ()
+    stop_reason: str | None = None

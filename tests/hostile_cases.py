@@ -178,6 +178,9 @@ REFUSALS: dict[str, Refusal] = {
     "network.hidden_sizes=[200000,200000], over the parameter cap (issue 39)": Refusal(
         train_new("--set", "network.hidden_sizes=[200000,200000]"),
         mentions=("network.hidden_sizes",)),
+    "distributed.actors=1000 on a local Ray, over 4 per core (issue 39)": Refusal(
+        train_new("--set", "distributed.actors=1000", "--set", 'distributed.backend="ray"'),
+        mentions=("distributed.actors", "distributed.address"), retry=True),
     "new run, run/config.json a dangling symlink (issue 39)": Refusal(
         train_new(), setup=_linked("config.json", dangling=True), mentions=("config.json",)),
     # -- train --resume: a run directory that is not what it claims

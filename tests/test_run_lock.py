@@ -125,7 +125,14 @@ def test_break_lock_removes_a_stale_lock_and_refuses_a_held_one(tmp_path):
         with pytest.raises(RunLockedError, match=f"pid {child.pid} .* which is running"):
             break_lock(tmp_path)
         assert (tmp_path / ".lock").exists()
-        assert break_lock(tmp_path, force=True)["pid"] == child.pid
+        with pytest.raises(RunLockedError, match="--force does not break a lock whose holder"):
+            break_lock(tmp_path, force=True)  # alive on this host: never forced out
+        assert (tmp_path / ".lock").exists()
+        held_elsewhere = {"pid": child.pid, "host": "elsewhere", "command": "train"}
+        (tmp_path / ".lock").write_text(json.dumps(held_elsewhere))  # the flock stays held
+        with pytest.raises(RunLockedError, match="which may still run on that machine"):
+            break_lock(tmp_path)
+        assert break_lock(tmp_path, force=True) == held_elsewhere
         assert not (tmp_path / ".lock").exists()
     finally:
         child.communicate("")

@@ -175,8 +175,11 @@ def add_inspection_commands(sub: Any) -> None:
         "unlock",
         help="remove a run directory's lock left by a process that cannot release it",
         description="Remove RUN_DIR/.lock. Refused while a live process holds it, unless --force "
-        "(for a lock on a network filesystem whose holder is gone).",
+        "(for a lock on a network filesystem whose holder is on another machine or gone; a "
+        "holder running on this machine is never forced out: stop it first).",
     )
     unlock.add_argument("run_dir", help="the run directory")
-    unlock.add_argument("--force", action="store_true", help="remove it even while held")
+    unlock.add_argument(
+        "--force", action="store_true", help="remove it while held from another machine"
+    )
     unlock.set_defaults(func=cmd_unlock)

@@ -72,7 +72,9 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     Returns:
         The exit code: 0, ``EXIT_DIVERGED`` (3) when the divergence guard stopped the run,
-        or 128 + the signal's number when a signal did (130 for SIGINT, 143 for SIGTERM).
+        2 (and one line on stderr) when every actor of a distributed run died (the run
+        saved as a stop, for ``--resume``), or 128 + the signal's number when a signal did
+        (130 for SIGINT, 143 for SIGTERM).
 
     Raises:
         CLIError: On conflicting or missing arguments, a missing ``--import``, or a run directory
@@ -154,8 +156,10 @@ def _train(trainer: Trainer) -> int:
     state = trainer.run()
     for line in summary_lines(trainer.outputs):
         print(line)
-    diverged = state.stop_reason is not None and state.stop_reason.startswith("divergence")
-    return EXIT_DIVERGED if diverged else 0
+    if state.source_failed:
+        print(f"dqnlib train: error: {state.stop_reason}", file=sys.stderr)
+        return 2
+    return EXIT_DIVERGED if state.diverged else 0
 
 
 def _stopped(trainer: Trainer, stop: Interrupted, run_dir: Path) -> str:

@@ -3,6 +3,7 @@ one that died restarted or given up (each an event for events.csv), all of them 
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from dqnlib.distributed.layout import Layout
@@ -13,9 +14,28 @@ from dqnlib.distributed.ray_parts import (
     ShardReplayBuild,
     ping,
 )
+from dqnlib.training.state import SOURCE_FAILED
 
 #: Seconds to wait for the actors and shards to start before giving up.
 START_TIMEOUT_S = 120.0
+
+
+def task_error_line(error: Exception) -> str:
+    """``Type: message`` of what a Ray task raised (its cause), on one line.
+
+    Args:
+        error: A ``ray.exceptions.RayTaskError``.
+
+    Returns:
+        The cause's type and the last line of its message.
+    """
+    cause = getattr(error, "cause", None) or error
+    lines = [line.strip() for line in str(cause).splitlines() if line.strip()]
+    return f"{type(cause).__name__}: {lines[-1] if lines else ''}".rstrip(": ")
+
+
+class ActorsDeadError(RuntimeError):
+    """Every actor of the run died and was given up; the message says how the last one did."""
 
 
 class StartError(OSError):
@@ -86,7 +106,32 @@ class RayProcesses:
             ("actor_started", {"actor": i, "pid": pid}) for i, pid in enumerate(pids)
         ]
 
-    def actor_lost(self, actor: int, weights: Any, version: int) -> None:
+    def actor_raised(self, actor: int, why: str, weights: Any, version: int) -> None:
+        """``actor``'s env or policy raised in a block (its process lives on): the process is
+        killed, so that Ray restarts it as after a death (it counts against
+        ``distributed.max_restarts``), or it is given up; the event names ``why``.
+
+        Args:
+            actor: The actor's index.
+            why: What was raised, on one line.
+            weights: The object reference of the learner's weights.
+            version: Their update count.
+
+        Raises:
+            ActorsDeadError: If every actor has died.
+        """
+        import ray
+
+        if not self.alive[actor]:
+            return
+        handle, old = self.actor_handles[actor], self.actor_pids[actor]
+        ray.kill(handle, no_restart=False)
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while time.monotonic() < deadline and ping(handle, deadline - time.monotonic())[0] == old:
+            time.sleep(0.1)  # the old process still answers until the kill lands
+        self.actor_lost(actor, weights, version, why=f"its env raised {why}")
+
+    def actor_lost(self, actor: int, weights: Any, version: int, why: str = "") -> None:
         """A block of ``actor`` failed: restart it (once per new process: its other block in
         flight fails too) and send it ``weights``, or give it up when Ray no longer
         restarts it.
@@ -95,26 +140,28 @@ class RayProcesses:
             actor: The actor's index.
             weights: The object reference of the learner's weights.
             version: Their update count.
+            why: What made it fail, when known (its env raised ...); for the event.
 
         Raises:
-            RuntimeError: If every actor has died.
+            ActorsDeadError: If every actor has died.
         """
         import ray
 
         if not self.alive[actor]:
             return
         handle = self.actor_handles[actor]
-        pid, why = ping(handle)
+        pid, reason = ping(handle)
         if pid is not None and pid == self.actor_pids[actor]:
             return  # a late error of the death already handled
+        cause = f"{why}; " if why else ""
         if pid is None:
             self.alive[actor] = False
-            note = f"given up ({why}); the others go on"
+            note = f"{cause}given up ({reason}); the others go on"
             self.events.append(
                 ("actor_dead", {"actor": actor, "restarts": self.restarts[actor], "note": note})
             )
             if not any(self.alive):
-                raise RuntimeError("every actor of the distributed run died")
+                raise ActorsDeadError(f"{SOURCE_FAILED} (the last, actor {actor}: {note})")
             return
         self.actor_pids[actor] = pid
         self.restarts[actor] += 1
@@ -122,10 +169,10 @@ class RayProcesses:
         try:
             ray.get(handle.restart.remote(self.incarnations[actor]), timeout=START_TIMEOUT_S)
         except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError):
-            self.actor_lost(actor, weights, version)
+            self.actor_lost(actor, weights, version, why)
             return
         handle.set_weights.remote(weights, version)
-        note = "its running episode is lost; restarted with new env seeds"
+        note = f"{cause}its running episode is lost; restarted with new env seeds"
         self.events.append(
             (
                 "actor_lost",

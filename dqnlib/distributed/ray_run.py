@@ -19,13 +19,13 @@ import gymnasium as gym
 
 from dqnlib._moved import moved_name
 from dqnlib.agents import UpdateStats
-from dqnlib.config import Config
+from dqnlib.config import Config, ConfigError
 from dqnlib.distributed.layout import Layout
 from dqnlib.distributed.learner import ShardedLearner
 from dqnlib.distributed.packing import choose_codec
 from dqnlib.distributed.rate import RateControl
 from dqnlib.distributed.ray_parts import RemoteShard, ShardLostError
-from dqnlib.distributed.ray_processes import RayProcesses
+from dqnlib.distributed.ray_processes import RayProcesses, task_error_line
 from dqnlib.distributed.ray_session import RaySession
 from dqnlib.distributed.sync import Progress
 from dqnlib.envs.make import make_vec_env
@@ -67,7 +67,8 @@ class RayRun:
         self.learning = True
         self.max_abs_reward = 0.0
         self.progress = Progress(blocks=[0] * settings.actors, actor_steps=[0] * settings.actors)
-        self._collecting: dict[Any, tuple[int, Any]] = {}  # header ref -> (actor, block ref)
+        # header ref -> (actor, block ref, the actor's incarnation when the block was asked for)
+        self._collecting: dict[Any, tuple[int, Any, int]] = {}
         self._adding: dict[Any, int] = {}  # shard add ref -> shard
         self._weights_ref: Any = None
         self.start_seconds: float | None = None
@@ -106,7 +107,7 @@ class RayRun:
     def in_flight(self) -> list[int]:
         """Blocks being collected per actor (0 or 1)."""
         counts = [0] * len(self.processes.actor_handles)
-        for actor, _ in self._collecting.values():
+        for actor, _, _ in self._collecting.values():
             counts[actor] += 1
         return counts
 
@@ -138,7 +139,7 @@ class RayRun:
                 if self.learning and not self.rate.actors_may_send(p.env_steps, p.updates):
                     return
                 header, block = handle.collect.options(num_returns=2).remote()
-                self._collecting[header] = (i, block)
+                self._collecting[header] = (i, block, self.processes.incarnations[i])
                 in_flight[i] += 1
 
     def _learner_may_update(self) -> bool:
@@ -167,11 +168,16 @@ class RayRun:
                     continue
                 self.shards[shard].size = size
                 continue
-            actor, block = self._collecting.pop(ref)
+            actor, block, incarnation = self._collecting.pop(ref)
             try:
                 header = ray.get(ref)
             except ray.exceptions.RayActorError:
                 self._actor_lost(actor)
+                continue
+            except ray.exceptions.RayTaskError as err:  # its env or policy raised
+                if incarnation == self.processes.incarnations[actor]:  # not an earlier life's
+                    weights, version = self._weights_ref, self.learner.agent.num_updates
+                    self.processes.actor_raised(actor, task_error_line(err), weights, version)
                 continue
             shard = self._shard_for(actor)
             self._adding[self.processes.shard_handles[shard].add.remote(block)] = shard
@@ -303,6 +309,30 @@ class RayRun:
         self.session.close()
 
 
+ACTORS_PER_CORE = 4
+"""A local Ray starts one process per actor: at most this many per core of this machine."""
+
+
+def check_local_actors(actors: int, address: str | None) -> None:
+    """Refuse more actors than a local Ray should start here (a cluster address lifts it).
+
+    Args:
+        actors: ``distributed.actors``.
+        address: ``distributed.address`` (None: a local Ray).
+
+    Raises:
+        ConfigError: If a local Ray would get more than ``ACTORS_PER_CORE`` per core.
+    """
+    cores = os.cpu_count() or 1
+    limit = ACTORS_PER_CORE * cores
+    if address is None and actors > limit:
+        raise ConfigError(
+            f"distributed.actors must be at most {limit} ({ACTORS_PER_CORE} per core of this "
+            f"machine's {cores}) for a local Ray, got {actors}: each actor is a process; "
+            "give distributed.address to run more on a cluster"
+        )
+
+
 def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
     """A Ray run of ``config`` (its ``distributed`` section): a local Ray with temporary
     files under ``run_dir/ray`` (or a short temp path), or the cluster at its ``address``.
@@ -319,11 +349,13 @@ def build_ray_run(config: Config, run_dir: Path | None = None) -> RayRun:
         RuntimeError: If Ray is not installed.
         StartError: If an actor or shard could not start, or not in time.
         Interrupted: If SIGTERM came while Ray started (``RaySession``).
-        ConfigError: If a distributed setting is invalid.
+        ConfigError: If a distributed setting is invalid, or a local Ray would get more than
+            ``ACTORS_PER_CORE`` actors per core of this machine.
         ValueError: If ``distributed.actors`` < 1.
     """
     from dqnlib.distributed.ray_session import ray_available
 
+    check_local_actors(config.distributed.actors, config.distributed.address)
     if not ray_available():
         raise RuntimeError("distributed.backend 'ray' needs Ray: pip install 'dqnlib[distributed]'")
     layout = Layout.of(config)

@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from dqnlib.distributed.reaper import Reaper
 from dqnlib.run.signals import SIGNALS
 
 #: Unix socket paths hold at most 107 bytes (``sun_path``); Ray puts its sockets at
@@ -115,7 +116,7 @@ class RaySession:
     and ``close`` only disconnects. A Ray this process had already started is used as it is
     and left running. A local Ray's processes are started apart from this process's group
     (see ``_starting_apart``), so that a signal to the group reaches only this process, which
-    then stops them.
+    then stops them; a ``Reaper`` stops those left if this process is killed.
 
     Args:
         address: None: start a local Ray; "auto" or a ``ray://host:port`` URL: join that cluster.
@@ -134,6 +135,7 @@ class RaySession:
         self.began = time.perf_counter()
         """When the session began to start Ray (``time.perf_counter``)."""
         self.temp_dir: Path | None = None
+        self._reaper: Reaper | None = None
         self._remove_temp = False
         self._owned = False
         if ray.is_initialized():
@@ -157,6 +159,7 @@ class RaySession:
             os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
             self.temp_dir, self._remove_temp = choose_temp_dir(run_dir)
             self.temp_dir.mkdir(parents=True, exist_ok=True)
+            self._reaper = Reaper(self.temp_dir)  # stops what this process cannot, killed
             kwargs.update(num_cpus=num_cpus, _temp_dir=str(self.temp_dir))
         else:
             kwargs["address"] = address
@@ -177,5 +180,7 @@ class RaySession:
 
         self._owned = False
         ray.shutdown()
+        if self._reaper is not None:  # a process Ray's shutdown left is stopped now
+            self._reaper.close()
         if self._remove_temp and self.temp_dir is not None:
             shutil.rmtree(self.temp_dir, ignore_errors=True)

@@ -17,6 +17,7 @@ from dqnlib import registry
 from dqnlib._moved import moved_name
 from dqnlib.builders.running import default_callbacks
 from dqnlib.config import Config, ConfigError
+from dqnlib.distributed.ray_processes import ActorsDeadError
 from dqnlib.distributed.sync import SyncRun, build_sync_run
 from dqnlib.distributed.throughput import ThroughputLog
 from dqnlib.episodes import StepOutcome
@@ -98,7 +99,11 @@ class DistributedSource:
             The round's episodes, logged updates, events and throughput rows.
         """
         run = self.run
-        episodes, stats = run.step(self.log_every)
+        try:
+            episodes, stats = run.step(self.log_every)
+        except ActorsDeadError as err:  # the run ends as a stop: checkpoint, model.pt
+            why = f"{err}; fix the cause, then dqnlib train --resume RUN_DIR continues"
+            return StepOutcome(0, [], 0.0, None, (), run.take_events(), (), stop_reason=why)
         events = run.take_events()
         rows = [("throughput", row) for row in self.throughput.rows(run)]
         return StepOutcome(0, episodes, run.max_abs_reward, None, stats, events, rows)

@@ -211,11 +211,13 @@ def break_lock(run_dir: str | Path, force: bool = False) -> dict[str, Any] | Non
     """Remove ``run_dir``'s lock file and return its holder information (None: no lock file).
 
     A lock that a process still holds is refused with ``RunLockedError`` unless ``force``;
-    a forced break lets a second process in beside the first, so stop that one first.
+    a forced break lets a second process in beside the first, so it is refused still when
+    its holder runs on this machine (stop that one first): ``force`` is for a lock whose
+    holder is on another machine (a network filesystem) or has exited.
 
     Args:
         run_dir: The run directory.
-        force: Whether to remove a lock that a process still holds.
+        force: Whether to remove a lock that a process still holds (not a live one here).
 
     Returns:
         The holder's pid, host, start time and command, or None when there was no lock file.
@@ -229,17 +231,23 @@ def break_lock(run_dir: str | Path, force: bool = False) -> dict[str, Any] | Non
     if not os.path.lexists(path):
         return None
     holder = _read_holder(path)
-    if not force:
-        fd = _open_lock_file(path)
-        try:
-            if not _try_flock(fd, path):
-                raise RunLockedError(
-                    f"run directory {run_dir} is locked by {_describe(holder)}, "
-                    f"{_holder_state(holder)}: stop it first, or force the break"
-                )
-            path.unlink(missing_ok=True)
-        finally:
-            os.close(fd)
-    else:
+    live_here = holder.get("host") == socket.gethostname() and _pid_alive(holder.get("pid"))
+    if force and not live_here:
         path.unlink(missing_ok=True)
+        return holder
+    fd = _open_lock_file(path)
+    try:
+        if not _try_flock(fd, path):
+            then = (
+                "--force does not break a lock whose holder runs on this machine: stop it first"
+                if force
+                else "stop it first, or force the break"
+            )
+            raise RunLockedError(
+                f"run directory {run_dir} is locked by {_describe(holder)}, "
+                f"{_holder_state(holder)}: {then}"
+            )
+        path.unlink(missing_ok=True)
+    finally:
+        os.close(fd)
     return holder

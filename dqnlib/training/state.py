@@ -13,6 +13,9 @@ STATE_VERSION = "0.3.0"
 READABLE = ("0.2.0", STATE_VERSION)
 """The layouts this version reads (0.2.0's is rewritten into this one's)."""
 
+SOURCE_FAILED = "every actor of the distributed run died"
+"""How the stop reason of a run whose source could not go on begins."""
+
 
 @dataclass
 class TrainState:
@@ -54,6 +57,12 @@ class TrainState:
     def diverged(self) -> bool:
         """Whether the divergence guard stopped the run (its healthy networks restored)."""
         return (self.stop_reason or "").startswith("divergence")
+
+    @property
+    def source_failed(self) -> bool:
+        """Whether the run stopped because its source could not go on (every actor of a
+        distributed run died)."""
+        return (self.stop_reason or "").startswith(SOURCE_FAILED)
 
 
 def current_layout(saved: Mapping[str, Any]) -> dict[str, Any]:

@@ -147,6 +147,8 @@ class Trainer:
                 source.learning = state.learning
             outcome = source.step()
             self._report(outcome.events, outcome.rows)
+            if outcome.stop_reason is not None:
+                state.stop, state.stop_reason = True, outcome.stop_reason
             previous_step = state.step
             state.step, state.dropped = source.step_count, source.dropped
             state.max_abs_reward = max(state.max_abs_reward, outcome.max_abs_reward)
@@ -327,7 +329,7 @@ class Trainer:
         else:
             self.source.load_state_dict(saved["source"])
         self.state = TrainState(**saved["state"])
-        if self.state.diverged:  # continue from the healthy networks it holds
+        if self.state.diverged or self.state.source_failed:  # a resume goes on from here
             self.state.stop, self.state.stop_reason = False, None
         for callback, state in zip(self.callbacks, saved["callbacks"], strict=True):
             callback.load_state_dict(state)
