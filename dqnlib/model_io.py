@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +65,9 @@ def save_model(
     Returns:
         ``path``, as a ``Path``.
 
+    Raises:
+        OSError: If the file cannot be written (named; the old file stays as it was).
+
     Warns:
         UserWarning: When the network was given as an object (``config.network`` records
             ``object:...``): no config rebuilds it, so the file records that loading it needs
@@ -97,7 +102,11 @@ def save_model(
         meta["observation_dtype"] = str(observation_space.dtype)
     buffer = io.BytesIO()
     torch.save({"state_dict": network.state_dict(), "meta": json.dumps(meta)}, buffer)
-    atomic_write(path, buffer.getvalue())
+    try:
+        atomic_write(path, buffer.getvalue())
+    except OSError as err:  # a full disk, a file-size limit: name the file, the old one stays
+        reason = err.strerror or str(err)
+        raise OSError(f"could not write {path} ({reason}); the file there is as it was") from None
     return path
 
 
@@ -117,6 +126,12 @@ def _n_actions(network: nn.Module, layout: ObservationLayout) -> int | list[int]
 def _read(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}")
+    if not zipfile.is_zipfile(path):  # torch's format; anything else gives torch's oddities
+        link = f" (a link to {os.readlink(path)})" if path.is_symlink() else ""
+        raise ModelFileError(
+            f"{path}{link} is not a dqnlib model file or is corrupt: it is not a whole zip "
+            "archive, as torch's files are"
+        )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
         meta = json.loads(payload["meta"])

@@ -91,6 +91,13 @@ def _linked(rel: str, dangling: bool = False) -> Callable[[Path], None]:
     return setup
 
 
+def _link_model_to_text(cwd: Path) -> None:
+    """run/model.pt a symlink to a text file outside the run (as to /etc/passwd)."""
+    (cwd / "passwd").write_text("root:x:0:0:root:/root:/bin/bash\n")
+    (cwd / "run" / "model.pt").unlink()
+    (cwd / "run" / "model.pt").symlink_to(cwd / "passwd")
+
+
 def _evil_module(then: Callable[[Path], None]) -> Callable[[Path], None]:
     def setup(cwd: Path) -> None:
         (cwd / "evil_mod.py").write_text(EVIL_MODULE)
@@ -181,6 +188,9 @@ REFUSALS: dict[str, Refusal] = {
     "distributed.actors=1000 on a local Ray, over 4 per core (issue 39)": Refusal(
         train_new("--set", "distributed.actors=1000", "--set", 'distributed.backend="ray"'),
         mentions=("distributed.actors", "distributed.address"), retry=True),
+    "--config with --set imports=[...], recording an import not made (issue 39)": Refusal(
+        ["train", "--config", "run/config.json", "--set", 'imports=["json"]', "--no-progress",
+         "--run-dir", "again"], base=True, mentions=("imports", "--import")),
     "new run, run/config.json a dangling symlink (issue 39)": Refusal(
         train_new(), setup=_linked("config.json", dangling=True), mentions=("config.json",)),
     # -- train --resume: a run directory that is not what it claims
@@ -228,6 +238,8 @@ REFUSALS: dict[str, Refusal] = {
                                  mentions=("--episodes",)),
     "eval of a zero-byte model.pt": Refusal(
         EVAL, base=True, setup=_model_bytes(lambda data: b""), mentions=("model.pt",)),
+    "eval of model.pt a link to a text file (issue 39)": Refusal(
+        EVAL, base=True, setup=_link_model_to_text, mentions=("model.pt", "not a dqnlib model")),
     "eval of a truncated model.pt": Refusal(
         EVAL, base=True, setup=_model_bytes(lambda data: data[: len(data) // 2]),
         mentions=("model.pt",)),

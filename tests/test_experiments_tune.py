@@ -136,6 +136,13 @@ def test_an_sqlite_study_is_not_continued_by_several_processes(tmp_path):
         open_study(tmp_path, _settings(), jobs=2)
 
 
+@pytest.mark.parametrize(("name", "jobs"), [("study.db", 1), ("journal.log", 2)])
+def test_a_garbage_storage_file_is_named(tmp_path, name, jobs):
+    (tmp_path / name).write_bytes(b"garbage, not a study\n")
+    with pytest.raises(ExperimentError, match=rf"{name} is not an Optuna storage that can be"):
+        open_study(tmp_path, _settings(), jobs=jobs)
+
+
 @pytest.mark.parametrize(
     ("space", "message"),
     [

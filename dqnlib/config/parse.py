@@ -188,11 +188,17 @@ def parse_override(text: str) -> dict[str, Any]:
         The nested dict.
 
     Raises:
-        ConfigError: If ``text`` has no ``=`` or no key.
+        ConfigError: If ``text`` has no ``=`` or no key, or sets a record (``imports``,
+            ``objects``: what was imported or given, not a setting).
     """
     key, sep, raw = text.partition("=")
     if not sep or not key:
         raise ConfigError(f"override must look like key=value, got {text!r}")
+    if key.strip().split(".")[0] in RECORDS:
+        raise ConfigError(
+            f"{key.strip()} records what a run imported or was given, not a setting: give "
+            "each module with --import (it is imported then, and recorded)"
+        )
     try:
         value = json.loads(raw)
     except json.JSONDecodeError:
@@ -205,6 +211,10 @@ def parse_override(text: str) -> dict[str, Any]:
     node[parts[-1]] = value
     return move_keys(out)
 
+
+RECORDS = ("imports", "objects")
+"""Top-level config keys that record what happened (modules imported, parts given as
+objects): never set by an override."""
 
 _PER_KEYS = {"alpha": "alpha", "beta_start": "beta_start", "beta_end": "beta_end",
              "beta_steps": "beta_steps", "priority_eps": "eps"}  # fmt: skip

@@ -70,18 +70,30 @@ def open_study(study_dir: Path, settings: TuneSettings, jobs: int, worker: int =
         The study.
 
     Raises:
-        ExperimentError: If an SQLite study is opened with several jobs.
+        ExperimentError: If an SQLite study is opened with several jobs, or the storage
+            file cannot be read (named).
     """
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(
-        study_name="dqnlib",
-        storage=_storage(study_dir, jobs),
-        pruner=make_pruner(settings),
-        direction="maximize",
-        load_if_exists=True,
-    )
+    try:
+        study = optuna.create_study(
+            study_name="dqnlib",
+            storage=_storage(study_dir, jobs),
+            pruner=make_pruner(settings),
+            direction="maximize",
+            load_if_exists=True,
+        )
+    except ExperimentError:
+        raise
+    except Exception as err:  # SQLAlchemy's or the journal's own kinds, for a bad file
+        names = [p.name for p in (study_dir / "journal.log", study_dir / "study.db")]
+        path = next((study_dir / n for n in names if (study_dir / n).exists()), study_dir)
+        reason = " ".join(str(err).split())[:200] or type(err).__name__
+        raise ExperimentError(
+            f"{path} is not an Optuna storage that can be read ({reason}): move it away to "
+            "start the study anew"
+        ) from None
     # a resumed study must not replay the samples of its first call: the seed moves on with
     # the trials already in it (and differs per worker)
     known = len(study.get_trials(deepcopy=False))
