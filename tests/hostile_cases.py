@@ -196,7 +196,8 @@ REFUSALS: dict[str, Refusal] = {
     # -- train --resume: a run directory that is not what it claims
     **{f"--resume with {rel} a symlink out of the run (issue 39)": Refusal(
         [*RESUME, "--steps", "600"], base=True, setup=_linked(rel), mentions=(rel,))
-       for rel in ("episodes.png", "summary.json", "model.pt", "model_best.pt", "checkpoints")},
+       for rel in ("episodes.png", "summary.json", "model.pt", "model_best.pt", "checkpoints",
+                   "config.json", "updates.csv", "events.csv", "eval.csv", "throughput.csv")},
     "--resume --steps below the checkpoint's step (issue 39)": Refusal(
         [*RESUME, "--steps", "200"], base=True, mentions=("train.total_steps", "400")),
     "--resume, config.json train.total_steps below the checkpoint's (issue 39)": Refusal(
