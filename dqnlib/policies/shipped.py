@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from dqnlib.envs.pick.commands import ACTION_NAMES
+from dqnlib.envs.pick.description import describe, same_value
+from dqnlib.envs.pick.description import mismatches as description_mismatches
 from dqnlib.envs.pick.env import OBS_LAYOUT, PickEnv
 
 POLICY_DIR = Path(__file__).resolve().parent / "files"
@@ -36,6 +38,9 @@ class PolicyCard:
         workspace: ((x, y, z) low, (x, y, z) high) of the tool target (m).
         trained: how it was trained (command, seed, env steps, preset).
         success: greedy success rate per start mode, and on how many episodes.
+        environment: ``description.describe`` of the env its success was measured in (its
+            arm, gripper, physics, objects, task and randomisation); None on a card written
+            before cards held one (only the fields above are checked then).
     """
 
     name: str
@@ -49,6 +54,7 @@ class PolicyCard:
     workspace: list[list[float]]
     trained: dict[str, Any]
     success: dict[str, Any]
+    environment: dict[str, Any] | None = None
 
     @classmethod
     def for_env(
@@ -61,6 +67,7 @@ class PolicyCard:
         success: dict[str, Any],
     ) -> PolicyCard:
         """The card of a policy for ``env`` (its layout, actions, period and limits)."""
+        env = env.unwrapped
         limits = env.command_limits
         return cls(
             name=name,
@@ -74,10 +81,30 @@ class PolicyCard:
             workspace=[list(limits.low), list(limits.high)],
             trained=trained,
             success=success,
+            environment=describe(env),
         )
 
-    def mismatches(self, env: PickEnv) -> list[str]:
-        """How ``env`` differs from what the policy was trained on (empty: it matches)."""
+    def mismatches(self, env: Any) -> list[str]:
+        """How ``env`` (a ``PickEnv``, ``gym.make``'s wrappers looked through, or a robot
+        bridge's declared ``description()``) differs from what the policy was trained on.
+
+        Args:
+            env: The env, or a bridge's description (a dict).
+
+        Returns:
+            One reason per mismatch (empty: it matches).
+
+        Raises:
+            ValueError: If ``env`` is no picking env.
+        """
+        if isinstance(env, dict) or self.environment is not None:
+            actual = env if isinstance(env, dict) else describe(env)
+            if self.environment is None:
+                return ["the card holds no environment to compare a description with"]
+            return self._contradictions() + description_mismatches(self.environment, actual)
+        env = getattr(env, "unwrapped", env)
+        if not isinstance(env, PickEnv):
+            raise ValueError(f"a picking policy needs a PickEnv, got {type(env).__name__}")
         other = PolicyCard.for_env(
             env, name=self.name, env_id=self.env_id, trained=self.trained, success=self.success
         )
@@ -89,6 +116,21 @@ class PolicyCard:
             if not np.isclose(getattr(self, field), getattr(other, field)):
                 out.append(f"{field} ({getattr(self, field)} vs {getattr(other, field)})")
         return out
+
+    def _contradictions(self) -> list[str]:
+        """The card's own fields that disagree with its ``environment`` (an edited card)."""
+        described, control = self.environment or {}, (self.environment or {}).get("control", {})
+        own = {
+            "observation_layout": described.get("observation", {}).get("layout"),
+            "action_names": described.get("actions"),
+            "workspace": control.get("workspace"),
+            **{k: control.get(k) for k in ("control_period", "step_size", "yaw_step", "yaw_limit")},
+        }
+        return [
+            f"{field} (the card's {getattr(self, field)!r}, its environment's {value!r})"
+            for field, value in own.items()
+            if not same_value(getattr(self, field), value)
+        ]
 
 
 class ShippedPolicy:
@@ -130,19 +172,22 @@ def write_policy(network, config, card: PolicyCard, env: PickEnv, directory: Pat
 
 
 def load_policy(
-    name: str = "vector", directory: Path = POLICY_DIR, env: PickEnv | None = None
+    name: str = "vector", directory: Path = POLICY_DIR, env: Any = None
 ) -> ShippedPolicy:
     """Load a shipped policy and check its card against ``env`` (a default ``PickEnv``).
 
     Args:
         name: the policy's name (``vector``: the vector-observation policy shipped).
         directory: where its ``.pt`` and ``.json`` are.
-        env: the environment it will act in.
+        env: the environment it will act in (``gym.make``'s wrappers are looked through), or
+            a robot bridge's ``description()``.
 
     Raises:
         FileNotFoundError: If the policy or its card is missing.
-        ValueError: If the card does not match the environment (the policy was trained on
-            another observation layout, action set, control period or workspace).
+        ValueError: If the card does not match the environment: one line naming each
+            mismatch (observation mode or layout, actions, control period, arm, gripper,
+            physics, motion limits, task, objects or randomisation outside the trained
+            ranges), or ``env`` is no picking env.
     """
     from dqnlib.model_io import load_model
 
@@ -153,8 +198,8 @@ def load_policy(
     mismatches = card.mismatches(env if env is not None else PickEnv())
     if mismatches:
         raise ValueError(
-            f"policy {name!r} was trained on another picking env: {', '.join(mismatches)} "
-            f"differ; retrain it ({card.trained.get('command', 'see its card')})"
+            f"policy {name!r} was not trained for this picking env: {'; '.join(mismatches)}; "
+            f"retrain it ({card.trained.get('command', 'see its card')})"
         )
     network, _ = load_model(directory / f"{name}.pt")
     return ShippedPolicy(network, card)

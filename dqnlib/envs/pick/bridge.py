@@ -122,6 +122,12 @@ class RobotBridge(Protocol):
         """Stop the arm at once and refuse every command until a reset."""
         ...
 
+    def description(self) -> dict[str, Any]:
+        """The cell, as ``description.describe`` gives a ``PickEnv``'s (observation mode and
+        layout, actions, control period, arm and gripper, motion limits, task, objects and
+        randomisation): what a policy's card is checked against."""
+        ...
+
 
 def __getattr__(name: str) -> Any:
     """``SimulatedRobot``, from ``sim_robot`` where it lives now (its 0.2 import path)."""

@@ -11,11 +11,13 @@ warning (an unstable step) or on a protective stop (the gripper pressing on the 
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
 from dqnlib.envs.pick.bridge import BridgeLimits, RobotFaultError, RobotState, RobotStatus
 from dqnlib.envs.pick.commands import CartesianCommand
+from dqnlib.envs.pick.description import describe
 from dqnlib.envs.pick.env import PickEnv
 from dqnlib.envs.pick.motion import ToolPath
 from dqnlib.envs.pick.observation import OBS_LAYOUT
@@ -156,6 +158,10 @@ class SimulatedRobot:
         self._stream.reset(np.array(self.env.command.tool_target))
         self.state = RobotState.ESTOPPED
         return self._period(self.env.command)
+
+    def description(self) -> dict[str, Any]:
+        """The simulated cell: ``description.describe`` of its ``PickEnv``."""
+        return describe(self.env)
 
     def jitter(self) -> dict[str, float]:
         """How well real-time periods kept to ``control_period`` (``Pacer.jitter``).
