@@ -7,6 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dqnlib.envs.pick import levels
 from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick.camera import CameraRig, ImageSpec, make_renderer
 from dqnlib.envs.pick.commands import *  # noqa: F403  (the action names, re-exported)
@@ -65,7 +66,8 @@ class PickEnv(gym.Env):
         render_size: (height, width) of ``render()`` frames.
         randomisation: lighting, object look, camera jitter, pad friction, observation noise
             and latency, actuation delay (a ``RandomisationSpec`` or a dict of its fields; all
-            off when None).
+            off when None); or a level's name (``"standard"``: every option on, the objects'
+            ranges too, ``levels.STANDARD``).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
@@ -89,9 +91,10 @@ class PickEnv(gym.Env):
             (0.65, 0.30, 0.40),
         ),
         render_size: tuple[int, int] = (240, 320),
-        randomisation: RandomisationSpec | dict[str, Any] | None = None,
+        randomisation: RandomisationSpec | dict[str, Any] | str | None = None,
         motion: MotionLimits | None = None,
     ) -> None:
+        randomisation, objects = levels.resolve(randomisation, objects)
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         if render_mode not in (None, "rgb_array"):
