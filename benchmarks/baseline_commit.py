@@ -3,6 +3,8 @@
     python -m benchmarks.baseline_commit [--commit 36f4641] [--rounds 9] [--updates 500]
                                          [--fill 10000] [--steps 3000] [--learning-starts 500]
                                          [--train-presets dueling-ddqn ...]
+                                         [--collect-envs 1 8] [--collect-steps 20000]
+                                         [--only NAME ...]
                                          [--set KEY=VALUE ...] [--set-current KEY=VALUE ...]
 
 Two versions of a package named dqnlib cannot be imported in one process, so each contender
@@ -24,6 +26,10 @@ over the pipe and reads back the measurement the child timed, so rounds stay int
   off; round r trains seed r in both versions.
 - ``baseline_acting_xN`` (each ``--acting-envs`` N): ``agent.act`` calls/s at batch N, the
   CartPole ``dueling-ddqn`` network at epsilon 0.05, as `benchmarks.acting` times it.
+- ``baseline_collect_xN`` (each ``--collect-envs`` N): env steps/s of ``trainer.run()``
+  collecting only, N sync CartPole envs, preset ``dueling-ddqn`` at epsilon 1 (every action
+  random, so the network is never run: the acting comparisons time it), ``--collect-steps``
+  steps with learning frozen (``learning_starts`` past the end); round r collects seed r.
 
 Ratios use ``dqnlib`` (the working tree) as the reference. Results:
 benchmarks/results/baseline_commit-COMMIT*.
@@ -32,35 +38,26 @@ benchmarks/results/baseline_commit-COMMIT*.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import shutil
 import subprocess
 import sys
 import tarfile
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from io import BytesIO
 from pathlib import Path
 from typing import Any
 
-from benchmarks.harness import (
-    Comparison,
-    ComparisonResult,
-    Contender,
-    Measurement,
-    Skip,
-    Trial,
-    run_comparison,
-)
+from benchmarks.harness import Comparison, ComparisonResult, Contender, Skip, run_comparison
+from benchmarks.version_pool import Pool, remote
 
 REPO = Path(__file__).resolve().parents[1]
-WORKER = Path(__file__).resolve().with_name("version_worker.py")
 DEFAULT_COMMIT = "36f4641"
 FLOOR = "torch-floor-fused-adam-flush"
 UPDATE_PRESET, TRAIN_PRESET = "dqn", "dueling-ddqn"
 QUIET = ("eval.every_steps=0", "early_stop.threshold=null", "checkpoint.every_steps=0")
 ACTING_SET = ("seed=0", "exploration.eps_start=0.05", "exploration.eps_end=0.05")
+COLLECT_SET = ("exploration.eps_start=1.0", "exploration.eps_end=1.0", "train.vector=sync")
 
 
 def git(repo: Path, *args: str) -> bytes:
@@ -91,118 +88,11 @@ def export_tree(sha: str, dest: Path, repo: Path = REPO) -> Path:
     return dest
 
 
-class VersionWorker:
-    """A child process serving `version_worker.py` requests for the dqnlib under `root`."""
-
-    def __init__(self, root: Path, threads: int, cwd: Path) -> None:
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), *_pythonpath()])}
-        self.root = root
-        self.process = subprocess.Popen(
-            [sys.executable, str(WORKER), "--root", str(root), "--threads", str(threads)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, cwd=cwd, text=True,
-        )  # fmt: skip
-        self.info: dict[str, Any] = {}
-
-    def request(self, op: str, **fields: Any) -> dict[str, Any]:
-        """Send one request, wait for its reply; `RuntimeError` when the child reports one."""
-        assert self.process.stdin is not None and self.process.stdout is not None
-        if self.process.poll() is None:
-            self.process.stdin.write(json.dumps({"op": op, **fields}) + "\n")
-            self.process.stdin.flush()
-        line = self.process.stdout.readline()
-        if not line:
-            raise RuntimeError(f"worker for {self.root} exited (code {self.process.wait()})")
-        reply = json.loads(line)
-        if not reply.pop("ok"):
-            raise RuntimeError(reply["error"])
-        return reply
-
-    def close(self) -> None:
-        """Ask the child to quit; kill it if it does not within 10 s."""
-        try:
-            if self.process.poll() is None and self.process.stdin is not None:
-                self.process.stdin.write('{"op": "quit"}\n')
-                self.process.stdin.close()
-            self.process.wait(timeout=10)
-        except (OSError, subprocess.TimeoutExpired):
-            self.process.kill()
-            self.process.wait()
-
-
-def _pythonpath() -> list[str]:
-    return [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
-
-
-class Pool:
-    """One worker per contender name for the whole run (both comparisons), closed together.
-
-    Between comparisons `reset` makes each worker drop what the last one built (the agent,
-    the floor), so a worker serves its contender's trials in each comparison in turn.
-    """
-
-    def __init__(self, threads: int, cwd: Path) -> None:
-        self.threads, self.cwd = threads, cwd
-        self.workers: dict[str, VersionWorker] = {}
-
-    def spawn(self, roots: dict[str, Path]) -> None:
-        """Start a child per contender name now, so they import in parallel (setup is untimed
-        and ends before the first round, so nothing timed overlaps it)."""
-        for name, root in roots.items():
-            if name not in self.workers:
-                self.workers[name] = VersionWorker(root, self.threads, self.cwd)
-
-    def start(self, name: str, root: Path, dqnlib: bool = True) -> VersionWorker:
-        """The worker of contender `name` on `root`, started if needed; a new one must answer
-        ``hello`` (with `dqnlib`, after checking that it imports dqnlib from `root`)."""
-        worker = self.workers.get(name)
-        if worker is not None and worker.root != root:
-            raise ValueError(f"contender {name} on {root}, its worker on {worker.root}")
-        if worker is None:
-            worker = self.workers[name] = VersionWorker(root, self.threads, self.cwd)
-        if not worker.info:
-            worker.info = worker.request("hello", dqnlib=dqnlib)
-        return worker
-
-    def reset(self) -> None:
-        """Have every answering worker drop its agent and floor (between comparisons)."""
-        for worker in self.workers.values():
-            if worker.info and worker.process.poll() is None:
-                worker.request("reset")
-
-    def close(self) -> None:
-        """Close every worker started so far."""
-        for worker in self.workers.values():
-            worker.close()
-        self.workers.clear()
-
-
-def remote(
-    pool: Pool,
-    name: str,
-    root: Path,
-    prepare: dict[str, Any] | None,
-    trial: dict[str, Any],
-    dqnlib: bool = True,
-) -> Callable[[], Trial]:
-    """Contender `name`'s setup: start a worker on `root` and send it `prepare` (untimed); each
-    trial sends `trial` (with ``seed=ROUND`` appended to its overrides when it has any) and
-    returns the reply's numbers as metrics."""
-
-    def setup() -> Trial:
-        worker = pool.start(name, root, dqnlib)
-        if prepare is not None:
-            worker.request(**prepare)
-
-        def run(round_index: int) -> Measurement:
-            request = dict(trial)
-            if "overrides" in request:
-                request["overrides"] = [*request["overrides"], f"seed={round_index}"]
-            reply = worker.request(**request)
-            return Measurement({k: float(v) for k, v in reply.items() if k != "steps"})
-
-        return run
-
-    return setup
+def paired(
+    name: str, text: str, metrics: dict[str, str], contenders: list[Contender]
+) -> Comparison:
+    """A comparison whose ratios use ``dqnlib`` (the working tree) as the reference."""
+    return Comparison(name, text, metrics, contenders, reference="dqnlib")
 
 
 def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Comparison]:
@@ -215,6 +105,8 @@ def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Compariso
     ]  # fmt: skip
     train_set = [f"train.total_steps={args.steps}", f"train.learning_starts={args.learning_starts}"]
     train_set += QUIET
+    steps = args.collect_steps  # learning frozen: it would start past the end
+    collect_set = [f"train.total_steps={steps}", f"train.learning_starts={steps + 1}"]
 
     def extra(name: str) -> list[str]:
         return [*args.set, *(args.set_current if name == "dqnlib" else [])]
@@ -222,6 +114,7 @@ def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Compariso
     update: list[Contender] = []
     train: dict[str, list[Contender]] = {preset: [] for preset in args.train_presets}
     acting: dict[int, list[Contender]] = {n: [] for n in args.acting_envs}
+    collect: dict[int, list[Contender]] = {n: [] for n in args.collect_envs}
     for name, tree in trees.items():
         for n, contenders in acting.items():
             prepare_act = {"op": "prepare_act", "preset": TRAIN_PRESET, "num_envs": n}
@@ -232,6 +125,11 @@ def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Compariso
         prepare["overrides"] = [*update_set, *extra(name)]
         trial = {"op": "update", "updates": args.updates}
         update.append(Contender(name, remote(pool, name, tree, prepare, trial)))
+        for n, contenders in collect.items():
+            frozen = [*collect_set, f"train.num_envs={n}", *COLLECT_SET, *QUIET, *extra(name)]
+            request = {"op": "train", "preset": TRAIN_PRESET, "steps": args.collect_steps}
+            request["overrides"] = frozen
+            contenders.append(Contender(name, remote(pool, name, tree, None, request)))
         for preset, contenders in train.items():
             run_request: dict[str, Any] = {"op": "train", "preset": preset, "steps": args.steps}
             run_request["overrides"] = [*train_set, *extra(name)]
@@ -240,40 +138,49 @@ def comparisons(pool: Pool, trees: dict[str, Path], args: Any) -> list[Compariso
     floor = remote(pool, FLOOR, REPO, floor_prepare, {"op": "floor"}, dqnlib=False)
     update.append(Contender(FLOOR, floor))
     trains = [
-        Comparison(
+        paired(
             "baseline_cartpole_env_steps" + ("" if i == 0 else f"_{preset}"),
             f"CartPole-v1 env steps/s of `trainer.run()` with learning: preset {preset}, "
             f"{args.steps} steps, learning from step {args.learning_starts}, eval, early stop "
             "and checkpoints off; round r trains seed r in every contender.",
             {"env_steps_per_s": "env steps/s"},
             contenders,
-            reference="dqnlib",
         )
         for i, (preset, contenders) in enumerate(train.items())
     ]
     actings = [
-        Comparison(
+        paired(
             f"baseline_acting_x{n}",
             f"`agent.act` calls/s, CartPole dueling network 4-256-256 ({TRAIN_PRESET}), epsilon "
             f"0.05, batch {n}, {args.acting_calls} calls per trial. us per call = 1e6 / rate.",
             {"calls_per_s": "calls/s"},
             contenders,
-            reference="dqnlib",
         )
         for n, contenders in acting.items()
     ]
+    collects = [
+        paired(
+            f"baseline_collect_x{n}",
+            f"CartPole-v1 env steps/s of `trainer.run()` collecting only: {n} sync envs, preset "
+            f"{TRAIN_PRESET} at epsilon 1 (the network never runs), {args.collect_steps} steps, "
+            "learning frozen; round r collects seed r in every contender.",
+            {"env_steps_per_s": "env steps/s"},
+            contenders,
+        )
+        for n, contenders in collect.items()
+    ]
     return [
-        Comparison(
+        paired(
             "baseline_update_throughput",
             f"`agent.update()` calls/s, CartPole 4-256-256-2 MLP, batch 64, {args.updates} per "
             f"trial, replay filled with {fill} CartPole steps; each contender in its own process "
             f"(torch threads {args.threads}); `{FLOOR}` is update_throughput's fused-Adam floor.",
             {"updates_per_s": "gradient steps/s"},
             update,
-            reference="dqnlib",
         ),
         *trains,
         *actings,
+        *collects,
     ]
 
 
@@ -296,6 +203,8 @@ def run(args: Any) -> list[Path]:
         pool.spawn({**trees, FLOOR: REPO})
         try:
             for comparison in comparisons(pool, trees, args):
+                if args.only and comparison.name not in args.only:
+                    continue
                 count = len(comparison.contenders)
                 print(f"{comparison.name}: {count} contenders, {args.rounds} rounds")
                 results.append(run_comparison(comparison, args.rounds))
@@ -343,6 +252,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--acting-envs", type=int, nargs="*", default=[1, 8], metavar="N",
                         help="batch sizes of the acting comparisons (none: skip them)")  # fmt: skip
     parser.add_argument("--acting-calls", type=int, default=20_000, help="act calls per trial")
+    parser.add_argument("--collect-envs", type=int, nargs="*", default=[1, 8], metavar="N",
+                        help="env counts of the collect-only comparisons (none: skip)")  # fmt: skip
+    parser.add_argument("--collect-steps", type=int, default=20_000, help="steps per collect trial")
+    parser.add_argument("--only", nargs="+", default=[], metavar="NAME",
+                        help="run only the comparisons of these names")  # fmt: skip
     parser.add_argument("--threads", type=int, default=1, help="torch threads in each child")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="config override for every dqnlib contender")  # fmt: skip
@@ -354,7 +268,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-plots", action="store_true", help="CSV, markdown and machine only")
     args = parser.parse_args(argv)
     sizes = (args.rounds, args.updates, args.fill, args.steps, args.threads, args.acting_calls)
-    sizes += tuple(args.acting_envs)
+    sizes += (args.collect_steps, *args.acting_envs, *args.collect_envs)
     if min(sizes) < 1 or not 0 <= args.learning_starts < args.steps:
         parser.error("sizes must be >= 1 and 0 <= --learning-starts < --steps")
     try:

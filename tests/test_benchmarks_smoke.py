@@ -349,6 +349,7 @@ def test_baseline_commit_pairs_the_working_tree_with_a_commit_in_child_processes
         pytest.skip(f"no baseline commit: {exc}")
     sizes = ["--rounds", "1", "--updates", "3", "--fill", "150", "--steps", "120"]
     sizes += ["--acting-envs", "1", "3", "--acting-calls", "5"]
+    sizes += ["--collect-envs", "1", "3", "--collect-steps", "60"]
     argv = ["--commit", "HEAD", *sizes, "--learning-starts", "100", "--no-plots"]
     argv += ["--out", str(tmp_path)]
     assert baseline_commit.main(argv) == 0
@@ -366,6 +367,10 @@ def test_baseline_commit_pairs_the_working_tree_with_a_commit_in_child_processes
         ("baseline_acting_x1", old),
         ("baseline_acting_x3", "dqnlib"),
         ("baseline_acting_x3", old),
+        ("baseline_collect_x1", "dqnlib"),
+        ("baseline_collect_x1", old),
+        ("baseline_collect_x3", "dqnlib"),
+        ("baseline_collect_x3", old),
     ]
     for key in expected:
         assert rows[key]["status"] == "ok", (key, rows[key]["reason"])
@@ -379,7 +384,7 @@ def test_baseline_commit_pairs_the_working_tree_with_a_commit_in_child_processes
 def test_version_worker_refuses_a_dqnlib_from_another_tree(tmp_path):
     """A worker whose root holds no dqnlib imports the installed one and says so, rather than
     measuring the wrong version."""
-    from benchmarks.baseline_commit import Pool
+    from benchmarks.version_pool import Pool
 
     pool = Pool(threads=1, cwd=tmp_path)
     try:
