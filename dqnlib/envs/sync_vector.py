@@ -11,6 +11,28 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector.utils import iterate
 
+_INT64 = np.dtype(np.int64)
+
+
+class _Int64Discrete(gym.spaces.Discrete):
+    """gymnasium's ``Discrete`` whose ``contains`` answers an ``np.int64`` scalar (what
+    ``DirectSyncVectorEnv.step`` hands each env, which checks it every step) of an int64 space
+    by its range alone, without numpy's dtype machinery (``issubdtype``, ``can_cast``): the
+    same answer, a fraction of the cost. Anything else is gymnasium's check."""
+
+    def contains(self, x: Any) -> bool:
+        """Whether ``x`` is an action of the space (``Discrete.contains``).
+
+        Args:
+            x: The value.
+
+        Returns:
+            True if it is one.
+        """
+        if type(x) is np.int64 and self.dtype is _INT64:
+            return int(self.start) <= int(x) < int(self.start) + int(self.n)
+        return super().contains(x)
+
 
 class DirectSyncVectorEnv(gym.vector.SyncVectorEnv):
     """A ``SyncVectorEnv`` with autoreset disabled whose ``step`` writes each env's
@@ -18,7 +40,9 @@ class DirectSyncVectorEnv(gym.vector.SyncVectorEnv):
     gathers them in a list and stacks them, and which merges an env's info only when it has
     one. The results are those of ``SyncVectorEnv.step``, with its checks (stepping an env
     whose episode ended and was not reset is refused); reset, attributes and closing are
-    gymnasium's. Other observation spaces step as gymnasium's does.
+    gymnasium's. Other observation spaces step as gymnasium's does. An env's own action space
+    that is exactly a ``Discrete`` of int64 becomes an ``_Int64Discrete`` (the same object:
+    its values and random state kept), whose ``contains`` is cheaper on the actions handed in.
 
     Args:
         env_fns: Functions that make the envs.
@@ -28,6 +52,10 @@ class DirectSyncVectorEnv(gym.vector.SyncVectorEnv):
 
     def __init__(self, env_fns: Sequence[Callable[[], gym.Env]], *, copy: bool = True) -> None:
         super().__init__(env_fns, copy=copy, autoreset_mode=gym.vector.AutoresetMode.DISABLED)
+        for env in self.envs:
+            space = env.unwrapped.action_space
+            if type(space) is gym.spaces.Discrete and space.dtype is _INT64:
+                space.__class__ = _Int64Discrete
         self._direct = isinstance(self.single_observation_space, gym.spaces.Box) and isinstance(
             self._observations, np.ndarray
         )

@@ -53,6 +53,9 @@ class NStepAccumulator:
         self._episode_start = np.ones(self.num_envs, dtype=bool)
         self._env_ids = np.arange(self.num_envs)
         self._env_ids.flags.writeable = False
+        self._window = np.arange(self.n_step)[None, :]  # [1, n]: step j of a window
+        self._first = self._window == 0
+        self._discounts = self.gamma ** np.arange(self.n_step + 1)  # gamma^m, m steps summed
         self._head = np.zeros(self.num_envs, dtype=np.int64)
         self._count = np.zeros(self.num_envs, dtype=np.int64)
         self._pending: dict[str, np.ndarray] = {}
@@ -219,37 +222,50 @@ class NStepAccumulator:
         flags: dict[str, np.ndarray],
         env_mask: np.ndarray | None = None,
     ) -> dict[str, np.ndarray] | None:
-        n, rows = self.n_step, np.arange(self.num_envs)
+        n, rows, head = self.n_step, self._env_ids, self._head
         step = {"obs": obs, "action": action, "reward": reward, "start": self._episode_start}
         if key is not None:
             step["key"] = np.asarray(key)
         self._allocate(step, flags)
-        write = (self._head + self._count) % n
-        kept = rows if env_mask is None else rows[env_mask]  # masked envs add no step
-        for name, value in step.items():
-            self._pending[name][kept, write[kept]] = np.asarray(value)[kept]
-        for name, value in flags.items():
-            self._flags[name][kept, write[kept]] = np.asarray(value)[kept]
-        self._count += 1 if env_mask is None else env_mask
+        write = (head + self._count) % n
+        if env_mask is None:  # every env adds its step: no subset to pick
+            for name, value in step.items():
+                self._pending[name][rows, write] = value
+            for name, value in flags.items():
+                self._flags[name][rows, write] = value
+            self._count += 1
+        else:
+            kept = rows[env_mask]  # masked envs add no step
+            for name, value in step.items():
+                self._pending[name][kept, write[kept]] = np.asarray(value)[kept]
+            for name, value in flags.items():
+                self._flags[name][kept, write[kept]] = np.asarray(value)[kept]
+            self._count += env_mask
         self._episode_start = done
-
-        window = np.arange(n)[None, :]
-        filled = window < self._count[:, None]
-        full = self._count == n
-        emit = filled & (done[:, None] | ((window == 0) & full[:, None]))
-        env, start = np.nonzero(emit)
+        count = self._count
+        full = count == n
+        slots = (head[:, None] + self._window) % n  # [env, j] -> ring slot of window step j
+        rewards = self._pending["reward"][rows[:, None], slots]
+        ended = np.count_nonzero(done) > 0
+        if ended:
+            filled = self._window < count[:, None]
+            emit = filled & (done[:, None] | (self._first & full[:, None]))
+            env, start = np.nonzero(emit)
+            rewards = np.where(filled, rewards, 0.0)
+            src, summed = slots[env, start], count[env] - start
+        else:  # no episode ends: each full window hands out its first step, nothing more
+            env = np.flatnonzero(full)
+            start, src, summed, filled = 0, head[env], count[env], full[:, None]
         if len(env) == 0:
             return None
-        slots = (self._head[:, None] + window) % n  # [env, j] -> ring slot of window step j
-        rewards = np.where(filled, self._pending["reward"][rows[:, None], slots], 0.0)
+        # The emitted rows are filled wherever they are read, so the rows left unzeroed when
+        # no episode ends change no emitted return (each row of the product is its own).
         returns = rewards @ self._powers.T  # returns[e, j] = sum_k gamma^k r[e, j + k]
-        summed = self._count[env] - start
-        src = slots[env, start]
         out = {
             "obs": self._pending["obs"][env, src],
             "action": self._pending["action"][env, src],
             "reward": returns[env, start],
-            "discount": self.gamma**summed * (1.0 - terminated[env]),
+            "discount": self._discounts[summed] * (1.0 - terminated[env]),
             "next_obs": next_obs[env],
             "terminated": terminated[env],
             "env_id": env,
@@ -261,8 +277,12 @@ class NStepAccumulator:
             inside = pending[rows[:, None], slots] & filled
             suffix_or = np.logical_or.accumulate(inside[:, ::-1], axis=1)[:, ::-1]
             out[name] = suffix_or[env, start]
-        self._head = np.where(full & ~done, (self._head + 1) % n, np.where(done, 0, self._head))
-        self._count = np.where(done, 0, np.where(full, n - 1, self._count))
+        if ended:
+            self._head = np.where(full & ~done, (head + 1) % n, np.where(done, 0, head))
+            self._count = np.where(done, 0, np.where(full, n - 1, count))
+        else:
+            self._head = (head + full) % n
+            self._count = count - full
         return out
 
     def _check_spec(self, key: np.ndarray | None, flags: dict[str, np.ndarray]) -> None:
