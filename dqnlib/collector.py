@@ -174,19 +174,22 @@ class Collector:
             done, truncated = done | ~keep, truncated | ~keep
         step = (self.obs, actions, reward, next_obs, terminated, truncated)
         self._hand_out(step, info, keep)
-        kept_reward = reward if keep is None else np.where(keep, reward, 0.0)
-        kept = self.num_envs if keep is None else int(keep.sum())
+        if keep is None:
+            kept, kept_reward = self.num_envs, reward
+            self.episode_length += 1
+        else:
+            kept, kept_reward = int(keep.sum()), np.where(keep, reward, 0.0)
+            self.episode_length += keep
         self.episode_return += kept_reward
-        self.episode_length += 1 if keep is None else keep
         if self.score_info is not None and self.score_info in info:
             self.has_score = True
             self.episode_score += info_column(info, self.score_info, self.num_envs, 0.0)
         self.step_count += kept
         records = []
-        if done.any():
+        if np.count_nonzero(done):  # what any() says, without its Python wrapper
             records = self._finish(done, random_mask)
         self.obs, self.pending_reset = next_obs, done
-        return StepOutcome(kept, records, float(np.abs(kept_reward).max()), done)
+        return StepOutcome(kept, records, float(np.maximum.reduce(np.abs(kept_reward))), done)
 
     def _hand_out(self, step: tuple[Any, ...], info: dict[str, Any], keep: Any) -> None:
         sink = self.sink

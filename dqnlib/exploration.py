@@ -142,6 +142,8 @@ def epsilon_greedy(
         coin, draw = rng.random(2).tolist()  # the same draws as rng.random((2, 1))
         if coin >= epsilon:
             return masked_greedy(q_values() if callable(q_values) else q_values, mask)
+        if mask is None:  # random_actions' arithmetic on the one draw, in Python
+            return np.array([min(int(draw * n_actions), n_actions - 1)], dtype=np.int64)
         return random_actions(np.array([draw]), n_actions, mask)
     else:
         coin, uniform = rng.random((2, n_envs))

@@ -109,14 +109,15 @@ class NStepAccumulator:
         starts = range(count) if done else (0,) if count == n else ()
         out = []
         if starts:
-            rewards = [float(pending["reward"][0, (head + k) % n]) for k in range(count)]
+            ring, starts_ring = pending["reward"][0].tolist(), pending["start"][0].tolist()
+            rewards = [ring[(head + k) % n] for k in range(count)]
             powers = self._gamma_powers
             alive = 0.0 if terminated else 1.0
             for start in starts:
                 summed = sum(powers[k] * rewards[start + k] for k in range(count - start))
                 src = (head + start) % n
                 discount = gamma ** (count - start) * alive
-                first = bool(pending["start"][0, src])
+                first = starts_ring[src]
                 row = (pending["obs"][0, src], pending["action"][0, src], summed, discount)
                 out.append((*row, next_obs, terminated, first))
         if done:

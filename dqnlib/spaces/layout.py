@@ -188,6 +188,8 @@ class ObservationLayout:
         Returns:
             True when no floating entry is a NaN or an infinity (False may be an overflow).
         """
+        if batch.dtype.names is None:  # one leaf: the batch itself (no field loop per step)
+            return batch.dtype.kind != "f" or math.isfinite(np.add.reduce(batch, axis=None))
         for _, array in self.fields(batch):
             if array.dtype.kind == "f" and not math.isfinite(np.add.reduce(array, axis=None)):
                 return False
