@@ -39,8 +39,10 @@ class DirectSyncVectorEnv(gym.vector.SyncVectorEnv):
     observation into the batch as it comes (a ``Box`` observation space), where gymnasium's
     gathers them in a list and stacks them, and which merges an env's info only when it has
     one. The results are those of ``SyncVectorEnv.step``, with its checks (stepping an env
-    whose episode ended and was not reset is refused); reset, attributes and closing are
-    gymnasium's. Other observation spaces step as gymnasium's does. An env's own action space
+    whose episode ended and was not reset is refused). A reset of some envs (``options`` of
+    just a valid ``reset_mask``, no seed) writes their observations into the batch in the same
+    way; any other reset, attributes and closing are gymnasium's. Other observation spaces step
+    and reset as gymnasium's do. An env's own action space
     that is exactly a ``Discrete`` of int64 becomes an ``_Int64Discrete`` (the same object:
     its values and random state kept), whose ``contains`` is cheaper on the actions handed in.
 
@@ -90,3 +92,34 @@ class DirectSyncVectorEnv(gym.vector.SyncVectorEnv):
             truncations.copy(),
             infos,
         )
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the envs (those of ``options["reset_mask"]``, when given).
+
+        Args:
+            seed: The seeds, as ``SyncVectorEnv.reset`` takes them.
+            options: The envs' reset options; ``reset_mask`` picks the envs reset.
+
+        Returns:
+            Observations and the merged infos, as ``SyncVectorEnv.reset`` returns them.
+        """
+        mask = None if options is None or len(options) != 1 else options.get("reset_mask")
+        if not (
+            self._direct
+            and seed is None
+            and type(mask) is np.ndarray
+            and mask.dtype == np.bool_
+            and mask.shape == (self.num_envs,)
+            and np.count_nonzero(mask)
+        ):  # gymnasium's reset, with its checks and messages
+            return super().reset(seed=seed, options=options)
+        del options["reset_mask"]  # as gymnasium's: the envs get the options without it
+        self._terminations[mask] = self._truncations[mask] = self._autoreset_envs[mask] = False
+        batch, infos = self._observations, {}
+        for i in np.flatnonzero(mask).tolist():
+            obs, info = self.envs[i].reset(seed=None, options=options)
+            batch[i] = self._env_obs[i] = obs
+            infos = self._add_info(infos, info, i)
+        return deepcopy(batch) if self.copy else batch, infos
