@@ -227,7 +227,8 @@ class NStepAccumulator:
         step = {"obs": obs, "action": action, "reward": reward, "start": self._episode_start}
         if key is not None:
             step["key"] = np.asarray(key)
-        self._allocate(step, flags)
+        if key is not None or len(self._pending) != len(step) or len(self._flags) != len(flags):
+            self._allocate(step, flags)  # else every window array exists, none to widen
         write = (head + self._count) % n
         if env_mask is None:  # every env adds its step: no subset to pick
             for name, value in step.items():
@@ -253,10 +254,12 @@ class NStepAccumulator:
             emit = filled & (done[:, None] | (self._first & full[:, None]))
             env, start = np.nonzero(emit)
             rewards = np.where(filled, rewards, 0.0)
-            src, summed = slots[env, start], count[env] - start
+            src, terminal = slots[env, start], terminated[env]
+            discount = self._discounts[count[env] - start] * (1.0 - terminal)
         else:  # no episode ends: each full window hands out its first step, nothing more
-            env = np.flatnonzero(full)
-            start, src, summed, filled = 0, head[env], count[env], full[:, None]
+            env = full.nonzero()[0]
+            start, src, filled, terminal = 0, head[env], full[:, None], terminated[env]
+            discount = self._discounts[count[env]]  # all n steps, none terminal
         if len(env) == 0:
             return None
         # The emitted rows are filled wherever they are read, so the rows left unzeroed when
@@ -266,9 +269,9 @@ class NStepAccumulator:
             "obs": self._pending["obs"][env, src],
             "action": self._pending["action"][env, src],
             "reward": returns[env, start],
-            "discount": self._discounts[summed] * (1.0 - terminated[env]),
+            "discount": discount,
             "next_obs": next_obs[env],
-            "terminated": terminated[env],
+            "terminated": terminal,
             "env_id": env,
             "episode_start": self._pending["start"][env, src],
         }
