@@ -189,7 +189,9 @@ class Collector:
         if np.count_nonzero(done):  # what any() says, without its Python wrapper
             records = self._finish(done, random_mask)
         self.obs, self.pending_reset = next_obs, done
-        return StepOutcome(kept, records, float(np.maximum.reduce(np.abs(kept_reward))), done)
+        # The rewards kept are finite: Python's max of a few floats, without numpy's dispatch.
+        largest = float(max(map(abs, np.asarray(kept_reward).tolist())))
+        return StepOutcome(kept, records, largest, done)
 
     def _hand_out(self, step: tuple[Any, ...], info: dict[str, Any], keep: Any) -> None:
         sink = self.sink
@@ -245,8 +247,9 @@ class Collector:
 
     def _check_finite(self, reward: np.ndarray, next_obs: np.ndarray) -> np.ndarray | None:
         """None when every transition is finite; else raise, or (drop mode) a keep-mask."""
-        # One sum each first: a finite sum holds no NaN or infinity (an overflow falls through).
-        if math.isfinite(np.add.reduce(reward)) and self.layout.all_finite(next_obs):
+        # One sum each first: a finite sum holds no NaN or infinity (an overflow falls through);
+        # the few rewards summed in Python, the observations in numpy.
+        if math.isfinite(sum(np.asarray(reward).tolist())) and self.layout.all_finite(next_obs):
             return None
         bad_reward, bad_obs = ~np.isfinite(reward), self.layout.nonfinite(next_obs)
         if not (bad_reward.any() or bad_obs.any()):
