@@ -42,9 +42,9 @@ class DirectSyncVectorEnv(gym.vector.SyncVectorEnv):
     whose episode ended and was not reset is refused). A reset of some envs (``options`` of
     just a valid ``reset_mask``, no seed) writes their observations into the batch in the same
     way; any other reset, attributes and closing are gymnasium's. Other observation spaces step
-    and reset as gymnasium's do. An env's own action space
-    that is exactly a ``Discrete`` of int64 becomes an ``_Int64Discrete`` (the same object:
-    its values and random state kept), whose ``contains`` is cheaper on the actions handed in.
+    and reset as gymnasium's do. An env's own action space that is exactly a ``Discrete`` of
+    int64 becomes an ``_Int64Discrete`` (the same object: its values and random state kept),
+    whose ``contains`` is cheaper on the actions handed in.
 
     Args:
         env_fns: Functions that make the envs.
