@@ -174,19 +174,24 @@ class Collector:
             done, truncated = done | ~keep, truncated | ~keep
         step = (self.obs, actions, reward, next_obs, terminated, truncated)
         self._hand_out(step, info, keep)
-        kept_reward = reward if keep is None else np.where(keep, reward, 0.0)
-        kept = self.num_envs if keep is None else int(keep.sum())
+        if keep is None:
+            kept, kept_reward = self.num_envs, reward
+            self.episode_length += 1
+        else:
+            kept, kept_reward = int(keep.sum()), np.where(keep, reward, 0.0)
+            self.episode_length += keep
         self.episode_return += kept_reward
-        self.episode_length += 1 if keep is None else keep
         if self.score_info is not None and self.score_info in info:
             self.has_score = True
             self.episode_score += info_column(info, self.score_info, self.num_envs, 0.0)
         self.step_count += kept
         records = []
-        if done.any():
+        if np.count_nonzero(done):  # what any() says, without its Python wrapper
             records = self._finish(done, random_mask)
         self.obs, self.pending_reset = next_obs, done
-        return StepOutcome(kept, records, float(np.abs(kept_reward).max()), done)
+        # The rewards kept are finite: Python's max of a few floats, without numpy's dispatch.
+        largest = float(max(map(abs, np.asarray(kept_reward).tolist())))
+        return StepOutcome(kept, records, largest, done)
 
     def _hand_out(self, step: tuple[Any, ...], info: dict[str, Any], keep: Any) -> None:
         sink = self.sink
@@ -242,8 +247,9 @@ class Collector:
 
     def _check_finite(self, reward: np.ndarray, next_obs: np.ndarray) -> np.ndarray | None:
         """None when every transition is finite; else raise, or (drop mode) a keep-mask."""
-        # One sum each first: a finite sum holds no NaN or infinity (an overflow falls through).
-        if math.isfinite(np.add.reduce(reward)) and self.layout.all_finite(next_obs):
+        # One sum each first: a finite sum holds no NaN or infinity (an overflow falls through);
+        # the few rewards summed in Python, the observations in numpy.
+        if math.isfinite(sum(np.asarray(reward).tolist())) and self.layout.all_finite(next_obs):
             return None
         bad_reward, bad_obs = ~np.isfinite(reward), self.layout.nonfinite(next_obs)
         if not (bad_reward.any() or bad_obs.any()):
