@@ -3,7 +3,6 @@ completed n-step transitions to a sink (a replay, or anything that takes them)."
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections.abc import Sequence
 from typing import Any, Literal
@@ -11,17 +10,13 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 
-from dqnlib.episodes import Actor, EpisodeRecord, StepOutcome
+from dqnlib.episodes import Actor, EpisodeRecord, NonFiniteError, StepCheck, StepOutcome
 from dqnlib.replay.nstep import NStepAccumulator
 from dqnlib.replay.protocol import TransitionSink
 from dqnlib.replay.rows import plain_rows
 from dqnlib.spaces import action_offset, observation_layout
 
 __all__ = ["Actor", "Collector", "EpisodeRecord", "NonFiniteError", "StepOutcome", "info_column"]
-
-
-class NonFiniteError(ValueError):
-    """The environment returned a NaN or infinite reward or observation."""
 
 
 def info_column(info: dict[str, Any], name: str, num_envs: int, fill: Any) -> np.ndarray:
@@ -111,6 +106,7 @@ class Collector:
         self._unreported = set(self.flag_infos)  # flag fields no step info has held yet
         self.score_info, self.nonfinite, self.seed = score_info, nonfinite, seed
         self.layout = observation_layout(env.single_observation_space)
+        self.checks = StepCheck(self.layout, nonfinite)
         self._env_buffer = getattr(env, "copy", True) is False  # obs the env will overwrite
         self._obs_shape, self._obs_dtype = (n, *self.layout.shape), self.layout.dtype
         action_space = env.single_action_space
@@ -169,9 +165,10 @@ class Collector:
         raw, reward, terminated, truncated, info = self.env.step(env_actions)
         next_obs = self._encode(raw)
         done = terminated | truncated
-        keep = self._check_finite(reward, next_obs)
+        keep = self.checks.keep(reward, next_obs, self.step_count)
         if keep is not None:  # drop mode: cut those envs' episodes, store the rest
             done, truncated = done | ~keep, truncated | ~keep
+            self.dropped += int((~keep).sum())
         step = (self.obs, actions, reward, next_obs, terminated, truncated)
         self._hand_out(step, info, keep)
         if keep is None:
@@ -191,6 +188,8 @@ class Collector:
         self.obs, self.pending_reset = next_obs, done
         # The rewards kept are finite: Python's max of a few floats, without numpy's dispatch.
         largest = float(max(map(abs, np.asarray(kept_reward).tolist())))
+        if self.checks.events:  # an absurd observation reported
+            return StepOutcome(kept, records, largest, done, events=self.checks.take_events())
         return StepOutcome(kept, records, largest, done)
 
     def _hand_out(self, step: tuple[Any, ...], info: dict[str, Any], keep: Any) -> None:
@@ -244,26 +243,6 @@ class Collector:
         if None in new[fresh]:
             raise ValueError(f"key_info: the env's reset info has no {name!r} field to route on")
         return new if self.keys is None else np.where(fresh, new, self.keys)
-
-    def _check_finite(self, reward: np.ndarray, next_obs: np.ndarray) -> np.ndarray | None:
-        """None when every transition is finite; else raise, or (drop mode) a keep-mask."""
-        # One sum each first: a finite sum holds no NaN or infinity (an overflow falls through);
-        # the few rewards summed in Python, the observations in numpy.
-        if math.isfinite(sum(np.asarray(reward).tolist())) and self.layout.all_finite(next_obs):
-            return None
-        bad_reward, bad_obs = ~np.isfinite(reward), self.layout.nonfinite(next_obs)
-        if not (bad_reward.any() or bad_obs.any()):
-            return None
-        env = int(np.flatnonzero(bad_reward | bad_obs)[0])
-        field_name = "reward" if bad_reward[env] else "observation"
-        if self.nonfinite == "raise":
-            raise NonFiniteError(
-                f"env {env} returned a non-finite {field_name} at env step {self.step_count} "
-                f"(reward {reward[env]!r}); set train.nonfinite='drop' to skip such transitions"
-            )
-        keep = ~(bad_reward | bad_obs)
-        self.dropped += int((~keep).sum())
-        return keep
 
     def _finish(self, done: np.ndarray, random_mask: np.ndarray | None) -> list[EpisodeRecord]:
         if self.episodes == 0 and self._unreported:
@@ -333,6 +312,7 @@ class Collector:
             "episode_index": self.episode_index,
             "episodes_started": self.episodes_started,
             "accumulator": self.accumulator.state_dict(),
+            "checks": self.checks.state_dict(),
             "env_rngs": None if rngs is None else [r.bit_generator.state for r in rngs],
         }
 
@@ -356,6 +336,7 @@ class Collector:
         self.episode_index = saved["episode_index"]
         self.episodes_started = int(saved["episodes_started"])
         self.accumulator.load_state_dict(saved["accumulator"])
+        self.checks.load_state_dict(saved.get("checks", {}))
         rngs = self._env_rngs()
         if rngs is not None and saved["env_rngs"] is not None:
             for rng, state in zip(rngs, saved["env_rngs"], strict=True):

@@ -1,13 +1,16 @@
-"""What a source hands its trainer: a finished episode's record and what one step did; and
-what a collector needs of an actor."""
+"""What a source hands its trainer: a finished episode's record and what one step did; what
+a collector needs of an actor, and what it checks in each step (``StepCheck``)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+
+from dqnlib.spaces import ObservationLayout
 
 if TYPE_CHECKING:
     from dqnlib.agents import UpdateStats
@@ -125,3 +128,93 @@ class StepOutcome:
     events: Sequence[tuple[str, dict[str, Any]]] = ()
     rows: Sequence[tuple[str, dict[str, Any]]] = ()
     stop_reason: str | None = None
+
+
+class NonFiniteError(ValueError):
+    """The environment returned a NaN or infinite reward or observation."""
+
+
+class StepCheck:
+    """What a collector checks in each step's rewards and observations.
+
+    A non-finite reward or observation raises ``NonFiniteError`` naming the env and the entry
+    (``nonfinite="raise"``), or its transition is dropped (``"drop"``: ``keep`` returns the
+    mask). A finite observation above ``spaces.ABSURD`` in size is kept, and reported as an
+    ``absurd_observation`` event (the env, the entry, its value, how many steps had one): the
+    first time, then at most once per ``report_every`` env steps.
+
+    Args:
+        layout: The observation layout.
+        nonfinite: "raise" or "drop".
+        report_every: Env steps between two reports of absurd observations.
+    """
+
+    def __init__(self, layout: ObservationLayout, nonfinite: str, report_every: int = 10_000):
+        self.layout, self.nonfinite, self.report_every = layout, nonfinite, report_every
+        self.absurd_steps = 0
+        self.reported_at: int | None = None
+        self.events: list[tuple[str, dict[str, Any]]] = []
+
+    def keep(self, reward: np.ndarray, next_obs: np.ndarray, step: int) -> np.ndarray | None:
+        """None when every transition is kept; in drop mode, the mask of those kept.
+
+        Args:
+            reward: ``[num_envs]`` rewards.
+            next_obs: The encoded next observations.
+            step: The env step (for the messages and reports).
+
+        Returns:
+            None, or the ``[num_envs]`` keep-mask.
+
+        Raises:
+            NonFiniteError: On a non-finite value in "raise" mode.
+        """
+        # One sum each first: the few rewards in Python, the observations' squares in numpy.
+        if math.isfinite(sum(np.asarray(reward).tolist())) and self.layout.all_sane(next_obs):
+            return None
+        bad_reward, bad_obs = ~np.isfinite(reward), self.layout.nonfinite(next_obs)
+        if not (bad_reward.any() or bad_obs.any()):
+            self._report_absurd(next_obs, step)
+            return None
+        env = int(np.flatnonzero(bad_reward | bad_obs)[0])
+        if bad_reward[env]:
+            field_name, detail = "reward", f"reward {reward[env]!r}"
+        else:
+            entry, value = self.layout.first_entry(next_obs, env)
+            field_name, detail = "observation", f"entry {entry} is {value!r}"
+        if self.nonfinite == "raise":
+            raise NonFiniteError(
+                f"env {env} returned a non-finite {field_name} at env step {step} ({detail}); "
+                "set train.nonfinite='drop' to skip such transitions"
+            )
+        return ~(bad_reward | bad_obs)
+
+    def _report_absurd(self, next_obs: np.ndarray, step: int) -> None:
+        rows = np.flatnonzero(self.layout.absurd(next_obs))
+        if not len(rows):  # many large values, none absurd
+            return
+        self.absurd_steps += 1
+        if self.reported_at is not None and step - self.reported_at < self.report_every:
+            return
+        self.reported_at = step
+        entry, value = self.layout.first_entry(next_obs, int(rows[0]), absurd=True)
+        fields = {"env": int(rows[0]), "entry": entry, "value": value}
+        self.events.append(("absurd_observation", {**fields, "steps_with_one": self.absurd_steps}))
+
+    def take_events(self) -> list[tuple[str, dict[str, Any]]]:
+        """The reports since the last call."""
+        events, self.events = self.events, []
+        return events
+
+    def state_dict(self) -> dict[str, Any]:
+        """The report counters."""
+        return {"absurd_steps": self.absurd_steps, "reported_at": self.reported_at}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore ``state_dict()`` (empty: a checkpoint from before the counters).
+
+        Args:
+            state: What ``state_dict()`` returned.
+        """
+        self.absurd_steps = int(state.get("absurd_steps", 0))
+        self.reported_at = state.get("reported_at")

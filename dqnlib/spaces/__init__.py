@@ -20,6 +20,7 @@ an env's ``info["action_mask"]`` into such an entry. Spaces that cannot be encod
 
 from dqnlib.spaces.actions import action_offset
 from dqnlib.spaces.layout import (
+    ABSURD,
     MASK_KEY,
     ObservationLayout,
     SpaceError,
@@ -31,6 +32,7 @@ from dqnlib.spaces.records import space_from_record, space_record
 from dqnlib.spaces.tensors import Observation, as_tensors, mask_of, to_tensor
 
 __all__ = [
+    "ABSURD",
     "MASK_KEY",
     "Observation",
     "ObservationLayout",

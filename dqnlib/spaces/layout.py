@@ -15,6 +15,10 @@ import numpy as np
 MASK_KEY = "action_mask"
 """The ``Dict`` observation entry that holds the legal-action mask."""
 
+ABSURD = 2.0**24
+"""|value| above which a reward or observation is absurd, whatever came before: float32
+(what the networks compute in) resolves steps of one only up to 2**24."""
+
 _LEAVES = (gym.spaces.Box, gym.spaces.Discrete, gym.spaces.MultiDiscrete, gym.spaces.MultiBinary)
 
 
@@ -177,23 +181,65 @@ class ObservationLayout:
             out[name][0] = value
         return out
 
-    def all_finite(self, batch: np.ndarray) -> bool:
-        """Whether every floating entry of an encoded batch is finite: one sum per floating
-        field (a finite sum holds no NaN or infinity; a sum that overflows says False, and
-        ``nonfinite`` then finds the rows, if any).
+    def all_sane(self, batch: np.ndarray) -> bool:
+        """Whether every floating entry of an encoded batch is finite and at most ``ABSURD``
+        in size: one sum of squares per floating field (``np.vdot``: below ``ABSURD**2`` it
+        holds no NaN, no infinity and no absurd value; False may also be many large values
+        or an overflow, and ``nonfinite`` and ``absurd`` then find the rows, if any).
 
         Args:
             batch: An encoded batch.
 
         Returns:
-            True when no floating entry is a NaN or an infinity (False may be an overflow).
+            True when no floating entry is a NaN, an infinity or absurd.
         """
         if batch.dtype.names is None:  # one leaf: the batch itself (no field loop per step)
-            return batch.dtype.kind != "f" or math.isfinite(np.add.reduce(batch, axis=None))
+            return batch.dtype.kind != "f" or float(np.vdot(batch, batch)) < ABSURD**2
         for _, array in self.fields(batch):
-            if array.dtype.kind == "f" and not math.isfinite(np.add.reduce(array, axis=None)):
+            if array.dtype.kind == "f" and not float(np.vdot(array, array)) < ABSURD**2:
                 return False
         return True
+
+    def absurd(self, batch: np.ndarray) -> np.ndarray:
+        """Per row: whether any floating entry is finite and above ``ABSURD`` in size.
+
+        Args:
+            batch: An encoded batch.
+
+        Returns:
+            ``[batch]`` bool.
+        """
+        bad = np.zeros(len(batch), dtype=bool)
+        for _, array in self.fields(batch):
+            if array.dtype.kind == "f":
+                rows = array.reshape(len(array), -1)
+                bad |= (np.isfinite(rows) & (np.abs(rows) > ABSURD)).any(axis=1)
+        return bad
+
+    def first_entry(self, batch: np.ndarray, row: int, absurd: bool = False) -> tuple[str, float]:
+        """The first non-finite (or, ``absurd``: absurd) floating entry of a row, named as
+        ``[i, j]`` or ``'key'[i]``, and its value.
+
+        Args:
+            batch: An encoded batch.
+            row: The row.
+            absurd: Look for an absurd value instead of a non-finite one.
+
+        Returns:
+            The entry's name and value (``("", nan)`` when there is none).
+        """
+        for name, array in self.fields(batch):
+            if array.dtype.kind != "f":
+                continue
+            values = array[row]
+            hits = (
+                np.isfinite(values) & (np.abs(values) > ABSURD) if absurd else ~np.isfinite(values)
+            )
+            if hits.any():
+                index = tuple(int(i) for i in np.argwhere(hits)[0])
+                where = f"[{', '.join(map(str, index))}]" if index else ""
+                return (f"{name!r}{where}" if name else where or "[]"), float(values[index])
+        return "", math.nan
 
     def nonfinite(self, batch: np.ndarray) -> np.ndarray:
         """Per row: whether any floating entry holds a NaN or an infinity.

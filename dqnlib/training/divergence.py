@@ -10,6 +10,7 @@ import numpy as np
 import torch
 
 from dqnlib.config.running import DivergenceConfig
+from dqnlib.spaces import ABSURD
 from dqnlib.training.hooks import Callback
 
 if TYPE_CHECKING:
@@ -36,10 +37,6 @@ def _parameters_finite(module: torch.nn.Module) -> bool:
     norms = torch._foreach_norm([p.detach() for p in module.parameters()])
     return bool(torch.isfinite(torch.stack(norms)).all())
 
-
-ABSURD = 2.0**24
-"""|value| above which a reward or observation is absurd, whatever came before: float32
-(what the networks compute in) resolves steps of one only up to 2**24."""
 
 OUTLIER_FACTOR = 1e4
 """A reward this many times the largest |reward| of the recent window is an outlier; a task's

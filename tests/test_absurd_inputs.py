@@ -1,5 +1,5 @@
-"""Absurd and outlier rewards (issue 39, cause 9): reported from the first step, never
-stopping a run by themselves, and no report for a task's legitimate sparse bonus."""
+"""Absurd and outlier rewards, absurd observations (issue 39, cause 9): reported from the
+first step, never stopping a run by themselves; no report for a legitimate sparse bonus."""
 
 import gymnasium as gym
 import numpy as np
@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from dqnlib import build_trainer
+from dqnlib.collector import NonFiniteError
 from dqnlib.presets import resolve_config
 from dqnlib.training.divergence import ABSURD, RewardScale
 
@@ -90,3 +91,51 @@ def test_an_absurd_reward_at_the_first_step_is_an_event_and_the_run_goes_on(tmp_
     events = pd.read_csv(tmp_path / "events.csv")
     absurd = events[events["kind"] == "absurd_reward"]
     assert list(absurd["step"]) == [1, 40] and (absurd["reward"] == 1e30).all()
+
+
+class ObservationAt(gym.ObservationWrapper):
+    """CartPole whose observation entry 2 is ``value`` every ``every`` steps of the run."""
+
+    def __init__(self, env, every, value):
+        super().__init__(env)
+        self.every, self.value, self.t = every, value, 0
+
+    def observation(self, observation):
+        self.t += 1
+        if self.t % self.every == 0:
+            observation = observation.copy()
+            observation[2] = self.value
+        return observation
+
+
+def test_absurd_observations_are_reported_once_with_their_entry_and_kept(tmp_path):
+    gym.register("AbsurdObs-v0", lambda: ObservationAt(gym.make("CartPole-v1"), 50, 1e30))
+    config = resolve_config(
+        "AbsurdObs-v0", "dqn", steps=1000,
+        overrides=["eval.every_steps=0", "train.learning_starts=2000"],
+    )  # fmt: skip
+    state = build_trainer(config, tmp_path, progress=False).run()
+    assert state.step == 1000 and state.dropped == 0
+    events = pd.read_csv(tmp_path / "events.csv")
+    absurd = events[events["kind"] == "absurd_observation"]
+    assert len(absurd) == 1, events  # then at most once per 10,000 env steps
+    row = absurd.iloc[0]
+    assert row["entry"] == "[2]" and row["value"] == pytest.approx(1e30, rel=1e-6)
+    assert row["steps_with_one"] == 1
+
+
+def test_large_observations_that_are_not_absurd_are_not_reported(tmp_path):
+    gym.register("LargeObs-v0", lambda: ObservationAt(gym.make("CartPole-v1"), 2, 1e6))
+    config = resolve_config(
+        "LargeObs-v0", "dqn", steps=300,
+        overrides=["eval.every_steps=0", "train.learning_starts=400"],
+    )  # fmt: skip
+    build_trainer(config, tmp_path, progress=False).run()
+    assert not (tmp_path / "events.csv").exists()
+
+
+def test_a_nonfinite_observation_is_named_by_its_entry():
+    gym.register("InfObs-v0", lambda: ObservationAt(gym.make("CartPole-v1"), 7, float("inf")))
+    config = resolve_config("InfObs-v0", "dqn", steps=100, overrides=["eval.every_steps=0"])
+    with pytest.raises(NonFiniteError, match=r"observation at env step \d+ \(entry \[2\] is inf"):
+        build_trainer(config, progress=False).run()
