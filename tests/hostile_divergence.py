@@ -1,6 +1,6 @@
-"""Hostile cases around the divergence guard (issue 39, cause 2): the printed recovery from a
-stop resumes the healthy networks, and a rollback run killed and resumed is bitwise equal to
-an uninterrupted one."""
+"""Hostile cases around the divergence guard (issue 39, causes 2 and 9): the printed recovery
+from a stop resumes the healthy networks, a rollback run killed and resumed is bitwise equal
+to an uninterrupted one, and an absurd reward at the first step is reported."""
 
 from __future__ import annotations
 
@@ -110,9 +110,45 @@ def _rollback_killed_and_resumed(cwd: Path, base: Path | None) -> None:
     assert all(torch.equal(left[k], right[k]) for k in left), "model.pt differs"
 
 
+ABSURD_ENV = """
+import gymnasium as gym
+
+
+class AbsurdFirstReward(gym.Wrapper):
+    def __init__(self, env):
+        super().__init__(env)
+        self.t = 0
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.t += 1
+        return obs, 1e30 if self.t == 1 else reward, terminated, truncated, info
+
+
+gym.register("absurd/CartPole-v1", lambda **kw: AbsurdFirstReward(gym.make("CartPole-v1")))
+"""
+
+
+def _absurd_first_reward(cwd: Path, base: Path | None) -> None:
+    """A reward of 1e30 at the first step: reported as an event at step 1, the run goes on."""
+    cwd.mkdir(parents=True)
+    (cwd / "absurd_env.py").write_text(ABSURD_ENV)
+    result = dqnlib(cwd, "train", "absurd/CartPole-v1", "--import", "absurd_env.py",
+                    "--steps", "300", "--set", "eval.every_steps=0",
+                    "--set", "early_stop.threshold=null", "--set", "train.learning_starts=400",
+                    "--run-dir", "run", "--no-progress")  # fmt: skip
+    assert result.rc == 0, result
+    assert_no_traceback(result)
+    rows = logged_rows(cwd / "run" / "events.csv")
+    kind, step = rows[0].index("kind"), rows[0].index("step")
+    assert [(r[kind], r[step]) for r in rows[1:]] == [("absurd_reward", "1")], rows
+
+
 DIVERGENCE_SCENARIOS = {
     "divergence stop, lower agent.lr, --resume: healthy networks, model.pt finite and bounded":
         _stop_lower_lr_resume,
     "divergence rollback run killed and resumed: bitwise equal to the uninterrupted one":
         _rollback_killed_and_resumed,
+    "a reward of 1e30 at the first step: an absurd_reward event, the run goes on":
+        _absurd_first_reward,
 }  # fmt: skip

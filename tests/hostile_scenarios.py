@@ -182,13 +182,13 @@ def _two_processes_on_one_run_dir(cwd: Path, base: Path) -> None:
         assert holder.get("pid") == first.pid, f"no lock naming pid {first.pid}: {holder}"
         config = (run / "config.json").read_bytes()
         os.kill(first.pid, signal.SIGSTOP)  # it only has to hold the lock now: it cannot end
-        with ThreadPoolExecutor(3) as pool:  # the contenders, all at once
-            second, resume, unlock = pool.map(
-                lambda argv: dqnlib(cwd, *argv), [train_new(seed=2), RESUME, ["unlock", "run"]]
-            )
+        contenders = [train_new(seed=2), RESUME, ["unlock", "run"], ["unlock", "--force", "run"]]
+        with ThreadPoolExecutor(4) as pool:  # the contenders, all at once
+            second, resume, unlock, forced = pool.map(lambda a: dqnlib(cwd, *a), contenders)
         assert_one_line_error(second, "train", f"pid {first.pid}")
         assert_one_line_error(resume, "train", f"pid {first.pid}")
         assert_one_line_error(unlock, "unlock", f"pid {first.pid}")
+        assert_one_line_error(forced, "unlock", f"pid {first.pid}", "--force does not break")
         assert (run / "config.json").read_bytes() == config
         assert first.poll() is None, "the first run did not survive the second processes"
     finally:
@@ -208,7 +208,7 @@ def _two_processes_on_one_run_dir(cwd: Path, base: Path) -> None:
 
 
 SCENARIOS: dict[str, Callable[[Path, Path], None]] = {
-    "lock: a 2nd train and a resume are refused naming the holder; unlock after a kill":
+    "lock: a 2nd train, a resume, unlock --force refused naming the holder; unlock after a kill":
         _two_processes_on_one_run_dir,
     "eval of the trained run works": _eval_of_the_trained_run,
     "plot -o runs/base prints runs/base.png": _plot_output_without_suffix,

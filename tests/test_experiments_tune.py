@@ -16,6 +16,7 @@ from dqnlib.experiments.space import default_space, space_from_dict  # noqa: E40
 from dqnlib.experiments.spec import ExperimentError  # noqa: E402
 from dqnlib.experiments.study import open_study  # noqa: E402
 from dqnlib.experiments.tune import TuneSettings, tune  # noqa: E402
+from dqnlib.experiments.tune_trials import work  # noqa: E402
 from dqnlib.presets import resolve_config  # noqa: E402
 from dqnlib.run.resume import load_config  # noqa: E402
 
@@ -134,6 +135,12 @@ def test_an_sqlite_study_is_not_continued_by_several_processes(tmp_path):
     (tmp_path / "study.db").write_bytes(b"")
     with pytest.raises(ExperimentError, match="SQLite"):
         open_study(tmp_path, _settings(), jobs=2)
+
+
+def test_a_worker_imports_the_command_lines_modules_never_study_jsons(tmp_path):
+    (tmp_path / "study.json").write_text(json.dumps(_settings(imports=("evil_mod",)).to_dict()))
+    with pytest.raises(ExperimentError, match=r"lists imports \['evil_mod'\], not the --import"):
+        work(tmp_path, 1, 2, 0, imports=())
 
 
 @pytest.mark.parametrize(("name", "jobs"), [("study.db", 1), ("journal.log", 2)])

@@ -118,7 +118,7 @@ def tune(
         if jobs == 1:
             _in_process(study_dir, trials, echo, progress, done)
         else:
-            _in_workers(study_dir, trials, jobs, echo, progress, study)
+            _in_workers(study_dir, trials, jobs, echo, progress, study, settings.imports)
         study = open_study(study_dir, settings, jobs)
         best, files = report(study, settings, study_dir, echo)
         return TuneResult(study, best, files)
@@ -151,8 +151,10 @@ def _in_workers(
     echo: Callable[[str], None],
     progress: bool,
     study: optuna.Study,
+    imports: tuple[str, ...],
 ) -> None:
-    """``jobs`` worker processes on the journal storage; a progress bar from the storage."""
+    """``jobs`` worker processes on the journal storage (each given the command line's
+    ``imports``); a progress bar from the storage."""
     from tqdm import tqdm
 
     (study_dir / "logs").mkdir(exist_ok=True)
@@ -167,6 +169,7 @@ def _in_workers(
             str(trials),
             str(jobs),
             str(worker),
+            *imports,  # the command line's --import, never study.json's
         ]
         procs.append(
             (

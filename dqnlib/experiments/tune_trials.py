@@ -136,7 +136,12 @@ def _fresh_trial_dir(trial: optuna.Trial, study_dir: Path) -> Path:
 
 
 def work(
-    study_dir: Path, trials: int, jobs: int, worker: int = 0, echo: Callable[[str], None] = print
+    study_dir: Path,
+    trials: int,
+    jobs: int,
+    worker: int = 0,
+    echo: Callable[[str], None] = print,
+    imports: tuple[str, ...] | None = None,
 ) -> None:
     """Run trials until the study holds ``trials`` of them (one worker of ``jobs``).
 
@@ -146,10 +151,22 @@ def work(
         jobs: The number of workers (the storage to use).
         worker: This worker's index.
         echo: Where each trial's line goes.
+        imports: The modules the command line gave with ``--import``, which a worker process
+            imports again (never those study.json lists: a file imports nothing); None: in
+            the process that imported them already.
+
+    Raises:
+        ExperimentError: If study.json lists other imports than ``imports``.
     """
     settings = TuneSettings.from_dict(read_json_object(study_dir / "study.json", "study"))
-    for module in settings.imports:  # a worker process registers the user's parts again
-        import_user_module(module)
+    if imports is not None:
+        if tuple(settings.imports) != tuple(imports):
+            raise ExperimentError(
+                f"{study_dir / 'study.json'} lists imports {list(settings.imports)}, not the "
+                f"--import modules {list(imports)} of the command line"
+            )
+        for module in imports:  # a worker process registers the user's parts again
+            import_user_module(module)
     params = settings.validate()
     study = open_study(study_dir, settings, jobs, worker)
     while counted(study) < trials:
@@ -162,5 +179,5 @@ def work(
 
 
 if __name__ == "__main__":  # a worker of ``tune(..., jobs=N)``
-    _dir, _trials, _jobs, _worker = sys.argv[1:5]
-    work(Path(_dir), int(_trials), int(_jobs), int(_worker))
+    _dir, _trials, _jobs, _worker, *_imports = sys.argv[1:]
+    work(Path(_dir), int(_trials), int(_jobs), int(_worker), imports=tuple(_imports))
