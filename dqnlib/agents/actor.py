@@ -9,9 +9,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from dqnlib.agents.hidden import HiddenStates
 from dqnlib.exploration import Exploration, QValues, masked_greedy
 from dqnlib.networks.noisy import noisy_layers
 from dqnlib.networks.numpy_forward import ActingForward
+from dqnlib.networks.recurrent import is_recurrent
 from dqnlib.spaces import mask_of
 
 
@@ -63,6 +65,9 @@ class QActor:
         )
         self._forward = ActingForward(self.device, numpy=numpy_acting)
         self._noisy = noisy_layers(self.q_network)
+        self.recurrent = is_recurrent(self.q_network)
+        self._hidden = HiddenStates(self.q_network, self.device) if self.recurrent else None
+        self._predict_hidden = HiddenStates(self.q_network, self.device) if self.recurrent else None
         # MultiDiscrete actions: which sub-actions of each branch exist ([branches, width]).
         self._branch_actions = None
         if isinstance(self.n_actions, tuple):
@@ -74,6 +79,9 @@ class QActor:
         if training and self._noisy:
             for layer in self._noisy:
                 layer.resample_noise()
+        hidden = self._hidden if training else self._predict_hidden
+        if hidden is not None:
+            return hidden.step(obs, len(obs) if type(obs) is np.ndarray else _batch_size(obs))
         return self._forward(self.q_network, obs)
 
     def act(self, obs: Any, step: int, random_env_mask: np.ndarray | None = None) -> np.ndarray:
@@ -96,6 +104,9 @@ class QActor:
             return masked_greedy(self._q_values(obs, training=True), mask)
         n_envs = len(obs) if type(obs) is np.ndarray else _batch_size(obs)
         compute = lambda: self._q_values(obs, training=True)  # noqa: E731
+        if self.recurrent:  # every env's state moves on, whatever the exploration picks
+            q = compute()
+            compute = lambda: q  # noqa: E731
         if self._branch_actions is not None:
             branches, width = self._branch_actions.shape
             real = np.broadcast_to(self._branch_actions, (n_envs, branches, width))
@@ -113,19 +124,53 @@ class QActor:
     def numpy_acting(self, value: bool) -> None:
         self._forward.numpy = bool(value) and self.device.type == "cpu"
 
-    def predict(self, obs: Any) -> np.ndarray:
+    def predict(self, obs: Any, episode_start: np.ndarray | None = None) -> np.ndarray:
         """Greedy actions for a batch of observations, the network in eval mode (no dropout,
         mean weights of noisy layers): for evaluation and deployment. Observations are an
         array, a structured array of a Dict/Tuple space (``ObservationLayout.encode``) or a
-        dict of per-entry arrays; an ``action_mask`` entry limits the choice.
+        dict of per-entry arrays; an ``action_mask`` entry limits the choice. A recurrent
+        network carries ``predict``'s own state per row from call to call.
 
         Args:
             obs: A batch of observations ``[batch, ...]``.
+            episode_start: ``[batch]`` bool, True for the rows whose episode starts at ``obs``
+                (a recurrent network's state is reset there first); None: none.
 
         Returns:
             int64 greedy actions, ``[batch]`` (``[batch, branches]`` for MultiDiscrete actions).
         """
+        if episode_start is not None:
+            self.reset_predict(episode_start)
         return masked_greedy(self._q_values(obs, training=False), mask_of(obs))
+
+    def reset_state(self, mask: np.ndarray | None = None) -> None:
+        """Zero the acting states of the envs in ``mask`` (their episode starts); nothing for
+        a feed-forward network.
+
+        Args:
+            mask: ``[num_envs]`` bool; None: every env.
+        """
+        if self._hidden is not None:
+            self._hidden.reset(mask)
+
+    def reset_predict(self, mask: np.ndarray | None = None) -> None:
+        """Zero ``predict``'s states of the rows in ``mask``; nothing for a feed-forward
+        network.
+
+        Args:
+            mask: ``[batch]`` bool; None: every row.
+        """
+        if self._predict_hidden is not None:
+            self._predict_hidden.reset(mask)
+
+    def recurrent_state(self, num_envs: int) -> np.ndarray | None:
+        """A copy of the acting states the next ``act`` starts from (``[num_envs, state]``
+        float32; what a sequence replay stores); None for a feed-forward network.
+
+        Args:
+            num_envs: The number of envs acted for.
+        """
+        return None if self._hidden is None else self._hidden.numpy(num_envs)
 
     def epsilon(self, step: int) -> float:
         """The exploration's epsilon at ``step`` (0 without exploration).
@@ -153,10 +198,12 @@ class QActor:
         return self.exploration.random_env_mask(episode_indices)
 
     def state_dict(self) -> dict[str, Any]:
-        """The network's weights and the exploration's state."""
+        """The network's weights, the exploration's state and a recurrent network's acting
+        states (``hidden``; None for feed-forward)."""
         return {
             "q_network": self.q_network.state_dict(),
             "exploration": self.exploration.state_dict() if self.exploration else None,
+            "hidden": None if self._hidden is None else self._hidden.state_dict(),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -168,6 +215,16 @@ class QActor:
         self.q_network.load_state_dict(state["q_network"])
         if self.exploration is not None and state.get("exploration") is not None:
             self.exploration.load_state_dict(state["exploration"])
+        self.load_hidden(state.get("hidden"))
+
+    def load_hidden(self, saved: Mapping[str, Any] | None) -> None:
+        """Restore the acting states ``state_dict()["hidden"]`` saved (None: nothing).
+
+        Args:
+            saved: The saved states, or None.
+        """
+        if self._hidden is not None and saved is not None:
+            self._hidden.load_state_dict(saved)
 
 
 def _batch_size(obs: Any) -> int:

@@ -175,13 +175,44 @@ class DQNAgent:
         """
         return self.actor.act(obs, step, random_env_mask)
 
-    def predict(self, obs: Any) -> np.ndarray:
+    def predict(self, obs: Any, episode_start: np.ndarray | None = None) -> np.ndarray:
         """The actor's ``predict`` (greedy actions, the network in eval mode).
 
         Args:
             obs: A batch of observations ``[batch, ...]``.
+            episode_start: ``[batch]`` bool, the rows whose episode starts (a recurrent
+                network's state is reset there); None: none.
         """
-        return self.actor.predict(obs)
+        return self.actor.predict(obs, episode_start)
+
+    @property
+    def recurrent(self) -> bool:
+        """Whether the network carries a state per env (``QActor``)."""
+        return self.actor.recurrent
+
+    def reset_state(self, mask: np.ndarray | None = None) -> None:
+        """The actor's ``reset_state`` (zero the acting states of ``mask``'s envs).
+
+        Args:
+            mask: ``[num_envs]`` bool; None: every env.
+        """
+        self.actor.reset_state(mask)
+
+    def reset_predict(self, mask: np.ndarray | None = None) -> None:
+        """The actor's ``reset_predict`` (zero ``predict``'s states of ``mask``'s rows).
+
+        Args:
+            mask: ``[batch]`` bool; None: every row.
+        """
+        self.actor.reset_predict(mask)
+
+    def recurrent_state(self, num_envs: int) -> np.ndarray | None:
+        """The actor's ``recurrent_state`` (the acting states, None for feed-forward).
+
+        Args:
+            num_envs: The number of envs acted for.
+        """
+        return self.actor.recurrent_state(num_envs)
 
     def epsilon(self, step: int) -> float:
         """The exploration's epsilon at ``step`` (0 without exploration).
@@ -291,8 +322,8 @@ class DQNAgent:
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
-        """Networks, optimizer, counters, exploration and torch's random state (the replay is
-        saved by its owner: ``Trainer.state_dict``)."""
+        """Networks, optimizer, counters, exploration, torch's random state and a recurrent
+        network's acting states (the replay is saved by its owner: ``Trainer.state_dict``)."""
         learner = self.learner.state_dict()
         base_lr, lr_step = learner.pop("base_lr"), learner.pop("lr_step")
         exploration = self.exploration
@@ -302,6 +333,7 @@ class DQNAgent:
             "torch_rng": torch.get_rng_state(),
             "base_lr": base_lr,
             "lr_step": lr_step,
+            "hidden": self.actor.state_dict()["hidden"],
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -314,3 +346,4 @@ class DQNAgent:
         if self.exploration is not None and state.get("exploration") is not None:
             self.exploration.load_state_dict(state["exploration"])
         torch.set_rng_state(state["torch_rng"])
+        self.actor.load_hidden(state.get("hidden"))

@@ -314,7 +314,8 @@ def tensor_batch(batch: Batch, device: torch.device, weighted: bool = True) -> T
         The batch's arrays as tensors on ``device`` (an ``action_mask`` observation entry
             becomes ``action_mask``/``next_action_mask``).
     """
-    obs, next_obs = as_tensors(batch.obs, device), as_tensors(batch.next_obs, device)
+    obs = as_tensors(batch.obs, device)
+    next_obs = obs if batch.next_obs is batch.obs else as_tensors(batch.next_obs, device)
     action_mask = _optional(batch.action_mask, device)
     next_action_mask = _optional(batch.next_action_mask, device)
     if isinstance(obs, dict) and MASK_KEY in obs:  # the mask is an observation entry
@@ -330,6 +331,9 @@ def tensor_batch(batch: Batch, device: torch.device, weighted: bool = True) -> T
         batch.partition,
         action_mask,
         next_action_mask,
+        {name: to_tensor(value, device) for name, value in batch.extras.items()},
+        _optional(batch.mask, device),
+        _optional(batch.state, device),
     )
 
 

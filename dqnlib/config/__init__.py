@@ -16,6 +16,7 @@ from dqnlib.config.learning import (
     PartitionConfig,
     ReplayConfig,
     ReturnsConfig,
+    SequenceConfig,
 )
 from dqnlib.config.parse import merge, parse_override
 from dqnlib.config.run import MAX_SEED, Config, config_from_dict
@@ -45,6 +46,7 @@ __all__ = [
     "PartitionConfig",
     "ReplayConfig",
     "ReturnsConfig",
+    "SequenceConfig",
     "TrainConfig",
     "actor_epsilons",
     "check",

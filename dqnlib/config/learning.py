@@ -44,6 +44,12 @@ class NetworkConfig:
     """The noisy layers' initial noise scale sigma0 (the paper's 0.5)."""
     layer_norm: bool = False
     """LayerNorm before each activation of the torso (PQN's networks)."""
+    recurrent: Literal["lstm", "gru"] | None = None
+    """A recurrent core between the torso and the head (DRQN, R2D2): the network carries a
+    state per env, learns from sequences (the ``sequence`` section) and acts with no frame
+    stack needed; null: feed-forward."""
+    recurrent_size: Annotated[int, Gt(0)] = 128
+    """The recurrent core's hidden size (the head's input)."""
 
     def validate(self, prefix: str = "network") -> None:
         """Check every field against its declaration; a registered head checks its arguments.
@@ -73,6 +79,48 @@ class ReturnsConfig(Section, key="returns"):
     """Discount factor."""
     n_step: Annotated[int, Ge(1)] = 1
     """n of the n-step return."""
+
+
+@dataclass
+class SequenceConfig:
+    """Recurrent learning (``network.recurrent`` set): how episodes are cut into sequences,
+    how each starts and how its priority is mixed. A sequence is one replay slot:
+    ``train.batch_size`` counts sequences, ``replay.capacity`` steps (``ceil(capacity /
+    length)`` sequences); ``returns.n_step`` targets are summed inside each sequence."""
+
+    length: Annotated[int | None, Ge(1)] = None
+    """Trained steps per sequence; null: the env's ``max_episode_steps`` when at most 80
+    (whole episodes), else R2D2's 80 (recorded as the number)."""
+    overlap: Annotated[int | None, Ge(0)] = None
+    """Steps shared by consecutive sequences of an episode (< ``length``); null: 0 for whole
+    episodes, else R2D2's 40 (at most half a given ``length``)."""
+    burn_in: Annotated[int | None, Ge(0)] = None
+    """Steps before each sequence unrolled only to warm the state (no loss, no gradient);
+    null: 0 for whole episodes, else R2D2's 40 (at most half a given ``length``)."""
+    initial_state: Literal["stored", "zero"] = "stored"
+    """Where each sequence's unroll starts: ``stored``, the actor's state stored with it
+    (R2D2); ``zero``, the zero state (DRQN's, R2D2's ablation)."""
+    priority_eta: Annotated[float, Within(0, 1)] = 0.9
+    """A sequence's priority: eta max |TD error| + (1 - eta) mean |TD error| over its
+    trained steps (R2D2's 0.9), for a prioritized ``replay.sampler``."""
+
+    def validate(self, prefix: str = "sequence") -> None:
+        """Check every field against its declaration, and that the overlap is below the length.
+
+        Args:
+            prefix: The section's key in the messages.
+
+        Raises:
+            ConfigError: Naming the first bad key.
+        """
+        check_fields(self, prefix)
+        if self.length is not None and self.overlap is not None:
+            check(
+                self.overlap < self.length,
+                f"{prefix}.overlap",
+                f"< sequence.length ({self.length})",
+                self.overlap,
+            )
 
 
 @dataclass

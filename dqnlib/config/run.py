@@ -16,6 +16,7 @@ from dqnlib.config.learning import (
     NetworkConfig,
     ReplayConfig,
     ReturnsConfig,
+    SequenceConfig,
 )
 from dqnlib.config.parse import from_dict, merge, migrate
 from dqnlib.config.running import (
@@ -65,6 +66,8 @@ class Config:
     """The discount and the n of the n-step returns."""
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     """The replay memory."""
+    sequence: SequenceConfig = field(default_factory=SequenceConfig)
+    """Sequences for a recurrent network (DRQN, R2D2): length, overlap, burn-in, start state."""
     exploration: ExplorationConfig | PartSpec = field(default_factory=ExplorationConfig)
     """Built-in epsilon-greedy settings, or a registered exploration by name."""
     train: TrainConfig = field(default_factory=TrainConfig)

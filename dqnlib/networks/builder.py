@@ -18,6 +18,7 @@ from dqnlib.networks.encoders import FlatFloat, MultiInputTorso, OneHot
 from dqnlib.networks.heads import Aggregator, DuelingHead, QHead
 from dqnlib.networks.noisy import NoisyLinear
 from dqnlib.networks.q_network import QNetwork
+from dqnlib.networks.recurrent import CoreKind, RecurrentCore, RecurrentQNetwork
 from dqnlib.networks.torsos import ChannelsFirst, MLPTorso, NatureCNN, SmallCNN
 from dqnlib.spaces import SpaceError, observation_layout
 
@@ -82,7 +83,9 @@ def build_q_network(
     noisy: bool = False,
     noisy_sigma0: float = 0.5,
     layer_norm: bool = False,
-) -> QNetwork:
+    recurrent: CoreKind | None = None,
+    recurrent_size: int = 128,
+) -> QNetwork | RecurrentQNetwork:
     """Build a QNetwork for `observation_space` with `n_actions` outputs.
 
     Observation spaces (see `dqnlib.spaces`): Box, Discrete and MultiDiscrete (one-hot codes
@@ -101,7 +104,9 @@ def build_q_network(
     `BranchingHead` (one advantage stream per dimension, a shared value with `dueling`;
     Q-values ``[batch, D, max(n_actions)]``), head "q" only.
     `noisy`: the head's layers are `NoisyLinear(sigma0=noisy_sigma0)`. `layer_norm`: the
-    torso's layers are normalised before each activation (PQN).
+    torso's layers are normalised before each activation (PQN). `recurrent` ("lstm" or
+    "gru"): a `RecurrentQNetwork`, the torso's features through a core of `recurrent_size`
+    into the head (DRQN, R2D2).
 
     Args:
         observation_space: The env's observation space.
@@ -119,9 +124,11 @@ def build_q_network(
         noisy: Whether the head's layers are ``NoisyLinear``.
         noisy_sigma0: The noisy layers' initial noise scale.
         layer_norm: Whether the torso's layers are normalised before each activation.
+        recurrent: The recurrent core, "lstm" or "gru"; None: a feed-forward ``QNetwork``.
+        recurrent_size: The core's hidden size (with ``recurrent``).
 
     Returns:
-        The ``QNetwork``.
+        The ``QNetwork`` (a ``RecurrentQNetwork`` with ``recurrent``).
 
     Raises:
         TypeError: If the observation space is not supported.
@@ -171,6 +178,10 @@ def build_q_network(
         body, features = _build_box(
             observation_space, hidden_sizes, torso, channels_last, input_scale, layer_norm
         )
+    core = None
+    if recurrent is not None:
+        core = RecurrentCore(recurrent, features, recurrent_size)
+        features = core.size
     linear = functools.partial(NoisyLinear, sigma0=noisy_sigma0) if noisy else nn.Linear
     if branches is not None:
         out: nn.Module = BranchingHead(
@@ -190,7 +201,7 @@ def build_q_network(
         out = DuelingHead(features, n_actions, aggregator=dueling_aggregator, linear=linear)
     else:
         out = QHead(features, n_actions, linear=linear)
-    return QNetwork(body, out)
+    return QNetwork(body, out) if core is None else RecurrentQNetwork(body, core, out)
 
 
 def _build_box(

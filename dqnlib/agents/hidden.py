@@ -1,0 +1,82 @@
+"""The recurrent state an actor carries per env: zero at each episode's start, advanced by
+every acting step."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from dqnlib.spaces import as_tensors
+
+
+class HiddenStates:
+    """One state row per env for a recurrent network (``RecurrentQNetwork``).
+
+    The rows are created as zeros for the first batch seen (and anew when the batch size
+    changes: another set of envs); ``reset(mask)`` zeroes the rows of envs whose episode
+    starts, ``step`` computes Q-values and advances every row.
+
+    Args:
+        network: The recurrent network (``state_size``, ``step``).
+        device: Where the states live (the network's device).
+    """
+
+    def __init__(self, network: nn.Module, device: torch.device) -> None:
+        self.network, self.device = network, device
+        self.state: torch.Tensor | None = None
+
+    def _rows(self, batch: int) -> torch.Tensor:
+        if self.state is None or self.state.shape[0] != batch:
+            self.state = torch.zeros(batch, self.network.state_size, device=self.device)
+        return self.state
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Zero the states of the envs in ``mask`` (None: all, and forget the batch size).
+
+        Args:
+            mask: ``[batch]`` bool, True for the envs whose episode starts; None: all.
+        """
+        if mask is None or self.state is None:
+            self.state = None
+            return
+        keep = torch.as_tensor(~np.asarray(mask, dtype=bool), device=self.device)
+        self.state = self.state * keep.unsqueeze(1).to(self.state.dtype)
+
+    def step(self, obs: Any, batch: int) -> torch.Tensor:
+        """The Q-values of a batch of observations; every env's state moves one step on.
+
+        Args:
+            obs: Encoded observations ``[batch, ...]`` (array, structured array or dict).
+            batch: The number of envs.
+
+        Returns:
+            Q-values ``[batch, n_actions]`` (no gradients).
+        """
+        state = self._rows(batch)
+        with torch.no_grad():
+            q_values, self.state = self.network.step(as_tensors(obs, self.device), state)
+        return q_values
+
+    def numpy(self, batch: int) -> np.ndarray:
+        """A copy of the states the next ``step`` starts from, ``[batch, state_size]`` float32.
+
+        Args:
+            batch: The number of envs (zeros for a new set of envs).
+        """
+        return self._rows(batch).cpu().numpy().copy()
+
+    def state_dict(self) -> dict[str, Any]:
+        """The states (None before the first step)."""
+        return {"state": None if self.state is None else self.state.cpu().clone()}
+
+    def load_state_dict(self, saved: dict[str, Any]) -> None:
+        """Restore ``state_dict()``.
+
+        Args:
+            saved: What ``state_dict()`` returned.
+        """
+        state = saved.get("state")
+        self.state = None if state is None else state.to(self.device)
