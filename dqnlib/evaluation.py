@@ -36,13 +36,21 @@ def greedy_policy(network: torch.nn.Module) -> Policy:
     return policy
 
 
-def evaluate(policy: Policy, env: gym.Env, episodes: int, seed: int | None = None) -> list[float]:
+def evaluate(
+    policy: Policy,
+    env: gym.Env,
+    episodes: int,
+    seed: int | None = None,
+    reset: Callable[[], None] | None = None,
+) -> list[float]:
     """Undiscounted returns of ``episodes`` episodes of ``policy`` (a batch -> actions function).
 
     The first reset takes ``seed`` and later resets continue its random stream, so the same seed
     gives the same start states. Observations reach the policy encoded as in training
     (``ObservationLayout.encode``, a batch of one); the policy's action indices 0..n-1 are
     shifted to a ``Discrete(start=s)`` (or ``MultiDiscrete``) action space's values.
+    ``reset`` is called before each episode: a recurrent policy's state starts anew there
+    (``QActor.reset_predict``).
 
     Args:
         policy: A function from a batch of observations to actions (e.g.
@@ -50,6 +58,7 @@ def evaluate(policy: Policy, env: gym.Env, episodes: int, seed: int | None = Non
         env: A single (non-vector) gymnasium environment.
         episodes: How many episodes to play.
         seed: The seed of the first reset; None: unseeded.
+        reset: Called before each episode (a recurrent policy's state reset); None: nothing.
 
     Returns:
         Each episode's undiscounted return, in order.
@@ -65,6 +74,8 @@ def evaluate(policy: Policy, env: gym.Env, episodes: int, seed: int | None = Non
     returns = []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed if i == 0 else None)
+        if reset is not None:
+            reset()
         total, done = 0.0, False
         while not done:
             action = policy(layout.encode_one(obs))[0] + start

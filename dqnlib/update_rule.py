@@ -31,6 +31,12 @@ class TensorBatch:
     entry name for Dict/Tuple observation spaces (``dqnlib.spaces``): rules pass them to the
     networks as they are.
 
+    A batch of sequences (recurrent rules) has a time axis after the batch axis in ``obs``
+    (``[batch, time + 1, ...]``; ``next_obs`` is the same tensor), ``action``, ``reward``,
+    ``discount`` and ``mask`` (``[batch, time]``, the steps trained on); ``state`` holds each
+    sequence's start state and ``extras["bootstrap"]`` each step's bootstrap slot. ``weights``,
+    ``indices`` and ``partition`` stay per sequence.
+
     Args:
         obs: Observations ``[batch, ...]``: a tensor, or a dict of tensors by entry name.
         action: Actions taken, ``[batch]`` (``[batch, branches]`` for MultiDiscrete actions).
@@ -45,7 +51,9 @@ class TensorBatch:
         action_mask: ``[batch, n_actions]`` bool, True = allowed in ``obs``; None: all allowed.
         next_action_mask: The same for ``next_obs``; None: all allowed.
         extras: Further per-row tensors by name for rules that need them (the rollout learner's
-            ``returns``); default empty.
+            ``returns``, a sequence's ``bootstrap``); default empty.
+        mask: ``[batch, time]`` bool, the steps a sequence trains on; None for transitions.
+        state: ``[batch, state_size]`` recurrent start states; None for transitions.
     """
 
     obs: Observation
@@ -59,6 +67,8 @@ class TensorBatch:
     action_mask: torch.Tensor | None = None
     next_action_mask: torch.Tensor | None = None
     extras: dict[str, torch.Tensor] = field(default_factory=dict)
+    mask: torch.Tensor | None = None
+    state: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return len(self.reward)

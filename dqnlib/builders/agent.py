@@ -17,10 +17,13 @@ from dqnlib.builders.parts import (
     build_update_rule,
 )
 from dqnlib.builders.replay import build_replay
+from dqnlib.builders.sequence import build_sequence_replay
 from dqnlib.config import Config, ConfigError
 from dqnlib.envs.make import check_spaces
 from dqnlib.exploration import Exploration
+from dqnlib.networks.recurrent import is_recurrent
 from dqnlib.replay import Replay
+from dqnlib.rules.sequence import SequenceRule
 from dqnlib.schedules import Linear
 from dqnlib.target_update import HardUpdate, PolyakUpdate
 from dqnlib.training.updates import UpdateSchedule
@@ -47,7 +50,9 @@ def build_agent(
     An agent that only acts is ``build_actor``'s. The replay is ``replay``, else the one
     ``learner`` asks for
     (``replay_for``: PQN's rollout), else the config's. ``config`` is updated to record what
-    was used. ``needs_replay=False``: a learner fed batches from elsewhere (``learn(batch)``,
+    was used. A recurrent network (``network.recurrent``) gets a ``SequenceReplay`` and its
+    rule unrolled over sequences (``SequenceRule``, as the ``sequence`` section says).
+    ``needs_replay=False``: a learner fed batches from elsewhere (``learn(batch)``,
     the replay shards of ``dqnlib.distributed``) gets no replay. Seeds torch's global
     generator with ``config.seed + TORCH_SEED_OFFSET``: what
     draws from it while training (noisy layers, IQN's fractions, PQN's minibatch shuffles)
@@ -85,6 +90,9 @@ def build_agent(
         config.objects["replay"] = registry.origin(replay)
     elif learner is not None:
         replay = learner.replay_for(observation_space, action_space, num_envs, config.seed + 100)
+    recurrent = is_recurrent(q_network)
+    if replay is None and needs_replay and recurrent:
+        replay = build_sequence_replay(config, observation_space, action_space, num_envs)
     if replay is None and needs_replay:
         replay = build_replay(
             config,
@@ -94,6 +102,9 @@ def build_agent(
             action_shape=tuple(action_space.shape),
         )
     rule = build_update_rule(config, update_rule)
+    if recurrent and not isinstance(rule, SequenceRule):
+        sc = config.sequence
+        rule = SequenceRule(rule, sc.priority_eta, sc.initial_state)
     if isinstance(n_actions, tuple):
         _check_branching(config, rule, learner)
     optimizer = torch.optim.Adam(

@@ -15,6 +15,7 @@ from dqnlib.builders.replay import flag_infos
 from dqnlib.collector import Collector
 from dqnlib.config import Config, ConfigError
 from dqnlib.envs.make import make_env
+from dqnlib.replay.sequence_replay import SequenceReplay
 from dqnlib.training.callbacks import Callback, EarlyStopping, EvalCallback
 from dqnlib.training.divergence import DivergenceGuard
 
@@ -74,7 +75,8 @@ def keeps_best(config: Config) -> bool:
 
 
 def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink: Any) -> Collector:
-    """A collector of ``env`` into ``sink`` with the config's n-step, keys, flags and checks.
+    """A collector of ``env`` into ``sink`` with the config's n-step, keys, flags and checks
+    (one-step transitions into a ``SequenceReplay``, which sums n steps inside sequences).
 
     Args:
         config: The run's config.
@@ -86,11 +88,12 @@ def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink:
         The collector (seeded with ``config.seed``).
     """
     uses_keys = any(p.route.name == "key" for p in config.replay.partitions)
+    sequences = isinstance(sink, SequenceReplay)  # sums its n-step returns inside sequences
     return Collector(
         env,
         agent,
         sink,
-        n_step=config.returns.n_step,
+        n_step=1 if sequences else config.returns.n_step,
         gamma=config.returns.gamma,
         key_info=config.replay.key_info if uses_keys else None,
         flag_infos=flag_infos(config),

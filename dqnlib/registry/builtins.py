@@ -9,6 +9,7 @@ import gymnasium as gym
 
 from dqnlib.exploration import EpsilonGreedy, RandomEpisodes
 from dqnlib.math.losses import LossFn, huber_loss, mse_loss
+from dqnlib.math.recurrent import RescaledTarget
 from dqnlib.math.targets import DoubleDQNTarget, DQNTarget
 from dqnlib.networks import build_q_network
 from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
@@ -31,19 +32,29 @@ def _loss(fn: LossFn, **args: Any) -> LossFn:
     return functools.partial(fn, **args) if args else fn
 
 
-def td_rule(target: str = "double", loss: str = "huber", fuse_online: bool = False) -> TDRule:
+def td_rule(
+    target: str = "double",
+    loss: str = "huber",
+    fuse_online: bool = False,
+    value_rescaling: bool = False,
+) -> TDRule:
     """The TD rule with a registered target rule and loss (each a name); ``fuse_online``: one
-    online forward over obs and next_obs together (``TDRule``).
+    online forward over obs and next_obs together (``TDRule``); ``value_rescaling``: the
+    target in R2D2's rescaled values (``RescaledTarget``).
 
     Args:
         target: A registered target name ("double": Double DQN, "dqn": DQN's max).
         loss: A registered loss name ("huber" or "mse").
         fuse_online: Whether to fuse the two online forwards of a Double DQN target.
+        value_rescaling: Whether the networks learn h(Q), y = h(r + discount h^-1(Q')).
 
     Raises:
         RegistryError: If a name is not registered.
     """
-    return TDRule(build("target", target, {}), build("loss", loss, {}), fuse_online)
+    rule = build("target", target, {})
+    if value_rescaling:
+        rule = RescaledTarget(rule)
+    return TDRule(rule, build("loss", loss, {}), fuse_online)
 
 
 def munchausen_rule(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,7 +16,9 @@ class Batch:
     `update_priorities`. partition: the part each row came from (0 = main, i = the i-th
     partition of a `PartitionedReplay`), None for a replay of one part. action_mask and
     next_action_mask ([batch, n_actions] bool, True = allowed) are None unless the replay
-    stores masks.
+    stores masks. A batch of sequences (``SequenceReplay``) has a time axis after the batch
+    axis, ``mask`` (the steps trained on), ``state`` (each sequence's start state) and
+    ``extras`` (``bootstrap``: each step's bootstrap slot); None/empty for transitions.
 
     Args:
         obs: Observations ``[batch, ...]``.
@@ -29,6 +31,9 @@ class Batch:
         partition: Each row's part (0 = main); None for a replay of one part.
         action_mask: ``[batch, n_actions]`` bool of allowed actions in ``obs``; None unless stored.
         next_action_mask: The same for ``next_obs``; None unless stored.
+        mask: ``[batch, time]`` bool, the steps a sequence trains on; None for transitions.
+        state: ``[batch, state_size]`` float32 recurrent start states; None for transitions.
+        extras: Further arrays by name (sequences: ``bootstrap``); default empty.
     """
 
     obs: np.ndarray
@@ -41,6 +46,9 @@ class Batch:
     partition: np.ndarray | None = None
     action_mask: np.ndarray | None = None
     next_action_mask: np.ndarray | None = None
+    mask: np.ndarray | None = None
+    state: np.ndarray | None = None
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def check_batch_size(batch_size: int) -> None:

@@ -119,7 +119,8 @@ class EvalCallback(Callback):
         """
         start = time.perf_counter()
         eval_seed = self.seed + 10_000 * len(self.history)
-        returns = evaluate(trainer.agent.predict, self.env, self.episodes, seed=eval_seed)
+        reset = getattr(trainer.agent, "reset_predict", None)  # a recurrent agent's state
+        returns = evaluate(trainer.agent.predict, self.env, self.episodes, eval_seed, reset)
         result = EvalResult(trainer.state.step, tuple(returns), time.perf_counter() - start)
         self.history.append(result)
         diverged = (trainer.state.stop_reason or "").startswith("divergence")
