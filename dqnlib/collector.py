@@ -56,7 +56,10 @@ class Collector:
     as ``Rows``). Observations are encoded as ``dqnlib.spaces`` lays them out (float boxes
     as float32, Dict/Tuple spaces as structured arrays) before the actor or the sink sees
     them; actions are shifted by the action space's ``start``. Picklable when the env, actor
-    and sink are, so it can run in another process.
+    and sink are, so it can run in another process. An actor with ``recurrent`` True (a
+    recurrent network) has its states reset where envs reset (``reset_state(mask)``), and
+    with ``n_step`` 1 each transition carries the state it acted from (``state``, from
+    ``recurrent_state``), which a sequence replay stores.
 
     Args:
         env: A gymnasium vector env with autoreset disabled (``dqnlib.envs.make_vec_env`` builds
@@ -105,6 +108,7 @@ class Collector:
         if nonfinite not in ("raise", "drop"):
             raise ValueError(f"nonfinite must be 'raise' or 'drop', got {nonfinite!r}")
         self.env, self.actor, self.sink = env, actor, sink
+        self._recurrent = getattr(actor, "recurrent", False) is True
         self.num_envs = n = env.num_envs
         self.accumulator = NStepAccumulator(n, n_step, gamma)
         self.key_info, self.flag_infos = key_info, tuple(flag_infos)
@@ -145,6 +149,8 @@ class Collector:
         """Reset the envs on first use; reset the ones that finished before a save."""
         if self.obs is None:
             obs, info = self.env.reset(seed=self.seed)
+            if self._recurrent:
+                self.actor.reset_state(None)
             self.obs = self._encode(obs)
             self.keys = self._keys(info, np.ones(self.num_envs, dtype=bool))
         elif self.pending_reset.any():
@@ -164,6 +170,7 @@ class Collector:
             ValueError: If ``key_info`` is set and a reset info lacks the field.
         """
         random_mask = self.actor.random_env_mask(self.episode_index)
+        state = self.actor.recurrent_state(self.num_envs) if self._recurrent else None
         actions = self.actor.act(self.obs, self.step_count, random_mask)
         env_actions = actions if self._action_start is None else actions + self._action_start
         raw, reward, terminated, truncated, info = self.env.step(env_actions)
@@ -173,7 +180,7 @@ class Collector:
         if keep is not None:  # drop mode: cut those envs' episodes, store the rest
             done, truncated = done | ~keep, truncated | ~keep
         step = (self.obs, actions, reward, next_obs, terminated, truncated)
-        self._hand_out(step, info, keep)
+        self._hand_out(step, info, keep, state)
         kept_reward = reward if keep is None else np.where(keep, reward, 0.0)
         kept = self.num_envs if keep is None else int(keep.sum())
         self.episode_return += kept_reward
@@ -188,9 +195,11 @@ class Collector:
         self.obs, self.pending_reset = next_obs, done
         return StepOutcome(kept, records, float(np.abs(kept_reward).max()), done)
 
-    def _hand_out(self, step: tuple[Any, ...], info: dict[str, Any], keep: Any) -> None:
+    def _hand_out(
+        self, step: tuple[Any, ...], info: dict[str, Any], keep: Any, state: Any = None
+    ) -> None:
         sink = self.sink
-        if self.key_info is None and not self.flag_infos and keep is None:
+        if state is None and self.key_info is None and not self.flag_infos and keep is None:
             rows = plain_rows(
                 self.accumulator, step, self._obs_shape, self._obs_dtype,
                 self._action_shape, self._action_dtype,
@@ -212,6 +221,8 @@ class Collector:
             np.asarray(terminated, dtype=bool), np.asarray(truncated, dtype=bool),
             key=self.keys, flags=flags or None, env_mask=keep,
         )  # fmt: skip
+        if transitions is not None and state is not None and self.accumulator.n_step == 1:
+            transitions["state"] = state[transitions["env_id"]]
         if transitions is not None:
             sink.extend(transitions)
 
@@ -227,6 +238,8 @@ class Collector:
         """Reset the envs whose episode ended on the last step."""
         mask = self.pending_reset
         obs, info = self.env.reset(options={"reset_mask": mask})
+        if self._recurrent:
+            self.actor.reset_state(mask)
         self.obs = self._encode(obs)
         self.keys = self._keys(info, mask)
         self.pending_reset = np.zeros(self.num_envs, dtype=bool)
