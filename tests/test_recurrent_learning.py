@@ -1,0 +1,48 @@
+"""R2D2 learns a task that needs memory and a feed-forward DQN on the same budget cannot.
+
+``dqnlib/Recall-v0`` shows a bit at step 0 and asks for it at step 4; nothing observed at
+the query tells the bit, so any memoryless policy scores 0 in expectation (each greedy
+episode +1 or -1, the mean of 100 within about 0.1 of 0). The budget: 700 env steps (140
+episodes), about 250 updates of 16 sequences, small networks for both agents. R2D2 scored
+1.0 on seeds 0-7 in that budget; the levels leave room on both sides.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from learning_seeds import seed
+
+from dqnlib import build_trainer
+from dqnlib.evaluation import evaluate
+from dqnlib.presets import resolve_config
+
+SMALL = [
+    "network.hidden_sizes=[32]",
+    "network.recurrent_size=16",
+    "train.learning_starts=200",
+    "train.train_every=2",
+    "train.batch_size=16",
+    "exploration.eps_steps=400",
+    "eval.every_steps=0",
+    "checkpoint.every_steps=0",
+]
+
+
+def greedy_mean(preset: str, run_seed: int, overrides: list[str]) -> float:
+    config = resolve_config(
+        "dqnlib/Recall-v0", preset, seed=run_seed, steps=700, overrides=[*SMALL, *overrides]
+    )
+    trainer = build_trainer(config, progress=False)
+    trainer.run()
+    env = gym.make("dqnlib/Recall-v0")
+    agent = trainer.agent
+    return float(np.mean(evaluate(agent.predict, env, 100, seed=7, reset=agent.reset_predict)))
+
+
+@pytest.mark.learning
+@pytest.mark.parametrize("base", [0, 1, 2])
+def test_r2d2_recalls_the_bit_and_a_feed_forward_dqn_cannot(base):
+    recurrent = greedy_mean("r2d2", seed(base), [])
+    feed_forward = greedy_mean("dqn", seed(base), [])
+    assert recurrent >= 0.8, recurrent
+    assert feed_forward <= 0.5, feed_forward
