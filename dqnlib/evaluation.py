@@ -8,7 +8,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from dqnlib.agents.hidden import HiddenStates
 from dqnlib.networks.numpy_forward import ActingForward
+from dqnlib.networks.recurrent import is_recurrent
 from dqnlib.spaces import action_offset, mask_of, observation_layout
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -16,7 +18,9 @@ Policy = Callable[[np.ndarray], np.ndarray]
 
 def greedy_policy(network: torch.nn.Module) -> Policy:
     """The greedy policy of a Q-network (put in eval mode), honouring ``action_mask`` entries;
-    small MLPs run in numpy (``dqnlib.networks.numpy_forward``), as the agent acts.
+    small MLPs run in numpy (``dqnlib.networks.numpy_forward``), as the agent acts. A
+    recurrent network's policy carries a state per row from call to call, and its ``reset()``
+    (which ``evaluate`` calls before each episode) starts it anew.
 
     Args:
         network: The Q-network; put in eval mode, it computes on the device of its parameters.
@@ -28,12 +32,37 @@ def greedy_policy(network: torch.nn.Module) -> Policy:
 
     network.eval()
     tensor = next(iter([*network.parameters(), *network.buffers()]), None)
-    forward = ActingForward("cpu" if tensor is None else tensor.device)
+    device = torch.device("cpu" if tensor is None else tensor.device)
+    if is_recurrent(network):
+        return RecurrentPolicy(network, device)
+    forward = ActingForward(device)
 
     def policy(obs: np.ndarray) -> np.ndarray:
         return masked_greedy(forward(network, obs), mask_of(obs))
 
     return policy
+
+
+class RecurrentPolicy:
+    """The greedy policy of a recurrent Q-network: a state per row, carried from call to
+    call; ``reset()`` zeroes them (a new episode).
+
+    Args:
+        network: The recurrent network (in eval mode).
+        device: Where it computes.
+    """
+
+    def __init__(self, network: torch.nn.Module, device: torch.device) -> None:
+        self.states = HiddenStates(network, device)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        from dqnlib.exploration import masked_greedy
+
+        return masked_greedy(self.states.step(obs, len(obs)), mask_of(obs))
+
+    def reset(self) -> None:
+        """Start every row's state anew."""
+        self.states.reset()
 
 
 def evaluate(
@@ -50,7 +79,8 @@ def evaluate(
     (``ObservationLayout.encode``, a batch of one); the policy's action indices 0..n-1 are
     shifted to a ``Discrete(start=s)`` (or ``MultiDiscrete``) action space's values.
     ``reset`` is called before each episode: a recurrent policy's state starts anew there
-    (``QActor.reset_predict``).
+    (``QActor.reset_predict``; None: the policy's own ``reset``, as ``greedy_policy`` gives a
+    recurrent network).
 
     Args:
         policy: A function from a batch of observations to actions (e.g.
@@ -58,7 +88,8 @@ def evaluate(
         env: A single (non-vector) gymnasium environment.
         episodes: How many episodes to play.
         seed: The seed of the first reset; None: unseeded.
-        reset: Called before each episode (a recurrent policy's state reset); None: nothing.
+        reset: Called before each episode (a recurrent policy's state reset); None: the
+            policy's ``reset`` if it has one, else nothing.
 
     Returns:
         Each episode's undiscounted return, in order.
@@ -68,6 +99,8 @@ def evaluate(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if reset is None:
+        reset = getattr(policy, "reset", None)
     layout = observation_layout(env.observation_space)
     start = action_offset(env.action_space)
     start = 0 if start is None else start

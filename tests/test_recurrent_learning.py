@@ -13,7 +13,8 @@ import pytest
 from learning_seeds import seed
 
 from dqnlib import build_trainer
-from dqnlib.evaluation import evaluate
+from dqnlib.evaluation import evaluate, greedy_policy
+from dqnlib.model_io import load_model
 from dqnlib.presets import resolve_config
 
 SMALL = [
@@ -28,21 +29,22 @@ SMALL = [
 ]
 
 
-def greedy_mean(preset: str, run_seed: int, overrides: list[str]) -> float:
-    config = resolve_config(
-        "dqnlib/Recall-v0", preset, seed=run_seed, steps=700, overrides=[*SMALL, *overrides]
-    )
-    trainer = build_trainer(config, progress=False)
+def greedy_mean(preset: str, run_seed: int, run_dir) -> float:
+    """Train; the mean of 100 greedy episodes, played by the agent and by model.pt."""
+    config = resolve_config("dqnlib/Recall-v0", preset, seed=run_seed, steps=700, overrides=SMALL)
+    trainer = build_trainer(config, run_dir, progress=False)
     trainer.run()
-    env = gym.make("dqnlib/Recall-v0")
     agent = trainer.agent
-    return float(np.mean(evaluate(agent.predict, env, 100, seed=7, reset=agent.reset_predict)))
+    played = evaluate(agent.predict, gym.make("dqnlib/Recall-v0"), 100, 7, agent.reset_predict)
+    saved = greedy_policy(load_model(run_dir / "model.pt")[0])  # `dqnlib eval`'s policy
+    assert evaluate(saved, gym.make("dqnlib/Recall-v0"), 100, seed=7) == played
+    return float(np.mean(played))
 
 
 @pytest.mark.learning
 @pytest.mark.parametrize("base", [0, 1, 2])
-def test_r2d2_recalls_the_bit_and_a_feed_forward_dqn_cannot(base):
-    recurrent = greedy_mean("r2d2", seed(base), [])
-    feed_forward = greedy_mean("dqn", seed(base), [])
+def test_r2d2_recalls_the_bit_and_a_feed_forward_dqn_cannot(base, tmp_path):
+    recurrent = greedy_mean("r2d2", seed(base), tmp_path / "r2d2")
+    feed_forward = greedy_mean("dqn", seed(base), tmp_path / "dqn")
     assert recurrent >= 0.8, recurrent
     assert feed_forward <= 0.5, feed_forward
