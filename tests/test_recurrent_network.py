@@ -89,3 +89,15 @@ def test_config_json_shows_the_recurrent_torso():
     assert Config().to_dict()["network"]["recurrent"] is None
     with pytest.raises(ConfigError, match=r"network\.recurrent"):
         config_from_dict({"network": {"recurrent": "rnn"}})
+
+
+@pytest.mark.parametrize(
+    ("extra", "key"),
+    [
+        ({"distributed": {"actors": 2}}, "distributed.actors"),
+        ({"sequence": {"length": 4, "overlap": 4}}, "sequence.overlap"),
+    ],
+)
+def test_what_recurrent_learning_cannot_do_yet_is_refused_naming_the_key(extra, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        config_from_dict({"network": {"recurrent": "lstm"}, **extra})

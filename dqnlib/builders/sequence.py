@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import gymnasium as gym
 
@@ -87,9 +88,11 @@ def build_sequence_replay(
         )
     layout = resolve_layout(config)
     obs = observation_layout(observation_space)
+    sequences = math.ceil(rc.capacity / layout.length)
+    _check_size(sequences * (layout.steps + 1) * math.prod(obs.shape) * obs.dtype.itemsize)
     sampler = build_named("sampler", rc.sampler, "replay.sampler", seed=config.seed + 100)
     return SequenceReplay(
-        math.ceil(rc.capacity / layout.length),
+        sequences,
         layout,
         obs.shape,
         obs.dtype,
@@ -99,3 +102,17 @@ def build_sequence_replay(
         action_shape=tuple(action_space.shape),
         num_envs=num_envs,
     )
+
+
+def _check_size(needed: int) -> None:
+    """Refuse sequences whose observations alone would not fit in this machine's memory."""
+    try:
+        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return
+    if needed > available:
+        raise ConfigError(
+            f"replay.capacity: its sequences' observations need about {needed / 2**30:,.1f} "
+            f"GiB (each sequence keeps burn_in + length + 1 of them), more than this "
+            f"machine's {available / 2**30:,.1f} GiB"
+        )

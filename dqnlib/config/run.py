@@ -126,6 +126,19 @@ class Config:
             self.train.batch_size,
         )
         self._check_first_update()
+        if getattr(self.network, "recurrent", None) is not None:  # None: a network of your own
+            check(
+                self.distributed.actors == 0,
+                "distributed.actors",
+                "0 with network.recurrent (recurrent learning runs in one process for now)",
+                self.distributed.actors,
+            )
+            check(
+                self.learner.name == "replay",
+                "learner",
+                "'replay' with network.recurrent (sequences are learned from replay)",
+                self.learner.name,
+            )
         rollout, regression = self.learner.name == "rollout", rule == "lambda_return"
         if rollout != regression and self.learner.name in ("replay", "rollout"):
             raise ConfigError(
