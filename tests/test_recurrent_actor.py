@@ -98,3 +98,15 @@ def test_evaluation_resets_the_state_before_each_episode():
     resets = []
     evaluate(actor.predict, env, 4, seed=0, reset=lambda: resets.append(1))
     assert len(resets) == 4
+
+
+def test_acting_takes_the_numpy_path_unless_told_not_to():
+    space = gym.spaces.Box(-1, 1, (2,), np.float32)
+    obs = np.ones((2, 2), dtype=np.float32)
+    fast, slow = recurrent_actor(space), recurrent_actor(space)
+    slow.numpy_acting = False
+    for actor in (fast, slow):
+        for _ in range(3):
+            actor.act(obs, 0)
+    assert fast._hidden._fast is not None and slow._hidden._fast is None
+    np.testing.assert_allclose(fast.recurrent_state(2), slow.recurrent_state(2), atol=1e-5)

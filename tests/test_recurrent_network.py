@@ -101,3 +101,28 @@ def test_config_json_shows_the_recurrent_torso():
 def test_what_recurrent_learning_cannot_do_yet_is_refused_naming_the_key(extra, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         config_from_dict({"network": {"recurrent": "lstm"}, **extra})
+
+
+@pytest.mark.parametrize("kind", ["lstm", "gru"])
+@pytest.mark.parametrize(("head", "head_args", "extra"), HEADS)
+def test_the_numpy_step_computes_what_torch_does(kind, head, head_args, extra):
+    from dqnlib.networks.numpy_recurrent import NumpyRecurrentStep
+
+    net = network(kind, head, head_args, **extra)
+    fast = NumpyRecurrentStep.of(net)
+    if head == "implicit_quantile" or extra.get("noisy"):
+        assert fast is None  # no numpy rule: acting stays on torch
+        return
+    obs, state = np.random.rand(5, 3).astype(np.float32), np.random.randn(5, net.state_size)
+    q, new = fast.step(obs, state.astype(np.float32))
+    with torch.no_grad():
+        q_torch, new_torch = net.step(torch.as_tensor(obs), torch.as_tensor(state).float())
+    np.testing.assert_allclose(q, q_torch.numpy(), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(new, new_torch.numpy(), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(fast(obs), net(torch.as_tensor(obs)).detach(), atol=1e-5)
+    with torch.no_grad():
+        net.core.cell.weight_hh.mul_(2.0)  # an optimizer step: the views see it
+    q_after, _ = fast.step(obs, state.astype(np.float32))
+    with torch.no_grad():
+        q_torch, _ = net.step(torch.as_tensor(obs), torch.as_tensor(state).float())
+    np.testing.assert_allclose(q_after, q_torch.numpy(), rtol=1e-5, atol=1e-5)

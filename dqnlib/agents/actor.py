@@ -66,8 +66,9 @@ class QActor:
         self._forward = ActingForward(self.device, numpy=numpy_acting)
         self._noisy = noisy_layers(self.q_network)
         self.recurrent = is_recurrent(self.q_network)
-        self._hidden = HiddenStates(self.q_network, self.device) if self.recurrent else None
-        self._predict_hidden = HiddenStates(self.q_network, self.device) if self.recurrent else None
+        hidden = lambda: HiddenStates(self.q_network, self.device, self._forward)  # noqa: E731
+        self._hidden = hidden() if self.recurrent else None
+        self._predict_hidden = hidden() if self.recurrent else None
         # MultiDiscrete actions: which sub-actions of each branch exist ([branches, width]).
         self._branch_actions = None
         if isinstance(self.n_actions, tuple):

@@ -9,6 +9,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from dqnlib.networks.numpy_forward import NUMPY_MAX_BATCH, ActingForward
+from dqnlib.networks.numpy_recurrent import NumpyRecurrentStep
 from dqnlib.spaces import as_tensors
 
 
@@ -17,16 +19,35 @@ class HiddenStates:
 
     The rows are created as zeros for the first batch seen (and anew when the batch size
     changes: another set of envs); ``reset(mask)`` zeroes the rows of envs whose episode
-    starts, ``step`` computes Q-values and advances every row.
+    starts, ``step`` computes Q-values and advances every row: in numpy
+    (``NumpyRecurrentStep``) where ``forward`` allows it and has a rule for the network, as
+    feed-forward acting does, else through torch.
 
     Args:
         network: The recurrent network (``state_size``, ``step``).
         device: Where the states live (the network's device).
+        forward: Whose ``numpy`` flag says whether the numpy path may be used; None: a CPU
+            ``ActingForward``'s (on for a CPU device).
     """
 
-    def __init__(self, network: nn.Module, device: torch.device) -> None:
+    def __init__(
+        self, network: nn.Module, device: torch.device, forward: ActingForward | None = None
+    ) -> None:
         self.network, self.device = network, device
+        self.forward = ActingForward(device) if forward is None else forward
         self.state: torch.Tensor | None = None
+        self._fast: NumpyRecurrentStep | None = None
+        self._checked: nn.Module | None = None  # the network `_fast` was looked up for
+
+    def _numpy_step(self, obs: Any) -> NumpyRecurrentStep | None:
+        plain = type(obs) is np.ndarray and obs.dtype.names is None and obs.ndim >= 2
+        if not (self.forward.numpy and plain and len(obs) <= NUMPY_MAX_BATCH):
+            return None
+        fast = self._fast
+        if self._checked is self.network and (fast is None or fast.current()):
+            return fast
+        self._fast, self._checked = NumpyRecurrentStep.of(self.network), self.network
+        return self._fast
 
     def _rows(self, batch: int) -> torch.Tensor:
         if self.state is None or self.state.shape[0] != batch:
@@ -56,6 +77,11 @@ class HiddenStates:
             Q-values ``[batch, n_actions]`` (no gradients).
         """
         state = self._rows(batch)
+        fast = self._numpy_step(obs)
+        if fast is not None:
+            q_values, new = fast.step(obs, state.numpy())
+            self.state = torch.from_numpy(new)
+            return torch.from_numpy(q_values)
         with torch.no_grad():
             q_values, self.state = self.network.step(as_tensors(obs, self.device), state)
         return q_values
