@@ -41,10 +41,20 @@ def test_an_r2d2_config_records_the_derived_sequences(tmp_path):
     assert (recorded.length, recorded.overlap, recorded.burn_in) == (80, 40, 40)
     sequences = math.ceil(trainer.config.replay.capacity / 80)  # capacity counts steps
     assert trainer.agent.replay.storage.capacity == sequences
-    with pytest.raises(ConfigError, match="partitions"):
-        build_trainer(
-            resolve_config("CartPole-v1", "r2d2", overrides=[*SMALL, "replay.partitions=[{}]"])
-        )
+    keyed = 'replay.partitions=[{"route": "key", "key": "far"}]'
+    with pytest.raises(ConfigError, match="not by key"):
+        build_trainer(resolve_config("CartPole-v1", "r2d2", overrides=[*SMALL, keyed]))
+
+
+def test_an_r2d2_run_with_a_failure_partition_trains_on_its_sequences():
+    failures = 'replay.partitions=[{"name": "failure", "capacity": 8000, "share": 2}]'
+    shorter = [*SMALL, failures, "sequence.length=8"]  # episodes of many sequences
+    config = resolve_config("CartPole-v1", "r2d2", steps=250, overrides=shorter)
+    trainer = build_trainer(config, progress=False)
+    trainer.run()
+    levels = trainer.agent.replay.fill_levels()
+    assert levels["failure"] == trainer.collector.episodes  # each failed episode's last one
+    assert levels["main"] > 0 and trainer.agent.num_updates > 0
 
 
 def test_an_r2d2_run_writes_eval_csv_and_resumes_bit_for_bit(tmp_path):
@@ -114,3 +124,18 @@ def test_a_memoryless_policy_scores_chance_on_the_recall_tasks():
             assert min(lengths) == 6 and max(lengths) == 31  # delays 5 to 30, then the answer
         else:
             assert set(lengths) == {5}
+
+
+def test_keep_observation_refuses_what_it_cannot_keep():
+    from dqnlib.wrappers import KeepObservation, hide_velocities
+
+    cartpole = gym.make("CartPole-v1")
+    assert hide_velocities(cartpole).observation_space.shape == (2,)
+    with pytest.raises(ValueError, match=r"in \[0, 4\)"):
+        KeepObservation(cartpole, [0, 4])
+    with pytest.raises(ValueError, match="distinct"):
+        KeepObservation(cartpole, [1, 1])
+    with pytest.raises(ValueError, match="1-D Box"):
+        KeepObservation(gym.make("FrozenLake-v1"), [0])
+    with pytest.raises(ValueError, match="KeepObservation"):
+        hide_velocities(gym.make("Pendulum-v1"))

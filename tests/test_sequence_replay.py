@@ -146,3 +146,49 @@ def test_default_layouts(limit, given, expected):
     layout = default_layout(limit, **given)
     assert (layout.length, layout.overlap, layout.burn_in) == expected
     assert R2D2_LAYOUT.steps == 120
+
+
+def partitioned(share=2):
+    from dqnlib.replay import Partition, route_flag, route_terminated
+    from dqnlib.replay.sequence_partitions import PartitionedSequenceReplay
+
+    main = SequenceReplay(10, SequenceLayout(2, 0, 1), (1,), np.float32, seed=0)
+    parts = [
+        Partition("failure", 4, share, route=route_terminated),
+        Partition("marked", 4, 1, route=route_flag("marked")),
+    ]
+    return PartitionedSequenceReplay(main, parts, seed=1)
+
+
+def test_a_sequence_goes_to_the_partition_its_trained_steps_route_to():
+    replay = partitioned()
+    episode = steps(0, 0, 4, terminal_at=3)
+    episode["marked"] = np.array([False, True, False, False])  # step 1: in the first window
+    slots = replay.extend(episode)
+    assert replay.fill_levels() == {"main": 0, "failure": 1, "marked": 1}
+    assert slots.tolist() == [10 + 4 + 0, 10 + 0]  # global: marked's offset 14, failure's 10
+    later = steps(0, 10, 4, terminal_at=None, episode_start_at=10)
+    later["marked"] = np.array([False, True, False, False])  # step 11: trained in window
+    replay.extend(later)  # 10-11, only burnt in by window 12-13
+    assert replay.fill_levels() == {"main": 1, "failure": 1, "marked": 2}
+
+
+def test_every_batch_takes_each_partitions_share():
+    replay = partitioned(share=2)
+    for first in range(0, 40, 4):  # ten episodes of 4 steps, each ending in a failure
+        episode = steps(0, first, 4, terminal_at=first + 3, episode_start_at=first)
+        episode["marked"] = np.zeros(4, dtype=bool)
+        replay.extend(episode)
+    batch = replay.sample(8)
+    assert np.bincount(batch.partition, minlength=3).tolist() == [6, 2, 0]
+    assert np.all(batch.indices[batch.partition == 1] >= 10)
+    replay.update_priorities(batch.indices, np.ones(8))  # reaches every part's sampler
+
+
+def test_an_empty_main_lends_its_share_to_the_partitions():
+    replay = partitioned(share=1)
+    episode = steps(0, 0, 2, terminal_at=1)  # one sequence, a failure
+    episode["marked"] = np.zeros(2, dtype=bool)
+    replay.extend(episode)
+    batch = replay.sample(5)
+    assert batch.partition.tolist() == [1] * 5

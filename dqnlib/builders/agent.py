@@ -92,7 +92,9 @@ def build_agent(
         replay = learner.replay_for(observation_space, action_space, num_envs, config.seed + 100)
     recurrent = is_recurrent(q_network)
     if replay is None and needs_replay and recurrent:
-        replay = build_sequence_replay(config, observation_space, action_space, num_envs)
+        replay = build_sequence_replay(
+            config, observation_space, action_space, num_envs, routes=routes
+        )
     if replay is None and needs_replay:
         replay = build_replay(
             config,

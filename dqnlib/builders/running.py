@@ -15,6 +15,7 @@ from dqnlib.builders.replay import flag_infos
 from dqnlib.collector import Collector
 from dqnlib.config import Config, ConfigError
 from dqnlib.envs.make import make_env
+from dqnlib.replay.sequence_partitions import PartitionedSequenceReplay
 from dqnlib.replay.sequence_replay import SequenceReplay
 from dqnlib.training.callbacks import Callback, EarlyStopping, EvalCallback
 from dqnlib.training.divergence import DivergenceGuard
@@ -88,7 +89,7 @@ def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink:
         The collector (seeded with ``config.seed``).
     """
     uses_keys = any(p.route.name == "key" for p in config.replay.partitions)
-    sequences = isinstance(sink, SequenceReplay)  # sums its n-step returns inside sequences
+    sequences = isinstance(sink, (SequenceReplay, PartitionedSequenceReplay))  # n-step inside
     return Collector(
         env,
         agent,

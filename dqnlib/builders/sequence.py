@@ -5,11 +5,15 @@ from __future__ import annotations
 
 import math
 import os
+from typing import Any
 
 import gymnasium as gym
 
 from dqnlib.builders.named import build_named
+from dqnlib.builders.replay import _route
 from dqnlib.config import Config, ConfigError
+from dqnlib.replay import Partition
+from dqnlib.replay.sequence_partitions import PartitionedSequenceReplay
 from dqnlib.replay.sequence_replay import SequenceReplay
 from dqnlib.replay.sequences import SequenceLayout, default_layout
 from dqnlib.spaces import observation_layout
@@ -58,29 +62,28 @@ def build_sequence_replay(
     observation_space: gym.Space,
     action_space: gym.Space,
     num_envs: int = 1,
-) -> SequenceReplay:
+    routes: dict[str, Any] | None = None,
+) -> SequenceReplay | PartitionedSequenceReplay:
     """A ``SequenceReplay`` of ``ceil(replay.capacity / length)`` sequences, with the
-    config's sampler (seeded as the flat replay's main part) and n-step returns.
+    config's sampler (seeded as the flat replay's main part) and n-step returns; with
+    ``replay.partitions``, a ``PartitionedSequenceReplay`` (each partition's capacity in
+    steps too; routed by their routes over each sequence's trained steps).
 
     Args:
         config: The run's config (``sequence``, ``replay``, ``returns``; the layout recorded).
         observation_space: The env's single observation space.
         action_space: The env's single action space.
         num_envs: The number of envs whose streams arrive.
+        routes: Route predicates by partition name, replacing the config's; None: the config's.
 
     Returns:
         The replay.
 
     Raises:
-        ConfigError: If the config asks for what sequences do not have yet (partitions, frame
-            storage) or names an unknown sampler.
+        ConfigError: If the config asks for what sequences do not have (frame storage, a
+            partition routed by key) or names an unknown sampler or route.
     """
     rc = config.replay
-    if rc.partitions:
-        raise ConfigError(
-            "replay.partitions: a sequence replay (network.recurrent) has no partitions yet; "
-            "leave replay.partitions empty"
-        )
     if rc.frame_storage:
         raise ConfigError(
             "replay.frame_storage: a sequence replay (network.recurrent) stores whole "
@@ -91,7 +94,7 @@ def build_sequence_replay(
     sequences = math.ceil(rc.capacity / layout.length)
     _check_size(sequences * (layout.steps + 1) * math.prod(obs.shape) * obs.dtype.itemsize)
     sampler = build_named("sampler", rc.sampler, "replay.sampler", seed=config.seed + 100)
-    return SequenceReplay(
+    main = SequenceReplay(
         sequences,
         layout,
         obs.shape,
@@ -102,6 +105,20 @@ def build_sequence_replay(
         action_shape=tuple(action_space.shape),
         num_envs=num_envs,
     )
+    if not rc.partitions:
+        return main
+    parts = []
+    for i, part in enumerate(rc.partitions):
+        route, _ = _route(config, i, routes or {})
+        if route is None:
+            raise ConfigError(
+                f"replay.partitions[{i}].route: sequences are routed by a route over their "
+                "steps (terminated, flag:NAME), not by key"
+            )
+        spec = build_named("sampler", rc.sampler, "replay.sampler", seed=config.seed + 101 + i)
+        size = math.ceil(part.capacity / layout.length)
+        parts.append(Partition(part.name, size, part.share, route=route, sampler=spec))
+    return PartitionedSequenceReplay(main, parts)
 
 
 def _check_size(needed: int) -> None:

@@ -135,11 +135,15 @@ def sequence_targets(
     return summed, discount, index + steps
 
 
+_KNOWN = {"obs", "action", "reward", "discount", "next_obs", "env_id", "episode_start", "state"}
+
+
 class _Episode:
     """One env's running episode: the steps still needed by its next sequence."""
 
     def __init__(self) -> None:
-        self.steps: list[tuple[Any, Any, float, np.ndarray]] = []  # obs, action, reward, state
+        # obs, action, reward, state, and the step's flags (terminated and the collector's)
+        self.steps: list[tuple[Any, Any, float, np.ndarray, dict[str, bool]]] = []
         self.offset = 0  # the episode step of steps[0]
         self.length = 0  # steps so far
         self.next_window = 0  # the episode step the next sequence's window starts at
@@ -151,8 +155,10 @@ class SequenceCutter:
 
     ``add(transitions)`` takes what a collector hands a replay (n_step 1, with the actor's
     ``state`` before each step) and returns the sequences completed, each a dict of its
-    slots. A sequence is complete when its window is full, when its episode terminates, or
-    (truncated or cut) when the env's next transition starts a new episode.
+    slots; ``flags`` holds each step's bool columns (``terminated`` and the collector's
+    flags), what a partition routes a sequence by. A sequence is complete when its window
+    is full, when its episode terminates, or (truncated or cut) when the env's next
+    transition starts a new episode.
 
     Args:
         layout: The sequence layout.
@@ -193,6 +199,8 @@ class SequenceCutter:
         reward, state = transitions["reward"], transitions["state"]
         next_obs, terminated = transitions["next_obs"], transitions["terminated"]
         starts, envs = transitions["episode_start"], transitions["env_id"]
+        flags = {k: np.asarray(v) for k, v in transitions.items() if k not in _KNOWN}
+        flags = {k: v for k, v in flags.items() if v.dtype == bool and v.shape == (rows,)}
         for i in range(rows):
             env = int(envs[i])
             while env >= len(self.episodes):
@@ -201,7 +209,9 @@ class SequenceCutter:
             if starts[i] and episode.length:
                 out.extend(self._close(env, terminal=False))
                 episode = self.episodes[env]
-            episode.steps.append((obs[i].copy(), action[i].copy(), float(reward[i]), state[i]))
+            marks = {name: bool(value[i]) for name, value in flags.items()}
+            step = (obs[i].copy(), action[i].copy(), float(reward[i]), state[i], marks)
+            episode.steps.append(step)
             episode.length += 1
             episode.last_next_obs = next_obs[i].copy()
             if terminated[i]:
@@ -239,6 +249,10 @@ class SequenceCutter:
             "bootstrap": bootstrap,
             "burn": burn,
             "state": steps[0][3],
+            "flags": {
+                name: np.array([step[4].get(name, False) for step in steps])
+                for name in steps[-1][4]
+            },
         }
 
     def state_dict(self) -> dict[str, Any]:
