@@ -48,3 +48,32 @@ def test_r2d2_recalls_the_bit_and_a_feed_forward_dqn_cannot(base, tmp_path):
     feed_forward = greedy_mean("dqn", seed(base), tmp_path / "dqn")
     assert recurrent >= 0.8, recurrent
     assert feed_forward <= 0.5, feed_forward
+
+
+DELAY = [
+    "network.hidden_sizes=[64]",
+    "network.recurrent_size=64",
+    "train.train_every=2",
+    "train.batch_size=32",
+    "eval.every_steps=0",
+    "checkpoint.every_steps=0",
+]
+
+
+@pytest.mark.long  # two to four minutes a seed on 2 shared cores
+@pytest.mark.learning
+@pytest.mark.parametrize("base", [0, 1])
+def test_r2d2_recalls_the_bit_after_a_random_delay_of_5_to_30_steps(base):
+    """``dqnlib/RecallDelay-v0``: 6,000 env steps (about 350 episodes, 2,500 updates of 32
+    sequences); R2D2 scored 1.0 on seeds 0-4 there (2 of 3 already at 2,500 steps)."""
+    means = {}
+    for preset in ("r2d2", "dqn"):
+        config = resolve_config(
+            "dqnlib/RecallDelay-v0", preset, seed=seed(base), steps=6000, overrides=DELAY
+        )
+        trainer = build_trainer(config, progress=False)
+        trainer.run()
+        agent, env = trainer.agent, gym.make("dqnlib/RecallDelay-v0")
+        means[preset] = np.mean(evaluate(agent.predict, env, 100, 7, agent.reset_predict))
+    assert means["r2d2"] >= 0.8, means
+    assert means["dqn"] <= 0.5, means
