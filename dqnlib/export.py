@@ -8,6 +8,11 @@ arrays, ``dqnlib.spaces``) become one input per entry, in the order the metadata
 ``observation_entries`` lists (ONNX input names: the entry names); with an ``action_mask``
 entry the exported Q-values of disallowed actions are -inf, so the argmax is a legal action.
 Every export is loaded back and checked against the network before the function returns.
+
+A recurrent network (``RecurrentQNetwork``) is exported as its step: inputs ``obs`` and
+``state`` (``[batch, state_size]``, zeros at an episode's start), outputs ``q_values`` and
+``state_out`` (feed it back as the next step's ``state``); the metadata's
+``recurrent_state_size`` says the size.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import torch
 from torch import nn
 
 from dqnlib.networks.branching import branch_counts
+from dqnlib.networks.recurrent import is_recurrent
 from dqnlib.spaces import MASK_KEY, as_tensors
 
 META_FILE = "dqnlib.json"
@@ -57,11 +63,28 @@ class ByEntry(nn.Module):
         return q_values.masked_fill(~allowed, float("-inf"))
 
 
+class RecurrentStep(nn.Module):
+    """A recurrent network's step as a module: ``(obs, state) -> (q_values, next_state)``,
+    what the exported files of a recurrent network hold."""
+
+    def __init__(self, network: nn.Module) -> None:
+        super().__init__()
+        self.network = network
+
+    def forward(self, obs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.network.step(obs, state)
+
+
 def _prepare(
     network: nn.Module, example_obs: Any
 ) -> tuple[nn.Module, tuple[torch.Tensor, ...], list[str] | None]:
     """The module to export, its example inputs, and the entry names (None: one tensor)."""
     obs = as_tensors(example_obs)
+    if is_recurrent(network):
+        if isinstance(obs, dict):
+            raise ValueError("a recurrent network is exported for one observation tensor")
+        state = torch.randn(obs.shape[0], network.state_size)  # any state: checked as given
+        return RecurrentStep(network).eval(), (obs, state), None
     if isinstance(obs, dict):
         names = list(obs)
         return ByEntry(network, names).eval(), tuple(obs[n] for n in names), names
@@ -80,7 +103,7 @@ def _metadata(
 ) -> dict:
     try:
         with torch.no_grad():
-            q_values = module(*inputs)
+            q_values = _outputs(module, inputs)[0]
     except (RuntimeError, IndexError, ValueError, TypeError) as err:
         raise ValueError(
             f"example_obs must be a batch [batch, *observation_shape] the network takes; "
@@ -107,7 +130,23 @@ def _metadata(
         }
     if q_values.ndim == 3:  # branching: the real (finite) sub-actions per branch
         described["action_branches"] = branch_counts(q_values)
+    if isinstance(module, RecurrentStep):
+        described["recurrent_state_size"] = int(inputs[1].shape[1])
     return {**described, "n_actions": int(q_values.shape[-1]), **(extra or {})}
+
+
+def _outputs(module: nn.Module, inputs: tuple[torch.Tensor, ...]) -> list[torch.Tensor]:
+    """What ``module`` returns for ``inputs``, as a list (q-values first)."""
+    out = module(*inputs)
+    return list(out) if isinstance(out, (tuple, list)) else [out]
+
+
+def _check_all(reference: list[torch.Tensor], exported: list[Any], what: str) -> None:
+    """Every output the same (the q-values' greedy actions too; a recurrent one's state)."""
+    _check_same(reference[0].numpy(), np.asarray(exported[0]), what)
+    for ref, out in zip(reference[1:], exported[1:], strict=True):
+        if not np.allclose(ref.numpy(), np.asarray(out), rtol=1e-4, atol=1e-5):
+            raise RuntimeError(f"{what} gives another next state than the network")
 
 
 def _dtype_name(x: torch.Tensor) -> str:
@@ -156,7 +195,7 @@ def export_torchscript(
         torch.jit.save(traced, str(path), _extra_files={META_FILE: json.dumps(meta)})
     loaded, _ = load_torchscript(path)
     with torch.no_grad():
-        _check_same(module(*inputs).numpy(), loaded(*inputs).numpy(), f"TorchScript {path}")
+        _check_all(_outputs(module, inputs), _outputs(loaded, inputs), f"TorchScript {path}")
     return path
 
 
@@ -209,6 +248,9 @@ def export_onnx(
     module, inputs, names = _prepare(network.eval(), example_obs)
     meta = _metadata(module, inputs, names, metadata)
     input_names = ["obs"] if names is None else names
+    output_names = ["q_values"]
+    if isinstance(module, RecurrentStep):
+        input_names, output_names = ["obs", "state"], ["q_values", "state_out"]
     path = Path(path)
     with warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore", DeprecationWarning)  # the TorchScript-based exporter
@@ -217,8 +259,8 @@ def export_onnx(
             inputs,
             str(path),
             input_names=input_names,
-            output_names=["q_values"],
-            dynamic_axes={**{n: {0: "batch"} for n in input_names}, "q_values": {0: "batch"}},
+            output_names=output_names,
+            dynamic_axes={n: {0: "batch"} for n in [*input_names, *output_names]},
             dynamo=False,
         )
     model = onnx.load(str(path))
@@ -227,20 +269,39 @@ def export_onnx(
     onnx.checker.check_model(model)
     onnx.save(model, str(path))
     feed: Any = inputs[0].numpy()
-    if names is not None:
-        feed = {n: x.numpy() for n, x in zip(names, inputs, strict=True)}
+    if names is not None or len(inputs) > 1:
+        feed = {n: x.numpy() for n, x in zip(input_names, inputs, strict=True)}
     try:
-        q_values = run_onnx(path, feed)
+        outputs = _run(path, feed, output_names)
     except ModuleNotFoundError:
         return path  # no runtime to check with; the checker passed
     with torch.no_grad():
-        _check_same(module(*inputs).numpy(), q_values, f"ONNX {path}")
+        _check_all(_outputs(module, inputs), outputs, f"ONNX {path}")
     return path
 
 
 def run_onnx(path: str | Path, obs: Any) -> np.ndarray:
     """Q-values of an exported ONNX network for a batch ``obs`` (an array; for Dict/Tuple
-    observations a structured array or a dict of arrays by entry name; needs ``onnxruntime``)."""
+    observations a structured array or a dict of arrays by entry name; a recurrent network's
+    file takes ``{"obs": ..., "state": ...}``; needs ``onnxruntime``)."""
+    return _run(path, obs, ["q_values"])[0]
+
+
+def run_onnx_step(path: str | Path, obs: np.ndarray, state: np.ndarray) -> list[np.ndarray]:
+    """A recurrent network's exported step: Q-values and the next state.
+
+    Args:
+        path: The ONNX file of a recurrent network.
+        obs: Observations ``[batch, ...]``.
+        state: States ``[batch, recurrent_state_size]`` (zeros at an episode's start).
+
+    Returns:
+        ``[q_values, next_state]``.
+    """
+    return _run(path, {"obs": obs, "state": state}, ["q_values", "state_out"])
+
+
+def _run(path: str | Path, obs: Any, outputs: list[str]) -> list[np.ndarray]:
     try:
         import onnxruntime
     except ModuleNotFoundError as err:
@@ -251,4 +312,4 @@ def run_onnx(path: str | Path, obs: Any) -> np.ndarray:
     if isinstance(obs, np.ndarray) and obs.dtype.names is not None:
         obs = {name: np.ascontiguousarray(obs[name]) for name in obs.dtype.names}
     feed = {n: np.asarray(v) for n, v in obs.items()} if isinstance(obs, dict) else {"obs": obs}
-    return session.run(["q_values"], feed)[0]
+    return session.run(outputs, feed)

@@ -33,13 +33,15 @@ class RecurrentCore(nn.Module):
         ValueError: If ``kind`` is unknown or a size is not a positive int.
     """
 
+    __constants__: ClassVar[list[str]] = ["is_lstm"]  # TorchScript compiles only its branch
+
     def __init__(self, kind: CoreKind, in_features: int, size: int) -> None:
         super().__init__()
         if kind not in CORES:
             raise ValueError(f"recurrent must be one of {CORES}, got {kind!r}")
         check_positive("in_features", in_features)
         check_positive("recurrent_size", size)
-        self.kind, self.size = kind, int(size)
+        self.kind, self.size, self.is_lstm = kind, int(size), kind == "lstm"
         cell = nn.LSTMCell if kind == "lstm" else nn.GRUCell
         self.cell = cell(in_features, size)
         self.state_size = 2 * size if kind == "lstm" else size
@@ -54,7 +56,7 @@ class RecurrentCore(nn.Module):
         Returns:
             The next states ``[batch, state_size]`` (the output h is ``output(state)``).
         """
-        if self.kind == "lstm":
+        if self.is_lstm:
             h, c = self.cell(features, (state[:, : self.size], state[:, self.size :]))
             return torch.cat([h, c], dim=1)
         return self.cell(features, state)
