@@ -29,7 +29,16 @@ SMALL = [
 
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "dqnlib/Recall-v0", "MinAtar/Breakout-v1"])
 def test_every_env_lists_the_recurrent_presets(env_id):
-    assert {"drqn", "r2d2"} <= set(available_presets(env_id))
+    assert {"drqn", "r2d2", "recurrent-rainbow"} <= set(available_presets(env_id))
+
+
+@pytest.mark.parametrize("preset", ["drqn", "recurrent-rainbow"])
+def test_the_other_recurrent_presets_train_end_to_end(preset):
+    config = resolve_config("dqnlib/Recall-v0", preset, steps=150, overrides=SMALL)
+    trainer = build_trainer(config, progress=False)
+    trainer.run()
+    assert trainer.agent.num_updates == 51
+    assert trainer.config.sequence.initial_state == ("zero" if preset == "drqn" else "stored")
 
 
 def test_an_r2d2_config_records_the_derived_sequences(tmp_path):
