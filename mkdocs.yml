@@ -31,7 +31,7 @@ nav:
       - "Munchausen: M-DQN and M-IQN": family/munchausen.md
       - Rainbow: family/rainbow.md
       - PQN: family/pqn.md
-      - "Recurrent: DRQN and R2D2": family/recurrent.md
+      - "Recurrent DQN: DRQN and R2D2": family/recurrent.md
   - Presets: presets.md
   - Guides:
       - "Saving, loading and exporting": guides/saving-and-exporting.md
