@@ -126,3 +126,12 @@ def test_the_numpy_step_computes_what_torch_does(kind, head, head_args, extra):
     with torch.no_grad():
         q_torch, _ = net.step(torch.as_tensor(obs), torch.as_tensor(state).float())
     np.testing.assert_allclose(q_after, q_torch.numpy(), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("kind", ["lstm", "gru"])
+def test_the_fused_unroll_equals_the_step_by_step_one(kind):
+    net = network(kind)
+    obs, start = torch.rand(3, 5, 3), torch.rand(3, net.state_size)
+    fused = net.unroll(obs, start)  # no cut: one fused kernel
+    stepped = net.unroll(obs, start, detach_at=torch.tensor([5, 5, 5]))  # a cut after the end
+    torch.testing.assert_close(fused, stepped)

@@ -61,6 +61,27 @@ class RecurrentCore(nn.Module):
             return torch.cat([h, c], dim=1)
         return self.cell(features, state)
 
+    def sequence(self, features: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """The outputs h of whole sequences in one fused op (torch's LSTM/GRU kernels, on
+        the cell's own weights): what stepping ``forward`` one step at a time gives.
+
+        Args:
+            features: Torso features ``[batch, time, in_features]``.
+            state: The start states ``[batch, state_size]``.
+
+        Returns:
+            Outputs ``[batch, time, size]``.
+        """
+        cell = self.cell
+        weights = [cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh]
+        h = state[:, : self.size].unsqueeze(0).contiguous()
+        if self.is_lstm:
+            c = state[:, self.size :].unsqueeze(0).contiguous()
+            return torch.lstm(features, (h, c), weights, True, 1, 0.0, self.training, False, True)[
+                0
+            ]
+        return torch.gru(features, h, weights, True, 1, 0.0, self.training, False, True)[0]
+
     def output(self, state: torch.Tensor) -> torch.Tensor:
         """The output h of states ``[batch, state_size]`` (``[batch, size]``, a view).
 
@@ -158,6 +179,8 @@ class RecurrentQNetwork(nn.Module):
         """
         batch, steps = _time_shape(obs)
         features = self.torso(_flat(obs)).view(batch, steps, -1)
+        if detach_at is None or not bool((detach_at > 0).any()):  # no cut: the fused kernel
+            return self.core.sequence(features, state)
         outputs = []
         for t in range(steps):
             if detach_at is not None:
