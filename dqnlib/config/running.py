@@ -36,7 +36,8 @@ class TrainConfig(Section, key="train"):
     gradient_steps: Annotated[int, Ge(1)] = 1
     """Gradient steps per update phase."""
     batch_size: Annotated[int, Gt(0)] = 64
-    """Transitions sampled from the replay per gradient step (at most ``replay.capacity``)."""
+    """Transitions sampled from the replay per gradient step (at most ``replay.capacity``);
+    sequences, with a recurrent network (``network.recurrent``)."""
     log_every_updates: Annotated[int, Ge(1)] = 100
     """Write a row to updates.csv (and check for divergence) every this many gradient steps."""
     nonfinite: Literal["raise", "drop"] = "raise"
