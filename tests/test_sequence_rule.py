@@ -140,3 +140,18 @@ def test_a_batch_of_transitions_is_refused():
         SequenceRule(TDRule())(online, target, flat)
     with pytest.raises(ValueError, match="initial_state"):
         SequenceRule(TDRule(), initial_state="random")
+
+
+def test_a_next_action_mask_keeps_the_target_off_disallowed_actions():
+    online, target = networks()
+    rule = SequenceRule(TDRule(DQNTarget()))
+    free = sequences()
+    base = rule(online, target, free).loss
+    masked = sequences()
+    with torch.no_grad():
+        h = target.unroll(masked.obs, masked.state)
+        best = target.head(h.flatten(0, 1)).argmax(dim=1).view(2, 4)
+    allowed = torch.ones(2, 4, 2, dtype=torch.bool)
+    allowed.scatter_(2, best.unsqueeze(2), False)  # the target's argmax, everywhere
+    masked.action_mask = masked.next_action_mask = allowed
+    assert rule(online, target, masked).loss.item() != pytest.approx(base.item(), abs=1e-6)

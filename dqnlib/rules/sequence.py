@@ -6,9 +6,10 @@ The unroll lives in the rule: a sequence batch (``SequenceReplay``) brings obser
 online network is unrolled with gradients (cut before each sequence's first trained step,
 so the burn-in only warms the state), the target network without; the trained steps then
 form an ordinary batch of rows whose ``obs`` and ``next_obs`` are indices into those
-unrolled outputs, and the networks the inner rule sees map indices to head outputs. The
-inner rule's loss, targets and stats are unchanged; its per-row priorities are mixed into
-one per sequence (R2D2's eta max + (1 - eta) mean).
+unrolled outputs (an ``action_mask`` observation entry's masks picked at the same slots),
+and the networks the inner rule sees map indices to head outputs. The inner rule's loss,
+targets and stats are unchanged; its per-row priorities are mixed into one per sequence
+(R2D2's eta max + (1 - eta) mean).
 """
 
 from __future__ import annotations
@@ -58,6 +59,11 @@ class _Outputs:
     @property
     def support(self) -> torch.Tensor:
         return self.head.support
+
+
+def _at(per_slot: torch.Tensor | None, index: torch.Tensor) -> torch.Tensor | None:
+    """Rows ``index`` of a per-slot tensor ``[B, T + 1, ...]`` (an action mask), or None."""
+    return None if per_slot is None else per_slot.flatten(0, 1)[index]
 
 
 def _first_trained(mask: torch.Tensor) -> torch.Tensor:
@@ -141,13 +147,16 @@ class SequenceRule:
         width = steps + 1  # observation slots per sequence
         bootstrap = batch.extras["bootstrap"][seq, step]
         weights = None if batch.weights is None else batch.weights[seq]
+        here, there = seq * width + step, seq * width + bootstrap
         rows = TensorBatch(
-            seq * width + step,
+            here,
             batch.action[seq, step],
             batch.reward[seq, step],
             batch.discount[seq, step],
-            seq * width + bootstrap,
+            there,
             weights,
+            action_mask=_at(batch.action_mask, here),
+            next_action_mask=_at(batch.next_action_mask, there),
         )
         return online_view, target_view, rows, where
 
