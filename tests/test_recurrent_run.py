@@ -148,3 +148,17 @@ def test_keep_observation_refuses_what_it_cannot_keep():
         KeepObservation(gym.make("FrozenLake-v1"), [0])
     with pytest.raises(ValueError, match="KeepObservation"):
         hide_velocities(gym.make("Pendulum-v1"))
+
+
+@pytest.mark.parametrize("env_id", ["dqnlib-test/MaskedTrap-v0", "dqnlib-test/MultiSpaces-v0"])
+def test_r2d2_takes_masked_actions_and_nested_observations(env_id):
+    import space_envs  # noqa: F401 (registers the test envs)
+
+    config = resolve_config(
+        env_id, "r2d2", steps=150,
+        overrides=[*SMALL, "sequence.length=4", "eval.every_steps=150", "eval.episodes=2"],
+    )  # fmt: skip
+    trainer = build_trainer(config, progress=False)
+    trainer.run()  # MaskedTrap raises on a disallowed action: acting honours the mask
+    assert trainer.agent.num_updates == 51
+    assert isinstance(trainer.agent.replay.sample(2).obs, np.ndarray)
