@@ -89,7 +89,9 @@ def build_collector(config: Config, env: gym.vector.VectorEnv, agent: Any, sink:
         The collector (seeded with ``config.seed``).
     """
     uses_keys = any(p.route.name == "key" for p in config.replay.partitions)
-    sequences = isinstance(sink, (SequenceReplay, PartitionedSequenceReplay))  # n-step inside
+    sequences = isinstance(sink, (SequenceReplay, PartitionedSequenceReplay)) or (
+        getattr(config.network, "recurrent", None) is not None  # an actor's block sink too
+    )  # a sequence replay sums its n-step returns inside sequences
     return Collector(
         env,
         agent,

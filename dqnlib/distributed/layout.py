@@ -11,6 +11,7 @@ from typing import Any
 import gymnasium as gym
 
 from dqnlib.builders import apply_cpu_settings, build_agent, build_replay
+from dqnlib.builders.sequence import build_sequence_replay
 from dqnlib.config import Config
 from dqnlib.config.running import DistributedConfig
 from dqnlib.distributed.learner import ShardedLearner
@@ -99,12 +100,24 @@ class Layout:
         config = copy.deepcopy(self.config)
         config.seed = self.config.seed + SHARD_SEED_STRIDE * shard
         shape = tuple(self.action_space.shape or ())
+        if self.recurrent:  # the shard cuts each (actor, env) stream into sequences
+            return build_sequence_replay(
+                config, self.observation_space, self.action_space, self.streams
+            )
         return build_replay(config, self.observation_space, action_shape=shape)
+
+    @property
+    def recurrent(self) -> bool:
+        """Whether the config's network is recurrent (the shards then hold sequences)."""
+        return getattr(self.config.network, "recurrent", None) is not None
 
     @property
     def prioritized(self) -> bool:
         """Whether the shards' replay prioritizes (the actors then send priorities): asked
-        of a replay of one slot per part built from the same config."""
+        of a replay of one slot per part built from the same config; never for sequences,
+        which are cut in the shards."""
+        if self.recurrent:  # a new sequence takes its sampler's largest priority
+            return False
         tiny = copy.deepcopy(self.config)
         tiny.replay.capacity, tiny.replay.frame_storage = 1, False
         for part in tiny.replay.partitions:

@@ -69,8 +69,11 @@ def merge_batches(batches: Sequence[Batch]) -> Batch:
         "partition",
         "action_mask",
         "next_action_mask",
+        "mask",
+        "state",
     )
-    return Batch(*(join(name) for name in fields))
+    extras = {k: np.concatenate([b.extras[k] for b in batches]) for k in batches[0].extras}
+    return Batch(*(join(name) for name in fields), extras=extras)
 
 
 class ShardedLearner:
