@@ -94,7 +94,8 @@ def test_config_json_shows_the_recurrent_torso():
 @pytest.mark.parametrize(
     ("extra", "key"),
     [
-        ({"distributed": {"actors": 2}}, "distributed.actors"),
+        ({"distributed": {"actors": 2, "backend": "ray"}}, "distributed.actors"),
+        ({"distributed": {"actors": 2}, "replay": {"partitions": [{}]}}, "replay.partitions"),
         ({"sequence": {"length": 4, "overlap": 4}}, "sequence.overlap"),
     ],
 )
@@ -129,9 +130,9 @@ def test_the_numpy_step_computes_what_torch_does(kind, head, head_args, extra):
 
 
 @pytest.mark.parametrize("kind", ["lstm", "gru"])
-def test_the_fused_unroll_equals_the_step_by_step_one(kind):
+def test_cuts_change_the_gradients_not_the_outputs(kind):
     net = network(kind)
-    obs, start = torch.rand(3, 5, 3), torch.rand(3, net.state_size)
-    fused = net.unroll(obs, start)  # no cut: one fused kernel
-    stepped = net.unroll(obs, start, detach_at=torch.tensor([5, 5, 5]))  # a cut after the end
-    torch.testing.assert_close(fused, stepped)
+    obs, start = torch.rand(4, 5, 3), torch.rand(4, net.state_size)
+    whole = net.unroll(obs, start)  # no cut: one fused kernel
+    cut = net.unroll(obs, start, detach_at=torch.tensor([2, 0, 5, 2]))  # three groups
+    torch.testing.assert_close(whole, cut)

@@ -61,26 +61,29 @@ class RecurrentCore(nn.Module):
             return torch.cat([h, c], dim=1)
         return self.cell(features, state)
 
-    def sequence(self, features: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """The outputs h of whole sequences in one fused op (torch's LSTM/GRU kernels, on
-        the cell's own weights): what stepping ``forward`` one step at a time gives.
+    def sequence(
+        self, features: torch.Tensor, state: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Whole sequences in one fused op (torch's LSTM/GRU kernels, on the cell's own
+        weights): what stepping ``forward`` one step at a time gives.
 
         Args:
             features: Torso features ``[batch, time, in_features]``.
             state: The start states ``[batch, state_size]``.
 
         Returns:
-            Outputs ``[batch, time, size]``.
+            Outputs h ``[batch, time, size]`` and the states after the last step.
         """
         cell = self.cell
         weights = [cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh]
         h = state[:, : self.size].unsqueeze(0).contiguous()
+        flags = (True, 1, 0.0, self.training, False, True)  # biases, layers, dropout, ...
         if self.is_lstm:
             c = state[:, self.size :].unsqueeze(0).contiguous()
-            return torch.lstm(features, (h, c), weights, True, 1, 0.0, self.training, False, True)[
-                0
-            ]
-        return torch.gru(features, h, weights, True, 1, 0.0, self.training, False, True)[0]
+            out, h, c = torch.lstm(features, (h, c), weights, *flags)
+            return out, torch.cat([h[0], c[0]], dim=1)
+        out, h = torch.gru(features, h, weights, *flags)
+        return out, h[0]
 
     def output(self, state: torch.Tensor) -> torch.Tensor:
         """The output h of states ``[batch, state_size]`` (``[batch, size]``, a view).
@@ -179,16 +182,23 @@ class RecurrentQNetwork(nn.Module):
         """
         batch, steps = _time_shape(obs)
         features = self.torso(_flat(obs)).view(batch, steps, -1)
-        if detach_at is None or not bool((detach_at > 0).any()):  # no cut: the fused kernel
-            return self.core.sequence(features, state)
-        outputs = []
-        for t in range(steps):
-            if detach_at is not None:
-                cut = (detach_at == t).unsqueeze(1)
-                state = torch.where(cut, state.detach(), state)
-            state = self.core(features[:, t], state)
-            outputs.append(self.core.output(state))
-        return torch.stack(outputs, dim=1)
+        if detach_at is None or not bool((detach_at > 0).any()):  # no cut: one fused kernel
+            return self.core.sequence(features, state)[0]
+        # One group per cut: its burn-in fused without gradients, the rest fused with them.
+        rows, pieces = [], []
+        for cut in torch.unique(detach_at.clamp(max=steps)).tolist():
+            group = (detach_at.clamp(max=steps) == cut).nonzero().squeeze(1)
+            start, parts = state[group], []
+            if cut > 0:
+                with torch.no_grad():
+                    burnt, start = self.core.sequence(features[group, :cut], start)
+                parts.append(burnt)
+            if cut < steps:
+                parts.append(self.core.sequence(features[group, cut:], start)[0])
+            rows.append(group)
+            pieces.append(torch.cat(parts, dim=1))
+        order = torch.cat(rows)
+        return torch.cat(pieces)[torch.argsort(order)]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """The Q-values of single observations, each from the zero state.
