@@ -51,7 +51,10 @@ class Collector:
     as ``Rows``). Observations are encoded as ``dqnlib.spaces`` lays them out (float boxes
     as float32, Dict/Tuple spaces as structured arrays) before the actor or the sink sees
     them; actions are shifted by the action space's ``start``. Picklable when the env, actor
-    and sink are, so it can run in another process.
+    and sink are, so it can run in another process. An actor with ``recurrent`` True (a
+    recurrent network) has its states reset where envs reset (``reset_state(mask)``), and
+    with ``n_step`` 1 each transition carries the state it acted from (``state``, from
+    ``recurrent_state``), which a sequence replay stores.
 
     Args:
         env: A gymnasium vector env with autoreset disabled (``dqnlib.envs.make_vec_env`` builds
@@ -100,6 +103,7 @@ class Collector:
         if nonfinite not in ("raise", "drop"):
             raise ValueError(f"nonfinite must be 'raise' or 'drop', got {nonfinite!r}")
         self.env, self.actor, self.sink = env, actor, sink
+        self._recurrent = getattr(actor, "recurrent", False) is True
         self.num_envs = n = env.num_envs
         self.accumulator = NStepAccumulator(n, n_step, gamma)
         self.key_info, self.flag_infos = key_info, tuple(flag_infos)
@@ -141,6 +145,8 @@ class Collector:
         """Reset the envs on first use; reset the ones that finished before a save."""
         if self.obs is None:
             obs, info = self.env.reset(seed=self.seed)
+            if self._recurrent:
+                self.actor.reset_state(None)
             self.obs = self._encode(obs)
             self.keys = self._keys(info, np.ones(self.num_envs, dtype=bool))
         elif self.pending_reset.any():
@@ -160,6 +166,7 @@ class Collector:
             ValueError: If ``key_info`` is set and a reset info lacks the field.
         """
         random_mask = self.actor.random_env_mask(self.episode_index)
+        state = self.actor.recurrent_state(self.num_envs) if self._recurrent else None
         actions = self.actor.act(self.obs, self.step_count, random_mask)
         env_actions = actions if self._action_start is None else actions + self._action_start
         raw, reward, terminated, truncated, info = self.env.step(env_actions)
@@ -170,7 +177,7 @@ class Collector:
             done, truncated = done | ~keep, truncated | ~keep
             self.dropped += int((~keep).sum())
         step = (self.obs, actions, reward, next_obs, terminated, truncated)
-        self._hand_out(step, info, keep)
+        self._hand_out(step, info, keep, state)
         if keep is None:
             kept, kept_reward = self.num_envs, reward
             self.episode_length += 1
@@ -192,9 +199,11 @@ class Collector:
             return StepOutcome(kept, records, largest, done, events=self.checks.take_events())
         return StepOutcome(kept, records, largest, done)
 
-    def _hand_out(self, step: tuple[Any, ...], info: dict[str, Any], keep: Any) -> None:
+    def _hand_out(
+        self, step: tuple[Any, ...], info: dict[str, Any], keep: Any, state: Any = None
+    ) -> None:
         sink = self.sink
-        if self.key_info is None and not self.flag_infos and keep is None:
+        if state is None and self.key_info is None and not self.flag_infos and keep is None:
             rows = plain_rows(
                 self.accumulator, step, self._obs_shape, self._obs_dtype,
                 self._action_shape, self._action_dtype,
@@ -216,6 +225,8 @@ class Collector:
             np.asarray(terminated, dtype=bool), np.asarray(truncated, dtype=bool),
             key=self.keys, flags=flags or None, env_mask=keep,
         )  # fmt: skip
+        if transitions is not None and state is not None and self.accumulator.n_step == 1:
+            transitions["state"] = state[transitions["env_id"]]
         if transitions is not None:
             sink.extend(transitions)
 
@@ -231,6 +242,8 @@ class Collector:
         """Reset the envs whose episode ended on the last step."""
         mask = self.pending_reset
         obs, info = self.env.reset(options={"reset_mask": mask})
+        if self._recurrent:
+            self.actor.reset_state(mask)
         self.obs = self._encode(obs)
         self.keys = self._keys(info, mask)
         self.pending_reset = np.zeros(self.num_envs, dtype=bool)

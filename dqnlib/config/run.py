@@ -16,6 +16,7 @@ from dqnlib.config.learning import (
     NetworkConfig,
     ReplayConfig,
     ReturnsConfig,
+    SequenceConfig,
 )
 from dqnlib.config.parse import from_dict, merge, migrate
 from dqnlib.config.running import (
@@ -65,6 +66,8 @@ class Config:
     """The discount and the n of the n-step returns."""
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     """The replay memory."""
+    sequence: SequenceConfig = field(default_factory=SequenceConfig)
+    """Sequences for a recurrent network (DRQN, R2D2): length, overlap, burn-in, start state."""
     exploration: ExplorationConfig | PartSpec = field(default_factory=ExplorationConfig)
     """Built-in epsilon-greedy settings, or a registered exploration by name."""
     train: TrainConfig = field(default_factory=TrainConfig)
@@ -123,6 +126,27 @@ class Config:
             self.train.batch_size,
         )
         self._check_first_update()
+        if getattr(self.network, "recurrent", None) is not None:  # None: a network of your own
+            check(
+                self.distributed.actors == 0 or self.distributed.backend == "sync",
+                "distributed.actors",
+                "0 with network.recurrent and distributed.backend 'ray' (Ray's actors do not "
+                "ship sequences yet; the sync backend does)",
+                self.distributed.actors,
+            )
+            check(
+                not (self.distributed.actors and self.replay.partitions),
+                "replay.partitions",
+                "empty with network.recurrent and distributed actors (sequences are routed "
+                "in the shards, which take no parts yet)",
+                [p.name for p in self.replay.partitions],
+            )
+            check(
+                self.learner.name == "replay",
+                "learner",
+                "'replay' with network.recurrent (sequences are learned from replay)",
+                self.learner.name,
+            )
         rollout, regression = self.learner.name == "rollout", rule == "lambda_return"
         if rollout != regression and self.learner.name in ("replay", "rollout"):
             raise ConfigError(
