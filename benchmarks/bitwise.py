@@ -58,6 +58,13 @@ LOGS = ("episodes.csv", "updates.csv")  # compared cell for cell
 ADDED: dict[str, str] = {
     "/meta/needs_imports": "0.3's model.pt records the --import modules greedy play needs",
     "/config/eval/keep_best": "0.3's eval.keep_best (model_best.pt), inert with evaluation off",
+    "/callbacks/0/good": "0.3's divergence guard checkpoints its healthy snapshot (a copy of "
+    "networks and optimizer from its last healthy check), for resume and rollback",
+    "/checks": "0.3's collector checkpoints its absurd-observation report counters",
+    "/hidden": "0.3's actor checkpoints its recurrent states (None without a recurrent network)",
+    "/config/network/recurrent": "0.3's recurrent core (null: none)",
+    "/config/network/recurrent_size": "0.3's recurrent core's width (unused without one)",
+    "/config/sequence": "0.3's sequence replay settings (unused without a recurrent network)",
 }
 # Config keys 0.3 moved under the part that reads them (0.2.0's path -> 0.3's, under config/):
 # the same value at its new place is no difference.
