@@ -12,6 +12,7 @@ from dqnlib.math.losses import LossFn, huber_loss, mse_loss
 from dqnlib.math.targets import DoubleDQNTarget, DQNTarget
 from dqnlib.networks import build_q_network
 from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
+from dqnlib.networks.offline_heads import BCQHead, MultiHead
 from dqnlib.registry import build, register
 from dqnlib.replay import PrioritizedSampler, UniformSampler, route_flag, route_terminated
 from dqnlib.rules import (
@@ -21,6 +22,8 @@ from dqnlib.rules import (
     MunchausenRule,
     QuantileRule,
 )
+from dqnlib.rules.conservative import CQLRule, QuantileCQLRule
+from dqnlib.rules.offline import BCQRule, BehaviourCloningRule, REMRule
 from dqnlib.rules.td import TDRule
 from dqnlib.schedules import Linear
 from dqnlib.training.rollout import RolloutSchedule
@@ -130,6 +133,47 @@ def epsilon_greedy(
     return EpsilonGreedy(Linear(eps_start, eps_end, eps_steps), seed=seed, random_episodes=episodes)
 
 
+def cql_rule(alpha: float = 1.0, target: str = "double", loss: str = "huber") -> CQLRule:
+    """Discrete CQL on the TD rule with a registered target rule and loss.
+
+    Args:
+        alpha: The logsumexp penalty's weight (>= 0).
+        target: A registered target name ("double" or "dqn").
+        loss: A registered loss name.
+
+    Raises:
+        RegistryError: If a name is not registered.
+        ValueError: If ``alpha`` < 0.
+    """
+    return CQLRule(alpha, build("target", target, {}), build("loss", loss, {}))
+
+
+def bcq_rule(loss: str = "huber", logit_penalty: float = 1e-2) -> BCQRule:
+    """Discrete BCQ with a registered TD loss (the threshold is the ``bcq`` head's).
+
+    Args:
+        loss: A registered loss name.
+        logit_penalty: The weight of the behaviour model's squared logits.
+
+    Raises:
+        RegistryError: If ``loss`` is not registered.
+        ValueError: If ``logit_penalty`` < 0.
+    """
+    return BCQRule(build("loss", loss, {}), logit_penalty)
+
+
+def rem_rule(loss: str = "huber") -> REMRule:
+    """REM with a registered TD loss (the heads are the ``multi_head`` head's).
+
+    Args:
+        loss: A registered loss name.
+
+    Raises:
+        RegistryError: If ``loss`` is not registered.
+    """
+    return REMRule(build("loss", loss, {}))
+
+
 def q_network(observation_space: gym.Space, n_actions: int, **args: Any) -> Any:
     """The built-in torso + head network (``build_q_network``'s keywords as args).
 
@@ -167,3 +211,11 @@ register("sampler", "prioritized", prioritized)
 register("route", "terminated", lambda: route_terminated)
 register("route", "flag", route_flag)
 register("exploration", "epsilon_greedy", epsilon_greedy)
+# offline rules and their heads (issue 36)
+register("head", "multi_head", MultiHead)
+register("head", "bcq", BCQHead)
+register("rule", "cql", cql_rule)
+register("rule", "quantile_cql", QuantileCQLRule, requires={"network.head": "quantile"})
+register("rule", "bc", BehaviourCloningRule)
+register("rule", "bcq", bcq_rule, requires={"network.head": "bcq"})
+register("rule", "rem", rem_rule, requires={"network.head": "multi_head"})
