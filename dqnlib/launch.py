@@ -24,6 +24,7 @@ from dqnlib.builders.running import apply_cpu_settings, build_collector, default
 from dqnlib.config import Config, ConfigError
 from dqnlib.distributed.source import build_distributed_trainer
 from dqnlib.envs.make import default_vector, make_vec_env
+from dqnlib.offline.source import dataset_source, open_dataset
 from dqnlib.replay import Replay
 from dqnlib.run.files import open_run_dir
 from dqnlib.run.outputs import finish_run, save_best
@@ -98,6 +99,7 @@ def build_trainer(
         return build_distributed_trainer(
             config, callbacks, given, directory, progress=progress, resuming=resuming
         )
+    dataset = open_dataset(config)  # an offline run's (None online)
     if config.train.vector == "auto":  # the record names the backend that ran
         config.train.vector = default_vector(config.env_id, config.train.num_envs)
     env = make_vec_env(
@@ -125,7 +127,10 @@ def build_trainer(
     extra = list(callbacks)
     if extra:
         config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
-    collector = build_collector(config, env, agent, agent.replay)
+    if dataset is None:
+        collector = build_collector(config, env, agent, agent.replay)
+    else:  # a dataset is the source: each step one gradient step on it
+        collector = dataset_source(config, dataset, env, agent.replay)
     on_best = None if directory is None else functools.partial(save_best, run_dir=directory)
     configured = [*default_callbacks(config, on_best), *extra]
     logger, checkpoints = (

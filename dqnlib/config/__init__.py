@@ -17,6 +17,7 @@ from dqnlib.config.learning import (
     ReplayConfig,
     ReturnsConfig,
 )
+from dqnlib.config.offline import OfflineConfig
 from dqnlib.config.parse import merge, parse_override
 from dqnlib.config.run import MAX_SEED, Config, config_from_dict
 from dqnlib.config.running import (
@@ -41,6 +42,7 @@ __all__ = [
     "EvalConfig",
     "ExplorationConfig",
     "NetworkConfig",
+    "OfflineConfig",
     "PartSpec",
     "PartitionConfig",
     "ReplayConfig",

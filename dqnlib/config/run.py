@@ -17,6 +17,7 @@ from dqnlib.config.learning import (
     ReplayConfig,
     ReturnsConfig,
 )
+from dqnlib.config.offline import OfflineConfig, check_offline
 from dqnlib.config.parse import from_dict, merge, migrate
 from dqnlib.config.running import (
     CheckpointConfig,
@@ -79,6 +80,8 @@ class Config:
     """The divergence guard."""
     distributed: DistributedConfig = field(default_factory=DistributedConfig)
     """Ape-X style actors, replay shards and a learner (``actors`` 0: one process)."""
+    offline: OfflineConfig = field(default_factory=OfflineConfig)
+    """Learning from a dataset (``dataset`` null: an online run)."""
     learner: PartSpec = field(default_factory=lambda: PartSpec("replay"))
     """How collected steps become updates: ``replay`` (updates from the replay on ``train``'s
     schedule), or ``rollout`` (PQN: args ``length`` 32 steps per env, ``epochs`` 2,
@@ -122,7 +125,9 @@ class Config:
             f"<= replay.capacity ({self.replay.capacity})",
             self.train.batch_size,
         )
-        self._check_first_update()
+        check_offline(self)
+        if self.offline.dataset is None:  # an offline run's replay is full before it starts
+            self._check_first_update()
         rollout, regression = self.learner.name == "rollout", rule == "lambda_return"
         if rollout != regression and self.learner.name in ("replay", "rollout"):
             raise ConfigError(

@@ -1,0 +1,272 @@
+"""Minari datasets in: a local dataset by id or path, its spaces checked, its episodes as
+arrays, and the n-step transitions they give handed to a replay's one door.
+
+A dataset is read with ``minari`` (HDF5 through h5py, metadata as JSON): nothing in it is
+imported or run. Its environment is named by the id in its metadata only (the entry point
+stored beside it is never imported); ``MINARI_DATASETS_PATH`` is where ids are looked up,
+as Minari does, and nothing is downloaded.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dqnlib.replay.inlet import NStepInlet
+from dqnlib.replay.protocol import TransitionSink
+from dqnlib.spaces import SpaceError, observation_layout
+
+PROVENANCE_KEY = "dqnlib"
+"""The metadata.json key under which ``dqnlib dataset`` writes a recording's provenance."""
+
+
+class DatasetError(ValueError):
+    """A dataset that cannot be found or used (the message names the dataset and why)."""
+
+
+@dataclass
+class Episode:
+    """One episode's arrays: ``observations`` ``[T + 1, ...]`` encoded as replay stores them
+    (``ObservationLayout.encode``), ``actions`` ``[T]`` (``[T, D]`` for MultiDiscrete) as
+    indices from 0, and ``rewards``, ``terminations``, ``truncations`` ``[T]``.
+
+    Args:
+        observations: The T + 1 observations, encoded.
+        actions: The T actions (indices from 0).
+        rewards: The T rewards.
+        terminations: Whether each step ended the episode in a terminal state.
+        truncations: Whether each step ended it by a time limit (or any cut).
+    """
+
+    observations: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    terminations: np.ndarray
+    truncations: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.rewards)
+
+
+@dataclass
+class OfflineDataset:
+    """A loaded dataset: where it is, its spaces, its episodes and its metadata.
+
+    Args:
+        name: The id or path it was loaded by.
+        path: Its ``data`` directory (metadata.json and the HDF5 file).
+        env_id: The environment id in its metadata; None when it names none.
+        observation_space: The observations' space.
+        action_space: The actions' space (Discrete or MultiDiscrete).
+        episodes: Its episodes, in order.
+        metadata: metadata.json as read (JSON values only).
+    """
+
+    name: str
+    path: Path
+    env_id: str | None
+    observation_space: gym.Space
+    action_space: gym.Space
+    episodes: list[Episode]
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def transitions(self) -> int:
+        """The number of steps (one-step transitions) in all episodes."""
+        return sum(len(e) for e in self.episodes)
+
+    @property
+    def provenance(self) -> dict[str, Any]:
+        """What ``dqnlib dataset`` recorded about the recording (empty for another dataset)."""
+        found = self.metadata.get(PROVENANCE_KEY, {})
+        return found if isinstance(found, dict) else {}
+
+    def returns(self) -> np.ndarray:
+        """Every episode's undiscounted return."""
+        return np.array([float(e.rewards.sum()) for e in self.episodes])
+
+
+def datasets_root() -> Path:
+    """Where dataset ids are looked up: ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``."""
+    root = os.environ.get("MINARI_DATASETS_PATH")
+    return Path(root) if root else Path.home() / ".minari" / "datasets"
+
+
+def dataset_path(name: str) -> Path:
+    """The ``data`` directory of a dataset given by path (the dataset's directory or its
+    ``data`` directory) or by id under ``datasets_root()``.
+
+    Args:
+        name: A path, or an id such as ``cartpole/weak-v0``.
+
+    Returns:
+        The directory holding its metadata.json.
+
+    Raises:
+        DatasetError: If no such dataset is there.
+    """
+    for candidate in (Path(name), datasets_root() / name):
+        for data in (candidate / "data", candidate):
+            if (data / "metadata.json").is_file():
+                return data
+    raise DatasetError(
+        f"dataset {name!r} not found: no directory {name} with a metadata.json, nor "
+        f"{datasets_root() / name} (ids are looked up in MINARI_DATASETS_PATH; nothing downloads)"
+    )
+
+
+def load_dataset(name: str) -> OfflineDataset:
+    """A local Minari dataset by id or path, every episode read and checked.
+
+    Args:
+        name: A path, or an id under ``MINARI_DATASETS_PATH``.
+
+    Returns:
+        The dataset.
+
+    Raises:
+        DatasetError: If it is not found, has actions dqnlib does not learn (continuous),
+            observations it cannot store, missing or inconsistent fields, or no steps.
+    """
+    path = dataset_path(name)
+    try:
+        import minari
+    except ImportError:
+        raise DatasetError(
+            "reading Minari datasets needs the offline extra: pip install 'dqnlib[offline]'"
+        ) from None
+    try:
+        metadata = json.loads((path / "metadata.json").read_text())
+        data = minari.MinariDataset(path)
+        observation_space, action_space = data.observation_space, data.action_space
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+        raise DatasetError(f"dataset {name!r} cannot be read: {_short(err)}") from None
+    _check_actions(name, action_space)
+    try:
+        layout = observation_layout(observation_space)
+    except SpaceError as err:
+        raise DatasetError(f"dataset {name!r}: {err}") from None
+    env_spec = metadata.get("env_spec")
+    env_id = json.loads(env_spec).get("id") if isinstance(env_spec, str) else None
+    episodes = list(_episodes(name, data, layout, action_space))
+    if not any(len(e) for e in episodes):
+        raise DatasetError(f"dataset {name!r} holds no steps")
+    return OfflineDataset(name, path, env_id, observation_space, action_space, episodes, metadata)
+
+
+def _short(err: BaseException) -> str:
+    return " ".join(str(err).split())[:300] or type(err).__name__
+
+
+def _check_actions(name: str, space: gym.Space) -> None:
+    if isinstance(space, gym.spaces.Discrete):
+        return
+    if isinstance(space, gym.spaces.MultiDiscrete) and space.nvec.ndim == 1:
+        return
+    raise DatasetError(
+        f"dataset {name!r} has actions {space}: dqnlib learns Discrete (or MultiDiscrete) "
+        "actions only, not continuous ones"
+    )
+
+
+def _episodes(name: str, data: Any, layout: Any, action_space: gym.Space) -> Iterator[Episode]:
+    start = np.asarray(getattr(action_space, "start", 0))
+    try:
+        for i, raw in enumerate(data.iterate_episodes()):
+            where = f"dataset {name!r} episode {i}"
+            yield _episode(where, raw, layout, start)
+    except (KeyError, ValueError, TypeError, OSError, IndexError) as err:
+        if isinstance(err, DatasetError):
+            raise
+        raise DatasetError(f"dataset {name!r}: an episode cannot be read: {_short(err)}") from None
+
+
+def _episode(where: str, raw: Any, layout: Any, start: np.ndarray) -> Episode:
+    fields = {}
+    for key in ("observations", "actions", "rewards", "terminations", "truncations"):
+        value = getattr(raw, key, None)
+        if value is None:
+            raise DatasetError(f"{where} has no {key}")
+        fields[key] = value
+    steps = len(fields["rewards"])
+    observations = layout.encode(fields["observations"])
+    actions = np.asarray(fields["actions"]).astype(np.int64) - start
+    rewards = np.asarray(fields["rewards"], dtype=np.float64)
+    terminations = np.asarray(fields["terminations"], dtype=bool)
+    truncations = np.asarray(fields["truncations"], dtype=bool)
+    lengths = {"observations": len(observations) - 1, "actions": len(actions)}
+    lengths.update(terminations=len(terminations), truncations=len(truncations))
+    for key, length in lengths.items():
+        if length != steps:
+            raise DatasetError(f"{where}: {key} hold {length} steps but rewards {steps}")
+    if not np.isfinite(rewards).all():
+        raise DatasetError(f"{where}: a reward is not finite")
+    ends = np.flatnonzero(terminations[:-1] | truncations[:-1])
+    if len(ends):
+        raise DatasetError(f"{where} ends at step {ends[0]} before its last step {steps - 1}")
+    return Episode(observations, actions, rewards, terminations, truncations)
+
+
+def check_env_spaces(
+    dataset: OfflineDataset, observation_space: gym.Space, action_space: gym.Space
+) -> None:
+    """The env's spaces must be the dataset's (the network trained on it plays the env).
+
+    Args:
+        dataset: The dataset.
+        observation_space: The env's single observation space.
+        action_space: The env's single action space.
+
+    Raises:
+        DatasetError: Naming the space that disagrees.
+    """
+    for what, ours, theirs in (
+        ("observation", observation_space, dataset.observation_space),
+        ("action", action_space, dataset.action_space),
+    ):
+        if ours != theirs:
+            raise DatasetError(
+                f"dataset {dataset.name!r} has {what} space {theirs} but the env has {ours}"
+            )
+
+
+def fill_replay(
+    dataset: OfflineDataset, replay: TransitionSink, *, n_step: int = 1, gamma: float = 0.99
+) -> int:
+    """Every episode's n-step transitions into ``replay`` (through an ``NStepInlet``, the
+    accumulator envs stepped by hand use): a termination ends the return (discount 0), a
+    truncation, or an episode that stops without either, bootstraps from its last
+    observation.
+
+    Args:
+        dataset: The dataset.
+        replay: Where transitions go (``extend``), with the dataset's observation layout.
+        n_step: Steps summed per transition.
+        gamma: The discount of the n-step returns.
+
+    Returns:
+        The number of transitions stored.
+    """
+    inlet = NStepInlet(replay, num_envs=1, n_step=n_step, gamma=gamma)
+    stored = 0
+    for episode in dataset.episodes:
+        obs, last = episode.observations, len(episode) - 1
+        for t in range(len(episode)):
+            cut = episode.truncations[t] or (t == last and not episode.terminations[t])
+            slots = inlet.add(
+                obs[t : t + 1],
+                episode.actions[t : t + 1],
+                episode.rewards[t : t + 1],
+                obs[t + 1 : t + 2],
+                episode.terminations[t : t + 1],
+                np.array([cut]),
+            )
+            stored += len(slots)
+    return stored
