@@ -1,7 +1,7 @@
 """Command line: ``dqnlib train | eval | plot | presets | unlock | seeds | experiment | compare |
-tune`` (also ``python -m dqnlib``). One module a family of commands: ``train``,
-``inspection`` (eval, plot, presets, unlock), ``experiments`` (seeds, experiment, compare,
-tune); ``common`` holds what they share."""
+tune | offline | dataset`` (also ``python -m dqnlib``). One module a family of commands:
+``train``, ``inspection`` (eval, plot, presets, unlock), ``experiments`` (seeds, experiment,
+compare, tune), ``offline`` (offline, dataset); ``common`` holds what they share."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from dqnlib.cli.common import EXIT_USAGE, CLIError, Parser
 from dqnlib.cli.experiments import add_experiment_commands
 from dqnlib.cli.inspection import add_inspection_commands
+from dqnlib.cli.offline import add_offline_commands
 from dqnlib.cli.train import add_train_command
 
 __all__ = ["CLIError", "build_parser", "main"]
@@ -31,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_train_command(sub)
     add_inspection_commands(sub)
     add_experiment_commands(sub)
+    add_offline_commands(sub)
     return parser
 
 

@@ -78,7 +78,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         CLIError: On conflicting or missing arguments, a missing ``--import``, or a run directory
             that is a file.
     """
-    from dqnlib.run.lock import RunLock
     from dqnlib.run.resume import load_config
 
     progress = False if args.no_progress else None
@@ -94,8 +93,31 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         config = _new_config(args, imports)
         run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(config, args.preset)
-        if run_dir.exists() and not run_dir.is_dir():
-            raise CLIError(f"--run-dir {run_dir} is a file, not a directory")
+    return start_run(args, run_dir, config, progress)
+
+
+def start_run(
+    args: argparse.Namespace, run_dir: Path, config: Config | None, progress: bool | None
+) -> int:
+    """Start ``config`` in ``run_dir`` (None: resume it) under the run's lock and the stop
+    signals, as ``cmd_train`` says (``dqnlib offline`` starts its runs here too).
+
+    Args:
+        args: The parsed command line (``preset``, ``resume``, ``steps``).
+        run_dir: The run directory.
+        config: The run's config; None: resume ``run_dir``.
+        progress: Whether to show a progress bar; None: when stderr is a terminal.
+
+    Returns:
+        The exit code, as ``cmd_train``'s.
+
+    Raises:
+        CLIError: If ``run_dir`` is a file.
+    """
+    if run_dir.exists() and not run_dir.is_dir():
+        raise CLIError(f"--run-dir {run_dir} is a file, not a directory")
+    from dqnlib.run.lock import RunLock
+
     created = not run_dir.exists()
     try:
         with StopSignals() as stops, RunLock(run_dir, command=" ".join(sys.argv)):
@@ -129,6 +151,12 @@ def _start(
     try:
         if config is None:
             print(f"resuming {run_dir} from its checkpoint at env step {step}")
+        elif config.offline.dataset is not None:
+            print(
+                f"training on dataset {config.offline.dataset} ({args.preset} preset, seed "
+                f"{config.seed}) for {config.train.total_steps} gradient steps, evaluated on "
+                f"{config.env_id} -> {run_dir}"
+            )
         else:
             print(
                 f"training {config.env_id} ({args.preset or 'default'} preset, seed "

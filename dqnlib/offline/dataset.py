@@ -122,6 +122,45 @@ def dataset_path(name: str) -> Path:
     )
 
 
+def read_metadata(name: str) -> dict[str, Any]:
+    """A dataset's metadata.json (JSON only: nothing else is read).
+
+    Args:
+        name: A path, or an id under ``MINARI_DATASETS_PATH``.
+
+    Returns:
+        The metadata.
+
+    Raises:
+        DatasetError: If the dataset is not found or its metadata is not a JSON object.
+    """
+    path = dataset_path(name) / "metadata.json"
+    try:
+        metadata = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise DatasetError(f"dataset {name!r}: {path} cannot be read: {_short(err)}") from None
+    if not isinstance(metadata, dict):
+        raise DatasetError(f"dataset {name!r}: {path} is not a JSON object")
+    return metadata
+
+
+def env_id_of(metadata: dict[str, Any]) -> str | None:
+    """The environment id a dataset's metadata names (its ``env_spec``'s id), or None.
+
+    Args:
+        metadata: What ``read_metadata`` returned.
+
+    Returns:
+        The id, or None when it names none.
+    """
+    spec = metadata.get("env_spec")
+    try:
+        found = json.loads(spec).get("id") if isinstance(spec, str) else None
+    except (ValueError, AttributeError):
+        return None
+    return found if isinstance(found, str) and found else None
+
+
 def load_dataset(name: str) -> OfflineDataset:
     """A local Minari dataset by id or path, every episode read and checked.
 
@@ -142,8 +181,8 @@ def load_dataset(name: str) -> OfflineDataset:
         raise DatasetError(
             "reading Minari datasets needs the offline extra: pip install 'dqnlib[offline]'"
         ) from None
+    metadata = read_metadata(str(path))
     try:
-        metadata = json.loads((path / "metadata.json").read_text())
         data = minari.MinariDataset(path)
         observation_space, action_space = data.observation_space, data.action_space
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
@@ -153,8 +192,7 @@ def load_dataset(name: str) -> OfflineDataset:
         layout = observation_layout(observation_space)
     except SpaceError as err:
         raise DatasetError(f"dataset {name!r}: {err}") from None
-    env_spec = metadata.get("env_spec")
-    env_id = json.loads(env_spec).get("id") if isinstance(env_spec, str) else None
+    env_id = env_id_of(metadata)
     episodes = list(_episodes(name, data, layout, action_space))
     if not any(len(e) for e in episodes):
         raise DatasetError(f"dataset {name!r} holds no steps")
