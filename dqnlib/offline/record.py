@@ -118,6 +118,35 @@ def write_dataset(
     return datasets_root() / dataset_id / "data"
 
 
+def check_new_id(dataset_id: str) -> None:
+    """A dataset id Minari takes (``(namespace/)name-vN``) and no dataset holds yet.
+
+    Args:
+        dataset_id: The new dataset's id.
+
+    Raises:
+        DatasetError: If the id is malformed or a dataset of that id exists.
+    """
+    try:
+        from minari.dataset.minari_dataset import parse_dataset_id
+    except ImportError:
+        raise DatasetError(
+            "writing Minari datasets needs the offline extra: pip install 'dqnlib[offline]'"
+        ) from None
+    try:
+        parse_dataset_id(dataset_id)
+    except ValueError:
+        raise DatasetError(
+            f"dataset id {dataset_id!r} is malformed: Minari ids are (namespace/)name-vN, "
+            "e.g. cartpole/weak-v0"
+        ) from None
+    if (datasets_root() / dataset_id).exists():
+        raise DatasetError(
+            f"dataset {dataset_id!r} exists already in {datasets_root()}: give a new id (or a "
+            "new version, -v1)"
+        )
+
+
 @dataclass(frozen=True)
 class Recording:
     """What ``record_policy`` wrote.
@@ -171,6 +200,7 @@ def record_policy(
         raise DatasetError(f"--episodes must be >= 1, got {episodes}")
     if not 0.0 <= epsilon <= 1.0:
         raise DatasetError(f"--epsilon must be in [0, 1], got {epsilon}")
+    check_new_id(dataset_id)
     model = Path(run_dir) / ("model_best.pt" if best else "model.pt")
     network, config = load_model(model)
     env = make_env(config.env_id, **config.env_kwargs)
