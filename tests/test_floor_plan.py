@@ -137,9 +137,9 @@ ROWS = [
     ("", "run.resume", "policies"),  # "": dqnlib/__init__, the public face
     ("launch",),
     ("distributed",),
-    ("builders", "registry.builtins", "run.files", "run.outputs", "model_io"),
+    ("builders", "registry.builtins", "run.files", "run.outputs", "model_io", "offline.record"),
     ("training",),
-    ("collector", "episodes"),
+    ("collector", "episodes", "offline.source"),
     ("agents", "evaluation", "export"),
     (
         "update_rule",
@@ -151,6 +151,7 @@ ROWS = [
         "presets",
         "envs",
         "wrappers",
+        "offline",
     ),
     (
         "run.log",
