@@ -23,7 +23,7 @@ def test_cql_beats_a_weak_datasets_mean(tmp_path, monkeypatch):
     config = resolve_offline_config(
         "test/weak-v0", "CartPole-v1", "cql", seed=seed(0), steps=2000,
         overrides=["network.hidden_sizes=[64,64]", "eval.every_steps=500", "eval.episodes=10",
-                   "checkpoint.every_steps=0"],
+                   "checkpoint.every_steps=0", "agent.lr=1e-3"],  # the online rate: a tiny budget
     )  # fmt: skip
     build_trainer(config, tmp_path / "run", progress=False).run()
     evals = pd.read_csv(tmp_path / "run" / "eval.csv")
