@@ -31,6 +31,7 @@ nav:
       - "Munchausen: M-DQN and M-IQN": family/munchausen.md
       - Rainbow: family/rainbow.md
       - PQN: family/pqn.md
+  - "Offline DQN: Minari datasets, CQL, BC, BCQ and REM": offline.md
   - Presets: presets.md
   - Guides:
       - "Saving, loading and exporting": guides/saving-and-exporting.md
@@ -71,6 +72,7 @@ nav:
       - "Building: launch and the builders": api/build.md
       - Run directories: api/run.md
       - Distributed training: api/distributed.md
+      - Offline datasets: api/offline.md
       - Plots and saved models: api/plotting.md
       - "Experiments: seeds, comparisons and tuning": api/experiments.md
 
