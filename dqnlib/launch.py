@@ -1,9 +1,9 @@
 """``build_trainer``: a config (and any parts given as objects) to a trainer, complete.
 
-It picks what the trainer runs over (one process's collector, or the actors and shards of a
-distributed run), builds the parts through ``dqnlib.builders``, opens the run directory
-(logger, config.json, checkpoints; model.pt, the plot and summary.json when a run ends) and
-hands all of it to the trainer's constructor: nothing is set on a trainer after it is built,
+It picks what the trainer runs over (one process's collector, a dataset for an offline run,
+or the actors and shards of a distributed run), builds the parts through ``dqnlib.builders``,
+opens the run directory (logger, config.json, checkpoints; model.pt, the plot and
+summary.json when a run ends) and hands all of it to the trainer's constructor: nothing is set on a trainer after it is built,
 and a run started from Python leaves the files a command-line run leaves.
 """
 
@@ -24,7 +24,12 @@ from dqnlib.builders.running import apply_cpu_settings, build_collector, default
 from dqnlib.config import Config, ConfigError
 from dqnlib.distributed.source import build_distributed_trainer
 from dqnlib.envs.make import default_vector, make_vec_env
-from dqnlib.offline.source import dataset_source, open_dataset
+from dqnlib.offline.source import (
+    dataset_source,
+    fill_partitions,
+    open_dataset,
+    open_partition_datasets,
+)
 from dqnlib.replay import Replay
 from dqnlib.run.files import open_run_dir
 from dqnlib.run.outputs import finish_run, save_best
@@ -100,6 +105,7 @@ def build_trainer(
             config, callbacks, given, directory, progress=progress, resuming=resuming
         )
     dataset = open_dataset(config)  # an offline run's (None online)
+    demonstrations = open_partition_datasets(config)  # replay.partitions[].dataset
     if config.train.vector == "auto":  # the record names the backend that ran
         config.train.vector = default_vector(config.env_id, config.train.num_envs)
     env = make_vec_env(
@@ -127,6 +133,7 @@ def build_trainer(
     extra = list(callbacks)
     if extra:
         config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
+    fill_partitions(config, demonstrations, env, agent.replay)
     if dataset is None:
         collector = build_collector(config, env, agent, agent.replay)
     else:  # a dataset is the source: each step one gradient step on it

@@ -91,6 +91,11 @@ class PartitionConfig:
     ``dqnlib.register("route", ...)``), or ``key``: transitions whose partition key is ``key``."""
     key: str | None = None
     """With ``route=key``: the partition key (e.g. a start mode) routed here."""
+    dataset: Annotated[str | None, NonEmpty()] = None
+    """A Minari dataset (id or path, as ``offline.dataset``) loaded into this partition when
+    the run starts: demonstrations kept apart with their ``share`` of every batch while the
+    agent collects into the main memory (offline-to-online); ``capacity`` is set to its size
+    and ``route`` must be ``none`` (nothing online goes here). Null: filled online."""
 
     def validate(self, prefix: str) -> None:
         """Check every field against its declaration, and that route ``key`` has a ``key``.
@@ -107,6 +112,12 @@ class PartitionConfig:
             f"{prefix}.key",
             "set when route is 'key'",
             self.key,
+        )
+        check(
+            self.dataset is None or self.route.name == "none",
+            f"{prefix}.route",
+            "'none' with a dataset (the partition holds the dataset, nothing online)",
+            self.route.name,
         )
 
 

@@ -44,7 +44,7 @@ def _value(config: Any, key: str) -> Any:
 
 def check_offline(config: Any) -> None:
     """An offline run's config holds ``ENV_ONLY``'s values, one replay part and the replay
-    learner (a config without ``offline.dataset`` is not checked).
+    learner; an online run's dataset partitions need one process.
 
     Args:
         config: The whole ``Config``.
@@ -53,6 +53,11 @@ def check_offline(config: Any) -> None:
         ConfigError: Naming the first key an offline run refuses.
     """
     if config.offline.dataset is None:
+        if config.distributed.actors and any(p.dataset for p in config.replay.partitions):
+            raise ConfigError(
+                "replay.partitions[].dataset is for one-process runs: a distributed run's "
+                "shards do not load datasets (distributed.actors 0, or drop the dataset)"
+            )
         return
     for key, wanted in ENV_ONLY.items():
         actual = _value(config, key)

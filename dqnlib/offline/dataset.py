@@ -275,8 +275,30 @@ def check_env_spaces(
             )
 
 
+class _IntoPart:
+    """A partitioned memory's door with every transition sent to part ``part`` (what an
+    ``NStepInlet`` fills, for a dataset's partition)."""
+
+    def __init__(self, replay: Any, part: int) -> None:
+        self.replay, self.part = replay, part
+        self.observation_shape, self.observation_dtype = (
+            replay.observation_shape,
+            replay.observation_dtype,
+        )
+        self.action_shape, self.action_dtype = replay.action_shape, replay.action_dtype
+
+    def extend(self, transitions: Any, parts: np.ndarray | None = None) -> np.ndarray:
+        count = len(transitions["obs"])
+        return self.replay.extend(transitions, np.full(count, self.part, dtype=np.int64))
+
+
 def fill_replay(
-    dataset: OfflineDataset, replay: TransitionSink, *, n_step: int = 1, gamma: float = 0.99
+    dataset: OfflineDataset,
+    replay: TransitionSink,
+    *,
+    n_step: int = 1,
+    gamma: float = 0.99,
+    part: int = 0,
 ) -> int:
     """Every episode's n-step transitions into ``replay`` (through an ``NStepInlet``, the
     accumulator envs stepped by hand use): a termination ends the return (discount 0), a
@@ -288,11 +310,14 @@ def fill_replay(
         replay: Where transitions go (``extend``), with the dataset's observation layout.
         n_step: Steps summed per transition.
         gamma: The discount of the n-step returns.
+        part: The part of a partitioned memory every transition goes to (0: the main one, or
+            the replay's own routing for a replay of one part).
 
     Returns:
         The number of transitions stored.
     """
-    inlet = NStepInlet(replay, num_envs=1, n_step=n_step, gamma=gamma)
+    sink = replay if part == 0 else _IntoPart(replay, part)
+    inlet = NStepInlet(sink, num_envs=1, n_step=n_step, gamma=gamma)
     stored = 0
     for episode in dataset.episodes:
         obs, last = episode.observations, len(episode) - 1

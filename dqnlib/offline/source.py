@@ -126,3 +126,48 @@ def dataset_source(
     fill_replay(dataset, replay, n_step=config.returns.n_step, gamma=config.returns.gamma)
     largest = max(float(np.abs(e.rewards).max(initial=0.0)) for e in dataset.episodes)
     return DatasetSource(env, largest)
+
+
+def open_partition_datasets(config: Config) -> dict[int, OfflineDataset]:
+    """The datasets of ``replay.partitions[].dataset`` by partition index, each partition's
+    ``capacity`` set to its dataset's size in ``config`` (the record of what ran).
+
+    Args:
+        config: The run's config (its partitions' capacities rewritten).
+
+    Returns:
+        The datasets by partition index (empty without dataset partitions).
+
+    Raises:
+        DatasetError: If a dataset cannot be found or used.
+    """
+    datasets = {}
+    for i, partition in enumerate(config.replay.partitions):
+        if partition.dataset is not None:
+            datasets[i] = load_dataset(partition.dataset)
+            partition.capacity = datasets[i].transitions
+    return datasets
+
+
+def fill_partitions(
+    config: Config,
+    datasets: Mapping[int, OfflineDataset],
+    env: gym.vector.VectorEnv,
+    replay: TransitionSink,
+) -> None:
+    """Put each dataset's n-step transitions into its partition (part ``index + 1`` of the
+    partitioned memory), its spaces checked against the env's first.
+
+    Args:
+        config: The run's config (``returns``).
+        datasets: What ``open_partition_datasets`` loaded.
+        env: The run's vector env.
+        replay: The agent's partitioned memory (empty).
+
+    Raises:
+        DatasetError: If a space of the env disagrees with a dataset's.
+    """
+    for index, dataset in datasets.items():
+        check_env_spaces(dataset, env.single_observation_space, env.single_action_space)
+        r = config.returns
+        fill_replay(dataset, replay, n_step=r.n_step, gamma=r.gamma, part=index + 1)

@@ -14,7 +14,13 @@ from dqnlib.networks import build_q_network
 from dqnlib.networks.distributional import CategoricalHead, ImplicitQuantileHead, QuantileHead
 from dqnlib.networks.offline_heads import BCQHead, MultiHead
 from dqnlib.registry import build, register
-from dqnlib.replay import PrioritizedSampler, UniformSampler, route_flag, route_terminated
+from dqnlib.replay import (
+    PrioritizedSampler,
+    UniformSampler,
+    route_flag,
+    route_none,
+    route_terminated,
+)
 from dqnlib.rules import (
     CategoricalRule,
     ImplicitQuantileRule,
@@ -219,3 +225,4 @@ register("rule", "quantile_cql", QuantileCQLRule, requires={"network.head": "qua
 register("rule", "bc", BehaviourCloningRule)
 register("rule", "bcq", bcq_rule, requires={"network.head": "bcq"})
 register("rule", "rem", rem_rule, requires={"network.head": "multi_head"})
+register("route", "none", lambda: route_none)  # a dataset's partition: nothing online

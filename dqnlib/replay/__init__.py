@@ -7,7 +7,7 @@ from dqnlib.replay.entry_frames import EntryFrameStorage
 from dqnlib.replay.frame_storage import FrameStorage
 from dqnlib.replay.inlet import NStepInlet
 from dqnlib.replay.nstep import NStepAccumulator
-from dqnlib.replay.partition import Partition, Route, route_flag, route_terminated
+from dqnlib.replay.partition import Partition, Route, route_flag, route_none, route_terminated
 from dqnlib.replay.partitioned import PartitionedReplay
 from dqnlib.replay.protocol import Replay, TransitionSink
 from dqnlib.replay.routing import PartitionRouter
@@ -37,6 +37,7 @@ __all__ = [
     "TransitionSink",
     "UniformSampler",
     "route_flag",
+    "route_none",
     "route_terminated",
     "sum_tree_backend",
 ]

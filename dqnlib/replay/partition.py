@@ -26,6 +26,18 @@ def route_terminated(transitions: Mapping[str, np.ndarray]) -> np.ndarray:
     return np.asarray(transitions["terminated"], dtype=bool)
 
 
+def route_none(transitions: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Predicate that takes nothing: a partition filled otherwise (a dataset's, at the start).
+
+    Args:
+        transitions: The n-step transitions.
+
+    Returns:
+        ``[t]`` bool, all False.
+    """
+    return np.zeros(len(transitions["reward"]), dtype=bool)
+
+
 def route_flag(name: str) -> Route:
     """Predicate on a per-step flag given to ``add(flags=...)``, OR-ed over the n-step window
     (e.g. ``route_flag("life_lost")`` for the thesis' death partition).
