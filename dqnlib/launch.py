@@ -3,8 +3,9 @@
 It picks what the trainer runs over (one process's collector, a dataset for an offline run,
 or the actors and shards of a distributed run), builds the parts through ``dqnlib.builders``,
 opens the run directory (logger, config.json, checkpoints; model.pt, the plot and
-summary.json when a run ends) and hands all of it to the trainer's constructor: nothing is set on a trainer after it is built,
-and a run started from Python leaves the files a command-line run leaves.
+summary.json when a run ends) and hands all of it to the trainer's constructor: nothing is
+set on a trainer after it is built, and a run started from Python leaves the files a
+command-line run leaves.
 """
 
 from __future__ import annotations
