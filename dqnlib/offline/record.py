@@ -3,6 +3,7 @@ metadata carries the run's provenance (``dqnlib dataset RUN_DIR``)."""
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -97,7 +98,7 @@ def write_dataset(
         )
         for i, e in enumerate(episodes)
     ]
-    spec = gym.spec(env_id) if env_id is not None and env_id in gym.registry else None
+    spec = _storable_spec(env_id)
     try:
         with warnings.catch_warnings():  # author, email, permalink: in the provenance
             warnings.simplefilter("ignore", UserWarning)
@@ -145,6 +146,18 @@ def check_new_id(dataset_id: str) -> None:
             f"dataset {dataset_id!r} exists already in {datasets_root()}: give a new id (or a "
             "new version, -v1)"
         )
+
+
+def _storable_spec(env_id: str | None) -> gym.envs.registration.EnvSpec | None:
+    """The registered spec of ``env_id`` in a form Minari can write as JSON: an entry point
+    given as a callable is written as its import path (only the id is ever read back)."""
+    if env_id is None or env_id not in gym.registry:
+        return None
+    spec = gym.spec(env_id)
+    if callable(spec.entry_point):
+        path = f"{spec.entry_point.__module__}:{spec.entry_point.__qualname__}"
+        spec = dataclasses.replace(spec, entry_point=path)
+    return spec
 
 
 @dataclass(frozen=True)
