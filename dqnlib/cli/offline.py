@@ -4,6 +4,7 @@ policy into one)."""
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import time
 from pathlib import Path
@@ -32,7 +33,10 @@ def _env_of(dataset: str, given: str | None) -> tuple[str, dict[str, Any]]:
 
 
 def _default_run_dir(dataset: str, preset: str, seed: int) -> Path:
-    name = re.sub(r"[^A-Za-z0-9._-]+", "_", Path(dataset).name if "/" not in dataset else dataset)
+    """runs/offline-<the id, or the directory's name>-<preset>-s<seed>-<time>."""
+    path = Path(dataset)
+    label = (path.parent if path.name == "data" else path).name if path.is_dir() else dataset
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", label)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return Path("runs") / f"offline-{name.strip('_')}-{preset}-s{seed}-{stamp}"
 
@@ -57,7 +61,7 @@ def cmd_offline(args: argparse.Namespace) -> int:
 
     imports = import_modules(args.imports or [])
     env_id, env_kwargs = _env_of(args.dataset, args.env)
-    overrides = [f"env_kwargs={_json(env_kwargs)}"] if env_kwargs else []
+    overrides = [f"env_kwargs={json.dumps(env_kwargs)}"] if env_kwargs else []
     config = resolve_offline_config(
         args.dataset,
         env_id,
@@ -73,12 +77,6 @@ def cmd_offline(args: argparse.Namespace) -> int:
         run_dir = _default_run_dir(args.dataset, args.preset, config.seed)
     progress = False if args.no_progress else None
     return start_run(args, run_dir, config, progress)
-
-
-def _json(value: Any) -> str:
-    import json
-
-    return json.dumps(value)
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:

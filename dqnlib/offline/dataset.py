@@ -21,7 +21,7 @@ import numpy as np
 
 from dqnlib.replay.inlet import NStepInlet
 from dqnlib.replay.protocol import TransitionSink
-from dqnlib.spaces import SpaceError, observation_layout
+from dqnlib.spaces import ObservationLayout, SpaceError, observation_layout
 
 PROVENANCE_KEY = "dqnlib"
 """The metadata.json key under which ``dqnlib dataset`` writes a recording's provenance."""
@@ -226,7 +226,7 @@ def _episodes(name: str, data: Any, layout: Any, action_space: gym.Space) -> Ite
         raise DatasetError(f"dataset {name!r}: an episode cannot be read: {_short(err)}") from None
 
 
-def _episode(where: str, raw: Any, layout: Any, start: np.ndarray) -> Episode:
+def _episode(where: str, raw: Any, layout: ObservationLayout, start: np.ndarray) -> Episode:
     fields = {}
     for key in ("observations", "actions", "rewards", "terminations", "truncations"):
         value = getattr(raw, key, None)
