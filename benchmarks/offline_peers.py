@@ -1,0 +1,195 @@
+"""dqnlib's discrete CQL against d3rlpy's DiscreteCQL on the same dataset, network and batch.
+
+Both learn from the weak CartPole dataset of ``benchmarks/offline_cartpole.py`` (made here
+the same way) with the same settings: Double DQN's Huber TD loss plus the logsumexp penalty,
+alpha 1, a 256-256 MLP, batches of 64, Adam at 1e-4 with eps 1e-8, no gradient clipping, a
+hard target copy every 500 updates, gamma 0.99, one torch thread. Speed: each contender runs
+``--speed-steps`` gradient steps through its own training loop, interleaved over ``--rounds``
+rounds (dqnlib / d3rlpy per round, and the median of the per-round ratios). Score: each
+trains ``--steps`` gradient steps per seed, then plays 10 greedy episodes of CartPole-v1
+(the same start states for both).
+
+d3rlpy goes in its own venv (it pins gymnasium 1.0):
+
+    python -m venv --system-site-packages /tmp/peers-offline
+    /tmp/peers-offline/bin/pip install -c .ci/constraints.txt d3rlpy==2.8.1
+    PYTHONPATH=. /tmp/peers-offline/bin/python -m benchmarks.offline_peers
+
+writes ``benchmarks/results/offline_peers.csv`` and ``offline_peers.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+RESULTS = Path(__file__).resolve().parent / "results"
+DATASET = "cartpole/weak-v0"
+SETTINGS = [
+    "network.hidden_sizes=[256,256]",
+    "train.batch_size=64",
+    "agent.lr=1e-4",
+    "agent.grad_clip_norm=null",
+    "agent.target_update_period=500",
+    "agent.fused_adam=false",
+    "eval.every_steps=0",
+    "checkpoint.every_steps=0",
+    "divergence.action=off",
+    "early_stop.source=train",
+]
+
+
+def greedy_score(act: Any, seed: int) -> float:
+    """The mean return of 10 greedy episodes of CartPole-v1 from ``seed``'s start states."""
+    env = gym.make("CartPole-v1")
+    returns = []
+    for i in range(10):
+        obs, _ = env.reset(seed=1_000_000 + seed * 100 + i)
+        done, total = False, 0.0
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(int(act(obs)))
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+def dqnlib_run(steps: int, seed: int, work: Path) -> tuple[float, Any]:
+    """(gradient steps per second, greedy action function) of dqnlib's cql preset."""
+    from dqnlib import build_trainer
+    from dqnlib.presets.offline import resolve_offline_config
+
+    config = resolve_offline_config(
+        DATASET, "CartPole-v1", "cql", seed=seed, steps=steps, overrides=SETTINGS
+    )
+    trainer = build_trainer(config, None, progress=False)
+    trainer.run()
+    network = trainer.agent.q_network.eval()
+
+    def act(obs: np.ndarray) -> int:
+        with torch.no_grad():
+            return int(network(torch.as_tensor(obs[None], dtype=torch.float32)).argmax(1))
+
+    return steps / trainer.state.train_seconds, act
+
+
+def d3rlpy_dataset() -> Any:
+    """The Minari dataset as a d3rlpy ``MDPDataset`` (terminations and truncations kept)."""
+    from d3rlpy.dataset import MDPDataset
+
+    from dqnlib.offline.dataset import load_dataset
+
+    data = load_dataset(DATASET)
+    observations = np.concatenate([e.observations[:-1] for e in data.episodes])
+    return MDPDataset(
+        observations=observations.astype(np.float32),
+        actions=np.concatenate([e.actions for e in data.episodes]),
+        rewards=np.concatenate([e.rewards for e in data.episodes]).astype(np.float32),
+        terminals=np.concatenate([e.terminations for e in data.episodes]).astype(np.float32),
+        timeouts=np.concatenate(
+            [e.truncations | (np.arange(len(e)) == len(e) - 1) & ~e.terminations
+             for e in data.episodes]
+        ).astype(np.float32),
+    )  # fmt: skip
+
+
+def d3rlpy_run(steps: int, seed: int, dataset: Any) -> tuple[float, Any]:
+    """(gradient steps per second, greedy action function) of d3rlpy's DiscreteCQL."""
+    import d3rlpy
+    from d3rlpy.algos import DiscreteCQLConfig
+    from d3rlpy.logging import NoopAdapterFactory
+    from d3rlpy.models.encoders import VectorEncoderFactory
+    from d3rlpy.optimizers import AdamFactory
+
+    d3rlpy.seed(seed)
+    algo = DiscreteCQLConfig(
+        batch_size=64,
+        gamma=0.99,
+        learning_rate=1e-4,
+        optim_factory=AdamFactory(eps=1e-8),
+        encoder_factory=VectorEncoderFactory(hidden_units=[256, 256]),
+        target_update_interval=500,
+        alpha=1.0,
+    ).create(device="cpu:0")
+    started = time.perf_counter()
+    algo.fit(
+        dataset,
+        n_steps=steps,
+        n_steps_per_epoch=steps,
+        show_progress=False,
+        logger_adapter=NoopAdapterFactory(),
+        save_interval=10**9,
+    )
+    rate = steps / (time.perf_counter() - started)
+    return rate, lambda obs: algo.predict(obs[None].astype(np.float32))[0]
+
+
+def main() -> None:
+    """Make the dataset, time both loops interleaved, score both, write the results."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--speed-steps", type=int, default=2000)
+    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        os.environ["MINARI_DATASETS_PATH"] = str(work / "datasets")
+        from benchmarks.offline_cartpole import make_dataset
+
+        data_mean = make_dataset(work)
+        dataset = d3rlpy_dataset()
+        ratios = []
+        for r in range(args.rounds):
+            ours = dqnlib_run(args.speed_steps, 100 + r, work)[0]
+            theirs = d3rlpy_run(args.speed_steps, 100 + r, dataset)[0]
+            ratios.append(ours / theirs)
+            rows.append({"kind": "speed", "round": r, "dqnlib": ours, "d3rlpy": theirs})
+            print("speed", r, round(ours), round(theirs), flush=True)
+        for seed in args.seeds:
+            ours = greedy_score(dqnlib_run(args.steps, seed, work)[1], seed)
+            theirs = greedy_score(d3rlpy_run(args.steps, seed, dataset)[1], seed)
+            rows.append({"kind": "score", "round": seed, "dqnlib": ours, "d3rlpy": theirs})
+            print("score", seed, ours, theirs, flush=True)
+    write(rows, ratios, data_mean, args)
+
+
+def write(rows: list[dict[str, Any]], ratios: list[float], data_mean: float, args: Any) -> None:
+    """The CSV of every measurement and the markdown summary."""
+    import pandas as pd
+
+    frame = pd.DataFrame(rows)
+    frame.to_csv(RESULTS / "offline_peers.csv", index=False)
+    speed, score = frame[frame.kind == "speed"], frame[frame.kind == "score"]
+    lines = [
+        "### Discrete CQL: dqnlib and d3rlpy on the weak CartPole dataset",
+        "",
+        f"Dataset mean return {data_mean:.1f}; same network (256-256), batch 64, Adam 1e-4, "
+        "alpha 1, target copy every 500 updates, no clipping, one torch thread. "
+        f"`PYTHONPATH=. /tmp/peers-offline/bin/python -m benchmarks.offline_peers --rounds "
+        f"{args.rounds} --speed-steps {args.speed_steps} --steps {args.steps} --seeds "
+        f"{' '.join(map(str, args.seeds))}`",
+        "",
+        "| measure | dqnlib | d3rlpy | dqnlib / d3rlpy (paired) |",
+        "|---|---|---|---|",
+        f"| gradient steps/s | {speed.dqnlib.median():.0f} | {speed.d3rlpy.median():.0f} | "
+        f"{statistics.median(ratios):.2f} |",
+        f"| greedy return after {args.steps:,} steps | {score.dqnlib.mean():.1f} | "
+        f"{score.d3rlpy.mean():.1f} | {(score.dqnlib / score.d3rlpy).median():.2f} |",
+    ]
+    (RESULTS / "offline_peers.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
