@@ -5,7 +5,7 @@ poor policy), recorded with ``dqnlib dataset`` for 300 episodes at epsilon 0.6 (
 most actions random. Each preset then trains for 20,000 gradient steps, evaluated greedily
 every 1,000 steps on 10 episodes.
 
-    python -m benchmarks.offline_cartpole --seeds 0 1 2        # about 25 minutes on 2 cores
+    python -m benchmarks.offline_cartpole --seeds 0 1 --presets dqn bc cql bcq rem
 
 writes ``benchmarks/results/offline_cartpole.csv`` (one row per preset and seed) and
 ``offline_cartpole.md`` (the table per preset). Runs already in the CSV are kept (the script
@@ -71,6 +71,8 @@ def _cell(values: pd.Series) -> str:
 def write_table(rows: list[dict[str, str]]) -> None:
     """The markdown summary: mean and range over seeds per preset."""
     frame = pd.DataFrame(rows).astype({k: float for k in FIELDS[2:]})
+    seeds = " ".join(sorted({str(int(float(s))) for s in frame.seed}))
+    presets = " ".join(p for p in PRESETS if p in set(frame.preset))
     data_mean = frame.data_mean.iloc[0]
     lines = [
         "### Offline DQN on a weak CartPole dataset",
@@ -79,7 +81,7 @@ def write_table(rows: list[dict[str, str]]) -> None:
         f"epsilon 0.6, mean return {data_mean:.1f}. Every preset at its defaults for "
         f"{int(frame.steps.iloc[0]):,} gradient steps; greedy evaluation of 10 episodes every "
         "1,000 steps; mean over seeds (min-max). "
-        "`python -m benchmarks.offline_cartpole --seeds 0 1 2`",
+        f"`python -m benchmarks.offline_cartpole --seeds {seeds} --presets {presets}`",
         "",
         "| preset | seeds | final | mean of the last 5 evaluations | best | x data mean "
         "(last 5) | gradient steps/s |",
