@@ -181,11 +181,11 @@ def write(rows: list[dict[str, Any]], ratios: list[float], data_mean: float, arg
         f"{args.rounds} --speed-steps {args.speed_steps} --steps {args.steps} --seeds "
         f"{' '.join(map(str, args.seeds))}`",
         "",
-        "| measure | dqnlib | d3rlpy | dqnlib / d3rlpy (paired) |",
-        "|---|---|---|---|",
-        f"| gradient steps/s | {speed.dqnlib.median():.0f} | {speed.d3rlpy.median():.0f} | "
-        f"{statistics.median(ratios):.2f} |",
-        f"| greedy return after {args.steps:,} steps | {score.dqnlib.mean():.1f} | "
+        "| measure | gradient steps | dqnlib | d3rlpy | dqnlib / d3rlpy (paired) |",
+        "|---|---|---|---|---|",
+        f"| gradient steps/s | {args.speed_steps:,} per round | {speed.dqnlib.median():.0f} | "
+        f"{speed.d3rlpy.median():.0f} | {statistics.median(ratios):.2f} |",
+        f"| greedy return | {args.steps:,} | {score.dqnlib.mean():.1f} | "
         f"{score.d3rlpy.mean():.1f} | {(score.dqnlib / score.d3rlpy).median():.2f} |",
     ]
     (RESULTS / "offline_peers.md").write_text("\n".join(lines) + "\n")
