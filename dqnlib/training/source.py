@@ -1,4 +1,5 @@
-"""What a trainer runs over: a ``Source`` of env steps (a ``Collector``, a distributed run)."""
+"""What a trainer runs over: a ``Source`` of env steps (a ``Collector``, a distributed run, or
+a dataset: ``dqnlib.offline.source.DatasetSource``, one gradient step a step)."""
 
 from __future__ import annotations
 
