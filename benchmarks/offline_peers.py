@@ -183,8 +183,9 @@ def write(rows: list[dict[str, Any]], ratios: list[float], data_mean: float, arg
         "",
         "| measure | gradient steps | dqnlib | d3rlpy | dqnlib / d3rlpy (paired) |",
         "|---|---|---|---|---|",
-        f"| gradient steps/s | {args.speed_steps:,} per round | {speed.dqnlib.median():.0f} | "
-        f"{speed.d3rlpy.median():.0f} | {statistics.median(ratios):.2f} |",
+        f"| gradient steps per second | {args.speed_steps:,} per round | "
+        f"{speed.dqnlib.median():.0f} | {speed.d3rlpy.median():.0f} | "
+        f"{statistics.median(ratios):.2f} |",
         f"| greedy return | {args.steps:,} | {score.dqnlib.mean():.1f} | "
         f"{score.d3rlpy.mean():.1f} | {(score.dqnlib / score.d3rlpy).median():.2f} |",
     ]
