@@ -1,6 +1,6 @@
-"""MultiDiscrete datasets learn through action branching (the ``td`` rule, per-branch
-targets), their ``start`` offsets honoured; the offline rules without a branching form are
-refused with one line."""
+"""MultiDiscrete datasets learn through action branching (the ``td`` and ``cql`` rules,
+per-branch targets and penalties), their ``start`` offsets honoured; the offline rules
+without a branching form are refused with one line."""
 
 from __future__ import annotations
 
@@ -54,7 +54,20 @@ def test_offline_dqn_learns_multidiscrete_actions_from_random_data(tmp_path, mon
     )  # fmt: skip
     build_trainer(config, tmp_path / "run", progress=False).run()
     final = pd.read_csv(tmp_path / "run" / "eval.csv").mean_return.iloc[-1]
-    assert final >= 3.0  # optimum 4.0; the data's random settings about 1.2
-    cql = resolve_offline_config("test/dials-v0", "dqnlib-test/Dials-v0", "cql", steps=10)
-    with pytest.raises(ConfigError, match=r"agent\.rule 'cql' has no branching form"):
-        build_trainer(cql, None, progress=False)
+    assert final >= 3.0  # optimum 4.0; the random settings of the data about 1.2
+
+
+def test_cql_takes_multidiscrete_datasets_and_bc_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    random_dials("test/dials-v0", 20)
+    cql = resolve_offline_config(
+        "test/dials-v0", "dqnlib-test/Dials-v0", "cql", steps=40,
+        overrides=["network.hidden_sizes=[16]", "eval.every_steps=0", "train.log_every_updates=20",
+                   "checkpoint.every_steps=0"],
+    )  # fmt: skip
+    build_trainer(cql, tmp_path / "run", progress=False).run()
+    updates = pd.read_csv(tmp_path / "run" / "updates.csv")
+    assert updates["update"].tolist() == [20, 40] and (updates.cql_penalty > 0).all()
+    bc = resolve_offline_config("test/dials-v0", "dqnlib-test/Dials-v0", "bc", steps=10)
+    with pytest.raises(ConfigError, match=r"agent\.rule 'bc' has no branching form"):
+        build_trainer(bc, None, progress=False)

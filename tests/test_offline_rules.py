@@ -80,6 +80,29 @@ def test_cql_rule_is_td_loss_plus_alpha_times_penalty():
     assert CQLRule(0.0, DQNTarget())(online, target, b).loss.item() == pytest.approx(td.item())
 
 
+def test_cql_penalty_per_branch_summed_by_hand():
+    inf = float("inf")
+    q = torch.tensor([[[1.0, 2.0, 0.0], [0.5, -1.0, -inf]]])  # branch 1 has 2 actions (padded)
+    penalty = cql_penalty(q, torch.tensor([[2, 0]]))
+    first = math.log(math.e + math.e**2 + 1.0) - 0.0
+    second = math.log(math.exp(0.5) + math.exp(-1.0)) - 0.5
+    assert penalty.tolist() == pytest.approx([first + second], rel=1e-6)
+
+
+def test_branching_cql_is_the_branching_td_loss_plus_the_summed_penalty():
+    q = torch.tensor([[[1.0, 2.0], [0.0, 3.0]], [[0.5, 0.5], [-1.0, 1.0]]])  # [S=2, D=2, N=2]
+    online, target = Table(q), Table(q * 0.5)
+    b = TensorBatch(
+        torch.tensor([0, 1]), torch.tensor([[0, 1], [1, 0]]), torch.tensor([1.0, 0.0]),
+        torch.tensor([0.9, 0.0]), torch.tensor([1, 0]),
+    )  # fmt: skip
+    td = TDRule(DQNTarget())(online, target, b)
+    penalty = cql_penalty(q, b.action).mean()
+    out = CQLRule(0.5, DQNTarget())(online, target, b, with_stats=True)
+    assert out.loss.item() == pytest.approx(td.loss.item() + 0.5 * penalty.item(), rel=1e-6)
+    assert out.priorities.tolist() == pytest.approx(td.priorities.tolist(), rel=1e-6)
+
+
 def test_cql_penalty_lowers_the_actions_the_data_never_took():
     online = Table(torch.zeros(2, 3))
     b = batch([0, 0], [0.0, 0.0], [0.0, 0.0])

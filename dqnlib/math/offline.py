@@ -13,14 +13,20 @@ def cql_penalty(q_values: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     """Discrete CQL's regulariser per row (Kumar et al. 2020, CQL(H)):
     ``logsumexp_a Q(s, a) - Q(s, a_data)``, which pushes every action's value down and the
     dataset's action's up, so that actions the data never took are not overestimated.
+    Branching Q-values ``[batch, D, N]`` (MultiDiscrete actions ``[batch, D]``) get the
+    penalty of each branch, summed over the branches (a short branch's -inf padding adds
+    nothing to its logsumexp).
 
     Args:
-        q_values: Q-values ``[batch, n_actions]``.
-        action: The dataset's actions ``[batch]``.
+        q_values: Q-values ``[batch, n_actions]`` (or ``[batch, D, N]``).
+        action: The dataset's actions ``[batch]`` (or ``[batch, D]``).
 
     Returns:
         The penalty of every row, ``[batch]`` (>= 0: logsumexp is at least the max).
     """
+    if q_values.dim() == 3:  # branching [batch, D, N]: per branch, summed (-inf pads ignored)
+        chosen = q_values.gather(-1, action.long().unsqueeze(-1)).squeeze(-1)
+        return (torch.logsumexp(q_values, dim=-1) - chosen).sum(dim=1)
     chosen = q_values.gather(1, action.long().unsqueeze(1)).squeeze(1)
     return torch.logsumexp(q_values, dim=1) - chosen
 

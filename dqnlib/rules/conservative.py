@@ -27,6 +27,8 @@ class CQLRule:
     """CQL on DQN: ``loss(Q(s, a), y) + alpha * mean(logsumexp_a' Q(s, a') - Q(s, a))``, y the
     TD rule's target (Double DQN's by default), one online forward for both terms. The
     penalty is importance-weighted as the TD loss is; priorities are the |TD error|.
+    Branching Q-values (MultiDiscrete actions): the TD rule's branching loss (each branch's
+    Q against the branches' mean target) plus the penalty of every branch, summed.
 
     Args:
         alpha: The penalty's weight (>= 0; 0 is the TD rule itself); default 1.0, as d3rlpy's
@@ -39,6 +41,7 @@ class CQLRule:
     """
 
     uses_target = True
+    branching = True
 
     def __init__(
         self, alpha: float = 1.0, target: TargetRule | None = None, loss: LossFn = huber_loss
@@ -57,13 +60,27 @@ class CQLRule:
             raise ValueError("CQLRule needs a target network (uses_target is True)")
         y = self.td.bootstrap(online, target, batch)
         q_all = online(batch.obs)
-        td_loss, td_error = self.td.loss(taken(q_all, batch.action), y, batch.weights)
+        if q_all.dim() == 3:
+            td_loss, td_error = self._branch_td(q_all, y, batch)
+        else:
+            td_loss, td_error = self.td.loss(taken(q_all, batch.action), y, batch.weights)
         penalty = cql_penalty(q_all, batch.action)
         loss = td_loss + self.alpha * weighted_mean(penalty, batch.weights)
         if not with_stats:
             return RuleOutput(loss, td_error, {})
-        stats = {**td_stats(q_all, td_error), "cql_penalty": penalty.detach().mean()}
+        real = q_all[torch.isfinite(q_all)]  # without the padding of short branches
+        stats = {**td_stats(real, td_error), "cql_penalty": penalty.detach().mean()}
         return RuleOutput(loss, td_error, stats)
+
+    def _branch_td(
+        self, q_all: torch.Tensor, y: torch.Tensor, batch: TensorBatch
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each branch's ``loss(Q_d(s, a_d), y)``; the per-row mean |TD error| over branches."""
+        rows, branches, _ = q_all.shape
+        q_taken = taken(q_all, batch.action).reshape(rows * branches)
+        weights = None if batch.weights is None else batch.weights.repeat_interleave(branches)
+        loss, td_error = self.td.loss(q_taken, y.repeat_interleave(branches), weights)
+        return loss, td_error.view(rows, branches).abs().mean(dim=1)
 
     def priorities(
         self, online: nn.Module, target: nn.Module | None, batch: TensorBatch
