@@ -9,10 +9,13 @@ rounds (dqnlib / d3rlpy per round, and the median of the per-round ratios). Scor
 trains ``--steps`` gradient steps per seed, then plays 10 greedy episodes of CartPole-v1
 (the same start states for both).
 
-d3rlpy goes in its own venv (it pins gymnasium 1.0):
+d3rlpy goes in its own venv. Its install pulls gymnasium 1.0 into the venv, older than
+dqnlib needs (``gymnasium.vector.AutoresetMode``), so that copy is removed again and the
+system's gymnasium shows through (d3rlpy runs with it):
 
     python -m venv --system-site-packages /tmp/peers-offline
     /tmp/peers-offline/bin/pip install -c .ci/constraints.txt d3rlpy==2.8.1
+    /tmp/peers-offline/bin/pip uninstall -y gymnasium
     PYTHONPATH=. /tmp/peers-offline/bin/python -m benchmarks.offline_peers
 
 writes ``benchmarks/results/offline_peers.csv`` and ``offline_peers.md``.
