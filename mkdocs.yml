@@ -32,6 +32,7 @@ nav:
       - Rainbow: family/rainbow.md
       - PQN: family/pqn.md
       - "Recurrent DQN: DRQN and R2D2": family/recurrent.md
+  - "Offline DQN: Minari datasets, CQL, BC, BCQ and REM": offline.md
   - Presets: presets.md
   - Guides:
       - "Saving, loading and exporting": guides/saving-and-exporting.md
@@ -72,6 +73,7 @@ nav:
       - "Building: launch and the builders": api/build.md
       - Run directories: api/run.md
       - Distributed training: api/distributed.md
+      - Offline datasets: api/offline.md
       - Plots and saved models: api/plotting.md
       - "Experiments: seeds, comparisons and tuning": api/experiments.md
 

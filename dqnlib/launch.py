@@ -1,10 +1,11 @@
 """``build_trainer``: a config (and any parts given as objects) to a trainer, complete.
 
-It picks what the trainer runs over (one process's collector, or the actors and shards of a
-distributed run), builds the parts through ``dqnlib.builders``, opens the run directory
-(logger, config.json, checkpoints; model.pt, the plot and summary.json when a run ends) and
-hands all of it to the trainer's constructor: nothing is set on a trainer after it is built,
-and a run started from Python leaves the files a command-line run leaves.
+It picks what the trainer runs over (one process's collector, a dataset for an offline run,
+or the actors and shards of a distributed run), builds the parts through ``dqnlib.builders``,
+opens the run directory (logger, config.json, checkpoints; model.pt, the plot and
+summary.json when a run ends) and hands all of it to the trainer's constructor: nothing is
+set on a trainer after it is built, and a run started from Python leaves the files a
+command-line run leaves.
 """
 
 from __future__ import annotations
@@ -24,6 +25,12 @@ from dqnlib.builders.running import apply_cpu_settings, build_collector, default
 from dqnlib.config import Config, ConfigError
 from dqnlib.distributed.source import build_distributed_trainer
 from dqnlib.envs.make import default_vector, make_vec_env
+from dqnlib.offline.source import (
+    dataset_source,
+    fill_partitions,
+    open_dataset,
+    open_partition_datasets,
+)
 from dqnlib.replay import Replay
 from dqnlib.run.files import open_run_dir
 from dqnlib.run.outputs import finish_run, save_best
@@ -98,6 +105,8 @@ def build_trainer(
         return build_distributed_trainer(
             config, callbacks, given, directory, progress=progress, resuming=resuming
         )
+    dataset = open_dataset(config)  # an offline run's (None online)
+    demonstrations = open_partition_datasets(config)  # replay.partitions[].dataset
     if config.train.vector == "auto":  # the record names the backend that ran
         config.train.vector = default_vector(config.env_id, config.train.num_envs)
     env = make_vec_env(
@@ -125,7 +134,11 @@ def build_trainer(
     extra = list(callbacks)
     if extra:
         config.objects["callbacks"] = ", ".join(registry.origin(c) for c in extra)
-    collector = build_collector(config, env, agent, agent.replay)
+    fill_partitions(config, demonstrations, env, agent.replay)
+    if dataset is None:
+        collector = build_collector(config, env, agent, agent.replay)
+    else:  # a dataset is the source: each step one gradient step on it
+        collector = dataset_source(config, dataset, env, agent.replay)
     on_best = None if directory is None else functools.partial(save_best, run_dir=directory)
     configured = [*default_callbacks(config, on_best), *extra]
     logger, checkpoints = (

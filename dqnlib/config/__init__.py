@@ -18,6 +18,7 @@ from dqnlib.config.learning import (
     ReturnsConfig,
     SequenceConfig,
 )
+from dqnlib.config.offline import OfflineConfig
 from dqnlib.config.parse import merge, parse_override
 from dqnlib.config.run import MAX_SEED, Config, config_from_dict
 from dqnlib.config.running import (
@@ -42,6 +43,7 @@ __all__ = [
     "EvalConfig",
     "ExplorationConfig",
     "NetworkConfig",
+    "OfflineConfig",
     "PartSpec",
     "PartitionConfig",
     "ReplayConfig",
