@@ -225,3 +225,22 @@ SCENARIOS: dict[str, Callable[[Path, Path], None]] = {
 WITHOUT_BASE = {name for name, fn in SCENARIOS.items()
                 if fn in (_two_processes_on_one_run_dir, _top_seed_with_evaluation,
                           *DIVERGENCE_SCENARIOS.values())}  # fmt: skip
+
+
+SLOW_TIER = {
+    # variants of a check a case in the README's command already makes (the same refusal
+    # through another file, spelling or entry point), and the two divergence runs (about a
+    # minute of CPU): the slow tier runs them
+    "--set non-number", "--set wrong type", "agent.lr=1e999", "--seed 2**32+1",
+    *(f"--resume with {rel} a symlink out of the run (issue 39)"
+      for rel in ("episodes.png", "summary.json", "model.pt", "model_best.pt", "updates.csv",
+                  "events.csv", "eval.csv", "throughput.csv")),
+    "--resume after replay.capacity 50000 -> 12345", "--resume after train.num_envs 1 -> 2",
+    "--resume, every checkpoint a pickle, manifest stale",
+    "--resume, every checkpoint a pickle, no manifest",
+    "--resume, config.json env id imports a module (dqnlib script)",
+    "eval, model.pt env id imports a module (dqnlib script)",
+    "eval of a zero-byte model.pt",
+    "eval of a model.pt holding a whole nn.Module (torch.save(model))",
+    *(name for name in DIVERGENCE_SCENARIOS if name.startswith("divergence")),
+}  # fmt: skip

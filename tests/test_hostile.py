@@ -34,6 +34,7 @@ from hostile_helpers import (
 )
 from hostile_scenarios import (
     SCENARIOS,
+    SLOW_TIER,
     WITHOUT_BASE,
 )
 
@@ -88,11 +89,18 @@ def cases(
     pool.shutdown(wait=True, cancel_futures=True)
 
 
-@pytest.mark.parametrize("name", list(REFUSALS))
+def _tiered(names: list[str]) -> list:
+    """The names, those of ``SLOW_TIER`` marked ``long`` (run after the README's command)."""
+    unknown = SLOW_TIER - set(REFUSALS) - set(SCENARIOS)
+    assert not unknown, f"SLOW_TIER names no case: {sorted(unknown)}"
+    return [pytest.param(n, marks=pytest.mark.long) if n in SLOW_TIER else n for n in names]
+
+
+@pytest.mark.parametrize("name", _tiered(list(REFUSALS)))
 def test_refused_with_one_line_and_nothing_changed(name: str, cases: dict[str, Future]) -> None:
     cases[name].result()
 
 
-@pytest.mark.parametrize("name", list(SCENARIOS))
+@pytest.mark.parametrize("name", _tiered(list(SCENARIOS)))
 def test_allowed_case_succeeds_and_keeps_every_row(name: str, cases: dict[str, Future]) -> None:
     cases[name].result()
