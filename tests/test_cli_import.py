@@ -82,6 +82,7 @@ def user_dir(tmp_path):
     return tmp_path
 
 
+@pytest.mark.long  # half a minute: the slow tier
 def test_user_env_sampler_and_route_by_name_then_eval_and_resume(user_dir):
     partitions = '[{"name": "goal", "capacity": 50, "share": 4, "route": "at_goal"}]'
     train = dqnlib_cli(

@@ -22,11 +22,16 @@ def test_every_recipe_is_on_the_recipes_page_or_its_topics():
 
 # The recipes that train and assert what the training gave (learning tests).
 LEARNING = {"corridor_env", "layernorm_network", "spaces_masked_dict", "stop_on_average"}
+SLOW = {"spaces_masked_dict"}  # 20 s: the slow tier
+
+
+def _marks(stem: str) -> list:
+    return [pytest.mark.learning] * (stem in LEARNING) + [pytest.mark.long] * (stem in SLOW)
 
 
 @pytest.mark.parametrize(
     "path",
-    [pytest.param(p, marks=[pytest.mark.learning] if p.stem in LEARNING else []) for p in RECIPES],
+    [pytest.param(p, marks=_marks(p.stem)) for p in RECIPES],
     ids=[p.stem for p in RECIPES],
 )
 def test_recipe_runs(path, capsys, monkeypatch):

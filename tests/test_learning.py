@@ -56,6 +56,7 @@ def test_scaled_inputs_solve_cartpole_sooner_than_the_same_preset_unscaled():
     assert steps["bounds"] < steps["null"], steps
 
 
+@pytest.mark.long
 def test_same_seed_and_config_give_identical_episode_logs(tmp_path):
     config = resolve_config(
         "CartPole-v1", "ddqn-failure", seed=11, steps=2500,

@@ -280,7 +280,8 @@ def test_model_file_records_the_space_and_the_cast(tmp_path):
 
 # async: its worker processes' RNG states too, in the slow tier (a minute; the async run
 # equal to the sync one is test_async_workers_give_the_sync_run_exactly)
-@pytest.mark.parametrize("vector", ["sync", pytest.param("async", marks=pytest.mark.long)])
+@pytest.mark.long  # half a minute (sync) and a minute (async): the slow tier
+@pytest.mark.parametrize("vector", ["sync", "async"])
 def test_a_dict_run_resumes_bitwise(tmp_path, vector):
     config = resolve_config("dqnlib-test/MultiSpaces-v0", None, seed=3, steps=1200,
                             overrides=[*QUICK, "checkpoint.every_steps=400", "checkpoint.keep=5",
@@ -291,6 +292,7 @@ def test_a_dict_run_resumes_bitwise(tmp_path, vector):
 
 
 # ------------------------------------------------------------------------------ learning
+@pytest.mark.long
 @pytest.mark.learning
 def test_a_discrete_observation_env_reaches_its_optimum():
     """DiscreteChain: 5 moves right pay 4 x -0.01 + 1 = 0.96, the best return there is. The
@@ -325,6 +327,7 @@ def test_a_dict_env_and_its_flattened_float64_box_reach_the_optimum(env_id):
 
 
 # ---------------------------------------------------------------------------- vector envs
+@pytest.mark.long
 def test_async_workers_give_the_sync_run_exactly(tmp_path):
     runs = {}
     for vector in ("sync", "async"):
