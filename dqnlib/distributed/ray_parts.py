@@ -254,7 +254,11 @@ def writable(batch: Batch) -> Batch:
     """
 
     def own(array: Any) -> Any:
-        return array if array is None or array.flags.writeable else np.array(array)
+        if isinstance(array, dict):  # extras: arrays by name
+            return {name: own(value) for name, value in array.items()}
+        if not isinstance(array, np.ndarray) or array.flags.writeable:
+            return array
+        return np.array(array)
 
     return Batch(*(own(getattr(batch, f.name)) for f in dataclasses.fields(batch)))
 

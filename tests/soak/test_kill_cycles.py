@@ -126,7 +126,11 @@ def weights(run: Path) -> dict[str, torch.Tensor]:
 
 
 def events(path: Path) -> list[dict[str, str]]:
-    return list(csv.DictReader(path.open(newline=""))) if path.exists() else []
+    """events.csv's rows, empty cells left out, without the ``resume`` rows naming the newer
+    checkpoints a resume removed (which a kill's timing decides)."""
+    rows = list(csv.DictReader(path.open(newline=""))) if path.exists() else []
+    rows = [{k: v for k, v in row.items() if v != ""} for row in rows]
+    return [row for row in rows if not row.get("change", "").endswith("superseded, removed")]
 
 
 def assert_same_as_uninterrupted(
@@ -144,7 +148,7 @@ def assert_same_as_uninterrupted(
     assert [row["change"] for row in recorded] == expected, "the extensions' events"
     assert [row for row in ours if row not in recorded] == events(reference / "events.csv")
     for table in LOGS:
-        if table == "events" and extensions:
+        if table == "events":
             continue  # compared above, row by row
         ours, theirs = run / f"{table}.csv", reference / f"{table}.csv"
         assert ours.exists() == theirs.exists(), f"{table}.csv exists in only one of the runs"
