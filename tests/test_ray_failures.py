@@ -77,8 +77,9 @@ def test_an_actor_whose_env_raises_is_restarted_and_the_run_goes_on(tmp_path):
     assert len(lost) == 1, events
     note = lost["note"].iloc[0]
     assert "its env raised ValueError: boom in the env" in note and "restarted" in note, note
-    episodes = pd.read_csv(run / "episodes.csv")
-    assert set(episodes["actor"]) == {0, 1} and episodes["step"].iloc[-1] >= 3000
+    episodes = pd.read_csv(run / "episodes.csv")  # the last one may still run at the end
+    assert set(episodes["actor"]) == {0, 1}
+    assert int(out.split("done: ")[1].split(" steps")[0]) >= 3000, out
     assert episodes["episode"].tolist() == list(range(len(episodes)))
     assert_nothing_left(run)
 
