@@ -33,6 +33,7 @@ import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from fnmatch import fnmatchcase
 from io import BytesIO
 from pathlib import Path
 from typing import Any
@@ -54,7 +55,8 @@ COMMON = ("eval.every_steps=0", "early_stop.threshold=null", "torch_threads=1")
 ENV_ID, SEED, DEFAULT_COMMIT = "CartPole-v1", 0, "fd094d2"
 REPO = Path(__file__).resolve().parents[1]
 LOGS = ("episodes.csv", "updates.csv")  # compared cell for cell
-# Leaves the tree's files hold and the commit's do not (path suffix -> why): not differences.
+# Leaves the tree's files hold and the commit's do not (a path inside the leaf's, ``*`` for any
+# part such as a partition's index -> why): not differences.
 ADDED: dict[str, str] = {
     "/meta/needs_imports": "0.3's model.pt records the --import modules greedy play needs",
     "/config/eval/keep_best": "0.3's eval.keep_best (model_best.pt), inert with evaluation off",
@@ -65,6 +67,9 @@ ADDED: dict[str, str] = {
     "/config/network/recurrent": "0.3's recurrent core (null: none)",
     "/config/network/recurrent_size": "0.3's recurrent core's width (unused without one)",
     "/config/sequence": "0.3's sequence replay settings (unused without a recurrent network)",
+    "/config/offline": "0.3's offline section (dataset null: an online run)",
+    "/config/replay/partitions/*/dataset": "0.3's dataset partitions for offline-to-online "
+    "(null: a partition filled online)",
 }
 # Config keys 0.3 moved under the part that reads them (0.2.0's path -> 0.3's, under config/):
 # the same value at its new place is no difference.
@@ -180,7 +185,7 @@ def compare_leaves(a: Mapping[str, Any], b: Mapping[str, Any]) -> Diff:
     left, right = moved_keys(flatten(a)), moved_keys(flatten(b))
     result, tensors, plain = Diff(), [], []
     for key in sorted(set(left) | set(right)):
-        if key not in right and any(f"{added}/" in f"{key}/" for added in ADDED):
+        if key not in right and any(fnmatchcase(f"{key}/", f"*{added}/*") for added in ADDED):
             continue  # a record the newer version adds
         x, y = left.get(key), right.get(key)
         if isinstance(x, torch.Tensor) or isinstance(y, torch.Tensor):

@@ -156,6 +156,17 @@ def test_a_record_the_tree_adds_is_no_difference_but_one_it_drops_is():
     assert bitwise.compare_leaves(commit, tree).differing == ("/meta/needs_imports/0",)
 
 
+def test_an_added_path_with_a_wildcard_covers_every_index_and_no_other_key():
+    parts = [{"share": 0.1, "dataset": None}, {"share": 0.2, "dataset": None}]
+    tree = {"meta": {"config": {"replay": {"partitions": parts}}}}
+    commit = {"meta": {"config": {"replay": {"partitions": [{"share": 0.1}, {"share": 0.2}]}}}}
+    assert bitwise.compare_leaves(tree, commit).differing == ()
+    parts[1]["route"] = "none"  # not under an added path: a difference
+    assert bitwise.compare_leaves(tree, commit).differing == (
+        "/meta/config/replay/partitions/1/route",
+    )
+
+
 def test_a_0_2_0_rollout_run_has_no_schedule_state():
     pqn = {
         "version": "0.2.0", "agent": 1, "replay": 2, "collector": 3,

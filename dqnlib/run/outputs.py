@@ -10,13 +10,12 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-import torch
 from torch import nn
 
 from dqnlib.model_io import save_model
 from dqnlib.run.checkpoint import atomic_write
 from dqnlib.training.callbacks import EarlyStopping, EvalCallback
-from dqnlib.training.divergence import DivergenceGuard
+from dqnlib.training.divergence import DivergenceGuard, parameters_finite
 from dqnlib.training.hooks import EvalResult
 from dqnlib.training.trainer import Trainer
 from dqnlib.visual.plots import plot_runs
@@ -147,6 +146,6 @@ def _final_network(trainer: Trainer) -> tuple[nn.Module | None, int | None]:
             healthy = copy.deepcopy(network)
             healthy.load_state_dict(snapshot["q_network"])
             return healthy, int(snapshot["num_updates"])
-    if not all(bool(torch.isfinite(p).all()) for p in network.parameters()):
+    if not parameters_finite(network):
         return None, None
     return network, None

@@ -33,7 +33,9 @@ def q_bound(reward_bound: float, gamma: float, margin: float) -> float:
     return margin * reward_bound / (1.0 - gamma)
 
 
-def _parameters_finite(module: torch.nn.Module) -> bool:
+def parameters_finite(module: torch.nn.Module) -> bool:
+    """Whether every parameter of ``module`` is finite, read from their norms in one pass (a
+    parameter so large that its norm overflows counts as not finite: it has diverged)."""
     norms = torch._foreach_norm([p.detach() for p in module.parameters()])
     return bool(torch.isfinite(torch.stack(norms)).all())
 
@@ -213,7 +215,7 @@ class DivergenceGuard(Callback):
             return
         self._checked = stats
         agent = trainer.agent
-        if not math.isfinite(stats.loss) or not _parameters_finite(agent.q_network):
+        if not math.isfinite(stats.loss) or not parameters_finite(agent.q_network):
             self._diverged(trainer, f"non-finite loss ({stats.loss}) or parameters")
             return
         q_max_abs = stats.values.get("q_max_abs")
