@@ -28,6 +28,7 @@ class Budget:
     compile_update: bool = True  # the torch.compile floor (tens of seconds to compile)
     distributed_steps: int = 8_000
     distributed_actors: tuple[int, ...] = (1, 2, 4)  # Ray actors; () leaves the group out
+    sequence_fill: int = 5_000  # steps in each replay of sequence_learn; 0 leaves it out
 
 
 SUITES: dict[str, Budget] = {
@@ -71,5 +72,6 @@ SUITES: dict[str, Budget] = {
         acting_calls=50,
         compile_update=False,
         distributed_actors=(),
+        sequence_fill=0,
     ),
 }

@@ -11,6 +11,7 @@ from benchmarks import (
     acting,
     distributed,
     qr_update,
+    recurrent,
     replay_throughput,
     solve,
     update_throughput,
@@ -30,6 +31,7 @@ GROUPS: dict[str, Callable[[Budget], list[Comparison]]] = {
     "vector": vector_envs.comparisons,
     "acting": acting.comparisons,
     "distributed": distributed.comparisons,
+    "recurrent": recurrent.comparisons,
 }
 
 
@@ -87,7 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--only",
         nargs="+",
         metavar="NAME",
-        help="comparison names or groups (replay, update, solve, vector, acting, distributed)",
+        help="comparison names or groups (replay, update, solve, vector, acting, distributed, recurrent)",
     )
     run_parser.add_argument("--out", type=Path, default=RESULTS, help="results folder")
     run_parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")

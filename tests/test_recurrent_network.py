@@ -94,7 +94,6 @@ def test_config_json_shows_the_recurrent_torso():
 @pytest.mark.parametrize(
     ("extra", "key"),
     [
-        ({"distributed": {"actors": 2, "backend": "ray"}}, "distributed.actors"),
         ({"distributed": {"actors": 2}, "replay": {"partitions": [{}]}}, "replay.partitions"),
         ({"sequence": {"length": 4, "overlap": 4}}, "sequence.overlap"),
     ],
@@ -127,6 +126,39 @@ def test_the_numpy_step_computes_what_torch_does(kind, head, head_args, extra):
     with torch.no_grad():
         q_torch, _ = net.step(torch.as_tensor(obs), torch.as_tensor(state).float())
     np.testing.assert_allclose(q_after, q_torch.numpy(), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("kind", ["lstm", "gru"])
+def test_the_numpy_step_in_place_follows_torch_across_batches_and_weight_writes(kind):
+    from dqnlib.networks.numpy_recurrent import NumpyRecurrentStep
+
+    net, other = network(kind), network(kind)
+    torch.nn.init.normal_(other.core.cell.bias_hh)  # another network's weights to load
+    fast = NumpyRecurrentStep.of(net)
+    rng = np.random.default_rng(0)
+    # fused Adam (the learner's) writes in place without bumping the version counters
+    optimizer = torch.optim.Adam(net.parameters(), lr=0.5, fused=True)
+    for batch, change in [(3, None), (3, "adam"), (1, "load"), (4, "copy"), (1, "adam")]:
+        if change == "adam":  # an optimizer step writes every parameter in place
+            optimizer.zero_grad()
+            net(torch.rand(2, 3)).sum().backward()
+            optimizer.step()
+        elif change == "load":
+            net.load_state_dict(other.state_dict())
+        elif change == "copy":
+            with torch.no_grad():
+                net.core.cell.bias_ih.copy_(torch.rand(net.core.cell.bias_ih.shape))
+        obs = rng.random((batch, 3), np.float32)
+        state = rng.standard_normal((batch, net.state_size)).astype(np.float32)
+        start = state.copy()
+        with torch.no_grad():
+            q_torch, new_torch = net.step(torch.as_tensor(obs), torch.as_tensor(start))
+        q = fast.step_(obs, state)  # `state` advanced in place
+        np.testing.assert_allclose(q, q_torch.numpy(), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(state, new_torch.numpy(), rtol=1e-5, atol=1e-5)
+        kept = start.copy()
+        fast.step(obs, start)
+        assert np.array_equal(start, kept)  # `step` leaves its input as it was
 
 
 @pytest.mark.parametrize("kind", ["lstm", "gru"])

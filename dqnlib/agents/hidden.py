@@ -20,8 +20,9 @@ class HiddenStates:
     The rows are created as zeros for the first batch seen (and anew when the batch size
     changes: another set of envs); ``reset(mask)`` zeroes the rows of envs whose episode
     starts, ``step`` computes Q-values and advances every row: in numpy
-    (``NumpyRecurrentStep``) where ``forward`` allows it and has a rule for the network, as
-    feed-forward acting does, else through torch.
+    (``NumpyRecurrentStep``, in place on the rows' memory, which the CPU tensor shares) where
+    ``forward`` allows it and has a rule for the network, as feed-forward acting does, else
+    through torch.
 
     Args:
         network: The recurrent network (``state_size``, ``step``).
@@ -36,6 +37,7 @@ class HiddenStates:
         self.network, self.device = network, device
         self.forward = ActingForward(device) if forward is None else forward
         self.state: torch.Tensor | None = None
+        self._array: np.ndarray | None = None  # `state`'s memory, while it is a CPU tensor
         self._fast: NumpyRecurrentStep | None = None
         self._checked: nn.Module | None = None  # the network `_fast` was looked up for
 
@@ -51,8 +53,14 @@ class HiddenStates:
 
     def _rows(self, batch: int) -> torch.Tensor:
         if self.state is None or self.state.shape[0] != batch:
-            self.state = torch.zeros(batch, self.network.state_size, device=self.device)
+            self._set(torch.zeros(batch, self.network.state_size, device=self.device))
         return self.state
+
+    def _set(self, state: torch.Tensor | None) -> None:
+        self.state, self._array = state, None
+        if state is not None and state.device.type == "cpu" and state.dtype == torch.float32:
+            self.state = state.contiguous()
+            self._array = self.state.numpy()
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Zero the states of the envs in ``mask`` (None: all, and forget the batch size).
@@ -61,10 +69,14 @@ class HiddenStates:
             mask: ``[batch]`` bool, True for the envs whose episode starts; None: all.
         """
         if mask is None or self.state is None:
-            self.state = None
+            self._set(None)
             return
-        keep = torch.as_tensor(~np.asarray(mask, dtype=bool), device=self.device)
-        self.state = self.state * keep.unsqueeze(1).to(self.state.dtype)
+        starts = np.asarray(mask, dtype=bool)
+        if self._array is not None:
+            self._array[starts] = 0.0
+            return
+        keep = torch.as_tensor(~starts, device=self.device)
+        self._set(self.state * keep.unsqueeze(1).to(self.state.dtype))
 
     def step(self, obs: Any, batch: int) -> torch.Tensor:
         """The Q-values of a batch of observations; every env's state moves one step on.
@@ -77,13 +89,13 @@ class HiddenStates:
             Q-values ``[batch, n_actions]`` (no gradients).
         """
         state = self._rows(batch)
-        fast = self._numpy_step(obs)
-        if fast is not None:
-            q_values, new = fast.step(obs, state.numpy())
-            self.state = torch.from_numpy(new)
-            return torch.from_numpy(q_values)
+        if self._array is not None:
+            fast = self._numpy_step(obs)
+            if fast is not None:
+                return torch.from_numpy(fast.step_(obs, self._array))
         with torch.no_grad():
-            q_values, self.state = self.network.step(as_tensors(obs, self.device), state)
+            q_values, new = self.network.step(as_tensors(obs, self.device), state)
+        self._set(new)
         return q_values
 
     def numpy(self, batch: int) -> np.ndarray:
@@ -105,4 +117,4 @@ class HiddenStates:
             saved: What ``state_dict()`` returned.
         """
         state = saved.get("state")
-        self.state = None if state is None else state.to(self.device)
+        self._set(None if state is None else state.to(self.device).clone())
