@@ -184,6 +184,33 @@ def test_two_ray_actors_learn_cartpole_to_a_greedy_475_and_leave_no_process(tmp_
 
 
 @pytest.mark.long
+@pytest.mark.learning
+def test_two_ray_actors_learn_the_recall_task_with_r2d2(tmp_path):
+    """Issue 35: the actors carry their LSTM states and ship one-step transitions with them;
+    each shard cuts every (actor, env) stream into sequences that start at the state stored
+    with them. A memoryless policy scores 0 on the recall task (chance); the run's policy
+    recalls the bit."""
+    run = tmp_path / "run"
+    settings = [
+        "network.hidden_sizes=[32]", "network.recurrent_size=16", "train.learning_starts=200",
+        "train.batch_size=16", "exploration.eps_steps=400", "eval.every_steps=500",
+        "eval.episodes=20", "checkpoint.every_steps=0", "distributed.envs_per_actor=2",
+        "distributed.send_block=20", "distributed.replay_ratio=0.5",
+    ]  # fmt: skip
+    args = ["dqnlib/Recall-v0", "--preset", "r2d2", "--seed", str(seed(0)), "--steps", "1500"]
+    proc = start([*args, *(x for s in settings for x in ("--set", s)), "--run-dir", str(run),
+                  *RAY], tmp_path)  # fmt: skip
+    rc, out = finish(proc)
+    assert rc == 0, out
+    network, _ = load_model(run / "model.pt")
+    returns = evaluate(greedy_policy(network), make_env("dqnlib/Recall-v0"), 100, seed=123)
+    assert np.mean(returns) >= 0.8, returns  # rewards +1 / -1: 0.8 is 90% recalled
+    episodes = pd.read_csv(run / "episodes.csv")
+    assert set(episodes["actor"]) == {0, 1}
+    assert_nothing_left(run)
+
+
+@pytest.mark.long
 def test_an_actor_killed_by_its_pid_is_restarted_and_the_run_then_resumes(tmp_path):
     """One run, with prioritized partitions (the thesis' failure partition) in its shard:
     its actor 0 is killed by its process id mid-run (the run finishes, the loss is an event,

@@ -8,7 +8,6 @@ import pytest
 from learning_seeds import seed
 
 from dqnlib import build_trainer
-from dqnlib.config import ConfigError
 from dqnlib.evaluation import evaluate
 from dqnlib.presets import resolve_config
 from dqnlib.replay.sequence_replay import SequenceReplay
@@ -52,9 +51,3 @@ def test_r2d2_learns_the_recall_task_from_two_actors():
     agent = trainer.agent
     returns = evaluate(agent.predict, gym.make("dqnlib/Recall-v0"), 100, 7, agent.reset_predict)
     assert np.mean(returns) >= 0.8
-
-
-def test_the_ray_backend_is_refused_for_a_recurrent_network():
-    with pytest.raises(ConfigError, match=r"distributed\.actors"):
-        resolve_config("dqnlib/Recall-v0", "r2d2",
-                       overrides=[*DISTRIBUTED, "distributed.backend=ray"])  # fmt: skip

@@ -133,13 +133,6 @@ class Config:
             self._check_first_update()
         if getattr(self.network, "recurrent", None) is not None:  # None: a network of your own
             check(
-                self.distributed.actors == 0 or self.distributed.backend == "sync",
-                "distributed.actors",
-                "0 with network.recurrent and distributed.backend 'ray' (Ray's actors do not "
-                "ship sequences yet; the sync backend does)",
-                self.distributed.actors,
-            )
-            check(
                 not (self.distributed.actors and self.replay.partitions),
                 "replay.partitions",
                 "empty with network.recurrent and distributed actors (sequences are routed "
