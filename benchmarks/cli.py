@@ -89,7 +89,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--only",
         nargs="+",
         metavar="NAME",
-        help="comparison names or groups (replay, update, solve, vector, acting, distributed, recurrent)",
+        help="comparison names or groups "
+        "(replay, update, solve, vector, acting, distributed, recurrent)",
     )
     run_parser.add_argument("--out", type=Path, default=RESULTS, help="results folder")
     run_parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")

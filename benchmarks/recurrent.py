@@ -41,9 +41,7 @@ def _network(width: int, core: str | None, size: int) -> tuple[str, list[str]]:
     return "r2d2", [*torso, f"network.recurrent_size={size}", f"network.recurrent={core}"]
 
 
-def acting(
-    width: int, core: str | None, size: int, calls: int, numpy_acting: bool = True
-) -> Any:
+def acting(width: int, core: str | None, size: int, calls: int, numpy_acting: bool = True) -> Any:
     """A trial: ``calls`` calls of ``act`` at batch 1; calls/s."""
 
     def setup() -> Trial:
@@ -159,7 +157,9 @@ def sequence_comparison(budget: Budget) -> Comparison:
         {"updates_per_s": "updates/s"},
         [
             Contender("flat-dqn", learning("dqn", flat, updates, fill)),
-            Contender("flat-dqn-prioritized", learning("dqn", [*flat, *prioritized], updates, fill)),
+            Contender(
+                "flat-dqn-prioritized", learning("dqn", [*flat, *prioritized], updates, fill)
+            ),
             Contender(
                 "r2d2-burn40", learning("r2d2", [*sequences, "sequence.burn_in=40"], updates, fill)
             ),

@@ -3,6 +3,7 @@ sequence layout the preset derives from the env, and a greedy policy that carrie
 LSTM state through each episode."""
 
 import gymnasium as gym
+
 import dqnlib
 from dqnlib import build_trainer
 from dqnlib.envs.make import make_env
