@@ -5,10 +5,10 @@ are current). Activations are feature-major ``[features, batch]``; states batch-
 ``[batch, state_size]`` as the network's ``step`` takes them.
 
 The cell advances a state array in place (``step_``) and every gate op writes into buffers
-kept per batch size, so an acting step allocates only what the torso and head do. (The
+kept per batch size, so an acting step allocates only what the torso and head do
+(``python -m benchmarks run --only recurrent`` compares it with the feed-forward path). The
 weights stay live views: a fused copy of them would be stale after a fused Adam step,
-which bumps no tensor's version counter.) (``python -m benchmarks run --only
-acting_recurrent`` compares it with the feed-forward path).
+which bumps no tensor's version counter.
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ Cell = Callable[[np.ndarray, np.ndarray], None]
 
 
 class _Buffers:
-    """Work arrays for one batch size (made again when it changes): the gates ``[G, B]``,
-    their views of S rows each, and one ``[S, B]`` scratch array."""
+    """Work arrays for one batch size (made again when it changes): the gates ``[G, B]``
+    and their views of S rows each, the hidden product ``[G, B]``, one ``[S, B]`` scratch."""
 
     def __init__(self, rows: int, size: int) -> None:
         self.rows, self.size, self.batch = rows, size, -1
