@@ -148,8 +148,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"--steps {args.steps}",
             "--seeds",
             *map(str, args.seeds),
+            f"--eval-every {args.eval_every}",
+            f"--eval-episodes {args.eval_episodes}",
             f"--tag {args.tag}",
-            *(f"--set {s}" for s in args.set),
+            *(f"--set '{s}'" for s in args.set),
         ]
     )
     summary = pd.DataFrame(rows)

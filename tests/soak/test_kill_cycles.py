@@ -5,10 +5,10 @@ Not part of the default run (``-m 'not soak and not long'`` in pyproject's addop
 with ``python -m pytest -q -m "soak or long"`` (``.ci/run`` does, after the README's command).
 It takes several minutes on 2 cores.
 
-Two kinds of cycles on a one-env CartPole run with a checkpoint every 150 steps, each on two
+Two kinds of cycles on a one-env CartPole run with a checkpoint every 150 steps, each on three
 configs (``CONFIGS``): one acting at random, whose episodes all end before a due checkpoint
-stops waiting for an episode's end, and one learning, whose long episodes get checkpoints
-taken mid-episode:
+stops waiting for an episode's end, one learning, whose long episodes get checkpoints taken
+mid-episode, and an ``r2d2`` one (recurrent states and pending sequences in each checkpoint):
 
 - SIGKILL at a random moment (seeded draws): mostly shortly after the resumed process wrote a
   checkpoint, sometimes at any moment after its start (imports, loading, the CSV cut-back);
@@ -60,6 +60,12 @@ CONFIGS = {
     # The default epsilon schedule: the agent learns and its episodes outgrow the interval, so
     # some checkpoints are taken mid-episode (a due checkpoint waits at most every_steps).
     "learning": BASE,
+    # r2d2 (issue 35): an LSTM actor whose states, and the sequences cut so far, a checkpoint
+    # taken mid-episode must carry; short sequences with overlap and burn-in, so most
+    # checkpoints fall inside one.
+    "r2d2": [*BASE, "--preset", "r2d2", "--set", "network.recurrent_size=16",
+             "--set", "sequence.length=20", "--set", "sequence.overlap=10",
+             "--set", "sequence.burn_in=10", "--set", "train.batch_size=8"],
 }  # fmt: skip
 WALL_CLOCK = {"wall_time", "train_seconds", "eval_seconds"}
 
