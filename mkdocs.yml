@@ -14,6 +14,7 @@ theme:
     - navigation.indexes
     - navigation.top
     - content.code.copy
+    - navigation.footer
   palette:
     scheme: default
     primary: indigo
@@ -83,16 +84,18 @@ hooks:
 # Mermaid ships with the site, so the concepts page's diagram draws without internet:
 # @mermaid-js/tiny 11.17.2 (mermaid without mindmap, architecture and KaTeX; MIT licence,
 # docs/javascripts/mermaid-LICENSE.txt), unmodified from npm's dist/mermaid.tiny.js. Material
-# uses a global `mermaid` when one is loaded and fetches it from unpkg only when none is.
-extra_javascript:
-  - javascripts/mermaid.tiny.js
-  - javascripts/mermaid-init.js
+# uses a global `mermaid` when one is loaded and fetches it from unpkg only when none is;
+# docs/hooks.py loads it (javascripts/mermaid.tiny.js, then mermaid-init.js) only on the
+# pages that draw a diagram.
+extra_css:
+  - stylesheets/extra.css
 
 exclude_docs: |
   hooks.py
   gen_cli.py
   preset_tables.py
   config_tables.py
+  registry_tables.py
   recipes/*.py
   guides/*.py
   guides/*.csv

@@ -12,8 +12,14 @@
 - ``<!-- config-tables -->``: a parameter table per config section (key, type, default,
   constraint, doc), rendered from the field declarations (``docs/config_tables.py``);
   ``<!-- config-table: SECTION -->`` one section's.
+- ``<!-- registry-table -->``: the registry's kinds, factory calls and built-in names
+  (``docs/registry_tables.py``).
 - ``[text](repo:PATH)``: a link to ``PATH`` in the repository (``repo_url``), for files that
   are not on the site; a path that does not exist fails the build.
+
+Two changes to the built HTML: every image that is not already a link becomes a link to its
+full-size file (click to enlarge), and the bundled Mermaid script is loaded only on the pages
+that draw a diagram.
 
 So the pages follow whatever the benchmark and experiment commands last wrote.
 """
@@ -28,6 +34,7 @@ from pathlib import Path
 
 from mkdocs.exceptions import PluginError
 from mkdocs.structure.files import File, Files
+from mkdocs.utils import get_relative_url
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -40,6 +47,7 @@ REPO_LINK = re.compile(r"\]\(repo:([^)\s#]+)(#[^)\s]*)?\)")
 BRANCH = "main"
 PRESETS = "<!-- preset-tables -->"
 CONFIG_TABLES = "<!-- config-tables -->"
+REGISTRY_TABLE = "<!-- registry-table -->"
 CONFIG_TABLE = re.compile(r"<!-- config-table: ([\w.\[\]]+) -->")
 
 
@@ -267,6 +275,8 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     if PRESETS in markdown:
         markdown = markdown.replace(PRESETS, _preset_tables())
     markdown = _config_tables(markdown)
+    if REGISTRY_TABLE in markdown:
+        markdown = markdown.replace(REGISTRY_TABLE, _docs_module("registry_tables").render())
     if MARKER not in markdown:
         return markdown
     parts = []
@@ -285,3 +295,33 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
             "table. Run the commands above; the page picks them up on the next build.\n"
         )
     return markdown.replace(MARKER, "\n".join(parts))
+
+
+IMAGE = re.compile(r"(<a\b[^>]*>\s*)?(<img\b[^>]*?\ssrc=\"([^\"]+)\"[^>]*>)")
+MERMAID_SCRIPTS = ("javascripts/mermaid.tiny.js", "javascripts/mermaid-init.js")
+
+
+def _enlargeable(html: str) -> str:
+    """Each image not already inside a link wrapped in a link to its own file."""
+
+    def wrap(match: re.Match) -> str:
+        if match.group(1):
+            return match.group(0)
+        return f'<a class="figure-link" href="{match.group(3)}" title="Full size">{match.group(2)}</a>'
+
+    return IMAGE.sub(wrap, html)
+
+
+def on_page_content(html: str, page, config, files) -> str:
+    """Images link to their full-size files."""
+    return _enlargeable(html)
+
+
+def on_post_page(output: str, page, config) -> str:
+    """The bundled Mermaid (2.5 MB) only where a diagram is drawn."""
+    if 'class="mermaid"' not in output:
+        return output
+    tags = "".join(
+        f'<script src="{get_relative_url(script, page.url)}"></script>' for script in MERMAID_SCRIPTS
+    )
+    return output.replace("</body>", tags + "</body>", 1)
