@@ -75,7 +75,7 @@ nav:
       - Run directories: api/run.md
       - Distributed training: api/distributed.md
       - Offline datasets: api/offline.md
-      - Plots and saved models: api/plotting.md
+      - "Plots, saved models, videos and export": api/plotting.md
       - "Experiments: seeds, comparisons and tuning": api/experiments.md
 
 hooks:

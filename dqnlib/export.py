@@ -47,7 +47,12 @@ def _torchscript() -> Iterator[None]:
 class ByEntry(nn.Module):
     """A network of Dict observations called with one tensor per entry (in ``names`` order),
     Q-values of actions its ``action_mask`` entry disallows set to -inf (a row allowing none
-    is left as it is): what the exported files hold."""
+    is left as it is): what the exported files hold.
+
+    Args:
+        network: the network, called with a dict of the entries.
+        names: the Dict observation's entry names, in the order of the call's tensors.
+    """
 
     def __init__(self, network: nn.Module, names: list[str]) -> None:
         super().__init__()
@@ -65,13 +70,26 @@ class ByEntry(nn.Module):
 
 class RecurrentStep(nn.Module):
     """A recurrent network's step as a module: ``(obs, state) -> (q_values, next_state)``,
-    what the exported files of a recurrent network hold."""
+    what the exported files of a recurrent network hold.
+
+    Args:
+        network: a recurrent Q-network (one with a ``step(obs, state)``).
+    """
 
     def __init__(self, network: nn.Module) -> None:
         super().__init__()
         self.network = network
 
     def forward(self, obs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step of the network.
+
+        Args:
+            obs: a batch of observations.
+            state: the recurrent state before the step.
+
+        Returns:
+            The Q-values and the state after the step.
+        """
         return self.network.step(obs, state)
 
 
@@ -175,6 +193,7 @@ def export_torchscript(
     Args:
         network: maps observations to Q-values (any ``nn.Module``, e.g. ``agent.q_network``).
         example_obs: a batch of real observations, used to trace and to check the export.
+        path: the file to write.
         method: ``"trace"`` (any module; records the ops run on ``example_obs``) or
             ``"script"`` (compiles the Python code, keeping its branches).
         metadata: JSON-able extras stored beside the weights (e.g. the env id, action names);
@@ -205,6 +224,9 @@ def load_torchscript(path: str | Path) -> tuple[torch.jit.ScriptModule, dict[str
     Unsafe for files from elsewhere: PyTorch treats TorchScript archives as untrusted code
     (loading one can run what it holds). Load only files you exported yourself; for a model
     from anyone else use the ONNX export (``export_onnx``), which an ONNX runtime runs as data.
+
+    Args:
+        path: a file written by ``export_torchscript``.
     """
     path = Path(path)
     if not path.is_file():
@@ -238,6 +260,15 @@ def export_onnx(
     The file is checked with ``onnx.checker``, and, when ``onnxruntime`` is installed, run on
     ``example_obs`` and compared with the network. ``metadata`` goes into the model's
     ``metadata_props`` as JSON under the key ``dqnlib``.
+
+    Args:
+        network: maps observations to Q-values (any ``nn.Module``, e.g. ``agent.q_network``).
+        example_obs: a batch of real observations, used to trace and to check the export.
+        path: the file to write.
+        metadata: JSON-able extras stored in the file (e.g. the env id, action names).
+
+    Returns:
+        The path written.
     """
     if not onnx_available():
         raise ModuleNotFoundError(
@@ -283,7 +314,12 @@ def export_onnx(
 def run_onnx(path: str | Path, obs: Any) -> np.ndarray:
     """Q-values of an exported ONNX network for a batch ``obs`` (an array; for Dict/Tuple
     observations a structured array or a dict of arrays by entry name; a recurrent network's
-    file takes ``{"obs": ..., "state": ...}``; needs ``onnxruntime``)."""
+    file takes ``{"obs": ..., "state": ...}``; needs ``onnxruntime``).
+
+    Args:
+        path: a file written by ``export_onnx``.
+        obs: the batch of observations.
+    """
     return _run(path, obs, ["q_values"])[0]
 
 

@@ -27,6 +27,11 @@ class EnvPoolVectorEnv(gym.vector.VectorEnv):
     (env i gets EnvPool's stream for ``s + i``). Its envs' random state cannot be read back,
     so a run resumed from a checkpoint continues with fresh episodes, not the same ones.
     ``kwargs`` go to ``envpool.make``.
+
+    Args:
+        task_id: EnvPool's id of the task.
+        num_envs: how many envs the pool steps.
+        seed: the pool's seed.
     """
 
     def __init__(self, task_id: str, num_envs: int, seed: int = 0, **kwargs: Any) -> None:
@@ -52,7 +57,12 @@ class EnvPoolVectorEnv(gym.vector.VectorEnv):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset every env (``seed``: the pool's seed), or those of ``options["reset_mask"]``."""
+        """Reset every env (``seed``: the pool's seed), or those of ``options["reset_mask"]``.
+
+        Args:
+            seed: the pool's seed (another one rebuilds the pool); None keeps it.
+            options: ``{"reset_mask": bool array}`` resets only those envs.
+        """
         mask = None if options is None else options.get("reset_mask")
         if mask is not None and self._obs is not None:
             ids = np.flatnonzero(np.asarray(mask, dtype=bool))
@@ -73,6 +83,11 @@ class EnvPoolVectorEnv(gym.vector.VectorEnv):
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every env (a finished env must be reset first).
+
+        Args:
+            actions: one action per env.
+        """
         obs, reward, terminated, truncated, _ = self._pool.step(np.asarray(actions))
         self._obs = np.array(obs)  # EnvPool may reuse its output buffer
         return self._obs, reward, terminated, truncated, {}

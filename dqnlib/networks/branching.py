@@ -13,7 +13,11 @@ from dqnlib.networks.heads import Aggregator, LinearFactory
 
 def branch_counts(q_values: torch.Tensor) -> list[int]:
     """The real sub-actions per branch of branching Q-values ``[batch, D, N]``: the finite
-    entries of the first row (short branches are padded with -inf)."""
+    entries of the first row (short branches are padded with -inf).
+
+    Args:
+        q_values: a ``BranchingHead``'s output.
+    """
     return torch.isfinite(q_values[0]).sum(dim=-1).tolist()
 
 
@@ -26,6 +30,13 @@ class BranchingHead(nn.Module):
     max with ``aggregator="max"``); ``dueling=False`` drops V (Q_d = A_d). Each stream is one
     ``linear`` layer over the shared features. Branches with fewer than N sub-actions are
     padded with -inf, so an argmax over the last dim is always a real sub-action.
+
+    Args:
+        in_features: the size of the torso's features.
+        branches: the sub-actions of each action dimension (a MultiDiscrete space's ``nvec``).
+        dueling: whether the branches share a state value V(s).
+        aggregator: ``"mean"`` or ``"max"``, what is taken off each branch's advantages.
+        linear: the layer of each stream (``nn.Linear``, or a noisy layer).
     """
 
     def __init__(
@@ -52,6 +63,11 @@ class BranchingHead(nn.Module):
         self.width = max(self.branches)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """Q-values ``[batch, D, N]``.
+
+        Args:
+            features: the torso's features ``[batch, in_features]``.
+        """
         value = self.value(features) if self.value is not None else None
         out = []
         for stream in self.advantages:

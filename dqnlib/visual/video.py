@@ -14,6 +14,11 @@ def save_episode_video(
     """Write ``frames`` (each (H, W, 3) uint8) to ``path``; the suffix picks GIF or MP4.
 
     GIFs loop forever. MP4 needs the ``imageio-ffmpeg`` plugin. Returns the path written.
+
+    Args:
+        frames: the episode's frames, in order.
+        path: the file to write (``.gif`` or ``.mp4``).
+        fps: frames per second.
     """
     path = Path(path)
     suffix = path.suffix.lower()

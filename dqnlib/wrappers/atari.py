@@ -29,7 +29,14 @@ ALE_FRAME_WIDTH = 160
 
 @dataclass(frozen=True)
 class Crop:
-    """A region of a frame: rows ``top:top+height``, columns ``left:left+width``."""
+    """A region of a frame: rows ``top:top+height``, columns ``left:left+width``.
+
+    Args:
+        top: the first row kept.
+        left: the first column kept.
+        height: how many rows are kept.
+        width: how many columns are kept.
+    """
 
     top: int
     left: int
@@ -72,6 +79,16 @@ def make_atari_env(
     ``crop="hud"`` uses :data:`HUD_CROPS` for the game when listed, else the full frame;
     ``None`` never crops. ``make_kwargs`` go to ``gym.make`` (e.g. ``render_mode``,
     ``repeat_action_probability``). Needs the ``atari`` extra (ale-py and OpenCV).
+
+    Args:
+        env_id: an ALE id.
+        crop: a ``Crop``, ``"hud"`` (the game's ``HUD_CROPS`` entry) or None (no crop).
+        screen_size: the side of the square frames.
+        frame_stack: how many frames an observation stacks.
+        frame_skip: env frames per action.
+        noop_max: the most no-op actions at an episode's start.
+        thesis_reward: whether the reward becomes +1/-1/0 (``ThesisReward``).
+        terminated_is_death: whether a game over counts as a lost life.
     """
     if frame_stack < 1:
         raise ValueError(f"frame_stack must be >= 1, got {frame_stack}")

@@ -14,6 +14,13 @@ class CropObservation(gym.ObservationWrapper):
 
     Works on ``(H, W)`` and ``(H, W, C)`` Box observations; the crop applies to the first two
     axes and the dtype is kept. Used to cut the score/level HUD away before resizing.
+
+    Args:
+        env: the env whose frames are cropped.
+        top: the first row kept.
+        left: the first column kept.
+        height: how many rows are kept.
+        width: how many columns are kept.
     """
 
     def __init__(self, env: gym.Env, top: int, left: int, height: int, width: int) -> None:
@@ -49,5 +56,9 @@ class CropObservation(gym.ObservationWrapper):
         )
 
     def observation(self, observation: Any) -> np.ndarray:
-        """Return the cropped frame (a contiguous copy, so it does not pin the full frame)."""
+        """Return the cropped frame (a contiguous copy, so it does not pin the full frame).
+
+        Args:
+            observation: the env's frame.
+        """
         return np.ascontiguousarray(observation[self.rows, self.cols])

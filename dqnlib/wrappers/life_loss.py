@@ -15,6 +15,10 @@ class LifeLossInfo(gym.Wrapper):
     other games without lives end by dying). Truncation (a time limit) is never a death.
     The loop can hand the flag to the replay as ``flags={"life_lost": ...}`` to route deaths
     to their own partition.
+
+    Args:
+        env: the env to watch.
+        terminated_is_death: whether a terminated episode counts as a death.
     """
 
     def __init__(self, env: gym.Env, terminated_is_death: bool = True) -> None:
@@ -29,14 +33,23 @@ class LifeLossInfo(gym.Wrapper):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        """Reset the env and remember the starting number of lives."""
+        """Reset the env and remember the starting number of lives.
+
+        Args:
+            seed: passed to the env's ``reset``.
+            options: passed to the env's ``reset``.
+        """
         obs, info = self.env.reset(seed=seed, options=options)
         self._lives = _lives_of(info)
         info["life_lost"] = False
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env and set ``info["life_lost"]``."""
+        """Step the env and set ``info["life_lost"]``.
+
+        Args:
+            action: the env's action.
+        """
         obs, reward, terminated, truncated, info = self.env.step(action)
         lives = _lives_of(info)
         fewer_lives = lives is not None and self._lives is not None and lives < self._lives

@@ -19,6 +19,10 @@ def make_minatar_env(env_id: str, *, thesis_reward: bool = True, **make_kwargs: 
     sets the life-lost flag. With ``thesis_reward`` the reward is +1/-1/0 and the game's is
     in ``info["raw_reward"]``. ``make_kwargs`` go to ``gym.make`` (e.g. ``sticky_action_prob``).
     Needs the ``minatar`` extra; without it, ImportError names the extra.
+
+    Args:
+        env_id: a MinAtar id.
+        thesis_reward: whether the reward becomes +1/-1/0 (``ThesisReward``).
     """
     if not env_id.startswith("MinAtar/"):
         raise ValueError(

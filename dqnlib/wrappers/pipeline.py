@@ -13,7 +13,11 @@ _EXTRA_OF_NAMESPACE = {"MinAtar": "minatar", "ALE": "atari"}
 
 
 def pixel_extra(env_id: str) -> str | None:
-    """The dqnlib extra an image env id needs (``"minatar"``, ``"atari"``), None otherwise."""
+    """The dqnlib extra an image env id needs (``"minatar"``, ``"atari"``), None otherwise.
+
+    Args:
+        env_id: a gymnasium env id.
+    """
     namespace, _, _ = env_id.rpartition("/")
     return _EXTRA_OF_NAMESPACE.get(namespace)
 
@@ -23,6 +27,9 @@ def make_pixel_env(env_id: str, **kwargs: Any) -> gym.Env:
 
     ``MinAtar/...`` -> :func:`make_minatar_env`; ``ALE/...`` -> :func:`make_atari_env`;
     ``kwargs`` go to that builder. Any other id -> ValueError naming the supported families.
+
+    Args:
+        env_id: a ``MinAtar/...`` or ``ALE/...`` id.
     """
     extra = pixel_extra(env_id)
     if extra == "minatar":

@@ -14,10 +14,20 @@ class ThesisReward(gym.Wrapper):
     :class:`~dqnlib.wrappers.LifeLossInfo`, below this wrapper), else ``+1.0`` when the game
     score rose (raw reward > 0), else ``0.0``. A death outranks a score on the same step. The
     game's own reward is kept as ``info["raw_reward"]`` so the real score can still be logged.
+
+    Args:
+        env: the env whose reward is replaced.
     """
 
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env and reshape the reward."""
+        """Step the env and reshape the reward.
+
+        Args:
+            action: the env's action.
+        """
         obs, raw, terminated, truncated, info = self.env.step(action)
         if "life_lost" not in info:
             raise ValueError(

@@ -51,7 +51,10 @@ class PickEnv(gym.Env):
     Args:
         observation: "vector", "image" or "image+proprio".
         render_mode: None or "rgb_array" (the scene camera at ``render_size``).
-        robot, physics, objects, image: specs of the parts (defaults when None).
+        robot: the arm and gripper (``RobotSpec``); defaults when None.
+        physics: the simulation's settings (``PhysicsSpec``); defaults when None.
+        objects: the objects to pick (``ObjectSpec``); defaults when None.
+        image: the cameras of image observations (``ImageSpec``); defaults when None.
         task: the task part (reward, start modes); ``PickTask()`` when None.
         step_size: Cartesian step of the target per move action (m).
         yaw_step: turn of the target per yaw action (rad); 7.5 degrees by default.
@@ -178,7 +181,12 @@ class PickEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode. ``options={"start_mode": ...}`` forces a start mode."""
+        """Start an episode. ``options={"start_mode": ...}`` forces a start mode.
+
+        Args:
+            seed: seeds the env's random generator (None: it goes on).
+            options: ``{"start_mode": name}`` forces one of ``START_MODES``.
+        """
         super().reset(seed=seed)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
@@ -206,8 +214,14 @@ class PickEnv(gym.Env):
         self._last = self._state()
         return self.randomiser.observe(self._observe(), first=True), {"start_mode": mode}
 
-    def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply one discrete action for ``physics.substeps`` physics steps."""
+    def step(
+        self, action: int | np.integer | np.ndarray
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply one discrete action for ``physics.substeps`` physics steps.
+
+        Args:
+            action: an index of ``ACTION_NAMES``.
+        """
         n = len(ACTION_NAMES)
         if not (isinstance(action, (int, np.integer)) and 0 <= action < n) and not (
             isinstance(action, np.ndarray)

@@ -17,6 +17,7 @@ from dqnlib.envs.pick.env import (
     PLUS_YAW,
     PLUS_Z,
     STAY,
+    PickEnv,
 )
 
 
@@ -77,8 +78,12 @@ class ScriptedPicker:
         self.arrival = arrival
 
     @classmethod
-    def for_env(cls, env) -> ScriptedPicker:
-        """A picker matched to a ``PickEnv``'s step, gripper and fingertips."""
+    def for_env(cls, env: PickEnv) -> ScriptedPicker:
+        """A picker matched to a ``PickEnv``'s step, gripper and fingertips.
+
+        Args:
+            env: the ``PickEnv`` it will drive.
+        """
         spec = env.robot_spec
         return cls(
             step_size=env.step_size,
