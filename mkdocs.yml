@@ -96,6 +96,7 @@ exclude_docs: |
   preset_tables.py
   config_tables.py
   registry_tables.py
+  api_links.py
   recipes/*.py
   guides/*.py
   guides/*.csv

@@ -17,7 +17,8 @@
 - ``[text](repo:PATH)``: a link to ``PATH`` in the repository (``repo_url``), for files that
   are not on the site; a path that does not exist fails the build.
 
-Two changes to the built HTML: every image that is not already a link becomes a link to its
+Changes to the built HTML: inline code naming an object of the API reference links to it
+(``docs/api_links.py``), every image that is not already a link becomes a link to its
 full-size file (click to enlarge), and the bundled Mermaid script is loaded only on the pages
 that draw a diagram.
 
@@ -312,9 +313,19 @@ def _enlargeable(html: str) -> str:
     return IMAGE.sub(wrap, html)
 
 
+_API_NAMES: dict[str, str] = {}
+
+
 def on_page_content(html: str, page, config, files) -> str:
-    """Images link to their full-size files."""
-    return _enlargeable(html)
+    """Images link to their full-size files; outside the API pages, inline code that names an
+    object the API reference renders links to it (``docs/api_links.py``)."""
+    html = _enlargeable(html)
+    if page.file.src_uri.startswith("api/"):
+        return html
+    module = _docs_module("api_links")
+    if not _API_NAMES:
+        _API_NAMES.update(module.index())
+    return module.link(html, _API_NAMES)
 
 
 def on_post_page(output: str, page, config) -> str:
