@@ -47,7 +47,10 @@ nav:
   - 'Past this machine: a throughput model': distributed-scaling.md
   - Experiments: experiments.md
   - Results per environment: results.md
-  - Benchmarks: benchmarks.md
+  - Benchmarks:
+      - benchmarks.md
+      - "Where a CartPole step's time goes": benchmark-notes.md
+      - Benchmark archive: benchmarks-archive.md
   - Picking environment: picking.md
   - CLI reference: cli.md
   - Upgrading: migration.md
@@ -97,6 +100,7 @@ exclude_docs: |
   config_tables.py
   registry_tables.py
   api_links.py
+  benchmark_pages.py
   recipes/*.py
   guides/*.py
   guides/*.csv
@@ -104,6 +108,7 @@ exclude_docs: |
 markdown_extensions:
   - admonition
   - attr_list
+  - md_in_html
   - tables
   - toc:
       permalink: true

@@ -1,7 +1,9 @@
 """mkdocs hooks: put measured results into the pages when the site is built.
 
-- ``<!-- benchmark-results -->``: every ``benchmarks/results/*.md`` table is inlined there and
-  every ``*.png`` beside it is published under ``benchmark-results/``.
+- ``<!-- benchmark-current -->``, ``<!-- benchmark-archive -->``, ``<!-- benchmark-checks -->``:
+  the ``benchmarks/results/*.md`` tables sorted into the current results, the archive and the
+  checks against earlier commits (``docs/benchmark_pages.py``); every ``*.png`` of
+  ``benchmarks/results/`` is published under ``benchmark-results/``.
 - ``<!-- experiment-table: NAME -->``: ``docs/experiments/NAME_summary.csv`` (written by
   ``examples/thesis/``) as a markdown table.
 - ``{{ FILE | ROW | COLUMN }}`` or ``{{ FILE | ROW | COLUMN | FORMAT }}``: one measured figure,
@@ -31,6 +33,7 @@ import csv
 import importlib.util
 import json
 import re
+import sys
 from pathlib import Path
 
 from mkdocs.exceptions import PluginError
@@ -40,7 +43,6 @@ from mkdocs.utils import get_relative_url
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 EXPERIMENTS = Path(__file__).resolve().parent / "experiments"
-MARKER = "<!-- benchmark-results -->"
 TABLE = re.compile(r"<!-- experiment-table: (\w+) -->")
 PUBLISHED = "benchmark-results"
 FIGURE = re.compile(r"\{\{([^{}|]+)\|([^{}|]*)\|([^{}|]*)(?:\|([^{}|]*))?\}\}")
@@ -53,11 +55,14 @@ CONFIG_TABLE = re.compile(r"<!-- config-table: ([\w.\[\]]+) -->")
 
 
 def _docs_module(name: str):
-    """``docs/NAME.py`` (loaded by path: hooks are not a package)."""
-    spec = importlib.util.spec_from_file_location(name, ROOT / "docs" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """``docs/NAME.py`` (loaded by path, once per build: hooks are not a package)."""
+    key = f"dqnlib_docs_{name}"
+    if key not in sys.modules:
+        spec = importlib.util.spec_from_file_location(key, ROOT / "docs" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[key] = module  # a dataclass looks its module up there
+        spec.loader.exec_module(module)
+    return sys.modules[key]
 
 
 def _preset_tables() -> str:
@@ -243,11 +248,6 @@ def _owner(png: Path, tables: list[Path]) -> Path | None:
     return max(prefixes, key=lambda t: len(t.stem), default=None)
 
 
-def _figure_block(png: Path, table: Path | None) -> str:
-    source = f" (the run of `{table.name}`)" if table is not None else ""
-    return f"![{png.stem}]({PUBLISHED}/{png.name})\n\n*Figure: `{png.name}`{source}.*\n"
-
-
 SCIENTIFIC = re.compile(r"(?<![\w.])(\d(?:\.\d+)?e[+-]\d+)(?![\w.])")
 
 
@@ -278,24 +278,31 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     markdown = _config_tables(markdown)
     if REGISTRY_TABLE in markdown:
         markdown = markdown.replace(REGISTRY_TABLE, _docs_module("registry_tables").render())
-    if MARKER not in markdown:
+    return _benchmark_pages(markdown)
+
+
+def _benchmark_pages(markdown: str) -> str:
+    """The current results, the archive and the checks (``docs/benchmark_pages.py``)."""
+    pages = _docs_module("benchmark_pages")
+    wanted = {place: marker for place, marker in pages.MARKERS.items() if marker in markdown}
+    if not wanted:
         return markdown
-    parts = []
     tables, figures = _tables(), _figures()
-    owner = {png: _owner(png, tables) for png in figures}
-    for table in tables:
-        parts.append(f"### `{table.name}`\n\n{_readable(_demote(table.read_text())).strip()}\n")
-        parts += [_figure_block(png, table) for png in figures if owner[png] == table]
-    loose = [png for png in figures if owner[png] is None]
-    if loose:
-        parts.append("### Other figures\n")
-        parts += [_figure_block(png, None) for png in loose]
-    if not parts:
-        parts.append(
-            "!!! note\n    No results are committed yet: `benchmarks/results/` holds no `.md` "
-            "table. Run the commands above; the page picks them up on the next build.\n"
-        )
-    return markdown.replace(MARKER, "\n".join(parts))
+    for place, marker in wanted.items():
+        parts = []
+        for result in pages.results():
+            if result.place != place:
+                continue
+            pngs = [png for png in figures if _owner(png, tables) == result.path]
+            if place == "current":
+                parts.append(pages.current_entry(result, pngs, _short, _readable))
+            else:
+                body = result.path.read_text().partition("\n")[2]  # below its title
+                parts.append(pages.full_entry(result, pngs, _readable(_demote(body)).strip()))
+        if not parts:
+            parts.append("*No results of this kind are committed.*\n")
+        markdown = markdown.replace(marker, "\n".join(parts))
+    return markdown
 
 
 IMAGE = re.compile(r"(<a\b[^>]*>\s*)?(<img\b[^>]*?\ssrc=\"([^\"]+)\"[^>]*>)")

@@ -1,0 +1,211 @@
+"""The benchmarks pages, rendered from ``benchmarks/results/`` at build time (``docs/hooks.py``).
+
+Each results table (``NAME.md``) is sorted into one of three places:
+
+- the current results (``<!-- benchmark-current -->``, the benchmarks page): newest first, a
+  short table and its figure side by side, links to the full files;
+- the archive (``<!-- benchmark-archive -->``): files measured on dqnlib 0.1.0 (the
+  ``dqnlib`` version in ``NAME_machine.json``, or the file's own "dqnlib 0.1.0"), on the old
+  ``dqnlib/Pick-v0`` arm only, or superseded by a later file (``SUPERSEDED``), in full;
+- the checks against earlier commits (``<!-- benchmark-checks -->``, also on the archive
+  page): ``baseline_commit-*`` and ``bitwise-*``, dqnlib against its own past, in full.
+
+The short table of a suite's results is built from its ``NAME_summary.csv`` (median, paired
+ratio, and for a contender that did not run, its status and reason); of any other file it is
+the file's first table. A file's date is that of its last commit (``git log``), else its
+machine file's ``time_utc``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+PUBLISHED = "benchmark-results"
+CHECKS = ("baseline_commit-", "bitwise-")
+SUPERSEDED = {
+    "quick-acting-quiet-blas-default.md": "quick-acting.md (the same command on the "
+    "feature-major code, with the config's CPU settings applied)",
+}
+ROWS = 6  # rows of a short table; the rest are in the full file
+BESIDE = 700  # a figure up to this many pixels wide goes beside its table, a wider one below it
+ENV_ID = re.compile(r"(?<![\w/])((?:MinAtar/|ALE/|dqnlib/)?[A-Z][A-Za-z]+-v\d+)\b")
+# a file that names no env id: the env its words name (the first found)
+ENV_NAMES = {
+    "CartPole": "CartPole-v1",
+    "SpaceInvaders": "MinAtar/SpaceInvaders-v1",
+    "MuJoCo picking": "dqnlib/Pick-v1",
+    "4-256-256 MLP": "CartPole-v1's shapes (4 inputs, 2 actions)",
+}
+MARKERS = {
+    "current": "<!-- benchmark-current -->",
+    "archive": "<!-- benchmark-archive -->",
+    "checks": "<!-- benchmark-checks -->",
+}
+
+
+@dataclass(frozen=True)
+class Result:
+    """One results table and what the pages say of it."""
+
+    path: Path
+    date: str
+    title: str
+    envs: tuple[str, ...]
+    place: str  # "current", "archive" or "checks"
+    why: str  # why it is archived ("" for a current one)
+
+
+def _git_date(path: Path) -> str:
+    try:
+        out = subprocess.run(
+            ["git", "log", "-1", "--format=%cs", "--", str(path.relative_to(ROOT))],
+            cwd=ROOT, capture_output=True, text=True, timeout=30, check=False,
+        )  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return out.stdout.strip()
+
+
+def _machine(path: Path) -> dict:
+    machine = path.with_name(f"{path.stem}_machine.json")
+    return json.loads(machine.read_text()) if machine.is_file() else {}
+
+
+def _version(path: Path, text: str) -> str:
+    version = (_machine(path).get("packages") or {}).get("dqnlib")
+    if version:
+        return version
+    match = re.search(r"dqnlib (\d+\.\d+\.\d+)", text)
+    return match.group(1) if match else ""
+
+
+def _envs(text: str) -> tuple[str, ...]:
+    """The envs a file measures: those its title names, else the env ids it gives."""
+    title = text.split("\n", 1)[0]
+    found = [env for name, env in ENV_NAMES.items() if name in title][:1] or ENV_ID.findall(text)
+    if not found:
+        found = [env for name, env in ENV_NAMES.items() if name in text][:1]
+    return tuple(dict.fromkeys(found))
+
+
+def _title(text: str, path: Path) -> str:
+    heading = next((line for line in text.split("\n") if line.startswith("#")), path.stem)
+    return heading.lstrip("#").strip()
+
+
+def _place(path: Path, text: str) -> tuple[str, str]:
+    if path.name.startswith(CHECKS):
+        return "checks", "a check against an earlier commit"
+    if _version(path, text) == "0.1.0":
+        return "archive", "measured on dqnlib 0.1.0"
+    if "Pick-v0" in text and "Pick-v1" not in text:
+        return "archive", "measured on the old `dqnlib/Pick-v0` arm"
+    if path.name in SUPERSEDED:
+        return "archive", f"superseded by {SUPERSEDED[path.name]}"
+    return "current", ""
+
+
+def results() -> list[Result]:
+    """Every results table, newest first (then by name)."""
+    found = []
+    for path in sorted(RESULTS.glob("*.md")) if RESULTS.is_dir() else []:
+        text = path.read_text()
+        date = _git_date(path) or str(_machine(path).get("time_utc", ""))[:10]
+        place, why = _place(path, text)
+        found.append(Result(path, date, _title(text, path), _envs(text), place, why))
+    found.sort(key=lambda result: result.path.name)
+    return sorted(found, key=lambda result: result.date, reverse=True)
+
+
+def figures_of(result: Result, tables: list[Path], figures: list[Path], owner) -> list[Path]:
+    return [png for png in figures if owner(png, tables) == result.path]
+
+
+def _summary_table(summary: Path, short) -> str:
+    with summary.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    lines = [
+        "| comparison | contender | median | unit | ratio (paired) | note |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows[:ROWS]:
+        note = "" if row["status"] == "ok" else f"{row['status']}: {row['reason']}"
+        cells = [
+            row["comparison"], f"`{row['contender']}`", short(row["median"]), row["unit"],
+            short(row["paired_ratio"]), note.replace("|", "/"),
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + _more(len(rows) - ROWS)
+
+
+def _more(left: int) -> str:
+    return f"\n\n*{left} more rows in the full file.*" if left > 0 else ""
+
+
+def _first_table(text: str) -> str:
+    lines = text.split("\n")
+    start = next((i for i, line in enumerate(lines) if line.startswith("|")), None)
+    if start is None:
+        return "*No table in this file: see the full file.*"
+    end = start
+    while end < len(lines) and lines[end].startswith("|"):
+        end += 1
+    table = lines[start:end]
+    return "\n".join(table[: ROWS + 2]) + _more(len(table) - 2 - ROWS)
+
+
+def _links(result: Result) -> str:
+    files = [p for p in sorted(RESULTS.glob(f"{result.path.stem}[._]*")) if p.suffix != ".png"]
+    return ", ".join(f"[`{p.name}`](repo:{p.relative_to(ROOT).as_posix()})" for p in files)
+
+
+def _figure(png: Path) -> str:
+    return f"![{png.stem}]({PUBLISHED}/{png.name})\n\n*`{png.name}`*"
+
+
+def _width(png: Path) -> int:
+    """A PNG's width in pixels, from its header."""
+    with png.open("rb") as handle:
+        return int.from_bytes(handle.read(24)[16:20], "big")
+
+
+def _envs_text(result: Result) -> str:
+    return ", ".join(f"`{env}`" for env in result.envs) if result.envs else "none (the parts alone)"
+
+
+def current_entry(result: Result, pngs: list[Path], short, readable) -> str:
+    """A current result: its heading, env and date, a short table beside its first figure."""
+    summary = result.path.with_name(f"{result.path.stem}_summary.csv")
+    has_suite = summary.is_file() and "status" in summary.read_text().split("\n", 1)[0]
+    table = _summary_table(summary, short) if has_suite else _first_table(result.path.read_text())
+    table = readable(table)
+    more = "".join(f", [`{p.name}`]({PUBLISHED}/{p.name})" for p in pngs[1:])
+    head = (
+        f"### {result.title}\n\n*{result.date}; env: {_envs_text(result)}; full results: "
+        f"{_links(result)}{more}.*\n"
+    )
+    if not pngs:
+        return f"{head}\n{table}\n"
+    if _width(pngs[0]) > BESIDE:
+        return f"{head}\n{table}\n\n{_figure(pngs[0])}\n"
+    return (
+        f'{head}\n<div class="result-pair" markdown>\n<div class="result-table" markdown>\n\n'
+        f"{table}\n\n</div>\n<div class=\"result-figure\" markdown>\n\n{_figure(pngs[0])}\n\n"
+        "</div>\n</div>\n"
+    )
+
+
+def full_entry(result: Result, pngs: list[Path], body: str) -> str:
+    """An archived result: its heading, why it is archived, the whole file and its figures."""
+    figures = "\n\n".join(_figure(png) for png in pngs)
+    return (
+        f"### {result.title}\n\n*{result.date}; env: {_envs_text(result)}; {result.why}; "
+        f"files: {_links(result)}.*\n\n{body}\n\n{figures}\n"
+    )
