@@ -57,9 +57,7 @@ def _modules() -> list[ModuleType]:
 
     names = [info.name for info in pkgutil.walk_packages(dqnlib.__path__, "dqnlib.")]
     return [dqnlib] + [
-        importlib.import_module(name)
-        for name in names
-        if "._" not in name and _importable(name)
+        importlib.import_module(name) for name in names if "._" not in name and _importable(name)
     ]
 
 

@@ -197,7 +197,7 @@ def current_entry(result: Result, pngs: list[Path], short, readable) -> str:
         return f"{head}\n{table}\n\n{_figure(pngs[0])}\n"
     return (
         f'{head}\n<div class="result-pair" markdown>\n<div class="result-table" markdown>\n\n'
-        f"{table}\n\n</div>\n<div class=\"result-figure\" markdown>\n\n{_figure(pngs[0])}\n\n"
+        f'{table}\n\n</div>\n<div class="result-figure" markdown>\n\n{_figure(pngs[0])}\n\n'
         "</div>\n</div>\n"
     )
 

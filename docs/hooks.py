@@ -208,9 +208,16 @@ def figure(name: str, row: str, column: str, fmt: str = "") -> str:
     (``.2f``, ``,.0f``), optionally after ``K/`` (K divided by the value: ``1e6/.0f`` turns
     calls per second into microseconds per call) or ``K*`` (the value times K). Without one,
     numbers get 3 significant digits and table text stays as it is.
+
+    Counts (``.csv`` files): ``rows`` is how many rows start with ``row``'s cells (``column``
+    unused), ``count=V`` how many of them hold ``V`` under ``column`` (numbers compared as
+    numbers; ``count=`` counts empty cells), ``count<V`` / ``count>V`` how many hold a number
+    below / above ``V``.
     """
     keys = [_clean(key) for key in row.split("/")] if row.strip() else []
     path = _source(name.strip())
+    if fmt.strip().startswith(("count=", "rows")):
+        return str(_count(path, keys, column.strip(), fmt.strip()))
     cell = _cell(path, keys, column.strip())
     if not fmt.strip():
         return str(cell) if path.suffix == ".md" else _short(str(cell))
@@ -222,6 +229,38 @@ def figure(name: str, row: str, column: str, fmt: str = "") -> str:
     if op:
         value = float(scale) / value if op == "/" else float(scale) * value
     return format(value, spec)
+
+
+def _count(path: Path, keys: list[str], column: str, fmt: str) -> int:
+    """How many rows starting with ``keys`` there are, or hold what ``fmt`` asks under
+    ``column`` (``figure``'s counts)."""
+    what = f"{path.name} | {'/'.join(keys)} | {column} | {fmt}"
+    if path.suffix != ".csv":
+        raise FigureError(f"{what}: counts come from .csv files")
+    with path.open(newline="") as handle:
+        header, *rows = list(csv.reader(handle))
+    rows = [r for r in rows if [_clean(c) for c in r[: len(keys)]] == keys]
+    if not rows:
+        raise FigureError(f"{what}: no row starts with those cells")
+    if fmt == "rows":
+        return len(rows)
+    if column not in header:
+        raise FigureError(f"{what}: no column {column!r}")
+    op, target = fmt[5], fmt[6:]
+    cells = [r[header.index(column)] for r in rows]
+    if op == "=" and not target:
+        return sum(not c.strip() for c in cells)
+    try:
+        value = float(target)
+        numbers = [float(c) for c in cells if c.strip()]
+    except ValueError:
+        if op != "=":
+            raise FigureError(f"{what}: {target!r} is not a number") from None
+        return sum(c == target for c in cells)
+    compare = {"=": value.__eq__, "<": value.__gt__, ">": value.__lt__}.get(op)
+    if compare is None:
+        raise FigureError(f"{what}: a count is count=V, count<V or count>V")
+    return sum(compare(number) for number in numbers)
 
 
 def _figures_in(markdown: str) -> str:
@@ -315,7 +354,9 @@ def _enlargeable(html: str) -> str:
     def wrap(match: re.Match) -> str:
         if match.group(1):
             return match.group(0)
-        return f'<a class="figure-link" href="{match.group(3)}" title="Full size">{match.group(2)}</a>'
+        return (
+            f'<a class="figure-link" href="{match.group(3)}" title="Full size">{match.group(2)}</a>'
+        )
 
     return IMAGE.sub(wrap, html)
 
@@ -340,6 +381,7 @@ def on_post_page(output: str, page, config) -> str:
     if 'class="mermaid"' not in output:
         return output
     tags = "".join(
-        f'<script src="{get_relative_url(script, page.url)}"></script>' for script in MERMAID_SCRIPTS
+        f'<script src="{get_relative_url(script, page.url)}"></script>'
+        for script in MERMAID_SCRIPTS
     )
     return output.replace("</body>", tags + "</body>", 1)

@@ -49,7 +49,9 @@ def _arguments(kind: str, name: str) -> list[str]:
         parameters = inspect.signature(registry.lookup(kind, name)).parameters
     except (TypeError, ValueError):
         return []
-    return [p for p, spec in parameters.items() if p not in CONTEXT and spec.kind != spec.VAR_KEYWORD]
+    return [
+        p for p, spec in parameters.items() if p not in CONTEXT and spec.kind != spec.VAR_KEYWORD
+    ]
 
 
 def _builtin(kind: str) -> list[str]:

@@ -1,15 +1,16 @@
 """The docs say what the code and the committed results say (no site build needed).
 
-Measured figures: a results section is a section of a docs page (a heading down to the next
-heading of any level) whose heading has the word "result(s)" in it, or whose text holds a
-figure marker ``{{ FILE | ROW | COLUMN [| FORMAT] }}`` (so a section that renders one figure
-must render all of them). In its prose, outside code, markers, comments and link targets, a
-measured-looking number is a decimal (0.93), a percentage (94 %), a multiplier (2.1x) or a
-time (82 us, 2.5 ms, 24 s); each must come from a marker. Settings belong in code spans.
+Measured figures: on every docs page, in its prose (outside code blocks, inline code, figure
+markers ``{{ FILE | ROW | COLUMN [| FORMAT] }}``, comments, link targets, HTML tags and math),
+a measured-looking number is a decimal (0.93), a percentage (94 %), a multiplier (2.1x), a
+time (82 us, 2.5 ms, 24 s) or a count (24,513, 500, 7 of 10). Each must come from a marker,
+or stand in ``docs/figures_allowlist.yml`` under its page with why it may be typed by hand
+(a citation, a constant, a setting, history, or a figure still to be templated).
 """
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import re
 import shlex
@@ -23,8 +24,9 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PAGES = sorted(DOCS.rglob("*.md"))
+ALLOWLIST = DOCS / "figures_allowlist.yml"
+REASONS = ("citation", "constant", "setting", "history", "pending")
 HEADING = re.compile(r"(#{1,6}) (.*)")
-RESULTS_HEADING = re.compile(r"\bresults?\b", re.IGNORECASE)
 MEASURED = re.compile(
     r"(?<![\w.])(?:"
     r"\d[\d,]*(?:\.\d+)?\s?%"  # a percentage
@@ -32,13 +34,18 @@ MEASURED = re.compile(
     r"|\d[\d,]*(?:\.\d+)?\s?(?:us|µs|ms|s|seconds?|microseconds?|milliseconds?|min|minutes?"
     r"|h|hours?)\b"  # a time
     r"|\d+\.\d+(?!\.?\d)"  # a decimal, not a version such as 0.2.0
+    r"|\d+ of \d+\b"  # a count of a total
+    r"|\d{1,3}(?:,\d{3})+(?![\d,])"  # a count with thousands separators
+    r"|\d{3,}(?![\d,.]\d|\w)"  # a count of three digits or more
     r")"
 )
 NOT_PROSE = [
     re.compile(r"`[^`]*`"),  # inline code: commands and settings
-    re.compile(r"<!--.*?-->"),
+    re.compile(r"<!--.*?-->", re.DOTALL),
     re.compile(r"\]\([^)]*\)"),  # link targets
     re.compile(r"<[^>]+>"),
+    re.compile(r"\$[^$]+\$"),  # math
+    re.compile(r"\\\(.*?\\\)"),
 ]
 
 
@@ -71,38 +78,85 @@ def _sections(text: str) -> Iterator[tuple[str, list[str]]]:
 
 
 def unmarked_figures(text: str) -> list[tuple[str, str]]:
-    """(heading, number) of every measured-looking number in a results section of ``text``
-    that no marker renders."""
+    """(heading, number) of every measured-looking number in the prose of ``text`` that no
+    marker renders."""
     found = []
     for heading, body in _sections(text):
-        prose = "\n".join(body)
-        if not (RESULTS_HEADING.search(heading) or HOOKS.FIGURE.search(prose)):
-            continue
-        prose = HOOKS.FIGURE.sub("FIGURE", prose)
+        prose = "\n".join([heading, *body])
+        prose = HOOKS.FIGURE.sub(" FIGURE ", prose)
         for pattern in NOT_PROSE:
             prose = pattern.sub(" ", prose)
-        found += [(heading, number) for number in MEASURED.findall(prose)]
+        found += [(heading, re.sub(r"\s+", " ", n)) for n in MEASURED.findall(prose)]
     return found
 
 
-def test_the_detector_flags_unmarked_figures_in_results_sections_only() -> None:
+@functools.cache
+def _allowlist() -> dict[str, dict[str, list[str]]]:
+    return (
+        yaml.load(ALLOWLIST.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {}
+    )
+
+
+def _allowed(page: Path) -> set[str]:
+    entry = _allowlist().get(page.relative_to(DOCS).as_posix()) or {}
+    return {str(number) for numbers in entry.values() for number in numbers}
+
+
+def hand_typed(page: Path, text: str | None = None) -> list[tuple[str, str]]:
+    """The page's unmarked figures that its allowlist entry does not name."""
+    allowed = _allowed(page)
+    found = unmarked_figures(page.read_text() if text is None else text)
+    return [(heading, number) for heading, number in found if number not in allowed]
+
+
+def test_the_detector_flags_every_unmarked_figure_outside_code() -> None:
     page = (
         "# Page\n\nIt ran 2.5x faster.\n\n## Results\n\nThe update took 2.5 ms, 94 % of "
-        "the floor, in 0.93 of the time (`lr=0.01`, dqnlib 0.2.0, 50,000 steps).\n\n"
-        "```text\n1.5 ms\n```\n\n## Setup\n\nSo {{ a.csv | r | c }}x, but 3.1 s and 7 %.\n"
+        "the floor, in 0.93 of the time (`lr=0.01`, dqnlib 0.2.0, seed 3).\n\n"
+        "```text\n1.5 ms\n```\n\n## Setup\n\nSo {{ a.csv | r | c }}x, but 3.1 s and 7 %; "
+        "7 of 10 seeds, stopped at 24,599 steps, scored 500 <!-- 12.5 ms --> [a](b_1.5.md).\n"
     )
     assert unmarked_figures(page) == [
+        ("Page", "2.5x"),
         ("Results", "2.5 ms"),
         ("Results", "94 %"),
         ("Results", "0.93"),
         ("Setup", "3.1 s"),
         ("Setup", "7 %"),
+        ("Setup", "7 of 10"),
+        ("Setup", "24,599"),
+        ("Setup", "500"),
     ]
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(DOCS)))
-def test_no_unmarked_measured_figure_in_a_results_section(page: Path) -> None:
-    assert unmarked_figures(page.read_text()) == []
+def test_no_hand_typed_measured_figure(page: Path) -> None:
+    """Every figure of every page is a marker or allowlisted (a planted one fails: below)."""
+    assert hand_typed(page) == []
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(DOCS)))
+def test_a_planted_figure_fails_on_any_page(page: Path) -> None:
+    """The test of the test: a hand-typed figure added to any page's prose is caught."""
+    for planted in ("It took 37.25 ms.", "It scored 94.5 % of 1,234,567 steps."):
+        found = hand_typed(page, page.read_text() + f"\n\n{planted}\n")
+        assert found and found[-1][1] in planted, (page, planted, found[-3:])
+
+
+def test_the_allowlist_names_pages_reasons_and_figures_that_exist() -> None:
+    """No stale entry: each listed figure is still on its page, under one known reason."""
+    stale = []
+    for name, entry in _allowlist().items():
+        page = DOCS / name
+        assert page.is_file(), name
+        assert set(entry) <= set(REASONS), (name, set(entry) - set(REASONS))
+        numbers = [str(n) for values in entry.values() for n in values]
+        assert len(numbers) == len(set(numbers)), f"{name}: a figure listed twice"
+        found = {number for _, number in unmarked_figures(page.read_text())}
+        stale += [f"{name}: {n}" for n in numbers if n not in found]
+    assert not stale, "no longer on the page (remove from docs/figures_allowlist.yml):\n" + (
+        "\n".join(stale)
+    )
 
 
 def _markers() -> list[tuple[Path, tuple[str, ...]]]:

@@ -1,0 +1,95 @@
+# Hand-typed numbers the drift test (tests/test_docs_drift.py) lets stand, per page, with why:
+# citation (a year, a page of a paper), constant (CartPole's 475 and 500, a bound, a version),
+# setting (a hyperparameter or a budget a run was given), history (figures as a past release
+# measured them: the changelog, the upgrade notes), pending (a measured figure still typed by
+# hand: template it from its committed file, contributing.md says how, and remove it here).
+# A number on a page that is neither a marker nor listed here fails the test; so does an entry
+# whose number is no longer on its page.
+benchmark-notes.md:
+  constant: ["500", "0.21", "4.8", "2.39", "0.419", "475"]
+  setting: ["50,000", "256", "1,000", "30,000", "10,000", "0.01", "200", "0.02", "0.005", "0.98", "128"]
+  pending: ["160", "25 microseconds", "10 %", "36 us", "13 us", "1 us", "75 us", "20 us", "3x", "203", "366", "508", "679 us", "375", "441", "1,120", "1,380 us", "44.9 s", "36.1 s", "3.4 s", "27.7 s", "4,000", "1.3 us", "23 %", "7 %", "24 s", "5,000", "000", "13,000", "9.5", "9,000", "3,000", "2,000", "2,500", "7,500", "1.8", "9.7", "1.2", "11,000", "5,500", "6,000", "9,500", "7,000", "12,000", "8,000", "22,000", "474.8", "475 of 0", "0.35", "1.0"]
+changelog.md:
+  history: ["0.3", "0.2", "130", "143", "500,000,000", "10,000", "100", "0.99", "1000", "400", "225", "150", "164", "173", "360", "20 %", "0.4", "1.2", "1.5", "128", "2026"]
+citing.md:
+  constant: ["2.0"]
+concepts.md:
+  constant: ["2.39", "0.21"]
+contributing.md:
+  setting: ["0.2"]
+  pending: ["8 minutes", "400", "800"]
+distributed.md:
+  citation: ["2018"]
+  constant: ["500", "475"]
+  setting: ["0.4", "20,000"]
+  pending: ["107", "130", "143"]
+experimenting.md:
+  citation: ["2021"]
+  constant: ["475"]
+  setting: ["20,000", "0.25", "0.98", "0.99", "0.995", "100", "256", "0.01", "0.1", "100,000", "30,000", "40,000", "10,000", "50,000"]
+  pending: ["101", "75 %", "95 %", "50 %", "2,000", "2 %", "154"]
+experiments.md:
+  citation: ["2026"]
+  constant: ["500", "475"]
+  setting: ["0.99", "200", "0.02", "50,000", "30,000", "0.2", "0.1", "0.6", "0.4", "20,000"]
+  pending: ["95 %", "5,000", "500s", "75 %", "13,150", "9,600", "14,500", "66 %", "74 %", "27 %", "134", "404", "280", "15,270", "88 %", "70 %", "73 %", "49 %", "197", "443", "354", "2 of 10", "44 %", "321", "230", "11,000", "7,350", "15,100", "14,400", "12,800", "16,300", "13,900", "11,500", "17,000", "89 %", "60 %", "85 %", "69 %", "91 %", "467", "485", "492", "417", "347", "460", "487", "474", "497", "490", "441", "499", "496", "8 of 10", "10 of 10", "20.8 us", "18.9 us", "10 %", "0.1 %", "70 us", "3.7x", "112 us", "2x", "2.6", "3.1 ms", "3 %", "14 %", "21.2", "26.0", "20.6", "19.4", "16.4", "19.1", "13.2", "7 of 10", "11.0", "14.4", "13.9"]
+family/distributional.md:
+  citation: ["2017"]
+  setting: ["0.99"]
+family/index.md:
+  citation: ["2021"]
+  setting: ["50,000", "256", "10,000", "20,000", "100,000", "1,000", "100"]
+  pending: ["69.1", "76.6", "5,000", "1 %"]
+family/munchausen.md:
+  citation: ["2020"]
+  setting: ["0.9", "0.03", "100,000"]
+family/noisy.md:
+  citation: ["2018"]
+  setting: ["0.5"]
+family/pqn.md:
+  citation: ["2024"]
+  setting: ["100,000"]
+family/rainbow.md:
+  citation: ["2018"]
+  setting: ["0.5", "0.4", "6.25", "20,000", "100,000"]
+  pending: ["1.5", "8,000"]
+family/recurrent.md:
+  citation: ["2015", "2019"]
+  setting: ["128", "0.9", "0.6"]
+  pending: ["0.997"]
+getting-started.md:
+  constant: ["3.10", "475"]
+  setting: ["1,000"]
+  pending: ["30 %", "8x", "1.2", "3x"]
+guides/metrics.md:
+  constant: ["500"]
+  setting: ["20,000", "200"]
+  pending: ["3,000"]
+guides/pixels.md:
+  citation: ["2019"]
+  setting: ["1,000", "150,000", "500,000"]
+  pending: ["180", "3.6", "80 ms", "2.5"]
+guides/troubleshooting.md:
+  constant: ["2.39", "0.21"]
+  setting: ["0.2"]
+  pending: ["10 %"]
+offline.md:
+  citation: ["2020", "2019"]
+  setting: ["20,000", "200"]
+  pending: ["3,000", "300"]
+picking.md:
+  setting: ["0.4", "60,000", "30,000", "50,000", "100,000"]
+  pending: ["7.5", "20 %", "1.2", "1.5", "40
+ms", "0.15", "150", "225", "164", "173", "360", "120", "1000"]
+recipes.md:
+  pending: ["75 %"]
+references.md:
+  citation: ["2015", "518", "2016", "1988", "2018", "2017", "2020", "2024", "2019", "2013", "2012", "2021", "2011"]
+results.md:
+  constant: ["475"]
+  setting: ["20,000", "1,000", "100,000", "100", "30,000", "200", "10,000", "150,000"]
+  pending: ["76.6", "69.1", "154", "120,000", "110", "103", "83,000", "80 ms"]
+spaces.md:
+  citation: ["2018"]
+  constant: ["255"]
+  pending: ["0.31"]
