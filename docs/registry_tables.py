@@ -27,7 +27,7 @@ def calls() -> dict[str, str]:
         match = ENTRY.match(line)
         if match:
             kinds = re.findall(r"``(\w+)``", match.group(1))
-            found.update(zip(kinds, _per_kind(match.group(2), len(kinds))))
+            found.update(zip(kinds, _per_kind(match.group(2), len(kinds)), strict=True))
         elif line.startswith("  ") and kinds:
             found.update({kind: found[kind] + " " + line.strip() for kind in kinds})
         else:
