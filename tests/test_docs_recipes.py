@@ -49,6 +49,15 @@ def test_recipe_runs(path, capsys, monkeypatch):
     assert capsys.readouterr().out.strip(), f"{path.name} printed nothing"
 
 
+@pytest.mark.parametrize("path", RECIPES, ids=[p.stem for p in RECIPES])
+def test_a_recipe_imported_only_defines_and_registers(path, capsys):
+    """Each recipe's run is under ``if __name__ == "__main__":``, so the file can be a module
+    for ``dqnlib train --import`` (it registers its parts and trains nothing)."""
+    names = runpy.run_path(str(path), run_name="recipe")
+    assert "trainer" not in names and "agent" not in names, path.name
+    assert not capsys.readouterr().out, f"{path.name} printed when imported"
+
+
 def test_every_learning_recipe_exists():
     assert {p.stem for p in RECIPES} >= LEARNING
 

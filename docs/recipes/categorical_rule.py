@@ -72,29 +72,31 @@ class CategoricalRule:
             return -(wanted * F.log_softmax(logits, -1)).sum(1)
 
 
-# By hand: r + z on atoms (0, 1, 2) with all next mass on atom 0 lands at 0.5: half each.
-support = torch.tensor([0.0, 1.0, 2.0])
-projected = project(support, torch.tensor([[1.0, 0.0, 0.0]]), torch.tensor([0.5]),
-                    torch.tensor([1.0]))  # fmt: skip
-assert torch.allclose(projected, torch.tensor([[0.5, 0.5, 0.0]]))
+if __name__ == "__main__":
+    # By hand: r + z on atoms (0, 1, 2) with all next mass on atom 0 lands at 0.5: half each.
+    support = torch.tensor([0.0, 1.0, 2.0])
+    projected = project(support, torch.tensor([[1.0, 0.0, 0.0]]), torch.tensor([0.5]),
+                        torch.tensor([1.0]))  # fmt: skip
+    assert torch.allclose(projected, torch.tensor([[0.5, 0.5, 0.0]]))
 
-config = dqnlib.resolve_config(
-    "CartPole-v1", "ddqn", seed=0, steps=1_500,
-    overrides=["eval.every_steps=0", "early_stop.threshold=null", "replay.sampler=prioritized"],
-)  # fmt: skip
-atoms = torch.linspace(0.0, 100.0, 51)
-trainer = build_trainer(
-    config,
-    network=lambda space, n_actions: CategoricalNet(space.shape[0], n_actions, atoms),
-    update_rule=CategoricalRule(),
-    progress=False,
-)
-first = [p.clone() for p in trainer.agent.q_network.parameters()]
-trainer.run()
-stats = trainer.agent.update(with_stats=True)  # one more step, with its stats read
-assert torch.isfinite(torch.tensor(stats.loss)) and stats.cross_entropy > 0
-assert any(
-    not torch.equal(a, b) for a, b in zip(first, trainer.agent.q_network.parameters(), strict=True)
-)
-assert trainer.config.objects["rule"].endswith("CategoricalRule")  # recorded honestly
-print(f"C51-style rule: {trainer.agent.num_updates} updates, cross-entropy {stats.loss:.3f}")
+    config = dqnlib.resolve_config(
+        "CartPole-v1", "ddqn", seed=0, steps=1_500,
+        overrides=["eval.every_steps=0", "early_stop.threshold=null", "replay.sampler=prioritized"],
+    )  # fmt: skip
+    atoms = torch.linspace(0.0, 100.0, 51)
+    trainer = build_trainer(
+        config,
+        network=lambda space, n_actions: CategoricalNet(space.shape[0], n_actions, atoms),
+        update_rule=CategoricalRule(),
+        progress=False,
+    )
+    first = [p.clone() for p in trainer.agent.q_network.parameters()]
+    trainer.run()
+    stats = trainer.agent.update(with_stats=True)  # one more step, with its stats read
+    assert torch.isfinite(torch.tensor(stats.loss)) and stats.cross_entropy > 0
+    assert any(
+        not torch.equal(a, b)
+        for a, b in zip(first, trainer.agent.q_network.parameters(), strict=True)
+    )
+    assert trainer.config.objects["rule"].endswith("CategoricalRule")  # recorded honestly
+    print(f"C51-style rule: {trainer.agent.num_updates} updates, cross-entropy {stats.loss:.3f}")

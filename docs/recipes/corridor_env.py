@@ -46,16 +46,18 @@ class Corridor(gym.Env):
 if "Corridor-v0" not in gym.registry:
     gym.register(id="Corridor-v0", entry_point=Corridor)
 
-config = resolve_config(
-    "Corridor-v0", "ddqn", seed=0, steps=1_500,
-    overrides=[
-        "network.hidden_sizes=[32]", "replay.capacity=2000", "train.learning_starts=200",
-        "exploration.eps_steps=800", "agent.target_update_period=100",
-        "eval.every_steps=500", "eval.episodes=2",
-    ],
-)  # fmt: skip
-trainer = build_trainer(config, progress=False)
-trainer.run()
-cells = np.eye(6, dtype=np.float32)[:-1]  # every cell but the goal
-print("greedy action per cell:", trainer.agent.predict(cells))
-assert (trainer.agent.predict(cells) == 1).all()  # always walk right
+
+if __name__ == "__main__":
+    config = resolve_config(
+        "Corridor-v0", "ddqn", seed=0, steps=1_500,
+        overrides=[
+            "network.hidden_sizes=[32]", "replay.capacity=2000", "train.learning_starts=200",
+            "exploration.eps_steps=800", "agent.target_update_period=100",
+            "eval.every_steps=500", "eval.episodes=2",
+        ],
+    )  # fmt: skip
+    trainer = build_trainer(config, progress=False)
+    trainer.run()
+    cells = np.eye(6, dtype=np.float32)[:-1]  # every cell but the goal
+    print("greedy action per cell:", trainer.agent.predict(cells))
+    assert (trainer.agent.predict(cells) == 1).all()  # always walk right

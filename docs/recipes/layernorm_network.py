@@ -40,26 +40,28 @@ def layernorm_network(observation_space, n_actions: int, hidden: int = 64) -> nn
 
 dqnlib.register("network", "layernorm", layernorm_network, replace=True)
 
-config = dqnlib.resolve_config(
-    "CartPole-v1", "ddqn", seed=0, steps=1_500,
-    overrides=['network={"name": "layernorm", "args": {"hidden": 32}}', "eval.every_steps=0",
-               "early_stop.threshold=null"],
-)  # fmt: skip
-trainer = build_trainer(config, progress=False)
-network = trainer.agent.q_network
-before = [p.detach().clone() for p in network.parameters()]
-state = trainer.run()
-changed = [not torch.equal(a, b) for a, b in zip(before, network.parameters(), strict=True)]
-assert all(changed), "every parameter of the custom network trains"
-print(f"{state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} updates")
 
-with tempfile.TemporaryDirectory() as tmp:  # model.pt rebuilds it from the registered name
-    space = trainer.env.single_observation_space
-    path = save_model(network, trainer.config, Path(tmp) / "model.pt", space)
-    loaded, recorded = load_model(path)
-obs = np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32)
-with torch.no_grad():
-    network.eval()
-    assert torch.equal(loaded(torch.as_tensor(obs)), network(torch.as_tensor(obs)))
-assert recorded.network.name == "layernorm" and recorded.network.args == {"hidden": 32}
-print("model.pt reloads the layernorm network:", loaded.torso.__class__.__name__)
+if __name__ == "__main__":
+    config = dqnlib.resolve_config(
+        "CartPole-v1", "ddqn", seed=0, steps=1_500,
+        overrides=['network={"name": "layernorm", "args": {"hidden": 32}}', "eval.every_steps=0",
+                   "early_stop.threshold=null"],
+    )  # fmt: skip
+    trainer = build_trainer(config, progress=False)
+    network = trainer.agent.q_network
+    before = [p.detach().clone() for p in network.parameters()]
+    state = trainer.run()
+    changed = [not torch.equal(a, b) for a, b in zip(before, network.parameters(), strict=True)]
+    assert all(changed), "every parameter of the custom network trains"
+    print(f"{state.step} steps, {state.episodes} episodes, {trainer.agent.num_updates} updates")
+
+    with tempfile.TemporaryDirectory() as tmp:  # model.pt rebuilds it from the registered name
+        space = trainer.env.single_observation_space
+        path = save_model(network, trainer.config, Path(tmp) / "model.pt", space)
+        loaded, recorded = load_model(path)
+    obs = np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32)
+    with torch.no_grad():
+        network.eval()
+        assert torch.equal(loaded(torch.as_tensor(obs)), network(torch.as_tensor(obs)))
+    assert recorded.network.name == "layernorm" and recorded.network.args == {"hidden": 32}
+    print("model.pt reloads the layernorm network:", loaded.torso.__class__.__name__)

@@ -50,34 +50,36 @@ class MunchausenRule:
 
 dqnlib.register("rule", "munchausen_recipe", MunchausenRule, replace=True)
 
-# Hand-checked target: one transition, two actions, the target net a fixed table.
-table = nn.Linear(2, 2, bias=False)
-with torch.no_grad():
-    table.weight.copy_(torch.tensor([[1.0, 0.0], [0.0, 1.0]]))  # q'(s) = s
-batch = TensorBatch(
-    obs=torch.tensor([[0.0, 0.0]]),  # q'(s) = (0, 0): pi(a|s) = 1/2
-    action=torch.tensor([1]),
-    reward=torch.tensor([1.0]),
-    discount=torch.tensor([0.5]),
-    next_obs=torch.tensor([[0.0, 0.0]]),  # q'(s') = (0, 0): soft value = tau * log 2
-)
-rule = MunchausenRule(alpha=0.9, tau=1.0, l0=-1.0)
-log_half = torch.log(torch.tensor(0.5))
-expected = 1.0 + 0.9 * max(float(log_half), -1.0) + 0.5 * (0.0 - float(log_half))
-assert torch.allclose(rule.target(table, batch), torch.tensor([expected]))
 
-# Train it by name, with an argument set the way --set does (agent.rule.args.alpha=0.8).
-config = dqnlib.resolve_config(
-    "CartPole-v1", "dueling-ddqn", seed=0, steps=1_500,
-    overrides=["agent.rule=munchausen_recipe", "agent.rule.args.alpha=0.8", "eval.every_steps=0",
-               "early_stop.threshold=null"],
-)  # fmt: skip
-trainer = build_trainer(config, progress=False)
-assert isinstance(trainer.agent.update_rule, MunchausenRule)
-assert trainer.agent.update_rule.alpha == 0.8
-trainer.run()
-assert trainer.config.to_dict()["agent"]["rule"] == {
-    "name": "munchausen_recipe",
-    "args": {"alpha": 0.8},
-}
-print(f"M-DQN: {trainer.agent.num_updates} updates; target by hand {expected:.4f}")
+if __name__ == "__main__":
+    # Hand-checked target: one transition, two actions, the target net a fixed table.
+    table = nn.Linear(2, 2, bias=False)
+    with torch.no_grad():
+        table.weight.copy_(torch.tensor([[1.0, 0.0], [0.0, 1.0]]))  # q'(s) = s
+    batch = TensorBatch(
+        obs=torch.tensor([[0.0, 0.0]]),  # q'(s) = (0, 0): pi(a|s) = 1/2
+        action=torch.tensor([1]),
+        reward=torch.tensor([1.0]),
+        discount=torch.tensor([0.5]),
+        next_obs=torch.tensor([[0.0, 0.0]]),  # q'(s') = (0, 0): soft value = tau * log 2
+    )
+    rule = MunchausenRule(alpha=0.9, tau=1.0, l0=-1.0)
+    log_half = torch.log(torch.tensor(0.5))
+    expected = 1.0 + 0.9 * max(float(log_half), -1.0) + 0.5 * (0.0 - float(log_half))
+    assert torch.allclose(rule.target(table, batch), torch.tensor([expected]))
+
+    # Train it by name, with an argument set the way --set does (agent.rule.args.alpha=0.8).
+    config = dqnlib.resolve_config(
+        "CartPole-v1", "dueling-ddqn", seed=0, steps=1_500,
+        overrides=["agent.rule=munchausen_recipe", "agent.rule.args.alpha=0.8",
+                   "eval.every_steps=0", "early_stop.threshold=null"],
+    )  # fmt: skip
+    trainer = build_trainer(config, progress=False)
+    assert isinstance(trainer.agent.update_rule, MunchausenRule)
+    assert trainer.agent.update_rule.alpha == 0.8
+    trainer.run()
+    assert trainer.config.to_dict()["agent"]["rule"] == {
+        "name": "munchausen_recipe",
+        "args": {"alpha": 0.8},
+    }
+    print(f"M-DQN: {trainer.agent.num_updates} updates; target by hand {expected:.4f}")

@@ -40,13 +40,16 @@ class RecentSampler:
         self.rng.bit_generator.state = state["rng"]
 
 
-sampler = RecentSampler(window=3, seed=0)
-assert isinstance(sampler, Sampler)  # the protocol every sampler follows
-buffer = ReplayBuffer(8, (1,), np.float32, sampler=sampler)
-inlet = NStepInlet(buffer)  # raw env steps in (a Collector does this for the envs it steps)
-for t in range(10):  # observation t, reward t: the buffer wraps around after 8
-    obs = np.array([[t]], np.float32)
-    inlet.add(obs, np.zeros(1, int), np.array([t]), obs + 1, np.zeros(1, bool), np.zeros(1, bool))
-batch = buffer.sample(32)
-assert set(batch.reward.tolist()) == {7.0, 8.0, 9.0}, batch.reward  # only the last three
-print("sampled rewards:", sorted(set(batch.reward.tolist())))
+if __name__ == "__main__":
+    sampler = RecentSampler(window=3, seed=0)
+    assert isinstance(sampler, Sampler)  # the protocol every sampler follows
+    buffer = ReplayBuffer(8, (1,), np.float32, sampler=sampler)
+    inlet = NStepInlet(buffer)  # raw env steps in (a Collector does this for the envs it steps)
+    for t in range(10):  # observation t, reward t: the buffer wraps around after 8
+        obs = np.array([[t]], np.float32)
+        inlet.add(
+            obs, np.zeros(1, int), np.array([t]), obs + 1, np.zeros(1, bool), np.zeros(1, bool)
+        )
+    batch = buffer.sample(32)
+    assert set(batch.reward.tolist()) == {7.0, 8.0, 9.0}, batch.reward  # only the last three
+    print("sampled rewards:", sorted(set(batch.reward.tolist())))

@@ -54,24 +54,26 @@ class KeyDoor(gym.Env):
 if "KeyDoor-v0" not in gym.registry:
     gym.register(id="KeyDoor-v0", entry_point=KeyDoor)
 
-# Epsilon decays over half the run and the target network syncs every 100 steps: the reward
-# has to travel back 7 steps (door, 4 cells with the key, 2 without) to the start.
-config = resolve_config(
-    "KeyDoor-v0", None, seed=0, steps=4_000,
-    overrides=["network.hidden_sizes=[32]", "train.learning_starts=200",
-               "exploration.eps_steps=2000", "agent.target_update_period=100",
-               "eval.every_steps=0", "early_stop.threshold=null"],
-)  # fmt: skip
-trainer = build_trainer(config, progress=False)
-trainer.run()  # KeyDoor.step asserts that no action the mask forbids is ever taken
-returns = evaluate(trainer.agent.predict, gym.make("KeyDoor-v0"), episodes=2, seed=0)
-print("greedy returns:", returns)
-assert min(returns) >= 0.8  # fetches the key and opens the door (best 0.88; no learning: -0.6)
 
-# The exported file takes one tensor per entry (names in its metadata) and puts -inf on
-# the Q-values of disallowed actions, so its argmax is always a legal action.
-obs = trainer.collector.obs  # a structured array: one field per entry
-with tempfile.TemporaryDirectory() as folder:
-    path = export_torchscript(trainer.agent.q_network, obs, Path(folder) / "keydoor.pt")
-    exported, meta = load_torchscript(path)
-print("inputs:", [entry["name"] for entry in meta["observation_entries"]])
+if __name__ == "__main__":
+    # Epsilon decays over half the run and the target network syncs every 100 steps: the reward
+    # has to travel back 7 steps (door, 4 cells with the key, 2 without) to the start.
+    config = resolve_config(
+        "KeyDoor-v0", None, seed=0, steps=4_000,
+        overrides=["network.hidden_sizes=[32]", "train.learning_starts=200",
+                   "exploration.eps_steps=2000", "agent.target_update_period=100",
+                   "eval.every_steps=0", "early_stop.threshold=null"],
+    )  # fmt: skip
+    trainer = build_trainer(config, progress=False)
+    trainer.run()  # KeyDoor.step asserts that no action the mask forbids is ever taken
+    returns = evaluate(trainer.agent.predict, gym.make("KeyDoor-v0"), episodes=2, seed=0)
+    print("greedy returns:", returns)
+    assert min(returns) >= 0.8  # fetches the key and opens the door (best 0.88; no learning: -0.6)
+
+    # The exported file takes one tensor per entry (names in its metadata) and puts -inf on
+    # the Q-values of disallowed actions, so its argmax is always a legal action.
+    obs = trainer.collector.obs  # a structured array: one field per entry
+    with tempfile.TemporaryDirectory() as folder:
+        path = export_torchscript(trainer.agent.q_network, obs, Path(folder) / "keydoor.pt")
+        exported, meta = load_torchscript(path)
+    print("inputs:", [entry["name"] for entry in meta["observation_entries"]])

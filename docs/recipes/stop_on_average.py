@@ -39,13 +39,14 @@ class StopOnMovingAverage(Callback):
         self.stopped_at = state["stopped_at"]
 
 
-config = resolve_config(
-    "CartPole-v1", "ddqn", seed=0, steps=5_000,
-    overrides=["eval.every_steps=0", "early_stop.threshold=null", "network.hidden_sizes=[32]"],
-)  # fmt: skip
-watcher = StopOnMovingAverage(threshold=30.0, window=5)
-trainer = build_trainer(config, callbacks=[watcher], progress=False)  # no run_dir: no files
-state = trainer.run()
-print(f"stopped at step {watcher.stopped_at} after {state.episodes} episodes")
-assert watcher.stopped_at == state.step < 5_000  # random play averages ~22 on CartPole
-assert sum(watcher.returns) / 5 >= 30.0
+if __name__ == "__main__":
+    config = resolve_config(
+        "CartPole-v1", "ddqn", seed=0, steps=5_000,
+        overrides=["eval.every_steps=0", "early_stop.threshold=null", "network.hidden_sizes=[32]"],
+    )  # fmt: skip
+    watcher = StopOnMovingAverage(threshold=30.0, window=5)
+    trainer = build_trainer(config, callbacks=[watcher], progress=False)  # no run_dir: no files
+    state = trainer.run()
+    print(f"stopped at step {watcher.stopped_at} after {state.episodes} episodes")
+    assert watcher.stopped_at == state.step < 5_000  # random play averages ~22 on CartPole
+    assert sum(watcher.returns) / 5 >= 30.0
