@@ -373,9 +373,10 @@ def plot_curves(env_id: str, rows: Any, path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
 
     present = [a for a in ALGORITHMS if not rows[rows.algorithm == a].empty]
-    columns = min(5, len(present))
+    columns = 2 if len(present) == 4 else min(3, len(present))  # readable at a page's width
     lines = -(-len(present) // columns)
     fig, axes = plt.subplots(lines, columns, figsize=(2.6 * columns, 2.3 * lines + 0.6),
                              sharex=True, sharey=True, squeeze=False)  # fmt: skip
@@ -390,6 +391,9 @@ def plot_curves(env_id: str, rows: Any, path: Path) -> Path:
         ax.set_title(f"{algorithm} ({len(curves)} seeds)", fontsize=9)
     for ax in axes.flat[len(present) :]:
         ax.set_visible(False)
+    for ax in axes.flat:  # 20k, not 20000: labels that fit under a narrow panel
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
     for ax in axes[-1]:
         ax.set_xlabel("env step")
     for ax in axes[:, 0]:
