@@ -177,9 +177,9 @@ def plot(results: Sequence[ComparisonResult], path: Path) -> bool:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    columns = min(3, len(panels))
+    columns = min(2, len(panels))  # two panels a row: readable at the docs' width (text >= 9 px)
     rows = math.ceil(len(panels) / columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(5 * columns, 3.6 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.4 * rows), squeeze=False)
     for axis, (result, metric) in zip(axes.flat, panels, strict=False):
         ran = [c for c in result.contenders if metric in c.values]
         raw_medians = [c.median(metric) for c in ran]
@@ -193,15 +193,47 @@ def plot(results: Sequence[ComparisonResult], path: Path) -> bool:
                 axis.annotate("never" if m > 0 else "n/a", (x, 0), ha="center", va="bottom")
         axis.set_xticks(range(len(ran)), [c.name for c in ran], rotation=30, ha="right")
         unit = result.comparison.units.get(metric, "")
-        axis.set_title(f"{result.comparison.name}\n{metric}", fontsize=9)
-        axis.set_ylabel(unit, fontsize=8)
-        axis.tick_params(labelsize=7)
+        axis.set_title(f"{result.comparison.name}\n{metric}", fontsize=10)
+        axis.set_ylabel(unit, fontsize=9)
+        axis.tick_params(labelsize=9)
     for axis in list(axes.flat)[len(panels) :]:
         axis.axis("off")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return True
+
+
+def load(out_dir: Path, tag: str) -> list[ComparisonResult]:
+    """The results of a committed run, read back from its ``TAG_raw.csv`` (the rounds) and
+    ``TAG_summary.csv`` (units, statuses, reasons): enough to draw its figure again."""
+    from benchmarks.harness import Comparison, ContenderResult
+
+    with (out_dir / f"{tag}_summary.csv").open(newline="") as handle:
+        summary = list(csv.DictReader(handle))
+    with (out_dir / f"{tag}_raw.csv").open(newline="") as handle:
+        raw = list(csv.DictReader(handle))
+    results: dict[str, dict[str, ContenderResult]] = {}
+    units: dict[str, dict[str, str]] = {}
+    references: dict[str, str] = {}
+    for row in summary:
+        contenders = results.setdefault(row["comparison"], {})
+        contender = contenders.setdefault(row["contender"], ContenderResult(row["contender"]))
+        contender.status, contender.reason = row["status"], row["reason"]
+        if row["metric"]:
+            units.setdefault(row["comparison"], {})[row["metric"]] = row["unit"]
+        references[row["comparison"]] = row["reference"]
+    for row in raw:
+        contender = results[row["comparison"]][row["contender"]]
+        contender.values.setdefault(row["metric"], []).append(float(row["value"]))
+    return [
+        ComparisonResult(
+            Comparison(name, "", units.get(name, {}), [], references[name]),
+            list(contenders.values()),
+            wall_s=float("nan"),
+        )
+        for name, contenders in results.items()
+    ]
 
 
 def plot_curves(results: Sequence[ComparisonResult], path: Path) -> bool:

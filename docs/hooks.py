@@ -263,8 +263,20 @@ def _count(path: Path, keys: list[str], column: str, fmt: str) -> int:
     return sum(compare(number) for number in numbers)
 
 
+FENCE = re.compile(r"^ *```.*?^ *```", re.MULTILINE | re.DOTALL)
+
+
 def _figures_in(markdown: str) -> str:
-    return FIGURE.sub(lambda match: figure(*(group or "" for group in match.groups())), markdown)
+    """Every marker outside code blocks replaced by its figure (a block may show a marker)."""
+
+    def fill(text: str) -> str:
+        return FIGURE.sub(lambda match: figure(*(group or "" for group in match.groups())), text)
+
+    out, last = [], 0
+    for block in FENCE.finditer(markdown):
+        out += [fill(markdown[last : block.start()]), block.group(0)]
+        last = block.end()
+    return "".join([*out, fill(markdown[last:])])
 
 
 def _repo_links(markdown: str, repo_url: str | None) -> str:

@@ -213,6 +213,22 @@ def test_floor_always_runs_and_its_rate_is_positive(smoke_run):
     assert plot.is_file() and plot.stat().st_size > 0
 
 
+def test_a_run_read_back_gives_its_summary_and_redraws_its_figure(smoke_run, tmp_path):
+    """``report.load`` (what redraws a committed figure) reads back each contender's rounds,
+    status and reason as the run wrote them."""
+    from benchmarks import report
+
+    out, rows = smoke_run
+    results = report.load(out, "smoke")
+    by_name = {(r.comparison.name, c.name): c for r in results for c in r.contenders}
+    for row in rows:
+        contender = by_name[(row["comparison"], row["contender"])]
+        assert (contender.status, contender.reason) == (row["status"], row["reason"])
+        if row["status"] == "ok" and row["metric"]:
+            assert contender.median(row["metric"]) == pytest.approx(float(row["median"]), nan_ok=True)
+    assert report.plot(results, tmp_path / "again.png") and (tmp_path / "again.png").is_file()
+
+
 @pytest.mark.parametrize("contender", sorted(PEERS))
 def test_missing_peers_are_skipped_with_their_reason(smoke_run, contender):
     _, rows = smoke_run

@@ -59,7 +59,8 @@ def test_figure_markers_are_rendered(site: Path) -> None:
     """No ``{{ ... }}`` marker or ``repo:`` link reaches a built page."""
     for page in site.rglob("*.html"):
         text = page.read_text()
-        assert "{{" not in text, page  # rendered by docs/hooks.py
+        prose = re.sub(r"<pre\b.*?</pre>", "", text, flags=re.DOTALL)  # a code block may show one
+        assert "{{" not in prose, page  # rendered by docs/hooks.py
         assert 'href="repo:' not in text, page
     benchmarks = (site / "benchmarks" / "index.html").read_text()
     assert "https://github.com/dqnlib/dqnlib/blob/main/benchmarks/README.md" in benchmarks

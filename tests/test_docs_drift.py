@@ -163,7 +163,7 @@ def _markers() -> list[tuple[Path, tuple[str, ...]]]:
     return [
         (page, tuple(group or "" for group in match.groups()))
         for page in PAGES
-        for match in HOOKS.FIGURE.finditer(page.read_text())
+        for match in HOOKS.FIGURE.finditer(HOOKS.FENCE.sub("", page.read_text()))
     ]
 
 
