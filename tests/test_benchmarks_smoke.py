@@ -225,7 +225,8 @@ def test_a_run_read_back_gives_its_summary_and_redraws_its_figure(smoke_run, tmp
         contender = by_name[(row["comparison"], row["contender"])]
         assert (contender.status, contender.reason) == (row["status"], row["reason"])
         if row["status"] == "ok" and row["metric"]:
-            assert contender.median(row["metric"]) == pytest.approx(float(row["median"]), nan_ok=True)
+            median = pytest.approx(float(row["median"]), nan_ok=True)
+            assert contender.median(row["metric"]) == median
     assert report.plot(results, tmp_path / "again.png") and (tmp_path / "again.png").is_file()
 
 
