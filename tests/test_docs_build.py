@@ -156,3 +156,55 @@ def test_the_presets_page_lists_what_fits_each_env(site: Path) -> None:
             assert f"\n{name}" in body or f" {name} " in body, (env_id, name)
     assert "dueling-ddqn-death" in sections["MinAtar/Breakout-v1"]
     assert "dueling-ddqn-death" not in sections["CartPole-v1"]
+
+
+def test_the_registry_table_lists_every_built_in_part(site: Path) -> None:
+    """Generated from the registry (docs/registry_tables.py): every kind, every name."""
+    from dqnlib import registry
+
+    concepts = (site / "concepts" / "index.html").read_text()
+    table = concepts[concepts.index("<th>kind</th>") :].split("</table>")[0]
+    for kind in registry.KINDS:
+        row = re.search(rf"<td><code>{kind}</code></td>(.*?)</tr>", table, re.DOTALL)
+        assert row, kind
+        for name in registry.names(kind):
+            if registry.origin(registry.lookup(kind, name)).startswith("functools"):
+                continue  # a partial (the losses): checked by its name below
+            assert f"<code>{name}</code>" in row.group(1), (kind, name)
+    assert "<code>huber</code>" in table and "<code>mse</code>" in table
+
+
+def test_mermaid_loads_only_where_a_diagram_is_drawn(site: Path) -> None:
+    for page in site.rglob("*.html"):
+        text = page.read_text()
+        assert ("mermaid.tiny.js" in text) == ('class="mermaid"' in text), page
+
+
+def test_figures_link_to_their_full_size_and_pages_to_their_neighbours(site: Path) -> None:
+    for name in ("benchmarks", "results", "experiments"):
+        text = (site / name / "index.html").read_text()
+        content = text[text.index('<article class="md-content__inner') :].split("</article>")[0]
+        images = re.findall(r"<img\b[^>]*>", content)
+        linked = re.findall(
+            r'<a class="figure-link" href="([^"]+)"[^>]*><img\b[^>]*src="\1"', content
+        )
+        assert images and len(linked) == len(images), name
+    home = (site / "index.html").read_text()
+    assert "md-footer__link--next" in home  # navigation.footer: previous/next links
+
+
+def test_guides_link_the_names_of_the_api_into_the_reference(site: Path) -> None:
+    page = (site / "family" / "distributional" / "index.html").read_text()
+    assert 'href="../../api/networks/#dqnlib.networks.distributional.CategoricalHead"' in page
+    guide = (site / "guides" / "saving-and-exporting" / "index.html").read_text()
+    assert "api/plotting/#dqnlib.export." in guide
+
+
+def test_the_benchmarks_page_is_the_current_results_and_the_archive_the_rest(site: Path) -> None:
+    current = (site / "benchmarks" / "index.html").read_text()
+    archive = (site / "benchmarks-archive" / "index.html").read_text()
+    for name in ("quick-acting.md", "family.md", "offline_peers.md"):
+        assert name in current, name
+    for name in ("quick.md", "cartpole_solve.md", "baseline_commit-627e18a.md"):
+        assert name not in current and name in archive, name
+    assert "RuntimeError: SumSegmentTreeFp32 is not available" in archive  # a failed row's reason
