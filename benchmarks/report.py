@@ -177,7 +177,7 @@ def plot(results: Sequence[ComparisonResult], path: Path) -> bool:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    columns = min(2, len(panels))  # two panels a row: readable at the docs' width (text >= 9 px)
+    columns = min(2, len(panels))  # two panels a row: text of 9 px or more at 600 px wide
     rows = math.ceil(len(panels) / columns)
     fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.4 * rows), squeeze=False)
     for axis, (result, metric) in zip(axes.flat, panels, strict=False):
@@ -194,8 +194,8 @@ def plot(results: Sequence[ComparisonResult], path: Path) -> bool:
         axis.set_xticks(range(len(ran)), [c.name for c in ran], rotation=30, ha="right")
         unit = result.comparison.units.get(metric, "")
         axis.set_title(f"{result.comparison.name}\n{metric}", fontsize=10)
-        axis.set_ylabel(unit, fontsize=9)
-        axis.tick_params(labelsize=9)
+        axis.set_ylabel(unit, fontsize=10)
+        axis.tick_params(labelsize=10)
     for axis in list(axes.flat)[len(panels) :]:
         axis.axis("off")
     fig.tight_layout()

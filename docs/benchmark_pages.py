@@ -33,8 +33,7 @@ SUPERSEDED = {
     "quick-acting-quiet-blas-default.md": "quick-acting.md (the same command on the "
     "feature-major code, with the config's CPU settings applied)",
 }
-ROWS = 6  # rows of a short table; the rest are in the full file
-BESIDE = 700  # a figure up to this many pixels wide goes beside its table, a wider one below it
+ROWS = 4  # rows of a short table; the rest are in the full file
 ENV_ID = re.compile(r"(?<![\w/])((?:MinAtar/|ALE/|dqnlib/)?[A-Z][A-Za-z]+-v\d+)\b")
 # a file that names no env id: the env its words name (the first found)
 ENV_NAMES = {
@@ -131,22 +130,31 @@ def figures_of(result: Result, tables: list[Path], figures: list[Path], owner) -
 def _summary_table(summary: Path, short) -> str:
     with summary.open(newline="") as handle:
         rows = list(csv.DictReader(handle))
+    notes = any(row["status"] != "ok" for row in rows[:ROWS])  # a note column only for those
     lines = [
-        "| comparison | contender | median | unit | ratio (paired) | note |",
-        "|---|---|---|---|---|---|",
+        "| comparison | contender | median | ratio (paired) |" + " note |" * notes,
+        "|---|---|---|---|" + "---|" * notes,
     ]
     for row in rows[:ROWS]:
         note = "" if row["status"] == "ok" else f"{row['status']}: {row['reason']}"
-        cells = [
-            row["comparison"], f"`{row['contender']}`", short(row["median"]), row["unit"],
-            short(row["paired_ratio"]), note.replace("|", "/"),
-        ]  # fmt: skip
-        lines.append("| " + " | ".join(cells) + " |")
+        median = f"{short(row['median'])} {row['unit']}" if row["median"] else ""
+        cells = [row["comparison"], f"`{row['contender']}`", median, short(row["paired_ratio"])]
+        lines.append("| " + " | ".join(cells + [note.replace("|", "/")] * notes) + " |")
     return "\n".join(lines) + _more(len(rows) - ROWS)
 
 
 def _more(left: int) -> str:
-    return f"\n\n*{left} more rows in the full file.*" if left > 0 else ""
+    rows = "row" if left == 1 else "rows"
+    return f"\n\n*{left} more {rows} in the full file.*" if left > 0 else ""
+
+
+def _first_section(text: str) -> str:
+    """The text from the heading above the file's first table to the next heading."""
+    lines = text.split("\n")
+    start = next((i for i, line in enumerate(lines) if line.startswith("|")), 0)
+    top = max((i for i in range(start) if lines[i].startswith("#")), default=0)
+    end = next((i for i in range(start, len(lines)) if lines[i].startswith("#")), len(lines))
+    return "\n".join(lines[top:end])
 
 
 def _first_table(text: str) -> str:
@@ -161,19 +169,38 @@ def _first_table(text: str) -> str:
     return "\n".join(table[: ROWS + 2]) + _more(len(table) - 2 - ROWS)
 
 
-def _links(result: Result) -> str:
+def _links(result: Result, every: bool = True) -> str:
+    """Links to the result's files (``every=False``: its table and its summary only)."""
     files = [p for p in sorted(RESULTS.glob(f"{result.path.stem}[._]*")) if p.suffix != ".png"]
+    if not every:
+        files = [p for p in files if p == result.path or p.name.endswith("_summary.csv")]
     return ", ".join(f"[`{p.name}`](repo:{p.relative_to(ROOT).as_posix()})" for p in files)
+
+
+def newest_first(pngs: list[Path], result: Result | None = None) -> list[Path]:
+    """Figures by the date of their last commit, the newest first (then by name); for a
+    ``result``, those whose names share most words with its first env and its title first
+    (``family_cartpole_curves.png`` for a table of CartPole-v1), and above all one that the
+    section of its first table names."""
+    by_date = sorted(sorted(pngs), key=_git_date, reverse=True)
+    if result is None:
+        return by_date
+    env = result.envs[0].split("/")[-1].split("-v")[0] if result.envs else ""
+    words = set(re.findall(r"[a-z]+|\d+", result.title.lower().replace("-", "")))
+    words |= {"".join(pair) for pair in re.findall(r"(\d+) ([a-z]+)", result.title.lower())}
+
+    named = _first_section(result.path.read_text())
+
+    def shared(png: Path) -> int:
+        stem = set(png.stem.lower().split("_"))
+        env_named = bool(env and env.lower() in png.stem.replace("_", ""))
+        return 10 * (png.name in named) + 2 * env_named + len(stem & words)
+
+    return sorted(by_date, key=shared, reverse=True)
 
 
 def _figure(png: Path) -> str:
     return f"![{png.stem}]({PUBLISHED}/{png.name})\n\n*`{png.name}`*"
-
-
-def _width(png: Path) -> int:
-    """A PNG's width in pixels, from its header."""
-    with png.open("rb") as handle:
-        return int.from_bytes(handle.read(24)[16:20], "big")
 
 
 def _envs_text(result: Result) -> str:
@@ -186,15 +213,15 @@ def current_entry(result: Result, pngs: list[Path], short, readable) -> str:
     has_suite = summary.is_file() and "status" in summary.read_text().split("\n", 1)[0]
     table = _summary_table(summary, short) if has_suite else _first_table(result.path.read_text())
     table = readable(table)
-    more = "".join(f", [`{p.name}`]({PUBLISHED}/{p.name})" for p in pngs[1:])
+    pngs = newest_first(pngs, result)
+    more = f", {len(pngs) - 1} more figures there" if len(pngs) > 1 else ""
     head = (
         f"### {result.title}\n\n*{result.date}; env: {_envs_text(result)}; full results: "
-        f"{_links(result)}{more}.*\n"
+        f"{_links(result, every=False)} and the other files of "
+        f"[`benchmarks/results/`](repo:benchmarks/results){more}.*\n"
     )
     if not pngs:
         return f"{head}\n{table}\n"
-    if _width(pngs[0]) > BESIDE:
-        return f"{head}\n{table}\n\n{_figure(pngs[0])}\n"
     return (
         f'{head}\n<div class="result-pair" markdown>\n<div class="result-table" markdown>\n\n'
         f'{table}\n\n</div>\n<div class="result-figure" markdown>\n\n{_figure(pngs[0])}\n\n'
@@ -204,7 +231,7 @@ def current_entry(result: Result, pngs: list[Path], short, readable) -> str:
 
 def full_entry(result: Result, pngs: list[Path], body: str) -> str:
     """An archived result: its heading, why it is archived, the whole file and its figures."""
-    figures = "\n\n".join(_figure(png) for png in pngs)
+    figures = "\n\n".join(_figure(png) for png in newest_first(pngs))
     return (
         f"### {result.title}\n\n*{result.date}; env: {_envs_text(result)}; {result.why}; "
         f"files: {_links(result)}.*\n\n{body}\n\n{figures}\n"
