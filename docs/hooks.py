@@ -33,6 +33,7 @@ import csv
 import importlib.util
 import json
 import re
+import statistics
 import sys
 from pathlib import Path
 
@@ -212,13 +213,20 @@ def figure(name: str, row: str, column: str, fmt: str = "") -> str:
     Counts (``.csv`` files): ``rows`` is how many rows start with ``row``'s cells (``column``
     unused), ``count=V`` how many of them hold ``V`` under ``column`` (numbers compared as
     numbers; ``count=`` counts empty cells), ``count<V`` / ``count>V`` how many hold a number
-    below / above ``V``.
+    below / above ``V``. ``min``, ``max`` and ``median`` (optionally ``median:SPEC``) take
+    that statistic of the numbers under ``column`` of the rows starting with ``row``'s cells.
     """
     keys = [_clean(key) for key in row.split("/")] if row.strip() else []
     path = _source(name.strip())
-    if fmt.strip().startswith(("count=", "rows")):
+    if fmt.strip().startswith(("count", "rows")):
         return str(_count(path, keys, column.strip(), fmt.strip()))
-    cell = _cell(path, keys, column.strip())
+    aggregate, _, rest = fmt.strip().partition(":")
+    if aggregate in AGGREGATES:
+        cell, fmt = _aggregate(path, keys, column.strip(), aggregate), rest
+        if not fmt.strip():
+            return _short(str(cell))
+    else:
+        cell = _cell(path, keys, column.strip())
     if not fmt.strip():
         return str(cell) if path.suffix == ".md" else _short(str(cell))
     scale, op, spec = re.fullmatch(r"(?:([0-9.e+-]+)([/*]))?(.*)", fmt.strip()).groups()
@@ -231,21 +239,44 @@ def figure(name: str, row: str, column: str, fmt: str = "") -> str:
     return format(value, spec)
 
 
-def _count(path: Path, keys: list[str], column: str, fmt: str) -> int:
-    """How many rows starting with ``keys`` there are, or hold what ``fmt`` asks under
-    ``column`` (``figure``'s counts)."""
-    what = f"{path.name} | {'/'.join(keys)} | {column} | {fmt}"
+AGGREGATES = {"min": min, "max": max, "median": statistics.median}
+
+
+def _rows(path: Path, keys: list[str], what: str) -> tuple[list[str], list[list[str]]]:
+    """A ``.csv`` file's header and its rows whose first cells are ``keys``."""
     if path.suffix != ".csv":
-        raise FigureError(f"{what}: counts come from .csv files")
+        raise FigureError(f"{what}: counts and statistics come from .csv files")
     with path.open(newline="") as handle:
         header, *rows = list(csv.reader(handle))
     rows = [r for r in rows if [_clean(c) for c in r[: len(keys)]] == keys]
     if not rows:
         raise FigureError(f"{what}: no row starts with those cells")
+    return header, rows
+
+
+def _aggregate(path: Path, keys: list[str], column: str, name: str) -> float:
+    what = f"{path.name} | {'/'.join(keys)} | {column} | {name}"
+    header, rows = _rows(path, keys, what)
+    if column not in header:
+        raise FigureError(f"{what}: no column {column!r}")
+    cells = [r[header.index(column)] for r in rows if r[header.index(column)].strip()]
+    try:
+        return AGGREGATES[name]([float(cell) for cell in cells])
+    except (ValueError, statistics.StatisticsError):
+        raise FigureError(f"{what}: not numbers, or none") from None
+
+
+def _count(path: Path, keys: list[str], column: str, fmt: str) -> int:
+    """How many rows starting with ``keys`` there are, or hold what ``fmt`` asks under
+    ``column`` (``figure``'s counts)."""
+    what = f"{path.name} | {'/'.join(keys)} | {column} | {fmt}"
+    header, rows = _rows(path, keys, what)
     if fmt == "rows":
         return len(rows)
     if column not in header:
         raise FigureError(f"{what}: no column {column!r}")
+    if len(fmt) < 6:
+        raise FigureError(f"{what}: a count is count=V, count<V or count>V")
     op, target = fmt[5], fmt[6:]
     cells = [r[header.index(column)] for r in rows]
     if op == "=" and not target:

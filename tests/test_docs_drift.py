@@ -198,6 +198,15 @@ def test_markers_render_the_files_values_and_fail_on_a_missing_cell(
     assert HOOKS._figures_in("at {{ t.md | 0 | far }} and {{t_summary.csv|up/b|median|.0f}}") == (
         "at 94 % and 4000"
     )
+    assert HOOKS._figures_in("```\n{{ no.csv | a | b }}\n```") == "```\n{{ no.csv | a | b }}\n```"
+    # counts and statistics over the rows that start with ROW's cells
+    assert figure("t_summary.csv", "up", "", "rows") == "2"
+    assert figure("t_summary.csv", "up", "median", "count=250") == "1"
+    assert figure("t_summary.csv", "up", "median", "count>100") == "2"
+    assert figure("t_summary.csv", "up", "contender", "count=b") == "1"
+    assert figure("t_summary.csv", "up", "median", "min") == "250"
+    assert figure("t_summary.csv", "up", "median", "median:,.0f") == "2,125"
+    assert figure("t_summary.csv", "up", "median", "max:1e-3*.1f") == "4.0"
     for bad in [
         ("missing.csv", "up/a", "median"),  # no such file
         ("t_summary.csv", "up", "median"),  # two rows
@@ -205,6 +214,9 @@ def test_markers_render_the_files_values_and_fail_on_a_missing_cell(
         ("t_summary.csv", "up/a", "mean"),  # no column
         ("t.md", "0", "far", ".2f"),  # not a number
         ("t.json", "load", "5"),  # no key
+        ("t_summary.csv", "down", "", "rows"),  # no such rows
+        ("t_summary.csv", "up", "contender", "min"),  # not numbers
+        ("t.md", "0", "far", "count=1"),  # counts come from csv files
     ]:
         with pytest.raises(HOOKS.FigureError):
             figure(*bad)
