@@ -351,7 +351,7 @@ def _readable(markdown: str) -> str:
 def on_page_markdown(markdown: str, page, config, files) -> str:
     """Replace the markers with result tables and figures (or say none exist yet)."""
     try:
-        markdown = _repo_links(_figures_in(markdown), config.get("repo_url"))
+        markdown = _figures_in(markdown)
     except FigureError as error:
         raise PluginError(f"{page.file.src_path}: {error}") from None
     markdown = TABLE.sub(lambda match: experiment_table(match.group(1)), markdown)
@@ -360,7 +360,10 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     markdown = _config_tables(markdown)
     if REGISTRY_TABLE in markdown:
         markdown = markdown.replace(REGISTRY_TABLE, _docs_module("registry_tables").render())
-    return _benchmark_pages(markdown)
+    try:  # after the generated parts, which link files of the repository too
+        return _repo_links(_benchmark_pages(markdown), config.get("repo_url"))
+    except FigureError as error:
+        raise PluginError(f"{page.file.src_path}: {error}") from None
 
 
 def _benchmark_pages(markdown: str) -> str:

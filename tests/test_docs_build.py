@@ -177,7 +177,8 @@ def test_the_registry_table_lists_every_built_in_part(site: Path) -> None:
 def test_mermaid_loads_only_where_a_diagram_is_drawn(site: Path) -> None:
     for page in site.rglob("*.html"):
         text = page.read_text()
-        assert ("mermaid.tiny.js" in text) == ('class="mermaid"' in text), page
+        loads = bool(re.search(r'<script src="[^"]*mermaid\.tiny\.js"', text))
+        assert loads == ('class="mermaid"' in text), page
 
 
 def test_figures_link_to_their_full_size_and_pages_to_their_neighbours(site: Path) -> None:
