@@ -56,10 +56,12 @@ CONFIG_TABLE = re.compile(r"<!-- config-table: ([\w.\[\]]+) -->")
 
 
 def _docs_module(name: str):
-    """``docs/NAME.py`` (loaded by path, once per build: hooks are not a package)."""
-    key = f"dqnlib_docs_{name}"
+    """``docs/NAME.py`` (loaded by path, again only when the file changed: hooks are not a
+    package, and ``mkdocs serve`` rebuilds in the same process)."""
+    path = ROOT / "docs" / f"{name}.py"
+    key = f"dqnlib_docs_{name}_{path.stat().st_mtime_ns}"
     if key not in sys.modules:
-        spec = importlib.util.spec_from_file_location(key, ROOT / "docs" / f"{name}.py")
+        spec = importlib.util.spec_from_file_location(key, path)
         module = importlib.util.module_from_spec(spec)
         sys.modules[key] = module  # a dataclass looks its module up there
         spec.loader.exec_module(module)
