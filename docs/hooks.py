@@ -44,7 +44,7 @@ from mkdocs.utils import get_relative_url
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 EXPERIMENTS = Path(__file__).resolve().parent / "experiments"
-TABLE = re.compile(r"<!-- experiment-table: (\w+) -->")
+TABLE = re.compile(r"<!-- experiment-table: (\w+)(?: env=([\w/.-]+))? -->")
 PUBLISHED = "benchmark-results"
 FIGURE = re.compile(r"\{\{([^{}|]+)\|([^{}|]*)\|([^{}|]*)(?:\|([^{}|]*))?\}\}")
 REPO_LINK = re.compile(r"\]\(repo:([^)\s#]+)(#[^)\s]*)?\)")
@@ -109,16 +109,37 @@ def on_files(files: Files, config) -> Files:
     return files
 
 
-def experiment_table(name: str) -> str:
-    """``NAME_summary.csv`` as a markdown table (numbers to 3 significant digits)."""
+def experiment_table(name: str, env: str | None = None) -> str:
+    """``NAME_summary.csv`` as a markdown table (numbers to 3 significant digits), with an
+    ``env`` column after the first: each condition's env from the runs of ``NAME_runs.csv``
+    (``NAME`` without ``_iqm``), or ``env`` where the experiment has no runs file."""
     path = EXPERIMENTS / f"{name}_summary.csv"
     if not path.is_file():
         return f"*No results yet: run the command above to write `{path.name}`.*"
     with path.open(newline="") as handle:
         rows = list(csv.reader(handle))
+    envs = _envs(EXPERIMENTS / f"{name.removesuffix('_iqm')}_runs.csv")
+    rows = [[rows[0][0], "env", *rows[0][1:]]] + [
+        [row[0], envs.get(row[0]) or env or _no_env(name), *row[1:]] for row in rows[1:]
+    ]
     lines = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
     lines += ["| " + " | ".join(_short(cell) for cell in row) + " |" for row in rows[1:]]
     return "\n".join(lines)
+
+
+def _envs(runs: Path) -> dict[str, str]:
+    """Each condition's env (the first part of its runs' ``run`` paths), when one file says."""
+    if not runs.is_file():
+        return {}
+    with runs.open(newline="") as handle:
+        found: dict[str, set[str]] = {}
+        for row in csv.DictReader(handle):
+            found.setdefault(row["condition"], set()).add(row["run"].split("/")[0])
+    return {condition: ", ".join(sorted(envs)) for condition, envs in found.items()}
+
+
+def _no_env(name: str) -> str:
+    raise FigureError(f"{name}: no runs file names its env; write experiment-table: {name} env=ENV")
 
 
 def _short(cell: str) -> str:
@@ -215,8 +236,8 @@ def figure(name: str, row: str, column: str, fmt: str = "") -> str:
     Counts (``.csv`` files): ``rows`` is how many rows start with ``row``'s cells (``column``
     unused), ``count=V`` how many of them hold ``V`` under ``column`` (numbers compared as
     numbers; ``count=`` counts empty cells), ``count<V`` / ``count>V`` how many hold a number
-    below / above ``V``. ``min``, ``max`` and ``median`` (optionally ``median:SPEC``) take
-    that statistic of the numbers under ``column`` of the rows starting with ``row``'s cells.
+    below / above ``V``. ``min``, ``max``, ``median``, ``q1`` and ``q3`` (the quartiles, as
+    numpy's default percentile; optionally ``median:SPEC``) take that statistic of the numbers under ``column`` of the rows starting with ``row``'s cells.
     """
     keys = [_clean(key) for key in row.split("/")] if row.strip() else []
     path = _source(name.strip())
@@ -241,7 +262,13 @@ def figure(name: str, row: str, column: str, fmt: str = "") -> str:
     return format(value, spec)
 
 
-AGGREGATES = {"min": min, "max": max, "median": statistics.median}
+AGGREGATES = {
+    "min": min,
+    "max": max,
+    "median": statistics.median,
+    "q1": lambda xs: statistics.quantiles(xs, n=4, method="inclusive")[0],
+    "q3": lambda xs: statistics.quantiles(xs, n=4, method="inclusive")[2],
+}
 
 
 def _rows(path: Path, keys: list[str], what: str) -> tuple[list[str], list[list[str]]]:
@@ -356,7 +383,7 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
         markdown = _figures_in(markdown)
     except FigureError as error:
         raise PluginError(f"{page.file.src_path}: {error}") from None
-    markdown = TABLE.sub(lambda match: experiment_table(match.group(1)), markdown)
+    markdown = TABLE.sub(lambda match: experiment_table(*match.groups()), markdown)
     if PRESETS in markdown:
         markdown = markdown.replace(PRESETS, _preset_tables())
     markdown = _config_tables(markdown)
