@@ -16,18 +16,16 @@ citing.md:
 concepts.md:
   constant: ["2.39", "0.21"]
 contributing.md:
-  setting: ["0.2"]
-  pending: ["8 minutes", "400", "800"]
+  setting: ["0.2", "8 minutes", "800"]
+  constant: ["400"]
 distributed.md:
   citation: ["2018"]
-  constant: ["500", "475"]
+  constant: ["500", "475", "107", "130", "143"]
   setting: ["0.4", "20,000"]
-  pending: ["107", "130", "143"]
 experimenting.md:
-  citation: ["2021"]
+  citation: ["2021", "154"]
   constant: ["475"]
-  setting: ["20,000", "0.25", "0.98", "0.99", "0.995", "100", "256", "0.01", "0.1", "100,000", "30,000", "40,000", "10,000", "50,000"]
-  pending: ["101", "75 %", "95 %", "50 %", "2,000", "2 %", "154"]
+  setting: ["20,000", "0.25", "0.98", "0.99", "0.995", "100", "256", "0.01", "0.1", "100,000", "30,000", "40,000", "10,000", "50,000", "101", "75 %", "95 %", "50 %", "2,000", "2 %"]
 experiments.md:
   citation: ["2026"]
   constant: ["500", "475", "500s"]
@@ -36,9 +34,8 @@ family/distributional.md:
   citation: ["2017"]
   setting: ["0.99"]
 family/index.md:
-  citation: ["2021"]
-  setting: ["50,000", "256", "10,000", "20,000", "100,000", "1,000", "100"]
-  pending: ["69.1", "76.6", "5,000", "1 %"]
+  citation: ["2021", "69.1", "76.6"]
+  setting: ["50,000", "256", "10,000", "20,000", "100,000", "1,000", "100", "5,000", "1 %"]
 family/munchausen.md:
   citation: ["2020"]
   setting: ["0.9", "0.03", "100,000"]
@@ -50,28 +47,25 @@ family/pqn.md:
   setting: ["100,000"]
 family/rainbow.md:
   citation: ["2018"]
-  setting: ["0.5", "0.4", "6.25", "20,000", "100,000"]
-  pending: ["1.5", "8,000"]
+  setting: ["0.5", "0.4", "6.25", "20,000", "100,000", "1.5", "8,000"]
 family/recurrent.md:
   citation: ["2015", "2019"]
   setting: ["128", "0.9", "0.6"]
   pending: ["0.997"]
 getting-started.md:
-  constant: ["3.10", "475"]
+  constant: ["3.10", "475", "1.2"]
   setting: ["1,000"]
-  pending: ["30 %", "8x", "1.2", "3x"]
 guides/metrics.md:
   constant: ["500"]
   setting: ["20,000", "200"]
-  pending: ["3,000"]
 guides/pixels.md:
   citation: ["2019"]
-  setting: ["1,000", "150,000", "500,000"]
-  pending: ["180", "3.6", "80 ms", "2.5"]
+  setting: ["1,000", "150,000", "500,000", "2.5"]
+  constant: ["180"]
+  history: ["80 ms"]
 guides/troubleshooting.md:
   constant: ["2.39", "0.21"]
   setting: ["0.2"]
-  pending: ["10 %"]
 offline.md:
   citation: ["2020", "2019"]
   setting: ["20,000", "200"]
@@ -81,14 +75,14 @@ picking.md:
   pending: ["7.5", "20 %", "1.2", "1.5", "40
 ms", "0.15", "150", "225", "164", "173", "360", "120", "1000"]
 recipes.md:
-  pending: ["75 %"]
+  setting: ["75 %"]
 references.md:
   citation: ["2015", "518", "2016", "1988", "2018", "2017", "2020", "2024", "2019", "2013", "2012", "2021", "2011"]
 results.md:
-  constant: ["475"]
-  setting: ["20,000", "1,000", "100,000", "100", "30,000", "200", "10,000", "150,000"]
-  pending: ["76.6", "69.1", "154", "120,000", "110", "103", "83,000", "80 ms"]
+  constant: ["475", "110"]
+  setting: ["20,000", "1,000", "100,000", "100", "30,000", "200", "10,000", "150,000", "120,000"]
+  citation: ["76.6", "69.1", "154", "103"]
+  history: ["80 ms"]
 spaces.md:
   citation: ["2018"]
-  constant: ["255"]
-  pending: ["0.31"]
+  constant: ["255", "0.4"]
