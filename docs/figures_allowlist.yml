@@ -57,7 +57,7 @@ getting-started.md:
   setting: ["1,000"]
 guides/metrics.md:
   constant: ["500"]
-  setting: ["20,000", "200"]
+  setting: ["20,000"]
 guides/pixels.md:
   citation: ["2019"]
   setting: ["1,000", "150,000", "500,000", "2.5"]

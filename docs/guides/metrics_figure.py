@@ -18,6 +18,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
+from matplotlib.ticker import FuncFormatter
 
 from dqnlib.cli import main
 
@@ -68,30 +69,33 @@ def summary(run_dir: Path) -> dict[str, object]:
 
 
 def plot(run_dirs: dict[str, Path], path: Path) -> None:
-    """Four panels: max |Q|, loss, mean |TD error|, greedy evaluation return."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
-    panels = [
-        ("q_max_abs", "max |Q| in the batch", True),
-        ("loss", "loss", True),
-        ("td_error_mean_abs", "mean |TD error|", True),
-    ]
-    for name, run_dir in run_dirs.items():
-        updates = pd.read_csv(run_dir / "updates.csv")
-        for ax, (column, title, log) in zip(axes.flat, panels, strict=False):
-            ax.plot(updates["step"], updates[column], label=name)
-            ax.set_title(title)
-            ax.set_yscale("log" if log else "linear")
-        evals = pd.read_csv(run_dir / "eval.csv")
-        axes[1, 1].plot(evals["step"], evals["mean_return"], marker="o", ms=3, label=name)
-    axes[0, 0].axhline(2 / (1 - 0.999), color="grey", ls=":", lw=1)
-    axes[0, 0].text(0, 2 / (1 - 0.999) * 1.3, "guard bound, gamma 0.999", fontsize=8)
-    axes[1, 1].set_title("greedy evaluation return")
-    for ax in axes[1]:
-        ax.set_xlabel("env step")
-    axes[0, 0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    """Four panels: max |Q|, loss, mean |TD error|, greedy evaluation return. 880 px wide
+    (8 in at 110 dpi), shown at about 690 px on the page: its 9 pt text is 10.7 px there."""
+    with plt.rc_context({"font.size": 9}):
+        fig, axes = plt.subplots(2, 2, figsize=(8, 5.6), sharex=True)
+        panels = [
+            ("q_max_abs", "max |Q| in the batch", True),
+            ("loss", "loss", True),
+            ("td_error_mean_abs", "mean |TD error|", True),
+        ]
+        for name, run_dir in run_dirs.items():
+            updates = pd.read_csv(run_dir / "updates.csv")
+            for ax, (column, title, log) in zip(axes.flat, panels, strict=False):
+                ax.plot(updates["step"], updates[column], label=name)
+                ax.set_title(title)
+                ax.set_yscale("log" if log else "linear")
+            evals = pd.read_csv(run_dir / "eval.csv")
+            axes[1, 1].plot(evals["step"], evals["mean_return"], marker="o", ms=3, label=name)
+        axes[0, 0].axhline(2 / (1 - 0.999), color="grey", ls=":", lw=1)
+        axes[0, 0].text(0, 2 / (1 - 0.999) * 1.3, "guard bound, gamma 0.999")
+        axes[1, 1].set_title("greedy evaluation return")
+        for ax in axes[1]:
+            ax.set_xlabel("env step")
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
+        axes[0, 0].legend(loc="lower right")
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
 
 
 def run() -> None:

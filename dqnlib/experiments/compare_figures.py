@@ -42,10 +42,21 @@ def segments(line: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     return line[runs == most], fewer
 
 
+# The curves are 880 px wide (8 in at 110 dpi), the docs show them at about 690 px: 9 pt text
+# is 10.7 px there, and no text is under 9 px.
+WIDTH_IN, DPI, TEXT_PT = 8.0, 110, 9
+
+
+def _thousands(value: float, _position: int) -> str:
+    """An env-step tick as 20k, so that six ticks fit a narrow panel."""
+    return f"{value / 1000:g}k" if value else "0"
+
+
 def plot_curves(curves: pd.DataFrame, out: Path, *, axis: Axis, band: str, window: int) -> Path:
     """One row per env; training episodes on the left, greedy evaluations on the right.
     A curve is solid where every run of its condition has a value and dashed after that,
-    over the runs that go on (the legend says how many).
+    over the runs that go on (the legend says how many), dotted where a run's last
+    evaluation is carried to its end (the caption above says so).
 
     Args:
         curves: ``curve_table``'s table.
@@ -61,10 +72,12 @@ def plot_curves(curves: pd.DataFrame, out: Path, *, axis: Axis, band: str, windo
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     envs = list(dict.fromkeys(curves["env"]))
-    fig, axes = plt.subplots(len(envs), 2, figsize=(11, 3.6 * len(envs)), squeeze=False)
+    fig, axes = plt.subplots(len(envs), 2, figsize=(WIDTH_IN, 3.4 * len(envs)), squeeze=False)
     names = list(dict.fromkeys(curves["condition"]))
+    dotted = False
     bands = {"iqr": "25-75 %", "minmax": "min-max", "ci": "95% bootstrap CI of the mean"}
     for row, env_id in enumerate(envs):
         for col, kind in enumerate(("train", "eval")):
@@ -75,10 +88,10 @@ def plot_curves(curves: pd.DataFrame, out: Path, *, axis: Axis, band: str, windo
                 color = f"C{names.index(name) % 10}"
                 label = f"{name} ({int(line['runs'].max())} runs"
                 if not fewer.empty:
-                    label += f"; {int(fewer['runs'].min())} to the end, dashed"
+                    label += f"; {int(fewer['runs'].min())} to the end"
                 carried = line["carried"].to_numpy() > 0 if "carried" in line else None
                 if carried is not None and carried.any():
-                    label += "; dotted: a run's last evaluation carried to its end"
+                    dotted = True
                 ax.plot(full["x"], full["centre"], color=color, lw=1.8, label=label + ")")
                 if carried is not None and carried.any():
                     held = line[carried | np.roll(carried, -1)]  # joined to the point before
@@ -89,23 +102,26 @@ def plot_curves(curves: pd.DataFrame, out: Path, *, axis: Axis, band: str, windo
                     ax.fill_between(
                         fewer["x"], fewer["low"], fewer["high"], color=color, alpha=0.08
                     )
-            what = (
-                f"training episodes (trailing mean of {window})"
-                if kind == "train"
-                else ("greedy evaluations")
-            )
-            ax.set_title(f"{env_id}: {what}", fontsize=10)
-            ax.set_xlabel("env step" if axis == "step" else "training episode")
-            ax.set_ylabel("return")
+            train = f"training, trailing mean of {window}"
+            what = train if kind == "train" else "greedy evaluations"
+            ax.set_title(f"{env_id}: {what}", fontsize=TEXT_PT + 1)
+            ax.set_xlabel("env step" if axis == "step" else "training episode", fontsize=TEXT_PT)
+            ax.set_ylabel("return", fontsize=TEXT_PT)
+            ax.tick_params(labelsize=TEXT_PT)
+            if axis == "step":
+                ax.xaxis.set_major_formatter(FuncFormatter(_thousands))
             ax.grid(alpha=0.3)
             if not part.empty:
-                ax.legend(fontsize=8, loc="best")
+                ax.legend(fontsize=TEXT_PT, loc="best")
             else:
                 ax.text(0.5, 0.5, "no evaluations logged", ha="center", transform=ax.transAxes)
     centre = "median" if band == "iqr" else "mean"
-    fig.suptitle(f"line: {centre} over seeds; band: {bands[band]}", fontsize=10)
+    caption = f"line: {centre} over seeds; band: {bands[band]}; dashed: fewer runs go on"
+    if dotted:
+        caption += "; dotted: a run's last evaluation carried to its end"
+    fig.suptitle(caption, fontsize=TEXT_PT)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=DPI)
     plt.close(fig)
     return out
 
@@ -147,12 +163,13 @@ def plot_profiles(runs: Sequence[RunData], out: Path, *, window: int, seed: int 
             color = f"C{names.index(name) % 10}"
             ax.plot(taus, profile, color=color, lw=1.8, label=f"{name} ({len(values)} runs)")
             ax.fill_between(taus, low, high, color=color, alpha=0.2)
-        ax.set_title(f"{env_id}: performance profile", fontsize=10)
+        ax.set_title(f"{env_id}: performance profile", fontsize=TEXT_PT + 1)
         ax.set_xlabel("final return tau")
         ax.set_ylabel("fraction of runs > tau")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.tick_params(labelsize=TEXT_PT)
+        ax.legend(fontsize=TEXT_PT)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=DPI)
     plt.close(fig)
     return out
