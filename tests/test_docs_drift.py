@@ -207,6 +207,9 @@ def test_markers_render_the_files_values_and_fail_on_a_missing_cell(
     assert figure("t_summary.csv", "up", "median", "min") == "250"
     assert figure("t_summary.csv", "up", "median", "median:,.0f") == "2,125"
     assert figure("t_summary.csv", "up", "median", "max:1e-3*.1f") == "4.0"
+    # quartiles as numpy's default percentile: 250 + 0.25 * (4000 - 250)
+    assert figure("t_summary.csv", "up", "median", "q1:,.1f") == "1,187.5"
+    assert figure("t_summary.csv", "up", "median", "q3:.1f") == "3062.5"
     for bad in [
         ("missing.csv", "up/a", "median"),  # no such file
         ("t_summary.csv", "up", "median"),  # two rows
@@ -220,6 +223,26 @@ def test_markers_render_the_files_values_and_fail_on_a_missing_cell(
     ]:
         with pytest.raises(HOOKS.FigureError):
             figure(*bad)
+
+
+def test_an_experiment_table_names_each_conditions_env(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    summary = "condition,seeds\nuniform,2\nper,1\n"
+    for name in ("mem", "mem_iqm", "cost"):
+        (tmp_path / f"{name}_summary.csv").write_text(summary)
+    (tmp_path / "mem_runs.csv").write_text(
+        "condition,seed,run\nuniform,0,CartPole-v1/uniform/seed-0\n"
+        "uniform,1,CartPole-v1/uniform/seed-1\nper,0,Acrobot-v1/per/seed-0\n"
+    )
+    monkeypatch.setattr(HOOKS, "EXPERIMENTS", tmp_path)
+    rows = ["| condition | env | seeds |", "|---|---|---|"]
+    expected = "\n".join([*rows, "| uniform | CartPole-v1 | 2 |", "| per | Acrobot-v1 | 1 |"])
+    assert HOOKS.experiment_table("mem") == HOOKS.experiment_table("mem_iqm") == expected
+    given = "\n".join([*rows, "| uniform | MountainCar-v0 | 2 |", "| per | MountainCar-v0 | 1 |"])
+    assert HOOKS.experiment_table("cost", "MountainCar-v0") == given
+    with pytest.raises(HOOKS.FigureError, match="env=ENV"):
+        HOOKS.experiment_table("cost")  # no runs file and no env given
 
 
 def test_repo_links_point_at_existing_files() -> None:
