@@ -237,7 +237,8 @@ def figure(name: str, row: str, column: str, fmt: str = "") -> str:
     unused), ``count=V`` how many of them hold ``V`` under ``column`` (numbers compared as
     numbers; ``count=`` counts empty cells), ``count<V`` / ``count>V`` how many hold a number
     below / above ``V``. ``min``, ``max``, ``median``, ``q1`` and ``q3`` (the quartiles, as
-    numpy's default percentile; optionally ``median:SPEC``) take that statistic of the numbers under ``column`` of the rows starting with ``row``'s cells.
+    numpy's default percentile; optionally ``median:SPEC``) take that statistic of the
+    numbers under ``column`` of the rows starting with ``row``'s cells.
     """
     keys = [_clean(key) for key in row.split("/")] if row.strip() else []
     path = _source(name.strip())
