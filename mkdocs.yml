@@ -14,6 +14,7 @@ theme:
     - navigation.indexes
     - navigation.top
     - content.code.copy
+    - navigation.footer
   palette:
     scheme: default
     primary: indigo
@@ -46,7 +47,10 @@ nav:
   - 'Past this machine: a throughput model': distributed-scaling.md
   - Experiments: experiments.md
   - Results per environment: results.md
-  - Benchmarks: benchmarks.md
+  - Benchmarks:
+      - benchmarks.md
+      - "Where a CartPole step's time goes": benchmark-notes.md
+      - Benchmark archive: benchmarks-archive.md
   - Picking environment: picking.md
   - CLI reference: cli.md
   - Upgrading: migration.md
@@ -74,7 +78,7 @@ nav:
       - Run directories: api/run.md
       - Distributed training: api/distributed.md
       - Offline datasets: api/offline.md
-      - Plots and saved models: api/plotting.md
+      - "Plots, saved models, videos and export": api/plotting.md
       - "Experiments: seeds, comparisons and tuning": api/experiments.md
 
 hooks:
@@ -83,16 +87,20 @@ hooks:
 # Mermaid ships with the site, so the concepts page's diagram draws without internet:
 # @mermaid-js/tiny 11.17.2 (mermaid without mindmap, architecture and KaTeX; MIT licence,
 # docs/javascripts/mermaid-LICENSE.txt), unmodified from npm's dist/mermaid.tiny.js. Material
-# uses a global `mermaid` when one is loaded and fetches it from unpkg only when none is.
-extra_javascript:
-  - javascripts/mermaid.tiny.js
-  - javascripts/mermaid-init.js
+# uses a global `mermaid` when one is loaded and fetches it from unpkg only when none is;
+# docs/hooks.py loads it (javascripts/mermaid.tiny.js, then mermaid-init.js) only on the
+# pages that draw a diagram.
+extra_css:
+  - stylesheets/extra.css
 
 exclude_docs: |
   hooks.py
   gen_cli.py
   preset_tables.py
   config_tables.py
+  registry_tables.py
+  api_links.py
+  benchmark_pages.py
   recipes/*.py
   guides/*.py
   guides/*.csv
@@ -100,6 +108,7 @@ exclude_docs: |
 markdown_extensions:
   - admonition
   - attr_list
+  - md_in_html
   - tables
   - toc:
       permalink: true

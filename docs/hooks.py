@@ -1,7 +1,9 @@
 """mkdocs hooks: put measured results into the pages when the site is built.
 
-- ``<!-- benchmark-results -->``: every ``benchmarks/results/*.md`` table is inlined there and
-  every ``*.png`` beside it is published under ``benchmark-results/``.
+- ``<!-- benchmark-current -->``, ``<!-- benchmark-archive -->``, ``<!-- benchmark-checks -->``:
+  the ``benchmarks/results/*.md`` tables sorted into the current results, the archive and the
+  checks against earlier commits (``docs/benchmark_pages.py``); every ``*.png`` of
+  ``benchmarks/results/`` is published under ``benchmark-results/``.
 - ``<!-- experiment-table: NAME -->``: ``docs/experiments/NAME_summary.csv`` (written by
   ``examples/thesis/``) as a markdown table.
 - ``{{ FILE | ROW | COLUMN }}`` or ``{{ FILE | ROW | COLUMN | FORMAT }}``: one measured figure,
@@ -12,8 +14,15 @@
 - ``<!-- config-tables -->``: a parameter table per config section (key, type, default,
   constraint, doc), rendered from the field declarations (``docs/config_tables.py``);
   ``<!-- config-table: SECTION -->`` one section's.
+- ``<!-- registry-table -->``: the registry's kinds, factory calls and built-in names
+  (``docs/registry_tables.py``).
 - ``[text](repo:PATH)``: a link to ``PATH`` in the repository (``repo_url``), for files that
   are not on the site; a path that does not exist fails the build.
+
+Changes to the built HTML: inline code naming an object of the API reference links to it
+(``docs/api_links.py``), every image that is not already a link becomes a link to its
+full-size file (click to enlarge), and the bundled Mermaid script is loaded only on the pages
+that draw a diagram.
 
 So the pages follow whatever the benchmark and experiment commands last wrote.
 """
@@ -24,31 +33,39 @@ import csv
 import importlib.util
 import json
 import re
+import statistics
+import sys
 from pathlib import Path
 
 from mkdocs.exceptions import PluginError
 from mkdocs.structure.files import File, Files
+from mkdocs.utils import get_relative_url
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 EXPERIMENTS = Path(__file__).resolve().parent / "experiments"
-MARKER = "<!-- benchmark-results -->"
-TABLE = re.compile(r"<!-- experiment-table: (\w+) -->")
+TABLE = re.compile(r"<!-- experiment-table: (\w+)(?: env=([\w/.-]+))? -->")
 PUBLISHED = "benchmark-results"
 FIGURE = re.compile(r"\{\{([^{}|]+)\|([^{}|]*)\|([^{}|]*)(?:\|([^{}|]*))?\}\}")
 REPO_LINK = re.compile(r"\]\(repo:([^)\s#]+)(#[^)\s]*)?\)")
 BRANCH = "main"
 PRESETS = "<!-- preset-tables -->"
 CONFIG_TABLES = "<!-- config-tables -->"
+REGISTRY_TABLE = "<!-- registry-table -->"
 CONFIG_TABLE = re.compile(r"<!-- config-table: ([\w.\[\]]+) -->")
 
 
 def _docs_module(name: str):
-    """``docs/NAME.py`` (loaded by path: hooks are not a package)."""
-    spec = importlib.util.spec_from_file_location(name, ROOT / "docs" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """``docs/NAME.py`` (loaded by path, again only when the file changed: hooks are not a
+    package, and ``mkdocs serve`` rebuilds in the same process)."""
+    path = ROOT / "docs" / f"{name}.py"
+    key = f"dqnlib_docs_{name}_{path.stat().st_mtime_ns}"
+    if key not in sys.modules:
+        spec = importlib.util.spec_from_file_location(key, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[key] = module  # a dataclass looks its module up there
+        spec.loader.exec_module(module)
+    return sys.modules[key]
 
 
 def _preset_tables() -> str:
@@ -92,16 +109,37 @@ def on_files(files: Files, config) -> Files:
     return files
 
 
-def experiment_table(name: str) -> str:
-    """``NAME_summary.csv`` as a markdown table (numbers to 3 significant digits)."""
+def experiment_table(name: str, env: str | None = None) -> str:
+    """``NAME_summary.csv`` as a markdown table (numbers to 3 significant digits), with an
+    ``env`` column after the first: each condition's env from the runs of ``NAME_runs.csv``
+    (``NAME`` without ``_iqm``), or ``env`` where the experiment has no runs file."""
     path = EXPERIMENTS / f"{name}_summary.csv"
     if not path.is_file():
         return f"*No results yet: run the command above to write `{path.name}`.*"
     with path.open(newline="") as handle:
         rows = list(csv.reader(handle))
+    envs = _envs(EXPERIMENTS / f"{name.removesuffix('_iqm')}_runs.csv")
+    rows = [[rows[0][0], "env", *rows[0][1:]]] + [
+        [row[0], envs.get(row[0]) or env or _no_env(name), *row[1:]] for row in rows[1:]
+    ]
     lines = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
     lines += ["| " + " | ".join(_short(cell) for cell in row) + " |" for row in rows[1:]]
     return "\n".join(lines)
+
+
+def _envs(runs: Path) -> dict[str, str]:
+    """Each condition's env (the first part of its runs' ``run`` paths), when one file says."""
+    if not runs.is_file():
+        return {}
+    with runs.open(newline="") as handle:
+        found: dict[str, set[str]] = {}
+        for row in csv.DictReader(handle):
+            found.setdefault(row["condition"], set()).add(row["run"].split("/")[0])
+    return {condition: ", ".join(sorted(envs)) for condition, envs in found.items()}
+
+
+def _no_env(name: str) -> str:
+    raise FigureError(f"{name}: no runs file names its env; write experiment-table: {name} env=ENV")
 
 
 def _short(cell: str) -> str:
@@ -194,10 +232,25 @@ def figure(name: str, row: str, column: str, fmt: str = "") -> str:
     (``.2f``, ``,.0f``), optionally after ``K/`` (K divided by the value: ``1e6/.0f`` turns
     calls per second into microseconds per call) or ``K*`` (the value times K). Without one,
     numbers get 3 significant digits and table text stays as it is.
+
+    Counts (``.csv`` files): ``rows`` is how many rows start with ``row``'s cells (``column``
+    unused), ``count=V`` how many of them hold ``V`` under ``column`` (numbers compared as
+    numbers; ``count=`` counts empty cells), ``count<V`` / ``count>V`` how many hold a number
+    below / above ``V``. ``min``, ``max``, ``median``, ``q1`` and ``q3`` (the quartiles, as
+    numpy's default percentile; optionally ``median:SPEC``) take that statistic of the
+    numbers under ``column`` of the rows starting with ``row``'s cells.
     """
     keys = [_clean(key) for key in row.split("/")] if row.strip() else []
     path = _source(name.strip())
-    cell = _cell(path, keys, column.strip())
+    if fmt.strip().startswith(("count", "rows")):
+        return str(_count(path, keys, column.strip(), fmt.strip()))
+    aggregate, _, rest = fmt.strip().partition(":")
+    if aggregate in AGGREGATES:
+        cell, fmt = _aggregate(path, keys, column.strip(), aggregate), rest
+        if not fmt.strip():
+            return _short(str(cell))
+    else:
+        cell = _cell(path, keys, column.strip())
     if not fmt.strip():
         return str(cell) if path.suffix == ".md" else _short(str(cell))
     scale, op, spec = re.fullmatch(r"(?:([0-9.e+-]+)([/*]))?(.*)", fmt.strip()).groups()
@@ -210,8 +263,81 @@ def figure(name: str, row: str, column: str, fmt: str = "") -> str:
     return format(value, spec)
 
 
+AGGREGATES = {
+    "min": min,
+    "max": max,
+    "median": statistics.median,
+    "q1": lambda xs: statistics.quantiles(xs, n=4, method="inclusive")[0],
+    "q3": lambda xs: statistics.quantiles(xs, n=4, method="inclusive")[2],
+}
+
+
+def _rows(path: Path, keys: list[str], what: str) -> tuple[list[str], list[list[str]]]:
+    """A ``.csv`` file's header and its rows whose first cells are ``keys``."""
+    if path.suffix != ".csv":
+        raise FigureError(f"{what}: counts and statistics come from .csv files")
+    with path.open(newline="") as handle:
+        header, *rows = list(csv.reader(handle))
+    rows = [r for r in rows if [_clean(c) for c in r[: len(keys)]] == keys]
+    if not rows:
+        raise FigureError(f"{what}: no row starts with those cells")
+    return header, rows
+
+
+def _aggregate(path: Path, keys: list[str], column: str, name: str) -> float:
+    what = f"{path.name} | {'/'.join(keys)} | {column} | {name}"
+    header, rows = _rows(path, keys, what)
+    if column not in header:
+        raise FigureError(f"{what}: no column {column!r}")
+    cells = [r[header.index(column)] for r in rows if r[header.index(column)].strip()]
+    try:
+        return AGGREGATES[name]([float(cell) for cell in cells])
+    except (ValueError, statistics.StatisticsError):
+        raise FigureError(f"{what}: not numbers, or none") from None
+
+
+def _count(path: Path, keys: list[str], column: str, fmt: str) -> int:
+    """How many rows starting with ``keys`` there are, or hold what ``fmt`` asks under
+    ``column`` (``figure``'s counts)."""
+    what = f"{path.name} | {'/'.join(keys)} | {column} | {fmt}"
+    header, rows = _rows(path, keys, what)
+    if fmt == "rows":
+        return len(rows)
+    if column not in header:
+        raise FigureError(f"{what}: no column {column!r}")
+    if len(fmt) < 6:
+        raise FigureError(f"{what}: a count is count=V, count<V or count>V")
+    op, target = fmt[5], fmt[6:]
+    cells = [r[header.index(column)] for r in rows]
+    if op == "=" and not target:
+        return sum(not c.strip() for c in cells)
+    try:
+        value = float(target)
+        numbers = [float(c) for c in cells if c.strip()]
+    except ValueError:
+        if op != "=":
+            raise FigureError(f"{what}: {target!r} is not a number") from None
+        return sum(c == target for c in cells)
+    compare = {"=": value.__eq__, "<": value.__gt__, ">": value.__lt__}.get(op)
+    if compare is None:
+        raise FigureError(f"{what}: a count is count=V, count<V or count>V")
+    return sum(compare(number) for number in numbers)
+
+
+FENCE = re.compile(r"^ *```.*?^ *```", re.MULTILINE | re.DOTALL)
+
+
 def _figures_in(markdown: str) -> str:
-    return FIGURE.sub(lambda match: figure(*(group or "" for group in match.groups())), markdown)
+    """Every marker outside code blocks replaced by its figure (a block may show a marker)."""
+
+    def fill(text: str) -> str:
+        return FIGURE.sub(lambda match: figure(*(group or "" for group in match.groups())), text)
+
+    out, last = [], 0
+    for block in FENCE.finditer(markdown):
+        out += [fill(markdown[last : block.start()]), block.group(0)]
+        last = block.end()
+    return "".join([*out, fill(markdown[last:])])
 
 
 def _repo_links(markdown: str, repo_url: str | None) -> str:
@@ -232,11 +358,6 @@ def _owner(png: Path, tables: list[Path]) -> Path | None:
     figure's (``cartpole_solve_curves.png`` -> ``cartpole_solve.md``)."""
     prefixes = [t for t in tables if png.stem == t.stem or png.stem.startswith(t.stem + "_")]
     return max(prefixes, key=lambda t: len(t.stem), default=None)
-
-
-def _figure_block(png: Path, table: Path | None) -> str:
-    source = f" (the run of `{table.name}`)" if table is not None else ""
-    return f"![{png.stem}]({PUBLISHED}/{png.name})\n\n*Figure: `{png.name}`{source}.*\n"
 
 
 SCIENTIFIC = re.compile(r"(?<![\w.])(\d(?:\.\d+)?e[+-]\d+)(?![\w.])")
@@ -260,28 +381,83 @@ def _readable(markdown: str) -> str:
 def on_page_markdown(markdown: str, page, config, files) -> str:
     """Replace the markers with result tables and figures (or say none exist yet)."""
     try:
-        markdown = _repo_links(_figures_in(markdown), config.get("repo_url"))
+        markdown = _figures_in(markdown)
     except FigureError as error:
         raise PluginError(f"{page.file.src_path}: {error}") from None
-    markdown = TABLE.sub(lambda match: experiment_table(match.group(1)), markdown)
+    markdown = TABLE.sub(lambda match: experiment_table(*match.groups()), markdown)
     if PRESETS in markdown:
         markdown = markdown.replace(PRESETS, _preset_tables())
     markdown = _config_tables(markdown)
-    if MARKER not in markdown:
+    if REGISTRY_TABLE in markdown:
+        markdown = markdown.replace(REGISTRY_TABLE, _docs_module("registry_tables").render())
+    try:  # after the generated parts, which link files of the repository too
+        return _repo_links(_benchmark_pages(markdown), config.get("repo_url"))
+    except FigureError as error:
+        raise PluginError(f"{page.file.src_path}: {error}") from None
+
+
+def _benchmark_pages(markdown: str) -> str:
+    """The current results, the archive and the checks (``docs/benchmark_pages.py``)."""
+    pages = _docs_module("benchmark_pages")
+    wanted = {place: marker for place, marker in pages.MARKERS.items() if marker in markdown}
+    if not wanted:
         return markdown
-    parts = []
     tables, figures = _tables(), _figures()
-    owner = {png: _owner(png, tables) for png in figures}
-    for table in tables:
-        parts.append(f"### `{table.name}`\n\n{_readable(_demote(table.read_text())).strip()}\n")
-        parts += [_figure_block(png, table) for png in figures if owner[png] == table]
-    loose = [png for png in figures if owner[png] is None]
-    if loose:
-        parts.append("### Other figures\n")
-        parts += [_figure_block(png, None) for png in loose]
-    if not parts:
-        parts.append(
-            "!!! note\n    No results are committed yet: `benchmarks/results/` holds no `.md` "
-            "table. Run the commands above; the page picks them up on the next build.\n"
+    for place, marker in wanted.items():
+        parts = []
+        for result in pages.results():
+            if result.place != place:
+                continue
+            pngs = [png for png in figures if _owner(png, tables) == result.path]
+            if place == "current":
+                parts.append(pages.current_entry(result, pngs, _short, _readable))
+            else:
+                body = result.path.read_text().partition("\n")[2]  # below its title
+                parts.append(pages.full_entry(result, pngs, _readable(_demote(body)).strip()))
+        if not parts:
+            parts.append("*No results of this kind are committed.*\n")
+        markdown = markdown.replace(marker, "\n".join(parts))
+    return markdown
+
+
+IMAGE = re.compile(r"(<a\b[^>]*>\s*)?(<img\b[^>]*?\ssrc=\"([^\"]+)\"[^>]*>)")
+MERMAID_SCRIPTS = ("javascripts/mermaid.tiny.js", "javascripts/mermaid-init.js")
+
+
+def _enlargeable(html: str) -> str:
+    """Each image not already inside a link wrapped in a link to its own file."""
+
+    def wrap(match: re.Match) -> str:
+        if match.group(1):
+            return match.group(0)
+        return (
+            f'<a class="figure-link" href="{match.group(3)}" title="Full size">{match.group(2)}</a>'
         )
-    return markdown.replace(MARKER, "\n".join(parts))
+
+    return IMAGE.sub(wrap, html)
+
+
+_API_NAMES: dict[str, str] = {}
+
+
+def on_page_content(html: str, page, config, files) -> str:
+    """Images link to their full-size files; outside the API pages, inline code that names an
+    object the API reference renders links to it (``docs/api_links.py``)."""
+    html = _enlargeable(html)
+    if page.file.src_uri.startswith("api/"):
+        return html
+    module = _docs_module("api_links")
+    if not _API_NAMES:
+        _API_NAMES.update(module.index())
+    return module.link(html, _API_NAMES)
+
+
+def on_post_page(output: str, page, config) -> str:
+    """The bundled Mermaid (2.5 MB) only where a diagram is drawn."""
+    if 'class="mermaid"' not in output:
+        return output
+    tags = "".join(
+        f'<script src="{get_relative_url(script, page.url)}"></script>'
+        for script in MERMAID_SCRIPTS
+    )
+    return output.replace("</body>", tags + "</body>", 1)
