@@ -50,8 +50,8 @@ family/rainbow.md:
   setting: ["0.5", "0.4", "6.25", "20,000", "100,000", "1.5", "8,000"]
 family/recurrent.md:
   citation: ["2015", "2019"]
-  setting: ["128", "0.9", "0.6"]
-  pending: ["0.997"]
+  constant: ["1.5x"]
+  setting: ["128", "0.9", "0.6", "0.997", "1,500", "700", "100", "6,000", "256"]
 getting-started.md:
   constant: ["3.10", "475", "1.2"]
   setting: ["1,000"]

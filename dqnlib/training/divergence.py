@@ -35,7 +35,11 @@ def q_bound(reward_bound: float, gamma: float, margin: float) -> float:
 
 def parameters_finite(module: torch.nn.Module) -> bool:
     """Whether every parameter of ``module`` is finite, read from their norms in one pass (a
-    parameter so large that its norm overflows counts as not finite: it has diverged)."""
+    parameter so large that its norm overflows counts as not finite: it has diverged).
+
+    Args:
+        module: The network whose parameters are checked.
+    """
     norms = torch._foreach_norm([p.detach() for p in module.parameters()])
     return bool(torch.isfinite(torch.stack(norms)).all())
 
