@@ -90,7 +90,7 @@ def motion(step_size: float, distance: float = 0.3) -> dict[str, float]:
     v = np.array(velocities)
     speed = np.linalg.norm(v, axis=1)
     substeps = env.physics.substeps
-    moving = speed[3 * substeps : moves * substeps]  # after 3 steps of getting up to speed
+    moving = speed[4 * substeps : moves * substeps]  # after 4 steps of getting up to speed
     accel = np.linalg.norm(np.diff(v, axis=0), axis=1) / env.physics.timestep
     commanded = step_size / (substeps * env.physics.timestep)
     env.close()

@@ -63,8 +63,8 @@ def test_a_far_command_is_limited_to_the_tool_speed():
     moved = np.linalg.norm(np.array(env.command.tool_target) - start)
     assert moved == pytest.approx(env.motion_limits.max_displacement)
     speeds = _tool_speeds(env, FAR, 40)  # sent again and again: the tool gets there
-    # the path keeps to the limit; the tool overshoots it while catching up at the start
-    assert speeds.max() < 1.2 * env.motion_limits.tool_speed
+    # the path keeps below the limit, so the tool catching up with it stays within it
+    assert speeds.max() <= env.motion_limits.tool_speed
     assert np.linalg.norm(env.controller.tool_position(env.data) - FAR.tool_target) < 0.005
 
 

@@ -18,10 +18,11 @@ from dqnlib.envs.pick import ACTION_NAMES, MotionLimits, PickEnv, RobotSpec
 @pytest.mark.parametrize("step_size", [0.01, 0.03])
 def test_a_straight_move_runs_at_the_commanded_speed_without_jolts(step_size):
     facts = motion(step_size)
-    # a 3 cm step asks for 0.75 m/s: the tool keeps to the speed limit instead
-    expected = min(facts["commanded_speed"], MotionLimits().tool_speed)
+    # a 3 cm step asks for 0.75 m/s: the tool keeps to its path's share of the limit instead
+    limits = MotionLimits()
+    expected = min(facts["commanded_speed"], limits.tool_speed * limits.path_speed_share)
     assert expected * 0.97 < facts["speed_min"] <= facts["speed_max"] < expected * 1.15, facts
-    assert facts["accel_peak"] < 15.0, facts
+    assert facts["accel_peak"] < 1.1 * limits.tool_acceleration, facts
 
 
 def test_random_actions_keep_every_joint_within_its_speed_and_torque_limits():

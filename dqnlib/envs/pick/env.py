@@ -145,7 +145,11 @@ class PickEnv(gym.Env):
         limits = self.motion_limits
         self.reach = ToolDownReach(self.robot_spec, limits.reach_margin)
         self._gate = CommandGate(limits, self.reach, low, high)
-        self._path = ToolPath(period, limits.tool_speed, limits.tool_acceleration)
+        self._path = ToolPath(
+            period,
+            limits.tool_speed * limits.path_speed_share,
+            limits.tool_acceleration * limits.path_acceleration_share,
+        )
         self._finger_qadr = [int(self.model.joint(j).qposadr[0]) for j in FINGER_JOINTS]
         self._touch = ContactReader(self.model, TABLE_GEOM)
         self._obs = np.zeros(OBS_SIZE)
@@ -244,7 +248,8 @@ class PickEnv(gym.Env):
         in the workspace box and the yaw within ``yaw_limit``; a target out of the arm's
         tool-down reach or farther than ``motion.max_displacement`` from the current one is
         clipped, or refused under ``motion.on_limit="refuse"``. The tool then heads for the
-        target within ``motion.tool_speed`` and ``motion.tool_acceleration``.
+        target along a path that keeps the tool within ``motion.tool_speed`` and
+        ``motion.tool_acceleration``.
 
         Args:
             command: The tool target, yaw and gripper state to follow.

@@ -6,7 +6,8 @@ workspace box, then within the arm's tool-down reach, then within ``max_displace
 current target; past a limit it is clipped, or refused with a one-line
 ``CommandRefusedError`` (``PickEnv.send`` under ``on_limit="refuse"``; the env's own actions
 are always clipped). The tool then heads for the target along a path whose speed and
-acceleration stay within ``tool_speed`` and ``tool_acceleration`` (``motion.ToolPath``).
+acceleration stay within their shares of ``tool_speed`` and ``tool_acceleration``
+(``motion.ToolPath``), so that the tool following it keeps within the limits themselves.
 """
 
 from __future__ import annotations
@@ -35,8 +36,14 @@ class MotionLimits:
 
     Attributes:
         max_displacement: farthest one command may move the target from the current one (m).
-        tool_speed: largest speed of the tool point's path (m/s).
-        tool_acceleration: largest acceleration of the tool point's path (m/s^2).
+        tool_speed: largest speed of the tool point (m/s).
+        tool_acceleration: acceleration limit of the tool point (m/s^2).
+        path_speed_share, path_acceleration_share: the shares of ``tool_speed`` and
+            ``tool_acceleration`` the tool's commanded path keeps to. The tool lags its path
+            and overshoots it while catching up, so a path at the limits themselves takes the
+            tool past them; at these shares the tool itself stays within them on the far
+            command of ``benchmarks.pick_limits`` (the acceleration to within 1.3x: the
+            servos jerk at each period's change of speed), which measures it.
         reach_margin: how far inside the arm's full stretch a target must stay (m): a
             stretched arm is singular and its IK stops converging.
         on_limit: ``PickEnv.send`` "clip"s a command to the limits or "refuse"s it
@@ -46,6 +53,8 @@ class MotionLimits:
     max_displacement: float = 0.05
     tool_speed: float = 0.5
     tool_acceleration: float = 10.0
+    path_speed_share: float = 0.85
+    path_acceleration_share: float = 0.7
     reach_margin: float = 0.01
     on_limit: str = "clip"
 
@@ -53,6 +62,9 @@ class MotionLimits:
         for name in ("max_displacement", "tool_speed", "tool_acceleration"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("path_speed_share", "path_acceleration_share"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ValueError(f"{name} must be in (0, 1], got {getattr(self, name)}")
         if not self.reach_margin >= 0:
             raise ValueError(f"reach_margin must be >= 0, got {self.reach_margin}")
         if self.on_limit not in ON_LIMIT:

@@ -2,8 +2,9 @@
 
 Each control period the path's point (the reference the controller solves the IK for) moves
 at one velocity: the velocity that would reach the target this period, capped at the speed
-limit and at the speed from which the acceleration limit still stops at the target, and
-changed from the last period's by at most the acceleration limit times the period.
+limit and at the speed from which braking by the acceleration limit, one period at a time,
+still stops at the target (so the point never passes a target that stopped), and changed
+from the last period's by at most the acceleration limit times the period.
 """
 
 from __future__ import annotations
@@ -45,17 +46,23 @@ class ToolPath:
         """
         offset = np.asarray(target, float) - self.point
         distance = float(np.linalg.norm(offset))
+        brake = self.acceleration * self.period  # the largest change of velocity per period
         if distance > 0.0:
-            stopping = math.sqrt(2.0 * self.acceleration * distance)
+            # braking a * T per period from v covers at most (v + a * T / 2)^2 / (2 a), so
+            # below sqrt(2 a d) - a T / 2 the point stops within d; or it gets there this
+            # period at a speed it can drop in one
+            stopping = max(
+                math.sqrt(2.0 * self.acceleration * distance) - 0.5 * brake,
+                min(distance / self.period, brake),
+            )
             pace = min(distance / self.period, self.speed, stopping)
             wanted = offset * (pace / distance)
         else:
             wanted = np.zeros(3)
         change = wanted - self.velocity
-        most = self.acceleration * self.period
         size = float(np.linalg.norm(change))
-        if size > most:
-            change *= most / size
+        if size > brake:
+            change *= brake / size
         self.velocity = self.velocity + change
         self.point = self.point + self.velocity * self.period
         return self.point.copy()
