@@ -25,6 +25,7 @@ SHIPPED = pytest.mark.skipif(not (POLICY_DIR / "vector.json").is_file(), reason=
 REFUSED = {
     "the image observation": (dict(observation="image"), "observation.kind"),
     "image and proprioception": (dict(observation="image+proprio"), "observation.kind"),
+    "the deployable observation": (dict(observation="deployable"), "observation.kind"),
     "a longer upper arm": (dict(robot=RobotSpec(upper_arm=0.35)), "robot.upper_arm"),
     "a weaker gripper": (dict(robot=RobotSpec(grip_force=10.0)), "robot.grip_force"),
     "a shorter stroke": (dict(robot=RobotSpec(finger_stroke=0.015)), "robot.finger_stroke"),

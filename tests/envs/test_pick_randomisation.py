@@ -108,7 +108,7 @@ def test_observation_noise_has_its_standard_deviation_and_leaves_the_state_alone
     np.testing.assert_array_equal(plain_states, noisy_states)
 
 
-@pytest.mark.parametrize("name", sorted(SENSOR_NOISE))
+@pytest.mark.parametrize("name", sorted(n for n in SENSOR_NOISE if n in OBS_LAYOUT))
 def test_sensor_noise_has_each_channels_level(name):
     plain, _ = _rollout(PickEnv())
     noisy, _ = _rollout(PickEnv(randomisation={"sensor_noise": True}))

@@ -10,6 +10,8 @@ from dqnlib.envs.pick.camera import CameraRig, ImageSpec, preprocess
 from dqnlib.envs.pick.controller import ArmController
 from dqnlib.envs.pick.env import (
     ACTION_NAMES,
+    DEPLOYABLE_FIELDS,
+    DEPLOYABLE_SIZE,
     OBS_LAYOUT,
     OBS_SIZE,
     PROPRIO_FIELDS,
@@ -26,6 +28,8 @@ from dqnlib.envs.pick.task import START_MODES, PickState, PickTask, RewardTerms,
 
 __all__ = [
     "ACTION_NAMES",
+    "DEPLOYABLE_FIELDS",
+    "DEPLOYABLE_SIZE",
     "OBS_LAYOUT",
     "OBS_SIZE",
     "PROPRIO_FIELDS",

@@ -10,7 +10,7 @@ import numpy as np
 
 from dqnlib.envs.pick._deps import GL_CHOICES, mujoco
 
-CAMERAS = ("scene", "wrist")
+CAMERAS = ("scene", "wrist", "cell")
 _LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
 
 
@@ -19,10 +19,12 @@ class ImageSpec:
     """How image observations are made.
 
     Attributes:
-        cameras: which cameras to stack along the channel axis ("scene", "wrist"). The default,
-            the wrist camera alone, shows the box large from every start and costs half the
-            renders of both cameras (one offscreen render per camera per step); the scene
-            camera shows the whole arm but the box as a few pixels.
+        cameras: which cameras to stack along the channel axis ("scene", "wrist", "cell"). The
+            default, the wrist camera alone, shows the box large once the gripper is over it
+            and costs half the renders of two cameras (one offscreen render per camera per
+            step); the scene camera shows the whole arm but the box as a few pixels; the cell
+            camera (``CELL_IMAGE``, ``observation="deployable"``) is fixed beside the table,
+            framing the spawn area and the lift from every start.
         height, width: size of the observation.
         grayscale: one channel per camera when True, RGB (three, the default) when False. In
             grayscale a grasped orange box was grey 108 on a table at 92.
@@ -63,6 +65,10 @@ class ImageSpec:
         """Observation shape (height, width, channels), channels last."""
         per_camera = 1 if self.grayscale else 3
         return (self.height, self.width, per_camera * len(self.cameras))
+
+
+CELL_IMAGE = ImageSpec(cameras=("cell",))
+"""The deployable observation's image: the fixed cell camera alone, 84x84 RGB."""
 
 
 def make_renderer(model, height: int, width: int):

@@ -161,6 +161,10 @@ class ArmController:
         rate = 2.0 * self.spec.grip_speed
         data.ctrl[self._grip_act] = -rate if closed else rate
 
+    def gripper_force(self, data) -> float:
+        """The gripper servo's force (N; negative squeezing), what its motor current measures."""
+        return float(data.actuator_force[self._grip_act])
+
     def reset(
         self, data, tool_target: Sequence[float], yaw: float = 0.0, *, iterations: int = 60
     ) -> None:

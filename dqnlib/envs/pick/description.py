@@ -46,6 +46,7 @@ def describe(env: Any) -> dict[str, Any]:
     """
     from dqnlib.envs.pick.commands import ACTION_NAMES
     from dqnlib.envs.pick.env import OBS_LAYOUT, PickEnv
+    from dqnlib.envs.pick.observation import PROPRIO_FIELDS_OF
 
     pick = getattr(env, "unwrapped", env)
     if not isinstance(pick, PickEnv):
@@ -56,6 +57,8 @@ def describe(env: Any) -> dict[str, Any]:
         observation["layout"] = {k: [v.start, v.stop] for k, v in OBS_LAYOUT.items()}
     else:
         observation["image"] = _plain(pick.image_spec)
+    if kind in PROPRIO_FIELDS_OF:
+        observation["proprio"] = list(PROPRIO_FIELDS_OF[kind])
     physics = pick.physics
     limits = pick.command_limits
     return {

@@ -9,7 +9,7 @@ import numpy as np
 
 from dqnlib.envs.pick import levels
 from dqnlib.envs.pick._deps import mujoco
-from dqnlib.envs.pick.camera import CameraRig, ImageSpec, make_renderer
+from dqnlib.envs.pick.camera import CELL_IMAGE, CameraRig, ImageSpec, make_renderer
 from dqnlib.envs.pick.commands import *  # noqa: F403  (the action names, re-exported)
 from dqnlib.envs.pick.commands import ACTION_NAMES, CartesianCommand, CommandLimits, apply_action
 from dqnlib.envs.pick.contact_state import ContactReader
@@ -19,12 +19,17 @@ from dqnlib.envs.pick.limits import CommandGate, MotionLimits, ToolDownReach
 from dqnlib.envs.pick.motion import ToolPath
 from dqnlib.envs.pick.objects import ObjectManager, ObjectSpec
 from dqnlib.envs.pick.observation import (  # noqa: F401  (re-exported)
+    DEPLOYABLE_FIELDS,
+    DEPLOYABLE_SIZE,
     OBS_LAYOUT,
     OBS_SIZE,
     OBSERVATIONS,
     PROPRIO_FIELDS,
     PROPRIO_INDEX,
+    PROPRIO_OF,
     PROPRIO_SIZE,
+    SENSOR_LAYOUT,
+    SENSOR_SIZE,
 )
 from dqnlib.envs.pick.randomisation import RandomisationSpec, Randomiser
 from dqnlib.envs.pick.robot import FINGER_JOINTS, RobotSpec
@@ -45,11 +50,15 @@ class PickEnv(gym.Env):
     angles and velocities, tool point, its target and target yaw, gripper opening and command,
     object pose, object relative to the tool, the yaw to grasp the object at, its half extents,
     finger-pad contacts), or with ``observation="image"`` uint8 images (H, W, C) from the
-    cameras in ``image``. ``info["start_mode"]`` names the episode's start; an in-grasp start
+    cameras in ``image``; ``"image+proprio"`` and ``"deployable"`` give a Dict of an image and
+    a ``proprio`` vector (``observation.PROPRIO_FIELDS``, or for ``"deployable"`` what a real
+    cell measures, ``DEPLOYABLE_FIELDS``: the arm's proprioception and command, the gripper's
+    width and motor current, beside the fixed cell camera's image; no object state).
+    ``info["start_mode"]`` names the episode's start; an in-grasp start
     begins turned to the object's grasp yaw.
 
     Args:
-        observation: "vector", "image" or "image+proprio".
+        observation: "vector", "image", "image+proprio" or "deployable".
         render_mode: None or "rgb_array" (the scene camera at ``render_size``).
         robot, physics, objects, image: specs of the parts (defaults when None).
         task: the task part (reward, start modes); ``PickTask()`` when None.
@@ -152,19 +161,22 @@ class PickEnv(gym.Env):
         )
         self._finger_qadr = [int(self.model.joint(j).qposadr[0]) for j in FINGER_JOINTS]
         self._touch = ContactReader(self.model, TABLE_GEOM)
-        self._obs = np.zeros(OBS_SIZE)
-        self.randomiser = Randomiser(self.model, RandomisationSpec.of(randomisation))
+        self._obs = np.zeros(SENSOR_SIZE)
+        self.randomiser = Randomiser(
+            self.model, RandomisationSpec.of(randomisation), PROPRIO_OF.get(observation)
+        )
         self.contacts = ContactPairs(self.model, TABLE_GEOM)
 
         self.camera: CameraRig | None = None
         self._frame_renderer = None
         if observation != "vector":
-            self.image_spec = image or ImageSpec()
+            self.image_spec = image or (CELL_IMAGE if observation == "deployable" else ImageSpec())
             self.camera = CameraRig(self.model, self.image_spec)
             pixels = gym.spaces.Box(0, 255, self.image_spec.shape, np.uint8)
             self.observation_space = pixels
-            if observation == "image+proprio":
-                proprio = gym.spaces.Box(-np.inf, np.inf, (PROPRIO_SIZE,), np.float32)
+            if observation in PROPRIO_OF:
+                size = len(PROPRIO_OF[observation])
+                proprio = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
                 self.observation_space = gym.spaces.Dict({"image": pixels, "proprio": proprio})
         else:
             self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
@@ -330,12 +342,14 @@ class PickEnv(gym.Env):
             return self.camera.observe(self.data)
         vector = self._vector()
         if self.observation_kind == "vector":
-            return vector
-        return {"image": self.camera.observe(self.data), "proprio": vector[PROPRIO_INDEX]}
+            return vector[:OBS_SIZE]
+        proprio = vector[PROPRIO_OF[self.observation_kind]]
+        return {"image": self.camera.observe(self.data), "proprio": proprio}
 
     def _vector(self) -> np.ndarray:
+        """The sensor vector (``SENSOR_LAYOUT``): the vector observation, then the extras."""
         d, s, out = self.data, self._last, self._obs
-        lay = OBS_LAYOUT
+        lay = SENSOR_LAYOUT
         obj = self.objects.position(d)
         out[lay["joint_pos"]] = self.controller.joint_positions(d)
         out[lay["joint_vel"]] = self.controller.joint_velocities(d)
@@ -350,6 +364,7 @@ class PickEnv(gym.Env):
         out[lay["object_yaw"]] = self.objects.grasp_yaw(d)
         out[lay["object_extents"]] = self.objects.extents
         out[lay["finger_contacts"]] = (float(s.left_contact), float(s.right_contact))
+        out[lay["gripper_current"]] = self.controller.gripper_force(d) / self.robot_spec.grip_force
         return out.astype(np.float32)
 
     @property

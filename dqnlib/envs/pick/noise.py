@@ -9,6 +9,7 @@ standard deviation, chosen for the kind of sensor a cell would have:
   finer than this) and the speed differentiated from them;
 - ``tool`` 2e-4 m: the tool point from the arm's forward kinematics;
 - ``opening`` 2e-4 m: a Hand-E-class gripper's position reading (0.2 mm resolution);
+- ``gripper_current`` 0.02 (of the current at full force): its motor current reading;
 - ``object_pos``, ``object_rel`` 2e-3 m, ``object_quat`` 0.01, ``object_yaw`` 0.02 rad,
   ``object_extents`` 1e-3 m: a camera's pose and size estimate of the object at half a metre.
 """
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dqnlib.envs.pick.observation import OBS_LAYOUT, OBS_SIZE
+from dqnlib.envs.pick.observation import OBS_SIZE, SENSOR_LAYOUT, SENSOR_SIZE
 
 COMMAND_FIELDS = ("target", "target_yaw", "closed_command")
 FLAG_FIELDS = ("closed_command", "finger_contacts")
@@ -26,6 +27,7 @@ SENSOR_NOISE: dict[str, float] = {
     "joint_vel": 2e-3,
     "tool": 2e-4,
     "opening": 2e-4,
+    "gripper_current": 0.02,
     "object_pos": 2e-3,
     "object_quat": 0.01,
     "object_rel": 2e-3,
@@ -35,28 +37,32 @@ SENSOR_NOISE: dict[str, float] = {
 
 
 def _mask(fields: tuple[str, ...]) -> np.ndarray:
-    mask = np.zeros(OBS_SIZE, bool)
+    mask = np.zeros(SENSOR_SIZE, bool)
     for name in fields:
-        mask[OBS_LAYOUT[name]] = True
+        mask[SENSOR_LAYOUT[name]] = True
     return mask
 
 
-COMMAND_MASK = _mask(COMMAND_FIELDS)
+SENSOR_COMMAND_MASK = _mask(COMMAND_FIELDS)
+"""The command's positions in the sensor vector."""
+COMMAND_MASK = SENSOR_COMMAND_MASK[:OBS_SIZE]
+"""The command's positions in the vector observation."""
 
 
 def channel_noise(uniform: float, sensor: bool) -> np.ndarray:
-    """The standard deviation of the noise on each value of the vector observation.
+    """The standard deviation of the noise on each value of the sensor vector
+    (``observation.SENSOR_LAYOUT``: the vector observation's values, then the extra sensors).
 
     Args:
         uniform: a standard deviation for every measured channel.
         sensor: add ``SENSOR_NOISE``'s levels (in quadrature with ``uniform``).
 
     Returns:
-        An ``OBS_SIZE`` array, 0 on the flags and the command.
+        A ``SENSOR_SIZE`` array, 0 on the flags and the command.
     """
     measured = ~_mask(COMMAND_FIELDS + FLAG_FIELDS)
     variance = np.where(measured, uniform**2, 0.0)
     if sensor:
         for name, level in SENSOR_NOISE.items():
-            variance[OBS_LAYOUT[name]] += level**2
+            variance[SENSOR_LAYOUT[name]] += level**2
     return np.sqrt(variance)

@@ -16,9 +16,9 @@ import numpy as np
 
 from dqnlib.envs.pick._deps import mujoco
 from dqnlib.envs.pick.delays import DelayLine
-from dqnlib.envs.pick.noise import COMMAND_MASK, channel_noise
+from dqnlib.envs.pick.noise import SENSOR_COMMAND_MASK, channel_noise
 from dqnlib.envs.pick.objects import OBJECT_GEOM
-from dqnlib.envs.pick.observation import PROPRIO_INDEX
+from dqnlib.envs.pick.observation import OBS_SIZE
 from dqnlib.envs.pick.robot import PAD_GEOMS
 
 TEXTURED_MATERIAL = "object_checker"
@@ -117,10 +117,19 @@ class Randomiser:
     Args:
         model: the compiled scene (with ``texture_assets_xml`` in its assets).
         spec: what to randomise.
+        proprio_index: where an observation's ``proprio`` part comes from in the sensor
+            vector (``observation.PROPRIO_OF``; None without one).
     """
 
-    def __init__(self, model, spec: RandomisationSpec) -> None:
+    def __init__(
+        self, model, spec: RandomisationSpec, proprio_index: np.ndarray | None = None
+    ) -> None:
         self.spec = spec
+        every = np.arange(OBS_SIZE)
+        self._index = {
+            "vector": every,
+            "proprio": every if proprio_index is None else proprio_index,
+        }
         self._rng = np.random.default_rng()
         self._geom = model.geom(OBJECT_GEOM).id
         self._material = model.material(TEXTURED_MATERIAL).id
@@ -186,11 +195,10 @@ class Randomiser:
                     for key, value in late.items()}  # fmt: skip
         return self._current_command(_kind(late), late, observation)
 
-    @staticmethod
-    def _current_command(kind: str, late: np.ndarray, now: np.ndarray) -> np.ndarray:
+    def _current_command(self, kind: str, late: np.ndarray, now: np.ndarray) -> np.ndarray:
         if kind == "image":
             return late
-        mask = COMMAND_MASK if kind == "vector" else COMMAND_MASK[PROPRIO_INDEX]
+        mask = SENSOR_COMMAND_MASK[self._index[kind]]
         out = late.copy()
         out[mask] = now[mask]
         return out
@@ -208,7 +216,7 @@ class Randomiser:
             return np.clip(np.rint(array + noise), 0, 255).astype(np.uint8)
         if not self._noisy_channels:
             return array
-        std = self._std if kind == "vector" else self._std[PROPRIO_INDEX]
+        std = self._std[self._index[kind]]
         return (array + self._rng.normal(0.0, 1.0, array.shape) * std).astype(array.dtype)
 
 

@@ -60,6 +60,12 @@ class PhysicsSpec:
 # Frames the whole arm from its base to its raised elbow, and the workspace in front of it.
 SCENE_CAMERA_POS = (0.95, -0.55, 0.55)
 SCENE_CAMERA_TARGET = (0.33, 0.0, 0.30)
+# Fixed beside the table, in front of the arm and to its right, looking down at the spawn
+# area at about 20 degrees: every spawn place and the gripper's lift stay in view, and the
+# fingers never hide the object from it (``benchmarks.pick_camera`` measures both).
+CELL_CAMERA_POS = (0.85, -0.40, 0.22)
+CELL_CAMERA_TARGET = (0.43, 0.0, 0.04)
+CELL_CAMERA_FOVY = 33
 
 
 def scene_xml(
@@ -69,6 +75,7 @@ def scene_xml(
     tendon, equality = robot_coupling_xml()
     pairs = contact_pairs_xml(robot, TABLE_GEOM, physics.table_solref, physics.table_solimp)
     scene_axes = look_at_xyaxes(SCENE_CAMERA_POS, SCENE_CAMERA_TARGET)
+    cell_axes = look_at_xyaxes(CELL_CAMERA_POS, CELL_CAMERA_TARGET)
     return f"""
 <mujoco model="dqnlib_pick">
   <compiler angle="degree" autolimits="true"/>
@@ -89,6 +96,8 @@ def scene_xml(
           solimp="{" ".join(map(str, physics.table_solimp))}"/>
     <camera name="scene" pos="{" ".join(map(str, SCENE_CAMERA_POS))}" xyaxes="{scene_axes}"
             fovy="55"/>
+    <camera name="cell" pos="{" ".join(map(str, CELL_CAMERA_POS))}" xyaxes="{cell_axes}"
+            fovy="{CELL_CAMERA_FOVY}"/>
     {arm_body_xml(robot)}
     {object_body_xml}
   </worldbody>
