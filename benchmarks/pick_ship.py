@@ -46,11 +46,12 @@ def _command_line(arguments: dict) -> str:
     return " ".join(parts)
 
 
-def fresh_success(policy, episodes: int) -> dict[str, float]:
-    """Greedy success per start mode over ``episodes`` fresh starts each."""
+def fresh_success(policy, episodes: int, env=None) -> dict[str, float]:
+    """Greedy success per start mode over ``episodes`` fresh starts each (in ``env``, a
+    default ``PickEnv`` when None)."""
     from dqnlib.envs.pick import START_MODES, PickEnv
 
-    env = PickEnv()
+    env = env or PickEnv()
     out = {}
     for index, mode in enumerate(START_MODES):
         wins = 0
