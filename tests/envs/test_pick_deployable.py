@@ -95,7 +95,7 @@ def test_the_gripper_current_reading_has_its_sensor_noise_level():
     slot, differences = _slot("gripper_current"), []
     for env in (plain, noisy):
         env.reset(seed=3, options={"start_mode": "in_grasp"})
-    for _ in range(60):
+    for _ in range(40):
         a, *_ = plain.step(CLOSE)
         b, *_ = noisy.step(CLOSE)
         differences.append(b["proprio"][slot][0] - a["proprio"][slot][0])

@@ -155,3 +155,21 @@ def test_small_cubes_start_in_grasp_with_the_fingertips_clear_of_the_table():
         stuck += info["stuck"]
         done = terminated or truncated
     assert info["is_success"] and stuck == 0
+
+
+def test_the_fingers_keep_to_the_grippers_speed_limit_at_a_reference_share():
+    # by default the reference runs at the stated 150 mm/s and the fingers peak at 191 mm/s
+    from benchmarks.pick_physics import every_substep
+    from dqnlib.envs.pick import RobotSpec
+    from dqnlib.envs.pick.env import OPEN
+
+    env = PickEnv(robot=RobotSpec(grip_reference_share=0.77))
+    env.reset(seed=0, options={"start_mode": "far"})
+    dofs = [int(env.model.joint(j).dofadr[0]) for j in ("finger_left", "finger_right")]
+    speeds = []
+    with every_substep(lambda m, d: speeds.append(np.abs(d.qvel[dofs]).max())):
+        for action in [CLOSE] * 8 + [OPEN] * 8:
+            env.step(action)
+    spec = env.robot_spec
+    assert max(speeds) <= spec.grip_speed
+    assert max(speeds) > 0.9 * spec.grip_speed  # and near it: not slowed far below

@@ -158,7 +158,7 @@ class ArmController:
     def set_gripper(self, data, closed: bool) -> None:
         """Move the gripper towards fully closed or fully open at its finger speed (the servo's
         force limit squeezes)."""
-        rate = 2.0 * self.spec.grip_speed
+        rate = 2.0 * self.spec.grip_reference_speed
         data.ctrl[self._grip_act] = -rate if closed else rate
 
     def gripper_force(self, data) -> float:

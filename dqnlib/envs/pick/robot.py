@@ -42,9 +42,16 @@ class RobotSpec:
             constant and damping ratio, ``solimp`` dmin, dmax, width), which their pairs with
             the object have.
         grip_force: force limit of the gripper servo (N, on each finger).
-        grip_speed: speed of each finger (m/s; Hand-E: 20-150 mm/s): the gripper servo's
-            reference moves at this speed until fully open or closed, and the servo squeezes
-            with up to ``grip_force`` once the pads meet the object.
+        grip_speed: speed limit of each finger (m/s; Hand-E: 20-150 mm/s): the gripper
+            servo's reference moves at ``grip_reference_share`` of it until fully open or
+            closed, and the servo squeezes with up to ``grip_force`` once the pads meet the
+            object.
+        grip_reference_share: the share of ``grip_speed`` the gripper servo's reference moves
+            at. The fingers overshoot their reference's speed by about a quarter as they start
+            (at the default 1 they peak at 191 mm/s against 150): at 0.77 the peak stays within
+            ``grip_speed`` (``tests/envs/test_pick_physics.py``). The default stays 1 while the
+            shipped policy is the one trained with it: at 0.77 it fell from 50/50 per start mode
+            to 49/50 far and 41/50 above (``benchmarks.pick_card``).
         finger_damping: viscous damping of each finger (N s/m). Kept light: a damping that
             slowed the fingers to a safe closing speed (250) made the squeezing pads oscillate
             by 2.8 mm at 3 Hz under the 2 ms timestep.
@@ -86,18 +93,23 @@ class RobotSpec:
     arm_kv: float = 120.0
     joint_speed_limits: tuple[float, ...] = (225.0, 150.0, 164.0, 225.0, 173.0, 360.0)
     reference_speed_share: float = 0.9
+    grip_reference_share: float = 1.0
     joint_torque_limits: tuple[float, ...] = (80.0, 120.0, 60.0, 15.0, 15.0, 8.0)
     gravity_compensation: bool = True
     damper_filter: float = 0.02
+
+    @property
+    def grip_reference_speed(self) -> float:
+        """The speed of each finger's reference (m/s)."""
+        return self.grip_speed * self.grip_reference_share
 
     def __post_init__(self) -> None:
         for name in ("grip_force", "grip_speed", "finger_stroke", "arm_kp", "damper_filter"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not 0 < self.reference_speed_share <= 1:
-            raise ValueError(
-                f"reference_speed_share must be in (0, 1], got {self.reference_speed_share}"
-            )
+        for name in ("reference_speed_share", "grip_reference_share"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ValueError(f"{name} must be in (0, 1], got {getattr(self, name)}")
         for name in ("joint_speed_limits", "joint_torque_limits"):
             limits = getattr(self, name)
             if len(limits) != len(ARM_JOINTS) or not all(value > 0 for value in limits):
@@ -261,7 +273,7 @@ def robot_actuators_xml(spec: RobotSpec) -> str:
         )
     arm = "\n".join(servos)
     grip_kp = 5.0 * spec.grip_force / spec.max_opening
-    rate = 2.0 * spec.grip_speed  # the opening is the sum of the two fingers' strokes
+    rate = 2.0 * spec.grip_reference_speed  # the opening is the sum of the fingers' strokes
     return f"""
 {arm}
 <intvelocity name="{GRIPPER_ACTUATOR}" tendon="opening" kp="{grip_kp:.1f}"
