@@ -68,6 +68,23 @@ def test_a_far_command_is_limited_to_the_tool_speed():
     assert np.linalg.norm(env.controller.tool_position(env.data) - FAR.tool_target) < 0.005
 
 
+def test_a_far_turn_is_refused_or_spread_and_the_tool_keeps_to_the_speed_limit():
+    refusing = PickEnv(motion=MotionLimits(on_limit="refuse"))
+    refusing.reset(seed=3, options={"start_mode": "far"})
+    before = refusing.data.qpos.copy()
+    with pytest.raises(CommandRefusedError, match="max_turn"):
+        refusing.send(CartesianCommand(refusing.command.tool_target, yaw=1.0))
+    np.testing.assert_array_equal(refusing.data.qpos, before)
+    env = PickEnv()
+    env.reset(seed=0, options={"start_mode": "far"})
+    turned = CartesianCommand((0.55, -0.05, 0.22), yaw=1.0)  # far, and a turn of 57 degrees
+    env.send(turned)
+    assert env.command.yaw == pytest.approx(env.motion_limits.max_turn)
+    speeds = _tool_speeds(env, turned, 40)
+    assert speeds.max() <= env.motion_limits.tool_speed
+    assert env.command.yaw == pytest.approx(1.0)
+
+
 def test_an_unreachable_target_is_refused_or_clipped_into_reach():
     out_of_reach = CartesianCommand((0.62, 0.28, 0.35))
     env = PickEnv(motion=MotionLimits(on_limit="refuse", max_displacement=1.0))

@@ -130,6 +130,10 @@ class PickEnv(gym.Env):
                 f"step_size {step_size} m is above max_displacement "
                 f"{self.motion_limits.max_displacement} m"
             )
+        if yaw_step > self.motion_limits.max_turn:
+            raise ValueError(
+                f"yaw_step {yaw_step} rad is above max_turn {self.motion_limits.max_turn} rad"
+            )
         self.observation_kind = observation
         self.render_mode = render_mode
         self.robot_spec = robot or RobotSpec()
@@ -258,8 +262,9 @@ class PickEnv(gym.Env):
         """Follow ``command`` for one control period (``physics.substeps`` physics steps), as
         ``step`` does for the command its action makes. Before any motion the target is kept
         in the workspace box and the yaw within ``yaw_limit``; a target out of the arm's
-        tool-down reach or farther than ``motion.max_displacement`` from the current one is
-        clipped, or refused under ``motion.on_limit="refuse"``. The tool then heads for the
+        tool-down reach or farther than ``motion.max_displacement`` from the current one, or a
+        turn past ``motion.max_turn``, is clipped, or refused under
+        ``motion.on_limit="refuse"``. The tool then heads for the
         target along a path that keeps the tool within ``motion.tool_speed`` and
         ``motion.tool_acceleration``.
 
@@ -284,8 +289,10 @@ class PickEnv(gym.Env):
         target = np.asarray(command.tool_target, float)
         if target.shape != (3,) or not np.all(np.isfinite(target)) or not np.isfinite(command.yaw):
             raise ValueError(f"command must hold a finite (x, y, z) target and yaw, got {command}")
+        yaw = float(min(max(command.yaw, -self.yaw_limit), self.yaw_limit))
+        turn = self._gate.check_turn(yaw, self._yaw, refuse=refuse)  # before any motion
         self._target = self._gate.check(target, self._target, refuse=refuse)
-        self._yaw = float(min(max(command.yaw, -self.yaw_limit), self.yaw_limit))
+        self._yaw = turn
         self._closed = bool(command.gripper_closed)
         target, yaw, closed = self.randomiser.actuation.push(
             (self._target.copy(), self._yaw, self._closed)

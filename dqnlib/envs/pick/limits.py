@@ -44,6 +44,9 @@ class MotionLimits:
             tool past them; at these shares the tool itself stays within them on the far
             command of ``benchmarks.pick_limits`` (the acceleration to within 1.3x: the
             servos jerk at each period's change of speed), which measures it.
+        max_turn: largest change of the tool's yaw one command may ask (rad): a command that
+            turns the tool far at once takes the tool point past ``tool_speed`` while the wrist
+            turns.
         reach_margin: how far inside the arm's full stretch a target must stay (m): a
             stretched arm is singular and its IK stops converging.
         on_limit: ``PickEnv.send`` "clip"s a command to the limits or "refuse"s it
@@ -53,13 +56,14 @@ class MotionLimits:
     max_displacement: float = 0.05
     tool_speed: float = 0.5
     tool_acceleration: float = 10.0
-    path_speed_share: float = 0.85
+    path_speed_share: float = 0.8
     path_acceleration_share: float = 0.7
+    max_turn: float = math.radians(7.5)
     reach_margin: float = 0.01
     on_limit: str = "clip"
 
     def __post_init__(self) -> None:
-        for name in ("max_displacement", "tool_speed", "tool_acceleration"):
+        for name in ("max_displacement", "tool_speed", "tool_acceleration", "max_turn"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         for name in ("path_speed_share", "path_acceleration_share"):
@@ -150,3 +154,15 @@ class CommandGate:
                 f"command moves the target {distance:.3f} m, above max_displacement {limit} m"
             )
         return current + move * (limit / distance)
+
+    def check_turn(self, yaw: float, current: float, *, refuse: bool) -> float:
+        """The yaw to follow for a command asking for ``yaw`` from ``current`` (rad): at most
+        ``max_turn`` from it (clipped, or refused when ``refuse``)."""
+        turn, most = yaw - current, self.limits.max_turn
+        if abs(turn) <= most:
+            return yaw
+        if refuse:
+            raise CommandRefusedError(
+                f"command turns the tool {abs(turn):.3f} rad, above max_turn {most:.3f} rad"
+            )
+        return current + math.copysign(most, turn)
