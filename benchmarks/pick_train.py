@@ -11,7 +11,10 @@ mode on the shipped policy's fresh starts, under ``standard`` and without random
     python -m benchmarks.pick_train --run-dir /path/outside/git                  # record only
     python -m benchmarks.pick_train --run-dir /path/outside/git --evaluate      # + success
 
-Run it at low priority on a shared machine (``nice -n 19``); torch uses one thread.
+Run it at low priority on a shared machine (``nice -n 19``); torch uses one thread. The
+divergence guard's ``reward_bound`` is the success bonus after ``reward_scale`` (10): left to
+its robust estimate (the 0.99 quantile of the rewards, the small approach terms), it stopped
+a first run at 70,000 steps when Q-values rightly neared the bonus.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ TRAIN = [
     "--set", "checkpoint.keep=2",
     "--set", "eval.every_steps=50000",
     "--set", "eval.episodes=30",
+    "--set", "divergence.reward_bound=10",
     "--set", 'env_kwargs={"randomisation": "standard"}',
 ]  # fmt: skip
 
