@@ -4,8 +4,9 @@ Each chunk runs ``dqnlib train`` to a new total of env steps (the first starts t
 ones resume it from its newest checkpoint), so a run that outlives a session goes on in the next
 one. The run directory (checkpoints, the model) stays outside git; what is committed is the
 record ``benchmarks/results/pick_train_<tag>.json``: the command, the run directory, the steps
-its newest checkpoint holds, and after a chunk that finished its model's greedy success per start
-mode on the shipped policy's fresh starts, under ``standard`` and without randomisation.
+its newest checkpoint holds, and with ``--evaluate`` the greedy success per start mode of the
+``model.pt`` the last finished chunk wrote, on the shipped policy's fresh starts, under
+``standard`` and without randomisation.
 
     python -m benchmarks.pick_train --run-dir /path/outside/git --chunk 250000   # start/resume
     python -m benchmarks.pick_train --run-dir /path/outside/git                  # record only
@@ -53,10 +54,13 @@ def chunk(run_dir: Path, total: int) -> None:
 
 
 def progress(run_dir: Path) -> dict:
-    """The steps the run's newest checkpoint holds, and where it is."""
+    """The steps the run's newest checkpoint holds, where it is, and the steps of the model the
+    last finished chunk wrote."""
     marks = sorted((run_dir / "checkpoints").glob("ckpt-*.json"))
     newest = json.loads(marks[-1].read_text()) if marks else None
+    summary = run_dir / "summary.json"  # written when a chunk ends, beside its model.pt
     return {
+        "model_env_steps": json.loads(summary.read_text())["env_steps"] if summary.is_file() else 0,
         "run_dir": str(run_dir),
         "command": "python -m dqnlib train " + " ".join(TRAIN),
         "newest_checkpoint": str(marks[-1].with_suffix(".pt")) if marks else None,
