@@ -8,7 +8,7 @@ pytest.importorskip("mujoco")
 
 from pick_helpers import play
 
-from dqnlib.envs.pick import PickEnv, ScriptedPicker
+from dqnlib.envs.pick import MotionLimits, PickEnv, ScriptedPicker
 from dqnlib.envs.pick.controller import TOOL_DOWN
 from dqnlib.envs.pick.env import MINUS_YAW, OBS_LAYOUT, PLUS_YAW, STAY
 from dqnlib.envs.pick.objects import SHAPES, ObjectSpec
@@ -21,7 +21,8 @@ def _turned(yaw: float) -> np.ndarray:
 
 
 def test_yaw_actions_turn_the_tool_by_their_step_up_to_the_limit():
-    env = PickEnv(yaw_step=np.pi / 12, yaw_limit=np.pi / 4)
+    turns = MotionLimits(max_turn=np.pi / 12)  # a step larger than the default turn limit
+    env = PickEnv(yaw_step=np.pi / 12, yaw_limit=np.pi / 4, motion=turns)
     env.reset(seed=0, options={"start_mode": "above"})
     yaws = []
     for action in [PLUS_YAW] * 4 + [MINUS_YAW]:
