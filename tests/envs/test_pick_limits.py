@@ -63,9 +63,26 @@ def test_a_far_command_is_limited_to_the_tool_speed():
     moved = np.linalg.norm(np.array(env.command.tool_target) - start)
     assert moved == pytest.approx(env.motion_limits.max_displacement)
     speeds = _tool_speeds(env, FAR, 40)  # sent again and again: the tool gets there
-    # the path keeps to the limit; the tool overshoots it while catching up at the start
-    assert speeds.max() < 1.2 * env.motion_limits.tool_speed
+    # the path keeps below the limit, so the tool catching up with it stays within it
+    assert speeds.max() <= env.motion_limits.tool_speed
     assert np.linalg.norm(env.controller.tool_position(env.data) - FAR.tool_target) < 0.005
+
+
+def test_a_far_turn_is_refused_or_spread_and_the_tool_keeps_to_the_speed_limit():
+    refusing = PickEnv(motion=MotionLimits(on_limit="refuse"))
+    refusing.reset(seed=3, options={"start_mode": "far"})
+    before = refusing.data.qpos.copy()
+    with pytest.raises(CommandRefusedError, match="max_turn"):
+        refusing.send(CartesianCommand(refusing.command.tool_target, yaw=1.0))
+    np.testing.assert_array_equal(refusing.data.qpos, before)
+    env = PickEnv()
+    env.reset(seed=0, options={"start_mode": "far"})
+    turned = CartesianCommand((0.55, -0.05, 0.22), yaw=1.0)  # far, and a turn of 57 degrees
+    env.send(turned)
+    assert env.command.yaw == pytest.approx(env.motion_limits.max_turn)
+    speeds = _tool_speeds(env, turned, 40)
+    assert speeds.max() <= env.motion_limits.tool_speed
+    assert env.command.yaw == pytest.approx(1.0)
 
 
 def test_an_unreachable_target_is_refused_or_clipped_into_reach():

@@ -158,8 +158,12 @@ class ArmController:
     def set_gripper(self, data, closed: bool) -> None:
         """Move the gripper towards fully closed or fully open at its finger speed (the servo's
         force limit squeezes)."""
-        rate = 2.0 * self.spec.grip_speed
+        rate = 2.0 * self.spec.grip_reference_speed
         data.ctrl[self._grip_act] = -rate if closed else rate
+
+    def gripper_force(self, data) -> float:
+        """The gripper servo's force (N; negative squeezing), what its motor current measures."""
+        return float(data.actuator_force[self._grip_act])
 
     def reset(
         self, data, tool_target: Sequence[float], yaw: float = 0.0, *, iterations: int = 60
