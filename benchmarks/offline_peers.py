@@ -1,6 +1,6 @@
 """dqnlib's discrete CQL against d3rlpy's DiscreteCQL on the same dataset, network and batch.
 
-Both learn from the weak CartPole dataset of ``benchmarks/offline_cartpole.py`` (made here
+Both learn from the weak CartPole dataset of ``benchmarks/offline_learning.py`` (made here
 the same way) with the same settings: Double DQN's Huber TD loss plus the logsumexp penalty,
 alpha 1, a 256-256 MLP, batches of 64, Adam at 1e-4 with eps 1e-8, no gradient clipping, a
 hard target copy every 500 updates, gamma 0.99, one torch thread. Speed: each contender runs
@@ -149,9 +149,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         os.environ["MINARI_DATASETS_PATH"] = str(work / "datasets")
-        from benchmarks.offline_cartpole import make_dataset
+        from benchmarks.offline_learning import RECIPES, make_dataset
 
-        data_mean = make_dataset(work)
+        data_mean = make_dataset(work, RECIPES["cartpole-weak"])
         dataset = d3rlpy_dataset()
         ratios = []
         for r in range(args.rounds):

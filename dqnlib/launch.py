@@ -28,6 +28,7 @@ from dqnlib.envs.make import default_vector, make_vec_env
 from dqnlib.offline.source import (
     dataset_source,
     fill_partitions,
+    normalized_columns,
     open_dataset,
     open_partition_datasets,
 )
@@ -154,4 +155,5 @@ def build_trainer(
         schedule=schedule,
         config=config,
         finish=None if directory is None else functools.partial(finish_run, run_dir=directory),
+        eval_columns=normalized_columns(dataset),
     )

@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -18,7 +19,7 @@ from offline_helpers import cartpole_dataset
 from resume_helpers import comparable, keep_only_the_first_checkpoint
 
 from dqnlib import build_trainer
-from dqnlib.offline.dataset import load_dataset
+from dqnlib.offline.dataset import DatasetError, load_dataset
 from dqnlib.offline.source import DatasetSource
 from dqnlib.presets.offline import resolve_offline_config
 from dqnlib.run.resume import resume_trainer
@@ -112,3 +113,44 @@ def test_a_recorded_policy_loads_back_with_its_provenance(tmp_path, capsys):
                   "--out", "test/rec-v0"])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert again == 2 and len(err) == 1 and "exists already" in err[0]
+
+
+def _with_reference_scores(dataset_id, low, high):
+    path = load_dataset(dataset_id).path / "metadata.json"
+    metadata = json.loads(path.read_text())
+    metadata.update(ref_min_score=low, ref_max_score=high)
+    path.write_text(json.dumps(metadata))
+
+
+def test_scores_are_normalised_by_the_datasets_reference_scores(tmp_path):
+    cartpole_dataset("test/weak-v0", 4, 0.7)
+    _with_reference_scores("test/weak-v0", 10.0, 110.0)
+    config = resolve_offline_config(
+        "test/weak-v0", "CartPole-v1", "bc", steps=20,
+        overrides=[*SMALL, "eval.every_steps=10", "eval.episodes=2"],
+    )  # fmt: skip
+    build_trainer(config, tmp_path / "run", progress=False).run()
+    evals = pd.read_csv(tmp_path / "run" / "eval.csv")
+    assert len(evals) == 2
+    assert np.allclose(evals.normalized_return, (evals.mean_return - 10.0) / 100.0)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["best_normalized"] == pytest.approx((summary["best_mean"] - 10.0) / 100.0)
+
+
+def test_a_dataset_without_reference_scores_adds_no_column(tmp_path):
+    cartpole_dataset("test/weak-v0", 4, 0.7)
+    config = resolve_offline_config(
+        "test/weak-v0", "CartPole-v1", "bc", steps=10,
+        overrides=[*SMALL, "eval.every_steps=10", "eval.episodes=1"],
+    )  # fmt: skip
+    build_trainer(config, tmp_path / "run", progress=False).run()
+    assert "normalized_return" not in pd.read_csv(tmp_path / "run" / "eval.csv")
+    assert "best_normalized" not in json.loads((tmp_path / "run" / "summary.json").read_text())
+
+
+@pytest.mark.parametrize(("low", "high"), [(10.0, None), (50.0, 50.0), ("a", 1.0)])
+def test_unusable_reference_scores_are_refused(low, high):
+    cartpole_dataset("test/weak-v0", 2, 0.7)
+    _with_reference_scores("test/weak-v0", low, high)
+    with pytest.raises(DatasetError, match="ref_min_score"):
+        load_dataset("test/weak-v0")

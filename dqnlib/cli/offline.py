@@ -80,8 +80,9 @@ def cmd_offline(args: argparse.Namespace) -> int:
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:
-    """``dqnlib dataset RUN_DIR``: record the run's network, epsilon-greedy, into a new
-    Minari dataset (under ``MINARI_DATASETS_PATH``) with the run's provenance in its metadata.
+    """``dqnlib dataset RUN_DIR``: record the run's network, epsilon-greedy, or export its
+    replay (``--from-replay``), into a new Minari dataset (under ``MINARI_DATASETS_PATH``)
+    with the run's provenance in its metadata.
 
     Args:
         args: The parsed command line.
@@ -90,14 +91,29 @@ def cmd_dataset(args: argparse.Namespace) -> int:
         0.
 
     Raises:
-        CLIError: If the run directory does not exist.
+        CLIError: If the run directory does not exist, or the options mix the two ways.
     """
+    from dqnlib.offline.export import export_replay
     from dqnlib.offline.record import record_policy
 
     import_modules(args.imports or [])
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
         raise CLIError(f"run directory {run_dir} does not exist")
+    if args.from_replay:
+        if args.episodes is not None or args.epsilon is not None or args.best:
+            raise CLIError(
+                "--from-replay exports the replay: --episodes, --epsilon and --best "
+                "are for recording the policy"
+            )
+        recording = export_replay(run_dir, args.out)
+        print(
+            f"exported {recording.steps} transitions ({recording.episodes} episodes) from the "
+            f"replay of {run_dir} -> {args.out} ({recording.path})"
+        )
+        return 0
+    if args.episodes is None or args.epsilon is None:
+        raise CLIError("give --episodes N and --epsilon E (or --from-replay)")
     recording = record_policy(
         run_dir,
         args.out,
@@ -154,14 +170,19 @@ def add_offline_commands(sub: Any) -> None:
 
     dataset = sub.add_parser(
         "dataset",
-        help="record a trained run's policy (epsilon-greedy) into a Minari dataset",
-        description="Record RUN_DIR's model.pt playing its env epsilon-greedily into a new "
+        help="record a trained run's policy (epsilon-greedy), or export its replay, into a "
+        "Minari dataset",
+        description="Record RUN_DIR's model.pt playing its env epsilon-greedily (--episodes, "
+        "--epsilon), or export its latest checkpoint's replay (--from-replay), into a new "
         "Minari dataset under MINARI_DATASETS_PATH, the run's provenance in its metadata.",
     )
     dataset.add_argument("run_dir", help="a finished run's directory")
-    dataset.add_argument("--episodes", type=positive, required=True, help="episodes to record")
+    dataset.add_argument("--episodes", type=positive, help="episodes to record")
+    dataset.add_argument("--epsilon", type=float, help="probability of a random action per step")
     dataset.add_argument(
-        "--epsilon", type=float, required=True, help="probability of a random action per step"
+        "--from-replay",
+        action="store_true",
+        help="export the latest checkpoint's replay (one-step transitions) instead of recording",
     )
     dataset.add_argument("--out", required=True, help="the new dataset's id, e.g. cartpole/weak-v0")
     dataset.add_argument("--seed", type=int, default=0, help="seeds the env and random actions")

@@ -88,6 +88,31 @@ class OfflineDataset:
         found = self.metadata.get(PROVENANCE_KEY, {})
         return found if isinstance(found, dict) else {}
 
+    @property
+    def reference_scores(self) -> tuple[float, float] | None:
+        """Minari's ``ref_min_score`` and ``ref_max_score`` from the metadata (None when it
+        gives neither); ``load_dataset`` has checked them."""
+        low, high = self.metadata.get("ref_min_score"), self.metadata.get("ref_max_score")
+        return None if low is None and high is None else (float(low), float(high))
+
+    def normalized(self, score: float) -> float:
+        """``score`` normalised as Minari does: ``(score - ref_min) / (ref_max - ref_min)``
+        (0 the reference minimum, 1 the maximum).
+
+        Args:
+            score: A return.
+
+        Returns:
+            The normalised score.
+
+        Raises:
+            ValueError: If the dataset gives no reference scores.
+        """
+        if self.reference_scores is None:
+            raise ValueError(f"dataset {self.name!r} gives no reference scores")
+        low, high = self.reference_scores
+        return (float(score) - low) / (high - low)
+
     def returns(self) -> np.ndarray:
         """Every episode's undiscounted return."""
         return np.array([float(e.rewards.sum()) for e in self.episodes])
@@ -192,6 +217,7 @@ def load_dataset(name: str) -> OfflineDataset:
         layout = observation_layout(observation_space)
     except SpaceError as err:
         raise DatasetError(f"dataset {name!r}: {err}") from None
+    _check_reference_scores(name, metadata)
     env_id = env_id_of(metadata)
     episodes = list(_episodes(name, data, layout, action_space))
     if not any(len(e) for e in episodes):
@@ -201,6 +227,19 @@ def load_dataset(name: str) -> OfflineDataset:
 
 def _short(err: BaseException) -> str:
     return " ".join(str(err).split())[:300] or type(err).__name__
+
+
+def _check_reference_scores(name: str, metadata: dict[str, Any]) -> None:
+    """Both of ``ref_min_score`` and ``ref_max_score`` or neither, finite, min < max."""
+    low, high = metadata.get("ref_min_score"), metadata.get("ref_max_score")
+    if low is None and high is None:
+        return
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (low, high))
+    if not numbers or not np.isfinite([low, high]).all() or not low < high:
+        raise DatasetError(
+            f"dataset {name!r}: ref_min_score {low!r} and ref_max_score {high!r} must both be "
+            "finite numbers, min < max"
+        )
 
 
 def _check_actions(name: str, space: gym.Space) -> None:

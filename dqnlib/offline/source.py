@@ -4,7 +4,7 @@ loop (``train.total_steps``, evaluation, checkpoints) is in gradient steps."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -14,6 +14,7 @@ from dqnlib.config import Config, ConfigError
 from dqnlib.episodes import StepOutcome
 from dqnlib.offline.dataset import OfflineDataset, check_env_spaces, fill_replay, load_dataset
 from dqnlib.replay.protocol import TransitionSink
+from dqnlib.training.hooks import EvalResult
 
 
 class DatasetSource:
@@ -171,3 +172,24 @@ def fill_partitions(
         check_env_spaces(dataset, env.single_observation_space, env.single_action_space)
         r = config.returns
         fill_replay(dataset, replay, n_step=r.n_step, gamma=r.gamma, part=index + 1)
+
+
+def normalized_columns(
+    dataset: OfflineDataset | None,
+) -> Callable[[EvalResult], dict[str, float]] | None:
+    """An offline run's extra eval.csv column: ``normalized_return``, the evaluation's mean
+    return normalised by the dataset's reference scores (``OfflineDataset.normalized``).
+
+    Args:
+        dataset: The run's dataset (None: an online run).
+
+    Returns:
+        The column's function, or None without a dataset or without reference scores.
+    """
+    if dataset is None or dataset.reference_scores is None:
+        return None
+
+    def columns(result: EvalResult) -> dict[str, float]:
+        return {"normalized_return": dataset.normalized(result.mean)}
+
+    return columns

@@ -24,6 +24,15 @@ from dqnlib.visual.plots import plot_runs
 LOGS = ("episodes", "updates", "eval", "events", "throughput")
 
 
+def _normalized_best(trainer: Any, best: Any) -> dict[str, float]:
+    """``best_normalized``: the best evaluation's normalised score, when the trainer's
+    ``eval_columns`` give one (an offline run on a dataset with reference scores)."""
+    if best is None or trainer.eval_columns is None:
+        return {}
+    found = trainer.eval_columns(best).get("normalized_return")
+    return {} if found is None else {"best_normalized": found}
+
+
 def finish_run(trainer: Trainer, run_dir: Path) -> dict[str, Any]:
     """Write ``run_dir``'s model.pt, episodes.png (when an episode finished) and summary.json.
 
@@ -79,6 +88,7 @@ def finish_run(trainer: Trainer, run_dir: Path) -> dict[str, Any]:
         "healthy_update": restored,
         "best_step": None if best is None else best.step,
         "best_mean": None if best is None else best.mean,
+        **_normalized_best(trainer, best),
         # a Ray run's start (Ray and its processes up, until the first round); others: None
         "start_seconds": getattr(trainer.source, "start_seconds", None),
         "files": {name: str(path) for name, path in files.items()},

@@ -55,6 +55,8 @@ class Trainer:
         finish: Called with the trainer when ``run()`` ends, after the callbacks; its result is
             ``outputs`` (``build_trainer`` with a run directory: model.pt, the plot and
             summary.json, ``dqnlib.run.outputs.finish_run``). None: nothing.
+        eval_columns: More eval.csv columns from each evaluation (an offline run's
+            ``normalized_return``, from its dataset's reference scores); None: none.
 
     Raises:
         TypeError: If ``source`` lacks the ``Source`` methods, or ``schedule`` or a callback
@@ -76,6 +78,7 @@ class Trainer:
         progress: bool | None = None,
         config: Config | None = None,
         finish: Callable[[Trainer], Any] | None = None,
+        eval_columns: Callable[[EvalResult], dict[str, float]] | None = None,
     ) -> None:
         if not isinstance(source, Source):
             raise TypeError(f"source {type(source).__name__} lacks the Source methods")
@@ -110,6 +113,7 @@ class Trainer:
         self.last_max_abs_reward = 0.0
         """The largest |reward| of the latest step (kept transitions only)."""
         self.finish = finish
+        self.eval_columns = eval_columns
         self.outputs: Any = None
         """What ``finish`` returned at the end of the latest ``run()`` (None before)."""
         self._interrupt: int | None = None
@@ -239,6 +243,7 @@ class Trainer:
                     "max_return": max(result.returns),
                     "episodes": len(result.returns),
                     "train_seconds": self.state.train_seconds,
+                    **(self.eval_columns(result) if self.eval_columns else {}),
                 },
             )
         for callback in self.callbacks:
