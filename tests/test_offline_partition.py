@@ -58,3 +58,25 @@ def test_a_dataset_partition_takes_no_route_and_no_actors():
                 "replay": {"partitions": [{"name": "d", "dataset": "x/y-v0", "route": "none"}]},
             }
         )
+
+
+def test_the_offline_to_online_preset_is_the_env_preset_with_the_dataset_as_a_partition():
+    from dqnlib.presets import resolve_config
+    from dqnlib.presets.offline import resolve_offline_config
+
+    config = resolve_offline_config(
+        "test/weak-v0", "CartPole-v1", "offline-to-online", seed=3, steps=7000,
+        overrides=["replay.capacity=1234"],
+    )  # fmt: skip
+    online = resolve_config("CartPole-v1", None, seed=3, steps=7000)
+    assert config.offline.dataset is None  # an online run: the env is stepped
+    assert (config.network, config.agent, config.train) == (
+        online.network, online.agent, online.train,
+    )  # fmt: skip
+    assert config.replay.capacity == 1234
+    [partition] = config.replay.partitions
+    assert (partition.dataset, partition.share, partition.route.name) == (
+        "test/weak-v0",
+        16,
+        "none",
+    )

@@ -150,7 +150,9 @@ def add_offline_commands(sub: Any) -> None:
     offline.add_argument(
         "--preset", default="cql", choices=offline_presets(), help="the method (default cql)"
     )
-    offline.add_argument("--steps", type=int, help="gradient steps (train.total_steps)")
+    offline.add_argument(
+        "--steps", type=int, help="gradient steps (env steps for offline-to-online)"
+    )
     offline.add_argument("--seed", type=int, help="seed of every random part (default 0)")
     offline.add_argument(
         "--env", help="the env to evaluate on, for a dataset that names none (a registered id)"
