@@ -216,9 +216,9 @@ def write(rows: list[dict[str, Any]], data_mean: float, args: Any) -> None:
         f"`PYTHONPATH=. /tmp/peers-offline/bin/python -m benchmarks.offline_peers --rounds "
         f"{args.rounds} --speed-steps {args.speed_steps} --steps {args.steps} --seeds {seeds}`",
         "",
-        "| pair | dqnlib gradient steps/s | peer gradient steps/s | speed ratio (paired) | "
-        "dqnlib score | peer score | score ratio |",
-        "|---|---|---|---|---|---|---|",
+        "| dqnlib | peer | dqnlib gradient steps/s | peer gradient steps/s | speed ratio "
+        "(paired) | dqnlib score | peer score | score ratio |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for ours, theirs in PAIRS:
         ratio = statistics.median((speed[ours] / speed[theirs]).tolist())
@@ -226,7 +226,7 @@ def write(rows: list[dict[str, Any]], data_mean: float, args: Any) -> None:
         peer = score[theirs].mean()
         cells = f"{mine:.1f} | {peer:.1f} | {mine / peer:.2f}" if mine == mine else "- | - | -"
         lines.append(
-            f"| {ours} / {theirs} | {speed[ours].median():.0f} | {speed[theirs].median():.0f} | "
+            f"| {ours} | {theirs} | {speed[ours].median():.0f} | {speed[theirs].median():.0f} | "
             f"{ratio:.2f} | {cells} |"
         )
     (RESULTS / "offline_peers.md").write_text("\n".join(lines) + "\n")

@@ -15,14 +15,25 @@ RECIPES = sorted((DOCS / "recipes").glob("*.py"))
 
 
 def test_every_recipe_is_on_the_recipes_page_or_its_topics():
-    pages = [DOCS / "recipes.md", DOCS / "spaces.md", *sorted((DOCS / "family").glob("*.md"))]
+    pages = [
+        DOCS / "recipes.md",
+        DOCS / "spaces.md",
+        DOCS / "offline.md",
+        *sorted((DOCS / "family").glob("*.md")),
+    ]
     included = {n for p in pages for n in re.findall(r'--8<-- "([\w.]+\.py)"', p.read_text())}
     assert included == {path.name for path in RECIPES}
 
 
 # The recipes that train and assert what the training gave (learning tests).
-LEARNING = {"corridor_env", "layernorm_network", "spaces_masked_dict", "stop_on_average"}
-SLOW = {"spaces_masked_dict"}  # 20 s: the slow tier
+LEARNING = {
+    "corridor_env",
+    "layernorm_network",
+    "spaces_masked_dict",
+    "stop_on_average",
+    "offline_from_a_dataset",
+}
+SLOW = {"spaces_masked_dict", "offline_from_a_dataset"}  # 20 s each: the slow tier
 
 
 def _marks(stem: str) -> list:
