@@ -7,8 +7,9 @@ for some episodes at some epsilon (seed 0):
 
 - ``cartpole-weak``: CartPole-v1 after 3,000 env steps (a poor policy), 300 episodes at
   epsilon 0.6 (most actions random);
-- ``cartpole-good``: CartPole-v1 after 20,000 env steps, its best evaluated network, 50
-  episodes at epsilon 0.05;
+- ``cartpole-good``: CartPole-v1 after 20,000 env steps (the preset freezes its networks
+  once an evaluation reaches 475, so its final network is that solved one), 50 episodes at
+  epsilon 0.05;
 - ``acrobot-weak`` / ``acrobot-good``: Acrobot-v1 after 20,000 env steps, its best evaluated
   network, 200 episodes at epsilon 0.6 / 100 episodes at epsilon 0.05.
 
@@ -69,7 +70,7 @@ class Recipe:
 
 RECIPES = {
     "cartpole-weak": Recipe("cartpole/weak-v0", "CartPole-v1", 3000, False, 300, 0.6),
-    "cartpole-good": Recipe("cartpole/good-v0", "CartPole-v1", 20000, True, 50, 0.05),
+    "cartpole-good": Recipe("cartpole/good-v0", "CartPole-v1", 20000, False, 50, 0.05),
     "acrobot-weak": Recipe("acrobot/weak-v0", "Acrobot-v1", 20000, True, 200, 0.6),
     "acrobot-good": Recipe("acrobot/good-v0", "Acrobot-v1", 20000, True, 100, 0.05),
 }
