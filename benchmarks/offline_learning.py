@@ -166,7 +166,8 @@ def _mean(values: pd.Series) -> str:
 
 
 def write_table(name: str, rows: list[dict[str, str]]) -> None:
-    """The markdown summary: mean and range over seeds per preset."""
+    """The markdown summary: mean and range over seeds per preset, and its ratio to the data's
+    mean and to ``bc``'s (NaN without ``bc`` rows)."""
     recipe = RECIPES[name]
     frame = pd.DataFrame(rows).replace("", "nan").astype({k: float for k in FIELDS[2:]})
     seeds = " ".join(sorted({str(int(float(s))) for s in frame.seed}))
@@ -182,9 +183,11 @@ def write_table(name: str, rows: list[dict[str, str]]) -> None:
         f"in brackets). `python -m benchmarks.offline_learning --dataset {name} --seeds {seeds}`",
         "",
         "| preset | seeds | final | mean of the last 5 evaluations | best | x data mean "
-        "(last 5) | Q at start | discounted return from start | gradient steps/s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "(last 5) | x bc (last 5) | Q at start | discounted return from start | "
+        "gradient steps/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    bc = frame[frame.preset == "bc"].last5.mean()
     for preset in PRESETS:
         part = frame[frame.preset == preset]
         if part.empty:
@@ -195,7 +198,7 @@ def write_table(name: str, rows: list[dict[str, str]]) -> None:
             g = _mean(part.return_start)
         lines.append(
             f"| {preset} | {len(part)} | {final} | {last5} | {best} | "
-            f"{part.last5.mean() / data_mean:.2f} | {q} | {g} | "
+            f"{part.last5.mean() / data_mean:.2f} | {part.last5.mean() / bc:.3f} | {q} | {g} | "
             f"{part.updates_per_s.mean():.0f} |"
         )
     (RESULTS / f"{results_stem(name)}.md").write_text("\n".join(lines) + "\n")
