@@ -1,9 +1,8 @@
 # Hand-typed numbers the drift test (tests/test_docs_drift.py) lets stand, per page, with why:
 # citation (a year, a page of a paper), constant (CartPole's 475 and 500, a bound, a version),
 # setting (a hyperparameter or a budget a run was given), history (figures as a past release
-# measured them: the changelog, the upgrade notes), pending (a measured figure still typed by
-# hand: template it from its committed file, contributing.md says how, and remove it here).
-# A number on a page that is neither a marker nor listed here fails the test; so does an entry
+# measured them: the changelog, the upgrade notes). A measured figure is never listed: it is
+# a marker on a committed file (contributing.md says how). A number on a page that is neither a marker nor listed here fails the test; so does an entry
 # whose number is no longer on its page.
 benchmark-notes.md:
   constant: ["500", "0.21", "4.8", "2.39", "0.419", "475"]
@@ -68,8 +67,8 @@ guides/troubleshooting.md:
   setting: ["0.2"]
 offline.md:
   citation: ["2020", "2019"]
-  setting: ["20,000", "200"]
-  pending: ["3,000", "300"]
+  constant: ["475"]
+  setting: ["200"]
 picking.md:
   citation: ["150", "225", "164", "173", "360", "120"]
   constant: ["255", "1000", "48 of 50", "49 of 50"]

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PAGES = sorted(DOCS.rglob("*.md"))
 ALLOWLIST = DOCS / "figures_allowlist.yml"
-REASONS = ("citation", "constant", "setting", "history", "pending")
+REASONS = ("citation", "constant", "setting", "history")  # a measured figure: a marker
 HEADING = re.compile(r"(#{1,6}) (.*)")
 MEASURED = re.compile(
     r"(?<![\w.])(?:"

@@ -46,16 +46,19 @@ def record(dataset_id: str, episodes: int, epsilon: float) -> float:
     return float(np.mean([sum(e.rewards) for e in played]))
 
 
-with tempfile.TemporaryDirectory() as tmp:
-    os.environ["MINARI_DATASETS_PATH"] = os.path.join(tmp, "datasets")
-    data_mean = record("cartpole/balance-v0", episodes=20, epsilon=0.5)
-    print(f"dataset: {load_dataset('cartpole/balance-v0').transitions} steps, mean {data_mean:.1f}")
-    config = resolve_offline_config(
-        "cartpole/balance-v0", "CartPole-v1", "cql", steps=1000,
-        overrides=["network.hidden_sizes=[64]", "agent.lr=1e-3", "eval.every_steps=500", "eval.episodes=5"],
-    )  # fmt: skip
-    build_trainer(config, os.path.join(tmp, "run"), progress=False).run()
-    evals = pd.read_csv(os.path.join(tmp, "run", "eval.csv"))
-    print(evals[["step", "mean_return"]].to_string(index=False))
-    # Half the data's actions are random; CQL's greedy policy keeps to what the data did well.
-    assert evals.mean_return.max() > 2 * data_mean, (evals.mean_return.max(), data_mean)
+if __name__ == "__main__":
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["MINARI_DATASETS_PATH"] = os.path.join(tmp, "datasets")
+        data_mean = record("cartpole/balance-v0", episodes=20, epsilon=0.5)
+        steps = load_dataset("cartpole/balance-v0").transitions
+        print(f"dataset: {steps} steps, mean {data_mean:.1f}")
+        config = resolve_offline_config(
+            "cartpole/balance-v0", "CartPole-v1", "cql", steps=1000,
+            overrides=["network.hidden_sizes=[64]", "agent.lr=1e-3", "eval.every_steps=500",
+                       "eval.episodes=5"],
+        )  # fmt: skip
+        build_trainer(config, os.path.join(tmp, "run"), progress=False).run()
+        evals = pd.read_csv(os.path.join(tmp, "run", "eval.csv"))
+        print(evals[["step", "mean_return"]].to_string(index=False))
+        # Half the data's actions are random; CQL's greedy policy keeps to what the data did well.
+        assert evals.mean_return.max() > 2 * data_mean, (evals.mean_return.max(), data_mean)
