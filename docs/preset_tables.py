@@ -22,14 +22,15 @@ COLUMNS = (
 
 
 def preset_files() -> dict[str, dict[str, Any]]:
-    """Env id -> its preset file's contents, in file-name order (the generic file excluded)."""
+    """Env id -> its preset file's contents, in file-name order (the generic file and the
+    offline runs' ``offline.json``, which docs/offline.md describes, excluded)."""
     files = sorted(
         p for p in resources.files("dqnlib.presets").iterdir() if p.name.endswith(".json")
     )
     out = {}
     for path in files:
         stem = path.name.removesuffix(".json")
-        if stem != GENERIC:
+        if stem not in (GENERIC, "offline"):
             out[stem.replace("_", "/", 1) if "_" in stem else stem] = json.loads(path.read_text())
     return out
 

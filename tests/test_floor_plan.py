@@ -137,7 +137,15 @@ ROWS = [
     ("", "run.resume", "policies"),  # "": dqnlib/__init__, the public face
     ("launch",),
     ("distributed",),
-    ("builders", "registry.builtins", "run.files", "run.outputs", "model_io", "offline.record"),
+    (
+        "builders",
+        "registry.builtins",
+        "run.files",
+        "run.outputs",
+        "model_io",
+        "offline.record",
+        "offline.export",
+    ),
     ("training",),
     ("collector", "episodes", "offline.source"),
     ("agents", "evaluation", "export"),

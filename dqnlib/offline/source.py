@@ -5,7 +5,7 @@ loop (``train.total_steps``, evaluation, checkpoints) is in gradient steps."""
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -14,7 +14,9 @@ from dqnlib.config import Config, ConfigError
 from dqnlib.episodes import StepOutcome
 from dqnlib.offline.dataset import OfflineDataset, check_env_spaces, fill_replay, load_dataset
 from dqnlib.replay.protocol import TransitionSink
-from dqnlib.training.hooks import EvalResult
+
+if TYPE_CHECKING:  # a type only: the trainer's evaluations, a row above this one
+    from dqnlib.training.hooks import EvalResult
 
 
 class DatasetSource:

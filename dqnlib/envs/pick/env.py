@@ -15,6 +15,7 @@ from dqnlib.envs.pick.commands import ACTION_NAMES, CartesianCommand, CommandLim
 from dqnlib.envs.pick.contact_state import ContactReader
 from dqnlib.envs.pick.contacts import ContactPairs
 from dqnlib.envs.pick.controller import ArmController
+from dqnlib.envs.pick.env_arguments import check_arguments
 from dqnlib.envs.pick.limits import CommandGate, MotionLimits, ToolDownReach
 from dqnlib.envs.pick.motion import ToolPath
 from dqnlib.envs.pick.objects import ObjectManager, ObjectSpec
@@ -33,7 +34,7 @@ from dqnlib.envs.pick.observation import (  # noqa: F401  (re-exported)
 )
 from dqnlib.envs.pick.randomisation import RandomisationSpec, Randomiser
 from dqnlib.envs.pick.robot import FINGER_JOINTS, RobotSpec
-from dqnlib.envs.pick.scene import MAX_RENDER_SIZE, TABLE_GEOM, PhysicsSpec, scene_xml
+from dqnlib.envs.pick.scene import TABLE_GEOM, PhysicsSpec, scene_xml
 from dqnlib.envs.pick.task import PickState, PickTask, RewardTerms
 
 # Gap kept between the fingertips and the table (z = 0) at the start of an episode (m): an
@@ -107,36 +108,11 @@ class PickEnv(gym.Env):
         motion: MotionLimits | None = None,
     ) -> None:
         randomisation, objects = levels.resolve(randomisation, objects)
-        if observation not in OBSERVATIONS:
-            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if not step_size > 0:
-            raise ValueError(f"step_size must be > 0, got {step_size}")
-        if not yaw_step > 0 or not yaw_limit >= 0:
-            raise ValueError(
-                f"yaw_step must be > 0 and yaw_limit >= 0, got {yaw_step}, {yaw_limit}"
-            )
-        if max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
-        max_h, max_w = MAX_RENDER_SIZE
-        if not (1 <= render_size[0] <= max_h and 1 <= render_size[1] <= max_w):
-            raise ValueError(
-                f"render_size must be within (1, 1)..{MAX_RENDER_SIZE}, got {render_size}"
-            )
-        low, high = np.asarray(workspace[0], float), np.asarray(workspace[1], float)
-        if low.shape != (3,) or high.shape != (3,) or not np.all(low < high):
-            raise ValueError(f"workspace must be ((x, y, z) low, (x, y, z) high), got {workspace}")
         self.motion_limits = motion or MotionLimits()
-        if step_size > self.motion_limits.max_displacement:
-            raise ValueError(
-                f"step_size {step_size} m is above max_displacement "
-                f"{self.motion_limits.max_displacement} m"
-            )
-        if yaw_step > self.motion_limits.max_turn:
-            raise ValueError(
-                f"yaw_step {yaw_step} rad is above max_turn {self.motion_limits.max_turn} rad"
-            )
+        low, high = check_arguments(
+            observation, render_mode, step_size, yaw_step, yaw_limit, max_episode_steps,
+            render_size, workspace, self.motion_limits,
+        )  # fmt: skip
         self.observation_kind = observation
         self.render_mode = render_mode
         self.robot_spec = robot or RobotSpec()
