@@ -168,8 +168,11 @@ def test_the_registry_table_lists_every_built_in_part(site: Path) -> None:
         row = re.search(rf"<td><code>{kind}</code></td>(.*?)</tr>", table, re.DOTALL)
         assert row, kind
         for name in registry.names(kind):
-            if registry.origin(registry.lookup(kind, name)).startswith("functools"):
+            where = registry.origin(registry.lookup(kind, name))
+            if where.startswith("functools"):
                 continue  # a partial (the losses): checked by its name below
+            if not where.startswith("dqnlib."):
+                continue  # a part another test of this process registered: not built in
             assert f"<code>{name}</code>" in row.group(1), (kind, name)
     assert "<code>huber</code>" in table and "<code>mse</code>" in table
 
