@@ -120,7 +120,7 @@ def figure(frames: list[np.ndarray], titles: list[str], path: Path) -> None:
     fig, axes = plt.subplots(1, len(frames), figsize=(2.2 * len(frames), 2.5))
     for ax, frame, title in zip(axes, frames, titles, strict=True):
         ax.imshow(np.kron(frame, np.ones((3, 3, 1), np.uint8)), interpolation="nearest")
-        ax.set_title(title, fontsize=9)
+        ax.set_title(title, fontsize=16)  # 9 px or more at a page's 688 px
         ax.axis("off")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
