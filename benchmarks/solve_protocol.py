@@ -38,21 +38,9 @@ def greedy_return(
     act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int = EVAL_SEED
 ) -> float:
     """Mean return of `episodes` CartPole-v1 episodes; `act` maps obs [1, 4] to actions [1]."""
-    import gymnasium as gym
+    from benchmarks.score_protocol import greedy_mean
 
-    env = gym.make(ENV_ID)
-    returns = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        total, done = 0.0, False
-        while not done:
-            action = int(np.asarray(act(obs[None]))[0])
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    env.close()
-    return float(np.mean(returns))
+    return greedy_mean(act, ENV_ID, episodes, seed)
 
 
 @dataclass
