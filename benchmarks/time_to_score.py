@@ -191,7 +191,8 @@ def table(rows: list[dict], limit: float) -> str:
         f"interval of env steps, a hit confirmed by {CONFIRM} more); each run a fresh process "
         "timed from its spawn, every library at the same torch thread count "
         f"({', '.join(sorted({str(r['threads']) for r in rows}))}); censored at {limit:g} s "
-        "or at the end of the contender's own budget (counted as never: a median is 'never' when half the runs or more are). "
+        "or at the end of the contender's own budget (counted as never: a median is 'never' "
+        "when half the runs or more are). "
         "Settings and their sources: `benchmarks/peer_settings.py`. Command: `python -m "
         "benchmarks.time_to_score --python /work/venv-bench/bin/python`.",
         "",
