@@ -2,8 +2,10 @@
 
 Each results table (``NAME.md``) is sorted into one of three places:
 
-- the current results (``<!-- benchmark-current -->``, the benchmarks page): newest first, a
-  short table and its figure side by side, links to the full files;
+- the current results (``<!-- benchmark-current -->``, the benchmarks page): the newest file
+  of each topic (``topic``: offline, recurrent, acting, ...) first, a short table and its
+  figure side by side, links to the full files and to the topic's older current files (so
+  the page keeps its length as results are added);
 - the archive (``<!-- benchmark-archive -->``): files measured on dqnlib 0.1.0 (the
   ``dqnlib`` version in ``NAME_machine.json``, or the file's own "dqnlib 0.1.0"), on the old
   ``dqnlib/Pick-v0`` arm only, or superseded by a later file (``SUPERSEDED``), in full;
@@ -33,7 +35,8 @@ SUPERSEDED = {
     "quick-acting-quiet-blas-default.md": "quick-acting.md (the same command on the "
     "feature-major code, with the config's CPU settings applied)",
 }
-ROWS = 4  # rows of a short table; the rest are in the full file
+ROWS = 3  # rows of a short table; the rest are in the full file
+TOPICS_SHOWN = 8  # the newest topics with a table and figure; older ones a line each
 ENV_ID = re.compile(r"(?<![\w/])((?:MinAtar/|ALE/|dqnlib/)?[A-Z][A-Za-z]+-v\d+)\b")
 # a file that names no env id: the env its words name (the first found)
 ENV_NAMES = {
@@ -123,6 +126,31 @@ def results() -> list[Result]:
     return sorted(found, key=lambda result: result.date, reverse=True)
 
 
+def topic(path: Path) -> str:
+    """A results file's topic: the first word of its name, a suite's prefix aside
+    (``offline_cartpole_weak.md``: offline; ``quick-acting_recurrent_w64.md``: acting)."""
+    suite, sep, rest = path.stem.partition("-")
+    stem = rest if sep and suite in ("quick", "full") else path.stem
+    return re.split(r"[_-]", stem, maxsplit=1)[0]
+
+
+def by_topic(current: list[Result]) -> list[tuple[Result, list[Result]]]:
+    """Each topic's newest result with the topic's others (``current`` is newest first)."""
+    groups: dict[str, list[Result]] = {}
+    for result in current:
+        groups.setdefault(topic(result.path), []).append(result)
+    return [(members[0], members[1:]) for members in groups.values()]
+
+
+def listed_entry(result: Result, others: list[Result] = ()) -> str:
+    """An older topic's current results as one line of links."""
+    files = [result, *others]
+    links = ", ".join(
+        f"[{r.title}](repo:{r.path.relative_to(ROOT).as_posix()}) ({r.date})" for r in files
+    )
+    return f"- {links}"
+
+
 def figures_of(result: Result, tables: list[Path], figures: list[Path], owner) -> list[Path]:
     return [png for png in figures if owner(png, tables) == result.path]
 
@@ -207,8 +235,11 @@ def _envs_text(result: Result) -> str:
     return ", ".join(f"`{env}`" for env in result.envs) if result.envs else "none (the parts alone)"
 
 
-def current_entry(result: Result, pngs: list[Path], short, readable) -> str:
-    """A current result: its heading, env and date, a short table beside its first figure."""
+def current_entry(
+    result: Result, pngs: list[Path], short, readable, others: list[Result] = ()
+) -> str:
+    """A current result: its heading, env and date, a short table beside its first figure,
+    and links to the ``others`` of its topic."""
     summary = result.path.with_name(f"{result.path.stem}_summary.csv")
     has_suite = summary.is_file() and "status" in summary.read_text().split("\n", 1)[0]
     table = _summary_table(summary, short) if has_suite else _first_table(result.path.read_text())
@@ -220,6 +251,11 @@ def current_entry(result: Result, pngs: list[Path], short, readable) -> str:
         f"{_links(result, every=False)} and the other files of "
         f"[`benchmarks/results/`](repo:benchmarks/results){more}.*\n"
     )
+    if others:
+        listed = ", ".join(
+            f"[{o.title}](repo:{o.path.relative_to(ROOT).as_posix()}) ({o.date})" for o in others
+        )
+        head += f"\n*Also current in this topic: {listed}.*\n"
     if not pngs:
         return f"{head}\n{table}\n"
     return (

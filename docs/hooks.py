@@ -405,12 +405,21 @@ def _benchmark_pages(markdown: str) -> str:
     tables, figures = _tables(), _figures()
     for place, marker in wanted.items():
         parts = []
-        for result in pages.results():
-            if result.place != place:
-                continue
+        placed = [result for result in pages.results() if result.place == place]
+        others = {}
+        if place == "current":  # a topic's newest file, its others linked from it
+            others = dict(pages.by_topic(placed))
+            placed = list(others)
+        for index, result in enumerate(placed):
             pngs = [png for png in figures if _owner(png, tables) == result.path]
-            if place == "current":
-                parts.append(pages.current_entry(result, pngs, _short, _readable))
+            if place == "current" and index >= pages.TOPICS_SHOWN:
+                if index == pages.TOPICS_SHOWN:
+                    parts.append(
+                        "### Older topics\n\nTheir newest current results, in full in the files:\n"
+                    )
+                parts.append(pages.listed_entry(result, others[result]))
+            elif place == "current":
+                parts.append(pages.current_entry(result, pngs, _short, _readable, others[result]))
             else:
                 body = result.path.read_text().partition("\n")[2]  # below its title
                 parts.append(pages.full_entry(result, pngs, _readable(_demote(body)).strip()))

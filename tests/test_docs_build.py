@@ -212,3 +212,27 @@ def test_the_benchmarks_page_is_the_current_results_and_the_archive_the_rest(sit
     for name in ("quick.md", "cartpole_solve.md", "baseline_commit-627e18a.md"):
         assert name not in current and name in archive, name
     assert "RuntimeError: SumSegmentTreeFp32 is not available" in archive  # a failed row's reason
+
+
+def test_the_current_results_show_a_topic_once_and_the_older_topics_a_line_each(
+    site: Path,
+) -> None:
+    """The page keeps its length as results are added: a topic's newest file in full, its
+    others linked from it, and past ``TOPICS_SHOWN`` topics a line of links each."""
+    spec = importlib.util.spec_from_file_location("pages", ROOT / "docs" / "benchmark_pages.py")
+    pages = importlib.util.module_from_spec(spec)
+    sys.modules["pages"] = pages  # its dataclass looks its module up
+    spec.loader.exec_module(pages)
+    assert pages.topic(Path("offline_cartpole_weak.md")) == "offline"
+    assert pages.topic(Path("quick-acting_recurrent_w64.md")) == "acting"
+    assert pages.topic(Path("full-update.md")) == pages.topic(Path("update.md")) == "update"
+    current = [r for r in pages.results() if r.place == "current"]
+    topics = pages.by_topic(current)
+    assert len({pages.topic(first.path) for first, _ in topics}) == len(topics)
+    assert sum(1 + len(others) for _, others in topics) == len(current)
+    html = (site / "benchmarks" / "index.html").read_text()
+    section = html[html.index('id="current-results"') :]
+    shown = min(len(topics), pages.TOPICS_SHOWN)
+    assert section.count("<h3") == shown + (len(topics) > pages.TOPICS_SHOWN)
+    for first, others in topics[pages.TOPICS_SHOWN :]:
+        assert all(r.path.name in section for r in (first, *others))
