@@ -33,6 +33,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from statistics import median
 
+import pandas as pd
+
 from benchmarks.score_protocol import CONFIRM, EPISODES, TASKS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -170,12 +172,9 @@ def read_raw(path: Path) -> list[dict]:
 
 def append_raw(path: Path, row: dict) -> None:
     """Add one run to the raw CSV (its header first if new)."""
-    new = not path.exists()
-    with path.open("a", newline="") as handle:
-        writer = csv.DictWriter(handle, FIELDS)
-        if new:
-            writer.writeheader()
-        writer.writerow(row)
+    pd.DataFrame([row], columns=FIELDS).to_csv(
+        path, mode="a", header=not path.exists(), index=False
+    )
 
 
 def _seconds(value: float) -> str:
@@ -223,13 +222,10 @@ def table(rows: list[dict], limit: float) -> str:
         peers = [m for n, m in medians.items() if not n.startswith("dqnlib:")]
         if ours is not None and peers:
             best = min(peers)
-            ratio = ours / best if math.isfinite(best) and best > 0 else float("nan")
-            verdict = (
-                "met"
-                if (math.isfinite(ours) and (math.isinf(best) or ratio <= 1 / 3))
-                else "not met"
-            )
-            lines += ["", f"Ours / best peer's median: {ratio:.2f} (goal at most 1/3: {verdict})."]
+            met = math.isfinite(ours) and (math.isinf(best) or ours / best <= 1 / 3)
+            ratio = f"{ours / best:.2f}" if math.isfinite(best) else "no peer's median hit"
+            verdict = "met" if met else "not met"
+            lines += ["", f"Ours / best peer's median: {ratio} (goal at most 1/3: {verdict})."]
         lines.append("")
     return "\n".join(lines)
 

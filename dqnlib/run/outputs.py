@@ -23,7 +23,7 @@ from dqnlib.visual.plots import plot_runs
 LOGS = ("episodes", "updates", "eval", "events", "throughput")
 
 
-def _normalized_best(trainer: Any, best: Any) -> dict[str, float]:
+def _normalized_best(trainer: Trainer, best: EvalResult | None) -> dict[str, float]:
     """``best_normalized``: the best evaluation's normalised score, when the trainer's
     ``eval_columns`` give one (an offline run on a dataset with reference scores)."""
     if best is None or trainer.eval_columns is None:

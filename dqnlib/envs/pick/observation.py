@@ -65,20 +65,11 @@ PROPRIO_SIZE = len(PROPRIO_INDEX)
 # What a real cell measures of itself (observation="deployable", beside the cell camera's
 # image): the arm's proprioception, its own command, the gripper's width and motor current;
 # no object state and no pad contacts.
-DEPLOYABLE_FIELDS = (
-    "joint_pos",
-    "joint_vel",
-    "tool",
-    "target",
-    "target_yaw",
-    "opening",
-    "closed_command",
-    "gripper_current",
-)
+DEPLOYABLE_FIELDS = (*(f for f in PROPRIO_FIELDS if f != "finger_contacts"), "gripper_current")
 DEPLOYABLE_INDEX = sensor_index(DEPLOYABLE_FIELDS)
 DEPLOYABLE_SIZE = len(DEPLOYABLE_INDEX)
 OBSERVATIONS = ("vector", "image", "image+proprio", "deployable")
 PROPRIO_FIELDS_OF = {"image+proprio": PROPRIO_FIELDS, "deployable": DEPLOYABLE_FIELDS}
 """The ``proprio`` part's fields, per observation mode with one."""
-PROPRIO_OF = {kind: sensor_index(fields) for kind, fields in PROPRIO_FIELDS_OF.items()}
+PROPRIO_OF = {"image+proprio": PROPRIO_INDEX, "deployable": DEPLOYABLE_INDEX}
 """The ``proprio`` part's positions in the sensor vector, per observation mode with one."""
