@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -116,4 +116,57 @@ def evaluate(
             total += float(reward)
             done = terminated or truncated
         returns.append(total)
+    return returns
+
+
+def evaluate_batched(
+    policy: Policy, envs: Sequence[gym.Env], episodes: int, seed: int | None = None
+) -> list[float]:
+    """``evaluate`` over several envs at once: each step, one policy call on the batch of every
+    env still playing (a CNN's forward costs about as much for 20 rows as for one).
+
+    Env ``i`` plays episodes ``i, i + k, i + 2k, ...`` (``k = len(envs)``); its first reset
+    takes ``seed + i`` and its later resets continue that stream, so the same seed gives the
+    same episodes. Only a policy without state fits (a recurrent one's ``reset`` would start
+    every row anew at one env's episode end).
+
+    Args:
+        policy: A function from a batch of observations to actions (``greedy_policy``'s).
+        envs: Single (non-vector) envs of one task, at least one.
+        episodes: How many episodes to play in all.
+        seed: The first env's first seed; None: unseeded.
+
+    Returns:
+        Each episode's undiscounted return, in episode order.
+
+    Raises:
+        ValueError: If ``episodes`` < 1, ``envs`` is empty or the policy has a ``reset``.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if not envs:
+        raise ValueError("envs must hold at least one env")
+    if getattr(policy, "reset", None) is not None:
+        raise ValueError("evaluate_batched needs a policy without state; use evaluate")
+    layout = observation_layout(envs[0].observation_space)
+    start = action_offset(envs[0].action_space) or 0
+    returns = [0.0] * episodes
+    playing: dict[int, int] = {}  # env index -> the episode it plays
+    observations: dict[int, object] = {}
+    for i, env in enumerate(envs[:episodes]):
+        observations[i], _ = env.reset(seed=None if seed is None else seed + i)
+        playing[i] = i
+    while playing:
+        rows = sorted(playing)
+        batch = np.concatenate([layout.encode_one(observations[i]) for i in rows])
+        for i, action in zip(rows, policy(batch), strict=True):
+            obs, reward, terminated, truncated, _ = envs[i].step(action + start)
+            returns[playing[i]] += float(reward)
+            observations[i] = obs
+            if terminated or truncated:
+                playing[i] += len(envs)
+                if playing[i] < episodes:
+                    observations[i], _ = envs[i].reset()
+                else:
+                    del playing[i]
     return returns

@@ -246,6 +246,26 @@ def test_minatar_pipeline_can_keep_the_raw_reward() -> None:
     assert "raw_reward" not in info and "life_lost" in info
 
 
+@pytest.mark.skipif(not HAS_MINATAR, reason="needs the minatar extra")
+def test_minatar_episode_that_never_ends_is_truncated_at_the_cap() -> None:
+    # A Seaquest submarine that never leaves the surface never dies: without the cap a greedy
+    # evaluation of such a policy never returns.
+    from dqnlib.wrappers.minatar import MAX_EPISODE_STEPS
+
+    assert gym.make("MinAtar/Seaquest-v1").spec.max_episode_steps is None  # MinAtar's own
+    assert make_pixel_env("MinAtar/Seaquest-v1").spec.max_episode_steps == MAX_EPISODE_STEPS
+    env = make_pixel_env("MinAtar/Seaquest-v1", max_episode_steps=300)
+    env.reset(seed=0)
+    steps, truncated = 0, False
+    while not truncated:
+        _, _, terminated, truncated, info = env.step(0)  # no-op: stays at the surface
+        assert not terminated
+        steps += 1
+    assert (steps, info["life_lost"]) == (300, False)
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        make_pixel_env("MinAtar/Seaquest-v1", max_episode_steps=0)
+
+
 @pytest.mark.skipif(not HAS_ATARI, reason="needs the atari extra (ale-py, opencv)")
 def test_beamrider_smoke_through_the_full_pipeline() -> None:
     env = make_pixel_env("ALE/BeamRider-v5")
