@@ -79,7 +79,7 @@ def figure(curves: pd.DataFrame, raw: pd.DataFrame, path: Path) -> bool:
                 (line,) = axis.plot(run[x], run["score"], linewidth=1.0, alpha=0.8)
                 end = final["seconds"] if x == "wall_seconds" else final["env_steps"]
                 axis.plot(end, final["score"], "o", color=line.get_color(), markersize=4)
-        for row, label in enumerate(("wall seconds, spawn to exit", "env steps")):
+        for row, label in enumerate(("wall seconds (dots: spawn to exit)", "env steps")):
             axis = axes[row][column]
             axis.axhline(ANCHORS[game], color="grey", linestyle="--", linewidth=1.0)
             if row == 0:
@@ -124,7 +124,9 @@ def write_page(raw_path: Path, curves_path: Path, out: Path) -> None:
         "Command: `python -m benchmarks.minatar_clock` (resumable: it skips the runs in "
         "`minatar_clock_raw.csv`); the page alone: `python -m benchmarks.minatar_clock_report`.",
         "",
+        "<!-- --8<-- [start:table] -->",
         *table(raw),
+        "<!-- --8<-- [end:table] -->",
         "",
     ]
     if drawn:
